@@ -1,0 +1,88 @@
+"""Vehicle interaction: velocity keeping (VKC) and obstacle avoidance (OAC) control.
+
+Both output a command before the actuator limits of the vehicle motion layer.
+"""
+
+from __future__ import annotations
+
+from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.obstruction import ObstructionTest
+from vpi_marl.params import Params
+from vpi_marl.protocols import PredictionFeed
+from vpi_marl.world import World
+
+
+class PIVelocityLaw:
+    """u = K_P (v_0,veh - v) + K_I I, I accumulating (v_0,veh - v) dt (paper eq. 10)."""
+
+    def __init__(self, params: Params) -> None:
+        self.k_p, self.k_i, self.dt = params.k_p, params.k_i, params.dt
+        self.integral = 0.0
+
+    def reset(self) -> None:
+        """Clear the integral."""
+        self.integral = 0.0
+
+    def __call__(self, world: World) -> float:
+        """Accumulate this step's error, then the PI command."""
+        error = world.veh_desired_speed - world.veh_v
+        self.integral += error * self.dt
+        return self.k_p * error + self.k_i * self.integral
+
+
+def oac_deceleration(speed: float, distance: float, u_min: float) -> float:
+    """u = -v^2 / (2 d_dec), d_dec = d_front - d_safe (paper eq. 11); u_min if d_dec < 0."""
+    if distance < 0.0:
+        return u_min
+    if distance == 0.0:
+        return u_min if speed > 0.0 else 0.0
+    return -speed * speed / (2.0 * distance)
+
+
+class VelocityKeepingControl:
+    """VKC: the PI law only; it ignores the pedestrian."""
+
+    def __init__(self, params: Params) -> None:
+        self.pi = PIVelocityLaw(params)
+
+    def reset(self, world: World) -> None:
+        """Clear the integral."""
+        self.pi.reset()
+
+    def command(self, world: World, perception: PredictionFeed) -> float:
+        """The PI command."""
+        return self.pi(world)
+
+
+class ObstacleAvoidanceControl:
+    """OAC: brake to stop d_safe before the first predicted obstruction, else VKC.
+
+    The prediction is used only while the front bumper has not reached the pedestrian's x.
+    """
+
+    def __init__(self, params: Params) -> None:
+        self.pi = PIVelocityLaw(params)
+        self.obstruction = ObstructionTest(params)
+        self.d_safe = params.d_safe
+        self.u_min = params.u_min
+
+    def reset(self, world: World) -> None:
+        """Clear the integral."""
+        self.pi.reset()
+
+    def command(self, world: World, perception: PredictionFeed) -> float:
+        """Eq. 11 on the first obstructing predicted point, or the PI law."""
+        u = self.pi(world)
+        front = world.vehicle_front
+        if front < world.ped_x:
+            hit = self.obstruction.first(perception.current(), perception.predicted())
+            if hit is not None:
+                u = oac_deceleration(world.veh_v, hit[1] - front - self.d_safe, self.u_min)
+        return u
+
+
+@hookimpl
+def register_vehicle_controllers(register: Register) -> None:
+    """Register ``vkc`` and ``oac``."""
+    register("vkc", VelocityKeepingControl)
+    register("oac", ObstacleAvoidanceControl)

@@ -1,0 +1,54 @@
+"""Vehicle motion: longitudinal point mass with drag, M s'' + alpha s' = u (paper eq. 9).
+
+With B = [0, dt]^T the command u is an acceleration [m/s^2]:
+v(k+1) = (1 - alpha dt / M) v(k) + dt u(k), s(k+1) = s(k) + dt v(k).
+The rate, command and speed bounds are actuator limits, applied to every controller
+(and to a learned policy) in this order: u is clamped to ``u_prev + [du_min, du_max] dt``,
+then to ``[u_min, u_max]``, then reduced so that v(k+1) stays in ``[v_min, v_max]``.
+"""
+
+from __future__ import annotations
+
+from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.params import Params
+from vpi_marl.world import World
+
+
+class LongitudinalVehicle:
+    """The paper's vehicle dynamics and actuator limits."""
+
+    def __init__(self, params: Params) -> None:
+        self.dt = params.dt
+        self.decay = 1.0 - params.drag * params.dt / params.vehicle_mass
+        self.u_min, self.u_max = params.u_min, params.u_max
+        self.v_min, self.v_max = params.v_min, params.v_max
+        self.du_min_step = params.du_min * params.dt
+        self.du_max_step = params.du_max * params.dt
+
+    def reset(self) -> None:
+        """Stateless: the previous command lives in the world."""
+
+    def limit(self, world: World, u: float) -> float:
+        """Rate limit, command bounds, then the speed bounds."""
+        u_prev = world.veh_u
+        u = min(max(u, u_prev + self.du_min_step), u_prev + self.du_max_step)
+        u = min(max(u, self.u_min), self.u_max)
+        v_next = self.decay * world.veh_v + self.dt * u
+        if v_next > self.v_max:
+            u = (self.v_max - self.decay * world.veh_v) / self.dt
+        elif v_next < self.v_min:
+            u = (self.v_min - self.decay * world.veh_v) / self.dt
+        return u
+
+    def advance(self, world: World, u: float) -> None:
+        """One step of eq. 9 under the applied command ``u``."""
+        v = world.veh_v
+        world.veh_s += self.dt * v
+        world.veh_v = self.decay * v + self.dt * u
+        world.veh_u = u
+
+
+@hookimpl
+def register_vehicle_dynamics(register: Register) -> None:
+    """Register ``longitudinal``."""
+    register("longitudinal", LongitudinalVehicle)

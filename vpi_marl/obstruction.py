@@ -1,0 +1,54 @@
+"""Which predicted pedestrian states obstruct the vehicle's lane (paper Sec. IV-C).
+
+A predicted point obstructs the lane when its lateral extent ``[y - r, y + r]``
+overlaps the lane ``[0, W_lane]``; its longitudinal target is ``x - r``. The radius r is
+R_p (``obstruction_radius="pedestrian_radius"``) or, reproducing the reference code,
+the point's v_x (``"velocity_x"``: the code reads column 2 of the prediction array).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vpi_marl.params import Params
+
+
+class ObstructionTest:
+    """The lane-obstruction test of OAC and MPC, configured once from the parameters."""
+
+    def __init__(self, params: Params) -> None:
+        self.lane_width = params.lane_width
+        self.use_velocity_x = params.obstruction_radius == "velocity_x"
+        self.radius = params.ped_radius
+        self.includes_current = params.obstruction_includes_current
+
+    def radii(self, points: np.ndarray) -> np.ndarray | float:
+        """The radius used for each point of ``points`` (``(n, 4)`` states)."""
+        return points[:, 2] if self.use_velocity_x else self.radius
+
+    def mask(self, points: np.ndarray) -> np.ndarray:
+        """Boolean ``(n,)``: which of ``points`` obstruct the lane."""
+        r = self.radii(points)
+        y = points[:, 1]
+        return (y + r > 0.0) & (y - r < self.lane_width)  # type: ignore[no-any-return]
+
+    def targets(self, points: np.ndarray) -> np.ndarray:
+        """Longitudinal targets ``x - r`` [m] of ``points``."""
+        return points[:, 0] - self.radii(points)  # type: ignore[no-any-return]
+
+    def first(self, current: np.ndarray, predicted: np.ndarray) -> tuple[int, float] | None:
+        """``(steps_ahead, target)`` of the first obstructing point, or None.
+
+        ``steps_ahead`` is 0 for the current state (tested only when
+        ``obstruction_includes_current``), n for the n-th predicted state.
+        """
+        if self.includes_current:
+            x, y, vx = float(current[0]), float(current[1]), float(current[2])
+            r = vx if self.use_velocity_x else self.radius
+            if y + r > 0.0 and y - r < self.lane_width:
+                return 0, x - r
+        hits = self.mask(predicted)
+        if not hits.any():
+            return None
+        n = int(hits.argmax())
+        return n + 1, float(self.targets(predicted[n : n + 1])[0])

@@ -1,0 +1,261 @@
+"""Scenario and model parameters (paper Table I) and the two presets.
+
+``paper`` is Table I as printed; ``reference`` reproduces the published reference code,
+quirks included. Every field carries its unit and a one-line description in its
+metadata, and every field can be overridden by name::
+
+    params = make_params("paper", d_safe=2.5)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+#: Allowed values of :attr:`Params.obstruction_radius`.
+OBSTRUCTION_RADII = ("pedestrian_radius", "velocity_x")
+
+
+def _param(
+    default: Any,
+    unit: str,
+    doc: str,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    le: float | None = None,
+    choices: tuple[Any, ...] | None = None,
+) -> Any:
+    """A dataclass field with its unit, description and allowed range."""
+    return field(
+        default=default,
+        metadata={"unit": unit, "doc": doc, "gt": gt, "ge": ge, "le": le, "choices": choices},
+    )
+
+
+@dataclass(frozen=True)
+class Params:
+    """Every parameter of the scenario, the two agents and their layers.
+
+    Coordinates: x along the road (the vehicle drives toward +x, the pedestrian crosses
+    at x = 0), y across it (the road occupies 0 <= y <= num_lanes * lane_width, the
+    vehicle drives in the near lane, the pedestrian starts at y < 0).
+    """
+
+    # -- time --------------------------------------------------------------------------
+    dt: float = _param(0.1, "s", "simulation time step", gt=0.0)
+    time_limit: float = _param(10.0, "s", "episode length (truncation)", gt=0.0)
+
+    # -- road and scenario geometry ----------------------------------------------------
+    lane_width: float = _param(3.2, "m", "lane width W_lane", gt=0.0)
+    num_lanes: int = _param(2, "-", "number of lanes; the vehicle drives in the near one", ge=1)
+    ped_start_y: float = _param(-2.0, "m", "pedestrian start, y (x = 0)")
+    wait_y: float = _param(-0.5, "m", "centre of the waiting area, y (x = 0)")
+    wait_tolerance: float = _param(0.5, "m", "waiting area reached when |y - wait_y| < this", gt=0.0)
+    destination_y: float = _param(10.0, "m", "crossing destination, y (x = 0)")
+    finish_tolerance: float = _param(
+        0.5, "m", "crossing finished when |y - far road edge| < this", gt=0.0
+    )
+    vehicle_length: float = _param(4.5, "m", "vehicle contour length", gt=0.0)
+    vehicle_width: float = _param(2.0, "m", "vehicle contour width", gt=0.0)
+    rear_overhang: float = _param(
+        1.0, "m", "distance from the rear bumper to the reference point s", ge=0.0
+    )
+
+    # -- pedestrian (Table I) ----------------------------------------------------------
+    ped_mass: float = _param(80.0, "kg", "pedestrian mass m_p", gt=0.0)
+    ped_radius: float = _param(0.27, "m", "pedestrian radius R_p", ge=0.0)
+    ped_max_speed: float = _param(2.5, "m/s", "pedestrian speed limit v_p,max", gt=0.0)
+    ped_max_accel: float = _param(5.0, "m/s^2", "pedestrian acceleration limit a_p,max", gt=0.0)
+    ped_speed_mean: float = _param(1.4, "m/s", "desired walking speed mean mu_v0", gt=0.0)
+    ped_speed_std: float = _param(0.2, "m/s", "desired walking speed std sigma_v0", ge=0.0)
+    gap_mean: float = _param(2.5, "s", "accepted gap threshold mean mu_gap")
+    gap_std: float = _param(4.0, "s", "accepted gap threshold std sigma_gap", ge=0.0)
+    repulsion_strength: float = _param(200.0, "N", "vehicle repulsion magnitude A_veh", ge=0.0)
+    repulsion_decay: float = _param(2.6, "1/m", "vehicle repulsion decay b_veh", ge=0.0)
+    contour_extension: float = _param(0.2, "m", "vehicle contour extension l_e", ge=0.0)
+    sigma_des: float = _param(1.0, "m", "destination-force softening sigma_des", ge=0.0)
+    k_des: float = _param(300.0, "N s/m", "destination-force gain k_des", gt=0.0)
+    sigma_des_squared: bool = _param(
+        True, "-", "square sigma_des under the root (False: the reference code's form)"
+    )
+
+    # -- vehicle (Table I) -------------------------------------------------------------
+    vehicle_mass: float = _param(2000.0, "kg", "vehicle mass M", gt=0.0)
+    drag: float = _param(100.0, "kg/s", "drag coefficient alpha", ge=0.0)
+    u_min: float = _param(-7.0, "m/s^2", "minimum control action u_min", le=0.0)
+    u_max: float = _param(7.0, "m/s^2", "maximum control action u_max", ge=0.0)
+    v_min: float = _param(0.0, "m/s", "minimum vehicle speed v_min", ge=0.0)
+    v_max: float = _param(22.5, "m/s", "maximum vehicle speed v_max", gt=0.0)
+    du_min: float = _param(-5.0, "m/s^3", "minimum control rate Delta u_min", le=0.0)
+    du_max: float = _param(5.0, "m/s^3", "maximum control rate Delta u_max", ge=0.0)
+    d_safe: float = _param(3.0, "m", "safe distance d_safe", ge=0.0)
+    k_p: float = _param(1.0, "1/s", "VKC proportional gain K_P", ge=0.0)
+    k_i: float = _param(0.1, "1/s^2", "VKC integral gain K_I", ge=0.0)
+    mpc_horizon: int = _param(15, "steps", "MPC prediction horizon N_pred", ge=1)
+    w_v: float = _param(1.0, "-", "MPC speed-tracking weight w_v", ge=0.0)
+    w_u: float = _param(1.0, "-", "MPC control weight w_u", ge=0.0)
+
+    # -- perception and obstruction test ----------------------------------------------
+    prediction_steps: int = _param(30, "steps", "predictor horizon used by OAC (3.0 s)", ge=1)
+    obstruction_radius: str = _param(
+        "pedestrian_radius",
+        "-",
+        "radius in the lane-obstruction test: 'pedestrian_radius' (R_p) or 'velocity_x' "
+        "(the reference code reads column 2 of the prediction, v_x)",
+        choices=OBSTRUCTION_RADII,
+    )
+    obstruction_includes_current: bool = _param(
+        False, "-", "also test the current observed state, as the reference code does"
+    )
+    collision_only_while_crossing: bool = _param(
+        False, "-", "test for collisions only in the crossing state (the reference code)"
+    )
+
+    # -- the paper's experiment grid ---------------------------------------------------
+    d_front_grid: tuple[float, ...] = _param(
+        (11.5, 16.5, 21.5, 26.5, 31.5, 36.5), "m", "initial front-bumper distances d_front,0"
+    )
+    speed_grid: tuple[float, ...] = _param(
+        (2.0, 4.0, 6.0, 8.0, 10.0), "m/s", "initial (and desired) vehicle speeds"
+    )
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _check_field(f, getattr(self, f.name))
+        _check_order("u_min", self.u_min, "u_max", self.u_max)
+        _check_order("v_min", self.v_min, "v_max", self.v_max)
+        _check_order("du_min", self.du_min, "du_max", self.du_max)
+        _check_order("rear_overhang", self.rear_overhang, "vehicle_length", self.vehicle_length)
+        if self.drag * self.dt / self.vehicle_mass > 1.0:
+            raise ValueError(
+                f"drag * dt / vehicle_mass = {self.drag * self.dt / self.vehicle_mass!r}: "
+                "the discretised drag must be <= 1 (reduce drag or dt, or raise vehicle_mass)"
+            )
+        if self.vehicle_width > self.lane_width:
+            raise ValueError(
+                f"vehicle_width = {self.vehicle_width!r} exceeds lane_width = "
+                f"{self.lane_width!r}: the vehicle must fit in its lane"
+            )
+        for name in ("d_front_grid", "speed_grid"):
+            grid = getattr(self, name)
+            if not grid or not all(_is_finite_number(g) and g >= 0.0 for g in grid):
+                raise ValueError(f"{name} = {grid!r}: expected a non-empty tuple of numbers >= 0")
+
+    # -- derived geometry ------------------------------------------------------------
+    @property
+    def road_width(self) -> float:
+        """Width of the road [m]: ``num_lanes * lane_width``."""
+        return self.num_lanes * self.lane_width
+
+    @property
+    def lane_centre_y(self) -> float:
+        """Lateral position of the vehicle's centre line [m] (centre of the near lane)."""
+        return 0.5 * self.lane_width
+
+    @property
+    def front_overhang(self) -> float:
+        """Distance from the reference point s to the front bumper [m]."""
+        return self.vehicle_length - self.rear_overhang
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps in an episode: ``round(time_limit / dt)``."""
+        return max(1, round(self.time_limit / self.dt))
+
+
+def _is_finite_number(value: Any) -> bool:
+    return (
+        isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    )
+
+
+def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
+    meta = f.metadata
+    name = f.name
+    if meta["choices"] is not None:
+        if value not in meta["choices"]:
+            raise ValueError(f"{name} = {value!r}: expected one of {list(meta['choices'])}")
+        return
+    if f.type in ("bool",):
+        if not isinstance(value, bool):
+            raise ValueError(f"{name} = {value!r}: expected True or False")
+        return
+    if f.type.startswith("tuple"):
+        return
+    if f.type == "int" and (not isinstance(value, int) or isinstance(value, bool)):
+        raise ValueError(f"{name} = {value!r}: expected an integer")
+    if not _is_finite_number(value):
+        raise ValueError(f"{name} = {value!r}: expected a finite number [{meta['unit']}]")
+    unit = meta["unit"]
+    if meta["gt"] is not None and not value > meta["gt"]:
+        raise ValueError(f"{name} = {value!r}: must be > {meta['gt']} [{unit}]")
+    if meta["ge"] is not None and not value >= meta["ge"]:
+        raise ValueError(f"{name} = {value!r}: must be >= {meta['ge']} [{unit}]")
+    if meta["le"] is not None and not value <= meta["le"]:
+        raise ValueError(f"{name} = {value!r}: must be <= {meta['le']} [{unit}]")
+
+
+def _check_order(low_name: str, low: float, high_name: str, high: float) -> None:
+    if not low < high:
+        raise ValueError(f"{low_name} = {low!r} must be < {high_name} = {high!r}")
+
+
+PARAM_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Params))
+
+#: The presets by name. ``paper``: Table I as printed (mu_gap = 2.5 s and sigma_gap =
+#: 4.0 s, most likely printed swapped; N_pred = 15; R_p in the obstruction test).
+#: ``reference``: the published reference code, quirks included.
+PRESETS: dict[str, Params] = {
+    "paper": Params(),
+    "reference": Params(
+        gap_mean=4.0,
+        gap_std=2.5,
+        sigma_des_squared=False,
+        mpc_horizon=30,
+        obstruction_radius="velocity_x",
+        obstruction_includes_current=True,
+        collision_only_while_crossing=True,
+    ),
+}
+
+
+def make_params(preset: str | Params = "paper", **overrides: Any) -> Params:
+    """The parameters of ``preset`` with ``overrides`` applied by name.
+
+    Raises:
+        ValueError: for an unknown preset, an unknown parameter name (the message lists
+            the valid ones) or a value outside its allowed range.
+    """
+    if isinstance(preset, Params):
+        base = preset
+    elif preset in PRESETS:
+        base = PRESETS[preset]
+    else:
+        raise ValueError(f"preset = {preset!r}: expected one of {sorted(PRESETS)}")
+    unknown = sorted(set(overrides) - set(PARAM_NAMES))
+    if unknown:
+        hints = {n: difflib.get_close_matches(n, PARAM_NAMES, n=1) for n in unknown}
+        hint = "; ".join(f"{n!r}: did you mean {h[0]!r}?" for n, h in hints.items() if h)
+        raise ValueError(
+            f"unknown parameter(s) {unknown}{' (' + hint + ')' if hint else ''}; "
+            f"valid parameters: {', '.join(PARAM_NAMES)}"
+        )
+    if not overrides:
+        return base
+    if "d_front_grid" in overrides:
+        overrides["d_front_grid"] = tuple(overrides["d_front_grid"])
+    if "speed_grid" in overrides:
+        overrides["speed_grid"] = tuple(overrides["speed_grid"])
+    return dataclasses.replace(base, **overrides)
+
+
+def describe_params(params: Params) -> list[tuple[str, Any, str, str]]:
+    """Rows ``(name, value, unit, description)`` for every parameter, for docs and CLI."""
+    return [
+        (f.name, getattr(params, f.name), f.metadata["unit"], f.metadata["doc"])
+        for f in dataclasses.fields(params)
+    ]

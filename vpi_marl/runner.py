@@ -1,0 +1,86 @@
+"""Plain simulation, no RL: :func:`run_episode`."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.params import Params, make_params
+from vpi_marl.simulation import Simulation, build_layers, sample_scenario
+
+
+@dataclass
+class EpisodeResult:
+    """The outcome of one episode."""
+
+    #: Flat dict: collided, min_distance [m] (pedestrian centre to the vehicle contour),
+    #: mean_speed [m/s] (distance driven / time), max_abs_accel [m/s^2] (max |u| applied),
+    #: crossing_start_time [s] (None if it never crossed), min_vehicle_speed [m/s],
+    #: final_ped_state, steps, duration [s], the initial conditions and the layer names.
+    metrics: dict[str, Any]
+    #: Per-step rows in the golden files' format, when recorded, else None.
+    trajectory: list[dict[str, Any]] | None = field(default=None, repr=False)
+
+    def write_trajectory(self, path: str | Path) -> None:
+        """Write the trajectory as JSON (the golden files' ``steps`` format)."""
+        if self.trajectory is None:
+            raise ValueError("this episode was run with record=False: no trajectory to write")
+        Path(path).write_text(json.dumps(self.trajectory, indent=1) + "\n")
+
+
+def run_episode(
+    preset: str | Params = "paper",
+    *,
+    pedestrian: str = "social_force",
+    vehicle: str = "oac",
+    predictor: str = "constant_velocity",
+    gap_estimator: str = "time_gap",
+    pedestrian_dynamics: str = "point_mass",
+    vehicle_dynamics: str = "longitudinal",
+    seed: int | None = None,
+    options: dict[str, Any] | None = None,
+    record: bool = False,
+    **params: Any,
+) -> EpisodeResult:
+    """Simulate one episode to the time limit (or a collision), with built-in layers.
+
+    Args:
+        preset: "paper", "reference", or a :class:`~vpi_marl.params.Params`.
+        pedestrian, vehicle, predictor, gap_estimator, pedestrian_dynamics,
+            vehicle_dynamics: registered layer names.
+        seed: seeds the one generator that draws the scenario.
+        options: fix any of d_front [m], vehicle_speed [m/s], gap_threshold [s],
+            ped_desired_speed [m/s].
+        record: keep the per-step trajectory.
+        **params: parameter overrides by name (e.g. ``d_safe=2.5``).
+
+    Raises:
+        ValueError: for unknown names or invalid values; also for a learned role, which
+            needs actions (use :mod:`vpi_marl.crossing_v0`).
+    """
+    resolved = make_params(preset, **params)
+    layers = build_layers(
+        resolved,
+        pedestrian=pedestrian,
+        vehicle=vehicle,
+        predictor=predictor,
+        gap_estimator=gap_estimator,
+        pedestrian_dynamics=pedestrian_dynamics,
+        vehicle_dynamics=vehicle_dynamics,
+    )
+    for role in ("pedestrian", "vehicle"):
+        if hasattr(getattr(layers, role), "set_action"):
+            raise ValueError(
+                f"{role} = {layers.names[role]!r} takes RL actions; run_episode needs a "
+                "built-in layer (use vpi_marl.crossing_v0.parallel_env for learned roles)"
+            )
+    sim = Simulation(resolved, layers, record=record)
+    sim.reset(sample_scenario(resolved, np.random.default_rng(seed), options))
+    for _ in range(resolved.n_steps):
+        if sim.step():
+            break
+    return EpisodeResult(sim.metrics(), sim.trajectory if record else None)

@@ -1,0 +1,330 @@
+"""The simulation core shared by the episode runner and the PettingZoo environment.
+
+One step, in the reference code's order: the pedestrian's gap estimator reads the
+vehicle; its interaction layer computes the force from the current states (and takes
+its state transition); the vehicle's predictor reads the current pedestrian state and
+its controller computes u, which the vehicle's actuator limits turn into the applied
+command; a collision (the pedestrian's centre inside the vehicle rectangle inflated by
+R_p) ends the episode before anything moves; otherwise both motion layers advance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.geometry import distance_to_rectangle, inside_inflated
+from vpi_marl.layers.social_force import CROSS
+from vpi_marl.params import Params
+from vpi_marl.protocols import (
+    GapEstimator,
+    PedestrianDynamics,
+    PedestrianModel,
+    Predictor,
+    VehicleController,
+    VehicleDynamics,
+)
+from vpi_marl.registry import resolve
+from vpi_marl.world import CROSSING_X, World
+
+#: Keys accepted in ``options`` by :func:`sample_scenario` (and ``env.reset``).
+OPTION_KEYS: tuple[str, ...] = ("d_front", "vehicle_speed", "gap_threshold", "ped_desired_speed")
+
+#: Gaps are recorded capped at this value [s], as in the golden files.
+GAP_RECORD_CAP = 1e9
+
+#: Default layer names per role and kind.
+DEFAULT_LAYERS: dict[str, str] = {
+    "pedestrian": "social_force",
+    "vehicle": "oac",
+    "predictor": "constant_velocity",
+    "gap_estimator": "time_gap",
+    "pedestrian_dynamics": "point_mass",
+    "vehicle_dynamics": "longitudinal",
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The initial conditions of one episode."""
+
+    d_front: float  #: front bumper to the crossing line at t = 0 [m]
+    vehicle_speed: float  #: initial and desired vehicle speed [m/s]
+    gap_threshold: float  #: the pedestrian's accepted gap tau_gap [s]
+    ped_desired_speed: float  #: the pedestrian's desired walking speed v0 [m/s]
+
+
+def _finite(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise ValueError(f"options[{name!r}] = {value!r}: expected a finite number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"options[{name!r}] = {value!r}: expected a finite number")
+    return value
+
+
+def sample_scenario(
+    params: Params, rng: np.random.Generator, options: dict[str, Any] | None = None
+) -> Scenario:
+    """Draw the initial conditions; ``options`` fixes any of :data:`OPTION_KEYS`.
+
+    The vehicle start is drawn uniformly from the paper's grid, tau_gap from
+    N(gap_mean, gap_std) and v0 from N(ped_speed_mean, ped_speed_std) redrawn until
+    positive. All four are always drawn, so fixing one leaves the others unchanged.
+
+    Raises:
+        ValueError: for an unknown option key or an invalid value.
+    """
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(OPTION_KEYS))
+    if unknown:
+        raise ValueError(f"unknown option(s) {unknown}; valid options: {list(OPTION_KEYS)}")
+    d_front = float(params.d_front_grid[rng.integers(len(params.d_front_grid))])
+    speed = float(params.speed_grid[rng.integers(len(params.speed_grid))])
+    gap_threshold = float(rng.normal(params.gap_mean, params.gap_std))
+    v0 = float(rng.normal(params.ped_speed_mean, params.ped_speed_std))
+    while v0 <= 0.0:
+        v0 = float(rng.normal(params.ped_speed_mean, params.ped_speed_std))
+    if "d_front" in options:
+        d_front = _finite("d_front", options["d_front"])
+    if "vehicle_speed" in options:
+        speed = _finite("vehicle_speed", options["vehicle_speed"])
+        if not params.v_min <= speed <= params.v_max:
+            raise ValueError(
+                f"options['vehicle_speed'] = {speed!r}: must lie in "
+                f"[v_min, v_max] = [{params.v_min}, {params.v_max}] m/s"
+            )
+    if "gap_threshold" in options:
+        gap_threshold = _finite("gap_threshold", options["gap_threshold"])
+    if "ped_desired_speed" in options:
+        v0 = _finite("ped_desired_speed", options["ped_desired_speed"])
+        if not 0.0 < v0 <= params.ped_max_speed:
+            raise ValueError(
+                f"options['ped_desired_speed'] = {v0!r}: must lie in "
+                f"(0, ped_max_speed] = (0, {params.ped_max_speed}] m/s"
+            )
+    return Scenario(d_front, speed, gap_threshold, v0)
+
+
+class ObservedTrack:
+    """The pedestrian track the vehicle has observed, and its prediction for this step.
+
+    The history is a preallocated ``(n_steps + 1, 4)`` array; the prediction is computed
+    at most once per step, and only when a layer asks for it.
+    """
+
+    def __init__(self, predictor: Predictor, name: str, params: Params) -> None:
+        self.predictor = predictor
+        self.name = name
+        self.horizon = params.prediction_steps
+        self.dt = params.dt
+        self.history = np.zeros((params.n_steps + 1, 4))
+        self.length = 0
+        self._prediction: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the track and reset the predictor."""
+        self.predictor.reset()
+        self.length = 0
+        self._prediction = None
+
+    def observe(self, world: World) -> None:
+        """Append the current pedestrian state."""
+        row = self.history[self.length]
+        row[0], row[1], row[2], row[3] = world.ped_x, world.ped_y, world.ped_vx, world.ped_vy
+        self.length += 1
+        self._prediction = None
+
+    def current(self) -> np.ndarray:
+        """The latest observed state ``[x, y, vx, vy]``."""
+        return self.history[self.length - 1]
+
+    def predicted(self) -> np.ndarray:
+        """The predictor's ``(prediction_steps, 4)`` output for the current step."""
+        if self._prediction is None:
+            out = self.predictor.predict(self.history[: self.length], self.horizon, self.dt)
+            if (
+                not isinstance(out, np.ndarray)
+                or out.shape != (self.horizon, 4)
+                or not np.isfinite(out).all()
+            ):
+                raise ValueError(
+                    f"predictor {self.name!r} returned {_describe(out)}; expected a finite "
+                    f"float array of shape ({self.horizon}, 4)"
+                )
+            self._prediction = out
+        return self._prediction
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        finite = "finite" if np.isfinite(value).all() else "non-finite values"
+        return f"an array of shape {value.shape} with {finite}"
+    return f"{type(value).__name__} {value!r}"
+
+
+@dataclass
+class Layers:
+    """The six layers of one scenario, resolved by name from the registry."""
+
+    names: dict[str, str]
+    pedestrian: PedestrianModel
+    vehicle: VehicleController
+    predictor: Predictor
+    gap_estimator: GapEstimator
+    pedestrian_dynamics: PedestrianDynamics
+    vehicle_dynamics: VehicleDynamics
+
+
+def build_layers(params: Params, **names: str) -> Layers:
+    """Resolve and build the layers named in ``names`` (defaults: :data:`DEFAULT_LAYERS`).
+
+    Raises:
+        ValueError: for an unknown kind or an unregistered name.
+    """
+    unknown = sorted(set(names) - set(DEFAULT_LAYERS))
+    if unknown:
+        raise ValueError(f"unknown layer kind(s) {unknown}; valid kinds: {list(DEFAULT_LAYERS)}")
+    chosen = {**DEFAULT_LAYERS, **names}
+    built = {kind: resolve(kind, name).factory(params) for kind, name in chosen.items()}
+    return Layers(names=chosen, **built)
+
+
+@dataclass
+class EpisodeStats:
+    """Running metrics of one episode (paper Sec. VI-B: safety, efficiency, smoothness)."""
+
+    min_distance: float = math.inf
+    max_abs_accel: float = 0.0
+    min_vehicle_speed: float = math.inf
+    crossing_start_time: float | None = None
+    collided: bool = False
+    steps: int = 0
+    moves: int = 0
+
+
+class Simulation:
+    """One crossing scenario: the world, both agents' layers and the step loop."""
+
+    def __init__(self, params: Params, layers: Layers, record: bool = False) -> None:
+        self.params = params
+        self.layers = layers
+        self.world = World(params)
+        self.track = ObservedTrack(layers.predictor, layers.names["predictor"], params)
+        self.record = record
+        self.trajectory: list[dict[str, Any]] = []
+        self.stats = EpisodeStats()
+        self.scenario: Scenario | None = None
+        self.gap = math.inf
+        self.collided = False
+        self._s0 = 0.0
+
+    def reset(self, scenario: Scenario) -> None:
+        """Place both agents for ``scenario`` and reset every layer."""
+        p = self.params
+        w = self.world
+        w.t, w.k = 0.0, 0
+        w.ped_x, w.ped_y = CROSSING_X, p.ped_start_y
+        w.ped_vx, w.ped_vy = 0.0, scenario.ped_desired_speed
+        w.ped_desired_speed = scenario.ped_desired_speed
+        w.gap_threshold = scenario.gap_threshold
+        w.veh_s = CROSSING_X - scenario.d_front - p.front_overhang
+        w.veh_v = w.veh_desired_speed = scenario.vehicle_speed
+        w.veh_u = 0.0
+        layers = self.layers
+        layers.gap_estimator.reset()
+        layers.pedestrian.reset(w)
+        layers.vehicle.reset(w)
+        layers.pedestrian_dynamics.reset()
+        layers.vehicle_dynamics.reset()
+        self.track.reset()
+        self.scenario = scenario
+        self.trajectory = []
+        self.stats = EpisodeStats(min_vehicle_speed=w.veh_v)
+        self.stats.min_distance = self.distance()
+        self.gap = math.inf
+        self.collided = False
+        self._s0 = w.veh_s
+
+    def distance(self) -> float:
+        """Distance [m] from the pedestrian's centre to the vehicle contour."""
+        w = self.world
+        return distance_to_rectangle(w.ped_x, w.ped_y, *w.vehicle_box())
+
+    def step(self) -> bool:
+        """Advance one step; returns True if a collision was detected (nothing moved)."""
+        w = self.world
+        p = self.params
+        layers = self.layers
+        stats = self.stats
+        gap = layers.gap_estimator.estimate(w)
+        self.gap = gap
+        state_before = layers.pedestrian.state
+        fx, fy = layers.pedestrian.force(w, gap)
+        self.track.observe(w)
+        u = layers.vehicle_dynamics.limit(w, layers.vehicle.command(w, self.track))
+        stats.steps += 1
+        state = layers.pedestrian.state
+        collided = (not p.collision_only_while_crossing or state_before == CROSS) and (
+            inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
+        )
+        t_row = w.t if collided else (w.k + 1) * p.dt
+        if state == CROSS and stats.crossing_start_time is None:
+            stats.crossing_start_time = t_row
+        if collided:
+            self.collided = stats.collided = True
+            self._record(t_row, state, u, gap)
+            return True
+        layers.pedestrian_dynamics.advance(w, fx, fy)
+        layers.vehicle_dynamics.advance(w, u)
+        w.k += 1
+        w.t = t_row
+        stats.moves += 1
+        stats.min_distance = min(stats.min_distance, self.distance())
+        stats.max_abs_accel = max(stats.max_abs_accel, abs(u))
+        stats.min_vehicle_speed = min(stats.min_vehicle_speed, w.veh_v)
+        self._record(t_row, state, u, gap)
+        return False
+
+    def _record(self, t: float, state: str, u: float, gap: float) -> None:
+        if not self.record:
+            return
+        w = self.world
+        self.trajectory.append(
+            {
+                "t": t,
+                "ped": [w.ped_x, w.ped_y, w.ped_vx, w.ped_vy],
+                "ped_state": state,
+                "veh": [w.veh_s, w.veh_v],
+                "u": u,
+                "gap": min(gap, GAP_RECORD_CAP),
+            }
+        )
+
+    def metrics(self) -> dict[str, Any]:
+        """The episode's metrics as a flat dict (see :func:`vpi_marl.run_episode`)."""
+        stats = self.stats
+        scenario = self.scenario
+        assert scenario is not None, "reset() first"
+        w = self.world
+        duration = stats.moves * self.params.dt
+        mean_speed = (w.veh_s - self._s0) / duration if duration > 0 else w.veh_v
+        return {
+            "collided": stats.collided,
+            "min_distance": stats.min_distance,
+            "mean_speed": mean_speed,
+            "max_abs_accel": stats.max_abs_accel,
+            "crossing_start_time": stats.crossing_start_time,
+            "min_vehicle_speed": stats.min_vehicle_speed,
+            "final_ped_state": self.layers.pedestrian.state,
+            "steps": stats.steps,
+            "duration": duration,
+            "d_front": scenario.d_front,
+            "vehicle_speed": scenario.vehicle_speed,
+            "gap_threshold": scenario.gap_threshold,
+            "ped_desired_speed": scenario.ped_desired_speed,
+            **{f"{kind}_layer": name for kind, name in self.layers.names.items()},
+        }
