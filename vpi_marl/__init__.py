@@ -19,7 +19,23 @@ from vpi_marl.runner import EpisodeResult, run_episode
 
 __version__ = "0.1.0"
 
+#: The environment's id in PettingZoo's registry: ``pettingzoo.make("parallel", ENV_ID)``.
+ENV_ID = "vpi_marl/crossing_v0"
+
+
+def _register_with_pettingzoo() -> None:
+    try:
+        from pettingzoo import register
+    except ImportError:  # PettingZoo releases without a registry
+        return
+    register("parallel", ENV_ID, entry_point="vpi_marl.crossing_v0:parallel_env")
+    register("aec", ENV_ID, entry_point="vpi_marl.crossing_v0:env")
+
+
+_register_with_pettingzoo()
+
 __all__ = [
+    "ENV_ID",
     "PRESETS",
     "EpisodeResult",
     "GapEstimator",

@@ -27,10 +27,12 @@ class ObstructionTest:
         return points[:, 2] if self.use_velocity_x else self.radius
 
     def mask(self, points: np.ndarray) -> np.ndarray:
-        """Boolean ``(n,)``: which of ``points`` obstruct the lane."""
-        r = self.radii(points)
-        y = points[:, 1]
-        return (y + r > 0.0) & (y - r < self.lane_width)  # type: ignore[no-any-return]
+        """Boolean ``(n,)``: which of ``points`` obstruct the lane.
+
+        ``y + r > 0 and y - r < W`` written as ``|y - W/2| < W/2 + r``.
+        """
+        half = 0.5 * self.lane_width
+        return np.abs(points[:, 1] - half) < half + self.radii(points)  # type: ignore[no-any-return]
 
     def targets(self, points: np.ndarray) -> np.ndarray:
         """Longitudinal targets ``x - r`` [m] of ``points``."""
@@ -48,7 +50,9 @@ class ObstructionTest:
             if y + r > 0.0 and y - r < self.lane_width:
                 return 0, x - r
         hits = self.mask(predicted)
-        if not hits.any():
-            return None
         n = int(hits.argmax())
-        return n + 1, float(self.targets(predicted[n : n + 1])[0])
+        if not hits[n]:
+            return None
+        row = predicted[n]
+        r = float(row[2]) if self.use_velocity_x else self.radius
+        return n + 1, float(row[0]) - r

@@ -118,5 +118,5 @@ class ActionDriven(Protocol):
 
     action_space: gymnasium.spaces.Box
 
-    def set_action(self, action: np.ndarray) -> None:
-        """Use ``action`` (already validated and clipped to the space) in the next step."""
+    def set_action(self, action: list[float]) -> None:
+        """Use ``action`` in the next step: finite floats, already clipped to the space."""

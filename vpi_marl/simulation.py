@@ -110,9 +110,9 @@ def sample_scenario(
 
 
 class ObservedTrack:
-    """The pedestrian track the vehicle has observed, and its prediction for this step.
+    """The pedestrian track the vehicle has observed, and its prediction from now.
 
-    The history is a preallocated ``(n_steps + 1, 4)`` array; the prediction is computed
+    The last row is always the current state. The history is a preallocated ``(n_steps + 1, 4)`` array; the prediction is computed
     at most once per step, and only when a layer asks for it.
     """
 
@@ -146,10 +146,12 @@ class ObservedTrack:
         """The predictor's ``(prediction_steps, 4)`` output for the current step."""
         if self._prediction is None:
             out = self.predictor.predict(self.history[: self.length], self.horizon, self.dt)
+            # One reduction instead of isfinite().all(): the sum of finite values is
+            # finite unless they are absurdly large, which is as wrong as NaN here.
             if (
                 not isinstance(out, np.ndarray)
                 or out.shape != (self.horizon, 4)
-                or not np.isfinite(out).all()
+                or not math.isfinite(np.add.reduce(out, None))
             ):
                 raise ValueError(
                     f"predictor {self.name!r} returned {_describe(out)}; expected a finite "
@@ -241,11 +243,12 @@ class Simulation:
         layers.pedestrian_dynamics.reset()
         layers.vehicle_dynamics.reset()
         self.track.reset()
+        self.track.observe(w)
         self.scenario = scenario
         self.trajectory = []
         self.stats = EpisodeStats(min_vehicle_speed=w.veh_v)
         self.stats.min_distance = self.distance()
-        self.gap = math.inf
+        self.gap = layers.gap_estimator.estimate(w)
         self.collided = False
         self._s0 = w.veh_s
 
@@ -260,11 +263,9 @@ class Simulation:
         p = self.params
         layers = self.layers
         stats = self.stats
-        gap = layers.gap_estimator.estimate(w)
-        self.gap = gap
+        gap = self.gap
         state_before = layers.pedestrian.state
         fx, fy = layers.pedestrian.force(w, gap)
-        self.track.observe(w)
         u = layers.vehicle_dynamics.limit(w, layers.vehicle.command(w, self.track))
         stats.steps += 1
         state = layers.pedestrian.state
@@ -282,6 +283,8 @@ class Simulation:
         layers.vehicle_dynamics.advance(w, u)
         w.k += 1
         w.t = t_row
+        self.track.observe(w)
+        self.gap = layers.gap_estimator.estimate(w)
         stats.moves += 1
         stats.min_distance = min(stats.min_distance, self.distance())
         stats.max_abs_accel = max(stats.max_abs_accel, abs(u))

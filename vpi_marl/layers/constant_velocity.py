@@ -15,21 +15,25 @@ class ConstantVelocityPredictor:
     """x(k+n) = x(k) + n dt v(k), v(k+n) = v(k) for n = 1..horizon."""
 
     def __init__(self, params: Params | None = None) -> None:
-        self._steps = np.empty((0, 1))
+        self._shape = (0, 0.0)
+        self._scale = np.zeros((0, 4))
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
 
     def predict(self, history: np.ndarray, horizon: int, dt: float) -> np.ndarray:
         """The ``(horizon, 4)`` states 1..horizon steps ahead of ``history[-1]``."""
-        if self._steps.shape[0] != horizon:
-            self._steps = np.arange(1, horizon + 1, dtype=float).reshape(-1, 1)
+        if self._shape != (horizon, dt):
+            # Row n: [n dt, n dt, 0, 0], so that now + scale * [vx, vy, vx, vy] is the
+            # prediction; elementwise only, hence bit-identical on every machine.
+            self._scale = np.zeros((horizon, 4))
+            self._scale[:, 0] = self._scale[:, 1] = np.arange(1, horizon + 1) * dt
+            self._shape = (horizon, dt)
         now = history[-1]
-        out = np.empty((horizon, 4))
-        np.multiply(self._steps, now[2:4] * dt, out=out[:, 0:2])
-        out[:, 0:2] += now[0:2]
-        out[:, 2:4] = now[2:4]
-        return out
+        return now + self._scale * now[_VELOCITY_TWICE]  # type: ignore[no-any-return]
+
+
+_VELOCITY_TWICE = np.array([2, 3, 2, 3])
 
 
 @hookimpl

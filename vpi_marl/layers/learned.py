@@ -53,7 +53,7 @@ class LearnedPedestrian:
         """The phase of the current position."""
         return phase_of(self.world.ped_y, self.params)
 
-    def set_action(self, action: np.ndarray) -> None:
+    def set_action(self, action: list[float]) -> None:
         """Store the desired velocity for the next step."""
         self.vx_cmd = float(action[0])
         self.vy_cmd = float(action[1])
@@ -77,7 +77,7 @@ class LearnedVehicle:
         )
         self.u_cmd = 0.0
 
-    def set_action(self, action: np.ndarray) -> None:
+    def set_action(self, action: list[float]) -> None:
         """Store the command for the next step."""
         self.u_cmd = float(action[0])
 

@@ -1,0 +1,48 @@
+# Set-up and the main jobs. `make demo` and `make test` work on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+# Optional extras to install for the tests as well (CI: EXTRAS=all).
+EXTRAS ?=
+comma := ,
+DEV_EXTRAS := dev$(if $(EXTRAS),$(comma)$(EXTRAS),)
+EXAMPLE_PLUGIN := plugins/vpi-marl-example-predictor
+
+.PHONY: demo test lint typecheck unit bench install dev clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(VENV)/.installed: $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e .
+	touch $@
+
+$(VENV)/.dev-installed-$(DEV_EXTRAS): $(BIN)/python pyproject.toml $(EXAMPLE_PLUGIN)/pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[$(DEV_EXTRAS)]" -e $(EXAMPLE_PLUGIN)
+	touch $@ $(VENV)/.installed
+
+install: $(VENV)/.installed
+
+dev: $(VENV)/.dev-installed-$(DEV_EXTRAS)
+
+demo: install
+	$(BIN)/vpi-marl demo
+
+lint: dev
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+typecheck: dev
+	$(BIN)/mypy vpi_marl
+
+unit: dev
+	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -n 2 -q
+
+test: lint typecheck unit
+
+bench: install
+	$(BIN)/python benchmarks/bench.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .mypy_cache .ruff_cache .pytest_cache

@@ -1,0 +1,208 @@
+"""The ``vpi-marl`` command: demo, episode, plugins, params."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from vpi_marl import plugins, registry
+from vpi_marl.params import PRESETS, describe_params, make_params
+from vpi_marl.runner import run_episode
+
+#: The paper's qualitative example (Sec. VI-A, Fig. 4).
+QUALITATIVE_SCENARIO: dict[str, float] = {
+    "d_front": 16.5,
+    "vehicle_speed": 10.0,
+    "gap_threshold": 4.27,
+    "ped_desired_speed": 1.59,
+}
+
+
+def _format(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return "inf" if math.isinf(value) else f"{value:.2f}"
+    return str(value)
+
+
+def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    cells = [[_format(v) for v in row] for row in rows]
+    widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(headers)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths))]
+    lines.append("  ".join("-" * w for w in widths))
+    lines += ["  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in cells]
+    return "\n".join(lines)
+
+
+def built_in_controllers() -> list[str]:
+    """Every registered vehicle controller that does not take RL actions."""
+    params = make_params("paper")
+    return [
+        name
+        for name, entry in registry.layers()["vehicle"].items()
+        if not hasattr(entry.factory(params), "set_action")
+    ]
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The paper's qualitative scenario under every built-in vehicle controller."""
+    presets = list(PRESETS) if args.preset == "all" else [args.preset]
+    scenario = ", ".join(f"{k} = {v}" for k, v in QUALITATIVE_SCENARIO.items())
+    print(f"The paper's qualitative scenario: {scenario}")
+    headers = [
+        "controller",
+        "collision",
+        "min distance [m]",
+        "mean speed [m/s]",
+        "max |a| [m/s^2]",
+        "min speed [m/s]",
+        "crossing starts [s]",
+    ]
+    for preset in presets:
+        rows = []
+        for controller in sorted(built_in_controllers()):
+            m = run_episode(preset, vehicle=controller, options=QUALITATIVE_SCENARIO).metrics
+            rows.append(
+                [
+                    controller,
+                    m["collided"],
+                    m["min_distance"],
+                    m["mean_speed"],
+                    m["max_abs_accel"],
+                    m["min_vehicle_speed"],
+                    m["crossing_start_time"],
+                ]
+            )
+        print(f"\npreset {preset!r}")
+        print(_table(headers, rows))
+    return 0
+
+
+def _parse_override(text: str) -> tuple[str, Any]:
+    name, sep, raw = text.partition("=")
+    if not sep or not name:
+        raise ValueError(f"--set {text!r}: expected NAME=VALUE")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return name.strip(), value
+
+
+def cmd_episode(args: argparse.Namespace) -> int:
+    """Run one episode and print its metrics."""
+    options = {
+        key: value
+        for key, value in (
+            ("d_front", args.d_front),
+            ("vehicle_speed", args.speed),
+            ("gap_threshold", args.gap_threshold),
+            ("ped_desired_speed", args.ped_speed),
+        )
+        if value is not None
+    }
+    overrides = dict(_parse_override(text) for text in args.set)
+    result = run_episode(
+        args.preset,
+        pedestrian=args.pedestrian,
+        vehicle=args.vehicle,
+        predictor=args.predictor,
+        gap_estimator=args.gap_estimator,
+        seed=args.seed,
+        options=options,
+        record=args.trajectory is not None,
+        **overrides,
+    )
+    if args.trajectory is not None:
+        result.write_trajectory(args.trajectory)
+    if args.json:
+        print(json.dumps(result.metrics, indent=2))
+    else:
+        width = max(len(k) for k in result.metrics)
+        for key, value in result.metrics.items():
+            print(f"{key.ljust(width)}  {_format(value)}")
+        if args.trajectory is not None:
+            print(f"trajectory written to {args.trajectory}")
+    return 0
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    """List every registered layer and every plugin that failed to load."""
+    rows = [
+        [kind, entry.name, entry.plugin, entry.distribution]
+        for kind, entries in registry.layers().items()
+        for entry in sorted(entries.values(), key=lambda e: e.name)
+    ]
+    print(_table(["kind", "name", "plugin", "distribution"], rows))
+    failures = plugins.failed_plugins()
+    if failures:
+        print("\nplugins that failed to load:")
+        for failure in failures:
+            print(f"  {failure.entry_point} ({failure.distribution}): {failure.error}")
+    return 0
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    """List every parameter of a preset with its unit."""
+    rows = [list(row) for row in describe_params(make_params(args.preset))]
+    print(_table(["name", "value", "unit", "meaning"], rows))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``vpi-marl``."""
+    parser = argparse.ArgumentParser(
+        prog="vpi-marl", description="Vehicle-pedestrian interaction at uncontrolled crossings."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    demo = sub.add_parser("demo", help="the paper's qualitative scenario, every controller")
+    demo.add_argument("--preset", default="all", choices=[*PRESETS, "all"])
+    demo.set_defaults(func=cmd_demo)
+
+    episode = sub.add_parser("episode", help="run one episode and print its metrics")
+    episode.add_argument("--preset", default="paper", choices=list(PRESETS))
+    episode.add_argument("--pedestrian", default="social_force")
+    episode.add_argument("--vehicle", default="oac")
+    episode.add_argument("--predictor", default="constant_velocity")
+    episode.add_argument("--gap-estimator", default="time_gap")
+    episode.add_argument("--d-front", type=float, help="front bumper to crossing line [m]")
+    episode.add_argument("--speed", type=float, help="initial and desired vehicle speed [m/s]")
+    episode.add_argument("--gap-threshold", type=float, help="accepted gap tau_gap [s]")
+    episode.add_argument("--ped-speed", type=float, help="desired walking speed v0 [m/s]")
+    episode.add_argument("--seed", type=int, help="seed for whatever is not fixed")
+    episode.add_argument(
+        "--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter"
+    )
+    episode.add_argument("--trajectory", metavar="PATH", help="write per-step rows as JSON")
+    episode.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    episode.set_defaults(func=cmd_episode)
+
+    plugin_list = sub.add_parser("plugins", help="list the registered layers")
+    plugin_list.set_defaults(func=cmd_plugins)
+
+    params = sub.add_parser("params", help="list the parameters of a preset")
+    params.add_argument("--preset", default="paper", choices=list(PRESETS))
+    params.set_defaults(func=cmd_params)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``vpi-marl``."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ValueError as error:
+        print(f"vpi-marl: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

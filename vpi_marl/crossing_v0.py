@@ -1,0 +1,413 @@
+"""Crossing: a vehicle and a pedestrian at an uncontrolled crossing (PettingZoo, parallel).
+
+The IV 2020 multi-state social force framework. The pedestrian walks from the sidewalk
+to a waiting area, judges the gap to the approaching vehicle and crosses a two-lane road;
+the vehicle drives in the near lane and controls its longitudinal speed. Each role is a
+stack of perception, interaction and motion layers chosen by registered name. The roles
+whose interaction layer takes actions (``"learned"``) are the agents; a role with a
+built-in interaction layer (``social_force``; ``vkc``, ``oac``) is simulated inside the
+environment.
+
+==================  ===================================================================
+Import              ``from vpi_marl import crossing_v0``
+Agents              ``["pedestrian", "vehicle"]`` (those whose layer is learned)
+Action shape        pedestrian ``(2,)``, vehicle ``(1,)``
+Action values       pedestrian ``[-v_p,max, v_p,max]``, vehicle ``[u_min, u_max]``
+Observation shape   pedestrian ``(10,)``, vehicle ``(11,)``
+Parallel API        yes (``env()`` is the AEC version via ``parallel_to_aec``)
+==================  ===================================================================
+
+Coordinates: x along the road (the vehicle drives toward +x; the crossing line is x = 0),
+y across it (the road is ``0 <= y <= num_lanes * lane_width``, the vehicle's lane is
+``0 <= y <= lane_width``, the pedestrian starts at y = ``ped_start_y`` < 0).
+
+Actions (float32 Box). Finite out-of-range actions are clipped to the space; NaN,
+infinite or wrongly shaped actions raise ``ValueError``.
+
+=========  =====  ====================================================  ==========
+agent      index  meaning                                               unit
+=========  =====  ====================================================  ==========
+pedestrian 0, 1   desired velocity [vx, vy]; the motion layer follows   m/s
+                  it with the force k_des (v_cmd - v) under the speed
+                  and acceleration limits
+vehicle    0      acceleration command u; the motion layer applies the  m/s^2
+                  rate limit, [u_min, u_max] and the speed bounds
+=========  =====  ====================================================  ==========
+
+Pedestrian observation (float32 Box):
+
+=====  ========================================================  ======  ===============
+index  meaning                                                   unit    bounds
+=====  ========================================================  ======  ===============
+0, 1   own position x, y                                         m       +-inf
+2, 3   own velocity vx, vy                                       m/s     +-v_p,max
+4      own desired walking speed v0                              m/s     [0, v_p,max]
+5      vehicle front bumper minus own x                          m       +-inf
+6      vehicle rear bumper minus own x                           m       +-inf
+7      vehicle speed                                             m/s     [v_min, v_max]
+8      vehicle control applied in the last step                  m/s^2   [u_min, u_max]
+9      gap estimate t_gap (clipped; +100 when stopped)           s       [-100, 100]
+=====  ========================================================  ======  ===============
+
+Vehicle observation (float32 Box):
+
+=====  ========================================================  ======  ===============
+index  meaning                                                   unit    bounds
+=====  ========================================================  ======  ===============
+0      distance from the front bumper to the crossing line       m       +-inf
+1      own speed v                                               m/s     [v_min, v_max]
+2      own desired speed v_0,veh                                 m/s     [0, v_max]
+3      own control applied in the last step                      m/s^2   [u_min, u_max]
+4      pedestrian x minus own front bumper                       m       +-inf
+5      pedestrian y                                              m       +-inf
+6, 7   pedestrian velocity vx, vy                                m/s     +-v_p,max
+8      1 if the predictor's trajectory obstructs the lane        -       [0, 1]
+9      time until the first obstructing predicted state          s       [0, T_pred]
+       (T_pred = prediction_steps dt if none)
+10     that state's target minus own front bumper (0 if none)    m       +-inf
+=====  ========================================================  ======  ===============
+
+Rewards (:class:`vpi_marl.rewards.CrossingRewards`, replaceable with ``rewards=``):
+safety (a collision penalty and a proximity penalty within d_safe, shared), efficiency
+(pedestrian progress to its destination; vehicle speed tracking) and smoothness
+(pedestrian acceleration; vehicle |u| and rate).
+
+Episode end: all agents are terminated on a collision (the pedestrian's centre inside
+the vehicle rectangle inflated by R_p) or when both roles are done (the pedestrian in
+its ``finish`` phase and the vehicle's rear bumper past the pedestrian); all agents are
+truncated at ``time_limit`` (10 s). ``infos[agent]`` carries ``ped_state``, ``gap``,
+``collided``, ``distance`` and ``min_distance`` (centre to contour) [m], ``t`` [s],
+``ped_done``, ``vehicle_done``, ``vehicle_speed``, ``u``, ``gap_threshold`` and
+``ped_desired_speed``.
+
+Arguments: ``preset`` ("paper" or "reference"), ``render_mode`` ("human",
+"rgb_array" or None), the layer names ``pedestrian`` ("learned", "social_force"),
+``vehicle`` ("learned", "vkc", "oac"), ``predictor`` ("constant_velocity"),
+``gap_estimator`` ("time_gap"), ``pedestrian_dynamics`` ("point_mass"),
+``vehicle_dynamics`` ("longitudinal") or any registered third-party name, ``rewards``
+and any parameter of :class:`vpi_marl.params.Params` by name (``d_safe=2.5``).
+``reset(seed=..., options=...)`` accepts ``d_front`` [m], ``vehicle_speed`` [m/s],
+``gap_threshold`` [s] and ``ped_desired_speed`` [m/s]; anything not fixed is sampled as
+in the paper. Unknown option keys raise ``ValueError`` (``strict_options=False`` turns
+that into a warning, for tools that pass extra options).
+
+Version history: v0, the first release.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from vpi_marl.geometry import distance_to_rectangle
+from vpi_marl.layers.social_force import FINISH
+from vpi_marl.obstruction import ObstructionTest
+from vpi_marl.params import make_params
+from vpi_marl.rendering import Renderer
+from vpi_marl.rewards import CrossingRewards, RewardFunction
+from vpi_marl.simulation import OPTION_KEYS, Simulation, build_layers, sample_scenario
+
+PEDESTRIAN, VEHICLE = "pedestrian", "vehicle"
+ROLES: tuple[str, str] = (PEDESTRIAN, VEHICLE)
+
+#: Gap observations are clipped to +-this [s]; a stopped vehicle reads +this.
+GAP_OBS_CAP = 100.0
+
+metadata: dict[str, Any] = {
+    "name": "crossing_v0",
+    "render_modes": ["human", "rgb_array"],
+    "render_fps": 10,
+    "is_parallelizable": True,
+}
+
+
+def _box(low: list[float], high: list[float]) -> gymnasium.spaces.Box:
+    return gymnasium.spaces.Box(
+        np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32
+    )
+
+
+class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZoo convention)
+    """The crossing environment; see the module docstring for the documentation card."""
+
+    metadata = metadata
+
+    def __init__(
+        self,
+        preset: str = "paper",
+        render_mode: str | None = None,
+        *,
+        pedestrian: str = "learned",
+        vehicle: str = "learned",
+        predictor: str = "constant_velocity",
+        gap_estimator: str = "time_gap",
+        pedestrian_dynamics: str = "point_mass",
+        vehicle_dynamics: str = "longitudinal",
+        rewards: RewardFunction | None = None,
+        strict_options: bool = True,
+        **params: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode = {render_mode!r}: expected None or one of "
+                f"{metadata['render_modes']}"
+            )
+        self.params = make_params(preset, **params)
+        self.layers = build_layers(
+            self.params,
+            pedestrian=pedestrian,
+            vehicle=vehicle,
+            predictor=predictor,
+            gap_estimator=gap_estimator,
+            pedestrian_dynamics=pedestrian_dynamics,
+            vehicle_dynamics=vehicle_dynamics,
+        )
+        self._learned = {
+            role: layer
+            for role in ROLES
+            if hasattr(layer := getattr(self.layers, role), "set_action")
+        }
+        if not self._learned:
+            raise ValueError(
+                f"pedestrian = {pedestrian!r} and vehicle = {vehicle!r}: at least one role "
+                "must be learned (for a plain simulation use vpi_marl.run_episode)"
+            )
+        self.possible_agents = list(self._learned)
+        self.agents = []
+        self.render_mode = render_mode
+        self.rewards = rewards if rewards is not None else CrossingRewards()
+        self.strict_options = strict_options
+        self.sim = Simulation(self.params, self.layers)
+        self.obstruction = ObstructionTest(self.params)
+        self._observation_spaces = {
+            role: self._observation_space_of(role) for role in self.possible_agents
+        }
+        self._action_spaces: dict[str, gymnasium.spaces.Box] = {
+            role: layer.action_space for role, layer in self._learned.items()
+        }
+        self._action_bounds = {
+            role: (space.low.tolist(), space.high.tolist())
+            for role, space in self._action_spaces.items()
+        }
+        self._rng = np.random.default_rng()
+        self._renderer: Renderer | None = None
+        self._started = False
+
+    # -- spaces ------------------------------------------------------------------------
+    def _observation_space_of(self, role: str) -> gymnasium.spaces.Box:
+        p = self.params
+        inf, vp = math.inf, p.ped_max_speed
+        if role == PEDESTRIAN:
+            return _box(
+                [-inf, -inf, -vp, -vp, 0.0, -inf, -inf, p.v_min, p.u_min, -GAP_OBS_CAP],
+                [inf, inf, vp, vp, vp, inf, inf, p.v_max, p.u_max, GAP_OBS_CAP],
+            )
+        horizon = p.prediction_steps * p.dt
+        return _box(
+            [-inf, p.v_min, 0.0, p.u_min, -inf, -inf, -vp, -vp, 0.0, 0.0, -inf],
+            [inf, p.v_max, p.v_max, p.u_max, inf, inf, vp, vp, 1.0, horizon, inf],
+        )
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The observation space of ``agent`` (the same object every call)."""
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The action space of ``agent`` (the same object every call)."""
+        return self._action_spaces[agent]
+
+    # -- episode -----------------------------------------------------------------------
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode; ``options`` fixes any of d_front, vehicle_speed,
+        gap_threshold, ped_desired_speed (see the module docstring)."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        if options and not self.strict_options:
+            extra = sorted(set(options) - set(OPTION_KEYS))
+            if extra:
+                warnings.warn(f"ignoring unknown option(s) {extra}", stacklevel=2)
+                options = {k: v for k, v in options.items() if k in OPTION_KEYS}
+        scenario = sample_scenario(self.params, self._rng, options)
+        self.sim.reset(scenario)
+        self.rewards.reset(self.sim.world)
+        self.agents = list(self.possible_agents)
+        self._started = True
+        info = self._info(ped_done=False, vehicle_done=False)
+        if self.render_mode == "human":
+            self.render()
+        return self._observations(), {agent: dict(info) for agent in self.agents}
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Advance both roles by one step of ``dt``."""
+        if not self._started:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended: call reset() first")
+        extra = set(actions) - set(self.agents)
+        if extra:
+            raise ValueError(f"actions for unknown agent(s) {sorted(extra)}; agents: {self.agents}")
+        for agent in self.agents:
+            if agent not in actions:
+                raise ValueError(f"no action for agent {agent!r}; expected {self.agents}")
+            self._learned[agent].set_action(self._checked(agent, actions[agent]))
+
+        sim = self.sim
+        collided = sim.step()
+        world = sim.world
+        r_ped, r_veh = self.rewards(world, collided)
+        ped_done = self.layers.pedestrian.state == FINISH
+        vehicle_done = world.vehicle_rear > world.ped_x + self.params.ped_radius
+        terminated = collided or (ped_done and vehicle_done)
+        truncated = not terminated and world.k >= self.params.n_steps
+        rewards = {PEDESTRIAN: r_ped, VEHICLE: r_veh}
+        info = self._info(ped_done, vehicle_done)
+        agents = self.agents
+        observations = self._observations()
+        result = (
+            observations,
+            {agent: rewards[agent] for agent in agents},
+            dict.fromkeys(agents, terminated),
+            dict.fromkeys(agents, truncated),
+            {agent: dict(info) for agent in agents},
+        )
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return result
+
+    def _checked(self, agent: str, action: Any) -> list[float]:
+        space = self._action_spaces[agent]
+        try:
+            values = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise ValueError(
+                f"action for {agent!r} = {action!r} is not numeric; expected {space}"
+            ) from error
+        if values.shape != space.shape:
+            if values.size != space.shape[0]:
+                raise ValueError(
+                    f"action for {agent!r} has shape {values.shape}; expected {space}"
+                )
+            values = values.reshape(space.shape)
+        clipped = []
+        for value, low, high in zip(values.tolist(), *self._action_bounds[agent]):
+            if not math.isfinite(value):
+                raise ValueError(
+                    f"action for {agent!r} = {action!r} is not finite; expected {space}"
+                )
+            clipped.append(min(max(value, low), high))
+        return clipped
+
+    # -- observations and infos --------------------------------------------------------
+    def _observations(self) -> dict[str, np.ndarray]:
+        w = self.sim.world
+        out: dict[str, np.ndarray] = {}
+        front, rear = w.vehicle_front, w.vehicle_rear
+        if PEDESTRIAN in self._learned:
+            gap = min(max(self.sim.gap, -GAP_OBS_CAP), GAP_OBS_CAP)
+            out[PEDESTRIAN] = np.array(
+                [
+                    w.ped_x,
+                    w.ped_y,
+                    w.ped_vx,
+                    w.ped_vy,
+                    min(w.ped_desired_speed, self.params.ped_max_speed),
+                    front - w.ped_x,
+                    rear - w.ped_x,
+                    w.veh_v,
+                    w.veh_u,
+                    gap,
+                ],
+                dtype=np.float32,
+            )
+        if VEHICLE in self._learned:
+            obstructed, time_to, gap_to = 0.0, self.params.prediction_steps * self.params.dt, 0.0
+            track = self.sim.track
+            hit = self.obstruction.first(track.current(), track.predicted())
+            if hit is not None:
+                obstructed, time_to, gap_to = 1.0, hit[0] * self.params.dt, hit[1] - front
+            out[VEHICLE] = np.array(
+                [
+                    -front,
+                    w.veh_v,
+                    w.veh_desired_speed,
+                    w.veh_u,
+                    w.ped_x - front,
+                    w.ped_y,
+                    w.ped_vx,
+                    w.ped_vy,
+                    obstructed,
+                    time_to,
+                    gap_to,
+                ],
+                dtype=np.float32,
+            )
+        return out
+
+    def _info(self, ped_done: bool, vehicle_done: bool) -> dict[str, Any]:
+        sim = self.sim
+        w = sim.world
+        return {
+            "ped_state": self.layers.pedestrian.state,
+            "gap": sim.gap,
+            "collided": sim.collided,
+            "distance": distance_to_rectangle(w.ped_x, w.ped_y, *w.vehicle_box()),
+            "min_distance": sim.stats.min_distance,
+            "t": w.t,
+            "ped_done": ped_done,
+            "vehicle_done": vehicle_done,
+            "vehicle_speed": w.veh_v,
+            "u": w.veh_u,
+            "gap_threshold": w.gap_threshold,
+            "ped_desired_speed": w.ped_desired_speed,
+        }
+
+    # -- rendering ---------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: show it, return None."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
+            return None
+        if self._renderer is None:
+            self._renderer = Renderer(self.params)
+        prediction = self.sim.track.predicted() if self._started else None
+        frame = self._renderer.frame(self.sim.world, prediction)
+        if self.render_mode == "rgb_array":
+            return frame
+        state = self.layers.pedestrian.state
+        self._renderer.show(
+            frame, metadata["render_fps"], f"crossing_v0  t = {self.sim.world.t:.1f} s  {state}"
+        )
+        return None
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        if self._renderer is not None:
+            self._renderer.close()
+
+
+def parallel_env(**kwargs: Any) -> raw_env:
+    """The parallel environment; keyword arguments as in the module docstring."""
+    return raw_env(**kwargs)
+
+
+def env(**kwargs: Any) -> Any:
+    """The AEC version of :func:`parallel_env` (``parallel_to_aec``)."""
+    return parallel_to_aec(parallel_env(**kwargs))

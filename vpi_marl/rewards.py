@@ -1,0 +1,94 @@
+"""Default per-role rewards: the paper's three criteria, safety, efficiency, smoothness.
+
+Any object with ``reset(world)`` and ``__call__(world, collided) -> (r_ped, r_veh)``
+can replace :class:`CrossingRewards` (``crossing_v0.parallel_env(rewards=...)``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from vpi_marl.geometry import distance_to_rectangle
+from vpi_marl.world import CROSSING_X, World
+
+
+class RewardFunction(Protocol):
+    """Per-step rewards for both roles."""
+
+    def reset(self, world: World) -> None:
+        """Start a new episode from ``world``."""
+
+    def __call__(self, world: World, collided: bool) -> tuple[float, float]:
+        """``(pedestrian, vehicle)`` reward for the step that just ended."""
+        ...
+
+
+@dataclass
+class CrossingRewards:
+    """Default rewards; each term is dimensionless and about 1 at its scale.
+
+    Both roles: ``-collision`` once on a collision, and ``-proximity * (1 - c / d_safe)``
+    per step while the clearance c (centre-to-contour distance minus R_p) is below
+    d_safe. Pedestrian efficiency: ``+progress`` times the distance gained toward the
+    destination over ``v0 dt``; smoothness: ``-ped_accel * (|dv| / (a_p,max dt))^2``.
+    Vehicle efficiency: ``-speed * (1 - v / v_0,veh)^2``; smoothness:
+    ``-accel * (u / u_max)^2 - jerk * (du / (du_max dt))^2``.
+    """
+
+    collision: float = 10.0
+    proximity: float = 1.0
+    progress: float = 0.1
+    ped_accel: float = 0.01
+    speed: float = 0.1
+    accel: float = 0.01
+    jerk: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"CrossingRewards.{name} = {value!r}: must be finite and >= 0")
+        self._distance_to_go = 0.0
+        self._ped_v = (0.0, 0.0)
+        self._u = 0.0
+
+    def reset(self, world: World) -> None:
+        """Remember the initial state."""
+        self._distance_to_go = self._to_go(world)
+        self._ped_v = (world.ped_vx, world.ped_vy)
+        self._u = world.veh_u
+
+    def _to_go(self, world: World) -> float:
+        return math.hypot(world.ped_x - CROSSING_X, world.ped_y - world.params.destination_y)
+
+    def __call__(self, world: World, collided: bool) -> tuple[float, float]:
+        """The step's ``(pedestrian, vehicle)`` rewards."""
+        p = world.params
+        clearance = distance_to_rectangle(world.ped_x, world.ped_y, *world.vehicle_box())
+        clearance -= p.ped_radius
+        shared = -self.collision if collided else 0.0
+        if p.d_safe > 0.0 and clearance < p.d_safe:
+            shared -= self.proximity * min(1.0, 1.0 - clearance / p.d_safe)
+
+        to_go = self._to_go(world)
+        progress = (self._distance_to_go - to_go) / (world.ped_desired_speed * p.dt)
+        dv = math.hypot(world.ped_vx - self._ped_v[0], world.ped_vy - self._ped_v[1])
+        r_ped = (
+            shared
+            + self.progress * progress
+            - self.ped_accel * (dv / (p.ped_max_accel * p.dt)) ** 2
+        )
+
+        v_ref = max(world.veh_desired_speed, 1.0)
+        du = world.veh_u - self._u
+        r_veh = (
+            shared
+            - self.speed * (1.0 - world.veh_v / v_ref) ** 2
+            - self.accel * (world.veh_u / max(p.u_max, -p.u_min)) ** 2
+            - self.jerk * (du / (max(p.du_max, -p.du_min) * p.dt)) ** 2
+        )
+        self._distance_to_go = to_go
+        self._ped_v = (world.ped_vx, world.ped_vy)
+        self._u = world.veh_u
+        return r_ped, r_veh
