@@ -538,14 +538,14 @@ def test_obstruction_with_pedestrian_radius():
     assert test.targets(POINTS) == close(
         [1.0 - 0.27, 2.0 - 0.27, 3.0 - 0.27, 4.0 - 0.27, 5.0 - 0.27]
     )
-    assert test.first(POINTS[0], POINTS) == (2, close(2.0 - 0.27))
+    assert test.first(FakeFeed(POINTS[0], POINTS)) == (2, close(2.0 - 0.27))
 
 
 def test_obstruction_with_velocity_x_radius():
     test = ObstructionTest(make_params(obstruction_radius="velocity_x"))
     assert test.mask(POINTS).tolist() == [False, True, False, False, False]
     assert test.targets(POINTS) == close([1.0, 2.0 - 0.3, 3.0, 4.0, 5.0 - 0.1])
-    assert test.first(POINTS[0], POINTS) == (2, close(2.0 - 0.3))
+    assert test.first(FakeFeed(POINTS[0], POINTS)) == (2, close(2.0 - 0.3))
 
 
 def test_obstruction_boundaries_are_strict():
@@ -567,14 +567,14 @@ def test_obstruction_boundaries_are_strict():
             lane_width=3.25, obstruction_radius="velocity_x", obstruction_includes_current=True
         )
     )
-    assert with_current.first(points[0], points[[0, 2]]) is None
-    assert with_current.first(points[2], points[[0, 2]]) is None
-    assert with_current.first(points[1], points[[0, 2]]) == (0, close(0.0 - 0.25))
+    assert with_current.first(FakeFeed(points[0], points[[0, 2]])) is None
+    assert with_current.first(FakeFeed(points[2], points[[0, 2]])) is None
+    assert with_current.first(FakeFeed(points[1], points[[0, 2]])) == (0, close(0.0 - 0.25))
 
 
 def test_obstruction_none():
     test = ObstructionTest(make_params())
-    assert test.first(POINTS[0], POINTS[[0, 3]]) is None
+    assert test.first(FakeFeed(POINTS[0], POINTS[[0, 3]])) is None
 
 
 def test_obstruction_includes_current():
@@ -582,12 +582,12 @@ def test_obstruction_includes_current():
     paper = ObstructionTest(make_params())
     with_current = ObstructionTest(make_params(obstruction_includes_current=True))
     ref = ObstructionTest(make_params("reference"))
-    assert paper.first(current, POINTS) == (2, close(2.0 - 0.27))
-    assert with_current.first(current, POINTS) == (0, close(-0.5 - 0.27))
-    assert ref.first(current, POINTS) == (0, close(-0.5 - 0.4))
+    assert paper.first(FakeFeed(current, POINTS)) == (2, close(2.0 - 0.27))
+    assert with_current.first(FakeFeed(current, POINTS)) == (0, close(-0.5 - 0.27))
+    assert ref.first(FakeFeed(current, POINTS)) == (0, close(-0.5 - 0.4))
     # a current state outside the lane falls through to the predictions
     outside = np.array([0.0, -2.0, 0.0, 1.0])
-    assert with_current.first(outside, POINTS) == (2, close(2.0 - 0.27))
+    assert with_current.first(FakeFeed(outside, POINTS)) == (2, close(2.0 - 0.27))
 
 
 # ---------------------------------------------------------------------------------------

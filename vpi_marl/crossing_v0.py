@@ -105,7 +105,6 @@ import numpy as np
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from vpi_marl.geometry import distance_to_rectangle
 from vpi_marl.layers.social_force import FINISH
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import make_params
@@ -133,7 +132,7 @@ def _box(low: list[float], high: list[float]) -> gymnasium.spaces.Box:
     )
 
 
-class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZoo convention)
+class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
     """The crossing environment; see the module docstring for the documentation card."""
 
     metadata = metadata
@@ -155,8 +154,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZ
     ) -> None:
         if render_mode is not None and render_mode not in metadata["render_modes"]:
             raise ValueError(
-                f"render_mode = {render_mode!r}: expected None or one of "
-                f"{metadata['render_modes']}"
+                f"render_mode = {render_mode!r}: expected None or one of {metadata['render_modes']}"
             )
         self.params = make_params(preset, **params)
         self.layers = build_layers(
@@ -179,7 +177,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZ
                 "must be learned (for a plain simulation use vpi_marl.run_episode)"
             )
         self.possible_agents = list(self._learned)
-        self.agents = []
+        self.agents: list[str] = []
         self.render_mode = render_mode
         self.rewards = rewards if rewards is not None else CrossingRewards()
         self.strict_options = strict_options
@@ -226,8 +224,11 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZ
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-        """Start an episode; ``options`` fixes any of d_front, vehicle_speed,
-        gap_threshold, ped_desired_speed (see the module docstring)."""
+        """Start an episode; ``options`` fixes any of the scenario's draws.
+
+        The keys are d_front, vehicle_speed, gap_threshold and ped_desired_speed (see the
+        module docstring).
+        """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         if options and not self.strict_options:
@@ -237,10 +238,10 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZ
                 options = {k: v for k, v in options.items() if k in OPTION_KEYS}
         scenario = sample_scenario(self.params, self._rng, options)
         self.sim.reset(scenario)
-        self.rewards.reset(self.sim.world)
+        self.rewards.reset(self.sim)
         self.agents = list(self.possible_agents)
         self._started = True
-        info = self._info(ped_done=False, vehicle_done=False)
+        info = self._info(self.layers.pedestrian.state, ped_done=False, vehicle_done=False)
         if self.render_mode == "human":
             self.render()
         return self._observations(), {agent: dict(info) for agent in self.agents}
@@ -259,29 +260,33 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZ
             raise RuntimeError("step() called before reset(): call reset() first")
         if not self.agents:
             raise RuntimeError("step() called after the episode ended: call reset() first")
-        extra = set(actions) - set(self.agents)
-        if extra:
-            raise ValueError(f"actions for unknown agent(s) {sorted(extra)}; agents: {self.agents}")
         for agent in self.agents:
             if agent not in actions:
                 raise ValueError(f"no action for agent {agent!r}; expected {self.agents}")
             self._learned[agent].set_action(self._checked(agent, actions[agent]))
+        if len(actions) != len(self.agents):
+            extra = sorted(set(actions) - set(self.agents))
+            raise ValueError(f"actions for unknown agent(s) {extra}; agents: {self.agents}")
 
         sim = self.sim
         collided = sim.step()
         world = sim.world
-        r_ped, r_veh = self.rewards(world, collided)
-        ped_done = self.layers.pedestrian.state == FINISH
-        vehicle_done = world.vehicle_rear > world.ped_x + self.params.ped_radius
+        r_ped, r_veh = self.rewards(sim)
+        ped_state = self.layers.pedestrian.state
+        ped_done = ped_state == FINISH
+        vehicle_done = (
+            world.veh_s - self.params.rear_overhang > world.ped_x + self.params.ped_radius
+        )
         terminated = collided or (ped_done and vehicle_done)
         truncated = not terminated and world.k >= self.params.n_steps
-        rewards = {PEDESTRIAN: r_ped, VEHICLE: r_veh}
-        info = self._info(ped_done, vehicle_done)
         agents = self.agents
-        observations = self._observations()
+        rewards = {PEDESTRIAN: r_ped, VEHICLE: r_veh}
+        if len(agents) < len(rewards):
+            rewards = {agent: rewards[agent] for agent in agents}
+        info = self._info(ped_state, ped_done, vehicle_done)
         result = (
-            observations,
-            {agent: rewards[agent] for agent in agents},
+            self._observations(),
+            rewards,
             dict.fromkeys(agents, terminated),
             dict.fromkeys(agents, truncated),
             {agent: dict(info) for agent in agents},
@@ -294,32 +299,32 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZ
 
     def _checked(self, agent: str, action: Any) -> list[float]:
         space = self._action_spaces[agent]
-        try:
-            values = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as error:
-            raise ValueError(
-                f"action for {agent!r} = {action!r} is not numeric; expected {space}"
-            ) from error
-        if values.shape != space.shape:
-            if values.size != space.shape[0]:
+        if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == space.shape:
+            values = action.tolist()
+        else:
+            try:
+                array = np.asarray(action, dtype=np.float64)
+            except (TypeError, ValueError) as error:
                 raise ValueError(
-                    f"action for {agent!r} has shape {values.shape}; expected {space}"
-                )
-            values = values.reshape(space.shape)
-        clipped = []
-        for value, low, high in zip(values.tolist(), *self._action_bounds[agent]):
-            if not math.isfinite(value):
-                raise ValueError(
-                    f"action for {agent!r} = {action!r} is not finite; expected {space}"
-                )
-            clipped.append(min(max(value, low), high))
-        return clipped
+                    f"action for {agent!r} = {action!r} is not numeric; expected {space}"
+                ) from error
+            if array.size != space.shape[0]:
+                raise ValueError(f"action for {agent!r} has shape {array.shape}; expected {space}")
+            values = array.reshape(space.shape).tolist()
+        if not all(map(math.isfinite, values)):
+            raise ValueError(f"action for {agent!r} = {action!r} is not finite; expected {space}")
+        low, high = self._action_bounds[agent]
+        return [
+            lo if value < lo else (hi if value > hi else value)
+            for value, lo, hi in zip(values, low, high, strict=True)
+        ]
 
     # -- observations and infos --------------------------------------------------------
     def _observations(self) -> dict[str, np.ndarray]:
         w = self.sim.world
         out: dict[str, np.ndarray] = {}
-        front, rear = w.vehicle_front, w.vehicle_rear
+        front = w.veh_s + self.params.front_overhang
+        rear = w.veh_s - self.params.rear_overhang
         if PEDESTRIAN in self._learned:
             gap = min(max(self.sim.gap, -GAP_OBS_CAP), GAP_OBS_CAP)
             out[PEDESTRIAN] = np.array(
@@ -339,8 +344,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZ
             )
         if VEHICLE in self._learned:
             obstructed, time_to, gap_to = 0.0, self.params.prediction_steps * self.params.dt, 0.0
-            track = self.sim.track
-            hit = self.obstruction.first(track.current(), track.predicted())
+            hit = self.obstruction.first(self.sim.track)
             if hit is not None:
                 obstructed, time_to, gap_to = 1.0, hit[0] * self.params.dt, hit[1] - front
             out[VEHICLE] = np.array(
@@ -361,14 +365,14 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):  # noqa: N801 (PettingZ
             )
         return out
 
-    def _info(self, ped_done: bool, vehicle_done: bool) -> dict[str, Any]:
+    def _info(self, ped_state: str, ped_done: bool, vehicle_done: bool) -> dict[str, Any]:
         sim = self.sim
         w = sim.world
         return {
-            "ped_state": self.layers.pedestrian.state,
+            "ped_state": ped_state,
             "gap": sim.gap,
             "collided": sim.collided,
-            "distance": distance_to_rectangle(w.ped_x, w.ped_y, *w.vehicle_box()),
+            "distance": sim.distance,
             "min_distance": sim.stats.min_distance,
             "t": w.t,
             "ped_done": ped_done,

@@ -21,8 +21,9 @@ def distance_to_rectangle(
     px: float, py: float, x_min: float, x_max: float, y_min: float, y_max: float
 ) -> float:
     """Euclidean distance from ``(px, py)`` to the rectangle; 0 inside it."""
-    cx, cy = closest_point(px, py, x_min, x_max, y_min, y_max)
-    return math.hypot(px - cx, py - cy)
+    dx = x_min - px if px < x_min else (px - x_max if px > x_max else 0.0)
+    dy = y_min - py if py < y_min else (py - y_max if py > y_max else 0.0)
+    return math.hypot(dx, dy)
 
 
 def inside_inflated(

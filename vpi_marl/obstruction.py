@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from vpi_marl.params import Params
+from vpi_marl.protocols import PredictionFeed
 
 
 class ObstructionTest:
@@ -32,23 +33,25 @@ class ObstructionTest:
         ``y + r > 0 and y - r < W`` written as ``|y - W/2| < W/2 + r``.
         """
         half = 0.5 * self.lane_width
-        return np.abs(points[:, 1] - half) < half + self.radii(points)  # type: ignore[no-any-return]
+        return np.abs(points[:, 1] - half) < half + self.radii(points)
 
     def targets(self, points: np.ndarray) -> np.ndarray:
         """Longitudinal targets ``x - r`` [m] of ``points``."""
-        return points[:, 0] - self.radii(points)  # type: ignore[no-any-return]
+        return points[:, 0] - self.radii(points)
 
-    def first(self, current: np.ndarray, predicted: np.ndarray) -> tuple[int, float] | None:
-        """``(steps_ahead, target)`` of the first obstructing point, or None.
+    def first(self, track: PredictionFeed) -> tuple[int, float] | None:
+        """``(steps_ahead, target)`` of the first obstructing point of ``track``, or None.
 
         ``steps_ahead`` is 0 for the current state (tested only when
         ``obstruction_includes_current``), n for the n-th predicted state.
         """
         if self.includes_current:
+            current = track.current()
             x, y, vx = float(current[0]), float(current[1]), float(current[2])
             r = vx if self.use_velocity_x else self.radius
             if y + r > 0.0 and y - r < self.lane_width:
                 return 0, x - r
+        predicted = track.predicted()
         hits = self.mask(predicted)
         n = int(hits.argmax())
         if not hits[n]:

@@ -54,7 +54,9 @@ class Params:
     num_lanes: int = _param(2, "-", "number of lanes; the vehicle drives in the near one", ge=1)
     ped_start_y: float = _param(-2.0, "m", "pedestrian start, y (x = 0)")
     wait_y: float = _param(-0.5, "m", "centre of the waiting area, y (x = 0)")
-    wait_tolerance: float = _param(0.5, "m", "waiting area reached when |y - wait_y| < this", gt=0.0)
+    wait_tolerance: float = _param(
+        0.5, "m", "waiting area reached when |y - wait_y| < this", gt=0.0
+    )
     destination_y: float = _param(10.0, "m", "crossing destination, y (x = 0)")
     finish_tolerance: float = _param(
         0.5, "m", "crossing finished when |y - far road edge| < this", gt=0.0
@@ -168,9 +170,7 @@ class Params:
 
 
 def _is_finite_number(value: Any) -> bool:
-    return (
-        isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    )
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _check_field(f: dataclasses.Field[Any], value: Any) -> None:

@@ -118,4 +118,3 @@ def unregister_plugin(name: str) -> None:
     if manager.unregister(name=name) is None:
         raise ValueError(f"no plugin named {name!r} is registered")
     _distribution_of.pop(name, None)
-

@@ -1,7 +1,9 @@
 """Default per-role rewards: the paper's three criteria, safety, efficiency, smoothness.
 
-Any object with ``reset(world)`` and ``__call__(world, collided) -> (r_ped, r_veh)``
-can replace :class:`CrossingRewards` (``crossing_v0.parallel_env(rewards=...)``).
+Any object with ``reset(sim)`` and ``__call__(sim) -> (r_ped, r_veh)`` can replace
+:class:`CrossingRewards` (``crossing_v0.parallel_env(rewards=...)``); ``sim`` is the
+:class:`~vpi_marl.simulation.Simulation`, with the world, the gap, the distance to the
+vehicle contour and the collision flag.
 """
 
 from __future__ import annotations
@@ -10,17 +12,17 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
-from vpi_marl.geometry import distance_to_rectangle
+from vpi_marl.simulation import Simulation
 from vpi_marl.world import CROSSING_X, World
 
 
 class RewardFunction(Protocol):
     """Per-step rewards for both roles."""
 
-    def reset(self, world: World) -> None:
-        """Start a new episode from ``world``."""
+    def reset(self, sim: Simulation) -> None:
+        """Start a new episode."""
 
-    def __call__(self, world: World, collided: bool) -> tuple[float, float]:
+    def __call__(self, sim: Simulation) -> tuple[float, float]:
         """``(pedestrian, vehicle)`` reward for the step that just ended."""
         ...
 
@@ -52,9 +54,18 @@ class CrossingRewards:
         self._distance_to_go = 0.0
         self._ped_v = (0.0, 0.0)
         self._u = 0.0
+        self._scales = (1.0, 1.0, 1.0, 1.0)
 
-    def reset(self, world: World) -> None:
-        """Remember the initial state."""
+    def reset(self, sim: Simulation) -> None:
+        """Remember the initial state and the normalising scales."""
+        world = sim.world
+        p = sim.params
+        self._scales = (
+            1.0 / (world.ped_desired_speed * p.dt),  # progress at the desired speed
+            1.0 / (p.ped_max_accel * p.dt),  # largest speed change in one step
+            1.0 / max(p.u_max, -p.u_min),  # largest command
+            1.0 / (max(p.du_max, -p.du_min) * p.dt),  # largest command change in one step
+        )
         self._distance_to_go = self._to_go(world)
         self._ped_v = (world.ped_vx, world.ped_vy)
         self._u = world.veh_u
@@ -62,31 +73,30 @@ class CrossingRewards:
     def _to_go(self, world: World) -> float:
         return math.hypot(world.ped_x - CROSSING_X, world.ped_y - world.params.destination_y)
 
-    def __call__(self, world: World, collided: bool) -> tuple[float, float]:
+    def __call__(self, sim: Simulation) -> tuple[float, float]:
         """The step's ``(pedestrian, vehicle)`` rewards."""
+        world = sim.world
         p = world.params
-        clearance = distance_to_rectangle(world.ped_x, world.ped_y, *world.vehicle_box())
-        clearance -= p.ped_radius
-        shared = -self.collision if collided else 0.0
+        clearance = sim.distance - p.ped_radius
+        shared = -self.collision if sim.collided else 0.0
         if p.d_safe > 0.0 and clearance < p.d_safe:
             shared -= self.proximity * min(1.0, 1.0 - clearance / p.d_safe)
 
+        progress_scale, dv_scale, u_scale, du_scale = self._scales
         to_go = self._to_go(world)
-        progress = (self._distance_to_go - to_go) / (world.ped_desired_speed * p.dt)
         dv = math.hypot(world.ped_vx - self._ped_v[0], world.ped_vy - self._ped_v[1])
         r_ped = (
             shared
-            + self.progress * progress
-            - self.ped_accel * (dv / (p.ped_max_accel * p.dt)) ** 2
+            + self.progress * (self._distance_to_go - to_go) * progress_scale
+            - self.ped_accel * (dv * dv_scale) ** 2
         )
 
         v_ref = max(world.veh_desired_speed, 1.0)
-        du = world.veh_u - self._u
         r_veh = (
             shared
             - self.speed * (1.0 - world.veh_v / v_ref) ** 2
-            - self.accel * (world.veh_u / max(p.u_max, -p.u_min)) ** 2
-            - self.jerk * (du / (max(p.du_max, -p.du_min) * p.dt)) ** 2
+            - self.accel * (world.veh_u * u_scale) ** 2
+            - self.jerk * ((world.veh_u - self._u) * du_scale) ** 2
         )
         self._distance_to_go = to_go
         self._ped_v = (world.ped_vx, world.ped_vy)

@@ -50,8 +50,12 @@ def run_episode(
 
     Args:
         preset: "paper", "reference", or a :class:`~vpi_marl.params.Params`.
-        pedestrian, vehicle, predictor, gap_estimator, pedestrian_dynamics,
-            vehicle_dynamics: registered layer names.
+        pedestrian: pedestrian interaction layer ("social_force" or a plugin's).
+        vehicle: vehicle controller ("vkc", "oac" or a plugin's).
+        predictor: the vehicle's predictor ("constant_velocity" or a plugin's).
+        gap_estimator: the pedestrian's gap estimator ("time_gap" or a plugin's).
+        pedestrian_dynamics: pedestrian motion layer ("point_mass").
+        vehicle_dynamics: vehicle motion layer ("longitudinal").
         seed: seeds the one generator that draws the scenario.
         options: fix any of d_front [m], vehicle_speed [m/s], gap_threshold [s],
             ped_desired_speed [m/s].

@@ -60,10 +60,10 @@ class Scenario:
 def _finite(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
         raise ValueError(f"options[{name!r}] = {value!r}: expected a finite number")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"options[{name!r}] = {value!r}: expected a finite number")
-    return value
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"options[{name!r}] = {number!r}: expected a finite number")
+    return number
 
 
 def sample_scenario(
@@ -112,14 +112,16 @@ def sample_scenario(
 class ObservedTrack:
     """The pedestrian track the vehicle has observed, and its prediction from now.
 
-    The last row is always the current state. The history is a preallocated ``(n_steps + 1, 4)`` array; the prediction is computed
-    at most once per step, and only when a layer asks for it.
+    The last row is always the current state. The history is a preallocated
+    ``(n_steps + 1, 4)`` array; the prediction is computed at most once per step, and only
+    when a layer asks for it.
     """
 
     def __init__(self, predictor: Predictor, name: str, params: Params) -> None:
         self.predictor = predictor
         self.name = name
         self.horizon = params.prediction_steps
+        self._shape = (params.prediction_steps, 4)
         self.dt = params.dt
         self.history = np.zeros((params.n_steps + 1, 4))
         self.length = 0
@@ -140,7 +142,8 @@ class ObservedTrack:
 
     def current(self) -> np.ndarray:
         """The latest observed state ``[x, y, vx, vy]``."""
-        return self.history[self.length - 1]
+        row: np.ndarray = self.history[self.length - 1]
+        return row
 
     def predicted(self) -> np.ndarray:
         """The predictor's ``(prediction_steps, 4)`` output for the current step."""
@@ -149,8 +152,8 @@ class ObservedTrack:
             # One reduction instead of isfinite().all(): the sum of finite values is
             # finite unless they are absurdly large, which is as wrong as NaN here.
             if (
-                not isinstance(out, np.ndarray)
-                or out.shape != (self.horizon, 4)
+                type(out) is not np.ndarray
+                or out.shape != self._shape
                 or not math.isfinite(np.add.reduce(out, None))
             ):
                 raise ValueError(
@@ -221,6 +224,8 @@ class Simulation:
         self.stats = EpisodeStats()
         self.scenario: Scenario | None = None
         self.gap = math.inf
+        #: Distance [m] from the pedestrian's centre to the vehicle contour, now.
+        self.distance = math.inf
         self.collided = False
         self._s0 = 0.0
 
@@ -246,14 +251,13 @@ class Simulation:
         self.track.observe(w)
         self.scenario = scenario
         self.trajectory = []
-        self.stats = EpisodeStats(min_vehicle_speed=w.veh_v)
-        self.stats.min_distance = self.distance()
+        self.distance = self._distance()
+        self.stats = EpisodeStats(min_vehicle_speed=w.veh_v, min_distance=self.distance)
         self.gap = layers.gap_estimator.estimate(w)
         self.collided = False
         self._s0 = w.veh_s
 
-    def distance(self) -> float:
-        """Distance [m] from the pedestrian's centre to the vehicle contour."""
+    def _distance(self) -> float:
         w = self.world
         return distance_to_rectangle(w.ped_x, w.ped_y, *w.vehicle_box())
 
@@ -277,7 +281,8 @@ class Simulation:
             stats.crossing_start_time = t_row
         if collided:
             self.collided = stats.collided = True
-            self._record(t_row, state, u, gap)
+            if self.record:
+                self._record(t_row, state, u, gap)
             return True
         layers.pedestrian_dynamics.advance(w, fx, fy)
         layers.vehicle_dynamics.advance(w, u)
@@ -286,15 +291,18 @@ class Simulation:
         self.track.observe(w)
         self.gap = layers.gap_estimator.estimate(w)
         stats.moves += 1
-        stats.min_distance = min(stats.min_distance, self.distance())
-        stats.max_abs_accel = max(stats.max_abs_accel, abs(u))
-        stats.min_vehicle_speed = min(stats.min_vehicle_speed, w.veh_v)
-        self._record(t_row, state, u, gap)
+        distance = self.distance = self._distance()
+        if distance < stats.min_distance:
+            stats.min_distance = distance
+        if abs(u) > stats.max_abs_accel:
+            stats.max_abs_accel = abs(u)
+        if w.veh_v < stats.min_vehicle_speed:
+            stats.min_vehicle_speed = w.veh_v
+        if self.record:
+            self._record(t_row, state, u, gap)
         return False
 
     def _record(self, t: float, state: str, u: float, gap: float) -> None:
-        if not self.record:
-            return
         w = self.world
         self.trajectory.append(
             {

@@ -47,4 +47,9 @@ class World:
         p = self.params
         half = 0.5 * p.vehicle_width
         centre = p.lane_centre_y
-        return self.veh_s - p.rear_overhang, self.veh_s + p.front_overhang, centre - half, centre + half
+        return (
+            self.veh_s - p.rear_overhang,
+            self.veh_s + p.front_overhang,
+            centre - half,
+            centre + half,
+        )

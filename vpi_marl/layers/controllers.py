@@ -31,7 +31,7 @@ class PIVelocityLaw:
 
 
 def oac_deceleration(speed: float, distance: float, u_min: float) -> float:
-    """u = -v^2 / (2 d_dec), d_dec = d_front - d_safe (paper eq. 11); u_min if d_dec < 0."""
+    """OAC braking: u = -v^2 / (2 d_dec), d_dec = d_front - d_safe (eq. 11); u_min if d_dec < 0."""
     if distance < 0.0:
         return u_min
     if distance == 0.0:
@@ -75,7 +75,7 @@ class ObstacleAvoidanceControl:
         u = self.pi(world)
         front = world.vehicle_front
         if front < world.ped_x:
-            hit = self.obstruction.first(perception.current(), perception.predicted())
+            hit = self.obstruction.first(perception)
             if hit is not None:
                 u = oac_deceleration(world.veh_v, hit[1] - front - self.d_safe, self.u_min)
         return u

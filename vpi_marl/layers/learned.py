@@ -50,7 +50,7 @@ class LearnedPedestrian:
 
     @property
     def state(self) -> str:
-        """The phase of the current position."""
+        """The phase of the current position (:func:`phase_of`)."""
         return phase_of(self.world.ped_y, self.params)
 
     def set_action(self, action: list[float]) -> None:

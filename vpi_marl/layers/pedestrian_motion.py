@@ -15,7 +15,14 @@ from vpi_marl.world import World
 
 
 def limit_force(
-    fx: float, fy: float, vx: float, vy: float, mass: float, max_accel: float, max_speed: float, dt: float
+    fx: float,
+    fy: float,
+    vx: float,
+    vy: float,
+    mass: float,
+    max_accel: float,
+    max_speed: float,
+    dt: float,
 ) -> tuple[float, float]:
     """The force actually applied: within ``mass * max_accel`` and the speed limit."""
     max_force = mass * max_accel

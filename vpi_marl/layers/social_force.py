@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+from vpi_marl.geometry import closest_point
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.params import Params
 from vpi_marl.world import CROSSING_X, World
@@ -56,9 +57,8 @@ def vehicle_repulsion(
     pedestrian. ``buffer`` is R_p + l_e. Zero when the centre is on or inside the contour
     (the direction is undefined there; that is a collision anyway).
     """
-    x_min, x_max, y_min, y_max = box
-    ex = px - min(max(px, x_min), x_max)
-    ey = py - min(max(py, y_min), y_max)
+    cx, cy = closest_point(px, py, *box)
+    ex, ey = px - cx, py - cy
     dist = math.hypot(ex, ey)
     if dist == 0.0:
         return 0.0, 0.0
@@ -132,7 +132,15 @@ class SocialForcePedestrian:
                 px, py, speed, world.vehicle_front, world.veh_v, p.lane_width, p.ped_radius
             )
         fx, fy = destination_force(
-            px, py, world.ped_vx, world.ped_vy, CROSSING_X, self.dest_y, speed, self.softening, p.k_des
+            px,
+            py,
+            world.ped_vx,
+            world.ped_vy,
+            CROSSING_X,
+            self.dest_y,
+            speed,
+            self.softening,
+            p.k_des,
         )
         if state == CROSS:
             rx, ry = vehicle_repulsion(
