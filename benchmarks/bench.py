@@ -62,9 +62,8 @@ def main() -> None:
     steps = 5_000 if args.quick else 50_000
     episodes = 50 if args.quick else 500
 
-    print(
-        f"vpi_marl {vpi_marl.__version__}, Python {platform.python_version()}, numpy {np.__version__}"
-    )
+    versions = f"Python {platform.python_version()}, numpy {np.__version__}"
+    print(f"vpi_marl {vpi_marl.__version__}, {versions}")
     print(f"{platform.machine()} {platform.processor() or ''}, median of {args.repeats} runs\n")
 
     median, values = median_of(args.repeats, lambda: env_steps_per_second(steps))

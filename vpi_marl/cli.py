@@ -9,7 +9,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from vpi_marl import plugins, registry
+from vpi_marl import registry
 from vpi_marl.params import PRESETS, describe_params, make_params
 from vpi_marl.runner import run_episode
 
@@ -35,9 +35,15 @@ def _format(value: Any) -> str:
 def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     cells = [[_format(v) for v in row] for row in rows]
     widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(headers)]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)).rstrip()]
     lines.append("  ".join("-" * w for w in widths))
-    lines += ["  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)) for row in cells]
+    lines += [
+        "  ".join(
+            c.rjust(w) if isinstance(v, int | float) and not isinstance(v, bool) else c.ljust(w)
+            for v, c, w in zip(row, cells_row, widths, strict=True)
+        ).rstrip()
+        for row, cells_row in zip(rows, cells, strict=True)
+    ]
     return "\n".join(lines)
 
 
@@ -141,11 +147,11 @@ def cmd_plugins(args: argparse.Namespace) -> int:
         for entry in sorted(entries.values(), key=lambda e: e.name)
     ]
     print(_table(["kind", "name", "plugin", "distribution"], rows))
-    failures = plugins.failed_plugins()
+    failures = registry.failed_plugins()
     if failures:
-        print("\nplugins that failed to load:")
+        print("\nplugins that failed:")
         for failure in failures:
-            print(f"  {failure.entry_point} ({failure.distribution}): {failure.error}")
+            print(f"  {failure.plugin} ({failure.distribution}): {failure.error}")
     return 0
 
 

@@ -183,6 +183,9 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.strict_options = strict_options
         self.sim = Simulation(self.params, self.layers)
         self.obstruction = ObstructionTest(self.params)
+        self._front_overhang = self.params.front_overhang
+        self._rear_overhang = self.params.rear_overhang
+        self._ped_radius = self.params.ped_radius
         self._observation_spaces = {
             role: self._observation_space_of(role) for role in self.possible_agents
         }
@@ -274,9 +277,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         r_ped, r_veh = self.rewards(sim)
         ped_state = self.layers.pedestrian.state
         ped_done = ped_state == FINISH
-        vehicle_done = (
-            world.veh_s - self.params.rear_overhang > world.ped_x + self.params.ped_radius
-        )
+        vehicle_done = world.veh_s - self._rear_overhang > world.ped_x + self._ped_radius
         terminated = collided or (ped_done and vehicle_done)
         truncated = not terminated and world.k >= self.params.n_steps
         agents = self.agents
@@ -323,8 +324,8 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
     def _observations(self) -> dict[str, np.ndarray]:
         w = self.sim.world
         out: dict[str, np.ndarray] = {}
-        front = w.veh_s + self.params.front_overhang
-        rear = w.veh_s - self.params.rear_overhang
+        front = w.veh_s + self._front_overhang
+        rear = w.veh_s - self._rear_overhang
         if PEDESTRIAN in self._learned:
             gap = min(max(self.sim.gap, -GAP_OBS_CAP), GAP_OBS_CAP)
             out[PEDESTRIAN] = np.array(

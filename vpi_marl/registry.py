@@ -1,9 +1,11 @@
 """Layer names -> factories, collected from the plugin hooks.
 
-The registry is collected from :func:`vpi_marl.plugins.get_plugin_manager` on first use
-and again whenever the set of registered plugins changes. Unknown names fail with the
-list of registered names of that kind; a duplicate name is reported as a failure of the
-plugin that registered it second, and the first registration stays.
+The registry is collected on first use and again whenever the set of registered plugins
+changes, in registration order (built-ins first, whatever a hookimpl's ordering flags
+say). Unknown names fail with the list of registered names of that kind. A hook that
+raises, or a name registered a second time, is a failure of the plugin responsible: it
+is warned about once per plugin manager, listed by :func:`failed_plugins`, and that
+plugin's layers of that kind are dropped while every other plugin's stay.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
+
+import pluggy
 
 from vpi_marl import plugins
 from vpi_marl.hookspecs import HOOK_OF_KIND
@@ -29,55 +33,85 @@ class LayerEntry:
     distribution: str
 
 
-_cache_key: tuple[tuple[str, int], ...] | None = None
-_cache: dict[str, dict[str, LayerEntry]] = {}
+@dataclass
+class _Collection:
+    key: tuple[Any, ...]
+    layers: dict[str, dict[str, LayerEntry]]
+    failures: list[plugins.PluginFailure]
 
 
-def layers() -> dict[str, dict[str, LayerEntry]]:
-    """Every registered layer: ``{kind: {name: entry}}``."""
-    global _cache_key, _cache
+_collection: _Collection | None = None
+
+
+def _collect_if_changed() -> _Collection:
+    global _collection
     manager = plugins.get_plugin_manager()
-    key = tuple((name, id(plugin)) for name, plugin in manager.list_name_plugin())
-    if key != _cache_key:
-        _cache = _collect(manager)
-        _cache_key = key
-    return _cache
+    key = (
+        plugins.generation(),
+        tuple((name, id(plugin)) for name, plugin in manager.list_name_plugin()),
+    )
+    if _collection is None or _collection.key != key:
+        layers, failures = _collect(manager)
+        for failure in failures:
+            plugins.warn_failure(failure, "its layers of that kind were dropped")
+        _collection = _Collection(key, layers, failures)
+    return _collection
 
 
-def _collect(manager: Any) -> dict[str, dict[str, LayerEntry]]:
+def _collect(
+    manager: pluggy.PluginManager,
+) -> tuple[dict[str, dict[str, LayerEntry]], list[plugins.PluginFailure]]:
     collected: dict[str, dict[str, LayerEntry]] = {kind: {} for kind in LAYER_KINDS}
+    failures: list[plugins.PluginFailure] = []
+    order = [name for name, _ in manager.list_name_plugin()]
     for kind, hook_name in HOOK_OF_KIND.items():
-        entries = collected[kind]
-        for impl in getattr(manager.hook, hook_name).get_hookimpls():
-            dist = plugins.distribution_of(impl.plugin_name)
+        impls = {
+            impl.plugin_name: impl for impl in getattr(manager.hook, hook_name).get_hookimpls()
+        }
+        for plugin_name in order:
+            if plugin_name not in impls:
+                continue
+            dist = plugins.distribution_of(plugin_name)
+            mine: dict[str, LayerEntry] = {}
 
             def register(
                 name: str,
                 factory: Callable[..., Any],
                 _kind: str = kind,
-                _plugin: str = impl.plugin_name,
+                _plugin: str = plugin_name,
                 _dist: str = dist,
+                _mine: dict[str, LayerEntry] = mine,
             ) -> None:
                 if not isinstance(name, str) or not name:
                     raise ValueError(f"{_kind} name must be a non-empty string, got {name!r}")
                 if not callable(factory):
                     raise TypeError(f"{_kind} {name!r}: factory must be callable, got {factory!r}")
-                if name in collected[_kind]:
-                    first = collected[_kind][name]
+                first = collected[_kind].get(name) or _mine.get(name)
+                if first is not None:
                     raise ValueError(
                         f"{_kind} {name!r} is already registered by plugin {first.plugin!r} "
                         f"({first.distribution})"
                     )
-                collected[_kind][name] = LayerEntry(_kind, name, factory, _plugin, _dist)
+                _mine[name] = LayerEntry(_kind, name, factory, _plugin, _dist)
 
-            before = dict(entries)
             try:
-                impl.function(register=register)
+                impls[plugin_name].function(register=register)
             except Exception as error:  # one broken plugin must not hide the others
-                entries.clear()
-                entries.update(before)
-                plugins.record_failure(impl.plugin_name, dist, error)
-    return collected
+                message = f"{hook_name}: {type(error).__name__}: {error}"
+                failures.append(plugins.PluginFailure(plugin_name, dist, message))
+                continue
+            collected[kind].update(mine)
+    return collected, failures
+
+
+def layers() -> dict[str, dict[str, LayerEntry]]:
+    """Every registered layer: ``{kind: {name: entry}}``."""
+    return _collect_if_changed().layers
+
+
+def failed_plugins() -> list[plugins.PluginFailure]:
+    """Every plugin failure: entry points that did not load, then failed registrations."""
+    return plugins.load_failures() + list(_collect_if_changed().failures)
 
 
 def resolve(kind: str, name: str) -> LayerEntry:

@@ -337,5 +337,15 @@ class Simulation:
             "vehicle_speed": scenario.vehicle_speed,
             "gap_threshold": scenario.gap_threshold,
             "ped_desired_speed": scenario.ped_desired_speed,
+            **self.layer_metrics(),
             **{f"{kind}_layer": name for kind, name in self.layers.names.items()},
         }
+
+    def layer_metrics(self) -> dict[str, Any]:
+        """What the interaction layers report about the episode (``episode_metrics()``)."""
+        out: dict[str, Any] = {}
+        for layer in (self.layers.pedestrian, self.layers.vehicle):
+            report = getattr(layer, "episode_metrics", None)
+            if report is not None:
+                out.update(report())
+        return out

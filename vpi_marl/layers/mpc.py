@@ -1,0 +1,246 @@
+"""Vehicle interaction: model predictive control, solved with PIQP (paper Sec. IV-C, eq. 17).
+
+The QP is condensed onto the N controls u(k)..u(k+N-1): with a = 1 - alpha dt / M,
+v(k+n) = a^n v(k) + dt sum_j a^(n-1-j) u(k+j) and s(k+n) = s(k) + dt sum_{m<n} v(k+m),
+so speeds and positions are affine in u. It is built once per controller (the Hessian
+and the constraint matrix never change) and only the cost vector and the constraint
+bounds are updated each step:
+
+* cost sum_{n=1..N} w_v (v(k+n) - v_0,veh)^2 + sum_{n=0..N-1} w_u u(k+n)^2;
+* speed v_min <= v(k+n) <= v_max (eq. 14), command u_min <= u <= u_max (eq. 15) and rate
+  du_min dt <= u(k+n) - u(k+n-1) <= du_max dt, relative to the applied u(k-1) (eq. 16);
+* distance (eq. 12), for every step n whose predicted pedestrian state obstructs the lane:
+  target(k+n) - s(k+n) >= front_overhang + d_safe;
+* terminal (eq. 13), if the last predicted state obstructs the lane:
+  target(k+N) - (s(k+N) + front_overhang) >= v_max / (2 |u_min|) v(k+N) + d_safe.
+
+The obstruction targets come from whichever predictor is configured, through
+``PredictionFeed.predicted()``, and only while the front bumper has not reached the
+pedestrian's x. When PIQP reports anything but solved (or raises, or returns NaN), the
+paper's fallback applies: maximum deceleration within the rate limit,
+max(u_min, u(k-1) + du_min dt); those steps are counted (``mpc_infeasible_steps``).
+
+Two PIQP problems are set up once per controller: one with every row, used when some
+predicted state obstructs the lane, and one without the distance and terminal rows, used
+otherwise (most steps; fewer rows, fewer iterations). PIQP's dense interface is used:
+for these sizes (N = 15 or 30) it is faster than the sparse one (see
+docs/performance.md). PIQP's Python interface has no warm start (it is an interior
+point method); an absent obstacle row is a large finite bound, because PIQP drops rows
+whose bounds are both infinite at setup.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import numpy as np
+import piqp
+
+from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.obstruction import ObstructionTest
+from vpi_marl.params import Params
+from vpi_marl.protocols import PredictionFeed
+from vpi_marl.world import World
+
+#: Upper bound [m] of a distance row with no obstacle: finite, so PIQP keeps the row.
+NO_OBSTACLE = 1e6
+
+#: PIQP's absolute and relative tolerances (its defaults are 1e-8 and 1e-9).
+SOLVER_EPS_ABS = 1e-7
+SOLVER_EPS_REL = 1e-8
+
+
+class CondensedModel:
+    """Speeds and positions over the horizon as affine functions of the controls.
+
+    ``v = v_free * v(k) + v_gain @ u`` and ``s = s(k) + s_free * v(k) + s_gain @ u`` for
+    the N predicted steps k+1..k+N.
+    """
+
+    def __init__(self, params: Params) -> None:
+        n_steps, dt = params.mpc_horizon, params.dt
+        decay = 1.0 - params.drag * dt / params.vehicle_mass
+        powers = decay ** np.arange(n_steps + 1)
+        self.v_free = powers[1:]
+        lags = np.arange(n_steps)[:, None] - np.arange(n_steps)[None, :]
+        self.v_gain = np.where(lags >= 0, dt * powers[np.clip(lags, 0, None)], 0.0)
+        self.s_free = dt * np.cumsum(powers[:-1])
+        self.s_gain = np.zeros((n_steps, n_steps))
+        self.s_gain[1:] = dt * np.cumsum(self.v_gain[:-1], axis=0)
+
+
+class MPCProblem:
+    """The QP of eq. 17 in PIQP's form, with in-place updates of its vectors.
+
+    ``min 1/2 u'Pu + c'u  s.t.  h_l <= G u <= h_u,  u_min <= u <= u_max``, with G's rows
+    ``[speed (N), rate (N), distance (N), terminal (1)]``.
+    """
+
+    def __init__(self, params: Params) -> None:
+        n = params.mpc_horizon
+        self.n = n
+        self.params = params
+        model = CondensedModel(params)
+        self.model = model
+        self.terminal_slope = params.v_max / (2.0 * abs(params.u_min))
+        self.hessian = 2.0 * (params.w_v * model.v_gain.T @ model.v_gain + params.w_u * np.eye(n))
+        self._cost_per_speed = 2.0 * params.w_v * model.v_gain.T @ model.v_free
+        self._cost_per_reference = 2.0 * params.w_v * model.v_gain.sum(axis=0)
+        difference = np.eye(n) - np.eye(n, k=-1)
+        terminal = model.s_gain[-1] + self.terminal_slope * model.v_gain[-1]
+        self.constraints = np.asfortranarray(
+            np.vstack([model.v_gain, difference, model.s_gain, terminal[None, :]])
+        )
+        self.c = np.zeros(n)
+        self.h_l = np.full(3 * n + 1, -np.inf)
+        self.h_u = np.full(3 * n + 1, NO_OBSTACLE)
+        self.h_l[n : 2 * n] = params.du_min * params.dt
+        self.h_u[n : 2 * n] = params.du_max * params.dt
+        self.u_lower = np.full(n, params.u_min)
+        self.u_upper = np.full(n, params.u_max)
+        self._terminal_free = model.s_free[-1] + self.terminal_slope * model.v_free[-1]
+        self._margin = params.front_overhang + params.d_safe
+
+    def update(
+        self,
+        s: float,
+        v: float,
+        u_prev: float,
+        v_ref: float,
+        targets: np.ndarray | None,
+        obstructs: np.ndarray | None,
+    ) -> None:
+        """Fill c, h_l and h_u for the current state and obstruction targets."""
+        n, p, model = self.n, self.params, self.model
+        np.multiply(self._cost_per_speed, v, out=self.c)
+        self.c -= self._cost_per_reference * v_ref
+        speed_lower = self.h_l[:n]
+        np.multiply(model.v_free, -v, out=speed_lower)
+        self.h_u[:n] = speed_lower
+        speed_lower += p.v_min
+        self.h_u[:n] += p.v_max
+        self.h_l[n] = p.du_min * p.dt + u_prev
+        self.h_u[n] = p.du_max * p.dt + u_prev
+        distance = self.h_u[2 * n : 3 * n]
+        if targets is None or obstructs is None:
+            distance.fill(NO_OBSTACLE)
+            self.h_u[3 * n] = NO_OBSTACLE
+            return
+        limit = targets - self._margin - s
+        np.subtract(limit, model.s_free * v, out=distance)
+        distance[~obstructs] = NO_OBSTACLE
+        if obstructs[-1]:
+            self.h_u[3 * n] = limit[-1] - self._terminal_free * v
+        else:
+            self.h_u[3 * n] = NO_OBSTACLE
+
+
+class ModelPredictiveControl:
+    """MPC on the configured predictor's trajectory (paper eq. 17), solved with PIQP."""
+
+    def __init__(self, params: Params) -> None:
+        if params.u_min >= 0.0:
+            raise ValueError(
+                f"u_min = {params.u_min!r}: the MPC needs u_min < 0 (its terminal constraint "
+                "divides by |u_min|)"
+            )
+        if params.mpc_horizon > params.prediction_steps:
+            raise ValueError(
+                f"mpc_horizon = {params.mpc_horizon!r} exceeds prediction_steps = "
+                f"{params.prediction_steps!r}: the MPC needs a prediction over its horizon "
+                "(raise prediction_steps)"
+            )
+        self.params = params
+        self.problem = MPCProblem(params)
+        self.obstruction = ObstructionTest(params)
+        self.problem.update(0.0, 0.0, 0.0, 0.0, None, None)
+        self._free_rows = 2 * self.problem.n
+        self.free_solver = self._setup(self._free_rows)
+        self.obstructed_solver = self._setup(len(self.problem.h_u))
+        self.solver = self.free_solver
+        self.infeasible_steps = 0
+        self.last_status = "solved"
+        self._warned = False
+
+    def _setup(self, rows: int) -> Any:
+        problem = self.problem
+        solver = piqp.DenseSolver()
+        settings = solver.settings
+        settings.eps_abs = SOLVER_EPS_ABS
+        settings.eps_rel = SOLVER_EPS_REL
+        settings.preconditioner_reuse_on_update = True  # P and G never change
+        settings.num_threads = 1
+        solver.setup(
+            problem.hessian,
+            problem.c,
+            None,
+            None,
+            np.asfortranarray(problem.constraints[:rows]),
+            problem.h_l[:rows],
+            problem.h_u[:rows],
+            problem.u_lower,
+            problem.u_upper,
+        )
+        return solver
+
+    def reset(self, world: World) -> None:
+        """Clear the per-episode counters."""
+        self.infeasible_steps = 0
+        self.last_status = "solved"
+        self._warned = False
+
+    def command(self, world: World, perception: PredictionFeed) -> float:
+        """u(k) of the QP's solution, or the fallback."""
+        targets = obstructs = None
+        if world.vehicle_front < world.ped_x:
+            predicted = perception.predicted()[: self.problem.n]
+            obstructs = self.obstruction.mask(predicted)
+            targets = self.obstruction.targets(predicted)
+        problem = self.problem
+        problem.update(
+            world.veh_s, world.veh_v, world.veh_u, world.veh_desired_speed, targets, obstructs
+        )
+        rows = len(problem.h_u)
+        if obstructs is None or not obstructs.any():
+            rows = self._free_rows
+            self.solver = self.free_solver
+        else:
+            self.solver = self.obstructed_solver
+        try:
+            self.solver.update(c=problem.c, h_l=problem.h_l[:rows], h_u=problem.h_u[:rows])
+            status = self.solver.solve()
+            u = float(self.solver.result.x[0])
+        except Exception as error:  # the episode must go on: fall back, count, warn
+            return self._fallback(world, f"solver raised {type(error).__name__}: {error}")
+        if status != piqp.PIQP_SOLVED:
+            return self._fallback(world, None, status.name)
+        if not math.isfinite(u):
+            return self._fallback(world, "solver returned a non-finite command")
+        self.last_status = "solved"
+        return u
+
+    def _fallback(self, world: World, problem: str | None, status: str = "error") -> float:
+        self.infeasible_steps += 1
+        self.last_status = status
+        if problem is not None and not self._warned:
+            self._warned = True
+            warnings.warn(
+                f"MPC at t = {world.t:.1f} s: {problem}; applying the fallback "
+                "(further such steps this episode are counted, not warned)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        p = self.params
+        return max(p.u_min, world.veh_u + p.du_min * p.dt)
+
+    def episode_metrics(self) -> dict[str, Any]:
+        """``mpc_infeasible_steps``: steps that used the fallback this episode."""
+        return {"mpc_infeasible_steps": self.infeasible_steps}
+
+
+@hookimpl
+def register_vehicle_controllers(register: Register) -> None:
+    """Register ``mpc``."""
+    register("mpc", ModelPredictiveControl)
