@@ -10,16 +10,25 @@ import argparse
 import platform
 import statistics
 import time
+import warnings
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 import vpi_marl
 from vpi_marl import crossing_v0, run_episode
 from vpi_marl.cli import QUALITATIVE_SCENARIO
+from vpi_marl.obstruction import ObstructionTest
+from vpi_marl.params import make_params
+from vpi_marl.predictor_eval import scenarios
+from vpi_marl.reference_mpc import solve_reference_qp
+from vpi_marl.simulation import Simulation, build_layers
 
 ENV_STEPS_TARGET = 50_000.0  # [steps/s], parallel env with both roles learned
 OAC_EPISODE_TARGET_MS = 2.0  # [ms], a whole 100-step social force + OAC episode
+MPC_STEP_TARGET_US = {"paper": 120.0, "reference": 300.0}  # [us], median control step
+MPC_EPISODE_TARGET_MS = 15.0  # [ms], a whole 100-step MPC episode, paper preset
 
 
 def median_of(repeats: int, run: Callable[[], float]) -> tuple[float, list[float]]:
@@ -53,6 +62,59 @@ def oac_episode_ms(episodes: int, preset: str) -> float:
     return (time.perf_counter() - start) / episodes * 1e3
 
 
+def mpc_steps(preset: str, episodes: int) -> tuple[list[float], list[tuple[Any, ...]]]:
+    """Wall time [us] of every MPC control step (prediction, vector update, solve) over
+    ``episodes`` grid episodes, and the state each step saw."""
+    params = make_params(preset)
+    obstruction = ObstructionTest(params)
+    times: list[float] = []
+    states: list[tuple[Any, ...]] = []
+    for scenario in scenarios(params, episodes, seed=0):
+        layers = build_layers(params, vehicle="mpc")
+        controller, command = layers.vehicle, layers.vehicle.command
+        sim = Simulation(params, layers)
+        sim.reset(scenario)
+
+        def timed(world: Any, track: Any, command: Any = command) -> float:
+            start = time.perf_counter()
+            u = command(world, track)
+            times.append((time.perf_counter() - start) * 1e6)
+            targets = obstructs = None
+            if world.vehicle_front < world.ped_x:
+                predicted = track.predicted()[: params.mpc_horizon]
+                targets, obstructs = obstruction.targets(predicted), obstruction.mask(predicted)
+            states.append(
+                (world.veh_s, world.veh_v, world.veh_u, world.veh_desired_speed, targets, obstructs)
+            )
+            return u
+
+        controller.command = timed
+        for _ in range(params.n_steps):
+            if sim.step():
+                break
+    return times, states
+
+
+def reference_step_us(preset: str, states: list[tuple[Any, ...]], samples: int) -> list[float]:
+    """Wall time [us] of the same QPs built and solved the reference code's way."""
+    params = make_params(preset)
+    chosen = np.random.default_rng(0).choice(len(states), size=samples, replace=False)
+    times = []
+    for index in chosen:
+        start = time.perf_counter()
+        solve_reference_qp(params, *states[index], solver="SCS")
+        times.append((time.perf_counter() - start) * 1e6)
+    return times
+
+
+def mpc_episode_ms(episodes: int) -> float:
+    """Mean wall time [ms] of one whole 100-step MPC run_episode call, paper preset."""
+    start = time.perf_counter()
+    for seed in range(episodes):
+        run_episode("paper", vehicle="mpc", seed=seed, options=QUALITATIVE_SCENARIO)
+    return (time.perf_counter() - start) / episodes * 1e3
+
+
 def main() -> None:
     """Print every benchmark's median and its ratio to the target."""
     parser = argparse.ArgumentParser(description=__doc__)
@@ -61,6 +123,8 @@ def main() -> None:
     args = parser.parse_args()
     steps = 5_000 if args.quick else 50_000
     episodes = 50 if args.quick else 500
+    mpc_episodes = 10 if args.quick else 60
+    reference_samples = 5 if args.quick else 40
 
     versions = f"Python {platform.python_version()}, numpy {np.__version__}"
     print(f"vpi_marl {vpi_marl.__version__}, {versions}")
@@ -80,6 +144,27 @@ def main() -> None:
             f"{max(values):.3f}); target {OAC_EPISODE_TARGET_MS} ms: "
             f"{OAC_EPISODE_TARGET_MS / median:.2f}x"
         )
+    for preset in ("paper", "reference"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # fallback warnings
+            ours, states = mpc_steps(preset, mpc_episodes)
+        ours_median = statistics.median(ours)
+        reference = statistics.median(reference_step_us(preset, states, reference_samples))
+        target = MPC_STEP_TARGET_US[preset]
+        print(
+            f"MPC control step, {preset} (N = {make_params(preset).mpc_horizon}): "
+            f"{ours_median:.0f} us median over {len(ours)} steps (p90 "
+            f"{np.percentile(ours, 90):.0f} us); target {target:.0f} us: "
+            f"{target / ours_median:.2f}x; the reference way (CVXPY + SCS, rebuilt each "
+            f"step): {reference / 1e3:.1f} ms median of {reference_samples}, "
+            f"{reference / ours_median:,.0f}x slower"
+        )
+    median, values = median_of(args.repeats, lambda: mpc_episode_ms(mpc_episodes))
+    print(
+        f"run_episode, social force + MPC, paper: {median:.2f} ms per 100-step episode (min "
+        f"{min(values):.2f}, max {max(values):.2f}); target {MPC_EPISODE_TARGET_MS} ms: "
+        f"{MPC_EPISODE_TARGET_MS / median:.2f}x"
+    )
 
 
 if __name__ == "__main__":

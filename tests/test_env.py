@@ -77,6 +77,7 @@ def test_aec_api():
 
 
 def test_render_modes():
+    pytest.importorskip("pygame", reason="render_mode='human' needs the 'human' extra")
     render_test(lambda render_mode: crossing_v0.env(render_mode=render_mode))
 
 

@@ -34,6 +34,7 @@ from vpi_marl.simulation import DEFAULT_LAYERS, build_layers
 #: Every built-in layer: (kind, name) -> the DEFAULT_PLUGINS module that registers it.
 BUILTIN_LAYERS: dict[tuple[str, str], str] = {
     ("predictor", "constant_velocity"): "vpi_marl.layers.constant_velocity",
+    ("predictor", "kalman"): "vpi_marl.layers.kalman",
     ("gap_estimator", "time_gap"): "vpi_marl.layers.time_gap",
     ("pedestrian", "social_force"): "vpi_marl.layers.social_force",
     ("pedestrian", "learned"): "vpi_marl.layers.learned",
@@ -330,7 +331,7 @@ def test_an_ordering_flag_does_not_let_a_plugin_take_a_builtin_name(
         )
     ]
     # The failing hook's other layers of that kind are dropped with it.
-    assert registry.names("predictor") == ["constant_velocity"]
+    assert registry.names("predictor") == ["constant_velocity", "kalman"]
     assert vpi_marl.run_episode(seed=0).metrics["predictor_layer"] == "constant_velocity"
 
 
@@ -538,7 +539,7 @@ def test_an_entry_point_that_fails_to_import_is_reported_and_the_rest_load(
         # built-in.
         entry = registry.resolve("predictor", "good_predictor")
         assert (entry.plugin, entry.distribution) == ("good_plugin", "good-dist")
-        assert registry.names("predictor") == ["constant_velocity", "good_predictor"]
+        assert registry.names("predictor") == ["constant_velocity", "good_predictor", "kalman"]
         entry = registry.resolve("gap_estimator", "shadow_gap")
         assert (entry.plugin, entry.distribution) == ("shadow_plugin", "shadow-dist")
         _assert_builtins_intact()
@@ -619,7 +620,7 @@ def test_an_entry_point_whose_name_is_taken_is_a_load_failure() -> None:
         assert plugins.distribution_of(builtin) == plugins.BUILTIN_DISTRIBUTION
         assert manager.get_plugin("twin_plugin") is first_twin
         assert plugins.distribution_of("twin_plugin") == "first-twin-dist"
-        assert registry.names("predictor") == ["constant_velocity", "twin_predictor"]
+        assert registry.names("predictor") == ["constant_velocity", "kalman", "twin_predictor"]
         entry = registry.resolve("predictor", "twin_predictor")
         assert (entry.plugin, entry.distribution) == ("twin_plugin", "first-twin-dist")
         _assert_builtins_intact()

@@ -1,4 +1,4 @@
-"""The ``vpi-marl`` command: demo, episode, plugins, params."""
+"""The ``vpi-marl`` command: demo, episode, plugins, predictors, params."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from typing import Any
 
 from vpi_marl import registry
 from vpi_marl.params import PRESETS, describe_params, make_params
+from vpi_marl.predictor_eval import evaluate_predictors
 from vpi_marl.runner import run_episode
 
 #: The paper's qualitative example (Sec. VI-A, Fig. 4).
@@ -155,6 +156,41 @@ def cmd_plugins(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_predictors(args: argparse.Namespace) -> int:
+    """Compare every registered predictor: open-loop ADE/FDE and closed loop with MPC."""
+    scores = evaluate_predictors(args.preset, episodes=args.episodes, seed=args.seed)
+    horizon = make_params(args.preset).mpc_horizon
+    print(
+        f"preset {args.preset!r}, {args.episodes} episodes over the paper's grid, seed "
+        f"{args.seed}; ADE/FDE over the MPC horizon ({horizon} steps); closed loop: MPC"
+    )
+    headers = [
+        "predictor",
+        "ADE [m]",
+        "FDE [m]",
+        "predictions",
+        "collision rate",
+        "mean speed [m/s]",
+        "max |a| [m/s^2]",
+        "MPC fallbacks/episode",
+    ]
+    rows = [
+        [
+            s.predictor,
+            s.ade,
+            s.fde,
+            s.predictions,
+            s.collision_rate,
+            s.mean_speed,
+            s.max_abs_accel,
+            s.mpc_infeasible_steps,
+        ]
+        for s in scores
+    ]
+    print(_table(headers, rows))
+    return 0
+
+
 def cmd_params(args: argparse.Namespace) -> int:
     """List every parameter of a preset with its unit."""
     rows = [list(row) for row in describe_params(make_params(args.preset))]
@@ -193,6 +229,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     plugin_list = sub.add_parser("plugins", help="list the registered layers")
     plugin_list.set_defaults(func=cmd_plugins)
+
+    predictors = sub.add_parser("predictors", help="compare every registered predictor")
+    predictors.add_argument("--preset", default="paper", choices=list(PRESETS))
+    predictors.add_argument("--episodes", type=int, default=30, help="episodes (grid cells cycle)")
+    predictors.add_argument("--seed", type=int, default=0)
+    predictors.set_defaults(func=cmd_predictors)
 
     params = sub.add_parser("params", help="list the parameters of a preset")
     params.add_argument("--preset", default="paper", choices=list(PRESETS))

@@ -5,8 +5,8 @@ to a waiting area, judges the gap to the approaching vehicle and crosses a two-l
 the vehicle drives in the near lane and controls its longitudinal speed. Each role is a
 stack of perception, interaction and motion layers chosen by registered name. The roles
 whose interaction layer takes actions (``"learned"``) are the agents; a role with a
-built-in interaction layer (``social_force``; ``vkc``, ``oac``) is simulated inside the
-environment.
+built-in interaction layer (``social_force``; ``vkc``, ``oac``, ``mpc``) is simulated
+inside the environment.
 
 ==================  ===================================================================
 Import              ``from vpi_marl import crossing_v0``
@@ -77,12 +77,14 @@ the vehicle rectangle inflated by R_p) or when both roles are done (the pedestri
 its ``finish`` phase and the vehicle's rear bumper past the pedestrian); all agents are
 truncated at ``time_limit`` (10 s). ``infos[agent]`` carries ``ped_state``, ``gap``,
 ``collided``, ``distance`` and ``min_distance`` (centre to contour) [m], ``t`` [s],
-``ped_done``, ``vehicle_done``, ``vehicle_speed``, ``u``, ``gap_threshold`` and
-``ped_desired_speed``.
+``ped_done``, ``vehicle_done``, ``vehicle_speed``, ``u``, ``gap_threshold``,
+``ped_desired_speed`` and whatever the simulated layers report about the episode so far
+(``mpc_infeasible_steps`` for the MPC).
 
 Arguments: ``preset`` ("paper" or "reference"), ``render_mode`` ("human",
 "rgb_array" or None), the layer names ``pedestrian`` ("learned", "social_force"),
-``vehicle`` ("learned", "vkc", "oac"), ``predictor`` ("constant_velocity"),
+``vehicle`` ("learned", "vkc", "oac", "mpc"), ``predictor`` ("constant_velocity",
+"kalman"),
 ``gap_estimator`` ("time_gap"), ``pedestrian_dynamics`` ("point_mass"),
 ``vehicle_dynamics`` ("longitudinal") or any registered third-party name, ``rewards``
 and any parameter of :class:`vpi_marl.params.Params` by name (``d_safe=2.5``).
@@ -186,6 +188,11 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         self._front_overhang = self.params.front_overhang
         self._rear_overhang = self.params.rear_overhang
         self._ped_radius = self.params.ped_radius
+        self._reporters = [
+            layer
+            for layer in (self.layers.pedestrian, self.layers.vehicle)
+            if hasattr(layer, "episode_metrics")
+        ]
         self._observation_spaces = {
             role: self._observation_space_of(role) for role in self.possible_agents
         }
@@ -369,7 +376,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
     def _info(self, ped_state: str, ped_done: bool, vehicle_done: bool) -> dict[str, Any]:
         sim = self.sim
         w = sim.world
-        return {
+        info = {
             "ped_state": ped_state,
             "gap": sim.gap,
             "collided": sim.collided,
@@ -383,6 +390,9 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             "gap_threshold": w.gap_threshold,
             "ped_desired_speed": w.ped_desired_speed,
         }
+        for layer in self._reporters:
+            info.update(layer.episode_metrics())
+        return info
 
     # -- rendering ---------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

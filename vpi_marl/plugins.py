@@ -26,6 +26,7 @@ DISABLE_AUTOLOAD_ENV = "VPI_MARL_DISABLE_PLUGIN_AUTOLOAD"
 #: Modules whose hook implementations provide the built-in layers.
 DEFAULT_PLUGINS: tuple[str, ...] = (
     "vpi_marl.layers.constant_velocity",
+    "vpi_marl.layers.kalman",
     "vpi_marl.layers.time_gap",
     "vpi_marl.layers.social_force",
     "vpi_marl.layers.controllers",

@@ -149,19 +149,26 @@ class ObservedTrack:
         """The predictor's ``(prediction_steps, 4)`` output for the current step."""
         if self._prediction is None:
             out = self.predictor.predict(self.history[: self.length], self.horizon, self.dt)
-            # One reduction instead of isfinite().all(): the sum of finite values is
-            # finite unless they are absurdly large, which is as wrong as NaN here.
-            if (
-                type(out) is not np.ndarray
-                or out.shape != self._shape
-                or not math.isfinite(np.add.reduce(out, None))
-            ):
-                raise ValueError(
-                    f"predictor {self.name!r} returned {_describe(out)}; expected a finite "
-                    f"float array of shape ({self.horizon}, 4)"
-                )
+            check_prediction(self.name, out, self._shape)
             self._prediction = out
         return self._prediction
+
+
+def check_prediction(name: str, out: Any, shape: tuple[int, int]) -> None:
+    """Raise ValueError unless ``out`` is a finite float array of ``shape``.
+
+    One reduction instead of ``isfinite().all()``: the sum of finite values is finite
+    unless they are absurdly large, which is as wrong as NaN here.
+    """
+    if (
+        type(out) is not np.ndarray
+        or out.shape != shape
+        or not math.isfinite(np.add.reduce(out, None))
+    ):
+        raise ValueError(
+            f"predictor {name!r} returned {_describe(out)}; expected a finite float array "
+            f"of shape {shape}"
+        )
 
 
 def _describe(value: Any) -> str:

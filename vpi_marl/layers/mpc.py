@@ -170,7 +170,10 @@ class ModelPredictiveControl:
         settings = solver.settings
         settings.eps_abs = SOLVER_EPS_ABS
         settings.eps_rel = SOLVER_EPS_REL
-        settings.preconditioner_reuse_on_update = True  # P and G never change
+        # The condensed problem is already well scaled: without PIQP's Ruiz equilibration
+        # it needs about half the iterations, and u0 still matches an interior point
+        # reference (Clarabel) to ~1e-5 (docs/performance.md).
+        settings.preconditioner_iter = 0
         settings.num_threads = 1
         solver.setup(
             problem.hessian,
