@@ -171,8 +171,8 @@ class ModelPredictiveControl:
         settings.eps_abs = SOLVER_EPS_ABS
         settings.eps_rel = SOLVER_EPS_REL
         # The condensed problem is already well scaled: without PIQP's Ruiz equilibration
-        # it needs about half the iterations, and u0 still matches an interior point
-        # reference (Clarabel) to ~1e-5 (docs/performance.md).
+        # it needs about half the iterations, and u0 still matches CVXPY/Clarabel within
+        # 1e-4 (tests/test_mpc.py; the largest difference seen is 6e-5).
         settings.preconditioner_iter = 0
         settings.num_threads = 1
         solver.setup(
