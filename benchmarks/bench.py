@@ -72,8 +72,6 @@ def mpc_steps(preset: str, episodes: int) -> tuple[list[float], list[tuple[Any, 
     for scenario in scenarios(params, episodes, seed=0):
         layers = build_layers(params, vehicle="mpc")
         controller, command = layers.vehicle, layers.vehicle.command
-        sim = Simulation(params, layers)
-        sim.reset(scenario)
 
         def timed(world: Any, track: Any, command: Any = command) -> float:
             start = time.perf_counter()
@@ -88,7 +86,9 @@ def mpc_steps(preset: str, episodes: int) -> tuple[list[float], list[tuple[Any, 
             )
             return u
 
-        controller.command = timed
+        controller.command = timed  # before the simulation binds it
+        sim = Simulation(params, layers)
+        sim.reset(scenario)
         for _ in range(params.n_steps):
             if sim.step():
                 break

@@ -26,7 +26,7 @@ from vpi_marl.layers.controllers import (
     VelocityKeepingControl,
     oac_deceleration,
 )
-from vpi_marl.layers.learned import LearnedPedestrian, LearnedVehicle, phase_of
+from vpi_marl.layers.learned import LearnedPedestrian, LearnedVehicle, PhaseOfPosition
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian, limit_force
 from vpi_marl.layers.social_force import (
     APPROACH,
@@ -775,7 +775,7 @@ def test_no_repulsion_outside_crossing_state():
     ],
 )
 def test_phase_of(y, phase):
-    assert phase_of(y, make_params()) == phase
+    assert PhaseOfPosition(make_params())(y) == phase
 
 
 def test_learned_pedestrian_force():

@@ -185,14 +185,6 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.strict_options = strict_options
         self.sim = Simulation(self.params, self.layers)
         self.obstruction = ObstructionTest(self.params)
-        self._front_overhang = self.params.front_overhang
-        self._rear_overhang = self.params.rear_overhang
-        self._ped_radius = self.params.ped_radius
-        self._reporters = [
-            layer
-            for layer in (self.layers.pedestrian, self.layers.vehicle)
-            if hasattr(layer, "episode_metrics")
-        ]
         self._observation_spaces = {
             role: self._observation_space_of(role) for role in self.possible_agents
         }
@@ -203,6 +195,21 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             role: (space.low.tolist(), space.high.tolist())
             for role, space in self._action_spaces.items()
         }
+        self._reporters = [
+            layer
+            for layer in (self.layers.pedestrian, self.layers.vehicle)
+            if hasattr(layer, "episode_metrics")
+        ]
+        # Constants of the per-step path, looked up once.
+        p = self.params
+        self._front_overhang, self._rear_overhang = p.front_overhang, p.rear_overhang
+        self._ped_radius, self._ped_max_speed, self._dt = p.ped_radius, p.ped_max_speed, p.dt
+        self._prediction_time = p.prediction_steps * p.dt
+        self._pedestrian_learned = PEDESTRIAN in self._learned
+        self._vehicle_learned = VEHICLE in self._learned
+        self._observation_sizes = [
+            (role, self._observation_spaces[role].shape[0]) for role in self.possible_agents
+        ]
         self._rng = np.random.default_rng()
         self._renderer: Renderer | None = None
         self._started = False
@@ -307,7 +314,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
 
     def _checked(self, agent: str, action: Any) -> list[float]:
         space = self._action_spaces[agent]
-        if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == space.shape:
+        if type(action) is np.ndarray and action.shape == space.shape and action.dtype.kind == "f":
             values = action.tolist()
         else:
             try:
@@ -319,58 +326,56 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             if array.size != space.shape[0]:
                 raise ValueError(f"action for {agent!r} has shape {array.shape}; expected {space}")
             values = array.reshape(space.shape).tolist()
-        if not all(map(math.isfinite, values)):
-            raise ValueError(f"action for {agent!r} = {action!r} is not finite; expected {space}")
         low, high = self._action_bounds[agent]
-        return [
-            lo if value < lo else (hi if value > hi else value)
-            for value, lo, hi in zip(values, low, high, strict=True)
-        ]
+        clipped = []
+        for value, lo, hi in zip(values, low, high):  # noqa: B905 (same length by the checks)
+            if not math.isfinite(value):
+                raise ValueError(
+                    f"action for {agent!r} = {action!r} is not finite; expected {space}"
+                )
+            clipped.append(lo if value < lo else (hi if value > hi else value))
+        return clipped
 
     # -- observations and infos --------------------------------------------------------
     def _observations(self) -> dict[str, np.ndarray]:
         w = self.sim.world
-        out: dict[str, np.ndarray] = {}
         front = w.veh_s + self._front_overhang
-        rear = w.veh_s - self._rear_overhang
-        if PEDESTRIAN in self._learned:
-            gap = min(max(self.sim.gap, -GAP_OBS_CAP), GAP_OBS_CAP)
-            out[PEDESTRIAN] = np.array(
-                [
-                    w.ped_x,
-                    w.ped_y,
-                    w.ped_vx,
-                    w.ped_vy,
-                    min(w.ped_desired_speed, self.params.ped_max_speed),
-                    front - w.ped_x,
-                    rear - w.ped_x,
-                    w.veh_v,
-                    w.veh_u,
-                    gap,
-                ],
-                dtype=np.float32,
+        values: list[float] = []
+        if self._pedestrian_learned:
+            values += (
+                w.ped_x,
+                w.ped_y,
+                w.ped_vx,
+                w.ped_vy,
+                min(w.ped_desired_speed, self._ped_max_speed),
+                front - w.ped_x,
+                w.veh_s - self._rear_overhang - w.ped_x,
+                w.veh_v,
+                w.veh_u,
+                min(max(self.sim.gap, -GAP_OBS_CAP), GAP_OBS_CAP),
             )
-        if VEHICLE in self._learned:
-            obstructed, time_to, gap_to = 0.0, self.params.prediction_steps * self.params.dt, 0.0
+        if self._vehicle_learned:
             hit = self.obstruction.first(self.sim.track)
-            if hit is not None:
-                obstructed, time_to, gap_to = 1.0, hit[0] * self.params.dt, hit[1] - front
-            out[VEHICLE] = np.array(
-                [
-                    -front,
-                    w.veh_v,
-                    w.veh_desired_speed,
-                    w.veh_u,
-                    w.ped_x - front,
-                    w.ped_y,
-                    w.ped_vx,
-                    w.ped_vy,
-                    obstructed,
-                    time_to,
-                    gap_to,
-                ],
-                dtype=np.float32,
+            values += (
+                -front,
+                w.veh_v,
+                w.veh_desired_speed,
+                w.veh_u,
+                w.ped_x - front,
+                w.ped_y,
+                w.ped_vx,
+                w.ped_vy,
+                0.0 if hit is None else 1.0,
+                self._prediction_time if hit is None else hit[0] * self._dt,
+                0.0 if hit is None else hit[1] - front,
             )
+        # One float32 array for both roles, handed out as views: one allocation a step.
+        flat = np.array(values, dtype=np.float32)
+        out = {}
+        start = 0
+        for agent, size in self._observation_sizes:
+            out[agent] = flat[start : start + size]
+            start += size
         return out
 
     def _info(self, ped_state: str, ped_done: bool, vehicle_done: bool) -> dict[str, Any]:

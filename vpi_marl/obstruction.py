@@ -51,11 +51,18 @@ class ObstructionTest:
             r = vx if self.use_velocity_x else self.radius
             if y + r > 0.0 and y - r < self.lane_width:
                 return 0, x - r
+        # A Python scan of one column beats the vectorised mask here: it stops at the
+        # first hit, and a handful of numpy calls on 30 rows costs more than the loop.
         predicted = track.predicted()
-        hits = self.mask(predicted)
-        n = int(hits.argmax())
-        if not hits[n]:
+        ys = predicted[:, 1].tolist()
+        lane_width = self.lane_width
+        if self.use_velocity_x:
+            for n, (y, r) in enumerate(zip(ys, predicted[:, 2].tolist(), strict=True)):
+                if y + r > 0.0 and y - r < lane_width:
+                    return n + 1, float(predicted[n, 0]) - r
             return None
-        row = predicted[n]
-        r = float(row[2]) if self.use_velocity_x else self.radius
-        return n + 1, float(row[0]) - r
+        r = self.radius
+        for n, y in enumerate(ys):
+            if y + r > 0.0 and y - r < lane_width:
+                return n + 1, float(predicted[n, 0]) - r
+        return None

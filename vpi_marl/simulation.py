@@ -235,6 +235,16 @@ class Simulation:
         self.distance = math.inf
         self.collided = False
         self._s0 = 0.0
+        # Farther than R_p * sqrt(2) from the rectangle the centre cannot be inside the
+        # box inflated by R_p, so the collision test is skipped.
+        self._collision_reach = params.ped_radius * math.sqrt(2.0)
+        # Bound once: the layers never change for a simulation.
+        self._force = layers.pedestrian.force
+        self._command = layers.vehicle.command
+        self._limit = layers.vehicle_dynamics.limit
+        self._advance_pedestrian = layers.pedestrian_dynamics.advance
+        self._advance_vehicle = layers.vehicle_dynamics.advance
+        self._estimate_gap = layers.gap_estimator.estimate
 
     def reset(self, scenario: Scenario) -> None:
         """Place both agents for ``scenario`` and reset every layer."""
@@ -276,12 +286,14 @@ class Simulation:
         stats = self.stats
         gap = self.gap
         state_before = layers.pedestrian.state
-        fx, fy = layers.pedestrian.force(w, gap)
-        u = layers.vehicle_dynamics.limit(w, layers.vehicle.command(w, self.track))
+        fx, fy = self._force(w, gap)
+        u = self._limit(w, self._command(w, self.track))
         stats.steps += 1
         state = layers.pedestrian.state
-        collided = (not p.collision_only_while_crossing or state_before == CROSS) and (
-            inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
+        collided = (
+            self.distance < self._collision_reach
+            and (not p.collision_only_while_crossing or state_before == CROSS)
+            and inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
         )
         t_row = w.t if collided else (w.k + 1) * p.dt
         if state == CROSS and stats.crossing_start_time is None:
@@ -291,12 +303,12 @@ class Simulation:
             if self.record:
                 self._record(t_row, state, u, gap)
             return True
-        layers.pedestrian_dynamics.advance(w, fx, fy)
-        layers.vehicle_dynamics.advance(w, u)
+        self._advance_pedestrian(w, fx, fy)
+        self._advance_vehicle(w, u)
         w.k += 1
         w.t = t_row
         self.track.observe(w)
-        self.gap = layers.gap_estimator.estimate(w)
+        self.gap = self._estimate_gap(w)
         stats.moves += 1
         distance = self.distance = self._distance()
         if distance < stats.min_distance:

@@ -3,7 +3,7 @@
 * ``learned`` pedestrian: the action is a desired velocity ``[vx, vy]`` [m/s] in
   ``[-v_p,max, v_p,max]^2``; the layer turns it into the relaxation force
   ``k_des (v_cmd - v_p)``, and the motion layer enforces the speed and acceleration
-  limits. Its :attr:`state` is the phase read off the position (see :func:`phase_of`).
+  limits. Its :attr:`state` is the phase read off the position (:class:`PhaseOfPosition`).
 * ``learned`` vehicle: the action is an acceleration command ``[u]`` [m/s^2] in
   ``[u_min, u_max]``; the vehicle motion layer applies the same rate and speed limits as
   to VKC and OAC.
@@ -21,19 +21,26 @@ from vpi_marl.protocols import PredictionFeed
 from vpi_marl.world import World
 
 
-def phase_of(ped_y: float, params: Params) -> str:
-    """The crossing phase of a pedestrian at ``ped_y`` without a state machine.
+class PhaseOfPosition:
+    """The crossing phase of a pedestrian at ``y`` without a state machine.
 
     ``approach`` before the waiting area, ``wait`` from it to the road edge, ``cross`` on
     the road, ``finish`` within ``finish_tolerance`` of the far edge or beyond.
     """
-    if ped_y > params.road_width - params.finish_tolerance:
-        return FINISH
-    if ped_y >= 0.0:
-        return CROSS
-    if ped_y > params.wait_y - params.wait_tolerance:
-        return WAIT
-    return APPROACH
+
+    def __init__(self, params: Params) -> None:
+        self.finish_from = params.road_width - params.finish_tolerance
+        self.wait_from = params.wait_y - params.wait_tolerance
+
+    def __call__(self, y: float) -> str:
+        """The phase at lateral position ``y`` [m]."""
+        if y > self.finish_from:
+            return FINISH
+        if y >= 0.0:
+            return CROSS
+        if y > self.wait_from:
+            return WAIT
+        return APPROACH
 
 
 class LearnedPedestrian:
@@ -45,13 +52,14 @@ class LearnedPedestrian:
         self.action_space = gymnasium.spaces.Box(-limit, limit, shape=(2,), dtype=np.float32)
         self.k_des = params.k_des
         self.world = World(params)
+        self.phase_of = PhaseOfPosition(params)
         self.vx_cmd = 0.0
         self.vy_cmd = 0.0
 
     @property
     def state(self) -> str:
-        """The phase of the current position (:func:`phase_of`)."""
-        return phase_of(self.world.ped_y, self.params)
+        """The phase of the current position (:class:`PhaseOfPosition`)."""
+        return self.phase_of(self.world.ped_y)
 
     def set_action(self, action: list[float]) -> None:
         """Store the desired velocity for the next step."""
