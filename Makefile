@@ -41,7 +41,7 @@ unit: dev
 
 test: lint typecheck unit
 
-bench: install
+bench: dev
 	$(BIN)/python benchmarks/bench.py
 
 clean:

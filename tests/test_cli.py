@@ -13,8 +13,10 @@ def test_demo_prints_one_row_per_controller_and_preset(capsys):
     assert main(["demo"]) == 0
     out = capsys.readouterr().out
     assert "preset 'paper'" in out and "preset 'reference'" in out
-    rows = [line.split() for line in out.splitlines() if line.split()[:1] in (["vkc"], ["oac"])]
-    assert len(rows) == 4
+    names = (["vkc"], ["oac"], ["mpc"])
+    rows = [line.split() for line in out.splitlines() if line.split()[:1] in names]
+    assert len(rows) == 6
+    assert all(row[1] == "no" for row in rows)  # no collision in the paper's example
     assert "crossing starts [s]" in out
 
 

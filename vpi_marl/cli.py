@@ -29,7 +29,8 @@ def _format(value: Any) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):
-        return "inf" if math.isinf(value) else f"{value:.2f}"
+        text = "inf" if math.isinf(value) else f"{value:.2f}"
+        return "0.00" if text == "-0.00" else text
     return str(value)
 
 
