@@ -240,3 +240,14 @@ def test_invalid_render_mode_and_unknown_layer_are_errors():
         crossing_v0.parallel_env(predictor="oracle")
     with pytest.raises(ValueError, match="lane_width = -1"):
         crossing_v0.parallel_env(lane_width=-1)
+
+
+def test_mpc_fallback_count_is_in_the_infos():
+    env = crossing_v0.parallel_env(vehicle="mpc")
+    _, infos = env.reset(seed=0, options={"d_front": 11.5, "vehicle_speed": 10.0})
+    assert infos["pedestrian"]["mpc_infeasible_steps"] == 0
+    counts = []
+    while env.agents:
+        _, _, _, _, infos = env.step({"pedestrian": [0.0, 1.5]})
+        counts.append(infos["pedestrian"]["mpc_infeasible_steps"])
+    assert counts == sorted(counts) and counts[-1] > 0  # too close to stop: it falls back

@@ -9,7 +9,7 @@ plugin manager. Factories are called as ``factory(params)`` with the resolved
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import gymnasium
 import numpy as np
@@ -120,3 +120,11 @@ class ActionDriven(Protocol):
 
     def set_action(self, action: list[float]) -> None:
         """Use ``action`` in the next step: finite floats, already clipped to the space."""
+
+
+class EpisodeReporter(Protocol):
+    """Optional for interaction layers: numbers to add to the episode metrics and infos."""
+
+    def episode_metrics(self) -> dict[str, Any]:
+        """Flat ``{name: value}`` about the episode so far (e.g. ``mpc_infeasible_steps``)."""
+        ...
