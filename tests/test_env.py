@@ -251,3 +251,15 @@ def test_mpc_fallback_count_is_in_the_infos():
         _, _, _, _, infos = env.step({"pedestrian": [0.0, 1.5]})
         counts.append(infos["pedestrian"]["mpc_infeasible_steps"])
     assert counts == sorted(counts) and counts[-1] > 0  # too close to stop: it falls back
+
+
+def test_global_state_for_centralised_critics():
+    env = crossing_v0.parallel_env(vehicle="oac")
+    env.reset(seed=0, options={"d_front": 21.5, "vehicle_speed": 8.0, "gap_threshold": 3.0})
+    state = env.state()
+    assert env.state_space.contains(state)
+    assert state[6] == pytest.approx(21.5) and state[7] == pytest.approx(8.0)
+    assert state[5] == pytest.approx(3.0) and state[-1] == 0.0
+    env.step({"pedestrian": [0.0, 1.0]})
+    assert env.state()[-1] == pytest.approx(0.1)
+    assert env.state_space.contains(env.state())

@@ -93,6 +93,10 @@ and any parameter of :class:`vpi_marl.params.Params` by name (``d_safe=2.5``).
 in the paper. Unknown option keys raise ``ValueError`` (``strict_options=False`` turns
 that into a warning, for tools that pass extra options).
 
+``state()`` returns the global state for centralised critics (``state_space``): both
+agents' positions and speeds, the pedestrian's desired speed and gap threshold, the
+vehicle's desired speed and command, and the time.
+
 Version history: v0, the first release.
 """
 
@@ -195,6 +199,12 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             role: (space.low.tolist(), space.high.tolist())
             for role, space in self._action_spaces.items()
         }
+        p = self.params
+        inf, vp = math.inf, p.ped_max_speed
+        self._state_space = _box(
+            [-inf, -inf, -vp, -vp, 0.0, -GAP_OBS_CAP, -inf, p.v_min, 0.0, p.u_min, 0.0],
+            [inf, inf, vp, vp, vp, GAP_OBS_CAP, inf, p.v_max, p.v_max, p.u_max, p.time_limit],
+        )
         self._reporters = [
             layer
             for layer in (self.layers.pedestrian, self.layers.vehicle)
@@ -227,6 +237,37 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         return _box(
             [-inf, p.v_min, 0.0, p.u_min, -inf, -inf, -vp, -vp, 0.0, 0.0, -inf],
             [inf, p.v_max, p.v_max, p.u_max, inf, inf, vp, vp, 1.0, horizon, inf],
+        )
+
+    @property
+    def state_space(self) -> gymnasium.spaces.Box:
+        """The space of :meth:`state`."""
+        return self._state_space
+
+    def state(self) -> np.ndarray:
+        """The global state, for centralised critics (float32).
+
+        ``[x_p, y_p, vx_p, vy_p, v0, tau_gap, d_front, v, v_0,veh, u, t]``: the pedestrian's
+        position [m], velocity [m/s], desired speed [m/s] and gap threshold [s] (clipped to
+        +-100), the vehicle's front bumper to crossing line [m], speed, desired speed
+        [m/s], last applied command [m/s^2], and the time [s].
+        """
+        w = self.sim.world
+        return np.array(
+            [
+                w.ped_x,
+                w.ped_y,
+                w.ped_vx,
+                w.ped_vy,
+                min(w.ped_desired_speed, self._ped_max_speed),
+                min(max(w.gap_threshold, -GAP_OBS_CAP), GAP_OBS_CAP),
+                -(w.veh_s + self._front_overhang),
+                w.veh_v,
+                w.veh_desired_speed,
+                w.veh_u,
+                w.t,
+            ],
+            dtype=np.float32,
         )
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
