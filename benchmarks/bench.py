@@ -15,6 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from reference_mpc import solve_reference_qp
 
 import vpi_marl
 from vpi_marl import crossing_v0, run_episode
@@ -22,7 +23,6 @@ from vpi_marl.cli import QUALITATIVE_SCENARIO
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import make_params
 from vpi_marl.predictor_eval import scenarios
-from vpi_marl.reference_mpc import solve_reference_qp
 from vpi_marl.simulation import Simulation, build_layers
 
 ENV_STEPS_TARGET = 50_000.0  # [steps/s], parallel env with both roles learned

@@ -34,8 +34,8 @@ def test_episode_json_matches_run_episode(capsys, tmp_path):
 
 
 def test_episode_set_overrides_a_parameter(capsys):
-    assert main(["episode", "--seed", "1", "--set", "d_safe=1.5", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["steps"] >= 1
+    assert main(["episode", "--seed", "1", "--set", "time_limit=1.5", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["steps"] == 15
 
 
 @pytest.mark.parametrize(
@@ -45,6 +45,8 @@ def test_episode_set_overrides_a_parameter(capsys):
         (["episode", "--set", "d_saf=1"], "did you mean 'd_safe'"),
         (["episode", "--set", "d_safe"], "expected NAME=VALUE"),
         (["episode", "--speed", "99"], "vehicle_speed"),
+        (["episode", "--set", "d_front_grid=1"], "d_front_grid = 1: expected a list"),
+        (["episode", "--trajectory", "/nonexistent/dir/out.json"], "No such file"),
     ],
 )
 def test_bad_input_exits_2_with_a_clear_message(argv, message, capsys):

@@ -16,9 +16,11 @@ from vpi_marl import crossing_v0, run_episode
 
 digest = hashlib.sha256()
 for seed in range(4):
-    for vehicle in ("vkc", "oac"):
+    for vehicle in ("vkc", "oac", "mpc"):
         result = run_episode(vehicle=vehicle, seed=seed, record=True)
         digest.update(json.dumps(result.trajectory).encode())
+    result = run_episode(vehicle="oac", predictor="kalman", seed=seed, record=True)
+    digest.update(json.dumps(result.trajectory).encode())
 env = crossing_v0.parallel_env()
 for seed in range(3):
     obs, _ = env.reset(seed=seed)

@@ -168,6 +168,8 @@ def test_unknown_reset_option_is_an_error_unless_lenient():
         ([np.nan, 1.0], "not finite"),
         ([np.inf, 1.0], "not finite"),
         ([1.0, 1.0, 1.0], "shape"),
+        ([[1.0], [1.0]], "shape"),
+        ([[1.0, 1.0]], "shape"),
         ("fast", "not numeric"),
     ],
 )
@@ -263,3 +265,16 @@ def test_global_state_for_centralised_critics():
     env.step({"pedestrian": [0.0, 1.0]})
     assert env.state()[-1] == pytest.approx(0.1)
     assert env.state_space.contains(env.state())
+
+
+def test_no_proximity_penalty_for_a_pedestrian_waiting_at_the_kerb():
+    env = crossing_v0.parallel_env(pedestrian="social_force", d_safe=3.0)
+    env.reset(seed=0, options={"d_front": 11.5, "vehicle_speed": 8.0, "gap_threshold": 99.0})
+    distances, rewards = [], []
+    while env.agents:
+        _, reward, _, _, infos = env.step({"vehicle": [0.0]})
+        distances.append(infos["vehicle"]["distance"])
+        rewards.append(reward["vehicle"])
+    passing = [r for d, r in zip(distances, rewards, strict=True) if d < 1.5]
+    assert passing, "the vehicle never passed the waiting pedestrian"
+    assert max(passing) > -0.2  # speed tracking and smoothness only, no proximity term

@@ -396,8 +396,17 @@ def test_vehicle_stopped_stays_stopped():
 # ---------------------------------------------------------------------------------------
 
 
-def test_pi_law_accumulates_integral():
-    params = make_params()
+def test_pi_law_sums_the_errors_as_printed_in_eq_10():
+    law = PIVelocityLaw(make_params("paper"))
+    world = make_world(make_params(), veh_desired_speed=10.0, veh_v=8.0)
+    # I(k) = sum of (v_0,veh - v), the current step included: I = 2, then 3
+    assert law(world) == close(1.0 * 2.0 + 0.1 * 2.0)
+    world.veh_v = 9.0
+    assert law(world) == close(1.0 * 1.0 + 0.1 * (2.0 + 1.0))
+
+
+def test_pi_law_accumulates_integral_with_dt_in_the_reference_preset():
+    params = make_params("reference")
     law = PIVelocityLaw(params)
     world = make_world(params, veh_desired_speed=10.0, veh_v=8.0)
     # step 1: e = 2, I = 0.2, u = 1.0 * 2 + 0.1 * 0.2
@@ -419,10 +428,11 @@ def test_vkc_is_the_pi_law():
     world = make_world(params, veh_desired_speed=6.0, veh_v=4.0, veh_s=-10.0, ped_y=1.0)
     feed = FakeFeed([0.0, 1.0, 0.0, 1.4], [[0.0, 1.0, 0.0, 1.4]])
     controller.reset(world)
-    assert controller.command(world, feed) == close(2.0 + 0.1 * 0.2)
-    assert controller.command(world, feed) == close(2.0 + 0.1 * 0.4)
+    # paper preset: I = 2, then 4 (eq. 10's sum of errors)
+    assert controller.command(world, feed) == close(2.0 + 0.1 * 2.0)
+    assert controller.command(world, feed) == close(2.0 + 0.1 * 4.0)
     controller.reset(world)
-    assert controller.command(world, feed) == close(2.0 + 0.1 * 0.2)
+    assert controller.command(world, feed) == close(2.0 + 0.1 * 2.0)
 
 
 # ---------------------------------------------------------------------------------------
@@ -482,14 +492,14 @@ def test_oac_u_min_when_too_close():
 def test_oac_falls_back_to_pi_without_obstruction():
     controller, world = _oac(veh_desired_speed=12.0)
     feed = FakeFeed([0.0, -2.0, 0.0, 1.0], [[0.0, -1.0, 0.0, 1.0], [0.0, -0.3, 0.0, 1.0]])
-    assert controller.command(world, feed) == close(2.0 + 0.1 * (2.0 * 0.1))
+    assert controller.command(world, feed) == close(2.0 + 0.1 * 2.0)  # paper: I = 2
 
 
 def test_oac_ignores_prediction_once_front_reaches_pedestrian_x():
     # front = -3.5 + 3.5 = 0 = x_p: the prediction is not used, PI law instead
     controller, world = _oac(veh_s=-3.5, veh_desired_speed=12.0)
     feed = FakeFeed([0.0, -0.5, 0.0, 1.0], PREDICTION)
-    assert controller.command(world, feed) == close(2.0 + 0.1 * 0.2)
+    assert controller.command(world, feed) == close(2.0 + 0.1 * 2.0)
 
 
 def test_oac_paper_ignores_current_state():
@@ -634,12 +644,12 @@ def _to_cross(model, world):
         (-0.01, WAIT),
         (-0.99, WAIT),
         (-1.0, APPROACH),
-        (0.0, APPROACH),
+        (0.0, WAIT),  # past the waiting area: still "reached" (one-sided test)
         (-2.0, APPROACH),
     ],
 )
 def test_approach_to_wait(y, state):
-    # InsideWait(): |y - (-0.5)| < 0.5
+    # InsideWait(): y > -0.5 - 0.5
     model, world = _model(ped_y=y, veh_s=-100.0)
     model.force(world, math.inf)
     assert model.state == state
@@ -690,11 +700,22 @@ def test_at_most_one_transition_per_step():
 
 
 @pytest.mark.parametrize(
+    ("y", "state"), [(3.48, FINISH), (6.85, FINISH), (3.46, CROSS), (1.0, CROSS)]
+)
+def test_cross_to_finish_when_the_body_leaves_the_vehicle_lane(y, state):
+    # the paper: leaves the vehicle's lane, y >= 3.2 + 0.27
+    model, world = _model(ped_y=y, veh_s=-100.0, veh_v=0.0)
+    _to_cross(model, world)
+    model.force(world, math.inf)
+    assert model.state == state
+
+
+@pytest.mark.parametrize(
     ("y", "state"), [(5.95, FINISH), (6.85, FINISH), (5.8, CROSS), (3.0, CROSS)]
 )
-def test_cross_to_finish(y, state):
-    # leaves the lane: |y - 6.4| < 0.5
-    model, world = _model(ped_y=y, veh_s=-100.0, veh_v=0.0)
+def test_cross_to_finish_at_the_far_road_edge_in_the_reference_preset(y, state):
+    # the reference code: |y - 6.4| < 0.5
+    model, world = _model(ped_y=y, veh_s=-100.0, veh_v=0.0, params=make_params("reference"))
     _to_cross(model, world)
     model.force(world, math.inf)
     assert model.state == state
@@ -769,13 +790,18 @@ def test_no_repulsion_outside_crossing_state():
         (-0.1, WAIT),
         (0.0, CROSS),
         (3.0, CROSS),
-        (5.89, CROSS),
-        (5.91, FINISH),  # beyond 6.4 - 0.5
+        (3.46, CROSS),
+        (3.47, FINISH),  # the body has left the lane: 3.2 + 0.27
         (10.0, FINISH),
     ],
 )
 def test_phase_of(y, phase):
     assert PhaseOfPosition(make_params())(y) == phase
+
+
+@pytest.mark.parametrize(("y", "phase"), [(5.89, CROSS), (5.91, FINISH)])
+def test_phase_of_with_the_reference_finish_rule(y, phase):
+    assert PhaseOfPosition(make_params("reference"))(y) == phase
 
 
 def test_learned_pedestrian_force():
@@ -961,6 +987,8 @@ def test_reference_preset_differences():
         "obstruction_radius",
         "obstruction_includes_current",
         "collision_only_while_crossing",
+        "finish_rule",
+        "integral_includes_dt",
     }
     same = {f.name for f in dataclasses.fields(Params)} - differing
     assert {n: getattr(ref, n) for n in same} == {n: getattr(paper, n) for n in same}

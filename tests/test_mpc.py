@@ -11,6 +11,7 @@ PIQP solution must agree on u(k) to 1e-4, and on infeasibility.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import re
 import types
@@ -23,9 +24,9 @@ import piqp
 import pytest
 
 from vpi_marl import hookimpl, make_params, plugins, run_episode
+from vpi_marl.cli import QUALITATIVE_SCENARIO
 from vpi_marl.layers.mpc import ModelPredictiveControl
 from vpi_marl.params import Params
-from vpi_marl.reference_mpc import solve_reference_qp
 from vpi_marl.simulation import Simulation, build_layers, sample_scenario
 from vpi_marl.world import World
 
@@ -48,12 +49,7 @@ INFEASIBLE_PER_PRESET = 25
 DEGENERATE_MARGIN = 1e-4
 
 #: The paper's qualitative example (Sec. VI): d_front,0, speed, tau_gap, v0.
-QUALITATIVE = {
-    "d_front": 16.5,
-    "vehicle_speed": 10.0,
-    "gap_threshold": 4.27,
-    "ped_desired_speed": 1.59,
-}
+QUALITATIVE = QUALITATIVE_SCENARIO
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "reference_mpc.json").read_text())
 
@@ -691,8 +687,17 @@ def test_mpc_horizon_beyond_the_prediction_is_rejected_by_the_controller():
     ModelPredictiveControl(make_params("paper", mpc_horizon=40, prediction_steps=40))
 
 
+def _benchmark_module(name):
+    path = Path(__file__).parent.parent / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_the_benchmarks_reference_formulation_agrees_with_the_oracle(random_cases):
-    """vpi_marl.reference_mpc (the reference code's way, used by make bench)."""
+    """benchmarks/reference_mpc.py (the reference code's way, used by make bench)."""
+    solve_reference_qp = _benchmark_module("reference_mpc").solve_reference_qp
     _, p, feasible, infeasible = random_cases
     n_h = p.mpc_horizon
 

@@ -20,6 +20,7 @@ def test_scenarios_cycle_through_the_paper_grid_with_seeded_draws():
         cases[0].vehicle_speed,
     )
     assert cases == scenarios(params, 31, seed=3)
+    assert len({c.d_front for c in cases[:6]}) >= 3  # a short run still spreads out
     assert cases[0].gap_threshold != scenarios(params, 1, seed=4)[0].gap_threshold
     with pytest.raises(ValueError, match="episodes = 0"):
         scenarios(params, 0, seed=0)
@@ -65,7 +66,9 @@ def test_a_broken_predictor_is_named():
             return np.zeros((horizon, 3))
 
     params = make_params("paper")
-    with pytest.raises(ValueError, match=r"predictor 'broken' returned an array of shape"):
+    with pytest.raises(
+        ValueError, match=r"predictor 'broken' returned a float64 array of shape \(30, 3\)"
+    ):
         displacement_errors(params, "broken", Broken(), np.zeros((30, 4)))
 
 

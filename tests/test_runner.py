@@ -6,6 +6,7 @@ import pytest
 
 from vpi_marl import run_episode
 from vpi_marl.cli import QUALITATIVE_SCENARIO
+from vpi_marl.params import make_params
 
 METRIC_KEYS = {
     "collided",
@@ -40,12 +41,27 @@ def test_vkc_keeps_its_speed(preset):
 
 
 def test_paper_oac_yields_in_the_qualitative_scenario():
-    """OAC stops; the pedestrian then crosses in front of it at about 2.2 s."""
-    m = run_episode("paper", vehicle="oac", options=QUALITATIVE_SCENARIO).metrics
-    assert not m["collided"]
+    """OAC brakes to a stop before the line; the pedestrian crosses in front of it."""
+    p = make_params("paper")
+    result = run_episode("paper", vehicle="oac", options=QUALITATIVE_SCENARIO, record=True)
+    m = result.metrics
+    assert not m["collided"] and m["final_ped_state"] == "finish"
     assert m["min_vehicle_speed"] == pytest.approx(0.0, abs=1e-9)
-    assert m["crossing_start_time"] == pytest.approx(2.2, abs=0.25)
-    assert m["final_ped_state"] == "finish"
+    in_lane = [r for r in result.trajectory if 0.0 < r["ped"][1] < p.lane_width]
+    assert in_lane and all(r["veh"][0] + p.front_overhang < 0.0 for r in in_lane)
+
+
+def test_zero_pedestrian_radius_still_collides():
+    options = {"d_front": 15.0, "vehicle_speed": 6.0, "gap_threshold": -1.0}
+    options["ped_desired_speed"] = 1.4
+    m = run_episode(vehicle="vkc", ped_radius=0.0, options=options).metrics
+    assert m["collided"] and m["min_distance"] == 0.0
+
+
+def test_sampled_walking_speeds_stay_within_the_limit():
+    for seed in range(200):
+        v0 = run_episode(vehicle="vkc", seed=seed, ped_speed_std=1.0, time_limit=0.1).metrics
+        assert 0.0 < v0["ped_desired_speed"] <= 2.5
 
 
 def test_vkc_collides_at_high_speed_when_the_pedestrian_accepts_a_short_gap():
@@ -108,6 +124,8 @@ def test_crossing_start_time_is_none_when_the_pedestrian_never_crosses():
         ({"d_safe": -1.0}, "d_safe = -1.0"),
         ({"dt": 0.0}, "dt = 0.0"),
         ({"lane_widht": 3.0}, "did you mean 'lane_width'"),
+        ({"ped_speed_mean": 3.0}, "ped_speed_mean = 3.0 exceeds ped_max_speed"),
+        ({"d_front_grid": 11.5}, "d_front_grid = 11.5: expected a list"),
         ({"preset": "papers"}, "preset = 'papers'"),
     ],
 )

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -50,13 +51,23 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 
 
 def built_in_controllers() -> list[str]:
-    """Every registered vehicle controller that does not take RL actions."""
+    """Every registered vehicle controller that does not take RL actions.
+
+    A class factory is judged by its methods; any other factory is built once, and one
+    that fails to build is left out (with a warning) rather than failing the demo.
+    """
     params = make_params("paper")
-    return [
-        name
-        for name, entry in registry.layers()["vehicle"].items()
-        if not hasattr(entry.factory(params), "set_action")
-    ]
+    names = []
+    for name, entry in sorted(registry.layers()["vehicle"].items()):
+        factory = entry.factory
+        try:
+            layer = factory if isinstance(factory, type) else factory(params)
+        except Exception as error:  # a third party's broken factory must not stop the demo
+            warnings.warn(f"vehicle {name!r} left out: {error}", RuntimeWarning, stacklevel=2)
+            continue
+        if not hasattr(layer, "set_action"):
+            names.append(name)
+    return names
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -75,7 +86,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     ]
     for preset in presets:
         rows = []
-        for controller in sorted(built_in_controllers()):
+        for controller in built_in_controllers():
             m = run_episode(preset, vehicle=controller, options=QUALITATIVE_SCENARIO).metrics
             rows.append(
                 [
@@ -248,7 +259,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except ValueError as error:
+    except (ValueError, OSError) as error:
         print(f"vpi-marl: error: {error}", file=sys.stderr)
         return 2
 

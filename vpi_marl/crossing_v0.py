@@ -22,7 +22,8 @@ y across it (the road is ``0 <= y <= num_lanes * lane_width``, the vehicle's lan
 ``0 <= y <= lane_width``, the pedestrian starts at y = ``ped_start_y`` < 0).
 
 Actions (float32 Box). Finite out-of-range actions are clipped to the space; NaN,
-infinite or wrongly shaped actions raise ``ValueError``.
+infinite, non-numeric or wrongly shaped actions raise ``ValueError`` (a scalar is
+accepted for the vehicle's ``(1,)`` space).
 
 =========  =====  ====================================================  ==========
 agent      index  meaning                                               unit
@@ -114,6 +115,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from vpi_marl.layers.social_force import FINISH
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import make_params
+from vpi_marl.protocols import ActionDriven
 from vpi_marl.rendering import Renderer
 from vpi_marl.rewards import CrossingRewards, RewardFunction
 from vpi_marl.simulation import OPTION_KEYS, Simulation, build_layers, sample_scenario
@@ -172,10 +174,8 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             pedestrian_dynamics=pedestrian_dynamics,
             vehicle_dynamics=vehicle_dynamics,
         )
-        self._learned = {
-            role: layer
-            for role in ROLES
-            if hasattr(layer := getattr(self.layers, role), "set_action")
+        self._learned: dict[str, ActionDriven] = {
+            role: getattr(self.layers, role) for role in self.layers.learned_roles()
         }
         if not self._learned:
             raise ValueError(
@@ -199,17 +199,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             role: (space.low.tolist(), space.high.tolist())
             for role, space in self._action_spaces.items()
         }
-        p = self.params
-        inf, vp = math.inf, p.ped_max_speed
-        self._state_space = _box(
-            [-inf, -inf, -vp, -vp, 0.0, -GAP_OBS_CAP, -inf, p.v_min, 0.0, p.u_min, 0.0],
-            [inf, inf, vp, vp, vp, GAP_OBS_CAP, inf, p.v_max, p.v_max, p.u_max, p.time_limit],
-        )
-        self._reporters = [
-            layer
-            for layer in (self.layers.pedestrian, self.layers.vehicle)
-            if hasattr(layer, "episode_metrics")
-        ]
+        self._state_space = self._global_state_space()
         # Constants of the per-step path, looked up once.
         p = self.params
         self._front_overhang, self._rear_overhang = p.front_overhang, p.rear_overhang
@@ -268,6 +258,14 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
                 w.t,
             ],
             dtype=np.float32,
+        )
+
+    def _global_state_space(self) -> gymnasium.spaces.Box:
+        p = self.params
+        inf, vp = math.inf, p.ped_max_speed
+        return _box(
+            [-inf, -inf, -vp, -vp, 0.0, -GAP_OBS_CAP, -inf, p.v_min, 0.0, p.u_min, 0.0],
+            [inf, inf, vp, vp, vp, GAP_OBS_CAP, inf, p.v_max, p.v_max, p.u_max, p.time_limit],
         )
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -364,7 +362,8 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
                 raise ValueError(
                     f"action for {agent!r} = {action!r} is not numeric; expected {space}"
                 ) from error
-            if array.size != space.shape[0]:
+            scalar_for_one = array.shape == () and space.shape == (1,)
+            if array.shape != space.shape and not scalar_for_one:
                 raise ValueError(f"action for {agent!r} has shape {array.shape}; expected {space}")
             values = array.reshape(space.shape).tolist()
         low, high = self._action_bounds[agent]
@@ -436,8 +435,8 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             "gap_threshold": w.gap_threshold,
             "ped_desired_speed": w.ped_desired_speed,
         }
-        for layer in self._reporters:
-            info.update(layer.episode_metrics())
+        if sim.reporters:
+            info.update(sim.layer_metrics())
         return info
 
     # -- rendering ---------------------------------------------------------------------

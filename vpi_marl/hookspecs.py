@@ -47,7 +47,7 @@ def register_pedestrian_models(register: Register) -> None:
 
 @hookspec
 def register_vehicle_controllers(register: Register) -> None:
-    """Register vehicle interaction layers: longitudinal controllers (VKC, OAC, learned)."""
+    """Register vehicle interaction layers: longitudinal controllers (VKC, OAC, MPC, learned)."""
 
 
 # -- motion -------------------------------------------------------------------------

@@ -8,6 +8,8 @@ the point's v_x (``"velocity_x"``: the code reads column 2 of the prediction arr
 
 from __future__ import annotations
 
+from itertools import repeat
+
 import numpy as np
 
 from vpi_marl.params import Params
@@ -45,24 +47,18 @@ class ObstructionTest:
         ``steps_ahead`` is 0 for the current state (tested only when
         ``obstruction_includes_current``), n for the n-th predicted state.
         """
+        lane_width = self.lane_width
         if self.includes_current:
-            current = track.current()
-            x, y, vx = float(current[0]), float(current[1]), float(current[2])
+            x, y, vx = track.current()[:3].tolist()
             r = vx if self.use_velocity_x else self.radius
-            if y + r > 0.0 and y - r < self.lane_width:
+            if y + r > 0.0 and y - r < lane_width:
                 return 0, x - r
         # A Python scan of one column beats the vectorised mask here: it stops at the
         # first hit, and a handful of numpy calls on 30 rows costs more than the loop.
         predicted = track.predicted()
         ys = predicted[:, 1].tolist()
-        lane_width = self.lane_width
-        if self.use_velocity_x:
-            for n, (y, r) in enumerate(zip(ys, predicted[:, 2].tolist(), strict=True)):
-                if y + r > 0.0 and y - r < lane_width:
-                    return n + 1, float(predicted[n, 0]) - r
-            return None
-        r = self.radius
-        for n, y in enumerate(ys):
+        radii = predicted[:, 2].tolist() if self.use_velocity_x else repeat(self.radius)
+        for n, (y, r) in enumerate(zip(ys, radii)):  # noqa: B905 (radii may be endless)
             if y + r > 0.0 and y - r < lane_width:
                 return n + 1, float(predicted[n, 0]) - r
         return None

@@ -17,6 +17,8 @@ from typing import Any
 
 #: Allowed values of :attr:`Params.obstruction_radius`.
 OBSTRUCTION_RADII = ("pedestrian_radius", "velocity_x")
+#: Allowed values of :attr:`Params.finish_rule`.
+FINISH_RULES = ("vehicle_lane", "far_road_edge")
 
 
 def _param(
@@ -59,7 +61,14 @@ class Params:
     )
     destination_y: float = _param(10.0, "m", "crossing destination, y (x = 0)")
     finish_tolerance: float = _param(
-        0.5, "m", "crossing finished when |y - far road edge| < this", gt=0.0
+        0.5, "m", "with finish_rule='far_road_edge': finished when |y - far edge| < this", gt=0.0
+    )
+    finish_rule: str = _param(
+        "vehicle_lane",
+        "-",
+        "cross -> finish: 'vehicle_lane' (the paper: the body has left the vehicle's lane, "
+        "y >= W_lane + R_p) or 'far_road_edge' (the reference code: near the far road edge)",
+        choices=FINISH_RULES,
     )
     vehicle_length: float = _param(4.5, "m", "vehicle contour length", gt=0.0)
     vehicle_width: float = _param(2.0, "m", "vehicle contour width", gt=0.0)
@@ -97,6 +106,12 @@ class Params:
     d_safe: float = _param(3.0, "m", "safe distance d_safe", ge=0.0)
     k_p: float = _param(1.0, "1/s", "VKC proportional gain K_P", ge=0.0)
     k_i: float = _param(0.1, "1/s^2", "VKC integral gain K_I", ge=0.0)
+    integral_includes_dt: bool = _param(
+        False,
+        "-",
+        "VKC integral I accumulates (v_0,veh - v) dt (the reference code) instead of the "
+        "paper's sum of (v_0,veh - v)",
+    )
     mpc_horizon: int = _param(15, "steps", "MPC prediction horizon N_pred", ge=1)
     w_v: float = _param(1.0, "-", "MPC speed-tracking weight w_v", ge=0.0)
     w_u: float = _param(1.0, "-", "MPC control weight w_u", ge=0.0)
@@ -136,6 +151,11 @@ class Params:
             raise ValueError(
                 f"drag * dt / vehicle_mass = {self.drag * self.dt / self.vehicle_mass!r}: "
                 "the discretised drag must be <= 1 (reduce drag or dt, or raise vehicle_mass)"
+            )
+        if self.ped_speed_mean > self.ped_max_speed:
+            raise ValueError(
+                f"ped_speed_mean = {self.ped_speed_mean!r} exceeds ped_max_speed = "
+                f"{self.ped_max_speed!r}: the desired walking speed must be reachable"
             )
         if self.vehicle_width > self.lane_width:
             raise ValueError(
@@ -219,6 +239,8 @@ PRESETS: dict[str, Params] = {
         obstruction_radius="velocity_x",
         obstruction_includes_current=True,
         collision_only_while_crossing=True,
+        finish_rule="far_road_edge",
+        integral_includes_dt=True,
     ),
 }
 
@@ -246,10 +268,12 @@ def make_params(preset: str | Params = "paper", **overrides: Any) -> Params:
         )
     if not overrides:
         return base
-    if "d_front_grid" in overrides:
-        overrides["d_front_grid"] = tuple(overrides["d_front_grid"])
-    if "speed_grid" in overrides:
-        overrides["speed_grid"] = tuple(overrides["speed_grid"])
+    for grid in ("d_front_grid", "speed_grid"):
+        if grid in overrides:
+            value = overrides[grid]
+            if not isinstance(value, list | tuple):
+                raise ValueError(f"{grid} = {value!r}: expected a list or tuple of numbers")
+            overrides[grid] = tuple(value)
     return dataclasses.replace(base, **overrides)
 
 

@@ -1,9 +1,9 @@
 """Compare trajectory predictors: open-loop accuracy and closed-loop effect on the MPC.
 
 This is the table a predictor author compares a new plugin against
-(``vpi-marl predictors``). Episodes cover the paper's grid: episode i starts from grid
-cell i mod 30 (d_front,0 x speed), with tau_gap and v0 drawn from one generator seeded
-by ``seed``, so results are deterministic for a given seed.
+(``vpi-marl predictors``). Episodes cover the paper's grid (d_front,0 x speed) in a
+seeded random order of its 30 cells, with tau_gap and v0 drawn from the same generator
+seeded by ``seed``, so results are deterministic for a given seed.
 
 * Open loop: pedestrian tracks are simulated once, with the social force pedestrian and
   the MPC using the constant-velocity predictor (the paper's set-up). Every predictor
@@ -53,14 +53,19 @@ class PredictorScore:
 
 
 def scenarios(params: Params, episodes: int, seed: int) -> list[Scenario]:
-    """``episodes`` scenarios cycling through the paper's grid, seeded draws for the rest."""
+    """``episodes`` scenarios cycling through the paper's grid in a seeded order.
+
+    Any ``episodes`` consecutive ones spread over the grid (the order is a permutation
+    of the cells); tau_gap and v0 are drawn from the same seeded generator.
+    """
     if episodes < 1:
         raise ValueError(f"episodes = {episodes!r}: must be >= 1")
     rng = np.random.default_rng(seed)
     cells = list(itertools.product(params.d_front_grid, params.speed_grid))
+    order = rng.permutation(len(cells))
     out = []
     for i in range(episodes):
-        d_front, speed = cells[i % len(cells)]
+        d_front, speed = cells[order[i % len(cells)]]
         out.append(sample_scenario(params, rng, {"d_front": d_front, "vehicle_speed": speed}))
     return out
 

@@ -122,6 +122,7 @@ class ActionDriven(Protocol):
         """Use ``action`` in the next step: finite floats, already clipped to the space."""
 
 
+@runtime_checkable
 class EpisodeReporter(Protocol):
     """Optional for interaction layers: numbers to add to the episode metrics and infos."""
 

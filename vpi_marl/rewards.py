@@ -32,9 +32,13 @@ class CrossingRewards:
     """Default rewards; each term is dimensionless and about 1 at its scale.
 
     Both roles: ``-collision`` once on a collision, and ``-proximity * (1 - c / d_safe)``
-    per step while the clearance c (centre-to-contour distance minus R_p) is below
-    d_safe. Pedestrian efficiency: ``+progress`` times the distance gained toward the
+    per step while the pedestrian's body is in the vehicle's lane and the clearance c
+    (centre-to-contour distance minus R_p) is below d_safe; a pedestrian waiting at the
+    kerb while the vehicle passes costs nothing.
+
+    Pedestrian efficiency: ``+progress`` times the distance gained toward the
     destination over ``v0 dt``; smoothness: ``-ped_accel * (|dv| / (a_p,max dt))^2``.
+
     Vehicle efficiency: ``-speed * (1 - v / v_0,veh)^2``; smoothness:
     ``-accel * (u / u_max)^2 - jerk * (du / (du_max dt))^2``.
     """
@@ -79,7 +83,8 @@ class CrossingRewards:
         p = world.params
         clearance = sim.distance - p.ped_radius
         shared = -self.collision if sim.collided else 0.0
-        if p.d_safe > 0.0 and clearance < p.d_safe:
+        in_lane = -p.ped_radius < world.ped_y < p.lane_width + p.ped_radius
+        if in_lane and p.d_safe > 0.0 and clearance < p.d_safe:
             shared -= self.proximity * min(1.0, 1.0 - clearance / p.d_safe)
 
         progress_scale, dv_scale, u_scale, du_scale = self._scales

@@ -76,12 +76,13 @@ def run_episode(
         pedestrian_dynamics=pedestrian_dynamics,
         vehicle_dynamics=vehicle_dynamics,
     )
-    for role in ("pedestrian", "vehicle"):
-        if hasattr(getattr(layers, role), "set_action"):
-            raise ValueError(
-                f"{role} = {layers.names[role]!r} takes RL actions; run_episode needs a "
-                "built-in layer (use vpi_marl.crossing_v0.parallel_env for learned roles)"
-            )
+    learned = layers.learned_roles()
+    if learned:
+        role = learned[0]
+        raise ValueError(
+            f"{role} = {layers.names[role]!r} takes RL actions; run_episode needs a "
+            "built-in layer (use vpi_marl.crossing_v0.parallel_env for learned roles)"
+        )
     sim = Simulation(resolved, layers, record=record)
     sim.reset(sample_scenario(resolved, np.random.default_rng(seed), options))
     for _ in range(resolved.n_steps):

@@ -20,6 +20,8 @@ from vpi_marl.geometry import distance_to_rectangle, inside_inflated
 from vpi_marl.layers.social_force import CROSS
 from vpi_marl.params import Params
 from vpi_marl.protocols import (
+    ActionDriven,
+    EpisodeReporter,
     GapEstimator,
     PedestrianDynamics,
     PedestrianModel,
@@ -72,8 +74,9 @@ def sample_scenario(
     """Draw the initial conditions; ``options`` fixes any of :data:`OPTION_KEYS`.
 
     The vehicle start is drawn uniformly from the paper's grid, tau_gap from
-    N(gap_mean, gap_std) and v0 from N(ped_speed_mean, ped_speed_std) redrawn until
-    positive. All four are always drawn, so fixing one leaves the others unchanged.
+    N(gap_mean, gap_std) and v0 from N(ped_speed_mean, ped_speed_std), redrawn until it
+    lies in (0, ped_max_speed]. All four are always drawn, so fixing one leaves the others
+    unchanged.
 
     Raises:
         ValueError: for an unknown option key or an invalid value.
@@ -86,7 +89,7 @@ def sample_scenario(
     speed = float(params.speed_grid[rng.integers(len(params.speed_grid))])
     gap_threshold = float(rng.normal(params.gap_mean, params.gap_std))
     v0 = float(rng.normal(params.ped_speed_mean, params.ped_speed_std))
-    while v0 <= 0.0:
+    while not 0.0 < v0 <= params.ped_max_speed:
         v0 = float(rng.normal(params.ped_speed_mean, params.ped_speed_std))
     if "d_front" in options:
         d_front = _finite("d_front", options["d_front"])
@@ -155,14 +158,15 @@ class ObservedTrack:
 
 
 def check_prediction(name: str, out: Any, shape: tuple[int, int]) -> None:
-    """Raise ValueError unless ``out`` is a finite float array of ``shape``.
+    """Raise ValueError unless ``out`` is a float array of ``shape`` with a finite sum.
 
-    One reduction instead of ``isfinite().all()``: the sum of finite values is finite
-    unless they are absurdly large, which is as wrong as NaN here.
+    One reduction instead of ``isfinite().all()``: the sum is finite unless a value is
+    NaN or infinite, or the values are absurdly large (> 1e300 m), as wrong here.
     """
     if (
         type(out) is not np.ndarray
         or out.shape != shape
+        or out.dtype.kind != "f"
         or not math.isfinite(np.add.reduce(out, None))
     ):
         raise ValueError(
@@ -173,8 +177,8 @@ def check_prediction(name: str, out: Any, shape: tuple[int, int]) -> None:
 
 def _describe(value: Any) -> str:
     if isinstance(value, np.ndarray):
-        finite = "finite" if np.isfinite(value).all() else "non-finite values"
-        return f"an array of shape {value.shape} with {finite}"
+        finite = "finite values" if np.isfinite(value).all() else "non-finite values"
+        return f"a {value.dtype} array of shape {value.shape} with {finite}"
     return f"{type(value).__name__} {value!r}"
 
 
@@ -189,6 +193,14 @@ class Layers:
     gap_estimator: GapEstimator
     pedestrian_dynamics: PedestrianDynamics
     vehicle_dynamics: VehicleDynamics
+
+    def learned_roles(self) -> list[str]:
+        """The roles ("pedestrian", "vehicle") whose interaction layer takes RL actions."""
+        return [
+            role
+            for role in ("pedestrian", "vehicle")
+            if isinstance(getattr(self, role), ActionDriven)
+        ]
 
 
 def build_layers(params: Params, **names: str) -> Layers:
@@ -238,6 +250,12 @@ class Simulation:
         # Farther than R_p * sqrt(2) from the rectangle the centre cannot be inside the
         # box inflated by R_p, so the collision test is skipped.
         self._collision_reach = params.ped_radius * math.sqrt(2.0)
+        #: The interaction layers that report episode metrics (EpisodeReporter).
+        self.reporters = [
+            layer
+            for layer in (layers.pedestrian, layers.vehicle)
+            if isinstance(layer, EpisodeReporter)
+        ]
         # Bound once: the layers never change for a simulation.
         self._force = layers.pedestrian.force
         self._command = layers.vehicle.command
@@ -291,7 +309,7 @@ class Simulation:
         stats.steps += 1
         state = layers.pedestrian.state
         collided = (
-            self.distance < self._collision_reach
+            self.distance <= self._collision_reach
             and (not p.collision_only_while_crossing or state_before == CROSS)
             and inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
         )
@@ -363,8 +381,6 @@ class Simulation:
     def layer_metrics(self) -> dict[str, Any]:
         """What the interaction layers report about the episode (``episode_metrics()``)."""
         out: dict[str, Any] = {}
-        for layer in (self.layers.pedestrian, self.layers.vehicle):
-            report = getattr(layer, "episode_metrics", None)
-            if report is not None:
-                out.update(report())
+        for layer in self.reporters:
+            out.update(layer.episode_metrics())
         return out

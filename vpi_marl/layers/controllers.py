@@ -13,10 +13,15 @@ from vpi_marl.world import World
 
 
 class PIVelocityLaw:
-    """u = K_P (v_0,veh - v) + K_I I, I accumulating (v_0,veh - v) dt (paper eq. 10)."""
+    """u = K_P (v_0,veh - v) + K_I I (paper eq. 10).
+
+    I sums the speed errors of every step so far, the current one included; with
+    ``integral_includes_dt`` (the reference code) each error is multiplied by dt.
+    """
 
     def __init__(self, params: Params) -> None:
-        self.k_p, self.k_i, self.dt = params.k_p, params.k_i, params.dt
+        self.k_p, self.k_i = params.k_p, params.k_i
+        self.dt = params.dt if params.integral_includes_dt else 1.0
         self.integral = 0.0
 
     def reset(self) -> None:

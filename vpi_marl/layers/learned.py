@@ -25,16 +25,20 @@ class PhaseOfPosition:
     """The crossing phase of a pedestrian at ``y`` without a state machine.
 
     ``approach`` before the waiting area, ``wait`` from it to the road edge, ``cross`` on
-    the road, ``finish`` within ``finish_tolerance`` of the far edge or beyond.
+    the road, ``finish`` once the crossing is over by ``finish_rule`` (past W_lane + R_p,
+    or within ``finish_tolerance`` of the far road edge).
     """
 
     def __init__(self, params: Params) -> None:
-        self.finish_from = params.road_width - params.finish_tolerance
+        if params.finish_rule == "vehicle_lane":
+            self.finish_from = params.lane_width + params.ped_radius
+        else:
+            self.finish_from = params.road_width - params.finish_tolerance
         self.wait_from = params.wait_y - params.wait_tolerance
 
     def __call__(self, y: float) -> str:
         """The phase at lateral position ``y`` [m]."""
-        if y > self.finish_from:
+        if y >= self.finish_from:
             return FINISH
         if y >= 0.0:
             return CROSS
@@ -47,7 +51,6 @@ class LearnedPedestrian:
     """The pedestrian follows the desired velocity given by the action."""
 
     def __init__(self, params: Params) -> None:
-        self.params = params
         limit = params.ped_max_speed
         self.action_space = gymnasium.spaces.Box(-limit, limit, shape=(2,), dtype=np.float32)
         self.k_des = params.k_des

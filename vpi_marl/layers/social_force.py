@@ -90,12 +90,23 @@ def crossing_desired_speed(
 
 
 def inside_wait(ped_y: float, params: Params) -> bool:
-    """InsideWait(): the waiting area is reached."""
-    return abs(ped_y - params.wait_y) < params.wait_tolerance
+    """InsideWait(): the waiting area is reached, y > wait_y - wait_tolerance.
+
+    The code tests |y - wait_y| < wait_tolerance; coming from the sidewalk the two agree,
+    and the one-sided test cannot be stepped over with a long dt.
+    """
+    return ped_y > params.wait_y - params.wait_tolerance
 
 
 def leaves_lane(ped_y: float, params: Params) -> bool:
-    """Not InsideLane() any more: at the far road edge (the reference code's test)."""
+    """Not InsideLane() any more (``finish_rule``).
+
+    ``vehicle_lane`` (the paper): the pedestrian's body has left the vehicle's lane,
+    y >= W_lane + R_p. ``far_road_edge`` (the reference code): |y - road width| <
+    finish_tolerance.
+    """
+    if params.finish_rule == "vehicle_lane":
+        return ped_y >= params.lane_width + params.ped_radius
     return abs(ped_y - params.road_width) < params.finish_tolerance
 
 

@@ -1,9 +1,9 @@
 """The MPC problem written the way the reference code writes it: CVXPY, rebuilt each step.
 
 Explicit state variables and dynamics constraints, straight from the paper's eqs. 9 and
-12-17 (not from the condensed matrices of :mod:`vpi_marl.layers.mpc`), so it serves as
-the independent oracle of the PIQP controller in the tests and as the baseline of
-``make bench``. Needs CVXPY (the ``dev`` extra); SCS is the reference code's solver.
+12-17 (not from the condensed matrices of :mod:`vpi_marl.layers.mpc`): the baseline that
+``make bench`` compares the PIQP controller with. Needs CVXPY (the ``dev`` extra); SCS is
+the reference code's solver. tests/test_mpc.py checks it against the tests' own oracle.
 """
 
 from __future__ import annotations
