@@ -8,8 +8,6 @@ the point's v_x (``"velocity_x"``: the code reads column 2 of the prediction arr
 
 from __future__ import annotations
 
-from itertools import repeat
-
 import numpy as np
 
 from vpi_marl.params import Params
@@ -57,8 +55,14 @@ class ObstructionTest:
         # first hit, and a handful of numpy calls on 30 rows costs more than the loop.
         predicted = track.predicted()
         ys = predicted[:, 1].tolist()
-        radii = predicted[:, 2].tolist() if self.use_velocity_x else repeat(self.radius)
-        for n, (y, r) in enumerate(zip(ys, radii)):  # noqa: B905 (radii may be endless)
-            if y + r > 0.0 and y - r < lane_width:
+        if self.use_velocity_x:
+            for n, (y, r) in enumerate(zip(ys, predicted[:, 2].tolist(), strict=True)):
+                if y + r > 0.0 and y - r < lane_width:
+                    return n + 1, float(predicted[n, 0]) - r
+            return None
+        r = self.radius
+        low, high = -r, lane_width + r  # y + r > 0 and y - r < W, one chained comparison
+        for n, y in enumerate(ys):
+            if low < y < high:
                 return n + 1, float(predicted[n, 0]) - r
         return None

@@ -84,24 +84,26 @@ class CrossingRewards:
         clearance = sim.distance - p.ped_radius
         shared = -self.collision if sim.collided else 0.0
         in_lane = -p.ped_radius < world.ped_y < p.lane_width + p.ped_radius
-        if in_lane and p.d_safe > 0.0 and clearance < p.d_safe:
+        if clearance < p.d_safe and in_lane and p.d_safe > 0.0:
             shared -= self.proximity * min(1.0, 1.0 - clearance / p.d_safe)
 
         progress_scale, dv_scale, u_scale, du_scale = self._scales
         to_go = self._to_go(world)
-        dv = math.hypot(world.ped_vx - self._ped_v[0], world.ped_vy - self._ped_v[1])
+        dvx, dvy = world.ped_vx - self._ped_v[0], world.ped_vy - self._ped_v[1]
         r_ped = (
             shared
             + self.progress * (self._distance_to_go - to_go) * progress_scale
-            - self.ped_accel * (dv * dv_scale) ** 2
+            - self.ped_accel * (dvx * dvx + dvy * dvy) * dv_scale * dv_scale
         )
 
-        v_ref = max(world.veh_desired_speed, 1.0)
+        speed_error = 1.0 - world.veh_v / max(world.veh_desired_speed, 1.0)
+        u = world.veh_u * u_scale
+        du = (world.veh_u - self._u) * du_scale
         r_veh = (
             shared
-            - self.speed * (1.0 - world.veh_v / v_ref) ** 2
-            - self.accel * (world.veh_u * u_scale) ** 2
-            - self.jerk * ((world.veh_u - self._u) * du_scale) ** 2
+            - self.speed * speed_error * speed_error
+            - self.accel * u * u
+            - self.jerk * du * du
         )
         self._distance_to_go = to_go
         self._ped_v = (world.ped_vx, world.ped_vy)
