@@ -8,7 +8,7 @@ comma := ,
 DEV_EXTRAS := dev$(if $(EXTRAS),$(comma)$(EXTRAS),)
 EXAMPLE_PLUGIN := plugins/vpi-marl-example-predictor
 
-.PHONY: demo test lint typecheck unit bench install dev clean
+.PHONY: demo test lint typecheck unit bench baseline install dev clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,10 @@ dev: $(VENV)/.dev-installed-$(DEV_EXTRAS)
 
 demo: install
 	$(BIN)/vpi-marl demo
+	$(BIN)/vpi-marl baseline --episodes 2 --out results/demo --resume
+
+baseline: install
+	$(BIN)/vpi-marl baseline --preset paper --out results/baseline-paper --resume
 
 lint: dev
 	$(BIN)/ruff check .

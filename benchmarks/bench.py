@@ -7,8 +7,11 @@ were measured on are recorded in docs/performance.md.
 from __future__ import annotations
 
 import argparse
+import json
 import platform
 import statistics
+import subprocess
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -25,6 +28,7 @@ from vpi_marl.params import make_params
 from vpi_marl.predictor_eval import scenarios
 from vpi_marl.simulation import Simulation, build_layers
 
+BASELINE_TARGET_S = {"paper": 60.0, "reference": 120.0}  # [s], 18,000 episodes, 2 workers
 ENV_STEPS_TARGET = 50_000.0  # [steps/s], parallel env with both roles learned
 OAC_EPISODE_TARGET_MS = 2.0  # [ms], a whole 100-step social force + OAC episode
 MPC_STEP_TARGET_US = {"paper": 120.0, "reference": 300.0}  # [us], median control step
@@ -115,11 +119,35 @@ def mpc_episode_ms(episodes: int) -> float:
     return (time.perf_counter() - start) / episodes * 1e3
 
 
+BASELINE_RUN = """
+import json, resource, sys, tempfile
+from vpi_marl.experiments.baseline import ExperimentConfig, run_experiment
+preset, workers, episodes = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+with tempfile.TemporaryDirectory() as out:
+    config = ExperimentConfig(preset=preset, episodes=episodes)
+    summary = run_experiment(config, out, workers=workers)
+peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+           resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+print(json.dumps({"wall": summary.wall_time, "ran": summary.ran, "failed": summary.failed,
+                  "peak_mib": peak / 1024}))
+"""
+
+
+def baseline_run(preset: str, workers: int, episodes: int) -> dict[str, Any]:
+    """One whole baseline run in a fresh process: wall time [s], episodes, peak RSS [MiB]."""
+    command = [sys.executable, "-c", BASELINE_RUN, preset, str(workers), str(episodes)]
+    result = subprocess.run(command, capture_output=True, text=True, check=True)
+    return dict(json.loads(result.stdout.strip().splitlines()[-1]))
+
+
 def main() -> None:
     """Print every benchmark's median and its ratio to the target."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--quick", action="store_true", help="fewer steps, for a smoke run")
+    parser.add_argument(
+        "--skip-baseline", action="store_true", help="leave out the 18,000-episode runs"
+    )
     args = parser.parse_args()
     steps = 5_000 if args.quick else 50_000
     episodes = 50 if args.quick else 500
@@ -165,6 +193,26 @@ def main() -> None:
         f"{min(values):.2f}, max {max(values):.2f}); target {MPC_EPISODE_TARGET_MS} ms: "
         f"{MPC_EPISODE_TARGET_MS / median:.2f}x"
     )
+
+    if args.skip_baseline:
+        return
+    episodes_per_condition = 20 if args.quick else 200
+    runs = {
+        (preset, workers): baseline_run(preset, workers, episodes_per_condition)
+        for preset, workers in (("paper", 1), ("paper", 2), ("reference", 2))
+    }
+    for (preset, workers), run in runs.items():
+        line = (
+            f"baseline, {preset}, {run['ran']:,} episodes, {workers} worker(s): "
+            f"{run['wall']:.1f} s, {run['ran'] / run['wall']:,.0f} episodes/s, peak RSS "
+            f"{run['peak_mib']:.0f} MiB per process, {run['failed']} failed"
+        )
+        if workers == 2 and not args.quick:
+            target = BASELINE_TARGET_S[preset]
+            line += f"; target {target:.0f} s: {target / run['wall']:.2f}x"
+        print(line)
+    speedup = runs[("paper", 1)]["wall"] / runs[("paper", 2)]["wall"]
+    print(f"baseline speedup from 1 to 2 workers (paper): {speedup:.2f}x")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The ``vpi-marl`` command: demo, episode, plugins, predictors, params."""
+"""The ``vpi-marl`` command: demo, episode, baseline, report, plugins, predictors, params."""
 
 from __future__ import annotations
 
@@ -203,6 +203,66 @@ def cmd_predictors(args: argparse.Namespace) -> int:
     return 0
 
 
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(part) for part in text.split(",") if part.strip())
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected numbers separated by commas"
+        ) from error
+
+
+def cmd_baseline(args: argparse.Namespace) -> int:
+    """Run (or resume) the paper's experiment, then write its report."""
+    from tqdm import tqdm
+
+    from vpi_marl.experiments.baseline import ExperimentConfig, run_experiment
+    from vpi_marl.experiments.results import build_outputs
+
+    config = ExperimentConfig(
+        preset=args.preset,
+        episodes=args.episodes,
+        d_fronts=args.d_front,
+        speeds=args.speeds,
+        controllers=tuple(c for c in args.controllers.split(",") if c),
+        predictor=args.predictor,
+        seed=args.seed,
+    )
+    out = args.out or f"results/baseline-{args.preset}"
+    with tqdm(total=None, unit="ep", desc="episodes", smoothing=0.1) as bar:
+
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        summary = run_experiment(
+            config,
+            out,
+            workers=args.workers,
+            backend=args.backend,
+            ray_address=args.ray_address,
+            resume=args.resume,
+            progress=progress,
+        )
+    print(
+        f"{summary.ran} episodes in {summary.wall_time:.1f} s "
+        f"({summary.episodes_per_second:,.0f} episodes/s, {args.workers} workers, "
+        f"{args.backend}); {summary.skipped} already stored; {summary.failed} failed"
+    )
+    outputs = build_outputs(out, {"wall_time_s": summary.wall_time, "workers": args.workers})
+    print(f"results: {outputs['csv']}; report: {outputs['report']}; figures: {out}/figures/")
+    return 0 if summary.failed == 0 else 1
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Rebuild the exports, figures and report of a stored run."""
+    from vpi_marl.experiments.results import build_outputs
+
+    outputs = build_outputs(args.directory)
+    print(f"report: {outputs['report']}; {len(outputs['figures'])} figures")
+    return 0
+
+
 def cmd_params(args: argparse.Namespace) -> int:
     """List every parameter of a preset with its unit."""
     rows = [list(row) for row in describe_params(make_params(args.preset))]
@@ -247,6 +307,25 @@ def build_parser() -> argparse.ArgumentParser:
     predictors.add_argument("--episodes", type=int, default=30, help="episodes (grid cells cycle)")
     predictors.add_argument("--seed", type=int, default=0)
     predictors.set_defaults(func=cmd_predictors)
+
+    baseline = sub.add_parser("baseline", help="the paper's experiment: grid x controllers")
+    baseline.add_argument("--preset", default="paper", choices=list(PRESETS))
+    baseline.add_argument("--episodes", type=int, default=200, help="replicates per condition")
+    baseline.add_argument("--d-front", type=_floats, default=(), help="e.g. 11.5,21.5 [m]")
+    baseline.add_argument("--speeds", type=_floats, default=(), help="e.g. 2,10 [m/s]")
+    baseline.add_argument("--controllers", default="vkc,oac,mpc")
+    baseline.add_argument("--predictor", default="constant_velocity")
+    baseline.add_argument("--workers", type=int, default=2)
+    baseline.add_argument("--backend", default="process", choices=["process", "ray"])
+    baseline.add_argument("--ray-address", help="an existing Ray cluster (default: local)")
+    baseline.add_argument("--seed", type=int, default=0)
+    baseline.add_argument("--out", help="run directory (default results/baseline-PRESET)")
+    baseline.add_argument("--resume", action="store_true", help="continue a stored run")
+    baseline.set_defaults(func=cmd_baseline)
+
+    report = sub.add_parser("report", help="rebuild the report of a stored run")
+    report.add_argument("directory")
+    report.set_defaults(func=cmd_report)
 
     params = sub.add_parser("params", help="list the parameters of a preset")
     params.add_argument("--preset", default="paper", choices=list(PRESETS))

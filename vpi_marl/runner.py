@@ -20,7 +20,19 @@ class EpisodeResult:
     #: Flat dict: collided, min_distance [m] (pedestrian centre to the vehicle contour),
     #: mean_speed [m/s] (distance driven / time), max_abs_accel [m/s^2] (max |u| applied),
     #: crossing_start_time [s] (None if it never crossed), min_vehicle_speed [m/s],
-    #: final_ped_state, steps, duration [s], the initial conditions and the layer names.
+    #: final_ped_state, steps, duration [s]; waiting_time [s] (steps spent in "wait"
+    #: times dt), accepted_gap [s] (the gap estimate in the step the state became
+    #: "cross", inf for a stopped vehicle; None if it never crossed), crossing_duration
+    #: [s] (crossing start to the first "finish"; None if it did not finish); the
+    #: conflict area (the vehicle's lane at the crossing line) times [s], None if never:
+    #: ped_conflict_entry_time / ped_conflict_exit_time (body first in the lane,
+    #: y + R_p > 0 / first past its far side, y - R_p > W_lane),
+    #: vehicle_conflict_entry_time / vehicle_conflict_exit_time (front bumper first at
+    #: x >= -R_p / rear bumper first past x = +R_p); post_encroachment_time [s] (first
+    #: road user's exit to the second one's entry; None if the second never entered or
+    #: on a collision); yielded ("collision", "vehicle": the pedestrian went first,
+    #: "pedestrian": the vehicle went first, or "none"); mpc_infeasible_steps (MPC
+    #: only); the initial conditions and the layer names. See docs/models.md, "Metrics".
     metrics: dict[str, Any]
     #: Per-step rows in the golden files' format, when recorded, else None.
     trajectory: list[dict[str, Any]] | None = field(default=None, repr=False)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.geometry import distance_to_rectangle, inside_inflated
-from vpi_marl.layers.social_force import CROSS
+from vpi_marl.layers.social_force import CROSS, FINISH, WAIT
 from vpi_marl.params import Params
 from vpi_marl.protocols import (
     ActionDriven,
@@ -219,7 +219,12 @@ def build_layers(params: Params, **names: str) -> Layers:
 
 @dataclass
 class EpisodeStats:
-    """Running metrics of one episode (paper Sec. VI-B: safety, efficiency, smoothness)."""
+    """Running metrics of one episode (paper Sec. VI-B: safety, efficiency, smoothness).
+
+    Event times are the end of the step in which the event was first seen (the state
+    after the step; 0.0 if it already held at reset), None until then. The conflict area
+    is the vehicle's lane at the crossing line (see :meth:`Simulation.metrics`).
+    """
 
     min_distance: float = math.inf
     max_abs_accel: float = 0.0
@@ -228,6 +233,19 @@ class EpisodeStats:
     collided: bool = False
     steps: int = 0
     moves: int = 0
+    #: Moved steps spent in "wait" (the state during the step).
+    wait_steps: int = 0
+    #: The gap used in the step in which the state first became "cross" [s].
+    accepted_gap: float | None = None
+    #: The state first became "finish" [s].
+    finish_time: float | None = None
+    #: The pedestrian's body first overlapped the lane / had first left its far side [s].
+    ped_entry_time: float | None = None
+    ped_exit_time: float | None = None
+    #: The vehicle's front first reached / its rear had first passed the crossing line
+    #: widened by R_p on each side [s].
+    vehicle_entry_time: float | None = None
+    vehicle_exit_time: float | None = None
 
 
 class Simulation:
@@ -250,6 +268,15 @@ class Simulation:
         # Farther than R_p * sqrt(2) from the rectangle the centre cannot be inside the
         # box inflated by R_p, so the collision test is skipped.
         self._collision_reach = params.ped_radius * math.sqrt(2.0)
+        # The conflict area (the lane at the crossing line) as bounds on ped_y and veh_s:
+        # the body overlaps the lane once ped_y > -R_p and has left it once
+        # ped_y > W_lane + R_p; the vehicle occupies the line widened by R_p from
+        # front >= -R_p until rear > +R_p.
+        r = params.ped_radius
+        self._ped_entry_y = -r
+        self._ped_exit_y = params.lane_width + r
+        self._vehicle_entry_s = CROSSING_X - r - params.front_overhang
+        self._vehicle_exit_s = CROSSING_X + r + params.rear_overhang
         #: The interaction layers that report episode metrics (EpisodeReporter).
         self.reporters = [
             layer
@@ -287,10 +314,19 @@ class Simulation:
         self.scenario = scenario
         self.trajectory = []
         self.distance = self._distance()
-        self.stats = EpisodeStats(min_vehicle_speed=w.veh_v, min_distance=self.distance)
+        stats = self.stats = EpisodeStats(min_vehicle_speed=w.veh_v, min_distance=self.distance)
         self.gap = layers.gap_estimator.estimate(w)
         self.collided = False
         self._s0 = w.veh_s
+        # A road user that starts inside (or past) the conflict area entered it at t = 0.
+        if w.ped_y > self._ped_entry_y:
+            stats.ped_entry_time = 0.0
+            if w.ped_y > self._ped_exit_y:
+                stats.ped_exit_time = 0.0
+        if w.veh_s >= self._vehicle_entry_s:
+            stats.vehicle_entry_time = 0.0
+            if w.veh_s > self._vehicle_exit_s:
+                stats.vehicle_exit_time = 0.0
 
     def _distance(self) -> float:
         w = self.world
@@ -314,8 +350,12 @@ class Simulation:
             and inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
         )
         t_row = w.t if collided else (w.k + 1) * p.dt
-        if state == CROSS and stats.crossing_start_time is None:
-            stats.crossing_start_time = t_row
+        if state == CROSS:
+            if stats.crossing_start_time is None:
+                stats.crossing_start_time = t_row
+                stats.accepted_gap = gap
+        elif state == FINISH and stats.finish_time is None:
+            stats.finish_time = t_row
         if collided:
             self.collided = stats.collided = True
             if self.record:
@@ -328,6 +368,19 @@ class Simulation:
         self.track.observe(w)
         self.gap = self._estimate_gap(w)
         stats.moves += 1
+        if state_before == WAIT:
+            stats.wait_steps += 1
+        # Conflict-area events, on the state after the step; nothing to test once out.
+        if stats.ped_exit_time is None and w.ped_y > self._ped_entry_y:
+            if stats.ped_entry_time is None:
+                stats.ped_entry_time = t_row
+            if w.ped_y > self._ped_exit_y:
+                stats.ped_exit_time = t_row
+        if stats.vehicle_exit_time is None and w.veh_s >= self._vehicle_entry_s:
+            if stats.vehicle_entry_time is None:
+                stats.vehicle_entry_time = t_row
+            if w.veh_s > self._vehicle_exit_s:
+                stats.vehicle_exit_time = t_row
         distance = self.distance = self._distance()
         if distance < stats.min_distance:
             stats.min_distance = distance
@@ -353,13 +406,25 @@ class Simulation:
         )
 
     def metrics(self) -> dict[str, Any]:
-        """The episode's metrics as a flat dict (see :func:`vpi_marl.run_episode`)."""
+        """The episode's metrics as a flat dict (see :func:`vpi_marl.run_episode`).
+
+        The conflict area is the vehicle's lane (0 <= y <= W_lane) at the crossing line:
+        the pedestrian occupies it from its body's first overlap with the lane
+        (y + R_p > 0) until its body has left the far side (y - R_p > W_lane); the
+        vehicle from its front bumper first reaching x = -R_p until its rear bumper has
+        passed x = +R_p. ``yielded`` says who let the other through first and
+        ``post_encroachment_time`` is the time from the first one's exit to the second
+        one's entry (docs/models.md, "Metrics").
+        """
         stats = self.stats
         scenario = self.scenario
         assert scenario is not None, "reset() first"
         w = self.world
-        duration = stats.moves * self.params.dt
+        dt = self.params.dt
+        duration = stats.moves * dt
         mean_speed = (w.veh_s - self._s0) / duration if duration > 0 else w.veh_v
+        start, finish = stats.crossing_start_time, stats.finish_time
+        yielded, pet = self._encounter()
         return {
             "collided": stats.collided,
             "min_distance": stats.min_distance,
@@ -370,6 +435,17 @@ class Simulation:
             "final_ped_state": self.layers.pedestrian.state,
             "steps": stats.steps,
             "duration": duration,
+            "waiting_time": stats.wait_steps * dt,
+            "accepted_gap": stats.accepted_gap,
+            "crossing_duration": (
+                finish - start if start is not None and finish is not None else None
+            ),
+            "ped_conflict_entry_time": stats.ped_entry_time,
+            "ped_conflict_exit_time": stats.ped_exit_time,
+            "vehicle_conflict_entry_time": stats.vehicle_entry_time,
+            "vehicle_conflict_exit_time": stats.vehicle_exit_time,
+            "post_encroachment_time": pet,
+            "yielded": yielded,
             "d_front": scenario.d_front,
             "vehicle_speed": scenario.vehicle_speed,
             "gap_threshold": scenario.gap_threshold,
@@ -377,6 +453,23 @@ class Simulation:
             **self.layer_metrics(),
             **{f"{kind}_layer": name for kind, name in self.layers.names.items()},
         }
+
+    def _encounter(self) -> tuple[str, float | None]:
+        """``(yielded, post_encroachment_time)`` from the conflict-area event times.
+
+        The order is established once one road user has left the area before (or in the
+        same step as) the other entered it, or while the other has not entered yet.
+        """
+        stats = self.stats
+        ped_in, ped_out = stats.ped_entry_time, stats.ped_exit_time
+        veh_in, veh_out = stats.vehicle_entry_time, stats.vehicle_exit_time
+        if stats.collided:
+            return "collision", None
+        if ped_out is not None and (veh_in is None or ped_out <= veh_in):
+            return "vehicle", None if veh_in is None else veh_in - ped_out
+        if veh_out is not None and (ped_in is None or veh_out <= ped_in):
+            return "pedestrian", None if ped_in is None else ped_in - veh_out
+        return "none", None
 
     def layer_metrics(self) -> dict[str, Any]:
         """What the interaction layers report about the episode (``episode_metrics()``)."""

@@ -1,0 +1,162 @@
+"""The baseline experiment: grid, common random numbers, store, resume, backends."""
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+import types
+
+import pytest
+
+from vpi_marl import hookimpl, plugins
+from vpi_marl.experiments import store
+from vpi_marl.experiments.baseline import ExperimentConfig, run_experiment, tasks
+
+SMALL = ExperimentConfig(episodes=2, d_fronts=(11.5, 21.5), speeds=(2.0, 10.0))
+
+
+def _rows(directory):
+    connection = store.connect(directory)
+    try:
+        return list(store.read_rows(connection))
+    finally:
+        connection.close()
+
+
+def test_a_small_grid_stores_one_complete_row_per_episode(tmp_path):
+    summary = run_experiment(SMALL, tmp_path)
+    rows = _rows(tmp_path)
+    assert summary.ran == len(rows) == 2 * 2 * 2 * 3 and summary.failed == 0
+    keys = {(r["controller"], r["d_front"], r["speed"], r["replicate"]) for r in rows}
+    assert keys == set(tasks(SMALL.resolved()))
+    for row in rows:
+        assert row["error"] is None
+        for name in ("collided", "min_distance", "mean_speed", "max_abs_accel", "steps"):
+            assert row[name] is not None, name
+        assert row["mpc_infeasible_steps"] >= 0
+
+
+def test_pedestrian_draws_are_common_to_the_controllers(tmp_path):
+    run_experiment(SMALL, tmp_path)
+    draws = {}
+    for row in _rows(tmp_path):
+        key = (row["d_front"], row["speed"], row["replicate"])
+        draws.setdefault(key, set()).add((row["gap_threshold"], row["ped_desired_speed"]))
+    assert all(len(values) == 1 for values in draws.values())
+    assert len({next(iter(v)) for v in draws.values()}) == len(draws)  # but differ across keys
+
+
+def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
+    run_experiment(SMALL, tmp_path / "one", workers=1)
+    run_experiment(SMALL, tmp_path / "two", workers=2)
+    assert _rows(tmp_path / "one") == _rows(tmp_path / "two")
+
+
+def test_ray_backend_gives_the_process_backends_results(tmp_path):
+    pytest.importorskip("ray", reason="the ray extra")
+    config = ExperimentConfig(episodes=1, d_fronts=(16.5,), speeds=(10.0,))
+    run_experiment(config, tmp_path / "process", workers=2)
+    run_experiment(config, tmp_path / "ray", workers=2, backend="ray")
+    assert _rows(tmp_path / "process") == _rows(tmp_path / "ray")
+
+
+def test_rerunning_needs_resume_and_the_same_configuration(tmp_path):
+    run_experiment(SMALL, tmp_path)
+    with pytest.raises(ValueError, match="already holds 24 episodes"):
+        run_experiment(SMALL, tmp_path)
+    again = run_experiment(SMALL, tmp_path, resume=True)
+    assert (again.ran, again.skipped) == (0, 24)
+    with pytest.raises(ValueError, match="different configuration"):
+        run_experiment(ExperimentConfig(episodes=3, d_fronts=(11.5,)), tmp_path, resume=True)
+
+
+KILLED_RUN = """
+import sys
+from vpi_marl.experiments.baseline import ExperimentConfig, run_experiment
+config = ExperimentConfig(episodes=6, controllers=("vkc", "oac"))
+run_experiment(config, sys.argv[1], workers=2, resume=True)
+"""
+
+
+def test_a_killed_run_resumes_without_losing_or_duplicating_episodes(tmp_path):
+    killed, clean = tmp_path / "killed", tmp_path / "clean"
+    process = subprocess.Popen([sys.executable, "-c", KILLED_RUN, str(killed)])
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:  # wait until some chunks are stored, then SIGKILL
+        time.sleep(0.05)
+        if (killed / store.DATABASE).exists():
+            try:
+                count = (
+                    sqlite3.connect(killed / store.DATABASE)
+                    .execute("SELECT COUNT(*) FROM episodes")
+                    .fetchone()[0]
+                )
+            except sqlite3.OperationalError:
+                continue
+            if count >= 120:
+                break
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    partial = len(_rows(killed))
+    config = ExperimentConfig(episodes=6, controllers=("vkc", "oac"))
+    summary = run_experiment(config, killed, resume=True)
+    assert 0 < partial < 360 and summary.skipped == partial
+    run_experiment(config, clean)
+    assert _rows(killed) == _rows(clean)  # same episodes, none lost or duplicated
+
+
+class ExplodingController:
+    def __init__(self, params):
+        pass
+
+    def reset(self, world):
+        pass
+
+    def command(self, world, perception):
+        raise RuntimeError("boom")
+
+
+def test_a_failing_episode_is_recorded_and_the_run_goes_on(tmp_path):
+    @hookimpl
+    def register_vehicle_controllers(register):
+        register("exploding", ExplodingController)
+
+    name = plugins.register_plugin(
+        types.SimpleNamespace(register_vehicle_controllers=register_vehicle_controllers),
+        name="exploding-plugin",
+    )
+    try:
+        config = ExperimentConfig(
+            episodes=1, d_fronts=(21.5,), speeds=(8.0,), controllers=("vkc", "exploding")
+        )
+        summary = run_experiment(config, tmp_path)
+    finally:
+        plugins.unregister_plugin(name)
+    rows = {row["controller"]: row for row in _rows(tmp_path)}
+    assert summary.failed == 1 and summary.ran == 2
+    assert rows["exploding"]["error"] == "RuntimeError: boom"
+    assert rows["vkc"]["error"] is None
+
+
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [
+        (ExperimentConfig(episodes=0), "episodes = 0"),
+        (ExperimentConfig(controllers=("warp",)), "vehicle = 'warp' is not registered"),
+        (ExperimentConfig(predictor="oracle"), "predictor = 'oracle' is not registered"),
+        (ExperimentConfig(speeds=(50.0,)), "speeds"),
+        (ExperimentConfig(preset="papers"), "preset = 'papers'"),
+    ],
+)
+def test_invalid_configurations_are_rejected(config, message, tmp_path):
+    with pytest.raises(ValueError, match=message):
+        run_experiment(config, tmp_path)
+
+
+def test_invalid_runner_arguments_are_rejected(tmp_path):
+    with pytest.raises(ValueError, match="backend = 'slurm'"):
+        run_experiment(SMALL, tmp_path, backend="slurm")
+    with pytest.raises(ValueError, match="workers = 0"):
+        run_experiment(SMALL, tmp_path, workers=0)

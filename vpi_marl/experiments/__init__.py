@@ -1,0 +1,1 @@
+"""The paper's baseline experiment: the grid, the runner, the results store, the report."""

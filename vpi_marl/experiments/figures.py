@@ -1,0 +1,468 @@
+"""The paper's figures as PNG files (matplotlib, Agg backend; pyplot is not used).
+
+* :func:`quantitative_figures`: the quantitative figure (paper Fig. 5) for every
+  d_front,0 in a results table: a 3 x n_speeds grid of minimum distance [m], mean speed
+  [m/s] and max |a| [m/s^2] against the pedestrian's tau_gap [s], one marker series per
+  controller, collision episodes drawn as separate ``<CONTROLLER>-C`` series.
+* :func:`qualitative_figures`: the paper's example episode (Figs. 3-4): scene snapshots
+  with the predicted pedestrian positions, and the time evolution of the vehicle's
+  position, speed and control and the pedestrian's crossing distance, speed, state and
+  gap estimate.
+
+Figures are built on :class:`matplotlib.figure.Figure` with an explicit Agg canvas, so
+nothing touches pyplot's global state and the functions are safe in worker processes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from vpi_marl.layers.social_force import PED_STATES
+from vpi_marl.params import Params, make_params
+from vpi_marl.rendering import VIEW_X, Renderer
+from vpi_marl.simulation import Scenario, Simulation, build_layers, sample_scenario
+
+#: Built-in controllers first, in the paper's order; others follow alphabetically.
+CONTROLLER_ORDER: tuple[str, ...] = ("vkc", "oac", "mpc")
+
+#: The quantitative figure's rows: (column, axis label).
+QUANTITATIVE_METRICS: tuple[tuple[str, str], ...] = (
+    ("min_distance", "min distance [m]"),
+    ("mean_speed", "mean speed [m/s]"),
+    ("max_abs_accel", "max |a| [m/s$^2$]"),
+)
+
+#: Default snapshot times of the qualitative scene figure [s].
+SNAPSHOT_TIMES: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.5, 6.0)
+
+#: The gap estimate is plotted clipped to [GAP_PLOT_MIN, max(GAP_PLOT_MAX, 2 tau_gap)] [s].
+GAP_PLOT_MIN = -5.0
+GAP_PLOT_MAX = 10.0
+
+_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
+_MARKERS = ("o", "s", "^", "D", "v", "P")
+_DPI = 100
+
+
+def controller_label(controller: str) -> str:
+    """The name shown in figures and tables: ``"vkc"`` -> ``"VKC"``."""
+    return controller.upper()
+
+
+def order_controllers(names: Iterable[str]) -> list[str]:
+    """``names`` deduplicated: the paper's controllers first, then the rest sorted."""
+    unique = set(names)
+    known = [name for name in CONTROLLER_ORDER if name in unique]
+    return known + sorted(unique - set(CONTROLLER_ORDER))
+
+
+def quantitative_figure_name(d_front: float) -> str:
+    """The file name of the quantitative figure of ``d_front`` [m]."""
+    return f"quantitative_dfront_{float(d_front):g}.png"
+
+
+def qualitative_figure_names(preset: str | Params, controller: str) -> tuple[str, str]:
+    """The file names of the qualitative (scene, evolution) figures."""
+    label = preset if isinstance(preset, str) else "custom"
+    return (
+        f"qualitative_{label}_{controller}_scene.png",
+        f"qualitative_{label}_{controller}_evolution.png",
+    )
+
+
+def _new_figure(width: float, height: float) -> Figure:
+    figure = Figure(figsize=(width, height), dpi=_DPI)
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def _save(figure: Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, format="png", dpi=_DPI)
+    return path
+
+
+def _number(value: Any) -> float | None:
+    """``value`` as a finite float, or None (NULL, NaN or infinite)."""
+    if value is None or isinstance(value, str):
+        return None
+    number = float(value)
+    return number if math.isfinite(number) else None
+
+
+def _valid(rows: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    return [row for row in rows if row.get("error") is None]
+
+
+def quantitative_figures(rows: Iterable[Mapping[str, Any]], out_dir: str | Path) -> list[Path]:
+    """Write the paper's quantitative figure for every d_front,0 in ``rows``.
+
+    Failed episodes (``error`` not NULL) are left out (their number is in the title);
+    so are points whose tau_gap or metric is NULL or not finite.
+
+    Returns:
+        The written files, one per d_front,0 in increasing order
+        (:func:`quantitative_figure_name`); empty if no episode succeeded.
+    """
+    rows = list(rows)
+    valid = _valid(rows)
+    out = Path(out_dir)
+    paths = []
+    for d_front in sorted({float(row["d_front"]) for row in valid}):
+        cell = [row for row in valid if float(row["d_front"]) == d_front]
+        failed = sum(
+            1 for row in rows if row.get("error") is not None and float(row["d_front"]) == d_front
+        )
+        paths.append(_quantitative_figure(d_front, cell, failed, out))
+    return paths
+
+
+def _quantitative_figure(
+    d_front: float, rows: list[Mapping[str, Any]], failed: int, out_dir: Path
+) -> Path:
+    speeds = sorted({float(row["speed"]) for row in rows})
+    controllers = order_controllers(str(row["controller"]) for row in rows)
+    figure = _new_figure(3.0 * len(speeds) + 1.0, 8.0)
+    axes = figure.subplots(len(QUANTITATIVE_METRICS), len(speeds), squeeze=False, sharex="col")
+    handles: dict[str, Any] = {}
+    for column, speed in enumerate(speeds):
+        at_speed = [row for row in rows if float(row["speed"]) == speed]
+        for line, (metric, label) in enumerate(QUANTITATIVE_METRICS):
+            ax: Axes = axes[line][column]
+            for index, controller in enumerate(controllers):
+                colour = _COLOURS[index % len(_COLOURS)]
+                name = controller_label(controller)
+                ours = [row for row in at_speed if row["controller"] == controller]
+                for collided in (False, True):
+                    points = [
+                        (x, y)
+                        for row in ours
+                        if bool(row.get("collided")) is collided
+                        and (x := _number(row.get("gap_threshold"))) is not None
+                        and (y := _number(row.get(metric))) is not None
+                    ]
+                    if not points:
+                        continue
+                    xs, ys = zip(*points, strict=True)
+                    series = f"{name}-C" if collided else name
+                    if collided:
+                        handles[series] = ax.scatter(
+                            xs,
+                            ys,
+                            s=42,
+                            marker="X",
+                            color=colour,
+                            edgecolors="red",
+                            linewidths=1.0,
+                            label=series,
+                            zorder=3,
+                        )
+                    else:
+                        handles[series] = ax.scatter(
+                            xs,
+                            ys,
+                            s=10,
+                            marker=_MARKERS[index % len(_MARKERS)],
+                            color=colour,
+                            edgecolors="none",
+                            alpha=0.6,
+                            label=series,
+                            zorder=2,
+                        )
+            ax.grid(True, alpha=0.3)
+            if line == 0:
+                ax.set_title(f"speed = {speed:g} m/s")
+            if line == len(QUANTITATIVE_METRICS) - 1:
+                ax.set_xlabel(r"$\tau_{gap}$ [s]")
+            if column == 0:
+                ax.set_ylabel(label)
+    title = f"$d_{{front,0}}$ = {d_front:g} m: {len(rows)} episodes"
+    if failed:
+        title += f" ({failed} failed, not shown)"
+    figure.suptitle(title)
+    if handles:
+        order = sorted(handles, key=lambda s: (s.endswith("-C"), list(handles).index(s)))
+        figure.legend(
+            [handles[s] for s in order], order, loc="lower center", ncol=len(order), frameon=False
+        )
+    width = 3.0 * len(speeds) + 1.0
+    figure.subplots_adjust(
+        left=0.8 / width, right=1.0 - 0.15 / width, top=0.91, bottom=0.12, hspace=0.12, wspace=0.25
+    )
+    return _save(figure, out_dir / quantitative_figure_name(d_front))
+
+
+@dataclass
+class Snapshot:
+    """One rendered moment of the qualitative episode."""
+
+    t: float  #: time [s]
+    ped_state: str  #: the pedestrian's state
+    frame: np.ndarray  #: the ``(H, W, 3)`` uint8 frame, predicted positions included
+    prediction: np.ndarray  #: ``sim.track.predicted()`` at that moment
+
+
+@dataclass
+class QualitativeEpisode:
+    """The simulated example episode: what the qualitative figures draw."""
+
+    params: Params
+    controller: str
+    scenario: Scenario
+    metrics: dict[str, Any]  #: :meth:`Simulation.metrics`, as in ``run_episode``
+    trajectory: list[dict[str, Any]]  #: the per-step rows, as in ``run_episode``
+    snapshots: list[Snapshot]
+    renderer: Renderer
+
+
+def simulate_qualitative(
+    preset: str | Params,
+    controller: str,
+    options: Mapping[str, Any] | None = None,
+    *,
+    snapshot_times: Sequence[float] = SNAPSHOT_TIMES,
+    predictor: str = "constant_velocity",
+    seed: int | None = 0,
+) -> QualitativeEpisode:
+    """Simulate one episode as :func:`vpi_marl.run_episode` does, rendering snapshots.
+
+    One :class:`~vpi_marl.simulation.Simulation` (the social force pedestrian and
+    ``controller``; the same layers, scenario draw and step loop as ``run_episode``, so
+    the trajectory and metrics are the same) is stepped to the time limit or a collision,
+    recording its trajectory. At each of ``snapshot_times`` (rounded to the nearest step;
+    times after the end of the episode are dropped, and a collision adds its final
+    moment) it is rendered with :class:`~vpi_marl.rendering.Renderer` together with
+    ``sim.track.predicted()`` (the prediction the controller uses at that step).
+
+    Raises:
+        ValueError: for unknown names, invalid options, or a learned controller.
+    """
+    from vpi_marl.cli import QUALITATIVE_SCENARIO  # here: the CLI may import this module
+
+    params = make_params(preset)
+    scenario_options = dict(QUALITATIVE_SCENARIO if options is None else options)
+    layers = build_layers(
+        params, pedestrian="social_force", vehicle=controller, predictor=predictor
+    )
+    if layers.learned_roles():
+        raise ValueError(
+            f"vehicle = {controller!r} takes RL actions; the qualitative figures need a "
+            "built-in controller"
+        )
+    sim = Simulation(params, layers, record=True)
+    scenario = sample_scenario(params, np.random.default_rng(seed), scenario_options)
+    sim.reset(scenario)
+    renderer = Renderer(params)
+    wanted = {round(t / params.dt) for t in snapshot_times if t >= 0.0}
+    snapshots: list[Snapshot] = []
+
+    def snapshot() -> None:
+        prediction = sim.track.predicted().copy()
+        frame = renderer.frame(sim.world, prediction)
+        snapshots.append(Snapshot(sim.world.t, sim.layers.pedestrian.state, frame, prediction))
+
+    if 0 in wanted:
+        snapshot()
+    for _ in range(params.n_steps):
+        if sim.step():
+            snapshot()
+            break
+        if sim.world.k in wanted:
+            snapshot()
+    return QualitativeEpisode(
+        params, controller, scenario, sim.metrics(), sim.trajectory, snapshots, renderer
+    )
+
+
+def qualitative_figures(
+    preset: str | Params,
+    controller: str,
+    out_dir: str | Path,
+    options: Mapping[str, Any] | None = None,
+    *,
+    snapshot_times: Sequence[float] = SNAPSHOT_TIMES,
+    predictor: str = "constant_velocity",
+    seed: int | None = 0,
+) -> list[Path]:
+    """Simulate the paper's example episode and write its two qualitative figures.
+
+    The episode is :func:`simulate_qualitative`'s; the figures are (a) the scene at each
+    snapshot (vehicle, pedestrian, destination and the predicted positions, as in the
+    paper's Fig. 3) and (b) the time evolution (Fig. 4): the vehicle's position, speed
+    and control, the pedestrian's crossing distance (y), speed, state and gap estimate
+    (clipped to [:data:`GAP_PLOT_MIN`, max(:data:`GAP_PLOT_MAX`, 2 tau_gap)]).
+
+    Args:
+        preset: "paper", "reference", or a :class:`~vpi_marl.params.Params`.
+        controller: the vehicle controller ("vkc", "oac", "mpc" or a plugin's).
+        out_dir: where the PNG files go (created if needed).
+        options: the scenario (see :func:`vpi_marl.run_episode`); default
+            :data:`vpi_marl.cli.QUALITATIVE_SCENARIO` (d_front,0 = 16.5 m, 10 m/s,
+            tau_gap = 4.27 s, v0 = 1.59 m/s).
+        snapshot_times: times of the scene snapshots [s].
+        predictor: the vehicle's predictor.
+        seed: seeds the draw of whatever ``options`` leaves free.
+
+    Returns:
+        ``[scene, evolution]`` (file names from :func:`qualitative_figure_names`).
+
+    Raises:
+        ValueError: for unknown names, invalid options, or a learned controller.
+    """
+    episode = simulate_qualitative(
+        preset,
+        controller,
+        options,
+        snapshot_times=snapshot_times,
+        predictor=predictor,
+        seed=seed,
+    )
+    scenario = episode.scenario
+    title = (
+        f"{controller_label(controller)}: $d_{{front,0}}$ = {scenario.d_front:g} m, "
+        f"speed = {scenario.vehicle_speed:g} m/s, $\\tau_{{gap}}$ = "
+        f"{scenario.gap_threshold:.2f} s, $v_0$ = {scenario.ped_desired_speed:.2f} m/s"
+    )
+    out = Path(out_dir)
+    scene_name, evolution_name = qualitative_figure_names(preset, controller)
+    scene = _scene_figure(episode.renderer, episode.snapshots, title, out / scene_name)
+    evolution = _evolution_figure(
+        episode.trajectory, scenario.gap_threshold, episode.metrics, title, out / evolution_name
+    )
+    return [scene, evolution]
+
+
+def _scene_figure(renderer: Renderer, snapshots: list[Snapshot], title: str, path: Path) -> Path:
+    count = max(len(snapshots), 1)
+    aspect = (renderer.y_high - renderer.y_low) / (VIEW_X[1] - VIEW_X[0])
+    panel = 8.0 * aspect + 0.45  # inches per snapshot: the image and its title
+    height = panel * count + 1.1
+    figure = _new_figure(9.0, height)
+    axes = figure.subplots(count, 1, squeeze=False, sharex=True)
+    for ax_row, shot in zip(axes, snapshots, strict=False):
+        ax: Axes = ax_row[0]
+        ax.imshow(
+            shot.frame,
+            extent=(VIEW_X[0], VIEW_X[1], renderer.y_low, renderer.y_high),
+            interpolation="nearest",
+        )
+        ax.set_title(f"t = {shot.t:.1f} s, pedestrian: {shot.ped_state}", fontsize=9, pad=3)
+        ax.set_ylabel("y [m]", fontsize=8)
+        ax.tick_params(labelsize=8)
+    axes[-1][0].set_xlabel("x [m]", fontsize=8)
+    figure.suptitle(
+        f"{title}\nvehicle: yellow box; pedestrian: red circle; destination: blue x; "
+        "predicted positions: purple (lighter = later)",
+        fontsize=9,
+    )
+    figure.subplots_adjust(
+        left=0.08, right=0.98, top=1.0 - 0.75 / height, bottom=0.45 / height, hspace=0.45
+    )
+    return _save(figure, path)
+
+
+def _evolution_figure(
+    trajectory: list[dict[str, Any]],
+    gap_threshold: float,
+    metrics: Mapping[str, Any],
+    title: str,
+    path: Path,
+) -> Path:
+    t = np.array([row["t"] for row in trajectory], dtype=float)
+    ped = np.array([row["ped"] for row in trajectory], dtype=float).reshape(-1, 4)
+    veh = np.array([row["veh"] for row in trajectory], dtype=float).reshape(-1, 2)
+    u = np.array([row["u"] for row in trajectory], dtype=float)
+    states = [PED_STATES.index(s) if s in PED_STATES else -1 for s in _states(trajectory)]
+    gap_high = max(GAP_PLOT_MAX, 2.0 * gap_threshold)
+    gap = np.array([row["gap"] for row in trajectory], dtype=float)
+    gap = np.clip(gap, GAP_PLOT_MIN, gap_high)
+    figure = _new_figure(10.0, 9.0)
+    axes = figure.subplots(4, 2, sharex=True)
+    panels: list[tuple[Axes, np.ndarray, str]] = [
+        (axes[0][0], veh[:, 0], "vehicle: position s [m]"),
+        (axes[1][0], veh[:, 1], "vehicle: speed [m/s]"),
+        (axes[2][0], u, "vehicle: control u [m/s$^2$]"),
+        (axes[0][1], ped[:, 1], "pedestrian: crossing distance y [m]"),
+        (axes[1][1], np.hypot(ped[:, 2], ped[:, 3]), "pedestrian: speed [m/s]"),
+        (
+            axes[3][1],
+            gap,
+            f"pedestrian: gap estimate $t_{{gap}}$ [s], clipped to "
+            f"[{GAP_PLOT_MIN:g}, {gap_high:g}]",
+        ),
+    ]
+    for ax, values, label in panels:
+        ax.plot(t, values, color="tab:blue", linewidth=1.2)
+        ax.set_title(label, fontsize=9, pad=3)
+    state_ax: Axes = axes[2][1]
+    state_ax.step(t, states, where="post", color="tab:red", linewidth=1.2)
+    state_ax.set_yticks(range(len(PED_STATES)), PED_STATES)
+    state_ax.set_ylim(-0.5, len(PED_STATES) - 0.5)
+    state_ax.set_title("pedestrian: state", fontsize=9, pad=3)
+    gap_ax: Axes = axes[3][1]
+    gap_ax.axhline(gap_threshold, color="black", linestyle="--", linewidth=0.8)
+    gap_ax.annotate(
+        f"$\\tau_{{gap}}$ = {gap_threshold:.2f} s",
+        (0.02, gap_threshold),
+        xycoords=("axes fraction", "data"),
+        fontsize=8,
+        va="bottom",
+    )
+    start = metrics.get("crossing_start_time")
+    text_ax: Axes = axes[3][0]
+    for ax_row in axes:
+        for ax in ax_row:
+            if ax is text_ax:
+                continue
+            ax.grid(True, alpha=0.3)
+            ax.tick_params(labelsize=8)
+            if start is not None:
+                ax.axvline(float(start), color="grey", linestyle=":", linewidth=0.9)
+    text_ax.axis("off")
+    text_ax.text(
+        0.0,
+        0.95,
+        _summary_text(metrics),
+        transform=text_ax.transAxes,
+        fontsize=8,
+        va="top",
+        family="monospace",
+    )
+    axes[3][1].set_xlabel("t [s]", fontsize=8)
+    axes[2][0].set_xlabel("t [s]", fontsize=8)
+    axes[2][0].xaxis.set_tick_params(labelbottom=True)
+    figure.suptitle(title, fontsize=10)
+    figure.subplots_adjust(left=0.07, right=0.98, top=0.92, bottom=0.06, hspace=0.45, wspace=0.2)
+    return _save(figure, path)
+
+
+def _states(trajectory: list[dict[str, Any]]) -> list[str]:
+    return [str(row["ped_state"]) for row in trajectory]
+
+
+def _summary_text(metrics: Mapping[str, Any]) -> str:
+    def show(key: str, unit: str) -> str:
+        value = metrics.get(key)
+        text = "-" if value is None else f"{float(value):.2f}".replace("-0.00", "0.00")
+        return f"{key:<20} {text} {unit}"
+
+    lines = [
+        f"{'collided':<20} {'yes' if metrics.get('collided') else 'no'}",
+        show("crossing_start_time", "s"),
+        show("min_distance", "m"),
+        show("mean_speed", "m/s"),
+        show("max_abs_accel", "m/s^2"),
+        show("min_vehicle_speed", "m/s"),
+        "",
+        "dotted line: the pedestrian starts crossing",
+    ]
+    return "\n".join(lines)
