@@ -8,7 +8,7 @@ comma := ,
 DEV_EXTRAS := dev$(if $(EXTRAS),$(comma)$(EXTRAS),)
 EXAMPLE_PLUGIN := plugins/vpi-marl-example-predictor
 
-.PHONY: demo test lint typecheck unit bench baseline install dev clean
+.PHONY: demo test lint typecheck unit bench baseline baseline-compare install dev clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,11 @@ demo: install
 
 baseline: install
 	$(BIN)/vpi-marl baseline --preset paper --out results/baseline-paper --resume
+
+# Both presets, and where their findings disagree (in results/baseline-paper/report.md).
+baseline-compare: baseline
+	$(BIN)/vpi-marl baseline --preset reference --out results/baseline-reference --resume
+	$(BIN)/vpi-marl report results/baseline-paper --compare results/baseline-reference
 
 lint: dev
 	$(BIN)/ruff check .

@@ -160,3 +160,24 @@ def test_invalid_runner_arguments_are_rejected(tmp_path):
         run_experiment(SMALL, tmp_path, backend="slurm")
     with pytest.raises(ValueError, match="workers = 0"):
         run_experiment(SMALL, tmp_path, workers=0)
+
+
+def test_cli_runs_a_small_grid_end_to_end_and_compares_presets(tmp_path, capsys):
+    from vpi_marl.cli import main
+
+    paper, reference = tmp_path / "paper", tmp_path / "reference"
+    grid = ["--episodes", "1", "--d-front", "21.5", "--speeds", "2,10", "--workers", "1"]
+    assert main(["baseline", *grid, "--out", str(paper)]) == 0
+    assert main(["baseline", "--preset", "reference", *grid, "--out", str(reference)]) == 0
+    out = capsys.readouterr().out
+    assert "6 episodes in" in out and "0 failed" in out
+    for directory in (paper, reference):
+        assert (directory / "results.csv").read_text().count("\n") == 7
+        assert (directory / "report.md").exists()
+        pngs = sorted(p.name for p in (directory / "figures").glob("*.png"))
+        assert "quantitative_dfront_21.5.png" in pngs and len(pngs) == 1 + 2 * 3
+        assert all((directory / "figures" / name).stat().st_size > 10_000 for name in pngs)
+    assert main(["report", str(paper), "--compare", str(reference)]) == 0
+    report = (paper / "report.md").read_text()
+    assert "## Compared with" in report and "(reference)" in report
+    assert main(["report", str(tmp_path / "nothing")]) == 2

@@ -258,7 +258,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     """Rebuild the exports, figures and report of a stored run."""
     from vpi_marl.experiments.results import build_outputs
 
-    outputs = build_outputs(args.directory)
+    outputs = build_outputs(args.directory, compare=args.compare)
     print(f"report: {outputs['report']}; {len(outputs['figures'])} figures")
     return 0
 
@@ -325,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="rebuild the report of a stored run")
     report.add_argument("directory")
+    report.add_argument("--compare", metavar="DIR", help="another run: compare the findings")
     report.set_defaults(func=cmd_report)
 
     params = sub.add_parser("params", help="list the parameters of a preset")

@@ -8,10 +8,40 @@ from typing import Any
 from vpi_marl.experiments import store
 
 
-def build_outputs(out: str | Path, extra_config: dict[str, Any] | None = None) -> dict[str, Any]:
+def _load(directory: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    if not (directory / store.DATABASE).exists():
+        raise ValueError(f"{directory} holds no results ({store.DATABASE} not found)")
+    connection = store.connect(directory)
+    try:
+        return store.load_config(connection), list(store.read_rows(connection))
+    finally:
+        connection.close()
+
+
+def comparison_section(
+    name: str, rows: list[dict[str, Any]], other_name: str, other_rows: list[dict[str, Any]]
+) -> list[str]:
+    """Markdown lines: the findings' verdicts in two runs, disagreements marked."""
+    from vpi_marl.experiments.report import check_findings, verdict
+
+    lines = [f"## Compared with {other_name}", ""]
+    lines += [f"| finding | {name} | {other_name} | |", "|---|---|---|---|"]
+    for mine, theirs in zip(check_findings(rows), check_findings(other_rows), strict=True):
+        differ = "**disagree**" if mine.supported != theirs.supported else ""
+        lines.append(f"| {mine.statement} | {verdict(mine)} | {verdict(theirs)} | {differ} |")
+    return [*lines, ""]
+
+
+def build_outputs(
+    out: str | Path,
+    extra_config: dict[str, Any] | None = None,
+    compare: str | Path | None = None,
+) -> dict[str, Any]:
     """Export the stored episodes, draw the figures and write ``report.md``.
 
-    CSV always, Parquet when pyarrow is installed. Returns the paths written.
+    CSV always, Parquet when pyarrow is installed. With ``compare`` (another run
+    directory, typically the other preset's), the report ends with both runs' verdicts
+    on the paper's findings, disagreements marked. Returns the paths written.
 
     Raises:
         ValueError: if ``out`` holds no results.
@@ -20,14 +50,7 @@ def build_outputs(out: str | Path, extra_config: dict[str, Any] | None = None) -
     from vpi_marl.experiments.report import write_report
 
     directory = Path(out)
-    if not (directory / store.DATABASE).exists():
-        raise ValueError(f"{directory} holds no results ({store.DATABASE} not found)")
-    connection = store.connect(directory)
-    try:
-        config = store.load_config(connection)
-        rows = list(store.read_rows(connection))
-    finally:
-        connection.close()
+    config, rows = _load(directory)
     if not rows:
         raise ValueError(f"{directory} holds no episodes yet")
     config.update(extra_config or {})
@@ -40,6 +63,16 @@ def build_outputs(out: str | Path, extra_config: dict[str, Any] | None = None) -
     for controller in config["controllers"]:
         figures += qualitative_figures(config["preset"], controller, figures_dir)
     report = write_report(rows, config, directory, figures)
+    if compare is not None:
+        other_config, other_rows = _load(Path(compare))
+        section = comparison_section(
+            f"this run ({config['preset']})",
+            rows,
+            f"{compare} ({other_config.get('preset')})",
+            other_rows,
+        )
+        with open(report, "a") as handle:
+            handle.write("\n".join(section))
     return {
         "csv": csv_path,
         "parquet": parquet_path if parquet else None,
