@@ -205,6 +205,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         self._front_overhang, self._rear_overhang = p.front_overhang, p.rear_overhang
         self._ped_radius, self._ped_max_speed, self._dt = p.ped_radius, p.ped_max_speed, p.dt
         self._prediction_time = p.prediction_steps * p.dt
+        self._n_steps = p.n_steps
         self._pedestrian_learned = PEDESTRIAN in self._learned
         self._vehicle_learned = VEHICLE in self._learned
         self._observation_sizes = [
@@ -332,7 +333,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         ped_done = ped_state == FINISH
         vehicle_done = world.veh_s - self._rear_overhang > world.ped_x + self._ped_radius
         terminated = collided or (ped_done and vehicle_done)
-        truncated = not terminated and world.k >= self.params.n_steps
+        truncated = not terminated and world.k >= self._n_steps
         agents = self.agents
         rewards = {PEDESTRIAN: r_ped, VEHICLE: r_veh}
         if len(agents) < len(rewards):
