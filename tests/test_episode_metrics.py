@@ -113,7 +113,9 @@ def test_a_pedestrian_that_never_crosses():
 def test_a_pedestrian_accepting_any_gap_crosses_before_a_far_slow_vehicle(speed):
     result = vkc(scenario(36.5, speed, -1.0))
     m, rows = result.metrics, result.trajectory
-    assert m["yielded"] == "vehicle" and m["final_ped_state"] == "finish"
+    # It goes first, but VKC never slows: nobody gave way.
+    assert m["first_through"] == "pedestrian" and m["yielded"] == "none"
+    assert m["final_ped_state"] == "finish"
     # Any gap is accepted: one step in "wait", then "cross".
     assert m["waiting_time"] == pytest.approx(DT)
     # The gap used is (distance left) / v at the start of that step; VKC keeps v within
@@ -160,7 +162,8 @@ def test_a_stopped_vehicle_gives_an_infinite_accepted_gap():
     m = result.metrics
     assert m["accepted_gap"] == math.inf
     assert next(r for r in result.trajectory if r["ped_state"] == "cross")["gap"] == 1e9
-    assert m["yielded"] == "vehicle" and m["post_encroachment_time"] is None
+    assert m["first_through"] == "pedestrian" and m["yielded"] == "vehicle"  # stopped
+    assert m["post_encroachment_time"] is None
 
 
 def test_a_vehicle_starting_inside_the_area_entered_it_at_time_zero():
@@ -168,11 +171,12 @@ def test_a_vehicle_starting_inside_the_area_entered_it_at_time_zero():
     m = vkc(scenario(-1.0, 10.0, 1e6)).metrics
     assert m["vehicle_conflict_entry_time"] == 0.0
     assert m["vehicle_conflict_exit_time"] == pytest.approx(0.4)
-    assert m["yielded"] == "pedestrian"
+    # Through before the pedestrian even reached the kerb: it did not wait for it.
+    assert m["first_through"] == "vehicle" and m["yielded"] == "none"
     assert m["post_encroachment_time"] == pytest.approx(m["ped_conflict_entry_time"] - 0.4)
 
 
-def expected_from_trajectory(rows, params, collided):
+def expected_from_trajectory(rows, params, collided, initial_speed):
     """The documented definitions, evaluated on the recorded rows."""
     moved = rows[:-1] if collided else rows
     before = ["approach"] + [row["ped_state"] for row in rows[:-1]]
@@ -181,13 +185,23 @@ def expected_from_trajectory(rows, params, collided):
     finish = first_t(rows, lambda row: row["ped_state"] == "finish")
     ped_in, ped_out, veh_in, veh_out = conflict_times(moved, params)
     if collided:
-        yielded, pet = "collision", None
+        first, pet = None, None
     elif ped_out is not None and (veh_in is None or ped_out <= veh_in + 1e-9):
-        yielded, pet = "vehicle", None if veh_in is None else veh_in - ped_out
+        first, pet = "pedestrian", None if veh_in is None else veh_in - ped_out
     elif veh_out is not None and (ped_in is None or veh_out <= ped_in + 1e-9):
-        yielded, pet = "pedestrian", None if ped_in is None else ped_in - veh_out
+        first, pet = "vehicle", None if ped_in is None else ped_in - veh_out
     else:
-        yielded, pet = "none", None
+        first, pet = None, None
+    until_exit = [row for row in moved if ped_out is None or row["t"] <= ped_out + 1e-9]
+    slowest = min([row["veh"][1] for row in until_exit], default=math.inf)
+    if collided:
+        yielded = "collision"
+    elif first == "vehicle" and waiting > params.dt + 1e-9:
+        yielded = "pedestrian"
+    elif first == "pedestrian" and slowest < max(0.9 * initial_speed, 0.1):
+        yielded = "vehicle"
+    else:
+        yielded = "none"
     return {
         "waiting_time": waiting,
         "accepted_gap": None if cross is None else cross["gap"],
@@ -197,6 +211,7 @@ def expected_from_trajectory(rows, params, collided):
         "vehicle_conflict_entry_time": veh_in,
         "vehicle_conflict_exit_time": veh_out,
         "post_encroachment_time": pet,
+        "first_through": first,
         "yielded": yielded,
     }
 
@@ -205,12 +220,15 @@ def expected_from_trajectory(rows, params, collided):
 @pytest.mark.parametrize("vehicle", ["vkc", "oac"])
 def test_metrics_match_the_definitions_on_sampled_episodes(preset, vehicle):
     params = make_params(preset)
-    outcomes = set()
+    outcomes, orders = set(), set()
     for seed in range(40):
         result = run_episode(preset, vehicle=vehicle, seed=seed, record=True)
         m = result.metrics
-        expected = expected_from_trajectory(result.trajectory, params, m["collided"])
+        expected = expected_from_trajectory(
+            result.trajectory, params, m["collided"], m["vehicle_speed"]
+        )
         outcomes.add(m["yielded"])
+        orders.add(m["first_through"])
         for key, value in expected.items():
             got = m[key]
             if key == "accepted_gap" and got is not None:
@@ -219,4 +237,7 @@ def test_metrics_match_the_definitions_on_sampled_episodes(preset, vehicle):
                 assert got == pytest.approx(value, abs=1e-9), (seed, key)
             else:
                 assert got == value, (seed, key)
-    assert {"vehicle", "pedestrian"} <= outcomes
+    assert {"vehicle", "pedestrian"} <= orders
+    # VKC never slows down for the pedestrian, so it never yields; OAC does.
+    assert ("vehicle" in outcomes) == (vehicle == "oac")
+    assert "pedestrian" in outcomes

@@ -11,7 +11,7 @@ import types
 import pytest
 
 from vpi_marl import hookimpl, plugins
-from vpi_marl.experiments import store
+from vpi_marl.experiments import baseline, store
 from vpi_marl.experiments.baseline import ExperimentConfig, run_experiment, tasks
 
 SMALL = ExperimentConfig(episodes=2, d_fronts=(11.5, 21.5), speeds=(2.0, 10.0))
@@ -31,11 +31,21 @@ def test_a_small_grid_stores_one_complete_row_per_episode(tmp_path):
     assert summary.ran == len(rows) == 2 * 2 * 2 * 3 and summary.failed == 0
     keys = {(r["controller"], r["d_front"], r["speed"], r["replicate"]) for r in rows}
     assert keys == set(tasks(SMALL.resolved()))
+    may_be_null = {
+        "error",
+        "crossing_start_time",
+        "accepted_gap",
+        "crossing_duration",
+        "post_encroachment_time",
+        "first_through",
+    }
     for row in rows:
         assert row["error"] is None
-        for name in ("collided", "min_distance", "mean_speed", "max_abs_accel", "steps"):
+        for name in set(store.COLUMN_NAMES) - may_be_null:
             assert row[name] is not None, name
         assert row["mpc_infeasible_steps"] >= 0
+        assert row["yielded"] in ("pedestrian", "vehicle", "collision", "none")
+    assert any(row["crossing_start_time"] is not None for row in rows)
 
 
 def test_pedestrian_draws_are_common_to_the_controllers(tmp_path):
@@ -48,15 +58,17 @@ def test_pedestrian_draws_are_common_to_the_controllers(tmp_path):
     assert len({next(iter(v)) for v in draws.values()}) == len(draws)  # but differ across keys
 
 
-def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
+def test_results_do_not_depend_on_the_number_of_workers(tmp_path, monkeypatch):
+    monkeypatch.setattr(baseline, "CHUNK", 3)  # 8 chunks: both workers get some
     run_experiment(SMALL, tmp_path / "one", workers=1)
     run_experiment(SMALL, tmp_path / "two", workers=2)
     assert _rows(tmp_path / "one") == _rows(tmp_path / "two")
 
 
-def test_ray_backend_gives_the_process_backends_results(tmp_path):
+def test_ray_backend_gives_the_process_backends_results(tmp_path, monkeypatch):
     pytest.importorskip("ray", reason="the ray extra")
-    config = ExperimentConfig(episodes=1, d_fronts=(16.5,), speeds=(10.0,))
+    monkeypatch.setattr(baseline, "CHUNK", 2)
+    config = ExperimentConfig(episodes=2, d_fronts=(16.5,), speeds=(2.0, 10.0))
     run_experiment(config, tmp_path / "process", workers=2)
     run_experiment(config, tmp_path / "ray", workers=2, backend="ray")
     assert _rows(tmp_path / "process") == _rows(tmp_path / "ray")
@@ -118,7 +130,7 @@ class ExplodingController:
         raise RuntimeError("boom")
 
 
-def test_a_failing_episode_is_recorded_and_the_run_goes_on(tmp_path):
+def test_a_failing_episode_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch):
     @hookimpl
     def register_vehicle_controllers(register):
         register("exploding", ExplodingController)
@@ -135,9 +147,23 @@ def test_a_failing_episode_is_recorded_and_the_run_goes_on(tmp_path):
     finally:
         plugins.unregister_plugin(name)
     rows = {row["controller"]: row for row in _rows(tmp_path)}
-    assert summary.failed == 1 and summary.ran == 2
+    assert summary.failed == summary.failed_in_store == 1 and summary.ran == 2
     assert rows["exploding"]["error"] == "RuntimeError: boom"
     assert rows["vkc"]["error"] is None
+    # Resuming alone keeps the failure (and says so); --retry-failed runs it again.
+    monkeypatch.setattr(ExplodingController, "command", lambda self, world, perception: 0.0)
+    monkeypatch.setattr(baseline, "_simulations", {})  # as a new process would start
+    try:
+        name = plugins.register_plugin(
+            types.SimpleNamespace(register_vehicle_controllers=register_vehicle_controllers),
+            name="exploding-plugin",
+        )
+        again = run_experiment(config, tmp_path, resume=True)
+        assert (again.ran, again.failed_in_store) == (0, 1)
+        retried = run_experiment(config, tmp_path, resume=True, retry_failed=True)
+        assert (retried.ran, retried.failed, retried.failed_in_store) == (1, 0, 0)
+    finally:
+        plugins.unregister_plugin(name)
 
 
 @pytest.mark.parametrize(
@@ -148,6 +174,10 @@ def test_a_failing_episode_is_recorded_and_the_run_goes_on(tmp_path):
         (ExperimentConfig(predictor="oracle"), "predictor = 'oracle' is not registered"),
         (ExperimentConfig(speeds=(50.0,)), "speeds"),
         (ExperimentConfig(preset="papers"), "preset = 'papers'"),
+        (ExperimentConfig(controllers=("vkc", "vkc")), "a name is repeated"),
+        (ExperimentConfig(controllers=("learned",)), "takes RL actions"),
+        (ExperimentConfig(seed=-1), "seed = -1"),
+        (ExperimentConfig(speeds=(2.0, 2.0)), "values must differ"),
     ],
 )
 def test_invalid_configurations_are_rejected(config, message, tmp_path):

@@ -224,7 +224,7 @@ def cmd_baseline(args: argparse.Namespace) -> int:
         episodes=args.episodes,
         d_fronts=args.d_front,
         speeds=args.speeds,
-        controllers=tuple(c for c in args.controllers.split(",") if c),
+        controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
         predictor=args.predictor,
         seed=args.seed,
     )
@@ -241,17 +241,20 @@ def cmd_baseline(args: argparse.Namespace) -> int:
             workers=args.workers,
             backend=args.backend,
             ray_address=args.ray_address,
-            resume=args.resume,
+            resume=args.resume or args.retry_failed,
+            retry_failed=args.retry_failed,
             progress=progress,
         )
     print(
         f"{summary.ran} episodes in {summary.wall_time:.1f} s "
         f"({summary.episodes_per_second:,.0f} episodes/s, {args.workers} workers, "
-        f"{args.backend}); {summary.skipped} already stored; {summary.failed} failed"
+        f"{args.backend}); {summary.skipped} already stored; {summary.failed} failed now, "
+        f"{summary.failed_in_store} failed in the store"
+        + (" (rerun them with --retry-failed)" if summary.failed_in_store else "")
     )
-    outputs = build_outputs(out, {"wall_time_s": summary.wall_time, "workers": args.workers})
+    outputs = build_outputs(out, {"workers": args.workers})
     print(f"results: {outputs['csv']}; report: {outputs['report']}; figures: {out}/figures/")
-    return 0 if summary.failed == 0 else 1
+    return 0 if summary.failed_in_store == 0 else 1
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -321,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     baseline.add_argument("--seed", type=int, default=0)
     baseline.add_argument("--out", help="run directory (default results/baseline-PRESET)")
     baseline.add_argument("--resume", action="store_true", help="continue a stored run")
+    baseline.add_argument(
+        "--retry-failed", action="store_true", help="resume, running failed episodes again"
+    )
     baseline.set_defaults(func=cmd_baseline)
 
     report = sub.add_parser("report", help="rebuild the report of a stored run")

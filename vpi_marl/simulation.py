@@ -246,6 +246,14 @@ class EpisodeStats:
     #: widened by R_p on each side [s].
     vehicle_entry_time: float | None = None
     vehicle_exit_time: float | None = None
+    #: Minimum vehicle speed until the pedestrian has left the conflict area [m/s].
+    min_speed_before_ped_exit: float = math.inf
+
+
+#: The vehicle yielded only if it slowed below this fraction of its initial speed (or
+#: below YIELD_STOPPED) before the pedestrian was through.
+YIELD_SLOWDOWN = 0.9
+YIELD_STOPPED = 0.1  # [m/s]
 
 
 class Simulation:
@@ -371,11 +379,14 @@ class Simulation:
         if state_before == WAIT:
             stats.wait_steps += 1
         # Conflict-area events, on the state after the step; nothing to test once out.
-        if stats.ped_exit_time is None and w.ped_y > self._ped_entry_y:
-            if stats.ped_entry_time is None:
-                stats.ped_entry_time = t_row
-            if w.ped_y > self._ped_exit_y:
-                stats.ped_exit_time = t_row
+        if stats.ped_exit_time is None:
+            if w.veh_v < stats.min_speed_before_ped_exit:
+                stats.min_speed_before_ped_exit = w.veh_v
+            if w.ped_y > self._ped_entry_y:
+                if stats.ped_entry_time is None:
+                    stats.ped_entry_time = t_row
+                if w.ped_y > self._ped_exit_y:
+                    stats.ped_exit_time = t_row
         if stats.vehicle_exit_time is None and w.veh_s >= self._vehicle_entry_s:
             if stats.vehicle_entry_time is None:
                 stats.vehicle_entry_time = t_row
@@ -412,9 +423,12 @@ class Simulation:
         the pedestrian occupies it from its body's first overlap with the lane
         (y + R_p > 0) until its body has left the far side (y - R_p > W_lane); the
         vehicle from its front bumper first reaching x = -R_p until its rear bumper has
-        passed x = +R_p. ``yielded`` says who let the other through first and
+        passed x = +R_p. ``first_through`` says who left it before the other entered,
         ``post_encroachment_time`` is the time from the first one's exit to the second
-        one's entry (docs/models.md, "Metrics").
+        one's entry, and ``yielded`` who gave way: the pedestrian if the vehicle went
+        first while it waited at the kerb, the vehicle if the pedestrian went first
+        while the vehicle had slowed below YIELD_SLOWDOWN of its initial speed (or
+        was stopped), "none" otherwise (docs/models.md, "Metrics").
         """
         stats = self.stats
         scenario = self.scenario
@@ -424,7 +438,18 @@ class Simulation:
         duration = stats.moves * dt
         mean_speed = (w.veh_s - self._s0) / duration if duration > 0 else w.veh_v
         start, finish = stats.crossing_start_time, stats.finish_time
-        yielded, pet = self._encounter()
+        first, pet = self._encounter()
+        if stats.collided:
+            yielded = "collision"
+        elif first == "vehicle" and stats.wait_steps > 1:  # waited beyond its decision step
+            yielded = "pedestrian"
+        elif first == "pedestrian" and (
+            stats.min_speed_before_ped_exit
+            < max(YIELD_SLOWDOWN * scenario.vehicle_speed, YIELD_STOPPED)
+        ):
+            yielded = "vehicle"
+        else:
+            yielded = "none"
         return {
             "collided": stats.collided,
             "min_distance": stats.min_distance,
@@ -445,6 +470,7 @@ class Simulation:
             "vehicle_conflict_entry_time": stats.vehicle_entry_time,
             "vehicle_conflict_exit_time": stats.vehicle_exit_time,
             "post_encroachment_time": pet,
+            "first_through": first,
             "yielded": yielded,
             "d_front": scenario.d_front,
             "vehicle_speed": scenario.vehicle_speed,
@@ -454,8 +480,8 @@ class Simulation:
             **{f"{kind}_layer": name for kind, name in self.layers.names.items()},
         }
 
-    def _encounter(self) -> tuple[str, float | None]:
-        """``(yielded, post_encroachment_time)`` from the conflict-area event times.
+    def _encounter(self) -> tuple[str | None, float | None]:
+        """``(first_through, post_encroachment_time)`` from the conflict-area event times.
 
         The order is established once one road user has left the area before (or in the
         same step as) the other entered it, or while the other has not entered yet.
@@ -464,12 +490,12 @@ class Simulation:
         ped_in, ped_out = stats.ped_entry_time, stats.ped_exit_time
         veh_in, veh_out = stats.vehicle_entry_time, stats.vehicle_exit_time
         if stats.collided:
-            return "collision", None
+            return None, None
         if ped_out is not None and (veh_in is None or ped_out <= veh_in):
-            return "vehicle", None if veh_in is None else veh_in - ped_out
+            return "pedestrian", None if veh_in is None else veh_in - ped_out
         if veh_out is not None and (ped_in is None or veh_out <= ped_in):
-            return "pedestrian", None if ped_in is None else ped_in - veh_out
-        return "none", None
+            return "vehicle", None if ped_in is None else ped_in - veh_out
+        return None, None
 
     def layer_metrics(self) -> dict[str, Any]:
         """What the interaction layers report about the episode (``episode_metrics()``)."""

@@ -13,8 +13,11 @@ recorded with the episode and the run goes on.
 from __future__ import annotations
 
 import concurrent.futures
+import ctypes
+import ctypes.util
 import dataclasses
 import math
+import signal
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -23,12 +26,14 @@ from typing import Any
 
 import numpy as np
 
+from vpi_marl import __version__
 from vpi_marl.experiments import store
 from vpi_marl.params import Params, make_params
 from vpi_marl.registry import resolve
 from vpi_marl.simulation import Simulation, build_layers, sample_scenario
 
 BACKENDS = ("process", "ray")
+PR_SET_PDEATHSIG = 1  # prctl option: the signal a process gets when its parent dies
 #: Episodes per task chunk: large enough to amortise the dispatch, small enough to keep
 #: the losses of a kill and the memory in flight small.
 CHUNK = 60
@@ -63,21 +68,33 @@ class ExperimentConfig:
             raise ValueError(f"episodes = {self.episodes!r}: must be >= 1")
         if not self.controllers:
             raise ValueError("controllers is empty: name at least one vehicle controller")
+        if len(set(self.controllers)) != len(self.controllers):
+            raise ValueError(f"controllers = {list(self.controllers)}: a name is repeated")
+        if self.seed < 0:
+            raise ValueError(f"seed = {self.seed!r}: must be >= 0")
         for controller in self.controllers:
-            resolve("vehicle", controller)
+            layer = resolve("vehicle", controller).factory
+            if hasattr(layer, "set_action"):
+                raise ValueError(
+                    f"controllers: {controller!r} takes RL actions; the experiment needs "
+                    "built-in controllers"
+                )
         resolve("predictor", self.predictor)
         d_fronts = tuple(float(d) for d in self.d_fronts) or params.d_front_grid
         speeds = tuple(float(s) for s in self.speeds) or params.speed_grid
         for name, values in (("d_fronts", d_fronts), ("speeds", speeds)):
             if not all(math.isfinite(v) and v >= 0.0 for v in values):
                 raise ValueError(f"{name} = {values!r}: expected finite numbers >= 0")
+            if len({round(v * 1000) for v in values}) != len(values):
+                raise ValueError(f"{name} = {values!r}: values must differ by >= 1e-3")
         if not all(params.v_min <= s <= params.v_max for s in speeds):
             raise ValueError(f"speeds = {speeds!r}: must lie in [v_min, v_max]")
         return dataclasses.replace(self, d_fronts=d_fronts, speeds=speeds)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form, stored with the results."""
+        """JSON-ready form, stored with the results (with the package version)."""
         return {
+            "version": __version__,
             "preset": self.preset,
             "episodes": self.episodes,
             "d_fronts": list(self.d_fronts),
@@ -91,6 +108,11 @@ class ExperimentConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ExperimentConfig:
         """Inverse of :meth:`as_dict`."""
+        if data.get("version", __version__) != __version__:
+            raise ValueError(
+                f"the run was made with vpi_marl {data['version']}, this is {__version__}: "
+                "its metrics may differ; start a new run directory"
+            )
         return cls(
             preset=data["preset"],
             episodes=int(data["episodes"]),
@@ -159,7 +181,7 @@ def run_episode_task(config: ExperimentConfig, params: Params, task: Task) -> di
             if sim.step():
                 break
         metrics = sim.metrics()
-    except Exception as error:  # recorded, and the run goes on
+    except (Exception, SystemExit) as error:  # recorded, and the run goes on
         row["error"] = f"{type(error).__name__}: {error}"
         return row
     for name in store.COLUMN_NAMES:
@@ -188,6 +210,7 @@ class RunSummary:
     ran: int  #: run now
     failed: int  #: of those, recorded with an error
     wall_time: float  #: [s]
+    failed_in_store: int = 0  #: episodes with an error in the whole store, after the run
 
     @property
     def episodes_per_second(self) -> float:
@@ -214,6 +237,7 @@ def run_experiment(
     backend: str = "process",
     ray_address: str | None = None,
     resume: bool = False,
+    retry_failed: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> RunSummary:
     """Run every missing episode of ``config`` and store it under ``out``.
@@ -225,6 +249,7 @@ def run_experiment(
         backend: "process" or "ray" (the ``ray`` extra).
         ray_address: an existing Ray cluster; None starts a local one.
         resume: continue a run stored in ``out``; without it, ``out`` must be empty.
+        retry_failed: with ``resume``, run the episodes stored with an error again.
         progress: called as ``progress(done, total)`` after every stored chunk.
 
     Raises:
@@ -240,6 +265,9 @@ def run_experiment(
     connection = store.connect(out)
     try:
         stored = store.load_config(connection)
+        stored_wall = float(stored.pop("wall_time_s", 0.0))
+        if retry_failed:
+            store.delete_failed(connection)
         done = store.done_keys(connection)
         if done and not resume:
             raise ValueError(
@@ -262,9 +290,11 @@ def run_experiment(
             if progress is not None:
                 progress(ran, remaining)
         wall = time.perf_counter() - start
+        store.save_config(connection, {"wall_time_s": stored_wall + wall})
+        failed_in_store = store.count_failed(connection)
     finally:
         connection.close()
-    return RunSummary(Path(out), total, total - remaining, ran, failed, wall)
+    return RunSummary(Path(out), total, total - remaining, ran, failed, wall, failed_in_store)
 
 
 def _execute(
@@ -282,10 +312,21 @@ def _execute(
         for chunk in chunks:
             yield run_chunk(data, chunk)
     else:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+        with concurrent.futures.ProcessPoolExecutor(
+            max_workers=workers, initializer=_die_with_parent
+        ) as pool:
             yield from _bounded(
                 lambda chunk: pool.submit(run_chunk, data, chunk), chunks, 2 * workers
             )
+
+
+def _die_with_parent() -> None:
+    """Pool initializer: a worker ends when the run is killed (Linux; elsewhere a no-op)."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass
 
 
 def _bounded(

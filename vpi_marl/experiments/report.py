@@ -60,9 +60,10 @@ CRITERIA: dict[str, str] = {
         "(needs VKC episodes in both speed ranges)."
     ),
     "oac_safest_when_not_yielding": (
-        "Over the episodes where the pedestrian did not yield (yielded != 'pedestrian', "
-        "collisions included), OAC's mean minimum distance is larger than both VKC's and "
-        "MPC's (needs such episodes for all three)."
+        "Over the pedestrians (condition and replicate, the same draws for every "
+        "controller) who did not yield to any of VKC, OAC and MPC (yielded != "
+        "'pedestrian', collisions included), OAC's mean minimum distance is larger than "
+        "both VKC's and MPC's: a paired comparison (needs such pedestrians)."
     ),
     "mpc_smoother_than_oac": (
         "MPC's mean max |a| is lower than OAC's over all episodes, and lower in more than "
@@ -338,7 +339,18 @@ def _finding_oac_safest(rows: list[Row], scope: str, figures: tuple[str, ...]) -
     if missing:
         labels = ", ".join(map(controller_label, missing))
         return _undecided(name, f"no episodes of {labels}", scope, figures)
-    not_yielding = [row for row in rows if row.get("yielded") not in (None, "pedestrian")]
+    by_pedestrian: dict[tuple[Any, ...], dict[str, Row]] = {}
+    for row in rows:
+        key = (row.get("d_front"), row.get("speed"), row.get("replicate"))
+        by_pedestrian.setdefault(key, {})[_controller(row)] = row
+    not_yielding = [
+        episode
+        for episodes in by_pedestrian.values()
+        if all(
+            c in episodes and episodes[c].get("yielded") not in (None, "pedestrian") for c in needed
+        )
+        for episode in episodes.values()
+    ]
     means: dict[str, float] = {}
     counts: dict[str, int] = {}
     for controller in needed:

@@ -28,7 +28,8 @@ def comparison_section(
     lines += [f"| finding | {name} | {other_name} | |", "|---|---|---|---|"]
     for mine, theirs in zip(check_findings(rows), check_findings(other_rows), strict=True):
         differ = "**disagree**" if mine.supported != theirs.supported else ""
-        lines.append(f"| {mine.statement} | {verdict(mine)} | {verdict(theirs)} | {differ} |")
+        statement = mine.statement.replace("|", "\\|")
+        lines.append(f"| {statement} | {verdict(mine)} | {verdict(theirs)} | {differ} |")
     return [*lines, ""]
 
 
@@ -60,9 +61,19 @@ def build_outputs(
     parquet = store.export_parquet(rows, parquet_path)
     figures_dir = directory / "figures"
     figures = quantitative_figures(rows, figures_dir)
+    figure_errors = []
     for controller in config["controllers"]:
-        figures += qualitative_figures(config["preset"], controller, figures_dir)
+        try:
+            figures += qualitative_figures(
+                config["preset"], controller, figures_dir, predictor=config["predictor"]
+            )
+        except Exception as error:  # a plugin that fails must not cost the report
+            figure_errors.append(f"{controller}: {type(error).__name__}: {error}")
     report = write_report(rows, config, directory, figures)
+    if figure_errors:
+        with open(report, "a") as handle:
+            handle.write("\n## Figures that could not be drawn\n\n")
+            handle.writelines(f"- {line}\n" for line in figure_errors)
     if compare is not None:
         other_config, other_rows = _load(Path(compare))
         section = comparison_section(

@@ -33,7 +33,8 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("max_abs_accel", "REAL"),  # max |u| [m/s^2]
     ("min_vehicle_speed", "REAL"),  # [m/s]
     ("crossing_start_time", "REAL"),  # [s], NULL if it never crossed
-    ("yielded", "TEXT"),  # 'pedestrian', 'vehicle', 'collision' or 'none'
+    ("yielded", "TEXT"),  # who gave way: 'pedestrian', 'vehicle', 'collision' or 'none'
+    ("first_through", "TEXT"),  # who left the conflict area first: 'pedestrian', 'vehicle'
     ("waiting_time", "REAL"),  # time the pedestrian spent waiting at the kerb [s]
     ("accepted_gap", "REAL"),  # t_gap when it started crossing [s], NULL if never
     ("crossing_duration", "REAL"),  # crossing start to finish [s], NULL if not finished
@@ -81,6 +82,19 @@ def done_keys(connection: sqlite3.Connection) -> set[tuple[str, float, float, in
     """The keys of every stored episode (failed ones included)."""
     query = f"SELECT {', '.join(KEY_COLUMNS)} FROM episodes"
     return {(c, float(d), float(s), int(r)) for c, d, s, r in connection.execute(query)}
+
+
+def delete_failed(connection: sqlite3.Connection) -> int:
+    """Delete the episodes stored with an error (to run them again); how many."""
+    with connection:
+        return connection.execute("DELETE FROM episodes WHERE error IS NOT NULL").rowcount
+
+
+def count_failed(connection: sqlite3.Connection) -> int:
+    """Episodes stored with an error."""
+    return int(
+        connection.execute("SELECT COUNT(*) FROM episodes WHERE error IS NOT NULL").fetchone()[0]
+    )
 
 
 def write_rows(connection: sqlite3.Connection, rows: Sequence[dict[str, Any]]) -> None:
