@@ -396,7 +396,7 @@ def test_report_has_configuration_totals_table_findings_and_figure_links(tmp_pat
     assert "[quantitative_dfront_21.5.png](figures/quantitative_dfront_21.5.png)" in text
     assert "![quantitative_dfront_21.5](figures/quantitative_dfront_21.5.png)" in text
     assert not re.search(r"<[a-zA-Z/!]", text)  # markdown only, no HTML
-    assert _table_widths(text) == {3, 15}  # the config and per-condition tables
+    assert _table_widths(text) == {3, 17}  # the config and per-condition tables
 
 
 def test_report_marks_unsupported_and_undecided_findings(tmp_path):

@@ -48,6 +48,8 @@ SUMMARY_METRICS: tuple[tuple[str, str], ...] = (
     ("mean_speed", "mean speed [m/s]"),
     ("max_abs_accel", "max \\|a\\| [m/s^2]"),
     ("waiting_time", "waiting [s]"),
+    ("accepted_gap", "accepted gap [s]"),
+    ("crossing_duration", "crossing [s]"),
     ("post_encroachment_time", "PET [s]"),
     ("mpc_infeasible_steps", "MPC fallback steps"),
 )
