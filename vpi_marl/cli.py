@@ -8,12 +8,14 @@ import math
 import sys
 import warnings
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from vpi_marl import registry
 from vpi_marl.params import PRESETS, describe_params, make_params
 from vpi_marl.predictor_eval import evaluate_predictors
 from vpi_marl.runner import run_episode
+from vpi_marl.simulation import Simulation
 
 #: The paper's qualitative example (Sec. VI-A, Fig. 4).
 QUALITATIVE_SCENARIO: dict[str, float] = {
@@ -128,27 +130,54 @@ def cmd_episode(args: argparse.Namespace) -> int:
         if value is not None
     }
     overrides = dict(_parse_override(text) for text in args.set)
+    params = make_params(args.preset, **overrides)
+    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
+        raise ValueError(f"--plot {args.plot!r}: expected a .png file")
+    writer = renderer = None
+    if args.video is not None:
+        from vpi_marl.rendering import Renderer
+        from vpi_marl.video import VideoWriter
+
+        fps = 1.0 / params.dt if args.fps is None else args.fps
+        writer, renderer = VideoWriter(args.video, fps), Renderer(params)
+
+    def draw(sim: Simulation) -> None:
+        assert writer is not None and renderer is not None
+        writer.append(renderer.frame(sim))
+
     result = run_episode(
-        args.preset,
+        params,
         pedestrian=args.pedestrian,
         vehicle=args.vehicle,
         predictor=args.predictor,
         gap_estimator=args.gap_estimator,
         seed=args.seed,
         options=options,
-        record=args.trajectory is not None,
-        **overrides,
+        record=args.trajectory is not None or args.plot is not None,
+        on_step=None if writer is None else draw,
     )
+    written = []
     if args.trajectory is not None:
         result.write_trajectory(args.trajectory)
+        written.append(f"trajectory written to {args.trajectory}")
+    if writer is not None:
+        writer.close()
+        written.append(
+            f"video written to {args.video} ({writer.frames} frames, {writer.fps:g} fps)"
+        )
+    if args.plot is not None:
+        from vpi_marl.experiments.figures import episode_evolution_figure
+
+        episode_evolution_figure(result, args.plot)
+        written.append(f"plot written to {args.plot}")
     if args.json:
         print(json.dumps(result.metrics, indent=2))
     else:
         width = max(len(k) for k in result.metrics)
         for key, value in result.metrics.items():
             print(f"{key.ljust(width)}  {_format(value)}")
-        if args.trajectory is not None:
-            print(f"trajectory written to {args.trajectory}")
+        for line in written:
+            print(line)
     return 0
 
 
@@ -299,6 +328,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter"
     )
     episode.add_argument("--trajectory", metavar="PATH", help="write per-step rows as JSON")
+    episode.add_argument(
+        "--video", metavar="PATH", help="write an animation (.gif, or .mp4 with the video extra)"
+    )
+    episode.add_argument(
+        "--fps", type=float, help="frames per second of --video (default 1/dt: real time)"
+    )
+    episode.add_argument("--plot", metavar="PATH", help="write the state-evolution figure (.png)")
     episode.add_argument("--json", action="store_true", help="print the metrics as JSON")
     episode.set_defaults(func=cmd_episode)
 
@@ -345,7 +381,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except (ValueError, OSError) as error:
+    except (ValueError, OSError, ImportError) as error:
         print(f"vpi-marl: error: {error}", file=sys.stderr)
         return 2
 

@@ -442,20 +442,21 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
 
     # -- rendering ---------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
-        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: show it, return None."""
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: show it, return None.
+
+        The frame is :class:`vpi_marl.rendering.Renderer`'s, the same as in the videos
+        of ``vpi-marl episode --video`` (docs/visualisation.md); ``human`` mode shows it
+        at real time (1 / dt frames per second).
+        """
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; nothing to render")
             return None
         if self._renderer is None:
             self._renderer = Renderer(self.params)
-        prediction = self.sim.track.predicted() if self._started else None
-        frame = self._renderer.frame(self.sim.world, prediction)
+        frame = self._renderer.frame(self.sim)
         if self.render_mode == "rgb_array":
             return frame
-        state = self.layers.pedestrian.state
-        self._renderer.show(
-            frame, metadata["render_fps"], f"crossing_v0  t = {self.sim.world.t:.1f} s  {state}"
-        )
+        self._renderer.show(frame, 1.0 / self._dt, f"crossing_v0  t = {self.sim.world.t:.1f} s")
         return None
 
     def close(self) -> None:

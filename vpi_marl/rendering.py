@@ -1,28 +1,79 @@
-"""Top-down frames of the crossing: road, vehicle, pedestrian and its predicted positions.
+"""Top-down frames of the crossing: the one drawing code of ``render()``, videos and figures.
 
-Frames are drawn with numpy alone (``rgb_array``); ``human`` mode shows them in a pygame
-window (the ``human`` extra). The view is fixed on the crossing: x in [-40, 20] m.
+A frame is the scene (road and lanes, the vehicle's contour, the pedestrian's disc of
+radius R_p, the waiting area, the destination and the vehicle's predicted pedestrian
+positions, lighter further ahead) above a caption strip (time, speeds, the vehicle's
+command, the pedestrian's state, its gap estimate and accepted gap). The scene is drawn
+with numpy; the caption is set in DejaVu Sans Mono (shipped with matplotlib) by Pillow.
+``human`` mode shows frames in a pygame window (the ``human`` extra).
+
+The view is fixed on the crossing: x in :data:`VIEW_X`, y from ``ped_start_y - 1.5`` to
+``destination_y + 1`` [m], :data:`PIXELS_PER_METRE` pixels per metre; :meth:`Renderer.pixel`
+is the metre-to-pixel map. The frame height is rounded up to a multiple of 16 pixels
+(the caption strip takes the rest), so video encoders take frames unscaled.
 """
 
 from __future__ import annotations
 
+import math
+from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import get_data_path
+from PIL import Image, ImageDraw, ImageFont
 
 from vpi_marl.params import Params
+from vpi_marl.simulation import Simulation
 from vpi_marl.world import CROSSING_X, World
 
 PIXELS_PER_METRE = 12.0
 VIEW_X = (-40.0, 20.0)  # [m]
+#: Frame heights are multiples of this [px] (video codecs work on 16 x 16 blocks).
+FRAME_BLOCK = 16
+CAPTION_FONT_SIZE = 13  # [px]
+CAPTION_MIN_HEIGHT = 40  # [px], two lines of text and their margins
 
-SIDEWALK = (205, 205, 200)
-ROAD = (70, 70, 75)
-MARKING = (240, 240, 240)
-VEHICLE = (240, 200, 30)
-PEDESTRIAN = (220, 40, 40)
-PREDICTION = (150, 60, 190)
-DESTINATION = (40, 80, 220)
+Colour = tuple[int, int, int]
+SIDEWALK: Colour = (205, 205, 200)
+ROAD: Colour = (70, 70, 75)
+MARKING: Colour = (240, 240, 240)
+VEHICLE: Colour = (240, 200, 30)
+VEHICLE_OUTLINE: Colour = (25, 25, 25)
+PEDESTRIAN: Colour = (220, 40, 40)
+PREDICTION: Colour = (150, 60, 190)
+DESTINATION: Colour = (40, 80, 220)
+CAPTION_BACKGROUND: Colour = (250, 250, 250)
+CAPTION_TEXT: Colour = (20, 20, 20)
+
+#: Opacity of the nearest and the furthest predicted position.
+PREDICTION_ALPHA = (0.8, 0.12)
+
+
+@cache
+def caption_font() -> ImageFont.FreeTypeFont:
+    """The caption's font: matplotlib's DejaVu Sans Mono at :data:`CAPTION_FONT_SIZE`."""
+    path = Path(get_data_path()) / "fonts" / "ttf" / "DejaVuSansMono.ttf"
+    return ImageFont.truetype(str(path), CAPTION_FONT_SIZE)
+
+
+def _number(value: float, width: int, digits: int = 2) -> str:
+    if math.isinf(value):
+        return ("inf" if value > 0 else "-inf").rjust(width)
+    return f"{value:{width}.{digits}f}"
+
+
+def caption_lines(sim: Simulation) -> tuple[str, str]:
+    """The two caption lines of ``sim``'s current state."""
+    w = sim.world
+    gap = min(max(sim.gap, -999.0), 999.0) if math.isfinite(sim.gap) else sim.gap
+    speed = math.hypot(w.ped_vx, w.ped_vy)
+    return (
+        f"t = {w.t:4.1f} s   vehicle: v = {w.veh_v:5.2f} m/s,  u = {w.veh_u:+5.2f} m/s²",
+        f"pedestrian: {sim.layers.pedestrian.state:<8} {speed:4.2f} m/s   "
+        f"gap t_gap = {_number(gap, 6)} s,  τ_gap = {w.gap_threshold:.2f} s",
+    )
 
 
 class Renderer:
@@ -33,12 +84,22 @@ class Renderer:
         self.y_low = params.ped_start_y - 1.5
         self.y_high = params.destination_y + 1.0
         self.width = round((VIEW_X[1] - VIEW_X[0]) * PIXELS_PER_METRE)
-        self.height = round((self.y_high - self.y_low) * PIXELS_PER_METRE)
+        #: Rows of the scene; the caption strip lies below them.
+        self.scene_height = round((self.y_high - self.y_low) * PIXELS_PER_METRE)
+        needed = self.scene_height + CAPTION_MIN_HEIGHT
+        self.height = -(-needed // FRAME_BLOCK) * FRAME_BLOCK
         self.xs = VIEW_X[0] + (np.arange(self.width) + 0.5) / PIXELS_PER_METRE
-        self.ys = self.y_high - (np.arange(self.height) + 0.5) / PIXELS_PER_METRE
+        self.ys = self.y_high - (np.arange(self.scene_height) + 0.5) / PIXELS_PER_METRE
         self.background = self._draw_background()
         self._window: Any = None
         self._clock: Any = None
+
+    def pixel(self, x: float, y: float) -> tuple[int, int]:
+        """The ``(row, column)`` of the scene pixel that contains the point ``(x, y)`` [m]."""
+        return (
+            math.floor((self.y_high - y) * PIXELS_PER_METRE),
+            math.floor((x - VIEW_X[0]) * PIXELS_PER_METRE),
+        )
 
     def _rows(self, y_min: float, y_max: float) -> slice:
         top = int(np.searchsorted(-self.ys, -y_max))
@@ -50,7 +111,7 @@ class Renderer:
 
     def _draw_background(self) -> np.ndarray:
         p = self.params
-        frame = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        frame = np.empty((self.scene_height, self.width, 3), dtype=np.uint8)
         frame[:] = SIDEWALK
         frame[self._rows(0.0, p.road_width)] = ROAD
         line = 0.06
@@ -71,7 +132,7 @@ class Renderer:
         x: float,
         y: float,
         radius: float,
-        colour: tuple[int, int, int],
+        colour: Colour,
         alpha: float = 1.0,
         ring: float | None = None,
     ) -> None:
@@ -84,11 +145,14 @@ class Renderer:
         if ring is not None:
             mask &= dist2 >= (radius - ring) ** 2
         patch = frame[rows, cols]
+        if alpha >= 1.0:
+            patch[mask] = colour
+            return
         blended = (1.0 - alpha) * patch[mask] + alpha * np.asarray(colour, dtype=float)
         patch[mask] = blended.astype(np.uint8)
 
     def _cross_mark(
-        self, frame: np.ndarray, x: float, y: float, half: float, colour: tuple[int, int, int]
+        self, frame: np.ndarray, x: float, y: float, half: float, colour: Colour
     ) -> None:
         rows, cols = self._rows(y - half, y + half), self._cols(x - half, x + half)
         dx = self.xs[cols][None, :] - x
@@ -97,22 +161,59 @@ class Renderer:
         mask = (np.abs(dx - dy) < width) | (np.abs(dx + dy) < width)
         frame[rows, cols][mask] = colour
 
-    def frame(self, world: World, prediction: np.ndarray | None) -> np.ndarray:
-        """An ``(H, W, 3)`` uint8 frame of ``world`` with the predicted positions."""
+    def _vehicle(self, frame: np.ndarray, world: World) -> None:
+        x_min, x_max, y_min, y_max = world.vehicle_box()
+        rows, cols = self._rows(y_min, y_max), self._cols(x_min, x_max)
+        box = frame[rows, cols]
+        if box.size == 0:
+            return
+        box[:] = VEHICLE_OUTLINE
+        box[1:-1, 1:-1] = VEHICLE
+
+    def scene(self, world: World, prediction: np.ndarray | None) -> np.ndarray:
+        """The ``(scene_height, W, 3)`` uint8 scene of ``world``, without the caption.
+
+        ``prediction`` holds the predicted pedestrian states (x, y first), nearest first;
+        they are drawn furthest first, each more opaque than the one after it.
+        """
         p = self.params
         frame = self.background.copy()
-        if prediction is not None:
+        if prediction is not None and len(prediction):
             count = len(prediction)
-            for n, (x, y) in enumerate(prediction[:, :2]):
-                alpha = 0.6 * (1.0 - n / max(count, 1)) + 0.1
+            near, far = PREDICTION_ALPHA
+            for n in range(count - 1, -1, -1):
+                alpha = near + (far - near) * n / max(count - 1, 1)
+                x, y = prediction[n, 0], prediction[n, 1]
                 self._disc(frame, float(x), float(y), p.ped_radius, PREDICTION, alpha=alpha)
-        x_min, x_max, y_min, y_max = world.vehicle_box()
-        frame[self._rows(y_min, y_max), self._cols(x_min, x_max)] = VEHICLE
+        self._vehicle(frame, world)
         self._disc(frame, world.ped_x, world.ped_y, p.ped_radius, PEDESTRIAN)
         return frame
 
-    def show(self, frame: np.ndarray, fps: int, caption: str) -> None:
-        """Show ``frame`` in a pygame window (created on first use)."""
+    def caption(self, lines: tuple[str, ...]) -> np.ndarray:
+        """The ``(height - scene_height, W, 3)`` uint8 caption strip showing ``lines``."""
+        strip = Image.new("RGB", (self.width, self.height - self.scene_height), CAPTION_BACKGROUND)
+        draw = ImageDraw.Draw(strip)
+        font = caption_font()
+        step = CAPTION_FONT_SIZE + 4
+        for n, line in enumerate(lines):
+            draw.text((8, 4 + n * step), line, fill=CAPTION_TEXT, font=font)
+        return np.asarray(strip)
+
+    def frame(self, sim: Simulation) -> np.ndarray:
+        """An ``(H, W, 3)`` uint8 frame of ``sim`` now: the scene and its caption.
+
+        The predicted positions are the vehicle's predictor's output from the observed
+        track (the prediction its controller uses in the next step), once the
+        simulation has been reset.
+        """
+        prediction = sim.track.predicted() if sim.track.length else None
+        out = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        out[: self.scene_height] = self.scene(sim.world, prediction)
+        out[self.scene_height :] = self.caption(caption_lines(sim))
+        return out
+
+    def show(self, frame: np.ndarray, fps: float, title: str) -> None:
+        """Show ``frame`` in a pygame window titled ``title`` (created on first use)."""
         try:
             import pygame
         except ImportError as error:
@@ -126,7 +227,7 @@ class Renderer:
             pygame.display.init()
             self._window = pygame.display.set_mode((self.width, self.height))
             self._clock = pygame.time.Clock()
-        pygame.display.set_caption(caption)
+        pygame.display.set_caption(title)
         pygame.event.pump()
         surface = pygame.surfarray.make_surface(frame.swapaxes(0, 1))
         self._window.blit(surface, (0, 0))

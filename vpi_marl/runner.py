@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,6 +57,7 @@ def run_episode(
     seed: int | None = None,
     options: dict[str, Any] | None = None,
     record: bool = False,
+    on_step: Callable[[Simulation], None] | None = None,
     **params: Any,
 ) -> EpisodeResult:
     """Simulate one episode to the time limit (or a collision), with built-in layers.
@@ -72,6 +74,9 @@ def run_episode(
         options: fix any of d_front [m], vehicle_speed [m/s], gap_threshold [s],
             ped_desired_speed [m/s].
         record: keep the per-step trajectory.
+        on_step: called with the simulation after the reset and after every step (the
+            step that detects a collision included), e.g. to draw frames
+            (:class:`vpi_marl.rendering.Renderer`); it must not change the simulation.
         **params: parameter overrides by name (e.g. ``d_safe=2.5``).
 
     Raises:
@@ -97,7 +102,12 @@ def run_episode(
         )
     sim = Simulation(resolved, layers, record=record)
     sim.reset(sample_scenario(resolved, np.random.default_rng(seed), options))
+    if on_step is not None:
+        on_step(sim)
     for _ in range(resolved.n_steps):
-        if sim.step():
+        collided = sim.step()
+        if on_step is not None:
+            on_step(sim)
+        if collided:
             break
     return EpisodeResult(sim.metrics(), sim.trajectory if record else None)

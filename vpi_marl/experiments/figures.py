@@ -8,6 +8,8 @@
   with the predicted pedestrian positions, and the time evolution of the vehicle's
   position, speed and control and the pedestrian's crossing distance, speed, state and
   gap estimate.
+* :func:`episode_evolution_figure`: that time evolution for any recorded episode
+  (``vpi-marl episode --plot``).
 
 Figures are built on :class:`matplotlib.figure.Figure` with an explicit Agg canvas, so
 nothing touches pyplot's global state and the functions are safe in worker processes.
@@ -29,7 +31,8 @@ from matplotlib.figure import Figure
 from vpi_marl.layers.social_force import PED_STATES
 from vpi_marl.params import Params, make_params
 from vpi_marl.rendering import VIEW_X, Renderer
-from vpi_marl.simulation import Scenario, Simulation, build_layers, sample_scenario
+from vpi_marl.runner import EpisodeResult, run_episode
+from vpi_marl.simulation import Scenario, Simulation
 
 #: Built-in controllers first, in the paper's order; others follow alphabetically.
 CONTROLLER_ORDER: tuple[str, ...] = ("vkc", "oac", "mpc")
@@ -233,15 +236,13 @@ def simulate_qualitative(
     predictor: str = "constant_velocity",
     seed: int | None = 0,
 ) -> QualitativeEpisode:
-    """Simulate one episode as :func:`vpi_marl.run_episode` does, rendering snapshots.
+    """Run one episode with :func:`vpi_marl.run_episode`, rendering snapshots.
 
-    One :class:`~vpi_marl.simulation.Simulation` (the social force pedestrian and
-    ``controller``; the same layers, scenario draw and step loop as ``run_episode``, so
-    the trajectory and metrics are the same) is stepped to the time limit or a collision,
-    recording its trajectory. At each of ``snapshot_times`` (rounded to the nearest step;
-    times after the end of the episode are dropped, and a collision adds its final
-    moment) it is rendered with :class:`~vpi_marl.rendering.Renderer` together with
-    ``sim.track.predicted()`` (the prediction the controller uses at that step).
+    The episode (the social force pedestrian and ``controller``) is recorded, and at each
+    of ``snapshot_times`` (rounded to the nearest step; times after the end of the
+    episode are dropped, and a collision adds its final moment) its scene is drawn by
+    :meth:`~vpi_marl.rendering.Renderer.scene` together with ``sim.track.predicted()``
+    (the prediction the controller uses in the next step).
 
     Raises:
         ValueError: for unknown names, invalid options, or a learned controller.
@@ -249,37 +250,32 @@ def simulate_qualitative(
     from vpi_marl.cli import QUALITATIVE_SCENARIO  # here: the CLI may import this module
 
     params = make_params(preset)
-    scenario_options = dict(QUALITATIVE_SCENARIO if options is None else options)
-    layers = build_layers(
-        params, pedestrian="social_force", vehicle=controller, predictor=predictor
-    )
-    if layers.learned_roles():
-        raise ValueError(
-            f"vehicle = {controller!r} takes RL actions; the qualitative figures need a "
-            "built-in controller"
-        )
-    sim = Simulation(params, layers, record=True)
-    scenario = sample_scenario(params, np.random.default_rng(seed), scenario_options)
-    sim.reset(scenario)
     renderer = Renderer(params)
     wanted = {round(t / params.dt) for t in snapshot_times if t >= 0.0}
     snapshots: list[Snapshot] = []
 
-    def snapshot() -> None:
-        prediction = sim.track.predicted().copy()
-        frame = renderer.frame(sim.world, prediction)
-        snapshots.append(Snapshot(sim.world.t, sim.layers.pedestrian.state, frame, prediction))
+    def snapshot(sim: Simulation) -> None:
+        if sim.collided or sim.world.k in wanted:
+            prediction = sim.track.predicted().copy()
+            frame = renderer.scene(sim.world, prediction)
+            snapshots.append(Snapshot(sim.world.t, sim.layers.pedestrian.state, frame, prediction))
 
-    if 0 in wanted:
-        snapshot()
-    for _ in range(params.n_steps):
-        if sim.step():
-            snapshot()
-            break
-        if sim.world.k in wanted:
-            snapshot()
+    result = run_episode(
+        params,
+        vehicle=controller,
+        predictor=predictor,
+        seed=seed,
+        options=dict(QUALITATIVE_SCENARIO if options is None else options),
+        record=True,
+        on_step=snapshot,
+    )
+    assert result.trajectory is not None
+    m = result.metrics
+    scenario = Scenario(
+        m["d_front"], m["vehicle_speed"], m["gap_threshold"], m["ped_desired_speed"]
+    )
     return QualitativeEpisode(
-        params, controller, scenario, sim.metrics(), sim.trajectory, snapshots, renderer
+        params, controller, scenario, m, result.trajectory, snapshots, renderer
     )
 
 
@@ -327,10 +323,12 @@ def qualitative_figures(
         seed=seed,
     )
     scenario = episode.scenario
-    title = (
-        f"{controller_label(controller)}: $d_{{front,0}}$ = {scenario.d_front:g} m, "
-        f"speed = {scenario.vehicle_speed:g} m/s, $\\tau_{{gap}}$ = "
-        f"{scenario.gap_threshold:.2f} s, $v_0$ = {scenario.ped_desired_speed:.2f} m/s"
+    title = _title(
+        controller,
+        scenario.d_front,
+        scenario.vehicle_speed,
+        scenario.gap_threshold,
+        scenario.ped_desired_speed,
     )
     out = Path(out_dir)
     scene_name, evolution_name = qualitative_figure_names(preset, controller)
@@ -339,6 +337,39 @@ def qualitative_figures(
         episode.trajectory, scenario.gap_threshold, episode.metrics, title, out / evolution_name
     )
     return [scene, evolution]
+
+
+def _title(controller: str, d_front: float, speed: float, gap_threshold: float, v0: float) -> str:
+    return (
+        f"{controller_label(controller)}: $d_{{front,0}}$ = {d_front:g} m, "
+        f"speed = {speed:g} m/s, $\\tau_{{gap}}$ = {gap_threshold:.2f} s, "
+        f"$v_0$ = {v0:.2f} m/s"
+    )
+
+
+def episode_evolution_figure(result: EpisodeResult, path: str | Path) -> Path:
+    """Write the state-evolution figure (the paper's Fig. 4) of a recorded episode.
+
+    The same figure as :func:`qualitative_figures`' second one, for any episode of
+    :func:`vpi_marl.run_episode` run with ``record=True`` (any built-in or registered
+    controller and pedestrian layer).
+
+    Raises:
+        ValueError: if the episode was run without ``record=True``.
+    """
+    if result.trajectory is None:
+        raise ValueError("this episode was run with record=False: no trajectory to plot")
+    m = result.metrics
+    title = _title(
+        str(m["vehicle_layer"]),
+        float(m["d_front"]),
+        float(m["vehicle_speed"]),
+        float(m["gap_threshold"]),
+        float(m["ped_desired_speed"]),
+    )
+    if m.get("pedestrian_layer", "social_force") != "social_force":
+        title = f"pedestrian {m['pedestrian_layer']}, vehicle {title}"
+    return _evolution_figure(result.trajectory, float(m["gap_threshold"]), m, title, Path(path))
 
 
 def _scene_figure(renderer: Renderer, snapshots: list[Snapshot], title: str, path: Path) -> Path:
