@@ -3,8 +3,8 @@
 A frame is the scene (road and lanes, the vehicle's contour, the pedestrian's disc of
 radius R_p, the waiting area, the destination and the vehicle's predicted pedestrian
 positions, lighter further ahead) above a caption strip (time, speeds, the vehicle's
-command, the pedestrian's state, its gap estimate and accepted gap). The scene is drawn
-with numpy; the caption is set in DejaVu Sans Mono (shipped with matplotlib) by Pillow.
+command, the pedestrian's state, its gap estimate and accepted gap). Everything is drawn
+with numpy; the caption's glyphs are rasterised once (:mod:`vpi_marl.text`).
 ``human`` mode shows frames in a pygame window (the ``human`` extra).
 
 The view is fixed on the crossing: x in :data:`VIEW_X`, y from ``ped_start_y - 1.5`` to
@@ -16,16 +16,13 @@ is the metre-to-pixel map. The frame height is rounded up to a multiple of 16 pi
 from __future__ import annotations
 
 import math
-from functools import cache
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib import get_data_path
-from PIL import Image, ImageDraw, ImageFont
 
 from vpi_marl.params import Params
 from vpi_marl.simulation import Simulation
+from vpi_marl.text import mono_text
 from vpi_marl.world import CROSSING_X, World
 
 PIXELS_PER_METRE = 12.0
@@ -33,7 +30,8 @@ VIEW_X = (-40.0, 20.0)  # [m]
 #: Frame heights are multiples of this [px] (video codecs work on 16 x 16 blocks).
 FRAME_BLOCK = 16
 CAPTION_FONT_SIZE = 13  # [px]
-CAPTION_MIN_HEIGHT = 40  # [px], two lines of text and their margins
+CAPTION_MARGIN = 5  # [px], around the caption's lines
+CAPTION_LINES = 2
 
 Colour = tuple[int, int, int]
 SIDEWALK: Colour = (205, 205, 200)
@@ -49,13 +47,6 @@ CAPTION_TEXT: Colour = (20, 20, 20)
 
 #: Opacity of the nearest and the furthest predicted position.
 PREDICTION_ALPHA = (0.8, 0.12)
-
-
-@cache
-def caption_font() -> ImageFont.FreeTypeFont:
-    """The caption's font: matplotlib's DejaVu Sans Mono at :data:`CAPTION_FONT_SIZE`."""
-    path = Path(get_data_path()) / "fonts" / "ttf" / "DejaVuSansMono.ttf"
-    return ImageFont.truetype(str(path), CAPTION_FONT_SIZE)
 
 
 def _number(value: float, width: int, digits: int = 2) -> str:
@@ -86,11 +77,14 @@ class Renderer:
         self.width = round((VIEW_X[1] - VIEW_X[0]) * PIXELS_PER_METRE)
         #: Rows of the scene; the caption strip lies below them.
         self.scene_height = round((self.y_high - self.y_low) * PIXELS_PER_METRE)
-        needed = self.scene_height + CAPTION_MIN_HEIGHT
+        self.text = mono_text(CAPTION_FONT_SIZE)
+        needed = self.scene_height + CAPTION_LINES * self.text.line_height + 2 * CAPTION_MARGIN
         self.height = -(-needed // FRAME_BLOCK) * FRAME_BLOCK
         self.xs = VIEW_X[0] + (np.arange(self.width) + 0.5) / PIXELS_PER_METRE
         self.ys = self.y_high - (np.arange(self.scene_height) + 0.5) / PIXELS_PER_METRE
         self.background = self._draw_background()
+        self._blank_caption = np.empty((self.height - self.scene_height, self.width, 3), np.uint8)
+        self._blank_caption[:] = CAPTION_BACKGROUND
         self._window: Any = None
         self._clock: Any = None
 
@@ -133,7 +127,6 @@ class Renderer:
         y: float,
         radius: float,
         colour: Colour,
-        alpha: float = 1.0,
         ring: float | None = None,
     ) -> None:
         radius = max(radius, 1.5 / PIXELS_PER_METRE)
@@ -144,12 +137,7 @@ class Renderer:
         mask = dist2 <= radius * radius
         if ring is not None:
             mask &= dist2 >= (radius - ring) ** 2
-        patch = frame[rows, cols]
-        if alpha >= 1.0:
-            patch[mask] = colour
-            return
-        blended = (1.0 - alpha) * patch[mask] + alpha * np.asarray(colour, dtype=float)
-        patch[mask] = blended.astype(np.uint8)
+        frame[rows, cols][mask] = colour
 
     def _cross_mark(
         self, frame: np.ndarray, x: float, y: float, half: float, colour: Colour
@@ -160,6 +148,37 @@ class Renderer:
         width = 1.2 / PIXELS_PER_METRE
         mask = (np.abs(dx - dy) < width) | (np.abs(dx + dy) < width)
         frame[rows, cols][mask] = colour
+
+    def _predictions(self, frame: np.ndarray, points: np.ndarray, radius: float) -> None:
+        """Discs at ``points`` (nearest first), opacity falling from near to far.
+
+        Discs of one colour blend in any order to ``C + (B - C) prod(1 - alpha)`` over
+        the discs covering a pixel, so all are drawn at once.
+        """
+        near, far = PREDICTION_ALPHA
+        alphas = np.linspace(near, far, len(points)) if len(points) > 1 else np.array([near])
+        radius = max(radius, 1.5 / PIXELS_PER_METRE)
+        xs, ys = points[:, 0], points[:, 1]
+        seen = (
+            (xs > VIEW_X[0] - radius)
+            & (xs < VIEW_X[1] + radius)
+            & (ys > self.y_low - radius)
+            & (ys < self.y_high + radius)
+        )
+        if not seen.any():
+            return
+        xs, ys, alphas = xs[seen], ys[seen], alphas[seen]
+        rows = self._rows(float(ys.min()) - radius, float(ys.max()) + radius)
+        cols = self._cols(float(xs.min()) - radius, float(xs.max()) + radius)
+        dx = self.xs[cols][None, None, :] - xs[:, None, None]
+        dy = self.ys[rows][None, :, None] - ys[:, None, None]
+        covered = dx * dx + dy * dy <= radius * radius
+        transmitted = np.exp(np.tensordot(np.log1p(-alphas), covered, axes=1))
+        mask = transmitted < 1.0
+        patch = frame[rows, cols]
+        colour = np.asarray(PREDICTION, dtype=float)
+        blended = colour + (patch[mask] - colour) * transmitted[mask][:, None]
+        patch[mask] = (blended + 0.5).astype(np.uint8)
 
     def _vehicle(self, frame: np.ndarray, world: World) -> None:
         x_min, x_max, y_min, y_max = world.vehicle_box()
@@ -179,25 +198,18 @@ class Renderer:
         p = self.params
         frame = self.background.copy()
         if prediction is not None and len(prediction):
-            count = len(prediction)
-            near, far = PREDICTION_ALPHA
-            for n in range(count - 1, -1, -1):
-                alpha = near + (far - near) * n / max(count - 1, 1)
-                x, y = prediction[n, 0], prediction[n, 1]
-                self._disc(frame, float(x), float(y), p.ped_radius, PREDICTION, alpha=alpha)
+            self._predictions(frame, prediction[:, :2], p.ped_radius)
         self._vehicle(frame, world)
         self._disc(frame, world.ped_x, world.ped_y, p.ped_radius, PEDESTRIAN)
         return frame
 
     def caption(self, lines: tuple[str, ...]) -> np.ndarray:
         """The ``(height - scene_height, W, 3)`` uint8 caption strip showing ``lines``."""
-        strip = Image.new("RGB", (self.width, self.height - self.scene_height), CAPTION_BACKGROUND)
-        draw = ImageDraw.Draw(strip)
-        font = caption_font()
-        step = CAPTION_FONT_SIZE + 4
+        strip = self._blank_caption.copy()
         for n, line in enumerate(lines):
-            draw.text((8, 4 + n * step), line, fill=CAPTION_TEXT, font=font)
-        return np.asarray(strip)
+            row = CAPTION_MARGIN + n * self.text.line_height
+            self.text.draw(strip, line, row, 2 * CAPTION_MARGIN, CAPTION_TEXT, CAPTION_BACKGROUND)
+        return strip
 
     def frame(self, sim: Simulation) -> np.ndarray:
         """An ``(H, W, 3)`` uint8 frame of ``sim`` now: the scene and its caption.
