@@ -58,6 +58,22 @@ def env_steps_per_second(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def render_ms(frames: int) -> float:
+    """Mean wall time [ms] of ``render()`` (rgb_array, captioned), one call after each step."""
+    env = crossing_v0.parallel_env(preset="paper", render_mode="rgb_array", vehicle="oac")
+    action = {"pedestrian": np.array([0.0, 1.4], dtype=np.float32)}
+    env.reset(seed=0)
+    spent = 0.0
+    for _ in range(frames):
+        env.step(action)
+        start = time.perf_counter()
+        env.render()
+        spent += time.perf_counter() - start
+        if not env.agents:
+            env.reset()
+    return spent / frames * 1e3
+
+
 def oac_episode_ms(episodes: int, preset: str) -> float:
     """Mean wall time [ms] of one whole run_episode call (construction included)."""
     start = time.perf_counter()
@@ -151,6 +167,7 @@ def main() -> None:
     args = parser.parse_args()
     steps = 5_000 if args.quick else 50_000
     episodes = 50 if args.quick else 500
+    frames = 300 if args.quick else 2_000
     mpc_episodes = 10 if args.quick else 60
     reference_samples = 5 if args.quick else 40
 
@@ -163,6 +180,11 @@ def main() -> None:
         f"parallel env, both roles learned: {median:,.0f} steps/s "
         f"(min {min(values):,.0f}, max {max(values):,.0f}); "
         f"target {ENV_STEPS_TARGET:,.0f}: {median / ENV_STEPS_TARGET:.2f}x"
+    )
+    median, values = median_of(args.repeats, lambda: render_ms(frames))
+    print(
+        f"render(), rgb_array with the caption: {median:.3f} ms per frame = "
+        f"{1e3 / median:,.0f} frames/s (min {min(values):.3f}, max {max(values):.3f})"
     )
     for preset in ("paper", "reference"):
         median, values = median_of(args.repeats, lambda p=preset: oac_episode_ms(episodes, p))

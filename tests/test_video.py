@@ -1,7 +1,9 @@
 """Animations (GIF with no extra, MP4 with the video extra); episode --video and --plot."""
 
 import json
+import re
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,3 +145,13 @@ def test_episode_mp4_without_the_extra_exits_2(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "imageio", None)
     assert main(["episode", "--video", str(tmp_path / "out.mp4")]) == 2
     assert "pip install 'vpi-marl[video]'" in capsys.readouterr().err
+
+
+def test_the_visualisation_page_examples_run(tmp_path, monkeypatch):
+    page = Path(__file__).parent.parent / "docs" / "visualisation.md"
+    blocks = re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.DOTALL)
+    assert len(blocks) == 2
+    monkeypatch.chdir(tmp_path)
+    for block in blocks:
+        exec(block, {})
+    assert list(tmp_path.iterdir()) == []  # the examples clean up after themselves
