@@ -154,3 +154,15 @@ def test_render_before_reset_draws_no_prediction():
     renderer = Renderer(env.params)
     assert frame.shape == (renderer.height, renderer.width, 3)
     assert not np.any(np.all(frame == PREDICTION, axis=2))
+
+
+def test_a_vehicle_half_out_of_view_has_no_outline_at_the_view_edge():
+    p = make_params("paper")
+    renderer = Renderer(p)
+    world = World(p, ped_x=0.0, ped_y=-2.0, veh_s=-40.0)
+    scene = renderer.scene(world, None)
+    row, _ = renderer.pixel(-40.0, p.lane_centre_y)
+    assert tuple(int(c) for c in scene[row, 0]) == VEHICLE
+    world.veh_s = -60.0  # wholly out of view: nothing drawn
+    scene = renderer.scene(world, None)
+    assert not np.any(np.all(scene == VEHICLE, axis=2) | np.all(scene == VEHICLE_OUTLINE, axis=2))

@@ -94,6 +94,12 @@ and any parameter of :class:`vpi_marl.params.Params` by name (``d_safe=2.5``).
 in the paper. Unknown option keys raise ``ValueError`` (``strict_options=False`` turns
 that into a warning, for tools that pass extra options).
 
+Rendering: ``render_mode="rgb_array"`` makes ``render()`` return ``(H, W, 3)`` uint8
+frames (224 x 720 with the presets): the road, the vehicle's contour, the pedestrian,
+the waiting area, the destination, the predicted positions and a caption (time, speeds,
+state, gap); ``"human"`` shows them in a pygame window at 1 / dt frames per second. The
+same frames make the videos of ``vpi-marl episode --video`` (docs/visualisation.md).
+
 ``state()`` returns the global state for centralised critics (``state_space``): both
 agents' positions and speeds, the pedestrian's desired speed and gap threshold, the
 vehicle's desired speed and command, and the time.

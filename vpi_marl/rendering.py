@@ -181,13 +181,17 @@ class Renderer:
         patch[mask] = (blended + 0.5).astype(np.uint8)
 
     def _vehicle(self, frame: np.ndarray, world: World) -> None:
+        """The vehicle's contour: filled, outlined where its edges are in view."""
         x_min, x_max, y_min, y_max = world.vehicle_box()
-        rows, cols = self._rows(y_min, y_max), self._cols(x_min, x_max)
-        box = frame[rows, cols]
+        box = frame[self._rows(y_min, y_max), self._cols(x_min, x_max)]
         if box.size == 0:
             return
-        box[:] = VEHICLE_OUTLINE
-        box[1:-1, 1:-1] = VEHICLE
+        box[:] = VEHICLE
+        box[0], box[-1] = VEHICLE_OUTLINE, VEHICLE_OUTLINE
+        if x_min >= VIEW_X[0]:
+            box[:, 0] = VEHICLE_OUTLINE
+        if x_max <= VIEW_X[1]:
+            box[:, -1] = VEHICLE_OUTLINE
 
     def scene(self, world: World, prediction: np.ndarray | None) -> np.ndarray:
         """The ``(scene_height, W, 3)`` uint8 scene of ``world``, without the caption.
