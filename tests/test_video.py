@@ -155,3 +155,17 @@ def test_the_visualisation_page_examples_run(tmp_path, monkeypatch):
     for block in blocks:
         exec(block, {})
     assert list(tmp_path.iterdir()) == []  # the examples clean up after themselves
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_an_error_mid_episode_leaves_no_file(tmp_path, suffix):
+    if suffix == ".mp4":
+        pytest.importorskip("imageio_ffmpeg", reason="the video extra")
+    path = tmp_path / f"out{suffix}"
+    renderer = Renderer(make_params("paper"))
+    shape = (renderer.height, renderer.width, 3)
+    with pytest.raises(RuntimeError, match="policy failed"), VideoWriter(path, 10) as writer:
+        for frame in frames(3, shape):
+            writer.append(frame)
+        raise RuntimeError("policy failed")
+    assert not path.exists()

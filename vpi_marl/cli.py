@@ -7,14 +7,14 @@ import json
 import math
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from vpi_marl import registry
 from vpi_marl.params import PRESETS, describe_params, make_params
 from vpi_marl.predictor_eval import evaluate_predictors
-from vpi_marl.runner import run_episode
+from vpi_marl.runner import EpisodeResult, run_episode
 from vpi_marl.simulation import Simulation
 
 #: The paper's qualitative example (Sec. VI-A, Fig. 4).
@@ -133,38 +133,38 @@ def cmd_episode(args: argparse.Namespace) -> int:
     params = make_params(args.preset, **overrides)
     if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
         raise ValueError(f"--plot {args.plot!r}: expected a .png file")
-    writer = renderer = None
-    if args.video is not None:
+    record = args.trajectory is not None or args.plot is not None
+
+    def run(on_step: Callable[[Simulation], None] | None) -> EpisodeResult:
+        return run_episode(
+            params,
+            pedestrian=args.pedestrian,
+            vehicle=args.vehicle,
+            predictor=args.predictor,
+            gap_estimator=args.gap_estimator,
+            seed=args.seed,
+            options=options,
+            record=record,
+            on_step=on_step,
+        )
+
+    written = []
+    if args.video is None:
+        result = run(None)
+    else:
         from vpi_marl.rendering import Renderer
         from vpi_marl.video import VideoWriter
 
+        renderer = Renderer(params)
         fps = 1.0 / params.dt if args.fps is None else args.fps
-        writer, renderer = VideoWriter(args.video, fps), Renderer(params)
-
-    def draw(sim: Simulation) -> None:
-        assert writer is not None and renderer is not None
-        writer.append(renderer.frame(sim))
-
-    result = run_episode(
-        params,
-        pedestrian=args.pedestrian,
-        vehicle=args.vehicle,
-        predictor=args.predictor,
-        gap_estimator=args.gap_estimator,
-        seed=args.seed,
-        options=options,
-        record=args.trajectory is not None or args.plot is not None,
-        on_step=None if writer is None else draw,
-    )
-    written = []
-    if args.trajectory is not None:
-        result.write_trajectory(args.trajectory)
-        written.append(f"trajectory written to {args.trajectory}")
-    if writer is not None:
-        writer.close()
+        with VideoWriter(args.video, fps) as writer:
+            result = run(lambda sim: writer.append(renderer.frame(sim)))
         written.append(
             f"video written to {args.video} ({writer.frames} frames, {writer.fps:g} fps)"
         )
+    if args.trajectory is not None:
+        result.write_trajectory(args.trajectory)
+        written.append(f"trajectory written to {args.trajectory}")
     if args.plot is not None:
         from vpi_marl.experiments.figures import episode_evolution_figure
 

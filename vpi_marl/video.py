@@ -45,7 +45,8 @@ class VideoWriter:
     """Writes frames to ``path`` (``.gif`` or ``.mp4``) at ``fps`` frames per second.
 
     Use it as a context manager, or call :meth:`close`; the file is written (an MP4 is
-    opened) only once frames have come. GIF frame durations are whole milliseconds, and
+    opened) only once frames have come, and a context left by an exception leaves no
+    file behind. GIF frame durations are whole milliseconds, and
     most viewers round them to 10 ms.
 
     Raises:
@@ -133,8 +134,13 @@ class VideoWriter:
     ) -> None:
         if kind is None:
             self.close()
-        elif self._mp4 is not None:
+            return
+        # On an error nothing is kept: a GIF was not written yet, a partial MP4 goes.
+        self._gif = []
+        if self._mp4 is not None:
             self._mp4.close()
+            self._mp4 = None
+            self.path.unlink(missing_ok=True)
 
 
 def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> Path:

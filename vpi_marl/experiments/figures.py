@@ -210,7 +210,7 @@ class Snapshot:
 
     t: float  #: time [s]
     ped_state: str  #: the pedestrian's state
-    frame: np.ndarray  #: the ``(H, W, 3)`` uint8 frame, predicted positions included
+    frame: np.ndarray  #: the uint8 scene (:meth:`Renderer.scene`), predicted positions included
     prediction: np.ndarray  #: ``sim.track.predicted()`` at that moment
 
 
