@@ -150,7 +150,7 @@ def test_episode_mp4_without_the_extra_exits_2(tmp_path, monkeypatch, capsys):
 def test_the_visualisation_page_examples_run(tmp_path, monkeypatch):
     page = Path(__file__).parent.parent / "docs" / "visualisation.md"
     blocks = re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.DOTALL)
-    assert len(blocks) == 2
+    assert len(blocks) == 3
     monkeypatch.chdir(tmp_path)
     for block in blocks:
         exec(block, {})

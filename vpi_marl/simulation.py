@@ -264,6 +264,7 @@ class Simulation:
         self.layers = layers
         self.world = World(params)
         self.track = ObservedTrack(layers.predictor, layers.names["predictor"], params)
+        #: Keep the per-step rows in :attr:`trajectory` (emptied by each reset).
         self.record = record
         self.trajectory: list[dict[str, Any]] = []
         self.stats = EpisodeStats()
