@@ -131,6 +131,7 @@ def test_episode_fps_option(tmp_path, capsys):
         (["--video", "out.webm"], "expected one of ['.gif', '.mp4']"),
         (["--video", "out.gif", "--fps", "-1"], "fps = -1.0"),
         (["--plot", "out.pdf"], "--plot 'out.pdf': expected a .png file"),
+        (["--fps", "20"], "--fps 20 without --video"),
         (["--vehicle", "learned", "--plot", "out.png"], "takes RL actions"),
     ],
 )

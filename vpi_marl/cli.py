@@ -131,6 +131,8 @@ def cmd_episode(args: argparse.Namespace) -> int:
     }
     overrides = dict(_parse_override(text) for text in args.set)
     params = make_params(args.preset, **overrides)
+    if args.fps is not None and args.video is None:
+        raise ValueError(f"--fps {args.fps:g} without --video: the frame rate is the video's")
     if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
         raise ValueError(f"--plot {args.plot!r}: expected a .png file")
     record = args.trajectory is not None or args.plot is not None
