@@ -94,6 +94,12 @@ and any parameter of :class:`vpi_marl.params.Params` by name (``d_safe=2.5``).
 in the paper. Unknown option keys raise ``ValueError`` (``strict_options=False`` turns
 that into a warning, for tools that pass extra options).
 
+Rendering: ``render_mode="rgb_array"`` makes ``render()`` return ``(H, W, 3)`` uint8
+frames (224 x 720 with the presets): the road, the vehicle's contour, the pedestrian,
+the waiting area, the destination, the predicted positions and a caption (time, speeds,
+state, gap); ``"human"`` shows them in a pygame window at 1 / dt frames per second. The
+same frames make the videos of ``vpi-marl episode --video`` (docs/visualisation.md).
+
 ``state()`` returns the global state for centralised critics (``state_space``): both
 agents' positions and speeds, the pedestrian's desired speed and gap threshold, the
 vehicle's desired speed and command, and the time.
@@ -442,20 +448,21 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
 
     # -- rendering ---------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
-        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: show it, return None."""
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: show it, return None.
+
+        The frame is :class:`vpi_marl.rendering.Renderer`'s, the same as in the videos
+        of ``vpi-marl episode --video`` (docs/visualisation.md); ``human`` mode shows it
+        at real time (1 / dt frames per second).
+        """
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; nothing to render")
             return None
         if self._renderer is None:
             self._renderer = Renderer(self.params)
-        prediction = self.sim.track.predicted() if self._started else None
-        frame = self._renderer.frame(self.sim.world, prediction)
+        frame = self._renderer.frame(self.sim)
         if self.render_mode == "rgb_array":
             return frame
-        state = self.layers.pedestrian.state
-        self._renderer.show(
-            frame, metadata["render_fps"], f"crossing_v0  t = {self.sim.world.t:.1f} s  {state}"
-        )
+        self._renderer.show(frame, 1.0 / self._dt, f"crossing_v0  t = {self.sim.world.t:.1f} s")
         return None
 
     def close(self) -> None:
