@@ -73,10 +73,19 @@ def test_vkc_collides_at_high_speed_when_the_pedestrian_accepts_a_short_gap():
 
 
 def test_yielding_pedestrian_keeps_the_kerb_distance():
-    """When the pedestrian yields, min distance ~ waiting point to the vehicle's side."""
-    options = {"d_front": 21.5, "vehicle_speed": 10.0, "gap_threshold": 8.0}
+    """When the pedestrian yields, min distance ~ waiting point to the vehicle's side.
+
+    Every scenario draw is fixed: a much slower walker is still short of the waiting point
+    when the vehicle passes, so its minimum distance is larger.
+    """
+    options = {
+        "d_front": 21.5,
+        "vehicle_speed": 10.0,
+        "gap_threshold": 8.0,
+        "ped_desired_speed": 1.3,
+    }
     for vehicle in ("vkc", "oac"):
-        m = run_episode("reference", vehicle=vehicle, options=options).metrics
+        m = run_episode("reference", vehicle=vehicle, options=options, seed=0).metrics
         assert m["min_distance"] == pytest.approx(1.1, abs=0.1)
 
 
