@@ -8,7 +8,7 @@ comma := ,
 DEV_EXTRAS := dev$(if $(EXTRAS),$(comma)$(EXTRAS),)
 EXAMPLE_PLUGIN := plugins/vpi-marl-example-predictor
 
-.PHONY: demo test lint typecheck unit bench baseline baseline-compare install dev clean
+.PHONY: demo test lint typecheck unit bench baseline baseline-compare install dev clean docs docs-check
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -48,10 +48,19 @@ typecheck: dev
 unit: dev
 	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -n 2 -q
 
-test: lint typecheck unit
+test: lint typecheck unit docs-check
+
+# The documentation site, into site/ (strict: any warning fails). The check also fails
+# if the built site loads anything from the network (web fonts, scripts, styles).
+docs: dev
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+
+docs-check: docs
+	@! grep -rlE 'fonts\.(googleapis|gstatic)\.com|<(script|link)[^>]+(src|href)="(https?:)?//' site \
+		|| (echo "site/ loads remote resources (see the files above)"; exit 1)
 
 bench: dev
 	$(BIN)/python benchmarks/bench.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .mypy_cache .ruff_cache .pytest_cache
+	rm -rf $(VENV) build site *.egg-info .mypy_cache .ruff_cache .pytest_cache

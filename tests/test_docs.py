@@ -1,32 +1,100 @@
-"""The examples in README.md run as written."""
+"""The documentation runs as written.
 
+Every fenced ``python`` block of README.md and docs/**/*.md is executed, the blocks of
+one file in order in one namespace (docs/contributing.md, "Code in the docs"). A block
+preceded by ``<!-- requires: mod1, mod2 -->`` is skipped when one of those modules
+cannot be imported. Illustrative code uses another fence language (``py``, ``text``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
 import re
+import sys
 import types
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import vpi_marl
 from vpi_marl import plugins, registry
 
-README = (Path(__file__).parent.parent / "README.md").read_text()
-BLOCKS = re.findall(r"```python\n(.*?)```", README, flags=re.DOTALL)
+ROOT = Path(__file__).parent.parent
+DOC_FILES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+BLOCK = re.compile(
+    r"^(?:<!-- requires: (?P<requires>[\w., ]+) -->\n)?```python\n(?P<code>.*?)^```$",
+    flags=re.DOTALL | re.MULTILINE,
+)
+README = (ROOT / "README.md").read_text()
 
 
-def test_readme_has_the_three_python_examples():
-    assert len(BLOCKS) == 3
+def python_blocks(text: str) -> list[tuple[list[str], str]]:
+    """``(required modules, code)`` of every ``python`` block of ``text``, in order."""
+    return [
+        ([m.strip() for m in (match["requires"] or "").split(",") if m.strip()], match["code"])
+        for match in BLOCK.finditer(text)
+    ]
 
 
-def test_rl_and_simulation_examples_run():
-    for block in BLOCKS[:2]:
-        namespace: dict = {}
-        exec(block, namespace)
+def test_block_convention() -> None:
+    text = (
+        "<!-- requires: torch, no_such_module_xyz -->\n```python\nimport torch\n```\n"
+        "```py\nnot run\n```\n```python\nx = 1\n```\n"
+    )
+    assert python_blocks(text) == [
+        (["torch", "no_such_module_xyz"], "import torch\n"),
+        ([], "x = 1\n"),
+    ]
+
+
+def _missing(modules: list[str]) -> list[str]:
+    return [m for m in modules if importlib.util.find_spec(m) is None]
+
+
+WITH_BLOCKS = [path for path in DOC_FILES if python_blocks(path.read_text())]
+
+
+def test_the_docs_have_python_blocks() -> None:
+    names = {str(path.relative_to(ROOT)) for path in WITH_BLOCKS}
+    assert {"README.md", "docs/getting-started.md", "docs/plugins.md"} <= names
+
+
+@pytest.mark.parametrize("path", WITH_BLOCKS, ids=lambda p: str(p.relative_to(ROOT)))
+def test_python_blocks_run(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    blocks = python_blocks(path.read_text())
+    monkeypatch.chdir(tmp_path)  # files a block writes land in a temporary directory
+    namespace: dict = {"__name__": "__doc_example__"}
+    ran = 0
+    try:
+        for number, (requires, code) in enumerate(blocks, start=1):
+            if _missing(requires):
+                continue
+            try:
+                exec(compile(code, f"{path.name}, python block {number}", "exec"), namespace)
+            except Exception as error:
+                raise AssertionError(
+                    f"{path.name}, python block {number} failed: {error!r}"
+                ) from error
+            ran += 1
+    finally:
+        plugins.reset_plugins()
+    assert ran, "every block was skipped for a missing module"
+
+
+def test_readme_examples_do_what_they_say() -> None:
+    blocks = [code for _, code in python_blocks(README)]
+    simulation = next(code for code in blocks if "run_episode" in code)
+    namespace: dict = {}
+    exec(simulation, namespace)
     assert namespace["result"].metrics["collided"] is False
 
 
-def test_plugin_example_registers_a_working_predictor():
+def test_readme_plugin_example_registers_a_working_predictor() -> None:
+    blocks = [code for _, code in python_blocks(README)]
+    plugin_code = next(code for code in blocks if "register_predictors" in code)
     namespace: dict = {}
-    exec(BLOCKS[2], namespace)
+    exec(plugin_code, namespace)
     plugin = types.SimpleNamespace(register_predictors=namespace["register_predictors"])
     name = plugins.register_plugin(plugin, name="readme-example")
     try:
@@ -40,3 +108,56 @@ def test_plugin_example_registers_a_working_predictor():
     finally:
         plugins.unregister_plugin(name)
     assert "last_velocity" not in registry.names("predictor")
+
+
+# -- generated pages ---------------------------------------------------------------------------
+def _hooks() -> types.ModuleType:
+    spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "hooks.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("docs_hooks", module)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_pages_have_their_generated_sections() -> None:
+    assert "<!-- generated: parameters -->" in (ROOT / "docs" / "parameters.md").read_text()
+    assert "<!-- generated: env-card -->" in (ROOT / "docs" / "environment.md").read_text()
+
+
+def test_parameters_table_has_every_parameter_of_both_presets() -> None:
+    table = _hooks().parameters_table()
+    rows = [line for line in table.splitlines()[2:]]
+    assert [row.split("|")[1].strip().strip("`") for row in rows] == list(
+        vpi_marl.params.PARAM_NAMES
+    )
+    gap_mean = next(row for row in rows if row.startswith("| `gap_mean`"))
+    assert "| s | **`2.5`** | **`4.0`** |" in gap_mean
+    assert "| `dt` | s | `0.1` | `0.1` | finite, > 0 |" in table
+
+
+def test_env_card_is_the_module_docstring_as_markdown() -> None:
+    card = _hooks().env_card()
+    assert "====" not in card and "``" not in card and ":class:" not in card
+    assert "| pedestrian | 0, 1 | desired velocity [vx, vy];" in card
+    observation_rows = [line for line in card.splitlines() if re.match(r"\| \d", line)]
+    assert len(observation_rows) >= 8 + 9  # both observation tables, merged rows included
+    assert "(T_pred = prediction_steps dt if none)" in card  # a continuation line
+    assert "Version history" in card
+
+
+def test_unknown_marker_is_an_error() -> None:
+    with pytest.raises(ValueError, match="generated: 'nothing'"):
+        _hooks().expand("<!-- generated: nothing -->\n")
+
+
+def test_paper_vs_reference_table_lists_exactly_the_parameters_that_differ() -> None:
+    from vpi_marl.params import PARAM_NAMES, PRESETS
+
+    page = (ROOT / "docs" / "paper-vs-reference.md").read_text()
+    section = page[page.index("## The presets") :].split("\n## ")[0]
+    listed = set(re.findall(r"`(\w+)`", " ".join(re.findall(r"^\| ([^|]+) \|", section, re.M))))
+    differ = {
+        n for n in PARAM_NAMES if getattr(PRESETS["paper"], n) != getattr(PRESETS["reference"], n)
+    }
+    assert listed == differ

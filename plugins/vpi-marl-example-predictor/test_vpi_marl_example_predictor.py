@@ -18,6 +18,7 @@ import vpi_marl
 from vpi_marl import crossing_v0, plugins, registry
 from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
 from vpi_marl.params import make_params
+from vpi_marl.testing import check_predictor
 
 DISTRIBUTION = "vpi-marl-example-predictor"
 ENTRY_POINT = "example_predictor"
@@ -28,6 +29,13 @@ def _history(*rows: list[float]) -> np.ndarray:
 
 
 # -- the Predictor contract ------------------------------------------------------------
+@pytest.mark.parametrize("preset", ["paper", "reference"])
+def test_keeps_the_predictor_contract(preset: str) -> None:
+    # Shapes and dtypes over the horizon, history untouched, determinism and reset,
+    # NaN input, and closed-loop episodes (vpi_marl.testing).
+    check_predictor(ConstantAccelerationPredictor, preset)
+
+
 @pytest.mark.parametrize("horizon", [1, 30])
 @pytest.mark.parametrize("k", [1, 2, 5])
 def test_shape_is_horizon_by_4(k: int, horizon: int) -> None:

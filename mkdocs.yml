@@ -1,0 +1,79 @@
+# The documentation site: `make docs` builds it into site/ (strict: any warning fails).
+site_name: vpi_marl
+site_description: >-
+  Vehicle-pedestrian interaction at uncontrolled crossings: the IV 2020 multi-state social
+  force framework as a PettingZoo environment with pluggable layers.
+strict: true
+exclude_docs: |
+  hooks.py
+hooks:
+  - docs/hooks.py
+
+theme:
+  name: material
+  font: false  # no web fonts: the build and the site work offline
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            members_order: source
+            filters: ["!^_"]
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            show_signature_annotations: true
+            separate_signature: true
+            merge_init_into_class: true
+            show_if_no_docstring: false
+            heading_level: 2
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.snippets:  # --8<-- "path": include a repository file (the plugin example)
+      check_paths: true
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Concepts: concepts.md
+  - The environment: environment.md
+  - Parameters: parameters.md
+  - The models: models.md
+  - Paper vs reference code: paper-vs-reference.md
+  - The baseline experiment: experiments.md
+  - Performance: performance.md
+  - Plugin author's guide: plugins.md
+  - Contributing: contributing.md
+  - API reference:
+      - api/index.md
+      - vpi_marl: api/package.md
+      - crossing_v0: api/crossing_v0.md
+      - Parameters: api/params.md
+      - Layer protocols: api/protocols.md
+      - Plugins and registry: api/plugins.md
+      - Simulation and runner: api/simulation.md
+      - Built-in layers: api/layers.md
+      - Rewards: api/rewards.md
+      - Testing helpers: api/testing.md
+      - Experiments: api/experiments.md
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
