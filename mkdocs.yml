@@ -24,6 +24,8 @@ plugins:
         python:
           paths: [.]
           options:
+            extensions:
+              - docs/hooks.py:RestructuredText
             docstring_style: google
             members_order: source
             filters: ["!^_"]

@@ -6,19 +6,30 @@ A page includes generated content with a marker comment on a line of its own:
   with its unit, its default in each preset, its allowed range and its description.
 * ``<!-- generated: env-card -->``: the module docstring of :mod:`vpi_marl.crossing_v0`
   (the environment's card), its reStructuredText tables turned into Markdown.
+
+The docstrings use a little reStructuredText (cross-reference roles such as
+``:class:`~vpi_marl.params.Params```, simple tables, underlined headings, ``::`` before
+a literal block). :class:`RestructuredText`, a Griffe extension that mkdocstrings loads
+from this file, turns it into Markdown for the API reference: roles become optional
+cross-references (a link where the target is documented, code otherwise).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import html
 import re
 from typing import Any
+
+import griffe
 
 from vpi_marl import crossing_v0
 from vpi_marl.params import PRESETS, Params
 
 MARKER = re.compile(r"^<!-- generated: ([a-z-]+) -->$", flags=re.MULTILINE)
 _BORDER = re.compile(r"^=+( +=+)+ *$")
+_ROLE = re.compile(r":(?:py:)?(?:class|func|meth|mod|data|attr|exc|obj):`(~?)([^`]+)`")
+_UNDERLINE = re.compile(r"^(-{3,}|~{3,}|\^{3,})$")
 
 
 def _cell(text: str) -> str:
@@ -67,13 +78,26 @@ def parameters_table() -> str:
     return "\n".join(lines)
 
 
-def _inline(text: str) -> str:
-    """ReST inline markup to Markdown: roles and double back-quotes to code spans."""
-    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"`\1`", text)
-    return text.replace("``", "`")
+def _inline(text: str, module: str | None = None) -> str:
+    """ReST roles to optional cross-references, double back-quotes to code spans.
+
+    A role's target without a ``vpi_marl`` prefix is taken relative to ``module``.
+    """
+
+    def role(match: re.Match[str]) -> str:
+        short, target = match.group(1) == "~", match.group(2).lstrip(".")
+        title = target.rsplit(".", 1)[-1] if short else target
+        if module is not None and not target.startswith("vpi_marl"):
+            target = f"{module}.{target}"
+        return (
+            f'<autoref identifier="{html.escape(target)}" optional>'
+            f"<code>{html.escape(title)}</code></autoref>"
+        )
+
+    return _ROLE.sub(role, text).replace("``", "`")
 
 
-def _table(block: list[str]) -> list[str]:
+def _table(block: list[str], module: str | None = None) -> list[str]:
     """A reStructuredText simple table (its lines, borders included) as Markdown."""
     spans = [m.span() for m in re.finditer(r"=+", block[0])]
     borders = [i for i, line in enumerate(block) if _BORDER.match(line)]
@@ -99,40 +123,59 @@ def _table(block: list[str]) -> list[str]:
     else:
         head, body = [" "] * len(spans), rows
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(spans)]
-    out += ["| " + " | ".join(_cell(_inline(c)) for c in row) + " |" for row in body]
+    out += ["| " + " | ".join(_cell(_inline(c, module)) for c in row) + " |" for row in body]
     return out
 
 
-def rst_to_markdown(text: str) -> str:
-    """The env card's docstring as Markdown: simple tables and inline markup converted."""
+def rst_to_markdown(text: str, module: str | None = None) -> str:
+    """Docstring reST as Markdown: simple tables, underlined headings, ``::``, roles."""
     lines = text.splitlines()
     out: list[str] = []
     i = 0
     while i < len(lines):
-        if not _BORDER.match(lines[i]):
-            out.append(_inline(lines[i]))
+        line = lines[i]
+        following = lines[i + 1] if i + 1 < len(lines) else ""
+        if line.strip() and _UNDERLINE.match(following) and len(following) >= len(line.strip()):
+            out.append(f"**{_inline(line.strip(), module)}**")  # a heading inside a docstring
+            i += 2
+            continue
+        if not _BORDER.match(line):
+            if line.endswith("::"):
+                line = line[:-1]  # "text::" introduces a literal block: "text:"
+            out.append(_inline(line, module))
             i += 1
             continue
         end = i + 1
         borders = 1
-        last_border = 3 if end + 2 < len(lines) and _BORDER.match(lines[end + 1]) else 2
+        last_border = 3 if end + 1 < len(lines) and _BORDER.match(lines[end + 1]) else 2
         while end < len(lines) and borders < last_border:
             if _BORDER.match(lines[end]):
                 borders += 1
             end += 1
         if out and out[-1]:
             out.append("")
-        out += _table(lines[i:end])
+        out += _table(lines[i:end], module)
         out.append("")
         i = end
     return "\n".join(out)
+
+
+class RestructuredText(griffe.Extension):
+    """Griffe extension: every docstring's reStructuredText as Markdown."""
+
+    def on_instance(self, *, obj: griffe.Object, **kwargs: Any) -> None:
+        """Convert the docstring of ``obj`` as soon as it is loaded."""
+        if obj.docstring is not None:
+            module = obj.module.path if obj.kind is not griffe.Kind.MODULE else obj.path
+            obj.docstring.value = rst_to_markdown(obj.docstring.value, module)
 
 
 def env_card() -> str:
     """The module docstring of :mod:`vpi_marl.crossing_v0` as Markdown, title dropped."""
     doc = crossing_v0.__doc__ or ""
     summary, _, body = doc.strip().partition("\n")
-    return f"*{summary.strip()}*\n\n{rst_to_markdown(body.strip())}"
+    module = crossing_v0.__name__
+    return f"*{summary.strip()}*\n\n{rst_to_markdown(body.strip(), module)}"
 
 
 GENERATORS = {"parameters": parameters_table, "env-card": env_card}
