@@ -11,6 +11,7 @@ import importlib
 import inspect
 import pkgutil
 import re
+import types
 from pathlib import Path
 
 import pytest
@@ -58,7 +59,11 @@ def _public(module: object) -> list[tuple[str, object]]:
 
 
 def _undocumented(module_name: str) -> list[str]:
-    module = importlib.import_module(module_name)
+    return _undocumented_in(importlib.import_module(module_name))
+
+
+def _undocumented_in(module: types.ModuleType) -> list[str]:
+    module_name = module.__name__
     missing = [] if inspect.getdoc(module) else [module_name]
     for name, obj in _public(module):
         if not (inspect.isclass(obj) or inspect.isfunction(obj)):
@@ -119,3 +124,26 @@ _PROTOCOLS = {
 @pytest.mark.parametrize("module_name", MODULES)
 def test_every_public_object_has_a_docstring(module_name: str) -> None:
     assert _undocumented(module_name) == []
+
+
+def test_the_walker_finds_missing_docstrings() -> None:
+    module = types.ModuleType("fake", "A module.")
+    exec(
+        "class Documented:\n"
+        "    'Doc.'\n"
+        "    def method(self): pass\n"
+        "    @property\n"
+        "    def value(self): return 1\n"
+        "    def _private(self): pass\n"
+        "def bare(): pass\n"
+        "def _hidden(): pass\n",
+        module.__dict__,
+    )
+    for obj in vars(module).values():
+        if inspect.isclass(obj) or inspect.isfunction(obj):
+            obj.__module__ = "fake"
+    assert _undocumented_in(module) == [
+        "fake.Documented.method",
+        "fake.Documented.value",
+        "fake.bare",
+    ]
