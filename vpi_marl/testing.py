@@ -88,25 +88,31 @@ LayerLike = Any  # a registered name, a factory(params) or a layer object
 
 @dataclasses.dataclass
 class _Subject:
-    """The layer under test: its label, one built object, and how to build another."""
+    """The layer under test: its name, one built object, and how to build another."""
 
     kind: str
-    label: str
+    name: str
     layer: Any
     make: Callable[[], Any] | None
+
+    @property
+    def label(self) -> str:
+        """How messages name the layer: its kind and name."""
+        return f"{self.kind} {self.name!r}"
 
 
 def _subject(kind: str, layer: LayerLike, params: Params) -> _Subject:
     methods = REQUIRED_METHODS[kind]
     if isinstance(layer, str):
         factory = registry.resolve(kind, layer).factory
-        label = f"{kind} {layer!r}"
+        name = layer
     elif not isinstance(layer, type) and all(hasattr(layer, m) for m in methods[1:]):
-        _expect_methods(kind, f"{kind} {type(layer).__name__}", layer)
-        return _Subject(kind, f"{kind} {type(layer).__name__}", layer, None)
+        subject = _Subject(kind, type(layer).__name__, layer, None)
+        _expect_methods(kind, subject.label, layer)
+        return subject
     elif callable(layer):
         factory = layer
-        label = f"{kind} {getattr(layer, '__qualname__', repr(layer))}"
+        name = getattr(layer, "__qualname__", repr(layer))
     else:
         raise TypeError(
             f"layer = {layer!r}: expected a registered {kind} name, a factory(params) or "
@@ -115,10 +121,10 @@ def _subject(kind: str, layer: LayerLike, params: Params) -> _Subject:
 
     def make() -> Any:
         built = factory(params)
-        _expect_methods(kind, label, built)
+        _expect_methods(kind, f"{kind} {name!r}", built)
         return built
 
-    return _Subject(kind, label, make(), make)
+    return _Subject(kind, name, make(), make)
 
 
 def _expect_methods(kind: str, label: str, layer: Any) -> None:
@@ -175,8 +181,8 @@ def _expect_finite_fields(label: str, what: str, world: World, names: tuple[str,
 
 # -- checking wrappers: the simulation calls them in place of the layer ------------------
 class _CheckedPredictor:
-    def __init__(self, inner: Any, label: str) -> None:
-        self.inner, self.label = inner, label
+    def __init__(self, inner: Any, name: str) -> None:
+        self.inner, self.name, self.label = inner, name, f"predictor {name!r}"
 
     def reset(self) -> None:
         self.inner.reset()
@@ -184,7 +190,7 @@ class _CheckedPredictor:
     def predict(self, history: np.ndarray, horizon: int, dt: float) -> np.ndarray:
         before = history.copy()
         out = self.inner.predict(history, horizon, dt)
-        _expect_prediction(self.label, out, horizon, f"{len(history)}-row history")
+        _expect_prediction(self.name, out, horizon, f"{len(history)}-row history")
         if not np.array_equal(history, before):
             raise AssertionError(f"{self.label}: predict() modified the history it was given")
         return out  # type: ignore[no-any-return]
@@ -329,7 +335,7 @@ class _CheckedVehicleDynamics:
 def _checked(subject: _Subject, layer: Any, params: Params) -> Any:
     label = subject.label
     if subject.kind == "predictor":
-        return _CheckedPredictor(layer, label)
+        return _CheckedPredictor(layer, subject.name)
     if subject.kind == "gap_estimator":
         return _CheckedGapEstimator(layer, label)
     if subject.kind == "pedestrian":
@@ -475,9 +481,9 @@ def _closed_loop(subject: _Subject, params: Params, episodes: int, seed: int) ->
 
 
 # -- direct predictor checks -------------------------------------------------------------------
-def _expect_prediction(label: str, out: Any, horizon: int, given: str) -> None:
+def _expect_prediction(name: str, out: Any, horizon: int, given: str) -> None:
     try:
-        check_prediction(label, out, (horizon, 4))
+        check_prediction(name, out, (horizon, 4))
     except ValueError as error:
         raise AssertionError(f"{error} (given a {given}, horizon {horizon})") from None
 
@@ -496,9 +502,10 @@ def _tracks(params: Params, scenarios: list[Scenario]) -> list[np.ndarray]:
 
 
 def _replay(
-    label: str, predictor: Any, track: np.ndarray, horizon: int, dt: float, lengths: range
+    subject: _Subject, predictor: Any, track: np.ndarray, horizon: int, dt: float, lengths: range
 ) -> list[np.ndarray]:
     """Predict from ``track[:k]`` for each k, as the host does, checking every output."""
+    label = subject.label
     buffer = track.copy()
     outputs = []
     for k in lengths:
@@ -510,7 +517,7 @@ def _replay(
                 f"{label}: predict() raised {type(error).__name__}: {error} "
                 f"(given a {k}-row history, horizon {horizon})"
             ) from error
-        _expect_prediction(label, out, horizon, f"{k}-row history")
+        _expect_prediction(subject.name, out, horizon, f"{k}-row history")
         if not np.array_equal(buffer, track):
             raise AssertionError(
                 f"{label}: predict() modified the history it was given ({k} rows, horizon "
@@ -538,16 +545,16 @@ def _predictor_directly(subject: _Subject, params: Params, tracks: list[np.ndarr
         track, other = tracks[0], tracks[-1]
         lengths = range(1, len(track) + 1)
         predictor.reset()
-        first = _replay(label, predictor, track, horizon, dt, lengths)
-        again = _replay(label, predictor, track, horizon, dt, range(len(track), len(track) + 1))
+        first = _replay(subject, predictor, track, horizon, dt, lengths)
+        again = _replay(subject, predictor, track, horizon, dt, range(len(track), len(track) + 1))
         if not np.array_equal(again[0], first[-1]):
             raise AssertionError(
                 f"{label}: the same {len(track)}-row history predicted twice in a row gave "
                 f"different predictions (horizon {horizon})"
             )
-        _replay(label, predictor, other, horizon, dt, range(1, len(other) + 1))
+        _replay(subject, predictor, other, horizon, dt, range(1, len(other) + 1))
         predictor.reset()
-        k = _first_mismatch(first, _replay(label, predictor, track, horizon, dt, lengths))
+        k = _first_mismatch(first, _replay(subject, predictor, track, horizon, dt, lengths))
         if k is not None:
             raise AssertionError(
                 f"{label}: after reset() the same track gave a different prediction from "
@@ -557,7 +564,7 @@ def _predictor_directly(subject: _Subject, params: Params, tracks: list[np.ndarr
         if subject.make is not None:
             fresh = subject.make()
             fresh.reset()
-            k = _first_mismatch(first, _replay(label, fresh, track, horizon, dt, lengths))
+            k = _first_mismatch(first, _replay(subject, fresh, track, horizon, dt, lengths))
             if k is not None:
                 raise AssertionError(
                     f"{label}: a freshly built predictor predicted differently from the "
@@ -571,7 +578,7 @@ def _predictor_nan(subject: _Subject, params: Params, track: np.ndarray) -> None
     horizon, dt = params.prediction_steps, params.dt
     lengths = range(1, len(track) + 1)
     predictor.reset()
-    clean = _replay(label, predictor, track, horizon, dt, lengths)
+    clean = _replay(subject, predictor, track, horizon, dt, lengths)
     n = min(len(track), 5)
     for row, column in ((n - 1, 0), (n - 1, 3), (0, 1)):
         history = track[:n].copy()
@@ -590,9 +597,9 @@ def _predictor_nan(subject: _Subject, params: Params, track: np.ndarray) -> None
         else:
             finite = isinstance(out, np.ndarray) and bool(np.isfinite(out).all())
             if finite:  # handled: it must still be a valid prediction
-                _expect_prediction(label, out, horizon, where)
+                _expect_prediction(subject.name, out, horizon, where)
         predictor.reset()
-        k = _first_mismatch(clean, _replay(label, predictor, track, horizon, dt, lengths))
+        k = _first_mismatch(clean, _replay(subject, predictor, track, horizon, dt, lengths))
         if k is not None:
             raise AssertionError(
                 f"{label}: after {where} and reset(), a clean track gave a different "
