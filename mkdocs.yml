@@ -62,7 +62,7 @@ nav:
   - Plugin author's guide: plugins.md
   - Contributing: contributing.md
   - API reference:
-      - api/index.md
+      - Overview: api/index.md
       - vpi_marl: api/package.md
       - crossing_v0: api/crossing_v0.md
       - Parameters: api/params.md

@@ -397,52 +397,6 @@ def _episode(
     return sim.trajectory
 
 
-class FullForcePedestrian:
-    """A stress test for pedestrian motion layers: pushes far beyond the limits.
-
-    Its force is three times ``m_p a_p,max``, turning slowly, so that the speed and
-    acceleration limits both bind.
-    """
-
-    state = "cross"
-
-    def __init__(self, params: Params) -> None:
-        self.magnitude = 3.0 * params.ped_mass * params.ped_max_accel
-
-    def reset(self, world: World) -> None:
-        """Stateless: nothing to forget."""
-
-    def force(self, world: World, gap: float) -> tuple[float, float]:
-        """Three times the force limit, its direction turning by 0.1 rad per step."""
-        angle = 0.1 * world.k
-        return self.magnitude * math.sin(angle), self.magnitude * math.cos(angle)
-
-
-class BangBangVehicle:
-    """A stress test for vehicle motion layers: commands beyond the limits.
-
-    Three times ``u_max`` for 30 steps, then three times ``u_min`` for 70, so that the
-    rate limit, the command bounds and both speed bounds bind within one episode.
-    """
-
-    def __init__(self, params: Params) -> None:
-        self.high, self.low = 3.0 * params.u_max, 3.0 * params.u_min
-
-    def reset(self, world: World) -> None:
-        """Stateless: nothing to forget."""
-
-    def command(self, world: World, perception: PredictionFeed) -> float:
-        """Full throttle, then full brake."""
-        return self.high if world.k % 100 < 30 else self.low
-
-
-#: Besides the defaults, motion layers are also driven by a stress-test layer.
-_DRIVERS: dict[str, tuple[dict[str, Callable[[Params], Any]], ...]] = {
-    "pedestrian_dynamics": ({}, {"pedestrian": FullForcePedestrian}),
-    "vehicle_dynamics": ({}, {"vehicle": BangBangVehicle}),
-}
-
-
 def _first_difference(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> str | None:
     for step, (row_a, row_b) in enumerate(zip(a, b, strict=False)):
         if row_a != row_b:
@@ -772,3 +726,50 @@ def check_layer(
     if kind not in CHECKS:
         raise ValueError(f"kind = {kind!r}: expected one of {list(CHECKS)}")
     CHECKS[kind](layer, params, episodes=episodes, seed=seed)
+
+
+# -- stress-test layers for the motion layers ------------------------------------------
+class FullForcePedestrian:
+    """A stress test for pedestrian motion layers: pushes far beyond the limits.
+
+    Its force is three times ``m_p a_p,max``, turning slowly, so that the speed and
+    acceleration limits both bind.
+    """
+
+    state = "cross"
+
+    def __init__(self, params: Params) -> None:
+        self.magnitude = 3.0 * params.ped_mass * params.ped_max_accel
+
+    def reset(self, world: World) -> None:
+        """Stateless: nothing to forget."""
+
+    def force(self, world: World, gap: float) -> tuple[float, float]:
+        """Three times the force limit, its direction turning by 0.1 rad per step."""
+        angle = 0.1 * world.k
+        return self.magnitude * math.sin(angle), self.magnitude * math.cos(angle)
+
+
+class BangBangVehicle:
+    """A stress test for vehicle motion layers: commands beyond the limits.
+
+    Three times ``u_max`` for 30 steps, then three times ``u_min`` for 70, so that the
+    rate limit, the command bounds and both speed bounds bind within one episode.
+    """
+
+    def __init__(self, params: Params) -> None:
+        self.high, self.low = 3.0 * params.u_max, 3.0 * params.u_min
+
+    def reset(self, world: World) -> None:
+        """Stateless: nothing to forget."""
+
+    def command(self, world: World, perception: PredictionFeed) -> float:
+        """Full throttle, then full brake."""
+        return self.high if world.k % 100 < 30 else self.low
+
+
+#: Besides the defaults, motion layers are also driven by a stress-test layer.
+_DRIVERS: dict[str, tuple[dict[str, Callable[[Params], Any]], ...]] = {
+    "pedestrian_dynamics": ({}, {"pedestrian": FullForcePedestrian}),
+    "vehicle_dynamics": ({}, {"vehicle": BangBangVehicle}),
+}
