@@ -75,6 +75,7 @@ nav:
       - Simulation and runner: api/simulation.md
       - Built-in layers: api/layers.md
       - Rewards: api/rewards.md
+      - Rendering and video: api/visualisation.md
       - Testing helpers: api/testing.md
       - Experiments: api/experiments.md
 

@@ -29,7 +29,7 @@ RENDERED = sorted(
 )
 #: Modules that are not API: the command line (docs: README, getting started) and
 #: internals that no layer or user needs.
-INTERNAL = {"vpi_marl.cli", "vpi_marl.geometry", "vpi_marl.rendering"}
+INTERNAL = {"vpi_marl.cli", "vpi_marl.geometry", "vpi_marl.text"}
 
 
 def _module_of(name: str) -> str:
