@@ -1,0 +1,120 @@
+"""The model's view of a track: a fixed window on its own time grid, and its features.
+
+The network works on a fixed grid of :data:`MODEL_DT` = 0.1 s (the simulator's step):
+it reads the last :data:`HISTORY` states (now included) and predicts :data:`HORIZON`
+states ahead. A caller's history at another ``dt`` is linearly interpolated onto that
+grid. Training builds its inputs with the same functions, so the start of an episode
+(fewer states than the window) looks the same to the model in training and in use.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: The model's time step [s].
+MODEL_DT = 0.1
+#: States in the model's input window, now included (0.9 s of track).
+HISTORY = 10
+#: States the model predicts, 1..HORIZON steps of MODEL_DT ahead (3.0 s).
+HORIZON = 30
+#: Length of a feature vector: the window's velocities and the current position.
+N_FEATURES = 2 * HISTORY + 2
+#: Length of a model output: a residual [x, y, vx, vy] for each predicted step.
+N_OUTPUTS = 4 * HORIZON
+
+# Row j of the window lies (HISTORY - 1 - j) model steps before now.
+_LAGS = np.arange(HISTORY - 1, -1, -1, dtype=float)
+
+
+def check_history(history: object, dt: float) -> np.ndarray:
+    """``history`` as a ``(k, 4)`` float array, after checking it and ``dt``.
+
+    Raises:
+        ValueError: unless ``history`` is a non-empty ``(k, 4)`` array of numbers whose
+            last row (now) is finite, and ``dt`` a finite number > 0.
+    """
+    if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) or dt <= 0:
+        raise ValueError(f"dt = {dt!r}: expected a finite number > 0 [s]")
+    array = np.asarray(history, dtype=float)
+    if array.ndim != 2 or array.shape[1] != 4 or array.shape[0] == 0:
+        raise ValueError(
+            f"history of shape {array.shape}: expected (k, 4) states [x, y, vx, vy] with k >= 1"
+        )
+    if not np.isfinite(array[-1]).all():
+        raise ValueError(f"history[-1] = {array[-1].tolist()}: the current state must be finite")
+    return array
+
+
+def usable_rows(history: np.ndarray) -> np.ndarray:
+    """The rows after the last non-finite one: a gap in the track starts a new one."""
+    bad = np.flatnonzero(~np.isfinite(history).all(axis=1))
+    return history[bad[-1] + 1 :] if bad.size else history
+
+
+def window(history: np.ndarray, dt: float) -> np.ndarray:
+    """The ``(HISTORY, 4)`` states on the model grid ending now, oldest first.
+
+    ``history`` is a checked ``(k, 4)`` array spaced ``dt`` apart (last row = now) whose
+    rows are finite (see :func:`check_history` and :func:`usable_rows`). Before its
+    first row, the track is extended backwards at that row's velocity (a pedestrian
+    who was walking on as observed first), as the simulator's pedestrians start already
+    walking at their desired speed.
+    """
+    k = history.shape[0]
+    if dt == MODEL_DT:
+        if k >= HISTORY:
+            return history[k - HISTORY :].copy()
+        out = np.empty((HISTORY, 4))
+        out[HISTORY - k :] = history
+        _extend_backwards(out, history[0], HISTORY - k, MODEL_DT)
+        return out
+    # Times of the rows and of the window, in seconds before now (negative).
+    rows_t = (np.arange(k, dtype=float) - (k - 1)) * dt
+    window_t = -_LAGS * MODEL_DT
+    inside = window_t >= rows_t[0] - 1e-12 * dt
+    out = np.empty((HISTORY, 4))
+    for column in range(4):
+        out[inside, column] = np.interp(window_t[inside], rows_t, history[:, column])
+    n_before = HISTORY - int(inside.sum())
+    if n_before:
+        first = history[0].copy()
+        # The window's newest row before the track starts lies (rows_t[0] - window_t)
+        # seconds before the first observed state.
+        gap = rows_t[0] - window_t[n_before - 1]
+        first[0:2] -= gap * history[0, 2:4]
+        out[n_before - 1] = first
+        _extend_backwards(out, first, n_before - 1, MODEL_DT)
+    return out
+
+
+def _extend_backwards(out: np.ndarray, first: np.ndarray, n: int, dt: float) -> None:
+    """Fill ``out[:n]`` with ``first`` moved back 1..n steps of ``dt`` at its velocity."""
+    if n == 0:
+        return
+    back = (np.arange(n, 0, -1, dtype=float) * dt)[:, np.newaxis]
+    out[:n, 0:2] = first[0:2] - back * first[2:4]
+    out[:n, 2:4] = first[2:4]
+
+
+def features(windows: np.ndarray) -> np.ndarray:
+    """``(n, N_FEATURES)`` inputs of ``(n, HISTORY, 4)`` windows.
+
+    The velocities of the whole window (how the pedestrian has been speeding up or
+    slowing down) and the current position: where the pedestrian is relative to the
+    kerb and the destination is what the constant-velocity model cannot know.
+    """
+    n = windows.shape[0]
+    out = np.empty((n, N_FEATURES))
+    out[:, : 2 * HISTORY] = windows[:, :, 2:4].reshape(n, 2 * HISTORY)
+    out[:, 2 * HISTORY :] = windows[:, -1, 0:2]
+    return out
+
+
+def constant_velocity(now: np.ndarray, steps: int) -> np.ndarray:
+    """``(..., steps, 4)``: ``now`` (``(..., 4)``) propagated 1..steps model steps."""
+    t = np.arange(1, steps + 1, dtype=float)[:, np.newaxis] * MODEL_DT
+    out = np.repeat(now[..., np.newaxis, :], steps, axis=-2)
+    out[..., 0:2] += t * now[..., np.newaxis, 2:4]
+    return out
