@@ -7,6 +7,9 @@ EXTRAS ?=
 comma := ,
 DEV_EXTRAS := dev$(if $(EXTRAS),$(comma)$(EXTRAS),)
 EXAMPLE_PLUGIN := plugins/vpi-marl-example-predictor
+# Inference is numpy only; with EXTRAS=all its [train] extra (torch) comes too.
+LEARNED_PLUGIN := plugins/vpi-marl-learned-predictor
+LEARNED_PLUGIN_SPEC := $(LEARNED_PLUGIN)$(if $(filter all,$(subst $(comma), ,$(EXTRAS))),[train],)
 
 .PHONY: demo test lint typecheck unit bench baseline baseline-compare install dev clean
 
@@ -18,8 +21,8 @@ $(VENV)/.installed: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e .
 	touch $@
 
-$(VENV)/.dev-installed-$(DEV_EXTRAS): $(BIN)/python pyproject.toml $(EXAMPLE_PLUGIN)/pyproject.toml
-	$(BIN)/python -m pip install --quiet -e ".[$(DEV_EXTRAS)]" -e $(EXAMPLE_PLUGIN)
+$(VENV)/.dev-installed-$(DEV_EXTRAS): $(BIN)/python pyproject.toml $(EXAMPLE_PLUGIN)/pyproject.toml $(LEARNED_PLUGIN)/pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[$(DEV_EXTRAS)]" -e $(EXAMPLE_PLUGIN) -e "$(LEARNED_PLUGIN_SPEC)"
 	touch $@ $(VENV)/.installed
 
 install: $(VENV)/.installed

@@ -220,7 +220,7 @@ def test_shipped_weights_and_their_record() -> None:
 def test_beats_constant_velocity_on_fresh_tracks(predictor: LearnedPredictor) -> None:
     # Tracks the weights have not seen (another seed), one per preset and vehicle.
     dataset = data.pairs(data.simulate_tracks(1, np.random.default_rng(2026)))
-    cv = feat.constant_velocity(dataset.windows[:, -1], feat.HORIZON)
+    cv = feat.constant_velocity(dataset.windows[:, -1])
     learned = cv + predictor.network(dataset.inputs).reshape(cv.shape)
 
     def ade(predicted: np.ndarray) -> float:
@@ -235,7 +235,7 @@ def test_predict_uses_the_network_as_the_dataset_does(
     dataset = data.pairs([track])
     k = 33
     expected = dataset.futures[k] - dataset.targets[k].reshape(feat.HORIZON, 4)  # = cv
-    np.testing.assert_allclose(feat.constant_velocity(track[k], feat.HORIZON), expected, atol=1e-12)
+    np.testing.assert_allclose(feat.constant_velocity(track[k]), expected, atol=1e-12)
     residual = predictor.network(dataset.inputs[k]).reshape(feat.HORIZON, 4)
     np.testing.assert_allclose(
         predictor.predict(track[: k + 1], 30, 0.1), expected + residual, atol=1e-12

@@ -63,12 +63,14 @@ def pairs(tracks: list[np.ndarray]) -> Dataset:
     windows, futures, source = [], [], []
     for index, track in enumerate(tracks):
         for k in range(len(track) - feat.HORIZON):
-            windows.append(feat.window(track[: k + 1], feat.MODEL_DT))
+            windows.append(
+                feat.window(feat.recent_rows(track[: k + 1], feat.MODEL_DT), feat.MODEL_DT)
+            )
             futures.append(track[k + 1 : k + 1 + feat.HORIZON])
             source.append(index)
     w = np.array(windows).reshape(-1, feat.HISTORY, 4)
     f = np.array(futures).reshape(-1, feat.HORIZON, 4)
-    residual = f - feat.constant_velocity(w[:, -1], feat.HORIZON)
+    residual = f - feat.constant_velocity(w[:, -1])
     return Dataset(
         inputs=feat.features(w),
         targets=residual.reshape(len(w), feat.N_OUTPUTS),

@@ -28,8 +28,12 @@ N_OUTPUTS = 4 * HORIZON
 _LAGS = np.arange(HISTORY - 1, -1, -1, dtype=float)
 
 
-def check_history(history: object, dt: float) -> np.ndarray:
-    """``history`` as a ``(k, 4)`` float array, after checking it and ``dt``.
+def recent_rows(history: object, dt: float) -> np.ndarray:
+    """The rows of ``history`` that the window reads, after checking it and ``dt``.
+
+    Those are the rows of the last ``(HISTORY - 1) * MODEL_DT`` seconds (fewer at the
+    start of an episode), and of them only the ones after the last row that is not
+    finite: a lost observation ends the usable track, as if it had started after it.
 
     Raises:
         ValueError: unless ``history`` is a non-empty ``(k, 4)`` array of numbers whose
@@ -42,22 +46,23 @@ def check_history(history: object, dt: float) -> np.ndarray:
         raise ValueError(
             f"history of shape {array.shape}: expected (k, 4) states [x, y, vx, vy] with k >= 1"
         )
-    if not np.isfinite(array[-1]).all():
+    reach = HISTORY if dt == MODEL_DT else math.ceil((HISTORY - 1) * MODEL_DT / dt - 1e-9) + 1
+    tail = array[-reach:]
+    # One reduction: the sum is finite unless a value is NaN or infinite (or absurdly
+    # large, > 1e300 m, which is as wrong here).
+    if math.isfinite(np.add.reduce(tail, None)):
+        return tail
+    finite = np.isfinite(tail).all(axis=1)
+    if not finite[-1]:
         raise ValueError(f"history[-1] = {array[-1].tolist()}: the current state must be finite")
-    return array
-
-
-def usable_rows(history: np.ndarray) -> np.ndarray:
-    """The rows after the last non-finite one: a gap in the track starts a new one."""
-    bad = np.flatnonzero(~np.isfinite(history).all(axis=1))
-    return history[bad[-1] + 1 :] if bad.size else history
+    return tail[np.flatnonzero(~finite)[-1] + 1 :]
 
 
 def window(history: np.ndarray, dt: float) -> np.ndarray:
     """The ``(HISTORY, 4)`` states on the model grid ending now, oldest first.
 
     ``history`` is a checked ``(k, 4)`` array spaced ``dt`` apart (last row = now) whose
-    rows are finite (see :func:`check_history` and :func:`usable_rows`). Before its
+    rows are finite (see :func:`recent_rows`). Before its
     first row, the track is extended backwards at that row's velocity (a pedestrian
     who was walking on as observed first), as the simulator's pedestrians start already
     walking at their desired speed.
@@ -99,22 +104,33 @@ def _extend_backwards(out: np.ndarray, first: np.ndarray, n: int, dt: float) -> 
 
 
 def features(windows: np.ndarray) -> np.ndarray:
-    """``(n, N_FEATURES)`` inputs of ``(n, HISTORY, 4)`` windows.
+    """``(..., N_FEATURES)`` inputs of ``(..., HISTORY, 4)`` windows.
 
     The velocities of the whole window (how the pedestrian has been speeding up or
     slowing down) and the current position: where the pedestrian is relative to the
     kerb and the destination is what the constant-velocity model cannot know.
     """
-    n = windows.shape[0]
-    out = np.empty((n, N_FEATURES))
-    out[:, : 2 * HISTORY] = windows[:, :, 2:4].reshape(n, 2 * HISTORY)
-    out[:, 2 * HISTORY :] = windows[:, -1, 0:2]
+    if windows.ndim == 2:  # the per-step path: one window
+        return np.concatenate((windows[:, 2:4].ravel(), windows[-1, 0:2]))
+    lead = windows.shape[:-2]
+    out = np.empty((*lead, N_FEATURES))
+    out[..., : 2 * HISTORY] = windows[..., 2:4].reshape(*lead, 2 * HISTORY)
+    out[..., 2 * HISTORY :] = windows[..., -1, 0:2]
     return out
 
 
-def constant_velocity(now: np.ndarray, steps: int) -> np.ndarray:
-    """``(..., steps, 4)``: ``now`` (``(..., 4)``) propagated 1..steps model steps."""
-    t = np.arange(1, steps + 1, dtype=float)[:, np.newaxis] * MODEL_DT
-    out = np.repeat(now[..., np.newaxis, :], steps, axis=-2)
-    out[..., 0:2] += t * now[..., np.newaxis, 2:4]
-    return out
+def constant_velocity(now: np.ndarray) -> np.ndarray:
+    """``(..., HORIZON, 4)``: ``now`` (``(..., 4)``) propagated 1..HORIZON model steps."""
+    if now.ndim == 1:  # the per-step path: plain indexing is the cheaper
+        out = _CV_SCALE * now[_VELOCITY_TWICE]
+        out += now
+    else:
+        out = _CV_SCALE * now[..., np.newaxis, _VELOCITY_TWICE]
+        out += now[..., np.newaxis, :]
+    return out  # type: ignore[no-any-return]
+
+
+# Row n: [n dt, n dt, 0, 0], so that now + scale * [vx, vy, vx, vy] is the prediction.
+_CV_SCALE = np.zeros((HORIZON, 4))
+_CV_SCALE[:, 0] = _CV_SCALE[:, 1] = np.arange(1, HORIZON + 1) * MODEL_DT
+_VELOCITY_TWICE = np.array([2, 3, 2, 3])

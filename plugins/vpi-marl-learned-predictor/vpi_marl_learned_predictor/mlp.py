@@ -1,10 +1,12 @@
 """The trained network in numpy: weights in an ``.npz`` file, inference without torch.
 
 The file holds the layers ``w0, b0, w1, b1, ...`` of a tanh MLP (``h = tanh(h @ w + b)``
-for every layer but the last, which is linear) and the normalisation
+with ``w`` of shape ``(n_in, n_out)``, for every layer but the last, which is linear)
+and the normalisation
 ``in_mean, in_std, out_mean, out_std`` it was trained with. On loading, the
-normalisation is folded into the first and last layers, so a forward pass is only the
-matrix products.
+normalisation is folded into the first and last layers, and the matrices are stored
+transposed (``(n_out, n_in)``, as torch does: ``w @ h`` is the faster product for one
+input vector), so a forward pass is only the matrix products.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ class MLP:
     """A tanh multi-layer perceptron with its input and output normalisation folded in.
 
     Attributes:
-        weights: ``(n_in, n_out)`` matrices, first layer first.
+        weights: ``(n_out, n_in)`` matrices, first layer first.
         biases: the matching ``(n_out,)`` vectors.
     """
 
@@ -70,28 +72,39 @@ class MLP:
         )
         # (h @ w + b) * s + m  ==  h @ (w * s) + (b * s + m)
         weights[-1], biases[-1] = weights[-1] * out_std, biases[-1] * out_std + out_mean
-        self.weights, self.biases = weights, biases
+        self.weights = [np.ascontiguousarray(w.T) for w in weights]
+        self.biases = biases
+        self._hidden = list(zip(self.weights[:-1], self.biases[:-1], strict=True))
+        self._w_out, self._b_out = self.weights[-1], self.biases[-1]
 
     @property
     def n_inputs(self) -> int:
         """Length of an input vector."""
-        return int(self.weights[0].shape[0])
+        return int(self.weights[0].shape[1])
 
     @property
     def n_outputs(self) -> int:
         """Length of an output vector."""
-        return int(self.weights[-1].shape[1])
+        return int(self.weights[-1].shape[0])
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """The outputs for inputs ``x`` (``(n_inputs,)`` or ``(n, n_inputs)``), a new array."""
-        h = x
-        last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            h = h @ w
-            h += b
-            if i < last:
+        if x.ndim == 1:  # the per-step path: matrix-vector products, no transposes
+            h = x
+            for w, b in self._hidden:
+                h = w @ h
+                h += b
                 np.tanh(h, out=h)
-        return h
+            out: np.ndarray = self._w_out @ h
+        else:
+            h = x
+            for w, b in self._hidden:
+                h = h @ w.T
+                h += b
+                np.tanh(h, out=h)
+            out = h @ self._w_out.T
+        out += self._b_out
+        return out
 
 
 @functools.lru_cache(maxsize=8)

@@ -82,9 +82,8 @@ class LearnedPredictor:
 
     def block(self, window: np.ndarray) -> np.ndarray:
         """``(HORIZON, 4)``: the states 1..HORIZON model steps after ``window``'s last."""
-        residual = self.network(feat.features(window[np.newaxis]))[0]
-        out = feat.constant_velocity(window[-1], feat.HORIZON)
-        out += residual.reshape(feat.HORIZON, 4)
+        out = feat.constant_velocity(window[-1])
+        out += self.network(feat.features(window)).reshape(feat.HORIZON, 4)
         return out
 
     def rollout(self, window: np.ndarray, steps: int) -> np.ndarray:
@@ -122,8 +121,7 @@ class LearnedPredictor:
             steps = 0
         if isinstance(horizon, bool) or steps < 1:
             raise ValueError(f"horizon = {horizon!r}: expected an integer >= 1")
-        rows = feat.usable_rows(feat.check_history(history, dt))
-        window = feat.window(rows, dt)
+        window = feat.window(feat.recent_rows(history, dt), dt)
         if dt == feat.MODEL_DT:
             return self.rollout(window, steps)
         model_steps = math.ceil(steps * dt / feat.MODEL_DT - 1e-9)

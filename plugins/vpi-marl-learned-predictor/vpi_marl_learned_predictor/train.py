@@ -135,7 +135,7 @@ def train(config: TrainConfig, out: Path, command: str = "") -> dict[str, Any]:
     mlp.load.cache_clear()
     network_np = mlp.load(weights)
     val_windows, val_futures = dataset.windows[is_val], dataset.futures[is_val]
-    cv = feat.constant_velocity(val_windows[:, -1], feat.HORIZON)
+    cv = feat.constant_velocity(val_windows[:, -1])
     residual = network_np(dataset.inputs[is_val]).reshape(cv.shape)
     record = {
         "command": command,
