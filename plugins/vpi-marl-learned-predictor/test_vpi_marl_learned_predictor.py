@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import vpi_marl_learned_predictor as plugin
-from vpi_marl_learned_predictor import data, mlp
+from vpi_marl_learned_predictor import analysis, data, mlp
 from vpi_marl_learned_predictor import features as feat
 from vpi_marl_learned_predictor.predictor import LearnedPredictor
 
 import vpi_marl
 from vpi_marl import cli, crossing_v0, plugins, registry
 from vpi_marl.params import make_params
-from vpi_marl.predictor_eval import evaluate_predictors
+from vpi_marl.predictor_eval import evaluate_predictors, scenarios
 
 DISTRIBUTION = "vpi-marl-learned-predictor"
 ENTRY_POINT = "learned_predictor"
@@ -369,3 +369,20 @@ def test_in_the_predictor_comparison(autoloaded: None) -> None:
     assert learned.predictions == scores["constant_velocity"].predictions > 0
     assert math.isfinite(learned.ade) and math.isfinite(learned.fde)
     assert learned.ade != scores["constant_velocity"].ade
+
+
+def test_analysis_by_phase_and_closed_loop(
+    autoloaded: None, capsys: pytest.CaptureFixture[str]
+) -> None:
+    params = make_params("paper")
+    cases = scenarios(params, 2, 0)
+    table = analysis.by_phase(params, cases)
+    assert set(table) == set(analysis.PREDICTORS)
+    assert {"approach", "cross"} <= set(table[plugin.NAME])
+    for ade, fde in table[plugin.NAME].values():
+        assert 0.0 <= ade < 1.0 and 0.0 <= fde < 2.0
+    rows = analysis.closed_loop(params, cases)
+    shares = ("pedestrian", "vehicle", "none", "collision")
+    assert sum(rows[plugin.NAME][key] for key in shares) == pytest.approx(1.0)
+    assert analysis.main(["--episodes", "1"]) == 0
+    assert "learned_mlp" in capsys.readouterr().out
