@@ -13,6 +13,7 @@ import platform
 import statistics
 import time
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +24,9 @@ from vpi_marl.predictor_eval import scenarios
 from vpi_marl.simulation import Simulation, build_layers
 
 PREDICTORS = ("constant_velocity", "kalman", "learned_mlp")
+#: [us] a 30-step learned prediction: at most a third of the median `paper` MPC control
+#: step (73 us, docs/performance.md), which it feeds every step.
+LEARNED_PREDICT_TARGET_US = 25.0
 
 
 def tracks(preset: str, episodes: int) -> list[np.ndarray]:
@@ -54,18 +58,30 @@ def predict_us(name: str, preset: str, replay: list[np.ndarray], horizon: int) -
     return times
 
 
-def mpc_episode_ms(name: str, preset: str, episodes: int) -> float:
-    """Mean wall time [ms] of a whole MPC episode over the grid, construction included."""
+def mpc_episode_ms(name: str, preset: str, episodes: int) -> tuple[float, float]:
+    """Mean wall time [ms] of a whole MPC episode over the grid (construction included),
+    and of the predictor's calls in it."""
     params = make_params(preset)
     cases = scenarios(params, episodes, seed=2)
+    spent = [0.0]
     start = time.perf_counter()
     for scenario in cases:
-        sim = Simulation(params, build_layers(params, vehicle="mpc", predictor=name))
+        layers = build_layers(params, vehicle="mpc", predictor=name)
+        predict = layers.predictor.predict
+
+        def timed(history: np.ndarray, horizon: int, dt: float, predict: Any = predict) -> Any:
+            begin = time.perf_counter()
+            out = predict(history, horizon, dt)
+            spent[0] += time.perf_counter() - begin
+            return out
+
+        layers.predictor.predict = timed  # type: ignore[method-assign]
+        sim = Simulation(params, layers)
         sim.reset(scenario)
         for _ in range(params.n_steps):
             if sim.step():
                 break
-    return (time.perf_counter() - start) / episodes * 1e3
+    return (time.perf_counter() - start) / episodes * 1e3, spent[0] / episodes * 1e3
 
 
 def main() -> None:
@@ -92,9 +108,13 @@ def main() -> None:
                 statistics.median(predict_us(name, "paper", replay, horizon))
                 for _ in range(args.repeats)
             ]
+            median = statistics.median(runs)
+            target = ""
+            if name == "learned_mlp" and horizon == 30:
+                target = f"; target {LEARNED_PREDICT_TARGET_US:.0f} us: "
+                target += f"{LEARNED_PREDICT_TARGET_US / median:.2f}x"
             print(
-                f"  {name:18s} {statistics.median(runs):6.1f} us "
-                f"(runs {min(runs):.1f} to {max(runs):.1f})"
+                f"  {name:18s} {median:6.1f} us (runs {min(runs):.1f} to {max(runs):.1f}){target}"
             )
     for preset in ("paper", "reference"):
         print(
@@ -103,10 +123,13 @@ def main() -> None:
         for name in PREDICTORS:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # MPC fallback warnings
-                runs = [mpc_episode_ms(name, preset, args.episodes) for _ in range(args.repeats)]
+                pairs = [mpc_episode_ms(name, preset, args.episodes) for _ in range(args.repeats)]
+            runs = [episode for episode, _ in pairs]
+            predicting = statistics.median(spent for _, spent in pairs)
             print(
                 f"  {name:18s} {statistics.median(runs):6.2f} ms "
-                f"(runs {min(runs):.2f} to {max(runs):.2f})"
+                f"(runs {min(runs):.2f} to {max(runs):.2f}), of which predicting "
+                f"{predicting:.2f} ms"
             )
 
 
