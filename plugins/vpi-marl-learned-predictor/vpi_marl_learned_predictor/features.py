@@ -62,10 +62,10 @@ def window(history: np.ndarray, dt: float) -> np.ndarray:
     """The ``(HISTORY, 4)`` states on the model grid ending now, oldest first.
 
     ``history`` is a checked ``(k, 4)`` array spaced ``dt`` apart (last row = now) whose
-    rows are finite (see :func:`recent_rows`). Before its
-    first row, the track is extended backwards at that row's velocity (a pedestrian
-    who was walking on as observed first), as the simulator's pedestrians start already
-    walking at their desired speed.
+    rows are finite (see :func:`recent_rows`). Before its first row, the track is
+    extended backwards at that row's velocity (a pedestrian who was walking as first
+    observed), as the simulator's pedestrians start already walking at their desired
+    speed.
     """
     k = history.shape[0]
     if dt == MODEL_DT:
