@@ -64,6 +64,7 @@ nav:
   - The baseline experiment: experiments.md
   - Performance: performance.md
   - Plugin author's guide: plugins.md
+  - A learned predictor plugin: learned-predictor.md
   - Contributing: contributing.md
   - API reference:
       - Overview: api/index.md
