@@ -34,9 +34,31 @@ def _register_with_pettingzoo() -> None:
 
 _register_with_pettingzoo()
 
+#: The single-role Gymnasium envs: ``gymnasium.make(VEHICLE_ENV_ID)`` after ``import
+#: vpi_marl``, or ``gymnasium.make("vpi_marl:" + VEHICLE_ENV_ID)`` without it (Gymnasium
+#: 1.x imports the module named before the colon; it has no entry-point plugins).
+VEHICLE_ENV_ID = "vpi_marl/Vehicle-v0"
+PEDESTRIAN_ENV_ID = "vpi_marl/Pedestrian-v0"
+
+
+def _register_with_gymnasium() -> None:
+    import gymnasium
+
+    for env_id, entry_point in (
+        (VEHICLE_ENV_ID, "vpi_marl.vehicle_v0:VehicleEnv"),
+        (PEDESTRIAN_ENV_ID, "vpi_marl.pedestrian_v0:PedestrianEnv"),
+    ):
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, entry_point=entry_point)
+
+
+_register_with_gymnasium()
+
 __all__ = [
     "ENV_ID",
+    "PEDESTRIAN_ENV_ID",
     "PRESETS",
+    "VEHICLE_ENV_ID",
     "EpisodeResult",
     "GapEstimator",
     "Params",

@@ -231,6 +231,15 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         )
 
     @property
+    def np_random(self) -> np.random.Generator:
+        """The generator of the scenario draws; ``reset(seed=...)`` replaces it."""
+        return self._rng
+
+    @np_random.setter
+    def np_random(self, generator: np.random.Generator) -> None:
+        self._rng = generator
+
+    @property
     def state_space(self) -> gymnasium.spaces.Box:
         """The space of :meth:`state`."""
         return self._state_space

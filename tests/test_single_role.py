@@ -1,0 +1,223 @@
+"""The single-role Gymnasium envs: registration, check_env, rollouts and crossing_v0 parity."""
+
+import importlib.util
+import os
+import subprocess
+import sys
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import vpi_marl
+from vpi_marl import crossing_v0
+from vpi_marl.pedestrian_v0 import PedestrianEnv
+from vpi_marl.single_role import SingleRoleEnv
+from vpi_marl.vehicle_v0 import VehicleEnv
+
+HAVE_PYGAME = importlib.util.find_spec("pygame") is not None
+
+# (id, the simulated role's keyword, its built-in layers)
+OTHER_ROLE = {
+    vpi_marl.VEHICLE_ENV_ID: ("pedestrian", ["social_force"]),
+    vpi_marl.PEDESTRIAN_ENV_ID: ("vehicle", ["vkc", "oac", "mpc"]),
+}
+CASES = [(env_id, kw, name) for env_id, (kw, names) in OTHER_ROLE.items() for name in names]
+ROLE_OF = {vpi_marl.VEHICLE_ENV_ID: "vehicle", vpi_marl.PEDESTRIAN_ENV_ID: "pedestrian"}
+
+
+def _id(case):
+    return f"{case[0].split('/')[1]}-{case[2]}"
+
+
+@pytest.mark.parametrize("case", CASES, ids=_id)
+def test_check_env(case):
+    env_id, kw, name = case
+    env = gymnasium.make(env_id, **{kw: name})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # anything check_env warns about is a failure, but
+        # its advice on unbounded observations and unnormalised actions (documented)
+        warnings.filterwarnings("ignore", message=".*(infinity|normalized)", category=UserWarning)
+        check_env(env.unwrapped, skip_render_check=not HAVE_PYGAME)
+    env.close()
+
+
+@pytest.mark.parametrize("case", CASES, ids=_id)
+def test_rollout_until_the_episode_ends(case):
+    env_id, kw, name = case
+    env = gymnasium.make(env_id, **{kw: name})
+    env.action_space.seed(0)
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    assert info["ped_state"] == "approach"
+    total, steps = 0.0, 0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert isinstance(reward, float) and np.isfinite(reward)
+        total += reward
+        steps += 1
+    assert steps <= 100
+    # terminated and truncated are exclusive; truncation only at the time limit
+    assert terminated != truncated
+    if truncated:
+        assert steps == 100 and info["t"] == pytest.approx(10.0)
+    else:
+        assert info["collided"] or (info["ped_done"] and info["vehicle_done"])
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(env.action_space.sample())
+    env.close()
+
+
+def test_the_simulated_role_acts_inside_the_env():
+    env = gymnasium.make(vpi_marl.PEDESTRIAN_ENV_ID, vehicle="mpc")
+    _, info = env.reset(seed=0, options={"d_front": 11.5, "vehicle_speed": 10.0})
+    assert "mpc_infeasible_steps" in info
+    # the pedestrian stands still in the lane: the MPC must brake for it
+    for _ in range(20):
+        *_, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info["vehicle_speed"] < 10.0
+
+
+def _rollout(env, seed, actions):
+    obs, info = env.reset(seed=seed)
+    out = [(obs.copy(), None, info["gap_threshold"])]
+    for action in actions:
+        obs, reward, terminated, truncated, info = env.step(action)
+        out.append((obs.copy(), reward, terminated))
+        if terminated or truncated:
+            break
+    return out
+
+
+@pytest.mark.parametrize("env_id", list(OTHER_ROLE))
+def test_same_episode_as_crossing_v0_for_the_same_seed(env_id):
+    role = ROLE_OF[env_id]
+    kw, (name, *_) = OTHER_ROLE[env_id]
+    env = gymnasium.make(env_id, **{kw: name})
+    env.action_space.seed(1)
+    actions = [env.action_space.sample() for _ in range(40)]
+    for seed in (0, 7):
+        single = _rollout(env, seed, actions)
+        parallel = crossing_v0.parallel_env(**{kw: name})
+        obs, infos = parallel.reset(seed=seed)
+        assert np.array_equal(single[0][0], obs[role])
+        assert single[0][2] == infos[role]["gap_threshold"]
+        for (s_obs, s_reward, s_term), action in zip(single[1:], actions, strict=False):
+            obs, rewards, terminations, *_ = parallel.step({role: action})
+            assert np.array_equal(s_obs, obs[role])
+            assert s_reward == rewards[role] and s_term == terminations[role]
+
+
+def test_seeding_one_generator():
+    env = VehicleEnv()
+    first = [env.reset(seed=5)[0]] + [env.reset()[0] for _ in range(3)]
+    again = [env.reset(seed=5)[0]] + [env.reset()[0] for _ in range(3)]
+    for a, b in zip(first, again, strict=True):
+        assert np.array_equal(a, b)
+    # the unseeded resets continue the one stream: different scenarios
+    assert len({tuple(o) for o in first}) > 1
+    # the Gymnasium generator is the one the scenario is drawn from
+    env.np_random = np.random.default_rng(5)
+    assert np.array_equal(env.reset()[0], first[0])
+    assert env.crossing_env.np_random is env.np_random
+
+
+def test_options_and_strict_options():
+    env = PedestrianEnv()
+    obs, info = env.reset(seed=0, options={"d_front": 21.5, "gap_threshold": 4.0})
+    assert obs[5] == pytest.approx(-21.5)  # front bumper minus own x
+    assert info["gap_threshold"] == 4.0
+    with pytest.raises(ValueError, match="unknown option"):
+        env.reset(options={"d_fornt": 21.5})
+    lax = PedestrianEnv(strict_options=False)
+    with pytest.warns(UserWarning, match="ignoring unknown option"):
+        lax.reset(seed=0, options={"d_fornt": 21.5})
+
+
+def test_render_mode_is_passed_through():
+    env = gymnasium.make(vpi_marl.VEHICLE_ENV_ID, render_mode="rgb_array")
+    assert env.render_mode == "rgb_array" and env.unwrapped.crossing_env.render_mode == "rgb_array"
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    with pytest.raises(ValueError, match="render_mode = 'video'"):
+        VehicleEnv(render_mode="video")
+
+
+def test_spaces_are_crossing_v0s_and_params_pass_through():
+    env = PedestrianEnv(preset="reference", vehicle="vkc", d_safe=2.5)
+    parallel = crossing_v0.parallel_env(preset="reference", vehicle="vkc", d_safe=2.5)
+    assert env.observation_space == parallel.observation_space("pedestrian")
+    assert env.action_space == parallel.action_space("pedestrian")
+    assert env.crossing_env.params.d_safe == 2.5
+    assert env.crossing_env.params.mpc_horizon == 30  # the reference preset
+    assert VehicleEnv().action_space.shape == (1,)
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: VehicleEnv(pedestrian="learned"), "pedestrian = 'learned' takes actions"),
+        (lambda: PedestrianEnv(vehicle="learned"), "vehicle = 'learned' takes actions"),
+        (
+            lambda: PedestrianEnv(pedestrian="social_force"),
+            "at least one role must be learned",
+        ),
+        (lambda: VehicleEnv(vehicle="mpc", pedestrian="learned"), "vehicle = 'mpc' does not"),
+        (lambda: VehicleEnv(pedestrian="walker"), "pedestrian = 'walker' is not registered"),
+        (lambda: VehicleEnv(preset="table1"), "preset = 'table1'"),
+        (lambda: VehicleEnv(d_saf=2.0), "unknown parameter.*did you mean 'd_safe'"),
+        (lambda: VehicleEnv(d_safe=-1.0), "d_safe"),
+        (lambda: VehicleEnv(rewards=None, predictor="oracle"), "predictor = 'oracle'"),
+        (lambda: SingleRoleEnv("cyclist"), "role = 'cyclist'"),
+    ],
+)
+def test_bad_arguments_raise_clear_errors(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_bad_actions_raise_clear_errors():
+    env = VehicleEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="not finite"):
+        env.step(np.array([np.nan], dtype=np.float32))
+    with pytest.raises(ValueError, match=r"shape \(2,\)"):
+        env.step(np.zeros(2))
+    env.step(100.0)  # clipped to u_max, like crossing_v0
+    assert env.crossing_env.sim.world.veh_u <= env.crossing_env.params.u_max
+
+
+def test_make_without_importing_vpi_marl_first():
+    code = (
+        "import sys, gymnasium\n"
+        "assert 'vpi_marl' not in sys.modules\n"
+        "for env_id in ('vpi_marl/Vehicle-v0', 'vpi_marl/Pedestrian-v0'):\n"
+        "    env = gymnasium.make('vpi_marl:' + env_id)\n"
+        "    obs, info = env.reset(seed=0)\n"
+        "    env.step(env.action_space.sample())\n"
+        "    print(env.spec.id, obs.shape)\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "VPI_MARL_DISABLE_PLUGIN_AUTOLOAD": "1"},
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split("\n")[:2] == [
+        "vpi_marl/Vehicle-v0 (11,)",
+        "vpi_marl/Pedestrian-v0 (10,)",
+    ]
+
+
+def test_ids_are_registered_once_by_import():
+    spec = gymnasium.spec(vpi_marl.VEHICLE_ENV_ID)
+    assert spec.entry_point == "vpi_marl.vehicle_v0:VehicleEnv"
+    assert spec.max_episode_steps is None  # the env truncates at time_limit itself
+    assert gymnasium.spec(vpi_marl.PEDESTRIAN_ENV_ID).entry_point.endswith(":PedestrianEnv")

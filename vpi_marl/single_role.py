@@ -1,0 +1,101 @@
+"""Single-role Gymnasium environments on crossing_v0: one role learned, the other simulated.
+
+:class:`SingleRoleEnv` is a :class:`gymnasium.Env` around one
+:class:`vpi_marl.crossing_v0.raw_env` whose only agent is the learned role; the other
+role runs its built-in layers inside it. The step logic, spaces, rewards, infos, options,
+rendering and episode end are that env's, for that agent. The scenario is drawn from the
+env's Gymnasium generator ``np_random``, which is the PettingZoo env's generator too, so
+``reset(seed=s)`` gives the same episode as ``crossing_v0`` with the same layers and seed.
+The documentation cards are :mod:`vpi_marl.vehicle_v0` and :mod:`vpi_marl.pedestrian_v0`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from vpi_marl import crossing_v0
+from vpi_marl.crossing_v0 import ROLES
+
+
+class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
+    """``role`` learned through the Gymnasium API; the other role simulated.
+
+    Args:
+        role: the learned role, "pedestrian" or "vehicle".
+        render_mode: None, "human" or "rgb_array".
+        preset: "paper" or "reference".
+        **kwargs: anything :class:`vpi_marl.crossing_v0.raw_env` accepts: the layer
+            names, ``rewards``, ``strict_options`` and parameter overrides by name. The
+            learned role's layer must take actions, the other role's must not.
+
+    Raises:
+        ValueError: for an invalid argument, naming it, its value and what is allowed.
+    """
+
+    metadata: dict[str, Any] = {  # noqa: RUF012 (Gymnasium's class attribute)
+        "render_modes": crossing_v0.metadata["render_modes"],
+        "render_fps": crossing_v0.metadata["render_fps"],
+    }
+
+    def __init__(
+        self, role: str, render_mode: str | None = None, preset: str = "paper", **kwargs: Any
+    ) -> None:
+        if role not in ROLES:
+            raise ValueError(f"role = {role!r}: expected one of {list(ROLES)}")
+        env = crossing_v0.raw_env(preset, render_mode, **kwargs)
+        if env.possible_agents != [role]:
+            (other,) = set(ROLES) - {role}
+            names = env.layers.names
+            if role in env.possible_agents:
+                problem = (
+                    f"{other} = {names[other]!r} takes actions, but this env simulates the "
+                    f"{other}: choose a built-in {other} layer (for both roles learned use "
+                    "crossing_v0.parallel_env)"
+                )
+            else:
+                problem = (
+                    f"{role} = {names[role]!r} does not take actions, but this env learns "
+                    f"the {role}: choose an action-driven {role} layer such as 'learned'"
+                )
+            env.close()
+            raise ValueError(problem)
+        self.role = role
+        #: The underlying PettingZoo env (its ``sim``, ``params`` and ``layers``).
+        self.crossing_env = env
+        self.render_mode = render_mode
+        self.observation_space = env.observation_space(role)
+        self.action_space = env.action_space(role)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``options`` fixes any of the scenario's draws (see the card)."""
+        super().reset(seed=seed)
+        self.crossing_env.np_random = self.np_random
+        observations, infos = self.crossing_env.reset(options=options)
+        return observations[self.role], infos[self.role]
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Advance both roles by one step of ``dt``, the learned one by ``action``."""
+        role = self.role
+        observations, rewards, terminations, truncations, infos = self.crossing_env.step(
+            {role: action}
+        )
+        return (
+            observations[role],
+            rewards[role],
+            terminations[role],
+            truncations[role],
+            infos[role],
+        )
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: show it, return None."""
+        return self.crossing_env.render()
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        self.crossing_env.close()
