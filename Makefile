@@ -50,6 +50,17 @@ unit: dev
 
 test: lint typecheck unit
 
+# The oldest Gymnasium the core supports (gymnasium>=1.0; the rllib extra pins 1.2.2 and a
+# plain `make test` takes the latest), in its own venv.
+GYMNASIUM_FLOOR := 1.0.0
+FLOOR_BIN := .venv-gymnasium-$(GYMNASIUM_FLOOR)/bin
+.PHONY: compat-gymnasium
+compat-gymnasium:
+	$(MAKE) dev VENV=.venv-gymnasium-$(GYMNASIUM_FLOOR) EXTRAS=
+	$(FLOOR_BIN)/python -m pip install --quiet "gymnasium==$(GYMNASIUM_FLOOR)"
+	$(FLOOR_BIN)/mypy vpi_marl
+	SDL_VIDEODRIVER=dummy $(FLOOR_BIN)/python -m pytest -n 2 -q tests/test_single_role.py tests/test_env.py
+
 bench: dev
 	$(BIN)/python benchmarks/bench.py
 

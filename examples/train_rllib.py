@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import ray
+import torch
 from ray.rllib.algorithms.ppo import PPOConfig
 from ray.rllib.connectors.env_to_module import MeanStdFilter
 from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
@@ -76,6 +77,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     scale.add_argument("--num-env-runners", type=non_negative, default=0)
     scale.add_argument("--num-envs-per-env-runner", type=positive, default=1)
     scale.add_argument("--num-learners", type=non_negative, default=0)
+    scale.add_argument(
+        "--torch-threads",
+        type=positive,
+        default=1,
+        help="torch threads in this process (its local env runner and learner); the "
+        "small default networks run fastest on one (Ray gives remote actors one each)",
+    )
     train = parser.add_argument_group("training")
     train.add_argument("--iterations", type=positive, default=10)
     train.add_argument("--train-batch-size", type=positive, default=4000, help="env steps")
@@ -193,6 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as error:  # an invalid env argument, before Ray starts
         print(f"error: {error}", file=sys.stderr)
         return 2
+    torch.set_num_threads(args.torch_threads)
     ray.init(address=args.address, include_dashboard=False)
     try:
         train(args, config)

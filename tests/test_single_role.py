@@ -2,9 +2,11 @@
 
 import importlib.util
 import os
+import re
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import gymnasium
 import numpy as np
@@ -221,3 +223,12 @@ def test_ids_are_registered_once_by_import():
     assert spec.entry_point == "vpi_marl.vehicle_v0:VehicleEnv"
     assert spec.max_episode_steps is None  # the env truncates at time_limit itself
     assert gymnasium.spec(vpi_marl.PEDESTRIAN_ENV_ID).entry_point.endswith(":PedestrianEnv")
+
+
+def test_the_docs_example_runs():
+    page = (Path(__file__).parent.parent / "docs" / "gymnasium.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", page, flags=re.DOTALL)
+    assert len(blocks) == 1
+    namespace: dict = {}
+    exec(blocks[0], namespace)
+    assert namespace["done"] and np.isfinite(namespace["episode_return"])

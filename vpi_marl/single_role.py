@@ -92,7 +92,8 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             infos[role],
         )
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    # Gymnasium < 1.3 types the frame as a TypeVar, later releases as a union with arrays.
+    def render(self) -> np.ndarray | None:  # type: ignore[override, unused-ignore]
         """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: show it, return None."""
         return self.crossing_env.render()
 
