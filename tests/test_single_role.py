@@ -232,3 +232,35 @@ def test_the_docs_example_runs():
     namespace: dict = {}
     exec(blocks[0], namespace)
     assert namespace["done"] and np.isfinite(namespace["episode_return"])
+
+
+def _run_to_the_end(env, action, options):
+    env.reset(seed=0, options=options)
+    steps = 0
+    while True:
+        _, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        if terminated or truncated:
+            return terminated, truncated, info, steps
+
+
+SCENE = {"d_front": 11.5, "vehicle_speed": 10.0, "gap_threshold": 100.0}
+
+
+def test_terminated_on_a_collision():
+    # VKC keeps its speed; the pedestrian walks straight into the lane
+    env = PedestrianEnv(vehicle="vkc")
+    terminated, truncated, info, steps = _run_to_the_end(
+        env, np.array([0.0, 1.5], dtype=np.float32), {**SCENE, "gap_threshold": 0.0}
+    )
+    assert (terminated, truncated, info["collided"]) == (True, False, True) and steps < 100
+
+
+def test_terminated_when_both_roles_are_done_and_truncated_at_the_time_limit():
+    env = VehicleEnv()
+    terminated, truncated, info, _ = _run_to_the_end(env, np.zeros(1, np.float32), SCENE)
+    assert (terminated, truncated, info["collided"]) == (True, False, False)
+    assert info["ped_done"] and info["vehicle_done"]
+    # braking to a stop: the vehicle never passes the crossing
+    terminated, truncated, info, steps = _run_to_the_end(env, np.array([-7.0], np.float32), SCENE)
+    assert (terminated, truncated, steps) == (False, True, 100) and not info["vehicle_done"]

@@ -35,7 +35,7 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         ValueError: for an invalid argument, naming it, its value and what is allowed.
     """
 
-    metadata: dict[str, Any] = {  # noqa: RUF012 (Gymnasium's class attribute)
+    metadata: dict[str, Any] = {  # noqa: RUF012 (Gymnasium reads it from the class)
         "render_modes": crossing_v0.metadata["render_modes"],
         "render_fps": crossing_v0.metadata["render_fps"],
     }
