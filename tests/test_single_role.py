@@ -264,3 +264,15 @@ def test_terminated_when_both_roles_are_done_and_truncated_at_the_time_limit():
     # braking to a stop: the vehicle never passes the crossing
     terminated, truncated, info, steps = _run_to_the_end(env, np.array([-7.0], np.float32), SCENE)
     assert (terminated, truncated, steps) == (False, True, 100) and not info["vehicle_done"]
+
+
+def test_vectorised_through_make_vec_across_episode_ends():
+    envs = gymnasium.make_vec(vpi_marl.VEHICLE_ENV_ID, num_envs=2, vectorization_mode="sync")
+    envs.action_space.seed(0)
+    obs, _ = envs.reset(seed=0)
+    ended = 0
+    for _ in range(150):  # every episode ends within 100 steps: autoreset runs
+        obs, rewards, terminated, truncated, _ = envs.step(envs.action_space.sample())
+        ended += int(np.sum(terminated | truncated))
+    assert obs.shape == (2, 11) and rewards.shape == (2,) and ended >= 2
+    envs.close()
