@@ -57,6 +57,7 @@ nav:
   - Getting started: getting-started.md
   - Concepts: concepts.md
   - The environment: environment.md
+  - Gymnasium and RLlib: gymnasium.md
   - Visualisation: visualisation.md
   - Parameters: parameters.md
   - The models: models.md
@@ -70,6 +71,7 @@ nav:
       - Overview: api/index.md
       - vpi_marl: api/package.md
       - crossing_v0: api/crossing_v0.md
+      - Gymnasium envs: api/gymnasium.md
       - Parameters: api/params.md
       - Layer protocols: api/protocols.md
       - Plugins and registry: api/plugins.md
