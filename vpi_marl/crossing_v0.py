@@ -81,11 +81,17 @@ truncated at ``time_limit`` (10 s). ``infos[agent]`` carries ``ped_state``, ``ga
 ``ped_done``, ``vehicle_done``, ``vehicle_speed``, ``u``, ``gap_threshold``,
 ``ped_desired_speed`` and whatever the simulated layers report about the episode so far
 (``mpc_infeasible_steps`` for the MPC).
+``infos="episode"`` replaces them by the episode's metrics so far, all floats
+(:data:`EPISODE_INFO_KEYS`: ``collided`` 0/1, ``min_distance`` [m], ``mean_speed`` [m/s],
+``max_abs_accel`` [m/s^2], ``waiting_time`` [s], ``accepted_gap`` [s], NaN until the
+pedestrian crosses, capped at 100, and ``t`` [s]), which TorchRL's PettingZoo wrapper
+turns into tensors (it cannot take the string ``ped_state``); ``infos="none"`` gives
+empty dicts, the cheapest.
 
 Arguments: ``preset`` ("paper" or "reference"), ``render_mode`` ("human",
-"rgb_array" or None), the layer names ``pedestrian`` ("learned", "social_force"),
-``vehicle`` ("learned", "vkc", "oac", "mpc"), ``predictor`` ("constant_velocity",
-"kalman"),
+"rgb_array" or None), ``infos`` ("full", "episode" or "none"), the layer names
+``pedestrian`` ("learned", "social_force"), ``vehicle`` ("learned", "vkc", "oac",
+"mpc"), ``predictor`` ("constant_velocity", "kalman"),
 ``gap_estimator`` ("time_gap"), ``pedestrian_dynamics`` ("point_mass"),
 ``vehicle_dynamics`` ("longitudinal") or any registered third-party name, ``rewards``
 and any parameter of :class:`vpi_marl.params.Params` by name (``d_safe=2.5``).
@@ -113,7 +119,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from vpi_marl.layers.social_force import FINISH
-from vpi_marl.obstruction import ObstructionTest
+from vpi_marl.observations import GAP_OBS_CAP, Observer
 from vpi_marl.params import make_params
 from vpi_marl.protocols import ActionDriven
 from vpi_marl.rendering import Renderer
@@ -123,8 +129,18 @@ from vpi_marl.simulation import OPTION_KEYS, Simulation, build_layers, sample_sc
 PEDESTRIAN, VEHICLE = "pedestrian", "vehicle"
 ROLES: tuple[str, str] = (PEDESTRIAN, VEHICLE)
 
-#: Gap observations are clipped to +-this [s]; a stopped vehicle reads +this.
-GAP_OBS_CAP = 100.0
+#: Allowed values of the ``infos`` argument.
+INFO_LEVELS = ("full", "episode", "none")
+#: The keys of ``infos="episode"``: the episode's metrics so far, as floats.
+EPISODE_INFO_KEYS = (
+    "collided",
+    "min_distance",
+    "mean_speed",
+    "max_abs_accel",
+    "waiting_time",
+    "accepted_gap",
+    "t",
+)
 
 metadata: dict[str, Any] = {
     "name": "crossing_v0",
@@ -158,12 +174,16 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         vehicle_dynamics: str = "longitudinal",
         rewards: RewardFunction | None = None,
         strict_options: bool = True,
+        infos: str = "full",
         **params: Any,
     ) -> None:
         if render_mode is not None and render_mode not in metadata["render_modes"]:
             raise ValueError(
                 f"render_mode = {render_mode!r}: expected None or one of {metadata['render_modes']}"
             )
+        if infos not in INFO_LEVELS:
+            raise ValueError(f"infos = {infos!r}: expected one of {list(INFO_LEVELS)}")
+        self.infos = infos
         self.params = make_params(preset, **params)
         self.layers = build_layers(
             self.params,
@@ -188,7 +208,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.rewards = rewards if rewards is not None else CrossingRewards()
         self.strict_options = strict_options
         self.sim = Simulation(self.params, self.layers)
-        self.obstruction = ObstructionTest(self.params)
+        self.observer = Observer(self.params)
         self._observation_spaces = {
             role: self._observation_space_of(role) for role in self.possible_agents
         }
@@ -204,7 +224,6 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         p = self.params
         self._front_overhang, self._rear_overhang = p.front_overhang, p.rear_overhang
         self._ped_radius, self._ped_max_speed, self._dt = p.ped_radius, p.ped_max_speed, p.dt
-        self._prediction_time = p.prediction_steps * p.dt
         self._n_steps = p.n_steps
         self._pedestrian_learned = PEDESTRIAN in self._learned
         self._vehicle_learned = VEHICLE in self._learned
@@ -301,7 +320,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         info = self._info(self.layers.pedestrian.state, ped_done=False, vehicle_done=False)
         if self.render_mode == "human":
             self.render()
-        return self._observations(), {agent: dict(info) for agent in self.agents}
+        return self._observations(), self._infos_of(info, self.agents)
 
     def step(
         self, actions: dict[str, Any]
@@ -344,7 +363,7 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             rewards,
             dict.fromkeys(agents, terminated),
             dict.fromkeys(agents, truncated),
-            {agent: dict(info) for agent in agents},
+            self._infos_of(info, agents),
         )
         if terminated or truncated:
             self.agents = []
@@ -379,37 +398,12 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
 
     # -- observations and infos --------------------------------------------------------
     def _observations(self) -> dict[str, np.ndarray]:
-        w = self.sim.world
-        front = w.veh_s + self._front_overhang
-        values: list[float] = []
+        sim = self.sim
+        values: tuple[float, ...] = ()
         if self._pedestrian_learned:
-            values += (
-                w.ped_x,
-                w.ped_y,
-                w.ped_vx,
-                w.ped_vy,
-                min(w.ped_desired_speed, self._ped_max_speed),
-                front - w.ped_x,
-                w.veh_s - self._rear_overhang - w.ped_x,
-                w.veh_v,
-                w.veh_u,
-                min(max(self.sim.gap, -GAP_OBS_CAP), GAP_OBS_CAP),
-            )
+            values = self.observer.pedestrian(sim.world, sim.gap)
         if self._vehicle_learned:
-            hit = self.obstruction.first(self.sim.track)
-            values += (
-                -front,
-                w.veh_v,
-                w.veh_desired_speed,
-                w.veh_u,
-                w.ped_x - front,
-                w.ped_y,
-                w.ped_vx,
-                w.ped_vy,
-                0.0 if hit is None else 1.0,
-                self._prediction_time if hit is None else hit[0] * self._dt,
-                0.0 if hit is None else hit[1] - front,
-            )
+            values += self.observer.vehicle(sim.world, sim.track)
         # One float32 array for both roles, handed out as views: one allocation a step.
         flat = np.array(values, dtype=np.float32)
         out = {}
@@ -419,7 +413,18 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             start += size
         return out
 
+    @staticmethod
+    def _infos_of(info: dict[str, Any], agents: list[str]) -> dict[str, dict[str, Any]]:
+        """One copy of ``info`` per agent (none needed when it is empty)."""
+        if not info:
+            return {agent: {} for agent in agents}
+        return {agent: dict(info) for agent in agents}
+
     def _info(self, ped_state: str, ped_done: bool, vehicle_done: bool) -> dict[str, Any]:
+        if self.infos == "episode":
+            return self._episode_info()
+        if self.infos == "none":
+            return {}
         sim = self.sim
         w = sim.world
         info = {
@@ -439,6 +444,28 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         if sim.reporters:
             info.update(sim.layer_metrics())
         return info
+
+    def _episode_info(self) -> dict[str, Any]:
+        """:data:`EPISODE_INFO_KEYS`: the episode's metrics so far, as plain floats.
+
+        At the last step they are the episode's :meth:`Simulation.metrics` values (a
+        collision is 1.0, an accepted gap NaN until the pedestrian starts crossing).
+        """
+        sim = self.sim
+        stats = sim.stats
+        duration = stats.moves * self._dt
+        gap = stats.accepted_gap
+        return {
+            "collided": 1.0 if sim.collided else 0.0,
+            "min_distance": stats.min_distance,
+            "mean_speed": (sim.world.veh_s - sim.initial_s) / duration
+            if duration > 0.0
+            else sim.world.veh_v,
+            "max_abs_accel": stats.max_abs_accel,
+            "waiting_time": stats.wait_steps * self._dt,
+            "accepted_gap": math.nan if gap is None else min(gap, GAP_OBS_CAP),
+            "t": sim.world.t,
+        }
 
     # -- rendering ---------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

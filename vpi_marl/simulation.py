@@ -336,6 +336,11 @@ class Simulation:
             if w.veh_s > self._vehicle_exit_s:
                 stats.vehicle_exit_time = 0.0
 
+    @property
+    def initial_s(self) -> float:
+        """The vehicle's reference position s at reset [m]."""
+        return self._s0
+
     def _distance(self) -> float:
         w = self.world
         return distance_to_rectangle(w.ped_x, w.ped_y, *w.vehicle_box())
