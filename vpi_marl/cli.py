@@ -1,4 +1,4 @@
-"""The ``vpi-marl`` command: demo, episode, baseline, report, plugins, predictors, params."""
+"""The ``vpi-marl`` command: demo, episode, baseline, evaluate, report, plugins, and more."""
 
 from __future__ import annotations
 
@@ -214,10 +214,7 @@ def _floats(text: str) -> tuple[float, ...]:
 
 def cmd_baseline(args: argparse.Namespace) -> int:
     """Run (or resume) the paper's experiment, then write its report."""
-    from tqdm import tqdm
-
-    from vpi_marl.experiments.baseline import ExperimentConfig, run_experiment
-    from vpi_marl.experiments.results import build_outputs
+    from vpi_marl.experiments.baseline import ExperimentConfig
 
     config = ExperimentConfig(
         preset=args.preset,
@@ -228,7 +225,67 @@ def cmd_baseline(args: argparse.Namespace) -> int:
         predictor=args.predictor,
         seed=args.seed,
     )
-    out = args.out or f"results/baseline-{args.preset}"
+    return _run_and_report(config, args.out or f"results/baseline-{args.preset}", args)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """The baseline experiment with a learned condition next to the built-in controllers."""
+    from vpi_marl.experiments import store
+    from vpi_marl.experiments.baseline import ExperimentConfig
+    from vpi_marl.experiments.report import overall_summary
+    from vpi_marl.policies import load_checkpoint
+
+    if not args.vehicle_policy and not args.pedestrian_policy:
+        raise ValueError("evaluate: give --vehicle-policy and/or --pedestrian-policy")
+    spec = {}
+    preset = args.preset
+    for role, path in (("vehicle", args.vehicle_policy), ("pedestrian", args.pedestrian_policy)):
+        if path:
+            checkpoint = load_checkpoint(path)
+            checkpoint.policy(role)
+            spec[f"{role}_policy"] = path
+            trained = checkpoint.env.get("preset")
+            if preset is None:
+                preset = trained
+            elif trained is not None and trained != preset:
+                warnings.warn(
+                    f"{path} was trained on preset {trained!r}, evaluated on {preset!r}",
+                    RuntimeWarning,
+                    stacklevel=1,
+                )
+    if args.vehicle and args.vehicle_policy:
+        raise ValueError("evaluate: --vehicle names the controller when there is no vehicle policy")
+    if args.vehicle:
+        spec["vehicle"] = args.vehicle
+    config = ExperimentConfig(
+        preset=preset or "paper",
+        episodes=args.episodes,
+        d_fronts=args.d_front,
+        speeds=args.speeds,
+        controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
+        predictor=args.predictor,
+        seed=args.seed,
+        learned={args.name: spec},
+    )
+    status = _run_and_report(config, args.out, args)
+    connection = store.connect(args.out)
+    try:
+        rows = list(store.read_rows(connection))
+    finally:
+        connection.close()
+    headers = ["condition", "episodes", "collision rate", "mean speed [m/s]", "max |a| [m/s^2]"]
+    headers += ["waiting [s]", "accepted gap [s]"]
+    print(_table(headers, [list(row.values()) for row in overall_summary(rows)]))
+    return status
+
+
+def _run_and_report(config: Any, out: str, args: argparse.Namespace) -> int:
+    """Run (or resume) ``config`` into ``out``, print the summary and write the report."""
+    from tqdm import tqdm
+
+    from vpi_marl.experiments.baseline import run_experiment
+    from vpi_marl.experiments.results import build_outputs
+
     with tqdm(total=None, unit="ep", desc="episodes", smoothing=0.1) as bar:
 
         def progress(done: int, total: int) -> None:
@@ -333,6 +390,32 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("directory")
     report.add_argument("--compare", metavar="DIR", help="another run: compare the findings")
     report.set_defaults(func=cmd_report)
+
+    evaluate = sub.add_parser(
+        "evaluate", help="a trained policy next to VKC, OAC and MPC on the experiment's grid"
+    )
+    evaluate.add_argument("--vehicle-policy", metavar="CKPT", help="the vehicle's checkpoint")
+    evaluate.add_argument("--pedestrian-policy", metavar="CKPT", help="the pedestrian's")
+    evaluate.add_argument(
+        "--vehicle", help="the built-in controller facing a learned pedestrian (default oac)"
+    )
+    evaluate.add_argument("--name", default="learned", help="the learned condition's name")
+    evaluate.add_argument("--preset", choices=list(PRESETS), help="default: the checkpoint's")
+    evaluate.add_argument("--episodes", type=int, default=50, help="replicates per condition")
+    evaluate.add_argument("--d-front", type=_floats, default=(), help="e.g. 11.5,21.5 [m]")
+    evaluate.add_argument("--speeds", type=_floats, default=(), help="e.g. 2,10 [m/s]")
+    evaluate.add_argument("--controllers", default="vkc,oac,mpc", help="the baselines")
+    evaluate.add_argument("--predictor", default="constant_velocity")
+    evaluate.add_argument("--workers", type=int, default=2)
+    evaluate.add_argument("--backend", default="process", choices=["process", "ray"])
+    evaluate.add_argument("--ray-address", help="an existing Ray cluster (default: local)")
+    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--out", default="results/evaluate", help="run directory")
+    evaluate.add_argument("--resume", action="store_true", help="continue a stored run")
+    evaluate.add_argument(
+        "--retry-failed", action="store_true", help="resume, running failed episodes again"
+    )
+    evaluate.set_defaults(func=cmd_evaluate)
 
     params = sub.add_parser("params", help="list the parameters of a preset")
     params.add_argument("--preset", default="paper", choices=list(PRESETS))

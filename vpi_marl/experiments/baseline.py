@@ -51,6 +51,15 @@ class ExperimentConfig:
     predictor: str = "constant_velocity"
     seed: int = 0
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: Conditions driven by trained policies, run next to ``controllers`` on the same
+    #: draws: name -> ``{"vehicle_policy": path, "pedestrian_policy": path, "vehicle":
+    #: controller}`` (at least one policy; ``vehicle`` is the built-in controller used
+    #: when there is no vehicle policy, "oac" by default). See :mod:`vpi_marl.policies`.
+    learned: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def conditions(self) -> tuple[str, ...]:
+        """Every condition of the run: the controllers, then the learned conditions."""
+        return (*self.controllers, *self.learned)
 
     def params(self) -> Params:
         """The resolved parameters (preset + overrides)."""
@@ -80,6 +89,7 @@ class ExperimentConfig:
                     "built-in controllers"
                 )
         resolve("predictor", self.predictor)
+        self._check_learned(params)
         d_fronts = tuple(float(d) for d in self.d_fronts) or params.d_front_grid
         speeds = tuple(float(s) for s in self.speeds) or params.speed_grid
         for name, values in (("d_fronts", d_fronts), ("speeds", speeds)):
@@ -91,8 +101,21 @@ class ExperimentConfig:
             raise ValueError(f"speeds = {speeds!r}: must lie in [v_min, v_max]")
         return dataclasses.replace(self, d_fronts=d_fronts, speeds=speeds)
 
+    def _check_learned(self, params: Params) -> None:
+        from vpi_marl.policies import policy_layers
+
+        for name, spec in self.learned.items():
+            if name in self.controllers:
+                raise ValueError(f"learned condition {name!r}: the name is also a controller")
+            policy_layers(params, spec, self.predictor)  # loads and checks the policies
+
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form, stored with the results (with the package version)."""
+        """JSON-ready form, stored with the results (with the package version).
+
+        ``learned`` is stored only when there are learned conditions, so the stores of
+        runs without them keep the same configuration.
+        """
+        learned = {"learned": self.learned} if self.learned else {}
         return {
             "version": __version__,
             "preset": self.preset,
@@ -103,6 +126,7 @@ class ExperimentConfig:
             "predictor": self.predictor,
             "seed": self.seed,
             "overrides": self.overrides,
+            **learned,
         }
 
     @classmethod
@@ -122,6 +146,7 @@ class ExperimentConfig:
             predictor=data["predictor"],
             seed=int(data["seed"]),
             overrides=dict(data["overrides"]),
+            learned={name: dict(spec) for name, spec in data.get("learned", {}).items()},
         )
 
 
@@ -133,7 +158,7 @@ def tasks(config: ExperimentConfig) -> Iterator[Task]:
     for replicate in range(config.episodes):
         for d_front in config.d_fronts:
             for speed in config.speeds:
-                for controller in config.controllers:
+                for controller in config.conditions():
                     yield controller, d_front, speed, replicate
 
 
@@ -149,13 +174,25 @@ _simulations: dict[tuple[Any, ...], Simulation] = {}
 
 
 def _simulation(config: ExperimentConfig, params: Params, controller: str) -> Simulation:
-    """This worker's simulation for ``controller``, built once and reused."""
-    key = (config.preset, repr(sorted(config.overrides.items())), controller, config.predictor)
+    """This worker's simulation for ``controller`` (or learned condition), built once."""
+    spec = config.learned.get(controller)
+    key = (
+        config.preset,
+        repr(sorted(config.overrides.items())),
+        controller,
+        config.predictor,
+        repr(sorted(spec.items())) if spec else None,
+    )
     sim = _simulations.get(key)
     if sim is None:
-        layers = build_layers(
-            params, pedestrian="social_force", vehicle=controller, predictor=config.predictor
-        )
+        if spec:
+            from vpi_marl.policies import policy_layers
+
+            layers = policy_layers(params, spec, config.predictor)
+        else:
+            layers = build_layers(
+                params, pedestrian="social_force", vehicle=controller, predictor=config.predictor
+            )
         sim = _simulations[key] = Simulation(params, layers)
     return sim
 
@@ -278,7 +315,7 @@ def run_experiment(
             raise ValueError(f"{out} holds a different configuration: {stored}")
         store.save_config(connection, config.as_dict())
         total = config.episodes * len(config.d_fronts) * len(config.speeds)
-        total *= len(config.controllers)
+        total *= len(config.conditions())
         todo = (task for task in tasks(config) if task not in done)  # lazily: flat memory
         remaining = total - len(done)
         start = time.perf_counter()

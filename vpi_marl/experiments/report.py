@@ -246,6 +246,30 @@ def summarise(rows: Iterable[Row]) -> list[dict[str, Any]]:
     return out
 
 
+def overall_summary(rows: Iterable[Row]) -> list[dict[str, Any]]:
+    """One dict per controller over the whole grid (the paper's controllers first).
+
+    Keys: condition, episodes (that ran), collision_rate, and the means of mean_speed,
+    max_abs_accel, waiting_time and accepted_gap (None where undefined).
+    """
+    valid = valid_rows(rows)
+    out = []
+    for name in order_controllers(str(row["controller"]) for row in valid):
+        ours = [row for row in valid if row["controller"] == name]
+        out.append(
+            {
+                "condition": name,
+                "episodes": len(ours),
+                "collision_rate": _rate(ours, _collided),
+                "mean_speed": _metric_mean(ours, "mean_speed"),
+                "max_abs_accel": _metric_mean(ours, "max_abs_accel"),
+                "waiting_time": _metric_mean(ours, "waiting_time"),
+                "accepted_gap": _metric_mean(ours, "accepted_gap"),
+            }
+        )
+    return out
+
+
 # ---------------------------------------------------------------------------------------
 # Findings
 
@@ -631,8 +655,40 @@ def write_report(
     lines += _table(headers, table_rows) if table_rows else ["No episodes."]
     lines.append("")
 
-    findings = check_findings(rows)
+    learned = set(config.get("learned") or {})
+    lines += ["## Per condition, whole grid", ""]
+    lines += _table(
+        [
+            "condition",
+            "episodes",
+            "collision rate",
+            "mean speed [m/s]",
+            "max \\|a\\| [m/s^2]",
+            "waiting [s]",
+            "accepted gap [s]",
+        ],
+        [
+            [
+                f"{s['condition']} (learned)"
+                if s["condition"] in learned
+                else controller_label(s["condition"]),
+                s["episodes"],
+                _pct(s["collision_rate"]),
+                _f(s["mean_speed"]),
+                _f(s["max_abs_accel"]),
+                _f(s["waiting_time"]),
+                _f(s["accepted_gap"]),
+            ]
+            for s in overall_summary(rows)
+        ],
+    )
+    lines.append("")
+
+    # The paper's findings are about its controllers: learned conditions are left out.
+    findings = check_findings([row for row in rows if row["controller"] not in learned])
     lines += ["## The paper's findings", ""]
+    if learned:
+        lines += [f"Checked without the learned condition(s) {sorted(learned)}.", ""]
     counts = {v: sum(1 for f in findings if verdict(f) == v) for v in map(verdict, findings)}
     lines.append(
         ", ".join(f"{n} {v}" for v, n in counts.items())

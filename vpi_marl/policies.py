@@ -1,0 +1,352 @@
+"""Trained policies: the checkpoint format, its loader and the layers a policy drives.
+
+A checkpoint is one file written with ``torch.save`` and read back with
+``torch.load(weights_only=True)``: plain dicts, lists, strings, numbers and tensors, no
+pickled classes, so evaluating needs torch (the ``rl`` extra) but not TorchRL, and a
+file from elsewhere cannot run code when loaded. Its layout (:data:`FORMAT`, version
+:data:`VERSION`)::
+
+    {
+      "format": "vpi_marl.policy", "version": 1,
+      "env": {...},        # the crossing_v0.parallel_env keyword arguments of training
+      "training": {...},   # free-form: algorithm, frames, seed, command line, ...
+      "policies": {
+        "vehicle": {       # and/or "pedestrian"
+          "observation_size": 11, "action_size": 1,
+          "obs_loc": tensor(11), "obs_scale": tensor(11),
+          "activation": "tanh",
+          "layers": [{"weight": tensor(out, in), "bias": tensor(out)}, ...],
+          "action_low": tensor(1), "action_high": tensor(1),
+        },
+      },
+    }
+
+The network maps the normalised observation ``(obs - obs_loc) / obs_scale`` through
+the linear layers (``activation`` between them) to ``2 * action_size`` outputs, the
+location and the pre-softplus scale of a tanh-squashed Gaussian (TorchRL's
+``NormalParamExtractor`` + ``TanhNormal``). The deterministic action is the squashed
+location, ``mid + half * tanh(loc)`` with ``mid, half`` the centre and half-width of
+``[action_low, action_high]``; that is what :class:`Policy` computes, in numpy
+(float32), so a worker process needs no torch threads to run it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.layers.learned import LearnedPedestrian
+from vpi_marl.observations import PEDESTRIAN_SIZE, VEHICLE_SIZE, Observer
+from vpi_marl.params import Params
+from vpi_marl.protocols import ActionDriven, PredictionFeed
+from vpi_marl.simulation import Layers, build_layers
+from vpi_marl.world import World
+
+FORMAT = "vpi_marl.policy"
+VERSION = 1
+#: The observation and action sizes of each role (see :mod:`vpi_marl.crossing_v0`).
+ROLE_SIZES: dict[str, tuple[int, int]] = {
+    "pedestrian": (PEDESTRIAN_SIZE, 2),
+    "vehicle": (VEHICLE_SIZE, 1),
+}
+ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "tanh": np.tanh,
+    "relu": lambda x: np.maximum(x, 0.0),
+}
+
+
+def _torch() -> Any:
+    try:
+        import torch
+    except ImportError as error:
+        raise ValueError("policy checkpoints need torch: pip install 'vpi-marl[rl]'") from error
+    return torch
+
+
+def _numpy(value: Any) -> np.ndarray:
+    """A float32 copy of a tensor or array-like."""
+    if hasattr(value, "detach"):
+        value = value.detach().cpu().numpy()
+    return np.asarray(value, dtype=np.float32)
+
+
+def _array(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    array = _numpy(value)
+    if array.shape != shape or not np.isfinite(array).all():
+        raise ValueError(f"{name}: expected finite values of shape {shape}, got {array.shape}")
+    return array
+
+
+@dataclass(frozen=True)
+class Policy:
+    """A role's deterministic policy: observation -> action, in numpy."""
+
+    role: str
+    obs_loc: np.ndarray
+    obs_scale: np.ndarray
+    layers: tuple[tuple[np.ndarray, np.ndarray], ...]
+    activation: str
+    action_low: np.ndarray
+    action_high: np.ndarray
+
+    @classmethod
+    def from_dict(cls, role: str, data: Mapping[str, Any], source: str = "policy") -> Policy:
+        """Validate and convert one entry of a checkpoint's ``policies``.
+
+        Raises:
+            ValueError: naming the entry, for an unknown role or activation, missing keys,
+                or arrays of the wrong shape.
+        """
+        if role not in ROLE_SIZES:
+            raise ValueError(f"{source}: role {role!r} is not one of {list(ROLE_SIZES)}")
+        obs_size, act_size = ROLE_SIZES[role]
+        where = f"{source}, {role}"
+        try:
+            if int(data["observation_size"]) != obs_size or int(data["action_size"]) != act_size:
+                raise ValueError(
+                    f"{where}: observation/action size {data['observation_size']}/"
+                    f"{data['action_size']}, expected {obs_size}/{act_size}"
+                )
+            activation = str(data["activation"])
+            raw_layers = list(data["layers"])
+            loc = _array(data["obs_loc"], f"{where}: obs_loc", (obs_size,))
+            scale = _array(data["obs_scale"], f"{where}: obs_scale", (obs_size,))
+            low = _array(data["action_low"], f"{where}: action_low", (act_size,))
+            high = _array(data["action_high"], f"{where}: action_high", (act_size,))
+        except KeyError as error:
+            raise ValueError(f"{where}: missing key {error}") from error
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"{where}: activation {activation!r} not in {list(ACTIVATIONS)}")
+        if not (scale > 0.0).all() or not (high > low).all():
+            raise ValueError(f"{where}: obs_scale must be > 0 and action_high > action_low")
+        if not raw_layers:
+            raise ValueError(f"{where}: no layers")
+        layers = []
+        width = obs_size
+        for index, layer in enumerate(raw_layers):
+            name = f"{where}: layer {index}"
+            try:
+                out = _numpy(layer["weight"]).shape[0]
+                weight = _array(layer["weight"], f"{name} weight", (out, width))
+                bias = _array(layer["bias"], f"{name} bias", (out,))
+            except (KeyError, IndexError, TypeError) as error:
+                raise ValueError(f"{name}: expected {{'weight', 'bias'}} arrays") from error
+            layers.append((weight, bias))
+            width = out
+        if width != 2 * act_size:
+            raise ValueError(f"{where}: {width} outputs in the last layer, expected {2 * act_size}")
+        return cls(role, loc, scale, tuple(layers), activation, low, high)
+
+    def act(self, observation: Sequence[float]) -> list[float]:
+        """The deterministic action for one observation (as the env expects it)."""
+        x = (np.asarray(observation, dtype=np.float32) - self.obs_loc) / self.obs_scale
+        activation = ACTIVATIONS[self.activation]
+        last = len(self.layers) - 1
+        for index, (weight, bias) in enumerate(self.layers):
+            x = weight @ x + bias
+            if index < last:
+                x = activation(x)
+        size = self.action_low.shape[0]
+        mid = 0.5 * (self.action_high + self.action_low)
+        half = 0.5 * (self.action_high - self.action_low)
+        action: list[float] = (mid + half * np.tanh(x[:size])).tolist()
+        return action
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A loaded checkpoint: the policies by role, the env arguments, the training notes."""
+
+    path: Path
+    policies: dict[str, Policy]
+    env: dict[str, Any]
+    training: dict[str, Any]
+
+    def policy(self, role: str) -> Policy:
+        """The policy of ``role``.
+
+        Raises:
+            ValueError: if the checkpoint holds no policy for ``role``.
+        """
+        if role not in self.policies:
+            raise ValueError(
+                f"{self.path} holds no {role} policy (it holds: {sorted(self.policies)})"
+            )
+        return self.policies[role]
+
+
+def save_checkpoint(
+    path: str | Path,
+    policies: Mapping[str, Mapping[str, Any]],
+    env: Mapping[str, Any],
+    training: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write a checkpoint (the layout in the module docstring); returns its path.
+
+    ``policies`` maps a role to its entry (tensors or arrays). Each entry is validated
+    first, so a file that is written can be loaded.
+
+    Raises:
+        ValueError: for an invalid entry, or if torch is not installed.
+    """
+    torch = _torch()
+    for role, entry in policies.items():
+        Policy.from_dict(role, entry, source="save_checkpoint")
+
+    def tensor(value: Any) -> Any:
+        return torch.from_numpy(_numpy(value))
+
+    data = {
+        "format": FORMAT,
+        "version": VERSION,
+        "env": dict(env),
+        "training": dict(training or {}),
+        "policies": {
+            role: {
+                "observation_size": int(entry["observation_size"]),
+                "action_size": int(entry["action_size"]),
+                "obs_loc": tensor(entry["obs_loc"]),
+                "obs_scale": tensor(entry["obs_scale"]),
+                "activation": str(entry["activation"]),
+                "layers": [
+                    {"weight": tensor(layer["weight"]), "bias": tensor(layer["bias"])}
+                    for layer in entry["layers"]
+                ],
+                "action_low": tensor(entry["action_low"]),
+                "action_high": tensor(entry["action_high"]),
+            }
+            for role, entry in policies.items()
+        },
+    }
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    temporary = out.with_name(out.name + ".tmp")
+    torch.save(data, temporary)
+    temporary.replace(out)  # a reader never sees half a file
+    return out
+
+
+def load_checkpoint(path: str | Path) -> Checkpoint:
+    """Read and validate a checkpoint written by :func:`save_checkpoint`.
+
+    Raises:
+        ValueError: if the file is missing, not a checkpoint, of another version, or
+            holds an invalid policy; or if torch is not installed.
+    """
+    source = Path(path)
+    if not source.is_file():
+        raise ValueError(f"policy checkpoint {str(source)!r}: no such file")
+    torch = _torch()
+    try:
+        data = torch.load(source, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises many types for a file it cannot read
+        raise ValueError(f"policy checkpoint {str(source)!r}: not readable ({error})") from error
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ValueError(f"policy checkpoint {str(source)!r}: not a {FORMAT} file")
+    if data.get("version") != VERSION:
+        raise ValueError(
+            f"policy checkpoint {str(source)!r}: version {data.get('version')!r}, "
+            f"this vpi_marl reads version {VERSION}"
+        )
+    policies = {
+        str(role): Policy.from_dict(str(role), entry, source=str(source))
+        for role, entry in dict(data.get("policies", {})).items()
+    }
+    if not policies:
+        raise ValueError(f"policy checkpoint {str(source)!r}: holds no policy")
+    return Checkpoint(source, policies, dict(data.get("env", {})), dict(data.get("training", {})))
+
+
+_loaded: dict[tuple[str, str], Policy] = {}
+
+
+def load_policy(path: str | Path, role: str) -> Policy:
+    """The ``role`` policy of the checkpoint at ``path``, loaded once per process."""
+    key = (str(Path(path).resolve()), role)
+    if key not in _loaded:
+        _loaded[key] = load_checkpoint(path).policy(role)
+    return _loaded[key]
+
+
+class PolicyVehicle:
+    """A vehicle controller driven by a trained policy (its deterministic action)."""
+
+    def __init__(self, params: Params, policy: Policy) -> None:
+        if policy.role != "vehicle":
+            raise ValueError(f"PolicyVehicle needs a vehicle policy, got a {policy.role} one")
+        self.policy = policy
+        self.observer = Observer(params)
+
+    def reset(self, world: World) -> None:
+        """Nothing to reset: the policy is memoryless."""
+
+    def command(self, world: World, perception: PredictionFeed) -> float:
+        """The policy's command u [m/s^2] for the vehicle's observation now."""
+        return self.policy.act(self.observer.vehicle(world, perception))[0]
+
+
+class PolicyPedestrian(LearnedPedestrian):
+    """A pedestrian driven by a trained policy: its desired velocity, as in training."""
+
+    def __init__(self, params: Params, policy: Policy) -> None:
+        if policy.role != "pedestrian":
+            raise ValueError(f"PolicyPedestrian needs a pedestrian policy, got a {policy.role} one")
+        super().__init__(params)
+        self.policy = policy
+        self.observer = Observer(params)
+
+    def force(self, world: World, gap: float) -> tuple[float, float]:
+        """Take the policy's desired velocity for the observation now, then follow it."""
+        self.set_action(self.policy.act(self.observer.pedestrian(world, gap)))
+        return super().force(world, gap)
+
+
+#: The keys of a learned condition (see :func:`policy_layers`).
+CONDITION_KEYS = ("vehicle_policy", "pedestrian_policy", "vehicle")
+
+
+def policy_layers(params: Params, spec: Mapping[str, str], predictor: str) -> Layers:
+    """The layers of a learned condition: trained policies for one or both roles.
+
+    ``spec`` holds ``vehicle_policy`` and/or ``pedestrian_policy`` (checkpoint paths)
+    and optionally ``vehicle``, the built-in controller used when there is no vehicle
+    policy ("oac" by default). A role without a policy keeps its built-in layer (the
+    social force pedestrian). The layer names record the checkpoints
+    (``"policy:<path>"``).
+
+    Raises:
+        ValueError: for unknown keys, no policy at all, both a vehicle policy and a
+            vehicle controller, or a checkpoint that cannot be loaded or lacks the role.
+    """
+    unknown = sorted(set(spec) - set(CONDITION_KEYS))
+    if unknown:
+        raise ValueError(f"learned condition: unknown key(s) {unknown}; valid: {CONDITION_KEYS}")
+    vehicle_path, pedestrian_path = spec.get("vehicle_policy"), spec.get("pedestrian_policy")
+    if not vehicle_path and not pedestrian_path:
+        raise ValueError("learned condition: give vehicle_policy and/or pedestrian_policy")
+    if vehicle_path and spec.get("vehicle"):
+        raise ValueError(
+            f"learned condition: vehicle = {spec['vehicle']!r} and a vehicle_policy; give one"
+        )
+    controller = "learned" if vehicle_path else spec.get("vehicle", "oac")
+    layers = build_layers(
+        params,
+        pedestrian="learned" if pedestrian_path else "social_force",
+        vehicle=controller,
+        predictor=predictor,
+    )
+    names = dict(layers.names)
+    if vehicle_path:
+        layers.vehicle = PolicyVehicle(params, load_policy(vehicle_path, "vehicle"))
+        names["vehicle"] = f"policy:{vehicle_path}"
+    elif isinstance(layers.vehicle, ActionDriven):
+        raise ValueError(f"learned condition: vehicle = {controller!r} takes RL actions")
+    if pedestrian_path:
+        layers.pedestrian = PolicyPedestrian(params, load_policy(pedestrian_path, "pedestrian"))
+        names["pedestrian"] = f"policy:{pedestrian_path}"
+    layers.names = names
+    return layers
