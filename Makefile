@@ -8,7 +8,7 @@ comma := ,
 DEV_EXTRAS := dev$(if $(EXTRAS),$(comma)$(EXTRAS),)
 EXAMPLE_PLUGIN := plugins/vpi-marl-example-predictor
 
-.PHONY: demo test lint typecheck unit bench baseline baseline-compare install dev clean
+.PHONY: demo test lint typecheck unit bench baseline baseline-compare install dev clean train train-both
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -52,6 +52,18 @@ test: lint typecheck unit
 
 bench: dev
 	$(BIN)/python benchmarks/bench.py
+	if $(BIN)/python -c "import torchrl" 2>/dev/null; then $(BIN)/python benchmarks/torchrl_throughput.py; fi
+
+# The documented training runs (the rl extra; docs/training.md): torch on one thread.
+$(VENV)/.rl-installed: $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[rl]"
+	touch $@
+
+train: $(VENV)/.rl-installed
+	$(BIN)/python examples/train_torchrl.py --roles vehicle --out results/train-vehicle
+
+train-both: $(VENV)/.rl-installed
+	$(BIN)/python examples/train_torchrl.py --roles both --out results/train-both
 
 clean:
 	rm -rf $(VENV) build *.egg-info .mypy_cache .ruff_cache .pytest_cache

@@ -1,0 +1,128 @@
+"""Env throughput inside TorchRL: raw env, PettingZoo wrapper, Collector with 1 and 4 envs.
+
+Frames are env steps (one frame = one step of every agent). Each figure is the median of
+``--repeats`` timed batches after one warm-up batch, torch on one thread. Run with
+``make bench`` (when the ``rl`` extra is installed) or on its own::
+
+    python benchmarks/torchrl_throughput.py --roles vehicle --infos episode
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
+
+import train_torchrl
+from torchrl.collectors import Collector
+
+from vpi_marl import crossing_v0
+
+
+def raw_env_steps_per_second(kwargs: dict, steps: int) -> float:
+    """PettingZoo parallel env steps/s, random actions drawn beforehand."""
+    env = crossing_v0.parallel_env(**kwargs)
+    for agent in env.possible_agents:
+        env.action_space(agent).seed(0)
+    actions = [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(steps)]
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for action in actions:
+        env.step(action)
+        if not env.agents:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def wrapper_steps_per_second(kwargs: dict, steps: int, roles: list[str], infos: str) -> float:
+    """TorchRL PettingZooWrapper rollout steps/s with random actions (no policy)."""
+    env = train_torchrl.make_env(kwargs, roles, False, 1, "serial", 0, infos)
+    env.rollout(100, break_when_any_done=False)
+    start = time.perf_counter()
+    env.rollout(steps, break_when_any_done=False)
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def collector_frames_per_second(
+    kwargs: dict,
+    roles: list[str],
+    n_envs: int,
+    vectorise: str,
+    infos: str,
+    frames: int,
+    repeats: int,
+) -> float:
+    """Collector frames/s with the training script's (untrained) actors as the policy."""
+    env = train_torchrl.make_env(kwargs, roles, False, n_envs, vectorise, 0, infos)
+    args = train_torchrl.parse_args([])
+    probe = crossing_v0.parallel_env(**kwargs)
+    warmup = env.rollout(50, break_when_any_done=False)
+    models = [
+        train_torchrl.build_role(
+            role,
+            probe.action_space(role),
+            train_torchrl.normalisation(warmup.get((role, "observation"))),
+            None,
+            [64, 64],
+            args,
+        )
+        for role in roles
+    ]
+    policy = train_torchrl.TensorDictSequential(*(m.actor for m in models))
+    collector = Collector(
+        env,
+        policy,
+        frames_per_batch=frames,
+        total_frames=frames * (repeats + 1),
+        auto_register_policy_transforms=False,
+    )
+    times = []
+    start = time.perf_counter()
+    for _ in collector:
+        now = time.perf_counter()
+        times.append(now - start)
+        start = now
+    collector.shutdown()
+    if not env.is_closed:
+        env.close()
+    return frames / statistics.median(times[1:])
+
+
+def main() -> int:
+    """Print the table of docs/performance.md's TorchRL section."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--roles", choices=["vehicle", "pedestrian", "both"], default="vehicle")
+    parser.add_argument("--infos", choices=list(crossing_v0.INFO_LEVELS), default="episode")
+    parser.add_argument("--frames", type=int, default=2000, help="frames per timed batch")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="raw env and wrapper only")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    roles = ["pedestrian", "vehicle"] if args.roles == "both" else [args.roles]
+    kwargs = train_torchrl.env_kwargs(roles, "paper", "oac", {})
+    raw = raw_env_steps_per_second({**kwargs, "infos": args.infos}, 20_000)
+    print(f"roles {roles}, infos={args.infos!r}, torch threads 1")
+    print(f"raw PettingZoo env                 {raw:10,.0f} steps/s")
+    wrapped = wrapper_steps_per_second(kwargs, args.frames, roles, args.infos)
+    print(f"TorchRL wrapper, random actions    {wrapped:10,.0f} steps/s")
+    if args.quick:
+        return 0
+    for n_envs, vectorise in ((1, "serial"), (4, "serial"), (4, "parallel")):
+        rate = collector_frames_per_second(
+            kwargs, roles, n_envs, vectorise, args.infos, args.frames, args.repeats
+        )
+        label = "1 env" if n_envs == 1 else f"{n_envs} envs, {vectorise.capitalize()}Env"
+        print(f"Collector + actor, {label:16s}{rate:10,.0f} frames/s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,555 @@
+"""Train the crossing roles with TorchRL: IPPO, one policy per role (MAPPO as an option).
+
+TorchRL's PettingZoo wrapper keeps each role a group of its own (``ONE_GROUP_PER_AGENT``),
+so the pedestrian and the vehicle keep their own observation and action spaces, and each
+group gets its own actor (a tanh-squashed Gaussian), critic, GAE and clipped PPO loss.
+The critic sees the role's own observation (``--critic independent``, IPPO) or the env's
+global ``state()`` (``--critic centralised``, MAPPO-style). A role that is not trained is
+simulated by its built-in layer (the social force pedestrian; ``--vehicle-controller``).
+
+Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
+``checkpoint_<frames>.pt`` every ``--checkpoint-every`` iterations and ``final.pt``:
+the deterministic actors in the format of :mod:`vpi_marl.policies`, which
+``vpi-marl evaluate --vehicle-policy final.pt`` loads with torch alone.
+
+Run ``python examples/train_torchrl.py --help``; ``make train`` is the documented run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.envs import (
+    Compose,
+    EnvBase,
+    ParallelEnv,
+    RewardSum,
+    SerialEnv,
+    StepCounter,
+    TransformedEnv,
+)
+from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+from torchrl.envs.utils import ExplorationType, MarlGroupMapType, set_exploration_type
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from vpi_marl import crossing_v0
+from vpi_marl.policies import save_checkpoint
+
+ROLES = ("pedestrian", "vehicle")
+#: The episode metrics logged per iteration (crossing_v0's ``infos="episode"``).
+EPISODE_METRICS = (
+    "collided",
+    "mean_speed",
+    "min_distance",
+    "max_abs_accel",
+    "waiting_time",
+    "accepted_gap",
+)
+
+
+# -- environment ---------------------------------------------------------------------------
+def env_kwargs(
+    roles: Sequence[str], preset: str, vehicle_controller: str, overrides: dict[str, Any]
+) -> dict[str, Any]:
+    """The ``crossing_v0.parallel_env`` arguments: the trained roles learned, the rest built-in."""
+    return {
+        "preset": preset,
+        "pedestrian": "learned" if "pedestrian" in roles else "social_force",
+        "vehicle": "learned" if "vehicle" in roles else vehicle_controller,
+        **overrides,
+    }
+
+
+def make_base_env(kwargs: dict[str, Any], centralised: bool, infos: str = "episode") -> EnvBase:
+    """One crossing env in TorchRL's PettingZoo wrapper, each role its own group."""
+    with warnings.catch_warnings():
+        # The wrapper warns for any PettingZoo other than the one it is tested with.
+        warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")
+        return PettingZooWrapper(
+            crossing_v0.parallel_env(infos=infos, **kwargs),
+            group_map=MarlGroupMapType.ONE_GROUP_PER_AGENT,
+            return_state=centralised,
+            done_on_any=True,
+        )
+
+
+def make_env(
+    kwargs: dict[str, Any],
+    roles: Sequence[str],
+    centralised: bool,
+    n_envs: int,
+    vectorise: str,
+    seed: int,
+    infos: str = "episode",
+) -> TransformedEnv:
+    """``n_envs`` crossing envs (in this process or in workers) with step and return counters.
+
+    The groups are the trained ``roles`` (one group per agent).
+    """
+    factory = partial(make_base_env, kwargs, centralised, infos)
+    if n_envs == 1:
+        base: EnvBase = factory()
+    elif vectorise == "serial":
+        base = SerialEnv(n_envs, factory)
+    else:
+        base = ParallelEnv(n_envs, factory, mp_start_method="fork")
+    env = TransformedEnv(
+        base,
+        Compose(
+            StepCounter(),
+            RewardSum(
+                in_keys=[(role, "reward") for role in roles],
+                out_keys=[(role, "episode_reward") for role in roles],
+            ),
+        ),
+    )
+    env.set_seed(seed)
+    return env
+
+
+# -- networks ------------------------------------------------------------------------------
+class Normalise(nn.Module):
+    """A fixed affine map ``(x - loc) / scale``, kept with the network (buffers)."""
+
+    def __init__(self, loc: torch.Tensor, scale: torch.Tensor) -> None:
+        super().__init__()
+        self.register_buffer("loc", loc.clone())
+        self.register_buffer("scale", scale.clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalise ``x``."""
+        return (x - self.loc) / self.scale
+
+
+class AgentDim(nn.Module):
+    """Adds the group's agent dimension: a centralised critic's ``(..., 1)`` -> ``(..., 1, 1)``."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Unsqueeze the agent dimension."""
+        return x.unsqueeze(-2)
+
+
+@dataclass
+class RoleModels:
+    """One role's actor, critic, advantage and loss."""
+
+    role: str
+    actor: ProbabilisticActor
+    actor_net: nn.Sequential
+    critic: TensorDictModule
+    gae: GAE
+    loss: ClipPPOLoss
+
+
+def normalisation(samples: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-feature mean and standard deviation of ``samples`` (..., n); scale 1 if constant."""
+    flat = samples.reshape(-1, samples.shape[-1]).double()
+    loc = flat.mean(0)
+    scale = flat.std(0)
+    scale = torch.where(scale > 1e-6, scale, torch.ones_like(scale))
+    return loc.float(), scale.float()
+
+
+def build_role(
+    role: str,
+    action_space: Any,
+    obs_stats: tuple[torch.Tensor, torch.Tensor],
+    state_stats: tuple[torch.Tensor, torch.Tensor] | None,
+    hidden: Sequence[int],
+    args: argparse.Namespace,
+) -> RoleModels:
+    """Actor, critic (own observation, or the state if ``state_stats``), GAE and PPO loss."""
+    obs_size = obs_stats[0].shape[0]
+    act_size = int(np.prod(action_space.shape))
+    actor_net = nn.Sequential(
+        Normalise(*obs_stats),
+        MLP(
+            in_features=obs_size,
+            out_features=2 * act_size,
+            num_cells=list(hidden),
+            activation_class=nn.Tanh,
+        ),
+        NormalParamExtractor(),
+    )
+    actor = ProbabilisticActor(
+        TensorDictModule(
+            actor_net, in_keys=[(role, "observation")], out_keys=[(role, "loc"), (role, "scale")]
+        ),
+        in_keys=[(role, "loc"), (role, "scale")],
+        out_keys=[(role, "action")],
+        distribution_class=TanhNormal,
+        distribution_kwargs={
+            "low": torch.as_tensor(action_space.low),
+            "high": torch.as_tensor(action_space.high),
+        },
+        return_log_prob=True,
+        log_prob_key=(role, "action_log_prob"),
+    )
+    if state_stats is None:
+        critic_net = nn.Sequential(
+            Normalise(*obs_stats),
+            MLP(
+                in_features=obs_size,
+                out_features=1,
+                num_cells=list(hidden),
+                activation_class=nn.Tanh,
+            ),
+        )
+        critic_in = [(role, "observation")]
+    else:
+        critic_net = nn.Sequential(
+            Normalise(*state_stats),
+            MLP(
+                in_features=state_stats[0].shape[0],
+                out_features=1,
+                num_cells=list(hidden),
+                activation_class=nn.Tanh,
+            ),
+            AgentDim(),
+        )
+        critic_in = ["state"]
+    critic = TensorDictModule(critic_net, in_keys=critic_in, out_keys=[(role, "state_value")])
+    keys = {
+        "reward": (role, "reward"),
+        "done": (role, "done"),
+        "terminated": (role, "terminated"),
+        "value": (role, "state_value"),
+        "advantage": (role, "advantage"),
+        "value_target": (role, "value_target"),
+    }
+    gae = GAE(gamma=args.gamma, lmbda=args.lmbda, value_network=critic, average_gae=False)
+    gae.set_keys(**keys)
+    loss = ClipPPOLoss(
+        actor_network=actor,
+        critic_network=critic,
+        clip_epsilon=args.clip_epsilon,
+        entropy_coeff=args.entropy,
+        normalize_advantage=True,
+    )
+    loss.set_keys(action=(role, "action"), sample_log_prob=(role, "action_log_prob"), **keys)
+    return RoleModels(role, actor, actor_net, critic, gae, loss)
+
+
+def policy_entry(models: RoleModels, action_space: Any) -> dict[str, Any]:
+    """The role's deterministic actor as a :mod:`vpi_marl.policies` checkpoint entry."""
+    normalise, mlp = models.actor_net[0], models.actor_net[1]
+    linears = [layer for layer in mlp if isinstance(layer, nn.Linear)]
+    return {
+        "observation_size": linears[0].in_features,
+        "action_size": linears[-1].out_features // 2,
+        "obs_loc": normalise.loc,
+        "obs_scale": normalise.scale,
+        "activation": "tanh",
+        "layers": [{"weight": layer.weight, "bias": layer.bias} for layer in linears],
+        "action_low": action_space.low,
+        "action_high": action_space.high,
+    }
+
+
+# -- one iteration -------------------------------------------------------------------------
+def ppo_update(
+    data: TensorDictBase,
+    models: Sequence[RoleModels],
+    optimiser: torch.optim.Optimizer,
+    args: argparse.Namespace,
+    generator: torch.Generator,
+) -> dict[str, float]:
+    """GAE on the batch, then ``--epochs`` passes of minibatch clipped-PPO steps on every role."""
+    with torch.no_grad():
+        for m in models:
+            m.gae(data)
+    flat = data.reshape(-1)
+    parameters = [p for m in models for p in m.loss.parameters()]
+    sums: dict[str, float] = {}
+    steps = 0
+    for _ in range(args.epochs):
+        order = torch.randperm(flat.shape[0], generator=generator)
+        for index in order.split(args.minibatch):
+            batch = flat[index]
+            total = torch.zeros(())
+            for m in models:
+                out = m.loss(batch)
+                total = total + out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                for key in ("loss_objective", "loss_critic", "entropy"):
+                    name = f"{key}_{m.role}"
+                    sums[name] = sums.get(name, 0.0) + float(out[key].detach().mean())
+            optimiser.zero_grad()
+            total.backward()
+            nn.utils.clip_grad_norm_(parameters, args.max_grad_norm)
+            optimiser.step()
+            steps += 1
+    return {name: value / steps for name, value in sums.items()}
+
+
+def episode_metrics(data: TensorDictBase, roles: Sequence[str]) -> dict[str, float]:
+    """Means over the episodes that ended in the batch (NaN when none did)."""
+    done = data.get(("next", "done")).squeeze(-1)
+    out: dict[str, float] = {"episodes": float(done.sum())}
+
+    def mean(values: torch.Tensor) -> float:
+        values = values[torch.isfinite(values)]
+        return float(values.float().mean()) if values.numel() else math.nan
+
+    for role in roles:
+        out[f"return_{role}"] = mean(data.get(("next", role, "episode_reward"))[done])
+    out["episode_length"] = mean(data.get(("next", "step_count"))[done])
+    info = data.get(("next", roles[0], "info"))
+    for key in EPISODE_METRICS:
+        name = "collision_rate" if key == "collided" else key
+        out[name] = mean(info.get(key)[done])
+    return out
+
+
+# -- outputs -------------------------------------------------------------------------------
+def write_learning_curve(rows: Sequence[dict[str, Any]], roles: Sequence[str], path: Path) -> None:
+    """The learning curve: returns per role, collision rate, mean speed (and waiting time)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    panels = [("return", [f"return_{r}" for r in roles], "episode return")]
+    panels += [("collisions", ["collision_rate"], "collision rate")]
+    panels += [("speed", ["mean_speed"], "vehicle mean speed [m/s]")]
+    if "pedestrian" in roles:
+        panels += [("waiting", ["waiting_time"], "pedestrian waiting [s]")]
+    figure = Figure(figsize=(3.2 * len(panels), 3.0), dpi=90)
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(1, len(panels), squeeze=False)[0]
+    frames = [row["frames"] / 1000.0 for row in rows]
+    for ax, (_, columns, label) in zip(axes, panels, strict=True):
+        for column in columns:
+            ax.plot(frames, [row[column] for row in rows], label=column.replace("return_", ""))
+        ax.set_xlabel("frames [thousands]")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        if len(columns) > 1:
+            ax.legend(frameon=False)
+    figure.tight_layout()
+    figure.savefig(path)
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The command line."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--roles", choices=["vehicle", "pedestrian", "both"], default="vehicle")
+    parser.add_argument(
+        "--critic",
+        choices=["independent", "centralised"],
+        default="independent",
+        help="IPPO (own observation) or MAPPO-style (the env's global state)",
+    )
+    parser.add_argument(
+        "--vehicle-controller",
+        default="oac",
+        help="the vehicle's built-in layer when it is not trained",
+    )
+    parser.add_argument("--preset", default="paper", choices=["paper", "reference"])
+    parser.add_argument("--d-fronts", help="sample d_front,0 from these [m] (default: the grid)")
+    parser.add_argument("--speeds", help="sample the vehicle speed from these [m/s]")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a model parameter (JSON value)",
+    )
+    parser.add_argument("--frames", type=int, default=300_000, help="total env steps")
+    parser.add_argument("--frames-per-batch", type=int, default=6_000)
+    parser.add_argument("--envs", type=int, default=6, help="envs stepped in one batch")
+    parser.add_argument(
+        "--vectorise",
+        choices=["serial", "parallel"],
+        default="serial",
+        help="SerialEnv (one process) or ParallelEnv (one process per env)",
+    )
+    parser.add_argument("--epochs", type=int, default=6)
+    parser.add_argument("--minibatch", type=int, default=1000)
+    parser.add_argument("--lr", type=float, default=3e-4)
+    parser.add_argument("--gamma", type=float, default=0.99)
+    parser.add_argument("--lmbda", type=float, default=0.95)
+    parser.add_argument("--clip-epsilon", type=float, default=0.2)
+    parser.add_argument("--entropy", type=float, default=1e-3)
+    parser.add_argument("--max-grad-norm", type=float, default=1.0)
+    parser.add_argument("--hidden", default="64,64", help="hidden layer widths")
+    parser.add_argument(
+        "--warmup-frames",
+        type=int,
+        default=2_000,
+        help="random-action frames that fix the observation normalisation",
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--checkpoint-every", type=int, default=10, help="iterations")
+    parser.add_argument("--out", default="results/train-vehicle")
+    args = parser.parse_args(argv)
+    for name in (
+        "frames",
+        "frames_per_batch",
+        "envs",
+        "epochs",
+        "minibatch",
+        "threads",
+        "checkpoint_every",
+        "warmup_frames",
+    ):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
+    if args.frames_per_batch % args.envs:
+        parser.error(
+            f"--frames-per-batch = {args.frames_per_batch}: must be a multiple of "
+            f"--envs = {args.envs}"
+        )
+    return args
+
+
+def overrides_of(args: argparse.Namespace) -> dict[str, Any]:
+    """Parameter overrides from ``--set``, ``--d-fronts`` and ``--speeds``."""
+    out: dict[str, Any] = {}
+    for text in args.set:
+        name, sep, raw = text.partition("=")
+        if not sep or not name:
+            raise SystemExit(f"--set {text!r}: expected NAME=VALUE")
+        try:
+            out[name.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[name.strip()] = raw
+    for flag, name in (("d_fronts", "d_front_grid"), ("speeds", "speed_grid")):
+        text = getattr(args, flag)
+        if text:
+            out[name] = [float(v) for v in text.split(",") if v.strip()]
+    return out
+
+
+def train(args: argparse.Namespace) -> Path:
+    """Train, writing the metrics, the learning curve and the checkpoints; returns ``final.pt``."""
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    roles = list(ROLES) if args.roles == "both" else [args.roles]
+    kwargs = env_kwargs(roles, args.preset, args.vehicle_controller, overrides_of(args))
+    centralised = args.critic == "centralised"
+    probe = crossing_v0.parallel_env(**kwargs)  # checks the arguments, gives the spaces
+    spaces = {role: probe.action_space(role) for role in roles}
+    env = make_env(kwargs, roles, centralised, args.envs, args.vectorise, args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        warmup = env.rollout(max(1, args.warmup_frames // args.envs), break_when_any_done=False)
+        hidden = [int(v) for v in args.hidden.split(",") if v.strip()]
+        state_stats = normalisation(warmup.get("state")) if centralised else None
+        models = [
+            build_role(
+                role,
+                spaces[role],
+                normalisation(warmup.get((role, "observation"))),
+                state_stats,
+                hidden,
+                args,
+            )
+            for role in roles
+        ]
+        policy = TensorDictSequential(*(m.actor for m in models))
+        collector = Collector(
+            env,
+            policy,
+            frames_per_batch=args.frames_per_batch,
+            total_frames=args.frames,
+            auto_register_policy_transforms=False,
+        )
+        optimiser = torch.optim.Adam([p for m in models for p in m.loss.parameters()], lr=args.lr)
+        generator = torch.Generator().manual_seed(args.seed)
+        info = {
+            "algorithm": "MAPPO" if centralised else "IPPO",
+            "args": vars(args),
+            "command": sys.argv,
+        }
+        rows: list[dict[str, Any]] = []
+        frames = 0
+        start = time.perf_counter()
+        metrics_path = out / "metrics.csv"
+        with open(metrics_path, "w", newline="") as handle:
+            writer: csv.DictWriter[str] | None = None
+            for iteration, data in enumerate(collector, start=1):
+                frames += data.numel()
+                row: dict[str, Any] = {"iteration": iteration, "frames": frames}
+                row.update(episode_metrics(data, roles))
+                row.update(ppo_update(data, models, optimiser, args, generator))
+                collector.update_policy_weights_()
+                row["wall_time_s"] = time.perf_counter() - start
+                rows.append(row)
+                if writer is None:
+                    writer = csv.DictWriter(handle, fieldnames=list(row))
+                    writer.writeheader()
+                writer.writerow(row)
+                handle.flush()
+                print(
+                    ", ".join(
+                        f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
+                        for k, v in row.items()
+                        if not k.startswith("loss")
+                    ),
+                    flush=True,
+                )
+                if iteration % args.checkpoint_every == 0:
+                    save(
+                        out / f"checkpoint_{frames}.pt",
+                        models,
+                        spaces,
+                        kwargs,
+                        {**info, "frames": frames},
+                    )
+        collector.shutdown()
+        final = save(out / "final.pt", models, spaces, kwargs, {**info, "frames": frames})
+        write_learning_curve(rows, roles, out / "learning_curve.png")
+    finally:
+        if not env.is_closed:
+            env.close()
+    return final
+
+
+def save(
+    path: Path,
+    models: Sequence[RoleModels],
+    spaces: dict[str, Any],
+    kwargs: dict[str, Any],
+    info: dict[str, Any],
+) -> Path:
+    """A :mod:`vpi_marl.policies` checkpoint of every role's deterministic actor."""
+    policies = {m.role: policy_entry(m, spaces[m.role]) for m in models}
+    return save_checkpoint(path, policies, env=kwargs, training=info)
+
+
+def deterministic_actions(models: Sequence[RoleModels], data: TensorDictBase) -> TensorDictBase:
+    """The actors' deterministic actions on ``data`` (what the checkpoint reproduces)."""
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for m in models:
+            data = m.actor(data)
+    return data
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point."""
+    final = train(parse_args(argv))
+    print(f"final policy: {final}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
