@@ -33,7 +33,7 @@ location, ``mid + half * tanh(loc)`` with ``mid, half`` the centre and half-widt
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -81,7 +81,7 @@ def _array(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
     return array
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Policy:
     """A role's deterministic policy: observation -> action, in numpy."""
 
@@ -92,6 +92,9 @@ class Policy:
     activation: str
     action_low: np.ndarray
     action_high: np.ndarray
+    _layers: tuple[tuple[np.ndarray, np.ndarray], ...] = field(init=False, repr=False)
+    _mid: np.ndarray = field(init=False, repr=False)
+    _half: np.ndarray = field(init=False, repr=False)
 
     @classmethod
     def from_dict(cls, role: str, data: Mapping[str, Any], source: str = "policy") -> Policy:
@@ -141,19 +144,24 @@ class Policy:
             raise ValueError(f"{where}: {width} outputs in the last layer, expected {2 * act_size}")
         return cls(role, loc, scale, tuple(layers), activation, low, high)
 
+    def __post_init__(self) -> None:
+        # Per-step work kept small: the normalisation folded into the first layer
+        # (W (x - loc) / scale + b = (W / scale) x + (b - W (loc / scale))).
+        weight, bias = self.layers[0]
+        first = (weight / self.obs_scale, bias - weight @ (self.obs_loc / self.obs_scale))
+        object.__setattr__(self, "_layers", (first, *self.layers[1:]))
+        object.__setattr__(self, "_mid", 0.5 * (self.action_high + self.action_low))
+        object.__setattr__(self, "_half", 0.5 * (self.action_high - self.action_low))
+
     def act(self, observation: Sequence[float]) -> list[float]:
         """The deterministic action for one observation (as the env expects it)."""
-        x = (np.asarray(observation, dtype=np.float32) - self.obs_loc) / self.obs_scale
+        x = np.asarray(observation, dtype=np.float32)
         activation = ACTIVATIONS[self.activation]
-        last = len(self.layers) - 1
-        for index, (weight, bias) in enumerate(self.layers):
-            x = weight @ x + bias
-            if index < last:
-                x = activation(x)
-        size = self.action_low.shape[0]
-        mid = 0.5 * (self.action_high + self.action_low)
-        half = 0.5 * (self.action_high - self.action_low)
-        action: list[float] = (mid + half * np.tanh(x[:size])).tolist()
+        for weight, bias in self._layers[:-1]:
+            x = activation(weight @ x + bias)
+        weight, bias = self._layers[-1]
+        loc = (weight @ x + bias)[: self._mid.shape[0]]
+        action: list[float] = (self._mid + self._half * np.tanh(loc)).tolist()
         return action
 
 
