@@ -41,9 +41,16 @@ class CrossingRewards:
 
     Vehicle efficiency: ``-speed * (1 - v / v_0,veh)^2``; smoothness:
     ``-accel * (u / u_max)^2 - jerk * (du / (du_max dt))^2``.
+
+    The collision penalty is an order of magnitude above the largest efficiency cost of
+    a whole episode (``speed`` times 100 steps = 10 for a vehicle that stands still
+    throughout; the pedestrian's progress is worth about as much). With the earlier 10
+    a collision cost no more than waiting, and it also ended the episode, sparing the
+    rest of its per-step penalties: a vehicle trained on it (docs/training.md) collided
+    in about 6 % of the paper's grid against OAC's 1 %.
     """
 
-    collision: float = 10.0
+    collision: float = 100.0
     proximity: float = 1.0
     progress: float = 0.1
     ped_accel: float = 0.01
