@@ -371,7 +371,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         metavar="NAME=VALUE",
         help="override a model parameter (JSON value)",
     )
-    parser.add_argument("--frames", type=int, default=300_000, help="total env steps")
+    parser.add_argument("--frames", type=int, default=420_000, help="total env steps")
     parser.add_argument("--frames-per-batch", type=int, default=6_000)
     parser.add_argument("--envs", type=int, default=6, help="envs stepped in one batch")
     parser.add_argument(
@@ -380,8 +380,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         default="serial",
         help="SerialEnv (one process) or ParallelEnv (one process per env)",
     )
-    parser.add_argument("--epochs", type=int, default=6)
-    parser.add_argument("--minibatch", type=int, default=1000)
+    parser.add_argument("--epochs", type=int, default=10)
+    parser.add_argument("--minibatch", type=int, default=500)
     parser.add_argument("--lr", type=float, default=3e-4)
     parser.add_argument("--gamma", type=float, default=0.99)
     parser.add_argument("--lmbda", type=float, default=0.95)
