@@ -396,7 +396,8 @@ def test_report_has_configuration_totals_table_findings_and_figure_links(tmp_pat
     assert "[quantitative_dfront_21.5.png](figures/quantitative_dfront_21.5.png)" in text
     assert "![quantitative_dfront_21.5](figures/quantitative_dfront_21.5.png)" in text
     assert not re.search(r"<[a-zA-Z/!]", text)  # markdown only, no HTML
-    assert _table_widths(text) == {3, 17}  # the config and per-condition tables
+    assert _table_widths(text) == {3, 8, 17}  # config, per-condition and whole-grid tables
+    assert re.search(r"^\| VKC \| \d+ \| \d+% \|", text, flags=re.MULTILINE)
 
 
 def test_report_marks_unsupported_and_undecided_findings(tmp_path):

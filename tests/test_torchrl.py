@@ -147,10 +147,11 @@ def test_evaluate_round_trip_puts_the_learned_condition_next_to_the_baselines(
         speeds=(2.0, 10.0),
         controllers=("oac",),
         learned={"ppo": {"vehicle_policy": str(final)}, "ppo-both": {
-            "vehicle_policy": str(final), "pedestrian_policy": str(final)}},
+            "vehicle_policy": str(final), "pedestrian_policy": str(final)},
+            "ppo-ped": {"pedestrian_policy": str(final), "vehicle": "vkc"}},
     )  # fmt: skip
-    summary = run_experiment(config, tmp_path / "run", workers=1)
-    assert summary.ran == 12 and summary.failed == 0
+    summary = run_experiment(config, tmp_path / "run", workers=2)  # in pool workers
+    assert summary.ran == 16 and summary.failed == 0
     connection = store.connect(tmp_path / "run")
     rows = list(store.read_rows(connection))
     connection.close()
@@ -159,7 +160,7 @@ def test_evaluate_round_trip_puts_the_learned_condition_next_to_the_baselines(
         by.setdefault((row["d_front"], row["speed"], row["replicate"]), {})[row["controller"]] = row
     for episode in by.values():  # common random numbers: the same pedestrian draws
         assert len({(r["gap_threshold"], r["ped_desired_speed"]) for r in episode.values()}) == 1
-        assert set(episode) == {"oac", "ppo", "ppo-both"}
+        assert set(episode) == {"oac", "ppo", "ppo-both", "ppo-ped"}
     assert main(["report", str(tmp_path / "run")]) == 0
     report = (tmp_path / "run" / "report.md").read_text()
     assert "| ppo (learned) |" in report and "| ppo-both (learned) |" in report
