@@ -12,6 +12,7 @@ LEARNED_PLUGIN := plugins/vpi-marl-learned-predictor
 LEARNED_PLUGIN_SPEC := $(LEARNED_PLUGIN)$(if $(filter all,$(subst $(comma), ,$(EXTRAS))),[train],)
 
 .PHONY: demo test lint typecheck unit bench baseline baseline-compare install dev clean docs docs-check
+.PHONY: train train-both
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -75,6 +76,18 @@ compat-gymnasium:
 
 bench: dev
 	$(BIN)/python benchmarks/bench.py
+	if $(BIN)/python -c "import torchrl" 2>/dev/null; then $(BIN)/python benchmarks/torchrl_throughput.py; fi
+
+# The documented training runs (the rl extra; docs/training.md): torch on one thread.
+$(VENV)/.rl-installed: $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[rl]"
+	touch $@
+
+train: $(VENV)/.rl-installed
+	$(BIN)/python examples/train_torchrl.py --roles vehicle --out results/train-vehicle
+
+train-both: $(VENV)/.rl-installed
+	$(BIN)/python examples/train_torchrl.py --roles both --out results/train-both
 
 clean:
 	rm -rf $(VENV) build site *.egg-info .mypy_cache .ruff_cache .pytest_cache

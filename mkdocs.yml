@@ -57,6 +57,7 @@ nav:
   - Getting started: getting-started.md
   - Concepts: concepts.md
   - The environment: environment.md
+  - Training with TorchRL: training.md
   - Gymnasium and RLlib: gymnasium.md
   - Visualisation: visualisation.md
   - Parameters: parameters.md
@@ -78,6 +79,7 @@ nav:
       - Simulation and runner: api/simulation.md
       - Built-in layers: api/layers.md
       - Rewards: api/rewards.md
+      - Trained policies: api/policies.md
       - Rendering and video: api/visualisation.md
       - Testing helpers: api/testing.md
       - Experiments: api/experiments.md
