@@ -276,3 +276,23 @@ def test_vectorised_through_make_vec_across_episode_ends():
         ended += int(np.sum(terminated | truncated))
     assert obs.shape == (2, 11) and rewards.shape == (2,) and ended >= 2
     envs.close()
+
+
+def _observation_table(doc: str, heading: str) -> list[str]:
+    """The lines of the reST table after ``heading``, up to its third ``=====`` rule."""
+    lines = doc[doc.index(heading) :].splitlines()
+    rules = [i for i, line in enumerate(lines) if line.startswith("=====  =")]
+    return lines[rules[0] : rules[2] + 1]
+
+
+def test_the_cards_observation_tables_are_crossing_v0s():
+    """The single-role cards repeat crossing_v0's tables for help(); they must not drift."""
+    from vpi_marl import crossing_v0, pedestrian_v0, vehicle_v0
+
+    card = crossing_v0.__doc__
+    assert _observation_table(vehicle_v0.__doc__, "Observation (float32)") == (
+        _observation_table(card, "Vehicle observation")
+    )
+    assert _observation_table(pedestrian_v0.__doc__, "Observation (float32)") == (
+        _observation_table(card, "Pedestrian observation")
+    )
