@@ -109,6 +109,15 @@ def test_module_follows_pettingzoo_layout():
     assert isinstance(crossing_v0.env(), pettingzoo.AECEnv)
 
 
+def test_render_fps_follows_dt_per_instance():
+    env = crossing_v0.parallel_env(dt=0.05)
+    assert env.metadata["render_fps"] == pytest.approx(20.0)
+    assert crossing_v0.env(dt=0.05).metadata["render_fps"] == pytest.approx(20.0)
+    assert crossing_v0.parallel_env().metadata["render_fps"] == pytest.approx(10.0)
+    assert crossing_v0.metadata["render_fps"] == 10  # the class default: the paper's dt
+    assert env.metadata["render_modes"] == crossing_v0.metadata["render_modes"]
+
+
 def test_pettingzoo_registry():
     env = pettingzoo.make("parallel", vpi_marl.ENV_ID, vehicle="vkc")
     assert env.possible_agents == ["pedestrian"]

@@ -296,3 +296,10 @@ def test_the_cards_observation_tables_are_crossing_v0s():
     assert _observation_table(pedestrian_v0.__doc__, "Observation (float32)") == (
         _observation_table(card, "Pedestrian observation")
     )
+
+
+def test_render_fps_follows_dt():
+    env = VehicleEnv(dt=0.05)
+    assert env.metadata["render_fps"] == pytest.approx(20.0)
+    assert VehicleEnv.metadata["render_fps"] == pytest.approx(10.0)
+    assert env.metadata["render_modes"] == VehicleEnv.metadata["render_modes"]

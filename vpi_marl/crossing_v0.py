@@ -126,7 +126,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from vpi_marl.layers.social_force import FINISH
 from vpi_marl.observations import GAP_OBS_CAP, Observer
-from vpi_marl.params import make_params
+from vpi_marl.params import PRESETS, make_params
 from vpi_marl.protocols import ActionDriven
 from vpi_marl.rendering import Renderer
 from vpi_marl.rewards import CrossingRewards, RewardFunction
@@ -151,7 +151,8 @@ EPISODE_INFO_KEYS = (
 metadata: dict[str, Any] = {
     "name": "crossing_v0",
     "render_modes": ["human", "rgb_array"],
-    "render_fps": 10,
+    # The paper's dt; an instance's ``metadata["render_fps"]`` is its own 1 / dt.
+    "render_fps": 1.0 / PRESETS["paper"].dt,
     "is_parallelizable": True,
 }
 
@@ -191,6 +192,8 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             raise ValueError(f"infos = {infos!r}: expected one of {list(INFO_LEVELS)}")
         self.infos = infos
         self.params = make_params(preset, **params)
+        #: The class metadata, with this env's frame rate: one frame per step of dt.
+        self.metadata = {**metadata, "render_fps": 1.0 / self.params.dt}
         self.layers = build_layers(
             self.params,
             pedestrian=pedestrian,
@@ -498,7 +501,8 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         frame = self._renderer.frame(self.sim)
         if self.render_mode == "rgb_array":
             return frame
-        self._renderer.show(frame, 1.0 / self._dt, f"crossing_v0  t = {self.sim.world.t:.1f} s")
+        title = f"crossing_v0  t = {self.sim.world.t:.1f} s"
+        self._renderer.show(frame, self.metadata["render_fps"], title)
         return None
 
     def close(self) -> None:

@@ -63,6 +63,8 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             env.close()
             raise ValueError(problem)
         self.role = role
+        #: The class metadata, with the env's frame rate (1 / dt).
+        self.metadata = {**type(self).metadata, "render_fps": env.metadata["render_fps"]}
         #: The underlying PettingZoo env (its ``sim``, ``params`` and ``layers``).
         self.crossing_env = env
         self.render_mode = render_mode
