@@ -22,11 +22,10 @@ from reference_mpc import solve_reference_qp
 
 import vpi_marl
 from vpi_marl import crossing_v0, run_episode
-from vpi_marl.cli import QUALITATIVE_SCENARIO
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import make_params
 from vpi_marl.predictor_eval import scenarios
-from vpi_marl.simulation import Simulation, build_layers
+from vpi_marl.simulation import QUALITATIVE_SCENARIO, Simulation, build_layers
 
 BASELINE_TARGET_S = {"paper": 60.0, "reference": 120.0}  # [s], 18,000 episodes, 2 workers
 ENV_STEPS_TARGET = 50_000.0  # [steps/s], parallel env with both roles learned

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from vpi_marl import run_episode
-from vpi_marl.cli import QUALITATIVE_SCENARIO
 from vpi_marl.experiments.figures import (
     qualitative_figure_names,
     qualitative_figures,
@@ -15,6 +14,7 @@ from vpi_marl.experiments.figures import (
     simulate_qualitative,
 )
 from vpi_marl.experiments.store import COLUMN_NAMES
+from vpi_marl.simulation import QUALITATIVE_SCENARIO
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -24,10 +24,9 @@ import piqp
 import pytest
 
 from vpi_marl import hookimpl, make_params, plugins, run_episode
-from vpi_marl.cli import QUALITATIVE_SCENARIO
 from vpi_marl.layers.mpc import ModelPredictiveControl
 from vpi_marl.params import Params
-from vpi_marl.simulation import Simulation, build_layers, sample_scenario
+from vpi_marl.simulation import QUALITATIVE_SCENARIO, Simulation, build_layers, sample_scenario
 from vpi_marl.world import World
 
 cp = pytest.importorskip("cvxpy")

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from vpi_marl import crossing_v0, run_episode
-from vpi_marl.cli import QUALITATIVE_SCENARIO
 from vpi_marl.params import make_params
 from vpi_marl.rendering import (
     CAPTION_BACKGROUND,
@@ -20,6 +19,7 @@ from vpi_marl.rendering import (
     Renderer,
     caption_lines,
 )
+from vpi_marl.simulation import QUALITATIVE_SCENARIO
 from vpi_marl.world import World
 
 

@@ -5,8 +5,8 @@ import math
 import pytest
 
 from vpi_marl import run_episode
-from vpi_marl.cli import QUALITATIVE_SCENARIO
 from vpi_marl.params import make_params
+from vpi_marl.simulation import QUALITATIVE_SCENARIO
 
 METRIC_KEYS = {
     "collided",

@@ -35,6 +35,16 @@ from vpi_marl.world import CROSSING_X, World
 #: Keys accepted in ``options`` by :func:`sample_scenario` (and ``env.reset``).
 OPTION_KEYS: tuple[str, ...] = ("d_front", "vehicle_speed", "gap_threshold", "ped_desired_speed")
 
+#: The paper's qualitative scenario (Sec. VI-A, Fig. 4) as ``options`` (see
+#: :func:`sample_scenario`): d_front,0 = 16.5 m, 10 m/s, tau_gap = 4.27 s, v0 = 1.59 m/s.
+#: ``Scenario(**QUALITATIVE_SCENARIO)`` is the same scenario as a :class:`Scenario`.
+QUALITATIVE_SCENARIO: dict[str, float] = {
+    "d_front": 16.5,
+    "vehicle_speed": 10.0,
+    "gap_threshold": 4.27,
+    "ped_desired_speed": 1.59,
+}
+
 #: Gaps are recorded capped at this value [s], as in the golden files.
 GAP_RECORD_CAP = 1e9
 

@@ -51,6 +51,7 @@ from vpi_marl.layers.social_force import PED_STATES
 from vpi_marl.params import Params, make_params
 from vpi_marl.protocols import ActionDriven, PredictionFeed
 from vpi_marl.simulation import (
+    QUALITATIVE_SCENARIO,
     Scenario,
     Simulation,
     build_layers,
@@ -60,9 +61,7 @@ from vpi_marl.simulation import (
 from vpi_marl.world import World
 
 #: The paper's qualitative scenario (Sec. VI-A): the first episode of every check.
-PAPER_EXAMPLE = Scenario(
-    d_front=16.5, vehicle_speed=10.0, gap_threshold=4.27, ped_desired_speed=1.59
-)
+PAPER_EXAMPLE = Scenario(**QUALITATIVE_SCENARIO)
 
 #: Relative tolerance of the motion layers' limits (floating-point slack only).
 LIMIT_RTOL = 1e-9

@@ -32,7 +32,7 @@ from vpi_marl.layers.social_force import PED_STATES
 from vpi_marl.params import Params, make_params
 from vpi_marl.rendering import VIEW_X, Renderer
 from vpi_marl.runner import EpisodeResult, run_episode
-from vpi_marl.simulation import Scenario, Simulation
+from vpi_marl.simulation import QUALITATIVE_SCENARIO, Scenario, Simulation
 
 #: Built-in controllers first, in the paper's order; others follow alphabetically.
 CONTROLLER_ORDER: tuple[str, ...] = ("vkc", "oac", "mpc")
@@ -247,8 +247,6 @@ def simulate_qualitative(
     Raises:
         ValueError: for unknown names, invalid options, or a learned controller.
     """
-    from vpi_marl.cli import QUALITATIVE_SCENARIO  # here: the CLI may import this module
-
     params = make_params(preset)
     renderer = Renderer(params)
     wanted = {round(t / params.dt) for t in snapshot_times if t >= 0.0}
@@ -302,7 +300,7 @@ def qualitative_figures(
         controller: the vehicle controller ("vkc", "oac", "mpc" or a plugin's).
         out_dir: where the PNG files go (created if needed).
         options: the scenario (see :func:`vpi_marl.run_episode`); default
-            :data:`vpi_marl.cli.QUALITATIVE_SCENARIO` (d_front,0 = 16.5 m, 10 m/s,
+            :data:`vpi_marl.simulation.QUALITATIVE_SCENARIO` (d_front,0 = 16.5 m, 10 m/s,
             tau_gap = 4.27 s, v0 = 1.59 m/s).
         snapshot_times: times of the scene snapshots [s].
         predictor: the vehicle's predictor.
