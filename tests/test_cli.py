@@ -7,6 +7,8 @@ import sys
 import pytest
 
 from vpi_marl.cli import main
+from vpi_marl.experiments import store
+from vpi_marl.params import parse_override
 
 
 def test_demo_prints_one_row_per_controller_and_preset(capsys):
@@ -42,8 +44,6 @@ def test_episode_set_overrides_a_parameter(capsys):
     ("argv", "message"),
     [
         (["episode", "--vehicle", "mpcx"], "vehicle = 'mpcx' is not registered"),
-        (["episode", "--set", "d_saf=1"], "did you mean 'd_safe'"),
-        (["episode", "--set", "d_safe"], "expected NAME=VALUE"),
         (["episode", "--speed", "99"], "vehicle_speed"),
         (["episode", "--set", "d_front_grid=1"], "d_front_grid = 1: expected a list"),
         (["episode", "--trajectory", "/nonexistent/dir/out.json"], "No such file"),
@@ -52,6 +52,40 @@ def test_episode_set_overrides_a_parameter(capsys):
 def test_bad_input_exits_2_with_a_clear_message(argv, message, capsys):
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["episode", "baseline", "evaluate"])
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [("d_saf=1", "did you mean 'd_safe'"), ("d_safe", "expected NAME=VALUE"), ("=1", "NAME")],
+)
+def test_set_is_checked_when_parsed(command, text, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--set", text])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument --set: override {text!r}" in err and message in err
+
+
+def test_parse_override_reads_json_else_text():
+    assert parse_override("d_safe=2.5") == ("d_safe", 2.5)
+    assert parse_override(" speed_grid =[2, 10]") == ("speed_grid", [2, 10])
+    assert parse_override("finish_rule=far_road_edge") == ("finish_rule", "far_road_edge")
+    with pytest.raises(ValueError, match="'nope=1': unknown parameter 'nope'; valid parameters"):
+        parse_override("nope=1")
+
+
+def test_baseline_set_reaches_the_experiment(tmp_path, capsys):
+    argv = ["baseline", "--episodes", "1", "--d-front", "21.5", "--speeds", "10"]
+    argv += ["--controllers", "vkc", "--workers", "1", "--out", str(tmp_path)]
+    assert main([*argv, "--set", "time_limit=1.5", "--set", "d_safe=2.5"]) == 0
+    connection = store.connect(tmp_path)
+    try:
+        assert store.load_config(connection)["overrides"] == {"time_limit": 1.5, "d_safe": 2.5}
+        (row,) = store.read_rows(connection)
+    finally:
+        connection.close()
+    assert row["steps"] <= 15  # time_limit = 1.5 s at dt = 0.1 s
 
 
 def test_params_lists_units(capsys):

@@ -26,6 +26,7 @@ import pytest
 
 import vpi_marl
 from vpi_marl import cli, crossing_v0, hookimpl, plugins, registry
+from vpi_marl.experiments.baseline import ExperimentConfig
 from vpi_marl.hookspecs import HOOK_OF_KIND
 from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
 from vpi_marl.params import Params, make_params
@@ -763,3 +764,48 @@ def test_cli_lists_failed_plugins(
         "vpi_marl.layers.constant_velocity",
         "vpi-marl",
     ) in rows
+
+
+# -- which layers take RL actions -----------------------------------------------------------
+def test_takes_actions_judges_built_layers_whatever_the_factory(
+    add_plugin: Callable[[str, object], str],
+) -> None:
+    from vpi_marl.layers.controllers import VelocityKeepingControl
+    from vpi_marl.layers.learned import LearnedVehicle
+
+    def learned_by_function(params: Params) -> LearnedVehicle:
+        return LearnedVehicle(params)
+
+    def vkc_by_function(params: Params) -> VelocityKeepingControl:
+        return VelocityKeepingControl(params)
+
+    @hookimpl
+    def register_vehicle_controllers(register: Callable[..., None]) -> None:
+        register("learned_fn", learned_by_function)
+        register("vkc_fn", vkc_by_function)
+
+    add_plugin("function-factories", _plugin(vehicle=register_vehicle_controllers))
+    assert registry.takes_actions("vehicle", "learned")
+    assert registry.takes_actions("pedestrian", "learned")
+    assert registry.takes_actions("vehicle", "learned_fn")
+    assert not registry.takes_actions("vehicle", "vkc_fn")
+    assert not registry.takes_actions("vehicle", "mpc")
+    assert not registry.takes_actions("pedestrian", "social_force")
+    assert "learned_fn" not in cli.built_in_controllers()
+    assert "vkc_fn" in cli.built_in_controllers()
+    with pytest.raises(ValueError, match="controllers: 'learned_fn' takes RL actions"):
+        ExperimentConfig(controllers=("learned_fn",)).resolved()
+    with pytest.raises(ValueError, match="vehicle = 'nope' is not registered"):
+        registry.takes_actions("vehicle", "nope")
+
+
+def test_takes_actions_agrees_with_the_env_agents() -> None:
+    for pedestrian in registry.names("pedestrian"):
+        for vehicle in registry.names("vehicle"):
+            learned = [
+                role
+                for role, name in (("pedestrian", pedestrian), ("vehicle", vehicle))
+                if registry.takes_actions(role, name)
+            ]
+            layers = build_layers(make_params(), pedestrian=pedestrian, vehicle=vehicle)
+            assert layers.learned_roles() == learned

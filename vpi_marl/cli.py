@@ -12,18 +12,14 @@ from pathlib import Path
 from typing import Any
 
 from vpi_marl import registry
-from vpi_marl.params import PRESETS, describe_params, make_params
+from vpi_marl.params import PARAM_NAMES, PRESETS, describe_params, make_params, parse_override
 from vpi_marl.predictor_eval import evaluate_predictors
 from vpi_marl.runner import EpisodeResult, run_episode
-from vpi_marl.simulation import Simulation
+from vpi_marl.simulation import QUALITATIVE_SCENARIO, Simulation
 
-#: The paper's qualitative example (Sec. VI-A, Fig. 4).
-QUALITATIVE_SCENARIO: dict[str, float] = {
-    "d_front": 16.5,
-    "vehicle_speed": 10.0,
-    "gap_threshold": 4.27,
-    "ped_desired_speed": 1.59,
-}
+#: Grid parameters of a checkpoint's env record that ``evaluate`` does not apply: the
+#: evaluation grid is the preset's unless ``--d-front`` / ``--speeds`` are given.
+GRID_PARAMS = ("d_front_grid", "speed_grid")
 
 
 def _format(value: Any) -> str:
@@ -55,19 +51,17 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 def built_in_controllers() -> list[str]:
     """Every registered vehicle controller that does not take RL actions.
 
-    A class factory is judged by its methods; any other factory is built once, and one
-    that fails to build is left out (with a warning) rather than failing the demo.
+    Judged by :func:`vpi_marl.registry.takes_actions`; a controller whose factory fails
+    is left out (with a warning) rather than failing the demo.
     """
-    params = make_params("paper")
     names = []
-    for name, entry in sorted(registry.layers()["vehicle"].items()):
-        factory = entry.factory
+    for name in registry.names("vehicle"):
         try:
-            layer = factory if isinstance(factory, type) else factory(params)
+            learned = registry.takes_actions("vehicle", name)
         except Exception as error:  # a third party's broken factory must not stop the demo
             warnings.warn(f"vehicle {name!r} left out: {error}", RuntimeWarning, stacklevel=2)
             continue
-        if not hasattr(layer, "set_action"):
+        if not learned:
             names.append(name)
     return names
 
@@ -106,15 +100,28 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_override(text: str) -> tuple[str, Any]:
-    name, sep, raw = text.partition("=")
-    if not sep or not name:
-        raise ValueError(f"--set {text!r}: expected NAME=VALUE")
+def override_arg(text: str) -> tuple[str, Any]:
+    """An argparse ``type`` for ``--set NAME=VALUE``: :func:`vpi_marl.params.parse_override`.
+
+    Raises:
+        argparse.ArgumentTypeError: with the parser's message, for argparse to report.
+    """
     try:
-        value = json.loads(raw)
-    except json.JSONDecodeError:
-        value = raw
-    return name.strip(), value
+        return parse_override(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from error
+
+
+def add_set_flag(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """Add the repeatable ``--set NAME=VALUE`` parameter override to ``parser``."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        type=override_arg,
+        metavar="NAME=VALUE",
+        help="override a model parameter (JSON value, else text); repeatable",
+    )
 
 
 def cmd_episode(args: argparse.Namespace) -> int:
@@ -129,7 +136,7 @@ def cmd_episode(args: argparse.Namespace) -> int:
         )
         if value is not None
     }
-    overrides = dict(_parse_override(text) for text in args.set)
+    overrides = dict(args.set)
     params = make_params(args.preset, **overrides)
     if args.fps is not None and args.video is None:
         raise ValueError(f"--fps {args.fps:g} without --video: the frame rate is the video's")
@@ -255,6 +262,7 @@ def cmd_baseline(args: argparse.Namespace) -> int:
         controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
         predictor=args.predictor,
         seed=args.seed,
+        overrides=dict(args.set),
     )
     return _run_and_report(config, args.out or f"results/baseline-{args.preset}", args)
 
@@ -270,6 +278,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ValueError("evaluate: give --vehicle-policy and/or --pedestrian-policy")
     spec = {}
     preset = args.preset
+    trained_overrides: dict[str, tuple[Any, str]] = {}  # name -> (value, checkpoint)
     for role, path in (("vehicle", args.vehicle_policy), ("pedestrian", args.pedestrian_policy)):
         if path:
             checkpoint = load_checkpoint(path)
@@ -284,6 +293,24 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                     RuntimeWarning,
                     stacklevel=1,
                 )
+            for name, value in checkpoint_overrides(checkpoint.env).items():
+                first = trained_overrides.setdefault(name, (value, path))
+                if first[0] != value:
+                    raise ValueError(
+                        f"evaluate: {first[1]} was trained with {name} = {first[0]!r}, {path} "
+                        f"with {name} = {value!r}; choose one with --set {name}=VALUE"
+                    )
+    overrides = {name: value for name, (value, _) in trained_overrides.items()}
+    for name, value in args.set:
+        if name in trained_overrides and trained_overrides[name][0] != value:
+            value_trained, path = trained_overrides[name]
+            warnings.warn(
+                f"--set {name}={value!r} replaces {name} = {value_trained!r}, with which "
+                f"{path} was trained",
+                RuntimeWarning,
+                stacklevel=1,
+            )
+        overrides[name] = value
     if args.vehicle and args.vehicle_policy:
         raise ValueError("evaluate: --vehicle names the controller when there is no vehicle policy")
     if args.vehicle:
@@ -296,6 +323,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
         predictor=args.predictor,
         seed=args.seed,
+        overrides=overrides,
         learned={args.name: spec},
     )
     status = _run_and_report(config, args.out, args)
@@ -308,6 +336,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     headers += ["waiting [s]", "accepted gap [s]"]
     print(_table(headers, [list(row.values()) for row in overall_summary(rows)]))
     return status
+
+
+def checkpoint_overrides(env: dict[str, Any]) -> dict[str, Any]:
+    """The model-parameter overrides of a checkpoint's env record, without the grid.
+
+    ``env`` holds the ``crossing_v0`` arguments of the training run: the preset, the layer
+    names and other env options, and parameters by name. The sampling grid
+    (:data:`GRID_PARAMS`) is left out: evaluation runs over its own grid.
+    """
+    return {
+        name: value
+        for name, value in env.items()
+        if name in PARAM_NAMES and name not in GRID_PARAMS
+    }
 
 
 def _run_and_report(config: Any, out: str, args: argparse.Namespace) -> int:
@@ -383,9 +425,7 @@ def build_parser() -> argparse.ArgumentParser:
     episode.add_argument("--gap-threshold", type=float, help="accepted gap tau_gap [s]")
     episode.add_argument("--ped-speed", type=float, help="desired walking speed v0 [m/s]")
     episode.add_argument("--seed", type=int, help="seed for whatever is not fixed")
-    episode.add_argument(
-        "--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter"
-    )
+    add_set_flag(episode)
     episode.add_argument("--trajectory", metavar="PATH", help="write per-step rows as JSON")
     episode.add_argument(
         "--video", metavar="PATH", help="write an animation (.gif, or .mp4 with the video extra)"
@@ -417,6 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
     baseline.add_argument("--backend", default="process", choices=["process", "ray"])
     baseline.add_argument("--ray-address", help="an existing Ray cluster (default: local)")
     baseline.add_argument("--seed", type=int, default=0)
+    add_set_flag(baseline)
     baseline.add_argument("--out", help="run directory (default results/baseline-PRESET)")
     baseline.add_argument("--resume", action="store_true", help="continue a stored run")
     baseline.add_argument(
@@ -430,7 +471,13 @@ def build_parser() -> argparse.ArgumentParser:
     report.set_defaults(func=cmd_report)
 
     evaluate = sub.add_parser(
-        "evaluate", help="a trained policy next to VKC, OAC and MPC on the experiment's grid"
+        "evaluate",
+        help="a trained policy next to VKC, OAC and MPC on the experiment's grid",
+        description="A trained policy next to VKC, OAC and MPC on the experiment's grid. The "
+        "model parameters the checkpoints were trained with (their --set overrides) apply "
+        "by default; --set replaces one, with a warning. A grid restriction of the training "
+        "run (its --d-front / --speeds) does not: the grid is the preset's unless "
+        "--d-front / --speeds are given here.",
     )
     evaluate.add_argument("--vehicle-policy", metavar="CKPT", help="the vehicle's checkpoint")
     evaluate.add_argument("--pedestrian-policy", metavar="CKPT", help="the pedestrian's")
@@ -440,14 +487,25 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--name", default="learned", help="the learned condition's name")
     evaluate.add_argument("--preset", choices=list(PRESETS), help="default: the checkpoint's")
     evaluate.add_argument("--episodes", type=int, default=50, help="replicates per condition")
-    evaluate.add_argument("--d-front", type=_floats, default=(), help="e.g. 11.5,21.5 [m]")
-    evaluate.add_argument("--speeds", type=_floats, default=(), help="e.g. 2,10 [m/s]")
+    evaluate.add_argument(
+        "--d-front",
+        type=_floats,
+        default=(),
+        help="e.g. 11.5,21.5 [m] (default: the preset's grid, not the training run's)",
+    )
+    evaluate.add_argument(
+        "--speeds",
+        type=_floats,
+        default=(),
+        help="e.g. 2,10 [m/s] (default: the preset's grid, not the training run's)",
+    )
     evaluate.add_argument("--controllers", default="vkc,oac,mpc", help="the baselines")
     evaluate.add_argument("--predictor", default="constant_velocity")
     evaluate.add_argument("--workers", type=int, default=2)
     evaluate.add_argument("--backend", default="process", choices=["process", "ray"])
     evaluate.add_argument("--ray-address", help="an existing Ray cluster (default: local)")
     evaluate.add_argument("--seed", type=int, default=0)
+    add_set_flag(evaluate)
     evaluate.add_argument("--out", default="results/evaluate", help="run directory")
     evaluate.add_argument("--resume", action="store_true", help="continue a stored run")
     evaluate.add_argument(

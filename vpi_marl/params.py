@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -275,6 +276,34 @@ def make_params(preset: str | Params = "paper", **overrides: Any) -> Params:
                 raise ValueError(f"{grid} = {value!r}: expected a list or tuple of numbers")
             overrides[grid] = tuple(value)
     return dataclasses.replace(base, **overrides)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """A ``NAME=VALUE`` override (the ``--set`` flags) as ``(name, value)``.
+
+    The value is read as JSON (``2.5``, ``true``, ``[2, 10]``) and kept as the raw text
+    otherwise (``finish_rule=far_road_edge``). The name is checked against
+    :data:`PARAM_NAMES`; the value is checked later, by :func:`make_params`.
+
+    Raises:
+        ValueError: for text without ``=`` or an empty or unknown name.
+    """
+    name, sep, raw = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise ValueError(f"override {text!r}: expected NAME=VALUE (e.g. d_safe=2.5)")
+    if name not in PARAM_NAMES:
+        close = difflib.get_close_matches(name, PARAM_NAMES, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(
+            f"override {text!r}: unknown parameter {name!r}{hint}; valid parameters: "
+            f"{', '.join(PARAM_NAMES)}"
+        )
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return name, value
 
 
 def describe_params(params: Params) -> list[tuple[str, Any, str, str]]:

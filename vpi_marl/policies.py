@@ -42,8 +42,9 @@ import numpy as np
 from vpi_marl.layers.learned import LearnedPedestrian
 from vpi_marl.observations import PEDESTRIAN_SIZE, VEHICLE_SIZE, Observer
 from vpi_marl.params import Params
-from vpi_marl.protocols import ActionDriven, PredictionFeed
-from vpi_marl.simulation import Layers, build_layers
+from vpi_marl.protocols import PredictionFeed
+from vpi_marl.registry import takes_actions
+from vpi_marl.simulation import DEFAULT_LAYERS, Layers, build_layers
 from vpi_marl.world import World
 
 FORMAT = "vpi_marl.policy"
@@ -322,9 +323,9 @@ def policy_layers(params: Params, spec: Mapping[str, str], predictor: str) -> La
 
     ``spec`` holds ``vehicle_policy`` and/or ``pedestrian_policy`` (checkpoint paths)
     and optionally ``vehicle``, the built-in controller used when there is no vehicle
-    policy ("oac" by default). A role without a policy keeps its built-in layer (the
-    social force pedestrian). The layer names record the checkpoints
-    (``"policy:<path>"``).
+    policy. A role without a policy keeps its built-in layer; the defaults are
+    :data:`vpi_marl.simulation.DEFAULT_LAYERS` (OAC, the social force pedestrian). The
+    layer names record the checkpoints (``"policy:<path>"``).
 
     Raises:
         ValueError: for unknown keys, no policy at all, both a vehicle policy and a
@@ -340,10 +341,12 @@ def policy_layers(params: Params, spec: Mapping[str, str], predictor: str) -> La
         raise ValueError(
             f"learned condition: vehicle = {spec['vehicle']!r} and a vehicle_policy; give one"
         )
-    controller = "learned" if vehicle_path else spec.get("vehicle", "oac")
+    controller = "learned" if vehicle_path else spec.get("vehicle", DEFAULT_LAYERS["vehicle"])
+    if not vehicle_path and takes_actions("vehicle", controller):
+        raise ValueError(f"learned condition: vehicle = {controller!r} takes RL actions")
     layers = build_layers(
         params,
-        pedestrian="learned" if pedestrian_path else "social_force",
+        pedestrian="learned" if pedestrian_path else DEFAULT_LAYERS["pedestrian"],
         vehicle=controller,
         predictor=predictor,
     )
@@ -351,8 +354,6 @@ def policy_layers(params: Params, spec: Mapping[str, str], predictor: str) -> La
     if vehicle_path:
         layers.vehicle = PolicyVehicle(params, load_policy(vehicle_path, "vehicle"))
         names["vehicle"] = f"policy:{vehicle_path}"
-    elif isinstance(layers.vehicle, ActionDriven):
-        raise ValueError(f"learned condition: vehicle = {controller!r} takes RL actions")
     if pedestrian_path:
         layers.pedestrian = PolicyPedestrian(params, load_policy(pedestrian_path, "pedestrian"))
         names["pedestrian"] = f"policy:{pedestrian_path}"

@@ -11,13 +11,15 @@ plugin's layers of that kind are dropped while every other plugin's stay.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import pluggy
 
 from vpi_marl import plugins
 from vpi_marl.hookspecs import HOOK_OF_KIND
+from vpi_marl.params import make_params
+from vpi_marl.protocols import ActionDriven
 
 LAYER_KINDS: tuple[str, ...] = tuple(HOOK_OF_KIND)
 
@@ -38,6 +40,8 @@ class _Collection:
     key: tuple[Any, ...]
     layers: dict[str, dict[str, LayerEntry]]
     failures: list[plugins.PluginFailure]
+    #: :func:`takes_actions` answers, per ``(kind, name)``, for this collection.
+    action_driven: dict[tuple[str, str], bool] = field(default_factory=dict)
 
 
 _collection: _Collection | None = None
@@ -131,3 +135,23 @@ def resolve(kind: str, name: str) -> LayerEntry:
 def names(kind: str) -> list[str]:
     """The registered names of ``kind``, sorted."""
     return sorted(layers()[kind])
+
+
+def takes_actions(kind: str, name: str) -> bool:
+    """Whether the layer of ``kind`` registered as ``name`` takes RL actions.
+
+    The layer is built once with the paper's parameters and tested against
+    :class:`~vpi_marl.protocols.ActionDriven`, the test
+    :meth:`vpi_marl.simulation.Layers.learned_roles` applies to built layers, so class
+    and function factories are judged alike. The answer is kept until the registered
+    plugins change.
+
+    Raises:
+        ValueError: for an unknown kind or name.
+        Exception: whatever the layer's factory raises.
+    """
+    entry = resolve(kind, name)
+    answers = _collect_if_changed().action_driven
+    if (kind, name) not in answers:
+        answers[kind, name] = isinstance(entry.factory(make_params("paper")), ActionDriven)
+    return answers[kind, name]

@@ -29,7 +29,7 @@ import numpy as np
 from vpi_marl import __version__
 from vpi_marl.experiments import store
 from vpi_marl.params import Params, make_params
-from vpi_marl.registry import resolve
+from vpi_marl.registry import resolve, takes_actions
 from vpi_marl.simulation import Simulation, build_layers, sample_scenario
 
 BACKENDS = ("process", "ray")
@@ -82,8 +82,7 @@ class ExperimentConfig:
         if self.seed < 0:
             raise ValueError(f"seed = {self.seed!r}: must be >= 0")
         for controller in self.controllers:
-            layer = resolve("vehicle", controller).factory
-            if hasattr(layer, "set_action"):
+            if takes_actions("vehicle", controller):
                 raise ValueError(
                     f"controllers: {controller!r} takes RL actions; the experiment needs "
                     "built-in controllers"
