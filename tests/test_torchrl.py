@@ -233,3 +233,72 @@ def test_invalid_policy_entries_are_refused_with_the_reason():
             policies.Policy.from_dict(role, {**good, **change})
     with pytest.raises(ValueError, match="missing key 'layers'"):
         policies.Policy.from_dict("vehicle", {k: v for k, v in good.items() if k != "layers"})
+
+
+def _zero_vehicle_checkpoint(path, **env):
+    entry = {
+        "observation_size": 11,
+        "action_size": 1,
+        "obs_loc": np.zeros(11),
+        "obs_scale": np.ones(11),
+        "activation": "tanh",
+        "layers": [{"weight": np.zeros((2, 11)), "bias": np.zeros(2)}],
+        "action_low": [-7.0],
+        "action_high": [7.0],
+    }
+    env = {"preset": "paper", "pedestrian": "social_force", "vehicle": "learned", **env}
+    return policies.save_checkpoint(path, {"vehicle": entry}, env=env)
+
+
+def test_evaluate_applies_the_training_overrides_but_not_its_grid(tmp_path, recwarn):
+    trained = {"time_limit": 1.5, "d_safe": 2.5}
+    grid = {"d_front_grid": [11.5], "speed_grid": [4.0]}
+    path = _zero_vehicle_checkpoint(tmp_path / "v.pt", **trained, **grid)
+    argv = ["evaluate", "--vehicle-policy", str(path), "--episodes", "1", "--speeds", "10"]
+    argv += ["--controllers", "vkc", "--workers", "1", "--out", str(tmp_path / "run")]
+    assert main(argv) == 0
+    assert not [w for w in recwarn if "trained" in str(w.message)]
+    connection = store.connect(tmp_path / "run")
+    try:
+        config = store.load_config(connection)
+        rows = list(store.read_rows(connection))
+    finally:
+        connection.close()
+    assert config["overrides"] == trained
+    assert config["d_fronts"] == list(make_params("paper").d_front_grid)
+    assert {row["speed"] for row in rows} == {10.0}
+    assert max(row["steps"] for row in rows) <= 15  # time_limit = 1.5 s
+
+
+def test_evaluate_set_replaces_a_training_override_with_a_warning(tmp_path):
+    path = _zero_vehicle_checkpoint(tmp_path / "v.pt", time_limit=1.5)
+    argv = ["evaluate", "--vehicle-policy", str(path), "--episodes", "1", "--speeds", "10"]
+    argv += ["--d-front", "21.5", "--controllers", "vkc", "--workers", "1"]
+    argv += ["--out", str(tmp_path / "run"), "--set", "time_limit=1.0", "--set", "d_safe=2.5"]
+    with pytest.warns(RuntimeWarning, match=r"--set time_limit=1.0 replaces time_limit = 1.5"):
+        assert main(argv) == 0
+    connection = store.connect(tmp_path / "run")
+    try:
+        assert store.load_config(connection)["overrides"] == {"time_limit": 1.0, "d_safe": 2.5}
+    finally:
+        connection.close()
+
+
+def test_evaluate_refuses_checkpoints_trained_with_different_values(tmp_path, capsys):
+    vehicle = _zero_vehicle_checkpoint(tmp_path / "v.pt", time_limit=1.5)
+    pedestrian = tmp_path / "p.pt"
+    entry = {
+        "observation_size": 10,
+        "action_size": 2,
+        "obs_loc": np.zeros(10),
+        "obs_scale": np.ones(10),
+        "activation": "tanh",
+        "layers": [{"weight": np.zeros((4, 10)), "bias": np.zeros(4)}],
+        "action_low": [-2.0, -2.0],
+        "action_high": [2.0, 2.0],
+    }
+    policies.save_checkpoint(pedestrian, {"pedestrian": entry}, env={"time_limit": 2.0})
+    argv = ["evaluate", "--vehicle-policy", str(vehicle), "--pedestrian-policy", str(pedestrian)]
+    assert main([*argv, "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert "with time_limit = 2.0; choose one with --set time_limit=VALUE" in err
