@@ -108,9 +108,7 @@ def mpc_steps(preset: str, episodes: int) -> tuple[list[float], list[tuple[Any, 
         controller.command = timed  # before the simulation binds it
         sim = Simulation(params, layers)
         sim.reset(scenario)
-        for _ in range(params.n_steps):
-            if sim.step():
-                break
+        sim.run()
     return times, states
 
 

@@ -36,9 +36,7 @@ def tracks(preset: str, episodes: int) -> list[np.ndarray]:
     for scenario in scenarios(params, episodes, seed=1):
         sim = Simulation(params, build_layers(params, vehicle="mpc"))
         sim.reset(scenario)
-        for _ in range(params.n_steps):
-            if sim.step():
-                break
+        sim.run()
         out.append(sim.track.history[: sim.track.length].copy())
     return out
 
@@ -78,9 +76,7 @@ def mpc_episode_ms(name: str, preset: str, episodes: int) -> tuple[float, float]
         layers.predictor.predict = timed  # type: ignore[method-assign]
         sim = Simulation(params, layers)
         sim.reset(scenario)
-        for _ in range(params.n_steps):
-            if sim.step():
-                break
+        sim.run()
     return (time.perf_counter() - start) / episodes * 1e3, spent[0] / episodes * 1e3
 
 

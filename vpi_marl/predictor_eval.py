@@ -74,9 +74,7 @@ def _simulate(params: Params, scenario: Scenario, predictor: str) -> Simulation:
     layers = build_layers(params, pedestrian="social_force", vehicle="mpc", predictor=predictor)
     sim = Simulation(params, layers)
     sim.reset(scenario)
-    for _ in range(params.n_steps):
-        if sim.step():
-            break
+    sim.run()
     return sim
 
 

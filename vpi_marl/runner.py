@@ -104,10 +104,5 @@ def run_episode(
     sim.reset(sample_scenario(resolved, np.random.default_rng(seed), options))
     if on_step is not None:
         on_step(sim)
-    for _ in range(resolved.n_steps):
-        collided = sim.step()
-        if on_step is not None:
-            on_step(sim)
-        if collided:
-            break
+    sim.run(on_step)
     return EpisodeResult(sim.metrics(), sim.trajectory if record else None)

@@ -11,6 +11,7 @@ R_p) ends the episode before anything moves; otherwise both motion layers advanc
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -417,6 +418,33 @@ class Simulation:
             stats.min_vehicle_speed = w.veh_v
         if self.record:
             self._record(t_row, state, u, gap)
+        return False
+
+    def run(self, on_step: Callable[[Simulation], None] | None = None) -> bool:
+        """Step to the end of the episode: the time limit or a collision.
+
+        The episode ends ``n_steps`` steps after :meth:`reset` (counted by ``world.k``)
+        or at the step that detects a collision. ``on_step`` is called with the
+        simulation after every step, the one that detects a collision included; it must
+        not change the simulation. Without it the loop is the bare :meth:`step` loop.
+
+        Returns:
+            Whether the episode ended in a collision (:attr:`collided`).
+        """
+        if self.collided:
+            return True
+        step = self.step
+        steps = range(self.params.n_steps - self.world.k)
+        if on_step is None:
+            for _ in steps:
+                if step():
+                    return True
+            return False
+        for _ in steps:
+            collided = step()
+            on_step(self)
+            if collided:
+                return True
         return False
 
     def _record(self, t: float, state: str, u: float, gap: float) -> None:

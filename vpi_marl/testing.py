@@ -447,9 +447,7 @@ def _tracks(params: Params, scenarios: list[Scenario]) -> list[np.ndarray]:
     for scenario in scenarios:
         sim = Simulation(params, build_layers(params))
         sim.reset(scenario)
-        for _ in range(params.n_steps):
-            if sim.step():
-                break
+        sim.run()
         tracks.append(sim.track.history[: sim.track.length].copy())
     return tracks
 

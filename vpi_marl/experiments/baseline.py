@@ -213,9 +213,7 @@ def run_episode_task(config: ExperimentConfig, params: Params, task: Task) -> di
         row["ped_desired_speed"] = scenario.ped_desired_speed
         sim = _simulation(config, params, controller)
         sim.reset(scenario)
-        for _ in range(params.n_steps):
-            if sim.step():
-                break
+        sim.run()
         metrics = sim.metrics()
     except (Exception, SystemExit) as error:  # recorded, and the run goes on
         row["error"] = f"{type(error).__name__}: {error}"

@@ -30,9 +30,7 @@ BRAKING = -1.0
 def _run(params: Params, scenario: Scenario, predictor: str) -> Simulation:
     sim = Simulation(params, build_layers(params, vehicle="mpc", predictor=predictor), record=True)
     sim.reset(scenario)
-    for _ in range(params.n_steps):
-        if sim.step():
-            break
+    sim.run()
     return sim
 
 

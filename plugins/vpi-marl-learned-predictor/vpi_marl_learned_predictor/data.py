@@ -51,9 +51,7 @@ def simulate_tracks(episodes: int, rng: np.random.Generator) -> list[np.ndarray]
             for scenario in scenarios(params, episodes, seed):
                 sim = Simulation(params, build_layers(params, vehicle=vehicle))
                 sim.reset(scenario)
-                for _ in range(params.n_steps):
-                    if sim.step():
-                        break
+                sim.run()
                 tracks.append(sim.track.history[: sim.track.length].copy())
     return tracks
 
