@@ -40,6 +40,8 @@ from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 from ray.tune.registry import register_env
 
 from vpi_marl import crossing_v0
+from vpi_marl.cli import add_set_flag
+from vpi_marl.params import PRESETS
 
 ENV_NAME = "vpi_marl_crossing_v0"
 
@@ -69,9 +71,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """The command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     env = parser.add_argument_group("environment")
-    env.add_argument("--preset", default="paper", help="'paper' or 'reference'")
+    env.add_argument("--preset", default="paper", choices=list(PRESETS))
     env.add_argument("--pedestrian", default="learned", help="pedestrian layer (learned)")
     env.add_argument("--vehicle", default="learned", help="vehicle layer (learned)")
+    add_set_flag(env)
     scale = parser.add_argument_group("scale")
     scale.add_argument("--address", default=None, help="Ray cluster address ('auto')")
     scale.add_argument("--num-env-runners", type=non_negative, default=0)
@@ -86,25 +89,35 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     train = parser.add_argument_group("training")
     train.add_argument("--iterations", type=positive, default=10)
-    train.add_argument("--train-batch-size", type=positive, default=4000, help="env steps")
-    train.add_argument("--minibatch-size", type=positive, default=500)
-    train.add_argument("--num-epochs", type=positive, default=10)
+    train.add_argument(
+        "--frames-per-batch",
+        type=positive,
+        default=4000,
+        help="env steps per training iteration (per learner with --num-learners > 1)",
+    )
+    train.add_argument("--minibatch-size", type=positive, default=500, help="env steps")
+    train.add_argument("--epochs", type=positive, default=10, help="PPO passes over each batch")
     train.add_argument("--lr", type=float, default=3e-4)
     train.add_argument("--gamma", type=float, default=0.99)
     train.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/rllib"))
     args = parser.parse_args(argv)
-    if args.minibatch_size > args.train_batch_size:
+    if args.minibatch_size > args.frames_per_batch:
         parser.error(
-            f"--minibatch-size {args.minibatch_size} exceeds --train-batch-size "
-            f"{args.train_batch_size}"
+            f"--minibatch-size {args.minibatch_size} exceeds --frames-per-batch "
+            f"{args.frames_per_batch}"
         )
     return args
 
 
 def build_config(args: argparse.Namespace) -> PPOConfig:
     """Multi-agent PPO, one module per learned role of the env."""
-    env_config = {"preset": args.preset, "pedestrian": args.pedestrian, "vehicle": args.vehicle}
+    env_config = {
+        "preset": args.preset,
+        "pedestrian": args.pedestrian,
+        "vehicle": args.vehicle,
+        **dict(args.set),
+    }
     roles = crossing_v0.parallel_env(**env_config).possible_agents  # validates the arguments
     return (
         PPOConfig()
@@ -124,9 +137,9 @@ def build_config(args: argparse.Namespace) -> PPOConfig:
             rl_module_spec=MultiRLModuleSpec(rl_module_specs={r: RLModuleSpec() for r in roles})
         )
         .training(
-            train_batch_size_per_learner=args.train_batch_size,
+            train_batch_size_per_learner=args.frames_per_batch,
             minibatch_size=args.minibatch_size,
-            num_epochs=args.num_epochs,
+            num_epochs=args.epochs,
             lr=args.lr,
             gamma=args.gamma,
         )

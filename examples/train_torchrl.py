@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 import time
@@ -52,28 +51,27 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from vpi_marl import crossing_v0
+from vpi_marl.cli import add_set_flag, floats_arg
+from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS, ROLES
+from vpi_marl.params import PRESETS
 from vpi_marl.policies import save_checkpoint
+from vpi_marl.simulation import DEFAULT_LAYERS
 
-ROLES = ("pedestrian", "vehicle")
-#: The episode metrics logged per iteration (crossing_v0's ``infos="episode"``).
-EPISODE_METRICS = (
-    "collided",
-    "mean_speed",
-    "min_distance",
-    "max_abs_accel",
-    "waiting_time",
-    "accepted_gap",
-)
+#: The episode metrics logged per iteration: crossing_v0's ``infos="episode"`` but the time.
+EPISODE_METRICS = tuple(key for key in EPISODE_INFO_KEYS if key != "t")
 
 
 # -- environment ---------------------------------------------------------------------------
 def env_kwargs(
     roles: Sequence[str], preset: str, vehicle_controller: str, overrides: dict[str, Any]
 ) -> dict[str, Any]:
-    """The ``crossing_v0.parallel_env`` arguments: the trained roles learned, the rest built-in."""
+    """The ``crossing_v0.parallel_env`` arguments: the trained roles learned, the rest built-in.
+
+    The pedestrian's built-in layer is :data:`vpi_marl.simulation.DEFAULT_LAYERS`'s.
+    """
     return {
         "preset": preset,
-        "pedestrian": "learned" if "pedestrian" in roles else "social_force",
+        "pedestrian": "learned" if "pedestrian" in roles else DEFAULT_LAYERS["pedestrian"],
         "vehicle": "learned" if "vehicle" in roles else vehicle_controller,
         **overrides,
     }
@@ -273,7 +271,7 @@ def ppo_update(
     args: argparse.Namespace,
     generator: torch.Generator,
 ) -> dict[str, float]:
-    """GAE on the batch, then ``--epochs`` passes of minibatch clipped-PPO steps on every role."""
+    """GAE on the batch, then ``--epochs`` passes of clipped-PPO minibatch steps per role."""
     with torch.no_grad():
         for m in models:
             m.gae(data)
@@ -283,7 +281,7 @@ def ppo_update(
     steps = 0
     for _ in range(args.epochs):
         order = torch.randperm(flat.shape[0], generator=generator)
-        for index in order.split(args.minibatch):
+        for index in order.split(args.minibatch_size):
             batch = flat[index]
             total = torch.zeros(())
             for m in models:
@@ -358,21 +356,24 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--vehicle-controller",
-        default="oac",
+        default=DEFAULT_LAYERS["vehicle"],
         help="the vehicle's built-in layer when it is not trained",
     )
-    parser.add_argument("--preset", default="paper", choices=["paper", "reference"])
-    parser.add_argument("--d-fronts", help="sample d_front,0 from these [m] (default: the grid)")
-    parser.add_argument("--speeds", help="sample the vehicle speed from these [m/s]")
+    parser.add_argument("--preset", default="paper", choices=list(PRESETS))
     parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override a model parameter (JSON value)",
+        "--d-front",
+        type=floats_arg,
+        default=(),
+        help="sample d_front,0 from these [m], e.g. 11.5,21.5",
     )
+    parser.add_argument(
+        "--speeds", type=floats_arg, default=(), help="sample the vehicle speed from these [m/s]"
+    )
+    add_set_flag(parser)
     parser.add_argument("--frames", type=int, default=420_000, help="total env steps")
-    parser.add_argument("--frames-per-batch", type=int, default=6_000)
+    parser.add_argument(
+        "--frames-per-batch", type=int, default=6_000, help="env steps per training iteration"
+    )
     parser.add_argument("--envs", type=int, default=6, help="envs stepped in one batch")
     parser.add_argument(
         "--vectorise",
@@ -380,8 +381,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         default="serial",
         help="SerialEnv (one process) or ParallelEnv (one process per env)",
     )
-    parser.add_argument("--epochs", type=int, default=10)
-    parser.add_argument("--minibatch", type=int, default=500)
+    parser.add_argument("--epochs", type=int, default=10, help="PPO passes over each batch")
+    parser.add_argument("--minibatch-size", type=int, default=500, help="env steps")
     parser.add_argument("--lr", type=float, default=3e-4)
     parser.add_argument("--gamma", type=float, default=0.99)
     parser.add_argument("--lmbda", type=float, default=0.95)
@@ -396,7 +397,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="random-action frames that fix the observation normalisation",
     )
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
     parser.add_argument("--checkpoint-every", type=int, default=10, help="iterations")
     parser.add_argument("--out", default="results/train-vehicle")
     args = parser.parse_args(argv)
@@ -405,8 +406,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "frames_per_batch",
         "envs",
         "epochs",
-        "minibatch",
-        "threads",
+        "minibatch_size",
+        "torch_threads",
         "checkpoint_every",
         "warmup_frames",
     ):
@@ -421,26 +422,18 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def overrides_of(args: argparse.Namespace) -> dict[str, Any]:
-    """Parameter overrides from ``--set``, ``--d-fronts`` and ``--speeds``."""
-    out: dict[str, Any] = {}
-    for text in args.set:
-        name, sep, raw = text.partition("=")
-        if not sep or not name:
-            raise SystemExit(f"--set {text!r}: expected NAME=VALUE")
-        try:
-            out[name.strip()] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[name.strip()] = raw
-    for flag, name in (("d_fronts", "d_front_grid"), ("speeds", "speed_grid")):
-        text = getattr(args, flag)
-        if text:
-            out[name] = [float(v) for v in text.split(",") if v.strip()]
+    """Parameter overrides from ``--set``, ``--d-front`` and ``--speeds`` (the grid)."""
+    out: dict[str, Any] = dict(args.set)
+    for flag, name in (("d_front", "d_front_grid"), ("speeds", "speed_grid")):
+        values = getattr(args, flag)
+        if values:
+            out[name] = list(values)
     return out
 
 
 def train(args: argparse.Namespace) -> Path:
     """Train, writing the metrics, the learning curve and the checkpoints; returns ``final.pt``."""
-    torch.set_num_threads(args.threads)
+    torch.set_num_threads(args.torch_threads)
     torch.manual_seed(args.seed)
     roles = list(ROLES) if args.roles == "both" else [args.roles]
     kwargs = env_kwargs(roles, args.preset, args.vehicle_controller, overrides_of(args))

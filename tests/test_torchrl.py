@@ -36,7 +36,7 @@ T = _load_script()
 
 TINY = [
     "--frames", "200", "--frames-per-batch", "100", "--envs", "2", "--epochs", "1",
-    "--minibatch", "50", "--warmup-frames", "40", "--checkpoint-every", "1", "--hidden", "16",
+    "--minibatch-size", "50", "--warmup-frames", "40", "--checkpoint-every", "1", "--hidden", "16",
 ]  # fmt: skip
 
 
@@ -302,3 +302,25 @@ def test_evaluate_refuses_checkpoints_trained_with_different_values(tmp_path, ca
     assert main([*argv, "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert "with time_limit = 2.0; choose one with --set time_limit=VALUE" in err
+
+
+def test_command_line_overrides_become_env_parameters(capsys):
+    args = T.parse_args(["--d-front", "11.5,21.5", "--speeds", "4", "--set", "d_safe=2.5"])
+    assert T.overrides_of(args) == {
+        "d_safe": 2.5,
+        "d_front_grid": [11.5, 21.5],
+        "speed_grid": [4.0],
+    }
+    assert args.torch_threads == 1 and args.vehicle_controller == "oac"
+    kwargs = T.env_kwargs(["vehicle"], args.preset, args.vehicle_controller, T.overrides_of(args))
+    assert kwargs["pedestrian"] == "social_force" and kwargs["vehicle"] == "learned"
+    assert crossing_v0.parallel_env(**kwargs).params.d_front_grid == (11.5, 21.5)
+    for argv, message in (
+        (["--set", "d_safe"], "argument --set: override 'd_safe': expected NAME=VALUE"),
+        (["--d-front", "11.5,x"], "argument --d-front: '11.5,x': expected numbers"),
+        (["--preset", "table1"], "argument --preset: invalid choice"),
+        (["--minibatch-size", "0"], "--minibatch-size = 0: must be >= 1"),
+    ):
+        with pytest.raises(SystemExit):
+            T.parse_args(argv)
+        assert message in capsys.readouterr().err

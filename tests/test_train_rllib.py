@@ -30,8 +30,8 @@ def _run(*args, timeout=240):
 def test_one_iteration_writes_metrics_and_a_checkpoint(tmp_path):
     out = tmp_path / "run"
     result = _run(
-        "--iterations", "1", "--train-batch-size", "64", "--minibatch-size", "32",
-        "--num-epochs", "1", "--out", str(out),
+        "--iterations", "1", "--frames-per-batch", "64", "--minibatch-size", "32",
+        "--epochs", "1", "--set", "time_limit=5.0", "--out", str(out),
     )  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
     with open(out / "metrics.csv", newline="") as file:
@@ -52,4 +52,18 @@ def test_one_iteration_writes_metrics_and_a_checkpoint(tmp_path):
 def test_an_invalid_env_argument_fails_before_ray_starts():
     result = _run("--pedestrian", "social_force", "--vehicle", "mpc", timeout=60)
     assert result.returncode == 2 and "at least one role must be learned" in result.stderr
+    assert "Ray instance" not in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--set", "d_saf=1"], "argument --set: override 'd_saf=1': unknown parameter"),
+        (["--preset", "table1"], "argument --preset: invalid choice: 'table1'"),
+        (["--frames-per-batch", "16", "--minibatch-size", "32"], "exceeds --frames-per-batch"),
+    ],
+)
+def test_bad_flags_fail_before_ray_starts(args, message):
+    result = _run(*args, timeout=60)
+    assert result.returncode == 2 and message in result.stderr
     assert "Ray instance" not in result.stderr

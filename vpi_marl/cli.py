@@ -241,7 +241,12 @@ def cmd_predictors(args: argparse.Namespace) -> int:
     return 0
 
 
-def _floats(text: str) -> tuple[float, ...]:
+def floats_arg(text: str) -> tuple[float, ...]:
+    """An argparse ``type``: numbers separated by commas (``--d-front 11.5,21.5``).
+
+    Raises:
+        argparse.ArgumentTypeError: for text that is not numbers and commas.
+    """
     try:
         return tuple(float(part) for part in text.split(",") if part.strip())
     except ValueError as error:
@@ -449,8 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
     baseline = sub.add_parser("baseline", help="the paper's experiment: grid x controllers")
     baseline.add_argument("--preset", default="paper", choices=list(PRESETS))
     baseline.add_argument("--episodes", type=int, default=200, help="replicates per condition")
-    baseline.add_argument("--d-front", type=_floats, default=(), help="e.g. 11.5,21.5 [m]")
-    baseline.add_argument("--speeds", type=_floats, default=(), help="e.g. 2,10 [m/s]")
+    baseline.add_argument("--d-front", type=floats_arg, default=(), help="e.g. 11.5,21.5 [m]")
+    baseline.add_argument("--speeds", type=floats_arg, default=(), help="e.g. 2,10 [m/s]")
     baseline.add_argument("--controllers", default="vkc,oac,mpc")
     baseline.add_argument("--predictor", default="constant_velocity")
     baseline.add_argument("--workers", type=int, default=2)
@@ -489,13 +494,13 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=int, default=50, help="replicates per condition")
     evaluate.add_argument(
         "--d-front",
-        type=_floats,
+        type=floats_arg,
         default=(),
         help="e.g. 11.5,21.5 [m] (default: the preset's grid, not the training run's)",
     )
     evaluate.add_argument(
         "--speeds",
-        type=_floats,
+        type=floats_arg,
         default=(),
         help="e.g. 2,10 [m/s] (default: the preset's grid, not the training run's)",
     )
