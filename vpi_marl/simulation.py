@@ -11,6 +11,7 @@ R_p) ends the episode before anything moves; otherwise both motion layers advanc
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +35,16 @@ from vpi_marl.world import CROSSING_X, World
 
 #: Keys accepted in ``options`` by :func:`sample_scenario` (and ``env.reset``).
 OPTION_KEYS: tuple[str, ...] = ("d_front", "vehicle_speed", "gap_threshold", "ped_desired_speed")
+
+#: The paper's qualitative scenario (Sec. VI-A, Fig. 4) as ``options`` (see
+#: :func:`sample_scenario`): d_front,0 = 16.5 m, 10 m/s, tau_gap = 4.27 s, v0 = 1.59 m/s.
+#: ``Scenario(**QUALITATIVE_SCENARIO)`` is the same scenario as a :class:`Scenario`.
+QUALITATIVE_SCENARIO: dict[str, float] = {
+    "d_front": 16.5,
+    "vehicle_speed": 10.0,
+    "gap_threshold": 4.27,
+    "ped_desired_speed": 1.59,
+}
 
 #: Gaps are recorded capped at this value [s], as in the golden files.
 GAP_RECORD_CAP = 1e9
@@ -407,6 +418,33 @@ class Simulation:
             stats.min_vehicle_speed = w.veh_v
         if self.record:
             self._record(t_row, state, u, gap)
+        return False
+
+    def run(self, on_step: Callable[[Simulation], None] | None = None) -> bool:
+        """Step to the end of the episode: the time limit or a collision.
+
+        The episode ends ``n_steps`` steps after :meth:`reset` (counted by ``world.k``)
+        or at the step that detects a collision. ``on_step`` is called with the
+        simulation after every step, the one that detects a collision included; it must
+        not change the simulation. Without it the loop is the bare :meth:`step` loop.
+
+        Returns:
+            Whether the episode ended in a collision (:attr:`collided`).
+        """
+        if self.collided:
+            return True
+        step = self.step
+        steps = range(self.params.n_steps - self.world.k)
+        if on_step is None:
+            for _ in steps:
+                if step():
+                    return True
+            return False
+        for _ in steps:
+            collided = step()
+            on_step(self)
+            if collided:
+                return True
         return False
 
     def _record(self, t: float, state: str, u: float, gap: float) -> None:

@@ -29,7 +29,7 @@ import numpy as np
 from vpi_marl import __version__
 from vpi_marl.experiments import store
 from vpi_marl.params import Params, make_params
-from vpi_marl.registry import resolve
+from vpi_marl.registry import resolve, takes_actions
 from vpi_marl.simulation import Simulation, build_layers, sample_scenario
 
 BACKENDS = ("process", "ray")
@@ -82,8 +82,7 @@ class ExperimentConfig:
         if self.seed < 0:
             raise ValueError(f"seed = {self.seed!r}: must be >= 0")
         for controller in self.controllers:
-            layer = resolve("vehicle", controller).factory
-            if hasattr(layer, "set_action"):
+            if takes_actions("vehicle", controller):
                 raise ValueError(
                     f"controllers: {controller!r} takes RL actions; the experiment needs "
                     "built-in controllers"
@@ -214,9 +213,7 @@ def run_episode_task(config: ExperimentConfig, params: Params, task: Task) -> di
         row["ped_desired_speed"] = scenario.ped_desired_speed
         sim = _simulation(config, params, controller)
         sim.reset(scenario)
-        for _ in range(params.n_steps):
-            if sim.step():
-                break
+        sim.run()
         metrics = sim.metrics()
     except (Exception, SystemExit) as error:  # recorded, and the run goes on
         row["error"] = f"{type(error).__name__}: {error}"
