@@ -33,6 +33,8 @@ dev: $(VENV)/.dev-installed-$(DEV_EXTRAS)
 demo: install
 	$(BIN)/vpi-marl demo
 	$(BIN)/vpi-marl baseline --episodes 2 --out results/demo --resume
+	$(BIN)/vpi-marl episode --vehicle mpc --d-front 16.5 --speed 10 --gap-threshold 4.27 \
+		--ped-speed 1.59 --video results/demo/qualitative-mpc.gif --plot results/demo/qualitative-mpc.png
 
 baseline: install
 	$(BIN)/vpi-marl baseline --preset paper --out results/baseline-paper --resume

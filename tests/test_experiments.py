@@ -80,8 +80,10 @@ def test_rerunning_needs_resume_and_the_same_configuration(tmp_path):
         run_experiment(SMALL, tmp_path)
     again = run_experiment(SMALL, tmp_path, resume=True)
     assert (again.ran, again.skipped) == (0, 24)
-    with pytest.raises(ValueError, match="different configuration"):
+    with pytest.raises(ValueError, match="different configuration") as error:
         run_experiment(ExperimentConfig(episodes=3, d_fronts=(11.5,)), tmp_path, resume=True)
+    assert "d_fronts: stored [11.5, 21.5], requested [11.5]" in str(error.value)
+    assert "episodes: stored 2, requested 3" in str(error.value)
 
 
 KILLED_RUN = """

@@ -308,8 +308,17 @@ def run_experiment(
                 f"{out} already holds {len(done)} episodes: pass resume=True (--resume) to "
                 "continue that run, or choose another output directory"
             )
-        if stored and stored != config.as_dict():
-            raise ValueError(f"{out} holds a different configuration: {stored}")
+        requested = config.as_dict()
+        if stored and stored != requested:
+            differences = "; ".join(
+                f"{key}: stored {stored.get(key)!r}, requested {requested.get(key)!r}"
+                for key in sorted(stored.keys() | requested.keys())
+                if stored.get(key) != requested.get(key)
+            )
+            raise ValueError(
+                f"{out} holds a different configuration ({differences}): "
+                "choose another output directory"
+            )
         store.save_config(connection, config.as_dict())
         total = config.episodes * len(config.d_fronts) * len(config.speeds)
         total *= len(config.conditions())
