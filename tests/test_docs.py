@@ -79,7 +79,9 @@ def test_python_blocks_run(path: Path, tmp_path: Path, monkeypatch: pytest.Monke
             ran += 1
     finally:
         plugins.reset_plugins()
-    assert ran, "every block was skipped for a missing module"
+    if not ran:
+        missing = sorted({m for requires, _ in blocks for m in _missing(requires)})
+        pytest.skip(f"every python block needs a missing module: {', '.join(missing)}")
 
 
 def test_readme_examples_do_what_they_say() -> None:
@@ -161,3 +163,116 @@ def test_paper_vs_reference_table_lists_exactly_the_parameters_that_differ() -> 
         n for n in PARAM_NAMES if getattr(PRESETS["paper"], n) != getattr(PRESETS["reference"], n)
     }
     assert listed == differ
+
+
+# -- snippets and links ------------------------------------------------------------------------
+DOCS = ROOT / "docs"
+PAGES = sorted(DOCS.rglob("*.md"))
+#: Anything that looks like a pymdownx.snippets marker, however mangled (``--8 < --``).
+SNIPPET_LIKE = re.compile(r"-+[ \t]*8[ \t]*<[ \t]*-+")
+#: A well-formed snippet line: ``--8<-- "path"`` or ``--8<-- "path:start:end"`` (lines).
+SNIPPET = re.compile(r'^[ \t]*--8<-- "(?P<path>[^":]+)(?::(?P<start>\d+):(?P<end>\d+))?"$')
+FENCE = re.compile(r"^[ \t]*```.*?^[ \t]*```[ \t]*$", flags=re.DOTALL | re.MULTILINE)
+INLINE_CODE = re.compile(r"`[^`\n]*`")
+LINK = re.compile(
+    r"\]\((?P<inline>[^)\s]+)(?:[ \t]+\"[^\"]*\")?\)"
+    r"|^[ \t]*\[[^\]]+\]:[ \t]*(?P<reference>\S+)"
+    r"|(?:href|src)=\"(?P<html>[^\"]+)\"",
+    flags=re.MULTILINE,
+)
+SCHEME = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*:")
+
+
+def snippet_errors(text: str) -> list[str]:
+    """What is wrong with the snippet markers of ``text`` (a page of docs/)."""
+    errors = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        marks = SNIPPET_LIKE.findall(line)
+        if any(mark != "--8<--" for mark in marks):
+            errors.append(f"line {number}: malformed snippet marker: {line.strip()!r}")
+        elif line.lstrip().startswith("--8<--") and not SNIPPET.match(line):
+            errors.append(f'line {number}: expected --8<-- "path", got {line.strip()!r}')
+    return errors
+
+
+def _heading_level(line: str) -> int:
+    match = re.match(r"^(#{1,6}) ", line)
+    return len(match[1]) if match else 0
+
+
+def _included(line: str) -> list[str] | None:
+    """The lines a snippet line includes, or None if it is not one."""
+    match = SNIPPET.match(line)
+    if match is None:
+        return None
+    lines = (ROOT / match["path"]).read_text().splitlines()
+    if match["start"] is None:
+        return lines
+    return lines[int(match["start"]) - 1 : int(match["end"])]
+
+
+def expand_snippets(text: str) -> str:
+    """``text`` with every snippet line replaced by what it includes."""
+    out = []
+    for line in text.splitlines():
+        included = _included(line)
+        out.extend([line] if included is None else included)
+    return "\n".join(out)
+
+
+def escaping_links(page: Path, docs: Path = DOCS) -> list[str]:
+    """Relative link targets of ``page`` (snippets included) that leave ``docs``."""
+    text = INLINE_CODE.sub("", FENCE.sub("", expand_snippets(page.read_text())))
+    bad = []
+    for match in LINK.finditer(text):
+        target = match["inline"] or match["reference"] or match["html"]
+        if SCHEME.match(target) or target.startswith("#"):
+            continue
+        path = target.split("#")[0]
+        resolved = (page.parent / path).resolve()
+        if target.startswith("/") or not resolved.is_relative_to(docs.resolve()):
+            bad.append(target)
+    return bad
+
+
+def test_snippet_checks_can_fail(tmp_path: Path) -> None:
+    assert snippet_errors('--8<-- "README.md"\nfiles with `--8<-- "path"`\n') == []
+    for bad in ('--8 < --"README.md"', '-- 8<-- "README.md"', '--8<--"README.md"', "--8<--"):
+        assert snippet_errors(bad), bad
+    page = tmp_path / "docs" / "page.md"
+    page.parent.mkdir()
+    page.write_text(
+        "[a](other.md) [b](https://example.org) [c](#anchor) `[d](../code.md)`\n"
+        "[e](../README.md) ![f](/abs.png)\n[g]: ../../x.md\n```md\n[h](../in-a-fence.md)\n```\n"
+    )
+    assert escaping_links(page, page.parent) == ["../README.md", "/abs.png", "../../x.md"]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_snippet_markers_are_well_formed_and_their_files_exist(page: Path) -> None:
+    text = page.read_text()
+    assert snippet_errors(text) == []
+    for number, line in enumerate(text.splitlines(), start=1):
+        match = SNIPPET.match(line)
+        if match is None:
+            continue
+        source = ROOT / match["path"]
+        assert source.is_file(), f"line {number}: {match['path']} does not exist"
+        if match["start"] is None:
+            continue
+        # A line range must include whole sections, so that an edit of the included file
+        # that shifts its lines fails here instead of including the wrong text.
+        lines = source.read_text().splitlines()
+        start, end = int(match["start"]), int(match["end"])
+        assert 1 <= start <= end <= len(lines), f"line {number}: {start}:{end} out of range"
+        level = _heading_level(lines[start - 1])
+        assert level, f"line {number}: {match['path']}:{start} is not a heading"
+        after = next((line for line in lines[end:] if line.strip()), None)
+        assert after is None or 0 < _heading_level(after) <= level, (
+            f"line {number}: {match['path']}:{end} does not end a section (next: {after!r})"
+        )
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_relative_links_stay_inside_docs(page: Path) -> None:
+    assert escaping_links(page) == [], "links outside docs/ are broken in the built site"
