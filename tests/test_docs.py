@@ -276,3 +276,10 @@ def test_snippet_markers_are_well_formed_and_their_files_exist(page: Path) -> No
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_relative_links_stay_inside_docs(page: Path) -> None:
     assert escaping_links(page) == [], "links outside docs/ are broken in the built site"
+
+
+def test_the_home_page_lists_every_page() -> None:
+    index = (DOCS / "index.md").read_text()
+    linked = set(re.findall(r"\]\(([\w-]+\.md)\)", index))
+    pages = {page.name for page in DOCS.glob("*.md")} - {"index.md"}
+    assert pages - linked == set()
