@@ -1,9 +1,10 @@
 """The documentation runs as written.
 
 Every fenced ``python`` block of README.md and docs/**/*.md is executed, the blocks of
-one file in order in one namespace (docs/contributing.md, "Code in the docs"). A block
-preceded by ``<!-- requires: mod1, mod2 -->`` is skipped when one of those modules
-cannot be imported. Illustrative code uses another fence language (``py``, ``text``).
+one file in order in one namespace, with the installed plugins' entry points loaded as
+in a user's session (docs/contributing.md, "Code in the docs"). A block preceded by
+``<!-- requires: mod1, mod2 -->`` is skipped when one of those modules cannot be
+imported. Illustrative Python uses the ``py`` fence.
 """
 
 from __future__ import annotations
@@ -64,6 +65,9 @@ def test_the_docs_have_python_blocks() -> None:
 def test_python_blocks_run(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     blocks = python_blocks(path.read_text())
     monkeypatch.chdir(tmp_path)  # files a block writes land in a temporary directory
+    # As a user runs them: the installed plugins are names like the built-in ones.
+    monkeypatch.setenv(plugins.DISABLE_AUTOLOAD_ENV, "0")
+    plugins.reset_plugins()
     namespace: dict = {"__name__": "__doc_example__"}
     ran = 0
     try:
