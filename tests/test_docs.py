@@ -287,3 +287,17 @@ def test_the_home_page_lists_every_page() -> None:
     linked = set(re.findall(r"\]\(([\w-]+\.md)\)", index))
     pages = {page.name for page in DOCS.glob("*.md")} - {"index.md"}
     assert pages - linked == set()
+
+
+#: The fence languages of docs/contributing.md's convention.
+FENCE_LANGUAGES = {"python", "py", "bash", "console", "text", "toml"}
+
+
+@pytest.mark.parametrize("path", DOC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_fences_follow_the_convention(path: Path) -> None:
+    openings = re.findall(r"^[ \t]*```(\S*)", FENCE.sub("", path.read_text()), re.M)
+    assert openings == [], f"unclosed fence: {openings}"
+    languages = set(
+        re.findall(r"^[ \t]*```(\S*).*?^[ \t]*```[ \t]*$", path.read_text(), re.M | re.S)
+    )
+    assert languages <= FENCE_LANGUAGES, languages - FENCE_LANGUAGES
