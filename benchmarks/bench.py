@@ -41,13 +41,12 @@ def median_of(repeats: int, run: Callable[[], float]) -> tuple[float, list[float
     return statistics.median(values), values
 
 
-def env_steps_per_second(steps: int) -> float:
-    """Parallel env steps per second, both roles learned, actions drawn beforehand."""
-    env = crossing_v0.parallel_env(preset="paper")
-    rng = np.random.default_rng(0)
-    ped = rng.uniform(-1.0, 2.5, size=(steps, 2)).astype(np.float32)
-    veh = rng.uniform(-3.0, 3.0, size=(steps, 1)).astype(np.float32)
-    actions = [{"pedestrian": ped[i], "vehicle": veh[i]} for i in range(steps)]
+def env_steps_per_second(steps: int, **env_kwargs) -> float:
+    """Parallel env steps per second (default: both roles learned), actions drawn beforehand."""
+    env = crossing_v0.parallel_env(**{"preset": "paper", **env_kwargs})
+    for agent in env.possible_agents:
+        env.action_space(agent).seed(0)
+    actions = [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(steps)]
     env.reset(seed=0)
     start = time.perf_counter()
     for action in actions:

@@ -20,24 +20,10 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
 
 import train_torchrl
+from bench import env_steps_per_second
 from torchrl.collectors import Collector
 
 from vpi_marl import crossing_v0
-
-
-def raw_env_steps_per_second(kwargs: dict, steps: int) -> float:
-    """PettingZoo parallel env steps/s, random actions drawn beforehand."""
-    env = crossing_v0.parallel_env(**kwargs)
-    for agent in env.possible_agents:
-        env.action_space(agent).seed(0)
-    actions = [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(steps)]
-    env.reset(seed=0)
-    start = time.perf_counter()
-    for action in actions:
-        env.step(action)
-        if not env.agents:
-            env.reset()
-    return steps / (time.perf_counter() - start)
 
 
 def wrapper_steps_per_second(kwargs: dict, steps: int, roles: list[str], infos: str) -> float:
@@ -65,17 +51,8 @@ def collector_frames_per_second(
     args = train_torchrl.parse_args([])
     probe = crossing_v0.parallel_env(**kwargs)
     warmup = env.rollout(50, break_when_any_done=False)
-    models = [
-        train_torchrl.build_role(
-            role,
-            probe.action_space(role),
-            train_torchrl.normalisation(warmup.get((role, "observation"))),
-            None,
-            [64, 64],
-            args,
-        )
-        for role in roles
-    ]
+    spaces = {role: probe.action_space(role) for role in roles}
+    models = train_torchrl.build_roles(roles, spaces, warmup, False, [64, 64], args)
     policy = train_torchrl.TensorDictSequential(*(m.actor for m in models))
     collector = Collector(
         env,
@@ -108,7 +85,7 @@ def main() -> int:
     torch.set_num_threads(1)
     roles = ["pedestrian", "vehicle"] if args.roles == "both" else [args.roles]
     kwargs = train_torchrl.env_kwargs(roles, "paper", "oac", {})
-    raw = raw_env_steps_per_second({**kwargs, "infos": args.infos}, 20_000)
+    raw = env_steps_per_second(20_000, **kwargs, infos=args.infos)
     print(f"roles {roles}, infos={args.infos!r}, torch threads 1")
     print(f"raw PettingZoo env                 {raw:10,.0f} steps/s")
     wrapped = wrapper_steps_per_second(kwargs, args.frames, roles, args.infos)

@@ -247,6 +247,29 @@ def build_role(
     return RoleModels(role, actor, actor_net, critic, gae, loss)
 
 
+def build_roles(
+    roles: Sequence[str],
+    spaces: dict[str, Any],
+    warmup: TensorDictBase,
+    centralised: bool,
+    hidden: Sequence[int],
+    args: argparse.Namespace,
+) -> list[RoleModels]:
+    """:func:`build_role` for every trained role, normalised by the ``warmup`` rollout."""
+    state_stats = normalisation(warmup.get("state")) if centralised else None
+    return [
+        build_role(
+            role,
+            spaces[role],
+            normalisation(warmup.get((role, "observation"))),
+            state_stats,
+            hidden,
+            args,
+        )
+        for role in roles
+    ]
+
+
 def policy_entry(models: RoleModels, action_space: Any) -> dict[str, Any]:
     """The role's deterministic actor as a :mod:`vpi_marl.policies` checkpoint entry."""
     normalise, mlp = models.actor_net[0], models.actor_net[1]
@@ -446,18 +469,7 @@ def train(args: argparse.Namespace) -> Path:
     try:
         warmup = env.rollout(max(1, args.warmup_frames // args.envs), break_when_any_done=False)
         hidden = [int(v) for v in args.hidden.split(",") if v.strip()]
-        state_stats = normalisation(warmup.get("state")) if centralised else None
-        models = [
-            build_role(
-                role,
-                spaces[role],
-                normalisation(warmup.get((role, "observation"))),
-                state_stats,
-                hidden,
-                args,
-            )
-            for role in roles
-        ]
+        models = build_roles(roles, spaces, warmup, centralised, hidden, args)
         policy = TensorDictSequential(*(m.actor for m in models))
         collector = Collector(
             env,

@@ -81,17 +81,9 @@ def test_checkpoint_reproduces_the_deterministic_torchrl_actor(tmp_path):
     env.close()
     args = T.parse_args([])
     probe = crossing_v0.parallel_env(**kwargs)
-    models = [
-        T.build_role(
-            role,
-            probe.action_space(role),
-            T.normalisation(data.get((role, "observation"))),
-            None,
-            [16, 16],
-            args,
-        )
-        for role in roles
-    ]
+    models = T.build_roles(
+        roles, {r: probe.action_space(r) for r in roles}, data, False, [16, 16], args
+    )
     with torch.no_grad():  # move away from the symmetric initial weights
         for m in models:
             for p in m.actor_net.parameters():
@@ -209,16 +201,7 @@ def test_evaluate_cli_errors(argv, message, tmp_path, capsys, trained_both):
 
 
 def test_invalid_policy_entries_are_refused_with_the_reason():
-    good = {
-        "observation_size": 11,
-        "action_size": 1,
-        "obs_loc": np.zeros(11),
-        "obs_scale": np.ones(11),
-        "activation": "tanh",
-        "layers": [{"weight": np.zeros((2, 11)), "bias": np.zeros(2)}],
-        "action_low": [-7.0],
-        "action_high": [7.0],
-    }
+    good = _zero_vehicle_entry()
     assert policies.Policy.from_dict("vehicle", good).act([0.0] * 11) == [0.0]
     cases = [
         ("cyclist", {}, "role 'cyclist'"),
@@ -235,8 +218,9 @@ def test_invalid_policy_entries_are_refused_with_the_reason():
         policies.Policy.from_dict("vehicle", {k: v for k, v in good.items() if k != "layers"})
 
 
-def _zero_vehicle_checkpoint(path, **env):
-    entry = {
+def _zero_vehicle_entry():
+    """A vehicle policy entry whose action is always 0."""
+    return {
         "observation_size": 11,
         "action_size": 1,
         "obs_loc": np.zeros(11),
@@ -246,8 +230,11 @@ def _zero_vehicle_checkpoint(path, **env):
         "action_low": [-7.0],
         "action_high": [7.0],
     }
+
+
+def _zero_vehicle_checkpoint(path, **env):
     env = {"preset": "paper", "pedestrian": "social_force", "vehicle": "learned", **env}
-    return policies.save_checkpoint(path, {"vehicle": entry}, env=env)
+    return policies.save_checkpoint(path, {"vehicle": _zero_vehicle_entry()}, env=env)
 
 
 def test_evaluate_applies_the_training_overrides_but_not_its_grid(tmp_path, recwarn):

@@ -9,13 +9,16 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from vpi_marl import registry
 from vpi_marl.params import PARAM_NAMES, PRESETS, describe_params, make_params, parse_override
 from vpi_marl.predictor_eval import evaluate_predictors
 from vpi_marl.runner import EpisodeResult, run_episode
 from vpi_marl.simulation import QUALITATIVE_SCENARIO, Simulation
+
+if TYPE_CHECKING:
+    from vpi_marl.experiments.baseline import ExperimentConfig
 
 #: Grid parameters of a checkpoint's env record that ``evaluate`` does not apply: the
 #: evaluation grid is the preset's unless ``--d-front`` / ``--speeds`` are given.
@@ -255,56 +258,68 @@ def floats_arg(text: str) -> tuple[float, ...]:
         ) from error
 
 
-def cmd_baseline(args: argparse.Namespace) -> int:
-    """Run (or resume) the paper's experiment, then write its report."""
+def _experiment_config(args: argparse.Namespace, **settings: Any) -> ExperimentConfig:
+    """The experiment the ``baseline`` / ``evaluate`` arguments ask for.
+
+    ``settings`` add to or replace the fields (``preset``, ``overrides``, ``learned``).
+    """
     from vpi_marl.experiments.baseline import ExperimentConfig
 
-    config = ExperimentConfig(
-        preset=args.preset,
-        episodes=args.episodes,
-        d_fronts=args.d_front,
-        speeds=args.speeds,
-        controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
-        predictor=args.predictor,
-        seed=args.seed,
-        overrides=dict(args.set),
-    )
+    fields: dict[str, Any] = {
+        "preset": args.preset,
+        "episodes": args.episodes,
+        "d_fronts": args.d_front,
+        "speeds": args.speeds,
+        "controllers": tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
+        "predictor": args.predictor,
+        "seed": args.seed,
+        "overrides": dict(args.set),
+    }
+    return ExperimentConfig(**{**fields, **settings})
+
+
+def cmd_baseline(args: argparse.Namespace) -> int:
+    """Run (or resume) the paper's experiment, then write its report."""
+    config = _experiment_config(args)
     return _run_and_report(config, args.out or f"results/baseline-{args.preset}", args)
 
 
-def cmd_evaluate(args: argparse.Namespace) -> int:
-    """The baseline experiment with a learned condition next to the built-in controllers."""
-    from vpi_marl.experiments import store
-    from vpi_marl.experiments.baseline import ExperimentConfig
-    from vpi_marl.experiments.report import overall_summary
+def _trained_settings(
+    args: argparse.Namespace,
+) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
+    """The preset, learned-condition spec and parameter overrides of the checkpoints.
+
+    The overrides are the ones the policies were trained with, then the user's ``--set``
+    (a warning when it replaces a trained value). Raises ValueError when two checkpoints
+    were trained with different values of one parameter.
+    """
     from vpi_marl.policies import load_checkpoint
 
-    if not args.vehicle_policy and not args.pedestrian_policy:
-        raise ValueError("evaluate: give --vehicle-policy and/or --pedestrian-policy")
-    spec = {}
+    spec: dict[str, Any] = {}
     preset = args.preset
     trained_overrides: dict[str, tuple[Any, str]] = {}  # name -> (value, checkpoint)
     for role, path in (("vehicle", args.vehicle_policy), ("pedestrian", args.pedestrian_policy)):
-        if path:
-            checkpoint = load_checkpoint(path)
-            checkpoint.policy(role)
-            spec[f"{role}_policy"] = path
-            trained = checkpoint.env.get("preset")
-            if preset is None:
-                preset = trained
-            elif trained is not None and trained != preset:
-                warnings.warn(
-                    f"{path} was trained on preset {trained!r}, evaluated on {preset!r}",
-                    RuntimeWarning,
-                    stacklevel=1,
+        if not path:
+            continue
+        checkpoint = load_checkpoint(path)
+        checkpoint.policy(role)
+        spec[f"{role}_policy"] = path
+        trained = checkpoint.env.get("preset")
+        if preset is None:
+            preset = trained
+        elif trained is not None and trained != preset:
+            warnings.warn(
+                f"{path} was trained on preset {trained!r}, evaluated on {preset!r}",
+                RuntimeWarning,
+                stacklevel=1,
+            )
+        for name, value in checkpoint_overrides(checkpoint.env).items():
+            first = trained_overrides.setdefault(name, (value, path))
+            if first[0] != value:
+                raise ValueError(
+                    f"evaluate: {first[1]} was trained with {name} = {first[0]!r}, {path} "
+                    f"with {name} = {value!r}; choose one with --set {name}=VALUE"
                 )
-            for name, value in checkpoint_overrides(checkpoint.env).items():
-                first = trained_overrides.setdefault(name, (value, path))
-                if first[0] != value:
-                    raise ValueError(
-                        f"evaluate: {first[1]} was trained with {name} = {first[0]!r}, {path} "
-                        f"with {name} = {value!r}; choose one with --set {name}=VALUE"
-                    )
     overrides = {name: value for name, (value, _) in trained_overrides.items()}
     for name, value in args.set:
         if name in trained_overrides and trained_overrides[name][0] != value:
@@ -316,20 +331,23 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 stacklevel=1,
             )
         overrides[name] = value
+    return preset, spec, overrides
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """The baseline experiment with a learned condition next to the built-in controllers."""
+    from vpi_marl.experiments import store
+    from vpi_marl.experiments.report import overall_summary
+
+    if not args.vehicle_policy and not args.pedestrian_policy:
+        raise ValueError("evaluate: give --vehicle-policy and/or --pedestrian-policy")
     if args.vehicle and args.vehicle_policy:
         raise ValueError("evaluate: --vehicle names the controller when there is no vehicle policy")
+    preset, spec, overrides = _trained_settings(args)
     if args.vehicle:
         spec["vehicle"] = args.vehicle
-    config = ExperimentConfig(
-        preset=preset or "paper",
-        episodes=args.episodes,
-        d_fronts=args.d_front,
-        speeds=args.speeds,
-        controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
-        predictor=args.predictor,
-        seed=args.seed,
-        overrides=overrides,
-        learned={args.name: spec},
+    config = _experiment_config(
+        args, preset=preset or "paper", overrides=overrides, learned={args.name: spec}
     )
     status = _run_and_report(config, args.out, args)
     connection = store.connect(args.out)

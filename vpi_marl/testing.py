@@ -571,6 +571,15 @@ def _gap_estimator_directly(subject: _Subject, params: Params) -> None:
         )
 
 
+def _closed_loop_check(
+    kind: str, layer: LayerLike, params: Params | str, episodes: int, seed: int
+) -> None:
+    """The whole check of a layer kind that has no direct checks: the closed loop."""
+    _check_count(episodes)
+    resolved = _params(params)
+    _closed_loop(_subject(kind, layer, resolved), resolved, episodes, seed)
+
+
 # -- public checks -----------------------------------------------------------------------------
 def check_predictor(
     predictor: LayerLike, params: Params | str = "paper", *, episodes: int = 3, seed: int = 0
@@ -632,9 +641,7 @@ def check_pedestrian_model(
         AssertionError: naming the model and what failed.
         ValueError: for an unknown name or an invalid ``episodes``.
     """
-    _check_count(episodes)
-    resolved = _params(params)
-    _closed_loop(_subject("pedestrian", model, resolved), resolved, episodes, seed)
+    _closed_loop_check("pedestrian", model, params, episodes, seed)
 
 
 def check_vehicle_controller(
@@ -650,9 +657,7 @@ def check_vehicle_controller(
         AssertionError: naming the controller and what failed.
         ValueError: for an unknown name or an invalid ``episodes``.
     """
-    _check_count(episodes)
-    resolved = _params(params)
-    _closed_loop(_subject("vehicle", controller, resolved), resolved, episodes, seed)
+    _closed_loop_check("vehicle", controller, params, episodes, seed)
 
 
 def check_pedestrian_dynamics(
@@ -669,9 +674,7 @@ def check_pedestrian_dynamics(
         AssertionError: naming the layer and what failed.
         ValueError: for an unknown name or an invalid ``episodes``.
     """
-    _check_count(episodes)
-    resolved = _params(params)
-    _closed_loop(_subject("pedestrian_dynamics", dynamics, resolved), resolved, episodes, seed)
+    _closed_loop_check("pedestrian_dynamics", dynamics, params, episodes, seed)
 
 
 def check_vehicle_dynamics(
@@ -690,9 +693,7 @@ def check_vehicle_dynamics(
         AssertionError: naming the layer and what failed.
         ValueError: for an unknown name or an invalid ``episodes``.
     """
-    _check_count(episodes)
-    resolved = _params(params)
-    _closed_loop(_subject("vehicle_dynamics", dynamics, resolved), resolved, episodes, seed)
+    _closed_loop_check("vehicle_dynamics", dynamics, params, episodes, seed)
 
 
 #: The check of each layer kind.
