@@ -6,18 +6,27 @@ plugins.
 """
 
 from vpi_marl.hookspecs import hookimpl
+from vpi_marl.kinds import KINDS, LayerKind
 from vpi_marl.params import PRESETS, Params, make_params
+from vpi_marl.percepts import PedestrianPercept, VehicleEstimate, VehiclePercept
+from vpi_marl.phases import Phase
 from vpi_marl.protocols import (
+    ActionDriven,
+    EpisodeReporter,
     GapEstimator,
     PedestrianDynamics,
     PedestrianModel,
+    PredictionFeed,
     Predictor,
+    Stochastic,
     VehicleController,
     VehicleDynamics,
 )
 from vpi_marl.runner import EpisodeResult, run_episode
+from vpi_marl.settings import REQUIRED, Settings, setting
+from vpi_marl.specs import LayerSpec
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: The environment's id in PettingZoo's registry: ``pettingzoo.make("parallel", ENV_ID)``.
 ENV_ID = "vpi_marl/crossing_v0"
@@ -57,19 +66,33 @@ _register_with_gymnasium()
 
 __all__ = [
     "ENV_ID",
+    "KINDS",
     "PEDESTRIAN_ENV_ID",
     "PRESETS",
+    "REQUIRED",
     "VEHICLE_ENV_ID",
+    "ActionDriven",
+    "EpisodeReporter",
     "EpisodeResult",
     "GapEstimator",
+    "LayerKind",
+    "LayerSpec",
     "Params",
     "PedestrianDynamics",
     "PedestrianModel",
+    "PedestrianPercept",
+    "Phase",
+    "PredictionFeed",
     "Predictor",
+    "Settings",
+    "Stochastic",
     "VehicleController",
     "VehicleDynamics",
+    "VehicleEstimate",
+    "VehiclePercept",
     "__version__",
     "hookimpl",
     "make_params",
     "run_episode",
+    "setting",
 ]

@@ -3,15 +3,16 @@
 The IV 2020 multi-state social force framework. The pedestrian walks from the sidewalk
 to a waiting area, judges the gap to the approaching vehicle and crosses a two-lane road;
 the vehicle drives in the near lane and controls its longitudinal speed. Each role is a
-stack of perception, interaction and motion layers chosen by registered name. The roles
-whose interaction layer takes actions (``"learned"``) are the agents; a role with a
-built-in interaction layer (``social_force``; ``vkc``, ``oac``, ``mpc``) is simulated
-inside the environment.
+stack of perception, interaction and motion layers, each chosen by a layer spec: a
+registered name or ``{"type": name, **settings}``. A role is an agent when any of its
+layers takes actions (``"learned"``, registered for every kind); a role whose layers all
+are built-in (``social_force``; ``vkc``, ``oac``, ``mpc``) is simulated inside the
+environment. The defaults learn both interaction layers.
 
 ==================  ===================================================================
 Import              ``from vpi_marl import crossing_v0``
-Agents              ``["pedestrian", "vehicle"]`` (those whose layer is learned)
-Action shape        pedestrian ``(2,)``, vehicle ``(1,)``
+Agents              ``["pedestrian", "vehicle"]`` (the roles with a learned layer)
+Action shape        pedestrian ``(2,)``, vehicle ``(1,)`` (defaults; see Actions)
 Action values       pedestrian ``[-v_p,max, v_p,max]``, vehicle ``[u_min, u_max]``
 Observation shape   pedestrian ``(10,)``, vehicle ``(11,)``
 Parallel API        yes (``env()`` is the AEC version via ``parallel_to_aec``)
@@ -21,21 +22,42 @@ Coordinates: x along the road (the vehicle drives toward +x; the crossing line i
 y across it (the road is ``0 <= y <= num_lanes * lane_width``, the vehicle's lane is
 ``0 <= y <= lane_width``, the pedestrian starts at y = ``ped_start_y`` < 0).
 
-Actions (float32 Box). Finite out-of-range actions are clipped to the space; NaN,
-infinite, non-numeric or wrongly shaped actions raise ``ValueError`` (a scalar is
-accepted for the vehicle's ``(1,)`` space).
+Actions (float32). The action of an agent is the output of its learned layer, one
+``Box`` per layer; an agent that learns several layers (``vehicle="learned",
+predictor="learned"``) takes a ``Dict`` keyed by kind, each entry that layer's ``Box``.
+Finite out-of-range values are clipped to the space; NaN, infinite, non-numeric or
+wrongly shaped actions, and a ``Dict`` action missing a kind, raise ``ValueError``
+naming the agent and its space (a scalar is accepted for a ``(1,)`` space).
 
-=========  =====  ====================================================  ==========
-agent      index  meaning                                               unit
-=========  =====  ====================================================  ==========
-pedestrian 0, 1   desired velocity [vx, vy]; the motion layer follows   m/s
-                  it with the force k_des (v_cmd - v) under the speed
-                  and acceleration limits
-vehicle    0      acceleration command u; the motion layer applies the  m/s^2
-                  rate limit, [u_min, u_max] and the speed bounds
-=========  =====  ====================================================  ==========
+======================  ===========  ========================================  ===========
+layer (kind = learned)  shape        meaning                                   unit
+======================  ===========  ========================================  ===========
+pedestrian              (2,)         desired velocity [vx, vy] in +-v_p,max;   m/s
+                                     followed with the force k_des (v_cmd - v)
+                                     under the speed and acceleration limits
+gap_estimator           (1,)         the time gap t_gap the pedestrian         s
+                                     perceives, in [-100, 100]
+pedestrian_dynamics     (2,)         the pedestrian's acceleration [ax, ay] in  m/s^2
+                                     +-a_p,max, under point_mass's limits (the
+                                     interaction layer's force is not used)
+vehicle                 (1,)         acceleration command u in [u_min, u_max];  m/s^2
+                                     the motion layer applies the rate limit,
+                                     [u_min, u_max] and the speed bounds
+predictor               (N, 4)       the predicted pedestrian states 1..N      m, m/s
+                                     steps ahead (N = prediction_steps): x, y
+                                     relative to the observed position now
+                                     (row n within +-v_p,max n dt), vx, vy in
+                                     +-v_p,max
+vehicle_dynamics        (1,)         the applied command u in [u_min, u_max],  m/s^2
+                                     through the actuator limits (the
+                                     controller's command is not used)
+======================  ===========  ========================================  ===========
 
-Pedestrian observation (float32 Box):
+An action-driven perception layer's output in a step is that step's action (it is asked
+again after the actions are handed over).
+
+Pedestrian observation (float32 Box), from the pedestrian's percept (its gap
+estimator's view of the vehicle):
 
 =====  ========================================================  ======  ===============
 index  meaning                                                   unit    bounds
@@ -50,7 +72,8 @@ index  meaning                                                   unit    bounds
 9      gap estimate t_gap (clipped; +100 when stopped)           s       [-100, 100]
 =====  ========================================================  ======  ===============
 
-Vehicle observation (float32 Box):
+Vehicle observation (float32 Box), from the vehicle's percept (the observed pedestrian
+track and its predictor's output):
 
 =====  ========================================================  ======  ===============
 index  meaning                                                   unit    bounds
@@ -75,68 +98,104 @@ safety (a collision penalty and a proximity penalty within d_safe, shared), effi
 
 Episode end: all agents are terminated on a collision (the pedestrian's centre inside
 the vehicle rectangle inflated by R_p) or when both roles are done (the pedestrian in
-its ``finish`` phase and the vehicle's rear bumper past the pedestrian); all agents are
-truncated at ``time_limit`` (10 s). ``infos[agent]`` carries ``ped_state``, ``gap``,
-``collided``, ``distance`` and ``min_distance`` (centre to contour) [m], ``t`` [s],
-``ped_done``, ``vehicle_done``, ``vehicle_speed``, ``u``, ``gap_threshold``,
-``ped_desired_speed`` and whatever the simulated layers report about the episode so far
-(``mpc_infeasible_steps`` for the MPC).
-``infos="episode"`` replaces them by the episode's metrics so far, all floats
-(:data:`EPISODE_INFO_KEYS`: ``collided`` 0/1, ``min_distance`` [m], ``mean_speed`` [m/s],
-``max_abs_accel`` [m/s^2], ``waiting_time`` [s], ``accepted_gap`` [s], NaN until the
-pedestrian crosses, capped at 100, and ``t`` [s]), which TorchRL's PettingZoo wrapper
-turns into tensors (it cannot take the string ``ped_state``); ``infos="none"`` gives
-empty dicts, the cheapest.
+its finish phase and the vehicle's rear bumper past the pedestrian); all agents are
+truncated at ``time_limit`` (10 s).
 
-Arguments: ``preset`` ("paper" or "reference"), ``render_mode`` ("human",
-"rgb_array" or None), ``infos`` ("full", "episode" or "none"), the layer names
-``pedestrian`` ("learned", "social_force"), ``vehicle`` ("learned", "vkc", "oac",
-"mpc"), ``predictor`` ("constant_velocity", "kalman"),
-``gap_estimator`` ("time_gap"), ``pedestrian_dynamics`` ("point_mass"),
-``vehicle_dynamics`` ("longitudinal") or any registered third-party name, ``rewards``
-and any parameter of :class:`vpi_marl.params.Params` by name (``d_safe=2.5``).
-``reset(seed=..., options=...)`` accepts ``d_front`` [m], ``vehicle_speed`` [m/s],
-``gap_threshold`` [s] and ``ped_desired_speed`` [m/s]; anything not fixed is sampled as
-in the paper. Unknown option keys raise ``ValueError`` (``strict_options=False`` turns
-that into a warning, for tools that pass extra options).
+Infos (``infos=``), the same dict for every agent:
+
+* ``"step"`` (the default), numbers only (what TorchRL's PettingZoo wrapper and vector
+  wrappers need): ``ped_phase`` (the pedestrian's phase, :class:`vpi_marl.phases.Phase`,
+  an ``int``: 0 approach, 1 wait, 2 cross, 3 finish), ``gap`` [s] (``inf`` when the
+  vehicle is stopped), ``collided``, ``distance`` and ``min_distance`` (centre to
+  contour) [m], ``t`` [s], ``ped_done``, ``vehicle_done``, ``vehicle_speed`` [m/s],
+  ``u`` [m/s^2], ``gap_threshold`` [s], ``ped_desired_speed`` [m/s], and the numeric
+  entries the layers report about the episode so far (``mpc_infeasible_steps`` for the
+  MPC; NaN where a layer reports None, so the keys never change);
+* ``"full"``: the same with ``ped_state`` (the phase's name) and every entry the layers
+  report, text included;
+* ``"episode"``: the episode's metrics so far, all floats (:data:`EPISODE_INFO_KEYS`:
+  ``collided`` 0/1, ``min_distance`` [m], ``mean_speed`` [m/s], ``max_abs_accel``
+  [m/s^2], ``waiting_time`` [s], ``accepted_gap`` [s], NaN until the pedestrian
+  crosses, capped at 100, and ``t`` [s]);
+* ``"none"``: empty dicts, the cheapest.
+
+Arguments: ``preset`` ("paper" or "reference"), ``render_mode`` (None, "rgb_array",
+or "human" with the ``human`` extra), ``infos`` (above), ``rewards``,
+``strict_options``, a layer spec for any kind (:data:`vpi_marl.kinds.KINDS`):
+``pedestrian`` ("learned", "social_force", "policy"), ``vehicle`` ("learned", "vkc",
+"oac", "mpc", "policy"), ``gap_estimator`` ("time_gap", "learned"), ``predictor``
+("constant_velocity", "kalman", "learned"), ``pedestrian_dynamics`` ("point_mass",
+"learned"), ``vehicle_dynamics`` ("longitudinal", "learned"), or any registered
+third-party name, each also as ``{"type": name, **settings}`` (``predictor={"type":
+"kalman", "sigma_a": 0.5}``); and any parameter of :class:`vpi_marl.params.Params` by
+name (``d_safe=2.5``). ``reset(seed=..., options=...)`` accepts ``d_front`` [m],
+``vehicle_speed`` [m/s], ``gap_threshold`` [s] and ``ped_desired_speed`` [m/s];
+anything not fixed is sampled as in the paper. An unknown option key is ignored with a
+``UserWarning`` naming it and the valid keys; ``strict_options=True`` makes it a
+``ValueError``.
 
 Rendering: ``render_mode="rgb_array"`` makes ``render()`` return ``(H, W, 3)`` uint8
 frames (224 x 720 with the presets): the road, the vehicle's contour, the pedestrian,
 the waiting area, the destination, the predicted positions and a caption (time, speeds,
-state, gap); ``"human"`` shows them in a pygame window at 1 / dt frames per second. The
-same frames make the videos of ``vpi-marl episode --video`` (docs/visualisation.md).
+phase, gap); ``"human"`` shows them in a pygame window at 1 / dt frames per second. The
+``metadata["render_modes"]`` list "human" only where pygame is installed (the ``human``
+extra). The same frames make the videos of ``vpi-marl episode --video``
+(docs/visualisation.md).
 
 ``state()`` returns the global state for centralised critics (``state_space``): both
 agents' positions and speeds, the pedestrian's desired speed and gap threshold, the
 vehicle's desired speed and command, and the time.
 
-Version history: v0, the first release.
+Version history: v0, the first release. Since vpi_marl 0.2: layer specs and learned
+layers of every kind, numeric default infos (``infos="step"``), unknown reset options
+warned about rather than refused.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import numbers
 import warnings
 from typing import Any
 
 import gymnasium
 import numpy as np
+from gymnasium.error import DependencyNotInstalled
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from vpi_marl.layers.social_force import FINISH
+from vpi_marl.actions import AgentActions, checked
+from vpi_marl.kinds import ROLES
 from vpi_marl.observations import GAP_OBS_CAP, Observer
 from vpi_marl.params import PRESETS, make_params
-from vpi_marl.protocols import ActionDriven
+from vpi_marl.phases import Phase
 from vpi_marl.rendering import Renderer
 from vpi_marl.rewards import CrossingRewards, RewardFunction
-from vpi_marl.simulation import OPTION_KEYS, Simulation, build_layers, sample_scenario
+from vpi_marl.scenario import OPTION_KEYS, sample_scenario
+from vpi_marl.simulation import Simulation, build_layers
+from vpi_marl.specs import split_layer_kwargs
 
-PEDESTRIAN, VEHICLE = "pedestrian", "vehicle"
-ROLES: tuple[str, str] = (PEDESTRIAN, VEHICLE)
+PEDESTRIAN, VEHICLE = ROLES
 
 #: Allowed values of the ``infos`` argument.
-INFO_LEVELS = ("full", "episode", "none")
+INFO_LEVELS = ("step", "full", "episode", "none")
+#: The keys of ``infos="step"`` (the default), all numbers; the simulated layers'
+#: numeric episode metrics follow them.
+STEP_INFO_KEYS = (
+    "ped_phase",
+    "gap",
+    "collided",
+    "distance",
+    "min_distance",
+    "t",
+    "ped_done",
+    "vehicle_done",
+    "vehicle_speed",
+    "u",
+    "gap_threshold",
+    "ped_desired_speed",
+)
 #: The keys of ``infos="episode"``: the episode's metrics so far, as floats.
 EPISODE_INFO_KEYS = (
     "collided",
@@ -148,13 +207,38 @@ EPISODE_INFO_KEYS = (
     "t",
 )
 
+#: Whether ``render_mode="human"`` can be offered: it needs pygame (the ``human`` extra).
+HUMAN_RENDERING = importlib.util.find_spec("pygame") is not None
+
 metadata: dict[str, Any] = {
     "name": "crossing_v0",
-    "render_modes": ["human", "rgb_array"],
+    "render_modes": ["human", "rgb_array"] if HUMAN_RENDERING else ["rgb_array"],
     # The paper's dt; an instance's ``metadata["render_fps"]`` is its own 1 / dt.
     "render_fps": 1.0 / PRESETS["paper"].dt,
     "is_parallelizable": True,
 }
+
+#: The layers of a role that the env learns by default: both interaction layers.
+DEFAULT_ENV_LAYERS: dict[str, str] = {PEDESTRIAN: "learned", VEHICLE: "learned"}
+
+
+def check_render_mode(render_mode: str | None) -> None:
+    """Raise unless ``render_mode`` is None or one this installation can render.
+
+    Raises:
+        ValueError: for an unknown mode.
+        gymnasium.error.DependencyNotInstalled: for ``"human"`` without pygame.
+    """
+    if render_mode is None or render_mode in metadata["render_modes"]:
+        return
+    if render_mode == "human":
+        raise DependencyNotInstalled(
+            "render_mode = 'human' needs pygame: pip install 'vpi-marl[human]' "
+            f"(available here: None, {', '.join(map(repr, metadata['render_modes']))})"
+        )
+    raise ValueError(
+        f"render_mode = {render_mode!r}: expected None or one of {metadata['render_modes']}"
+    )
 
 
 def _box(low: list[float], high: list[float]) -> gymnasium.spaces.Box:
@@ -163,7 +247,11 @@ def _box(low: list[float], high: list[float]) -> gymnasium.spaces.Box:
     )
 
 
-class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real)
+
+
+class raw_env(ParallelEnv[str, np.ndarray, Any]):
     """The crossing environment; see the module docstring for the documentation card."""
 
     metadata = metadata
@@ -173,45 +261,30 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         preset: str = "paper",
         render_mode: str | None = None,
         *,
-        pedestrian: str = "learned",
-        vehicle: str = "learned",
-        predictor: str = "constant_velocity",
-        gap_estimator: str = "time_gap",
-        pedestrian_dynamics: str = "point_mass",
-        vehicle_dynamics: str = "longitudinal",
         rewards: RewardFunction | None = None,
-        strict_options: bool = True,
-        infos: str = "full",
-        **params: Any,
+        strict_options: bool = False,
+        infos: str = "step",
+        **kwargs: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode = {render_mode!r}: expected None or one of {metadata['render_modes']}"
-            )
+        check_render_mode(render_mode)
         if infos not in INFO_LEVELS:
             raise ValueError(f"infos = {infos!r}: expected one of {list(INFO_LEVELS)}")
         self.infos = infos
+        specs, params = split_layer_kwargs(kwargs)
         self.params = make_params(preset, **params)
         #: The class metadata, with this env's frame rate: one frame per step of dt.
         self.metadata = {**metadata, "render_fps": 1.0 / self.params.dt}
-        self.layers = build_layers(
-            self.params,
-            pedestrian=pedestrian,
-            vehicle=vehicle,
-            predictor=predictor,
-            gap_estimator=gap_estimator,
-            pedestrian_dynamics=pedestrian_dynamics,
-            vehicle_dynamics=vehicle_dynamics,
-        )
-        self._learned: dict[str, ActionDriven] = {
-            role: getattr(self.layers, role) for role in self.layers.learned_roles()
-        }
-        if not self._learned:
+        self.layers = build_layers(self.params, **{**DEFAULT_ENV_LAYERS, **specs})
+        learned = self.layers.learned()
+        if not learned:
+            chosen = ", ".join(f"{k} = {n!r}" for k, n in self.layers.names.items())
             raise ValueError(
-                f"pedestrian = {pedestrian!r} and vehicle = {vehicle!r}: at least one role "
-                "must be learned (for a plain simulation use vpi_marl.run_episode)"
+                f"no layer takes actions ({chosen}): at least one layer must be learned, "
+                "such as pedestrian='learned' (for a plain simulation use "
+                "vpi_marl.run_episode)"
             )
-        self.possible_agents = list(self._learned)
+        self._actions = {role: AgentActions(role, layers) for role, layers in learned.items()}
+        self.possible_agents = list(learned)
         self.agents: list[str] = []
         self.render_mode = render_mode
         self.rewards = rewards if rewards is not None else CrossingRewards()
@@ -221,21 +294,16 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         self._observation_spaces = {
             role: self._observation_space_of(role) for role in self.possible_agents
         }
-        self._action_spaces: dict[str, gymnasium.spaces.Box] = {
-            role: layer.action_space for role, layer in self._learned.items()
-        }
-        self._action_bounds = {
-            role: (space.low.tolist(), space.high.tolist())
-            for role, space in self._action_spaces.items()
-        }
+        self._action_spaces = {role: actions.space for role, actions in self._actions.items()}
+        self._single_actions = {role: actions.single for role, actions in self._actions.items()}
         self._state_space = self._global_state_space()
         # Constants of the per-step path, looked up once.
         p = self.params
-        self._front_overhang, self._rear_overhang = p.front_overhang, p.rear_overhang
-        self._ped_radius, self._ped_max_speed, self._dt = p.ped_radius, p.ped_max_speed, p.dt
+        self._front_overhang = p.front_overhang
+        self._ped_max_speed, self._dt = p.ped_max_speed, p.dt
         self._n_steps = p.n_steps
-        self._pedestrian_learned = PEDESTRIAN in self._learned
-        self._vehicle_learned = VEHICLE in self._learned
+        self._pedestrian_learned = PEDESTRIAN in learned
+        self._vehicle_learned = VEHICLE in learned
         self._observation_sizes = [
             (role, self._observation_spaces[role].shape[0]) for role in self.possible_agents
         ]
@@ -310,8 +378,11 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         """The observation space of ``agent`` (the same object every call)."""
         return self._observation_spaces[agent]
 
-    def action_space(self, agent: str) -> gymnasium.spaces.Box:
-        """The action space of ``agent`` (the same object every call)."""
+    def action_space(self, agent: str) -> gymnasium.spaces.Space[Any]:
+        """The action space of ``agent`` (the same object every call).
+
+        A ``Box``, or a ``Dict`` keyed by kind when the agent learns several layers.
+        """
         return self._action_spaces[agent]
 
     # -- episode -----------------------------------------------------------------------
@@ -321,21 +392,27 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         """Start an episode; ``options`` fixes any of the scenario's draws.
 
         The keys are d_front, vehicle_speed, gap_threshold and ped_desired_speed (see the
-        module docstring).
+        module docstring). An unknown key is ignored with a warning naming it and the
+        valid keys, or raises ``ValueError`` with ``strict_options=True``.
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        if options and not self.strict_options:
-            extra = sorted(set(options) - set(OPTION_KEYS))
-            if extra:
-                warnings.warn(f"ignoring unknown option(s) {extra}", stacklevel=2)
+        if options:
+            unknown = sorted(set(options) - set(OPTION_KEYS), key=str)
+            if unknown and not self.strict_options:
+                warnings.warn(
+                    f"reset(options=...): ignoring unknown option(s) {unknown}; valid "
+                    f"options: {list(OPTION_KEYS)} (strict_options=True makes this an error)",
+                    UserWarning,
+                    stacklevel=2,
+                )
                 options = {k: v for k, v in options.items() if k in OPTION_KEYS}
         scenario = sample_scenario(self.params, self._rng, options)
-        self.sim.reset(scenario)
+        self.sim.reset(scenario, self._rng)
         self.rewards.reset(self.sim)
         self.agents = list(self.possible_agents)
         self._started = True
-        info = self._info(self.layers.pedestrian.state, ped_done=False, vehicle_done=False)
+        info = self._info(*self.sim.status())
         if self.render_mode == "human":
             self.render()
         return self._observations(), self._infos_of(info, self.agents)
@@ -357,25 +434,27 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
         for agent in self.agents:
             if agent not in actions:
                 raise ValueError(f"no action for agent {agent!r}; expected {self.agents}")
-            self._learned[agent].set_action(self._checked(agent, actions[agent]))
+            single = self._single_actions[agent]
+            if single is None:
+                self._actions[agent].apply(actions[agent])
+            else:  # AgentActions.apply, without the call
+                set_action, box, bounds = single
+                set_action(checked(agent, box, bounds, actions[agent]))
         if len(actions) != len(self.agents):
             extra = sorted(set(actions) - set(self.agents))
             raise ValueError(f"actions for unknown agent(s) {extra}; agents: {self.agents}")
 
         sim = self.sim
         collided = sim.step()
-        world = sim.world
         r_ped, r_veh = self.rewards(sim)
-        ped_state = self.layers.pedestrian.state
-        ped_done = ped_state == FINISH
-        vehicle_done = world.veh_s - self._rear_overhang > world.ped_x + self._ped_radius
+        phase, ped_done, vehicle_done = sim.status()
         terminated = collided or (ped_done and vehicle_done)
-        truncated = not terminated and world.k >= self._n_steps
+        truncated = not terminated and sim.world.k >= self._n_steps
         agents = self.agents
         rewards = {PEDESTRIAN: r_ped, VEHICLE: r_veh}
         if len(agents) < len(rewards):
             rewards = {agent: rewards[agent] for agent in agents}
-        info = self._info(ped_state, ped_done, vehicle_done)
+        info = self._info(phase, ped_done, vehicle_done)
         result = (
             self._observations(),
             rewards,
@@ -389,39 +468,14 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             self.render()
         return result
 
-    def _checked(self, agent: str, action: Any) -> list[float]:
-        space = self._action_spaces[agent]
-        if type(action) is np.ndarray and action.shape == space.shape and action.dtype.kind == "f":
-            values = action.tolist()
-        else:
-            try:
-                array = np.asarray(action, dtype=np.float64)
-            except (TypeError, ValueError) as error:
-                raise ValueError(
-                    f"action for {agent!r} = {action!r} is not numeric; expected {space}"
-                ) from error
-            scalar_for_one = array.shape == () and space.shape == (1,)
-            if array.shape != space.shape and not scalar_for_one:
-                raise ValueError(f"action for {agent!r} has shape {array.shape}; expected {space}")
-            values = array.reshape(space.shape).tolist()
-        low, high = self._action_bounds[agent]
-        clipped = []
-        for value, lo, hi in zip(values, low, high):  # noqa: B905 (same length by the checks)
-            if not math.isfinite(value):
-                raise ValueError(
-                    f"action for {agent!r} = {action!r} is not finite; expected {space}"
-                )
-            clipped.append(lo if value < lo else (hi if value > hi else value))
-        return clipped
-
     # -- observations and infos --------------------------------------------------------
     def _observations(self) -> dict[str, np.ndarray]:
         sim = self.sim
         values: tuple[float, ...] = ()
         if self._pedestrian_learned:
-            values = self.observer.pedestrian(sim.world, sim.gap)
+            values = self.observer.pedestrian(sim.pedestrian_percept)
         if self._vehicle_learned:
-            values += self.observer.vehicle(sim.world, sim.track)
+            values += self.observer.vehicle(sim.vehicle_percept)
         # One float32 array for both roles, handed out as views: one allocation a step.
         flat = np.array(values, dtype=np.float32)
         out = {}
@@ -438,16 +492,16 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             return {agent: {} for agent in agents}
         return {agent: dict(info) for agent in agents}
 
-    def _info(self, ped_state: str, ped_done: bool, vehicle_done: bool) -> dict[str, Any]:
+    def _info(self, phase: Phase, ped_done: bool, vehicle_done: bool) -> dict[str, Any]:
         if self.infos == "episode":
             return self._episode_info()
         if self.infos == "none":
             return {}
         sim = self.sim
         w = sim.world
-        info = {
-            "ped_state": ped_state,
-            "gap": sim.gap,
+        info: dict[str, Any] = {
+            "ped_phase": phase,
+            "gap": sim.pedestrian_percept.vehicle.gap,
             "collided": sim.collided,
             "distance": sim.distance,
             "min_distance": sim.stats.min_distance,
@@ -460,7 +514,17 @@ class raw_env(ParallelEnv[str, np.ndarray, np.ndarray]):
             "ped_desired_speed": w.ped_desired_speed,
         }
         if sim.reporters:
-            info.update(sim.layer_metrics())
+            reported = sim.layer_metrics()
+            if self.infos == "full":
+                info.update(reported)
+            else:  # numbers only; a missing value is NaN, so the keys stay the same
+                for name, value in reported.items():
+                    if value is None:
+                        info[name] = math.nan
+                    elif _is_number(value):
+                        info[name] = value
+        if self.infos == "full":
+            info["ped_state"] = phase.label
         return info
 
     def _episode_info(self) -> dict[str, Any]:

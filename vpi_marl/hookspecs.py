@@ -1,72 +1,67 @@
-"""The plugin hooks: one registration hook per layer kind.
+"""The plugin hooks: one registration hook per layer kind of :data:`vpi_marl.kinds.KINDS`.
 
-Each hook receives ``register(name, factory)``, a callback owned by the host; a plugin
-calls it once per layer it provides. ``factory(params)`` must return an object that
-satisfies the kind's protocol in :mod:`vpi_marl.protocols`. Hooks run once, when the
-registry is collected, never per step. A plugin module implements any subset::
+Each hook receives ``register(name, factory, settings=None)``, a callback owned by the
+host; a plugin calls it once per layer it provides. ``factory(params)`` (or
+``factory(params, settings)`` when a settings class is given, see
+:mod:`vpi_marl.settings`) must return an object that satisfies the kind's protocol in
+:mod:`vpi_marl.protocols`. Hooks run once, when the registry is collected, never per
+step. A plugin module implements any subset::
 
     from vpi_marl import hookimpl
 
     @hookimpl
     def register_predictors(register):
         register("my_predictor", MyPredictor)
+
+The hooks, one per kind (the table's ``hook`` column): ``register_gap_estimators``,
+``register_pedestrian_models``, ``register_pedestrian_dynamics``,
+``register_predictors``, ``register_vehicle_controllers``,
+``register_vehicle_dynamics``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 import pluggy
+
+from vpi_marl.kinds import KINDS, LayerKind
 
 PROJECT_NAME = "vpi_marl"
 
 hookspec = pluggy.HookspecMarker(PROJECT_NAME)
 hookimpl = pluggy.HookimplMarker(PROJECT_NAME)
 
-#: ``register(name, factory)``: the callback every registration hook receives.
-Register = Callable[[str, Callable[..., Any]], None]
+
+class Register(Protocol):
+    """The callback every registration hook receives."""
+
+    def __call__(
+        self, name: str, factory: Callable[..., Any], settings: type | None = None
+    ) -> None:
+        """Register ``factory`` as the layer ``name``, with its settings class if any."""
 
 
-# -- perception ---------------------------------------------------------------------
-@hookspec
-def register_predictors(register: Register) -> None:
-    """Register vehicle perception layers: pedestrian trajectory predictors."""
+def _registration_hook(kind: LayerKind) -> Callable[[Register], None]:
+    """The hook specification of ``kind``, named after the table's ``hook`` column."""
+
+    def hook(register: Register) -> None:
+        pass
+
+    hook.__name__ = hook.__qualname__ = kind.hook
+    hook.__doc__ = f"Register {kind.role} {kind.stage} layers (``{kind.name}``): {kind.summary}."
+    hook.__module__ = __name__
+    marked: Callable[[Register], None] = hookspec(hook)
+    return marked
 
 
-@hookspec
-def register_gap_estimators(register: Register) -> None:
-    """Register pedestrian perception layers: time-gap estimators."""
+class HookSpecs:
+    """The hook specifications, one attribute per kind (built from the table)."""
 
 
-# -- interaction --------------------------------------------------------------------
-@hookspec
-def register_pedestrian_models(register: Register) -> None:
-    """Register pedestrian interaction layers (the social force model, learned)."""
-
-
-@hookspec
-def register_vehicle_controllers(register: Register) -> None:
-    """Register vehicle interaction layers: longitudinal controllers (VKC, OAC, MPC, learned)."""
-
-
-# -- motion -------------------------------------------------------------------------
-@hookspec
-def register_pedestrian_dynamics(register: Register) -> None:
-    """Register pedestrian motion layers."""
-
-
-@hookspec
-def register_vehicle_dynamics(register: Register) -> None:
-    """Register vehicle motion layers."""
-
+for _kind in KINDS:
+    setattr(HookSpecs, _kind.hook, staticmethod(_registration_hook(_kind)))
 
 #: Layer kind -> the hook that registers it.
-HOOK_OF_KIND: dict[str, str] = {
-    "predictor": "register_predictors",
-    "gap_estimator": "register_gap_estimators",
-    "pedestrian": "register_pedestrian_models",
-    "vehicle": "register_vehicle_controllers",
-    "pedestrian_dynamics": "register_pedestrian_dynamics",
-    "vehicle_dynamics": "register_vehicle_dynamics",
-}
+HOOK_OF_KIND: dict[str, str] = {kind.name: kind.hook for kind in KINDS}

@@ -47,8 +47,8 @@ class ObstructionTest:
         """
         lane_width = self.lane_width
         if self.includes_current:
-            x, y, vx = track.current()[:3].tolist()
-            r = vx if self.use_velocity_x else self.radius
+            x, y = track.x, track.y
+            r = track.vx if self.use_velocity_x else self.radius
             if y + r > 0.0 and y - r < lane_width:
                 return 0, x - r
         # A Python scan of one column beats the vectorised mask here: it stops at the

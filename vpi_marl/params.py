@@ -13,8 +13,10 @@ import dataclasses
 import difflib
 import json
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from vpi_marl.settings import Settings, setting
 
 #: Allowed values of :attr:`Params.obstruction_radius`.
 OBSTRUCTION_RADII = ("pedestrian_radius", "velocity_x")
@@ -22,25 +24,8 @@ OBSTRUCTION_RADII = ("pedestrian_radius", "velocity_x")
 FINISH_RULES = ("vehicle_lane", "far_road_edge")
 
 
-def _param(
-    default: Any,
-    unit: str,
-    doc: str,
-    *,
-    gt: float | None = None,
-    ge: float | None = None,
-    le: float | None = None,
-    choices: tuple[Any, ...] | None = None,
-) -> Any:
-    """A dataclass field with its unit, description and allowed range."""
-    return field(
-        default=default,
-        metadata={"unit": unit, "doc": doc, "gt": gt, "ge": ge, "le": le, "choices": choices},
-    )
-
-
 @dataclass(frozen=True)
-class Params:
+class Params(Settings):
     """Every parameter of the scenario, the two agents and their layers.
 
     Coordinates: x along the road (the vehicle drives toward +x, the pedestrian crosses
@@ -49,101 +34,102 @@ class Params:
     """
 
     # -- time --------------------------------------------------------------------------
-    dt: float = _param(0.1, "s", "simulation time step", gt=0.0)
-    time_limit: float = _param(10.0, "s", "episode length (truncation)", gt=0.0)
+    dt: float = setting(0.1, "s", "simulation time step", gt=0.0)
+    time_limit: float = setting(10.0, "s", "episode length (truncation)", gt=0.0)
 
     # -- road and scenario geometry ----------------------------------------------------
-    lane_width: float = _param(3.2, "m", "lane width W_lane", gt=0.0)
-    num_lanes: int = _param(2, "-", "number of lanes; the vehicle drives in the near one", ge=1)
-    ped_start_y: float = _param(-2.0, "m", "pedestrian start, y (x = 0)")
-    wait_y: float = _param(-0.5, "m", "centre of the waiting area, y (x = 0)")
-    wait_tolerance: float = _param(
+    lane_width: float = setting(3.2, "m", "lane width W_lane", gt=0.0)
+    num_lanes: int = setting(2, "-", "number of lanes; the vehicle drives in the near one", ge=1)
+    ped_start_y: float = setting(-2.0, "m", "pedestrian start, y (x = 0)")
+    wait_y: float = setting(-0.5, "m", "centre of the waiting area, y (x = 0)")
+    wait_tolerance: float = setting(
         0.5, "m", "waiting area reached when |y - wait_y| < this", gt=0.0
     )
-    destination_y: float = _param(10.0, "m", "crossing destination, y (x = 0)")
-    finish_tolerance: float = _param(
+    destination_y: float = setting(10.0, "m", "crossing destination, y (x = 0)")
+    finish_tolerance: float = setting(
         0.5, "m", "with finish_rule='far_road_edge': finished when |y - far edge| < this", gt=0.0
     )
-    finish_rule: str = _param(
+    finish_rule: str = setting(
         "vehicle_lane",
         "-",
         "cross -> finish: 'vehicle_lane' (the paper: the body has left the vehicle's lane, "
         "y >= W_lane + R_p) or 'far_road_edge' (the reference code: near the far road edge)",
         choices=FINISH_RULES,
     )
-    vehicle_length: float = _param(4.5, "m", "vehicle contour length", gt=0.0)
-    vehicle_width: float = _param(2.0, "m", "vehicle contour width", gt=0.0)
-    rear_overhang: float = _param(
+    vehicle_length: float = setting(4.5, "m", "vehicle contour length", gt=0.0)
+    vehicle_width: float = setting(2.0, "m", "vehicle contour width", gt=0.0)
+    rear_overhang: float = setting(
         1.0, "m", "distance from the rear bumper to the reference point s", ge=0.0
     )
 
     # -- pedestrian (Table I) ----------------------------------------------------------
-    ped_mass: float = _param(80.0, "kg", "pedestrian mass m_p", gt=0.0)
-    ped_radius: float = _param(0.27, "m", "pedestrian radius R_p", ge=0.0)
-    ped_max_speed: float = _param(2.5, "m/s", "pedestrian speed limit v_p,max", gt=0.0)
-    ped_max_accel: float = _param(5.0, "m/s^2", "pedestrian acceleration limit a_p,max", gt=0.0)
-    ped_speed_mean: float = _param(1.4, "m/s", "desired walking speed mean mu_v0", gt=0.0)
-    ped_speed_std: float = _param(0.2, "m/s", "desired walking speed std sigma_v0", ge=0.0)
-    gap_mean: float = _param(2.5, "s", "accepted gap threshold mean mu_gap")
-    gap_std: float = _param(4.0, "s", "accepted gap threshold std sigma_gap", ge=0.0)
-    repulsion_strength: float = _param(200.0, "N", "vehicle repulsion magnitude A_veh", ge=0.0)
-    repulsion_decay: float = _param(2.6, "1/m", "vehicle repulsion decay b_veh", ge=0.0)
-    contour_extension: float = _param(0.2, "m", "vehicle contour extension l_e", ge=0.0)
-    sigma_des: float = _param(1.0, "m", "destination-force softening sigma_des", ge=0.0)
-    k_des: float = _param(300.0, "N s/m", "destination-force gain k_des", gt=0.0)
-    sigma_des_squared: bool = _param(
+    ped_mass: float = setting(80.0, "kg", "pedestrian mass m_p", gt=0.0)
+    ped_radius: float = setting(0.27, "m", "pedestrian radius R_p", ge=0.0)
+    ped_max_speed: float = setting(2.5, "m/s", "pedestrian speed limit v_p,max", gt=0.0)
+    ped_max_accel: float = setting(5.0, "m/s^2", "pedestrian acceleration limit a_p,max", gt=0.0)
+    ped_speed_mean: float = setting(1.4, "m/s", "desired walking speed mean mu_v0", gt=0.0)
+    ped_speed_std: float = setting(0.2, "m/s", "desired walking speed std sigma_v0", ge=0.0)
+    gap_mean: float = setting(2.5, "s", "accepted gap threshold mean mu_gap")
+    gap_std: float = setting(4.0, "s", "accepted gap threshold std sigma_gap", ge=0.0)
+    repulsion_strength: float = setting(200.0, "N", "vehicle repulsion magnitude A_veh", ge=0.0)
+    repulsion_decay: float = setting(2.6, "1/m", "vehicle repulsion decay b_veh", ge=0.0)
+    contour_extension: float = setting(0.2, "m", "vehicle contour extension l_e", ge=0.0)
+    sigma_des: float = setting(1.0, "m", "destination-force softening sigma_des", ge=0.0)
+    k_des: float = setting(300.0, "N s/m", "destination-force gain k_des", gt=0.0)
+    sigma_des_squared: bool = setting(
         True, "-", "square sigma_des under the root (False: the reference code's form)"
     )
 
     # -- vehicle (Table I) -------------------------------------------------------------
-    vehicle_mass: float = _param(2000.0, "kg", "vehicle mass M", gt=0.0)
-    drag: float = _param(100.0, "kg/s", "drag coefficient alpha", ge=0.0)
-    u_min: float = _param(-7.0, "m/s^2", "minimum control action u_min", le=0.0)
-    u_max: float = _param(7.0, "m/s^2", "maximum control action u_max", ge=0.0)
-    v_min: float = _param(0.0, "m/s", "minimum vehicle speed v_min", ge=0.0)
-    v_max: float = _param(22.5, "m/s", "maximum vehicle speed v_max", gt=0.0)
-    du_min: float = _param(-5.0, "m/s^3", "minimum control rate Delta u_min", le=0.0)
-    du_max: float = _param(5.0, "m/s^3", "maximum control rate Delta u_max", ge=0.0)
-    d_safe: float = _param(3.0, "m", "safe distance d_safe", ge=0.0)
-    k_p: float = _param(1.0, "1/s", "VKC proportional gain K_P", ge=0.0)
-    k_i: float = _param(0.1, "1/s^2", "VKC integral gain K_I", ge=0.0)
-    integral_includes_dt: bool = _param(
+    vehicle_mass: float = setting(2000.0, "kg", "vehicle mass M", gt=0.0)
+    drag: float = setting(100.0, "kg/s", "drag coefficient alpha", ge=0.0)
+    u_min: float = setting(-7.0, "m/s^2", "minimum control action u_min", le=0.0)
+    u_max: float = setting(7.0, "m/s^2", "maximum control action u_max", ge=0.0)
+    v_min: float = setting(0.0, "m/s", "minimum vehicle speed v_min", ge=0.0)
+    v_max: float = setting(22.5, "m/s", "maximum vehicle speed v_max", gt=0.0)
+    du_min: float = setting(-5.0, "m/s^3", "minimum control rate Delta u_min", le=0.0)
+    du_max: float = setting(5.0, "m/s^3", "maximum control rate Delta u_max", ge=0.0)
+    d_safe: float = setting(3.0, "m", "safe distance d_safe", ge=0.0)
+    k_p: float = setting(1.0, "1/s", "VKC proportional gain K_P", ge=0.0)
+    k_i: float = setting(0.1, "1/s^2", "VKC integral gain K_I", ge=0.0)
+    integral_includes_dt: bool = setting(
         False,
         "-",
         "VKC integral I accumulates (v_0,veh - v) dt (the reference code) instead of the "
         "paper's sum of (v_0,veh - v)",
     )
-    mpc_horizon: int = _param(15, "steps", "MPC prediction horizon N_pred", ge=1)
-    w_v: float = _param(1.0, "-", "MPC speed-tracking weight w_v", ge=0.0)
-    w_u: float = _param(1.0, "-", "MPC control weight w_u", ge=0.0)
+    mpc_horizon: int = setting(15, "steps", "MPC prediction horizon N_pred", ge=1)
+    w_v: float = setting(1.0, "-", "MPC speed-tracking weight w_v", ge=0.0)
+    w_u: float = setting(1.0, "-", "MPC control weight w_u", ge=0.0)
 
     # -- perception and obstruction test ----------------------------------------------
-    prediction_steps: int = _param(30, "steps", "predictor horizon used by OAC (3.0 s)", ge=1)
-    obstruction_radius: str = _param(
+    prediction_steps: int = setting(30, "steps", "predictor horizon used by OAC (3.0 s)", ge=1)
+    obstruction_radius: str = setting(
         "pedestrian_radius",
         "-",
         "radius in the lane-obstruction test: 'pedestrian_radius' (R_p) or 'velocity_x' "
         "(the reference code reads column 2 of the prediction, v_x)",
         choices=OBSTRUCTION_RADII,
     )
-    obstruction_includes_current: bool = _param(
+    obstruction_includes_current: bool = setting(
         False, "-", "also test the current observed state, as the reference code does"
     )
-    collision_only_while_crossing: bool = _param(
+    collision_only_while_crossing: bool = setting(
         False, "-", "test for collisions only in the crossing state (the reference code)"
     )
 
     # -- the paper's experiment grid ---------------------------------------------------
-    d_front_grid: tuple[float, ...] = _param(
+    d_front_grid: tuple[float, ...] = setting(
         (11.5, 16.5, 21.5, 26.5, 31.5, 36.5), "m", "initial front-bumper distances d_front,0"
     )
-    speed_grid: tuple[float, ...] = _param(
+    speed_grid: tuple[float, ...] = setting(
         (2.0, 4.0, 6.0, 8.0, 10.0), "m/s", "initial (and desired) vehicle speeds"
     )
 
+    WHAT: ClassVar[str] = "parameter"
+
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            _check_field(f, getattr(self, f.name))
+        super().__post_init__()
         _check_order("u_min", self.u_min, "u_max", self.u_max)
         _check_order("v_min", self.v_min, "v_max", self.v_max)
         _check_order("du_min", self.du_min, "du_max", self.du_max)
@@ -192,32 +178,6 @@ class Params:
 
 def _is_finite_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
-    meta = f.metadata
-    name = f.name
-    if meta["choices"] is not None:
-        if value not in meta["choices"]:
-            raise ValueError(f"{name} = {value!r}: expected one of {list(meta['choices'])}")
-        return
-    if f.type in ("bool",):
-        if not isinstance(value, bool):
-            raise ValueError(f"{name} = {value!r}: expected True or False")
-        return
-    if f.type.startswith("tuple"):
-        return
-    if f.type == "int" and (not isinstance(value, int) or isinstance(value, bool)):
-        raise ValueError(f"{name} = {value!r}: expected an integer")
-    if not _is_finite_number(value):
-        raise ValueError(f"{name} = {value!r}: expected a finite number [{meta['unit']}]")
-    unit = meta["unit"]
-    if meta["gt"] is not None and not value > meta["gt"]:
-        raise ValueError(f"{name} = {value!r}: must be > {meta['gt']} [{unit}]")
-    if meta["ge"] is not None and not value >= meta["ge"]:
-        raise ValueError(f"{name} = {value!r}: must be >= {meta['ge']} [{unit}]")
-    if meta["le"] is not None and not value <= meta["le"]:
-        raise ValueError(f"{name} = {value!r}: must be <= {meta['le']} [{unit}]")
 
 
 def _check_order(low_name: str, low: float, high_name: str, high: float) -> None:
@@ -269,12 +229,6 @@ def make_params(preset: str | Params = "paper", **overrides: Any) -> Params:
         )
     if not overrides:
         return base
-    for grid in ("d_front_grid", "speed_grid"):
-        if grid in overrides:
-            value = overrides[grid]
-            if not isinstance(value, list | tuple):
-                raise ValueError(f"{grid} = {value!r}: expected a list or tuple of numbers")
-            overrides[grid] = tuple(value)
     return dataclasses.replace(base, **overrides)
 
 

@@ -65,7 +65,7 @@ from __future__ import annotations
 from typing import Any
 
 from vpi_marl.crossing_v0 import PEDESTRIAN
-from vpi_marl.simulation import DEFAULT_LAYERS
+from vpi_marl.kinds import DEFAULT_LAYERS
 from vpi_marl.single_role import SingleRoleEnv
 
 
@@ -77,7 +77,7 @@ class PedestrianEnv(SingleRoleEnv):
         render_mode: str | None = None,
         preset: str = "paper",
         *,
-        vehicle: str = DEFAULT_LAYERS["vehicle"],
+        vehicle: Any = DEFAULT_LAYERS["vehicle"],
         **kwargs: Any,
     ) -> None:
         super().__init__(PEDESTRIAN, render_mode, preset, vehicle=vehicle, **kwargs)

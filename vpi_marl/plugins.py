@@ -34,6 +34,7 @@ DEFAULT_PLUGINS: tuple[str, ...] = (
     "vpi_marl.layers.learned",
     "vpi_marl.layers.pedestrian_motion",
     "vpi_marl.layers.vehicle_motion",
+    "vpi_marl.policies",
 )
 
 BUILTIN_DISTRIBUTION = "vpi-marl"
@@ -71,7 +72,7 @@ def _get_state() -> _PluginState:
     global _state
     if _state is None:
         manager = pluggy.PluginManager(hookspecs.PROJECT_NAME)
-        manager.add_hookspecs(hookspecs)
+        manager.add_hookspecs(hookspecs.HookSpecs)
         state = _PluginState(manager)
         for module_name in DEFAULT_PLUGINS:
             manager.register(importlib.import_module(module_name), name=module_name)

@@ -39,13 +39,12 @@ from typing import Any
 
 import numpy as np
 
-from vpi_marl.layers.learned import LearnedPedestrian
+from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.layers.learned import VelocityFollowingPedestrian
 from vpi_marl.observations import PEDESTRIAN_SIZE, VEHICLE_SIZE, Observer
 from vpi_marl.params import Params
-from vpi_marl.protocols import PredictionFeed
-from vpi_marl.registry import takes_actions
-from vpi_marl.simulation import DEFAULT_LAYERS, Layers, build_layers
-from vpi_marl.world import World
+from vpi_marl.percepts import PedestrianPercept, VehiclePercept
+from vpi_marl.settings import REQUIRED, Settings, setting
 
 FORMAT = "vpi_marl.policy"
 VERSION = 1
@@ -281,81 +280,60 @@ def load_policy(path: str | Path, role: str) -> Policy:
     return _loaded[key]
 
 
+@dataclass(frozen=True)
+class PolicySettings(Settings):
+    """Which trained policy drives the layer."""
+
+    checkpoint: str = setting(
+        REQUIRED, "-", "path of the policy checkpoint (vpi_marl's format, written by training)"
+    )
+
+
+def _policy(settings: PolicySettings, role: str) -> Policy:
+    return load_policy(settings.checkpoint, role)
+
+
 class PolicyVehicle:
     """A vehicle controller driven by a trained policy (its deterministic action)."""
 
-    def __init__(self, params: Params, policy: Policy) -> None:
-        if policy.role != "vehicle":
-            raise ValueError(f"PolicyVehicle needs a vehicle policy, got a {policy.role} one")
-        self.policy = policy
+    def __init__(self, params: Params, settings: PolicySettings) -> None:
+        self.policy = _policy(settings, "vehicle")
         self.observer = Observer(params)
 
-    def reset(self, world: World) -> None:
+    def reset(self, percept: VehiclePercept) -> None:
         """Nothing to reset: the policy is memoryless."""
 
-    def command(self, world: World, perception: PredictionFeed) -> float:
+    def command(self, percept: VehiclePercept) -> float:
         """The policy's command u [m/s^2] for the vehicle's observation now."""
-        return self.policy.act(self.observer.vehicle(world, perception))[0]
+        return self.policy.act(self.observer.vehicle(percept))[0]
 
 
-class PolicyPedestrian(LearnedPedestrian):
+class PolicyPedestrian(VelocityFollowingPedestrian):
     """A pedestrian driven by a trained policy: its desired velocity, as in training."""
 
-    def __init__(self, params: Params, policy: Policy) -> None:
-        if policy.role != "pedestrian":
-            raise ValueError(f"PolicyPedestrian needs a pedestrian policy, got a {policy.role} one")
+    def __init__(self, params: Params, settings: PolicySettings) -> None:
         super().__init__(params)
-        self.policy = policy
+        self.policy = _policy(settings, "pedestrian")
         self.observer = Observer(params)
 
-    def force(self, world: World, gap: float) -> tuple[float, float]:
+    def force(self, percept: PedestrianPercept) -> tuple[float, float]:
         """Take the policy's desired velocity for the observation now, then follow it."""
-        self.set_action(self.policy.act(self.observer.pedestrian(world, gap)))
-        return super().force(world, gap)
+        self.vx_cmd, self.vy_cmd = self.policy.act(self.observer.pedestrian(percept))
+        return super().force(percept)
 
 
-#: The keys of a learned condition (see :func:`policy_layers`).
-CONDITION_KEYS = ("vehicle_policy", "pedestrian_policy", "vehicle")
+def policy_spec(checkpoint: str | Path) -> dict[str, str]:
+    """The layer spec of the trained policy at ``checkpoint``: ``{"type": "policy", ...}``."""
+    return {"type": "policy", "checkpoint": str(checkpoint)}
 
 
-def policy_layers(params: Params, spec: Mapping[str, str], predictor: str) -> Layers:
-    """The layers of a learned condition: trained policies for one or both roles.
+@hookimpl
+def register_pedestrian_models(register: Register) -> None:
+    """Register ``policy``: a pedestrian driven by a trained policy (setting ``checkpoint``)."""
+    register("policy", PolicyPedestrian, settings=PolicySettings)
 
-    ``spec`` holds ``vehicle_policy`` and/or ``pedestrian_policy`` (checkpoint paths)
-    and optionally ``vehicle``, the built-in controller used when there is no vehicle
-    policy. A role without a policy keeps its built-in layer; the defaults are
-    :data:`vpi_marl.simulation.DEFAULT_LAYERS` (OAC, the social force pedestrian). The
-    layer names record the checkpoints (``"policy:<path>"``).
 
-    Raises:
-        ValueError: for unknown keys, no policy at all, both a vehicle policy and a
-            vehicle controller, or a checkpoint that cannot be loaded or lacks the role.
-    """
-    unknown = sorted(set(spec) - set(CONDITION_KEYS))
-    if unknown:
-        raise ValueError(f"learned condition: unknown key(s) {unknown}; valid: {CONDITION_KEYS}")
-    vehicle_path, pedestrian_path = spec.get("vehicle_policy"), spec.get("pedestrian_policy")
-    if not vehicle_path and not pedestrian_path:
-        raise ValueError("learned condition: give vehicle_policy and/or pedestrian_policy")
-    if vehicle_path and spec.get("vehicle"):
-        raise ValueError(
-            f"learned condition: vehicle = {spec['vehicle']!r} and a vehicle_policy; give one"
-        )
-    controller = "learned" if vehicle_path else spec.get("vehicle", DEFAULT_LAYERS["vehicle"])
-    if not vehicle_path and takes_actions("vehicle", controller):
-        raise ValueError(f"learned condition: vehicle = {controller!r} takes RL actions")
-    layers = build_layers(
-        params,
-        pedestrian="learned" if pedestrian_path else DEFAULT_LAYERS["pedestrian"],
-        vehicle=controller,
-        predictor=predictor,
-    )
-    names = dict(layers.names)
-    if vehicle_path:
-        layers.vehicle = PolicyVehicle(params, load_policy(vehicle_path, "vehicle"))
-        names["vehicle"] = f"policy:{vehicle_path}"
-    if pedestrian_path:
-        layers.pedestrian = PolicyPedestrian(params, load_policy(pedestrian_path, "pedestrian"))
-        names["pedestrian"] = f"policy:{pedestrian_path}"
-    layers.names = names
-    return layers
+@hookimpl
+def register_vehicle_controllers(register: Register) -> None:
+    """Register ``policy``: a vehicle driven by a trained policy (setting ``checkpoint``)."""
+    register("policy", PolicyVehicle, settings=PolicySettings)

@@ -27,13 +27,9 @@ import numpy as np
 
 from vpi_marl import registry
 from vpi_marl.params import Params, make_params
-from vpi_marl.simulation import (
-    Scenario,
-    Simulation,
-    build_layers,
-    check_prediction,
-    sample_scenario,
-)
+from vpi_marl.scenario import Scenario, sample_scenario
+from vpi_marl.simulation import Simulation, build_layers
+from vpi_marl.track import check_prediction
 
 TRACK_PREDICTOR = "constant_velocity"
 

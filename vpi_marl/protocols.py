@@ -1,10 +1,16 @@
-"""The public contracts of the six layer kinds.
+"""The public contracts of the layer kinds (the table of kinds is :mod:`vpi_marl.kinds`).
 
 Each agent is a stack of perception, interaction and motion layers (paper Fig. 2). A
 layer is a plain object built once per environment by the factory registered under its
 name (see :mod:`vpi_marl.hookspecs`); nothing on the per-step path goes through the
 plugin manager. Factories are called as ``factory(params)`` with the resolved
-:class:`~vpi_marl.params.Params`.
+:class:`~vpi_marl.params.Params`, or ``factory(params, settings)`` when the layer
+registered a settings class (:mod:`vpi_marl.settings`).
+
+Information flows only through perception: perception layers read the
+:class:`~vpi_marl.world.World` and produce the estimates of the other road user;
+interaction layers decide on their role's percept (:mod:`vpi_marl.percepts`), never on
+the world; only motion layers write the world.
 """
 
 from __future__ import annotations
@@ -14,6 +20,8 @@ from typing import Any, Protocol, runtime_checkable
 import gymnasium
 import numpy as np
 
+from vpi_marl.percepts import PedestrianPercept, VehicleEstimate, VehiclePercept
+from vpi_marl.phases import Phase
 from vpi_marl.world import World
 
 
@@ -39,13 +47,13 @@ class Predictor(Protocol):
 
 
 class GapEstimator(Protocol):
-    """Pedestrian perception: the time gap the pedestrian sees (paper eq. 1)."""
+    """Pedestrian perception: what the pedestrian sees of the vehicle (paper eq. 1)."""
 
     def reset(self) -> None:
         """Forget everything about the previous episode."""
 
-    def estimate(self, world: World) -> float:
-        """The gap t_gap [s]; ``math.inf`` when the vehicle is stopped."""
+    def estimate(self, world: World) -> VehicleEstimate:
+        """The vehicle's estimated contour, speed and time gap (``math.inf`` if stopped)."""
         ...
 
 
@@ -53,25 +61,25 @@ class PedestrianModel(Protocol):
     """Pedestrian interaction: decides the force on the pedestrian each step."""
 
     @property
-    def state(self) -> str:
-        """Current phase: "approach", "wait", "cross" or "finish"."""
+    def phase(self) -> Phase:
+        """The current crossing phase."""
         ...
 
-    def reset(self, world: World) -> None:
-        """Start a new episode from ``world``."""
+    def reset(self, percept: PedestrianPercept) -> None:
+        """Start a new episode from ``percept``."""
 
-    def force(self, world: World, gap: float) -> tuple[float, float]:
-        """The force ``(fx, fy)`` [N] for this step; may set :attr:`state` for the next."""
+    def force(self, percept: PedestrianPercept) -> tuple[float, float]:
+        """The force ``(fx, fy)`` [N] for this step; may change :attr:`phase` for the next."""
         ...
 
 
 class VehicleController(Protocol):
     """Vehicle interaction: decides the acceleration command each step."""
 
-    def reset(self, world: World) -> None:
-        """Start a new episode from ``world``."""
+    def reset(self, percept: VehiclePercept) -> None:
+        """Start a new episode from ``percept``."""
 
-    def command(self, world: World, perception: PredictionFeed) -> float:
+    def command(self, percept: VehiclePercept) -> float:
         """The acceleration command u [m/s^2], before the actuator limits."""
         ...
 
@@ -101,10 +109,23 @@ class VehicleDynamics(Protocol):
 
 
 class PredictionFeed(Protocol):
-    """What the simulation offers a controller: the observed track and its prediction."""
+    """The vehicle's view of the pedestrian: the observed track and its prediction."""
+
+    #: The latest observed pedestrian position x [m].
+    x: float
+    #: The latest observed pedestrian position y [m].
+    y: float
+    #: The latest observed pedestrian velocity x [m/s].
+    vx: float
+    #: The latest observed pedestrian velocity y [m/s].
+    vy: float
 
     def current(self) -> np.ndarray:
         """The pedestrian state observed now, ``[x, y, vx, vy]``."""
+        ...
+
+    def observed(self) -> np.ndarray:
+        """Every observed state of the episode, ``(k, 4)``, oldest first (read only)."""
         ...
 
     def predicted(self) -> np.ndarray:
@@ -114,18 +135,44 @@ class PredictionFeed(Protocol):
 
 @runtime_checkable
 class ActionDriven(Protocol):
-    """An interaction layer that takes an RL action: its role becomes a PettingZoo agent."""
+    """A layer that takes an RL action: its role becomes a PettingZoo agent.
+
+    Any layer kind may take actions; the env hands each step's action to the layer
+    before the step, so its output in a step is that step's action.
+    """
 
     action_space: gymnasium.spaces.Box
 
-    def set_action(self, action: list[float]) -> None:
-        """Use ``action`` in the next step: finite floats, already clipped to the space."""
+    def set_action(self, action: list[Any]) -> None:
+        """Use ``action`` in the next step.
+
+        The action is finite and already clipped to the space: a list of floats (nested
+        lists for a multi-dimensional space).
+        """
+
+
+@runtime_checkable
+class Stochastic(Protocol):
+    """Optional for every layer: one that draws random numbers (a noisy sensor, say).
+
+    The host calls :meth:`reseed` at every reset, before the layer's own ``reset``,
+    with a generator derived from the episode's, so that the same seed gives the same
+    episode on any machine and in any number of worker processes. A layer must draw
+    from nothing else.
+    """
+
+    def reseed(self, rng: np.random.Generator) -> None:
+        """Use ``rng`` for this episode's random numbers."""
 
 
 @runtime_checkable
 class EpisodeReporter(Protocol):
-    """Optional for interaction layers: numbers to add to the episode metrics and infos."""
+    """Optional for every layer: numbers to add to the episode metrics and infos."""
 
     def episode_metrics(self) -> dict[str, Any]:
-        """Flat ``{name: value}`` about the episode so far (e.g. ``mpc_infeasible_steps``)."""
+        """Flat ``{name: value}`` about the episode so far (e.g. ``mpc_infeasible_steps``).
+
+        Names must not clash with the core metrics; values are numbers (or text, which
+        only the richer info level shows). The experiment stores every entry.
+        """
         ...

@@ -1,4 +1,4 @@
-"""Layer names -> factories, collected from the plugin hooks.
+"""Layer names -> factories (and their settings classes), collected from the plugin hooks.
 
 The registry is collected on first use and again whenever the set of registered plugins
 changes, in registration order (built-ins first, whatever a hookimpl's ordering flags
@@ -17,22 +17,39 @@ from typing import Any
 import pluggy
 
 from vpi_marl import plugins
-from vpi_marl.hookspecs import HOOK_OF_KIND
-from vpi_marl.params import make_params
+from vpi_marl.kinds import KIND_NAMES, KINDS
+from vpi_marl.params import Params, make_params
 from vpi_marl.protocols import ActionDriven
+from vpi_marl.settings import Settings
 
-LAYER_KINDS: tuple[str, ...] = tuple(HOOK_OF_KIND)
+#: Every layer kind (:data:`vpi_marl.kinds.KINDS`), in the table's order.
+LAYER_KINDS: tuple[str, ...] = KIND_NAMES
 
 
 @dataclass(frozen=True)
 class LayerEntry:
-    """One registered layer."""
+    """One registered layer: its factory, and its settings class if it has settings."""
 
     kind: str
     name: str
     factory: Callable[..., Any]
     plugin: str
     distribution: str
+    settings: type[Settings] | None = None
+
+    @property
+    def required_settings(self) -> tuple[str, ...]:
+        """The settings that must be given to build this layer (none for most)."""
+        return () if self.settings is None else self.settings.required()
+
+    def build(self, params: Params, settings: Settings | None = None) -> Any:
+        """The layer: ``factory(params, settings)`` if it has settings, else ``factory(params)``.
+
+        ``settings`` defaults to the settings class's defaults.
+        """
+        if self.settings is None:
+            return self.factory(params)
+        return self.factory(params, self.settings() if settings is None else settings)
 
 
 @dataclass
@@ -68,7 +85,8 @@ def _collect(
     collected: dict[str, dict[str, LayerEntry]] = {kind: {} for kind in LAYER_KINDS}
     failures: list[plugins.PluginFailure] = []
     order = [name for name, _ in manager.list_name_plugin()]
-    for kind, hook_name in HOOK_OF_KIND.items():
+    for layer_kind in KINDS:
+        kind, hook_name = layer_kind.name, layer_kind.hook
         impls = {
             impl.plugin_name: impl for impl in getattr(manager.hook, hook_name).get_hookimpls()
         }
@@ -81,6 +99,7 @@ def _collect(
             def register(
                 name: str,
                 factory: Callable[..., Any],
+                settings: type | None = None,
                 _kind: str = kind,
                 _plugin: str = plugin_name,
                 _dist: str = dist,
@@ -90,13 +109,20 @@ def _collect(
                     raise ValueError(f"{_kind} name must be a non-empty string, got {name!r}")
                 if not callable(factory):
                     raise TypeError(f"{_kind} {name!r}: factory must be callable, got {factory!r}")
+                if settings is not None and not (
+                    isinstance(settings, type) and issubclass(settings, Settings)
+                ):
+                    raise TypeError(
+                        f"{_kind} {name!r}: settings must be a vpi_marl.settings.Settings "
+                        f"dataclass, got {settings!r}"
+                    )
                 first = collected[_kind].get(name) or _mine.get(name)
                 if first is not None:
                     raise ValueError(
                         f"{_kind} {name!r} is already registered by plugin {first.plugin!r} "
                         f"({first.distribution})"
                     )
-                _mine[name] = LayerEntry(_kind, name, factory, _plugin, _dist)
+                _mine[name] = LayerEntry(_kind, name, factory, _plugin, _dist, settings)
 
             try:
                 impls[plugin_name].function(register=register)
@@ -124,7 +150,7 @@ def resolve(kind: str, name: str) -> LayerEntry:
     Raises:
         ValueError: for an unknown kind or name; the message lists the registered ones.
     """
-    if kind not in HOOK_OF_KIND:
+    if kind not in LAYER_KINDS:
         raise ValueError(f"layer kind = {kind!r}: expected one of {list(LAYER_KINDS)}")
     entries = layers()[kind]
     if name not in entries:
@@ -140,18 +166,24 @@ def names(kind: str) -> list[str]:
 def takes_actions(kind: str, name: str) -> bool:
     """Whether the layer of ``kind`` registered as ``name`` takes RL actions.
 
-    The layer is built once with the paper's parameters and tested against
-    :class:`~vpi_marl.protocols.ActionDriven`, the test
-    :meth:`vpi_marl.simulation.Layers.learned_roles` applies to built layers, so class
-    and function factories are judged alike. The answer is kept until the registered
+    The layer is built once with the paper's parameters (and its default settings) and
+    tested against :class:`~vpi_marl.protocols.ActionDriven`, the test
+    :meth:`vpi_marl.simulation.Layers.learned` applies to built layers, so class and
+    function factories are judged alike. The answer is kept until the registered
     plugins change.
 
     Raises:
-        ValueError: for an unknown kind or name.
+        ValueError: for an unknown kind or name, or a layer with required settings
+            (:attr:`LayerEntry.required_settings`), which cannot be built by name alone.
         Exception: whatever the layer's factory raises.
     """
     entry = resolve(kind, name)
+    if entry.required_settings:
+        raise ValueError(
+            f"{kind} {name!r} cannot be built without its setting(s) "
+            f"{list(entry.required_settings)}"
+        )
     answers = _collect_if_changed().action_driven
     if (kind, name) not in answers:
-        answers[kind, name] = isinstance(entry.factory(make_params("paper")), ActionDriven)
+        answers[kind, name] = isinstance(entry.build(make_params("paper")), ActionDriven)
     return answers[kind, name]

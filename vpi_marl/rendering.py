@@ -62,7 +62,7 @@ def caption_lines(sim: Simulation) -> tuple[str, str]:
     speed = math.hypot(w.ped_vx, w.ped_vy)
     return (
         f"t = {w.t:4.1f} s   vehicle: v = {w.veh_v:5.2f} m/s,  u = {w.veh_u:+5.2f} m/s²",
-        f"pedestrian: {sim.layers.pedestrian.state:<8} {speed:4.2f} m/s   "
+        f"pedestrian: {sim.phase.label:<8} {speed:4.2f} m/s   "
         f"gap t_gap = {_number(gap, 6)} s,  τ_gap = {w.gap_threshold:.2f} s",
     )
 

@@ -11,7 +11,9 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.params import Params, make_params
-from vpi_marl.simulation import Simulation, build_layers, sample_scenario
+from vpi_marl.scenario import sample_scenario
+from vpi_marl.simulation import Simulation, build_layers
+from vpi_marl.specs import split_layer_kwargs
 
 
 @dataclass
@@ -21,10 +23,11 @@ class EpisodeResult:
     #: Flat dict: collided, min_distance [m] (pedestrian centre to the vehicle contour),
     #: mean_speed [m/s] (distance driven / time), max_abs_accel [m/s^2] (max |u| applied),
     #: crossing_start_time [s] (None if it never crossed), min_vehicle_speed [m/s],
-    #: final_ped_state, steps, duration [s]; waiting_time [s] (steps spent in "wait"
-    #: times dt), accepted_gap [s] (the gap estimate in the step the state became
-    #: "cross", inf for a stopped vehicle; None if it never crossed), crossing_duration
-    #: [s] (crossing start to the first "finish"; None if it did not finish); the
+    #: final_ped_state (the phase's label), steps, duration [s]; waiting_time [s] (steps
+    #: spent in the wait phase times dt), accepted_gap [s] (the gap estimate in the step
+    #: the phase became cross, inf for a stopped vehicle; None if it never crossed),
+    #: crossing_duration [s] (crossing start to the first finish; None if it did not
+    #: finish); the
     #: conflict area (the vehicle's lane at the crossing line) times [s], None if never:
     #: ped_conflict_entry_time / ped_conflict_exit_time (body first in the lane,
     #: y + R_p > 0 / first past its far side, y - R_p > W_lane),
@@ -32,8 +35,9 @@ class EpisodeResult:
     #: x >= -R_p / rear bumper first past x = +R_p); post_encroachment_time [s] (first
     #: road user's exit to the second one's entry; None if the second never entered or
     #: on a collision); yielded ("collision", "vehicle": the pedestrian went first,
-    #: "pedestrian": the vehicle went first, or "none"); mpc_infeasible_steps (MPC
-    #: only); the initial conditions and the layer names. See docs/models.md, "Metrics".
+    #: "pedestrian": the vehicle went first, or "none"); what the layers report
+    #: (mpc_infeasible_steps for the MPC); the initial conditions and the layers'
+    #: ``<kind>_layer`` labels. See docs/models.md, "Metrics".
     metrics: dict[str, Any]
     #: Per-step rows in the golden files' format, when recorded, else None.
     trajectory: list[dict[str, Any]] | None = field(default=None, repr=False)
@@ -48,28 +52,16 @@ class EpisodeResult:
 def run_episode(
     preset: str | Params = "paper",
     *,
-    pedestrian: str = "social_force",
-    vehicle: str = "oac",
-    predictor: str = "constant_velocity",
-    gap_estimator: str = "time_gap",
-    pedestrian_dynamics: str = "point_mass",
-    vehicle_dynamics: str = "longitudinal",
     seed: int | None = None,
     options: dict[str, Any] | None = None,
     record: bool = False,
     on_step: Callable[[Simulation], None] | None = None,
-    **params: Any,
+    **kwargs: Any,
 ) -> EpisodeResult:
     """Simulate one episode to the time limit (or a collision), with built-in layers.
 
     Args:
         preset: "paper", "reference", or a :class:`~vpi_marl.params.Params`.
-        pedestrian: pedestrian interaction layer ("social_force" or a plugin's).
-        vehicle: vehicle controller ("vkc", "oac" or a plugin's).
-        predictor: the vehicle's predictor ("constant_velocity" or a plugin's).
-        gap_estimator: the pedestrian's gap estimator ("time_gap" or a plugin's).
-        pedestrian_dynamics: pedestrian motion layer ("point_mass").
-        vehicle_dynamics: vehicle motion layer ("longitudinal").
         seed: seeds the one generator that draws the scenario.
         options: fix any of d_front [m], vehicle_speed [m/s], gap_threshold [s],
             ped_desired_speed [m/s].
@@ -77,31 +69,28 @@ def run_episode(
         on_step: called with the simulation after the reset and after every step (the
             step that detects a collision included), e.g. to draw frames
             (:class:`vpi_marl.rendering.Renderer`); it must not change the simulation.
-        **params: parameter overrides by name (e.g. ``d_safe=2.5``).
+        **kwargs: the layers by kind (:data:`vpi_marl.kinds.KINDS`: ``pedestrian``,
+            ``vehicle``, ``predictor``, ``gap_estimator``, ``pedestrian_dynamics``,
+            ``vehicle_dynamics``), each a registered name or ``{"type": name,
+            **settings}`` (defaults: the social force pedestrian, OAC and the paper's
+            perception and motion); and parameter overrides by name (``d_safe=2.5``).
 
     Raises:
-        ValueError: for unknown names or invalid values; also for a learned role, which
-            needs actions (use :mod:`vpi_marl.crossing_v0`).
+        ValueError: for unknown names, bad settings or invalid values; also for a layer
+            that takes RL actions, which needs an env (use :mod:`vpi_marl.crossing_v0`).
     """
+    specs, params = split_layer_kwargs(kwargs)
     resolved = make_params(preset, **params)
-    layers = build_layers(
-        resolved,
-        pedestrian=pedestrian,
-        vehicle=vehicle,
-        predictor=predictor,
-        gap_estimator=gap_estimator,
-        pedestrian_dynamics=pedestrian_dynamics,
-        vehicle_dynamics=vehicle_dynamics,
-    )
-    learned = layers.learned_roles()
-    if learned:
-        role = learned[0]
+    layers = build_layers(resolved, **specs)
+    for kinds in layers.learned().values():
+        kind = next(iter(kinds))
         raise ValueError(
-            f"{role} = {layers.names[role]!r} takes RL actions; run_episode needs a "
-            "built-in layer (use vpi_marl.crossing_v0.parallel_env for learned roles)"
+            f"{kind} = {layers.names[kind]!r} takes RL actions; run_episode needs layers "
+            "that do not (use vpi_marl.crossing_v0.parallel_env for learned layers)"
         )
     sim = Simulation(resolved, layers, record=record)
-    sim.reset(sample_scenario(resolved, np.random.default_rng(seed), options))
+    rng = np.random.default_rng(seed)
+    sim.reset(sample_scenario(resolved, rng, options), rng)
     if on_step is not None:
         on_step(sim)
     sim.run(on_step)

@@ -1,290 +1,133 @@
-"""The simulation core shared by the episode runner and the PettingZoo environment.
+"""The simulation core shared by the episode runner, the environments and the experiment.
 
-One step, in the reference code's order: the pedestrian's gap estimator reads the
-vehicle; its interaction layer computes the force from the current states (and takes
-its state transition); the vehicle's predictor reads the current pedestrian state and
-its controller computes u, which the vehicle's actuator limits turn into the applied
-command; a collision (the pedestrian's centre inside the vehicle rectangle inflated by
-R_p) ends the episode before anything moves; otherwise both motion layers advance.
+One step, in the reference code's order: the pedestrian's interaction layer computes its
+force from its percept (the gap estimator's view of the vehicle, taken at the end of the
+previous step) and takes its phase transition; the vehicle's controller computes u from
+its percept (the observed pedestrian track, and the predictor's output when it asks),
+which the vehicle's actuator limits turn into the applied command; a collision (the
+pedestrian's centre inside the vehicle rectangle inflated by R_p) ends the episode
+before anything moves; otherwise both motion layers advance and both roles perceive the
+new state. A perception layer that takes actions is asked again at the start of the
+step, after the env has handed it the step's action, so its output is that action.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from vpi_marl.geometry import distance_to_rectangle, inside_inflated
-from vpi_marl.layers.social_force import CROSS, FINISH, WAIT
+from vpi_marl.kinds import KINDS, ROLES
+from vpi_marl.metrics import EpisodeStats, episode_metrics, layer_metrics
 from vpi_marl.params import Params
-from vpi_marl.protocols import (
-    ActionDriven,
-    EpisodeReporter,
-    GapEstimator,
-    PedestrianDynamics,
-    PedestrianModel,
-    Predictor,
-    VehicleController,
-    VehicleDynamics,
-)
-from vpi_marl.registry import resolve
+from vpi_marl.percepts import PedestrianPercept, VehicleEstimate, VehiclePercept
+from vpi_marl.phases import Phase
+from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic
+from vpi_marl.scenario import Scenario
+from vpi_marl.specs import LayerSpec, SpecLike, layer_specs
+from vpi_marl.track import ObservedTrack
 from vpi_marl.world import CROSSING_X, World
-
-#: Keys accepted in ``options`` by :func:`sample_scenario` (and ``env.reset``).
-OPTION_KEYS: tuple[str, ...] = ("d_front", "vehicle_speed", "gap_threshold", "ped_desired_speed")
-
-#: The paper's qualitative scenario (Sec. VI-A, Fig. 4) as ``options`` (see
-#: :func:`sample_scenario`): d_front,0 = 16.5 m, 10 m/s, tau_gap = 4.27 s, v0 = 1.59 m/s.
-#: ``Scenario(**QUALITATIVE_SCENARIO)`` is the same scenario as a :class:`Scenario`.
-QUALITATIVE_SCENARIO: dict[str, float] = {
-    "d_front": 16.5,
-    "vehicle_speed": 10.0,
-    "gap_threshold": 4.27,
-    "ped_desired_speed": 1.59,
-}
 
 #: Gaps are recorded capped at this value [s], as in the golden files.
 GAP_RECORD_CAP = 1e9
 
-#: Default layer names per role and kind.
-DEFAULT_LAYERS: dict[str, str] = {
-    "pedestrian": "social_force",
-    "vehicle": "oac",
-    "predictor": "constant_velocity",
-    "gap_estimator": "time_gap",
-    "pedestrian_dynamics": "point_mass",
-    "vehicle_dynamics": "longitudinal",
-}
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """The initial conditions of one episode."""
-
-    d_front: float  #: front bumper to the crossing line at t = 0 [m]
-    vehicle_speed: float  #: initial and desired vehicle speed [m/s]
-    gap_threshold: float  #: the pedestrian's accepted gap tau_gap [s]
-    ped_desired_speed: float  #: the pedestrian's desired walking speed v0 [m/s]
-
-
-def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ValueError(f"options[{name!r}] = {value!r}: expected a finite number")
-    number = float(value)
-    if not math.isfinite(number):
-        raise ValueError(f"options[{name!r}] = {number!r}: expected a finite number")
-    return number
-
-
-def sample_scenario(
-    params: Params, rng: np.random.Generator, options: dict[str, Any] | None = None
-) -> Scenario:
-    """Draw the initial conditions; ``options`` fixes any of :data:`OPTION_KEYS`.
-
-    The vehicle start is drawn uniformly from the paper's grid, tau_gap from
-    N(gap_mean, gap_std) and v0 from N(ped_speed_mean, ped_speed_std), redrawn until it
-    lies in (0, ped_max_speed]. All four are always drawn, so fixing one leaves the others
-    unchanged.
-
-    Raises:
-        ValueError: for an unknown option key or an invalid value.
-    """
-    options = dict(options or {})
-    unknown = sorted(set(options) - set(OPTION_KEYS))
-    if unknown:
-        raise ValueError(f"unknown option(s) {unknown}; valid options: {list(OPTION_KEYS)}")
-    d_front = float(params.d_front_grid[rng.integers(len(params.d_front_grid))])
-    speed = float(params.speed_grid[rng.integers(len(params.speed_grid))])
-    gap_threshold = float(rng.normal(params.gap_mean, params.gap_std))
-    v0 = float(rng.normal(params.ped_speed_mean, params.ped_speed_std))
-    while not 0.0 < v0 <= params.ped_max_speed:
-        v0 = float(rng.normal(params.ped_speed_mean, params.ped_speed_std))
-    if "d_front" in options:
-        d_front = _finite("d_front", options["d_front"])
-    if "vehicle_speed" in options:
-        speed = _finite("vehicle_speed", options["vehicle_speed"])
-        if not params.v_min <= speed <= params.v_max:
-            raise ValueError(
-                f"options['vehicle_speed'] = {speed!r}: must lie in "
-                f"[v_min, v_max] = [{params.v_min}, {params.v_max}] m/s"
-            )
-    if "gap_threshold" in options:
-        gap_threshold = _finite("gap_threshold", options["gap_threshold"])
-    if "ped_desired_speed" in options:
-        v0 = _finite("ped_desired_speed", options["ped_desired_speed"])
-        if not 0.0 < v0 <= params.ped_max_speed:
-            raise ValueError(
-                f"options['ped_desired_speed'] = {v0!r}: must lie in "
-                f"(0, ped_max_speed] = (0, {params.ped_max_speed}] m/s"
-            )
-    return Scenario(d_front, speed, gap_threshold, v0)
-
-
-class ObservedTrack:
-    """The pedestrian track the vehicle has observed, and its prediction from now.
-
-    The last row is always the current state. The history is a preallocated
-    ``(n_steps + 1, 4)`` array; the prediction is computed at most once per step, and only
-    when a layer asks for it.
-    """
-
-    def __init__(self, predictor: Predictor, name: str, params: Params) -> None:
-        self.predictor = predictor
-        self.name = name
-        self.horizon = params.prediction_steps
-        self._shape = (params.prediction_steps, 4)
-        self.dt = params.dt
-        self.history = np.zeros((params.n_steps + 1, 4))
-        self.length = 0
-        self._prediction: np.ndarray | None = None
-
-    def reset(self) -> None:
-        """Forget the track and reset the predictor."""
-        self.predictor.reset()
-        self.length = 0
-        self._prediction = None
-
-    def observe(self, world: World) -> None:
-        """Append the current pedestrian state."""
-        row = self.history[self.length]
-        row[0], row[1], row[2], row[3] = world.ped_x, world.ped_y, world.ped_vx, world.ped_vy
-        self.length += 1
-        self._prediction = None
-
-    def current(self) -> np.ndarray:
-        """The latest observed state ``[x, y, vx, vy]``."""
-        row: np.ndarray = self.history[self.length - 1]
-        return row
-
-    def predicted(self) -> np.ndarray:
-        """The predictor's ``(prediction_steps, 4)`` output for the current step."""
-        if self._prediction is None:
-            out = self.predictor.predict(self.history[: self.length], self.horizon, self.dt)
-            check_prediction(self.name, out, self._shape)
-            self._prediction = out
-        return self._prediction
-
-
-def check_prediction(name: str, out: Any, shape: tuple[int, int]) -> None:
-    """Raise ValueError unless ``out`` is a float array of ``shape`` with a finite sum.
-
-    One reduction instead of ``isfinite().all()``: the sum is finite unless a value is
-    NaN or infinite, or the values are absurdly large (> 1e300 m), as wrong here.
-    """
-    if (
-        type(out) is not np.ndarray
-        or out.shape != shape
-        or out.dtype.kind != "f"
-        or not math.isfinite(np.add.reduce(out, None))
-    ):
-        raise ValueError(
-            f"predictor {name!r} returned {_describe(out)}; expected a finite float array "
-            f"of shape {shape}"
-        )
-
-
-def _describe(value: Any) -> str:
-    if isinstance(value, np.ndarray):
-        finite = "finite values" if np.isfinite(value).all() else "non-finite values"
-        return f"a {value.dtype} array of shape {value.shape} with {finite}"
-    return f"{type(value).__name__} {value!r}"
+CROSS, WAIT, FINISH = Phase.CROSS, Phase.WAIT, Phase.FINISH
 
 
 @dataclass
 class Layers:
-    """The six layers of one scenario, resolved by name from the registry."""
+    """The layers of one scenario, built from their specs: ``layers.predictor`` and so on.
 
-    names: dict[str, str]
-    pedestrian: PedestrianModel
-    vehicle: VehicleController
-    predictor: Predictor
-    gap_estimator: GapEstimator
-    pedestrian_dynamics: PedestrianDynamics
-    vehicle_dynamics: VehicleDynamics
+    ``names`` are what metrics and messages call them (the specs' labels, unless a layer
+    was put in by other means, such as a trained policy).
+    """
+
+    specs: dict[str, LayerSpec]
+    built: dict[str, Any]
+    names: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.names = {kind: self.names.get(kind, spec.label) for kind, spec in self.specs.items()}
+
+    def __getattr__(self, kind: str) -> Any:
+        built = self.__dict__.get("built", {})
+        if kind in built:
+            return built[kind]
+        raise AttributeError(f"{type(self).__name__} has no layer kind {kind!r}")
+
+    def replaced(self, names: Mapping[str, str], **layers: Any) -> Layers:
+        """A copy with some layers replaced by built objects, called ``names[kind]``."""
+        return Layers(dict(self.specs), {**self.built, **layers}, {**self.names, **names})
+
+    def learned(self) -> dict[str, dict[str, ActionDriven]]:
+        """The layers that take RL actions: role -> {kind: layer}, roles and kinds in order."""
+        out: dict[str, dict[str, ActionDriven]] = {}
+        for kind in KINDS:
+            layer = self.built[kind.name]
+            if isinstance(layer, ActionDriven):
+                out.setdefault(kind.role, {})[kind.name] = layer
+        return {role: out[role] for role in ROLES if role in out}
 
     def learned_roles(self) -> list[str]:
-        """The roles ("pedestrian", "vehicle") whose interaction layer takes RL actions."""
+        """The roles ("pedestrian", "vehicle") with a layer that takes RL actions."""
+        return list(self.learned())
+
+    def stochastic(self) -> list[tuple[str, Stochastic]]:
+        """``(kind, layer)`` of every layer that draws random numbers, in kind order."""
         return [
-            role
-            for role in ("pedestrian", "vehicle")
-            if isinstance(getattr(self, role), ActionDriven)
+            (kind.name, layer)
+            for kind in KINDS
+            if isinstance(layer := self.built[kind.name], Stochastic)
+        ]
+
+    def reporters(self) -> list[tuple[str, EpisodeReporter]]:
+        """``(label, layer)`` of every layer that reports episode metrics."""
+        return [
+            (f"{kind.name} {self.names[kind.name]!r}", layer)
+            for kind in KINDS
+            if isinstance(layer := self.built[kind.name], EpisodeReporter)
         ]
 
 
-def build_layers(params: Params, **names: str) -> Layers:
-    """Resolve and build the layers named in ``names`` (defaults: :data:`DEFAULT_LAYERS`).
+def build_layers(params: Params, **specs: SpecLike) -> Layers:
+    """Check ``specs`` (by kind: a name or ``{"type": name, **settings}``) and build them.
+
+    Kinds not given take their defaults (:data:`vpi_marl.kinds.DEFAULT_LAYERS`).
 
     Raises:
-        ValueError: for an unknown kind or an unregistered name.
+        ValueError: for an unknown kind, an unregistered name or bad settings.
     """
-    unknown = sorted(set(names) - set(DEFAULT_LAYERS))
-    if unknown:
-        raise ValueError(f"unknown layer kind(s) {unknown}; valid kinds: {list(DEFAULT_LAYERS)}")
-    chosen = {**DEFAULT_LAYERS, **names}
-    built = {kind: resolve(kind, name).factory(params) for kind, name in chosen.items()}
-    return Layers(names=chosen, **built)
-
-
-@dataclass
-class EpisodeStats:
-    """Running metrics of one episode (paper Sec. VI-B: safety, efficiency, smoothness).
-
-    Event times are the end of the step in which the event was first seen (the state
-    after the step; 0.0 if it already held at reset), None until then. The conflict area
-    is the vehicle's lane at the crossing line (see :meth:`Simulation.metrics`).
-    """
-
-    min_distance: float = math.inf
-    max_abs_accel: float = 0.0
-    min_vehicle_speed: float = math.inf
-    crossing_start_time: float | None = None
-    collided: bool = False
-    steps: int = 0
-    moves: int = 0
-    #: Moved steps spent in "wait" (the state during the step).
-    wait_steps: int = 0
-    #: The gap used in the step in which the state first became "cross" [s].
-    accepted_gap: float | None = None
-    #: The state first became "finish" [s].
-    finish_time: float | None = None
-    #: The pedestrian's body first overlapped the lane / had first left its far side [s].
-    ped_entry_time: float | None = None
-    ped_exit_time: float | None = None
-    #: The vehicle's front first reached / its rear had first passed the crossing line
-    #: widened by R_p on each side [s].
-    vehicle_entry_time: float | None = None
-    vehicle_exit_time: float | None = None
-    #: Minimum vehicle speed until the pedestrian has left the conflict area [m/s].
-    min_speed_before_ped_exit: float = math.inf
-
-
-#: The vehicle yielded only if it slowed below this fraction of its initial speed (or
-#: below YIELD_STOPPED) before the pedestrian was through.
-YIELD_SLOWDOWN = 0.9
-YIELD_STOPPED = 0.1  # [m/s]
+    checked = layer_specs(**specs)
+    return Layers(checked, {kind: spec.build(params) for kind, spec in checked.items()})
 
 
 class Simulation:
-    """One crossing scenario: the world, both agents' layers and the step loop."""
+    """One crossing scenario: the world, both roles' layers and percepts, the step loop."""
 
     def __init__(self, params: Params, layers: Layers, record: bool = False) -> None:
         self.params = params
         self.layers = layers
         self.world = World(params)
         self.track = ObservedTrack(layers.predictor, layers.names["predictor"], params)
+        #: What the pedestrian knows (its own state, its estimate of the vehicle).
+        self.pedestrian_percept = PedestrianPercept()
+        #: What the vehicle knows (its own state, the observed pedestrian track).
+        self.vehicle_percept = VehiclePercept(self.track)
         #: Keep the per-step rows in :attr:`trajectory` (emptied by each reset).
         self.record = record
         self.trajectory: list[dict[str, Any]] = []
         self.stats = EpisodeStats()
         self.scenario: Scenario | None = None
-        self.gap = math.inf
         #: Distance [m] from the pedestrian's centre to the vehicle contour, now.
         self.distance = math.inf
         self.collided = False
         self._s0 = 0.0
+        self._front_overhang = params.front_overhang
+        self._rear_overhang, self._ped_radius = params.rear_overhang, params.ped_radius
         # Farther than R_p * sqrt(2) from the rectangle the centre cannot be inside the
         # box inflated by R_p, so the collision test is skipped.
         self._collision_reach = params.ped_radius * math.sqrt(2.0)
@@ -297,22 +140,45 @@ class Simulation:
         self._ped_exit_y = params.lane_width + r
         self._vehicle_entry_s = CROSSING_X - r - params.front_overhang
         self._vehicle_exit_s = CROSSING_X + r + params.rear_overhang
-        #: The interaction layers that report episode metrics (EpisodeReporter).
-        self.reporters = [
-            layer
-            for layer in (layers.pedestrian, layers.vehicle)
-            if isinstance(layer, EpisodeReporter)
-        ]
+        #: ``(label, layer)`` of the layers that report episode metrics.
+        self.reporters = layers.reporters()
+        self._stochastic = layers.stochastic()
+        self._gap_estimator_label = f"gap_estimator {layers.names['gap_estimator']!r}"
+        self._refresh_estimate = isinstance(layers.gap_estimator, ActionDriven)
+        self._refresh_prediction = isinstance(layers.predictor, ActionDriven)
         # Bound once: the layers never change for a simulation.
+        self._pedestrian = layers.pedestrian
         self._force = layers.pedestrian.force
         self._command = layers.vehicle.command
         self._limit = layers.vehicle_dynamics.limit
         self._advance_pedestrian = layers.pedestrian_dynamics.advance
         self._advance_vehicle = layers.vehicle_dynamics.advance
-        self._estimate_gap = layers.gap_estimator.estimate
+        self._estimate = layers.gap_estimator.estimate
 
-    def reset(self, scenario: Scenario) -> None:
-        """Place both agents for ``scenario`` and reset every layer."""
+    @property
+    def gap(self) -> float:
+        """The pedestrian's current gap estimate t_gap [s]."""
+        return self.pedestrian_percept.vehicle.gap
+
+    def reset(self, scenario: Scenario, rng: np.random.Generator | None = None) -> None:
+        """Place both agents for ``scenario``, reset every layer and perceive.
+
+        ``rng`` is the episode's generator (the one ``scenario`` was drawn from): each
+        layer that draws random numbers (:class:`~vpi_marl.protocols.Stochastic`) gets a
+        generator seeded from it, in kind order; nothing is drawn from it otherwise.
+
+        Raises:
+            ValueError: without ``rng`` when a layer draws random numbers.
+        """
+        if self._stochastic:
+            if rng is None:
+                kinds = [kind for kind, _ in self._stochastic]
+                raise ValueError(
+                    f"the {', '.join(kinds)} layer(s) draw random numbers: reset(scenario, "
+                    "rng) needs the episode's generator"
+                )
+            for _, layer in self._stochastic:
+                layer.reseed(np.random.default_rng(int(rng.integers(2**63))))
         p = self.params
         w = self.world
         w.t, w.k = 0.0, 0
@@ -325,17 +191,25 @@ class Simulation:
         w.veh_u = 0.0
         layers = self.layers
         layers.gap_estimator.reset()
-        layers.pedestrian.reset(w)
-        layers.vehicle.reset(w)
         layers.pedestrian_dynamics.reset()
         layers.vehicle_dynamics.reset()
         self.track.reset()
-        self.track.observe(w)
+        ped, veh = self.pedestrian_percept, self.vehicle_percept
+        ped.desired_speed, ped.gap_threshold = w.ped_desired_speed, w.gap_threshold
+        veh.desired_speed = w.veh_desired_speed
+        self._perceive()
+        layers.pedestrian.reset(ped)
+        layers.vehicle.reset(veh)
+        phase = layers.pedestrian.phase
+        if not isinstance(phase, Phase):
+            raise TypeError(
+                f"pedestrian {layers.names['pedestrian']!r} reports the phase {phase!r}; "
+                "expected a vpi_marl.phases.Phase"
+            )
         self.scenario = scenario
         self.trajectory = []
         self.distance = self._distance()
         stats = self.stats = EpisodeStats(min_vehicle_speed=w.veh_v, min_distance=self.distance)
-        self.gap = layers.gap_estimator.estimate(w)
         self.collided = False
         self._s0 = w.veh_s
         # A road user that starts inside (or past) the conflict area entered it at t = 0.
@@ -347,6 +221,48 @@ class Simulation:
             stats.vehicle_entry_time = 0.0
             if w.veh_s > self._vehicle_exit_s:
                 stats.vehicle_exit_time = 0.0
+
+    def _perceive(self) -> None:
+        """Both roles perceive the world as it is now: own states, track and estimate."""
+        w = self.world
+        ped = self.pedestrian_percept
+        ped.t = w.t
+        ped.x, ped.y, ped.vx, ped.vy = w.ped_x, w.ped_y, w.ped_vx, w.ped_vy
+        veh = self.vehicle_percept
+        veh.t = w.t
+        veh.s, veh.v, veh.u = w.veh_s, w.veh_v, w.veh_u
+        veh.front = w.veh_s + self._front_overhang
+        self.track.observe(w)
+        estimate = self._estimate(w)
+        if type(estimate) is not VehicleEstimate:
+            estimate = self._checked_estimate(estimate)
+        ped.vehicle = estimate
+
+    def _checked_estimate(self, estimate: Any) -> VehicleEstimate:
+        if not isinstance(estimate, VehicleEstimate):
+            raise TypeError(
+                f"{self._gap_estimator_label} returned {estimate!r}; expected a "
+                "vpi_marl.percepts.VehicleEstimate (the vehicle's contour, speed, command "
+                "and gap; a bare gap is no longer enough)"
+            )
+        return estimate
+
+    @property
+    def phase(self) -> Phase:
+        """The pedestrian's phase now (its interaction layer's)."""
+        phase: Phase = self._pedestrian.phase
+        return phase
+
+    def status(self) -> tuple[Phase, bool, bool]:
+        """``(phase, pedestrian_done, vehicle_done)`` now: the core's rule for who is done.
+
+        The pedestrian is done in the finish phase; the vehicle once its rear bumper has
+        passed the pedestrian's body.
+        """
+        w = self.world
+        phase = self._pedestrian.phase
+        vehicle_done = w.veh_s - self._rear_overhang > w.ped_x + self._ped_radius
+        return phase, phase == FINISH, vehicle_done
 
     @property
     def initial_s(self) -> float:
@@ -361,39 +277,43 @@ class Simulation:
         """Advance one step; returns True if a collision was detected (nothing moved)."""
         w = self.world
         p = self.params
-        layers = self.layers
         stats = self.stats
-        gap = self.gap
-        state_before = layers.pedestrian.state
-        fx, fy = self._force(w, gap)
-        u = self._limit(w, self._command(w, self.track))
+        ped = self.pedestrian_percept
+        if self._refresh_estimate:
+            ped.vehicle = self._checked_estimate(self._estimate(w))
+        if self._refresh_prediction:
+            self.track.refresh()
+        gap = ped.vehicle.gap
+        pedestrian = self._pedestrian
+        phase_before = pedestrian.phase
+        fx, fy = self._force(ped)
+        u = self._limit(w, self._command(self.vehicle_percept))
         stats.steps += 1
-        state = layers.pedestrian.state
+        phase = pedestrian.phase
         collided = (
             self.distance <= self._collision_reach
-            and (not p.collision_only_while_crossing or state_before == CROSS)
+            and (not p.collision_only_while_crossing or phase_before == CROSS)
             and inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
         )
         t_row = w.t if collided else (w.k + 1) * p.dt
-        if state == CROSS:
+        if phase == CROSS:
             if stats.crossing_start_time is None:
                 stats.crossing_start_time = t_row
                 stats.accepted_gap = gap
-        elif state == FINISH and stats.finish_time is None:
+        elif phase == FINISH and stats.finish_time is None:
             stats.finish_time = t_row
         if collided:
             self.collided = stats.collided = True
             if self.record:
-                self._record(t_row, state, u, gap)
+                self._record(t_row, phase, u, gap)
             return True
         self._advance_pedestrian(w, fx, fy)
         self._advance_vehicle(w, u)
         w.k += 1
         w.t = t_row
-        self.track.observe(w)
-        self.gap = self._estimate_gap(w)
+        self._perceive()
         stats.moves += 1
-        if state_before == WAIT:
+        if phase_before == WAIT:
             stats.wait_steps += 1
         # Conflict-area events, on the state after the step; nothing to test once out.
         if stats.ped_exit_time is None:
@@ -417,7 +337,7 @@ class Simulation:
         if w.veh_v < stats.min_vehicle_speed:
             stats.min_vehicle_speed = w.veh_v
         if self.record:
-            self._record(t_row, state, u, gap)
+            self._record(t_row, phase, u, gap)
         return False
 
     def run(self, on_step: Callable[[Simulation], None] | None = None) -> bool:
@@ -447,13 +367,13 @@ class Simulation:
                 return True
         return False
 
-    def _record(self, t: float, state: str, u: float, gap: float) -> None:
+    def _record(self, t: float, phase: Phase, u: float, gap: float) -> None:
         w = self.world
         self.trajectory.append(
             {
                 "t": t,
                 "ped": [w.ped_x, w.ped_y, w.ped_vx, w.ped_vy],
-                "ped_state": state,
+                "ped_state": Phase(phase).label,
                 "veh": [w.veh_s, w.veh_v],
                 "u": u,
                 "gap": min(gap, GAP_RECORD_CAP),
@@ -461,89 +381,9 @@ class Simulation:
         )
 
     def metrics(self) -> dict[str, Any]:
-        """The episode's metrics as a flat dict (see :func:`vpi_marl.run_episode`).
-
-        The conflict area is the vehicle's lane (0 <= y <= W_lane) at the crossing line:
-        the pedestrian occupies it from its body's first overlap with the lane
-        (y + R_p > 0) until its body has left the far side (y - R_p > W_lane); the
-        vehicle from its front bumper first reaching x = -R_p until its rear bumper has
-        passed x = +R_p. ``first_through`` says who left it before the other entered,
-        ``post_encroachment_time`` is the time from the first one's exit to the second
-        one's entry, and ``yielded`` who gave way: the pedestrian if the vehicle went
-        first while it waited at the kerb, the vehicle if the pedestrian went first
-        while the vehicle had slowed below YIELD_SLOWDOWN of its initial speed (or
-        was stopped), "none" otherwise (docs/models.md, "Metrics").
-        """
-        stats = self.stats
-        scenario = self.scenario
-        assert scenario is not None, "reset() first"
-        w = self.world
-        dt = self.params.dt
-        duration = stats.moves * dt
-        mean_speed = (w.veh_s - self._s0) / duration if duration > 0 else w.veh_v
-        start, finish = stats.crossing_start_time, stats.finish_time
-        first, pet = self._encounter()
-        if stats.collided:
-            yielded = "collision"
-        elif first == "vehicle" and stats.wait_steps > 1:  # waited beyond its decision step
-            yielded = "pedestrian"
-        elif first == "pedestrian" and (
-            stats.min_speed_before_ped_exit
-            < max(YIELD_SLOWDOWN * scenario.vehicle_speed, YIELD_STOPPED)
-        ):
-            yielded = "vehicle"
-        else:
-            yielded = "none"
-        return {
-            "collided": stats.collided,
-            "min_distance": stats.min_distance,
-            "mean_speed": mean_speed,
-            "max_abs_accel": stats.max_abs_accel,
-            "crossing_start_time": stats.crossing_start_time,
-            "min_vehicle_speed": stats.min_vehicle_speed,
-            "final_ped_state": self.layers.pedestrian.state,
-            "steps": stats.steps,
-            "duration": duration,
-            "waiting_time": stats.wait_steps * dt,
-            "accepted_gap": stats.accepted_gap,
-            "crossing_duration": (
-                finish - start if start is not None and finish is not None else None
-            ),
-            "ped_conflict_entry_time": stats.ped_entry_time,
-            "ped_conflict_exit_time": stats.ped_exit_time,
-            "vehicle_conflict_entry_time": stats.vehicle_entry_time,
-            "vehicle_conflict_exit_time": stats.vehicle_exit_time,
-            "post_encroachment_time": pet,
-            "first_through": first,
-            "yielded": yielded,
-            "d_front": scenario.d_front,
-            "vehicle_speed": scenario.vehicle_speed,
-            "gap_threshold": scenario.gap_threshold,
-            "ped_desired_speed": scenario.ped_desired_speed,
-            **self.layer_metrics(),
-            **{f"{kind}_layer": name for kind, name in self.layers.names.items()},
-        }
-
-    def _encounter(self) -> tuple[str | None, float | None]:
-        """``(first_through, post_encroachment_time)`` from the conflict-area event times.
-
-        The order is established once one road user has left the area before (or in the
-        same step as) the other entered it, or while the other has not entered yet.
-        """
-        stats = self.stats
-        ped_in, ped_out = stats.ped_entry_time, stats.ped_exit_time
-        veh_in, veh_out = stats.vehicle_entry_time, stats.vehicle_exit_time
-        if stats.collided:
-            return None, None
-        if ped_out is not None and (veh_in is None or ped_out <= veh_in):
-            return "pedestrian", None if veh_in is None else veh_in - ped_out
-        if veh_out is not None and (ped_in is None or veh_out <= ped_in):
-            return "vehicle", None if ped_in is None else ped_in - veh_out
-        return None, None
+        """The episode's metrics as a flat dict (:func:`vpi_marl.metrics.episode_metrics`)."""
+        return episode_metrics(self)
 
     def layer_metrics(self) -> dict[str, Any]:
-        """What the interaction layers report about the episode (``episode_metrics()``)."""
-        out: dict[str, Any] = {}
-        for layer in self.reporters:
-            out.update(layer.episode_metrics())
-        return out
+        """What the layers report about the episode (``episode_metrics()``)."""
+        return layer_metrics(self.reporters)

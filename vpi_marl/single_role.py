@@ -17,7 +17,7 @@ import gymnasium
 import numpy as np
 
 from vpi_marl import crossing_v0
-from vpi_marl.crossing_v0 import ROLES
+from vpi_marl.kinds import ROLES
 
 
 class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
@@ -28,15 +28,16 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         render_mode: None, "human" or "rgb_array".
         preset: "paper" or "reference".
         **kwargs: anything :class:`vpi_marl.crossing_v0.raw_env` accepts: the layer
-            names, ``rewards``, ``strict_options`` and parameter overrides by name. The
-            learned role's layer must take actions, the other role's must not.
+            specs by kind, ``rewards``, ``strict_options``, ``infos`` and parameter
+            overrides by name. A layer of the learned role must take actions, none of
+            the other role's may.
 
     Raises:
         ValueError: for an invalid argument, naming it, its value and what is allowed.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012 (Gymnasium reads it from the class)
-        "render_modes": crossing_v0.metadata["render_modes"],
+        "render_modes": crossing_v0.metadata["render_modes"],  # "human" needs pygame
         "render_fps": crossing_v0.metadata["render_fps"],
     }
 
@@ -48,17 +49,20 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         env = crossing_v0.raw_env(preset, render_mode, **kwargs)
         if env.possible_agents != [role]:
             (other,) = set(ROLES) - {role}
+            learned = env.layers.learned()
             names = env.layers.names
-            if role in env.possible_agents:
+            if other in learned:
+                taking = ", ".join(f"{kind} = {names[kind]!r}" for kind in learned[other])
                 problem = (
-                    f"{other} = {names[other]!r} takes actions, but this env simulates the "
-                    f"{other}: choose a built-in {other} layer (for both roles learned use "
+                    f"{taking} takes actions, but this env simulates the {other}: choose "
+                    f"layers of the {other} that take none (for both roles learned use "
                     "crossing_v0.parallel_env)"
                 )
             else:
                 problem = (
-                    f"{role} = {names[role]!r} does not take actions, but this env learns "
-                    f"the {role}: choose an action-driven {role} layer such as 'learned'"
+                    f"no layer of the {role} takes actions ({role} = {names[role]!r}), but "
+                    f"this env learns the {role}: choose an action-driven layer such as "
+                    f"{role}='learned'"
                 )
             env.close()
             raise ValueError(problem)

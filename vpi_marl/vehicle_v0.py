@@ -66,7 +66,7 @@ from __future__ import annotations
 from typing import Any
 
 from vpi_marl.crossing_v0 import VEHICLE
-from vpi_marl.simulation import DEFAULT_LAYERS
+from vpi_marl.kinds import DEFAULT_LAYERS
 from vpi_marl.single_role import SingleRoleEnv
 
 
@@ -78,7 +78,7 @@ class VehicleEnv(SingleRoleEnv):
         render_mode: str | None = None,
         preset: str = "paper",
         *,
-        pedestrian: str = DEFAULT_LAYERS["pedestrian"],
+        pedestrian: Any = DEFAULT_LAYERS["pedestrian"],
         **kwargs: Any,
     ) -> None:
         super().__init__(VEHICLE, render_mode, preset, pedestrian=pedestrian, **kwargs)

@@ -30,7 +30,8 @@ from vpi_marl import __version__
 from vpi_marl.experiments import store
 from vpi_marl.params import Params, make_params
 from vpi_marl.registry import resolve, takes_actions
-from vpi_marl.simulation import Simulation, build_layers, sample_scenario
+from vpi_marl.scenario import sample_scenario
+from vpi_marl.simulation import Simulation, build_layers
 
 BACKENDS = ("process", "ray")
 PR_SET_PDEATHSIG = 1  # prctl option: the signal a process gets when its parent dies
@@ -212,7 +213,7 @@ def run_episode_task(config: ExperimentConfig, params: Params, task: Task) -> di
         row["gap_threshold"] = scenario.gap_threshold
         row["ped_desired_speed"] = scenario.ped_desired_speed
         sim = _simulation(config, params, controller)
-        sim.reset(scenario)
+        sim.reset(scenario, rng)
         sim.run()
         metrics = sim.metrics()
     except (Exception, SystemExit) as error:  # recorded, and the run goes on

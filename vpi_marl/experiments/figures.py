@@ -28,11 +28,12 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from vpi_marl.layers.social_force import PED_STATES
 from vpi_marl.params import Params, make_params
+from vpi_marl.phases import Phase
 from vpi_marl.rendering import VIEW_X, Renderer
 from vpi_marl.runner import EpisodeResult, run_episode
-from vpi_marl.simulation import QUALITATIVE_SCENARIO, Scenario, Simulation
+from vpi_marl.scenario import QUALITATIVE_SCENARIO, Scenario
+from vpi_marl.simulation import Simulation
 
 #: Built-in controllers first, in the paper's order; others follow alphabetically.
 CONTROLLER_ORDER: tuple[str, ...] = ("vkc", "oac", "mpc")
@@ -410,7 +411,8 @@ def _evolution_figure(
     ped = np.array([row["ped"] for row in trajectory], dtype=float).reshape(-1, 4)
     veh = np.array([row["veh"] for row in trajectory], dtype=float).reshape(-1, 2)
     u = np.array([row["u"] for row in trajectory], dtype=float)
-    states = [PED_STATES.index(s) if s in PED_STATES else -1 for s in _states(trajectory)]
+    labels = [phase.label for phase in Phase]
+    states = [labels.index(s) if s in labels else -1 for s in _states(trajectory)]
     gap_high = max(GAP_PLOT_MAX, 2.0 * gap_threshold)
     gap = np.array([row["gap"] for row in trajectory], dtype=float)
     gap = np.clip(gap, GAP_PLOT_MIN, gap_high)
@@ -434,8 +436,8 @@ def _evolution_figure(
         ax.set_title(label, fontsize=9, pad=3)
     state_ax: Axes = axes[2][1]
     state_ax.step(t, states, where="post", color="tab:red", linewidth=1.2)
-    state_ax.set_yticks(range(len(PED_STATES)), PED_STATES)
-    state_ax.set_ylim(-0.5, len(PED_STATES) - 0.5)
+    state_ax.set_yticks(range(len(labels)), labels)
+    state_ax.set_ylim(-0.5, len(labels) - 0.5)
     state_ax.set_title("pedestrian: state", fontsize=9, pad=3)
     gap_ax: Axes = axes[3][1]
     gap_ax.axhline(gap_threshold, color="black", linestyle="--", linewidth=0.8)

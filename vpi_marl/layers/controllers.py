@@ -8,8 +8,7 @@ from __future__ import annotations
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import Params
-from vpi_marl.protocols import PredictionFeed
-from vpi_marl.world import World
+from vpi_marl.percepts import VehiclePercept
 
 
 class PIVelocityLaw:
@@ -28,9 +27,9 @@ class PIVelocityLaw:
         """Clear the integral."""
         self.integral = 0.0
 
-    def __call__(self, world: World) -> float:
+    def __call__(self, percept: VehiclePercept) -> float:
         """Accumulate this step's error, then the PI command."""
-        error = world.veh_desired_speed - world.veh_v
+        error = percept.desired_speed - percept.v
         self.integral += error * self.dt
         return self.k_p * error + self.k_i * self.integral
 
@@ -50,19 +49,20 @@ class VelocityKeepingControl:
     def __init__(self, params: Params) -> None:
         self.pi = PIVelocityLaw(params)
 
-    def reset(self, world: World) -> None:
+    def reset(self, percept: VehiclePercept) -> None:
         """Clear the integral."""
         self.pi.reset()
 
-    def command(self, world: World, perception: PredictionFeed) -> float:
+    def command(self, percept: VehiclePercept) -> float:
         """The PI command."""
-        return self.pi(world)
+        return self.pi(percept)
 
 
 class ObstacleAvoidanceControl:
     """OAC: brake to stop d_safe before the first predicted obstruction, else VKC.
 
-    The prediction is used only while the front bumper has not reached the pedestrian's x.
+    The prediction is used only while the front bumper has not reached the observed
+    pedestrian's x.
     """
 
     def __init__(self, params: Params) -> None:
@@ -71,18 +71,19 @@ class ObstacleAvoidanceControl:
         self.d_safe = params.d_safe
         self.u_min = params.u_min
 
-    def reset(self, world: World) -> None:
+    def reset(self, percept: VehiclePercept) -> None:
         """Clear the integral."""
         self.pi.reset()
 
-    def command(self, world: World, perception: PredictionFeed) -> float:
+    def command(self, percept: VehiclePercept) -> float:
         """Eq. 11 on the first obstructing predicted point, or the PI law."""
-        u = self.pi(world)
-        front = world.vehicle_front
-        if front < world.ped_x:
-            hit = self.obstruction.first(perception)
+        u = self.pi(percept)
+        front = percept.front
+        pedestrian = percept.pedestrian
+        if front < pedestrian.x:
+            hit = self.obstruction.first(pedestrian)
             if hit is not None:
-                u = oac_deceleration(world.veh_v, hit[1] - front - self.d_safe, self.u_min)
+                u = oac_deceleration(percept.v, hit[1] - front - self.d_safe, self.u_min)
         return u
 
 

@@ -21,14 +21,13 @@ constant-velocity one. The prediction is the filter's mean ``m`` propagated with
 process noise: ``F^n m`` for n = 1..horizon (``F^n`` is ``F`` with ``n dt`` in place of
 ``dt``, precomputed for the horizon).
 
-Noise (the defaults; each can be overridden in the constructor)
-----------------------------------------------------------------
-- ``sigma_a`` = :attr:`KalmanPredictor.ACCEL_STD` = 1.0 m/s^2: a pedestrian starting or
+Noise (the settings of :class:`KalmanSettings`, e.g. ``{"type": "kalman", "sigma_a": 0.5}``)
+--------------------------------------------------------------------------------------------
+- ``sigma_a`` = 1.0 m/s^2 by default: a pedestrian starting or
   stopping reaches or leaves walking speed (~1.4 m/s) in about 1-1.5 s, i.e. ~1 m/s^2,
   while steady walking varies much less. sigma_a is set to the size of those manoeuvres,
   so that they are within the model rather than outliers to it.
-- ``sigma_p`` = :attr:`KalmanPredictor.POSITION_STD` = 0.05 m and ``sigma_v`` =
-  :attr:`KalmanPredictor.VELOCITY_STD` = 0.15 m/s: the accuracy of a typical pedestrian
+- ``sigma_p`` = 0.05 m and ``sigma_v`` = 0.15 m/s by default: the accuracy of a typical pedestrian
   tracker (a few cm in position; velocity, differentiated from positions, to
   ~0.1-0.2 m/s).
 
@@ -73,6 +72,7 @@ history and ``dt``, however the predictor was called before.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
@@ -80,15 +80,19 @@ from filterpy.kalman import KalmanFilter
 
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.params import Params
+from vpi_marl.settings import Settings, setting
 
 #: The name this module registers its predictor under.
 NAME = "kalman"
 
 
-def _positive(name: str, value: float) -> float:
-    if isinstance(value, bool) or not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{name} = {value!r}: expected a finite number > 0")
-    return float(value)
+@dataclass(frozen=True)
+class KalmanSettings(Settings):
+    """The Kalman predictor's noise model (see the module for the trade-off)."""
+
+    sigma_a: float = setting(1.0, "m/s^2", "white-noise acceleration std sigma_a", gt=0.0)
+    sigma_p: float = setting(0.05, "m", "position measurement noise std sigma_p", gt=0.0)
+    sigma_v: float = setting(0.15, "m/s", "velocity measurement noise std sigma_v", gt=0.0)
 
 
 def transition(dt: float) -> np.ndarray:
@@ -107,40 +111,20 @@ class KalmanPredictor:
         velocity_std: measurement noise of vx and vy, sigma_v [m/s].
     """
 
-    #: Default sigma_a [m/s^2].
-    ACCEL_STD: float = 1.0
-    #: Default sigma_p [m].
-    POSITION_STD: float = 0.05
-    #: Default sigma_v [m/s].
-    VELOCITY_STD: float = 0.15
-
     def __init__(
-        self,
-        params: Params | None = None,
-        accel_std: float | None = None,
-        position_std: float | None = None,
-        velocity_std: float | None = None,
+        self, params: Params | None = None, settings: KalmanSettings | None = None
     ) -> None:
         """Build the predictor.
 
         Args:
-            params: the resolved parameters; the host calls every factory as
-                ``factory(params)``. Unused: ``dt`` and the horizon come with each
-                :meth:`predict` call.
-            accel_std: sigma_a [m/s^2]; ``None`` for :attr:`ACCEL_STD`.
-            position_std: sigma_p [m]; ``None`` for :attr:`POSITION_STD`.
-            velocity_std: sigma_v [m/s]; ``None`` for :attr:`VELOCITY_STD`.
-
-        Raises:
-            ValueError: if a standard deviation is not a finite number > 0.
+            params: the resolved parameters (unused: ``dt`` and the horizon come with
+                each :meth:`predict` call).
+            settings: the noise model; ``None`` for :class:`KalmanSettings`' defaults.
         """
-        self.accel_std = _positive("accel_std", self.ACCEL_STD if accel_std is None else accel_std)
-        self.position_std = _positive(
-            "position_std", self.POSITION_STD if position_std is None else position_std
-        )
-        self.velocity_std = _positive(
-            "velocity_std", self.VELOCITY_STD if velocity_std is None else velocity_std
-        )
+        settings = KalmanSettings() if settings is None else settings
+        self.accel_std = settings.sigma_a
+        self.position_std = settings.sigma_p
+        self.velocity_std = settings.sigma_v
         self._R = np.diag([self.position_std**2] * 2 + [self.velocity_std**2] * 2).astype(float)
         #: The filter of the current track, or None before the first call / after reset.
         self.filter: KalmanFilter | None = None
@@ -213,4 +197,4 @@ class KalmanPredictor:
 @hookimpl
 def register_predictors(register: Register) -> None:
     """Register ``kalman``."""
-    register(NAME, KalmanPredictor)
+    register(NAME, KalmanPredictor, settings=KalmanSettings)

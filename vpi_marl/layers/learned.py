@@ -1,104 +1,224 @@
-"""Interaction layers driven by an RL action: their roles become PettingZoo agents.
+"""Layers driven by an RL action, one per kind: their roles become PettingZoo agents.
+
+Each takes its role's action in the env (``set_action``) and makes it that layer's
+output; the rest of the stack is unchanged:
 
 * ``learned`` pedestrian: the action is a desired velocity ``[vx, vy]`` [m/s] in
   ``[-v_p,max, v_p,max]^2``; the layer turns it into the relaxation force
   ``k_des (v_cmd - v_p)``, and the motion layer enforces the speed and acceleration
-  limits. Its :attr:`state` is the phase read off the position (:class:`PhaseOfPosition`).
+  limits. Its phase is that of its position (:class:`vpi_marl.phases.PhaseOfPosition`).
 * ``learned`` vehicle: the action is an acceleration command ``[u]`` [m/s^2] in
   ``[u_min, u_max]``; the vehicle motion layer applies the same rate and speed limits as
   to VKC and OAC.
+* ``learned`` gap estimator: the action is the time gap t_gap [s] in ``[-100, 100]``
+  the pedestrian perceives; the vehicle's contour, speed and command are perceived as
+  ``time_gap`` perceives them. Until the first action, the gap is eq. 1's.
+* ``learned`` predictor: the action is the ``(prediction_steps, 4)`` predicted
+  pedestrian states 1..prediction_steps steps ahead, positions relative to the observed
+  position now (row n within ``+-v_p,max n dt`` [m]) and velocities [m/s] within
+  ``+-v_p,max``. Until the first action it predicts the pedestrian standing still.
+* ``learned`` pedestrian dynamics: the action is the pedestrian's acceleration
+  ``[ax, ay]`` [m/s^2] in ``[-a_p,max, a_p,max]^2``, integrated like ``point_mass``
+  (the same speed and acceleration limits); the interaction layer's force is not used,
+  its phase still is.
+* ``learned`` vehicle dynamics: the action is the command ``[u]`` [m/s^2] in
+  ``[u_min, u_max]`` applied through ``longitudinal``'s actuator limits (rate, bounds,
+  speed); the controller's command is not used.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import gymnasium
 import numpy as np
 
 from vpi_marl.hookspecs import Register, hookimpl
-from vpi_marl.layers.social_force import APPROACH, CROSS, FINISH, WAIT
+from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
+from vpi_marl.layers.time_gap import TimeGapEstimator
+from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
+from vpi_marl.observations import GAP_OBS_CAP
 from vpi_marl.params import Params
-from vpi_marl.protocols import PredictionFeed
+from vpi_marl.percepts import PedestrianPercept, VehicleEstimate, VehiclePercept
+from vpi_marl.phases import Phase, PhaseOfPosition
 from vpi_marl.world import World
 
 
-class PhaseOfPosition:
-    """The crossing phase of a pedestrian at ``y`` without a state machine.
+def _box(low: Any, high: Any, shape: tuple[int, ...]) -> gymnasium.spaces.Box:
+    return gymnasium.spaces.Box(
+        np.broadcast_to(np.asarray(low, dtype=np.float32), shape),
+        np.broadcast_to(np.asarray(high, dtype=np.float32), shape),
+        dtype=np.float32,
+    )
 
-    ``approach`` before the waiting area, ``wait`` from it to the road edge, ``cross`` on
-    the road, ``finish`` once the crossing is over by ``finish_rule`` (past W_lane + R_p,
-    or within ``finish_tolerance`` of the far road edge).
+
+class VelocityFollowingPedestrian:
+    """A pedestrian that follows a commanded desired velocity ``(vx_cmd, vy_cmd)`` [m/s].
+
+    The force is the relaxation ``k_des (v_cmd - v_p)``; the phase is that of the
+    position. Subclasses set the command: from an RL action, or from a trained policy.
     """
 
     def __init__(self, params: Params) -> None:
-        if params.finish_rule == "vehicle_lane":
-            self.finish_from = params.lane_width + params.ped_radius
-        else:
-            self.finish_from = params.road_width - params.finish_tolerance
-        self.wait_from = params.wait_y - params.wait_tolerance
-
-    def __call__(self, y: float) -> str:
-        """The phase at lateral position ``y`` [m]."""
-        if y >= self.finish_from:
-            return FINISH
-        if y >= 0.0:
-            return CROSS
-        if y > self.wait_from:
-            return WAIT
-        return APPROACH
-
-
-class LearnedPedestrian:
-    """The pedestrian follows the desired velocity given by the action."""
-
-    def __init__(self, params: Params) -> None:
-        limit = params.ped_max_speed
-        self.action_space = gymnasium.spaces.Box(-limit, limit, shape=(2,), dtype=np.float32)
         self.k_des = params.k_des
-        self.world = World(params)
         self.phase_of = PhaseOfPosition(params)
+        self.percept = PedestrianPercept()
         self.vx_cmd = 0.0
         self.vy_cmd = 0.0
 
     @property
-    def state(self) -> str:
+    def phase(self) -> Phase:
         """The phase of the current position (:class:`PhaseOfPosition`)."""
-        return self.phase_of(self.world.ped_y)
+        return self.phase_of(self.percept.y)
+
+    def reset(self, percept: PedestrianPercept) -> None:
+        """Start by keeping the initial velocity; the phase follows ``percept``'s position."""
+        self.percept = percept
+        self.vx_cmd, self.vy_cmd = percept.vx, percept.vy
+
+    def force(self, percept: PedestrianPercept) -> tuple[float, float]:
+        """k_des (v_cmd - v_p)."""
+        return self.k_des * (self.vx_cmd - percept.vx), self.k_des * (self.vy_cmd - percept.vy)
+
+
+class LearnedPedestrian(VelocityFollowingPedestrian):
+    """The pedestrian follows the desired velocity given by the action."""
+
+    def __init__(self, params: Params) -> None:
+        super().__init__(params)
+        limit = params.ped_max_speed
+        self.action_space = _box(-limit, limit, (2,))
 
     def set_action(self, action: list[float]) -> None:
         """Store the desired velocity for the next step."""
         self.vx_cmd = float(action[0])
         self.vy_cmd = float(action[1])
 
-    def reset(self, world: World) -> None:
-        """Start by keeping the initial velocity."""
-        self.world = world
-        self.vx_cmd, self.vy_cmd = world.ped_vx, world.ped_vy
-
-    def force(self, world: World, gap: float) -> tuple[float, float]:
-        """k_des (v_cmd - v_p)."""
-        return self.k_des * (self.vx_cmd - world.ped_vx), self.k_des * (self.vy_cmd - world.ped_vy)
-
 
 class LearnedVehicle:
     """The vehicle's command is the action."""
 
     def __init__(self, params: Params) -> None:
-        self.action_space = gymnasium.spaces.Box(
-            params.u_min, params.u_max, shape=(1,), dtype=np.float32
-        )
+        self.action_space = _box(params.u_min, params.u_max, (1,))
         self.u_cmd = 0.0
 
     def set_action(self, action: list[float]) -> None:
         """Store the command for the next step."""
         self.u_cmd = float(action[0])
 
-    def reset(self, world: World) -> None:
+    def reset(self, percept: VehiclePercept) -> None:
         """Start with no command."""
         self.u_cmd = 0.0
 
-    def command(self, world: World, perception: PredictionFeed) -> float:
+    def command(self, percept: VehiclePercept) -> float:
         """The stored action."""
         return self.u_cmd
+
+
+class LearnedGapEstimator(TimeGapEstimator):
+    """The perceived time gap is the action; the rest is perceived as ``time_gap`` does."""
+
+    def __init__(self, params: Params) -> None:
+        super().__init__(params)
+        self.action_space = _box(-GAP_OBS_CAP, GAP_OBS_CAP, (1,))
+        self.gap: float | None = None
+
+    def set_action(self, action: list[float]) -> None:
+        """Store the gap [s] to report."""
+        self.gap = float(action[0])
+
+    def reset(self) -> None:
+        """Report eq. 1's gap until the first action."""
+        self.gap = None
+
+    def estimate(self, world: World) -> VehicleEstimate:
+        """``time_gap``'s estimate with the action's gap."""
+        estimate = super().estimate(world)
+        return estimate if self.gap is None else estimate._replace(gap=self.gap)
+
+
+class LearnedPredictor:
+    """The prediction is the action: states relative to the observed position now."""
+
+    def __init__(self, params: Params) -> None:
+        steps, vp = params.prediction_steps, params.ped_max_speed
+        reach = vp * params.dt * np.arange(1, steps + 1)[:, None]
+        high = np.hstack([reach, reach, np.full((steps, 2), vp)])
+        self.action_space = _box(-high, high, (steps, 4))
+        self.steps = steps
+        self.offsets = np.zeros((steps, 4))
+
+    def set_action(self, action: list[Any]) -> None:
+        """Store the predicted states relative to now, ``(prediction_steps, 4)``."""
+        self.offsets = np.array(action, dtype=float).reshape(self.steps, 4)
+
+    def reset(self) -> None:
+        """Predict the pedestrian standing still until the first action."""
+        self.offsets = np.zeros((self.steps, 4))
+
+    def predict(self, history: np.ndarray, horizon: int, dt: float) -> np.ndarray:
+        """The action's first ``horizon`` states, positions moved to the observed one.
+
+        Raises:
+            ValueError: for a horizon longer than the action's ``prediction_steps``.
+        """
+        if not 1 <= horizon <= self.steps:
+            raise ValueError(
+                f"horizon = {horizon!r}: the learned predictor's action covers 1..{self.steps} "
+                "steps (prediction_steps)"
+            )
+        out = self.offsets[:horizon].copy()
+        out[:, :2] += history[-1, :2]
+        return out
+
+
+class LearnedPedestrianMotion(PointMassPedestrian):
+    """The pedestrian's acceleration is the action, under ``point_mass``'s limits."""
+
+    def __init__(self, params: Params) -> None:
+        super().__init__(params)
+        limit = params.ped_max_accel
+        self.action_space = _box(-limit, limit, (2,))
+        self.ax = self.ay = 0.0
+
+    def set_action(self, action: list[float]) -> None:
+        """Store the acceleration [m/s^2] for the next step."""
+        self.ax, self.ay = float(action[0]), float(action[1])
+
+    def reset(self) -> None:
+        """No acceleration until the first action."""
+        self.ax = self.ay = 0.0
+
+    def advance(self, world: World, fx: float, fy: float) -> None:
+        """Advance under the action's force m_p a (the interaction layer's is not used)."""
+        super().advance(world, self.mass * self.ax, self.mass * self.ay)
+
+
+class LearnedVehicleMotion(LongitudinalVehicle):
+    """The applied command is the action, through ``longitudinal``'s actuator limits."""
+
+    def __init__(self, params: Params) -> None:
+        super().__init__(params)
+        self.action_space = _box(params.u_min, params.u_max, (1,))
+        self.u_cmd = 0.0
+
+    def set_action(self, action: list[float]) -> None:
+        """Store the command [m/s^2] for the next step."""
+        self.u_cmd = float(action[0])
+
+    def reset(self) -> None:
+        """No command until the first action."""
+        self.u_cmd = 0.0
+
+    def limit(self, world: World, u: float) -> float:
+        """The action (not the controller's ``u``) through the actuator limits."""
+        return super().limit(world, self.u_cmd)
+
+
+@hookimpl
+def register_gap_estimators(register: Register) -> None:
+    """Register the ``learned`` gap estimator."""
+    register("learned", LearnedGapEstimator)
 
 
 @hookimpl
@@ -108,6 +228,24 @@ def register_pedestrian_models(register: Register) -> None:
 
 
 @hookimpl
+def register_pedestrian_dynamics(register: Register) -> None:
+    """Register the ``learned`` pedestrian motion."""
+    register("learned", LearnedPedestrianMotion)
+
+
+@hookimpl
+def register_predictors(register: Register) -> None:
+    """Register the ``learned`` predictor."""
+    register("learned", LearnedPredictor)
+
+
+@hookimpl
 def register_vehicle_controllers(register: Register) -> None:
     """Register the ``learned`` vehicle."""
     register("learned", LearnedVehicle)
+
+
+@hookimpl
+def register_vehicle_dynamics(register: Register) -> None:
+    """Register the ``learned`` vehicle motion."""
+    register("learned", LearnedVehicleMotion)

@@ -16,7 +16,7 @@ bounds are updated each step:
 
 The obstruction targets come from whichever predictor is configured, through
 ``PredictionFeed.predicted()``, and only while the front bumper has not reached the
-pedestrian's x. When PIQP reports anything but solved (or raises, or returns NaN), the
+observed pedestrian's x. When PIQP reports anything but solved (or raises, or returns NaN), the
 paper's fallback applies: maximum deceleration within the rate limit,
 max(u_min, u(k-1) + du_min dt); those steps are counted (``mpc_infeasible_steps``).
 
@@ -41,8 +41,7 @@ import piqp
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import Params
-from vpi_marl.protocols import PredictionFeed
-from vpi_marl.world import World
+from vpi_marl.percepts import VehiclePercept
 
 #: Upper bound [m] of a distance row with no obstacle: finite, so PIQP keeps the row.
 NO_OBSTACLE = 1e6
@@ -188,23 +187,22 @@ class ModelPredictiveControl:
         )
         return solver
 
-    def reset(self, world: World) -> None:
+    def reset(self, percept: VehiclePercept) -> None:
         """Clear the per-episode counters."""
         self.infeasible_steps = 0
         self.last_status = "solved"
         self._warned = False
 
-    def command(self, world: World, perception: PredictionFeed) -> float:
+    def command(self, percept: VehiclePercept) -> float:
         """u(k) of the QP's solution, or the fallback."""
         targets = obstructs = None
-        if world.vehicle_front < world.ped_x:
-            predicted = perception.predicted()[: self.problem.n]
+        pedestrian = percept.pedestrian
+        if percept.front < pedestrian.x:
+            predicted = pedestrian.predicted()[: self.problem.n]
             obstructs = self.obstruction.mask(predicted)
             targets = self.obstruction.targets(predicted)
         problem = self.problem
-        problem.update(
-            world.veh_s, world.veh_v, world.veh_u, world.veh_desired_speed, targets, obstructs
-        )
+        problem.update(percept.s, percept.v, percept.u, percept.desired_speed, targets, obstructs)
         rows = len(problem.h_u)
         if obstructs is None or not obstructs.any():
             rows = self._free_rows
@@ -216,27 +214,29 @@ class ModelPredictiveControl:
             status = self.solver.solve()
             u = float(self.solver.result.x[0])
         except Exception as error:  # the episode must go on: fall back, count, warn
-            return self._fallback(world, f"solver raised {type(error).__name__}: {error}")
+            return self._fallback(percept, f"solver raised {type(error).__name__}: {error}")
         if status != piqp.PIQP_SOLVED:
-            return self._fallback(world, None, status.name)
+            return self._fallback(percept, None, status.name)
         if not math.isfinite(u):
-            return self._fallback(world, "solver returned a non-finite command")
+            return self._fallback(percept, "solver returned a non-finite command")
         self.last_status = "solved"
         return u
 
-    def _fallback(self, world: World, problem: str | None, status: str = "error") -> float:
+    def _fallback(
+        self, percept: VehiclePercept, problem: str | None, status: str = "error"
+    ) -> float:
         self.infeasible_steps += 1
         self.last_status = status
         if problem is not None and not self._warned:
             self._warned = True
             warnings.warn(
-                f"MPC at t = {world.t:.1f} s: {problem}; applying the fallback "
+                f"MPC at t = {percept.t:.1f} s: {problem}; applying the fallback "
                 "(further such steps this episode are counted, not warned)",
                 RuntimeWarning,
                 stacklevel=3,
             )
         p = self.params
-        return max(p.u_min, world.veh_u + p.du_min * p.dt)
+        return max(p.u_min, percept.u + p.du_min * p.dt)
 
     def episode_metrics(self) -> dict[str, Any]:
         """``mpc_infeasible_steps``: steps that used the fallback this episode."""

@@ -1,10 +1,11 @@
 """Pedestrian interaction: the multi-state social force model (paper Sec. III-B).
 
-States (the reference code's names): ``approach`` -> ``wait`` -> ``cross`` -> ``finish``
-(the paper's *initializing* happens in :meth:`SocialForcePedestrian.reset`). Each step
-the force is computed for the current state, then at most one transition is taken,
-judged on the same (pre-step) observations; the new state applies from the next step.
-This is the reference code's order, and the golden episodes depend on it.
+Phases (:class:`vpi_marl.phases.Phase`): approach -> wait -> cross -> finish (the
+paper's *initializing* happens in :meth:`SocialForcePedestrian.reset`). Each step the
+force is computed for the current phase, then at most one transition is taken, judged
+on the same (pre-step) percept; the new phase applies from the next step. This is the
+reference code's order, and the golden episodes depend on it. The model knows the
+vehicle only through its gap estimator's :class:`~vpi_marl.percepts.VehicleEstimate`.
 """
 
 from __future__ import annotations
@@ -14,10 +15,11 @@ import math
 from vpi_marl.geometry import closest_point
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.params import Params
-from vpi_marl.world import CROSSING_X, World
+from vpi_marl.percepts import PedestrianPercept
+from vpi_marl.phases import Phase
+from vpi_marl.world import CROSSING_X
 
-APPROACH, WAIT, CROSS, FINISH = "approach", "wait", "cross", "finish"
-PED_STATES: tuple[str, ...] = (APPROACH, WAIT, CROSS, FINISH)
+APPROACH, WAIT, CROSS, FINISH = Phase.APPROACH, Phase.WAIT, Phase.CROSS, Phase.FINISH
 
 
 def destination_force(
@@ -110,11 +112,12 @@ def leaves_lane(ped_y: float, params: Params) -> bool:
     return abs(ped_y - params.road_width) < params.finish_tolerance
 
 
-def accepts_gap(gap: float, world: World) -> bool:
+def accepts_gap(percept: PedestrianPercept) -> bool:
     """Wait -> cross: the gap is accepted (or the vehicle has passed) and it is not across x_p."""
-    rear, front = world.vehicle_rear, world.vehicle_front
+    vehicle = percept.vehicle
+    rear, front = vehicle.rear, vehicle.front
     passed = rear > CROSSING_X
-    return (gap > world.gap_threshold or passed) and not (rear < world.ped_x < front)
+    return (vehicle.gap > percept.gap_threshold or passed) and not (rear < percept.x < front)
 
 
 class SocialForcePedestrian:
@@ -124,50 +127,51 @@ class SocialForcePedestrian:
         self.params = params
         self.softening = params.sigma_des**2 if params.sigma_des_squared else params.sigma_des
         self.buffer = params.ped_radius + params.contour_extension
-        self.state = APPROACH
+        self.phase = APPROACH
         self.dest_y = params.wait_y
 
-    def reset(self, world: World) -> None:
-        """Initializing: head for the waiting area (v0 and tau_gap are in ``world``)."""
-        self.state = APPROACH
+    def reset(self, percept: PedestrianPercept) -> None:
+        """Initializing: head for the waiting area (v0 and tau_gap are in the percept)."""
+        self.phase = APPROACH
         self.dest_y = self.params.wait_y
 
-    def force(self, world: World, gap: float) -> tuple[float, float]:
-        """This step's force for the current state, then the state transition."""
+    def force(self, percept: PedestrianPercept) -> tuple[float, float]:
+        """This step's force for the current phase, then the phase transition."""
         p = self.params
-        state = self.state
-        px, py = world.ped_x, world.ped_y
-        speed = world.ped_desired_speed
-        if state == CROSS:
+        phase = self.phase
+        px, py = percept.x, percept.y
+        speed = percept.desired_speed
+        vehicle = percept.vehicle
+        if phase is CROSS:
             speed = crossing_desired_speed(
-                px, py, speed, world.vehicle_front, world.veh_v, p.lane_width, p.ped_radius
+                px, py, speed, vehicle.front, vehicle.speed, p.lane_width, p.ped_radius
             )
         fx, fy = destination_force(
             px,
             py,
-            world.ped_vx,
-            world.ped_vy,
+            percept.vx,
+            percept.vy,
             CROSSING_X,
             self.dest_y,
             speed,
             self.softening,
             p.k_des,
         )
-        if state == CROSS:
+        if phase is CROSS:
             rx, ry = vehicle_repulsion(
-                px, py, world.vehicle_box(), p.repulsion_strength, p.repulsion_decay, self.buffer
+                px, py, vehicle.box(), p.repulsion_strength, p.repulsion_decay, self.buffer
             )
             fx += rx
             fy += ry
-        if state == APPROACH:
+        if phase is APPROACH:
             if inside_wait(py, p):
-                self.state = WAIT
-        elif state == WAIT:
-            if accepts_gap(gap, world):
-                self.state = CROSS
+                self.phase = WAIT
+        elif phase is WAIT:
+            if accepts_gap(percept):
+                self.phase = CROSS
                 self.dest_y = p.destination_y
-        elif state == CROSS and leaves_lane(py, p):
-            self.state = FINISH
+        elif phase is CROSS and leaves_lane(py, p):
+            self.phase = FINISH
         return fx, fy
 
 

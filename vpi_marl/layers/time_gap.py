@@ -1,4 +1,4 @@
-"""Pedestrian perception: the time gap t_gap = d_front / v_veh (paper eq. 1)."""
+"""Pedestrian perception: the vehicle as it is, and the time gap t_gap = d_front / v_veh (eq. 1)."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import math
 
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.params import Params
+from vpi_marl.percepts import VehicleEstimate
 from vpi_marl.world import CROSSING_X, World
 
 #: Below this speed [m/s] the vehicle counts as stopped and the gap is infinite.
@@ -24,17 +25,31 @@ def time_gap(vehicle_front: float, vehicle_speed: float) -> float:
 
 
 class TimeGapEstimator:
-    """The paper's gap estimator: exact vehicle state, eq. 1."""
+    """The paper's gap estimator: the exact vehicle state, and eq. 1."""
 
     def __init__(self, params: Params) -> None:
         self.front_overhang = params.front_overhang
+        self.rear_overhang = params.rear_overhang
+        half = 0.5 * params.vehicle_width
+        self.y_min = params.lane_centre_y - half
+        self.y_max = params.lane_centre_y + half
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
 
-    def estimate(self, world: World) -> float:
-        """t_gap [s] from the current vehicle state."""
-        return time_gap(world.veh_s + self.front_overhang, world.veh_v)
+    def estimate(self, world: World) -> VehicleEstimate:
+        """The vehicle's contour, speed, last command and t_gap [s], now."""
+        s, v = world.veh_s, world.veh_v
+        front = s + self.front_overhang
+        gap = math.inf if v < STOPPED_SPEED else (CROSSING_X - front) / v  # time_gap(), inlined
+        # The tuple built directly: VehicleEstimate(...) costs twice as much, every step.
+        return _new_estimate(
+            VehicleEstimate,
+            (front, s - self.rear_overhang, self.y_min, self.y_max, v, world.veh_u, gap),
+        )
+
+
+_new_estimate = tuple.__new__
 
 
 @hookimpl

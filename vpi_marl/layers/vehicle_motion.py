@@ -41,10 +41,15 @@ class LongitudinalVehicle:
         return u
 
     def advance(self, world: World, u: float) -> None:
-        """One step of eq. 9 under the applied command ``u``."""
+        """One step of eq. 9 under the applied command ``u``.
+
+        The new speed is kept within ``[v_min, v_max]``: :meth:`limit` chose ``u`` to land
+        on a bound, and rounding must not carry it past (to -1e-18 m/s, say).
+        """
         v = world.veh_v
         world.veh_s += self.dt * v
-        world.veh_v = self.decay * v + self.dt * u
+        v_next = self.decay * v + self.dt * u
+        world.veh_v = self.v_min if v_next < self.v_min else min(v_next, self.v_max)
         world.veh_u = u
 
 

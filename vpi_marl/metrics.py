@@ -1,0 +1,187 @@
+"""Episode metrics (paper Sec. VI-B: safety, efficiency, smoothness) and the encounter.
+
+:class:`EpisodeStats` is updated by the simulation's step loop; :func:`episode_metrics`
+turns it into the flat dict of :attr:`vpi_marl.EpisodeResult.metrics`, with whatever
+the layers report about the episode (:class:`~vpi_marl.protocols.EpisodeReporter`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from vpi_marl.phases import Phase
+from vpi_marl.protocols import EpisodeReporter
+
+if TYPE_CHECKING:
+    from vpi_marl.simulation import Simulation
+
+#: The vehicle yielded only if it slowed below this fraction of its initial speed (or
+#: below YIELD_STOPPED) before the pedestrian was through.
+YIELD_SLOWDOWN = 0.9
+YIELD_STOPPED = 0.1  # [m/s]
+
+#: The metrics the core computes, in the order of :func:`episode_metrics`; a layer's
+#: reported metrics and the ``<kind>_layer`` names follow them.
+CORE_METRICS: tuple[str, ...] = (
+    "collided",
+    "min_distance",
+    "mean_speed",
+    "max_abs_accel",
+    "crossing_start_time",
+    "min_vehicle_speed",
+    "final_ped_state",
+    "steps",
+    "duration",
+    "waiting_time",
+    "accepted_gap",
+    "crossing_duration",
+    "ped_conflict_entry_time",
+    "ped_conflict_exit_time",
+    "vehicle_conflict_entry_time",
+    "vehicle_conflict_exit_time",
+    "post_encroachment_time",
+    "first_through",
+    "yielded",
+    "d_front",
+    "vehicle_speed",
+    "gap_threshold",
+    "ped_desired_speed",
+)
+
+
+@dataclass
+class EpisodeStats:
+    """Running metrics of one episode.
+
+    Event times are the end of the step in which the event was first seen (the state
+    after the step; 0.0 if it already held at reset), None until then. The conflict area
+    is the vehicle's lane at the crossing line (see :func:`episode_metrics`).
+    """
+
+    min_distance: float = math.inf
+    max_abs_accel: float = 0.0
+    min_vehicle_speed: float = math.inf
+    crossing_start_time: float | None = None
+    collided: bool = False
+    steps: int = 0
+    moves: int = 0
+    #: Moved steps spent in the wait phase (the phase during the step).
+    wait_steps: int = 0
+    #: The gap used in the step in which the phase first became cross [s].
+    accepted_gap: float | None = None
+    #: The phase first became finish [s].
+    finish_time: float | None = None
+    #: The pedestrian's body first overlapped the lane / had first left its far side [s].
+    ped_entry_time: float | None = None
+    ped_exit_time: float | None = None
+    #: The vehicle's front first reached / its rear had first passed the crossing line
+    #: widened by R_p on each side [s].
+    vehicle_entry_time: float | None = None
+    vehicle_exit_time: float | None = None
+    #: Minimum vehicle speed until the pedestrian has left the conflict area [m/s].
+    min_speed_before_ped_exit: float = math.inf
+
+
+def encounter(stats: EpisodeStats) -> tuple[str | None, float | None]:
+    """``(first_through, post_encroachment_time)`` from the conflict-area event times.
+
+    The order is established once one road user has left the area before (or in the
+    same step as) the other entered it, or while the other has not entered yet.
+    """
+    ped_in, ped_out = stats.ped_entry_time, stats.ped_exit_time
+    veh_in, veh_out = stats.vehicle_entry_time, stats.vehicle_exit_time
+    if stats.collided:
+        return None, None
+    if ped_out is not None and (veh_in is None or ped_out <= veh_in):
+        return "pedestrian", None if veh_in is None else veh_in - ped_out
+    if veh_out is not None and (ped_in is None or veh_out <= ped_in):
+        return "vehicle", None if ped_in is None else ped_in - veh_out
+    return None, None
+
+
+def layer_metrics(reporters: Iterable[tuple[str, EpisodeReporter]]) -> dict[str, Any]:
+    """What the layers report about the episode: ``(label, layer)`` -> merged entries.
+
+    Raises:
+        ValueError: if a layer reports a name of :data:`CORE_METRICS`, or one another
+            layer reports too, naming both.
+    """
+    out: dict[str, Any] = {}
+    owner: dict[str, str] = {}
+    for label, layer in reporters:
+        for name, value in layer.episode_metrics().items():
+            if name in CORE_METRICS or name in owner:
+                other = owner.get(name, "the core")
+                raise ValueError(
+                    f"{label} reports the metric {name!r}, which {other} reports too: "
+                    "rename it in episode_metrics()"
+                )
+            owner[name] = label
+            out[name] = value
+    return out
+
+
+def episode_metrics(sim: Simulation) -> dict[str, Any]:
+    """The episode's metrics as a flat dict (see :func:`vpi_marl.run_episode`).
+
+    The conflict area is the vehicle's lane (0 <= y <= W_lane) at the crossing line:
+    the pedestrian occupies it from its body's first overlap with the lane (y + R_p > 0)
+    until its body has left the far side (y - R_p > W_lane); the vehicle from its front
+    bumper first reaching x = -R_p until its rear bumper has passed x = +R_p.
+    ``first_through`` says who left it before the other entered,
+    ``post_encroachment_time`` is the time from the first one's exit to the second one's
+    entry, and ``yielded`` who gave way: the pedestrian if the vehicle went first while it
+    waited at the kerb, the vehicle if the pedestrian went first while the vehicle had
+    slowed below YIELD_SLOWDOWN of its initial speed (or was stopped), "none" otherwise
+    (docs/models.md, "Metrics").
+    """
+    stats = sim.stats
+    scenario = sim.scenario
+    assert scenario is not None, "reset() first"
+    w = sim.world
+    dt = sim.params.dt
+    duration = stats.moves * dt
+    mean_speed = (w.veh_s - sim.initial_s) / duration if duration > 0 else w.veh_v
+    start, finish = stats.crossing_start_time, stats.finish_time
+    first, pet = encounter(stats)
+    if stats.collided:
+        yielded = "collision"
+    elif first == "vehicle" and stats.wait_steps > 1:  # waited beyond its decision step
+        yielded = "pedestrian"
+    elif first == "pedestrian" and (
+        stats.min_speed_before_ped_exit
+        < max(YIELD_SLOWDOWN * scenario.vehicle_speed, YIELD_STOPPED)
+    ):
+        yielded = "vehicle"
+    else:
+        yielded = "none"
+    return {
+        "collided": stats.collided,
+        "min_distance": stats.min_distance,
+        "mean_speed": mean_speed,
+        "max_abs_accel": stats.max_abs_accel,
+        "crossing_start_time": stats.crossing_start_time,
+        "min_vehicle_speed": stats.min_vehicle_speed,
+        "final_ped_state": Phase(sim.layers.pedestrian.phase).label,
+        "steps": stats.steps,
+        "duration": duration,
+        "waiting_time": stats.wait_steps * dt,
+        "accepted_gap": stats.accepted_gap,
+        "crossing_duration": (finish - start if start is not None and finish is not None else None),
+        "ped_conflict_entry_time": stats.ped_entry_time,
+        "ped_conflict_exit_time": stats.ped_exit_time,
+        "vehicle_conflict_entry_time": stats.vehicle_entry_time,
+        "vehicle_conflict_exit_time": stats.vehicle_exit_time,
+        "post_encroachment_time": pet,
+        "first_through": first,
+        "yielded": yielded,
+        "d_front": scenario.d_front,
+        "vehicle_speed": scenario.vehicle_speed,
+        "gap_threshold": scenario.gap_threshold,
+        "ped_desired_speed": scenario.ped_desired_speed,
+        **sim.layer_metrics(),
+        **{f"{kind}_layer": name for kind, name in sim.layers.names.items()},
+    }

@@ -1,0 +1,92 @@
+"""The initial conditions of an episode: the paper's grid and its sampled humans.
+
+Everything random in a scenario is drawn from one generator, always in the same order
+(the vehicle's start, tau_gap, v0), so fixing one draw through ``options`` leaves the
+others unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.params import Params
+
+#: Keys accepted in ``options`` by :func:`sample_scenario` (and ``env.reset``).
+OPTION_KEYS: tuple[str, ...] = ("d_front", "vehicle_speed", "gap_threshold", "ped_desired_speed")
+
+#: The paper's qualitative scenario (Sec. VI-A, Fig. 4) as ``options`` (see
+#: :func:`sample_scenario`): d_front,0 = 16.5 m, 10 m/s, tau_gap = 4.27 s, v0 = 1.59 m/s.
+#: ``Scenario(**QUALITATIVE_SCENARIO)`` is the same scenario as a :class:`Scenario`.
+QUALITATIVE_SCENARIO: dict[str, float] = {
+    "d_front": 16.5,
+    "vehicle_speed": 10.0,
+    "gap_threshold": 4.27,
+    "ped_desired_speed": 1.59,
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The initial conditions of one episode."""
+
+    d_front: float  #: front bumper to the crossing line at t = 0 [m]
+    vehicle_speed: float  #: initial and desired vehicle speed [m/s]
+    gap_threshold: float  #: the pedestrian's accepted gap tau_gap [s]
+    ped_desired_speed: float  #: the pedestrian's desired walking speed v0 [m/s]
+
+
+def _finite(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise ValueError(f"options[{name!r}] = {value!r}: expected a finite number")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"options[{name!r}] = {number!r}: expected a finite number")
+    return number
+
+
+def sample_scenario(
+    params: Params, rng: np.random.Generator, options: dict[str, Any] | None = None
+) -> Scenario:
+    """Draw the initial conditions; ``options`` fixes any of :data:`OPTION_KEYS`.
+
+    The vehicle start is drawn uniformly from the paper's grid, tau_gap from
+    N(gap_mean, gap_std) and v0 from N(ped_speed_mean, ped_speed_std), redrawn until it
+    lies in (0, ped_max_speed]. All four are always drawn, so fixing one leaves the others
+    unchanged.
+
+    Raises:
+        ValueError: for an unknown option key or an invalid value.
+    """
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(OPTION_KEYS))
+    if unknown:
+        raise ValueError(f"unknown option(s) {unknown}; valid options: {list(OPTION_KEYS)}")
+    d_front = float(params.d_front_grid[rng.integers(len(params.d_front_grid))])
+    speed = float(params.speed_grid[rng.integers(len(params.speed_grid))])
+    gap_threshold = float(rng.normal(params.gap_mean, params.gap_std))
+    v0 = float(rng.normal(params.ped_speed_mean, params.ped_speed_std))
+    while not 0.0 < v0 <= params.ped_max_speed:
+        v0 = float(rng.normal(params.ped_speed_mean, params.ped_speed_std))
+    if "d_front" in options:
+        d_front = _finite("d_front", options["d_front"])
+    if "vehicle_speed" in options:
+        speed = _finite("vehicle_speed", options["vehicle_speed"])
+        if not params.v_min <= speed <= params.v_max:
+            raise ValueError(
+                f"options['vehicle_speed'] = {speed!r}: must lie in "
+                f"[v_min, v_max] = [{params.v_min}, {params.v_max}] m/s"
+            )
+    if "gap_threshold" in options:
+        gap_threshold = _finite("gap_threshold", options["gap_threshold"])
+    if "ped_desired_speed" in options:
+        v0 = _finite("ped_desired_speed", options["ped_desired_speed"])
+        if not 0.0 < v0 <= params.ped_max_speed:
+            raise ValueError(
+                f"options['ped_desired_speed'] = {v0!r}: must lie in "
+                f"(0, ped_max_speed] = (0, {params.ped_max_speed}] m/s"
+            )
+    return Scenario(d_front, speed, gap_threshold, v0)

@@ -1,0 +1,173 @@
+"""Layer specs: which registered layer to build, with which of its settings.
+
+Everywhere a layer is chosen (the envs, :func:`vpi_marl.run_episode`, the experiment,
+the command line) a spec is either a registered name, ``"kalman"``, or a mapping with
+the name under ``"type"`` and the layer's settings beside it, ``{"type": "kalman",
+"sigma_a": 0.5}`` (highway-env's convention, resolved through the registry). The
+settings are checked against the class the layer registered (:mod:`vpi_marl.settings`)
+when the spec is made, so a bad spec fails before anything runs. On the command line a
+spec is written ``NAME[:KEY=VALUE,...]`` (:func:`parse_spec_text`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from vpi_marl import registry
+from vpi_marl.kinds import KIND, KIND_NAMES
+from vpi_marl.params import Params
+from vpi_marl.settings import Settings
+
+#: A spec as users write it: a registered name or ``{"type": name, **settings}``.
+SpecLike = Any
+
+
+@dataclass(frozen=True)
+class LayerSpec:
+    """A checked spec: the layer's kind, registered name and settings as given."""
+
+    kind: str
+    type: str
+    #: The settings given, as ``(name, value)`` pairs (defaults fill the rest).
+    given: tuple[tuple[str, Any], ...] = ()
+
+    @classmethod
+    def of(cls, kind: str, spec: SpecLike) -> LayerSpec:
+        """Check ``spec`` (a name, a mapping or a :class:`LayerSpec`) for ``kind``.
+
+        Raises:
+            ValueError: for an unknown kind, a spec of the wrong form, an unregistered
+                name, or settings the layer does not have, of the wrong type or out of
+                range; the message names the kind, the layer and what is allowed.
+        """
+        if kind not in KIND:
+            raise ValueError(f"layer kind = {kind!r}: expected one of {list(KIND_NAMES)}")
+        if isinstance(spec, LayerSpec):
+            if spec.kind != kind:
+                raise ValueError(f"{kind} = {spec!r}: a spec of kind {spec.kind!r}")
+            return spec
+        if isinstance(spec, str):
+            name, given = spec, {}
+        elif isinstance(spec, Mapping):
+            given = dict(spec)
+            name = given.pop("type", None)
+            if not isinstance(name, str):
+                raise ValueError(
+                    f"{kind} = {spec!r}: a spec mapping needs 'type', the registered name "
+                    f"(e.g. {{'type': {KIND[kind].default!r}}})"
+                )
+        else:
+            raise ValueError(
+                f"{kind} = {spec!r}: expected a registered name or {{'type': name, **settings}}"
+            )
+        out = cls(kind, name, tuple(sorted(given.items())))
+        out.settings()  # checks the name and the settings now
+        return out
+
+    @property
+    def entry(self) -> registry.LayerEntry:
+        """The registry entry of this spec's layer."""
+        return registry.resolve(self.kind, self.type)
+
+    def settings(self) -> Settings | None:
+        """The layer's settings object (defaults filled in); None if it has none.
+
+        Raises:
+            ValueError: as :meth:`of`.
+        """
+        entry = self.entry
+        owner = f"{self.kind} {self.type!r}"
+        if entry.settings is None:
+            if self.given:
+                names = [name for name, _ in self.given]
+                raise ValueError(f"{owner} takes no settings; got {names}")
+            return None
+        return entry.settings.from_mapping(dict(self.given), owner)
+
+    def build(self, params: Params) -> Any:
+        """Build the layer with ``params`` and this spec's settings."""
+        return self.entry.build(params, self.settings())
+
+    @property
+    def label(self) -> str:
+        """The spec in one word: ``kalman``, or ``kalman(sigma_a=0.5)`` with settings."""
+        if not self.given:
+            return self.type
+        return f"{self.type}({', '.join(f'{k}={v!r}' for k, v in self.given)})"
+
+    def as_config(self) -> str | dict[str, Any]:
+        """The spec as users write it (JSON-ready): the name, or the mapping form."""
+        if not self.given:
+            return self.type
+        return {"type": self.type, **dict(self.given)}
+
+
+def layer_specs(**specs: SpecLike) -> dict[str, LayerSpec]:
+    """Every kind's checked spec: ``specs`` by kind, the defaults for the rest.
+
+    Raises:
+        ValueError: for an unknown kind (listing the kinds) or a bad spec.
+    """
+    unknown = sorted(set(specs) - set(KIND_NAMES))
+    if unknown:
+        raise ValueError(f"unknown layer kind(s) {unknown}; valid kinds: {list(KIND_NAMES)}")
+    return {name: LayerSpec.of(name, specs.get(name, KIND[name].default)) for name in KIND_NAMES}
+
+
+def split_layer_kwargs(kwargs: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``kwargs`` split into layer specs (keys that are kinds) and the rest."""
+    layers = {key: value for key, value in kwargs.items() if key in KIND}
+    rest = {key: value for key, value in kwargs.items() if key not in KIND}
+    return layers, rest
+
+
+def parse_spec_text(kind: str, text: str) -> str | dict[str, Any]:
+    """A spec written ``NAME[:KEY=VALUE,...]`` as a name or a mapping.
+
+    Values are read by the layer's settings class (:meth:`Settings.parse_value`: text
+    settings as they are, the others as JSON). The spec is not checked here; pass the
+    result to :meth:`LayerSpec.of`.
+
+    Raises:
+        ValueError: for text that does not parse (no name, a pair without ``=``, an
+            empty or repeated key), saying what the form is.
+    """
+    form = f"{kind} = {text!r}: expected NAME[:KEY=VALUE,...] (e.g. kalman:sigma_a=0.5)"
+    name, sep, rest = text.partition(":")
+    name = name.strip()
+    if not name:
+        raise ValueError(form)
+    if not sep:
+        return name
+    entry = registry.resolve(kind, name)
+    settings: dict[str, Any] = {}
+    for pair in rest.split(","):
+        key, eq, raw = pair.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise ValueError(f"{form}; {pair.strip()!r} is not KEY=VALUE")
+        if key in settings:
+            raise ValueError(f"{form}; {key!r} is given twice")
+        value = raw.strip()
+        settings[key] = entry.settings.parse_value(key, value) if entry.settings else value
+    return {"type": name, **settings}
+
+
+def parse_layer_text(text: str) -> tuple[str, str | dict[str, Any]]:
+    """``KIND=NAME[:KEY=VALUE,...]`` (the ``--layer`` flag) as ``(kind, spec)``.
+
+    Raises:
+        ValueError: for an unknown kind or text that does not parse.
+    """
+    kind, sep, spec = text.partition("=")
+    kind = kind.strip()
+    if not sep or not kind:
+        raise ValueError(
+            f"--layer {text!r}: expected KIND=NAME[:KEY=VALUE,...] (e.g. "
+            f"predictor=kalman:sigma_a=0.5); kinds: {', '.join(KIND_NAMES)}"
+        )
+    if kind not in KIND:
+        raise ValueError(f"--layer {text!r}: unknown kind {kind!r}; kinds: {', '.join(KIND_NAMES)}")
+    return kind, parse_spec_text(kind, spec)

@@ -1,0 +1,94 @@
+"""The vehicle's view of the pedestrian: the observed track and its predictor's output."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.params import Params
+from vpi_marl.protocols import Predictor
+from vpi_marl.world import World
+
+
+class ObservedTrack:
+    """The pedestrian track the vehicle has observed, and its prediction from now.
+
+    A :class:`~vpi_marl.protocols.PredictionFeed`. The last row is always the current
+    state, also held as floats in :attr:`x`, :attr:`y`, :attr:`vx`, :attr:`vy`. The
+    history is a preallocated ``(n_steps + 1, 4)`` array; the prediction is computed at
+    most once per step, and only when a layer asks for it.
+    """
+
+    def __init__(self, predictor: Predictor, name: str, params: Params) -> None:
+        self.predictor = predictor
+        self.name = name
+        self.horizon = params.prediction_steps
+        self._shape = (params.prediction_steps, 4)
+        self.dt = params.dt
+        self.history = np.zeros((params.n_steps + 1, 4))
+        self.length = 0
+        self.x = self.y = self.vx = self.vy = math.nan
+        self._prediction: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the track and reset the predictor."""
+        self.predictor.reset()
+        self.length = 0
+        self._prediction = None
+
+    def observe(self, world: World) -> None:
+        """Append the current pedestrian state."""
+        row = self.history[self.length]
+        self.x, self.y, self.vx, self.vy = world.ped_x, world.ped_y, world.ped_vx, world.ped_vy
+        row[0], row[1], row[2], row[3] = self.x, self.y, self.vx, self.vy
+        self.length += 1
+        self._prediction = None
+
+    def refresh(self) -> None:
+        """Forget this step's prediction: the predictor's output has changed (an action)."""
+        self._prediction = None
+
+    def current(self) -> np.ndarray:
+        """The latest observed state ``[x, y, vx, vy]``."""
+        row: np.ndarray = self.history[self.length - 1]
+        return row
+
+    def observed(self) -> np.ndarray:
+        """Every observed state of the episode, ``(k, 4)``, oldest first (a view)."""
+        observed: np.ndarray = self.history[: self.length]
+        return observed
+
+    def predicted(self) -> np.ndarray:
+        """The predictor's ``(prediction_steps, 4)`` output for the current step."""
+        if self._prediction is None:
+            out = self.predictor.predict(self.history[: self.length], self.horizon, self.dt)
+            check_prediction(self.name, out, self._shape)
+            self._prediction = out
+        return self._prediction
+
+
+def check_prediction(name: str, out: Any, shape: tuple[int, int]) -> None:
+    """Raise ValueError unless ``out`` is a float array of ``shape`` with a finite sum.
+
+    One reduction instead of ``isfinite().all()``: the sum is finite unless a value is
+    NaN or infinite, or the values are absurdly large (> 1e300 m), as wrong here.
+    """
+    if (
+        type(out) is not np.ndarray
+        or out.shape != shape
+        or out.dtype.kind != "f"
+        or not math.isfinite(np.add.reduce(out, None))
+    ):
+        raise ValueError(
+            f"predictor {name!r} returned {_describe(out)}; expected a finite float array "
+            f"of shape {shape}"
+        )
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        finite = "finite values" if np.isfinite(value).all() else "non-finite values"
+        return f"a {value.dtype} array of shape {value.shape} with {finite}"
+    return f"{type(value).__name__} {value!r}"
