@@ -6,6 +6,10 @@ A page includes generated content with a marker comment on a line of its own:
   with its unit, its default in each preset, its allowed range and its description.
 * ``<!-- generated: env-card -->``: the module docstring of :mod:`vpi_marl.crossing_v0`
   (the environment's card), its reStructuredText tables turned into Markdown.
+* ``<!-- generated: kinds -->``: the table of layer kinds (:data:`vpi_marl.kinds.KINDS`)
+  with each kind's hook, protocol, default, check and built-in layers.
+* ``<!-- generated: layer-settings -->``: the settings of every built-in layer that has
+  some, with their defaults, units, allowed values and descriptions.
 
 The docstrings use a little reStructuredText (cross-reference roles such as
 ``:class:`~vpi_marl.params.Params```, simple tables, underlined headings, ``::`` before
@@ -23,8 +27,10 @@ from typing import Any
 
 import griffe
 
-from vpi_marl import crossing_v0
+from vpi_marl import crossing_v0, plugins, registry
+from vpi_marl.kinds import KINDS
 from vpi_marl.params import PRESETS, Params
+from vpi_marl.settings import REQUIRED, allowed
 
 MARKER = re.compile(r"^<!-- generated: ([a-z-]+) -->$", flags=re.MULTILINE)
 _BORDER = re.compile(r"^=+( +=+)+ *$")
@@ -40,21 +46,6 @@ def _value(value: Any) -> str:
     if isinstance(value, tuple):
         return "`" + ", ".join(f"{v:g}" for v in value) + "`"
     return f"`{value!r}`" if isinstance(value, str) else f"`{value}`"
-
-
-def allowed_range(field: dataclasses.Field[Any]) -> str:
-    """The allowed values of a parameter, from its metadata, in words."""
-    meta = field.metadata
-    if meta["choices"] is not None:
-        return "one of " + ", ".join(f"`{c!r}`" for c in meta["choices"])
-    if field.type == "bool":
-        return "`True`, `False`"
-    if str(field.type).startswith("tuple"):
-        return "non-empty, each >= 0"
-    ops = (("gt", ">"), ("ge", ">="), ("le", "<="))
-    bounds = [f"{op} {meta[key]:g}" for key, op in ops if meta[key] is not None]
-    kind = "integer" if field.type == "int" else "finite"
-    return ", ".join([kind, *bounds])
 
 
 def parameters_table() -> str:
@@ -73,7 +64,7 @@ def parameters_table() -> str:
         name = f"`{field.name}`"
         lines.append(
             f"| {name} | {_cell(field.metadata['unit'])} | {' | '.join(cells)} | "
-            f"{_cell(allowed_range(field))} | {_cell(field.metadata['doc'])} |"
+            f"{_cell(allowed(Params, field))} | {_cell(field.metadata['doc'])} |"
         )
     return "\n".join(lines)
 
@@ -178,7 +169,60 @@ def env_card() -> str:
     return f"*{summary.strip()}*\n\n{rst_to_markdown(body.strip(), module)}"
 
 
-GENERATORS = {"parameters": parameters_table, "env-card": env_card}
+def _builtin_layers() -> dict[str, list[registry.LayerEntry]]:
+    return {
+        kind: sorted(
+            (e for e in entries.values() if e.distribution == plugins.BUILTIN_DISTRIBUTION),
+            key=lambda e: e.name,
+        )
+        for kind, entries in registry.layers().items()
+    }
+
+
+def kinds_table() -> str:
+    """The Markdown table of the layer kinds, one row per entry of ``KINDS``."""
+    builtin = _builtin_layers()
+    lines = [
+        "| kind (keyword) | role | stage | hook | protocol | default | check | built-in layers |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for kind in KINDS:
+        names = ", ".join(f"`{e.name}`" for e in builtin[kind.name])
+        lines.append(
+            f"| `{kind.name}` | {kind.role} | {kind.stage} | `{kind.hook}` | "
+            f"`{kind.protocol.__name__}` | `{kind.default}` | `{kind.check}` | {names} |"
+        )
+    return "\n".join(lines)
+
+
+def layer_settings() -> str:
+    """A Markdown table per built-in layer with settings."""
+    out = []
+    for kind, entries in _builtin_layers().items():
+        for entry in entries:
+            if entry.settings is None:
+                continue
+            out += [
+                f"**`{kind}` `{entry.name}`** (`{entry.settings.__name__}`)",
+                "",
+                "| setting | default | unit | allowed | meaning |",
+                "|---|---|---|---|---|",
+            ]
+            for name, default, unit, allowed_text, doc in entry.settings.describe():
+                shown = "required" if default is REQUIRED else f"`{default!r}`"
+                out.append(
+                    f"| `{name}` | {shown} | {_cell(unit)} | {_cell(allowed_text)} | {_cell(doc)} |"
+                )
+            out.append("")
+    return "\n".join(out).rstrip()
+
+
+GENERATORS = {
+    "parameters": parameters_table,
+    "env-card": env_card,
+    "kinds": kinds_table,
+    "layer-settings": layer_settings,
+}
 
 
 def expand(markdown: str) -> str:
