@@ -74,8 +74,8 @@ nav:
       - crossing_v0: api/crossing_v0.md
       - Gymnasium envs: api/gymnasium.md
       - Parameters: api/params.md
-      - Layer protocols: api/protocols.md
-      - Plugins and registry: api/plugins.md
+      - Layer contracts: api/protocols.md
+      - Kinds, plugins and registry: api/plugins.md
       - Simulation and runner: api/simulation.md
       - Built-in layers: api/layers.md
       - Rewards: api/rewards.md

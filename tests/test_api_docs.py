@@ -27,9 +27,13 @@ RENDERED = sorted(
         for name in DIRECTIVE.findall(page.read_text())
     }
 )
-#: Modules that are not API: the command line (docs: README, getting started) and
-#: internals that no layer or user needs.
+#: Modules that are not API, with their submodules: the command line (docs: README,
+#: getting started) and internals that no layer or user needs.
 INTERNAL = {"vpi_marl.cli", "vpi_marl.geometry", "vpi_marl.text"}
+
+
+def _internal(name: str) -> bool:
+    return any(name == module or name.startswith(module + ".") for module in INTERNAL)
 
 
 def _module_of(name: str) -> str:
@@ -96,9 +100,12 @@ def test_the_api_pages_render_the_package_and_its_public_modules() -> None:
 
 def test_every_module_is_in_the_api_reference_or_internal() -> None:
     found = {info.name for info in pkgutil.walk_packages(vpi_marl.__path__, "vpi_marl.")}
-    packages = {"vpi_marl.layers", "vpi_marl.experiments"}
-    placed = set(MODULES) | INTERNAL | packages
-    assert sorted(found - placed) == [], "add them to a docs/api page or to INTERNAL"
+    packages = {
+        info.name for info in pkgutil.walk_packages(vpi_marl.__path__, "vpi_marl.") if info.ispkg
+    }
+    placed = set(MODULES) | packages
+    missing = sorted(name for name in found - placed if not _internal(name))
+    assert missing == [], "add them to a docs/api page or to INTERNAL"
 
 
 def test_package_page_lists_all_of_dunder_all() -> None:

@@ -1,4 +1,13 @@
-"""The reference preset reproduces episodes recorded from the published reference code."""
+"""Both presets reproduce their recorded episodes to 1e-6, step by step.
+
+* ``reference``: the episodes recorded from the published reference code
+  (``data/reference_vkc_oac.json``; its MPC episodes, solved by SCS at a loose
+  tolerance, are compared by outcome in ``layers/test_mpc.py``).
+* ``paper``: the same scenarios (every VKC, OAC and MPC golden case) as vpi_marl 0.1.0
+  simulated them with the ``paper`` preset (``data/paper_0.1.0.json``, recorded with
+  ``run_episode("paper", vehicle=method, options=..., record=True)`` at commit 08e447a):
+  the core's rebuild must not change what a preset does.
+"""
 
 import json
 from pathlib import Path
@@ -7,7 +16,9 @@ import pytest
 
 from vpi_marl import run_episode
 
-GOLDEN = json.loads((Path(__file__).parent / "data" / "reference_vkc_oac.json").read_text())
+DATA = Path(__file__).parent / "data"
+GOLDEN = json.loads((DATA / "reference_vkc_oac.json").read_text())
+PAPER = json.loads((DATA / "paper_0.1.0.json").read_text())
 TOLERANCE = 1e-6
 
 
@@ -24,16 +35,8 @@ def _id(episode):
     return f"{episode['method']}-x0={episode['x0']}-v0={episode['v0']}-gap={episode['thr_gap']}"
 
 
-def test_golden_file_covers_both_controllers_and_a_collision():
-    assert {e["method"] for e in GOLDEN} == {"vkc", "oac"}
-    assert any(e["collided"] for e in GOLDEN)
-
-
-@pytest.mark.parametrize("episode", GOLDEN, ids=_id)
-def test_reference_preset_reproduces_every_step(episode):
-    result = run_episode(
-        "reference", vehicle=episode["method"], options=_options(episode), record=True
-    )
+def _assert_reproduces(preset, episode):
+    result = run_episode(preset, vehicle=episode["method"], options=_options(episode), record=True)
     expected, actual = episode["steps"], result.trajectory
     assert len(actual) == len(expected)
     for k, (want, got) in enumerate(zip(expected, actual, strict=True)):
@@ -44,6 +47,25 @@ def test_reference_preset_reproduces_every_step(episode):
             assert got[key] == pytest.approx(want[key], abs=TOLERANCE), f"step {k} {key}"
     assert result.metrics["collided"] == episode["collided"]
     assert result.metrics["steps"] == len(expected)
+    return result
+
+
+def test_golden_file_covers_both_controllers_and_a_collision():
+    assert {e["method"] for e in GOLDEN} == {"vkc", "oac"}
+    assert any(e["collided"] for e in GOLDEN)
+    assert {e["method"] for e in PAPER} == {"vkc", "oac", "mpc"}
+    assert [_options(e) for e in PAPER[: len(GOLDEN)]] == [_options(e) for e in GOLDEN]
+
+
+@pytest.mark.parametrize("episode", GOLDEN, ids=_id)
+def test_reference_preset_reproduces_every_step(episode):
+    _assert_reproduces("reference", episode)
+
+
+@pytest.mark.parametrize("episode", PAPER, ids=_id)
+def test_paper_preset_reproduces_its_recorded_episodes(episode):
+    result = _assert_reproduces("paper", episode)
+    assert result.metrics.get("mpc_infeasible_steps", 0) == episode["mpc_infeasible_steps"]
 
 
 def test_trajectory_file_has_the_golden_fields(tmp_path):

@@ -19,7 +19,7 @@ from vpi_marl.rendering import (
     Renderer,
     caption_lines,
 )
-from vpi_marl.simulation import QUALITATIVE_SCENARIO
+from vpi_marl.scenario import QUALITATIVE_SCENARIO
 from vpi_marl.world import World
 
 
@@ -136,7 +136,7 @@ def test_caption_shows_time_speeds_state_and_gap():
     first, second = caption_lines(env.sim)
     assert first.startswith("t =  1.2 s")
     assert f"v = {env.sim.world.veh_v:5.2f} m/s" in first and "u = " in first
-    assert second.startswith(f"pedestrian: {env.layers.pedestrian.state}")
+    assert second.startswith(f"pedestrian: {env.sim.phase.label}")
     assert f"τ_gap = {QUALITATIVE_SCENARIO['gap_threshold']:.2f} s" in second
     assert f"t_gap = {env.sim.gap:6.2f} s" in second
     frame = env.render()

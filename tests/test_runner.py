@@ -6,7 +6,7 @@ import pytest
 
 from vpi_marl import run_episode
 from vpi_marl.params import make_params
-from vpi_marl.simulation import QUALITATIVE_SCENARIO
+from vpi_marl.scenario import QUALITATIVE_SCENARIO
 
 METRIC_KEYS = {
     "collided",
@@ -146,40 +146,3 @@ def test_bad_input_is_rejected_with_the_name_and_value(kwargs, message):
 def test_write_trajectory_without_recording_is_an_error(tmp_path):
     with pytest.raises(ValueError, match="record=False"):
         run_episode(seed=0).write_trajectory(tmp_path / "x.json")
-
-
-def test_simulation_run_is_the_step_loop_to_the_end_of_the_episode():
-    import numpy as np
-
-    from vpi_marl.simulation import Simulation, build_layers, sample_scenario
-
-    params = make_params("paper", time_limit=3.0)
-    scenario = sample_scenario(params, np.random.default_rng(0), QUALITATIVE_SCENARIO)
-    by_hand = Simulation(params, build_layers(params, vehicle="vkc"), record=True)
-    by_hand.reset(scenario)
-    for _ in range(params.n_steps):
-        if by_hand.step():
-            break
-    sim = Simulation(params, build_layers(params, vehicle="vkc"), record=True)
-    sim.reset(scenario)
-    seen = []
-    assert sim.run(lambda s: seen.append(s.world.k)) is by_hand.collided
-    assert sim.trajectory == by_hand.trajectory and sim.metrics() == by_hand.metrics()
-    assert len(seen) == sim.stats.steps and seen[0] == 1
-    assert sim.run() is sim.collided and sim.stats.steps == len(seen)  # nothing left to run
-
-
-def test_simulation_run_stops_at_the_collision_step():
-    import numpy as np
-
-    from vpi_marl.simulation import Simulation, build_layers, sample_scenario
-
-    params = make_params("reference")
-    options = {"d_front": 21.5, "vehicle_speed": 8.0, "gap_threshold": 1.0}
-    options["ped_desired_speed"] = 1.3  # VKC collides (test above)
-    scenario = sample_scenario(params, np.random.default_rng(0), options)
-    sim = Simulation(params, build_layers(params, vehicle="vkc"))
-    sim.reset(scenario)
-    calls = []
-    assert sim.run(calls.append) is True
-    assert sim.collided and len(calls) == sim.stats.steps == sim.stats.moves + 1

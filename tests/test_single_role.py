@@ -16,6 +16,7 @@ from gymnasium.utils.env_checker import check_env
 import vpi_marl
 from vpi_marl import crossing_v0
 from vpi_marl.pedestrian_v0 import PedestrianEnv
+from vpi_marl.phases import Phase
 from vpi_marl.single_role import SingleRoleEnv
 from vpi_marl.vehicle_v0 import VehicleEnv
 
@@ -42,7 +43,7 @@ def test_check_env(case):
         warnings.simplefilter("error")  # anything check_env warns about is a failure, but
         # its advice on unbounded observations and unnormalised actions (documented)
         warnings.filterwarnings("ignore", message=".*(infinity|normalized)", category=UserWarning)
-        check_env(env.unwrapped, skip_render_check=not HAVE_PYGAME)
+        check_env(env.unwrapped)  # the render check included: every mode offered here
     env.close()
 
 
@@ -53,7 +54,7 @@ def test_rollout_until_the_episode_ends(case):
     env.action_space.seed(0)
     obs, info = env.reset(seed=3)
     assert env.observation_space.contains(obs)
-    assert info["ped_state"] == "approach"
+    assert info["ped_phase"] is Phase.APPROACH
     total, steps = 0.0, 0
     terminated = truncated = False
     while not (terminated or truncated):
@@ -133,11 +134,11 @@ def test_options_and_strict_options():
     obs, info = env.reset(seed=0, options={"d_front": 21.5, "gap_threshold": 4.0})
     assert obs[5] == pytest.approx(-21.5)  # front bumper minus own x
     assert info["gap_threshold"] == 4.0
+    with pytest.warns(UserWarning, match=r"ignoring unknown option\(s\) \['d_fornt'\]"):
+        env.reset(seed=0, options={"d_fornt": 21.5})
+    strict = PedestrianEnv(strict_options=True)
     with pytest.raises(ValueError, match="unknown option"):
-        env.reset(options={"d_fornt": 21.5})
-    lax = PedestrianEnv(strict_options=False)
-    with pytest.warns(UserWarning, match="ignoring unknown option"):
-        lax.reset(seed=0, options={"d_fornt": 21.5})
+        strict.reset(options={"d_fornt": 21.5})
 
 
 def test_render_mode_is_passed_through():
@@ -167,9 +168,13 @@ def test_spaces_are_crossing_v0s_and_params_pass_through():
         (lambda: PedestrianEnv(vehicle="learned"), "vehicle = 'learned' takes actions"),
         (
             lambda: PedestrianEnv(pedestrian="social_force"),
-            "at least one role must be learned",
+            "at least one layer must be learned",
         ),
-        (lambda: VehicleEnv(vehicle="mpc", pedestrian="learned"), "vehicle = 'mpc' does not"),
+        (lambda: VehicleEnv(vehicle="mpc"), r"no layer of the vehicle takes actions, but"),
+        (
+            lambda: VehicleEnv(pedestrian_dynamics="learned"),
+            "pedestrian_dynamics = 'learned' takes actions, but this env simulates",
+        ),
         (lambda: VehicleEnv(pedestrian="walker"), "pedestrian = 'walker' is not registered"),
         (lambda: VehicleEnv(preset="table1"), "preset = 'table1'"),
         (lambda: VehicleEnv(d_saf=2.0), "unknown parameter.*did you mean 'd_safe'"),
@@ -303,3 +308,33 @@ def test_render_fps_follows_dt():
     assert env.metadata["render_fps"] == pytest.approx(20.0)
     assert VehicleEnv.metadata["render_fps"] == pytest.approx(10.0)
     assert env.metadata["render_modes"] == VehicleEnv.metadata["render_modes"]
+
+
+PLAIN_INSTALL_CHECK = """
+import sys, warnings
+sys.modules["pygame"] = None  # as on a plain install: no human extra
+import gymnasium
+from gymnasium.utils.env_checker import check_env
+import vpi_marl
+from vpi_marl import crossing_v0
+assert crossing_v0.metadata["render_modes"] == ["rgb_array"]
+for env_id in (vpi_marl.VEHICLE_ENV_ID, vpi_marl.PEDESTRIAN_ENV_ID):
+    env = gymnasium.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*(infinity|normalized)", category=UserWarning)
+        check_env(env.unwrapped)
+    env.close()
+print("passed")
+"""
+
+
+def test_check_env_with_the_render_check_passes_without_pygame():
+    out = subprocess.run(
+        [sys.executable, "-c", PLAIN_INSTALL_CHECK],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "VPI_MARL_DISABLE_PLUGIN_AUTOLOAD": "1"},
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "passed"

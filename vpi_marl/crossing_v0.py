@@ -222,6 +222,10 @@ metadata: dict[str, Any] = {
 DEFAULT_ENV_LAYERS: dict[str, str] = {PEDESTRIAN: "learned", VEHICLE: "learned"}
 
 
+class NoAgentsError(ValueError):
+    """No layer takes actions: the env would have no agent (use ``run_episode`` instead)."""
+
+
 def check_render_mode(render_mode: str | None) -> None:
     """Raise unless ``render_mode`` is None or one this installation can render.
 
@@ -278,7 +282,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         learned = self.layers.learned()
         if not learned:
             chosen = ", ".join(f"{k} = {n!r}" for k, n in self.layers.names.items())
-            raise ValueError(
+            raise NoAgentsError(
                 f"no layer takes actions ({chosen}): at least one layer must be learned, "
                 "such as pedestrian='learned' (for a plain simulation use "
                 "vpi_marl.run_episode)"

@@ -46,7 +46,13 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     ) -> None:
         if role not in ROLES:
             raise ValueError(f"role = {role!r}: expected one of {list(ROLES)}")
-        env = crossing_v0.raw_env(preset, render_mode, **kwargs)
+        try:
+            env = crossing_v0.raw_env(preset, render_mode, **kwargs)
+        except crossing_v0.NoAgentsError as error:
+            raise ValueError(
+                f"no layer of the {role} takes actions, but this env learns the {role}: "
+                f"choose an action-driven layer such as {role}='learned' ({error})"
+            ) from None
         if env.possible_agents != [role]:
             (other,) = set(ROLES) - {role}
             learned = env.layers.learned()

@@ -10,7 +10,6 @@ PIQP solution must agree on u(k) to 1e-4, and on infeasibility.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib.util
 import json
 import re
@@ -26,7 +25,9 @@ import pytest
 from vpi_marl import hookimpl, make_params, plugins, run_episode
 from vpi_marl.layers.mpc import ModelPredictiveControl
 from vpi_marl.params import Params
-from vpi_marl.simulation import QUALITATIVE_SCENARIO, Simulation, build_layers, sample_scenario
+from vpi_marl.percepts import VehiclePercept
+from vpi_marl.scenario import QUALITATIVE_SCENARIO, sample_scenario
+from vpi_marl.simulation import Simulation, build_layers
 from vpi_marl.world import World
 
 cp = pytest.importorskip("cvxpy")
@@ -50,7 +51,7 @@ DEGENERATE_MARGIN = 1e-4
 #: The paper's qualitative example (Sec. VI): d_front,0, speed, tau_gap, v0.
 QUALITATIVE = QUALITATIVE_SCENARIO
 
-GOLDEN = json.loads((Path(__file__).parent / "data" / "reference_mpc.json").read_text())
+GOLDEN = json.loads((Path(__file__).parents[1] / "data" / "reference_mpc.json").read_text())
 
 
 # -- the independent model ---------------------------------------------------------------
@@ -164,17 +165,51 @@ def fallback(p: Params, u_prev: float) -> float:
 
 # -- random states ------------------------------------------------------------------------
 class FakeFeed:
-    """The two methods of a PredictionFeed, nothing else."""
+    """A PredictionFeed with a fixed current state and prediction."""
 
     def __init__(self, current: np.ndarray, prediction: np.ndarray) -> None:
         self._current = current
         self._prediction = prediction
+        self.x, self.y, self.vx, self.vy = (float(v) for v in current)
 
     def current(self) -> np.ndarray:
         return self._current
 
+    def observed(self) -> np.ndarray:
+        return self._current[None, :]
+
     def predicted(self) -> np.ndarray:
         return self._prediction
+
+
+def percept(world: World, feed: FakeFeed) -> VehiclePercept:
+    """The vehicle's percept: its own state in ``world``, the pedestrian through ``feed``."""
+    return VehiclePercept(
+        pedestrian=feed,
+        t=world.t,
+        s=world.veh_s,
+        front=world.vehicle_front,
+        v=world.veh_v,
+        u=world.veh_u,
+        desired_speed=world.veh_desired_speed,
+    )
+
+
+def world_of(p: Params, seen: VehiclePercept) -> World:
+    """The world as the controller saw it through ``seen``."""
+    track = seen.pedestrian
+    return World(
+        p,
+        t=seen.t,
+        ped_x=track.x,
+        ped_y=track.y,
+        ped_vx=track.vx,
+        ped_vy=track.vy,
+        veh_s=seen.s,
+        veh_v=seen.v,
+        veh_u=seen.u,
+        veh_desired_speed=seen.desired_speed,
+    )
 
 
 @dataclass
@@ -288,7 +323,7 @@ def test_piqp_u0_matches_the_paper_qp_on_random_feasible_states(random_cases):
     controller = ModelPredictiveControl(p)  # one controller, reused like in an episode
     worst = 0.0
     for i, case in enumerate(feasible):
-        u = controller.command(case.world, case.feed)
+        u = controller.command(percept(case.world, case.feed))
         assert controller.infeasible_steps == 0, f"case {i} ({case.mode}): PIQP fell back"
         assert controller.last_status == "solved"
         assert u == pytest.approx(case.oracle.u0, abs=U_TOLERANCE), f"case {i} ({case.mode})"
@@ -301,7 +336,7 @@ def test_both_report_infeasible_on_random_infeasible_states(random_cases):
     controller = ModelPredictiveControl(p)
     for i, case in enumerate(infeasible):
         before = controller.infeasible_steps
-        u = controller.command(case.world, case.feed)
+        u = controller.command(percept(case.world, case.feed))
         assert controller.infeasible_steps == before + 1, f"case {i} ({case.mode}) solved"
         assert controller.last_status != "solved"
         assert u == fallback(p, case.world.veh_u)
@@ -321,14 +356,14 @@ def test_pedestrian_a_few_metres_ahead_of_a_fast_vehicle_is_infeasible(preset):
     oracle = paper_qp(p, world.veh_s, world.veh_v, world.veh_u, 15.0, targets)
     assert oracle.status == cp.INFEASIBLE
     controller = ModelPredictiveControl(p)
-    u = controller.command(world, FakeFeed(prediction[0], prediction))
+    u = controller.command(percept(world, FakeFeed(prediction[0], prediction)))
     assert controller.episode_metrics() == {"mpc_infeasible_steps": 1}
     assert u == fallback(p, -1.0) == -1.5
     # The same pedestrian 45 m ahead leaves room to stop: the QP is feasible and agrees.
     world.veh_s = -45.0 - 3.5
     oracle = paper_qp(p, world.veh_s, world.veh_v, world.veh_u, 15.0, targets)
     assert oracle.status == cp.OPTIMAL and oracle.obstacle_active
-    assert controller.command(world, FakeFeed(prediction[0], prediction)) == pytest.approx(
+    assert controller.command(percept(world, FakeFeed(prediction[0], prediction))) == pytest.approx(
         oracle.u0, abs=U_TOLERANCE
     )
     assert controller.infeasible_steps == 1
@@ -349,20 +384,21 @@ class RecordingMPC:
     instances: list[RecordingMPC] = []  # noqa: RUF012 - a registry for the tests
 
     def __init__(self, params: Params) -> None:
+        self.params = params
         self.inner = ModelPredictiveControl(params)
         self.log: list[StepRecord] = []
         RecordingMPC.instances.append(self)
 
-    def reset(self, world: World) -> None:
-        self.inner.reset(world)
+    def reset(self, seen: VehiclePercept) -> None:
+        self.inner.reset(seen)
         self.log = []
 
-    def command(self, world: World, perception) -> float:
+    def command(self, seen: VehiclePercept) -> float:
         before = self.inner.infeasible_steps
-        u = self.inner.command(world, perception)
+        u = self.inner.command(seen)
         fell_back = self.inner.infeasible_steps > before
-        prediction = perception.predicted().copy()
-        self.log.append(StepRecord(dataclasses.replace(world), prediction, u, fell_back))
+        prediction = seen.pedestrian.predicted().copy()
+        self.log.append(StepRecord(world_of(self.params, seen), prediction, u, fell_back))
         return u
 
     def episode_metrics(self):
@@ -612,7 +648,8 @@ def test_warning_is_issued_again_in_the_next_episode_of_the_same_controller(monk
     for seed in (1, 2):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            sim.reset(sample_scenario(p, np.random.default_rng(seed), QUALITATIVE))
+            rng = np.random.default_rng(seed)
+            sim.reset(sample_scenario(p, rng, QUALITATIVE), rng)
             for _ in range(p.n_steps):
                 if sim.step():
                     break
@@ -687,7 +724,7 @@ def test_mpc_horizon_beyond_the_prediction_is_rejected_by_the_controller():
 
 
 def _benchmark_module(name):
-    path = Path(__file__).parent.parent / "benchmarks" / f"{name}.py"
+    path = Path(__file__).parents[2] / "benchmarks" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

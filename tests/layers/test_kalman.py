@@ -10,8 +10,9 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 import vpi_marl
 from vpi_marl import crossing_v0, plugins, registry
 from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
-from vpi_marl.layers.kalman import KalmanPredictor
+from vpi_marl.layers.kalman import KalmanPredictor, KalmanSettings
 from vpi_marl.params import make_params
+from vpi_marl.specs import LayerSpec
 
 DT = 0.1
 HORIZON = 30
@@ -51,18 +52,38 @@ def test_registered_as_a_builtin_plugin():
     assert "kalman" in registry.names("predictor")
 
 
-def test_factory_takes_params():
-    predictor = registry.resolve("predictor", "kalman").factory(make_params("paper"))
-    assert predictor.accel_std == KalmanPredictor.ACCEL_STD == 1.0
-    assert predictor.position_std == KalmanPredictor.POSITION_STD == 0.05
-    assert predictor.velocity_std == KalmanPredictor.VELOCITY_STD == 0.15
+def test_the_noise_model_is_its_settings():
+    entry = registry.resolve("predictor", "kalman")
+    assert entry.settings is KalmanSettings
+    predictor = entry.build(make_params("paper"))
+    assert (predictor.accel_std, predictor.position_std, predictor.velocity_std) == (
+        1.0,
+        0.05,
+        0.15,
+    )
+    spec = LayerSpec.of("predictor", {"type": "kalman", "sigma_a": 0.5, "sigma_v": 0.3})
+    tuned = spec.build(make_params("paper"))
+    assert (tuned.accel_std, tuned.position_std, tuned.velocity_std) == (0.5, 0.05, 0.3)
+    assert spec.label == "kalman(sigma_a=0.5, sigma_v=0.3)"
 
 
-@pytest.mark.parametrize("name", ["accel_std", "position_std", "velocity_std"])
-@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf"), True])
+@pytest.mark.parametrize("name", ["sigma_a", "sigma_p", "sigma_v"])
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf"), True, "1"])
 def test_rejects_invalid_noise(name, value):
-    with pytest.raises(ValueError, match=name):
-        KalmanPredictor(None, **{name: value})
+    with pytest.raises(ValueError, match=f"predictor 'kalman': {name} = "):
+        LayerSpec.of("predictor", {"type": "kalman", name: value})
+    with pytest.raises(ValueError, match=f"^{name} = "):
+        KalmanSettings(**{name: value})
+
+
+def test_a_smaller_sigma_a_smooths_more():
+    # a measured velocity jump moves the estimate less when sigma_a is small
+    history = np.tile([0.0, -2.0, 0.0, 1.4], (20, 1))
+    history[:, 1] += np.arange(20) * 0.14
+    history[-1, 3] = 0.0  # the pedestrian stops
+    smooth = KalmanPredictor(None, KalmanSettings(sigma_a=0.3)).predict(history, 1, DT)
+    nimble = KalmanPredictor(None, KalmanSettings(sigma_a=2.0)).predict(history, 1, DT)
+    assert 0.0 < nimble[0, 3] < smooth[0, 3] < 1.4
 
 
 # -- the contract ---------------------------------------------------------------------

@@ -1,0 +1,80 @@
+"""Shared test helpers: tight comparisons, worlds and percepts built by hand."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from vpi_marl.layers.time_gap import TimeGapEstimator
+from vpi_marl.params import Params, make_params
+from vpi_marl.percepts import PedestrianPercept, VehiclePercept
+from vpi_marl.world import World
+
+REL = 1e-12
+ABS = 1e-12
+
+
+def close(value: Any) -> Any:
+    """Tight comparison for hand-computed values (scalars or sequences)."""
+    return pytest.approx(value, rel=REL, abs=ABS)
+
+
+def make_world(params: Params | None = None, **attrs: float) -> World:
+    """A world of ``params`` (the paper's by default) with ``attrs`` set."""
+    world = World(params if params is not None else make_params())
+    for name, value in attrs.items():
+        setattr(world, name, value)
+    return world
+
+
+def pedestrian_percept(world: World, gap: float | None = None) -> PedestrianPercept:
+    """What the pedestrian perceives of ``world`` through ``time_gap``, the gap replaced."""
+    estimate = TimeGapEstimator(world.params).estimate(world)
+    if gap is not None:
+        estimate = estimate._replace(gap=gap)
+    return PedestrianPercept(
+        t=world.t,
+        x=world.ped_x,
+        y=world.ped_y,
+        vx=world.ped_vx,
+        vy=world.ped_vy,
+        desired_speed=world.ped_desired_speed,
+        gap_threshold=world.gap_threshold,
+        vehicle=estimate,
+    )
+
+
+class FakeFeed:
+    """A minimal PredictionFeed: a fixed current state and prediction."""
+
+    def __init__(self, current: Any, predicted: Any) -> None:
+        self._current = np.array(current, dtype=float)
+        self._predicted = np.array(predicted, dtype=float).reshape(-1, 4)
+        self.x, self.y, self.vx, self.vy = self._current.tolist()
+
+    def current(self) -> np.ndarray:
+        return self._current
+
+    def observed(self) -> np.ndarray:
+        return self._current[None, :]
+
+    def predicted(self) -> np.ndarray:
+        return self._predicted
+
+
+def vehicle_percept(world: World, feed: Any = None) -> VehiclePercept:
+    """What the vehicle perceives of ``world``: its own state and ``feed`` (a pedestrian
+    standing at the world's pedestrian position by default)."""
+    if feed is None:
+        feed = FakeFeed([world.ped_x, world.ped_y, world.ped_vx, world.ped_vy], [[0.0] * 4])
+    return VehiclePercept(
+        pedestrian=feed,
+        t=world.t,
+        s=world.veh_s,
+        front=world.vehicle_front,
+        v=world.veh_v,
+        u=world.veh_u,
+        desired_speed=world.veh_desired_speed,
+    )

@@ -1,0 +1,151 @@
+"""VKC and OAC: the PI law (eq. 10) and obstacle-avoidance braking (eq. 11), by hand.
+
+The controllers see the pedestrian only through their percept: the observed track and
+its prediction (a fixed feed here).
+"""
+
+from tests.helpers import FakeFeed, close, make_world, vehicle_percept
+from vpi_marl.layers.controllers import (
+    ObstacleAvoidanceControl,
+    PIVelocityLaw,
+    VelocityKeepingControl,
+    oac_deceleration,
+)
+from vpi_marl.params import make_params
+
+# ---------------------------------------------------------------------------------------
+# Eq. 10: PI law, I accumulating (v_ref - v) dt
+# ---------------------------------------------------------------------------------------
+
+
+def test_pi_law_sums_the_errors_as_printed_in_eq_10():
+    law = PIVelocityLaw(make_params("paper"))
+    world = make_world(make_params(), veh_desired_speed=10.0, veh_v=8.0)
+    # I(k) = sum of (v_0,veh - v), the current step included: I = 2, then 3
+    assert law(vehicle_percept(world)) == close(1.0 * 2.0 + 0.1 * 2.0)
+    world.veh_v = 9.0
+    assert law(vehicle_percept(world)) == close(1.0 * 1.0 + 0.1 * (2.0 + 1.0))
+
+
+def test_pi_law_accumulates_integral_with_dt_in_the_reference_preset():
+    params = make_params("reference")
+    law = PIVelocityLaw(params)
+    world = make_world(params, veh_desired_speed=10.0, veh_v=8.0)
+    # step 1: e = 2, I = 0.2, u = 1.0 * 2 + 0.1 * 0.2
+    assert law(vehicle_percept(world)) == close(1.0 * 2.0 + 0.1 * (2.0 * 0.1))
+    world.veh_v = 9.0
+    # step 2: e = 1, I = 0.2 + 0.1 = 0.3, u = 1 + 0.03
+    assert law(vehicle_percept(world)) == close(1.0 * 1.0 + 0.1 * (2.0 * 0.1 + 1.0 * 0.1))
+    world.veh_v = 11.0
+    # step 3: e = -1, I = 0.2
+    assert law(vehicle_percept(world)) == close(1.0 * -1.0 + 0.1 * (0.2 + 0.1 - 0.1))
+    law.reset()
+    world.veh_v = 10.0
+    assert law(vehicle_percept(world)) == close(0.0)
+
+
+def test_vkc_is_the_pi_law():
+    params = make_params()
+    controller = VelocityKeepingControl(params)
+    world = make_world(params, veh_desired_speed=6.0, veh_v=4.0, veh_s=-10.0, ped_y=1.0)
+    feed = FakeFeed([0.0, 1.0, 0.0, 1.4], [[0.0, 1.0, 0.0, 1.4]])
+    controller.reset(vehicle_percept(world))
+    # paper preset: I = 2, then 4 (eq. 10's sum of errors)
+    assert controller.command(vehicle_percept(world, feed)) == close(2.0 + 0.1 * 2.0)
+    assert controller.command(vehicle_percept(world, feed)) == close(2.0 + 0.1 * 4.0)
+    controller.reset(vehicle_percept(world))
+    assert controller.command(vehicle_percept(world, feed)) == close(2.0 + 0.1 * 2.0)
+
+
+# ---------------------------------------------------------------------------------------
+# Eq. 11: OAC u = -v^2 / (2 d_dec), d_dec = target - front - d_safe; u_min if d_dec < 0
+# ---------------------------------------------------------------------------------------
+
+
+def test_oac_deceleration_formula():
+    assert oac_deceleration(10.0, 20.0, -7.0) == close(-(10.0**2) / (2.0 * 20.0))
+    assert oac_deceleration(4.0, 0.5, -7.0) == close(-16.0 / 1.0)
+
+
+def test_oac_deceleration_negative_distance_gives_u_min():
+    assert oac_deceleration(10.0, -0.01, -7.0) == -7.0
+    assert oac_deceleration(0.0, -1.0, -7.0) == -7.0
+
+
+def test_oac_deceleration_zero_distance_while_moving_gives_u_min():
+    # -v^2 / (2 * 0) -> -inf, i.e. the strongest braking u_min
+    assert oac_deceleration(5.0, 0.0, -7.0) == -7.0
+
+
+# Prediction rows [x, y, vx, vy]; with R_p = 0.27 the first obstructing one is row 1
+# (y + R_p = -0.2 + 0.27 > 0), whose target is 0.5 - 0.27 = 0.23.
+PREDICTION = [
+    [0.0, -0.4, 0.0, 1.0],
+    [0.5, -0.2, 0.0, 1.0],
+    [1.0, 0.5, 0.0, 1.0],
+]
+
+
+def _oac(params=None, **attrs):
+    params = params if params is not None else make_params()
+    base = {"veh_s": -25.0, "veh_v": 10.0, "veh_desired_speed": 10.0, "ped_y": -0.5}
+    base.update(attrs)
+    controller = ObstacleAvoidanceControl(params)
+    world = make_world(params, **base)
+    controller.reset(vehicle_percept(world))
+    return controller, world
+
+
+def test_oac_uses_first_obstructing_predicted_point():
+    controller, world = _oac()
+    feed = FakeFeed([0.0, -0.5, 0.0, 1.0], PREDICTION)
+    # front = -21.5; d_dec = 0.23 - (-21.5) - 3.0 = 18.73
+    d_dec = (0.5 - 0.27) + 21.5 - 3.0
+    assert controller.command(vehicle_percept(world, feed)) == close(-(10.0**2) / (2.0 * d_dec))
+
+
+def test_oac_u_min_when_too_close():
+    # front = -5 + 3.5 = -1.5; d_dec = 0.23 + 1.5 - 3.0 = -1.27 < 0
+    controller, world = _oac(veh_s=-5.0)
+    feed = FakeFeed([0.0, -0.5, 0.0, 1.0], PREDICTION)
+    assert controller.command(vehicle_percept(world, feed)) == -7.0
+
+
+def test_oac_falls_back_to_pi_without_obstruction():
+    controller, world = _oac(veh_desired_speed=12.0)
+    feed = FakeFeed([0.0, -2.0, 0.0, 1.0], [[0.0, -1.0, 0.0, 1.0], [0.0, -0.3, 0.0, 1.0]])
+    assert controller.command(vehicle_percept(world, feed)) == close(
+        2.0 + 0.1 * 2.0
+    )  # paper: I = 2
+
+
+def test_oac_ignores_prediction_once_front_reaches_pedestrian_x():
+    # front = -3.5 + 3.5 = 0 = x_p: the prediction is not used, PI law instead
+    controller, world = _oac(veh_s=-3.5, veh_desired_speed=12.0)
+    feed = FakeFeed([0.0, -0.5, 0.0, 1.0], PREDICTION)
+    assert controller.command(vehicle_percept(world, feed)) == close(2.0 + 0.1 * 2.0)
+
+
+def test_oac_paper_ignores_current_state():
+    # the current state is in the lane but the paper configuration tests predictions only
+    controller, world = _oac(ped_y=0.1)
+    feed = FakeFeed([0.0, 0.1, 0.02, 1.2], PREDICTION)
+    d_dec = (0.5 - 0.27) + 21.5 - 3.0
+    assert controller.command(vehicle_percept(world, feed)) == close(-100.0 / (2.0 * d_dec))
+
+
+def test_oac_reference_uses_current_state_and_vx_radius():
+    # reference: current [0, 0.1, vx = 0.02] obstructs (0.1 + 0.02 > 0), target = -0.02
+    controller, world = _oac(make_params("reference"), ped_y=0.1)
+    feed = FakeFeed([0.0, 0.1, 0.02, 1.2], PREDICTION)
+    d_dec = (0.0 - 0.02) + 21.5 - 3.0
+    assert controller.command(vehicle_percept(world, feed)) == close(-100.0 / (2.0 * d_dec))
+
+
+def test_oac_reference_vx_radius_on_predictions():
+    # reference radius = v_x = 0 for these rows: row 1 (y = -0.2) no longer obstructs,
+    # row 2 (y = 0.5) does, with target 1.0 - 0.0
+    controller, world = _oac(make_params("reference"))
+    feed = FakeFeed([0.0, -0.5, 0.0, 1.0], PREDICTION)
+    d_dec = 1.0 + 21.5 - 3.0
+    assert controller.command(vehicle_percept(world, feed)) == close(-100.0 / (2.0 * d_dec))

@@ -1,0 +1,75 @@
+"""The lane-obstruction test of OAC and MPC (paper Sec. IV-C), with both radius rules."""
+
+import numpy as np
+
+from tests.helpers import FakeFeed, close
+from vpi_marl.obstruction import ObstructionTest
+from vpi_marl.params import make_params
+
+POINTS = np.array(
+    [
+        [1.0, -0.3, 0.0, 1.0],  # -0.3 + 0.27 < 0: outside with R_p
+        [2.0, -0.2, 0.3, 1.0],  # -0.2 + 0.27 > 0: inside with R_p; -0.2 + 0.3 > 0 with v_x
+        [3.0, 3.4, 0.0, 1.0],  # 3.4 - 0.27 < 3.2: inside with R_p; 3.4 - 0 > 3.2 with v_x
+        [4.0, 3.5, 0.0, 1.0],  # 3.5 - 0.27 > 3.2: outside
+        [5.0, -0.2, 0.1, 1.0],  # R_p: inside; v_x: -0.2 + 0.1 < 0 outside
+    ]
+)
+
+
+def test_obstruction_with_pedestrian_radius():
+    test = ObstructionTest(make_params())
+    assert test.mask(POINTS).tolist() == [False, True, True, False, True]
+    assert test.targets(POINTS) == close(
+        [1.0 - 0.27, 2.0 - 0.27, 3.0 - 0.27, 4.0 - 0.27, 5.0 - 0.27]
+    )
+    assert test.first(FakeFeed(POINTS[0], POINTS)) == (2, close(2.0 - 0.27))
+
+
+def test_obstruction_with_velocity_x_radius():
+    test = ObstructionTest(make_params(obstruction_radius="velocity_x"))
+    assert test.mask(POINTS).tolist() == [False, True, False, False, False]
+    assert test.targets(POINTS) == close([1.0, 2.0 - 0.3, 3.0, 4.0, 5.0 - 0.1])
+    assert test.first(FakeFeed(POINTS[0], POINTS)) == (2, close(2.0 - 0.3))
+
+
+def test_obstruction_boundaries_are_strict():
+    # dyadic numbers, exact arithmetic: W = 3.25, r = v_x = 0.25
+    # y + r = 0 (touching the near edge) and y - r = W (touching the far edge) do not
+    # obstruct; 0.125 m further inside does
+    test = ObstructionTest(make_params(lane_width=3.25, obstruction_radius="velocity_x"))
+    points = np.array(
+        [
+            [0.0, -0.25, 0.25, 1.0],  # y + r = 0
+            [0.0, -0.125, 0.25, 1.0],  # y + r = 0.125 > 0
+            [0.0, 3.5, 0.25, 1.0],  # y - r = 3.25 = W
+            [0.0, 3.375, 0.25, 1.0],  # y - r = 3.125 < W
+        ]
+    )
+    assert test.mask(points).tolist() == [False, True, False, True]
+    with_current = ObstructionTest(
+        make_params(
+            lane_width=3.25, obstruction_radius="velocity_x", obstruction_includes_current=True
+        )
+    )
+    assert with_current.first(FakeFeed(points[0], points[[0, 2]])) is None
+    assert with_current.first(FakeFeed(points[2], points[[0, 2]])) is None
+    assert with_current.first(FakeFeed(points[1], points[[0, 2]])) == (0, close(0.0 - 0.25))
+
+
+def test_obstruction_none():
+    test = ObstructionTest(make_params())
+    assert test.first(FakeFeed(POINTS[0], POINTS[[0, 3]])) is None
+
+
+def test_obstruction_includes_current():
+    current = np.array([-0.5, 1.0, 0.4, 1.0])  # in the lane
+    paper = ObstructionTest(make_params())
+    with_current = ObstructionTest(make_params(obstruction_includes_current=True))
+    ref = ObstructionTest(make_params("reference"))
+    assert paper.first(FakeFeed(current, POINTS)) == (2, close(2.0 - 0.27))
+    assert with_current.first(FakeFeed(current, POINTS)) == (0, close(-0.5 - 0.27))
+    assert ref.first(FakeFeed(current, POINTS)) == (0, close(-0.5 - 0.4))
+    # a current state outside the lane falls through to the predictions
+    outside = np.array([0.0, -2.0, 0.0, 1.0])
+    assert with_current.first(FakeFeed(outside, POINTS)) == (2, close(2.0 - 0.27))

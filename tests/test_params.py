@@ -1,0 +1,132 @@
+"""Parameters: validation, the presets (Table I and the reference code)."""
+
+import dataclasses
+import math
+import re
+
+import pytest
+
+from vpi_marl.params import PRESETS, Params, make_params
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("dt", 0.0),
+        ("dt", -0.1),
+        ("dt", math.nan),
+        ("lane_width", 0.0),
+        ("lane_width", -3.2),
+        ("gap_std", -1.0),
+        ("ped_speed_std", -0.2),
+        ("d_safe", -0.5),
+        ("u_min", 1.0),
+    ],
+)
+def test_invalid_value_names_parameter_and_value(name, value):
+    pattern = re.escape(f"{name} = {value!r}")
+    with pytest.raises(ValueError, match=pattern):
+        make_params(**{name: value})
+    with pytest.raises(ValueError, match=pattern):
+        Params(**{name: value})
+
+
+def test_u_min_not_below_u_max():
+    with pytest.raises(ValueError, match=re.escape("u_min = 0.0 must be < u_max = 0.0")):
+        make_params(u_min=0.0, u_max=0.0)
+
+
+def test_unknown_parameter_name():
+    with pytest.raises(ValueError, match="d_saf") as info:
+        make_params(d_saf=1.0)
+    assert "'d_safe'" in str(info.value)
+
+
+def test_unknown_preset():
+    with pytest.raises(ValueError, match=re.escape("preset = 'papr'")):
+        make_params("papr")
+
+
+def test_override_by_name():
+    params = make_params("paper", d_safe=2.5)
+    assert params.d_safe == 2.5
+    assert make_params("paper").d_safe == 3.0
+
+
+def test_paper_preset_is_table_one():
+    p = make_params("paper")
+    table = {
+        "ped_max_speed": 2.5,
+        "ped_max_accel": 5.0,
+        "ped_mass": 80.0,
+        "ped_radius": 0.27,
+        "ped_speed_mean": 1.4,
+        "ped_speed_std": 0.2,
+        "gap_mean": 2.5,
+        "gap_std": 4.0,
+        "repulsion_strength": 200.0,
+        "repulsion_decay": 2.6,
+        "sigma_des": 1.0,
+        "k_des": 300.0,
+        "vehicle_mass": 2000.0,
+        "drag": 100.0,
+        "u_min": -7.0,
+        "u_max": 7.0,
+        "v_min": 0.0,
+        "v_max": 22.5,
+        "du_min": -5.0,
+        "du_max": 5.0,
+        "d_safe": 3.0,
+        "mpc_horizon": 15,
+        "k_p": 1.0,
+        "k_i": 0.1,
+        "w_v": 1.0,
+        "w_u": 1.0,
+        # reference-code geometry and timing
+        "dt": 0.1,
+        "time_limit": 10.0,
+        "lane_width": 3.2,
+        "num_lanes": 2,
+        "ped_start_y": -2.0,
+        "wait_y": -0.5,
+        "wait_tolerance": 0.5,
+        "destination_y": 10.0,
+        "finish_tolerance": 0.5,
+        "vehicle_length": 4.5,
+        "vehicle_width": 2.0,
+        "rear_overhang": 1.0,
+        "contour_extension": 0.2,
+        "prediction_steps": 30,
+    }
+    assert {name: getattr(p, name) for name in table} == table
+    assert p.sigma_des_squared is True
+    assert p.obstruction_radius == "pedestrian_radius"
+    assert p.obstruction_includes_current is False
+    assert p.d_front_grid == (11.5, 16.5, 21.5, 26.5, 31.5, 36.5)
+    assert p.speed_grid == (2.0, 4.0, 6.0, 8.0, 10.0)
+
+
+def test_reference_preset_differences():
+    paper, ref = PRESETS["paper"], PRESETS["reference"]
+    assert (paper.gap_mean, paper.gap_std) == (2.5, 4.0)
+    assert (ref.gap_mean, ref.gap_std) == (4.0, 2.5)  # swapped
+    assert (paper.mpc_horizon, ref.mpc_horizon) == (15, 30)
+    assert ref.sigma_des_squared is False
+    assert ref.obstruction_radius == "velocity_x"
+    assert ref.obstruction_includes_current is True
+    assert ref.collision_only_while_crossing is True
+    # everything else is shared
+    differing = {
+        "gap_mean",
+        "gap_std",
+        "mpc_horizon",
+        "sigma_des_squared",
+        "obstruction_radius",
+        "obstruction_includes_current",
+        "collision_only_while_crossing",
+        "finish_rule",
+        "integral_includes_dt",
+    }
+    same = {f.name for f in dataclasses.fields(Params)} - differing
+    assert {n: getattr(ref, n) for n in same} == {n: getattr(paper, n) for n in same}
+    assert {n for n in differing if getattr(ref, n) != getattr(paper, n)} == differing
