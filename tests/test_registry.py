@@ -1,0 +1,117 @@
+"""Registering a layer with its settings class, and building it from a spec."""
+
+import types
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from vpi_marl import hookimpl, plugins, registry, run_episode
+from vpi_marl.params import Params, make_params
+from vpi_marl.settings import REQUIRED, Settings, setting
+from vpi_marl.specs import LayerSpec
+
+
+@dataclass(frozen=True)
+class DriftSettings(Settings):
+    """How far the predicted pedestrian drifts."""
+
+    drift: float = setting(0.5, "m/s", "lateral drift added to the observed velocity", ge=0.0)
+
+
+class DriftingPredictor:
+    """Constant velocity with a lateral drift (a layer with settings)."""
+
+    def __init__(self, params: Params, settings: DriftSettings) -> None:
+        self.params, self.settings = params, settings
+
+    def reset(self) -> None:
+        pass
+
+    def predict(self, history, horizon, dt):
+        now = history[-1].copy()
+        now[3] += self.settings.drift
+        steps = np.arange(1, horizon + 1)[:, None] * dt
+        return np.hstack([now[:2] + steps * now[2:], np.tile(now[2:], (horizon, 1))])
+
+
+@dataclass(frozen=True)
+class NeedsFile(Settings):
+    """A setting without a default."""
+
+    path: str = setting(REQUIRED, "-", "a file")
+
+
+@hookimpl
+def register_predictors(register):
+    register("test_drifting", DriftingPredictor, settings=DriftSettings)
+    register("test_needs_file", DriftingPredictor, settings=NeedsFile)
+
+
+@pytest.fixture
+def drifting():
+    plugins.reset_plugins()
+    name = plugins.register_plugin(
+        types.SimpleNamespace(register_predictors=register_predictors), name="drifting"
+    )
+    try:
+        yield
+    finally:
+        plugins.unregister_plugin(name)
+        plugins.reset_plugins()
+
+
+def test_a_layer_registered_with_settings_is_built_with_them(drifting):
+    entry = registry.resolve("predictor", "test_drifting")
+    assert entry.settings is DriftSettings and entry.required_settings == ()
+    default = entry.build(make_params())
+    assert isinstance(default.params, Params) and default.settings == DriftSettings()
+    spec = LayerSpec.of("predictor", {"type": "test_drifting", "drift": 1.2})
+    assert spec.build(make_params()).settings.drift == 1.2
+    result = run_episode(predictor={"type": "test_drifting", "drift": 1.2}, seed=0)
+    assert result.metrics["predictor_layer"] == "test_drifting(drift=1.2)"
+    with pytest.raises(ValueError, match=r"predictor 'test_drifting': drift = -1: must be >= 0"):
+        run_episode(predictor={"type": "test_drifting", "drift": -1}, seed=0)
+
+
+def test_settings_change_what_the_layer_does(drifting):
+    options = {"d_front": 26.5, "vehicle_speed": 8.0, "gap_threshold": 100.0}
+    still = run_episode(
+        vehicle="oac", predictor={"type": "test_drifting", "drift": 0.0}, options=options
+    )
+    drifting_fast = run_episode(
+        vehicle="oac", predictor={"type": "test_drifting", "drift": 3.0}, options=options
+    )
+    assert still.metrics["min_vehicle_speed"] != drifting_fast.metrics["min_vehicle_speed"]
+
+
+def test_a_layer_with_a_required_setting_cannot_be_built_by_name(drifting):
+    entry = registry.resolve("predictor", "test_needs_file")
+    assert entry.required_settings == ("path",)
+    with pytest.raises(ValueError, match=r"cannot be built without its setting\(s\) \['path'\]"):
+        registry.takes_actions("predictor", "test_needs_file")
+    with pytest.raises(ValueError, match="predictor 'test_needs_file': path is required"):
+        LayerSpec.of("predictor", "test_needs_file")
+    assert LayerSpec.of("predictor", {"type": "test_needs_file", "path": "x"}).label
+
+
+def test_a_settings_class_that_is_not_settings_is_the_plugins_failure():
+    @hookimpl
+    def register_bad(register):
+        register("test_bad_settings", DriftingPredictor, settings=dict)
+
+    plugins.reset_plugins()
+    name = plugins.register_plugin(
+        types.SimpleNamespace(register_predictors=register_bad), name="bad_settings"
+    )
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert "test_bad_settings" not in registry.names("predictor")
+        assert any("must be a vpi_marl.settings.Settings" in str(w.message) for w in caught)
+        (failure,) = [f for f in registry.failed_plugins() if f.plugin == "bad_settings"]
+        assert "settings must be a vpi_marl.settings.Settings dataclass" in failure.error
+    finally:
+        plugins.unregister_plugin(name)
+        plugins.reset_plugins()

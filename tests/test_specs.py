@@ -1,0 +1,120 @@
+"""Layer specs: a registered name or {"type": name, **settings}, checked when made."""
+
+import pytest
+
+from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
+from vpi_marl.layers.kalman import KalmanSettings
+from vpi_marl.params import make_params
+from vpi_marl.specs import (
+    LayerSpec,
+    layer_specs,
+    parse_layer_text,
+    parse_spec_text,
+    split_layer_kwargs,
+)
+
+
+def test_a_name_and_a_mapping_are_specs():
+    plain = LayerSpec.of("predictor", "kalman")
+    tuned = LayerSpec.of("predictor", {"type": "kalman", "sigma_a": 0.5})
+    assert (plain.type, plain.given, plain.label) == ("kalman", (), "kalman")
+    assert tuned.given == (("sigma_a", 0.5),) and tuned.label == "kalman(sigma_a=0.5)"
+    assert plain.as_config() == "kalman"
+    assert tuned.as_config() == {"type": "kalman", "sigma_a": 0.5}
+    assert LayerSpec.of("predictor", tuned) is tuned
+    assert tuned.settings() == KalmanSettings(sigma_a=0.5)
+    assert plain.settings() == KalmanSettings()
+    assert LayerSpec.of("vehicle", "oac").settings() is None
+    assert tuned.build(make_params()).accel_std == 0.5
+
+
+def test_the_config_form_round_trips():
+    spec = LayerSpec.of("predictor", {"type": "kalman", "sigma_v": 0.2, "sigma_a": 0.5})
+    assert LayerSpec.of("predictor", spec.as_config()) == spec  # settings kept sorted
+
+
+@pytest.mark.parametrize(
+    ("kind", "spec", "message"),
+    [
+        ("cyclist", "bike", r"layer kind = 'cyclist': expected one of \['gap_estimator'"),
+        ("predictor", "oracle", r"predictor = 'oracle' is not registered; registered: \["),
+        ("predictor", 3, r"predictor = 3: expected a registered name or \{'type': name"),
+        ("predictor", {"sigma_a": 1.0}, r"a spec mapping needs 'type'.*'constant_velocity'"),
+        ("predictor", {"type": 3}, r"a spec mapping needs 'type'"),
+        ("vehicle", {"type": "oac", "gain": 1}, r"vehicle 'oac' takes no settings; got \['gain'\]"),
+        ("predictor", {"type": "kalman", "sigma": 1}, r"'sigma': did you mean 'sigma_[apv]'"),
+        ("predictor", {"type": "kalman", "sigma_a": 0}, r"predictor 'kalman': sigma_a = 0: must"),
+        ("predictor", {"type": "kalman", "sigma_a": "x"}, r"sigma_a = 'x': expected a finite"),
+        ("vehicle", "policy", r"vehicle 'policy': checkpoint is required"),
+    ],
+)
+def test_bad_specs_name_the_kind_the_layer_and_what_is_allowed(kind, spec, message):
+    with pytest.raises(ValueError, match=message):
+        LayerSpec.of(kind, spec)
+
+
+def test_a_spec_of_another_kind_is_refused():
+    with pytest.raises(ValueError, match="a spec of kind 'predictor'"):
+        LayerSpec.of("vehicle", LayerSpec.of("predictor", "kalman"))
+
+
+def test_layer_specs_fill_every_kind_with_its_default():
+    specs = layer_specs(predictor="kalman")
+    assert list(specs) == list(KIND_NAMES)
+    assert {k: s.type for k, s in specs.items()} == {**DEFAULT_LAYERS, "predictor": "kalman"}
+    with pytest.raises(ValueError, match=r"unknown layer kind\(s\) \['cyclist'\]; valid kinds"):
+        layer_specs(cyclist="bike")
+
+
+def test_split_layer_kwargs_separates_layers_from_the_rest():
+    layers, rest = split_layer_kwargs({"predictor": "kalman", "d_safe": 2.5, "vehicle": "mpc"})
+    assert layers == {"predictor": "kalman", "vehicle": "mpc"}
+    assert rest == {"d_safe": 2.5}
+
+
+@pytest.mark.parametrize(
+    ("text", "spec"),
+    [
+        ("kalman", "kalman"),
+        ("kalman:sigma_a=0.5", {"type": "kalman", "sigma_a": 0.5}),
+        (
+            " kalman : sigma_a = 0.5 , sigma_v=0.2",
+            {"type": "kalman", "sigma_a": 0.5, "sigma_v": 0.2},
+        ),
+        (
+            "policy:checkpoint=results/x/final.pt",
+            {"type": "policy", "checkpoint": "results/x/final.pt"},
+        ),
+        ("policy:checkpoint=3", {"type": "policy", "checkpoint": "3"}),  # text stays text
+    ],
+)
+def test_the_command_line_form(text, spec):
+    kind = "vehicle" if text.startswith("policy") else "predictor"
+    assert parse_spec_text(kind, text) == spec
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (":sigma_a=1", r"expected NAME\[:KEY=VALUE,...\]"),
+        ("kalman:sigma_a", r"'sigma_a' is not KEY=VALUE"),
+        ("kalman:=1", r"'=1' is not KEY=VALUE"),
+        ("kalman:sigma_a=1,sigma_a=2", r"'sigma_a' is given twice"),
+        ("oracle:x=1", r"predictor = 'oracle' is not registered"),
+    ],
+)
+def test_command_line_text_that_does_not_parse(text, message):
+    with pytest.raises(ValueError, match=message):
+        parse_spec_text("predictor", text)
+
+
+def test_the_layer_flag_form():
+    assert parse_layer_text("predictor=kalman:sigma_a=0.5") == (
+        "predictor",
+        {"type": "kalman", "sigma_a": 0.5},
+    )
+    assert parse_layer_text("vehicle=mpc") == ("vehicle", "mpc")
+    with pytest.raises(ValueError, match=r"expected KIND=NAME\[:KEY=VALUE,...\].*kinds: gap_"):
+        parse_layer_text("kalman")
+    with pytest.raises(ValueError, match=r"unknown kind 'predictr'; kinds: gap_estimator"):
+        parse_layer_text("predictr=kalman")
