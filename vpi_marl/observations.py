@@ -20,7 +20,7 @@ PEDESTRIAN_SIZE, VEHICLE_SIZE = 10, 11
 
 
 class Observer:
-    """Builds both roles' observations from the world, configured once from ``params``."""
+    """Builds both roles' observations from their percepts, configured once from ``params``."""
 
     def __init__(self, params: Params) -> None:
         self.obstruction = ObstructionTest(params)

@@ -1,7 +1,9 @@
-"""The shared state of one crossing scenario, read by every layer.
+"""The shared state of one crossing scenario: the truth, which only perception reads.
 
-A single mutable object with plain float attributes: layers read it, only the motion
-layers and the simulation write it. Positions are in metres, speeds in m/s.
+A single mutable object with plain float attributes: perception and motion layers read
+it, only the motion layers and the simulation write it; interaction layers decide on
+their percepts (:mod:`vpi_marl.percepts`) instead. Positions are in metres, speeds in
+m/s.
 """
 
 from __future__ import annotations
