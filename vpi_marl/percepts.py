@@ -6,8 +6,9 @@ predictor's output are its view of the pedestrian (:class:`~vpi_marl.protocols.P
 The host keeps one :class:`PedestrianPercept` and one :class:`VehiclePercept` per
 simulation, updated in place after every step: the role's own state (which it knows
 exactly) and its latest perception of the other. Interaction layers read them and never
-the :class:`~vpi_marl.world.World`; they must not keep them beyond a call, nor write
-them.
+the :class:`~vpi_marl.world.World`, and must not write them; a layer may keep the
+percept it was given at reset, which always shows the present (the ``learned``
+pedestrian reads its phase off it).
 """
 
 from __future__ import annotations
