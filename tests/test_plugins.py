@@ -25,12 +25,15 @@ import numpy as np
 import pytest
 
 import vpi_marl
-from vpi_marl import cli, crossing_v0, hookimpl, plugins, registry
+from vpi_marl import crossing_v0, hookimpl, plugins, registry
+from vpi_marl.cli import main
+from vpi_marl.cli.demo import built_in_controllers
 from vpi_marl.experiments.baseline import ExperimentConfig
 from vpi_marl.hookspecs import HOOK_OF_KIND
+from vpi_marl.kinds import DEFAULT_LAYERS
 from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
 from vpi_marl.params import Params, make_params
-from vpi_marl.simulation import DEFAULT_LAYERS, build_layers
+from vpi_marl.simulation import build_layers
 
 #: Every built-in layer: (kind, name) -> the DEFAULT_PLUGINS module that registers it.
 BUILTIN_LAYERS: dict[tuple[str, str], str] = {
@@ -39,12 +42,18 @@ BUILTIN_LAYERS: dict[tuple[str, str], str] = {
     ("gap_estimator", "time_gap"): "vpi_marl.layers.time_gap",
     ("pedestrian", "social_force"): "vpi_marl.layers.social_force",
     ("pedestrian", "learned"): "vpi_marl.layers.learned",
+    ("pedestrian", "policy"): "vpi_marl.policies",
     ("vehicle", "vkc"): "vpi_marl.layers.controllers",
     ("vehicle", "oac"): "vpi_marl.layers.controllers",
     ("vehicle", "mpc"): "vpi_marl.layers.mpc",
     ("vehicle", "learned"): "vpi_marl.layers.learned",
+    ("vehicle", "policy"): "vpi_marl.policies",
     ("pedestrian_dynamics", "point_mass"): "vpi_marl.layers.pedestrian_motion",
     ("vehicle_dynamics", "longitudinal"): "vpi_marl.layers.vehicle_motion",
+    ("gap_estimator", "learned"): "vpi_marl.layers.learned",
+    ("predictor", "learned"): "vpi_marl.layers.learned",
+    ("pedestrian_dynamics", "learned"): "vpi_marl.layers.learned",
+    ("vehicle_dynamics", "learned"): "vpi_marl.layers.learned",
 }
 
 EXAMPLE_LAYER = "constant_acceleration"
@@ -207,7 +216,9 @@ def test_builtin_modules_are_registered_plugins(module_name: str) -> None:
         assert module in [impl.plugin for impl in getattr(manager.hook, hook_name).get_hookimpls()]
         # ...and that hook registers exactly these names.
         seen: list[str] = []
-        getattr(module, hook_name)(register=lambda name, factory, seen=seen: seen.append(name))
+        getattr(module, hook_name)(
+            register=lambda name, factory, settings=None, seen=seen: seen.append(name)
+        )
         assert sorted(seen) == sorted(name for k, name in provided if k == kind)
 
 
@@ -253,6 +264,15 @@ def test_unknown_kind_lists_the_kinds() -> None:
 
 
 # -- broken plugins ----------------------------------------------------------------------
+def _builtin_names(kind: str) -> list[str]:
+    """The names of the built-in layers of ``kind``, sorted."""
+    return sorted(
+        name
+        for name, entry in registry.layers()[kind].items()
+        if entry.distribution == plugins.BUILTIN_DISTRIBUTION
+    )
+
+
 def test_duplicate_name_keeps_the_first_registration(
     add_plugin: Callable[[str, object], str],
 ) -> None:
@@ -329,10 +349,11 @@ def test_an_ordering_flag_does_not_let_a_plugin_take_a_builtin_name(
                 "register_predictors: ValueError: predictor 'constant_velocity' is already "
                 "registered by plugin 'vpi_marl.layers.constant_velocity' (vpi-marl)"
             ),
+            kind="predictor",
         )
     ]
     # The failing hook's other layers of that kind are dropped with it.
-    assert registry.names("predictor") == ["constant_velocity", "kalman"]
+    assert registry.names("predictor") == _builtin_names("predictor")
     assert vpi_marl.run_episode(seed=0).metrics["predictor_layer"] == "constant_velocity"
 
 
@@ -368,7 +389,7 @@ def test_a_raising_hook_is_reported_and_the_other_layers_load(
     assert reported in failures[0].error
     # The failing hook registers nothing of its kind; the plugin's layers of the other
     # kinds and every other plugin's layers load.
-    assert gap_names == ["time_gap"]
+    assert gap_names == _builtin_names("gap_estimator")
     assert registry.resolve("predictor", "healthy_predictor").plugin == "raising_plugin"
     assert registry.resolve("vehicle", "healthy_vehicle").plugin == "raising_plugin"
     _assert_builtins_intact()
@@ -387,7 +408,10 @@ def test_a_registration_failure_is_warned_once_and_listed_once(
     ]
     expected = [
         plugins.PluginFailure(
-            "once_broken_plugin", "<runtime>", "register_gap_estimators: RuntimeError: once"
+            "once_broken_plugin",
+            "<runtime>",
+            "register_gap_estimators: RuntimeError: once",
+            "gap_estimator",
         )
     ]
     assert registry.failed_plugins() == expected
@@ -540,14 +564,16 @@ def test_an_entry_point_that_fails_to_import_is_reported_and_the_rest_load(
         # built-in.
         entry = registry.resolve("predictor", "good_predictor")
         assert (entry.plugin, entry.distribution) == ("good_plugin", "good-dist")
-        assert registry.names("predictor") == ["constant_velocity", "good_predictor", "kalman"]
+        assert registry.names("predictor") == sorted(
+            [*_builtin_names("predictor"), "good_predictor"]
+        )
         entry = registry.resolve("gap_estimator", "shadow_gap")
         assert (entry.plugin, entry.distribution) == ("shadow_plugin", "shadow-dist")
         _assert_builtins_intact()
         assert vpi_marl.run_episode(predictor="good_predictor", seed=0).metrics["steps"] > 0
 
         # `vpi-marl plugins` reports every failure with its distribution, in that order.
-        assert cli.main(["plugins"]) == 0
+        assert main(["plugins"]) == 0
         out = capsys.readouterr().out
         assert "\n\nplugins that failed:\n" in out
         failed = out.split("\n\nplugins that failed:\n", 1)[1]
@@ -555,9 +581,12 @@ def test_an_entry_point_that_fails_to_import_is_reported_and_the_rest_load(
         assert re.findall(r"^  (\S+) \(([^)]*)\): ", failed, flags=re.MULTILINE) == [
             (f.plugin, f.distribution) for f in failures
         ]
-        assert "  broken_plugin (broken-dist): ModuleNotFoundError" in out
-        assert "  orphan_plugin (<unknown>): ZeroDivisionError" in out
-        assert "  shadow_plugin (shadow-dist): register_predictors: ValueError" in out
+        assert "  broken_plugin (broken-dist): not loaded: ModuleNotFoundError" in out
+        assert "  orphan_plugin (<unknown>): not loaded: ZeroDivisionError" in out
+        assert (
+            "  shadow_plugin (shadow-dist): its predictor layers are not registered: "
+            "register_predictors: ValueError"
+        ) in out
 
     # With the patches undone, a reset brings the real manager back.
     plugins.reset_plugins()
@@ -621,7 +650,9 @@ def test_an_entry_point_whose_name_is_taken_is_a_load_failure() -> None:
         assert plugins.distribution_of(builtin) == plugins.BUILTIN_DISTRIBUTION
         assert manager.get_plugin("twin_plugin") is first_twin
         assert plugins.distribution_of("twin_plugin") == "first-twin-dist"
-        assert registry.names("predictor") == ["constant_velocity", "kalman", "twin_predictor"]
+        assert registry.names("predictor") == sorted(
+            [*_builtin_names("predictor"), "twin_predictor"]
+        )
         entry = registry.resolve("predictor", "twin_predictor")
         assert (entry.plugin, entry.distribution) == ("twin_plugin", "first-twin-dist")
         _assert_builtins_intact()
@@ -701,71 +732,6 @@ def test_autoload_can_be_disabled_by_the_environment() -> None:
     ]
 
 
-# -- `vpi-marl plugins` ----------------------------------------------------------------
-def test_cli_lists_kind_name_plugin_and_distribution_of_every_layer(
-    add_plugin: Callable[[str, object], str], capsys: pytest.CaptureFixture[str]
-) -> None:
-    add_plugin(
-        "cli_listed_plugin", _plugin(predictor=_hook(("cli_listed", StandingStillPredictor)))
-    )
-    assert cli.main(["plugins"]) == 0
-    out = capsys.readouterr().out
-    assert "plugins that failed" not in out
-    lines = out.splitlines()
-    headers = ["kind", "name", "plugin", "distribution"]
-    assert lines[0].split() == headers
-    assert set(lines[1].replace(" ", "")) == {"-"}
-    table = lines[2 : lines.index("")] if "" in lines else lines[2:]
-    listed = [tuple(line.split()) for line in table]
-    expected = [
-        (entry.kind, entry.name, entry.plugin, entry.distribution)
-        for entries in registry.layers().values()
-        for entry in entries.values()
-    ]
-    assert sorted(listed) == sorted(expected)
-    assert len(listed) == len(expected)
-    assert ("predictor", "cli_listed", "cli_listed_plugin", "<runtime>") in listed
-    for (kind, name), module in BUILTIN_LAYERS.items():
-        assert (kind, name, module, "vpi-marl") in listed
-
-    # Every column is left-aligned under its dashes: each cell starts where they do.
-    spans = [match.span() for match in re.finditer(r"-+", lines[1])]
-    assert len(spans) == len(headers)
-    for line, cells in [(lines[0], headers), *zip(table, listed, strict=True)]:
-        assert [line[start:end].rstrip() for start, end in spans] == list(cells), line
-        assert line == line.rstrip()
-
-
-def test_cli_lists_failed_plugins(
-    add_plugin: Callable[[str, object], str], capsys: pytest.CaptureFixture[str]
-) -> None:
-    add_plugin(
-        "cli_shadowing_plugin",
-        _plugin(
-            predictor=_hook(("constant_velocity", StandingStillPredictor)),
-            vehicle=_hook(("cli_vehicle", StandingStillPredictor)),
-        ),
-    )
-    with pytest.warns(RuntimeWarning, match="'cli_shadowing_plugin'"):
-        assert cli.main(["plugins"]) == 0
-    out = capsys.readouterr().out
-    table, failed = out.split("\n\nplugins that failed:\n")
-    assert failed.splitlines() == [
-        "  cli_shadowing_plugin (<runtime>): register_predictors: ValueError: predictor "
-        "'constant_velocity' is already registered by plugin "
-        "'vpi_marl.layers.constant_velocity' (vpi-marl)"
-    ]
-    rows = [tuple(line.split()) for line in table.splitlines()[2:]]
-    assert ("vehicle", "cli_vehicle", "cli_shadowing_plugin", "<runtime>") in rows
-    assert ("predictor", "constant_velocity", "cli_shadowing_plugin", "<runtime>") not in rows
-    assert (
-        "predictor",
-        "constant_velocity",
-        "vpi_marl.layers.constant_velocity",
-        "vpi-marl",
-    ) in rows
-
-
 # -- which layers take RL actions -----------------------------------------------------------
 def test_takes_actions_judges_built_layers_whatever_the_factory(
     add_plugin: Callable[[str, object], str],
@@ -791,8 +757,8 @@ def test_takes_actions_judges_built_layers_whatever_the_factory(
     assert not registry.takes_actions("vehicle", "vkc_fn")
     assert not registry.takes_actions("vehicle", "mpc")
     assert not registry.takes_actions("pedestrian", "social_force")
-    assert "learned_fn" not in cli.built_in_controllers()
-    assert "vkc_fn" in cli.built_in_controllers()
+    assert "learned_fn" not in built_in_controllers()
+    assert "vkc_fn" in built_in_controllers()
     with pytest.raises(ValueError, match="controllers: 'learned_fn' takes RL actions"):
         ExperimentConfig(controllers=("learned_fn",)).resolved()
     with pytest.raises(ValueError, match="vehicle = 'nope' is not registered"):
@@ -800,8 +766,11 @@ def test_takes_actions_judges_built_layers_whatever_the_factory(
 
 
 def test_takes_actions_agrees_with_the_env_agents() -> None:
-    for pedestrian in registry.names("pedestrian"):
-        for vehicle in registry.names("vehicle"):
+    def by_name(kind: str) -> list[str]:
+        return [n for n, e in registry.layers()[kind].items() if not e.required_settings]
+
+    for pedestrian in by_name("pedestrian"):
+        for vehicle in by_name("vehicle"):
             learned = [
                 role
                 for role, name in (("pedestrian", pedestrian), ("vehicle", vehicle))

@@ -115,3 +115,32 @@ def test_a_settings_class_that_is_not_settings_is_the_plugins_failure():
     finally:
         plugins.unregister_plugin(name)
         plugins.reset_plugins()
+
+
+def test_a_settings_field_without_a_unit_and_a_doc_is_the_plugins_failure():
+    @dataclass(frozen=True)
+    class Bare(Settings):
+        """A field declared without setting()."""
+
+        sigma: float = 1.0
+
+    @hookimpl
+    def register_bare(register):
+        register("test_bare_settings", DriftingPredictor, settings=Bare)
+
+    plugins.reset_plugins()
+    name = plugins.register_plugin(
+        types.SimpleNamespace(register_predictors=register_bare), name="bare_settings"
+    )
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            assert "test_bare_settings" not in registry.names("predictor")
+        (failure,) = [f for f in registry.failed_plugins() if f.plugin == "bare_settings"]
+        assert failure.kind == "predictor"
+        assert "field(s) ['sigma'] must be declared with vpi_marl.settings.setting(" in (
+            failure.error
+        )
+    finally:
+        plugins.unregister_plugin(name)
+        plugins.reset_plugins()

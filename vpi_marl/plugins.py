@@ -43,11 +43,16 @@ RUNTIME_DISTRIBUTION = "<runtime>"
 
 @dataclass(frozen=True)
 class PluginFailure:
-    """A plugin that could not be loaded, or one of whose registrations failed."""
+    """A plugin that could not be loaded, or one of whose registrations failed.
+
+    ``kind`` is the layer kind whose registration failed (its layers of that kind were
+    dropped), None for a plugin that did not load at all.
+    """
 
     plugin: str
     distribution: str
     error: str
+    kind: str | None = None
 
 
 @dataclass

@@ -10,6 +10,7 @@ plugin's layers of that kind are dropped while every other plugin's stay.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -109,13 +110,8 @@ def _collect(
                     raise ValueError(f"{_kind} name must be a non-empty string, got {name!r}")
                 if not callable(factory):
                     raise TypeError(f"{_kind} {name!r}: factory must be callable, got {factory!r}")
-                if settings is not None and not (
-                    isinstance(settings, type) and issubclass(settings, Settings)
-                ):
-                    raise TypeError(
-                        f"{_kind} {name!r}: settings must be a vpi_marl.settings.Settings "
-                        f"dataclass, got {settings!r}"
-                    )
+                if settings is not None:
+                    _check_settings_class(f"{_kind} {name!r}", settings)
                 first = collected[_kind].get(name) or _mine.get(name)
                 if first is not None:
                     raise ValueError(
@@ -128,10 +124,26 @@ def _collect(
                 impls[plugin_name].function(register=register)
             except Exception as error:  # one broken plugin must not hide the others
                 message = f"{hook_name}: {type(error).__name__}: {error}"
-                failures.append(plugins.PluginFailure(plugin_name, dist, message))
+                failures.append(plugins.PluginFailure(plugin_name, dist, message, kind))
                 continue
             collected[kind].update(mine)
     return collected, failures
+
+
+def _check_settings_class(owner: str, settings: Any) -> None:
+    """Raise TypeError unless ``settings`` is a Settings dataclass declared with setting()."""
+    if not (isinstance(settings, type) and issubclass(settings, Settings)):
+        raise TypeError(
+            f"{owner}: settings must be a vpi_marl.settings.Settings dataclass, got {settings!r}"
+        )
+    if not dataclasses.is_dataclass(settings):
+        raise TypeError(f"{owner}: settings {settings.__name__} is not a dataclass")
+    bare = [f.name for f in dataclasses.fields(settings) if "unit" not in f.metadata]
+    if bare:
+        raise TypeError(
+            f"{owner}: settings {settings.__name__} field(s) {bare} must be declared with "
+            "vpi_marl.settings.setting(default, unit, doc, ...)"
+        )
 
 
 def layers() -> dict[str, dict[str, LayerEntry]]:

@@ -1,21 +1,24 @@
-"""What the commands share: tables, number lists, ``--set`` and the layer flags.
+"""What the commands share: tables, number lists, ``--set``, the layer flags and errors.
 
 Every command that builds layers takes them the same way, from the table of kinds
 (:data:`vpi_marl.kinds.KINDS`): ``--layer KIND=NAME[:KEY=VALUE,...]`` (repeatable, for
 any kind) and one flag per kind (``--predictor NAME[:KEY=VALUE,...]``,
-``--gap-estimator ...``). A kind given both ways is an error.
+``--gap-estimator ...``). A kind given twice, either way, is an error.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Sequence
+import traceback
+from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
-from vpi_marl.kinds import KINDS
+from vpi_marl import registry
+from vpi_marl.kinds import KIND_NAMES, KINDS
 from vpi_marl.params import parse_override
-from vpi_marl.specs import parse_layer_text
+from vpi_marl.simulation import Simulation
+from vpi_marl.specs import LayerSpec, parse_layer_text, parse_spec_text
 
 
 def format_value(value: Any) -> str:
@@ -33,7 +36,7 @@ def format_value(value: Any) -> str:
 def table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     """A plain-text table: numbers right-aligned, everything else left-aligned."""
     cells = [[format_value(v) for v in row] for row in rows]
-    widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(headers)]
+    widths = [max([len(h), *(len(r[i]) for r in cells)]) for i, h in enumerate(headers)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)).rstrip()]
     lines.append("  ".join("-" * w for w in widths))
     lines += [
@@ -85,53 +88,142 @@ def add_set_flag(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> N
 
 
 def add_layer_flags(
-    parser: argparse.ArgumentParser, defaults: dict[str, str] | None = None
+    parser: argparse.ArgumentParser,
+    defaults: Mapping[str, str] | None = None,
+    helps: Mapping[str, str] | None = None,
 ) -> None:
     """Add ``--layer KIND=SPEC`` (repeatable) and one ``--KIND SPEC`` flag per kind.
 
-    ``defaults`` names what a kind not given is (for the help text only; the command
-    applies its defaults in :func:`layer_specs`). The specs are parsed by
-    :func:`layer_specs`, after the plugins are loaded.
+    ``defaults`` names what a kind not given is, and ``helps`` replaces a kind's help
+    text (both for the help only: the command applies its defaults). The specs are
+    parsed and checked by :func:`layer_specs` / :func:`given_layers`, after the plugins
+    are loaded.
     """
     group = parser.add_argument_group(
-        "layers", "each a registered name, with its settings as NAME:KEY=VALUE,..."
+        "layers",
+        "each a registered name (vpi-marl plugins lists them), with its settings as "
+        "NAME:KEY=VALUE,...",
     )
     group.add_argument(
         "--layer",
         action="append",
         default=[],
         metavar="KIND=SPEC",
-        help="a layer of any kind, e.g. predictor=kalman:sigma_a=0.5; repeatable",
+        help=f"a layer of any kind ({', '.join(KIND_NAMES)}), e.g. "
+        "predictor=kalman:sigma_a=0.5; repeatable",
     )
     for kind in KINDS:
         default = (defaults or {}).get(kind.name, kind.default)
         group.add_argument(
             kind.flag,
             dest=f"layer_{kind.name}",
+            action="append",
+            default=[],
             metavar="SPEC",
-            help=f"the {kind.role}'s {kind.stage} layer (default {default})",
+            help=(helps or {}).get(
+                kind.name, f"{kind.role} {kind.stage}: {kind.summary} (default {default})"
+            ),
         )
 
 
-def layer_specs(args: argparse.Namespace) -> dict[str, Any]:
-    """The layer specs of ``--layer`` and the per-kind flags, by kind (given ones only).
+def given_layers(args: argparse.Namespace) -> list[tuple[str, LayerSpec]]:
+    """Every layer given by ``--layer`` and the per-kind flags, checked, in that order.
+
+    Each comes with the flag that gave it (``"--predictor 'kalman:sigma_a=0.5'"``), for
+    messages.
 
     Raises:
-        ValueError: for text that does not parse, an unknown kind, or a kind given
-            twice.
+        ValueError: for text that does not parse, an unknown kind, an unregistered
+            layer, an unknown setting, or a setting's value of the wrong type or out of
+            range; the message starts with the flag and its text.
     """
-    specs: dict[str, Any] = {}
-    given: dict[str, str] = {}
-    texts = [(f"--layer {text}", text) for text in args.layer]
-    texts += [
-        (f"{kind.flag} {value}", f"{kind.name}={value}")
-        for kind in KINDS
-        if (value := getattr(args, f"layer_{kind.name}", None)) is not None
+    texts: list[tuple[str, str | None, str]] = [
+        ("--layer", None, text) for text in getattr(args, "layer", [])
     ]
-    for flag, text in texts:
-        kind, spec = parse_layer_text(text)
-        if kind in given:
-            raise ValueError(f"{flag}: the {kind} layer is already given ({given[kind]})")
-        given[kind] = flag
-        specs[kind] = spec
+    texts += [
+        (kind.flag, kind.name, text)
+        for kind in KINDS
+        for text in getattr(args, f"layer_{kind.name}", None) or []
+    ]
+    out = []
+    for flag, kind, text in texts:
+        try:
+            if kind is None:
+                kind, spec = parse_layer_text(text)
+            else:
+                spec = parse_spec_text(kind, text)
+            checked = LayerSpec.of(kind, spec)
+        except ValueError as error:
+            message = str(error)
+            if not message.startswith(flag):
+                message = f"{flag} {text!r}: {message}"
+            raise ValueError(message) from None
+        out.append((f"{flag} {text!r}", checked))
+    return out
+
+
+def layer_specs(
+    args: argparse.Namespace, kinds: Collection[str] = KIND_NAMES
+) -> dict[str, str | dict[str, Any]]:
+    """The layers of ``kinds`` given on the command line: ``{kind: spec}``, given ones only.
+
+    Each spec is checked (:func:`given_layers`) and written as users write it, a name or
+    ``{"type": name, **settings}`` (:meth:`LayerSpec.as_config`).
+
+    Raises:
+        ValueError: as :func:`given_layers`, and for a kind of ``kinds`` given twice.
+    """
+    specs: dict[str, str | dict[str, Any]] = {}
+    given: dict[str, str] = {}
+    for flag, spec in given_layers(args):
+        if spec.kind not in kinds:
+            continue
+        if spec.kind in given:
+            raise ValueError(
+                f"{flag}: the {spec.kind} layer is already given ({given[spec.kind]}); "
+                "give each kind once"
+            )
+        given[spec.kind] = flag
+        specs[spec.kind] = spec.as_config()
     return specs
+
+
+def describe_layer(kind: str, label: str, type_name: str) -> str:
+    """A layer for messages: ``vehicle 'mpc' (distribution 'vpi-marl')``.
+
+    ``label`` is what the layer is called, ``type_name`` its registered name.
+    """
+    distribution = registry.resolve(kind, type_name).distribution
+    return f"{kind} {label!r} (distribution {distribution!r})"
+
+
+def layer_failure(error: BaseException) -> str | None:
+    """What ``error`` says about the layer it was raised in, for an error message; or None.
+
+    Read from its traceback: raised while a layer was built (:meth:`LayerSpec.build`),
+    or in a method of a layer a :class:`~vpi_marl.simulation.Simulation` was running
+    (the innermost one: a predictor asked by the controller is the one that raised).
+    The text names the layer's kind, label and distribution, the error, and where it
+    was raised: ``"vehicle 'x' (distribution 'x-dist') raised RuntimeError: boom (at
+    x.py:12, in command)"``. None when no layer is in the traceback (the core raised).
+    """
+    layers = None
+    found = None
+    for frame, _ in traceback.walk_tb(error.__traceback__):
+        owner = frame.f_locals.get("self")
+        if isinstance(owner, LayerSpec) and frame.f_code is LayerSpec.build.__code__:
+            found = f"{describe_layer(owner.kind, owner.label, owner.type)} could not be built:"
+        elif isinstance(owner, Simulation):
+            layers = owner.layers
+        elif layers is not None and owner is not None:
+            kind = next((k for k, built in layers.built.items() if built is owner), None)
+            if kind is not None:
+                name, type_name = layers.names[kind], layers.specs[kind].type
+                found = f"{describe_layer(kind, name, type_name)} raised"
+    if found is None:
+        return None
+    where = traceback.extract_tb(error.__traceback__)[-1]
+    return (
+        f"{found} {type(error).__name__}: {error} "
+        f"(at {where.filename}:{where.lineno}, in {where.name})"
+    )

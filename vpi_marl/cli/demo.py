@@ -7,7 +7,7 @@ import warnings
 from typing import Any
 
 from vpi_marl import registry
-from vpi_marl.cli.common import table
+from vpi_marl.cli.common import describe_layer, layer_failure, table
 from vpi_marl.params import PRESETS
 from vpi_marl.runner import run_episode
 from vpi_marl.scenario import QUALITATIVE_SCENARIO
@@ -38,8 +38,8 @@ def built_in_controllers() -> list[str]:
             learned = registry.takes_actions("vehicle", name)
         except Exception as error:  # a third party's broken factory must not stop the demo
             warnings.warn(
-                f"vehicle {name!r} ({entry.distribution}) left out: "
-                f"{type(error).__name__}: {error}",
+                f"{describe_layer('vehicle', name, name)} could not be built: "
+                f"{type(error).__name__}: {error}; left out of the demo",
                 RuntimeWarning,
                 stacklevel=2,
             )
@@ -57,7 +57,11 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """The paper's qualitative scenario under every built-in vehicle controller."""
+    """The paper's qualitative scenario under every built-in vehicle controller.
+
+    A controller whose episode raises is left out of that preset's table, with a warning
+    naming its distribution; the others still run.
+    """
     presets = list(PRESETS) if args.preset == "all" else [args.preset]
     scenario = ", ".join(f"{k} = {v}" for k, v in QUALITATIVE_SCENARIO.items())
     print(f"The paper's qualitative scenario: {scenario}")
@@ -65,7 +69,17 @@ def run(args: argparse.Namespace) -> int:
     for preset in presets:
         rows = []
         for controller in controllers:
-            m = run_episode(preset, vehicle=controller, options=QUALITATIVE_SCENARIO).metrics
+            try:
+                m = run_episode(preset, vehicle=controller, options=QUALITATIVE_SCENARIO).metrics
+            except Exception as error:  # a third party's broken controller must not stop the demo
+                failure = layer_failure(error) or (
+                    f"{describe_layer('vehicle', controller, controller)} failed: "
+                    f"{type(error).__name__}: {error}"
+                )
+                warnings.warn(
+                    f"{failure}; left out of preset {preset!r}", RuntimeWarning, stacklevel=1
+                )
+                continue
             rows.append(
                 [
                     controller,
