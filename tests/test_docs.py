@@ -75,7 +75,12 @@ def test_python_blocks_run(path: Path, tmp_path: Path, monkeypatch: pytest.Monke
             if _missing(requires):
                 continue
             try:
-                exec(compile(code, f"{path.name}, python block {number}", "exec"), namespace)
+                # dont_inherit: the block compiles as a user's script does, without this
+                # module's __future__ imports (string annotations break dataclasses here).
+                block = compile(
+                    code, f"{path.name}, python block {number}", "exec", dont_inherit=True
+                )
+                exec(block, namespace)
             except Exception as error:
                 raise AssertionError(
                     f"{path.name}, python block {number} failed: {error!r}"
@@ -139,13 +144,13 @@ def test_parameters_table_has_every_parameter_of_both_presets() -> None:
     )
     gap_mean = next(row for row in rows if row.startswith("| `gap_mean`"))
     assert "| s | **`2.5`** | **`4.0`** |" in gap_mean
-    assert "| `dt` | s | `0.1` | `0.1` | finite, > 0 |" in table
+    assert "| `dt` | s | `0.1` | `0.1` | a finite number, > 0 |" in table
 
 
 def test_env_card_is_the_module_docstring_as_markdown() -> None:
     card = _hooks().env_card()
     assert "====" not in card and "``" not in card and ":class:" not in card
-    assert "| pedestrian | 0, 1 | desired velocity [vx, vy];" in card
+    assert "| pedestrian | (2,) | desired velocity [vx, vy] in +-v_p,max;" in card
     observation_rows = [line for line in card.splitlines() if re.match(r"\| \d", line)]
     assert len(observation_rows) >= 8 + 9  # both observation tables, merged rows included
     assert "(T_pred = prediction_steps dt if none)" in card  # a continuation line

@@ -28,7 +28,7 @@ import vpi_marl
 from vpi_marl import crossing_v0, hookimpl, plugins, registry
 from vpi_marl.cli import main
 from vpi_marl.cli.demo import built_in_controllers
-from vpi_marl.experiments.baseline import ExperimentConfig
+from vpi_marl.experiments.config import ExperimentConfig, controller_conditions
 from vpi_marl.hookspecs import HOOK_OF_KIND
 from vpi_marl.kinds import DEFAULT_LAYERS
 from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
@@ -759,8 +759,10 @@ def test_takes_actions_judges_built_layers_whatever_the_factory(
     assert not registry.takes_actions("pedestrian", "social_force")
     assert "learned_fn" not in built_in_controllers()
     assert "vkc_fn" in built_in_controllers()
-    with pytest.raises(ValueError, match="controllers: 'learned_fn' takes RL actions"):
-        ExperimentConfig(controllers=("learned_fn",)).resolved()
+    with pytest.raises(
+        ValueError, match="condition 'learned_fn': vehicle = 'learned_fn' takes RL actions"
+    ):
+        ExperimentConfig(conditions=controller_conditions(["learned_fn"])).resolved()
     with pytest.raises(ValueError, match="vehicle = 'nope' is not registered"):
         registry.takes_actions("vehicle", "nope")
 

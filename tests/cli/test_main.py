@@ -10,7 +10,8 @@ import pytest
 from tests.broken_plugins import registered
 from vpi_marl import cli
 from vpi_marl.cli import build_parser, main
-from vpi_marl.cli.common import layer_failure, layer_specs
+from vpi_marl.cli.common import layer_specs
+from vpi_marl.failures import layer_failure
 from vpi_marl.kinds import KINDS
 from vpi_marl.params import make_params, parse_override
 from vpi_marl.runner import run_episode

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from vpi_marl.cli import baseline, demo, episode, evaluate, params, plugins, predictors, report
-from vpi_marl.cli.common import layer_failure
+from vpi_marl.failures import layer_failure
 
 #: The subcommands, in the order of ``vpi-marl --help``.
 COMMANDS = (demo, episode, baseline, evaluate, report, plugins, predictors, params)
@@ -57,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``vpi-marl``.
 
     Bad input (ValueError, TypeError, OSError, ImportError) and any exception raised by
-    a layer (:func:`vpi_marl.cli.common.layer_failure`) end the command with a message
+    a layer (:func:`vpi_marl.failures.layer_failure`) end the command with a message
     and exit code 2; any other exception is a bug and propagates.
     """
     formatwarning = warnings.formatwarning

@@ -1,78 +1,158 @@
-"""``vpi-marl baseline``: the paper's experiment (grid x conditions x replicates) and its report."""
+"""``vpi-marl baseline``: the paper's experiment (grid x conditions x replicates) and its report.
+
+The experiment comes from the flags, from a TOML experiment file (``--config``), or
+both: a flag given on the command line replaces the file's value (the base layers and
+the ``--set`` parameters kind by kind and name by name; ``--controllers`` and
+``--condition`` replace the file's conditions).
+"""
 
 from __future__ import annotations
 
 import argparse
 from typing import TYPE_CHECKING, Any
 
-from vpi_marl.cli.common import add_set_flag, floats_arg
+from vpi_marl.cli.common import add_layer_flags, add_set_flag, floats_arg, layer_specs
+from vpi_marl.kinds import KINDS
 from vpi_marl.params import PRESETS
 
 if TYPE_CHECKING:
-    from vpi_marl.experiments.baseline import ExperimentConfig
+    from vpi_marl.experiments.config import ExperimentConfig
 
 
 def add_parser(sub: Any) -> None:
     """Add the ``baseline`` command to ``sub``."""
-    baseline = sub.add_parser("baseline", help="the paper's experiment: grid x controllers")
-    baseline.add_argument("--preset", default="paper", choices=list(PRESETS))
-    baseline.add_argument("--episodes", type=int, default=200, help="replicates per condition")
-    baseline.add_argument("--d-front", type=floats_arg, default=(), help="e.g. 11.5,21.5 [m]")
-    baseline.add_argument("--speeds", type=floats_arg, default=(), help="e.g. 2,10 [m/s]")
-    baseline.add_argument("--controllers", default="vkc,oac,mpc")
-    baseline.add_argument("--predictor", default="constant_velocity")
-    baseline.add_argument("--workers", type=int, default=2)
-    baseline.add_argument("--backend", default="process", choices=["process", "ray"])
-    baseline.add_argument("--ray-address", help="an existing Ray cluster (default: local)")
-    baseline.add_argument("--seed", type=int, default=0)
-    add_set_flag(baseline)
-    baseline.add_argument("--out", help="run directory (default results/baseline-PRESET)")
-    baseline.add_argument("--resume", action="store_true", help="continue a stored run")
-    baseline.add_argument(
-        "--retry-failed", action="store_true", help="resume, running failed episodes again"
+    baseline = sub.add_parser(
+        "baseline",
+        help="the paper's experiment: grid x conditions",
+        description="The paper's experiment: every condition (a full set of layers; by "
+        "default VKC, OAC and MPC) on every cell of the grid, --episodes replicates each, "
+        "then its report. Flags given here replace the --config file's values.",
     )
+    add_experiment_arguments(baseline, episodes=200, out="results/baseline-PRESET")
     baseline.set_defaults(func=run)
 
 
-def experiment_config(args: argparse.Namespace, **settings: Any) -> ExperimentConfig:
-    """The experiment the ``baseline`` / ``evaluate`` arguments ask for.
+def add_experiment_arguments(parser: argparse.ArgumentParser, *, episodes: int, out: str) -> None:
+    """Add the flags ``baseline`` and ``evaluate`` share: the experiment and how to run it.
 
-    ``settings`` add to or replace the fields (``preset``, ``overrides``, ``learned``).
+    The experiment's flags default to None ("not given"): :func:`experiment_fields`
+    then takes the ``--config`` file's value, else the experiment's default
+    (``episodes`` replicates). ``out`` is the default run directory, for the help.
     """
-    from vpi_marl.experiments.baseline import ExperimentConfig
+    parser.add_argument(
+        "--config",
+        metavar="FILE",
+        help="a TOML experiment file (docs/experiments.md); the flags given replace its values",
+    )
+    parser.add_argument("--preset", choices=list(PRESETS), help="default: the file's, else paper")
+    parser.add_argument(
+        "--episodes", type=int, help=f"replicates per condition and cell (default {episodes})"
+    )
+    parser.add_argument("--d-front", type=floats_arg, help="e.g. 11.5,21.5 [m]")
+    parser.add_argument("--speeds", type=floats_arg, help="e.g. 2,10 [m/s]")
+    parser.add_argument(
+        "--controllers",
+        metavar="NAMES",
+        help="conditions named after vehicle controllers, e.g. vkc,oac (default vkc,oac,mpc "
+        "when neither --condition nor the file gives conditions)",
+    )
+    parser.add_argument(
+        "--condition",
+        action="append",
+        default=[],
+        metavar="NAME=KIND=SPEC[;KIND=SPEC...]",
+        help="a condition and its layers, e.g. 'mpc-kalman=vehicle=mpc;predictor=kalman:"
+        "sigma_a=0.5' (the kinds not given: the base layers, then the defaults); repeatable",
+    )
+    parser.add_argument("--seed", type=int, help="default 0")
+    add_set_flag(parser)
+    parser.add_argument(
+        "--workers", type=int, default=2, help="worker processes, or Ray tasks (default 2)"
+    )
+    parser.add_argument("--backend", default="process", choices=["process", "ray"])
+    parser.add_argument("--ray-address", help="an existing Ray cluster (default: local)")
+    parser.add_argument("--out", help=f"run directory (default {out})")
+    parser.add_argument("--resume", action="store_true", help="continue a stored run")
+    parser.add_argument(
+        "--retry-failed", action="store_true", help="resume, running failed episodes again"
+    )
+    parser.set_defaults(default_episodes=episodes)
+    add_layer_flags(
+        parser,
+        helps={
+            kind.name: f"the {kind.role}'s {kind.stage} layer of every condition that does "
+            f"not give its own (default {kind.default})"
+            for kind in KINDS
+        },
+    )
 
-    fields: dict[str, Any] = {
+
+def experiment_fields(args: argparse.Namespace) -> dict[str, Any]:
+    """The :class:`~vpi_marl.experiments.config.ExperimentConfig` fields the arguments give.
+
+    The ``--config`` file's fields, with the flags given on top: ``--preset``,
+    ``--episodes``, ``--d-front``, ``--speeds`` and ``--seed`` replace the file's;
+    ``--controllers`` (conditions named after the controllers) and ``--condition``
+    (in that order) replace its conditions; the layer flags replace its base layers
+    kind by kind, and ``--set`` its parameters name by name. Fields neither gives are
+    left out (the experiment's defaults apply).
+
+    Raises:
+        ValueError: for a file that cannot be read or is not an experiment, a
+            condition or layer that does not parse.
+    """
+    from vpi_marl.experiments.config import (
+        controller_conditions,
+        parse_condition_text,
+        read_experiment_file,
+    )
+
+    fields: dict[str, Any] = read_experiment_file(args.config) if args.config else {}
+    given = {
         "preset": args.preset,
         "episodes": args.episodes,
         "d_fronts": args.d_front,
         "speeds": args.speeds,
-        "controllers": tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
-        "predictor": args.predictor,
         "seed": args.seed,
-        "overrides": dict(args.set),
     }
-    return ExperimentConfig(**{**fields, **settings})
+    fields.update({name: value for name, value in given.items() if value is not None})
+    if args.controllers is not None or args.condition:
+        names = (args.controllers or "").split(",")
+        conditions = controller_conditions(n.strip() for n in names if n.strip())
+        fields["conditions"] = (*conditions, *map(parse_condition_text, args.condition))
+    layers = layer_specs(args)
+    if layers:
+        fields["layers"] = {**fields.get("layers", {}), **layers}
+    if args.set:
+        fields["overrides"] = {**fields.get("overrides", {}), **dict(args.set)}
+    fields.setdefault("episodes", args.default_episodes)
+    return fields
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run (or resume) the paper's experiment, then write its report."""
-    config = experiment_config(args)
-    return run_and_report(config, args.out or f"results/baseline-{args.preset}", args)
+    """Run (or resume) the experiment, then write its report."""
+    from vpi_marl.experiments.config import ExperimentConfig
+
+    config = ExperimentConfig(**experiment_fields(args))
+    return run_and_report(config, args.out or f"results/baseline-{config.preset}", args)
 
 
-def run_and_report(config: Any, out: str, args: argparse.Namespace) -> int:
+def run_and_report(config: ExperimentConfig, out: str, args: argparse.Namespace) -> int:
     """Run (or resume) ``config`` into ``out``, print the summary and write the report."""
     from tqdm import tqdm
 
     from vpi_marl.experiments.baseline import run_experiment
     from vpi_marl.experiments.results import build_outputs
 
-    with tqdm(total=None, unit="ep", desc="episodes", smoothing=0.1) as bar:
+    bar: Any = None  # made at the first stored chunk: no bar for input that is refused
 
-        def progress(done: int, total: int) -> None:
-            bar.total = total
-            bar.update(done - bar.n)
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, unit="ep", desc="episodes", smoothing=0.1)
+        bar.update(done - bar.n)
 
+    try:
         summary = run_experiment(
             config,
             out,
@@ -83,6 +163,9 @@ def run_and_report(config: Any, out: str, args: argparse.Namespace) -> int:
             retry_failed=args.retry_failed,
             progress=progress,
         )
+    finally:
+        if bar is not None:
+            bar.close()
     print(
         f"{summary.ran} episodes in {summary.wall_time:.1f} s "
         f"({summary.episodes_per_second:,.0f} episodes/s, {args.workers} workers, "

@@ -10,14 +10,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import traceback
 from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
-from vpi_marl import registry
 from vpi_marl.kinds import KIND_NAMES, KINDS
 from vpi_marl.params import parse_override
-from vpi_marl.simulation import Simulation
 from vpi_marl.specs import LayerSpec, parse_layer_text, parse_spec_text
 
 
@@ -188,42 +185,3 @@ def layer_specs(
     return specs
 
 
-def describe_layer(kind: str, label: str, type_name: str) -> str:
-    """A layer for messages: ``vehicle 'mpc' (distribution 'vpi-marl')``.
-
-    ``label`` is what the layer is called, ``type_name`` its registered name.
-    """
-    distribution = registry.resolve(kind, type_name).distribution
-    return f"{kind} {label!r} (distribution {distribution!r})"
-
-
-def layer_failure(error: BaseException) -> str | None:
-    """What ``error`` says about the layer it was raised in, for an error message; or None.
-
-    Read from its traceback: raised while a layer was built (:meth:`LayerSpec.build`),
-    or in a method of a layer a :class:`~vpi_marl.simulation.Simulation` was running
-    (the innermost one: a predictor asked by the controller is the one that raised).
-    The text names the layer's kind, label and distribution, the error, and where it
-    was raised: ``"vehicle 'x' (distribution 'x-dist') raised RuntimeError: boom (at
-    x.py:12, in command)"``. None when no layer is in the traceback (the core raised).
-    """
-    layers = None
-    found = None
-    for frame, _ in traceback.walk_tb(error.__traceback__):
-        owner = frame.f_locals.get("self")
-        if isinstance(owner, LayerSpec) and frame.f_code is LayerSpec.build.__code__:
-            found = f"{describe_layer(owner.kind, owner.label, owner.type)} could not be built:"
-        elif isinstance(owner, Simulation):
-            layers = owner.layers
-        elif layers is not None and owner is not None:
-            kind = next((k for k, built in layers.built.items() if built is owner), None)
-            if kind is not None:
-                name, type_name = layers.names[kind], layers.specs[kind].type
-                found = f"{describe_layer(kind, name, type_name)} raised"
-    if found is None:
-        return None
-    where = traceback.extract_tb(error.__traceback__)[-1]
-    return (
-        f"{found} {type(error).__name__}: {error} "
-        f"(at {where.filename}:{where.lineno}, in {where.name})"
-    )

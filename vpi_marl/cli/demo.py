@@ -7,7 +7,8 @@ import warnings
 from typing import Any
 
 from vpi_marl import registry
-from vpi_marl.cli.common import describe_layer, layer_failure, table
+from vpi_marl.cli.common import table
+from vpi_marl.failures import describe_layer, layer_failure
 from vpi_marl.params import PRESETS
 from vpi_marl.runner import run_episode
 from vpi_marl.scenario import QUALITATIVE_SCENARIO

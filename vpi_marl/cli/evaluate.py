@@ -6,9 +6,9 @@ import argparse
 import warnings
 from typing import Any
 
-from vpi_marl.cli.baseline import experiment_config, run_and_report
-from vpi_marl.cli.common import add_set_flag, floats_arg, table
-from vpi_marl.params import PARAM_NAMES, PRESETS
+from vpi_marl.cli.baseline import add_experiment_arguments, experiment_fields, run_and_report
+from vpi_marl.cli.common import table
+from vpi_marl.params import PARAM_NAMES
 
 #: Grid parameters of a checkpoint's env record that ``evaluate`` does not apply: the
 #: evaluation grid is the preset's unless ``--d-front`` / ``--speeds`` are given.
@@ -20,67 +20,41 @@ def add_parser(sub: Any) -> None:
     evaluate = sub.add_parser(
         "evaluate",
         help="a trained policy next to VKC, OAC and MPC on the experiment's grid",
-        description="A trained policy next to VKC, OAC and MPC on the experiment's grid. The "
-        "model parameters the checkpoints were trained with (their --set overrides) apply "
-        "by default; --set replaces one, with a warning. A grid restriction of the training "
-        "run (its --d-front / --speeds) does not: the grid is the preset's unless "
-        "--d-front / --speeds are given here.",
+        description="A trained policy next to VKC, OAC and MPC (or the --controllers, "
+        "--condition or --config file's conditions) on the experiment's grid: one more "
+        "condition, named by --name, whose pedestrian and/or vehicle layer is the "
+        "registered 'policy' layer of the checkpoint. The model parameters the "
+        "checkpoints were trained with (their --set overrides) apply by default; --set "
+        "replaces one, with a warning. A grid restriction of the training run (its "
+        "--d-front / --speeds) does not: the grid is the preset's unless --d-front / "
+        "--speeds are given here.",
     )
     evaluate.add_argument("--vehicle-policy", metavar="CKPT", help="the vehicle's checkpoint")
     evaluate.add_argument("--pedestrian-policy", metavar="CKPT", help="the pedestrian's")
-    evaluate.add_argument(
-        "--vehicle", help="the built-in controller facing a learned pedestrian (default oac)"
-    )
     evaluate.add_argument("--name", default="learned", help="the learned condition's name")
-    evaluate.add_argument("--preset", choices=list(PRESETS), help="default: the checkpoint's")
-    evaluate.add_argument("--episodes", type=int, default=50, help="replicates per condition")
-    evaluate.add_argument(
-        "--d-front",
-        type=floats_arg,
-        default=(),
-        help="e.g. 11.5,21.5 [m] (default: the preset's grid, not the training run's)",
-    )
-    evaluate.add_argument(
-        "--speeds",
-        type=floats_arg,
-        default=(),
-        help="e.g. 2,10 [m/s] (default: the preset's grid, not the training run's)",
-    )
-    evaluate.add_argument("--controllers", default="vkc,oac,mpc", help="the baselines")
-    evaluate.add_argument("--predictor", default="constant_velocity")
-    evaluate.add_argument("--workers", type=int, default=2)
-    evaluate.add_argument("--backend", default="process", choices=["process", "ray"])
-    evaluate.add_argument("--ray-address", help="an existing Ray cluster (default: local)")
-    evaluate.add_argument("--seed", type=int, default=0)
-    add_set_flag(evaluate)
-    evaluate.add_argument("--out", default="results/evaluate", help="run directory")
-    evaluate.add_argument("--resume", action="store_true", help="continue a stored run")
-    evaluate.add_argument(
-        "--retry-failed", action="store_true", help="resume, running failed episodes again"
-    )
+    add_experiment_arguments(evaluate, episodes=50, out="results/evaluate")
     evaluate.set_defaults(func=run)
 
 
 def _trained_settings(
-    args: argparse.Namespace,
-) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
-    """The preset, learned-condition spec and parameter overrides of the checkpoints.
+    args: argparse.Namespace, preset: str | None, overrides: dict[str, Any]
+) -> tuple[str | None, dict[str, Any]]:
+    """The preset and parameter overrides of the evaluation, with the checkpoints'.
 
-    The overrides are the ones the policies were trained with, then the user's ``--set``
-    (a warning when it replaces a trained value). Raises ValueError when two checkpoints
-    were trained with different values of one parameter.
+    ``preset`` and ``overrides`` are the user's (flags and file); the checkpoints give
+    the preset when the user does not (a warning when they differ) and the overrides
+    they were trained with, which the user's replace with a warning. Raises ValueError
+    when two checkpoints were trained with different values of one parameter, or a
+    checkpoint holds no policy of its role.
     """
     from vpi_marl.policies import load_checkpoint
 
-    spec: dict[str, Any] = {}
-    preset = args.preset
     trained_overrides: dict[str, tuple[Any, str]] = {}  # name -> (value, checkpoint)
     for role, path in (("vehicle", args.vehicle_policy), ("pedestrian", args.pedestrian_policy)):
         if not path:
             continue
         checkpoint = load_checkpoint(path)
         checkpoint.policy(role)
-        spec[f"{role}_policy"] = path
         trained = checkpoint.env.get("preset")
         if preset is None:
             preset = trained
@@ -97,44 +71,64 @@ def _trained_settings(
                     f"evaluate: {first[1]} was trained with {name} = {first[0]!r}, {path} "
                     f"with {name} = {value!r}; choose one with --set {name}=VALUE"
                 )
-    overrides = {name: value for name, (value, _) in trained_overrides.items()}
-    for name, value in args.set:
+    out = {name: value for name, (value, _) in trained_overrides.items()}
+    from_flags = {name for name, _ in args.set}
+    for name, value in overrides.items():
         if name in trained_overrides and trained_overrides[name][0] != value:
             value_trained, path = trained_overrides[name]
+            given = "--set " if name in from_flags else f"{args.config}: overrides."
             warnings.warn(
-                f"--set {name}={value!r} replaces {name} = {value_trained!r}, with which "
+                f"{given}{name}={value!r} replaces {name} = {value_trained!r}, with which "
                 f"{path} was trained",
                 RuntimeWarning,
                 stacklevel=1,
             )
-        overrides[name] = value
-    return preset, spec, overrides
+        out[name] = value
+    return preset, out
 
 
 def run(args: argparse.Namespace) -> int:
-    """The baseline experiment with a learned condition next to the built-in controllers."""
-    from vpi_marl.experiments import store
-    from vpi_marl.experiments.report import overall_summary
+    """The experiment with a learned condition next to the others."""
+    from vpi_marl.experiments.config import (
+        PAPER_CONDITIONS,
+        Condition,
+        ExperimentConfig,
+        stored_conditions,
+    )
+    from vpi_marl.experiments.report.whole_grid import overall_summary
+    from vpi_marl.experiments.store import read_run
+    from vpi_marl.policies import policy_spec
 
     if not args.vehicle_policy and not args.pedestrian_policy:
         raise ValueError("evaluate: give --vehicle-policy and/or --pedestrian-policy")
-    if args.vehicle and args.vehicle_policy:
-        raise ValueError("evaluate: --vehicle names the controller when there is no vehicle policy")
-    preset, spec, overrides = _trained_settings(args)
-    if args.vehicle:
-        spec["vehicle"] = args.vehicle
-    config = experiment_config(
-        args, preset=preset or "paper", overrides=overrides, learned={args.name: spec}
+    fields = experiment_fields(args)
+    if args.vehicle_policy and "vehicle" in fields.get("layers", {}):
+        raise ValueError(
+            "evaluate: --vehicle names the controller when there is no vehicle policy (a "
+            "base vehicle layer, of the flags or the file, faces a learned pedestrian)"
+        )
+    conditions = fields.get("conditions", PAPER_CONDITIONS)
+    if any(condition.name == args.name for condition in conditions):
+        raise ValueError(
+            f"evaluate: --name {args.name!r} is also a controller's or condition's name; "
+            "choose another"
+        )
+    layers = {}
+    if args.vehicle_policy:
+        layers["vehicle"] = policy_spec(args.vehicle_policy)
+    if args.pedestrian_policy:
+        layers["pedestrian"] = policy_spec(args.pedestrian_policy)
+    fields["conditions"] = (*conditions, Condition(args.name, layers))
+    preset, fields["overrides"] = _trained_settings(
+        args, fields.get("preset"), fields.get("overrides", {})
     )
-    status = run_and_report(config, args.out, args)
-    connection = store.connect(args.out)
-    try:
-        rows = list(store.read_rows(connection))
-    finally:
-        connection.close()
+    fields["preset"] = preset or "paper"
+    status = run_and_report(ExperimentConfig(**fields), args.out or "results/evaluate", args)
+    stored, rows = read_run(args.out or "results/evaluate")
     headers = ["condition", "episodes", "collision rate", "mean speed [m/s]", "max |a| [m/s^2]"]
     headers += ["waiting [s]", "accepted gap [s]"]
-    print(table(headers, [list(row.values()) for row in overall_summary(rows)]))
+    summary = overall_summary(rows, list(stored_conditions(stored)))
+    print(table(headers, [list(row.values()) for row in summary]))
     return status
 
 

@@ -1,4 +1,7 @@
-"""``vpi-marl report``: rebuild the exports, figures and report of a stored run."""
+"""``vpi-marl report``: rebuild the exports, figures and report of a stored run.
+
+The store is only read, so a run of vpi_marl 0.1.0 reports too.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +11,12 @@ from typing import Any
 
 def add_parser(sub: Any) -> None:
     """Add the ``report`` command to ``sub``."""
-    parser = sub.add_parser("report", help="rebuild the report of a stored run")
+    parser = sub.add_parser(
+        "report",
+        help="rebuild the report of a stored run",
+        description="Rebuild the exports (CSV, Parquet), figures and report.md of a run "
+        "directory from its store, which is only read (stores of vpi_marl 0.1.0 too).",
+    )
     parser.add_argument("directory")
     parser.add_argument("--compare", metavar="DIR", help="another run: compare the findings")
     parser.set_defaults(func=run)

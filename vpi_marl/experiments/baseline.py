@@ -1,13 +1,15 @@
-"""The paper's baseline experiment: the grid x the controllers x replicates, in parallel.
+"""The paper's baseline experiment: the grid x the conditions x replicates, in parallel.
 
-Every episode is a task ``(controller, d_front, speed, replicate)``. Its pedestrian draws
+Every episode is a task ``(condition, d_front, speed, replicate)``. Its pedestrian draws
 (tau_gap, v0) come from a generator seeded by ``(seed, d_front, speed, replicate)``
-alone, so they are the same for every controller (common random numbers) and the results
-do not depend on the number of workers, the backend or the order of execution. Tasks run
-in chunks: in this process (one worker), in a process pool, or on Ray; each finished
-chunk is written to the store in one transaction, so an interrupted run resumes with
-exactly the missing episodes. An exception in an episode (a broken plugin, say) is
-recorded with the episode and the run goes on.
+alone, so they are the same for every condition (common random numbers) and the results
+do not depend on the number of workers, the backend or the order of execution; the same
+generator then seeds the layers that draw random numbers
+(:meth:`vpi_marl.simulation.Simulation.reset`). Tasks run in chunks: in this process
+(one worker), in a process pool, or on Ray; each finished chunk is written to the store
+in one transaction, so an interrupted run resumes with exactly the missing episodes. An
+exception in an episode (a broken plugin, say) is recorded with the episode and the run
+goes on. What runs is an :class:`~vpi_marl.experiments.config.ExperimentConfig`.
 """
 
 from __future__ import annotations
@@ -15,23 +17,36 @@ from __future__ import annotations
 import concurrent.futures
 import ctypes
 import ctypes.util
-import dataclasses
+import json
 import math
 import signal
 import time
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from vpi_marl import __version__
 from vpi_marl.experiments import store
-from vpi_marl.params import Params, make_params
-from vpi_marl.registry import resolve, takes_actions
+from vpi_marl.experiments.config import ExperimentConfig
+from vpi_marl.failures import layer_failure
+from vpi_marl.params import Params
 from vpi_marl.scenario import sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
+
+__all__ = [
+    "BACKENDS",
+    "CHUNK",
+    "ExperimentConfig",
+    "RunSummary",
+    "Task",
+    "run_chunk",
+    "run_episode_task",
+    "run_experiment",
+    "scenario_seed",
+    "tasks",
+]
 
 BACKENDS = ("process", "ray")
 PR_SET_PDEATHSIG = 1  # prctl option: the signal a process gets when its parent dies
@@ -39,169 +54,58 @@ PR_SET_PDEATHSIG = 1  # prctl option: the signal a process gets when its parent 
 #: the losses of a kill and the memory in flight small.
 CHUNK = 60
 
-
-@dataclass(frozen=True)
-class ExperimentConfig:
-    """What to run. ``d_fronts`` / ``speeds`` default to the preset's grid."""
-
-    preset: str = "paper"
-    episodes: int = 200
-    d_fronts: tuple[float, ...] = ()
-    speeds: tuple[float, ...] = ()
-    controllers: tuple[str, ...] = ("vkc", "oac", "mpc")
-    predictor: str = "constant_velocity"
-    seed: int = 0
-    overrides: dict[str, Any] = field(default_factory=dict)
-    #: Conditions driven by trained policies, run next to ``controllers`` on the same
-    #: draws: name -> ``{"vehicle_policy": path, "pedestrian_policy": path, "vehicle":
-    #: controller}`` (at least one policy; ``vehicle`` is the built-in controller used
-    #: when there is no vehicle policy, "oac" by default). See :mod:`vpi_marl.policies`.
-    learned: dict[str, dict[str, str]] = field(default_factory=dict)
-
-    def conditions(self) -> tuple[str, ...]:
-        """Every condition of the run: the controllers, then the learned conditions."""
-        return (*self.controllers, *self.learned)
-
-    def params(self) -> Params:
-        """The resolved parameters (preset + overrides)."""
-        return make_params(self.preset, **self.overrides)
-
-    def resolved(self) -> ExperimentConfig:
-        """This configuration with the grid filled in and every name checked.
-
-        Raises:
-            ValueError: for an unknown preset, parameter, controller or predictor, or an
-                empty grid.
-        """
-        params = self.params()
-        if self.episodes < 1:
-            raise ValueError(f"episodes = {self.episodes!r}: must be >= 1")
-        if not self.controllers:
-            raise ValueError("controllers is empty: name at least one vehicle controller")
-        if len(set(self.controllers)) != len(self.controllers):
-            raise ValueError(f"controllers = {list(self.controllers)}: a name is repeated")
-        if self.seed < 0:
-            raise ValueError(f"seed = {self.seed!r}: must be >= 0")
-        for controller in self.controllers:
-            if takes_actions("vehicle", controller):
-                raise ValueError(
-                    f"controllers: {controller!r} takes RL actions; the experiment needs "
-                    "built-in controllers"
-                )
-        resolve("predictor", self.predictor)
-        self._check_learned(params)
-        d_fronts = tuple(float(d) for d in self.d_fronts) or params.d_front_grid
-        speeds = tuple(float(s) for s in self.speeds) or params.speed_grid
-        for name, values in (("d_fronts", d_fronts), ("speeds", speeds)):
-            if not all(math.isfinite(v) and v >= 0.0 for v in values):
-                raise ValueError(f"{name} = {values!r}: expected finite numbers >= 0")
-            if len({round(v * 1000) for v in values}) != len(values):
-                raise ValueError(f"{name} = {values!r}: values must differ by >= 1e-3")
-        if not all(params.v_min <= s <= params.v_max for s in speeds):
-            raise ValueError(f"speeds = {speeds!r}: must lie in [v_min, v_max]")
-        return dataclasses.replace(self, d_fronts=d_fronts, speeds=speeds)
-
-    def _check_learned(self, params: Params) -> None:
-        from vpi_marl.policies import policy_layers
-
-        for name, spec in self.learned.items():
-            if name in self.controllers:
-                raise ValueError(f"learned condition {name!r}: the name is also a controller")
-            policy_layers(params, spec, self.predictor)  # loads and checks the policies
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form, stored with the results (with the package version).
-
-        ``learned`` is stored only when there are learned conditions, so the stores of
-        runs without them keep the same configuration.
-        """
-        learned = {"learned": self.learned} if self.learned else {}
-        return {
-            "version": __version__,
-            "preset": self.preset,
-            "episodes": self.episodes,
-            "d_fronts": list(self.d_fronts),
-            "speeds": list(self.speeds),
-            "controllers": list(self.controllers),
-            "predictor": self.predictor,
-            "seed": self.seed,
-            "overrides": self.overrides,
-            **learned,
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> ExperimentConfig:
-        """Inverse of :meth:`as_dict`."""
-        if data.get("version", __version__) != __version__:
-            raise ValueError(
-                f"the run was made with vpi_marl {data['version']}, this is {__version__}: "
-                "its metrics may differ; start a new run directory"
-            )
-        return cls(
-            preset=data["preset"],
-            episodes=int(data["episodes"]),
-            d_fronts=tuple(data["d_fronts"]),
-            speeds=tuple(data["speeds"]),
-            controllers=tuple(data["controllers"]),
-            predictor=data["predictor"],
-            seed=int(data["seed"]),
-            overrides=dict(data["overrides"]),
-            learned={name: dict(spec) for name, spec in data.get("learned", {}).items()},
-        )
-
-
-Task = tuple[str, float, float, int]  # (controller, d_front, speed, replicate)
+#: One episode: ``(condition, d_front [m], speed [m/s], replicate)``.
+Task = tuple[str, float, float, int]
 
 
 def tasks(config: ExperimentConfig) -> Iterator[Task]:
     """Every episode of a resolved configuration, replicate-major."""
+    names = config.names()
     for replicate in range(config.episodes):
         for d_front in config.d_fronts:
             for speed in config.speeds:
-                for controller in config.conditions():
-                    yield controller, d_front, speed, replicate
+                for name in names:
+                    yield name, d_front, speed, replicate
 
 
 def scenario_seed(
     seed: int, d_front: float, speed: float, replicate: int
 ) -> np.random.SeedSequence:
-    """The seed of one replicate of one condition (the same for every controller)."""
+    """The seed of one replicate of one grid cell (the same for every condition)."""
     return np.random.SeedSequence([seed, round(d_front * 1000), round(speed * 1000), replicate])
 
 
 # -- the work of one worker ---------------------------------------------------------------
-_simulations: dict[tuple[Any, ...], Simulation] = {}
+_simulations: dict[tuple[str, str, str], Simulation] = {}
 
 
-def _simulation(config: ExperimentConfig, params: Params, controller: str) -> Simulation:
-    """This worker's simulation for ``controller`` (or learned condition), built once."""
-    spec = config.learned.get(controller)
+def _simulation(config: ExperimentConfig, params: Params, layers: Mapping[str, Any]) -> Simulation:
+    """This worker's simulation of a condition's ``layers`` (every kind's spec), built once."""
     key = (
         config.preset,
-        repr(sorted(config.overrides.items())),
-        controller,
-        config.predictor,
-        repr(sorted(spec.items())) if spec else None,
+        json.dumps(dict(config.overrides), sort_keys=True),
+        json.dumps(dict(layers), sort_keys=True),
     )
     sim = _simulations.get(key)
     if sim is None:
-        if spec:
-            from vpi_marl.policies import policy_layers
-
-            layers = policy_layers(params, spec, config.predictor)
-        else:
-            layers = build_layers(
-                params, pedestrian="social_force", vehicle=controller, predictor=config.predictor
-            )
-        sim = _simulations[key] = Simulation(params, layers)
+        sim = _simulations[key] = Simulation(params, build_layers(params, **layers))
     return sim
 
 
-def run_episode_task(config: ExperimentConfig, params: Params, task: Task) -> dict[str, Any]:
-    """One episode as a store row; an exception is recorded in ``error``."""
-    controller, d_front, speed, replicate = task
+def run_episode_task(
+    config: ExperimentConfig, params: Params, task: Task, layers: Mapping[str, Any]
+) -> dict[str, Any]:
+    """One episode of the condition with ``layers`` as a store row.
+
+    An exception is recorded in ``error``, naming the layer that raised it and its
+    distribution when a layer did (:func:`vpi_marl.failures.layer_failure`). The fixed
+    metric columns
+    (:data:`~vpi_marl.experiments.store.METRIC_COLUMNS`) come from the episode's
+    metrics; every other metric the layers report goes to ``extra``.
+    """
+    name, d_front, speed, replicate = task
     row: dict[str, Any] = {
-        "controller": controller,
+        "condition": name,
         "d_front": d_front,
         "speed": speed,
         "replicate": replicate,
@@ -212,26 +116,35 @@ def run_episode_task(config: ExperimentConfig, params: Params, task: Task) -> di
         scenario = sample_scenario(params, rng, {"d_front": d_front, "vehicle_speed": speed})
         row["gap_threshold"] = scenario.gap_threshold
         row["ped_desired_speed"] = scenario.ped_desired_speed
-        sim = _simulation(config, params, controller)
+        sim = _simulation(config, params, layers)
         sim.reset(scenario, rng)
         sim.run()
         metrics = sim.metrics()
+        reported = sim.layer_metrics()
+        extra = store.extra_json(
+            {key: value for key, value in reported.items() if key not in store.METRIC_COLUMNS}
+        )
     except (Exception, SystemExit) as error:  # recorded, and the run goes on
-        row["error"] = f"{type(error).__name__}: {error}"
+        row["error"] = layer_failure(error) or f"{type(error).__name__}: {error}"
         return row
-    for name in store.COLUMN_NAMES:
-        if name in metrics and name not in row:
-            row[name] = metrics[name]
+    for column in store.METRIC_COLUMNS:
+        if column in metrics:
+            row[column] = metrics[column]
     row["collided"] = int(metrics["collided"])
     row.setdefault("mpc_infeasible_steps", 0)
+    row["extra"] = extra
     return row
 
 
 def run_chunk(config_data: dict[str, Any], chunk: Sequence[Task]) -> list[dict[str, Any]]:
-    """Run a chunk of tasks (in a worker process, a Ray task or this process)."""
+    """Run a chunk of tasks of a resolved configuration's :meth:`~ExperimentConfig.as_dict`.
+
+    This runs in a worker process, a Ray task or this process.
+    """
     config = ExperimentConfig.from_dict(config_data)
     params = config.params()
-    return [run_episode_task(config, params, task) for task in chunk]
+    layers = {condition.name: condition.layers for condition in config.conditions}
+    return [run_episode_task(config, params, task, layers[task[0]]) for task in chunk]
 
 
 # -- running and storing -------------------------------------------------------------------
@@ -297,32 +210,16 @@ def run_experiment(
         raise ValueError(f"backend = {backend!r}: expected one of {list(BACKENDS)}")
     if workers < 1:
         raise ValueError(f"workers = {workers!r}: must be >= 1")
+    requested = config.as_dict()
+    stored_wall = _check_store(out, requested, resume)  # read-only: nothing written yet
     connection = store.connect(out)
     try:
-        stored = store.load_config(connection)
-        stored_wall = float(stored.pop("wall_time_s", 0.0))
         if retry_failed:
             store.delete_failed(connection)
         done = store.done_keys(connection)
-        if done and not resume:
-            raise ValueError(
-                f"{out} already holds {len(done)} episodes: pass resume=True (--resume) to "
-                "continue that run, or choose another output directory"
-            )
-        requested = config.as_dict()
-        if stored and stored != requested:
-            differences = "; ".join(
-                f"{key}: stored {stored.get(key)!r}, requested {requested.get(key)!r}"
-                for key in sorted(stored.keys() | requested.keys())
-                if stored.get(key) != requested.get(key)
-            )
-            raise ValueError(
-                f"{out} holds a different configuration ({differences}): "
-                "choose another output directory"
-            )
-        store.save_config(connection, config.as_dict())
+        store.save_config(connection, requested)
         total = config.episodes * len(config.d_fronts) * len(config.speeds)
-        total *= len(config.conditions())
+        total *= len(config.conditions)
         todo = (task for task in tasks(config) if task not in done)  # lazily: flat memory
         remaining = total - len(done)
         start = time.perf_counter()
@@ -339,6 +236,57 @@ def run_experiment(
     finally:
         connection.close()
     return RunSummary(Path(out), total, total - remaining, ran, failed, wall, failed_in_store)
+
+
+def _check_store(out: str | Path, requested: dict[str, Any], resume: bool) -> float:
+    """Check that the run may go into ``out``; the wall time [s] stored there so far.
+
+    Raises:
+        ValueError: for a 0.1.0 store, a store with episodes without ``resume``, or one
+            of a different configuration.
+    """
+    if not (Path(out) / store.DATABASE).is_file():
+        return 0.0
+    connection = store.open_readonly(out)
+    try:
+        if store.is_legacy(connection):
+            raise ValueError(store.legacy_message(out))
+        stored = store.load_config(connection)
+        count = len(store.done_keys(connection))
+    finally:
+        connection.close()
+    stored_wall = float(stored.pop("wall_time_s", 0.0))
+    if count and not resume:
+        raise ValueError(
+            f"{out} already holds {count} episodes: pass resume=True (--resume) to "
+            "continue that run, or choose another output directory"
+        )
+    if stored and stored != requested:
+        raise ValueError(
+            f"{out} holds a different configuration ({'; '.join(_differences(stored, requested))}"
+            "): choose another output directory"
+        )
+    return stored_wall
+
+
+def _differences(stored: Mapping[str, Any], requested: Mapping[str, Any]) -> list[str]:
+    """What differs between two stored configurations, condition by condition."""
+    out = []
+    for key in sorted(stored.keys() | requested.keys()):
+        mine, theirs = stored.get(key), requested.get(key)
+        if mine == theirs:
+            continue
+        if key == "conditions" and isinstance(mine, dict) and isinstance(theirs, dict):
+            if list(mine) != list(theirs):
+                out.append(f"conditions: stored {list(mine)}, requested {list(theirs)}")
+            out += [
+                f"condition {name!r}: stored {mine[name]!r}, requested {theirs[name]!r}"
+                for name in mine
+                if name in theirs and mine[name] != theirs[name]
+            ]
+        else:
+            out.append(f"{key}: stored {mine!r}, requested {theirs!r}")
+    return out
 
 
 def _execute(

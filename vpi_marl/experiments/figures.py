@@ -3,11 +3,11 @@
 * :func:`quantitative_figures`: the quantitative figure (paper Fig. 5) for every
   d_front,0 in a results table: a 3 x n_speeds grid of minimum distance [m], mean speed
   [m/s] and max |a| [m/s^2] against the pedestrian's tau_gap [s], one marker series per
-  controller, collision episodes drawn as separate ``<CONTROLLER>-C`` series.
-* :func:`qualitative_figures`: the paper's example episode (Figs. 3-4): scene snapshots
-  with the predicted pedestrian positions, and the time evolution of the vehicle's
-  position, speed and control and the pedestrian's crossing distance, speed, state and
-  gap estimate.
+  condition, collision episodes drawn as separate ``<CONDITION>-C`` series.
+* :func:`qualitative_figures`: the paper's example episode (Figs. 3-4) of one condition
+  (its layers): scene snapshots with the predicted pedestrian positions, and the time
+  evolution of the vehicle's position, speed and control and the pedestrian's crossing
+  distance, speed, phase and gap estimate.
 * :func:`episode_evolution_figure`: that time evolution for any recorded episode
   (``vpi-marl episode --plot``).
 
@@ -28,15 +28,15 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from vpi_marl.experiments.config import condition_label, order_conditions
+from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import Params, make_params
 from vpi_marl.phases import Phase
 from vpi_marl.rendering import VIEW_X, Renderer
 from vpi_marl.runner import EpisodeResult, run_episode
 from vpi_marl.scenario import QUALITATIVE_SCENARIO, Scenario
 from vpi_marl.simulation import Simulation
-
-#: Built-in controllers first, in the paper's order; others follow alphabetically.
-CONTROLLER_ORDER: tuple[str, ...] = ("vkc", "oac", "mpc")
+from vpi_marl.specs import SpecLike
 
 #: The quantitative figure's rows: (column, axis label).
 QUANTITATIVE_METRICS: tuple[tuple[str, str], ...] = (
@@ -57,29 +57,17 @@ _MARKERS = ("o", "s", "^", "D", "v", "P")
 _DPI = 100
 
 
-def controller_label(controller: str) -> str:
-    """The name shown in figures and tables: ``"vkc"`` -> ``"VKC"``."""
-    return controller.upper()
-
-
-def order_controllers(names: Iterable[str]) -> list[str]:
-    """``names`` deduplicated: the paper's controllers first, then the rest sorted."""
-    unique = set(names)
-    known = [name for name in CONTROLLER_ORDER if name in unique]
-    return known + sorted(unique - set(CONTROLLER_ORDER))
-
-
 def quantitative_figure_name(d_front: float) -> str:
     """The file name of the quantitative figure of ``d_front`` [m]."""
     return f"quantitative_dfront_{float(d_front):g}.png"
 
 
-def qualitative_figure_names(preset: str | Params, controller: str) -> tuple[str, str]:
-    """The file names of the qualitative (scene, evolution) figures."""
+def qualitative_figure_names(preset: str | Params, condition: str) -> tuple[str, str]:
+    """The file names of a condition's qualitative (scene, evolution) figures."""
     label = preset if isinstance(preset, str) else "custom"
     return (
-        f"qualitative_{label}_{controller}_scene.png",
-        f"qualitative_{label}_{controller}_evolution.png",
+        f"qualitative_{label}_{condition}_scene.png",
+        f"qualitative_{label}_{condition}_evolution.png",
     )
 
 
@@ -107,11 +95,15 @@ def _valid(rows: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     return [row for row in rows if row.get("error") is None]
 
 
-def quantitative_figures(rows: Iterable[Mapping[str, Any]], out_dir: str | Path) -> list[Path]:
+def quantitative_figures(
+    rows: Iterable[Mapping[str, Any]], out_dir: str | Path, order: Sequence[str] = ()
+) -> list[Path]:
     """Write the paper's quantitative figure for every d_front,0 in ``rows``.
 
     Failed episodes (``error`` not NULL) are left out (their number is in the title);
-    so are points whose tau_gap or metric is NULL or not finite.
+    so are points whose tau_gap or metric is NULL or not finite. The conditions' series
+    come in ``order`` (the run's), then as :func:`~vpi_marl.experiments.config.order_conditions`
+    puts the others.
 
     Returns:
         The written files, one per d_front,0 in increasing order
@@ -126,15 +118,19 @@ def quantitative_figures(rows: Iterable[Mapping[str, Any]], out_dir: str | Path)
         failed = sum(
             1 for row in rows if row.get("error") is not None and float(row["d_front"]) == d_front
         )
-        paths.append(_quantitative_figure(d_front, cell, failed, out))
+        paths.append(_quantitative_figure(d_front, cell, failed, out, order))
     return paths
 
 
 def _quantitative_figure(
-    d_front: float, rows: list[Mapping[str, Any]], failed: int, out_dir: Path
+    d_front: float,
+    rows: list[Mapping[str, Any]],
+    failed: int,
+    out_dir: Path,
+    order: Sequence[str],
 ) -> Path:
     speeds = sorted({float(row["speed"]) for row in rows})
-    controllers = order_controllers(str(row["controller"]) for row in rows)
+    conditions = order_conditions((str(row["condition"]) for row in rows), order)
     figure = _new_figure(3.0 * len(speeds) + 1.0, 8.0)
     axes = figure.subplots(len(QUANTITATIVE_METRICS), len(speeds), squeeze=False, sharex="col")
     handles: dict[str, Any] = {}
@@ -142,10 +138,10 @@ def _quantitative_figure(
         at_speed = [row for row in rows if float(row["speed"]) == speed]
         for line, (metric, label) in enumerate(QUANTITATIVE_METRICS):
             ax: Axes = axes[line][column]
-            for index, controller in enumerate(controllers):
+            for index, condition in enumerate(conditions):
                 colour = _COLOURS[index % len(_COLOURS)]
-                name = controller_label(controller)
-                ours = [row for row in at_speed if row["controller"] == controller]
+                name = condition_label(condition)
+                ours = [row for row in at_speed if row["condition"] == condition]
                 for collided in (False, True):
                     points = [
                         (x, y)
@@ -210,7 +206,7 @@ class Snapshot:
     """One rendered moment of the qualitative episode."""
 
     t: float  #: time [s]
-    ped_state: str  #: the pedestrian's state
+    ped_state: str  #: the pedestrian's phase (:attr:`vpi_marl.phases.Phase.label`)
     frame: np.ndarray  #: the uint8 scene (:meth:`Renderer.scene`), predicted positions included
     prediction: np.ndarray  #: ``sim.track.predicted()`` at that moment
 
@@ -220,7 +216,7 @@ class QualitativeEpisode:
     """The simulated example episode: what the qualitative figures draw."""
 
     params: Params
-    controller: str
+    layers: dict[str, str]  #: every kind's layer, as the metrics name it (``<kind>_layer``)
     scenario: Scenario
     metrics: dict[str, Any]  #: :meth:`Simulation.metrics`, as in ``run_episode``
     trajectory: list[dict[str, Any]]  #: the per-step rows, as in ``run_episode``
@@ -230,23 +226,23 @@ class QualitativeEpisode:
 
 def simulate_qualitative(
     preset: str | Params,
-    controller: str,
+    layers: Mapping[str, SpecLike] | None = None,
     options: Mapping[str, Any] | None = None,
     *,
     snapshot_times: Sequence[float] = SNAPSHOT_TIMES,
-    predictor: str = "constant_velocity",
     seed: int | None = 0,
 ) -> QualitativeEpisode:
     """Run one episode with :func:`vpi_marl.run_episode`, rendering snapshots.
 
-    The episode (the social force pedestrian and ``controller``) is recorded, and at each
-    of ``snapshot_times`` (rounded to the nearest step; times after the end of the
-    episode are dropped, and a collision adds its final moment) its scene is drawn by
-    :meth:`~vpi_marl.rendering.Renderer.scene` together with ``sim.track.predicted()``
-    (the prediction the controller uses in the next step).
+    The episode (``layers`` by kind, the defaults for the kinds not given) is recorded,
+    and at each of ``snapshot_times`` (rounded to the nearest step; times after the end
+    of the episode are dropped, and a collision adds its final moment) its scene is
+    drawn by :meth:`~vpi_marl.rendering.Renderer.scene` together with
+    ``sim.track.predicted()`` (the prediction the controller uses in the next step).
 
     Raises:
-        ValueError: for unknown names, invalid options, or a learned controller.
+        ValueError: for unknown names, bad specs, invalid options, or a layer that takes
+            RL actions.
     """
     params = make_params(preset)
     renderer = Renderer(params)
@@ -257,80 +253,89 @@ def simulate_qualitative(
         if sim.collided or sim.world.k in wanted:
             prediction = sim.track.predicted().copy()
             frame = renderer.scene(sim.world, prediction)
-            snapshots.append(Snapshot(sim.world.t, sim.layers.pedestrian.state, frame, prediction))
+            snapshots.append(Snapshot(sim.world.t, sim.phase.label, frame, prediction))
 
     result = run_episode(
         params,
-        vehicle=controller,
-        predictor=predictor,
         seed=seed,
         options=dict(QUALITATIVE_SCENARIO if options is None else options),
         record=True,
         on_step=snapshot,
+        **dict(layers or {}),
     )
     assert result.trajectory is not None
     m = result.metrics
     scenario = Scenario(
         m["d_front"], m["vehicle_speed"], m["gap_threshold"], m["ped_desired_speed"]
     )
-    return QualitativeEpisode(
-        params, controller, scenario, m, result.trajectory, snapshots, renderer
-    )
+    names = {kind: str(m[f"{kind}_layer"]) for kind in KIND_NAMES}
+    return QualitativeEpisode(params, names, scenario, m, result.trajectory, snapshots, renderer)
 
 
 def qualitative_figures(
     preset: str | Params,
-    controller: str,
+    name: str,
     out_dir: str | Path,
+    layers: Mapping[str, SpecLike] | None = None,
     options: Mapping[str, Any] | None = None,
     *,
+    overrides: Mapping[str, Any] | None = None,
     snapshot_times: Sequence[float] = SNAPSHOT_TIMES,
-    predictor: str = "constant_velocity",
     seed: int | None = 0,
 ) -> list[Path]:
-    """Simulate the paper's example episode and write its two qualitative figures.
+    """Simulate the paper's example episode of a condition and write its two figures.
 
     The episode is :func:`simulate_qualitative`'s; the figures are (a) the scene at each
     snapshot (vehicle, pedestrian, destination and the predicted positions, as in the
     paper's Fig. 3) and (b) the time evolution (Fig. 4): the vehicle's position, speed
-    and control, the pedestrian's crossing distance (y), speed, state and gap estimate
-    (clipped to [:data:`GAP_PLOT_MIN`, max(:data:`GAP_PLOT_MAX`, 2 tau_gap)]).
+    and control, the pedestrian's crossing distance (y), speed, phase and gap estimate
+    (clipped to [:data:`GAP_PLOT_MIN`, max(:data:`GAP_PLOT_MAX`, 2 tau_gap)]). The titles
+    name the condition and its layers that are not the defaults.
 
     Args:
         preset: "paper", "reference", or a :class:`~vpi_marl.params.Params`.
-        controller: the vehicle controller ("vkc", "oac", "mpc" or a plugin's).
+        name: the condition's name (in the titles and the file names).
         out_dir: where the PNG files go (created if needed).
+        layers: the condition's layer specs by kind (e.g. ``{"vehicle": "mpc"}``); the
+            kinds not given take their defaults.
         options: the scenario (see :func:`vpi_marl.run_episode`); default
-            :data:`vpi_marl.simulation.QUALITATIVE_SCENARIO` (d_front,0 = 16.5 m, 10 m/s,
+            :data:`vpi_marl.scenario.QUALITATIVE_SCENARIO` (d_front,0 = 16.5 m, 10 m/s,
             tau_gap = 4.27 s, v0 = 1.59 m/s).
+        overrides: model parameters by name, applied to ``preset``.
         snapshot_times: times of the scene snapshots [s].
-        predictor: the vehicle's predictor.
         seed: seeds the draw of whatever ``options`` leaves free.
 
     Returns:
         ``[scene, evolution]`` (file names from :func:`qualitative_figure_names`).
 
     Raises:
-        ValueError: for unknown names, invalid options, or a learned controller.
+        ValueError: for unknown names, bad specs, invalid options, or a layer that takes
+            RL actions.
     """
     episode = simulate_qualitative(
-        preset,
-        controller,
+        make_params(preset, **dict(overrides or {})),
+        layers,
         options,
         snapshot_times=snapshot_times,
-        predictor=predictor,
         seed=seed,
     )
     scenario = episode.scenario
     title = _title(
-        controller,
+        name,
         scenario.d_front,
         scenario.vehicle_speed,
         scenario.gap_threshold,
         scenario.ped_desired_speed,
     )
+    changed = [  # the layers that are not the defaults, unless the name says it
+        f"{kind} {label}"
+        for kind, label in episode.layers.items()
+        if label != DEFAULT_LAYERS[kind] and not (kind == "vehicle" and label == name)
+    ]
+    if changed:
+        title += "\n" + "; ".join(changed)
     out = Path(out_dir)
-    scene_name, evolution_name = qualitative_figure_names(preset, controller)
+    scene_name, evolution_name = qualitative_figure_names(preset, name)
     scene = _scene_figure(episode.renderer, episode.snapshots, title, out / scene_name)
     evolution = _evolution_figure(
         episode.trajectory, scenario.gap_threshold, episode.metrics, title, out / evolution_name
@@ -338,9 +343,9 @@ def qualitative_figures(
     return [scene, evolution]
 
 
-def _title(controller: str, d_front: float, speed: float, gap_threshold: float, v0: float) -> str:
+def _title(name: str, d_front: float, speed: float, gap_threshold: float, v0: float) -> str:
     return (
-        f"{controller_label(controller)}: $d_{{front,0}}$ = {d_front:g} m, "
+        f"{condition_label(name)}: $d_{{front,0}}$ = {d_front:g} m, "
         f"speed = {speed:g} m/s, $\\tau_{{gap}}$ = {gap_threshold:.2f} s, "
         f"$v_0$ = {v0:.2f} m/s"
     )
@@ -375,7 +380,8 @@ def _scene_figure(renderer: Renderer, snapshots: list[Snapshot], title: str, pat
     count = max(len(snapshots), 1)
     aspect = (renderer.y_high - renderer.y_low) / (VIEW_X[1] - VIEW_X[0])
     panel = 8.0 * aspect + 0.45  # inches per snapshot: the image and its title
-    height = panel * count + 1.1
+    header = 0.375 * (title.count("\n") + 2)  # inches: the title's lines and the legend
+    height = panel * count + header + 0.35
     figure = _new_figure(9.0, height)
     axes = figure.subplots(count, 1, squeeze=False, sharex=True)
     for ax_row, shot in zip(axes, snapshots, strict=False):
@@ -395,7 +401,7 @@ def _scene_figure(renderer: Renderer, snapshots: list[Snapshot], title: str, pat
         fontsize=9,
     )
     figure.subplots_adjust(
-        left=0.08, right=0.98, top=1.0 - 0.75 / height, bottom=0.45 / height, hspace=0.45
+        left=0.08, right=0.98, top=1.0 - header / height, bottom=0.45 / height, hspace=0.45
     )
     return _save(figure, path)
 
@@ -472,7 +478,8 @@ def _evolution_figure(
     axes[2][0].set_xlabel("t [s]", fontsize=8)
     axes[2][0].xaxis.set_tick_params(labelbottom=True)
     figure.suptitle(title, fontsize=10)
-    figure.subplots_adjust(left=0.07, right=0.98, top=0.92, bottom=0.06, hspace=0.45, wspace=0.2)
+    top = 0.92 - 0.025 * title.count("\n")  # room for every line of the title
+    figure.subplots_adjust(left=0.07, right=0.98, top=top, bottom=0.06, hspace=0.45, wspace=0.2)
     return _save(figure, path)
 
 

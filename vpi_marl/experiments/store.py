@@ -3,29 +3,37 @@
 SQLite (the standard library's sqlite3) in WAL mode: every batch of episodes is one
 transaction, so a run killed at any moment (SIGKILL included) loses at most the episodes
 in flight and never leaves a half-written, duplicated or silently skipped episode. The
-episode key (controller, d_front, speed, replicate) is the primary key: ``--resume``
-runs exactly the missing keys.
+episode key (condition, d_front, speed, replicate) is the primary key: ``--resume``
+runs exactly the missing keys. Every metric a layer reports that is not a fixed column
+is kept, as JSON, in the ``extra`` column.
+
+Stores written by vpi_marl 0.1.0 (their key column is ``controller``) are read as they
+are: :func:`read_rows` names that column ``condition`` and gives them no ``extra``.
+Nothing is added to them (:func:`connect` refuses); they are opened read-only.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 import sqlite3
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-#: The columns of ``episodes``, in order: the key, the draws, then every metric.
-KEY_COLUMNS: tuple[str, ...] = ("controller", "d_front", "speed", "replicate")
+import numpy as np
+
+#: The columns of ``episodes``, in order: the key, the draws, every fixed metric, extra.
+KEY_COLUMNS: tuple[str, ...] = ("condition", "d_front", "speed", "replicate")
 COLUMNS: tuple[tuple[str, str], ...] = (
-    ("controller", "TEXT NOT NULL"),  # vehicle controller name
+    ("condition", "TEXT NOT NULL"),  # the condition's name
     ("d_front", "REAL NOT NULL"),  # d_front,0 [m]
     ("speed", "REAL NOT NULL"),  # initial and desired vehicle speed [m/s]
     ("replicate", "INTEGER NOT NULL"),  # 0..episodes-1
     ("seed", "INTEGER NOT NULL"),  # the experiment's seed
-    ("gap_threshold", "REAL"),  # the pedestrian's tau_gap [s] (same across controllers)
-    ("ped_desired_speed", "REAL"),  # the pedestrian's v0 [m/s] (same across controllers)
+    ("gap_threshold", "REAL"),  # the pedestrian's tau_gap [s] (same across conditions)
+    ("ped_desired_speed", "REAL"),  # the pedestrian's v0 [m/s] (same across conditions)
     ("error", "TEXT"),  # NULL, or the exception that failed the episode
     ("collided", "INTEGER"),  # 0/1
     ("min_distance", "REAL"),  # pedestrian centre to vehicle contour [m]
@@ -40,18 +48,74 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("crossing_duration", "REAL"),  # crossing start to finish [s], NULL if not finished
     ("post_encroachment_time", "REAL"),  # PET [s], NULL if the second user never entered
     ("mpc_infeasible_steps", "INTEGER"),  # MPC fallback steps (0 for other controllers)
-    ("final_ped_state", "TEXT"),
+    ("final_ped_state", "TEXT"),  # the pedestrian's phase at the end
     ("steps", "INTEGER"),
     ("duration", "REAL"),  # simulated time [s]
+    ("extra", "TEXT"),  # JSON: the layers' other metrics ({name: value}); NULL if none
 )
 COLUMN_NAMES: tuple[str, ...] = tuple(name for name, _ in COLUMNS)
+#: The columns that hold an episode's metrics (:meth:`vpi_marl.simulation.Simulation.metrics`).
+METRIC_COLUMNS: tuple[str, ...] = COLUMN_NAMES[COLUMN_NAMES.index("collided") : -1]
+#: 0.1.0's name of the ``condition`` column (its conditions were the controllers).
+LEGACY_KEY = "controller"
 
 DATABASE = "results.sqlite"
 
 
+def _columns(connection: sqlite3.Connection) -> list[str]:
+    return [row[1] for row in connection.execute("PRAGMA table_info(episodes)")]
+
+
+def is_legacy(connection: sqlite3.Connection) -> bool:
+    """Whether the store was written by vpi_marl 0.1.0 (key column ``controller``)."""
+    columns = _columns(connection)
+    return LEGACY_KEY in columns and "condition" not in columns
+
+
+def open_readonly(directory: str | Path) -> sqlite3.Connection:
+    """Open the existing store of a run directory for reading only (any version's).
+
+    The connection refuses every change (``PRAGMA query_only``), so the file stays as it
+    is, byte for byte; closing it leaves no journal files behind.
+
+    Raises:
+        ValueError: if the directory holds no store, or a file that is not one.
+    """
+    path = Path(directory) / DATABASE
+    if not path.is_file():
+        raise ValueError(f"{directory} holds no results ({DATABASE} not found)")
+    connection = sqlite3.connect(f"{path.resolve().as_uri()}?mode=rw", uri=True)
+    try:
+        connection.execute("PRAGMA query_only = ON")
+        if "episodes" not in {row[0] for row in connection.execute(_TABLES)}:
+            raise ValueError(f"{path} is not a results store (it has no table 'episodes')")
+    except sqlite3.DatabaseError as error:
+        connection.close()
+        raise ValueError(f"{path} is not a results store ({error})") from None
+    except ValueError:
+        connection.close()
+        raise
+    return connection
+
+
+_TABLES = "SELECT name FROM sqlite_master WHERE type = 'table'"
+
+
 def connect(directory: str | Path) -> sqlite3.Connection:
-    """Open (creating if needed) the store of a run directory."""
+    """Open (creating if needed) the store of a run directory, to add episodes.
+
+    Raises:
+        ValueError: for a store written by vpi_marl 0.1.0, which is left as it is.
+    """
     path = Path(directory)
+    if (path / DATABASE).is_file():
+        check = open_readonly(path)
+        try:
+            legacy = is_legacy(check)
+        finally:
+            check.close()
+        if legacy:
+            raise ValueError(legacy_message(path))
     path.mkdir(parents=True, exist_ok=True)
     connection = sqlite3.connect(path / DATABASE)
     connection.execute("PRAGMA journal_mode=WAL")
@@ -64,7 +128,17 @@ def connect(directory: str | Path) -> sqlite3.Connection:
     return connection
 
 
-def save_config(connection: sqlite3.Connection, config: dict[str, Any]) -> None:
+def legacy_message(directory: str | Path) -> str:
+    """What to do with a 0.1.0 store one tried to add episodes to."""
+    return (
+        f"{directory} holds results written by vpi_marl 0.1.0 (keyed by controller), to "
+        f"which this version cannot add episodes: `vpi-marl report {directory}` still "
+        "reads it; run the experiment again into a new directory (--out) to continue "
+        "with this version"
+    )
+
+
+def save_config(connection: sqlite3.Connection, config: Mapping[str, Any]) -> None:
     """Store the run's configuration (JSON values)."""
     with connection:
         connection.executemany(
@@ -78,9 +152,24 @@ def load_config(connection: sqlite3.Connection) -> dict[str, Any]:
     return {key: json.loads(value) for key, value in connection.execute("SELECT * FROM config")}
 
 
+def _selected(connection: sqlite3.Connection) -> list[str]:
+    """The expressions that read :data:`COLUMN_NAMES` from this store's table."""
+    present = set(_columns(connection))
+    out = []
+    for name in COLUMN_NAMES:
+        if name in present:
+            out.append(name)
+        elif name == "condition" and LEGACY_KEY in present:
+            out.append(f"{LEGACY_KEY} AS condition")
+        else:
+            out.append(f"NULL AS {name}")
+    return out
+
+
 def done_keys(connection: sqlite3.Connection) -> set[tuple[str, float, float, int]]:
     """The keys of every stored episode (failed ones included)."""
-    query = f"SELECT {', '.join(KEY_COLUMNS)} FROM episodes"
+    keys = _selected(connection)[: len(KEY_COLUMNS)]
+    query = f"SELECT {', '.join(keys)} FROM episodes"
     return {(c, float(d), float(s), int(r)) for c, d, s, r in connection.execute(query)}
 
 
@@ -97,7 +186,7 @@ def count_failed(connection: sqlite3.Connection) -> int:
     )
 
 
-def write_rows(connection: sqlite3.Connection, rows: Sequence[dict[str, Any]]) -> None:
+def write_rows(connection: sqlite3.Connection, rows: Sequence[Mapping[str, Any]]) -> None:
     """Insert a batch of episode rows in one transaction (missing columns are NULL)."""
     placeholders = ", ".join("?" for _ in COLUMN_NAMES)
     values = [tuple(row.get(name) for name in COLUMN_NAMES) for row in rows]
@@ -108,27 +197,75 @@ def write_rows(connection: sqlite3.Connection, rows: Sequence[dict[str, Any]]) -
 
 
 def read_rows(connection: sqlite3.Connection) -> Iterator[dict[str, Any]]:
-    """Every stored episode as a dict, in key order."""
-    query = f"SELECT {', '.join(COLUMN_NAMES)} FROM episodes ORDER BY {', '.join(KEY_COLUMNS)}"
+    """Every stored episode as a dict of :data:`COLUMN_NAMES`, in key order.
+
+    A 0.1.0 store's ``controller`` is read as ``condition``, its ``extra`` as NULL.
+    """
+    query = f"SELECT {', '.join(_selected(connection))} FROM episodes ORDER BY "
+    query += ", ".join(KEY_COLUMNS)
     for values in connection.execute(query):
         yield dict(zip(COLUMN_NAMES, values, strict=True))
 
 
-def export_csv(rows: Iterable[dict[str, Any]], path: str | Path) -> None:
-    """Write episode rows as CSV."""
+def read_run(directory: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The configuration and every episode row of a run directory's store, read-only.
+
+    Raises:
+        ValueError: if the directory holds no store.
+    """
+    connection = open_readonly(directory)
+    try:
+        return load_config(connection), list(read_rows(connection))
+    finally:
+        connection.close()
+
+
+def extra_json(metrics: Mapping[str, Any]) -> str | None:
+    """The ``extra`` column of an episode: ``metrics`` as JSON, None when empty.
+
+    Values are numbers, text, booleans or None; numpy scalars are stored as numbers and
+    non-finite numbers as null (JSON has no infinity or NaN).
+
+    Raises:
+        TypeError: for a value of another type, naming the metric.
+    """
+    if not metrics:
+        return None
+    out: dict[str, Any] = {}
+    for name, value in metrics.items():
+        if isinstance(value, np.generic):
+            value = value.item()
+        if isinstance(value, float) and not math.isfinite(value):
+            value = None
+        elif value is not None and not isinstance(value, bool | int | float | str):
+            raise TypeError(
+                f"the layer metric {name!r} = {value!r}: expected a number, text, a bool or None"
+            )
+        out[name] = value
+    return json.dumps(out)
+
+
+def extra_metrics(row: Mapping[str, Any]) -> dict[str, Any]:
+    """The layers' extra metrics of a stored row (``{}`` when there are none)."""
+    text = row.get("extra")
+    return dict(json.loads(text)) if text else {}
+
+
+def export_csv(rows: Iterable[Mapping[str, Any]], path: str | Path) -> None:
+    """Write episode rows as CSV (every column, ``extra`` as its JSON text)."""
     with open(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=COLUMN_NAMES)
         writer.writeheader()
         writer.writerows(rows)
 
 
-def export_parquet(rows: Iterable[dict[str, Any]], path: str | Path) -> bool:
+def export_parquet(rows: Iterable[Mapping[str, Any]], path: str | Path) -> bool:
     """Write episode rows as Parquet if pyarrow is installed; whether it was written."""
     try:
         import pyarrow
         import pyarrow.parquet
     except ImportError:
         return False
-    table = pyarrow.Table.from_pylist(list(rows))
+    table = pyarrow.Table.from_pylist([dict(row) for row in rows])
     pyarrow.parquet.write_table(table, path)
     return True

@@ -1,4 +1,4 @@
-"""The figures: the quantitative grid per d_front,0 and the qualitative example episode."""
+"""The figures: the quantitative grid per d_front,0 and each condition's example episode."""
 
 import time
 
@@ -14,15 +14,16 @@ from vpi_marl.experiments.figures import (
     simulate_qualitative,
 )
 from vpi_marl.experiments.store import COLUMN_NAMES
-from vpi_marl.simulation import QUALITATIVE_SCENARIO
+from vpi_marl.params import make_params
+from vpi_marl.scenario import QUALITATIVE_SCENARIO
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def row(controller, d_front, speed, replicate, **overrides):
+def row(condition, d_front, speed, replicate, **overrides):
     out = dict.fromkeys(COLUMN_NAMES)
     out.update(
-        controller=controller,
+        condition=condition,
         d_front=d_front,
         speed=speed,
         replicate=replicate,
@@ -32,7 +33,7 @@ def row(controller, d_front, speed, replicate, **overrides):
         collided=0,
         min_distance=1.1 + 0.3 * replicate,
         mean_speed=0.9 * speed,
-        max_abs_accel={"vkc": 0.4, "oac": 5.0, "mpc": 2.0}[controller],
+        max_abs_accel={"vkc": 0.4, "oac": 5.0, "mpc": 2.0}.get(condition, 1.0),
         yielded="pedestrian" if replicate % 2 else "vehicle",
         mpc_infeasible_steps=0,
     )
@@ -74,9 +75,15 @@ def test_quantitative_figures_one_per_d_front_with_episodes(tmp_path):
         assert_png(path)
 
 
-def test_quantitative_figures_handle_a_single_speed_and_controller(tmp_path):
+def test_quantitative_figures_handle_a_single_speed_and_condition(tmp_path):
     (path,) = quantitative_figures([row("mpc", 11.5, 6.0, 0)], tmp_path)
     assert path.name == "quantitative_dfront_11.5.png"
+    assert_png(path)
+
+
+def test_quantitative_figures_take_any_condition_in_the_runs_order(tmp_path):
+    rows = [row(c, 21.5, 10.0, r) for c in ("mpc-kalman", "oac") for r in range(3)]
+    (path,) = quantitative_figures(rows, tmp_path, ["mpc-kalman", "oac"])
     assert_png(path)
 
 
@@ -87,10 +94,11 @@ def test_quantitative_figures_of_nothing_are_nothing(tmp_path):
 
 
 def test_the_qualitative_episode_is_the_run_episode_one():
-    episode = simulate_qualitative("paper", "mpc")
+    episode = simulate_qualitative("paper", {"vehicle": "mpc"})
     reference = run_episode("paper", vehicle="mpc", options=QUALITATIVE_SCENARIO, record=True)
     assert episode.trajectory == reference.trajectory
     assert episode.metrics == reference.metrics
+    assert episode.layers["vehicle"] == "mpc" and episode.layers["pedestrian"] == "social_force"
     assert [s.t for s in episode.snapshots] == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.5, 6.0])
     assert episode.snapshots[0].ped_state == "approach"
     for snapshot in episode.snapshots:
@@ -102,7 +110,10 @@ def test_snapshots_after_the_end_are_dropped_and_a_collision_is_shown():
     # A pedestrian that accepts any gap walks into VKC at 10 m/s (collision at 1.9 s).
     options = {"d_front": 16.5, "vehicle_speed": 10.0, "gap_threshold": 0.0}
     episode = simulate_qualitative(
-        "paper", "vkc", {**options, "ped_desired_speed": 1.4}, snapshot_times=(0.5, 5.0, 99.0)
+        "paper",
+        {"vehicle": "vkc"},
+        {**options, "ped_desired_speed": 1.4},
+        snapshot_times=(0.5, 5.0, 99.0),
     )
     assert episode.metrics["collided"]
     end = episode.trajectory[-1]["t"]
@@ -113,7 +124,9 @@ def test_snapshots_after_the_end_are_dropped_and_a_collision_is_shown():
 
 def test_qualitative_figures_of_a_collision_episode(tmp_path):
     options = {"d_front": 16.5, "vehicle_speed": 10.0, "gap_threshold": 0.0}
-    paths = qualitative_figures("reference", "vkc", tmp_path, {**options, "ped_desired_speed": 1.4})
+    paths = qualitative_figures(
+        "reference", "vkc", tmp_path, {"vehicle": "vkc"}, {**options, "ped_desired_speed": 1.4}
+    )
     assert [p.name for p in paths] == list(qualitative_figure_names("reference", "vkc"))
     for path in paths:
         assert_png(path)
@@ -121,7 +134,7 @@ def test_qualitative_figures_of_a_collision_episode(tmp_path):
 
 def test_qualitative_figures_are_written_fast(tmp_path):
     start = time.perf_counter()
-    paths = qualitative_figures("paper", "mpc", tmp_path)
+    paths = qualitative_figures("paper", "mpc", tmp_path, {"vehicle": "mpc"})
     elapsed = time.perf_counter() - start
     assert [p.name for p in paths] == list(qualitative_figure_names("paper", "mpc"))
     assert [p.name for p in paths] == [
@@ -133,6 +146,22 @@ def test_qualitative_figures_are_written_fast(tmp_path):
     assert elapsed < 10.0  # about 1 s; generous for a loaded machine
 
 
-def test_qualitative_figures_reject_a_learned_controller(tmp_path):
+def test_a_conditions_layers_and_the_runs_overrides_make_its_episode(tmp_path):
+    layers = {"vehicle": "mpc", "predictor": {"type": "kalman", "sigma_a": 0.5}}
+    kalman = simulate_qualitative("paper", layers)
+    assert kalman.layers["predictor"] == "kalman(sigma_a=0.5)"
+    assert kalman.trajectory != simulate_qualitative("paper", {"vehicle": "mpc"}).trajectory
+    short = simulate_qualitative(make_params("paper", time_limit=2.0), layers)
+    assert len(short.trajectory) == 20
+    paths = qualitative_figures(
+        "paper", "mpc-kalman", tmp_path, layers, overrides={"time_limit": 2}
+    )
+    assert [p.name for p in paths] == [
+        "qualitative_paper_mpc-kalman_scene.png",
+        "qualitative_paper_mpc-kalman_evolution.png",
+    ]
+
+
+def test_qualitative_figures_reject_a_layer_that_takes_actions(tmp_path):
     with pytest.raises(ValueError, match="RL actions"):
-        qualitative_figures("paper", "learned", tmp_path)
+        qualitative_figures("paper", "learned", tmp_path, {"vehicle": "learned"})

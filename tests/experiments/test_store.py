@@ -1,0 +1,104 @@
+"""The results store: its columns, extra metrics, 0.1.0 stores read as they are, exports."""
+
+import csv
+import json
+import math
+import os
+import sqlite3
+
+import numpy as np
+import pytest
+
+from tests.experiments.helpers import STORE_010, old_store
+from vpi_marl.experiments import store
+
+
+def _row(condition="vkc", replicate=0, **values):
+    return {"condition": condition, "d_front": 21.5, "speed": 10.0, "replicate": replicate,
+            "seed": 0, **values}  # fmt: skip
+
+
+def test_the_key_is_the_condition_and_extra_is_the_last_column(tmp_path):
+    assert store.KEY_COLUMNS == ("condition", "d_front", "speed", "replicate")
+    assert store.COLUMN_NAMES[-1] == "extra"
+    assert "mpc_infeasible_steps" in store.METRIC_COLUMNS
+    assert store.METRIC_COLUMNS[0] == "collided" and "extra" not in store.METRIC_COLUMNS
+    connection = store.connect(tmp_path)
+    try:
+        store.write_rows(connection, [_row(extra='{"a": 1}'), _row("oac", min_distance=2.0)])
+        rows = list(store.read_rows(connection))
+        assert store.done_keys(connection) == {("vkc", 21.5, 10.0, 0), ("oac", 21.5, 10.0, 0)}
+    finally:
+        connection.close()
+    assert [r["condition"] for r in rows] == ["oac", "vkc"]  # key order
+    assert [store.extra_metrics(r) for r in rows] == [{}, {"a": 1}]
+
+
+def test_extra_json_keeps_numbers_text_and_booleans():
+    assert store.extra_json({}) is None
+    text = store.extra_json(
+        {"n": np.int64(3), "x": np.float32(0.5), "inf": math.inf, "nan": math.nan, "ok": True,
+         "s": "calm", "none": None}
+    )  # fmt: skip
+    assert json.loads(text) == {"n": 3, "x": 0.5, "inf": None, "nan": None, "ok": True,
+                                "s": "calm", "none": None}  # fmt: skip
+    with pytest.raises(TypeError, match=r"the layer metric 'v' = \[1, 2\]: expected a number"):
+        store.extra_json({"v": [1, 2]})
+
+
+def test_a_010_store_is_read_as_it_is_with_its_key_named_condition(tmp_path):
+    directory = old_store(tmp_path / "old")
+    before = (directory / store.DATABASE).read_bytes()
+    config, rows = store.read_run(directory)
+    assert config["version"] == "0.1.0" and config["controllers"] == ["vkc", "oac", "mpc"]
+    assert len(rows) == 12 and list(rows[0]) == list(store.COLUMN_NAMES)
+    assert {r["condition"] for r in rows} == {"vkc", "oac", "mpc"}
+    assert all(r["extra"] is None for r in rows)
+    connection = store.open_readonly(directory)
+    try:
+        assert store.is_legacy(connection)
+        assert len(store.done_keys(connection)) == 12
+        with pytest.raises(Exception, match="readonly"):
+            connection.execute("DELETE FROM episodes")
+    finally:
+        connection.close()
+    assert (directory / store.DATABASE).read_bytes() == before
+    assert os.listdir(directory) == [store.DATABASE]  # no journal files left behind
+
+
+def test_the_fixture_is_the_010_layout():
+    assert sorted(os.listdir(STORE_010)) == [store.DATABASE]
+
+
+def test_opening_a_missing_store_is_an_error_and_creates_nothing(tmp_path):
+    with pytest.raises(ValueError, match="holds no results"):
+        store.read_run(tmp_path / "nothing")
+    assert not (tmp_path / "nothing").exists()
+
+
+def test_exports_have_the_condition_and_extra_columns(tmp_path):
+    rows = [
+        {**dict.fromkeys(store.COLUMN_NAMES), **_row(extra='{"a": 1}')},
+        {**dict.fromkeys(store.COLUMN_NAMES), **_row("oac")},
+    ]
+    store.export_csv(rows, tmp_path / "r.csv")
+    read = list(csv.DictReader(open(tmp_path / "r.csv")))
+    assert list(read[0]) == list(store.COLUMN_NAMES)
+    assert [r["condition"] for r in read] == ["vkc", "oac"]
+    assert read[0]["extra"] == '{"a": 1}' and read[1]["extra"] == ""
+    pyarrow = pytest.importorskip("pyarrow.parquet", reason="the parquet extra")
+    assert store.export_parquet(rows, tmp_path / "r.parquet")
+    table = pyarrow.read_table(tmp_path / "r.parquet")
+    assert table.column("condition").to_pylist() == ["vkc", "oac"]
+    assert table.column("extra").to_pylist() == ['{"a": 1}', None]
+
+
+def test_a_file_that_is_not_a_store_is_an_error(tmp_path):
+    (tmp_path / store.DATABASE).write_text("not a database")
+    with pytest.raises(ValueError, match="is not a results store"):
+        store.read_run(tmp_path)
+    other = tmp_path / "other"
+    other.mkdir()
+    sqlite3.connect(other / store.DATABASE).execute("CREATE TABLE t (x)").connection.close()
+    with pytest.raises(ValueError, match="has no table 'episodes'"):
+        store.read_run(other)

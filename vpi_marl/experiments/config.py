@@ -1,0 +1,469 @@
+"""What an experiment runs: its conditions, the grid, the replicates, the seed, the parameters.
+
+A condition is a name and a full set of layers, one spec per kind (a registered name or
+``{"type": name, **settings}``, :mod:`vpi_marl.specs`). The kinds a condition does not
+give take the experiment's base layers (:attr:`ExperimentConfig.layers`, the same for
+every condition), then the kinds' defaults (:data:`vpi_marl.kinds.DEFAULT_LAYERS`). The
+paper's experiment is three conditions named after their vehicle controllers, ``vkc``,
+``oac`` and ``mpc``, everything else the defaults.
+
+The same configuration is written three ways: in Python (:class:`ExperimentConfig`), in
+a TOML experiment file (:meth:`ExperimentConfig.from_toml`, the keys of
+:data:`FILE_KEYS`) and on the command line (``--condition NAME=KIND=SPEC;...``,
+:func:`parse_condition_text`). The results store keeps it as JSON
+(:meth:`ExperimentConfig.as_dict`), each condition with every kind's spec.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+import re
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from vpi_marl import __version__
+from vpi_marl.kinds import DEFAULT_LAYERS, KIND, KIND_NAMES
+from vpi_marl.params import Params, make_params
+from vpi_marl.simulation import Layers
+from vpi_marl.specs import LayerSpec, SpecLike, parse_spec_text
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+#: The vehicle controllers of the paper, in its order: the roles of its findings.
+PAPER_CONTROLLERS: tuple[str, ...] = ("vkc", "oac", "mpc")
+#: What a condition name may be: it names files (the qualitative figures) and table rows.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+NAME_RULE = "letters, digits and _ . + - (starting with a letter or digit)"
+#: The command line's form of a condition (``--condition``).
+CONDITION_FORM = (
+    "NAME=KIND=SPEC[;KIND=SPEC...] (e.g. mpc-kalman=vehicle=mpc;predictor=kalman:sigma_a=0.5)"
+)
+#: The keys of a TOML experiment file (and of the stored configuration, with ``version``).
+FILE_KEYS: tuple[str, ...] = (
+    "preset",
+    "episodes",
+    "d_fronts",
+    "speeds",
+    "seed",
+    "overrides",
+    "layers",
+    "conditions",
+)
+#: The layers of a 0.1.0 store's conditions that its configuration does not name: that
+#: version's defaults (its pedestrian was always the social force model).
+LEGACY_LAYERS: dict[str, str] = {
+    "gap_estimator": "time_gap",
+    "pedestrian": "social_force",
+    "pedestrian_dynamics": "point_mass",
+    "predictor": "constant_velocity",
+    "vehicle": "oac",
+    "vehicle_dynamics": "longitudinal",
+}
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One condition of the experiment: a name and layer specs by kind.
+
+    ``layers`` maps a kind (:data:`vpi_marl.kinds.KIND_NAMES`) to a spec; the kinds it
+    leaves out take the experiment's base layers, then the defaults.
+    """
+
+    name: str
+    layers: Mapping[str, SpecLike] = field(default_factory=dict)
+
+    def specs(self, base: Mapping[str, SpecLike] | None = None) -> dict[str, LayerSpec]:
+        """Every kind's checked spec: this condition's, else ``base``'s, else the default.
+
+        Raises:
+            ValueError: for an unknown kind or a bad spec, naming the condition.
+        """
+        unknown = sorted(set(self.layers) - set(KIND_NAMES))
+        if unknown:
+            raise ValueError(
+                f"condition {self.name!r}: unknown layer kind(s) {unknown}; "
+                f"kinds: {', '.join(KIND_NAMES)}"
+            )
+        given = {**DEFAULT_LAYERS, **(base or {}), **self.layers}
+        try:
+            return {kind: LayerSpec.of(kind, given[kind]) for kind in KIND_NAMES}
+        except ValueError as error:
+            raise ValueError(f"condition {self.name!r}: {error}") from None
+
+    def config(self) -> dict[str, Any]:
+        """The layers as given, JSON-ready (:meth:`vpi_marl.specs.LayerSpec.as_config`)."""
+        return {
+            kind: spec.as_config() if isinstance(spec, LayerSpec) else spec
+            for kind, spec in self.layers.items()
+        }
+
+
+def controller_conditions(controllers: Iterable[str]) -> tuple[Condition, ...]:
+    """One condition per vehicle controller, named after it (``vkc`` -> vehicle ``vkc``)."""
+    return tuple(Condition(name, {"vehicle": name}) for name in controllers)
+
+
+#: The paper's conditions: VKC, OAC and MPC, every other layer the default.
+PAPER_CONDITIONS: tuple[Condition, ...] = controller_conditions(PAPER_CONTROLLERS)
+
+
+def parse_condition_text(text: str) -> Condition:
+    """A condition written ``NAME=KIND=SPEC[;KIND=SPEC...]`` (the ``--condition`` flag).
+
+    Each ``KIND=SPEC`` is a layer (``SPEC`` as ``NAME[:KEY=VALUE,...]``, read by
+    :func:`vpi_marl.specs.parse_spec_text`), e.g.
+    ``mpc-kalman=vehicle=mpc;predictor=kalman:sigma_a=0.5``. The specs are checked when
+    the experiment is resolved.
+
+    Raises:
+        ValueError: for text that does not parse (no name, no layer, an unknown or
+            repeated kind, a spec that does not parse), saying what the form is.
+    """
+    form = f"--condition {text!r}: expected {CONDITION_FORM}"
+    name, sep, rest = text.partition("=")
+    name = name.strip()
+    if not name or not sep or not rest.strip():
+        raise ValueError(f"{form}; give the name and at least one KIND=SPEC")
+    layers: dict[str, SpecLike] = {}
+    for part in rest.split(";"):
+        kind, eq, spec = part.partition("=")
+        kind = kind.strip()
+        if not eq or not kind:
+            raise ValueError(f"{form}; {part.strip()!r} is not KIND=SPEC")
+        if kind not in KIND:
+            raise ValueError(f"{form}; unknown kind {kind!r}; kinds: {', '.join(KIND_NAMES)}")
+        if kind in layers:
+            raise ValueError(f"{form}; the {kind} layer is given twice")
+        try:
+            layers[kind] = parse_spec_text(kind, spec.strip())
+        except ValueError as error:
+            raise ValueError(f"--condition {text!r}: {error}") from None
+    return Condition(name, layers)
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """What to run. ``d_fronts`` / ``speeds`` default to the preset's grid.
+
+    ``conditions`` are run in their order on the same pedestrians (common random
+    numbers); ``layers`` are the base layers of every condition (by kind); ``overrides``
+    are model parameters by name (:func:`vpi_marl.params.make_params`).
+    """
+
+    preset: str = "paper"
+    episodes: int = 200
+    d_fronts: tuple[float, ...] = ()
+    speeds: tuple[float, ...] = ()
+    conditions: tuple[Condition, ...] = PAPER_CONDITIONS
+    layers: Mapping[str, SpecLike] = field(default_factory=dict)
+    seed: int = 0
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+    def params(self) -> Params:
+        """The resolved parameters (preset + overrides)."""
+        return make_params(self.preset, **self.overrides)
+
+    def names(self) -> tuple[str, ...]:
+        """The conditions' names, in order."""
+        return tuple(condition.name for condition in self.conditions)
+
+    def resolved(self) -> ExperimentConfig:
+        """This configuration checked, with the grid filled in and every layer named.
+
+        Each condition of the result gives every kind's spec (the base layers folded
+        in, ``layers`` empty). Every condition's layers are built once here, so a layer
+        that cannot be built (a missing checkpoint, a factory that raises) fails now.
+
+        Raises:
+            ValueError: for an unknown preset or parameter, a bad number of episodes or
+                seed, no conditions, a bad or repeated condition name, a bad spec, a
+                layer that cannot be built or takes RL actions, a base layer every
+                condition replaces, or an empty or out-of-range grid.
+        """
+        params = self.params()
+        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int):
+            raise ValueError(f"episodes = {self.episodes!r}: expected an integer >= 1")
+        if self.episodes < 1:
+            raise ValueError(f"episodes = {self.episodes!r}: must be >= 1")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed = {self.seed!r}: expected an integer >= 0")
+        self._check_names()
+        base = self._checked_base()
+        conditions = tuple(
+            dataclasses.replace(condition, layers=_built(condition, base, params))
+            for condition in self.conditions
+        )
+        d_fronts = tuple(float(d) for d in self.d_fronts) or params.d_front_grid
+        speeds = tuple(float(s) for s in self.speeds) or params.speed_grid
+        for name, values in (("d_fronts", d_fronts), ("speeds", speeds)):
+            if not all(math.isfinite(v) and v >= 0.0 for v in values):
+                raise ValueError(f"{name} = {values!r}: expected finite numbers >= 0")
+            if len({round(v * 1000) for v in values}) != len(values):
+                raise ValueError(f"{name} = {values!r}: values must differ by >= 1e-3")
+        if not all(params.v_min <= s <= params.v_max for s in speeds):
+            raise ValueError(
+                f"speeds = {speeds!r}: must lie in [v_min, v_max] = "
+                f"[{params.v_min:g}, {params.v_max:g}] m/s"
+            )
+        return dataclasses.replace(
+            self, d_fronts=d_fronts, speeds=speeds, conditions=conditions, layers={}
+        )
+
+    def _check_names(self) -> None:
+        if not self.conditions:
+            raise ValueError("conditions is empty: give at least one condition")
+        seen: dict[str, str] = {}
+        for condition in self.conditions:
+            name = condition.name
+            if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+                raise ValueError(f"condition name {name!r}: expected {NAME_RULE}")
+            if name.lower() in seen:
+                raise ValueError(
+                    f"condition name {name!r}: given twice ({seen[name.lower()]!r}); "
+                    "condition names must be unique (ignoring case)"
+                )
+            seen[name.lower()] = name
+
+    def _checked_base(self) -> dict[str, LayerSpec]:
+        unknown = sorted(set(self.layers) - set(KIND_NAMES))
+        if unknown:
+            raise ValueError(
+                f"base layers: unknown layer kind(s) {unknown}; kinds: {', '.join(KIND_NAMES)}"
+            )
+        try:
+            base = {kind: LayerSpec.of(kind, spec) for kind, spec in self.layers.items()}
+        except ValueError as error:
+            raise ValueError(f"base layers: {error}") from None
+        for kind, spec in base.items():
+            if all(kind in condition.layers for condition in self.conditions):
+                raise ValueError(
+                    f"base layers: {kind} = {spec.label!r} is replaced by every condition's "
+                    f"own {kind} layer ({', '.join(self.names())}); give it in a condition "
+                    "instead (to run one controller: --controllers NAME)"
+                )
+        return base
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form of a resolved configuration, stored with the results.
+
+        ``conditions`` maps each name, in order, to its layers by kind (every kind's
+        spec once resolved); ``version`` is the package's.
+        """
+        return {
+            "version": __version__,
+            "preset": self.preset,
+            "episodes": self.episodes,
+            "d_fronts": list(self.d_fronts),
+            "speeds": list(self.speeds),
+            "conditions": {condition.name: condition.config() for condition in self.conditions},
+            **({"layers": _spec_configs(self.layers)} if self.layers else {}),
+            "seed": self.seed,
+            "overrides": dict(self.overrides),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ExperimentConfig:
+        """Inverse of :meth:`as_dict` (a stored configuration).
+
+        Raises:
+            ValueError: for a configuration of another package version (its metrics
+                may differ) or one that is not of this form.
+        """
+        version = data.get("version", __version__)
+        if version != __version__:
+            raise ValueError(
+                f"the run was made with vpi_marl {version}, this is {__version__}: "
+                "its metrics may differ; start a new run directory"
+            )
+        fields = {key: value for key, value in data.items() if key != "version"}
+        return cls(**config_fields(fields, "the stored configuration"))
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> ExperimentConfig:
+        """The experiment of a TOML experiment file (:func:`read_experiment_file`)."""
+        return cls(**read_experiment_file(path))
+
+
+def _spec_configs(specs: Mapping[str, SpecLike]) -> dict[str, Any]:
+    return {
+        kind: spec.as_config() if isinstance(spec, LayerSpec) else spec
+        for kind, spec in specs.items()
+    }
+
+
+def _built(
+    condition: Condition, base: Mapping[str, LayerSpec], params: Params
+) -> dict[str, LayerSpec]:
+    """``condition``'s every spec, its layers built once to check them."""
+    specs = condition.specs(base)
+    built = {}
+    for kind, spec in specs.items():
+        try:
+            built[kind] = spec.build(params)
+        except Exception as error:  # any failure of a plugin's factory: say whose
+            raise ValueError(
+                f"condition {condition.name!r}: its {kind} layer {spec.label!r} (distribution "
+                f"{spec.entry.distribution!r}) could not be built: {type(error).__name__}: "
+                f"{error}"
+            ) from error
+    for kinds in Layers(specs, built).learned().values():
+        kind = next(iter(kinds))
+        raise ValueError(
+            f"condition {condition.name!r}: {kind} = {specs[kind].label!r} takes RL actions; "
+            "the experiment needs layers that do not (a trained policy runs as "
+            "{'type': 'policy', 'checkpoint': PATH})"
+        )
+    return specs
+
+
+def config_fields(data: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """:class:`ExperimentConfig` keyword arguments from a file's or the store's mapping.
+
+    The keys are :data:`FILE_KEYS`, each optional: ``preset`` (text), ``episodes`` and
+    ``seed`` (integers), ``d_fronts`` and ``speeds`` (lists of numbers [m], [m/s]),
+    ``overrides`` (parameters by name), ``layers`` (base layer specs by kind) and
+    ``conditions`` (name -> layer specs by kind, in order). ``source`` names the
+    mapping in error messages.
+
+    Raises:
+        ValueError: for an unknown key or a value of the wrong form.
+    """
+    unknown = sorted(set(data) - set(FILE_KEYS))
+    if unknown:
+        hints = {k: difflib.get_close_matches(k, FILE_KEYS, n=1) for k in unknown}
+        hint = "; ".join(f"{k!r}: did you mean {h[0]!r}?" for k, h in hints.items() if h)
+        raise ValueError(
+            f"{source}: unknown key(s) {unknown}{' (' + hint + ')' if hint else ''}; "
+            f"valid keys: {', '.join(FILE_KEYS)}"
+        )
+    fields: dict[str, Any] = {}
+    for key, value in data.items():
+        where = f"{source}: {key} = {value!r}"
+        if key == "preset":
+            if not isinstance(value, str):
+                raise ValueError(f"{where}: expected the name of a preset")
+            fields[key] = value
+        elif key in ("episodes", "seed"):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"{where}: expected an integer")
+            fields[key] = value
+        elif key in ("d_fronts", "speeds"):
+            if not isinstance(value, Sequence) or isinstance(value, str):
+                raise ValueError(f"{where}: expected a list of numbers")
+            if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+                raise ValueError(f"{where}: expected a list of numbers")
+            fields[key] = tuple(float(v) for v in value)
+        elif key in ("overrides", "layers"):
+            if not isinstance(value, Mapping):
+                what = "parameters by name" if key == "overrides" else "layer specs by kind"
+                raise ValueError(f"{where}: expected a table of {what}")
+            fields[key] = dict(value)
+        else:  # conditions
+            if not isinstance(value, Mapping):
+                raise ValueError(
+                    f"{where}: expected a table of conditions, each a table of layer specs "
+                    'by kind (e.g. conditions.vkc = {vehicle = "vkc"})'
+                )
+            conditions = []
+            for name, layers in value.items():
+                if not isinstance(layers, Mapping):
+                    raise ValueError(
+                        f"{source}: conditions.{name} = {layers!r}: expected a table of layer "
+                        'specs by kind (e.g. vehicle = "mpc")'
+                    )
+                conditions.append(Condition(str(name), dict(layers)))
+            fields[key] = tuple(conditions)
+    return fields
+
+
+def read_experiment_file(path: str | Path) -> dict[str, Any]:
+    """The :class:`ExperimentConfig` keyword arguments a TOML experiment file gives.
+
+    The file's keys are :data:`FILE_KEYS` (see :func:`config_fields` and
+    docs/experiments.md for an example); the ones it leaves out are not in the result.
+
+    Raises:
+        ValueError: for a missing file, text that is not TOML, or content that is not
+            an experiment.
+    """
+    source = Path(path)
+    try:
+        text = source.read_text()
+    except OSError as error:
+        raise ValueError(f"experiment file {str(source)!r}: {error.strerror or error}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"experiment file {str(source)!r}: not valid TOML ({error})") from None
+    return config_fields(data, f"experiment file {str(source)!r}")
+
+
+def stored_conditions(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Each condition's layers (kind -> spec) as a stored configuration records them.
+
+    A store of this version records them (``conditions``). A 0.1.0 store recorded its
+    ``controllers``, its ``predictor`` and its ``learned`` conditions (trained
+    policies); their layers are mapped to this form: the controller (or the policies)
+    with the predictor, every other kind as 0.1.0 ran it (:data:`LEGACY_LAYERS`). An
+    empty configuration records nothing.
+    """
+    if "conditions" in config:
+        return {str(name): dict(layers) for name, layers in dict(config["conditions"]).items()}
+    predictor = config.get("predictor", LEGACY_LAYERS["predictor"])
+    out = {
+        str(name): {**LEGACY_LAYERS, "vehicle": name, "predictor": predictor}
+        for name in config.get("controllers", ())
+    }
+    for name, spec in dict(config.get("learned") or {}).items():
+        layers: dict[str, Any] = {**LEGACY_LAYERS, "predictor": predictor}
+        layers["vehicle"] = spec.get("vehicle", LEGACY_LAYERS["vehicle"])
+        for role in ("vehicle", "pedestrian"):
+            if spec.get(f"{role}_policy"):
+                layers[role] = {"type": "policy", "checkpoint": spec[f"{role}_policy"]}
+        out[str(name)] = layers
+    return out
+
+
+def spec_label(spec: Any) -> str:
+    """A stored spec in one word: ``kalman``, or ``kalman(sigma_a=0.5)`` with settings."""
+    if isinstance(spec, Mapping):
+        settings = ", ".join(f"{k}={v!r}" for k, v in sorted(spec.items()) if k != "type")
+        return f"{spec.get('type')}({settings})" if settings else str(spec.get("type"))
+    return str(spec)
+
+
+def spec_type(spec: Any) -> str:
+    """The registered name of a stored spec (a name or ``{"type": name, ...}``)."""
+    return str(spec.get("type")) if isinstance(spec, Mapping) else str(spec)
+
+
+def condition_label(name: str) -> str:
+    """The name shown in figures and tables: the paper's controllers in capitals."""
+    return name.upper() if name.lower() in PAPER_CONTROLLERS else name
+
+
+def order_conditions(names: Iterable[str], order: Sequence[str] = ()) -> list[str]:
+    """``names`` without repeats: ``order``'s first, then the paper's controllers, the rest.
+
+    The paper's controllers (matched ignoring case) come in the paper's order, the rest
+    sorted.
+    """
+    unique = set(names)
+    first = [name for name in order if name in unique]
+    rest = unique - set(first)
+    known = [n for c in PAPER_CONTROLLERS for n in sorted(rest) if n.lower() == c]
+    return first + known + sorted(rest - set(known))
+
+
+def config_json(value: Any) -> str:
+    """``value`` as canonical JSON (sorted keys), to compare or key configurations."""
+    return json.dumps(value, sort_keys=True, default=str)

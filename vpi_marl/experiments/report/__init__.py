@@ -1,0 +1,74 @@
+"""The experiment's report, ``report.md``: one module per section, assembled here.
+
+Sections, in order: :mod:`~vpi_marl.experiments.report.configuration` (the run's
+settings and each condition's layers), :mod:`~vpi_marl.experiments.report.totals`,
+:mod:`~vpi_marl.experiments.report.per_condition` (per grid cell),
+:mod:`~vpi_marl.experiments.report.whole_grid`,
+:mod:`~vpi_marl.experiments.report.findings` (the paper's findings, per group of
+conditions), :mod:`~vpi_marl.experiments.report.layer_metrics` (what the layers report
+beyond the fixed columns), :mod:`~vpi_marl.experiments.report.figures` and, with another
+run, :mod:`~vpi_marl.experiments.report.comparison`. Their shared helpers are in
+:mod:`~vpi_marl.experiments.report.common`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from vpi_marl.experiments.config import stored_conditions
+from vpi_marl.experiments.report import (
+    comparison,
+    configuration,
+    figures,
+    findings,
+    layer_metrics,
+    per_condition,
+    totals,
+    whole_grid,
+)
+from vpi_marl.experiments.report.common import Row
+
+__all__ = ["write_report"]
+
+
+def write_report(
+    rows: Iterable[Row],
+    config: Mapping[str, Any],
+    out_dir: str | Path,
+    figure_paths: Sequence[Path] = (),
+    *,
+    figure_errors: Sequence[str] = (),
+    compare: comparison.Run | None = None,
+) -> Path:
+    """Write ``out_dir/report.md`` and return its path.
+
+    Args:
+        rows: the store's episode rows.
+        config: the run's configuration as stored (shown as given; its conditions'
+            layers, or a 0.1.0 store's controllers, name the conditions).
+        out_dir: where ``report.md`` goes (figures are linked relative to it).
+        figure_paths: the figures drawn, in the order to show them.
+        figure_errors: one line per figure that could not be drawn.
+        compare: another run, whose findings' verdicts are set next to this run's.
+    """
+    rows = list(rows)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    conditions = stored_conditions(config)
+    order = list(conditions)
+    lines = ["# Baseline experiment report", ""]
+    lines += configuration.section(config, conditions)
+    lines += totals.section(rows, config)
+    lines += per_condition.section(rows, order)
+    lines += whole_grid.section(rows, order)
+    lines += findings.section(rows, conditions, figure_paths, out)
+    lines += layer_metrics.section(rows, order)
+    lines += figures.section(figure_paths, out, figure_errors)
+    if compare is not None:
+        this = comparison.Run(f"this run ({config.get('preset')})", config, rows)
+        lines += comparison.section(this, compare)
+    report = out / "report.md"
+    report.write_text("\n".join(lines).rstrip() + "\n")
+    return report
