@@ -183,5 +183,3 @@ def layer_specs(
         given[spec.kind] = flag
         specs[spec.kind] = spec.as_config()
     return specs
-
-
