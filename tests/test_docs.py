@@ -306,3 +306,12 @@ def test_fences_follow_the_convention(path: Path) -> None:
         re.findall(r"^[ \t]*```(\S*).*?^[ \t]*```[ \t]*$", path.read_text(), re.M | re.S)
     )
     assert languages <= FENCE_LANGUAGES, languages - FENCE_LANGUAGES
+
+
+def test_the_readme_layout_names_every_module_of_the_package() -> None:
+    readme = (ROOT / "README.md").read_text()
+    layout = readme[readme.index("## Layout") :]
+    package = ROOT / "vpi_marl"
+    names = [p.name for p in package.glob("*.py") if p.name != "__init__.py"]
+    names += [f"{p.name}/" for p in package.iterdir() if (p / "__init__.py").exists()]
+    assert [name for name in sorted(names) if f"`{name}`" not in layout] == []
