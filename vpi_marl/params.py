@@ -10,13 +10,12 @@ metadata, and every field can be overridden by name::
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vpi_marl.settings import Settings, setting
+from vpi_marl.settings import Settings, setting, unknown_names
 
 #: Allowed values of :attr:`Params.obstruction_radius`.
 OBSTRUCTION_RADII = ("pedestrian_radius", "velocity_x")
@@ -221,12 +220,7 @@ def make_params(preset: str | Params = "paper", **overrides: Any) -> Params:
         raise ValueError(f"preset = {preset!r}: expected one of {sorted(PRESETS)}")
     unknown = sorted(set(overrides) - set(PARAM_NAMES))
     if unknown:
-        hints = {n: difflib.get_close_matches(n, PARAM_NAMES, n=1) for n in unknown}
-        hint = "; ".join(f"{n!r}: did you mean {h[0]!r}?" for n, h in hints.items() if h)
-        raise ValueError(
-            f"unknown parameter(s) {unknown}{' (' + hint + ')' if hint else ''}; "
-            f"valid parameters: {', '.join(PARAM_NAMES)}"
-        )
+        raise ValueError(unknown_names("parameter", unknown, PARAM_NAMES))
     if not overrides:
         return base
     return dataclasses.replace(base, **overrides)
@@ -247,12 +241,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not sep or not name:
         raise ValueError(f"override {text!r}: expected NAME=VALUE (e.g. d_safe=2.5)")
     if name not in PARAM_NAMES:
-        close = difflib.get_close_matches(name, PARAM_NAMES, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(
-            f"override {text!r}: unknown parameter {name!r}{hint}; valid parameters: "
-            f"{', '.join(PARAM_NAMES)}"
-        )
+        raise ValueError(f"override {text!r}: {unknown_names('parameter', [name], PARAM_NAMES)}")
     try:
         value = json.loads(raw)
     except json.JSONDecodeError:

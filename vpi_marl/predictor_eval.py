@@ -130,12 +130,7 @@ def _simulate(
     params: Params, scenario: Scenario, rng: np.random.Generator, specs: dict[str, Any]
 ) -> Simulation:
     layers = build_layers(params, **specs)
-    for kinds in layers.learned().values():
-        kind = next(iter(kinds))
-        raise ValueError(
-            f"{kind} = {layers.names[kind]!r} takes RL actions; the comparison needs layers "
-            "that do not"
-        )
+    layers.refuse_learned("", "the comparison needs layers that do not")
     sim = Simulation(params, layers)
     sim.reset(scenario, rng)
     sim.run()

@@ -82,12 +82,11 @@ def run_episode(
     specs, params = split_layer_kwargs(kwargs)
     resolved = make_params(preset, **params)
     layers = build_layers(resolved, **specs)
-    for kinds in layers.learned().values():
-        kind = next(iter(kinds))
-        raise ValueError(
-            f"{kind} = {layers.names[kind]!r} takes RL actions; run_episode needs layers "
-            "that do not (use vpi_marl.crossing_v0.parallel_env for learned layers)"
-        )
+    layers.refuse_learned(
+        "",
+        "run_episode needs layers that do not (use vpi_marl.crossing_v0.parallel_env for "
+        "learned layers)",
+    )
     sim = Simulation(resolved, layers, record=record)
     rng = np.random.default_rng(seed)
     sim.reset(sample_scenario(resolved, rng, options), rng)

@@ -27,7 +27,7 @@ import numbers
 import operator
 import types
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar, TypeVar
 
 S = TypeVar("S", bound="Settings")
@@ -67,6 +67,22 @@ def setting(
             "le": le,
             "choices": choices,
         },
+    )
+
+
+def unknown_names(
+    what: str, unknown: Sequence[str], valid: Sequence[str], listing: str | None = None
+) -> str:
+    """``unknown {what}(s) [...] ('x': did you mean 'y'?); valid {what}s: ...``.
+
+    ``listing`` replaces the plain list of ``valid`` names (with units, say).
+    """
+    hints = {n: difflib.get_close_matches(n, valid, n=1) for n in unknown}
+    hint = "; ".join(f"{n!r}: did you mean {h[0]!r}?" for n, h in hints.items() if h)
+    shown = listing if listing is not None else ", ".join(valid)
+    return (
+        f"unknown {what}(s) {sorted(unknown)}{' (' + hint + ')' if hint else ''}; "
+        f"valid {what}s: {shown or 'none'}"
     )
 
 
@@ -195,15 +211,9 @@ class Settings:
     @classmethod
     def unknown_names_error(cls, unknown: list[str], owner: str) -> ValueError:
         """The error for ``unknown`` names: close matches, and every valid name."""
-        valid = cls.names()
-        hints = {n: difflib.get_close_matches(n, valid, n=1) for n in unknown}
-        hint = "; ".join(f"{n!r}: did you mean {h[0]!r}?" for n, h in hints.items() if h)
         listed = ", ".join(f"{n} [{u}] (default {d!r})" for n, d, u, _, _ in cls.describe())
         prefix = f"{owner}: " if owner else ""
-        return ValueError(
-            f"{prefix}unknown {cls.WHAT}(s) {sorted(unknown)}{' (' + hint + ')' if hint else ''}; "
-            f"valid {cls.WHAT}s: {listed or 'none'}"
-        )
+        return ValueError(prefix + unknown_names(cls.WHAT, unknown, cls.names(), listed))
 
     @classmethod
     def from_mapping(cls: type[S], values: Mapping[str, Any], owner: str = "") -> S:

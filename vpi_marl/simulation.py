@@ -72,6 +72,12 @@ class Layers:
                 out.setdefault(kind.role, {})[kind.name] = layer
         return {role: out[role] for role in ROLES if role in out}
 
+    def refuse_learned(self, prefix: str, why: str) -> None:
+        """Raise ValueError if a layer takes RL actions: ``{prefix}{kind} = ... ; {why}``."""
+        for kinds in self.learned().values():
+            kind = next(iter(kinds))
+            raise ValueError(f"{prefix}{kind} = {self.names[kind]!r} takes RL actions; {why}")
+
     def learned_roles(self) -> list[str]:
         """The roles ("pedestrian", "vehicle") with a layer that takes RL actions."""
         return list(self.learned())

@@ -53,7 +53,9 @@ def test_parse_override_reads_json_else_text():
     assert parse_override("d_safe=2.5") == ("d_safe", 2.5)
     assert parse_override(" speed_grid =[2, 10]") == ("speed_grid", [2, 10])
     assert parse_override("finish_rule=far_road_edge") == ("finish_rule", "far_road_edge")
-    with pytest.raises(ValueError, match="'nope=1': unknown parameter 'nope'; valid parameters"):
+    with pytest.raises(
+        ValueError, match=r"'nope=1': unknown parameter\(s\) \['nope'\]; valid parameters"
+    ):
         parse_override("nope=1")
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import piqp
 import pytest
 
+from tests.helpers import FakeFeed, vehicle_percept
 from vpi_marl import hookimpl, make_params, plugins, run_episode
 from vpi_marl.layers.mpc import ModelPredictiveControl
 from vpi_marl.params import Params
@@ -164,37 +165,6 @@ def fallback(p: Params, u_prev: float) -> float:
 
 
 # -- random states ------------------------------------------------------------------------
-class FakeFeed:
-    """A PredictionFeed with a fixed current state and prediction."""
-
-    def __init__(self, current: np.ndarray, prediction: np.ndarray) -> None:
-        self._current = current
-        self._prediction = prediction
-        self.x, self.y, self.vx, self.vy = (float(v) for v in current)
-
-    def current(self) -> np.ndarray:
-        return self._current
-
-    def observed(self) -> np.ndarray:
-        return self._current[None, :]
-
-    def predicted(self) -> np.ndarray:
-        return self._prediction
-
-
-def percept(world: World, feed: FakeFeed) -> VehiclePercept:
-    """The vehicle's percept: its own state in ``world``, the pedestrian through ``feed``."""
-    return VehiclePercept(
-        pedestrian=feed,
-        t=world.t,
-        s=world.veh_s,
-        front=world.vehicle_front,
-        v=world.veh_v,
-        u=world.veh_u,
-        desired_speed=world.veh_desired_speed,
-    )
-
-
 def world_of(p: Params, seen: VehiclePercept) -> World:
     """The world as the controller saw it through ``seen``."""
     track = seen.pedestrian
@@ -323,7 +293,7 @@ def test_piqp_u0_matches_the_paper_qp_on_random_feasible_states(random_cases):
     controller = ModelPredictiveControl(p)  # one controller, reused like in an episode
     worst = 0.0
     for i, case in enumerate(feasible):
-        u = controller.command(percept(case.world, case.feed))
+        u = controller.command(vehicle_percept(case.world, case.feed))
         assert controller.infeasible_steps == 0, f"case {i} ({case.mode}): PIQP fell back"
         assert controller.last_status == "solved"
         assert u == pytest.approx(case.oracle.u0, abs=U_TOLERANCE), f"case {i} ({case.mode})"
@@ -336,7 +306,7 @@ def test_both_report_infeasible_on_random_infeasible_states(random_cases):
     controller = ModelPredictiveControl(p)
     for i, case in enumerate(infeasible):
         before = controller.infeasible_steps
-        u = controller.command(percept(case.world, case.feed))
+        u = controller.command(vehicle_percept(case.world, case.feed))
         assert controller.infeasible_steps == before + 1, f"case {i} ({case.mode}) solved"
         assert controller.last_status != "solved"
         assert u == fallback(p, case.world.veh_u)
@@ -356,16 +326,16 @@ def test_pedestrian_a_few_metres_ahead_of_a_fast_vehicle_is_infeasible(preset):
     oracle = paper_qp(p, world.veh_s, world.veh_v, world.veh_u, 15.0, targets)
     assert oracle.status == cp.INFEASIBLE
     controller = ModelPredictiveControl(p)
-    u = controller.command(percept(world, FakeFeed(prediction[0], prediction)))
+    u = controller.command(vehicle_percept(world, FakeFeed(prediction[0], prediction)))
     assert controller.episode_metrics() == {"mpc_infeasible_steps": 1}
     assert u == fallback(p, -1.0) == -1.5
     # The same pedestrian 45 m ahead leaves room to stop: the QP is feasible and agrees.
     world.veh_s = -45.0 - 3.5
     oracle = paper_qp(p, world.veh_s, world.veh_v, world.veh_u, 15.0, targets)
     assert oracle.status == cp.OPTIMAL and oracle.obstacle_active
-    assert controller.command(percept(world, FakeFeed(prediction[0], prediction))) == pytest.approx(
-        oracle.u0, abs=U_TOLERANCE
-    )
+    assert controller.command(
+        vehicle_percept(world, FakeFeed(prediction[0], prediction))
+    ) == pytest.approx(oracle.u0, abs=U_TOLERANCE)
     assert controller.infeasible_steps == 1
 
 

@@ -17,7 +17,6 @@ a TOML experiment file (:meth:`ExperimentConfig.from_toml`, the keys of
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 import math
 import re
@@ -30,6 +29,7 @@ from typing import Any
 from vpi_marl import __version__
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND, KIND_NAMES
 from vpi_marl.params import Params, make_params
+from vpi_marl.settings import unknown_names
 from vpi_marl.simulation import Layers
 from vpi_marl.specs import LayerSpec, SpecLike, parse_spec_text
 
@@ -315,13 +315,11 @@ def _built(
                 f"{spec.entry.distribution!r}) could not be built: {type(error).__name__}: "
                 f"{error}"
             ) from error
-    for kinds in Layers(specs, built).learned().values():
-        kind = next(iter(kinds))
-        raise ValueError(
-            f"condition {condition.name!r}: {kind} = {specs[kind].label!r} takes RL actions; "
-            "the experiment needs layers that do not (a trained policy runs as "
-            "{'type': 'policy', 'checkpoint': PATH})"
-        )
+    Layers(specs, built).refuse_learned(
+        f"condition {condition.name!r}: ",
+        "the experiment needs layers that do not (a trained policy runs as "
+        "{'type': 'policy', 'checkpoint': PATH})",
+    )
     return specs
 
 
@@ -339,12 +337,7 @@ def config_fields(data: Mapping[str, Any], source: str) -> dict[str, Any]:
     """
     unknown = sorted(set(data) - set(FILE_KEYS))
     if unknown:
-        hints = {k: difflib.get_close_matches(k, FILE_KEYS, n=1) for k in unknown}
-        hint = "; ".join(f"{k!r}: did you mean {h[0]!r}?" for k, h in hints.items() if h)
-        raise ValueError(
-            f"{source}: unknown key(s) {unknown}{' (' + hint + ')' if hint else ''}; "
-            f"valid keys: {', '.join(FILE_KEYS)}"
-        )
+        raise ValueError(f"{source}: {unknown_names('key', unknown, FILE_KEYS)}")
     fields: dict[str, Any] = {}
     for key, value in data.items():
         where = f"{source}: {key} = {value!r}"
