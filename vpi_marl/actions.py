@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium
 import numpy as np
@@ -20,12 +20,25 @@ import numpy as np
 from vpi_marl.protocols import ActionDriven
 
 
-def checked(agent: str, space: gymnasium.spaces.Box, bounds: Any, action: Any) -> Any:
-    """``action`` as floats within ``space`` (nested lists for a multi-dimensional one).
+class Limits(NamedTuple):
+    """A ``Box``'s shape and, for a one-dimensional one, its bounds as lists (else None)."""
 
-    ``bounds`` is ``(low, high)`` as lists, or None for a multi-dimensional space.
-    """
-    if type(action) is np.ndarray and action.shape == space.shape and action.dtype.kind == "f":
+    shape: tuple[int, ...]
+    low: list[float] | None
+    high: list[float] | None
+
+    @classmethod
+    def of(cls, box: gymnasium.spaces.Box) -> Limits:
+        """The limits of ``box``, looked up once (``Box.shape`` is a property)."""
+        if len(box.shape) == 1:
+            return cls(box.shape, box.low.tolist(), box.high.tolist())
+        return cls(box.shape, None, None)
+
+
+def checked(agent: str, space: gymnasium.spaces.Box, limits: Limits, action: Any) -> Any:
+    """``action`` as floats within ``space`` (nested lists for a multi-dimensional one)."""
+    shape, low, high = limits
+    if type(action) is np.ndarray and action.shape == shape and action.dtype.kind == "f":
         array = action
     else:
         try:
@@ -34,15 +47,14 @@ def checked(agent: str, space: gymnasium.spaces.Box, bounds: Any, action: Any) -
             raise ValueError(
                 f"action for {agent!r} = {action!r} is not numeric; expected {space}"
             ) from error
-        scalar_for_one = array.shape == () and space.shape == (1,)
-        if array.shape != space.shape and not scalar_for_one:
+        scalar_for_one = array.shape == () and shape == (1,)
+        if array.shape != shape and not scalar_for_one:
             raise ValueError(f"action for {agent!r} has shape {array.shape}; expected {space}")
-        array = array.reshape(space.shape)
-    if bounds is None:  # a multi-dimensional Box: whole-array checks
+        array = array.reshape(shape)
+    if low is None or high is None:  # a multi-dimensional Box: whole-array checks
         if not np.isfinite(array).all():
             raise ValueError(f"action for {agent!r} is not finite; expected {space}")
         return np.clip(array, space.low, space.high).tolist()
-    low, high = bounds
     clipped = []
     for value, lo, hi in zip(array.tolist(), low, high):  # noqa: B905 (same length: checked)
         if not math.isfinite(value):
@@ -62,22 +74,19 @@ class AgentActions:
         boxes: dict[str, gymnasium.spaces.Box] = {
             kind: layer.action_space for kind, layer in self.layers.items()
         }
-        self._bounds = {
-            kind: (box.low.tolist(), box.high.tolist()) if len(box.shape) == 1 else None
-            for kind, box in boxes.items()
-        }
+        self._limits = {kind: Limits.of(box) for kind, box in boxes.items()}
         #: The agent's action space: one ``Box``, or a ``Dict`` of them keyed by kind.
         self.space: gymnasium.spaces.Space[Any] = (
             next(iter(boxes.values())) if len(boxes) == 1 else gymnasium.spaces.Dict(dict(boxes))
         )
         self._boxes = boxes
-        #: With one layer, ``(set_action, box, bounds)``: what :meth:`apply` does, for a
+        #: With one layer, ``(set_action, box, limits)``: what :meth:`apply` does, for a
         #: caller on the per-step path to do without the extra call
-        #: (``set_action(checked(agent, box, bounds, action))``).
-        self.single: tuple[Callable[[Any], None], gymnasium.spaces.Box, Any] | None = None
+        #: (``set_action(checked(agent, box, limits, action))``).
+        self.single: tuple[Callable[[Any], None], gymnasium.spaces.Box, Limits] | None = None
         if len(self.layers) == 1:
             ((kind, layer),) = self.layers.items()
-            self.single = (layer.set_action, boxes[kind], self._bounds[kind])
+            self.single = (layer.set_action, boxes[kind], self._limits[kind])
 
     def apply(self, action: Any) -> None:
         """Check ``action`` and hand it to the layer(s) (``set_action``).
@@ -86,8 +95,8 @@ class AgentActions:
             ValueError: for an action outside the rules of the module docstring.
         """
         if self.single is not None:
-            set_action, box, bounds = self.single
-            set_action(checked(self.agent, box, bounds, action))
+            set_action, box, limits = self.single
+            set_action(checked(self.agent, box, limits, action))
             return
         if not isinstance(action, Mapping):
             raise ValueError(
@@ -103,7 +112,7 @@ class AgentActions:
                 f"{sorted(self.layers)} ({self.space})"
             )
         parts = {
-            kind: checked(f"{self.agent}.{kind}", self._boxes[kind], self._bounds[kind], part)
+            kind: checked(f"{self.agent}.{kind}", self._boxes[kind], self._limits[kind], part)
             for kind, part in action.items()
         }
         for kind, values in parts.items():  # all checked before any is applied

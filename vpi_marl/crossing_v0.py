@@ -442,8 +442,8 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             if single is None:
                 self._actions[agent].apply(actions[agent])
             else:  # AgentActions.apply, without the call
-                set_action, box, bounds = single
-                set_action(checked(agent, box, bounds, actions[agent]))
+                set_action, box, limits = single
+                set_action(checked(agent, box, limits, actions[agent]))
         if len(actions) != len(self.agents):
             extra = sorted(set(actions) - set(self.agents))
             raise ValueError(f"actions for unknown agent(s) {extra}; agents: {self.agents}")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from vpi_marl.simulation import Simulation
-from vpi_marl.world import CROSSING_X, World
+from vpi_marl.world import CROSSING_X
 
 
 class RewardFunction(Protocol):
@@ -63,9 +63,12 @@ class CrossingRewards:
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"CrossingRewards.{name} = {value!r}: must be finite and >= 0")
         self._distance_to_go = 0.0
-        self._ped_v = (0.0, 0.0)
-        self._u = 0.0
+        self._ped_vx = self._ped_vy = self._u = 0.0
+        # Per episode: the scales, the lane's y range and the speed-error denominator.
         self._scales = (1.0, 1.0, 1.0, 1.0)
+        self._lane = (0.0, 0.0)
+        self._radius = self._d_safe = self._destination_y = 0.0
+        self._speed_scale = 1.0
 
     def reset(self, sim: Simulation) -> None:
         """Remember the initial state and the normalising scales."""
@@ -77,35 +80,38 @@ class CrossingRewards:
             1.0 / max(p.u_max, -p.u_min),  # largest command
             1.0 / (max(p.du_max, -p.du_min) * p.dt),  # largest command change in one step
         )
-        self._distance_to_go = self._to_go(world)
-        self._ped_v = (world.ped_vx, world.ped_vy)
+        self._lane = (-p.ped_radius, p.lane_width + p.ped_radius)
+        self._radius, self._d_safe, self._destination_y = p.ped_radius, p.d_safe, p.destination_y
+        self._speed_scale = max(world.veh_desired_speed, 1.0)
+        self._distance_to_go = math.hypot(
+            world.ped_x - CROSSING_X, world.ped_y - self._destination_y
+        )
+        self._ped_vx, self._ped_vy = world.ped_vx, world.ped_vy
         self._u = world.veh_u
-
-    def _to_go(self, world: World) -> float:
-        return math.hypot(world.ped_x - CROSSING_X, world.ped_y - world.params.destination_y)
 
     def __call__(self, sim: Simulation) -> tuple[float, float]:
         """The step's ``(pedestrian, vehicle)`` rewards."""
         world = sim.world
-        p = world.params
-        clearance = sim.distance - p.ped_radius
+        clearance = sim.distance - self._radius
         shared = -self.collision if sim.collided else 0.0
-        in_lane = -p.ped_radius < world.ped_y < p.lane_width + p.ped_radius
-        if clearance < p.d_safe and in_lane and p.d_safe > 0.0:
-            shared -= self.proximity * min(1.0, 1.0 - clearance / p.d_safe)
+        lane_low, lane_high = self._lane
+        d_safe = self._d_safe
+        if clearance < d_safe and lane_low < world.ped_y < lane_high and d_safe > 0.0:
+            shared -= self.proximity * min(1.0, 1.0 - clearance / d_safe)
 
         progress_scale, dv_scale, u_scale, du_scale = self._scales
-        to_go = self._to_go(world)
-        dvx, dvy = world.ped_vx - self._ped_v[0], world.ped_vy - self._ped_v[1]
+        vx, vy, veh_u = world.ped_vx, world.ped_vy, world.veh_u
+        to_go = math.hypot(world.ped_x - CROSSING_X, world.ped_y - self._destination_y)
+        dvx, dvy = vx - self._ped_vx, vy - self._ped_vy
         r_ped = (
             shared
             + self.progress * (self._distance_to_go - to_go) * progress_scale
             - self.ped_accel * (dvx * dvx + dvy * dvy) * dv_scale * dv_scale
         )
 
-        speed_error = 1.0 - world.veh_v / max(world.veh_desired_speed, 1.0)
-        u = world.veh_u * u_scale
-        du = (world.veh_u - self._u) * du_scale
+        speed_error = 1.0 - world.veh_v / self._speed_scale
+        u = veh_u * u_scale
+        du = (veh_u - self._u) * du_scale
         r_veh = (
             shared
             - self.speed * speed_error * speed_error
@@ -113,6 +119,5 @@ class CrossingRewards:
             - self.jerk * du * du
         )
         self._distance_to_go = to_go
-        self._ped_v = (world.ped_vx, world.ped_vy)
-        self._u = world.veh_u
+        self._ped_vx, self._ped_vy, self._u = vx, vy, veh_u
         return r_ped, r_veh

@@ -134,6 +134,8 @@ class Simulation:
         self._s0 = 0.0
         self._front_overhang = params.front_overhang
         self._rear_overhang, self._ped_radius = params.rear_overhang, params.ped_radius
+        half = 0.5 * params.vehicle_width
+        self._vehicle_y = (params.lane_centre_y - half, params.lane_centre_y + half)
         # Farther than R_p * sqrt(2) from the rectangle the centre cannot be inside the
         # box inflated by R_p, so the collision test is skipped.
         self._collision_reach = params.ped_radius * math.sqrt(2.0)
@@ -152,6 +154,7 @@ class Simulation:
         self._gap_estimator_label = f"gap_estimator {layers.names['gap_estimator']!r}"
         self._refresh_estimate = isinstance(layers.gap_estimator, ActionDriven)
         self._refresh_prediction = isinstance(layers.predictor, ActionDriven)
+        self._refresh = self._refresh_estimate or self._refresh_prediction
         # Bound once: the layers never change for a simulation.
         self._pedestrian = layers.pedestrian
         self._force = layers.pedestrian.force
@@ -231,13 +234,19 @@ class Simulation:
     def _perceive(self) -> None:
         """Both roles perceive the world as it is now: own states, track and estimate."""
         w = self.world
+        t, s = w.t, w.veh_s
         ped = self.pedestrian_percept
-        ped.t = w.t
-        ped.x, ped.y, ped.vx, ped.vy = w.ped_x, w.ped_y, w.ped_vx, w.ped_vy
+        ped.t = t
+        ped.x = w.ped_x
+        ped.y = w.ped_y
+        ped.vx = w.ped_vx
+        ped.vy = w.ped_vy
         veh = self.vehicle_percept
-        veh.t = w.t
-        veh.s, veh.v, veh.u = w.veh_s, w.veh_v, w.veh_u
-        veh.front = w.veh_s + self._front_overhang
+        veh.t = t
+        veh.s = s
+        veh.v = w.veh_v
+        veh.u = w.veh_u
+        veh.front = s + self._front_overhang
         self.track.observe(w)
         estimate = self._estimate(w)
         if type(estimate) is not VehicleEstimate:
@@ -277,7 +286,11 @@ class Simulation:
 
     def _distance(self) -> float:
         w = self.world
-        return distance_to_rectangle(w.ped_x, w.ped_y, *w.vehicle_box())
+        s = w.veh_s  # the box of World.vehicle_box, from constants looked up once
+        y_min, y_max = self._vehicle_y
+        return distance_to_rectangle(
+            w.ped_x, w.ped_y, s - self._rear_overhang, s + self._front_overhang, y_min, y_max
+        )
 
     def step(self) -> bool:
         """Advance one step; returns True if a collision was detected (nothing moved)."""
@@ -285,10 +298,11 @@ class Simulation:
         p = self.params
         stats = self.stats
         ped = self.pedestrian_percept
-        if self._refresh_estimate:
-            ped.vehicle = self._checked_estimate(self._estimate(w))
-        if self._refresh_prediction:
-            self.track.refresh()
+        if self._refresh:  # an action-driven perception layer: its output is this action
+            if self._refresh_estimate:
+                ped.vehicle = self._checked_estimate(self._estimate(w))
+            if self._refresh_prediction:
+                self.track.refresh()
         gap = ped.vehicle.gap
         pedestrian = self._pedestrian
         phase_before = pedestrian.phase

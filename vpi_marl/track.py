@@ -41,8 +41,11 @@ class ObservedTrack:
     def observe(self, world: World) -> None:
         """Append the current pedestrian state."""
         row = self.history[self.length]
-        self.x, self.y, self.vx, self.vy = world.ped_x, world.ped_y, world.ped_vx, world.ped_vy
-        row[0], row[1], row[2], row[3] = self.x, self.y, self.vx, self.vy
+        x = self.x = world.ped_x
+        y = self.y = world.ped_y
+        vx = self.vx = world.ped_vx
+        vy = self.vy = world.ped_vy
+        row[0], row[1], row[2], row[3] = x, y, vx, vy
         self.length += 1
         self._prediction = None
 

@@ -28,6 +28,7 @@ output; the rest of the stack is unchanged:
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium
@@ -65,11 +66,18 @@ class VelocityFollowingPedestrian:
         self.percept = PedestrianPercept()
         self.vx_cmd = 0.0
         self.vy_cmd = 0.0
+        # The phase is asked for several times a step: worked out once per position.
+        self._phase_at = (math.nan, Phase.APPROACH)
 
     @property
     def phase(self) -> Phase:
         """The phase of the current position (:class:`PhaseOfPosition`)."""
-        return self.phase_of(self.percept.y)
+        y = self.percept.y
+        seen, phase = self._phase_at
+        if y != seen:
+            phase = self.phase_of(y)
+            self._phase_at = (y, phase)
+        return phase
 
     def reset(self, percept: PedestrianPercept) -> None:
         """Start by keeping the initial velocity; the phase follows ``percept``'s position."""

@@ -49,7 +49,11 @@ class LongitudinalVehicle:
         v = world.veh_v
         world.veh_s += self.dt * v
         v_next = self.decay * v + self.dt * u
-        world.veh_v = self.v_min if v_next < self.v_min else min(v_next, self.v_max)
+        if v_next < self.v_min:
+            v_next = self.v_min
+        elif v_next > self.v_max:
+            v_next = self.v_max
+        world.veh_v = v_next
         world.veh_u = u
 
 
