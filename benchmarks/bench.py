@@ -1,20 +1,32 @@
 """Speed benchmarks: medians over repeated runs, with the targets as ratios.
 
 Run with ``make bench``. Timings are wall-clock medians; the figures and the machine they
-were measured on are recorded in docs/performance.md.
+were measured on are recorded in docs/performance.md. Next to them, the env step's cost
+in instructions (``valgrind --tool=callgrind`` on benchmarks/env_instructions.py), which
+does not depend on the machine's load, against its anchor measured in the same run: the
+same count for vpi_marl 0.1.0 (its package extracted from git), which the step may
+exceed by at most 5 % (skipped, with a note, where valgrind or the history is missing).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
+import os
 import platform
+import re
+import shutil
 import statistics
 import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,14 +36,30 @@ import vpi_marl
 from vpi_marl import crossing_v0, run_episode
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import make_params
+from vpi_marl.percepts import VehiclePercept
 from vpi_marl.predictor_eval import scenarios
-from vpi_marl.simulation import QUALITATIVE_SCENARIO, Simulation, build_layers
+from vpi_marl.scenario import QUALITATIVE_SCENARIO
+from vpi_marl.simulation import Simulation, build_layers
 
 BASELINE_TARGET_S = {"paper": 60.0, "reference": 120.0}  # [s], 18,000 episodes, 2 workers
 ENV_STEPS_TARGET = 50_000.0  # [steps/s], parallel env with both roles learned
 OAC_EPISODE_TARGET_MS = 2.0  # [ms], a whole 100-step social force + OAC episode
 MPC_STEP_TARGET_US = {"paper": 120.0, "reference": 300.0}  # [us], median control step
 MPC_EPISODE_TARGET_MS = 15.0  # [ms], a whole 100-step MPC episode, paper preset
+#: The anchor of the instruction count: the last commit of vpi_marl 0.1.0. Its package is
+#: extracted with ``git archive`` and counted in the same run; the step may cost at most
+#: ENV_STEP_INSTRUCTIONS_LIMIT times as much.
+ANCHOR_COMMIT = "08e447a"
+ENV_STEP_INSTRUCTIONS_LIMIT = 1.05
+#: Env steps counted; the count of 0 steps (imports, construction, reset) is subtracted.
+#: With 3,000, the start-up's own variation showed in the per-step figure: runs of the
+#: same code differed by a few per cent.
+INSTRUCTION_STEPS = 20_000
+#: The counting runs' environment: fixed string hashing and no installed plugins (and,
+#: with ``setarch -R``, fixed addresses), so that runs of the same code agree.
+INSTRUCTION_ENV = {"PYTHONHASHSEED": "0", "VPI_MARL_DISABLE_PLUGIN_AUTOLOAD": "1"}
+ENV_INSTRUCTIONS = Path(__file__).with_name("env_instructions.py")
+REPOSITORY = Path(__file__).resolve().parent.parent
 
 
 def median_of(repeats: int, run: Callable[[], float]) -> tuple[float, list[float]]:
@@ -91,18 +119,18 @@ def mpc_steps(preset: str, episodes: int) -> tuple[list[float], list[tuple[Any, 
         layers = build_layers(params, vehicle="mpc")
         controller, command = layers.vehicle, layers.vehicle.command
 
-        def timed(world: Any, track: Any, command: Any = command) -> float:
+        def timed(percept: VehiclePercept, command: Any = command) -> float:
             start = time.perf_counter()
-            u = command(world, track)
+            u = command(percept)
             times.append((time.perf_counter() - start) * 1e6)
             targets = obstructs = None
-            if world.vehicle_front < world.ped_x:
-                predicted = track.predicted()[: params.mpc_horizon]
+            if percept.front < percept.pedestrian.x:
+                predicted = percept.pedestrian.predicted()[: params.mpc_horizon]
                 targets, obstructs = obstruction.targets(predicted), obstruction.mask(predicted)
             states.append(
-                (world.veh_s, world.veh_v, world.veh_u, world.veh_desired_speed, targets, obstructs)
+                (percept.s, percept.v, percept.u, percept.desired_speed, targets, obstructs)
             )
-            return u
+            return float(u)
 
         controller.command = timed  # before the simulation binds it
         sim = Simulation(params, layers)
@@ -129,6 +157,75 @@ def mpc_episode_ms(episodes: int) -> float:
     for seed in range(episodes):
         run_episode("paper", vehicle="mpc", seed=seed, options=QUALITATIVE_SCENARIO)
     return (time.perf_counter() - start) / episodes * 1e3
+
+
+def callgrind_instructions(steps: int, package_root: Path) -> int:
+    """Instructions callgrind counts for benchmarks/env_instructions.py with ``steps`` steps.
+
+    ``package_root`` is the directory holding the ``vpi_marl`` package to count.
+    """
+    with tempfile.TemporaryDirectory() as directory:
+        out = Path(directory) / "callgrind.out"
+        command = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}"]
+        command += [sys.executable, str(ENV_INSTRUCTIONS), str(steps)]
+        if shutil.which("setarch") is not None:
+            # Without address-space randomisation: where objects land changes how many
+            # instructions the hashing of the same objects takes.
+            command = ["setarch", platform.machine(), "-R", *command]
+        env = {**os.environ, **INSTRUCTION_ENV, "PYTHONPATH": str(package_root)}
+        subprocess.run(command, capture_output=True, check=True, env=env)
+        summary = re.search(r"^summary: (\d+)", out.read_text(), flags=re.MULTILINE)
+    if summary is None:
+        raise RuntimeError(f"no summary line in callgrind's output for {steps} steps")
+    return int(summary.group(1))
+
+
+def env_step_instructions(package_root: Path, steps: int = INSTRUCTION_STEPS) -> float:
+    """The env step's cost in instructions (``steps`` steps minus 0, over ``steps``)."""
+    counts = [callgrind_instructions(n, package_root) for n in (steps, 0)]
+    return (counts[0] - counts[1]) / steps
+
+
+@contextlib.contextmanager
+def anchor_package(commit: str = ANCHOR_COMMIT) -> Iterator[Path | None]:
+    """A directory holding the ``vpi_marl`` package of ``commit``; None without git history."""
+    with tempfile.TemporaryDirectory() as directory:
+        archive = subprocess.run(
+            ["git", "-C", str(REPOSITORY), "archive", commit, "vpi_marl"],
+            capture_output=True,
+            check=False,
+        )
+        if archive.returncode != 0:
+            yield None
+            return
+        with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
+            tar.extractall(directory, filter="data")
+        yield Path(directory)
+
+
+def instructions_line() -> str:
+    """The env step's instruction count against its anchor (0.1.0, this run), in one line."""
+    if shutil.which("valgrind") is None:
+        return (
+            "env step in instructions: skipped, valgrind is not installed (apt-get install "
+            "valgrind); docs/performance.md has the figures"
+        )
+    with anchor_package() as anchor_root:
+        if anchor_root is None:
+            return (
+                f"env step in instructions: skipped, commit {ANCHOR_COMMIT} (0.1.0, the "
+                "anchor) is not in this checkout's history"
+            )
+        anchor = env_step_instructions(anchor_root)
+    ours = env_step_instructions(REPOSITORY)
+    ratio = ours / anchor
+    verdict = "within" if ratio <= ENV_STEP_INSTRUCTIONS_LIMIT else "OVER"
+    return (
+        f"env step in instructions (callgrind, {INSTRUCTION_STEPS:,} steps minus 0): "
+        f"{ours:,.0f}; 0.1.0 ({ANCHOR_COMMIT}) in this run: {anchor:,.0f}; ratio "
+        f"{ratio:.3f} ({ratio - 1:+.1%}), {verdict} the limit of "
+        f"{ENV_STEP_INSTRUCTIONS_LIMIT:.2f}x"
+    )
 
 
 BASELINE_RUN = """
@@ -160,6 +257,13 @@ def main() -> None:
     parser.add_argument(
         "--skip-baseline", action="store_true", help="leave out the 18,000-episode runs"
     )
+    parser.add_argument(
+        "--skip-instructions",
+        action="store_true",
+        help="leave out the instruction count (four runs under valgrind, this version "
+        "and 0.1.0, about four minutes; "
+        "--quick leaves it out too)",
+    )
     args = parser.parse_args()
     steps = 5_000 if args.quick else 50_000
     episodes = 50 if args.quick else 500
@@ -177,6 +281,10 @@ def main() -> None:
         f"(min {min(values):,.0f}, max {max(values):,.0f}); "
         f"target {ENV_STEPS_TARGET:,.0f}: {median / ENV_STEPS_TARGET:.2f}x"
     )
+    if args.quick or args.skip_instructions:
+        print("env step in instructions: left out (--quick or --skip-instructions)")
+    else:
+        print(instructions_line())
     median, values = median_of(args.repeats, lambda: render_ms(frames))
     print(
         f"render(), rgb_array with the caption: {median:.3f} ms per frame = "

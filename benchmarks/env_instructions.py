@@ -2,10 +2,12 @@
 
 Runs ``STEPS`` steps of the parallel env (both roles learned, fixed actions); the
 difference between the counts of ``STEPS`` and ``0`` divided by ``STEPS`` is the cost of
-one step in instructions (docs/performance.md)::
+one step in instructions (docs/performance.md). ``make bench`` does it
+(``bench.env_step_instructions``), as::
 
-    valgrind --tool=callgrind python benchmarks/env_instructions.py 3000
-    valgrind --tool=callgrind python benchmarks/env_instructions.py 0
+    export PYTHONHASHSEED=0 VPI_MARL_DISABLE_PLUGIN_AUTOLOAD=1
+    setarch "$(uname -m)" -R valgrind --tool=callgrind python benchmarks/env_instructions.py 20000
+    setarch "$(uname -m)" -R valgrind --tool=callgrind python benchmarks/env_instructions.py 0
 """
 
 import argparse

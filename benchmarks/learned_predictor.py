@@ -44,7 +44,7 @@ def tracks(preset: str, episodes: int) -> list[np.ndarray]:
 def predict_us(name: str, preset: str, replay: list[np.ndarray], horizon: int) -> list[float]:
     """Wall time [us] of every call, replaying each track with a growing history."""
     params = make_params(preset)
-    predictor = registry.resolve("predictor", name).factory(params)
+    predictor = registry.resolve("predictor", name).build(params)
     times = []
     for track in replay:
         predictor.reset()

@@ -2,7 +2,9 @@
 
 Every learned role of the env is an agent and gets its own module (the policy mapping is
 the agent id: "pedestrian" -> "pedestrian", "vehicle" -> "vehicle"); a role given a
-built-in layer (``--vehicle mpc``) is simulated inside the env. RLlib's new API stack,
+built-in layer (``--vehicle mpc``) is simulated inside the env. The layers are layer
+specs as everywhere (``--vehicle mpc``, ``--predictor kalman:sigma_a=0.5``, ``--layer
+KIND=SPEC``); the env's defaults learn both interaction layers. RLlib's new API stack,
 through its PettingZoo wrapper ``ParallelPettingZooEnv``. Needs the ``rllib`` extra
 (``pip install 'vpi-marl[rllib]'``).
 
@@ -40,7 +42,7 @@ from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 from ray.tune.registry import register_env
 
 from vpi_marl import crossing_v0
-from vpi_marl.cli import add_set_flag
+from vpi_marl.cli.common import add_layer_flags, add_set_flag, layer_specs
 from vpi_marl.params import PRESETS
 
 ENV_NAME = "vpi_marl_crossing_v0"
@@ -72,9 +74,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     env = parser.add_argument_group("environment")
     env.add_argument("--preset", default="paper", choices=list(PRESETS))
-    env.add_argument("--pedestrian", default="learned", help="pedestrian layer (learned)")
-    env.add_argument("--vehicle", default="learned", help="vehicle layer (learned)")
     add_set_flag(env)
+    add_layer_flags(parser, crossing_v0.DEFAULT_ENV_LAYERS)
     scale = parser.add_argument_group("scale")
     scale.add_argument("--address", default=None, help="Ray cluster address ('auto')")
     scale.add_argument("--num-env-runners", type=non_negative, default=0)
@@ -111,13 +112,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def build_config(args: argparse.Namespace) -> PPOConfig:
-    """Multi-agent PPO, one module per learned role of the env."""
-    env_config = {
-        "preset": args.preset,
-        "pedestrian": args.pedestrian,
-        "vehicle": args.vehicle,
-        **dict(args.set),
-    }
+    """Multi-agent PPO, one module per learned role of the env.
+
+    Raises:
+        ValueError: for a layer spec or an env argument the env refuses.
+    """
+    env_config = {"preset": args.preset, **layer_specs(args), **dict(args.set)}
     roles = crossing_v0.parallel_env(**env_config).possible_agents  # validates the arguments
     return (
         PPOConfig()

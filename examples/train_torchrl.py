@@ -7,10 +7,18 @@ The critic sees the role's own observation (``--critic independent``, IPPO) or t
 global ``state()`` (``--critic centralised``, MAPPO-style). A role that is not trained is
 simulated by its built-in layer (the social force pedestrian; ``--vehicle-controller``).
 
+The env's default infos (``infos="step"``, numbers only) go through the wrapper as they
+are; the script asks for ``infos="episode"`` instead because its metrics are the episode
+metrics at each episode's end (collisions, mean speed, waiting time, ...), and those 7
+numbers are also cheaper to turn into tensors every step than the 12 of the default.
+
 Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
 ``checkpoint_<frames>.pt`` every ``--checkpoint-every`` iterations and ``final.pt``:
-the deterministic actors in the format of :mod:`vpi_marl.policies`, which
-``vpi-marl evaluate --vehicle-policy final.pt`` loads with torch alone.
+the deterministic actors in the format of :mod:`vpi_marl.policies`. A trained role is
+then the layer ``policy`` with the checkpoint as its setting, which needs torch alone::
+
+    vpi_marl.run_episode(vehicle={"type": "policy", "checkpoint": "results/x/final.pt"})
+    vpi-marl episode --vehicle policy:checkpoint=results/x/final.pt
 
 Run ``python examples/train_torchrl.py --help``; ``make train`` is the documented run.
 """
@@ -51,11 +59,11 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from vpi_marl import crossing_v0
-from vpi_marl.cli import add_set_flag, floats_arg
-from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS, ROLES
+from vpi_marl.cli.common import add_set_flag, floats_arg
+from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS
+from vpi_marl.kinds import DEFAULT_LAYERS, ROLES
 from vpi_marl.params import PRESETS
 from vpi_marl.policies import save_checkpoint
-from vpi_marl.simulation import DEFAULT_LAYERS
 
 #: The episode metrics logged per iteration: crossing_v0's ``infos="episode"`` but the time.
 EPISODE_METRICS = tuple(key for key in EPISODE_INFO_KEYS if key != "t")
@@ -67,7 +75,7 @@ def env_kwargs(
 ) -> dict[str, Any]:
     """The ``crossing_v0.parallel_env`` arguments: the trained roles learned, the rest built-in.
 
-    The pedestrian's built-in layer is :data:`vpi_marl.simulation.DEFAULT_LAYERS`'s.
+    The pedestrian's built-in layer is :data:`vpi_marl.kinds.DEFAULT_LAYERS`'s.
     """
     return {
         "preset": preset,

@@ -1,5 +1,7 @@
 """The example plugin distribution installs, and the host finds and runs it by name.
 
+With its settings class: a spec with a setting reaches the installed copy's layer.
+
 The distribution is installed (without dependencies) into a temporary
 directory put first on ``PYTHONPATH`` of a fresh interpreter with autoloading on, so
 the entry point and the module found are that copy's, not a development install's.
@@ -36,9 +38,13 @@ SCRIPT = textwrap.dedent(
     entry = registry.resolve("predictor", "constant_acceleration")
     assert entry.distribution == "vpi-marl-example-predictor", entry
     assert not registry.failed_plugins(), registry.failed_plugins()
+    assert entry.settings is vpi_marl_example_predictor.ConstantAccelerationSettings, entry
     check_predictor("constant_acceleration", episodes=1)
     metrics = vpi_marl.run_episode(predictor="constant_acceleration", seed=0).metrics
     assert metrics["predictor_layer"] == "constant_acceleration"
+    spec = {"type": "constant_acceleration", "max_accel": 0.5}
+    metrics = vpi_marl.run_episode(predictor=spec, seed=0).metrics
+    assert metrics["predictor_layer"] == "constant_acceleration(max_accel=0.5)", metrics
     env = crossing_v0.parallel_env(predictor="constant_acceleration")
     env.reset(seed=0)
     env.step({agent: env.action_space(agent).sample() for agent in env.agents})

@@ -233,9 +233,8 @@ def test_ids_are_registered_once_by_import():
 def test_the_docs_example_runs():
     page = (Path(__file__).parent.parent / "docs" / "gymnasium.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", page, flags=re.DOTALL)
-    assert len(blocks) == 1
     namespace: dict = {}
-    exec(blocks[0], namespace)
+    exec(blocks[0], namespace)  # the first: an episode with check_env's env
     assert namespace["done"] and np.isfinite(namespace["episode_return"])
 
 

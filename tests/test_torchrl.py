@@ -1,9 +1,11 @@
-"""TorchRL training (examples/train_torchrl.py), policy checkpoints and ``vpi-marl evaluate``."""
+"""TorchRL: the default env in its PettingZoo wrapper, training (examples/train_torchrl.py)
+and the trained policies as layers."""
 
 import csv
 import importlib.util
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -13,13 +15,15 @@ pytest.importorskip("torch", reason="needs the rl extra: pip install 'vpi-marl[r
 pytest.importorskip("torchrl", reason="needs the rl extra: pip install 'vpi-marl[rl]'")
 
 import torch
+from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
+import vpi_marl
 from vpi_marl import crossing_v0, policies
 from vpi_marl.cli import main
-from vpi_marl.experiments import store
-from vpi_marl.experiments.baseline import ExperimentConfig, run_experiment
 from vpi_marl.params import make_params
-from vpi_marl.simulation import Simulation, sample_scenario
+from vpi_marl.phases import Phase
+from vpi_marl.scenario import sample_scenario
+from vpi_marl.simulation import Simulation, build_layers
 
 SCRIPT = Path(__file__).parent.parent / "examples" / "train_torchrl.py"
 
@@ -40,6 +44,52 @@ TINY = [
 ]  # fmt: skip
 
 
+# -- the default env in TorchRL's PettingZoo wrapper ---------------------------------------
+def _wrapped(env):
+    with warnings.catch_warnings():  # the wrapper warns for any untested PettingZoo release
+        warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")
+        return PettingZooWrapper(env)
+
+
+def test_the_default_env_builds_and_rolls_out_in_torchrls_wrapper():
+    env = _wrapped(crossing_v0.parallel_env())  # the default constructor, nothing else
+    try:
+        assert env.group_map == {"pedestrian": ["pedestrian"], "vehicle": ["vehicle"]}
+        env.set_seed(0)
+        data = env.rollout(200)  # to the episode's end (at most the 100-step time limit)
+        steps = data.shape[0]
+        assert 1 <= steps <= make_params("paper").n_steps
+        assert bool(data.get(("next", "done"))[-1].all())
+        for role, (observations, actions) in {"pedestrian": (10, 2), "vehicle": (11, 1)}.items():
+            assert data.get((role, "observation")).shape == (steps, 1, observations)
+            assert data.get((role, "action")).shape == (steps, 1, actions)
+            info = data.get(("next", role, "info"))
+            assert set(info.keys()) >= set(crossing_v0.STEP_INFO_KEYS)
+            phases = info.get("ped_phase")
+            assert torch.isin(phases, torch.tensor([float(p) for p in Phase])).all()
+            assert torch.isfinite(data.get(("next", role, "reward"))).all()
+    finally:
+        env.close()
+
+
+def test_a_learned_predictor_gives_the_vehicle_a_dict_action_in_torchrl():
+    env = _wrapped(crossing_v0.parallel_env(predictor="learned"))
+    try:
+        assert env.group_map == {"pedestrian": ["pedestrian"], "vehicle": ["vehicle"]}
+        action_spec = env.full_action_spec["vehicle", "action"]
+        assert set(action_spec.keys()) == {"predictor", "vehicle"}
+        steps = make_params("paper").prediction_steps
+        assert action_spec["predictor"].shape == (1, steps, 4)
+        assert action_spec["vehicle"].shape == (1, 1)
+        env.set_seed(0)
+        data = env.rollout(20)
+        assert data.get(("vehicle", "action", "predictor")).shape == (data.shape[0], 1, steps, 4)
+        assert torch.isfinite(data.get(("next", "vehicle", "observation"))).all()
+    finally:
+        env.close()
+
+
+# -- training ------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def trained_both(tmp_path_factory):
     """Two iterations on both roles with a centralised critic: collection + PPO updates."""
@@ -101,7 +151,7 @@ def test_checkpoint_reproduces_the_deterministic_torchrl_actor(tmp_path):
 
 
 def test_policy_layers_drive_the_simulation_as_the_env_does(trained_both):
-    """The same policy on the env's observations and inside a Simulation: one trajectory."""
+    """The same policy on the env's observations and as the layer "policy": one trajectory."""
     _, final = trained_both
     vehicle = policies.load_policy(final, "vehicle")
     params = make_params("paper")
@@ -117,87 +167,67 @@ def test_policy_layers_drive_the_simulation_as_the_env_does(trained_both):
         obs, _, _, _, infos = env.step(
             {"vehicle": np.array(vehicle.act(obs["vehicle"]), np.float32)}
         )
-    layers = policies.policy_layers(params, {"vehicle_policy": str(final)}, "constant_velocity")
+    layers = build_layers(params, vehicle=policies.policy_spec(final))
     sim = Simulation(params, layers)
-    sim.reset(sample_scenario(params, np.random.default_rng(0), options))
+    rng = np.random.default_rng(0)
+    sim.reset(sample_scenario(params, rng, options), rng)
     for _ in range(params.n_steps):
         if sim.step() or sim.world.t >= infos["vehicle"]["t"] - 1e-9:
             break
     metrics = sim.metrics()
-    assert metrics["vehicle_layer"] == f"policy:{final}"
+    assert metrics["vehicle_layer"] == f"policy(checkpoint={str(final)!r})"
     assert metrics["mean_speed"] == pytest.approx(infos["vehicle"]["mean_speed"], abs=1e-4)
     assert metrics["min_distance"] == pytest.approx(infos["vehicle"]["min_distance"], abs=1e-4)
 
 
-def test_evaluate_round_trip_puts_the_learned_condition_next_to_the_baselines(
-    trained_both, tmp_path
-):
+def test_trained_policies_are_layers_by_spec(trained_both):
     _, final = trained_both
-    config = ExperimentConfig(
-        episodes=2,
-        d_fronts=(21.5,),
-        speeds=(2.0, 10.0),
-        controllers=("oac",),
-        learned={"ppo": {"vehicle_policy": str(final)}, "ppo-both": {
-            "vehicle_policy": str(final), "pedestrian_policy": str(final)},
-            "ppo-ped": {"pedestrian_policy": str(final), "vehicle": "vkc"}},
-    )  # fmt: skip
-    summary = run_experiment(config, tmp_path / "run", workers=2)  # in pool workers
-    assert summary.ran == 16 and summary.failed == 0
-    connection = store.connect(tmp_path / "run")
-    rows = list(store.read_rows(connection))
-    connection.close()
-    by = {}
-    for row in rows:
-        by.setdefault((row["d_front"], row["speed"], row["replicate"]), {})[row["controller"]] = row
-    for episode in by.values():  # common random numbers: the same pedestrian draws
-        assert len({(r["gap_threshold"], r["ped_desired_speed"]) for r in episode.values()}) == 1
-        assert set(episode) == {"oac", "ppo", "ppo-both", "ppo-ped"}
-    assert main(["report", str(tmp_path / "run")]) == 0
-    report = (tmp_path / "run" / "report.md").read_text()
-    assert "| ppo (learned) |" in report and "| ppo-both (learned) |" in report
+    spec = {"type": "policy", "checkpoint": str(final)}
+    both = vpi_marl.run_episode(vehicle=spec, pedestrian=spec, seed=0)
+    assert both.metrics["vehicle_layer"] == both.metrics["pedestrian_layer"]
+    assert both.metrics["pedestrian_layer"] == f"policy(checkpoint={str(final)!r})"
+    again = vpi_marl.run_episode(vehicle=spec, pedestrian=spec, seed=0)
+    assert again.metrics == both.metrics  # deterministic actions
+    against_vkc = vpi_marl.run_episode(pedestrian=spec, vehicle="vkc", seed=0)
+    assert against_vkc.metrics["steps"] > 0
+    # A policy in the env: the other role learns against it.
+    env = crossing_v0.parallel_env(vehicle=spec)
+    assert env.possible_agents == ["pedestrian"]
+    env.close()
 
 
-def test_evaluate_cli_runs_and_prints_the_summary(trained_both, tmp_path, capsys):
+def test_evaluate_puts_the_trained_policies_next_to_a_baseline(trained_both, tmp_path, capsys):
     _, final = trained_both
-    argv = ["evaluate", "--vehicle-policy", str(final), "--episodes", "1", "--d-front", "21.5"]
-    argv += ["--speeds", "4", "--controllers", "vkc", "--workers", "1", "--out", str(tmp_path)]
+    argv = ["evaluate", "--vehicle-policy", str(final), "--pedestrian-policy", str(final)]
+    argv += ["--name", "ppo-both", "--episodes", "1", "--d-front", "21.5", "--speeds", "4"]
+    argv += ["--controllers", "vkc", "--workers", "1", "--out", str(tmp_path / "run")]
     assert main(argv) == 0
-    out = capsys.readouterr().out
-    assert "learned" in out and "vkc" in out
+    rows = [line.split()[0] for line in capsys.readouterr().out.splitlines() if line.strip()]
+    assert {"vkc", "ppo-both"} <= set(rows)
 
 
 @pytest.mark.parametrize(
-    ("argv", "message"),
+    ("spec", "message"),
     [
-        (["evaluate"], "give --vehicle-policy and/or --pedestrian-policy"),
-        (["evaluate", "--vehicle-policy", "missing.pt"], "'missing.pt': no such file"),
-        (["evaluate", "--vehicle-policy", "{garbage}"], "not readable"),
-        (["evaluate", "--pedestrian-policy", "{vehicle_only}"], "holds no pedestrian policy"),
-        (["evaluate", "--vehicle-policy", "{vehicle_only}", "--vehicle", "oac"], "--vehicle names"),
-        (["evaluate", "--vehicle-policy", "{vehicle_only}", "--controllers", "oac",
-          "--name", "oac"], "also a controller"),
+        ({"type": "policy"}, "checkpoint is required"),
+        ({"type": "policy", "checkpoint": "missing.pt"}, "'missing.pt': no such file"),
+        ("policy", "checkpoint is required"),
     ],
-)  # fmt: skip
-def test_evaluate_cli_errors(argv, message, tmp_path, capsys, trained_both):
+)
+def test_a_policy_layer_without_a_usable_checkpoint_is_a_clear_error(spec, message):
+    with pytest.raises(ValueError, match=message):
+        vpi_marl.run_episode(vehicle=spec)
+
+
+def test_a_checkpoint_without_the_role_is_a_clear_error(tmp_path):
+    path = _zero_vehicle_checkpoint(tmp_path / "vehicle.pt")
+    assert vpi_marl.run_episode(vehicle=policies.policy_spec(path), seed=0).metrics["steps"]
+    with pytest.raises(ValueError, match="holds no pedestrian policy"):
+        vpi_marl.run_episode(pedestrian=policies.policy_spec(path))
     garbage = tmp_path / "garbage.pt"
     garbage.write_text("not a checkpoint")
-    vehicle_only = tmp_path / "vehicle.pt"
-    checkpoint = policies.load_checkpoint(trained_both[1])
-    entry = {
-        "observation_size": 11,
-        "action_size": 1,
-        "obs_loc": checkpoint.policy("vehicle").obs_loc,
-        "obs_scale": checkpoint.policy("vehicle").obs_scale,
-        "activation": "tanh",
-        "layers": [{"weight": w, "bias": b} for w, b in checkpoint.policy("vehicle").layers],
-        "action_low": checkpoint.policy("vehicle").action_low,
-        "action_high": checkpoint.policy("vehicle").action_high,
-    }
-    policies.save_checkpoint(vehicle_only, {"vehicle": entry}, env={"preset": "paper"})
-    argv = [a.format(garbage=garbage, vehicle_only=vehicle_only) for a in argv]
-    assert main([*argv, "--out", str(tmp_path / "run")]) == 2
-    assert message in capsys.readouterr().err
+    with pytest.raises(ValueError, match="not readable"):
+        vpi_marl.run_episode(vehicle=policies.policy_spec(garbage))
 
 
 def test_invalid_policy_entries_are_refused_with_the_reason():
@@ -235,60 +265,6 @@ def _zero_vehicle_entry():
 def _zero_vehicle_checkpoint(path, **env):
     env = {"preset": "paper", "pedestrian": "social_force", "vehicle": "learned", **env}
     return policies.save_checkpoint(path, {"vehicle": _zero_vehicle_entry()}, env=env)
-
-
-def test_evaluate_applies_the_training_overrides_but_not_its_grid(tmp_path, recwarn):
-    trained = {"time_limit": 1.5, "d_safe": 2.5}
-    grid = {"d_front_grid": [11.5], "speed_grid": [4.0]}
-    path = _zero_vehicle_checkpoint(tmp_path / "v.pt", **trained, **grid)
-    argv = ["evaluate", "--vehicle-policy", str(path), "--episodes", "1", "--speeds", "10"]
-    argv += ["--controllers", "vkc", "--workers", "1", "--out", str(tmp_path / "run")]
-    assert main(argv) == 0
-    assert not [w for w in recwarn if "trained" in str(w.message)]
-    connection = store.connect(tmp_path / "run")
-    try:
-        config = store.load_config(connection)
-        rows = list(store.read_rows(connection))
-    finally:
-        connection.close()
-    assert config["overrides"] == trained
-    assert config["d_fronts"] == list(make_params("paper").d_front_grid)
-    assert {row["speed"] for row in rows} == {10.0}
-    assert max(row["steps"] for row in rows) <= 15  # time_limit = 1.5 s
-
-
-def test_evaluate_set_replaces_a_training_override_with_a_warning(tmp_path):
-    path = _zero_vehicle_checkpoint(tmp_path / "v.pt", time_limit=1.5)
-    argv = ["evaluate", "--vehicle-policy", str(path), "--episodes", "1", "--speeds", "10"]
-    argv += ["--d-front", "21.5", "--controllers", "vkc", "--workers", "1"]
-    argv += ["--out", str(tmp_path / "run"), "--set", "time_limit=1.0", "--set", "d_safe=2.5"]
-    with pytest.warns(RuntimeWarning, match=r"--set time_limit=1.0 replaces time_limit = 1.5"):
-        assert main(argv) == 0
-    connection = store.connect(tmp_path / "run")
-    try:
-        assert store.load_config(connection)["overrides"] == {"time_limit": 1.0, "d_safe": 2.5}
-    finally:
-        connection.close()
-
-
-def test_evaluate_refuses_checkpoints_trained_with_different_values(tmp_path, capsys):
-    vehicle = _zero_vehicle_checkpoint(tmp_path / "v.pt", time_limit=1.5)
-    pedestrian = tmp_path / "p.pt"
-    entry = {
-        "observation_size": 10,
-        "action_size": 2,
-        "obs_loc": np.zeros(10),
-        "obs_scale": np.ones(10),
-        "activation": "tanh",
-        "layers": [{"weight": np.zeros((4, 10)), "bias": np.zeros(4)}],
-        "action_low": [-2.0, -2.0],
-        "action_high": [2.0, 2.0],
-    }
-    policies.save_checkpoint(pedestrian, {"pedestrian": entry}, env={"time_limit": 2.0})
-    argv = ["evaluate", "--vehicle-policy", str(vehicle), "--pedestrian-policy", str(pedestrian)]
-    assert main([*argv, "--out", str(tmp_path / "run")]) == 2
-    err = capsys.readouterr().err
-    assert "with time_limit = 2.0; choose one with --set time_limit=VALUE" in err
 
 
 def test_command_line_overrides_become_env_parameters(capsys):

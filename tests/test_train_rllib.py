@@ -32,6 +32,7 @@ def test_one_iteration_writes_metrics_and_a_checkpoint(tmp_path):
     result = _run(
         "--iterations", "1", "--frames-per-batch", "64", "--minibatch-size", "32",
         "--epochs", "1", "--set", "time_limit=5.0", "--out", str(out),
+        "--predictor", "kalman:sigma_a=0.5",  # a layer spec with settings, through Ray
     )  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
     with open(out / "metrics.csv", newline="") as file:
@@ -49,9 +50,21 @@ def test_one_iteration_writes_metrics_and_a_checkpoint(tmp_path):
     }
 
 
-def test_an_invalid_env_argument_fails_before_ray_starts():
-    result = _run("--pedestrian", "social_force", "--vehicle", "mpc", timeout=60)
-    assert result.returncode == 2 and "at least one role must be learned" in result.stderr
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["--pedestrian", "social_force", "--vehicle", "mpc"],
+            "at least one layer must be learned",
+        ),
+        (["--predictor", "kalman:sigma_a=-1"], "predictor 'kalman': sigma_a = -1: must be > 0"),
+        (["--layer", "predictor=kalman", "--predictor", "kalman"], "already given"),
+        (["--layer", "cyclist=learned"], "unknown kind 'cyclist'"),
+    ],
+)
+def test_an_invalid_env_argument_fails_before_ray_starts(args, message):
+    result = _run(*args, timeout=60)
+    assert result.returncode == 2 and message in result.stderr
     assert "Ray instance" not in result.stderr
 
 

@@ -41,23 +41,27 @@ Episode end: ``terminated`` on a collision or when both roles are done (the pede
 in ``finish`` and the vehicle's rear bumper past it); ``truncated`` at ``time_limit``
 (10 s, 100 steps) otherwise; the env enforces the limit itself, so the id is registered
 without ``max_episode_steps``. ``step()`` after the end raises until ``reset()``.
-``info`` is crossing_v0's (``ped_state``, ``gap``, ``collided``, ``distance``,
-``min_distance``, ``t``, ``ped_done``, ``vehicle_done``, ..., and
+``info`` is crossing_v0's, numbers by default (``ped_phase``, ``gap``, ``collided``,
+``distance``, ``min_distance``, ``t``, ``ped_done``, ``vehicle_done``, ..., and
 ``mpc_infeasible_steps`` with the MPC).
 
-Arguments: ``render_mode`` (None, "human", "rgb_array"), ``preset`` ("paper",
-"reference"), ``vehicle`` (the simulated vehicle's interaction layer: any registered
-one that takes no actions, such as "vkc", "oac" or "mpc"; default "oac"),
-``pedestrian`` (the learned pedestrian's layer: an action-driven one, default
+Arguments: ``render_mode`` (None, "rgb_array", or "human" with the ``human`` extra),
+``preset`` ("paper", "reference"), ``vehicle`` (the simulated vehicle's interaction
+layer: any registered one that takes no actions, such as "vkc", "oac" or "mpc"; default
+"oac"), ``pedestrian`` (the learned pedestrian's layer: an action-driven one, default
 "learned"), ``predictor``, ``gap_estimator``, ``pedestrian_dynamics``,
-``vehicle_dynamics``, ``rewards``, ``strict_options`` and any parameter of
-:class:`vpi_marl.params.Params` by name (``mpc_horizon=30``).
-``reset(seed=..., options=...)``: ``options`` fixes any of ``d_front`` [m],
-``vehicle_speed`` [m/s], ``gap_threshold`` [s] and ``ped_desired_speed`` [m/s]; the
-rest is drawn from ``np_random``, so a seed gives the episode crossing_v0 gives with
-that seed.
+``vehicle_dynamics``, ``rewards``, ``strict_options``, ``infos`` and any parameter of
+:class:`vpi_marl.params.Params` by name (``mpc_horizon=30``). ``reset(seed=...,
+options=...)``: ``options`` fixes any of ``d_front`` [m], ``vehicle_speed`` [m/s],
+``gap_threshold`` [s] and ``ped_desired_speed`` [m/s]; the rest is drawn from
+``np_random``, so a seed gives the episode crossing_v0 gives with that seed.
 
-Version history: v0, the first release.
+Every layer argument is a spec: a registered name or ``{"type": name, **settings}``; any
+layer of the learned role may be learned (``gap_estimator="learned"`` makes the action a
+``Dict`` keyed by kind), none of the simulated role's.
+
+Version history: v0, the first release. Since vpi_marl 0.2: layer specs, numeric default
+infos, unknown reset options warned about.
 """
 
 from __future__ import annotations

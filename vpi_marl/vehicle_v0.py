@@ -44,21 +44,26 @@ Episode end: ``terminated`` on a collision or when both roles are done (the pede
 in ``finish`` and the vehicle's rear bumper past it); ``truncated`` at ``time_limit``
 (10 s, 100 steps) otherwise; the env enforces the limit itself, so the id is registered
 without ``max_episode_steps``. ``step()`` after the end raises until ``reset()``.
-``info`` is crossing_v0's (``ped_state``, ``gap``, ``collided``, ``distance``,
-``min_distance``, ``t``, ``ped_done``, ``vehicle_done``, ...).
+``info`` is crossing_v0's, numbers by default (``ped_phase``, ``gap``, ``collided``,
+``distance``, ``min_distance``, ``t``, ``ped_done``, ``vehicle_done``, ...).
 
-Arguments: ``render_mode`` (None, "human", "rgb_array"), ``preset`` ("paper",
-"reference"), ``pedestrian`` (the simulated pedestrian's interaction layer: any
-registered one that takes no actions, default "social_force"), ``vehicle`` (the learned
-vehicle's layer: an action-driven one, default "learned"), ``predictor``,
-``gap_estimator``, ``pedestrian_dynamics``, ``vehicle_dynamics``, ``rewards``,
-``strict_options`` and any parameter of :class:`vpi_marl.params.Params` by name
-(``d_safe=2.5``). ``reset(seed=..., options=...)``: ``options`` fixes any of
-``d_front`` [m], ``vehicle_speed`` [m/s], ``gap_threshold`` [s] and
-``ped_desired_speed`` [m/s]; the rest is drawn from ``np_random``, so a seed gives the
-episode crossing_v0 gives with that seed.
+Arguments: ``render_mode`` (None, "rgb_array", or "human" with the ``human`` extra),
+``preset`` ("paper", "reference"), ``pedestrian`` (the simulated pedestrian's
+interaction layer: any registered one that takes no actions, default "social_force"),
+``vehicle`` (the learned vehicle's layer: an action-driven one, default "learned"),
+``predictor``, ``gap_estimator``, ``pedestrian_dynamics``, ``vehicle_dynamics``,
+``rewards``, ``strict_options``, ``infos`` and any parameter of
+:class:`vpi_marl.params.Params` by name (``d_safe=2.5``). ``reset(seed=...,
+options=...)``: ``options`` fixes any of ``d_front`` [m], ``vehicle_speed`` [m/s],
+``gap_threshold`` [s] and ``ped_desired_speed`` [m/s]; the rest is drawn from
+``np_random``, so a seed gives the episode crossing_v0 gives with that seed.
 
-Version history: v0, the first release.
+Every layer argument is a spec: a registered name or ``{"type": name, **settings}``; any
+layer of the learned role may be learned (``predictor="learned"`` makes the action a
+``Dict`` keyed by kind), none of the simulated role's.
+
+Version history: v0, the first release. Since vpi_marl 0.2: layer specs, numeric default
+infos, unknown reset options warned about.
 """
 
 from __future__ import annotations

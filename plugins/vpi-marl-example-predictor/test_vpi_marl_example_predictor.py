@@ -12,12 +12,14 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import pytest
 import vpi_marl_example_predictor as plugin
-from vpi_marl_example_predictor import ConstantAccelerationPredictor
+from vpi_marl_example_predictor import ConstantAccelerationPredictor, ConstantAccelerationSettings
 
 import vpi_marl
 from vpi_marl import crossing_v0, plugins, registry
 from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
 from vpi_marl.params import make_params
+from vpi_marl.simulation import build_layers
+from vpi_marl.specs import LayerSpec, parse_spec_text
 from vpi_marl.testing import check_predictor
 
 DISTRIBUTION = "vpi-marl-example-predictor"
@@ -28,12 +30,25 @@ def _history(*rows: list[float]) -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
+def _bounded(max_accel: float) -> ConstantAccelerationPredictor:
+    """The predictor with ``max_accel`` [m/s^2], built as the host builds it."""
+    return ConstantAccelerationPredictor(
+        make_params("paper"), ConstantAccelerationSettings(max_accel=max_accel)
+    )
+
+
 # -- the Predictor contract ------------------------------------------------------------
 @pytest.mark.parametrize("preset", ["paper", "reference"])
 def test_keeps_the_predictor_contract(preset: str) -> None:
     # Shapes and dtypes over the horizon, history untouched, determinism and reset,
     # NaN input, and closed-loop episodes (vpi_marl.testing).
     check_predictor(ConstantAccelerationPredictor, preset)
+
+
+@pytest.mark.parametrize("max_accel", [0.0, 0.5, 10.0])
+def test_keeps_the_contract_with_any_setting(max_accel: float) -> None:
+    settings = ConstantAccelerationSettings(max_accel=max_accel)
+    check_predictor(ConstantAccelerationPredictor, settings=settings, episodes=2)
 
 
 @pytest.mark.parametrize("horizon", [1, 30])
@@ -51,8 +66,8 @@ def test_shape_is_horizon_by_4(k: int, horizon: int) -> None:
     assert not np.shares_memory(out, history)
 
 
-def test_factory_is_called_with_params_and_reset_is_a_no_op() -> None:
-    predictor = ConstantAccelerationPredictor(make_params("paper"))
+def test_factory_is_called_with_params_and_settings_and_reset_is_a_no_op() -> None:
+    predictor = ConstantAccelerationPredictor(make_params("paper"), ConstantAccelerationSettings())
     history = _history([0.0, -2.0, 0.0, 1.0], [0.0, -1.9, 0.0, 1.1])
     first = predictor.predict(history, 30, 0.1)
     predictor.reset()
@@ -100,10 +115,14 @@ def test_only_the_last_two_states_are_used() -> None:
 
 
 # -- clipping ---------------------------------------------------------------------------
-def test_default_bound_is_a_class_attribute() -> None:
-    assert ConstantAccelerationPredictor.MAX_ACCEL == 1.5
+def test_default_bound_is_the_settings_default() -> None:
+    assert ConstantAccelerationSettings().max_accel == 1.5
     assert ConstantAccelerationPredictor().max_accel == 1.5
-    assert ConstantAccelerationPredictor(max_accel=3.0).max_accel == 3.0
+    assert _bounded(3.0).max_accel == 3.0
+    doc = "bound on the magnitude of the estimated acceleration"
+    assert ConstantAccelerationSettings.describe() == [
+        ("max_accel", 1.5, "m/s^2", "a finite number, >= 0", doc)
+    ]
 
 
 def test_clipping_keeps_the_direction() -> None:
@@ -132,28 +151,37 @@ def test_clipping_a_pedestrian_starting_to_cross() -> None:
 
 def test_acceleration_below_the_bound_is_not_clipped() -> None:
     history = _history([0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.3, 0.4])  # |a| = 5
-    predictor = ConstantAccelerationPredictor(max_accel=6.0)
+    predictor = _bounded(6.0)
     np.testing.assert_allclose(predictor.acceleration(history, 0.1), [3.0, 4.0], atol=1e-12)
 
 
 def test_custom_bound() -> None:
     history = _history([0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.3, 0.4])  # a = (3, 4)
-    predictor = ConstantAccelerationPredictor(max_accel=2.0)
+    predictor = _bounded(2.0)
     np.testing.assert_allclose(predictor.acceleration(history, 0.1), [1.2, 1.6], atol=1e-12)
 
 
 def test_zero_bound_is_constant_velocity() -> None:
     history = _history([0.0, -2.0, 0.0, 1.0], [0.0, -1.9, 0.3, 1.4])
     np.testing.assert_array_equal(
-        ConstantAccelerationPredictor(max_accel=0.0).predict(history, 30, 0.1),
+        _bounded(0.0).predict(history, 30, 0.1),
         ConstantVelocityPredictor().predict(history, 30, 0.1),
     )
 
 
-@pytest.mark.parametrize("bad", [-0.1, math.inf, math.nan])
-def test_invalid_bound(bad: float) -> None:
-    with pytest.raises(ValueError, match="max_accel"):
-        ConstantAccelerationPredictor(max_accel=bad)
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        (-0.1, r"max_accel = -0.1: must be >= 0 \[m/s\^2\]"),
+        (math.inf, r"max_accel = inf: expected a finite number \[m/s\^2\]"),
+        (math.nan, r"max_accel = nan: expected a finite number \[m/s\^2\]"),
+        ("fast", r"max_accel = 'fast': expected a finite number \[m/s\^2\]"),
+        (True, r"max_accel = True: expected a finite number \[m/s\^2\]"),
+    ],
+)
+def test_invalid_bound(bad: object, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        ConstantAccelerationSettings(max_accel=bad)  # type: ignore[arg-type]
 
 
 # -- fallback on the first step ---------------------------------------------------------
@@ -211,10 +239,16 @@ def autoloaded(autoload_env: Callable[[str | None], None]) -> None:
     autoload_env(None)
 
 
-def test_hook_registers_the_predictor() -> None:
-    registered: list[tuple[str, object]] = []
-    plugin.register_predictors(register=lambda name, factory: registered.append((name, factory)))
-    assert registered == [("constant_acceleration", ConstantAccelerationPredictor)]
+def test_hook_registers_the_predictor_with_its_settings() -> None:
+    registered: list[tuple[str, object, object]] = []
+
+    def register(name: str, factory: object, settings: object = None) -> None:
+        registered.append((name, factory, settings))
+
+    plugin.register_predictors(register=register)
+    assert registered == [
+        ("constant_acceleration", ConstantAccelerationPredictor, ConstantAccelerationSettings)
+    ]
 
 
 def test_entry_point_is_installed() -> None:
@@ -237,11 +271,15 @@ def test_entry_point_registers_constant_acceleration(autoloaded: None) -> None:
     assert entry.distribution == DISTRIBUTION
     assert entry.plugin == ENTRY_POINT
     assert entry.factory is ConstantAccelerationPredictor
+    assert entry.settings is ConstantAccelerationSettings
+    assert entry.required_settings == ()
     assert plugins.distribution_of(ENTRY_POINT) == DISTRIBUTION
     assert plugins.autoload_enabled()
     assert not [f for f in registry.failed_plugins() if f.distribution == DISTRIBUTION]
     assert not [f for f in registry.failed_plugins() if f.plugin == ENTRY_POINT]
-    assert isinstance(entry.factory(make_params("paper")), ConstantAccelerationPredictor)
+    built = entry.build(make_params("paper"))
+    assert isinstance(built, ConstantAccelerationPredictor)
+    assert built.max_accel == 1.5
 
 
 @pytest.mark.parametrize(
@@ -303,3 +341,81 @@ def test_parallel_env_with_constant_acceleration(autoloaded: None) -> None:
         assert all(np.isfinite(obs).all() for obs in observations.values())
     finally:
         env.close()
+
+
+# -- settings through specs: env, run_episode, the command line -------------------------
+def test_a_spec_with_settings_reaches_the_layer(autoloaded: None) -> None:
+    spec = LayerSpec.of("predictor", {"type": "constant_acceleration", "max_accel": 0.5})
+    assert spec.label == "constant_acceleration(max_accel=0.5)"
+    assert spec.as_config() == {"type": "constant_acceleration", "max_accel": 0.5}
+    assert spec.settings() == ConstantAccelerationSettings(max_accel=0.5)
+    assert spec.build(make_params("paper")).max_accel == 0.5
+    assert (
+        LayerSpec.of("predictor", "constant_acceleration").build(make_params("paper")).max_accel
+        == 1.5
+    )
+    layers = build_layers(make_params("paper"), predictor=spec.as_config())
+    assert layers.predictor.max_accel == 0.5
+    assert layers.names["predictor"] == "constant_acceleration(max_accel=0.5)"
+    env = crossing_v0.parallel_env(predictor={"type": "constant_acceleration", "max_accel": 0.5})
+    assert env.layers.predictor.max_accel == 0.5
+    env.close()
+
+
+def test_the_setting_changes_the_episode(autoloaded: None) -> None:
+    def episode(max_accel: float) -> dict[str, object]:
+        spec = {"type": "constant_acceleration", "max_accel": max_accel}
+        return vpi_marl.run_episode(predictor=spec, vehicle="mpc", seed=0).metrics
+
+    zero, default = episode(0.0), episode(1.5)
+    constant_velocity = vpi_marl.run_episode(predictor="constant_velocity", vehicle="mpc", seed=0)
+    assert zero["predictor_layer"] == "constant_acceleration(max_accel=0.0)"
+    # No acceleration: the constant-velocity episode, exactly.
+    drop = ("predictor_layer",)
+    assert {k: v for k, v in zero.items() if k not in drop} == {
+        k: v for k, v in constant_velocity.metrics.items() if k not in drop
+    }
+    assert default["mean_speed"] != zero["mean_speed"]
+
+
+def test_keeps_the_contract_by_spec(autoloaded: None) -> None:
+    check_predictor({"type": "constant_acceleration", "max_accel": 0.5}, "reference", episodes=2)
+
+
+def test_the_command_line_form(autoloaded: None) -> None:
+    text = "constant_acceleration:max_accel=0.5"
+    assert parse_spec_text("predictor", text) == {"type": "constant_acceleration", "max_accel": 0.5}
+    assert (
+        LayerSpec.of("predictor", parse_spec_text("predictor", text))
+        .build(make_params("paper"))
+        .max_accel
+        == 0.5
+    )
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        (
+            {"type": "constant_acceleration", "max_accel": -1.0},
+            r"predictor 'constant_acceleration': max_accel = -1.0: must be >= 0 \[m/s\^2\]",
+        ),
+        (
+            {"type": "constant_acceleration", "max_accel": "fast"},
+            r"predictor 'constant_acceleration': max_accel = 'fast': expected a finite number",
+        ),
+        (
+            {"type": "constant_acceleration", "max_acel": 0.5},
+            r"predictor 'constant_acceleration': unknown setting\(s\) \['max_acel'\] "
+            r"\('max_acel': did you mean 'max_accel'\?\); valid settings: max_accel "
+            r"\[m/s\^2\] \(default 1.5\)",
+        ),
+        ({"max_accel": 0.5}, r"a spec mapping needs 'type'"),
+        ("constant_acceleratio", r"predictor = 'constant_acceleratio' is not registered"),
+    ],
+)
+def test_bad_settings_are_clear_errors(autoloaded: None, spec: object, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        LayerSpec.of("predictor", spec)
+    with pytest.raises(ValueError, match=message):  # before anything runs
+        crossing_v0.parallel_env(predictor=spec)

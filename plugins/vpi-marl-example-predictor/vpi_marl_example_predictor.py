@@ -10,23 +10,35 @@ acceleration and propagates under that (bounded) acceleration:
 
 The plugin is found through the ``vpi_marl`` entry point in this distribution's
 ``pyproject.toml``; the host then calls :func:`register_predictors` once, when it
-collects its registry. After ``pip install``, select it by name::
+collects its registry. After ``pip install``, select it by name, with or without its
+setting::
 
     vpi_marl.run_episode(predictor="constant_acceleration")
+    vpi_marl.run_episode(predictor={"type": "constant_acceleration", "max_accel": 0.5})
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from vpi_marl import hookimpl
+from vpi_marl import Settings, hookimpl, setting
 from vpi_marl.hookspecs import Register
 from vpi_marl.params import Params
 
 #: The name this plugin registers its predictor under.
 NAME = "constant_acceleration"
+
+
+@dataclass(frozen=True)
+class ConstantAccelerationSettings(Settings):
+    """The predictor's own settings: checked when built, listed by ``vpi-marl plugins``."""
+
+    max_accel: float = setting(
+        1.5, "m/s^2", "bound on the magnitude of the estimated acceleration", ge=0.0
+    )
 
 
 class ConstantAccelerationPredictor:
@@ -46,26 +58,20 @@ class ConstantAccelerationPredictor:
         max_accel: bound on the magnitude of the estimated acceleration [m/s^2].
     """
 
-    #: Default bound on the magnitude of the estimated acceleration [m/s^2].
-    MAX_ACCEL: float = 1.5
-
-    def __init__(self, params: Params | None = None, max_accel: float | None = None) -> None:
+    def __init__(
+        self, params: Params | None = None, settings: ConstantAccelerationSettings | None = None
+    ) -> None:
         """Build the predictor.
 
         Args:
-            params: the resolved parameters; the host calls every factory as
-                ``factory(params)``. Unused: the predictor needs only ``dt`` and the
-                horizon, which it receives in :meth:`predict`.
-            max_accel: bound on the acceleration magnitude [m/s^2]; ``None`` for
-                :attr:`MAX_ACCEL`. ``0`` gives the constant-velocity prediction.
-
-        Raises:
-            ValueError: if ``max_accel`` is negative or not finite.
+            params: the resolved parameters; the host calls the factory as
+                ``factory(params, settings)``. Unused: the predictor needs only ``dt``
+                and the horizon, which it receives in :meth:`predict`.
+            settings: the checked settings; ``None`` for their defaults. A
+                ``max_accel`` of 0 gives the constant-velocity prediction.
         """
-        bound = self.MAX_ACCEL if max_accel is None else max_accel
-        if isinstance(bound, bool) or not math.isfinite(bound) or bound < 0.0:
-            raise ValueError(f"max_accel = {bound!r}: expected a finite number >= 0 [m/s^2]")
-        self.max_accel = float(bound)
+        settings = ConstantAccelerationSettings() if settings is None else settings
+        self.max_accel = settings.max_accel
         self._key: tuple[int, float] = (0, 0.0)
         self._t = np.zeros((0, 1))
         self._half_t2 = np.zeros((0, 1))
@@ -122,5 +128,5 @@ class ConstantAccelerationPredictor:
 
 @hookimpl
 def register_predictors(register: Register) -> None:
-    """Register ``constant_acceleration``."""
-    register(NAME, ConstantAccelerationPredictor)
+    """Register ``constant_acceleration`` with its settings class."""
+    register(NAME, ConstantAccelerationPredictor, settings=ConstantAccelerationSettings)

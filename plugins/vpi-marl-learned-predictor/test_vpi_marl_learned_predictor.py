@@ -13,12 +13,14 @@ import pytest
 import vpi_marl_learned_predictor as plugin
 from vpi_marl_learned_predictor import analysis, data, mlp
 from vpi_marl_learned_predictor import features as feat
-from vpi_marl_learned_predictor.predictor import LearnedPredictor
+from vpi_marl_learned_predictor.predictor import LearnedPredictor, LearnedPredictorSettings
 
 import vpi_marl
 from vpi_marl import cli, crossing_v0, plugins, registry
 from vpi_marl.params import make_params
 from vpi_marl.predictor_eval import evaluate_predictors, scenarios
+from vpi_marl.specs import LayerSpec
+from vpi_marl.testing import check_predictor
 
 DISTRIBUTION = "vpi-marl-learned-predictor"
 ENTRY_POINT = "learned_predictor"
@@ -26,7 +28,7 @@ ENTRY_POINT = "learned_predictor"
 
 @pytest.fixture(scope="module")
 def predictor() -> LearnedPredictor:
-    return LearnedPredictor(make_params("paper"))
+    return LearnedPredictor(make_params("paper"), LearnedPredictorSettings())
 
 
 @pytest.fixture(scope="module")
@@ -44,6 +46,11 @@ def _walker(k: int) -> np.ndarray:
 
 
 # -- the Predictor contract ------------------------------------------------------------
+@pytest.mark.parametrize("preset", ["paper", "reference"])
+def test_keeps_the_predictor_contract(preset: str) -> None:
+    check_predictor(LearnedPredictor, preset, settings=LearnedPredictorSettings, episodes=2)
+
+
 @pytest.mark.parametrize("dt", [0.1, 0.05, 0.25])
 @pytest.mark.parametrize("horizon", [1, 15, 30, 31, 75])
 @pytest.mark.parametrize("k", [1, 2, 10, 11, 60])
@@ -242,21 +249,44 @@ def test_predict_uses_the_network_as_the_dataset_does(
     )
 
 
+def _with(weights: Path) -> LearnedPredictor:
+    return LearnedPredictor(make_params("paper"), LearnedPredictorSettings(weights=str(weights)))
+
+
 def test_other_weights_by_path(tmp_path: Path, predictor: LearnedPredictor) -> None:
     with np.load(plugin.WEIGHTS) as shipped:
         arrays = {name: shipped[name] for name in shipped.files}
     path = tmp_path / "copy.npz"
     mlp.save(path, arrays)
     np.testing.assert_array_equal(
-        LearnedPredictor(weights=path).predict(_walker(12), 30, 0.1),
-        predictor.predict(_walker(12), 30, 0.1),
+        _with(path).predict(_walker(12), 30, 0.1), predictor.predict(_walker(12), 30, 0.1)
     )
+    assert _with(path).weights == path.resolve()
+    assert predictor.weights == plugin.WEIGHTS
+
+
+def test_wrong_weights_are_clear_errors(tmp_path: Path) -> None:
     small = tmp_path / "small.npz"
     mlp.save(small, {**_tiny_network(3, 5), "in_mean": np.zeros(3), "in_std": np.ones(3)})
-    with pytest.raises(ValueError, match="3 inputs and 5 outputs, expected 22 and 120"):
-        LearnedPredictor(weights=small)
-    with pytest.raises(FileNotFoundError):
-        LearnedPredictor(weights=tmp_path / "missing.npz")
+    with pytest.raises(ValueError, match=r"weights = '.*small.npz': a network with 3 inputs "):
+        _with(small)
+    with pytest.raises(ValueError, match=r"weights = '.*missing.npz': no such file"):
+        _with(tmp_path / "missing.npz")
+    text = tmp_path / "notes.npz"
+    text.write_text("not a network")
+    with pytest.raises(ValueError, match=r"weights = '.*notes.npz': "):
+        _with(text)
+    broken = tmp_path / "broken.npz"
+    mlp.save(broken, _tiny_network(22, 120))
+    broken.write_bytes(broken.read_bytes()[:100])  # a truncated zip
+    with pytest.raises(ValueError, match=r"weights = '.*broken.npz': not a weights file"):
+        _with(broken)
+    incomplete = tmp_path / "incomplete.npz"
+    np.savez(incomplete, w0=np.zeros((22, 4)))
+    with pytest.raises(ValueError, match=r"weights = '.*incomplete.npz': missing arrays"):
+        _with(incomplete)
+    with pytest.raises(ValueError, match=r"weights = 3: expected text"):
+        LearnedPredictorSettings(weights=3)  # type: ignore[arg-type]
 
 
 def _tiny_network(n_in: int, n_out: int) -> dict[str, np.ndarray]:
@@ -330,11 +360,33 @@ def test_entry_point_is_installed() -> None:
 def test_registered_by_name(autoloaded: None, capsys: pytest.CaptureFixture[str]) -> None:
     entry = registry.resolve("predictor", plugin.NAME)
     assert entry.factory is LearnedPredictor
+    assert entry.settings is LearnedPredictorSettings
     assert (entry.plugin, entry.distribution) == (ENTRY_POINT, DISTRIBUTION)
     assert not [f for f in registry.failed_plugins() if f.distribution == DISTRIBUTION]
     assert cli.main(["plugins"]) == 0
-    (line,) = [row for row in capsys.readouterr().out.splitlines() if plugin.NAME in row]
-    assert line.split() == ["predictor", plugin.NAME, ENTRY_POINT, DISTRIBUTION]
+    out = capsys.readouterr().out
+    line = next(row for row in out.splitlines() if f" {plugin.NAME} " in row)
+    assert line.split()[:4] == ["predictor", plugin.NAME, ENTRY_POINT, DISTRIBUTION]
+    assert "weights" in line
+
+
+def test_other_weights_through_a_spec(autoloaded: None, tmp_path: Path) -> None:
+    with np.load(plugin.WEIGHTS) as shipped:
+        arrays = {name: shipped[name] for name in shipped.files}
+    arrays["b2"] = arrays["b2"] + 0.01  # a slightly different network
+    path = tmp_path / "other.npz"
+    mlp.save(path, arrays)
+    spec = {"type": plugin.NAME, "weights": str(path)}
+    built = LayerSpec.of("predictor", spec).build(make_params("paper"))
+    assert built.weights == path.resolve()
+    shipped_run = vpi_marl.run_episode(predictor=plugin.NAME, vehicle="mpc", seed=3).metrics
+    other_run = vpi_marl.run_episode(predictor=spec, vehicle="mpc", seed=3).metrics
+    assert other_run["predictor_layer"] == f"{plugin.NAME}(weights={str(path)!r})"
+    assert other_run["min_distance"] != shipped_run["min_distance"]
+    with pytest.raises(ValueError, match="no such file"):
+        vpi_marl.run_episode(predictor={"type": plugin.NAME, "weights": "missing.npz"})
+    with pytest.raises(ValueError, match=r"unknown setting\(s\) \['weight'\]"):
+        LayerSpec.of("predictor", {"type": plugin.NAME, "weight": str(path)})
 
 
 def test_run_episode_with_the_mpc(autoloaded: None) -> None:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +17,12 @@ torch = pytest.importorskip(
 
 from vpi_marl_learned_predictor import features as feat  # noqa: E402
 from vpi_marl_learned_predictor import mlp, train  # noqa: E402
-from vpi_marl_learned_predictor.predictor import LearnedPredictor  # noqa: E402
+from vpi_marl_learned_predictor.predictor import (  # noqa: E402
+    RECORD,
+    WEIGHTS,
+    LearnedPredictor,
+    LearnedPredictorSettings,
+)
 
 TINY = train.TrainConfig(episodes=1, epochs=3, hidden=8, batch=64, seed=5)
 
@@ -37,7 +44,7 @@ def test_tiny_run_writes_loadable_weights(tiny_run: tuple[Path, dict[str, object
     losses = record["train_loss"]
     assert isinstance(losses, dict)
     assert losses["last_epoch"] < losses["first_epoch"]
-    predictor = LearnedPredictor(weights=out / "mlp.npz")
+    predictor = LearnedPredictor(settings=LearnedPredictorSettings(weights=str(out / "mlp.npz")))
     out_states = predictor.predict(np.array([[0.0, -2.0, 0.0, 1.4]]), 30, 0.1)
     assert out_states.shape == (30, 4) and np.isfinite(out_states).all()
 
@@ -97,3 +104,25 @@ def test_command_line(
     with pytest.raises(SystemExit):
         train.main(["--out", str(tmp_path), "--epochs", "0"])
     assert "epochs = 0" in capsys.readouterr().err
+
+
+def test_the_shipped_weights_are_reproduced_bit_for_bit(tmp_path: Path) -> None:
+    # The documented command (its record's configuration) on the versions it was run
+    # with: the simulated tracks and the fit give the same file. About 25 s.
+    record = json.loads(RECORD.read_text())
+    versions = {name: metadata.version(name) for name in ("numpy", "torch")}
+    if versions != {name: record["versions"][name] for name in versions}:
+        pytest.skip(f"bit-for-bit only on the record's versions {record['versions']}")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as the command runs
+    try:
+        again = train.train(train.TrainConfig(**record["config"]), tmp_path)
+    finally:
+        torch.set_num_threads(threads)
+    assert again["pairs"] == record["pairs"]
+    assert again["validation_errors_m"] == record["validation_errors_m"]
+
+    def digest(path: Path) -> str:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+
+    assert digest(tmp_path / "mlp.npz") == digest(WEIGHTS)

@@ -17,12 +17,15 @@ from collections import Counter
 import numpy as np
 
 from vpi_marl import registry
-from vpi_marl.layers.social_force import PED_STATES
 from vpi_marl.params import PRESETS, Params, make_params
+from vpi_marl.phases import Phase
 from vpi_marl.predictor_eval import TRACK_PREDICTOR, displacement_errors, scenarios
-from vpi_marl.simulation import Scenario, Simulation, build_layers
+from vpi_marl.scenario import Scenario
+from vpi_marl.simulation import Simulation, build_layers
 
 PREDICTORS = ("constant_velocity", "kalman", "learned_mlp")
+#: The phases the tables split by, in order (their labels, as in trajectories).
+PHASES = tuple(phase.label for phase in Phase)
 #: "Brakes" means u below this [m/s^2].
 BRAKING = -1.0
 
@@ -39,8 +42,8 @@ def by_phase(params: Params, cases: list[Scenario]) -> dict[str, dict[str, tuple
     runs = [_run(params, scenario, TRACK_PREDICTOR) for scenario in cases]
     out: dict[str, dict[str, tuple[float, float]]] = {}
     for name in PREDICTORS:
-        predictor = registry.resolve("predictor", name).factory(params)
-        errors: dict[str, list[np.ndarray]] = {phase: [] for phase in PED_STATES}
+        predictor = registry.resolve("predictor", name).build(params)
+        errors: dict[str, list[np.ndarray]] = {phase: [] for phase in PHASES}
         for sim in runs:
             track = sim.track.history[: sim.track.length]
             distances = displacement_errors(params, name, predictor, track)
@@ -88,11 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"preset {args.preset!r}, {args.episodes} episodes, seed {args.seed}")
     print(f"\nopen loop, ADE / FDE [m] over {params.mpc_horizon} steps, by phase:")
     table = by_phase(params, cases)
-    print(f"  {'predictor':18s}" + "".join(f"{phase:>16s}" for phase in PED_STATES))
+    print(f"  {'predictor':18s}" + "".join(f"{phase:>16s}" for phase in PHASES))
     for name, phases in table.items():
         cells = "".join(
             f"{f'{phases[p][0]:.3f} / {phases[p][1]:.3f}':>16s}" if p in phases else f"{'-':>16s}"
-            for p in PED_STATES
+            for p in PHASES
         )
         print(f"  {name:18s}{cells}")
     print("\nclosed loop with the MPC: yielded (share of episodes), first braking < -1 m/s^2:")

@@ -45,7 +45,7 @@ class MLP:
             if name not in arrays
         ]
         if n_layers == 0 or missing:
-            raise ValueError(f"weights: missing arrays {missing or ['w0', 'b0']}")
+            raise ValueError(f"missing arrays {missing or ['w0', 'b0']}")
         weights = [np.array(arrays[f"w{i}"], dtype=float) for i in range(n_layers)]
         biases = [np.array(arrays[f"b{i}"], dtype=float) for i in range(n_layers)]
         in_mean, in_std, out_mean, out_std = (
@@ -55,16 +55,16 @@ class MLP:
             previous = in_mean.shape[0] if i == 0 else weights[i - 1].shape[1]
             if w.ndim != 2 or w.shape[0] != previous or b.shape != (w.shape[1],):
                 raise ValueError(
-                    f"weights: layer {i} has w{i} {w.shape} and b{i} {b.shape}, "
+                    f"layer {i} has w{i} {w.shape} and b{i} {b.shape}, "
                     f"expected ({previous}, n) and (n,)"
                 )
         n_out = biases[-1].shape
         if in_std.shape != in_mean.shape or out_mean.shape != n_out or out_std.shape != n_out:
-            raise ValueError("weights: normalisation shapes do not match the layers")
+            raise ValueError("normalisation shapes do not match the layers")
         if not all(np.isfinite(a).all() for a in (*weights, *biases, in_mean, out_mean)) or (
             (in_std <= 0).any() or (out_std <= 0).any()
         ):
-            raise ValueError("weights: non-finite values or a standard deviation <= 0")
+            raise ValueError("non-finite values or a standard deviation <= 0")
         # (x - m) / s @ w + b  ==  x @ (w / s[:, None]) + (b - (m / s) @ w)
         weights[0], biases[0] = (
             weights[0] / in_std[:, np.newaxis],
@@ -112,8 +112,9 @@ def load(path: Path) -> MLP:
     """The network in the ``.npz`` file ``path``, read once per process and path.
 
     Raises:
-        FileNotFoundError: if there is no such file.
-        ValueError: if the file does not hold a valid network (see :class:`MLP`).
+        OSError: if the file cannot be read (FileNotFoundError if there is none).
+        ValueError: if it is not an ``.npz`` file of arrays, or does not hold a valid
+            network (see :class:`MLP`).
     """
     with np.load(path, allow_pickle=False) as data:
         return MLP({name: data[name] for name in data.files})

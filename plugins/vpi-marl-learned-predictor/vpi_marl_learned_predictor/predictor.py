@@ -24,24 +24,43 @@ history that is not finite (a lost observation) ends the usable track: only the 
 after it are used, as if the track had started there. A non-finite current state, a
 history that is not a non-empty ``(k, 4)`` array, a ``horizon`` that is not an integer
 >= 1 or a ``dt`` that is not a finite number > 0 raise ``ValueError``.
+
+Settings
+--------
+One, ``weights`` (:class:`LearnedPredictorSettings`): the ``.npz`` file of the network,
+``None`` for the shipped :data:`WEIGHTS`; e.g. ``{"type": "learned_mlp", "weights":
+"my/mlp.npz"}``. A missing file, or one that does not hold a network of this model's
+sizes, is a ``ValueError`` naming the file when the layer is built.
 """
 
 from __future__ import annotations
 
 import math
 import operator
+import zipfile
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from vpi_marl.params import Params
+from vpi_marl.settings import Settings, setting
 from vpi_marl_learned_predictor import features as feat
 from vpi_marl_learned_predictor import mlp
 
 #: The weights shipped with the package, and their training record.
 WEIGHTS = Path(str(resources.files("vpi_marl_learned_predictor") / "weights" / "mlp.npz"))
 RECORD = WEIGHTS.with_suffix(".json")
+
+
+@dataclass(frozen=True)
+class LearnedPredictorSettings(Settings):
+    """Which trained network the predictor runs."""
+
+    weights: str | None = setting(
+        None, "-", "the network's .npz file, from the training command (None: the shipped one)"
+    )
 
 
 class LearnedPredictor:
@@ -52,29 +71,39 @@ class LearnedPredictor:
         weights: the file it was loaded from.
     """
 
-    def __init__(self, params: Params | None = None, weights: str | Path | None = None) -> None:
+    def __init__(
+        self, params: Params | None = None, settings: LearnedPredictorSettings | None = None
+    ) -> None:
         """Load the network.
 
         Args:
-            params: the resolved parameters; the host calls every factory as
-                ``factory(params)``. Unused: ``dt`` and the horizon come with each
-                :meth:`predict` call.
-            weights: an ``.npz`` file written by ``python -m
-                vpi_marl_learned_predictor.train``; ``None`` for the shipped
-                :data:`WEIGHTS`.
+            params: the resolved parameters; the host calls the factory as
+                ``factory(params, settings)``. Unused: ``dt`` and the horizon come with
+                each :meth:`predict` call.
+            settings: which weights to load; ``None`` for the defaults (the shipped
+                :data:`WEIGHTS`).
 
         Raises:
-            FileNotFoundError: if ``weights`` does not exist.
-            ValueError: if it does not hold a network of this model's input and output
-                sizes.
+            ValueError: if the weights file does not exist, is not a weights file, or
+                does not hold a network of this model's input and output sizes.
         """
-        self.weights = WEIGHTS if weights is None else Path(weights).resolve()
-        self.network = mlp.load(self.weights)
+        settings = LearnedPredictorSettings() if settings is None else settings
+        given = settings.weights
+        self.weights = WEIGHTS if given is None else Path(given).resolve()
+        where = f"weights = {str(self.weights) if given is None else given!r}"
+        if not self.weights.is_file():
+            raise ValueError(f"{where}: no such file")
+        try:
+            self.network = mlp.load(self.weights)
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from None
+        except (OSError, EOFError, zipfile.BadZipFile) as error:
+            raise ValueError(f"{where}: not a weights file ({error})") from None
         sizes = (self.network.n_inputs, self.network.n_outputs)
         if sizes != (feat.N_FEATURES, feat.N_OUTPUTS):
             raise ValueError(
-                f"weights = {str(self.weights)!r}: a network with {sizes[0]} inputs and "
-                f"{sizes[1]} outputs, expected {feat.N_FEATURES} and {feat.N_OUTPUTS}"
+                f"{where}: a network with {sizes[0]} inputs and {sizes[1]} outputs, "
+                f"expected {feat.N_FEATURES} and {feat.N_OUTPUTS}"
             )
 
     def reset(self) -> None:
