@@ -203,6 +203,67 @@ def anchor_package(commit: str = ANCHOR_COMMIT) -> Iterator[Path | None]:
         yield Path(directory)
 
 
+#: Wall-clock figures of one version, in a process of their own (the APIs 0.1.0 has too):
+#: env steps/s with both roles learned, and one run_episode with OAC [ms].
+VERSION_TIMING = """
+import json, sys, time
+from vpi_marl import crossing_v0, run_episode
+steps, episodes = int(sys.argv[1]), int(sys.argv[2])
+env = crossing_v0.parallel_env(preset="paper")
+for agent in env.possible_agents:
+    env.action_space(agent).seed(0)
+actions = [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(steps)]
+env.reset(seed=0)
+start = time.perf_counter()
+for action in actions:
+    env.step(action)
+    if not env.agents:
+        env.reset()
+env_rate = steps / (time.perf_counter() - start)
+options = {"d_front": 16.5, "vehicle_speed": 10.0, "gap_threshold": 4.27, "ped_desired_speed": 1.59}
+start = time.perf_counter()
+for seed in range(episodes):
+    run_episode("paper", vehicle="oac", seed=seed, options=options)
+oac_ms = (time.perf_counter() - start) / episodes * 1e3
+print(json.dumps({"env": env_rate, "oac": oac_ms}))
+"""
+
+
+def version_timing(package_root: Path, steps: int, episodes: int) -> dict[str, float]:
+    """:data:`VERSION_TIMING` for the ``vpi_marl`` package in ``package_root``."""
+    env = {**os.environ, "PYTHONPATH": str(package_root), "VPI_MARL_DISABLE_PLUGIN_AUTOLOAD": "1"}
+    command = [sys.executable, "-c", VERSION_TIMING, str(steps), str(episodes)]
+    result = subprocess.run(command, capture_output=True, text=True, check=True, env=env)
+    return dict(json.loads(result.stdout.strip().splitlines()[-1]))
+
+
+def against_anchor_lines(repeats: int, steps: int, episodes: int) -> list[str]:
+    """This version's env and OAC episode timings against 0.1.0's, in the same run.
+
+    The two versions run alternately, ``repeats`` times each, so that both see the same
+    machine; the medians and their ratio are printed.
+    """
+    with anchor_package() as anchor_root:
+        if anchor_root is None:
+            return [f"against 0.1.0: skipped, commit {ANCHOR_COMMIT} is not in the history"]
+        runs: dict[str, list[dict[str, float]]] = {"ours": [], "0.1.0": []}
+        for _ in range(repeats):
+            runs["ours"].append(version_timing(REPOSITORY, steps, episodes))
+            runs["0.1.0"].append(version_timing(anchor_root, steps, episodes))
+    medians = {
+        version: {key: statistics.median(run[key] for run in timings) for key in ("env", "oac")}
+        for version, timings in runs.items()
+    }
+    ours, anchor = medians["ours"], medians["0.1.0"]
+    return [
+        f"against 0.1.0 ({ANCHOR_COMMIT}) in this run, alternating, median of {repeats}: "
+        f"parallel env {ours['env']:,.0f} steps/s vs {anchor['env']:,.0f}: "
+        f"{ours['env'] / anchor['env']:.2f}x",
+        f"against 0.1.0 in this run: run_episode with OAC {ours['oac']:.3f} ms vs "
+        f"{anchor['oac']:.3f} ms per episode: {anchor['oac'] / ours['oac']:.2f}x as fast",
+    ]
+
+
 def instructions_line() -> str:
     """The env step's instruction count against its anchor (0.1.0, this run), in one line."""
     if shutil.which("valgrind") is None:
@@ -281,6 +342,8 @@ def main() -> None:
         f"(min {min(values):,.0f}, max {max(values):,.0f}); "
         f"target {ENV_STEPS_TARGET:,.0f}: {median / ENV_STEPS_TARGET:.2f}x"
     )
+    for line in against_anchor_lines(args.repeats, steps // 2, episodes // 2):
+        print(line)
     if args.quick or args.skip_instructions:
         print("env step in instructions: left out (--quick or --skip-instructions)")
     else:

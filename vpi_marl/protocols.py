@@ -15,6 +15,7 @@ the world; only motion layers write the world.
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium
@@ -176,3 +177,22 @@ class EpisodeReporter(Protocol):
         only the richer info level shows). The experiment stores every entry.
         """
         ...
+
+
+@functools.cache
+def _members(protocol: type) -> tuple[str, ...]:
+    """The attributes and methods a protocol declares (what ``isinstance`` tests for)."""
+    declared = set(vars(protocol).get("__annotations__", {}))
+    declared |= {name for name in vars(protocol) if not name.startswith("_")}
+    return tuple(sorted(declared))
+
+
+def implements(layer: object, protocol: type) -> bool:
+    """``isinstance(layer, protocol)`` for a runtime-checkable protocol, faster.
+
+    Whether ``layer`` has every attribute and method ``protocol`` declares. Typing's
+    ``isinstance`` works the protocol's members out again at every call (tens of
+    microseconds on Python 3.11), and building a scenario's layers asks it about a dozen
+    times.
+    """
+    return all(hasattr(layer, name) for name in _members(protocol))

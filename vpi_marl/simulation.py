@@ -26,7 +26,7 @@ from vpi_marl.metrics import EpisodeStats, episode_metrics, layer_metrics
 from vpi_marl.params import Params
 from vpi_marl.percepts import PedestrianPercept, VehicleEstimate, VehiclePercept
 from vpi_marl.phases import Phase
-from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic
+from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements
 from vpi_marl.scenario import Scenario
 from vpi_marl.specs import LayerSpec, SpecLike, layer_specs
 from vpi_marl.track import ObservedTrack
@@ -68,7 +68,7 @@ class Layers:
         out: dict[str, dict[str, ActionDriven]] = {}
         for kind in KINDS:
             layer = self.built[kind.name]
-            if isinstance(layer, ActionDriven):
+            if implements(layer, ActionDriven):
                 out.setdefault(kind.role, {})[kind.name] = layer
         return {role: out[role] for role in ROLES if role in out}
 
@@ -87,7 +87,7 @@ class Layers:
         return [
             (kind.name, layer)
             for kind in KINDS
-            if isinstance(layer := self.built[kind.name], Stochastic)
+            if implements(layer := self.built[kind.name], Stochastic)
         ]
 
     def reporters(self) -> list[tuple[str, EpisodeReporter]]:
@@ -95,7 +95,7 @@ class Layers:
         return [
             (f"{kind.name} {self.names[kind.name]!r}", layer)
             for kind in KINDS
-            if isinstance(layer := self.built[kind.name], EpisodeReporter)
+            if implements(layer := self.built[kind.name], EpisodeReporter)
         ]
 
 
@@ -152,8 +152,8 @@ class Simulation:
         self.reporters = layers.reporters()
         self._stochastic = layers.stochastic()
         self._gap_estimator_label = f"gap_estimator {layers.names['gap_estimator']!r}"
-        self._refresh_estimate = isinstance(layers.gap_estimator, ActionDriven)
-        self._refresh_prediction = isinstance(layers.predictor, ActionDriven)
+        self._refresh_estimate = implements(layers.gap_estimator, ActionDriven)
+        self._refresh_prediction = implements(layers.predictor, ActionDriven)
         self._refresh = self._refresh_estimate or self._refresh_prediction
         # Bound once: the layers never change for a simulation.
         self._pedestrian = layers.pedestrian

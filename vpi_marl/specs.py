@@ -71,13 +71,15 @@ class LayerSpec:
         """The registry entry of this spec's layer."""
         return registry.resolve(self.kind, self.type)
 
-    def settings(self) -> Settings | None:
+    def settings(self, entry: registry.LayerEntry | None = None) -> Settings | None:
         """The layer's settings object (defaults filled in); None if it has none.
+
+        ``entry`` is this spec's registry entry, when the caller has it at hand.
 
         Raises:
             ValueError: as :meth:`of`.
         """
-        entry = self.entry
+        entry = self.entry if entry is None else entry
         owner = f"{self.kind} {self.type!r}"
         if entry.settings is None:
             if self.given:
@@ -88,7 +90,8 @@ class LayerSpec:
 
     def build(self, params: Params) -> Any:
         """Build the layer with ``params`` and this spec's settings."""
-        return self.entry.build(params, self.settings())
+        entry = self.entry
+        return entry.build(params, self.settings(entry))
 
     @property
     def label(self) -> str:
