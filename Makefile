@@ -74,7 +74,7 @@ compat-gymnasium:
 	$(MAKE) dev VENV=.venv-gymnasium-$(GYMNASIUM_FLOOR) EXTRAS=
 	$(FLOOR_BIN)/python -m pip install --quiet "gymnasium==$(GYMNASIUM_FLOOR)"
 	$(FLOOR_BIN)/mypy vpi_marl
-	SDL_VIDEODRIVER=dummy $(FLOOR_BIN)/python -m pytest -n 2 -q tests/test_single_role.py tests/test_env.py
+	SDL_VIDEODRIVER=dummy $(FLOOR_BIN)/python -m pytest -n 2 -q tests/test_single_role.py tests/test_crossing_v0.py
 
 bench: dev
 	$(BIN)/python benchmarks/bench.py
