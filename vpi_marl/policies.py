@@ -269,12 +269,24 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     return Checkpoint(source, policies, dict(data.get("env", {})), dict(data.get("training", {})))
 
 
-_loaded: dict[tuple[str, str], Policy] = {}
+_loaded: dict[tuple[str, str, int, int], Policy] = {}
 
 
 def load_policy(path: str | Path, role: str) -> Policy:
-    """The ``role`` policy of the checkpoint at ``path``, loaded once per process."""
-    key = (str(Path(path).resolve()), role)
+    """The ``role`` policy of the checkpoint at ``path``, loaded once per process and file.
+
+    A checkpoint written again at the same path (another modification time or size) is
+    loaded again.
+
+    Raises:
+        ValueError: as :func:`load_checkpoint`, or if it holds no ``role`` policy.
+    """
+    source = Path(path).resolve()
+    try:
+        stat = source.stat()
+    except OSError:
+        return load_checkpoint(path).policy(role)  # raises, naming the missing file
+    key = (str(source), role, stat.st_mtime_ns, stat.st_size)
     if key not in _loaded:
         _loaded[key] = load_checkpoint(path).policy(role)
     return _loaded[key]

@@ -146,3 +146,14 @@ def test_evaluate_refuses_checkpoints_trained_with_different_values(tmp_path, ca
     assert main([*argv, "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert "with time_limit = 2.0; choose one with --set time_limit=VALUE" in err
+
+
+def test_a_checkpoint_written_again_at_the_same_path_is_loaded_again(tmp_path):
+    path = vehicle_checkpoint(tmp_path / "vehicle.pt")
+    first = policies.load_policy(path, "vehicle")
+    assert policies.load_policy(path, "vehicle") is first  # loaded once
+    entry = _vehicle_entry() | {"action_low": [-3.0], "action_high": [3.0]}
+    policies.save_checkpoint(path, {"vehicle": entry}, env={})
+    again = policies.load_policy(path, "vehicle")
+    assert again is not first
+    assert list(again.action_high) == [3.0]

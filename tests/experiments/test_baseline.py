@@ -337,3 +337,56 @@ def test_invalid_runner_arguments_are_rejected(tmp_path):
     with pytest.raises(ValueError, match="workers = 0"):
         run_experiment(SMALL, tmp_path / "a", workers=0)
     assert not (tmp_path / "a").exists()
+
+
+class _Braking:
+    """A vehicle controller that always brakes as hard as it can."""
+
+    def __init__(self, params):
+        self.u_min = params.u_min
+
+    def reset(self, percept):
+        pass
+
+    def command(self, percept):
+        return self.u_min
+
+
+def test_a_layer_registered_again_is_the_one_the_next_run_uses(tmp_path):
+    import types
+
+    from vpi_marl import hookimpl, plugins
+    from vpi_marl.layers.controllers import VelocityKeepingControl
+
+    def run_with(factory, out):
+        @hookimpl
+        def register_vehicle_controllers(register):
+            register("test_swapped", factory)
+
+        name = plugins.register_plugin(
+            types.SimpleNamespace(register_vehicle_controllers=register_vehicle_controllers),
+            name="swapped",
+        )
+        try:
+            config = ExperimentConfig(
+                episodes=1,
+                d_fronts=(36.5,),
+                speeds=(10.0,),
+                conditions=controller_conditions(["test_swapped"]),
+            )
+            run_experiment(config, out)
+        finally:
+            plugins.unregister_plugin(name)
+        return rows_of(out)[0]
+
+    keeping = run_with(VelocityKeepingControl, tmp_path / "a")
+    braking = run_with(_Braking, tmp_path / "b")  # same name, same process: rebuilt
+    assert keeping["mean_speed"] > 9.0 > 2.0 > braking["mean_speed"]
+
+
+def test_a_missing_ray_is_refused_before_the_store_is_made(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    config = ExperimentConfig(episodes=1, d_fronts=(21.5,), speeds=(8.0,))
+    with pytest.raises(ValueError, match=r"backend = 'ray' needs Ray: pip install"):
+        run_experiment(config, tmp_path / "out", backend="ray")
+    assert not (tmp_path / "out").exists()

@@ -17,10 +17,12 @@ from __future__ import annotations
 import concurrent.futures
 import ctypes
 import ctypes.util
+import importlib.util
 import json
 import math
 import signal
 import time
+import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,12 +78,19 @@ def scenario_seed(
 
 
 # -- the work of one worker ---------------------------------------------------------------
-_simulations: dict[tuple[str, str, str], Simulation] = {}
+_simulations: dict[tuple[str, str, str, str], Simulation] = {}
 
 
-def _simulation(config: ExperimentConfig, params: Params, layers: Mapping[str, Any]) -> Simulation:
-    """This worker's simulation of a condition's ``layers`` (every kind's spec), built once."""
+def _simulation(
+    config: ExperimentConfig, params: Params, layers: Mapping[str, Any], run: str
+) -> Simulation:
+    """This worker's simulation of a condition's ``layers`` (every kind's spec), built once.
+
+    Kept for the run ``run`` only: another run rebuilds its layers, so a plugin
+    registered again or a checkpoint written again since is the one it uses.
+    """
     key = (
+        run,
         config.preset,
         json.dumps(dict(config.overrides), sort_keys=True),
         json.dumps(dict(layers), sort_keys=True),
@@ -93,7 +102,11 @@ def _simulation(config: ExperimentConfig, params: Params, layers: Mapping[str, A
 
 
 def run_episode_task(
-    config: ExperimentConfig, params: Params, task: Task, layers: Mapping[str, Any]
+    config: ExperimentConfig,
+    params: Params,
+    task: Task,
+    layers: Mapping[str, Any],
+    run: str = "",
 ) -> dict[str, Any]:
     """One episode of the condition with ``layers`` as a store row.
 
@@ -116,7 +129,7 @@ def run_episode_task(
         scenario = sample_scenario(params, rng, {"d_front": d_front, "vehicle_speed": speed})
         row["gap_threshold"] = scenario.gap_threshold
         row["ped_desired_speed"] = scenario.ped_desired_speed
-        sim = _simulation(config, params, layers)
+        sim = _simulation(config, params, layers, run)
         sim.reset(scenario, rng)
         sim.run()
         metrics = sim.metrics()
@@ -136,15 +149,18 @@ def run_episode_task(
     return row
 
 
-def run_chunk(config_data: dict[str, Any], chunk: Sequence[Task]) -> list[dict[str, Any]]:
+def run_chunk(
+    config_data: dict[str, Any], chunk: Sequence[Task], run: str = ""
+) -> list[dict[str, Any]]:
     """Run a chunk of tasks of a resolved configuration's :meth:`~ExperimentConfig.as_dict`.
 
-    This runs in a worker process, a Ray task or this process.
+    This runs in a worker process, a Ray task or this process; ``run`` identifies the
+    run, whose layers a worker builds once.
     """
     config = ExperimentConfig.from_dict(config_data)
     params = config.params()
     layers = {condition.name: condition.layers for condition in config.conditions}
-    return [run_episode_task(config, params, task, layers[task[0]]) for task in chunk]
+    return [run_episode_task(config, params, task, layers[task[0]], run) for task in chunk]
 
 
 # -- running and storing -------------------------------------------------------------------
@@ -208,6 +224,8 @@ def run_experiment(
     config = config.resolved()
     if backend not in BACKENDS:
         raise ValueError(f"backend = {backend!r}: expected one of {list(BACKENDS)}")
+    if backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise ValueError("backend = 'ray' needs Ray: pip install 'vpi-marl[ray]'")
     if workers < 1:
         raise ValueError(f"workers = {workers!r}: must be >= 1")
     requested = config.as_dict()
@@ -297,18 +315,19 @@ def _execute(
     ray_address: str | None,
 ) -> Iterator[list[dict[str, Any]]]:
     data = config.as_dict()
+    run = uuid.uuid4().hex
     chunks = _chunks(todo, CHUNK)
     if backend == "ray":
-        yield from _execute_on_ray(data, chunks, workers, ray_address)
+        yield from _execute_on_ray(data, chunks, workers, ray_address, run)
     elif workers == 1:
         for chunk in chunks:
-            yield run_chunk(data, chunk)
+            yield run_chunk(data, chunk, run)
     else:
         with concurrent.futures.ProcessPoolExecutor(
             max_workers=workers, initializer=_die_with_parent
         ) as pool:
             yield from _bounded(
-                lambda chunk: pool.submit(run_chunk, data, chunk), chunks, 2 * workers
+                lambda chunk: pool.submit(run_chunk, data, chunk, run), chunks, 2 * workers
             )
 
 
@@ -345,6 +364,7 @@ def _execute_on_ray(
     chunks: Iterator[list[Task]],
     workers: int,
     ray_address: str | None,
+    run: str,
 ) -> Iterator[list[dict[str, Any]]]:
     try:
         import ray
@@ -360,7 +380,7 @@ def _execute_on_ray(
         remote = ray.remote(run_chunk)
         pending: list[Any] = []
         for chunk in chunks:
-            pending.append(remote.remote(data, chunk))
+            pending.append(remote.remote(data, chunk, run))
             if len(pending) >= 2 * workers:
                 finished, pending = ray.wait(pending, num_returns=1)
                 yield from ray.get(finished)
