@@ -5,7 +5,7 @@ import types
 import numpy as np
 import pytest
 
-from vpi_marl import hookimpl, plugins
+from vpi_marl import crossing_v0, hookimpl, plugins
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import make_params
 from vpi_marl.phases import Phase
@@ -106,7 +106,8 @@ def test_status_is_the_core_rule_for_who_is_done():
     assert statuses[-1][2] == (w.veh_s - 1.0 > w.ped_x + 0.27)
 
 
-def test_a_layer_reported_metric_may_not_replace_a_core_metric():
+@pytest.mark.parametrize("name", ["collided", "mean_speed", "vehicle_layer"])
+def test_a_layer_reported_metric_may_not_replace_a_core_metric_or_label(name):
     class Clashing:
         def __init__(self, params):
             pass
@@ -118,14 +119,40 @@ def test_a_layer_reported_metric_may_not_replace_a_core_metric():
             return np.repeat(history[-1:], horizon, axis=0)
 
         def episode_metrics(self):
-            return {"collided": 0}
+            return {name: 0}
 
     params = make_params()
     layers = build_layers(params).replaced({"predictor": "clashing"}, predictor=Clashing(params))
     sim = Simulation(params, layers)
     sim.reset(PAPER)
-    with pytest.raises(ValueError, match="predictor 'clashing' reports the metric 'collided'"):
+    match = f"predictor 'clashing' reports the metric '{name}'"
+    with pytest.raises(ValueError, match=match):
         sim.metrics()
+    with pytest.raises(ValueError, match=match):
+        sim.layer_metrics(crossing_v0.INFO_NAMES)
+
+
+def test_the_env_refuses_a_layer_metric_named_like_its_infos():
+    class ReportsGap:
+        def __init__(self, params):
+            pass
+
+        def reset(self):
+            pass
+
+        def predict(self, history, horizon, dt):
+            return np.repeat(history[-1:], horizon, axis=0)
+
+        def episode_metrics(self):
+            return {"gap": 1.0}
+
+    params = make_params()
+    layers = build_layers(params).replaced({"predictor": "odd"}, predictor=ReportsGap(params))
+    sim = Simulation(params, layers)
+    sim.reset(PAPER)
+    assert sim.layer_metrics() == {"gap": 1.0}
+    with pytest.raises(ValueError, match="reports the metric 'gap'"):
+        sim.layer_metrics(crossing_v0.INFO_NAMES)
 
 
 class _BareGap:

@@ -196,6 +196,8 @@ STEP_INFO_KEYS = (
     "gap_threshold",
     "ped_desired_speed",
 )
+#: The env's own info names, which no layer may report.
+INFO_NAMES: frozenset[str] = frozenset(STEP_INFO_KEYS) | {"ped_state"}
 #: The keys of ``infos="episode"``: the episode's metrics so far, as floats.
 EPISODE_INFO_KEYS = (
     "collided",
@@ -518,7 +520,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             "ped_desired_speed": w.ped_desired_speed,
         }
         if sim.reporters:
-            reported = sim.layer_metrics()
+            reported = sim.layer_metrics(INFO_NAMES)
             if self.infos == "full":
                 info.update(reported)
             else:  # numbers only; a missing value is NaN, so the keys stay the same

@@ -8,10 +8,11 @@ the layers report about the episode (:class:`~vpi_marl.protocols.EpisodeReporter
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from vpi_marl.kinds import KIND_NAMES
 from vpi_marl.phases import Phase
 from vpi_marl.protocols import EpisodeReporter
 
@@ -50,6 +51,12 @@ CORE_METRICS: tuple[str, ...] = (
     "gap_threshold",
     "ped_desired_speed",
 )
+
+
+#: The names a layer may not report: the core metrics and the layers' labels.
+RESERVED_METRICS: frozenset[str] = frozenset(CORE_METRICS) | {
+    f"{kind}_layer" for kind in KIND_NAMES
+}
 
 
 @dataclass
@@ -102,18 +109,21 @@ def encounter(stats: EpisodeStats) -> tuple[str | None, float | None]:
     return None, None
 
 
-def layer_metrics(reporters: Iterable[tuple[str, EpisodeReporter]]) -> dict[str, Any]:
+def layer_metrics(
+    reporters: Iterable[tuple[str, EpisodeReporter]], reserved: Collection[str] = ()
+) -> dict[str, Any]:
     """What the layers report about the episode: ``(label, layer)`` -> merged entries.
 
     Raises:
-        ValueError: if a layer reports a name of :data:`CORE_METRICS`, or one another
-            layer reports too, naming both.
+        ValueError: if a layer reports a name of :data:`RESERVED_METRICS` or of
+            ``reserved`` (the env's info keys, say), or one another layer reports too,
+            naming both.
     """
     out: dict[str, Any] = {}
     owner: dict[str, str] = {}
     for label, layer in reporters:
         for name, value in layer.episode_metrics().items():
-            if name in CORE_METRICS or name in owner:
+            if name in RESERVED_METRICS or name in reserved or name in owner:
                 other = owner.get(name, "the core")
                 raise ValueError(
                     f"{label} reports the metric {name!r}, which {other} reports too: "

@@ -173,7 +173,9 @@ class EpisodeReporter(Protocol):
     def episode_metrics(self) -> dict[str, Any]:
         """Flat ``{name: value}`` about the episode so far (e.g. ``mpc_infeasible_steps``).
 
-        Names must not clash with the core metrics; values are numbers (or text, which
+        Names must not clash with the core metrics, the layers' labels (``<kind>_layer``)
+        or the env's info keys (:data:`vpi_marl.metrics.RESERVED_METRICS`,
+        :data:`vpi_marl.crossing_v0.INFO_NAMES`); values are numbers (or text, which
         only the richer info level shows). The experiment stores every entry.
         """
         ...

@@ -14,7 +14,7 @@ step, after the env has handed it the step's action, so its output is that actio
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -404,6 +404,9 @@ class Simulation:
         """The episode's metrics as a flat dict (:func:`vpi_marl.metrics.episode_metrics`)."""
         return episode_metrics(self)
 
-    def layer_metrics(self) -> dict[str, Any]:
-        """What the layers report about the episode (``episode_metrics()``)."""
-        return layer_metrics(self.reporters)
+    def layer_metrics(self, reserved: Collection[str] = ()) -> dict[str, Any]:
+        """What the layers report about the episode (``episode_metrics()``).
+
+        ``reserved`` names a layer may not use besides the core's (the env's info keys).
+        """
+        return layer_metrics(self.reporters, reserved)
