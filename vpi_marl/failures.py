@@ -14,6 +14,7 @@ import traceback
 from vpi_marl import registry
 from vpi_marl.simulation import Simulation
 from vpi_marl.specs import LayerSpec
+from vpi_marl.track import ObservedTrack
 
 
 def describe_layer(kind: str, label: str, type_name: str) -> str:
@@ -30,17 +31,23 @@ def layer_failure(error: BaseException) -> str | None:
 
     Read from its traceback: raised while a layer was built (:meth:`LayerSpec.build`),
     or in a method of a layer a :class:`~vpi_marl.simulation.Simulation` was running
-    (the innermost one: a predictor asked by the controller is the one that raised).
-    The text names the layer's kind, label and distribution, the error, and where it
-    was raised: ``"vehicle 'x' (distribution 'x-dist') raised RuntimeError: boom (at
-    x.py:12, in command)"``. None when no layer is in the traceback (the core raised).
+    (the innermost one: a predictor asked by the controller is the one that raised, and
+    so is a predictor whose output the track refuses). The text names the layer's kind,
+    label and distribution, the error, and where it was raised: ``"vehicle 'x'
+    (distribution 'x-dist') raised RuntimeError: boom (at x.py:12, in command)"``; a
+    ValueError while a layer is built (its settings refused) without the place. None
+    when no layer is in the traceback (the core raised).
     """
     layers = None
     found = None
+    located = True
     for frame, _ in traceback.walk_tb(error.__traceback__):
         owner = frame.f_locals.get("self")
+        if isinstance(owner, ObservedTrack):
+            owner = owner.predictor
         if isinstance(owner, LayerSpec) and frame.f_code is LayerSpec.build.__code__:
             found = f"{describe_layer(owner.kind, owner.label, owner.type)} could not be built:"
+            located = not isinstance(error, ValueError)
         elif isinstance(owner, Simulation):
             layers = owner.layers
         elif layers is not None and owner is not None:
@@ -48,8 +55,11 @@ def layer_failure(error: BaseException) -> str | None:
             if kind is not None:
                 name, type_name = layers.names[kind], layers.specs[kind].type
                 found = f"{describe_layer(kind, name, type_name)} raised"
+                located = True
     if found is None:
         return None
+    if not located:
+        return f"{found} {type(error).__name__}: {error}"
     where = traceback.extract_tb(error.__traceback__)[-1]
     return (
         f"{found} {type(error).__name__}: {error} "

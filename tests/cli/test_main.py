@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from tests.broken_plugins import registered
@@ -179,8 +180,17 @@ class RaisingPredictor:
         raise RuntimeError("predictor out of memory")
 
 
+class NaNPredictor(RaisingPredictor):
+    def predict(self, history, horizon, dt):
+        return np.full((horizon, 4), np.nan)
+
+
 def refuse(params):
     raise RuntimeError("no weights file")
+
+
+def refuse_input(params):
+    raise ValueError("weights 'w.npz': no such file")
 
 
 @pytest.fixture
@@ -191,6 +201,8 @@ def raising_layers():
         ("vehicle", "raising_type", lambda params: RaisingController(params, TypeError("u"))),
         ("vehicle", "refusing", refuse),
         ("predictor", "raising", RaisingPredictor),
+        ("predictor", "nan", NaNPredictor),
+        ("vehicle", "refusing_input", refuse_input),
     ):
         yield
 
@@ -221,6 +233,24 @@ def test_a_layer_that_raises_exits_2_naming_it(raising_layers, argv, message, ca
     err = capsys.readouterr().err
     assert err.startswith(f"vpi-marl: error: {message}")
     assert f"{__file__}:" in err  # where it was raised, for the layer's author
+
+
+def test_a_prediction_the_track_refuses_is_the_predictors_failure(raising_layers, capsys):
+    assert main(["episode", "--seed", "0", "--vehicle", "oac", "--predictor", "nan"]) == 2
+    assert capsys.readouterr().err.startswith(
+        "vpi-marl: error: predictor 'nan' (distribution '<runtime>') raised ValueError: "
+        "predictor 'nan' returned a float64 array of shape (30, 4) with non-finite values"
+    )
+
+
+def test_a_factory_refusing_its_input_is_reported_without_a_traceback_place(
+    raising_layers, capsys
+):
+    assert main(["episode", "--vehicle", "refusing_input"]) == 2
+    assert capsys.readouterr().err == (
+        "vpi-marl: error: vehicle 'refusing_input' (distribution '<runtime>') could not be "
+        "built: ValueError: weights 'w.npz': no such file\n"
+    )
 
 
 def test_layer_failure_reads_the_layer_from_the_traceback(raising_layers):

@@ -110,6 +110,13 @@ class ExplodingController:
         raise RuntimeError("boom")
 
 
+class ShortPredictor(ConstantVelocityPredictor):
+    """A predictor whose prediction is one step short of the horizon."""
+
+    def predict(self, history, horizon, dt):
+        return super().predict(history, horizon - 1, dt)
+
+
 def unbuildable(params):
     """A vehicle controller factory that always fails."""
     raise RuntimeError("no weights file")
@@ -118,6 +125,7 @@ def unbuildable(params):
 @hookimpl
 def register_predictors(register):
     register("counting", CountingPredictor)
+    register("short", ShortPredictor)
 
 
 @hookimpl

@@ -331,6 +331,19 @@ def test_a_failing_episode_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch
         assert (retried.ran, retried.failed, retried.failed_in_store) == (1, 0, 0)
 
 
+def test_a_prediction_of_the_wrong_shape_is_stored_as_the_predictors_failure(tmp_path):
+    conditions = (Condition("short", {"vehicle": "oac", "predictor": "short"}),)
+    config = ExperimentConfig(episodes=1, d_fronts=(21.5,), speeds=(8.0,), conditions=conditions)
+    with plugin_layers():
+        summary = run_experiment(config, tmp_path)
+    (row,) = rows_of(tmp_path)
+    assert summary.failed == 1
+    assert row["error"].startswith(
+        "predictor 'short' (distribution '<runtime>') raised ValueError: predictor 'short' "
+        "returned a float64 array of shape (29, 4)"
+    )
+
+
 def test_invalid_runner_arguments_are_rejected(tmp_path):
     with pytest.raises(ValueError, match="backend = 'slurm'"):
         run_experiment(SMALL, tmp_path / "a", backend="slurm")
