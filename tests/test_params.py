@@ -31,6 +31,20 @@ def test_invalid_value_names_parameter_and_value(name, value):
         Params(**{name: value})
 
 
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ((), "speed_grid = (): expected at least one value"),
+        ((2.0, -1.0), "speed_grid = (2.0, -1.0): element -1.0: must be >= 0 [m/s]"),
+        ((2.0, math.inf), "speed_grid = (2.0, inf): element inf: expected a finite number"),
+        (("2",), "speed_grid = ('2',): element '2': expected a finite number"),
+    ],
+)
+def test_a_grid_is_non_empty_and_each_value_finite_and_non_negative(value, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        make_params(speed_grid=value)
+
+
 def test_u_min_not_below_u_max():
     with pytest.raises(ValueError, match=re.escape("u_min = 0.0 must be < u_max = 0.0")):
         make_params(u_min=0.0, u_max=0.0)

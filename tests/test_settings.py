@@ -22,6 +22,13 @@ class Example(Settings):
 
 
 @dataclass(frozen=True)
+class Bounded(Settings):
+    """A settings class whose list elements have a range."""
+
+    grid: tuple[float, ...] = setting((1.0,), "m", "some distances", ge=0.0, lt=5.0)
+
+
+@dataclass(frozen=True)
 class WithRequired(Settings):
     """A settings class with a required field."""
 
@@ -34,7 +41,8 @@ def test_defaults_and_conversions():
     assert (example.gain, example.count, example.flag, example.mode) == (1.5, 3, False, "fast")
     converted = Example(gain=2, grid=[1, 2, 3])
     assert converted.gain == 2.0 and type(converted.gain) is float
-    assert converted.grid == (1, 2, 3)
+    assert converted.grid == (1.0, 2.0, 3.0)
+    assert all(type(value) is float for value in converted.grid)
     assert Example(path="w.npz").path == "w.npz"
 
 
@@ -60,6 +68,23 @@ def test_bad_values_name_the_setting_the_value_and_what_is_allowed(field, value,
     with pytest.raises(ValueError) as info:
         Example(**{field: value})
     assert str(info.value) == message
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ([1.0, "2"], "grid = [1.0, '2']: element '2': expected a finite number [m]"),
+        ([1.0, math.nan], "grid = [1.0, nan]: element nan: expected a finite number [m]"),
+        ([True], "grid = [True]: element True: expected a finite number [m]"),
+        ([-1.0, 2.0], "grid = [-1.0, 2.0]: element -1.0: must be >= 0 [m]"),
+        ((1.0, 5.0), "grid = (1.0, 5.0): element 5.0: must be < 5 [m]"),
+    ],
+)
+def test_each_element_of_a_list_setting_is_checked_against_the_range(value, message):
+    with pytest.raises(ValueError) as info:
+        Bounded(grid=value)
+    assert str(info.value) == message
+    assert Bounded(grid=[0, 4.5]).grid == (0.0, 4.5)
 
 
 def test_from_mapping_prefixes_the_owner_and_lists_the_valid_names():
@@ -90,8 +115,9 @@ def test_describe_gives_rows_for_the_docs_and_the_cli():
     assert rows["path"][2] == "text, or None"
     assert rows["flag"][2] == "True or False"
     assert WithRequired.describe()[0][1] is REQUIRED
-    assert allowed(Example, Example.__dataclass_fields__["grid"]) == (
-        "a non-empty list of numbers >= 0"
+    assert allowed(Example, Example.__dataclass_fields__["grid"]) == "a list of finite numbers"
+    assert allowed(Bounded, Bounded.__dataclass_fields__["grid"]) == (
+        "a list of finite numbers each >= 0, < 5"
     )
 
 
@@ -99,6 +125,11 @@ def test_parse_value_reads_command_line_text_by_the_field_type():
     assert Example.parse_value("gain", "2.5") == 2.5
     assert Example.parse_value("grid", "[1, 2]") == [1, 2]
     assert Example.parse_value("flag", "true") is True
+    assert (
+        Example.parse_value("flag", "True") is True
+        and Example.parse_value("flag", "FALSE") is False
+    )
+    assert Example.parse_value("gain", "True") == "True"  # only a switch reads True
     assert Example.parse_value("mode", "slow") == "slow"
     assert Example.parse_value("path", "3") == "3"  # text settings keep the text
     assert Example.parse_value("gain", "fast") == "fast"  # left for the range check

@@ -1,10 +1,16 @@
 """Layer specs: a registered name or {"type": name, **settings}, checked when made."""
 
+import types
+from dataclasses import dataclass
+
 import pytest
 
+from vpi_marl import hookimpl, plugins
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
+from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
 from vpi_marl.layers.kalman import KalmanSettings
 from vpi_marl.params import make_params
+from vpi_marl.settings import Settings, setting
 from vpi_marl.specs import (
     LayerSpec,
     layer_specs,
@@ -106,6 +112,37 @@ def test_the_command_line_form(text, spec):
 def test_command_line_text_that_does_not_parse(text, message):
     with pytest.raises(ValueError, match=message):
         parse_spec_text("predictor", text)
+
+
+@dataclass(frozen=True)
+class WeightsSettings(Settings):
+    weights: tuple[float, ...] = setting((1.0,), "-", "weights of the past steps")
+    name: str = setting("w", "-", "a label")
+
+
+def test_a_comma_inside_brackets_or_quotes_belongs_to_the_value():
+    @hookimpl
+    def register_predictors(register):
+        register(
+            "weighted",
+            lambda params, settings: ConstantVelocityPredictor(params),
+            settings=WeightsSettings,
+        )
+
+    plugins.register_plugin(
+        types.SimpleNamespace(register_predictors=register_predictors), name="weighted"
+    )
+    try:
+        text = "weighted:weights=[0.5, 0.25],name='a,b',weights2"
+        with pytest.raises(ValueError, match="'weights2' is not KEY=VALUE"):
+            parse_spec_text("predictor", text)
+        spec = parse_spec_text("predictor", "weighted:weights=[0.5, 0.25],name=a")
+        assert spec == {"type": "weighted", "weights": [0.5, 0.25], "name": "a"}
+        assert LayerSpec.of("predictor", spec).settings().weights == (0.5, 0.25)
+        quoted = parse_spec_text("predictor", "weighted:name='a,b'")
+        assert quoted == {"type": "weighted", "name": "'a,b'"}
+    finally:
+        plugins.unregister_plugin("weighted")
 
 
 def test_the_layer_flag_form():

@@ -10,8 +10,6 @@ metadata, and every field can be overridden by name::
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -119,10 +117,13 @@ class Params(Settings):
 
     # -- the paper's experiment grid ---------------------------------------------------
     d_front_grid: tuple[float, ...] = setting(
-        (11.5, 16.5, 21.5, 26.5, 31.5, 36.5), "m", "initial front-bumper distances d_front,0"
+        (11.5, 16.5, 21.5, 26.5, 31.5, 36.5),
+        "m",
+        "initial front-bumper distances d_front,0",
+        ge=0.0,
     )
     speed_grid: tuple[float, ...] = setting(
-        (2.0, 4.0, 6.0, 8.0, 10.0), "m/s", "initial (and desired) vehicle speeds"
+        (2.0, 4.0, 6.0, 8.0, 10.0), "m/s", "initial (and desired) vehicle speeds", ge=0.0
     )
 
     WHAT: ClassVar[str] = "parameter"
@@ -149,9 +150,8 @@ class Params(Settings):
                 f"{self.lane_width!r}: the vehicle must fit in its lane"
             )
         for name in ("d_front_grid", "speed_grid"):
-            grid = getattr(self, name)
-            if not grid or not all(_is_finite_number(g) and g >= 0.0 for g in grid):
-                raise ValueError(f"{name} = {grid!r}: expected a non-empty tuple of numbers >= 0")
+            if not getattr(self, name):
+                raise ValueError(f"{name} = (): expected at least one value")
 
     # -- derived geometry ------------------------------------------------------------
     @property
@@ -173,10 +173,6 @@ class Params(Settings):
     def n_steps(self) -> int:
         """Number of steps in an episode: ``round(time_limit / dt)``."""
         return max(1, round(self.time_limit / self.dt))
-
-
-def _is_finite_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _check_order(low_name: str, low: float, high_name: str, high: float) -> None:
@@ -229,8 +225,9 @@ def make_params(preset: str | Params = "paper", **overrides: Any) -> Params:
 def parse_override(text: str) -> tuple[str, Any]:
     """A ``NAME=VALUE`` override (the ``--set`` flags) as ``(name, value)``.
 
-    The value is read as JSON (``2.5``, ``true``, ``[2, 10]``) and kept as the raw text
-    otherwise (``finish_rule=far_road_edge``). The name is checked against
+    The value is read as :meth:`Settings.parse_value` reads it (``2.5``, ``true`` or
+    ``True``, ``[2, 10]``; text parameters such as ``finish_rule=far_road_edge`` as
+    they are). The name is checked against
     :data:`PARAM_NAMES`; the value is checked later, by :func:`make_params`.
 
     Raises:
@@ -242,11 +239,7 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ValueError(f"override {text!r}: expected NAME=VALUE (e.g. d_safe=2.5)")
     if name not in PARAM_NAMES:
         raise ValueError(f"override {text!r}: {unknown_names('parameter', [name], PARAM_NAMES)}")
-    try:
-        value = json.loads(raw)
-    except json.JSONDecodeError:
-        value = raw
-    return name, value
+    return name, Params.parse_value(name, raw)
 
 
 def describe_params(params: Params) -> list[tuple[str, Any, str, str]]:

@@ -104,15 +104,10 @@ def _field_types(cls: type) -> dict[str, tuple[Any, bool]]:
     return out
 
 
-def _field_type(cls: type, name: str) -> tuple[Any, bool]:
-    """The declared type of field ``name`` of ``cls`` and whether None is allowed."""
-    return _field_types(cls)[name]
-
-
 def allowed(cls: type, f: dataclasses.Field[Any]) -> str:
     """The values field ``f`` of settings class ``cls`` allows, in words."""
     meta = f.metadata
-    kind, optional = _field_type(cls, f.name)
+    kind, optional = _field_types(cls)[f.name]
     none = ", or None" if optional else ""
     if meta.get("choices") is not None:
         return "one of " + ", ".join(repr(c) for c in meta["choices"]) + none
@@ -120,17 +115,19 @@ def allowed(cls: type, f: dataclasses.Field[Any]) -> str:
         return "True or False" + none
     if kind is str:
         return "text" + none
+    bounds = [f"{op} {meta[key]:g}" for key, op in _BOUNDS if meta.get(key) is not None]
     if typing.get_origin(kind) is tuple:
-        return "a non-empty list of numbers >= 0" + none
-    ops = (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
-    bounds = [f"{op} {meta[key]:g}" for key, op in ops if meta.get(key) is not None]
+        return (
+            " ".join(["a list of finite numbers", *(["each", ", ".join(bounds)] if bounds else [])])
+            + none
+        )
     return ", ".join(["an integer" if kind is int else "a finite number", *bounds]) + none
 
 
 def _check(cls: type, f: dataclasses.Field[Any], value: Any) -> Any:
     """``value`` checked against field ``f`` (ValueError otherwise), as it is stored."""
     name, meta = f.name, f.metadata
-    kind, optional = _field_type(cls, name)
+    kind, optional = _field_types(cls)[name]
     if value is REQUIRED:
         raise ValueError(f"{name} is required: {meta['doc']} ({allowed(cls, f)})")
     if value is None and optional:
@@ -150,20 +147,36 @@ def _check(cls: type, f: dataclasses.Field[Any], value: Any) -> Any:
     if typing.get_origin(kind) is tuple:
         if not isinstance(value, list | tuple):
             raise ValueError(f"{name} = {value!r}: expected a list or tuple of numbers")
-        return tuple(value)
+        try:
+            return tuple(_number(meta, float, element) for element in value)
+        except ValueError as error:
+            raise ValueError(f"{name} = {value!r}: element {error}") from None
     if kind is int and (not isinstance(value, numbers.Integral) or isinstance(value, bool)):
         raise ValueError(f"{name} = {value!r}: expected an integer")
+    try:
+        return _number(meta, kind, value)
+    except ValueError as error:
+        raise ValueError(f"{name} = {error}") from None
+
+
+def _number(meta: Mapping[str, Any], kind: type, value: Any) -> Any:
+    """``value`` as a ``kind`` (int or float) within the bounds in ``meta``.
+
+    Raises:
+        ValueError: ``"<value>: <what is wrong> [<unit>]"``, for the caller to prefix.
+    """
     unit = meta["unit"]
     if not _is_real(value) or not math.isfinite(value):
-        raise ValueError(f"{name} = {value!r}: expected a finite number [{unit}]")
+        raise ValueError(f"{value!r}: expected a finite number [{unit}]")
     number = int(value) if kind is int else float(value)
-    for key, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+    for key, op in _BOUNDS:
         bound = meta.get(key)
         if bound is not None and not _COMPARE[op](number, bound):
-            raise ValueError(f"{name} = {value!r}: must be {op} {bound:g} [{unit}]")
+            raise ValueError(f"{value!r}: must be {op} {bound:g} [{unit}]")
     return number
 
 
+_BOUNDS = (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
 _COMPARE: dict[str, Callable[[float, float], bool]] = {
     ">": operator.gt,
     ">=": operator.ge,
@@ -235,12 +248,17 @@ class Settings:
     def parse_value(cls, name: str, text: str) -> Any:
         """A value of setting ``name`` given as command-line text.
 
-        Text settings take the text as it is; the others read it as JSON (``2.5``,
-        ``true``, ``[2, 10]``), keeping the text where it is not JSON, for the range
-        check to report.
+        Text settings take the text as it is; a switch takes ``true`` or ``false`` in
+        any case (``True``, as Python writes it); the others read it as JSON (``2.5``,
+        ``[2, 10]``), keeping the text where it is not JSON, for the range check to
+        report.
         """
-        if name in cls.names() and _field_type(cls, name)[0] is str:
+        fields: type = cls
+        kind = _field_types(fields)[name][0] if name in cls.names() else None
+        if kind is str:
             return text
+        if kind is bool and text.strip().lower() in ("true", "false"):
+            return text.strip().lower() == "true"
         try:
             return json.loads(text)
         except json.JSONDecodeError:

@@ -130,7 +130,8 @@ def parse_spec_text(kind: str, text: str) -> str | dict[str, Any]:
     """A spec written ``NAME[:KEY=VALUE,...]`` as a name or a mapping.
 
     Values are read by the layer's settings class (:meth:`Settings.parse_value`: text
-    settings as they are, the others as JSON). The spec is not checked here; pass the
+    settings as they are, the others as JSON); a comma inside brackets or quotes belongs
+    to its value (``grid=[1, 2],gain=3``). The spec is not checked here; pass the
     result to :meth:`LayerSpec.of`.
 
     Raises:
@@ -146,7 +147,7 @@ def parse_spec_text(kind: str, text: str) -> str | dict[str, Any]:
         return name
     entry = registry.resolve(kind, name)
     settings: dict[str, Any] = {}
-    for pair in rest.split(","):
+    for pair in _split_pairs(rest):
         key, eq, raw = pair.partition("=")
         key = key.strip()
         if not eq or not key:
@@ -156,6 +157,25 @@ def parse_spec_text(kind: str, text: str) -> str | dict[str, Any]:
         value = raw.strip()
         settings[key] = entry.settings.parse_value(key, value) if entry.settings else value
     return {"type": name, **settings}
+
+
+def _split_pairs(text: str) -> list[str]:
+    """``text`` split at the commas outside brackets and quotes (``grid=[1, 2],k=3``)."""
+    pairs, start, depth, quote = [], 0, 0, ""
+    for i, char in enumerate(text):
+        if quote:
+            quote = "" if char == quote else quote
+        elif char in "\"'":
+            quote = char
+        elif char in "[{(":
+            depth += 1
+        elif char in "]})":
+            depth -= 1
+        elif char == "," and depth == 0:
+            pairs.append(text[start:i])
+            start = i + 1
+    pairs.append(text[start:])
+    return pairs
 
 
 def parse_layer_text(text: str) -> tuple[str, str | dict[str, Any]]:

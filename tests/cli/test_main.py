@@ -54,6 +54,8 @@ def test_parse_override_reads_json_else_text():
     assert parse_override("d_safe=2.5") == ("d_safe", 2.5)
     assert parse_override(" speed_grid =[2, 10]") == ("speed_grid", [2, 10])
     assert parse_override("finish_rule=far_road_edge") == ("finish_rule", "far_road_edge")
+    assert parse_override("sigma_des_squared=True") == ("sigma_des_squared", True)
+    assert parse_override("sigma_des_squared=false") == ("sigma_des_squared", False)
     with pytest.raises(
         ValueError, match=r"'nope=1': unknown parameter\(s\) \['nope'\]; valid parameters"
     ):
@@ -243,9 +245,7 @@ def test_a_prediction_the_track_refuses_is_the_predictors_failure(raising_layers
     )
 
 
-def test_a_factory_refusing_its_input_is_reported_without_a_traceback_place(
-    raising_layers, capsys
-):
+def test_a_factory_refusing_its_input_is_reported_without_a_traceback_place(raising_layers, capsys):
     assert main(["episode", "--vehicle", "refusing_input"]) == 2
     assert capsys.readouterr().err == (
         "vpi-marl: error: vehicle 'refusing_input' (distribution '<runtime>') could not be "
