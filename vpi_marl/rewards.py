@@ -39,7 +39,9 @@ class CrossingRewards:
     Pedestrian efficiency: ``+progress`` times the distance gained toward the
     destination over ``v0 dt``; smoothness: ``-ped_accel * (|dv| / (a_p,max dt))^2``.
 
-    Vehicle efficiency: ``-speed * (1 - v / v_0,veh)^2``; smoothness:
+    Vehicle efficiency: ``-speed * ((v_0,veh - v) / max(v_0,veh, 1 m/s))^2``, so
+    ``(1 - v / v_0,veh)^2`` at the paper's speeds and zero at the desired speed below
+    1 m/s too (a vehicle told to stand still is not paid to move); smoothness:
     ``-accel * (u / u_max)^2 - jerk * (du / (du_max dt))^2``.
 
     The collision penalty is an order of magnitude above the largest efficiency cost of
@@ -82,7 +84,9 @@ class CrossingRewards:
         )
         self._lane = (-p.ped_radius, p.lane_width + p.ped_radius)
         self._radius, self._d_safe, self._destination_y = p.ped_radius, p.d_safe, p.destination_y
-        self._speed_scale = max(world.veh_desired_speed, 1.0)
+        v0 = world.veh_desired_speed
+        # speed error = offset - v / scale: (1, v0) from 1 m/s up, (v0, 1) below
+        self._speed_offset, self._speed_scale = (1.0, v0) if v0 >= 1.0 else (v0, 1.0)
         self._distance_to_go = math.hypot(
             world.ped_x - CROSSING_X, world.ped_y - self._destination_y
         )
@@ -109,7 +113,7 @@ class CrossingRewards:
             - self.ped_accel * (dvx * dvx + dvy * dvy) * dv_scale * dv_scale
         )
 
-        speed_error = 1.0 - world.veh_v / self._speed_scale
+        speed_error = self._speed_offset - world.veh_v / self._speed_scale
         u = veh_u * u_scale
         du = (veh_u - self._u) * du_scale
         r_veh = (
