@@ -43,7 +43,7 @@ def layer_failure(error: BaseException) -> str | None:
     located = True
     for frame, _ in traceback.walk_tb(error.__traceback__):
         owner = frame.f_locals.get("self")
-        if isinstance(owner, ObservedTrack):
+        if isinstance(owner, ObservedTrack) and frame.f_code is ObservedTrack.predicted.__code__:
             owner = owner.predictor
         if isinstance(owner, LayerSpec) and frame.f_code is LayerSpec.build.__code__:
             found = f"{describe_layer(owner.kind, owner.label, owner.type)} could not be built:"

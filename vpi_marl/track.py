@@ -92,6 +92,11 @@ def check_prediction(name: str, out: Any, shape: tuple[int, int]) -> None:
 
 def _describe(value: Any) -> str:
     if isinstance(value, np.ndarray):
-        finite = "finite values" if np.isfinite(value).all() else "non-finite values"
-        return f"a {value.dtype} array of shape {value.shape} with {finite}"
+        if not np.isfinite(value).all():
+            values = "non-finite values"
+        elif value.dtype.kind == "f" and value.size and np.abs(value).max() > 1e300:
+            values = "values beyond 1e300"
+        else:
+            values = "finite values"
+        return f"a {value.dtype} array of shape {value.shape} with {values}"
     return f"{type(value).__name__} {value!r}"
