@@ -13,8 +13,9 @@ Observation space   ``Box((10,), float32)``, crossing_v0's pedestrian observatio
 Reward              crossing_v0's pedestrian reward (``rewards=`` replaces it)
 ==================  ===================================================================
 
-Action: the desired velocity ``[vx, vy]`` [m/s]; the pedestrian's motion layer follows it
-with the force k_des (v_cmd - v) under the speed and acceleration limits. Finite
+Action: the desired velocity ``[vx, vy]`` [m/s]; the pedestrian's interaction layer
+(``pedestrian="learned"``, the default) turns it into the force k_des (v_cmd - v), which
+the motion layer applies under the speed and acceleration limits. Finite
 out-of-range actions are clipped to the space; NaN, infinite, non-numeric or wrongly
 shaped ones raise ``ValueError``.
 
