@@ -4,7 +4,7 @@ import argparse
 
 import pytest
 
-from vpi_marl import hookspecs, kinds, plugins, protocols, registry, testing
+from vpi_marl import hookspecs, plugins, protocols, registry, testing
 from vpi_marl.cli.common import add_layer_flags
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND, KIND_NAMES, KINDS, ROLES, STAGES
 
@@ -12,10 +12,8 @@ from vpi_marl.kinds import DEFAULT_LAYERS, KIND, KIND_NAMES, KINDS, ROLES, STAGE
 def test_every_role_has_one_layer_per_stage():
     assert {(k.role, k.stage) for k in KINDS} == {(r, s) for r in ROLES for s in STAGES}
     assert len(KINDS) == len(ROLES) * len(STAGES)
-    for role in ROLES:
-        assert [k.stage for k in kinds.kinds_of(role)] == list(STAGES)
-        for stage in STAGES:
-            assert kinds.kind_of(role, stage).role == role
+    for role in ROLES:  # each role's stack in the table, perception first
+        assert [k.stage for k in KINDS if k.role == role] == list(STAGES)
 
 
 def test_the_table_names_real_protocols_defaults_and_checks():

@@ -779,4 +779,4 @@ def test_takes_actions_agrees_with_the_env_agents() -> None:
                 if registry.takes_actions(role, name)
             ]
             layers = build_layers(make_params(), pedestrian=pedestrian, vehicle=vehicle)
-            assert layers.learned_roles() == learned
+            assert list(layers.learned()) == learned

@@ -41,7 +41,7 @@ def test_learned_layers_are_grouped_by_role_in_kind_order():
     assert list(learned) == ["pedestrian", "vehicle"]
     assert list(learned["pedestrian"]) == ["gap_estimator"]
     assert list(learned["vehicle"]) == ["predictor", "vehicle"]
-    assert layers.learned_roles() == ["pedestrian", "vehicle"]
+    assert list(layers.learned()) == ["pedestrian", "vehicle"]
     assert build_layers(make_params()).learned() == {}
 
 

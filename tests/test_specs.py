@@ -153,5 +153,9 @@ def test_the_layer_flag_form():
     assert parse_layer_text("vehicle=mpc") == ("vehicle", "mpc")
     with pytest.raises(ValueError, match=r"expected KIND=NAME\[:KEY=VALUE,...\].*kinds: gap_"):
         parse_layer_text("kalman")
-    with pytest.raises(ValueError, match=r"unknown kind 'predictr'; kinds: gap_estimator"):
+    with pytest.raises(
+        ValueError,
+        match=r"unknown kind\(s\) \['predictr'\] \('predictr': did you mean 'predictor'\?\); "
+        "valid kinds: gap_estimator",
+    ):
         parse_layer_text("predictr=kalman")

@@ -107,14 +107,3 @@ KIND: dict[str, LayerKind] = {kind.name: kind for kind in KINDS}
 KIND_NAMES: tuple[str, ...] = tuple(KIND)
 #: The default layer of every kind.
 DEFAULT_LAYERS: dict[str, str] = {kind.name: kind.default for kind in KINDS}
-
-
-def kinds_of(role: str) -> tuple[LayerKind, ...]:
-    """The kinds of ``role``'s stack, perception first."""
-    return tuple(kind for kind in KINDS if kind.role == role)
-
-
-def kind_of(role: str, stage: str) -> LayerKind:
-    """The kind of ``role`` at ``stage``."""
-    (kind,) = (k for k in KINDS if k.role == role and k.stage == stage)
-    return kind

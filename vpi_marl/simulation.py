@@ -74,13 +74,9 @@ class Layers:
 
     def refuse_learned(self, prefix: str, why: str) -> None:
         """Raise ValueError if a layer takes RL actions: ``{prefix}{kind} = ... ; {why}``."""
-        for kinds in self.learned().values():
-            kind = next(iter(kinds))
+        kind = next((kind for kinds in self.learned().values() for kind in kinds), None)
+        if kind is not None:
             raise ValueError(f"{prefix}{kind} = {self.names[kind]!r} takes RL actions; {why}")
-
-    def learned_roles(self) -> list[str]:
-        """The roles ("pedestrian", "vehicle") with a layer that takes RL actions."""
-        return list(self.learned())
 
     def stochastic(self) -> list[tuple[str, Stochastic]]:
         """``(kind, layer)`` of every layer that draws random numbers, in kind order."""

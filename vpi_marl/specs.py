@@ -18,7 +18,7 @@ from typing import Any
 from vpi_marl import registry
 from vpi_marl.kinds import KIND, KIND_NAMES
 from vpi_marl.params import Params
-from vpi_marl.settings import Settings
+from vpi_marl.settings import Settings, unknown_names
 
 #: A spec as users write it: a registered name or ``{"type": name, **settings}``.
 SpecLike = Any
@@ -96,15 +96,24 @@ class LayerSpec:
     @property
     def label(self) -> str:
         """The spec in one word: ``kalman``, or ``kalman(sigma_a=0.5)`` with settings."""
-        if not self.given:
-            return self.type
-        return f"{self.type}({', '.join(f'{k}={v!r}' for k, v in self.given)})"
+        return spec_label(self.as_config())
 
     def as_config(self) -> str | dict[str, Any]:
         """The spec as users write it (JSON-ready): the name, or the mapping form."""
         if not self.given:
             return self.type
         return {"type": self.type, **dict(self.given)}
+
+
+def spec_label(spec: str | Mapping[str, Any]) -> str:
+    """A spec as given or stored, in one word: ``kalman``, or ``kalman(sigma_a=0.5)``.
+
+    Settings in name order. The name need not be registered (a store's old spec).
+    """
+    if isinstance(spec, Mapping):
+        settings = ", ".join(f"{k}={v!r}" for k, v in sorted(spec.items()) if k != "type")
+        return f"{spec.get('type')}({settings})" if settings else str(spec.get("type"))
+    return str(spec)
 
 
 def layer_specs(**specs: SpecLike) -> dict[str, LayerSpec]:
@@ -178,19 +187,31 @@ def _split_pairs(text: str) -> list[str]:
     return pairs
 
 
+def split_kind(text: str, where: str, form: str) -> tuple[str, str]:
+    """``KIND=SPEC`` as ``(kind, spec text)``, the kind checked.
+
+    Raises:
+        ValueError: ``"{form}; '...' is not KIND=SPEC"``, or ``"{where}: unknown kind
+            '...'"`` with a close match and the kinds.
+    """
+    kind, sep, spec = text.partition("=")
+    kind = kind.strip()
+    if not sep or not kind:
+        raise ValueError(
+            f"{form}; {text.strip()!r} is not KIND=SPEC; kinds: {', '.join(KIND_NAMES)}"
+        )
+    if kind not in KIND:
+        raise ValueError(f"{where}: {unknown_names('kind', [kind], KIND_NAMES)}")
+    return kind, spec.strip()
+
+
 def parse_layer_text(text: str) -> tuple[str, str | dict[str, Any]]:
     """``KIND=NAME[:KEY=VALUE,...]`` (the ``--layer`` flag) as ``(kind, spec)``.
 
     Raises:
         ValueError: for an unknown kind or text that does not parse.
     """
-    kind, sep, spec = text.partition("=")
-    kind = kind.strip()
-    if not sep or not kind:
-        raise ValueError(
-            f"--layer {text!r}: expected KIND=NAME[:KEY=VALUE,...] (e.g. "
-            f"predictor=kalman:sigma_a=0.5); kinds: {', '.join(KIND_NAMES)}"
-        )
-    if kind not in KIND:
-        raise ValueError(f"--layer {text!r}: unknown kind {kind!r}; kinds: {', '.join(KIND_NAMES)}")
+    where = f"--layer {text!r}"
+    form = f"{where}: expected KIND=NAME[:KEY=VALUE,...] (e.g. predictor=kalman:sigma_a=0.5)"
+    kind, spec = split_kind(text, where, form)
     return kind, parse_spec_text(kind, spec)

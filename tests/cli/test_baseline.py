@@ -153,7 +153,7 @@ def vkc_store(tmp_path_factory):
     ("argv", "message"),
     [
         (["--condition", "mpc"], "--condition 'mpc': expected NAME=KIND=SPEC[;KIND=SPEC...]"),
-        (["--condition", "x=car=mpc"], "unknown kind 'car'"),
+        (["--condition", "x=car=mpc"], "unknown kind(s) ['car']"),
         (["--condition", "x=vehicle=warp"], "condition 'x': vehicle = 'warp' is not registered"),
         ([*VKC, "--predictor", "kalman:sigma=1"], "unknown setting(s) ['sigma']"),
         ([*VKC, "--predictor", "kalman:sigma_a=-1"], "sigma_a"),

@@ -96,7 +96,11 @@ BAD_LAYERS = [
     # an unknown kind, with the kinds
     (
         ["--layer", "vehicles=oac"],
-        ["--layer 'vehicles=oac': unknown kind 'vehicles'", "gap_estimator, pedestrian"],
+        [
+            "--layer 'vehicles=oac': unknown kind(s) ['vehicles'] "
+            "('vehicles': did you mean 'vehicle'?)",
+            "gap_estimator, pedestrian",
+        ],
     ),
     # an unknown layer, with the registered ones
     (

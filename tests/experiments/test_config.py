@@ -110,7 +110,7 @@ def test_condition_text_parses(text, name, layers):
         ("x=", "at least one KIND=SPEC"),
         ("x=vehicle", "'vehicle' is not KIND=SPEC"),
         ("x=vehicle=mpc;", "'' is not KIND=SPEC"),
-        ("x=car=mpc", "unknown kind 'car'; kinds: gap_estimator, pedestrian"),
+        ("x=car=mpc", "unknown kind(s) ['car']; valid kinds: gap_estimator, pedestrian"),
         ("x=vehicle=mpc;vehicle=oac", "the vehicle layer is given twice"),
         ("x=predictor=kalman:sigma_a", "'sigma_a' is not KEY=VALUE"),
         ("x=predictor=:sigma_a=1", "expected NAME[:KEY=VALUE,...]"),
@@ -122,7 +122,7 @@ def test_condition_text_that_does_not_parse_says_the_form(text, message):
         parse_condition_text(text)
     assert str(error.value).startswith(f"--condition {text!r}: ")
     assert message in str(error.value)
-    if "KIND=SPEC" in message or "kind" in message:
+    if "KIND=SPEC" in message:
         assert "NAME=KIND=SPEC[;KIND=SPEC...]" in str(error.value)
 
 

@@ -27,11 +27,11 @@ from pathlib import Path
 from typing import Any
 
 from vpi_marl import __version__
-from vpi_marl.kinds import DEFAULT_LAYERS, KIND, KIND_NAMES
+from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import Params, make_params
 from vpi_marl.settings import unknown_names
 from vpi_marl.simulation import Layers
-from vpi_marl.specs import LayerSpec, SpecLike, parse_spec_text
+from vpi_marl.specs import LayerSpec, SpecLike, parse_spec_text, split_kind
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -101,10 +101,7 @@ class Condition:
 
     def config(self) -> dict[str, Any]:
         """The layers as given, JSON-ready (:meth:`vpi_marl.specs.LayerSpec.as_config`)."""
-        return {
-            kind: spec.as_config() if isinstance(spec, LayerSpec) else spec
-            for kind, spec in self.layers.items()
-        }
+        return _spec_configs(self.layers)
 
 
 def controller_conditions(controllers: Iterable[str]) -> tuple[Condition, ...]:
@@ -135,16 +132,11 @@ def parse_condition_text(text: str) -> Condition:
         raise ValueError(f"{form}; give the name and at least one KIND=SPEC")
     layers: dict[str, SpecLike] = {}
     for part in rest.split(";"):
-        kind, eq, spec = part.partition("=")
-        kind = kind.strip()
-        if not eq or not kind:
-            raise ValueError(f"{form}; {part.strip()!r} is not KIND=SPEC")
-        if kind not in KIND:
-            raise ValueError(f"{form}; unknown kind {kind!r}; kinds: {', '.join(KIND_NAMES)}")
+        kind, spec = split_kind(part, f"--condition {text!r}", form)
         if kind in layers:
             raise ValueError(f"{form}; the {kind} layer is given twice")
         try:
-            layers[kind] = parse_spec_text(kind, spec.strip())
+            layers[kind] = parse_spec_text(kind, spec)
         except ValueError as error:
             raise ValueError(f"--condition {text!r}: {error}") from None
     return Condition(name, layers)
@@ -294,6 +286,7 @@ class ExperimentConfig:
 
 
 def _spec_configs(specs: Mapping[str, SpecLike]) -> dict[str, Any]:
+    """``specs`` by kind, JSON-ready: each :class:`LayerSpec` as users write it."""
     return {
         kind: spec.as_config() if isinstance(spec, LayerSpec) else spec
         for kind, spec in specs.items()
@@ -424,14 +417,6 @@ def stored_conditions(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
                 layers[role] = {"type": "policy", "checkpoint": spec[f"{role}_policy"]}
         out[str(name)] = layers
     return out
-
-
-def spec_label(spec: Any) -> str:
-    """A stored spec in one word: ``kalman``, or ``kalman(sigma_a=0.5)`` with settings."""
-    if isinstance(spec, Mapping):
-        settings = ", ".join(f"{k}={v!r}" for k, v in sorted(spec.items()) if k != "type")
-        return f"{spec.get('type')}({settings})" if settings else str(spec.get("type"))
-    return str(spec)
 
 
 def spec_type(spec: Any) -> str:

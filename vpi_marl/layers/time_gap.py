@@ -41,11 +41,18 @@ class TimeGapEstimator:
         """The vehicle's contour, speed, last command and t_gap [s], now."""
         s, v = world.veh_s, world.veh_v
         front = s + self.front_overhang
-        gap = math.inf if v < STOPPED_SPEED else (CROSSING_X - front) / v  # time_gap(), inlined
         # The tuple built directly: VehicleEstimate(...) costs twice as much, every step.
         return _new_estimate(
             VehicleEstimate,
-            (front, s - self.rear_overhang, self.y_min, self.y_max, v, world.veh_u, gap),
+            (
+                front,
+                s - self.rear_overhang,
+                self.y_min,
+                self.y_max,
+                v,
+                world.veh_u,
+                time_gap(front, v),
+            ),
         )
 
 

@@ -6,9 +6,10 @@ import json
 from collections.abc import Mapping
 from typing import Any
 
-from vpi_marl.experiments.config import condition_label, spec_label
+from vpi_marl.experiments.config import condition_label
 from vpi_marl.experiments.report.common import table
 from vpi_marl.kinds import KIND_NAMES
+from vpi_marl.specs import spec_label
 
 
 def section(config: Mapping[str, Any], conditions: Mapping[str, Mapping[str, Any]]) -> list[str]:

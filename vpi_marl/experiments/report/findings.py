@@ -28,7 +28,6 @@ from vpi_marl.experiments.config import (
     PAPER_CONTROLLERS,
     condition_label,
     config_json,
-    spec_label,
     spec_type,
 )
 from vpi_marl.experiments.figures import quantitative_figure_name
@@ -41,6 +40,7 @@ from vpi_marl.experiments.report.common import (
     rate,
     valid_rows,
 )
+from vpi_marl.specs import spec_label
 
 #: The d_front,0 of the paper's quantitative figure and findings [m].
 PAPER_D_FRONT = 21.5
