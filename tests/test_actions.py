@@ -37,3 +37,35 @@ def test_several_layers_take_a_dict_checked_whole_before_any_is_applied():
 def test_an_agent_needs_a_layer_that_takes_actions():
     with pytest.raises(ValueError, match="agent 'vehicle' has no layer that takes actions"):
         AgentActions("vehicle", {})
+
+
+class _WithSpace(LearnedVehicle):
+    def __init__(self, params, space):
+        super().__init__(params)
+        self.action_space = space
+
+
+@pytest.mark.parametrize(
+    ("space", "message"),
+    [
+        (gymnasium.spaces.Discrete(3), r"vehicle 'mine': action_space = Discrete\(3\): expected"),
+        (
+            gymnasium.spaces.Box(-np.inf, np.inf, (1,)),
+            r"vehicle 'mine': action_space = Box\(-inf, inf, \(1,\), float32\) has infinite",
+        ),
+    ],
+)
+def test_a_layers_action_space_must_be_a_box_with_finite_bounds(space, message):
+    layer = _WithSpace(make_params(), space)
+    with pytest.raises(ValueError, match=message):
+        AgentActions("vehicle", {"vehicle": layer}, {"vehicle": "mine"})
+
+
+def test_a_wrong_action_for_a_large_box_describes_the_space_in_a_few_words():
+    predictor = LearnedPredictor(make_params())
+    actions = AgentActions("vehicle", {"predictor": predictor})
+    with pytest.raises(ValueError) as info:
+        actions.apply(np.zeros(3))
+    message = str(info.value)
+    assert message.startswith("action for 'vehicle' has shape (3,); expected Box of shape (30, 4)")
+    assert len(message) < 150

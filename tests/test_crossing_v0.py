@@ -236,6 +236,9 @@ def test_layer_specs_with_settings_reach_the_layers():
         ({"lane_width": -1}, r"lane_width = -1"),
         ({"render_mode": "video"}, r"render_mode = 'video'"),
         ({"infos": "some"}, r"infos = 'some'"),
+        ({"strict_options": "yes"}, r"strict_options = 'yes': expected True or False"),
+        ({"rewards": lambda sim: (0.0, 0.0)}, r"rewards = .*: expected a reward function"),
+        ({"rewards": 1.0}, r"rewards = 1.0: expected a reward function"),
     ],
 )
 def test_bad_arguments_name_what_is_wrong_and_what_is_allowed(kwargs, message):
@@ -324,10 +327,15 @@ def test_out_of_range_actions_are_clipped_to_the_space():
 def test_missing_or_unknown_agents_in_actions_are_errors():
     env = crossing_v0.parallel_env()
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="no action for agent 'vehicle'"):
+    pedestrian = env.unwrapped.layers.pedestrian
+    before = (pedestrian.vx_cmd, pedestrian.vy_cmd)
+    with pytest.raises(ValueError, match=r"no action for agent\(s\) \['vehicle'\]"):
         env.step({"pedestrian": [0.0, 1.0]})
     with pytest.raises(ValueError, match="unknown agent"):
         env.step({"pedestrian": [0.0, 1.0], "vehicle": [0.0], "cyclist": [0.0]})
+    with pytest.raises(ValueError, match=r"action for 'vehicle' = .* is not finite"):
+        env.step({"pedestrian": [0.0, 1.0], "vehicle": [np.nan]})
+    assert (pedestrian.vx_cmd, pedestrian.vy_cmd) == before != (0.0, 1.0)  # nothing applied
 
 
 def test_step_before_reset_and_after_the_end_are_errors():

@@ -5,7 +5,8 @@ A role is an agent when any of its layers takes actions
 space is that layer's ``Box``; with several it is a ``Dict`` keyed by kind, each entry
 that layer's ``Box``. Finite out-of-range values are clipped to the space; NaN,
 infinite, non-numeric or wrongly shaped actions, and a ``Dict`` action missing a kind or
-naming an unknown one, raise ``ValueError`` naming the agent and what is allowed.
+naming an unknown one, raise ``ValueError`` naming the agent and what is allowed. A
+layer's ``action_space`` must be a ``Box`` with finite bounds.
 """
 
 from __future__ import annotations
@@ -35,6 +36,16 @@ class Limits(NamedTuple):
         return cls(box.shape, None, None)
 
 
+def describe_space(space: gymnasium.spaces.Space[Any]) -> str:
+    """A space in a few words for messages: a large ``Box`` by shape and range only."""
+    if isinstance(space, gymnasium.spaces.Dict):
+        return "Dict(" + ", ".join(f"{k}: {describe_space(v)}" for k, v in space.items()) + ")"
+    if isinstance(space, gymnasium.spaces.Box) and space.low.size > 4:
+        low, high = float(space.low.min()), float(space.high.max())
+        return f"Box of shape {space.shape} within [{low:g}, {high:g}]"
+    return str(space)
+
+
 def checked(agent: str, space: gymnasium.spaces.Box, limits: Limits, action: Any) -> Any:
     """``action`` as floats within ``space`` (nested lists for a multi-dimensional one)."""
     shape, low, high = limits
@@ -45,20 +56,27 @@ def checked(agent: str, space: gymnasium.spaces.Box, limits: Limits, action: Any
             array = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as error:
             raise ValueError(
-                f"action for {agent!r} = {action!r} is not numeric; expected {space}"
+                f"action for {agent!r} = {action!r} is not numeric; "
+                f"expected {describe_space(space)}"
             ) from error
         scalar_for_one = array.shape == () and shape == (1,)
         if array.shape != shape and not scalar_for_one:
-            raise ValueError(f"action for {agent!r} has shape {array.shape}; expected {space}")
+            raise ValueError(
+                f"action for {agent!r} has shape {array.shape}; expected {describe_space(space)}"
+            )
         array = array.reshape(shape)
     if low is None or high is None:  # a multi-dimensional Box: whole-array checks
         if not np.isfinite(array).all():
-            raise ValueError(f"action for {agent!r} is not finite; expected {space}")
+            raise ValueError(
+                f"action for {agent!r} is not finite; expected {describe_space(space)}"
+            )
         return np.clip(array, space.low, space.high).tolist()
     clipped = []
     for value, lo, hi in zip(array.tolist(), low, high):  # noqa: B905 (same length: checked)
         if not math.isfinite(value):
-            raise ValueError(f"action for {agent!r} = {action!r} is not finite; expected {space}")
+            raise ValueError(
+                f"action for {agent!r} = {action!r} is not finite; expected {describe_space(space)}"
+            )
         clipped.append(lo if value < lo else (hi if value > hi else value))
     return clipped
 
@@ -66,13 +84,26 @@ def checked(agent: str, space: gymnasium.spaces.Box, limits: Limits, action: Any
 class AgentActions:
     """One agent's action space and its dispatch to the layers that take actions."""
 
-    def __init__(self, agent: str, layers: Mapping[str, ActionDriven]) -> None:
+    def __init__(
+        self,
+        agent: str,
+        layers: Mapping[str, ActionDriven],
+        names: Mapping[str, str] | None = None,
+    ) -> None:
+        """``layers`` by kind; ``names`` (by kind) are what messages call them.
+
+        Raises:
+            ValueError: without layers, or for a layer whose ``action_space`` is not a
+                ``Box`` with finite bounds, naming it.
+        """
         if not layers:
             raise ValueError(f"agent {agent!r} has no layer that takes actions")
         self.agent = agent
         self.layers = dict(layers)
-        boxes: dict[str, gymnasium.spaces.Box] = {
-            kind: layer.action_space for kind, layer in self.layers.items()
+        names = names or {}
+        boxes = {
+            kind: _checked_space(kind, names.get(kind, kind), layer.action_space)
+            for kind, layer in self.layers.items()
         }
         self._limits = {kind: Limits.of(box) for kind, box in boxes.items()}
         #: The agent's action space: one ``Box``, or a ``Dict`` of them keyed by kind.
@@ -94,14 +125,22 @@ class AgentActions:
         Raises:
             ValueError: for an action outside the rules of the module docstring.
         """
+        for set_action, values in self.check(action):
+            set_action(values)
+
+    def check(self, action: Any) -> list[tuple[Callable[[Any], None], Any]]:
+        """``(set_action, values)`` for each layer: ``action`` checked, nothing applied.
+
+        Raises:
+            ValueError: for an action outside the rules of the module docstring.
+        """
         if self.single is not None:
             set_action, box, limits = self.single
-            set_action(checked(self.agent, box, limits, action))
-            return
+            return [(set_action, checked(self.agent, box, limits, action))]
         if not isinstance(action, Mapping):
             raise ValueError(
                 f"action for {self.agent!r} = {action!r}: expected a dict keyed by kind "
-                f"{sorted(self.layers)} ({self.space})"
+                f"{sorted(self.layers)} ({describe_space(self.space)})"
             )
         missing = sorted(set(self.layers) - set(action))
         unknown = sorted(set(action) - set(self.layers))
@@ -109,11 +148,26 @@ class AgentActions:
             problem = f"missing kind(s) {missing}" if missing else f"unknown kind(s) {unknown}"
             raise ValueError(
                 f"action for {self.agent!r}: {problem}; expected the kinds "
-                f"{sorted(self.layers)} ({self.space})"
+                f"{sorted(self.layers)} ({describe_space(self.space)})"
             )
-        parts = {
-            kind: checked(f"{self.agent}.{kind}", self._boxes[kind], self._limits[kind], part)
+        return [
+            (
+                self.layers[kind].set_action,
+                checked(f"{self.agent}.{kind}", self._boxes[kind], self._limits[kind], part),
+            )
             for kind, part in action.items()
-        }
-        for kind, values in parts.items():  # all checked before any is applied
-            self.layers[kind].set_action(values)
+        ]
+
+
+def _checked_space(kind: str, name: str, space: Any) -> gymnasium.spaces.Box:
+    """A layer's ``action_space``, which must be a ``Box`` with finite bounds."""
+    if not isinstance(space, gymnasium.spaces.Box):
+        raise ValueError(
+            f"{kind} {name!r}: action_space = {space!r}: expected a gymnasium.spaces.Box"
+        )
+    if not (np.isfinite(space.low).all() and np.isfinite(space.high).all()):
+        raise ValueError(
+            f"{kind} {name!r}: action_space = {describe_space(space)} has infinite bounds; "
+            "expected finite ones (out-of-range actions are clipped to them)"
+        )
+    return space

@@ -273,6 +273,15 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         **kwargs: Any,
     ) -> None:
         check_render_mode(render_mode)
+        if not isinstance(strict_options, bool):
+            raise ValueError(f"strict_options = {strict_options!r}: expected True or False")
+        if rewards is not None and not (
+            callable(rewards) and callable(getattr(rewards, "reset", None))
+        ):
+            raise ValueError(
+                f"rewards = {rewards!r}: expected a reward function, callable with the "
+                "simulation and with a reset(sim) method (see vpi_marl.rewards.CrossingRewards)"
+            )
         if infos not in INFO_LEVELS:
             raise ValueError(f"infos = {infos!r}: expected one of {list(INFO_LEVELS)}")
         self.infos = infos
@@ -289,7 +298,9 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
                 "such as pedestrian='learned' (for a plain simulation use "
                 "vpi_marl.run_episode)"
             )
-        self._actions = {role: AgentActions(role, layers) for role, layers in learned.items()}
+        self._actions = {
+            role: AgentActions(role, layers, self.layers.names) for role, layers in learned.items()
+        }
         self.possible_agents = list(learned)
         self.agents: list[str] = []
         self.render_mode = render_mode
@@ -423,6 +434,14 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             self.render()
         return self._observations(), self._infos_of(info, self.agents)
 
+    def _refuse_agents(self, actions: dict[str, Any]) -> None:
+        """Raise ValueError for actions that miss an agent or name an unknown one."""
+        missing = [agent for agent in self.agents if agent not in actions]
+        if missing:
+            raise ValueError(f"no action for agent(s) {missing}; expected {self.agents}")
+        extra = sorted(set(actions) - set(self.agents))
+        raise ValueError(f"actions for unknown agent(s) {extra}; agents: {self.agents}")
+
     def step(
         self, actions: dict[str, Any]
     ) -> tuple[
@@ -437,18 +456,20 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             raise RuntimeError("step() called before reset(): call reset() first")
         if not self.agents:
             raise RuntimeError("step() called after the episode ended: call reset() first")
+        pending = []  # every action checked before any is applied
         for agent in self.agents:
             if agent not in actions:
-                raise ValueError(f"no action for agent {agent!r}; expected {self.agents}")
+                self._refuse_agents(actions)
             single = self._single_actions[agent]
             if single is None:
-                self._actions[agent].apply(actions[agent])
-            else:  # AgentActions.apply, without the call
+                pending += self._actions[agent].check(actions[agent])
+            else:  # AgentActions.check, without the call
                 set_action, box, limits = single
-                set_action(checked(agent, box, limits, actions[agent]))
+                pending.append((set_action, checked(agent, box, limits, actions[agent])))
         if len(actions) != len(self.agents):
-            extra = sorted(set(actions) - set(self.agents))
-            raise ValueError(f"actions for unknown agent(s) {extra}; agents: {self.agents}")
+            self._refuse_agents(actions)
+        for set_action, values in pending:
+            set_action(values)
 
         sim = self.sim
         collided = sim.step()
