@@ -236,6 +236,12 @@ def test_layer_specs_with_settings_reach_the_layers():
         ({"lane_width": -1}, r"lane_width = -1"),
         ({"render_mode": "video"}, r"render_mode = 'video'"),
         ({"infos": "some"}, r"infos = 'some'"),
+        (
+            {"vehicel": "oac"},
+            r"unknown keyword argument\(s\) \['vehicel'\] \('vehicel': did you mean 'vehicle'\?\); "
+            r"valid keyword arguments: the layer kinds gap_estimator, .* and the model "
+            r"parameters dt, ",
+        ),
         ({"strict_options": "yes"}, r"strict_options = 'yes': expected True or False"),
         ({"rewards": lambda sim: (0.0, 0.0)}, r"rewards = .*: expected a reward function"),
         ({"rewards": 1.0}, r"rewards = 1.0: expected a reward function"),

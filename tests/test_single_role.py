@@ -168,16 +168,22 @@ def test_spaces_are_crossing_v0s_and_params_pass_through():
         (lambda: PedestrianEnv(vehicle="learned"), "vehicle = 'learned' takes actions"),
         (
             lambda: PedestrianEnv(pedestrian="social_force"),
-            "at least one layer must be learned",
+            r"no layer of the pedestrian takes actions \(gap_estimator = 'time_gap', pedestrian "
+            r"= 'social_force', pedestrian_dynamics = 'point_mass'\), but this env learns the "
+            r"pedestrian: choose an action-driven layer such as pedestrian='learned'$",
         ),
-        (lambda: VehicleEnv(vehicle="mpc"), r"no layer of the vehicle takes actions, but"),
+        (
+            lambda: VehicleEnv(vehicle="mpc"),
+            r"no layer of the vehicle takes actions \(predictor = 'constant_velocity', vehicle = "
+            r"'mpc', vehicle_dynamics = 'longitudinal'\), but",
+        ),
         (
             lambda: VehicleEnv(pedestrian_dynamics="learned"),
             "pedestrian_dynamics = 'learned' takes actions, but this env simulates",
         ),
         (lambda: VehicleEnv(pedestrian="walker"), "pedestrian = 'walker' is not registered"),
         (lambda: VehicleEnv(preset="table1"), "preset = 'table1'"),
-        (lambda: VehicleEnv(d_saf=2.0), "unknown parameter.*did you mean 'd_safe'"),
+        (lambda: VehicleEnv(d_saf=2.0), "unknown keyword argument.*did you mean 'd_safe'"),
         (lambda: VehicleEnv(d_safe=-1.0), "d_safe"),
         (lambda: VehicleEnv(rewards=None, predictor="oracle"), "predictor = 'oracle'"),
         (lambda: SingleRoleEnv("cyclist"), "role = 'cyclist'"),

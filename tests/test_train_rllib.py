@@ -59,7 +59,7 @@ def test_one_iteration_writes_metrics_and_a_checkpoint(tmp_path):
         ),
         (["--predictor", "kalman:sigma_a=-1"], "predictor 'kalman': sigma_a = -1: must be > 0"),
         (["--layer", "predictor=kalman", "--predictor", "kalman"], "already given"),
-        (["--layer", "cyclist=learned"], "unknown kind 'cyclist'"),
+        (["--layer", "cyclist=learned"], "unknown kind(s) ['cyclist']"),
     ],
 )
 def test_an_invalid_env_argument_fails_before_ray_starts(args, message):

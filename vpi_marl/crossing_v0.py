@@ -225,7 +225,14 @@ DEFAULT_ENV_LAYERS: dict[str, str] = {PEDESTRIAN: "learned", VEHICLE: "learned"}
 
 
 class NoAgentsError(ValueError):
-    """No layer takes actions: the env would have no agent (use ``run_episode`` instead)."""
+    """No layer takes actions: the env would have no agent (use ``run_episode`` instead).
+
+    ``names`` are the layers chosen, by kind.
+    """
+
+    def __init__(self, message: str, names: dict[str, str]) -> None:
+        super().__init__(message)
+        self.names = names
 
 
 def check_render_mode(render_mode: str | None) -> None:
@@ -296,7 +303,8 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             raise NoAgentsError(
                 f"no layer takes actions ({chosen}): at least one layer must be learned, "
                 "such as pedestrian='learned' (for a plain simulation use "
-                "vpi_marl.run_episode)"
+                "vpi_marl.run_episode)",
+                dict(self.layers.names),
             )
         self._actions = {
             role: AgentActions(role, layers, self.layers.names) for role, layers in learned.items()

@@ -17,7 +17,7 @@ import gymnasium
 import numpy as np
 
 from vpi_marl import crossing_v0
-from vpi_marl.kinds import ROLES
+from vpi_marl.kinds import KINDS, ROLES
 
 
 class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
@@ -49,9 +49,12 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         try:
             env = crossing_v0.raw_env(preset, render_mode, **kwargs)
         except crossing_v0.NoAgentsError as error:
+            chosen = ", ".join(
+                f"{kind.name} = {error.names[kind.name]!r}" for kind in KINDS if kind.role == role
+            )
             raise ValueError(
-                f"no layer of the {role} takes actions, but this env learns the {role}: "
-                f"choose an action-driven layer such as {role}='learned' ({error})"
+                f"no layer of the {role} takes actions ({chosen}), but this env learns the "
+                f"{role}: choose an action-driven layer such as {role}='learned'"
             ) from None
         if env.possible_agents != [role]:
             (other,) = set(ROLES) - {role}

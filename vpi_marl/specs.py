@@ -17,7 +17,7 @@ from typing import Any
 
 from vpi_marl import registry
 from vpi_marl.kinds import KIND, KIND_NAMES
-from vpi_marl.params import Params
+from vpi_marl.params import PARAM_NAMES, Params
 from vpi_marl.settings import Settings, unknown_names
 
 #: A spec as users write it: a registered name or ``{"type": name, **settings}``.
@@ -129,9 +129,23 @@ def layer_specs(**specs: SpecLike) -> dict[str, LayerSpec]:
 
 
 def split_layer_kwargs(kwargs: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """``kwargs`` split into layer specs (keys that are kinds) and the rest."""
+    """``kwargs`` split into layer specs (keys that are kinds) and model parameters.
+
+    Raises:
+        ValueError: for a key that is neither, with a close match among both and every
+            valid key.
+    """
     layers = {key: value for key, value in kwargs.items() if key in KIND}
     rest = {key: value for key, value in kwargs.items() if key not in KIND}
+    unknown = sorted(set(rest) - set(PARAM_NAMES))
+    if unknown:
+        listing = (
+            f"the layer kinds {', '.join(KIND_NAMES)} and the model parameters "
+            f"{', '.join(PARAM_NAMES)}"
+        )
+        raise ValueError(
+            unknown_names("keyword argument", unknown, (*KIND_NAMES, *PARAM_NAMES), listing)
+        )
     return layers, rest
 
 
