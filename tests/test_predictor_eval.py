@@ -144,7 +144,7 @@ def broken_predictors():
 
 
 def test_a_failed_predictor_is_reported_in_its_row_and_the_others_still_run(broken_predictors):
-    names = ["refusing", "kalman", "raising", "malformed", "late", "learned"]
+    names = ["refusing", "kalman", "raising", "malformed", "late"]
     scores = {s.predictor: s for s in evaluate_predictors(episodes=2, seed=0, predictors=names)}
     assert list(scores) == names
     errors = {name: score.error for name, score in scores.items() if score.status == "failed"}
@@ -154,14 +154,17 @@ def test_a_failed_predictor_is_reported_in_its_row_and_the_others_still_run(brok
         "malformed": "open loop: ValueError: predictor 'malformed' returned a float64 array of "
         "shape (30, 2) with finite values; expected a finite float array of shape (30, 4)",
         "late": "closed loop, episode 1: KeyError: 'track_buffer'",
-        "learned": "factory: ValueError: predictor 'learned' takes RL actions; compare it in "
-        "an env",
     }
     for name in errors:
         score = scores[name]
         assert score.predictions == 0 and math.isnan(score.ade) and math.isnan(score.mean_speed)
-    assert {scores[name].distribution for name in set(errors) - {"learned"}} == {"<runtime>"}
+    assert {scores[name].distribution for name in errors} == {"<runtime>"}
     assert scores["kalman"] == evaluate_predictors(episodes=2, seed=0, predictors=["kalman"])[0]
+
+
+def test_a_predictor_that_takes_rl_actions_is_refused_before_anything_runs(broken_predictors):
+    with pytest.raises(ValueError, match=r"predictor\(s\) \['learned'\] take RL actions"):
+        evaluate_predictors(episodes=2, seed=0, predictors=["refusing", "kalman", "learned"])
 
 
 def test_comparable_predictors_leave_out_what_cannot_be_built_by_name(broken_predictors):

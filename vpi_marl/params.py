@@ -223,15 +223,16 @@ def make_params(preset: str | Params = "paper", **overrides: Any) -> Params:
 
 
 def parse_override(text: str) -> tuple[str, Any]:
-    """A ``NAME=VALUE`` override (the ``--set`` flags) as ``(name, value)``.
+    """A ``NAME=VALUE`` override (the ``--set`` flags) as ``(name, value)``, checked.
 
     The value is read as :meth:`Settings.parse_value` reads it (``2.5``, ``true`` or
     ``True``, ``[2, 10]``; text parameters such as ``finish_rule=far_road_edge`` as
-    they are). The name is checked against
-    :data:`PARAM_NAMES`; the value is checked later, by :func:`make_params`.
+    they are) and checked alone (its type and range); the checks between parameters
+    are left to :func:`make_params`.
 
     Raises:
-        ValueError: for text without ``=`` or an empty or unknown name.
+        ValueError: for text without ``=``, an empty or unknown name, or a value of the
+            wrong type or out of range, each quoting the text.
     """
     name, sep, raw = text.partition("=")
     name = name.strip()
@@ -239,7 +240,10 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ValueError(f"override {text!r}: expected NAME=VALUE (e.g. d_safe=2.5)")
     if name not in PARAM_NAMES:
         raise ValueError(f"override {text!r}: {unknown_names('parameter', [name], PARAM_NAMES)}")
-    return name, Params.parse_value(name, raw)
+    try:
+        return name, Params.check_value(name, Params.parse_value(name, raw))
+    except ValueError as error:
+        raise ValueError(f"override {text!r}: {error}") from None
 
 
 def describe_params(params: Params) -> list[tuple[str, Any, str, str]]:

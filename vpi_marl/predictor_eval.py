@@ -193,8 +193,8 @@ def evaluate_predictors(
     set; the others are still scored.
 
     Raises:
-        ValueError: for a bad spec, two predictors with one label, ``episodes < 1``, or
-            a closed-loop layer that takes RL actions.
+        ValueError: for a bad spec, two predictors with one label, ``episodes < 1``, a
+            predictor that takes RL actions, or a closed-loop layer that does.
         Exception: whatever the closed loop's other layers raise while the tracks are
             simulated.
     """
@@ -206,6 +206,20 @@ def evaluate_predictors(
     if twice:
         raise ValueError(f"predictors: {twice} given twice; give each once")
     others = {kind: spec.as_config() for kind, spec in closed_loop_specs(**layers).items()}
+    built: dict[str, Any] = {}
+    failures: dict[str, str] = {}
+    for spec in compared:
+        try:
+            built[spec.label] = spec.build(params)
+        except Exception as error:  # one broken predictor must not stop the comparison
+            failures[spec.label] = f"factory: {type(error).__name__}: {error}"
+    learned = [label for label, layer in built.items() if isinstance(layer, ActionDriven)]
+    if learned:
+        raise ValueError(
+            f"predictor(s) {learned} take RL actions: their prediction is an agent's action, "
+            "which this comparison has not; compare them in an env "
+            "(crossing_v0.parallel_env(predictor=...))"
+        )
     cases = scenarios(params, episodes, seed)
 
     def episode_rng(index: int) -> np.random.Generator:
@@ -219,11 +233,11 @@ def evaluate_predictors(
         tracks.append(sim.track.history[: sim.track.length].copy())
     scores = []
     for spec in compared:
-        stage = "factory"
+        if spec.label in failures:
+            scores.append(_failed(spec, failures[spec.label]))
+            continue
+        predictor = built[spec.label]
         try:
-            predictor = spec.build(params)
-            if isinstance(predictor, ActionDriven):
-                raise ValueError(f"predictor {spec.label!r} takes RL actions; compare it in an env")
             stage = "open loop"
             errors = [
                 displacement_errors(params, spec.label, predictor, track, episode_rng(index))

@@ -245,6 +245,20 @@ class Settings:
             raise ValueError(f"{owner}: {error}" if owner else str(error)) from None
 
     @classmethod
+    def check_value(cls, name: str, value: Any) -> Any:
+        """``value`` checked for setting ``name`` alone, as it is stored.
+
+        The checks between settings (one below another, say) are left to construction.
+
+        Raises:
+            ValueError: for an unknown name, a wrong type or an out-of-range value.
+        """
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        if name not in fields:
+            raise cls.unknown_names_error([name], "")
+        return _check(cls, fields[name], value)
+
+    @classmethod
     def parse_value(cls, name: str, text: str) -> Any:
         """A value of setting ``name`` given as command-line text.
 

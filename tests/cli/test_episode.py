@@ -55,7 +55,6 @@ def test_every_kind_is_chosen_by_its_flag(capsys):
     [
         (["episode", "--vehicle", "mpcx"], "vehicle = 'mpcx' is not registered"),
         (["episode", "--speed", "99"], "vehicle_speed"),
-        (["episode", "--set", "d_front_grid=1"], "d_front_grid = 1: expected a list"),
         (["episode", "--trajectory", "/nonexistent/dir/out.json"], "No such file"),
         (["episode", "--fps", "10"], "--fps 10 without --video"),
         (["episode", "--plot", "out.pdf"], "expected a .png file"),
@@ -65,6 +64,16 @@ def test_every_kind_is_chosen_by_its_flag(capsys):
 def test_bad_input_exits_2_with_a_clear_message(argv, message, capsys):
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_bad_set_value_is_an_argument_error_naming_the_flag(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["episode", "--set", "d_front_grid=1"])
+    assert info.value.code == 2
+    assert (
+        "argument --set: override 'd_front_grid=1': d_front_grid = 1: expected a list"
+        in capsys.readouterr().err
+    )
 
 
 # -- beside broken plugin distributions ------------------------------------------------------

@@ -51,8 +51,12 @@ def test_set_is_checked_when_parsed(command, text, message, capsys):
 
 
 def test_parse_override_reads_json_else_text():
+    with pytest.raises(
+        ValueError, match=r"^override 'd_safe=-1': d_safe = -1: must be >= 0 \[m\]$"
+    ):
+        parse_override("d_safe=-1")
     assert parse_override("d_safe=2.5") == ("d_safe", 2.5)
-    assert parse_override(" speed_grid =[2, 10]") == ("speed_grid", [2, 10])
+    assert parse_override(" speed_grid =[2, 10]") == ("speed_grid", (2.0, 10.0))
     assert parse_override("finish_rule=far_road_edge") == ("finish_rule", "far_road_edge")
     assert parse_override("sigma_des_squared=True") == ("sigma_des_squared", True)
     assert parse_override("sigma_des_squared=false") == ("sigma_des_squared", False)

@@ -55,6 +55,7 @@ def test_exactly_the_predictors_given_are_compared_with_their_settings(capsys):
     [
         (["--predictor", "kalman", "--layer", "predictor=kalman"], "['kalman'] given twice"),
         (["--vehicle", "learned"], "vehicle = 'learned' takes RL actions"),
+        (["--predictor", "learned"], "predictor(s) ['learned'] take RL actions"),
         (["--vehicle", "oac", "--vehicle", "mpc"], "the vehicle layer is already given"),
         (["--episodes", "0"], "episodes = 0: must be >= 1"),
     ],

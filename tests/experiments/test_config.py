@@ -287,6 +287,9 @@ def test_a_toml_experiment_file_gives_every_field(tmp_path):
         ('conditions = ["vkc"]', "expected a table of conditions"),
         ('[conditions]\nvkc = "vkc"', "conditions.vkc = 'vkc': expected a table of layer specs"),
         ("episodes = = 3", "not valid TOML"),
+        ("[conditions]", r"conditions = \{\}: no conditions; give at least one"),
+        ("overrides = {d_safe = -1}", r"overrides\.d_safe = -1: must be >= 0 \[m\]"),
+        ("overrides = {d_saf = 1}", r"overrides: unknown parameter\(s\) \['d_saf'\]"),
     ],
 )
 def test_a_bad_experiment_file_says_what_is_wrong(tmp_path, text, message):

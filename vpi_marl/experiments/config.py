@@ -28,7 +28,7 @@ from typing import Any
 
 from vpi_marl import __version__
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
-from vpi_marl.params import Params, make_params
+from vpi_marl.params import PARAM_NAMES, Params, make_params
 from vpi_marl.settings import unknown_names
 from vpi_marl.simulation import Layers
 from vpi_marl.specs import LayerSpec, SpecLike, parse_spec_text, split_kind
@@ -352,12 +352,19 @@ def config_fields(data: Mapping[str, Any], source: str) -> dict[str, Any]:
             if not isinstance(value, Mapping):
                 what = "parameters by name" if key == "overrides" else "layer specs by kind"
                 raise ValueError(f"{where}: expected a table of {what}")
+            if key == "overrides":
+                _check_overrides(value, source)
             fields[key] = dict(value)
         else:  # conditions
             if not isinstance(value, Mapping):
                 raise ValueError(
                     f"{where}: expected a table of conditions, each a table of layer specs "
                     'by kind (e.g. conditions.vkc = {vehicle = "vkc"})'
+                )
+            if not value:
+                raise ValueError(
+                    f"{where}: no conditions; give at least one, each a table of layer "
+                    'specs by kind (e.g. conditions.vkc = {vehicle = "vkc"})'
                 )
             conditions = []
             for name, layers in value.items():
@@ -369,6 +376,18 @@ def config_fields(data: Mapping[str, Any], source: str) -> dict[str, Any]:
                 conditions.append(Condition(str(name), dict(layers)))
             fields[key] = tuple(conditions)
     return fields
+
+
+def _check_overrides(overrides: Mapping[str, Any], source: str) -> None:
+    """Each override's name and value alone (ValueError naming ``source``)."""
+    unknown = sorted(set(overrides) - set(PARAM_NAMES))
+    if unknown:
+        raise ValueError(f"{source}: overrides: {unknown_names('parameter', unknown, PARAM_NAMES)}")
+    for name, value in overrides.items():
+        try:
+            Params.check_value(name, value)
+        except ValueError as error:
+            raise ValueError(f"{source}: overrides.{error}") from None
 
 
 def read_experiment_file(path: str | Path) -> dict[str, Any]:
