@@ -1,5 +1,7 @@
 """``vpi-marl evaluate``: a trained policy as one more condition, its checkpoint's settings."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -157,3 +159,19 @@ def test_a_checkpoint_written_again_at_the_same_path_is_loaded_again(tmp_path):
     again = policies.load_policy(path, "vehicle")
     assert again is not first
     assert list(again.action_high) == [3.0]
+
+
+def test_evaluate_warns_for_a_layer_other_than_the_checkpoints(tmp_path):
+    path = pedestrian_checkpoint(tmp_path / "p.pt", pedestrian="learned", vehicle="mpc")
+    argv = ["evaluate", "--pedestrian-policy", str(path), *ONE_CELL, "--controllers", "vkc"]
+    with pytest.warns(RuntimeWarning) as caught:
+        assert main([*argv, "--out", str(tmp_path / "run")]) == 0
+    messages = [str(w.message) for w in caught if "was trained with" in str(w.message)]
+    assert messages == [
+        f"{path} was trained with vehicle = 'mpc', the 'learned' condition runs 'oac' (give "
+        "--vehicle mpc to evaluate it as trained)"
+    ]
+    argv += ["--vehicle", "mpc", "--out", str(tmp_path / "as-trained")]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert main(argv) == 0

@@ -8,7 +8,9 @@ from typing import Any
 
 from vpi_marl.cli.baseline import add_experiment_arguments, experiment_fields, run_and_report
 from vpi_marl.cli.common import table
+from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import PARAM_NAMES
+from vpi_marl.specs import LayerSpec, spec_label
 
 #: Grid parameters of a checkpoint's env record that ``evaluate`` does not apply: the
 #: evaluation grid is the preset's unless ``--d-front`` / ``--speeds`` are given.
@@ -122,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
     preset, fields["overrides"] = _trained_settings(
         args, fields.get("preset"), fields.get("overrides", {})
     )
+    _warn_other_layers(args, {**DEFAULT_LAYERS, **fields.get("layers", {}), **layers})
     fields["preset"] = preset or "paper"
     status = run_and_report(ExperimentConfig(**fields), args.out or "results/evaluate", args)
     stored, rows = read_run(args.out or "results/evaluate")
@@ -130,6 +133,37 @@ def run(args: argparse.Namespace) -> int:
     summary = overall_summary(rows, list(stored_conditions(stored)))
     print(table(headers, [list(row.values()) for row in summary]))
     return status
+
+
+def _warn_other_layers(args: argparse.Namespace, evaluated: dict[str, Any]) -> None:
+    """Warn for each layer a checkpoint was trained with that the learned condition replaces.
+
+    ``evaluated`` are the learned condition's specs by kind; a checkpoint's env record
+    names the layers of its training run (``"learned"`` for the trained roles).
+    """
+    from vpi_marl.policies import load_checkpoint
+
+    for role, path in (("vehicle", args.vehicle_policy), ("pedestrian", args.pedestrian_policy)):
+        if not path:
+            continue
+        trained = load_checkpoint(path).env
+        for kind in KIND_NAMES:
+            if kind not in trained or trained[kind] == "learned" or kind == role:
+                continue
+            was, now = spec_label(trained[kind]), spec_label(_as_config(kind, evaluated[kind]))
+            if was != now:
+                warnings.warn(
+                    f"{path} was trained with {kind} = {was!r}, the {args.name!r} condition "
+                    f"runs {now!r} (give --{kind.replace('_', '-')} {was} to evaluate it as "
+                    "trained)",
+                    RuntimeWarning,
+                    stacklevel=1,
+                )
+
+
+def _as_config(kind: str, spec: Any) -> Any:
+    """A spec as stored, for comparison with a checkpoint's record."""
+    return LayerSpec.of(kind, spec).as_config()
 
 
 def checkpoint_overrides(env: dict[str, Any]) -> dict[str, Any]:
