@@ -22,13 +22,14 @@ def test_demo_prints_one_row_per_controller_and_preset(capsys):
     out = capsys.readouterr().out
     assert "preset 'paper'" in out and "preset 'reference'" in out
     assert len(rows(out)) == 6
+    assert [row[0] for row in rows(out)] == ["vkc", "oac", "mpc"] * 2  # the paper's order
     assert all(row[1] == "no" for row in rows(out))  # no collision in the paper's example
     assert "crossing starts [s]" in out
 
 
 def test_the_controllers_run_by_name_and_take_no_actions():
     # learned takes RL actions, policy needs its checkpoint
-    assert built_in_controllers() == ["mpc", "oac", "vkc"]
+    assert built_in_controllers() == ["vkc", "oac", "mpc"]
 
 
 class LateFailure(VelocityKeepingControl):

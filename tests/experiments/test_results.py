@@ -20,7 +20,7 @@ def test_the_report_of_a_010_store_reads_it_and_leaves_it_as_it_is(tmp_path):
     assert not [name for name in os.listdir(directory) if name.startswith(store.DATABASE + "-")]
     text = outputs["report"].read_text()
     assert "Written by vpi_marl 0.1.0" in text
-    assert "Episodes: 12 (12 ran, 0 failed)" in text
+    assert "Episodes stored: 12 (12 completed, 0 failed)" in text
     assert "(of 5); checked on d_front,0 = 21.5 m (12 episodes)." in text  # the findings
     assert text.count("- Verdict: ") == 5
     names = sorted(path.name for path in outputs["figures"])

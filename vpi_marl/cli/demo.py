@@ -8,6 +8,7 @@ from typing import Any
 
 from vpi_marl import registry
 from vpi_marl.cli.common import table
+from vpi_marl.experiments.config import order_conditions
 from vpi_marl.failures import describe_layer, layer_failure
 from vpi_marl.params import PRESETS
 from vpi_marl.runner import run_episode
@@ -27,6 +28,7 @@ HEADERS = (
 def built_in_controllers() -> list[str]:
     """Every registered vehicle controller that runs by name and takes no RL actions.
 
+    The paper's VKC, OAC and MPC first, in its order, then the others by name.
     Controllers with required settings (``policy`` needs a checkpoint) are left out;
     one whose factory fails is left out with a warning naming its distribution, rather
     than failing the demo.
@@ -47,7 +49,7 @@ def built_in_controllers() -> list[str]:
             continue
         if not learned:
             names.append(name)
-    return names
+    return order_conditions(names)
 
 
 def add_parser(sub: Any) -> None:

@@ -50,7 +50,7 @@ def test_report_has_every_section_in_order(tmp_path):
         "| VKC | time_gap | social_force | point_mass | constant_velocity | vkc | longitudinal |"
         in text
     )
-    assert "Episodes: 49 (48 ran, 1 failed)" in text
+    assert "Episodes stored: 49 (48 completed, 1 failed)" in text
     assert "RuntimeError: plugin exploded" in text
     assert "Wall time: 12.5 s" in text
     assert "| 21.5 | 10 | VKC | 4 | 0 | 25% | 50% | 25% |" in text

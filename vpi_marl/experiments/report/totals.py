@@ -27,13 +27,13 @@ def wall_time(config: Mapping[str, Any]) -> float | None:
 
 
 def section(rows: Sequence[Row], config: Mapping[str, Any]) -> list[str]:
-    """Markdown lines: episodes stored, ran and failed (errors grouped), collisions."""
+    """Markdown lines: episodes stored, completed and failed (errors grouped), collisions."""
     valid = valid_rows(rows)
     failed = failed_rows(rows)
     lines = ["## Totals", ""]
     collisions = sum(1 for row in valid if collided(row))
-    lines.append(f"- Episodes: {len(rows)} ({len(valid)} ran, {len(failed)} failed)")
-    lines.append(f"- Collisions: {collisions} of {len(valid)} episodes that ran")
+    lines.append(f"- Episodes stored: {len(rows)} ({len(valid)} completed, {len(failed)} failed)")
+    lines.append(f"- Collisions: {collisions} of the {len(valid)} completed episodes")
     wall = wall_time(config)
     if wall is not None:
         lines.append(f"- Wall time: {wall:.1f} s")
