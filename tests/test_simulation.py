@@ -7,6 +7,7 @@ import pytest
 
 from vpi_marl import crossing_v0, hookimpl, plugins
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
+from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
 from vpi_marl.params import make_params
 from vpi_marl.phases import Phase
 from vpi_marl.scenario import QUALITATIVE_SCENARIO, Scenario, sample_scenario
@@ -106,26 +107,31 @@ def test_status_is_the_core_rule_for_who_is_done():
     assert statuses[-1][2] == (w.veh_s - 1.0 > w.ped_x + 0.27)
 
 
+class _ReportingPredictor(ConstantVelocityPredictor):
+    """A predictor reporting one metric, ``{name: 1.0}``."""
+
+    def __init__(self, params, name):
+        super().__init__(params)
+        self.name = name
+
+    def episode_metrics(self):
+        return {self.name: 1.0}
+
+
+def _reporting_simulation(name):
+    params = make_params()
+    predictor = _ReportingPredictor(params, name)
+    sim = Simulation(
+        params, build_layers(params).replaced({"predictor": "odd"}, predictor=predictor)
+    )
+    sim.reset(PAPER)
+    return sim
+
+
 @pytest.mark.parametrize("name", ["collided", "mean_speed", "vehicle_layer"])
 def test_a_layer_reported_metric_may_not_replace_a_core_metric_or_label(name):
-    class Clashing:
-        def __init__(self, params):
-            pass
-
-        def reset(self):
-            pass
-
-        def predict(self, history, horizon, dt):
-            return np.repeat(history[-1:], horizon, axis=0)
-
-        def episode_metrics(self):
-            return {name: 0}
-
-    params = make_params()
-    layers = build_layers(params).replaced({"predictor": "clashing"}, predictor=Clashing(params))
-    sim = Simulation(params, layers)
-    sim.reset(PAPER)
-    match = f"predictor 'clashing' reports the metric '{name}'"
+    sim = _reporting_simulation(name)
+    match = f"predictor 'odd' reports the metric '{name}'"
     with pytest.raises(ValueError, match=match):
         sim.metrics()
     with pytest.raises(ValueError, match=match):
@@ -133,23 +139,7 @@ def test_a_layer_reported_metric_may_not_replace_a_core_metric_or_label(name):
 
 
 def test_the_env_refuses_a_layer_metric_named_like_its_infos():
-    class ReportsGap:
-        def __init__(self, params):
-            pass
-
-        def reset(self):
-            pass
-
-        def predict(self, history, horizon, dt):
-            return np.repeat(history[-1:], horizon, axis=0)
-
-        def episode_metrics(self):
-            return {"gap": 1.0}
-
-    params = make_params()
-    layers = build_layers(params).replaced({"predictor": "odd"}, predictor=ReportsGap(params))
-    sim = Simulation(params, layers)
-    sim.reset(PAPER)
+    sim = _reporting_simulation("gap")
     assert sim.layer_metrics() == {"gap": 1.0}
     with pytest.raises(ValueError, match="reports the metric 'gap'"):
         sim.layer_metrics(crossing_v0.INFO_NAMES)
