@@ -12,6 +12,7 @@ from vpi_marl import policies
 from vpi_marl.cli import main
 from vpi_marl.kinds import DEFAULT_LAYERS
 from vpi_marl.params import make_params
+from vpi_marl.testing import check_layer
 
 ONE_CELL = ["--episodes", "1", "--d-front", "21.5", "--speeds", "10", "--workers", "1"]
 
@@ -175,3 +176,11 @@ def test_evaluate_warns_for_a_layer_other_than_the_checkpoints(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert main(argv) == 0
+
+
+@pytest.mark.parametrize(
+    ("role", "checkpoint"), [("vehicle", vehicle_checkpoint), ("pedestrian", pedestrian_checkpoint)]
+)
+def test_the_policy_layers_keep_their_roles_contract(tmp_path, role, checkpoint):
+    path = checkpoint(tmp_path / f"{role}.pt")
+    check_layer(role, policies.policy_spec(path), episodes=2)
