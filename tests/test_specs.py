@@ -16,6 +16,7 @@ from vpi_marl.specs import (
     layer_specs,
     parse_layer_text,
     parse_spec_text,
+    spec_text,
     split_layer_kwargs,
 )
 
@@ -133,14 +134,24 @@ def test_a_comma_inside_brackets_or_quotes_belongs_to_the_value():
         types.SimpleNamespace(register_predictors=register_predictors), name="weighted"
     )
     try:
-        text = "weighted:weights=[0.5, 0.25],name='a,b',weights2"
+        text = 'weighted:weights=[0.5, 0.25],name="a,b",weights2'
         with pytest.raises(ValueError, match="'weights2' is not KEY=VALUE"):
             parse_spec_text("predictor", text)
         spec = parse_spec_text("predictor", "weighted:weights=[0.5, 0.25],name=a")
         assert spec == {"type": "weighted", "weights": [0.5, 0.25], "name": "a"}
         assert LayerSpec.of("predictor", spec).settings().weights == (0.5, 0.25)
-        quoted = parse_spec_text("predictor", "weighted:name='a,b'")
-        assert quoted == {"type": "weighted", "name": "'a,b'"}
+        quoted = parse_spec_text("predictor", 'weighted:name="a,\\"b\\"",weights=[1]')
+        assert quoted == {"type": "weighted", "name": 'a,"b"', "weights": [1]}
+        # an apostrophe is text, not a quote
+        plain = parse_spec_text("predictor", "weighted:name=Bob's,weights=[0.5]")
+        assert plain == {"type": "weighted", "name": "Bob's", "weights": [0.5]}
+        for bad, what in [
+            ("weighted:weights=[0.5,name=a", "leaves a bracket open"),
+            ("weighted:weights=0.5],name=a", "closes a bracket it did not open"),
+            ('weighted:name="a,weights=[1]', "leaves a double quote open"),
+        ]:
+            with pytest.raises(ValueError, match=what):
+                parse_spec_text("predictor", bad)
     finally:
         plugins.unregister_plugin("weighted")
 
@@ -159,3 +170,18 @@ def test_the_layer_flag_form():
         "valid kinds: gap_estimator",
     ):
         parse_layer_text("predictr=kalman")
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "kalman",
+        {"type": "kalman", "sigma_a": 0.5, "sigma_v": 0.2},
+        {"type": "policy", "checkpoint": "runs/a,b.pt"},
+        {"type": "policy", "checkpoint": "runs/final.pt"},
+    ],
+)
+def test_spec_text_is_read_back_by_parse_spec_text(spec):
+    kind = "vehicle" if "policy" in str(spec) else "predictor"
+    assert parse_spec_text(kind, spec_text(spec)) == spec
+    assert spec_text({"type": "kalman", "sigma_a": 0.5}) == "kalman:sigma_a=0.5"

@@ -11,7 +11,8 @@ spec is written ``NAME[:KEY=VALUE,...]`` (:func:`parse_spec_text`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -116,6 +117,24 @@ def spec_label(spec: str | Mapping[str, Any]) -> str:
     return str(spec)
 
 
+def spec_text(spec: str | Mapping[str, Any]) -> str:
+    """A spec as the command line writes it, ``NAME[:KEY=VALUE,...]``.
+
+    :func:`parse_spec_text` reads it back: text as it is unless it needs quotes, the
+    rest as JSON.
+    """
+    if not isinstance(spec, Mapping):
+        return str(spec)
+
+    def value_text(value: Any) -> str:
+        if isinstance(value, str) and not any(c in value for c in ',"[]{}') and value:
+            return value
+        return json.dumps(value)
+
+    pairs = ",".join(f"{k}={value_text(v)}" for k, v in sorted(spec.items()) if k != "type")
+    return f"{spec.get('type')}:{pairs}" if pairs else str(spec.get("type"))
+
+
 def layer_specs(**specs: SpecLike) -> dict[str, LayerSpec]:
     """Every kind's checked spec: ``specs`` by kind, the defaults for the rest.
 
@@ -128,24 +147,27 @@ def layer_specs(**specs: SpecLike) -> dict[str, LayerSpec]:
     return {name: LayerSpec.of(name, specs.get(name, KIND[name].default)) for name in KIND_NAMES}
 
 
-def split_layer_kwargs(kwargs: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+def split_layer_kwargs(
+    kwargs: Mapping[str, Any], arguments: Sequence[str] = ()
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """``kwargs`` split into layer specs (keys that are kinds) and model parameters.
 
+    ``arguments`` are the caller's own keyword arguments, suggested for a misspelt key.
+
     Raises:
-        ValueError: for a key that is neither, with a close match among both and every
-            valid key.
+        ValueError: for a key that is neither, with a close match among all three and
+            every valid key.
     """
     layers = {key: value for key, value in kwargs.items() if key in KIND}
     rest = {key: value for key, value in kwargs.items() if key not in KIND}
     unknown = sorted(set(rest) - set(PARAM_NAMES))
     if unknown:
         listing = (
-            f"the layer kinds {', '.join(KIND_NAMES)} and the model parameters "
-            f"{', '.join(PARAM_NAMES)}"
+            f"{', '.join(arguments)}, the layer kinds {', '.join(KIND_NAMES)} and the model "
+            f"parameters {', '.join(PARAM_NAMES)}"
         )
-        raise ValueError(
-            unknown_names("keyword argument", unknown, (*KIND_NAMES, *PARAM_NAMES), listing)
-        )
+        valid = (*arguments, *KIND_NAMES, *PARAM_NAMES)
+        raise ValueError(unknown_names("keyword argument", unknown, valid, listing))
     return layers, rest
 
 
@@ -153,13 +175,14 @@ def parse_spec_text(kind: str, text: str) -> str | dict[str, Any]:
     """A spec written ``NAME[:KEY=VALUE,...]`` as a name or a mapping.
 
     Values are read by the layer's settings class (:meth:`Settings.parse_value`: text
-    settings as they are, the others as JSON); a comma inside brackets or quotes belongs
-    to its value (``grid=[1, 2],gain=3``). The spec is not checked here; pass the
-    result to :meth:`LayerSpec.of`.
+    settings as they are, the others as JSON); a comma inside brackets or double quotes
+    belongs to its value (``grid=[1, 2],gain=3``), and a double-quoted value is read as
+    a JSON string (``checkpoint="runs/a,b.pt"`` is ``runs/a,b.pt``). The spec is not
+    checked here; pass the result to :meth:`LayerSpec.of`.
 
     Raises:
         ValueError: for text that does not parse (no name, a pair without ``=``, an
-            empty or repeated key), saying what the form is.
+            empty or repeated key, an open quote or bracket), saying what the form is.
     """
     form = f"{kind} = {text!r}: expected NAME[:KEY=VALUE,...] (e.g. kalman:sigma_a=0.5)"
     name, sep, rest = text.partition(":")
@@ -170,35 +193,54 @@ def parse_spec_text(kind: str, text: str) -> str | dict[str, Any]:
         return name
     entry = registry.resolve(kind, name)
     settings: dict[str, Any] = {}
-    for pair in _split_pairs(rest):
+    for pair in _split_pairs(rest, form):
         key, eq, raw = pair.partition("=")
         key = key.strip()
         if not eq or not key:
             raise ValueError(f"{form}; {pair.strip()!r} is not KEY=VALUE")
         if key in settings:
             raise ValueError(f"{form}; {key!r} is given twice")
-        value = raw.strip()
-        settings[key] = entry.settings.parse_value(key, value) if entry.settings else value
+        settings[key] = _setting_value(entry.settings, key, raw.strip())
     return {"type": name, **settings}
 
 
-def _split_pairs(text: str) -> list[str]:
-    """``text`` split at the commas outside brackets and quotes (``grid=[1, 2],k=3``)."""
-    pairs, start, depth, quote = [], 0, 0, ""
+def _split_pairs(text: str, form: str) -> list[str]:
+    """``text`` split at the commas outside brackets and double quotes (``g=[1, 2],k=3``).
+
+    Raises:
+        ValueError: ``"{form}; ..."`` for an unclosed double quote or unbalanced brackets.
+    """
+    pairs, start, depth, quoted, escaped = [], 0, 0, False, False
     for i, char in enumerate(text):
-        if quote:
-            quote = "" if char == quote else quote
-        elif char in "\"'":
-            quote = char
-        elif char in "[{(":
+        if quoted:  # JSON string rules: a backslash escapes the next character
+            quoted = escaped or char != '"'
+            escaped = not escaped and char == "\\"
+        elif char == '"':
+            quoted = True
+        elif char in "[{":
             depth += 1
-        elif char in "]})":
+        elif char in "]}":
             depth -= 1
+            if depth < 0:
+                raise ValueError(f"{form}; {text!r} closes a bracket it did not open")
         elif char == "," and depth == 0:
             pairs.append(text[start:i])
             start = i + 1
+    if quoted or depth:
+        what = "a double quote" if quoted else "a bracket"
+        raise ValueError(f"{form}; {text!r} leaves {what} open")
     pairs.append(text[start:])
     return pairs
+
+
+def _setting_value(settings: type[Settings] | None, key: str, text: str) -> Any:
+    """A setting's value from its text: a double-quoted one as the JSON string it is."""
+    if text.startswith('"') and text.endswith('"') and len(text) > 1:
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError:
+            return text
+    return settings.parse_value(key, text) if settings else text
 
 
 def split_kind(text: str, where: str, form: str) -> tuple[str, str]:

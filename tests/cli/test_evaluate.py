@@ -170,7 +170,7 @@ def test_evaluate_warns_for_a_layer_other_than_the_checkpoints(tmp_path):
     messages = [str(w.message) for w in caught if "was trained with" in str(w.message)]
     assert messages == [
         f"{path} was trained with vehicle = 'mpc', the 'learned' condition runs 'oac' (give "
-        "--vehicle mpc to evaluate it as trained)"
+        "--layer vehicle=mpc to evaluate it as trained)"
     ]
     argv += ["--vehicle", "mpc", "--out", str(tmp_path / "as-trained")]
     with warnings.catch_warnings():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import warnings
 from typing import Any
 
@@ -10,7 +11,7 @@ from vpi_marl.cli.baseline import add_experiment_arguments, experiment_fields, r
 from vpi_marl.cli.common import table
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import PARAM_NAMES
-from vpi_marl.specs import LayerSpec, spec_label
+from vpi_marl.specs import LayerSpec, spec_label, spec_text
 
 #: Grid parameters of a checkpoint's env record that ``evaluate`` does not apply: the
 #: evaluation grid is the preset's unless ``--d-front`` / ``--speeds`` are given.
@@ -152,10 +153,10 @@ def _warn_other_layers(args: argparse.Namespace, evaluated: dict[str, Any]) -> N
                 continue
             was, now = spec_label(trained[kind]), spec_label(_as_config(kind, evaluated[kind]))
             if was != now:
+                flag = shlex.quote(f"{kind}={spec_text(trained[kind])}")
                 warnings.warn(
                     f"{path} was trained with {kind} = {was!r}, the {args.name!r} condition "
-                    f"runs {now!r} (give --{kind.replace('_', '-')} {was} to evaluate it as "
-                    "trained)",
+                    f"runs {now!r} (give --layer {flag} to evaluate it as trained)",
                     RuntimeWarning,
                     stacklevel=1,
                 )
