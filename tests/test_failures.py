@@ -143,6 +143,8 @@ def test_the_tracks_own_failure_is_not_blamed_on_the_predictor():
     sim = Simulation(params, build_layers(params, vehicle="vkc"))  # VKC never asks for it
     sim.reset(Scenario(d_front=36.5, vehicle_speed=2.0, gap_threshold=1.0, ped_desired_speed=1.4))
     assert sim.run() is False
-    with pytest.raises(RuntimeError, match=r"the episode is over: its 3 states") as info:
+    k, s = sim.world.k, sim.world.veh_s
+    with pytest.raises(RuntimeError, match=r"the episode is over: 2 steps of 2") as info:
         sim.step()  # one step past the time limit
     assert layer_failure(info.value) is None
+    assert (sim.world.k, sim.world.veh_s) == (k, s)  # nothing moved

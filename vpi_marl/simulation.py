@@ -129,6 +129,7 @@ class Simulation:
         self.collided = False
         self._s0 = 0.0
         self._front_overhang = params.front_overhang
+        self._n_steps = params.n_steps
         self._rear_overhang, self._ped_radius = params.rear_overhang, params.ped_radius
         half = 0.5 * params.vehicle_width
         self._vehicle_y = (params.lane_centre_y - half, params.lane_centre_y + half)
@@ -289,8 +290,18 @@ class Simulation:
         )
 
     def step(self) -> bool:
-        """Advance one step; returns True if a collision was detected (nothing moved)."""
+        """Advance one step; returns True if a collision was detected (nothing moved).
+
+        Raises:
+            RuntimeError: past the time limit (``n_steps`` steps after :meth:`reset`),
+                before anything changes.
+        """
         w = self.world
+        if w.k >= self._n_steps:
+            raise RuntimeError(
+                f"the episode is over: {w.k} steps of {self._n_steps} (the time limit) are "
+                "done; reset before stepping again"
+            )
         p = self.params
         stats = self.stats
         ped = self.pedestrian_percept

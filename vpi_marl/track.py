@@ -39,18 +39,8 @@ class ObservedTrack:
         self._prediction = None
 
     def observe(self, world: World) -> None:
-        """Append the current pedestrian state.
-
-        Raises:
-            RuntimeError: past the episode's time limit (its ``n_steps + 1`` states).
-        """
-        try:
-            row = self.history[self.length]
-        except IndexError:
-            raise RuntimeError(
-                f"the episode is over: its {len(self.history)} states (n_steps + 1) are "
-                "observed; reset before stepping again"
-            ) from None
+        """Append the current pedestrian state (at most ``n_steps + 1`` per episode)."""
+        row = self.history[self.length]
         x = self.x = world.ped_x
         y = self.y = world.ped_y
         vx = self.vx = world.ped_vx
