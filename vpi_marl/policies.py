@@ -32,6 +32,7 @@ location, ``mid + half * tanh(loc)`` with ``mid, half`` the centre and half-widt
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,11 +75,33 @@ def _numpy(value: Any) -> np.ndarray:
     return np.asarray(value, dtype=np.float32)
 
 
+def _numbers(value: Any, name: str) -> np.ndarray:
+    """``value`` as a float32 array (ValueError naming ``name`` if it is not numbers)."""
+    try:
+        return _numpy(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected numbers, got {value!r:.60}") from None
+
+
 def _array(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
-    array = _numpy(value)
-    if array.shape != shape or not np.isfinite(array).all():
+    """``value`` as a finite float32 array of ``shape`` (ValueError naming ``name``)."""
+    array = _numbers(value, name)
+    if array.shape != shape:
         raise ValueError(f"{name}: expected finite values of shape {shape}, got {array.shape}")
+    if not np.isfinite(array).all():
+        raise ValueError(f"{name}: expected finite values of shape {shape}, got NaN or infinity")
     return array
+
+
+def _size(data: Mapping[str, Any], key: str, where: str) -> int:
+    """The integer ``data[key]`` (KeyError if missing, ValueError naming it otherwise)."""
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral | str):
+        raise ValueError(f"{where}: {key} = {value!r}: expected an integer")
+    try:
+        return int(value)
+    except ValueError:
+        raise ValueError(f"{where}: {key} = {value!r}: expected an integer") from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,12 +132,15 @@ class Policy:
         obs_size, act_size = ROLE_SIZES[role]
         where = f"{source}, {role}"
         try:
-            if int(data["observation_size"]) != obs_size or int(data["action_size"]) != act_size:
+            sizes = (_size(data, "observation_size", where), _size(data, "action_size", where))
+            if sizes != (obs_size, act_size):
                 raise ValueError(
-                    f"{where}: observation/action size {data['observation_size']}/"
-                    f"{data['action_size']}, expected {obs_size}/{act_size}"
+                    f"{where}: observation/action size {sizes[0]}/{sizes[1]}, expected "
+                    f"{obs_size}/{act_size}"
                 )
             activation = str(data["activation"])
+            if not isinstance(data["layers"], Sequence) or isinstance(data["layers"], str):
+                raise ValueError(f"{where}: layers = {data['layers']!r:.60}: expected a list")
             raw_layers = list(data["layers"])
             loc = _array(data["obs_loc"], f"{where}: obs_loc", (obs_size,))
             scale = _array(data["obs_scale"], f"{where}: obs_scale", (obs_size,))
@@ -133,7 +159,7 @@ class Policy:
         for index, layer in enumerate(raw_layers):
             name = f"{where}: layer {index}"
             try:
-                out = _numpy(layer["weight"]).shape[0]
+                out = _numbers(layer["weight"], f"{name} weight").shape[0]
                 weight = _array(layer["weight"], f"{name} weight", (out, width))
                 bias = _array(layer["bias"], f"{name} bias", (out,))
             except (KeyError, IndexError, TypeError) as error:
@@ -269,7 +295,8 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     return Checkpoint(source, policies, dict(data.get("env", {})), dict(data.get("training", {})))
 
 
-_loaded: dict[tuple[str, str, int, int], Policy] = {}
+#: (path, role) -> ((modification time, size), the policy loaded from that version).
+_loaded: dict[tuple[str, str], tuple[tuple[int, int], Policy]] = {}
 
 
 def load_policy(path: str | Path, role: str) -> Policy:
@@ -286,10 +313,10 @@ def load_policy(path: str | Path, role: str) -> Policy:
         stat = source.stat()
     except OSError:
         return load_checkpoint(path).policy(role)  # raises, naming the missing file
-    key = (str(source), role, stat.st_mtime_ns, stat.st_size)
-    if key not in _loaded:
-        _loaded[key] = load_checkpoint(path).policy(role)
-    return _loaded[key]
+    key, version = (str(source), role), (stat.st_mtime_ns, stat.st_size)
+    if key not in _loaded or _loaded[key][0] != version:
+        _loaded[key] = (version, load_checkpoint(path).policy(role))
+    return _loaded[key][1]
 
 
 @dataclass(frozen=True)

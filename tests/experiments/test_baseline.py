@@ -395,6 +395,7 @@ def test_a_layer_registered_again_is_the_one_the_next_run_uses(tmp_path):
     keeping = run_with(VelocityKeepingControl, tmp_path / "a")
     braking = run_with(_Braking, tmp_path / "b")  # same name, same process: rebuilt
     assert keeping["mean_speed"] > 9.0 > 2.0 > braking["mean_speed"]
+    assert len(baseline._simulations) == 1  # only the last run's simulations are kept
 
 
 def test_a_missing_ray_is_refused_before_the_store_is_made(tmp_path, monkeypatch):

@@ -86,9 +86,12 @@ def _simulation(
 ) -> Simulation:
     """This worker's simulation of a condition's ``layers`` (every kind's spec), built once.
 
-    Kept for the run ``run`` only: another run rebuilds its layers, so a plugin
-    registered again or a checkpoint written again since is the one it uses.
+    Kept for the run ``run`` only: the first task of another run forgets them and
+    rebuilds its layers, so a plugin registered again or a checkpoint written again
+    since is the one it uses.
     """
+    if _simulations and next(iter(_simulations))[0] != run:
+        _simulations.clear()
     key = (
         run,
         config.preset,
@@ -106,7 +109,7 @@ def run_episode_task(
     params: Params,
     task: Task,
     layers: Mapping[str, Any],
-    run: str = "",
+    run: str,
 ) -> dict[str, Any]:
     """One episode of the condition with ``layers`` as a store row.
 
@@ -149,9 +152,7 @@ def run_episode_task(
     return row
 
 
-def run_chunk(
-    config_data: dict[str, Any], chunk: Sequence[Task], run: str = ""
-) -> list[dict[str, Any]]:
+def run_chunk(config_data: dict[str, Any], chunk: Sequence[Task], run: str) -> list[dict[str, Any]]:
     """Run a chunk of tasks of a resolved configuration's :meth:`~ExperimentConfig.as_dict`.
 
     This runs in a worker process, a Ray task or this process; ``run`` identifies the
