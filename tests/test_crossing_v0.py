@@ -4,6 +4,7 @@ import importlib.util
 import itertools
 import math
 import numbers
+import pickle
 import warnings
 
 import numpy as np
@@ -128,8 +129,13 @@ def test_agents_are_the_roles_with_a_learned_layer():
         pedestrian="social_force", vehicle="oac", pedestrian_dynamics="learned"
     )
     assert env.possible_agents == ["pedestrian"]
-    with pytest.raises(ValueError, match="at least one layer must be learned"):
+    with pytest.raises(
+        crossing_v0.NoAgentsError, match="at least one layer must be learned"
+    ) as info:
         crossing_v0.parallel_env(pedestrian="social_force", vehicle="oac")
+    assert info.value.names["vehicle"] == "oac"
+    again = pickle.loads(pickle.dumps(info.value))  # as from a worker process
+    assert (str(again), again.names) == (str(info.value), info.value.names)
 
 
 @pytest.mark.parametrize("kind", KIND_NAMES)
@@ -239,9 +245,11 @@ def test_layer_specs_with_settings_reach_the_layers():
         (
             {"vehicel": "oac"},
             r"unknown keyword argument\(s\) \['vehicel'\] \('vehicel': did you mean 'vehicle'\?\); "
-            r"valid keyword arguments: the layer kinds gap_estimator, .* and the model "
+            r"valid keyword arguments: preset, render_mode, rewards, strict_options, infos, "
+            r"the layer kinds gap_estimator, .* and the model "
             r"parameters dt, ",
         ),
+        ({"info": "full"}, r"\['info'\] \('info': did you mean 'infos'\?\)"),
         ({"strict_options": "yes"}, r"strict_options = 'yes': expected True or False"),
         ({"rewards": lambda sim: (0.0, 0.0)}, r"rewards = .*: expected a reward function"),
         ({"rewards": 1.0}, r"rewards = 1.0: expected a reward function"),

@@ -224,6 +224,10 @@ metadata: dict[str, Any] = {
 DEFAULT_ENV_LAYERS: dict[str, str] = {PEDESTRIAN: "learned", VEHICLE: "learned"}
 
 
+#: The env's own keyword arguments, besides the layers and the model parameters.
+ENV_ARGUMENTS = ("preset", "render_mode", "rewards", "strict_options", "infos")
+
+
 class NoAgentsError(ValueError):
     """No layer takes actions: the env would have no agent (use ``run_episode`` instead).
 
@@ -233,6 +237,10 @@ class NoAgentsError(ValueError):
     def __init__(self, message: str, names: dict[str, str]) -> None:
         super().__init__(message)
         self.names = names
+
+    def __reduce__(self) -> tuple[type[NoAgentsError], tuple[str, dict[str, str]]]:
+        """Pickled with its names (an env built in a worker process)."""
+        return type(self), (str(self), self.names)
 
 
 def check_render_mode(render_mode: str | None) -> None:
@@ -292,7 +300,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         if infos not in INFO_LEVELS:
             raise ValueError(f"infos = {infos!r}: expected one of {list(INFO_LEVELS)}")
         self.infos = infos
-        specs, params = split_layer_kwargs(kwargs)
+        specs, params = split_layer_kwargs(kwargs, ENV_ARGUMENTS)
         self.params = make_params(preset, **params)
         #: The class metadata, with this env's frame rate: one frame per step of dt.
         self.metadata = {**metadata, "render_fps": 1.0 / self.params.dt}

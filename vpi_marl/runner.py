@@ -79,7 +79,7 @@ def run_episode(
         ValueError: for unknown names, bad settings or invalid values; also for a layer
             that takes RL actions, which needs an env (use :mod:`vpi_marl.crossing_v0`).
     """
-    specs, params = split_layer_kwargs(kwargs)
+    specs, params = split_layer_kwargs(kwargs, ("preset", "seed", "options", "record", "on_step"))
     resolved = make_params(preset, **params)
     layers = build_layers(resolved, **specs)
     layers.refuse_learned(
