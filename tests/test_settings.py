@@ -3,6 +3,7 @@
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
 from vpi_marl.settings import REQUIRED, Settings, allowed, setting
@@ -25,7 +26,7 @@ class Example(Settings):
 class Bounded(Settings):
     """A settings class whose list elements have a range."""
 
-    grid: tuple[float, ...] = setting((1.0,), "m", "some distances", ge=0.0, lt=5.0)
+    grid: tuple[float, ...] = setting((1.0,), "m", "some distances", ge=0.0, lt=5.0, min_length=1)
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,9 @@ def test_each_element_of_a_list_setting_is_checked_against_the_range(value, mess
         Bounded(grid=value)
     assert str(info.value) == message
     assert Bounded(grid=[0, 4.5]).grid == (0.0, 4.5)
+    assert Bounded(grid=np.array([0.5, 1.5])).grid == (0.5, 1.5)  # a 1-D numpy array
+    with pytest.raises(ValueError, match=r"^grid = \(\): expected at least one value$"):
+        Bounded(grid=())
 
 
 def test_from_mapping_prefixes_the_owner_and_lists_the_valid_names():
@@ -117,7 +121,7 @@ def test_describe_gives_rows_for_the_docs_and_the_cli():
     assert WithRequired.describe()[0][1] is REQUIRED
     assert allowed(Example, Example.__dataclass_fields__["grid"]) == "a list of finite numbers"
     assert allowed(Bounded, Bounded.__dataclass_fields__["grid"]) == (
-        "a list of finite numbers each >= 0, < 5"
+        "a non-empty list of finite numbers each >= 0, < 5"
     )
 
 

@@ -121,9 +121,14 @@ class Params(Settings):
         "m",
         "initial front-bumper distances d_front,0",
         ge=0.0,
+        min_length=1,
     )
     speed_grid: tuple[float, ...] = setting(
-        (2.0, 4.0, 6.0, 8.0, 10.0), "m/s", "initial (and desired) vehicle speeds", ge=0.0
+        (2.0, 4.0, 6.0, 8.0, 10.0),
+        "m/s",
+        "initial (and desired) vehicle speeds",
+        ge=0.0,
+        min_length=1,
     )
 
     WHAT: ClassVar[str] = "parameter"
@@ -149,9 +154,6 @@ class Params(Settings):
                 f"vehicle_width = {self.vehicle_width!r} exceeds lane_width = "
                 f"{self.lane_width!r}: the vehicle must fit in its lane"
             )
-        for name in ("d_front_grid", "speed_grid"):
-            if not getattr(self, name):
-                raise ValueError(f"{name} = (): expected at least one value")
 
     # -- derived geometry ------------------------------------------------------------
     @property

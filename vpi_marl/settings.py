@@ -54,8 +54,13 @@ def setting(
     lt: float | None = None,
     le: float | None = None,
     choices: tuple[Any, ...] | None = None,
+    min_length: int | None = None,
 ) -> Any:
-    """A dataclass field with its unit, one-line description and allowed range."""
+    """A dataclass field with its unit, one-line description and allowed range.
+
+    The bounds apply to a number, or to each element of a list setting;
+    ``min_length`` is the fewest elements a list setting may have.
+    """
     return dataclasses.field(
         default=default,
         metadata={
@@ -66,6 +71,7 @@ def setting(
             "lt": lt,
             "le": le,
             "choices": choices,
+            "min_length": min_length,
         },
     )
 
@@ -117,10 +123,11 @@ def allowed(cls: type, f: dataclasses.Field[Any]) -> str:
         return "text" + none
     bounds = [f"{op} {meta[key]:g}" for key, op in _BOUNDS if meta.get(key) is not None]
     if typing.get_origin(kind) is tuple:
-        return (
-            " ".join(["a list of finite numbers", *(["each", ", ".join(bounds)] if bounds else [])])
-            + none
-        )
+        count = meta.get("min_length")
+        text = "a list of finite numbers"
+        if count:
+            text = "a non-empty " + text[2:] if count == 1 else f"{text}, at least {count},"
+        return " ".join([text, *(["each", ", ".join(bounds)] if bounds else [])]) + none
     return ", ".join(["an integer" if kind is int else "a finite number", *bounds]) + none
 
 
@@ -145,8 +152,14 @@ def _check(cls: type, f: dataclasses.Field[Any], value: Any) -> Any:
             raise ValueError(f"{name} = {value!r}: expected text (a string)")
         return value
     if typing.get_origin(kind) is tuple:
+        if getattr(value, "ndim", None) == 1 and hasattr(value, "tolist"):  # a numpy array
+            value = value.tolist()
         if not isinstance(value, list | tuple):
             raise ValueError(f"{name} = {value!r}: expected a list or tuple of numbers")
+        count = meta.get("min_length")
+        if count and len(value) < count:
+            wanted = "one value" if count == 1 else f"{count} values"
+            raise ValueError(f"{name} = {value!r}: expected at least {wanted}")
         try:
             return tuple(_number(meta, float, element) for element in value)
         except ValueError as error:
