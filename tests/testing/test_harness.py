@@ -358,6 +358,7 @@ def test_a_layer_of_any_kind_may_report_metrics() -> None:
     [
         ({"collided": 0}, "reports 'collided', a name the core reports"),
         ({"vehicle_layer": "x"}, "reports 'vehicle_layer', a name the core reports"),
+        ({"gap": 1.0}, "reports 'gap', a name the core reports"),
         ({"nested": {"a": 1}}, r"\['nested'\] = \{'a': 1\} \(dict\); expected a number"),
         ({"listed": [1, 2]}, r"\['listed'\] = \[1, 2\] \(list\)"),
         ({"count": np.int64(3)}, r"\(int64\).*convert numpy numbers"),

@@ -38,7 +38,8 @@ in :mod:`vpi_marl.testing.harness`, each kind's in its module):
   world; numpy's and Python's global random states untouched.
 * **Episode metrics**: a layer that reports them
   (:class:`~vpi_marl.protocols.EpisodeReporter`) must return a flat dict of names to
-  numbers, text or None, no name a core metric (:data:`vpi_marl.metrics.CORE_METRICS`).
+  numbers, text or None, no name the core's (:data:`vpi_marl.metrics.RESERVED_METRICS`,
+  :data:`vpi_marl.crossing_v0.INFO_NAMES`).
 * **Determinism and reset**: after the other episodes, the first is run again on the
   same object (the host calls ``reset`` between episodes) and, given a name, a spec or
   a factory, on a freshly built one; every recorded step and metric must be identical.

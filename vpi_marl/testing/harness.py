@@ -43,8 +43,9 @@ import gymnasium
 import numpy as np
 
 from vpi_marl import registry
-from vpi_marl.kinds import KIND_NAMES, KINDS
-from vpi_marl.metrics import CORE_METRICS
+from vpi_marl.crossing_v0 import INFO_NAMES
+from vpi_marl.kinds import KINDS
+from vpi_marl.metrics import RESERVED_METRICS
 from vpi_marl.params import Params, make_params
 from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic
 from vpi_marl.scenario import QUALITATIVE_SCENARIO, Scenario, sample_scenario
@@ -102,9 +103,6 @@ REQUIRED_ATTRIBUTES: dict[str, tuple[str, ...]] = {
 RECEIVES_WORLD: dict[str, bool] = {kind.name: _receives_world(kind.protocol) for kind in KINDS}
 
 #: Names a layer's episode metrics must not take: the core's and the ``<kind>_layer``s.
-RESERVED_METRICS: frozenset[str] = frozenset(CORE_METRICS) | {
-    f"{kind}_layer" for kind in KIND_NAMES
-}
 
 
 # -- the layer under test --------------------------------------------------------------
@@ -496,8 +494,9 @@ def expect_episode_metrics(label: str, layer: Any) -> dict[str, Any]:
     """``layer.episode_metrics()``, or AssertionError unless it keeps the contract.
 
     A flat ``dict`` of text names to plain numbers (``bool``, ``int``, ``float``), text
-    or None (what the results store keeps as JSON), no name a core metric or a
-    ``<kind>_layer`` (:data:`RESERVED_METRICS`).
+    or None (what the results store keeps as JSON), no name a core metric, a
+    ``<kind>_layer`` (:data:`vpi_marl.metrics.RESERVED_METRICS`) or an env info key
+    (:data:`vpi_marl.crossing_v0.INFO_NAMES`).
     """
     try:
         out = layer.episode_metrics()
@@ -514,10 +513,11 @@ def expect_episode_metrics(label: str, layer: Any) -> dict[str, Any]:
             raise AssertionError(
                 f"{label}: episode_metrics() has the name {name!r}; expected non-empty text"
             )
-        if name in RESERVED_METRICS:
+        if name in RESERVED_METRICS or name in INFO_NAMES:
             raise AssertionError(
                 f"{label}: episode_metrics() reports {name!r}, a name the core reports "
-                "(vpi_marl.metrics.CORE_METRICS and the <kind>_layer names); rename it"
+                "(vpi_marl.metrics.RESERVED_METRICS: the core metrics and the <kind>_layer "
+                "names; vpi_marl.crossing_v0.INFO_NAMES: the env's infos); rename it"
             )
         if not isinstance(value, bool | int | float | str | type(None)):
             raise AssertionError(
