@@ -25,7 +25,7 @@ def format_value(value: Any) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):
-        text = "inf" if math.isinf(value) else f"{value:.2f}"
+        text = f"{value:.2f}" if math.isfinite(value) else str(value)
         return "0.00" if text == "-0.00" else text
     return str(value)
 

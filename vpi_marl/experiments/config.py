@@ -455,7 +455,7 @@ def order_conditions(names: Iterable[str], order: Sequence[str] = ()) -> list[st
     sorted.
     """
     unique = set(names)
-    first = [name for name in order if name in unique]
+    first = [name for name in dict.fromkeys(order) if name in unique]
     rest = unique - set(first)
     known = [n for c in PAPER_CONTROLLERS for n in sorted(rest) if n.lower() == c]
     return first + known + sorted(rest - set(known))

@@ -1,0 +1,198 @@
+"""Trained policies in numpy: validation of a checkpoint's entries, the forward pass and
+the action scaling. Only the checkpoint round trip needs torch (the ``rl`` extra)."""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vpi_marl import crossing_v0, policies
+from vpi_marl.policies import ROLE_SIZES, Checkpoint, Policy
+
+
+def vehicle_entry(**change):
+    """A vehicle entry: 11 observations, a 2-unit hidden layer, 2 outputs, actions [-1, 3].
+
+    For the observation ``OBSERVATION`` the normalised input is ``[1, 1, 0, ...]``, the
+    hidden pre-activations ``[1, -1]`` and the location ``0.5 h0 + 0.25 h1 + 0.1``.
+    """
+    weight0 = np.zeros((2, 11))
+    weight0[0, 0], weight0[1, 1] = 1.0, 2.0
+    entry = {
+        "observation_size": 11,
+        "action_size": 1,
+        "obs_loc": [1.0] + [0.0] * 10,
+        "obs_scale": [2.0, 0.5] + [1.0] * 9,
+        "activation": "tanh",
+        "layers": [
+            {"weight": weight0, "bias": [0.0, -3.0]},
+            {"weight": [[0.5, 0.25], [100.0, 100.0]], "bias": [0.1, 0.0]},
+        ],
+        "action_low": [-1.0],
+        "action_high": [3.0],
+    }
+    return entry | change
+
+
+OBSERVATION = [3.0, 0.5] + [0.0] * 8 + [1000.0]  # the last one has no weight
+
+
+def pedestrian_entry(bias, low=(-1.0, 0.0), high=(1.0, 4.0)):
+    """A pedestrian entry whose outputs are ``bias`` (locations, then scales)."""
+    return {
+        "observation_size": 10,
+        "action_size": 2,
+        "obs_loc": np.zeros(10),
+        "obs_scale": np.ones(10),
+        "activation": "tanh",
+        "layers": [{"weight": np.zeros((4, 10)), "bias": bias}],
+        "action_low": list(low),
+        "action_high": list(high),
+    }
+
+
+def test_role_sizes_are_the_envs_observation_and_action_sizes():
+    env = crossing_v0.parallel_env()
+    assert set(ROLE_SIZES) == set(env.possible_agents)
+    for role, (observation_size, action_size) in ROLE_SIZES.items():
+        assert env.observation_space(role).shape == (observation_size,)
+        assert env.action_space(role).shape == (action_size,)
+
+
+@pytest.mark.parametrize(
+    ("activation", "location"),
+    [
+        ("tanh", 0.5 * math.tanh(1.0) + 0.25 * math.tanh(-1.0) + 0.1),
+        ("relu", 0.5 * 1.0 + 0.25 * 0.0 + 0.1),
+    ],
+)
+def test_the_forward_pass_normalises_applies_the_layers_and_squashes(activation, location):
+    policy = Policy.from_dict("vehicle", vehicle_entry(activation=activation))
+    (action,) = policy.act(OBSERVATION)
+    assert action == pytest.approx(1.0 + 2.0 * math.tanh(location), rel=1e-6)  # mid + half tanh
+    assert isinstance(action, float)
+
+
+def test_only_the_first_action_size_outputs_are_the_location():
+    def act(bias):
+        return Policy.from_dict("pedestrian", pedestrian_entry(bias)).act([0.0] * 10)
+
+    assert act([0.0, 0.0, 5.0, -5.0]) == [0.0, 2.0]  # the centre of each range
+    assert act([0.0, 0.0, -30.0, 30.0]) == [0.0, 2.0]  # the scales do not move the action
+    half = math.atanh(0.5)
+    assert act([half, -half, 0.0, 0.0]) == pytest.approx([0.5, 1.0], rel=1e-6)
+
+
+def test_actions_are_scaled_into_each_dimensions_range():
+    low, high = np.array([-1.0, 0.0]), np.array([1.0, 4.0])
+    assert Policy.from_dict("pedestrian", pedestrian_entry([50.0, 50.0, 0, 0])).act(
+        [0.0] * 10
+    ) == pytest.approx(high)
+    assert Policy.from_dict("pedestrian", pedestrian_entry([-50.0, -50.0, 0, 0])).act(
+        [0.0] * 10
+    ) == pytest.approx(low)
+    rng = np.random.default_rng(0)
+    entry = pedestrian_entry(np.zeros(4)) | {
+        "layers": [{"weight": rng.normal(0.0, 5.0, (4, 10)), "bias": rng.normal(0.0, 5.0, 4)}]
+    }
+    policy = Policy.from_dict("pedestrian", entry)
+    actions = np.array([policy.act(rng.normal(0.0, 10.0, 10)) for _ in range(200)])
+    assert (actions >= low).all() and (actions <= high).all()
+    assert (actions.max(axis=0) - actions.min(axis=0) > 0.5 * (high - low)).all()
+
+
+@pytest.mark.parametrize(
+    ("role", "change", "message"),
+    [
+        ("cyclist", {}, "ck.pt: role 'cyclist' is not one of ['pedestrian', 'vehicle']"),
+        ("vehicle", {"obs_loc": [math.nan] * 11}, "ck.pt, vehicle: obs_loc: expected finite"),
+        ("vehicle", {"action_high": [-1.0]}, "ck.pt, vehicle: obs_scale must be > 0 and action"),
+        ("vehicle", {"layers": []}, "ck.pt, vehicle: no layers"),
+        (
+            "vehicle",
+            {"layers": [{"weight": np.zeros((2, 11))}]},
+            "ck.pt, vehicle: layer 0: expected {'weight', 'bias'} arrays",
+        ),
+        (
+            "vehicle",
+            {"layers": [vehicle_entry()["layers"][0], {"weight": np.ones((2, 3)), "bias": [0, 0]}]},
+            "ck.pt, vehicle: layer 1 weight: expected finite values of shape (2, 2), got (2, 3)",
+        ),
+        (
+            "vehicle",
+            {"layers": [vehicle_entry()["layers"][0], {"weight": np.ones((2, 2)), "bias": [0]}]},
+            "ck.pt, vehicle: layer 1 bias: expected finite values of shape (2,), got (1,)",
+        ),
+    ],
+)
+def test_invalid_entries_are_refused_naming_the_source_role_and_layer(role, change, message):
+    with pytest.raises(ValueError) as info:
+        Policy.from_dict(role, vehicle_entry(**change), source="ck.pt")
+    assert str(info.value).startswith(message)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"observation_size": "eleven"},
+        {"obs_loc": "zeros"},
+        {"layers": None},
+        {"layers": [{"weight": [[1.0] * 11, [1.0] * 10], "bias": [0.0, 0.0]}]},  # ragged
+    ],
+    ids=["size-text", "obs_loc-text", "layers-None", "ragged-weight"],
+)
+def test_malformed_values_are_refused_naming_the_entry(change):
+    with pytest.raises(ValueError, match=r"^ck\.pt, vehicle: "):
+        Policy.from_dict("vehicle", vehicle_entry(**change), source="ck.pt")
+
+
+def test_a_checkpoint_without_the_role_names_what_it_holds():
+    vehicle = Policy.from_dict("vehicle", vehicle_entry())
+    checkpoint = Checkpoint(Path("run/v.pt"), {"vehicle": vehicle}, {}, {})
+    assert checkpoint.policy("vehicle") is vehicle
+    with pytest.raises(
+        ValueError, match=r"v\.pt holds no pedestrian policy \(it holds: \['vehicle'\]\)"
+    ):
+        checkpoint.policy("pedestrian")
+
+
+def test_checkpoints_without_torch_are_refused_with_the_extra_to_install(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "torch", None)  # import torch raises ImportError
+    with pytest.raises(ValueError, match=r"need torch: pip install 'vpi-marl\[rl\]'"):
+        policies.save_checkpoint(tmp_path / "v.pt", {"vehicle": vehicle_entry()}, env={})
+    (tmp_path / "v.pt").write_bytes(b"")
+    with pytest.raises(ValueError, match="need torch"):
+        policies.load_checkpoint(tmp_path / "v.pt")
+
+
+def test_a_checkpoint_round_trip_keeps_the_actions_and_notes(tmp_path):
+    torch = pytest.importorskip("torch")
+    entry = vehicle_entry(activation="relu")
+    path = policies.save_checkpoint(
+        tmp_path / "sub" / "v.pt", {"vehicle": entry}, env={"preset": "paper"}, training={"seed": 3}
+    )
+    assert path == tmp_path / "sub" / "v.pt" and not list(path.parent.glob("*.tmp"))
+    loaded = policies.load_checkpoint(path)
+    assert (loaded.env, loaded.training, list(loaded.policies)) == (
+        {"preset": "paper"},
+        {"seed": 3},
+        ["vehicle"],
+    )
+    expected = Policy.from_dict("vehicle", entry).act(OBSERVATION)
+    assert loaded.policy("vehicle").act(OBSERVATION) == expected
+    # a bad entry is refused before anything is written
+    with pytest.raises(ValueError, match="save_checkpoint, vehicle: no layers"):
+        policies.save_checkpoint(tmp_path / "bad.pt", {"vehicle": vehicle_entry(layers=[])}, env={})
+    assert not (tmp_path / "bad.pt").exists()
+    # another version, another format, no policy
+    data = torch.load(path, weights_only=True)
+    for change, message in [
+        ({"version": 2}, "version 2, this vpi_marl reads version 1"),
+        ({"format": "other"}, "not a vpi_marl.policy file"),
+        ({"policies": {}}, "holds no policy"),
+    ]:
+        torch.save({**data, **change}, tmp_path / "changed.pt")
+        with pytest.raises(ValueError, match=message):
+            policies.load_checkpoint(tmp_path / "changed.pt")
