@@ -280,7 +280,7 @@ class Settings:
         ``[2, 10]``), keeping the text where it is not JSON, for the range check to
         report.
         """
-        fields: type = cls
+        fields: type = cls  # a plain type for the cached lookup (mypy: Hashable)
         kind = _field_types(fields)[name][0] if name in cls.names() else None
         if kind is str:
             return text
