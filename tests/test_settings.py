@@ -61,7 +61,7 @@ def test_defaults_and_conversions():
         ("flag", 1, "flag = 1: expected True or False"),
         ("mode", "medium", "mode = 'medium': expected one of ['fast', 'slow']"),
         ("path", 3, "path = 3: expected text (a string)"),
-        ("grid", 3.0, "grid = 3.0: expected a list or tuple of numbers"),
+        ("grid", 3.0, "grid = 3.0: expected a list or tuple of numbers (or a 1-D array)"),
         ("needed", 5.0, "needed = 5.0: must be < 5 [s]"),
     ],
 )
@@ -87,6 +87,8 @@ def test_each_element_of_a_list_setting_is_checked_against_the_range(value, mess
     assert str(info.value) == message
     assert Bounded(grid=[0, 4.5]).grid == (0.0, 4.5)
     assert Bounded(grid=np.array([0.5, 1.5])).grid == (0.5, 1.5)  # a 1-D numpy array
+    with pytest.raises(ValueError, match=r"expected a list or tuple of numbers \(or a 1-D array\)"):
+        Bounded(grid=np.zeros((1, 2)))
     with pytest.raises(ValueError, match=r"^grid = \(\): expected at least one value$"):
         Bounded(grid=())
 
@@ -109,6 +111,20 @@ def test_a_required_setting_must_be_given():
     with pytest.raises(ValueError, match=r"^vehicle 'p': checkpoint is required: the file to"):
         WithRequired.from_mapping({}, "vehicle 'p'")
     assert WithRequired(checkpoint="a.pt").checkpoint == "a.pt"
+
+
+@dataclass(frozen=True)
+class AtLeastTwo(Settings):
+    pair: tuple[float, ...] | None = setting((0.0, 1.0), "m", "two or more", min_length=2)
+
+
+def test_a_minimum_length_is_checked_and_said():
+    assert allowed(AtLeastTwo, AtLeastTwo.__dataclass_fields__["pair"]) == (
+        "a list of at least 2 finite numbers, or None"
+    )
+    with pytest.raises(ValueError, match=r"^pair = \[1.0\]: expected at least 2 values$"):
+        AtLeastTwo(pair=[1.0])
+    assert AtLeastTwo(pair=None).pair is None
 
 
 def test_describe_gives_rows_for_the_docs_and_the_cli():
@@ -136,4 +152,6 @@ def test_parse_value_reads_command_line_text_by_the_field_type():
     assert Example.parse_value("gain", "True") == "True"  # only a switch reads True
     assert Example.parse_value("mode", "slow") == "slow"
     assert Example.parse_value("path", "3") == "3"  # text settings keep the text
+    assert Example.parse_value("path", "null") is None  # None where None is allowed
+    assert WithRequired.parse_value("checkpoint", "null") == "null"  # not here
     assert Example.parse_value("gain", "fast") == "fast"  # left for the range check

@@ -77,6 +77,10 @@ def test_split_layer_kwargs_separates_layers_from_the_rest():
     layers, rest = split_layer_kwargs({"predictor": "kalman", "d_safe": 2.5, "vehicle": "mpc"})
     assert layers == {"predictor": "kalman", "vehicle": "mpc"}
     assert rest == {"d_safe": 2.5}
+    with pytest.raises(ValueError, match=r"valid keyword arguments: the layer kinds gap_"):
+        split_layer_kwargs({"d_saf": 1.0})
+    with pytest.raises(ValueError, match=r"valid keyword arguments: seed, the layer kinds"):
+        split_layer_kwargs({"d_saf": 1.0}, ("seed",))
 
 
 @pytest.mark.parametrize(
@@ -172,16 +176,61 @@ def test_the_layer_flag_form():
         parse_layer_text("predictr=kalman")
 
 
+@dataclass(frozen=True)
+class RoundTripSettings(Settings):
+    label: str | None = setting(None, "-", "a label, or None")
+    flag: bool = setting(False, "-", "a switch")
+    weights: tuple[float, ...] = setting((1.0,), "-", "weights")
+
+
+@pytest.fixture
+def round_trip_layer():
+    @hookimpl
+    def register_predictors(register):
+        register(
+            "round_trip",
+            lambda params, settings: ConstantVelocityPredictor(params),
+            settings=RoundTripSettings,
+        )
+
+    plugins.register_plugin(
+        types.SimpleNamespace(register_predictors=register_predictors), name="round_trip"
+    )
+    yield
+    plugins.unregister_plugin("round_trip")
+
+
 @pytest.mark.parametrize(
-    "spec",
+    "settings",
     [
-        "kalman",
-        {"type": "kalman", "sigma_a": 0.5, "sigma_v": 0.2},
-        {"type": "policy", "checkpoint": "runs/a,b.pt"},
-        {"type": "policy", "checkpoint": "runs/final.pt"},
+        {},
+        {"label": None},
+        {"label": "null"},
+        {"label": ""},
+        {"label": " lead"},
+        {"label": "trail "},
+        {"label": "a,b"},
+        {"label": 'say "hi"'},
+        {"label": "C:\\data\\x.pt"},
+        {"label": "Bob's [draft] {1}"},
+        {"flag": True, "weights": [0.5, 0.25]},
     ],
 )
-def test_spec_text_is_read_back_by_parse_spec_text(spec):
-    kind = "vehicle" if "policy" in str(spec) else "predictor"
-    assert parse_spec_text(kind, spec_text(spec)) == spec
+def test_spec_text_is_read_back_by_parse_spec_text(round_trip_layer, settings):
+    spec = {"type": "round_trip", **settings} if settings else "round_trip"
+    assert parse_spec_text("predictor", spec_text(spec)) == spec
+    LayerSpec.of("predictor", parse_spec_text("predictor", spec_text(spec)))  # and it checks
+
+
+def test_spec_text_writes_plain_values_plainly():
     assert spec_text({"type": "kalman", "sigma_a": 0.5}) == "kalman:sigma_a=0.5"
+    assert spec_text({"type": "policy", "checkpoint": "runs/final.pt"}) == (
+        "policy:checkpoint=runs/final.pt"
+    )
+
+
+def test_a_double_quoted_value_must_be_one_json_string():
+    with pytest.raises(ValueError, match=r'checkpoint = "C:\\d\\x": a double-quoted value must be'):
+        parse_spec_text("vehicle", 'policy:checkpoint="C:\\d\\x"')
+    with pytest.raises(ValueError, match="a double-quoted value must be one JSON string"):
+        parse_spec_text("vehicle", 'policy:checkpoint="a" "b"')

@@ -174,7 +174,7 @@ from vpi_marl.rendering import Renderer
 from vpi_marl.rewards import CrossingRewards, RewardFunction
 from vpi_marl.scenario import OPTION_KEYS, sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
-from vpi_marl.specs import split_layer_kwargs
+from vpi_marl.specs import own_arguments, split_layer_kwargs
 
 PEDESTRIAN, VEHICLE = ROLES
 
@@ -222,10 +222,6 @@ metadata: dict[str, Any] = {
 
 #: The layers of a role that the env learns by default: both interaction layers.
 DEFAULT_ENV_LAYERS: dict[str, str] = {PEDESTRIAN: "learned", VEHICLE: "learned"}
-
-
-#: The env's own keyword arguments, besides the layers and the model parameters.
-ENV_ARGUMENTS = ("preset", "render_mode", "rewards", "strict_options", "infos")
 
 
 class NoAgentsError(ValueError):
@@ -300,7 +296,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         if infos not in INFO_LEVELS:
             raise ValueError(f"infos = {infos!r}: expected one of {list(INFO_LEVELS)}")
         self.infos = infos
-        specs, params = split_layer_kwargs(kwargs, ENV_ARGUMENTS)
+        specs, params = split_layer_kwargs(kwargs, own_arguments(raw_env.__init__))
         self.params = make_params(preset, **params)
         #: The class metadata, with this env's frame rate: one frame per step of dt.
         self.metadata = {**metadata, "render_fps": 1.0 / self.params.dt}

@@ -13,7 +13,7 @@ import numpy as np
 from vpi_marl.params import Params, make_params
 from vpi_marl.scenario import sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
-from vpi_marl.specs import split_layer_kwargs
+from vpi_marl.specs import own_arguments, split_layer_kwargs
 
 
 @dataclass
@@ -79,7 +79,7 @@ def run_episode(
         ValueError: for unknown names, bad settings or invalid values; also for a layer
             that takes RL actions, which needs an env (use :mod:`vpi_marl.crossing_v0`).
     """
-    specs, params = split_layer_kwargs(kwargs, ("preset", "seed", "options", "record", "on_step"))
+    specs, params = split_layer_kwargs(kwargs, own_arguments(run_episode))
     resolved = make_params(preset, **params)
     layers = build_layers(resolved, **specs)
     layers.refuse_learned(

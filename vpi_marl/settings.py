@@ -126,7 +126,11 @@ def allowed(cls: type, f: dataclasses.Field[Any]) -> str:
         count = meta.get("min_length")
         text = "a list of finite numbers"
         if count:
-            text = "a non-empty " + text[2:] if count == 1 else f"{text}, at least {count},"
+            text = (
+                "a non-empty list of finite numbers"
+                if count == 1
+                else f"a list of at least {count} finite numbers"
+            )
         return " ".join([text, *(["each", ", ".join(bounds)] if bounds else [])]) + none
     return ", ".join(["an integer" if kind is int else "a finite number", *bounds]) + none
 
@@ -155,7 +159,9 @@ def _check(cls: type, f: dataclasses.Field[Any], value: Any) -> Any:
         if getattr(value, "ndim", None) == 1 and hasattr(value, "tolist"):  # a numpy array
             value = value.tolist()
         if not isinstance(value, list | tuple):
-            raise ValueError(f"{name} = {value!r}: expected a list or tuple of numbers")
+            raise ValueError(
+                f"{name} = {value!r}: expected a list or tuple of numbers (or a 1-D array)"
+            )
         count = meta.get("min_length")
         if count and len(value) < count:
             wanted = "one value" if count == 1 else f"{count} values"
@@ -275,15 +281,15 @@ class Settings:
     def parse_value(cls, name: str, text: str) -> Any:
         """A value of setting ``name`` given as command-line text.
 
-        Text settings take the text as it is; a switch takes ``true`` or ``false`` in
-        any case (``True``, as Python writes it); the others read it as JSON (``2.5``,
-        ``[2, 10]``), keeping the text where it is not JSON, for the range check to
-        report.
+        Text settings take the text as it is (``null`` is None where None is allowed);
+        a switch takes ``true`` or ``false`` in any case (``True``, as Python writes it);
+        the others read it as JSON (``2.5``, ``[2, 10]``), keeping the text where it is
+        not JSON, for the range check to report.
         """
         fields: type = cls  # a plain type for the cached lookup (mypy: Hashable)
-        kind = _field_types(fields)[name][0] if name in cls.names() else None
+        kind, optional = _field_types(fields)[name] if name in cls.names() else (None, False)
         if kind is str:
-            return text
+            return None if optional and text.strip() == "null" else text
         if kind is bool and text.strip().lower() in ("true", "false"):
             return text.strip().lower() == "true"
         try:

@@ -11,8 +11,10 @@ spec is written ``NAME[:KEY=VALUE,...]`` (:func:`parse_spec_text`).
 
 from __future__ import annotations
 
+import functools
+import inspect
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -127,8 +129,13 @@ def spec_text(spec: str | Mapping[str, Any]) -> str:
         return str(spec)
 
     def value_text(value: Any) -> str:
-        if isinstance(value, str) and not any(c in value for c in ',"[]{}') and value:
-            return value
+        plain = (
+            value and value == value.strip() and value != "null"
+            if isinstance(value, str)
+            else False
+        )
+        if plain and not any(c in value for c in ',"[]{}\\'):
+            return str(value)
         return json.dumps(value)
 
     pairs = ",".join(f"{k}={value_text(v)}" for k, v in sorted(spec.items()) if k != "type")
@@ -147,6 +154,16 @@ def layer_specs(**specs: SpecLike) -> dict[str, LayerSpec]:
     return {name: LayerSpec.of(name, specs.get(name, KIND[name].default)) for name in KIND_NAMES}
 
 
+@functools.cache
+def own_arguments(function: Callable[..., Any]) -> tuple[str, ...]:
+    """The named keyword arguments of ``function`` (not ``self``, not ``**kwargs``)."""
+    return tuple(
+        name
+        for name, parameter in inspect.signature(function).parameters.items()
+        if name != "self" and parameter.kind is not inspect.Parameter.VAR_KEYWORD
+    )
+
+
 def split_layer_kwargs(
     kwargs: Mapping[str, Any], arguments: Sequence[str] = ()
 ) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -162,9 +179,10 @@ def split_layer_kwargs(
     rest = {key: value for key, value in kwargs.items() if key not in KIND}
     unknown = sorted(set(rest) - set(PARAM_NAMES))
     if unknown:
+        own = f"{', '.join(arguments)}, " if arguments else ""
         listing = (
-            f"{', '.join(arguments)}, the layer kinds {', '.join(KIND_NAMES)} and the model "
-            f"parameters {', '.join(PARAM_NAMES)}"
+            f"{own}the layer kinds {', '.join(KIND_NAMES)} and the model parameters "
+            f"{', '.join(PARAM_NAMES)}"
         )
         valid = (*arguments, *KIND_NAMES, *PARAM_NAMES)
         raise ValueError(unknown_names("keyword argument", unknown, valid, listing))
@@ -200,7 +218,7 @@ def parse_spec_text(kind: str, text: str) -> str | dict[str, Any]:
             raise ValueError(f"{form}; {pair.strip()!r} is not KEY=VALUE")
         if key in settings:
             raise ValueError(f"{form}; {key!r} is given twice")
-        settings[key] = _setting_value(entry.settings, key, raw.strip())
+        settings[key] = _setting_value(entry.settings, key, raw.strip(), form)
     return {"type": name, **settings}
 
 
@@ -233,13 +251,23 @@ def _split_pairs(text: str, form: str) -> list[str]:
     return pairs
 
 
-def _setting_value(settings: type[Settings] | None, key: str, text: str) -> Any:
-    """A setting's value from its text: a double-quoted one as the JSON string it is."""
-    if text.startswith('"') and text.endswith('"') and len(text) > 1:
+def _setting_value(settings: type[Settings] | None, key: str, text: str, form: str) -> Any:
+    """A setting's value from its text: a double-quoted one as the JSON string it is.
+
+    Raises:
+        ValueError: ``"{form}; ..."`` for a double-quoted value that is not a JSON string.
+    """
+    if text.startswith('"'):
         try:
-            return json.loads(text)
+            value = json.loads(text)
         except json.JSONDecodeError:
-            return text
+            value = None
+        if not isinstance(value, str):
+            raise ValueError(
+                f"{form}; {key} = {text}: a double-quoted value must be one JSON string "
+                '(write \\\\ for a backslash, \\" for a quote)'
+            )
+        return value
     return settings.parse_value(key, text) if settings else text
 
 
