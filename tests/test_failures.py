@@ -138,7 +138,7 @@ def test_an_error_never_raised_or_raised_by_the_core_names_no_layer():
     assert layer_failure(info.value) is None
 
 
-def test_the_tracks_own_failure_is_not_blamed_on_the_predictor():
+def test_a_step_past_the_time_limit_is_the_cores_error_not_a_layers():
     params = make_params(time_limit=0.2)
     sim = Simulation(params, build_layers(params, vehicle="vkc"))  # VKC never asks for it
     sim.reset(Scenario(d_front=36.5, vehicle_speed=2.0, gap_threshold=1.0, ped_desired_speed=1.4))

@@ -134,18 +134,30 @@ def test_invalid_entries_are_refused_naming_the_source_role_and_layer(role, chan
 
 
 @pytest.mark.parametrize(
-    "change",
+    ("change", "message"),
     [
-        {"observation_size": "eleven"},
-        {"obs_loc": "zeros"},
-        {"layers": None},
-        {"layers": [{"weight": [[1.0] * 11, [1.0] * 10], "bias": [0.0, 0.0]}]},  # ragged
+        ({"observation_size": "eleven"}, "observation_size = 'eleven': expected an integer"),
+        ({"observation_size": 11.5}, "observation_size = 11.5: expected an integer"),
+        ({"obs_loc": "zeros"}, "obs_loc: expected numbers, got 'zeros'"),
+        ({"layers": None}, "layers = None: expected a list"),
+        (
+            {"layers": [{"weight": [[1.0] * 11, [1.0] * 10], "bias": [0.0, 0.0]}]},
+            "layer 0 weight: expected numbers, got",
+        ),
     ],
-    ids=["size-text", "obs_loc-text", "layers-None", "ragged-weight"],
+    ids=["size-text", "size-fraction", "obs_loc-text", "layers-None", "ragged-weight"],
 )
-def test_malformed_values_are_refused_naming_the_entry(change):
-    with pytest.raises(ValueError, match=r"^ck\.pt, vehicle: "):
+def test_malformed_values_are_refused_naming_the_entry(change, message):
+    with pytest.raises(ValueError) as info:
         Policy.from_dict("vehicle", vehicle_entry(**change), source="ck.pt")
+    assert str(info.value).startswith(f"ck.pt, vehicle: {message}")
+
+
+def test_a_whole_size_of_any_numeric_type_is_taken():
+    entry = vehicle_entry(observation_size=11.0, action_size=np.int64(1))
+    assert Policy.from_dict("vehicle", entry).act(np.zeros(11)) == pytest.approx(
+        Policy.from_dict("vehicle", vehicle_entry()).act(np.zeros(11))
+    )
 
 
 def test_a_checkpoint_without_the_role_names_what_it_holds():

@@ -94,14 +94,18 @@ def _array(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def _size(data: Mapping[str, Any], key: str, where: str) -> int:
-    """The integer ``data[key]`` (KeyError if missing, ValueError naming it otherwise)."""
+    """The integer ``data[key]`` (KeyError if missing, ValueError naming it otherwise).
+
+    A whole number of any numeric type is taken (``11``, ``11.0``, a 0-d tensor).
+    """
     value = data[key]
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral | str):
+    number = value.item() if hasattr(value, "item") else value
+    if isinstance(number, bool) or not isinstance(number, numbers.Real):
         raise ValueError(f"{where}: {key} = {value!r}: expected an integer")
-    try:
-        return int(value)
-    except ValueError:
-        raise ValueError(f"{where}: {key} = {value!r}: expected an integer") from None
+    whole = float(number)
+    if not whole.is_integer():
+        raise ValueError(f"{where}: {key} = {value!r}: expected an integer")
+    return int(whole)
 
 
 @dataclass(frozen=True, eq=False)

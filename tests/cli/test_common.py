@@ -31,17 +31,13 @@ from vpi_marl.kinds import KINDS
         (-1.5, "-1.50"),
         (-0.001, "0.00"),  # no negative zero
         (math.inf, "inf"),
+        (-math.inf, "-inf"),  # with its sign
         (math.nan, "nan"),
         ("oac", "oac"),
     ],
 )
 def test_format_value(value, text):
     assert format_value(value) == text
-
-
-def test_format_value_keeps_the_sign_of_negative_infinity():
-    assert format_value(-math.inf) == "-inf"
-    assert format_value(math.inf) == "inf"
 
 
 def test_table_right_aligns_numbers_left_aligns_the_rest_and_strips_line_ends():

@@ -102,8 +102,6 @@ REQUIRED_ATTRIBUTES: dict[str, tuple[str, ...]] = {
 #: motion); the others (predictors, interaction layers) must not reach it.
 RECEIVES_WORLD: dict[str, bool] = {kind.name: _receives_world(kind.protocol) for kind in KINDS}
 
-#: Names a layer's episode metrics must not take: the core's and the ``<kind>_layer``s.
-
 
 # -- the layer under test --------------------------------------------------------------
 @dataclasses.dataclass
