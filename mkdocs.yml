@@ -64,6 +64,7 @@ nav:
   - The models: models.md
   - Paper vs reference code: paper-vs-reference.md
   - The baseline experiment: experiments.md
+  - Real pedestrians: validation.md
   - Performance: performance.md
   - Plugin author's guide: plugins.md
   - A learned predictor plugin: learned-predictor.md
@@ -83,6 +84,7 @@ nav:
       - Rendering and video: api/visualisation.md
       - Testing helpers: api/testing.md
       - Experiments: api/experiments.md
+      - The VCI datasets: api/vci.md
 
 validation:
   omitted_files: warn

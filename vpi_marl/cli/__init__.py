@@ -16,11 +16,21 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from vpi_marl.cli import baseline, demo, episode, evaluate, params, plugins, predictors, report
+from vpi_marl.cli import (
+    baseline,
+    data,
+    demo,
+    episode,
+    evaluate,
+    params,
+    plugins,
+    predictors,
+    report,
+)
 from vpi_marl.failures import layer_failure
 
 #: The subcommands, in the order of ``vpi-marl --help``.
-COMMANDS = (demo, episode, baseline, evaluate, report, plugins, predictors, params)
+COMMANDS = (demo, episode, baseline, evaluate, report, plugins, predictors, params, data)
 
 #: The package's directory: warnings raised from here are the command's own.
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
