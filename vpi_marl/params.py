@@ -95,6 +95,13 @@ class Params(Settings):
         "VKC integral I accumulates (v_0,veh - v) dt (the reference code) instead of the "
         "paper's sum of (v_0,veh - v)",
     )
+    pi_anti_windup: bool = setting(
+        False,
+        "-",
+        "the PI law's integral is held while the actuator cannot apply its command (the "
+        "command or rate limits) or OAC overrides it (conditional integration; neither "
+        "the paper nor the reference code)",
+    )
     mpc_horizon: int = setting(15, "steps", "MPC prediction horizon N_pred", ge=1)
     w_v: float = setting(1.0, "-", "MPC speed-tracking weight w_v", ge=0.0)
     w_u: float = setting(1.0, "-", "MPC control weight w_u", ge=0.0)

@@ -4,7 +4,10 @@ The controllers see the pedestrian only through their percept: the observed trac
 its prediction (a fixed feed here).
 """
 
+import itertools
+
 from tests.helpers import FakeFeed, close, make_world, vehicle_percept
+from vpi_marl import run_episode
 from vpi_marl.layers.controllers import (
     ObstacleAvoidanceControl,
     PIVelocityLaw,
@@ -42,6 +45,37 @@ def test_pi_law_accumulates_integral_with_dt_in_the_reference_preset():
     law.reset()
     world.veh_v = 10.0
     assert law(vehicle_percept(world)) == close(0.0)
+
+
+def test_with_anti_windup_a_command_the_actuator_cannot_apply_holds_the_integral():
+    params = make_params(integral_includes_dt=True, pi_anti_windup=True)
+    law = PIVelocityLaw(params)
+    world = make_world(params, veh_desired_speed=10.0, veh_v=9.8, veh_u=0.0)
+    # e = 0.2, I = 0.02, u = 0.202: within 0 +- 0.5 (the rate limit 5 m/s^3 * dt)
+    assert law(vehicle_percept(world)) == close(0.2 + 0.1 * 0.02)
+    assert law.integral == close(0.02)
+    world.veh_v = 9.0  # e = 1: u = 1.0 + 0.1 * 0.12 > 0 + 0.5, beyond the rate limit
+    assert law(vehicle_percept(world)) == close(1.0 + 0.1 * 0.02)  # the held integral
+    assert law.integral == close(0.02)
+    world.veh_u = 0.8  # from 0.8 the command 1.012 is reachable: integrated again
+    assert law(vehicle_percept(world)) == close(1.0 + 0.1 * 0.12)
+    assert law.integral == close(0.12)
+    world.veh_v, world.veh_u = 0.0, 7.0  # e = 10: u = 10.1 > u_max = 7
+    law(vehicle_percept(world))
+    assert law.integral == close(0.12)
+    without = PIVelocityLaw(make_params(integral_includes_dt=True))
+    without(vehicle_percept(world))
+    assert without.integral == close(1.0)  # e dt, whatever the actuator can do
+
+
+def test_with_anti_windup_oac_braking_holds_the_integral():
+    for anti_windup in (False, True):
+        params = make_params(integral_includes_dt=True, pi_anti_windup=anti_windup)
+        controller, world = _oac(params, veh_v=8.0)
+        feed = FakeFeed([0.0, -0.5, 0.0, 1.0], PREDICTION)
+        controller.command(vehicle_percept(world, feed))  # braking for the pedestrian
+        expected = 0.0 if anti_windup else (10.0 - 8.0) * 0.1
+        assert controller.pi.integral == close(expected)
 
 
 def test_vkc_is_the_pi_law():
@@ -149,3 +183,29 @@ def test_oac_reference_vx_radius_on_predictions():
     feed = FakeFeed([0.0, -0.5, 0.0, 1.0], PREDICTION)
     d_dec = 1.0 + 21.5 - 3.0
     assert controller.command(vehicle_percept(world, feed)) == close(-100.0 / (2.0 * d_dec))
+
+
+def _worst_overshoot(vehicle, **overrides):
+    """The largest speed above the desired one [m/s] over 300 seeded paper-grid episodes."""
+    params = make_params("paper", **overrides)
+    cells = list(itertools.product(params.d_front_grid, params.speed_grid))
+    worst = 0.0
+    for seed in range(300):
+        d_front, speed = cells[seed % len(cells)]
+        steps = run_episode(
+            params,
+            seed=seed,
+            options={"d_front": d_front, "vehicle_speed": speed},
+            record=True,
+            vehicle=vehicle,
+        ).trajectory
+        worst = max(worst, max(step["veh"][1] for step in steps) - speed)
+    return worst
+
+
+def test_with_anti_windup_no_pi_controller_overshoots_its_desired_speed_after_braking():
+    physical = {"integral_includes_dt": True, "pi_anti_windup": True}
+    assert _worst_overshoot("vkc", **physical) <= 0.5
+    assert _worst_overshoot("oac", **physical) <= 0.5
+    # the literal eq. 10 (the paper preset today) winds up while OAC brakes
+    assert _worst_overshoot("oac") > 10.0

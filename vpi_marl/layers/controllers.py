@@ -15,12 +15,20 @@ class PIVelocityLaw:
     """u = K_P (v_0,veh - v) + K_I I (paper eq. 10).
 
     I sums the speed errors of every step so far, the current one included; with
-    ``integral_includes_dt`` (the reference code) each error is multiplied by dt.
+    ``integral_includes_dt`` (the reference code) each error is multiplied by dt. With
+    ``pi_anti_windup`` (conditional integration) a step whose command the actuator
+    cannot apply (beyond [u_min, u_max], or beyond the rate limits from the command
+    applied last) keeps the integral as it was, and so does a step the caller overrides
+    (:meth:`hold`): the integral cannot wind up while the vehicle brakes or the
+    actuator lags.
     """
 
     def __init__(self, params: Params) -> None:
         self.k_p, self.k_i = params.k_p, params.k_i
         self.dt = params.dt if params.integral_includes_dt else 1.0
+        self.anti_windup = params.pi_anti_windup
+        self.u_min, self.u_max = params.u_min, params.u_max
+        self.du_min, self.du_max = params.du_min * params.dt, params.du_max * params.dt
         self.integral = 0.0
 
     def reset(self) -> None:
@@ -28,10 +36,23 @@ class PIVelocityLaw:
         self.integral = 0.0
 
     def __call__(self, percept: VehiclePercept) -> float:
-        """Accumulate this step's error, then the PI command."""
+        """Accumulate this step's error (unless held for saturation), then the PI command."""
         error = percept.desired_speed - percept.v
-        self.integral += error * self.dt
+        integral = self.integral + error * self.dt
+        u = self.k_p * error + self.k_i * integral
+        if not self.anti_windup or self._reachable(u, percept.u):
+            self.integral = integral
+            return u
         return self.k_p * error + self.k_i * self.integral
+
+    def _reachable(self, u: float, last: float) -> bool:
+        """Whether the actuator can apply ``u`` this step, from ``last`` applied."""
+        return max(self.u_min, last + self.du_min) <= u <= min(self.u_max, last + self.du_max)
+
+    def hold(self, percept: VehiclePercept) -> None:
+        """A step another law commands: accumulated as usual, unless ``pi_anti_windup``."""
+        if not self.anti_windup:
+            self(percept)
 
 
 def oac_deceleration(speed: float, distance: float, u_min: float) -> float:
@@ -77,14 +98,14 @@ class ObstacleAvoidanceControl:
 
     def command(self, percept: VehiclePercept) -> float:
         """Eq. 11 on the first obstructing predicted point, or the PI law."""
-        u = self.pi(percept)
         front = percept.front
         pedestrian = percept.pedestrian
         if front < pedestrian.x:
             hit = self.obstruction.first(pedestrian)
             if hit is not None:
-                u = oac_deceleration(percept.v, hit[1] - front - self.d_safe, self.u_min)
-        return u
+                self.pi.hold(percept)
+                return oac_deceleration(percept.v, hit[1] - front - self.d_safe, self.u_min)
+        return self.pi(percept)
 
 
 @hookimpl
