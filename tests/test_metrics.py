@@ -9,6 +9,7 @@ here independently of the simulator.
 
 import math
 
+import numpy as np
 import pytest
 
 from vpi_marl import run_episode
@@ -241,3 +242,46 @@ def test_metrics_match_the_definitions_on_sampled_episodes(preset, vehicle):
     # VKC never slows down for the pedestrian, so it never yields; OAC does.
     assert ("vehicle" in outcomes) == (vehicle == "oac")
     assert "pedestrian" in outcomes
+
+
+def _speeds(result):
+    """The vehicle's speed after every moved step of a recorded episode."""
+    rows = result.trajectory
+    if result.metrics["collided"]:
+        rows = rows[:-1]  # the collision step records the state without a move
+    return np.array([row["veh"][1] for row in rows])
+
+
+@pytest.mark.parametrize(
+    ("vehicle", "options", "overrides"),
+    [
+        ("oac", scenario(11.5, 6.0, 1.0), {}),  # brakes hard, then winds up and speeds
+        ("oac", scenario(21.5, 10.0, 1.0), {"integral_includes_dt": True}),
+        ("vkc", scenario(36.5, 2.0, 1e6), {}),  # keeps its speed
+        ("mpc", scenario(16.5, 10.0, 4.27, 1.59), {}),
+    ],
+)
+def test_efficiency_caps_each_steps_speed_at_the_desired_one(vehicle, options, overrides):
+    result = run_episode(vehicle=vehicle, options=options, record=True, **overrides)
+    speeds, desired = _speeds(result), options["vehicle_speed"]
+    m = result.metrics
+    assert m["efficiency"] == pytest.approx(np.mean(np.minimum(speeds, desired) / desired))
+    over = np.sum(speeds > desired + 0.1) * 0.1
+    assert m["time_over_speed"] == pytest.approx(over)
+    assert 0.0 < m["efficiency"] <= 1.0
+
+
+def test_speeding_counts_as_time_over_speed_not_as_efficiency():
+    options = scenario(11.5, 6.0, 1.0)
+    literal = run_episode(vehicle="oac", options=options).metrics
+    held = run_episode(
+        vehicle="oac", options=options, integral_includes_dt=True, pi_anti_windup=True
+    ).metrics
+    assert literal["time_over_speed"] > 1.0 > held["time_over_speed"] == 0.0
+    assert literal["mean_speed"] > 6.0  # the mean speed rewards the overshoot
+    assert literal["efficiency"] < 1.0
+
+
+def test_a_vehicle_told_to_stand_still_has_no_efficiency():
+    m = run_episode(vehicle="vkc", options=scenario(21.5, 0.0, 1.0)).metrics
+    assert m["efficiency"] is None and m["time_over_speed"] == 0.0

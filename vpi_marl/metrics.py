@@ -23,6 +23,9 @@ if TYPE_CHECKING:
 #: below YIELD_STOPPED) before the pedestrian was through.
 YIELD_SLOWDOWN = 0.9
 YIELD_STOPPED = 0.1  # [m/s]
+#: ``time_over_speed`` counts the time the vehicle is more than this above its desired
+#: speed [m/s] (a controller's overshoot, not the rounding of a speed held at it).
+OVER_SPEED_MARGIN = 0.1
 
 #: The metrics the core computes, in the order of :func:`episode_metrics`; a layer's
 #: reported metrics and the ``<kind>_layer`` names follow them.
@@ -30,6 +33,8 @@ CORE_METRICS: tuple[str, ...] = (
     "collided",
     "min_distance",
     "mean_speed",
+    "efficiency",
+    "time_over_speed",
     "max_abs_accel",
     "crossing_start_time",
     "min_vehicle_speed",
@@ -90,6 +95,11 @@ class EpisodeStats:
     vehicle_exit_time: float | None = None
     #: Minimum vehicle speed until the pedestrian has left the conflict area [m/s].
     min_speed_before_ped_exit: float = math.inf
+    #: The vehicle's speeds after each moved step, summed [m/s]; the part above the
+    #: desired speed, summed [m/s]; the moved steps more than OVER_SPEED_MARGIN above it.
+    speed_sum: float = 0.0
+    excess_speed_sum: float = 0.0
+    over_speed_steps: int = 0
 
 
 def encounter(stats: EpisodeStats) -> tuple[str | None, float | None]:
@@ -155,6 +165,12 @@ def episode_metrics(sim: Simulation) -> dict[str, Any]:
     dt = sim.params.dt
     duration = stats.moves * dt
     mean_speed = (w.veh_s - sim.initial_s) / duration if duration > 0 else w.veh_v
+    desired = scenario.vehicle_speed
+    efficiency = (
+        (stats.speed_sum - stats.excess_speed_sum) / (desired * stats.moves)
+        if desired > 0 and stats.moves
+        else None
+    )
     start, finish = stats.crossing_start_time, stats.finish_time
     first, pet = encounter(stats)
     if stats.collided:
@@ -172,6 +188,8 @@ def episode_metrics(sim: Simulation) -> dict[str, Any]:
         "collided": stats.collided,
         "min_distance": stats.min_distance,
         "mean_speed": mean_speed,
+        "efficiency": efficiency,
+        "time_over_speed": stats.over_speed_steps * dt,
         "max_abs_accel": stats.max_abs_accel,
         "crossing_start_time": stats.crossing_start_time,
         "min_vehicle_speed": stats.min_vehicle_speed,

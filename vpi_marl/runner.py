@@ -21,7 +21,9 @@ class EpisodeResult:
     """The outcome of one episode."""
 
     #: Flat dict: collided, min_distance [m] (pedestrian centre to the vehicle contour),
-    #: mean_speed [m/s] (distance driven / time), max_abs_accel [m/s^2] (max |u| applied),
+    #: mean_speed [m/s] (distance driven / time), efficiency (mean of min(v, v_0,veh) /
+    #: v_0,veh over the moved steps; None for v_0,veh = 0), time_over_speed [s] (time more
+    #: than 0.1 m/s above v_0,veh), max_abs_accel [m/s^2] (max |u| applied),
     #: crossing_start_time [s] (None if it never crossed), min_vehicle_speed [m/s],
     #: final_ped_state (the phase's label), steps, duration [s]; waiting_time [s] (steps
     #: spent in the wait phase times dt), accepted_gap [s] (the gap estimate in the step

@@ -62,7 +62,12 @@ def test_the_rows_of_the_010_store_are_reproduced_exactly(tmp_path):
     run_experiment(CONFIG_010, tmp_path / "new")
     old = rows_of(old_store(tmp_path / "old"))
     assert len(old) == 12
-    assert rows_of(tmp_path / "new") == old  # every value; controller read as condition
+    new = rows_of(tmp_path / "new")
+    added = ("efficiency", "time_over_speed")  # columns 0.1.0 did not have
+    assert all(row[name] is None for row in old for name in added)
+    assert all(row[name] is not None for row in new for name in added)
+    trimmed = [{k: v for k, v in row.items() if k not in added} for row in new]
+    assert trimmed == [{k: v for k, v in row.items() if k not in added} for row in old]
 
 
 def test_pedestrian_draws_are_common_to_the_conditions(tmp_path):

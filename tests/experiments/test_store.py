@@ -102,3 +102,23 @@ def test_a_file_that_is_not_a_store_is_an_error(tmp_path):
     sqlite3.connect(other / store.DATABASE).execute("CREATE TABLE t (x)").connection.close()
     with pytest.raises(ValueError, match="has no table 'episodes'"):
         store.read_run(other)
+
+
+def test_a_store_without_the_newer_columns_is_read_but_not_added_to(tmp_path):
+    columns = [(n, k) for n, k in store.COLUMNS if n not in ("efficiency", "time_over_speed")]
+    connection = sqlite3.connect(tmp_path / store.DATABASE)
+    with connection:
+        defined = ", ".join(f"{name} {kind}" for name, kind in columns)
+        connection.execute(f"CREATE TABLE episodes ({defined})")
+        connection.execute("CREATE TABLE config (key TEXT PRIMARY KEY, value TEXT)")
+        connection.execute(
+            "INSERT INTO episodes (condition, d_front, speed, replicate, seed, mean_speed) "
+            "VALUES ('oac', 21.5, 4.0, 0, 0, 3.9)"
+        )
+    connection.close()
+    before = (tmp_path / store.DATABASE).read_bytes()
+    with pytest.raises(ValueError, match=r"written before the column\(s\) \['efficiency', "):
+        store.connect(tmp_path)
+    assert (tmp_path / store.DATABASE).read_bytes() == before
+    _, (row,) = store.read_run(tmp_path)
+    assert (row["mean_speed"], row["efficiency"], row["time_over_speed"]) == (3.9, None, None)

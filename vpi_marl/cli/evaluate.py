@@ -129,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
     fields["preset"] = preset or "paper"
     status = run_and_report(ExperimentConfig(**fields), args.out or "results/evaluate", args)
     stored, rows = read_run(args.out or "results/evaluate")
-    headers = ["condition", "episodes", "collision rate", "mean speed [m/s]", "max |a| [m/s^2]"]
+    headers = ["condition", "episodes", "collision rate", "mean speed [m/s]", "efficiency"]
+    headers += ["max |a| [m/s^2]"]
     headers += ["waiting [s]", "accepted gap [s]"]
     summary = overall_summary(rows, list(stored_conditions(stored)))
     print(table(headers, [list(row.values()) for row in summary]))

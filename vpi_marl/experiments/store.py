@@ -38,6 +38,8 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("collided", "INTEGER"),  # 0/1
     ("min_distance", "REAL"),  # pedestrian centre to vehicle contour [m]
     ("mean_speed", "REAL"),  # [m/s]
+    ("efficiency", "REAL"),  # mean of min(v, v_0,veh) / v_0,veh over the steps
+    ("time_over_speed", "REAL"),  # time more than 0.1 m/s above v_0,veh [s]
     ("max_abs_accel", "REAL"),  # max |u| [m/s^2]
     ("min_vehicle_speed", "REAL"),  # [m/s]
     ("crossing_start_time", "REAL"),  # [s], NULL if it never crossed
@@ -105,17 +107,27 @@ def connect(directory: str | Path) -> sqlite3.Connection:
     """Open (creating if needed) the store of a run directory, to add episodes.
 
     Raises:
-        ValueError: for a store written by vpi_marl 0.1.0, which is left as it is.
+        ValueError: for a store written by vpi_marl 0.1.0, or by an earlier build without
+            every column; either is left as it is.
     """
     path = Path(directory)
     if (path / DATABASE).is_file():
         check = open_readonly(path)
         try:
             legacy = is_legacy(check)
+            present = _columns(check)
         finally:
             check.close()
         if legacy:
             raise ValueError(legacy_message(path))
+        absent = [name for name in COLUMN_NAMES if name not in present]
+        if present and absent:
+            raise ValueError(
+                f"{directory} holds results written before the column(s) {absent} were "
+                f"added, to which this version cannot add episodes: `vpi-marl report "
+                f"{directory}` still reads it; run the experiment again into a new "
+                "directory (--out)"
+            )
     path.mkdir(parents=True, exist_ok=True)
     connection = sqlite3.connect(path / DATABASE)
     connection.execute("PRAGMA journal_mode=WAL")

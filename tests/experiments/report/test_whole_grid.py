@@ -8,15 +8,17 @@ from vpi_marl.experiments.report.whole_grid import overall_summary, section
 HEADER = [
     "## Per condition, whole grid",
     "",
-    "| condition | episodes | collision rate | mean speed [m/s] | max \\|a\\| [m/s^2] "
-    "| waiting [s] | accepted gap [s] |",
-    "|---|---|---|---|---|---|---|",
+    "| condition | episodes | collision rate | mean speed [m/s] | efficiency "
+    "| max \\|a\\| [m/s^2] | waiting [s] | accepted gap [s] |",
+    "|---|---|---|---|---|---|---|---|",
 ]
 
 
 def test_the_summary_pools_every_cell_of_the_grid_per_condition():
     rows = [
-        row("oac", 21.5, 2.0, 0, mean_speed=2.0, max_abs_accel=1.0, waiting_time=1.0),
+        row(
+            "oac", 21.5, 2.0, 0, mean_speed=2.0, max_abs_accel=1.0, waiting_time=1.0, efficiency=0.5
+        ),
         row("oac", 26.5, 10.0, 0, mean_speed=9.0, max_abs_accel=5.0, waiting_time=None),
         row("oac", 21.5, 10.0, 1, mean_speed=7.0, max_abs_accel=3.0, waiting_time=math.nan),
         row("oac", 26.5, 2.0, 1, collided=1, mean_speed=2.0, max_abs_accel=7.0, accepted_gap=None),
@@ -28,6 +30,7 @@ def test_the_summary_pools_every_cell_of_the_grid_per_condition():
         "episodes": 4,
         "collision_rate": 0.25,
         "mean_speed": 5.0,  # (2 + 9 + 7 + 2) / 4
+        "efficiency": 0.5,  # the one row that has it
         "max_abs_accel": 4.0,  # (1 + 5 + 3 + 7) / 4
         "waiting_time": 1.5,  # 1.0 and the default 2.0; NULL and NaN left out
         "accepted_gap": 5.0,  # three 5.0s, one NULL
@@ -58,11 +61,13 @@ def test_the_section_formats_rates_as_percentages_and_means_with_two_decimals():
         row("vkc", 21.5, 10.0, r, collided=int(r == 0), mean_speed=9.0 + r / 3, accepted_gap=None)
         for r in range(3)
     ]
-    rows.append(row("mine", 21.5, 10.0, 0, max_abs_accel=-0.001, waiting_time=12.346))
+    rows.append(
+        row("mine", 21.5, 10.0, 0, max_abs_accel=-0.001, waiting_time=12.346, efficiency=0.987)
+    )
     assert section(rows) == [
         *HEADER,
-        "| VKC | 3 | 33% | 9.33 | 0.50 | 2.00 | - |",
-        "| mine | 1 | 0% | 10.00 | 0.00 | 12.35 | 5.00 |",
+        "| VKC | 3 | 33% | 9.33 | - | 0.50 | 2.00 | - |",  # no efficiency: '-'
+        "| mine | 1 | 0% | 10.00 | 0.99 | 0.00 | 12.35 | 5.00 |",
         "",
     ]
 

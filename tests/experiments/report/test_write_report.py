@@ -61,7 +61,7 @@ def test_report_has_every_section_in_order(tmp_path):
     assert "![quantitative_dfront_21.5](figures/quantitative_dfront_21.5.png)" in text
     assert "### Figures that could not be drawn\n\n- mpc: RuntimeError: x" in text
     assert not re.search(r"<[a-zA-Z/!]", text)  # markdown only, no HTML
-    assert _table_widths(text) == {3, 8, 17}  # settings and layers, whole grid, per cell
+    assert _table_widths(text) == {3, 8, 9, 19}  # settings, layers, whole grid, per cell
     assert re.search(r"^\| VKC \| \d+ \| \d+% \|", text, flags=re.MULTILINE)
 
 

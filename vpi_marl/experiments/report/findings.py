@@ -71,9 +71,12 @@ CRITERIA: dict[str, str] = {
     ),
     "oac_efficient_high_mpc_efficient_low": (
         "At the highest speed in the data (which must be >= "
-        f"{HIGH_SPEED_MIN:g} m/s, 10 m/s in the paper's grid) OAC's mean speed is higher "
-        "than MPC's, and at the lowest speed (which must be <= "
-        f"{LOW_SPEED_MAX:g} m/s, 2 m/s in the paper's grid) MPC's is higher than OAC's."
+        f"{HIGH_SPEED_MIN:g} m/s, 10 m/s in the paper's grid) OAC's mean efficiency (the "
+        "mean of min(v, v_0,veh) / v_0,veh over an episode's steps: speed above the "
+        "desired one does not count) is higher than MPC's, and at the lowest speed (which "
+        f"must be <= {LOW_SPEED_MAX:g} m/s, 2 m/s in the paper's grid) MPC's is higher than "
+        "OAC's; for a store without efficiency (written before it was measured), the mean "
+        "speed."
     ),
     "similar_distance_when_pedestrian_yields": (
         "Over the episodes where the pedestrian yielded (yielded = 'pedestrian'), VKC's, "
@@ -102,8 +105,8 @@ STATEMENTS: dict[str, str] = {
     ),
     "mpc_smoother_than_oac": "MPC is smoother than OAC (lower max |a|).",
     "oac_efficient_high_mpc_efficient_low": (
-        "OAC is more efficient (higher mean speed) than MPC at high speed, MPC more "
-        "efficient than OAC at low speed."
+        "OAC is more efficient (higher efficiency: mean min(v, v_0,veh) / v_0,veh) than MPC "
+        "at high speed, MPC more efficient than OAC at low speed."
     ),
     "similar_distance_when_pedestrian_yields": (
         "When the pedestrian yields, all controllers show about the same minimum distance."
@@ -307,10 +310,13 @@ def _finding_efficiency(rows: list[Row], scope: str, figures: tuple[str, ...]) -
             scope,
             figures,
         )
+    # efficiency, so that speeding after a stop does not count; a store written before
+    # it was measured has only the mean speed
+    metric = "efficiency" if any(r.get("efficiency") is not None for r in both) else "mean_speed"
     means: dict[float, dict[str, float | None]] = {}
     for speed in (high, low):
         at_speed = [r for r in both if float(r["speed"]) == speed]
-        means[speed] = {c: metric_mean(_by_role(at_speed, c), "mean_speed") for c in ("oac", "mpc")}
+        means[speed] = {c: metric_mean(_by_role(at_speed, c), metric) for c in ("oac", "mpc")}
     for speed, pair in means.items():
         for controller, mean in pair.items():
             if mean is None:
@@ -322,12 +328,16 @@ def _finding_efficiency(rows: list[Row], scope: str, figures: tuple[str, ...]) -
     assert low_oac is not None and low_mpc is not None
     oac_high = high_oac > high_mpc
     mpc_low = low_mpc > low_oac
+    if metric == "efficiency":
+        what, unit = "Efficiency", ""
+    else:
+        what, unit = "Mean speed (the store has no efficiency)", " m/s"
     evidence = (
-        f"Mean speed at {high:g} m/s: OAC {high_oac:.3f}, MPC {high_mpc:.3f} m/s "
+        f"{what} at {high:g} m/s: OAC {high_oac:.3f}, MPC {high_mpc:.3f}{unit} "
         f"({'OAC' if oac_high else 'not OAC'} higher); at {low:g} m/s: OAC {low_oac:.3f}, "
-        f"MPC {low_mpc:.3f} m/s ({'MPC' if mpc_low else 'not MPC'} higher)."
+        f"MPC {low_mpc:.3f}{unit} ({'MPC' if mpc_low else 'not MPC'} higher)."
     )
-    details = {"high_speed": high, "low_speed": low, "means": means}
+    details = {"high_speed": high, "low_speed": low, "metric": metric, "means": means}
     return _decided(name, oac_high and mpc_low, evidence, scope, figures, details)
 
 

@@ -23,6 +23,8 @@ from vpi_marl.experiments.report.common import (
 SUMMARY_METRICS: tuple[tuple[str, str], ...] = (
     ("min_distance", "min distance [m]"),
     ("mean_speed", "mean speed [m/s]"),
+    ("efficiency", "efficiency"),
+    ("time_over_speed", "over speed [s]"),
     ("max_abs_accel", "max \\|a\\| [m/s^2]"),
     ("waiting_time", "waiting [s]"),
     ("accepted_gap", "accepted gap [s]"),

@@ -22,7 +22,7 @@ def overall_summary(rows: Iterable[Row], order: Sequence[str] = ()) -> list[dict
     """One dict per condition over the whole grid (conditions in ``order`` first).
 
     Keys: condition, episodes (that ran), collision_rate, and the means of mean_speed,
-    max_abs_accel, waiting_time and accepted_gap (None where undefined).
+    efficiency, max_abs_accel, waiting_time and accepted_gap (None where undefined).
     """
     valid = valid_rows(rows)
     out = []
@@ -34,6 +34,7 @@ def overall_summary(rows: Iterable[Row], order: Sequence[str] = ()) -> list[dict
                 "episodes": len(ours),
                 "collision_rate": rate(ours, collided),
                 "mean_speed": metric_mean(ours, "mean_speed"),
+                "efficiency": metric_mean(ours, "efficiency"),
                 "max_abs_accel": metric_mean(ours, "max_abs_accel"),
                 "waiting_time": metric_mean(ours, "waiting_time"),
                 "accepted_gap": metric_mean(ours, "accepted_gap"),
@@ -51,6 +52,7 @@ def section(rows: Sequence[Row], order: Sequence[str] = ()) -> list[str]:
             "episodes",
             "collision rate",
             "mean speed [m/s]",
+            "efficiency",
             "max \\|a\\| [m/s^2]",
             "waiting [s]",
             "accepted gap [s]",
@@ -61,6 +63,7 @@ def section(rows: Sequence[Row], order: Sequence[str] = ()) -> list[str]:
                 s["episodes"],
                 pct(s["collision_rate"]),
                 fmt(s["mean_speed"]),
+                fmt(s["efficiency"]),
                 fmt(s["max_abs_accel"]),
                 fmt(s["waiting_time"]),
                 fmt(s["accepted_gap"]),
