@@ -5,6 +5,7 @@ simulated episodes in their layout.
 """
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -116,9 +117,30 @@ def test_bad_input_names_what_is_wrong(tmp_path, dut_clone):
         match=r"intersection_01_traj_ped_filtered.csv: columns .* \(missing \['vx_est'\]\)",
     ):
         vci.read_dataset("dut", dut_clone)
-    file.write_text("\n".join([lines[0], lines[1], "0,2,ped,1.0,x,0.0,0.0"]))
-    with pytest.raises(ValueError, match=r"filtered.csv, line 3: .*expected numbers"):
+    for row, message in [
+        ("0,2,ped,1.0,x,0.0,0.0", "line 3: y_est = 'x': expected a finite number"),
+        ("0,2,ped,1.0,nan,0.0,0.0", "line 3: y_est = 'nan': expected a finite number"),
+        ("0.5,2,ped,1.0,1.0,0.0,0.0", "line 3: id = '0.5': expected an integer"),
+        ("0,2.5,ped,1.0,1.0,0.0,0.0", "line 3: frame = '2.5': expected an integer"),
+        ("0,2,ped,1.0,1.0", "line 3: vx_est = '': expected a finite number"),
+    ]:
+        file.write_text("\n".join([lines[0], lines[1], row]))
+        with pytest.raises(ValueError, match=f"filtered.csv, {re.escape(message)}"):
+            vci.read_dataset("dut", dut_clone)
+    file.write_text("")
+    with pytest.raises(ValueError, match=r"filtered.csv: empty file; expected the header"):
         vci.read_dataset("dut", dut_clone)
+    file.write_bytes(b"id,frame\xff")
+    with pytest.raises(ValueError, match=r"filtered.csv: not UTF-8 text"):
+        vci.read_dataset("dut", dut_clone)
+
+
+def test_a_byte_order_mark_and_windows_line_ends_are_read(tmp_path):
+    pedestrian, _ = simulated_clip(0)
+    (file,) = vci.write_clip(tmp_path, "intersection_01", [pedestrian])
+    file.write_bytes(b"\xef\xbb\xbf" + file.read_bytes().replace(b"\n", b"\r\n"))
+    (clip,) = vci.read_dataset("dut", tmp_path, fps=SIM_FPS).clips
+    assert np.array_equal(clip.pedestrians[0].states, pedestrian.states)
 
 
 def test_the_command_prints_the_summary_as_tables_or_json(dut_clone, capsys):

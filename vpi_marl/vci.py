@@ -35,8 +35,8 @@ VEHICLE_COLUMNS: tuple[str, ...] = ("id", "frame", "label", "x_est", "y_est", "p
 TRACKS_DIR = Path("data") / "trajectories_filtered"
 PEDESTRIAN_SUFFIX = "_traj_ped_filtered.csv"
 VEHICLE_SUFFIX = "_traj_veh_filtered.csv"
-#: Tracks shorter than this [s] are left out of the walking speeds (the published
-#: statistics' rule).
+#: Tracks shorter than this [s] are left out of the walking speeds (the rule of the
+#: statistics quoted for the datasets: each track's median speed).
 MIN_TRACK_DURATION = 2.0
 
 
@@ -150,27 +150,33 @@ def _scene(layout: Layout, stem: Path, tracks: Path) -> str:
 
 
 def _read_tracks(file: Path, columns: tuple[str, ...]) -> tuple[Track, ...]:
-    """The tracks of one filtered file, by id, rows in frame order."""
-    with file.open(newline="") as handle:
-        reader = csv.reader(handle)
-        header = [name.strip() for name in next(reader, [])]
-        absent = [name for name in columns if name not in header]
-        if absent:
-            raise ValueError(
-                f"{file}: columns {header}; expected {list(columns)} (missing {absent})"
-            )
-        index = [header.index(name) for name in columns if name != "label"]
-        rows = []
-        for number, row in enumerate(reader, start=2):
-            if not row:
-                continue
-            try:
-                rows.append([float(row[i]) for i in index])
-            except (ValueError, IndexError):
+    """The tracks of one filtered file, by id, rows in frame order.
+
+    Raises:
+        ValueError: naming the file (and the line, column and value) for an empty file,
+            text that is not UTF-8, missing columns, or a value that is not a finite
+            number (an integer for ``id`` and ``frame``).
+    """
+    try:
+        with file.open(newline="", encoding="utf-8-sig") as handle:
+            reader = csv.reader(handle)
+            header = [name.strip() for name in next(reader, [])]
+            if not header:
+                raise ValueError(f"{file}: empty file; expected the header {list(columns)}")
+            absent = [name for name in columns if name not in header]
+            if absent:
                 raise ValueError(
-                    f"{file}, line {number}: {row!r}: expected numbers in {list(columns)} "
-                    "(label aside)"
-                ) from None
+                    f"{file}: columns {header}; expected {list(columns)} (missing {absent})"
+                )
+            numeric = [name for name in columns if name != "label"]
+            index = [header.index(name) for name in numeric]
+            rows = [
+                _numbers(file, number, row, numeric, index)
+                for number, row in enumerate(reader, start=2)
+                if row
+            ]
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{file}: not UTF-8 text ({error.reason} at byte {error.start})") from None
     table = np.array(rows, dtype=float).reshape(-1, len(index))
     out = []
     for track_id in np.unique(table[:, 0]):
@@ -180,13 +186,32 @@ def _read_tracks(file: Path, columns: tuple[str, ...]) -> tuple[Track, ...]:
     return tuple(out)
 
 
+def _numbers(
+    file: Path, number: int, row: list[str], names: list[str], index: list[int]
+) -> list[float]:
+    """One row's values of the columns ``names`` (at ``index``), checked."""
+    out = []
+    for name, i in zip(names, index, strict=True):
+        text = row[i] if i < len(row) else ""
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        whole = name in ("id", "frame")
+        if not math.isfinite(value) or (whole and not value.is_integer()):
+            what = "an integer" if whole else "a finite number"
+            raise ValueError(f"{file}, line {number}: {name} = {text!r}: expected {what}")
+        out.append(value)
+    return out
+
+
 def walking_speeds(
     dataset: Dataset, min_duration: float = MIN_TRACK_DURATION
 ) -> dict[str, np.ndarray]:
     """Each pedestrian track's median speed [m/s], by scene type.
 
-    Tracks shorter than ``min_duration`` [s] are left out: the statistic of the
-    datasets' published walking speeds.
+    Tracks shorter than ``min_duration`` [s] are left out: the statistic quoted for the
+    datasets (the datasets' own script averages every sample's speed instead).
     """
     out: dict[str, list[float]] = {}
     for clip in dataset.clips:
@@ -257,7 +282,7 @@ def write_clip(
             continue
         file = stem.parent / (stem.name + suffix)
         with file.open("w", newline="") as handle:
-            writer = csv.writer(handle)
+            writer = csv.writer(handle, lineterminator="\n")  # as the published files
             writer.writerow(columns)
             for track in tracks:
                 for frame, state in zip(track.frames, track.states, strict=True):
