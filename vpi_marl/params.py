@@ -39,9 +39,7 @@ class Params(Settings):
     num_lanes: int = setting(2, "-", "number of lanes; the vehicle drives in the near one", ge=1)
     ped_start_y: float = setting(-2.0, "m", "pedestrian start, y (x = 0)")
     wait_y: float = setting(-0.5, "m", "centre of the waiting area, y (x = 0)")
-    wait_tolerance: float = setting(
-        0.5, "m", "waiting area reached when |y - wait_y| < this", gt=0.0
-    )
+    wait_tolerance: float = setting(0.5, "m", "waiting area reached when y > wait_y - this", gt=0.0)
     destination_y: float = setting(10.0, "m", "crossing destination, y (x = 0)")
     finish_tolerance: float = setting(
         0.5, "m", "with finish_rule='far_road_edge': finished when |y - far edge| < this", gt=0.0

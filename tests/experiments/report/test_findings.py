@@ -133,6 +133,26 @@ def test_finding_4_fails_when_either_half_fails(speed, controller, value):
     assert verdicts(rows)["oac_efficient_high_mpc_efficient_low"] is False
 
 
+def test_finding_4_is_judged_on_efficiency_where_the_store_has_it():
+    name = "oac_efficient_high_mpc_efficient_low"
+    # OAC faster on average at 10 m/s (its mean speed), but MPC keeps closer to v_0,veh
+    efficiencies = {(10.0, "oac"): 0.70, (10.0, "mpc"): 0.75, (2.0, "oac"): 0.8}
+    rows = paper_like()
+    for row in rows:
+        row["efficiency"] = efficiencies.get((row["speed"], row["condition"]), 0.9)
+    finding = by_name(check_findings(rows))[name]
+    assert finding.supported is False
+    assert finding.evidence.startswith("Efficiency at 10 m/s: OAC 0.700, MPC 0.750")
+    assert finding.details["metric"] == "efficiency"
+    older = by_name(check_findings(paper_like()))[name]  # rows without efficiency
+    assert older.supported is True
+    assert older.evidence.startswith("Mean speed (the store has no efficiency)")
+    for row in rows:  # defined at 10 m/s only: said so, not "no episodes"
+        if row["speed"] == 2.0:
+            row["efficiency"] = None
+    assert "OAC's efficiency is undefined at 2 m/s" in by_name(check_findings(rows))[name].evidence
+
+
 def test_finding_4_needs_a_high_and_a_low_speed():
     rows = paper_like(speeds=(4.0, 6.0))
     finding = by_name(check_findings(rows))["oac_efficient_high_mpc_efficient_low"]

@@ -321,7 +321,10 @@ def _finding_efficiency(rows: list[Row], scope: str, figures: tuple[str, ...]) -
         for controller, mean in pair.items():
             if mean is None:
                 label = _label(controller)
-                return _undecided(name, f"no {label} episodes at {speed:g} m/s", scope, figures)
+                reason = f"no {label} episodes at {speed:g} m/s"
+                if _by_role([r for r in both if float(r["speed"]) == speed], controller):
+                    reason = f"{label}'s {metric} is undefined at {speed:g} m/s"
+                return _undecided(name, reason, scope, figures)
     high_oac, high_mpc = means[high]["oac"], means[high]["mpc"]
     low_oac, low_mpc = means[low]["oac"], means[low]["mpc"]
     assert high_oac is not None and high_mpc is not None
