@@ -42,8 +42,7 @@ from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 from ray.tune.registry import register_env
 
 from vpi_marl import crossing_v0
-from vpi_marl.cli.common import add_layer_flags, add_set_flag, layer_specs
-from vpi_marl.params import PRESETS
+from vpi_marl.cli.common import add_layer_flags, add_set_flag, layer_specs, preset_argument
 
 ENV_NAME = "vpi_marl_crossing_v0"
 
@@ -73,7 +72,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """The command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     env = parser.add_argument_group("environment")
-    env.add_argument("--preset", default="paper", choices=list(PRESETS))
+    env.add_argument(
+        "--preset", default="paper", type=preset_argument, help="a name or a preset file (.toml)"
+    )
     add_set_flag(env)
     add_layer_flags(parser, crossing_v0.DEFAULT_ENV_LAYERS)
     scale = parser.add_argument_group("scale")

@@ -16,6 +16,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, ren
 import vpi_marl
 from vpi_marl import crossing_v0, registry
 from vpi_marl.kinds import KIND_NAMES
+from vpi_marl.params import make_params
 from vpi_marl.phases import Phase
 
 PRESETS = ("paper", "reference")
@@ -503,3 +504,10 @@ def test_no_proximity_penalty_for_a_pedestrian_waiting_at_the_kerb():
     passing = [r for d, r in zip(distances, rewards, strict=True) if d < 1.5]
     assert passing, "the vehicle never passed the waiting pedestrian"
     assert max(passing) > -0.2  # speed tracking and smoothness only, no proximity term
+
+
+def test_the_env_takes_a_preset_file(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text('base = "reference"\n[parameters]\nd_safe = 2.0\n')
+    env = crossing_v0.parallel_env(preset=str(path))
+    assert env.unwrapped.params == make_params("reference", d_safe=2.0)

@@ -144,3 +144,43 @@ def test_reference_preset_differences():
     same = {f.name for f in dataclasses.fields(Params)} - differing
     assert {n: getattr(ref, n) for n in same} == {n: getattr(paper, n) for n in same}
     assert {n for n in differing if getattr(ref, n) != getattr(paper, n)} == differing
+
+
+def _preset_file(tmp_path, text):
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_preset_file_is_a_base_preset_and_its_parameters(tmp_path):
+    path = _preset_file(tmp_path, 'base = "reference"\n[parameters]\nped_speed_mean = 1.24\n')
+    assert make_params(path) == make_params("reference", ped_speed_mean=1.24)
+    assert make_params(str(path), ped_speed_mean=1.3, d_safe=2.5) == make_params(
+        "reference", ped_speed_mean=1.3, d_safe=2.5
+    )  # the caller's overrides come last
+    only = _preset_file(tmp_path, "[parameters]\nd_safe = 2.0\n")
+    assert make_params(only) == make_params("paper", d_safe=2.0)  # the base: paper
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("base = = 1", "not valid TOML"),
+        ('bass = "paper"', r"unknown key\(s\) \['bass'\] \('bass': did you mean 'base'\?\)"),
+        ('base = "table1"', r"base = 'table1': expected one of \['paper', 'reference'\]"),
+        ("parameters = 3", "parameters = 3: expected a table by name"),
+        ("[parameters]\nd_saf = 1.0", r"unknown parameter\(s\) \['d_saf'\]"),
+        ("[parameters]\nd_safe = -1.0", r"d_safe = -1.0: must be >= 0 \[m\]"),
+    ],
+)
+def test_a_bad_preset_file_is_named_with_what_is_wrong(tmp_path, text, message):
+    path = _preset_file(tmp_path, text)
+    with pytest.raises(ValueError, match=rf"^preset file '{re.escape(str(path))}': {message}"):
+        make_params(path)
+
+
+def test_a_missing_preset_file_and_an_unknown_name_are_errors(tmp_path):
+    with pytest.raises(ValueError, match=r"preset file '.*nope.toml': No such file"):
+        make_params(tmp_path / "nope.toml")
+    with pytest.raises(ValueError, match=r"expected one of \['paper', 'reference'\] or a preset"):
+        make_params("mine")

@@ -281,7 +281,7 @@ def test_command_line_overrides_become_env_parameters(capsys):
     for argv, message in (
         (["--set", "d_safe"], "argument --set: override 'd_safe': expected NAME=VALUE"),
         (["--d-front", "11.5,x"], "argument --d-front: '11.5,x': expected numbers"),
-        (["--preset", "table1"], "argument --preset: invalid choice"),
+        (["--preset", "table1"], "argument --preset: preset 'table1': expected one of"),
         (["--minibatch-size", "0"], "--minibatch-size = 0: must be >= 1"),
     ):
         with pytest.raises(SystemExit):

@@ -72,7 +72,10 @@ def test_an_invalid_env_argument_fails_before_ray_starts(args, message):
     ("args", "message"),
     [
         (["--set", "d_saf=1"], "argument --set: override 'd_saf=1': unknown parameter"),
-        (["--preset", "table1"], "argument --preset: invalid choice: 'table1'"),
+        (
+            ["--preset", "table1"],
+            "argument --preset: preset 'table1': expected one of paper, reference or a preset file",
+        ),
         (["--frames-per-batch", "16", "--minibatch-size", "32"], "exceeds --frames-per-batch"),
     ],
 )

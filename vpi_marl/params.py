@@ -10,7 +10,9 @@ metadata, and every field can be overridden by name::
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, ClassVar
 
 from vpi_marl.settings import Settings, setting, unknown_names
@@ -208,19 +210,77 @@ PRESETS: dict[str, Params] = {
 }
 
 
-def make_params(preset: str | Params = "paper", **overrides: Any) -> Params:
-    """The parameters of ``preset`` with ``overrides`` applied by name.
+#: The keys of a preset file: the built-in preset it starts from, and its parameters.
+PRESET_FILE_KEYS: tuple[str, ...] = ("base", "parameters")
+
+
+def is_preset_file(preset: object) -> bool:
+    """Whether ``preset`` names a preset file (a path ending in ``.toml``)."""
+    return isinstance(preset, str | Path) and str(preset).endswith(".toml")
+
+
+def read_preset_file(path: str | Path) -> tuple[str, dict[str, Any]]:
+    """A preset file's ``(base, parameters)``: a built-in preset and overrides by name.
+
+    The file is TOML: ``base = "paper"`` (or ``"reference"``) and a ``[parameters]``
+    table of :class:`Params` fields (``ped_speed_mean = 1.24``), each checked.
 
     Raises:
-        ValueError: for an unknown preset, an unknown parameter name (the message lists
-            the valid ones) or a value outside its allowed range.
+        ValueError: naming the file, for a missing file, text that is not TOML, an
+            unknown key, base or parameter, or a value of the wrong type or range.
+    """
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+
+    where = f"preset file {str(path)!r}"
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except OSError as error:
+        raise ValueError(f"{where}: {error.strerror or error}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"{where}: not valid TOML ({error})") from None
+    unknown = sorted(set(data) - set(PRESET_FILE_KEYS))
+    if unknown:
+        raise ValueError(f"{where}: {unknown_names('key', unknown, PRESET_FILE_KEYS)}")
+    base = data.get("base", "paper")
+    if base not in PRESETS:
+        raise ValueError(f"{where}: base = {base!r}: expected one of {sorted(PRESETS)}")
+    parameters = data.get("parameters", {})
+    if not isinstance(parameters, dict):
+        raise ValueError(f"{where}: parameters = {parameters!r}: expected a table by name")
+    try:
+        make_params(base, **parameters)
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
+    return base, dict(parameters)
+
+
+def make_params(preset: str | Path | Params = "paper", **overrides: Any) -> Params:
+    """The parameters of ``preset`` with ``overrides`` applied by name.
+
+    ``preset`` is a built-in preset's name (:data:`PRESETS`), a preset file
+    (:func:`read_preset_file`; its parameters first, then ``overrides``) or a
+    :class:`Params`.
+
+    Raises:
+        ValueError: for an unknown preset or a bad preset file, an unknown parameter
+            name (the message lists the valid ones) or a value outside its allowed
+            range.
     """
     if isinstance(preset, Params):
         base = preset
-    elif preset in PRESETS:
+    elif isinstance(preset, str) and preset in PRESETS:
         base = PRESETS[preset]
+    elif is_preset_file(preset):
+        name, parameters = read_preset_file(preset)
+        return make_params(name, **{**parameters, **overrides})
     else:
-        raise ValueError(f"preset = {preset!r}: expected one of {sorted(PRESETS)}")
+        raise ValueError(
+            f"preset = {preset!r}: expected one of {sorted(PRESETS)} or a preset file "
+            "(.toml: base and [parameters])"
+        )
     unknown = sorted(set(overrides) - set(PARAM_NAMES))
     if unknown:
         raise ValueError(unknown_names("parameter", unknown, PARAM_NAMES))

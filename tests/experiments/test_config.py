@@ -346,3 +346,14 @@ def test_the_experiment_file_of_the_docs_is_an_experiment(tmp_path):
     assert config.names() == ("vkc", "oac", "mpc", "mpc-kalman")
     assert (config.preset, config.episodes, config.speeds) == ("reference", 50, (2.0, 6.0, 10.0))
     assert config.conditions[3].config()["predictor"] == {"type": "kalman", "sigma_a": 0.5}
+
+
+def test_a_preset_file_is_stored_as_its_base_and_its_parameters(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text('base = "reference"\n[parameters]\nped_speed_mean = 1.24\nd_safe = 2.0\n')
+    config = ExperimentConfig(preset=str(path), episodes=1, overrides={"d_safe": 2.5})
+    resolved = config.resolved()
+    assert resolved.preset == "reference"
+    assert dict(resolved.overrides) == {"ped_speed_mean": 1.24, "d_safe": 2.5}  # ours last
+    assert resolved.params() == config.params()
+    assert resolved.as_dict()["preset"] == "reference"  # the values, not the file's name

@@ -11,9 +11,14 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING, Any
 
-from vpi_marl.cli.common import add_layer_flags, add_set_flag, floats_arg, layer_specs
+from vpi_marl.cli.common import (
+    add_layer_flags,
+    add_set_flag,
+    floats_arg,
+    layer_specs,
+    preset_argument,
+)
 from vpi_marl.kinds import KINDS
-from vpi_marl.params import PRESETS
 
 if TYPE_CHECKING:
     from vpi_marl.experiments.config import ExperimentConfig
@@ -44,7 +49,11 @@ def add_experiment_arguments(parser: argparse.ArgumentParser, *, episodes: int, 
         metavar="FILE",
         help="a TOML experiment file (docs/experiments.md); the flags given replace its values",
     )
-    parser.add_argument("--preset", choices=list(PRESETS), help="default: the file's, else paper")
+    parser.add_argument(
+        "--preset",
+        type=preset_argument,
+        help="a name or a preset file (.toml); default: the experiment file's, else paper",
+    )
     parser.add_argument(
         "--episodes", type=int, help=f"replicates per condition and cell (default {episodes})"
     )

@@ -14,7 +14,7 @@ from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
 from vpi_marl.kinds import KIND_NAMES, KINDS
-from vpi_marl.params import parse_override
+from vpi_marl.params import PRESETS, is_preset_file, parse_override, read_preset_file
 from vpi_marl.specs import LayerSpec, parse_layer_text, parse_spec_text
 
 
@@ -183,3 +183,22 @@ def layer_specs(
         given[spec.kind] = flag
         specs[spec.kind] = spec.as_config()
     return specs
+
+
+def preset_argument(text: str) -> str:
+    """An argparse ``type`` for ``--preset``: a built-in preset's name or a preset file.
+
+    A preset file (``.toml``, :func:`vpi_marl.params.read_preset_file`) is read now, so
+    a bad one is a usage error naming it.
+    """
+    if text in PRESETS:
+        return text
+    if is_preset_file(text):
+        try:
+            read_preset_file(text)
+        except ValueError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+        return text
+    raise argparse.ArgumentTypeError(
+        f"preset {text!r}: expected one of {', '.join(PRESETS)} or a preset file (.toml)"
+    )

@@ -5,14 +5,16 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from vpi_marl.cli.common import table
-from vpi_marl.params import PRESETS, describe_params, make_params
+from vpi_marl.cli.common import preset_argument, table
+from vpi_marl.params import describe_params, make_params
 
 
 def add_parser(sub: Any) -> None:
     """Add the ``params`` command to ``sub``."""
     parser = sub.add_parser("params", help="list the parameters of a preset")
-    parser.add_argument("--preset", default="paper", choices=list(PRESETS))
+    parser.add_argument(
+        "--preset", default="paper", type=preset_argument, help="a name or a preset file (.toml)"
+    )
     parser.set_defaults(func=run)
 
 

@@ -12,9 +12,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from vpi_marl.cli.common import add_layer_flags, given_layers, layer_specs, table
+from vpi_marl.cli.common import add_layer_flags, given_layers, layer_specs, preset_argument, table
 from vpi_marl.kinds import KIND_NAMES
-from vpi_marl.params import PRESETS, make_params
+from vpi_marl.params import make_params
 from vpi_marl.predictor_eval import (
     CLOSED_LOOP_LAYERS,
     closed_loop_specs,
@@ -47,7 +47,9 @@ def add_parser(sub: Any) -> None:
         "and MPC fallbacks. By default every registered predictor that can be built by "
         "name; with --layer predictor=SPEC (repeatable) exactly those.",
     )
-    parser.add_argument("--preset", default="paper", choices=list(PRESETS))
+    parser.add_argument(
+        "--preset", default="paper", type=preset_argument, help="a name or a preset file (.toml)"
+    )
     parser.add_argument("--episodes", type=int, default=30, help="episodes (grid cells cycle)")
     parser.add_argument("--seed", type=int, default=0)
     add_layer_flags(

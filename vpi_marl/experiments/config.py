@@ -28,7 +28,7 @@ from typing import Any
 
 from vpi_marl import __version__
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
-from vpi_marl.params import PARAM_NAMES, Params, make_params
+from vpi_marl.params import PARAM_NAMES, Params, is_preset_file, make_params, read_preset_file
 from vpi_marl.settings import unknown_names
 from vpi_marl.simulation import Layers
 from vpi_marl.specs import LayerSpec, SpecLike, parse_spec_text, split_kind
@@ -172,7 +172,9 @@ class ExperimentConfig:
         """This configuration checked, with the grid filled in and every layer named.
 
         Each condition of the result gives every kind's spec (the base layers folded
-        in, ``layers`` empty). Every condition's layers are built once here, so a layer
+        in, ``layers`` empty); a preset file becomes its base preset and its parameters
+        as overrides (under the configuration's own), so the stored configuration holds
+        the values and not the file's name. Every condition's layers are built once here, so a layer
         that cannot be built (a missing checkpoint, a factory that raises) fails now.
 
         Raises:
@@ -181,6 +183,10 @@ class ExperimentConfig:
                 layer that cannot be built or takes RL actions, a base layer every
                 condition replaces, or an empty or out-of-range grid.
         """
+        if is_preset_file(self.preset):  # stored as what it holds: a base and overrides
+            name, parameters = read_preset_file(self.preset)
+            held = {**parameters, **self.overrides}
+            return dataclasses.replace(self, preset=name, overrides=held).resolved()
         params = self.params()
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int):
             raise ValueError(f"episodes = {self.episodes!r}: expected an integer >= 1")
