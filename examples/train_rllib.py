@@ -42,7 +42,7 @@ from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 from ray.tune.registry import register_env
 
 from vpi_marl import crossing_v0
-from vpi_marl.cli.common import add_layer_flags, add_set_flag, layer_specs, preset_argument
+from vpi_marl.cli.common import add_layer_flags, add_preset_flag, add_set_flag, layer_specs
 
 ENV_NAME = "vpi_marl_crossing_v0"
 
@@ -72,9 +72,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """The command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     env = parser.add_argument_group("environment")
-    env.add_argument(
-        "--preset", default="paper", type=preset_argument, help="a name or a preset file (.toml)"
-    )
+    add_preset_flag(env)
     add_set_flag(env)
     add_layer_flags(parser, crossing_v0.DEFAULT_ENV_LAYERS)
     scale = parser.add_argument_group("scale")

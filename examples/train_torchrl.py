@@ -59,7 +59,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from vpi_marl import crossing_v0
-from vpi_marl.cli.common import add_set_flag, floats_arg, preset_argument
+from vpi_marl.cli.common import add_preset_flag, add_set_flag, floats_arg
 from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS
 from vpi_marl.kinds import DEFAULT_LAYERS, ROLES
 from vpi_marl.policies import save_checkpoint
@@ -389,9 +389,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         default=DEFAULT_LAYERS["vehicle"],
         help="the vehicle's built-in layer when it is not trained",
     )
-    parser.add_argument(
-        "--preset", default="paper", type=preset_argument, help="a name or a preset file (.toml)"
-    )
+    add_preset_flag(parser)
     parser.add_argument(
         "--d-front",
         type=floats_arg,

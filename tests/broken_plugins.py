@@ -163,17 +163,18 @@ def write_distribution(site: Path, name: str, entry_point: str, module: str, sou
 
 
 @contextmanager
-def registered(plugin_name: str, *layers: tuple[str, str, Callable[..., Any]]) -> Iterator[None]:
-    """Register ``(kind, name, factory)`` layers as the run-time plugin ``plugin_name``."""
-    by_kind: dict[str, list[tuple[str, Callable[..., Any]]]] = {}
-    for kind, name, factory in layers:
-        by_kind.setdefault(kind, []).append((name, factory))
+def registered(plugin_name: str, *layers: tuple[Any, ...]) -> Iterator[None]:
+    """Register ``(kind, name, factory[, settings])`` layers as the run-time plugin
+    ``plugin_name`` (``settings``: the layer's settings class)."""
+    by_kind: dict[str, list[tuple[Any, ...]]] = {}
+    for kind, *entry in layers:
+        by_kind.setdefault(kind, []).append(tuple(entry))
 
-    def hook(entries: list[tuple[str, Callable[..., Any]]]) -> Callable[..., None]:
+    def hook(entries: list[tuple[Any, ...]]) -> Callable[..., None]:
         @hookimpl
         def register(register: Callable[..., None]) -> None:
-            for name, factory in entries:
-                register(name, factory)
+            for name, factory, *settings in entries:
+                register(name, factory, *settings)
 
         return register
 

@@ -78,3 +78,32 @@ def vehicle_percept(world: World, feed: Any = None) -> VehiclePercept:
         u=world.veh_u,
         desired_speed=world.veh_desired_speed,
     )
+
+
+#: Action bounds of the policy entries made by :func:`constant_policy_entry`.
+POLICY_BOUNDS = {"vehicle": ([-7.0], [7.0]), "pedestrian": ([-2.0, -2.0], [2.0, 2.0])}
+
+
+def constant_policy_entry(role: str, bias: Any = None, low: Any = None, high: Any = None):
+    """A checkpoint entry of ``role`` whose one layer has zero weights: its outputs are
+    ``bias`` (locations, then scales; zeros by default, so the action is the middle of
+    [low, high]) whatever the observation."""
+    from vpi_marl.policies import ROLE_SIZES
+
+    observation_size, action_size = ROLE_SIZES[role]
+    default_low, default_high = POLICY_BOUNDS[role]
+    return {
+        "observation_size": observation_size,
+        "action_size": action_size,
+        "obs_loc": np.zeros(observation_size),
+        "obs_scale": np.ones(observation_size),
+        "activation": "tanh",
+        "layers": [
+            {
+                "weight": np.zeros((2 * action_size, observation_size)),
+                "bias": np.zeros(2 * action_size) if bias is None else bias,
+            }
+        ],
+        "action_low": list(default_low if low is None else low),
+        "action_high": list(default_high if high is None else high),
+    }

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import constant_policy_entry
 from vpi_marl import crossing_v0, policies
 from vpi_marl.policies import ROLE_SIZES, Checkpoint, Policy
 
@@ -39,18 +40,9 @@ def vehicle_entry(**change):
 OBSERVATION = [3.0, 0.5] + [0.0] * 8 + [1000.0]  # the last one has no weight
 
 
-def pedestrian_entry(bias, low=(-1.0, 0.0), high=(1.0, 4.0)):
-    """A pedestrian entry whose outputs are ``bias`` (locations, then scales)."""
-    return {
-        "observation_size": 10,
-        "action_size": 2,
-        "obs_loc": np.zeros(10),
-        "obs_scale": np.ones(10),
-        "activation": "tanh",
-        "layers": [{"weight": np.zeros((4, 10)), "bias": bias}],
-        "action_low": list(low),
-        "action_high": list(high),
-    }
+def pedestrian_entry(bias):
+    """A pedestrian entry whose outputs are ``bias``, actions within [-1, 1] x [0, 4]."""
+    return constant_policy_entry("pedestrian", bias, low=(-1.0, 0.0), high=(1.0, 4.0))
 
 
 def test_role_sizes_are_the_envs_observation_and_action_sizes():

@@ -224,11 +224,14 @@ def noisy_gap():
 def test_stochastic_layers_are_seeded_from_the_episode_generator(noisy_gap):
     from vpi_marl import run_episode
 
-    def episode(seed):
-        return run_episode(gap_estimator=noisy_gap, seed=seed, record=True).trajectory
+    def episode(seed):  # the scenario fixed: the seed changes only the noise
+        options = dict(QUALITATIVE_SCENARIO)
+        return run_episode(gap_estimator=noisy_gap, seed=seed, options=options, record=True)
 
-    assert episode(3) == episode(3)
-    assert [r["gap"] for r in episode(3)] != [r["gap"] for r in episode(4)]
+    assert episode(3).trajectory == episode(3).trajectory
+    assert [r["gap"] for r in episode(3).trajectory] != [r["gap"] for r in episode(4).trajectory]
+    plain = run_episode(seed=3, options=dict(QUALITATIVE_SCENARIO), record=True).trajectory
+    assert episode(4).trajectory[0]["gap"] != plain[0]["gap"]  # the noise is there
     params = make_params()
     sim = Simulation(params, build_layers(params, gap_estimator=noisy_gap))
     with pytest.raises(ValueError, match=r"the gap_estimator layer\(s\) draw random numbers"):

@@ -1,11 +1,10 @@
 """Layer specs: a registered name or {"type": name, **settings}, checked when made."""
 
-import types
 from dataclasses import dataclass
 
 import pytest
 
-from vpi_marl import hookimpl, plugins
+from tests.broken_plugins import registered
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
 from vpi_marl.layers.kalman import KalmanSettings
@@ -126,18 +125,7 @@ class WeightsSettings(Settings):
 
 
 def test_a_comma_inside_brackets_or_quotes_belongs_to_the_value():
-    @hookimpl
-    def register_predictors(register):
-        register(
-            "weighted",
-            lambda params, settings: ConstantVelocityPredictor(params),
-            settings=WeightsSettings,
-        )
-
-    plugins.register_plugin(
-        types.SimpleNamespace(register_predictors=register_predictors), name="weighted"
-    )
-    try:
+    with registered("weighted", ("predictor", "weighted", _predictor, WeightsSettings)):
         text = 'weighted:weights=[0.5, 0.25],name="a,b",weights2'
         with pytest.raises(ValueError, match="'weights2' is not KEY=VALUE"):
             parse_spec_text("predictor", text)
@@ -156,8 +144,6 @@ def test_a_comma_inside_brackets_or_quotes_belongs_to_the_value():
         ]:
             with pytest.raises(ValueError, match=what):
                 parse_spec_text("predictor", bad)
-    finally:
-        plugins.unregister_plugin("weighted")
 
 
 def test_the_layer_flag_form():
@@ -183,21 +169,15 @@ class RoundTripSettings(Settings):
     weights: tuple[float, ...] = setting((1.0,), "-", "weights")
 
 
+def _predictor(params, settings):
+    """A factory taking its settings: the constant-velocity predictor."""
+    return ConstantVelocityPredictor(params)
+
+
 @pytest.fixture
 def round_trip_layer():
-    @hookimpl
-    def register_predictors(register):
-        register(
-            "round_trip",
-            lambda params, settings: ConstantVelocityPredictor(params),
-            settings=RoundTripSettings,
-        )
-
-    plugins.register_plugin(
-        types.SimpleNamespace(register_predictors=register_predictors), name="round_trip"
-    )
-    yield
-    plugins.unregister_plugin("round_trip")
+    with registered("round_trip", ("predictor", "round_trip", _predictor, RoundTripSettings)):
+        yield
 
 
 @pytest.mark.parametrize(

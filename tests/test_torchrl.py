@@ -18,6 +18,7 @@ import torch
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
 import vpi_marl
+from tests.helpers import constant_policy_entry
 from vpi_marl import crossing_v0, policies
 from vpi_marl.cli import main
 from vpi_marl.params import make_params
@@ -231,7 +232,7 @@ def test_a_checkpoint_without_the_role_is_a_clear_error(tmp_path):
 
 
 def test_invalid_policy_entries_are_refused_with_the_reason():
-    good = _zero_vehicle_entry()
+    good = constant_policy_entry("vehicle")
     assert policies.Policy.from_dict("vehicle", good).act([0.0] * 11) == [0.0]
     cases = [
         ("cyclist", {}, "role 'cyclist'"),
@@ -248,23 +249,9 @@ def test_invalid_policy_entries_are_refused_with_the_reason():
         policies.Policy.from_dict("vehicle", {k: v for k, v in good.items() if k != "layers"})
 
 
-def _zero_vehicle_entry():
-    """A vehicle policy entry whose action is always 0."""
-    return {
-        "observation_size": 11,
-        "action_size": 1,
-        "obs_loc": np.zeros(11),
-        "obs_scale": np.ones(11),
-        "activation": "tanh",
-        "layers": [{"weight": np.zeros((2, 11)), "bias": np.zeros(2)}],
-        "action_low": [-7.0],
-        "action_high": [7.0],
-    }
-
-
 def _zero_vehicle_checkpoint(path, **env):
     env = {"preset": "paper", "pedestrian": "social_force", "vehicle": "learned", **env}
-    return policies.save_checkpoint(path, {"vehicle": _zero_vehicle_entry()}, env=env)
+    return policies.save_checkpoint(path, {"vehicle": constant_policy_entry("vehicle")}, env=env)
 
 
 def test_command_line_overrides_become_env_parameters(capsys):

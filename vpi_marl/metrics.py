@@ -95,10 +95,9 @@ class EpisodeStats:
     vehicle_exit_time: float | None = None
     #: Minimum vehicle speed until the pedestrian has left the conflict area [m/s].
     min_speed_before_ped_exit: float = math.inf
-    #: The vehicle's speeds after each moved step, summed [m/s]; the part above the
-    #: desired speed, summed [m/s]; the moved steps more than OVER_SPEED_MARGIN above it.
-    speed_sum: float = 0.0
-    excess_speed_sum: float = 0.0
+    #: The vehicle's speed after each moved step, capped at the desired one, summed
+    #: [m/s]; the moved steps that ended more than OVER_SPEED_MARGIN above it.
+    capped_speed_sum: float = 0.0
     over_speed_steps: int = 0
 
 
@@ -167,9 +166,7 @@ def episode_metrics(sim: Simulation) -> dict[str, Any]:
     mean_speed = (w.veh_s - sim.initial_s) / duration if duration > 0 else w.veh_v
     desired = scenario.vehicle_speed
     efficiency = (
-        (stats.speed_sum - stats.excess_speed_sum) / (desired * stats.moves)
-        if desired > 0 and stats.moves
-        else None
+        stats.capped_speed_sum / (desired * stats.moves) if desired > 0 and stats.moves else None
     )
     start, finish = stats.crossing_start_time, stats.finish_time
     first, pet = encounter(stats)

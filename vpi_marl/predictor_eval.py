@@ -34,7 +34,7 @@ import numpy as np
 from vpi_marl import registry
 from vpi_marl.params import Params, make_params
 from vpi_marl.plugins import BUILTIN_DISTRIBUTION
-from vpi_marl.protocols import ActionDriven, Stochastic
+from vpi_marl.protocols import ActionDriven, Stochastic, implements
 from vpi_marl.scenario import Scenario, sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
 from vpi_marl.specs import LayerSpec, SpecLike, layer_specs
@@ -155,7 +155,7 @@ def displacement_errors(
             numbers without ``rng``.
     """
     horizon, dt, steps = params.mpc_horizon, params.dt, params.prediction_steps
-    if isinstance(predictor, Stochastic):
+    if implements(predictor, Stochastic):
         if rng is None:
             raise ValueError(f"predictor {name!r} draws random numbers: pass the track's rng")
         predictor.reseed(np.random.default_rng(int(rng.integers(2**63))))
@@ -213,7 +213,7 @@ def evaluate_predictors(
             built[spec.label] = spec.build(params)
         except Exception as error:  # one broken predictor must not stop the comparison
             failures[spec.label] = f"factory: {type(error).__name__}: {error}"
-    learned = [label for label, layer in built.items() if isinstance(layer, ActionDriven)]
+    learned = [label for label, layer in built.items() if implements(layer, ActionDriven)]
     if learned:
         raise ValueError(
             f"predictor(s) {learned} take RL actions: their prediction is an agent's action, "

@@ -20,7 +20,7 @@ import pluggy
 from vpi_marl import plugins
 from vpi_marl.kinds import KIND_NAMES, KINDS
 from vpi_marl.params import Params, make_params
-from vpi_marl.protocols import ActionDriven
+from vpi_marl.protocols import ActionDriven, implements
 from vpi_marl.settings import Settings
 
 #: Every layer kind (:data:`vpi_marl.kinds.KINDS`), in the table's order.
@@ -197,5 +197,5 @@ def takes_actions(kind: str, name: str) -> bool:
         )
     answers = _collect_if_changed().action_driven
     if (kind, name) not in answers:
-        answers[kind, name] = isinstance(entry.build(make_params("paper")), ActionDriven)
+        answers[kind, name] = implements(entry.build(make_params("paper")), ActionDriven)
     return answers[kind, name]

@@ -130,7 +130,6 @@ class Simulation:
         self._s0 = 0.0
         self._front_overhang = params.front_overhang
         self._n_steps = params.n_steps
-        self._desired_speed = self._over_speed = math.inf
         self._rear_overhang, self._ped_radius = params.rear_overhang, params.ped_radius
         half = 0.5 * params.vehicle_width
         self._vehicle_y = (params.lane_centre_y - half, params.lane_centre_y + half)
@@ -196,8 +195,6 @@ class Simulation:
         w.veh_s = CROSSING_X - scenario.d_front - p.front_overhang
         w.veh_v = w.veh_desired_speed = scenario.vehicle_speed
         w.veh_u = 0.0
-        self._desired_speed = scenario.vehicle_speed
-        self._over_speed = scenario.vehicle_speed + OVER_SPEED_MARGIN
         layers = self.layers
         layers.gap_estimator.reset()
         layers.pedestrian_dynamics.reset()
@@ -367,11 +364,13 @@ class Simulation:
         v = w.veh_v
         if v < stats.min_vehicle_speed:
             stats.min_vehicle_speed = v
-        if v > self._desired_speed:  # efficiency counts no speed above it
-            stats.excess_speed_sum += v - self._desired_speed
-            if v > self._over_speed:
+        desired = w.veh_desired_speed
+        if v > desired:  # efficiency counts no speed above the desired one
+            stats.capped_speed_sum += desired
+            if v - desired > OVER_SPEED_MARGIN:
                 stats.over_speed_steps += 1
-        stats.speed_sum += v
+        else:
+            stats.capped_speed_sum += v
         if self.record:
             self._record(t_row, phase, u, gap)
         return False

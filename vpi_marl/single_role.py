@@ -56,25 +56,16 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
                 f"no layer of the {role} takes actions ({chosen}), but this env learns the "
                 f"{role}: choose an action-driven layer such as {role}='learned'"
             ) from None
-        if env.possible_agents != [role]:
+        if env.possible_agents != [role]:  # the other role learns a layer too
             (other,) = set(ROLES) - {role}
-            learned = env.layers.learned()
             names = env.layers.names
-            if other in learned:
-                taking = ", ".join(f"{kind} = {names[kind]!r}" for kind in learned[other])
-                problem = (
-                    f"{taking} takes actions, but this env simulates the {other}: choose "
-                    f"layers of the {other} that take none (for both roles learned use "
-                    "crossing_v0.parallel_env)"
-                )
-            else:
-                problem = (
-                    f"no layer of the {role} takes actions ({role} = {names[role]!r}), but "
-                    f"this env learns the {role}: choose an action-driven layer such as "
-                    f"{role}='learned'"
-                )
+            taking = ", ".join(f"{kind} = {names[kind]!r}" for kind in env.layers.learned()[other])
             env.close()
-            raise ValueError(problem)
+            raise ValueError(
+                f"{taking} takes actions, but this env simulates the {other}: choose layers "
+                f"of the {other} that take none (for both roles learned use "
+                "crossing_v0.parallel_env)"
+            )
         self.role = role
         #: The class metadata, with the env's frame rate (1 / dt).
         self.metadata = {**type(self).metadata, "render_fps": env.metadata["render_fps"]}

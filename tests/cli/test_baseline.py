@@ -195,6 +195,8 @@ def test_a_run_with_failed_episodes_exits_1_and_retry_failed_reruns_them(tmp_pat
             capsys.readouterr().out
         )
         assert main([*argv, "--retry-failed"]) == 1
+        # run again (0 already stored), and failed again: it is not kept from the store
+        assert "1 episodes in" in capsys.readouterr().out
     assert rows_of(tmp_path)[0]["error"].startswith("vehicle 'exploding' (distribution")
     assert "raised RuntimeError: boom" in rows_of(tmp_path)[0]["error"]
 

@@ -2,12 +2,12 @@
 
 import warnings
 
-import numpy as np
 import pytest
 
 pytest.importorskip("torch", reason="needs the rl extra: pip install 'vpi-marl[rl]'")
 
 from tests.experiments.helpers import config_of, rows_of
+from tests.helpers import constant_policy_entry
 from vpi_marl import policies
 from vpi_marl.cli import main
 from vpi_marl.kinds import DEFAULT_LAYERS
@@ -17,41 +17,15 @@ from vpi_marl.testing import check_layer
 ONE_CELL = ["--episodes", "1", "--d-front", "21.5", "--speeds", "10", "--workers", "1"]
 
 
-def _vehicle_entry():
-    """A vehicle policy whose action is always 0."""
-    return {
-        "observation_size": 11,
-        "action_size": 1,
-        "obs_loc": np.zeros(11),
-        "obs_scale": np.ones(11),
-        "activation": "tanh",
-        "layers": [{"weight": np.zeros((2, 11)), "bias": np.zeros(2)}],
-        "action_low": [-7.0],
-        "action_high": [7.0],
-    }
-
-
-def _pedestrian_entry():
-    """A pedestrian policy whose desired velocity is always 0."""
-    return {
-        "observation_size": 10,
-        "action_size": 2,
-        "obs_loc": np.zeros(10),
-        "obs_scale": np.ones(10),
-        "activation": "tanh",
-        "layers": [{"weight": np.zeros((4, 10)), "bias": np.zeros(4)}],
-        "action_low": [-2.0, -2.0],
-        "action_high": [2.0, 2.0],
-    }
-
-
 def vehicle_checkpoint(path, **env):
     env = {"preset": "paper", "pedestrian": "social_force", "vehicle": "learned", **env}
-    return policies.save_checkpoint(path, {"vehicle": _vehicle_entry()}, env=env)
+    return policies.save_checkpoint(path, {"vehicle": constant_policy_entry("vehicle")}, env=env)
 
 
 def pedestrian_checkpoint(path, **env):
-    return policies.save_checkpoint(path, {"pedestrian": _pedestrian_entry()}, env=env)
+    return policies.save_checkpoint(
+        path, {"pedestrian": constant_policy_entry("pedestrian")}, env=env
+    )
 
 
 def test_a_vehicle_policy_is_a_condition_of_the_policy_layer(tmp_path, capsys):
@@ -155,7 +129,7 @@ def test_a_checkpoint_written_again_at_the_same_path_is_loaded_again(tmp_path):
     path = vehicle_checkpoint(tmp_path / "vehicle.pt")
     first = policies.load_policy(path, "vehicle")
     assert policies.load_policy(path, "vehicle") is first  # loaded once
-    entry = _vehicle_entry() | {"action_low": [-3.0], "action_high": [3.0]}
+    entry = constant_policy_entry("vehicle") | {"action_low": [-3.0], "action_high": [3.0]}
     policies.save_checkpoint(path, {"vehicle": entry}, env={})
     again = policies.load_policy(path, "vehicle")
     assert again is not first

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
+from vpi_marl import run_episode
 from vpi_marl.cli import main
 from vpi_marl.params import PARAM_NAMES, make_params
 
@@ -26,6 +29,10 @@ def test_params_and_the_other_commands_take_a_preset_file(tmp_path, capsys):
     assert rows["ped_speed_mean"] == "1.24"
     assert rows["gap_mean"] == f"{make_params('reference').gap_mean:.2f}"  # the base's
     assert main(["episode", "--preset", str(path), "--seed", "0", "--json"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    expected = run_episode(make_params("reference", ped_speed_mean=1.24), seed=0).metrics
+    assert metrics["ped_desired_speed"] == expected["ped_desired_speed"]
+    assert metrics["mean_speed"] == expected["mean_speed"]
 
 
 def test_a_bad_preset_argument_is_a_usage_error_naming_it(tmp_path, capsys):

@@ -186,7 +186,7 @@ def test_condition_text_that_does_not_parse_says_the_form(text, message):
             ExperimentConfig(
                 conditions=(Condition("x", {"vehicle": {"type": "policy", "checkpoint": "no.pt"}}),)
             ),
-            "condition 'x': its vehicle layer .* could not be built: ValueError: .*no.pt",
+            "condition 'x': vehicle .* could not be built: ValueError: .*no.pt",
         ),
         (ExperimentConfig(layers={"car": "oac"}), r"base layers: unknown layer kind\(s\)"),
         (ExperimentConfig(layers={"predictor": "oracle"}), "base layers: predictor = 'oracle'"),
@@ -206,8 +206,8 @@ def test_every_conditions_layers_are_built_when_resolved(layers):
     with pytest.raises(ValueError) as error:
         config.resolved()
     assert str(error.value) == (
-        "condition 'unbuildable': its vehicle layer 'unbuildable' (distribution "
-        "'<runtime>') could not be built: RuntimeError: no weights file"
+        "condition 'unbuildable': vehicle 'unbuildable' (distribution '<runtime>') could "
+        "not be built: RuntimeError: no weights file"
     )
 
 

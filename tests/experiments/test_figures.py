@@ -5,6 +5,7 @@ import time
 import numpy as np
 import pytest
 
+from tests.experiments.report.rows import row as store_row
 from vpi_marl import run_episode
 from vpi_marl.experiments.figures import (
     qualitative_figure_names,
@@ -13,7 +14,6 @@ from vpi_marl.experiments.figures import (
     quantitative_figures,
     simulate_qualitative,
 )
-from vpi_marl.experiments.store import COLUMN_NAMES
 from vpi_marl.params import make_params
 from vpi_marl.scenario import QUALITATIVE_SCENARIO
 
@@ -21,24 +21,16 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def row(condition, d_front, speed, replicate, **overrides):
-    out = dict.fromkeys(COLUMN_NAMES)
-    out.update(
-        condition=condition,
-        d_front=d_front,
-        speed=speed,
-        replicate=replicate,
-        seed=0,
-        gap_threshold=2.0 + 0.7 * replicate,
-        ped_desired_speed=1.3 + 0.05 * replicate,
-        collided=0,
-        min_distance=1.1 + 0.3 * replicate,
-        mean_speed=0.9 * speed,
-        max_abs_accel={"vkc": 0.4, "oac": 5.0, "mpc": 2.0}.get(condition, 1.0),
-        yielded="pedestrian" if replicate % 2 else "vehicle",
-        mpc_infeasible_steps=0,
-    )
-    out.update(overrides)
-    return out
+    """A store row whose draws and metrics vary with the replicate (points to plot)."""
+    varied = {
+        "gap_threshold": 2.0 + 0.7 * replicate,
+        "ped_desired_speed": 1.3 + 0.05 * replicate,
+        "min_distance": 1.1 + 0.3 * replicate,
+        "mean_speed": 0.9 * speed,
+        "max_abs_accel": {"vkc": 0.4, "oac": 5.0, "mpc": 2.0}.get(condition, 1.0),
+        "yielded": "pedestrian" if replicate % 2 else "vehicle",
+    }
+    return store_row(condition, d_front, speed, replicate, **{**varied, **overrides})
 
 
 def tiny_table():

@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING, Any
 
 from vpi_marl.cli.common import (
     add_layer_flags,
+    add_preset_flag,
     add_set_flag,
     floats_arg,
     layer_specs,
-    preset_argument,
 )
 from vpi_marl.kinds import KINDS
 
@@ -49,10 +49,10 @@ def add_experiment_arguments(parser: argparse.ArgumentParser, *, episodes: int, 
         metavar="FILE",
         help="a TOML experiment file (docs/experiments.md); the flags given replace its values",
     )
-    parser.add_argument(
-        "--preset",
-        type=preset_argument,
-        help="a name or a preset file (.toml); default: the experiment file's, else paper",
+    add_preset_flag(
+        parser,
+        default=None,
+        help="a preset's name or a preset file (.toml); default: the experiment file's, else paper",
     )
     parser.add_argument(
         "--episodes", type=int, help=f"replicates per condition and cell (default {episodes})"

@@ -72,6 +72,15 @@ def override_arg(text: str) -> tuple[str, Any]:
         raise argparse.ArgumentTypeError(str(error)) from error
 
 
+def add_preset_flag(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
+    default: str | None = "paper",
+    help: str = "a preset's name or a preset file (.toml)",
+) -> None:
+    """Add ``--preset`` (:func:`preset_argument`) to ``parser``."""
+    parser.add_argument("--preset", default=default, type=preset_argument, help=help)
+
+
 def add_set_flag(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """Add the repeatable ``--set NAME=VALUE`` parameter override to ``parser``."""
     parser.add_argument(

@@ -35,15 +35,10 @@ def add_parser(sub: Any) -> None:
         help="the video frame rate [1/s] (default: the dataset's published one)",
     )
     brief.add_argument("--json", action="store_true", help="print one JSON object instead")
-    data.set_defaults(func=run)
+    brief.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the ``data`` subcommand given (``summary``)."""
-    return SUBCOMMANDS[args.data_command](args)
-
-
-def _summary(args: argparse.Namespace) -> int:
     """Print a clone's summary, as tables or as JSON."""
     facts = summary(read_dataset(args.dataset, args.path, fps=args.fps))
     if args.json:
@@ -63,14 +58,10 @@ def _summary(args: argparse.Namespace) -> int:
             entry["walking_speed"]["mean"],
             entry["walking_speed"]["std"],
         ]
-        for scene, entry in [*facts["scenes"].items(), ("all", {**facts, "clips": facts["clips"]})]
+        for scene, entry in [*facts["scenes"].items(), ("all", facts)]
     ]
     headers = ["scene", "clips", "pedestrians", "vehicles", "tracks >= 2 s"]
     print(table([*headers, "walking speed [m/s]", "std [m/s]"], rows))
     for file in facts["missing"]:
         print(f"missing: {file} (its clip's pedestrians are not counted)")
     return 0
-
-
-#: ``vpi-marl data``'s subcommands.
-SUBCOMMANDS = {"summary": _summary}

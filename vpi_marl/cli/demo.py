@@ -7,7 +7,7 @@ import warnings
 from typing import Any
 
 from vpi_marl import registry
-from vpi_marl.cli.common import table
+from vpi_marl.cli.common import preset_argument, table
 from vpi_marl.experiments.config import order_conditions
 from vpi_marl.failures import describe_layer, layer_failure
 from vpi_marl.params import PRESETS
@@ -55,7 +55,12 @@ def built_in_controllers() -> list[str]:
 def add_parser(sub: Any) -> None:
     """Add the ``demo`` command to ``sub``."""
     parser = sub.add_parser("demo", help="the paper's qualitative scenario, every controller")
-    parser.add_argument("--preset", default="all", choices=[*PRESETS, "all"])
+    parser.add_argument(
+        "--preset",
+        default="all",
+        type=lambda text: text if text == "all" else preset_argument(text),
+        help="a preset's name, a preset file (.toml), or all (every built-in preset)",
+    )
     parser.set_defaults(func=run)
 
 

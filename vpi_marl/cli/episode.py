@@ -10,10 +10,10 @@ from typing import Any
 
 from vpi_marl.cli.common import (
     add_layer_flags,
+    add_preset_flag,
     add_set_flag,
     format_value,
     layer_specs,
-    preset_argument,
 )
 from vpi_marl.params import make_params
 from vpi_marl.runner import EpisodeResult, run_episode
@@ -23,9 +23,7 @@ from vpi_marl.simulation import Simulation
 def add_parser(sub: Any) -> None:
     """Add the ``episode`` command to ``sub``."""
     parser = sub.add_parser("episode", help="run one episode and print its metrics")
-    parser.add_argument(
-        "--preset", default="paper", type=preset_argument, help="a name or a preset file (.toml)"
-    )
+    add_preset_flag(parser)
     add_layer_flags(parser)
     parser.add_argument("--d-front", type=float, help="front bumper to crossing line [m]")
     parser.add_argument("--speed", type=float, help="initial and desired vehicle speed [m/s]")

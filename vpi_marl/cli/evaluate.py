@@ -5,13 +5,16 @@ from __future__ import annotations
 import argparse
 import shlex
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from vpi_marl.cli.baseline import add_experiment_arguments, experiment_fields, run_and_report
 from vpi_marl.cli.common import table
-from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
+from vpi_marl.kinds import KIND_NAMES
 from vpi_marl.params import PARAM_NAMES
 from vpi_marl.specs import LayerSpec, spec_label, spec_text
+
+if TYPE_CHECKING:
+    from vpi_marl.policies import Checkpoint
 
 #: Grid parameters of a checkpoint's env record that ``evaluate`` does not apply: the
 #: evaluation grid is the preset's unless ``--d-front`` / ``--speeds`` are given.
@@ -40,24 +43,21 @@ def add_parser(sub: Any) -> None:
 
 
 def _trained_settings(
-    args: argparse.Namespace, preset: str | None, overrides: dict[str, Any]
+    args: argparse.Namespace,
+    checkpoints: dict[str, tuple[str, Checkpoint]],
+    preset: str | None,
+    overrides: dict[str, Any],
 ) -> tuple[str | None, dict[str, Any]]:
     """The preset and parameter overrides of the evaluation, with the checkpoints'.
 
-    ``preset`` and ``overrides`` are the user's (flags and file); the checkpoints give
-    the preset when the user does not (a warning when they differ) and the overrides
-    they were trained with, which the user's replace with a warning. Raises ValueError
-    when two checkpoints were trained with different values of one parameter, or a
-    checkpoint holds no policy of its role.
+    ``checkpoints`` are ``role -> (path, checkpoint)``; ``preset`` and ``overrides`` are
+    the user's (flags and file). The checkpoints give the preset when the user does not
+    (a warning when they differ) and the overrides they were trained with, which the
+    user's replace with a warning. Raises ValueError when two checkpoints were trained
+    with different values of one parameter.
     """
-    from vpi_marl.policies import load_checkpoint
-
     trained_overrides: dict[str, tuple[Any, str]] = {}  # name -> (value, checkpoint)
-    for role, path in (("vehicle", args.vehicle_policy), ("pedestrian", args.pedestrian_policy)):
-        if not path:
-            continue
-        checkpoint = load_checkpoint(path)
-        checkpoint.policy(role)
+    for path, checkpoint in checkpoints.values():
         trained = checkpoint.env.get("preset")
         if preset is None:
             preset = trained
@@ -98,9 +98,9 @@ def run(args: argparse.Namespace) -> int:
         ExperimentConfig,
         stored_conditions,
     )
-    from vpi_marl.experiments.report.whole_grid import overall_summary
+    from vpi_marl.experiments.report.whole_grid import OVERALL_COLUMNS, overall_summary
     from vpi_marl.experiments.store import read_run
-    from vpi_marl.policies import policy_spec
+    from vpi_marl.policies import load_checkpoint, policy_spec
 
     if not args.vehicle_policy and not args.pedestrian_policy:
         raise ValueError("evaluate: give --vehicle-policy and/or --pedestrian-policy")
@@ -116,56 +116,49 @@ def run(args: argparse.Namespace) -> int:
             f"evaluate: --name {args.name!r} is also a controller's or condition's name; "
             "choose another"
         )
-    layers = {}
-    if args.vehicle_policy:
-        layers["vehicle"] = policy_spec(args.vehicle_policy)
-    if args.pedestrian_policy:
-        layers["pedestrian"] = policy_spec(args.pedestrian_policy)
-    fields["conditions"] = (*conditions, Condition(args.name, layers))
+    checkpoints = {}  # role -> (path, checkpoint), each read once
+    for role, path in (("vehicle", args.vehicle_policy), ("pedestrian", args.pedestrian_policy)):
+        if path:
+            checkpoints[role] = (path, load_checkpoint(path))
+            checkpoints[role][1].policy(role)  # it holds the role's policy
+    learned = Condition(args.name, {role: policy_spec(p) for role, (p, _) in checkpoints.items()})
+    fields["conditions"] = (*conditions, learned)
     preset, fields["overrides"] = _trained_settings(
-        args, fields.get("preset"), fields.get("overrides", {})
+        args, checkpoints, fields.get("preset"), fields.get("overrides", {})
     )
-    _warn_other_layers(args, {**DEFAULT_LAYERS, **fields.get("layers", {}), **layers})
+    _warn_other_layers(args.name, checkpoints, learned.specs(fields.get("layers")))
     fields["preset"] = preset or "paper"
-    status = run_and_report(ExperimentConfig(**fields), args.out or "results/evaluate", args)
-    stored, rows = read_run(args.out or "results/evaluate")
-    headers = ["condition", "episodes", "collision rate", "mean speed [m/s]", "efficiency"]
-    headers += ["max |a| [m/s^2]"]
-    headers += ["waiting [s]", "accepted gap [s]"]
+    out = args.out or "results/evaluate"
+    status = run_and_report(ExperimentConfig(**fields), out, args)
+    stored, rows = read_run(out)
     summary = overall_summary(rows, list(stored_conditions(stored)))
-    print(table(headers, [list(row.values()) for row in summary]))
+    keys = [key for key, _ in OVERALL_COLUMNS]
+    print(table([h for _, h in OVERALL_COLUMNS], [[row[k] for k in keys] for row in summary]))
     return status
 
 
-def _warn_other_layers(args: argparse.Namespace, evaluated: dict[str, Any]) -> None:
+def _warn_other_layers(
+    name: str, checkpoints: dict[str, tuple[str, Checkpoint]], evaluated: dict[str, LayerSpec]
+) -> None:
     """Warn for each layer a checkpoint was trained with that the learned condition replaces.
 
-    ``evaluated`` are the learned condition's specs by kind; a checkpoint's env record
-    names the layers of its training run (``"learned"`` for the trained roles).
+    ``evaluated`` are the learned condition ``name``'s specs by kind; a checkpoint's env
+    record names the layers of its training run (``"learned"`` for the trained roles).
     """
-    from vpi_marl.policies import load_checkpoint
-
-    for role, path in (("vehicle", args.vehicle_policy), ("pedestrian", args.pedestrian_policy)):
-        if not path:
-            continue
-        trained = load_checkpoint(path).env
+    for role, (path, checkpoint) in checkpoints.items():
+        trained = checkpoint.env
         for kind in KIND_NAMES:
             if kind not in trained or trained[kind] == "learned" or kind == role:
                 continue
-            was, now = spec_label(trained[kind]), spec_label(_as_config(kind, evaluated[kind]))
+            was, now = spec_label(trained[kind]), evaluated[kind].label
             if was != now:
                 flag = shlex.quote(f"{kind}={spec_text(trained[kind])}")
                 warnings.warn(
-                    f"{path} was trained with {kind} = {was!r}, the {args.name!r} condition "
+                    f"{path} was trained with {kind} = {was!r}, the {name!r} condition "
                     f"runs {now!r} (give --layer {flag} to evaluate it as trained)",
                     RuntimeWarning,
                     stacklevel=1,
                 )
-
-
-def _as_config(kind: str, spec: Any) -> Any:
-    """A spec as stored, for comparison with a checkpoint's record."""
-    return LayerSpec.of(kind, spec).as_config()
 
 
 def checkpoint_overrides(env: dict[str, Any]) -> dict[str, Any]:

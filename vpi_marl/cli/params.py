@@ -5,16 +5,14 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from vpi_marl.cli.common import preset_argument, table
+from vpi_marl.cli.common import add_preset_flag, table
 from vpi_marl.params import describe_params, make_params
 
 
 def add_parser(sub: Any) -> None:
     """Add the ``params`` command to ``sub``."""
     parser = sub.add_parser("params", help="list the parameters of a preset")
-    parser.add_argument(
-        "--preset", default="paper", type=preset_argument, help="a name or a preset file (.toml)"
-    )
+    add_preset_flag(parser)
     parser.set_defaults(func=run)
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from vpi_marl.cli.common import add_layer_flags, given_layers, layer_specs, preset_argument, table
+from vpi_marl.cli.common import add_layer_flags, add_preset_flag, given_layers, layer_specs, table
 from vpi_marl.kinds import KIND_NAMES
 from vpi_marl.params import make_params
 from vpi_marl.predictor_eval import (
@@ -47,9 +47,7 @@ def add_parser(sub: Any) -> None:
         "and MPC fallbacks. By default every registered predictor that can be built by "
         "name; with --layer predictor=SPEC (repeatable) exactly those.",
     )
-    parser.add_argument(
-        "--preset", default="paper", type=preset_argument, help="a name or a preset file (.toml)"
-    )
+    add_preset_flag(parser)
     parser.add_argument("--episodes", type=int, default=30, help="episodes (grid cells cycle)")
     parser.add_argument("--seed", type=int, default=0)
     add_layer_flags(

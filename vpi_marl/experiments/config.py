@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from vpi_marl import __version__
+from vpi_marl.failures import describe_layer
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import PARAM_NAMES, Params, is_preset_file, make_params, read_preset_file
 from vpi_marl.settings import unknown_names
@@ -309,10 +310,10 @@ def _built(
         try:
             built[kind] = spec.build(params)
         except Exception as error:  # any failure of a plugin's factory: say whose
+            layer = describe_layer(kind, spec.label, spec.type)
             raise ValueError(
-                f"condition {condition.name!r}: its {kind} layer {spec.label!r} (distribution "
-                f"{spec.entry.distribution!r}) could not be built: {type(error).__name__}: "
-                f"{error}"
+                f"condition {condition.name!r}: {layer} could not be built: "
+                f"{type(error).__name__}: {error}"
             ) from error
     Layers(specs, built).refuse_learned(
         f"condition {condition.name!r}: ",

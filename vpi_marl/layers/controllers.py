@@ -28,7 +28,7 @@ class PIVelocityLaw:
         self.dt = params.dt if params.integral_includes_dt else 1.0
         self.anti_windup = params.pi_anti_windup
         self.u_min, self.u_max = params.u_min, params.u_max
-        self.du_min, self.du_max = params.du_min * params.dt, params.du_max * params.dt
+        self.du_min_step, self.du_max_step = params.du_min * params.dt, params.du_max * params.dt
         self.integral = 0.0
 
     def reset(self) -> None:
@@ -47,7 +47,8 @@ class PIVelocityLaw:
 
     def _reachable(self, u: float, last: float) -> bool:
         """Whether the actuator can apply ``u`` this step, from ``last`` applied."""
-        return max(self.u_min, last + self.du_min) <= u <= min(self.u_max, last + self.du_max)
+        low, high = last + self.du_min_step, last + self.du_max_step
+        return max(self.u_min, low) <= u <= min(self.u_max, high)
 
     def hold(self, percept: VehiclePercept) -> None:
         """A step another law commands: accumulated as usual, unless ``pi_anti_windup``."""

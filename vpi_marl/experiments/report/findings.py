@@ -151,9 +151,11 @@ def _figures(rows: Iterable[Row]) -> tuple[str, ...]:
     return tuple(quantitative_figure_name(d) for d in sorted({float(r["d_front"]) for r in rows}))
 
 
-def _missing(rows: Iterable[Row], needed: Sequence[str]) -> list[str]:
+def _unplayed(rows: Iterable[Row], needed: Sequence[str]) -> str | None:
+    """``"no episodes of OAC, MPC"`` for the controllers of ``needed`` no row plays; or None."""
     present = {_role(row) for row in rows}
-    return [name for name in needed if name not in present]
+    missing = [name for name in needed if name not in present]
+    return f"no episodes of {', '.join(map(_label, missing))}" if missing else None
 
 
 def _undecided(name: str, reason: str, scope: str, figures: tuple[str, ...]) -> Finding:
@@ -194,8 +196,8 @@ def _by_role(rows: Iterable[Row], name: str) -> list[Row]:
 
 def _finding_vkc_collisions(rows: list[Row], scope: str, figures: tuple[str, ...]) -> Finding:
     name = "vkc_collides_at_high_speed"
-    if _missing(rows, ["vkc"]):
-        return _undecided(name, "no VKC episodes", scope, figures)
+    if reason := _unplayed(rows, ["vkc"]):
+        return _undecided(name, reason, scope, figures)
     vkc = _by_role(rows, "vkc")
     high = [row for row in vkc if float(row["speed"]) >= HIGH_SPEED_MIN]
     low = [row for row in vkc if float(row["speed"]) <= LOW_SPEED_MAX]
@@ -223,10 +225,8 @@ def _finding_vkc_collisions(rows: list[Row], scope: str, figures: tuple[str, ...
 def _finding_oac_safest(rows: list[Row], scope: str, figures: tuple[str, ...]) -> Finding:
     name = "oac_safest_when_not_yielding"
     needed = ["vkc", "oac", "mpc"]
-    missing = _missing(rows, needed)
-    if missing:
-        labels = ", ".join(map(_label, missing))
-        return _undecided(name, f"no episodes of {labels}", scope, figures)
+    if reason := _unplayed(rows, needed):
+        return _undecided(name, reason, scope, figures)
     by_pedestrian: dict[tuple[Any, ...], dict[str, Row]] = {}
     for row in rows:
         key = (row.get("d_front"), row.get("speed"), row.get("replicate"))
@@ -258,10 +258,8 @@ def _finding_oac_safest(rows: list[Row], scope: str, figures: tuple[str, ...]) -
 
 def _finding_mpc_smoother(rows: list[Row], scope: str, figures: tuple[str, ...]) -> Finding:
     name = "mpc_smoother_than_oac"
-    missing = _missing(rows, ["oac", "mpc"])
-    if missing:
-        labels = ", ".join(map(_label, missing))
-        return _undecided(name, f"no episodes of {labels}", scope, figures)
+    if reason := _unplayed(rows, ["oac", "mpc"]):
+        return _undecided(name, reason, scope, figures)
     overall = {c: metric_mean(_by_role(rows, c), "max_abs_accel") for c in ("oac", "mpc")}
     if overall["oac"] is None or overall["mpc"] is None:
         return _undecided(name, "no max |a| values for OAC or MPC", scope, figures)
@@ -295,10 +293,8 @@ def _finding_mpc_smoother(rows: list[Row], scope: str, figures: tuple[str, ...])
 
 def _finding_efficiency(rows: list[Row], scope: str, figures: tuple[str, ...]) -> Finding:
     name = "oac_efficient_high_mpc_efficient_low"
-    missing = _missing(rows, ["oac", "mpc"])
-    if missing:
-        labels = ", ".join(map(_label, missing))
-        return _undecided(name, f"no episodes of {labels}", scope, figures)
+    if reason := _unplayed(rows, ["oac", "mpc"]):
+        return _undecided(name, reason, scope, figures)
     both = [r for r in rows if _role(r) in ("oac", "mpc")]
     speeds = sorted({float(r["speed"]) for r in both})
     high, low = speeds[-1], speeds[0]

@@ -17,6 +17,19 @@ from vpi_marl.experiments.report.common import (
     valid_rows,
 )
 
+#: The keys of :func:`overall_summary` with their headings, in order (the report's table
+#: and ``vpi-marl evaluate``'s).
+OVERALL_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("condition", "condition"),
+    ("episodes", "episodes"),
+    ("collision_rate", "collision rate"),
+    ("mean_speed", "mean speed [m/s]"),
+    ("efficiency", "efficiency"),
+    ("max_abs_accel", "max |a| [m/s^2]"),
+    ("waiting_time", "waiting [s]"),
+    ("accepted_gap", "accepted gap [s]"),
+)
+
 
 def overall_summary(rows: Iterable[Row], order: Sequence[str] = ()) -> list[dict[str, Any]]:
     """One dict per condition over the whole grid (conditions in ``order`` first).
@@ -47,16 +60,7 @@ def section(rows: Sequence[Row], order: Sequence[str] = ()) -> list[str]:
     """Markdown lines: the :func:`overall_summary` table."""
     lines = ["## Per condition, whole grid", ""]
     lines += table(
-        [
-            "condition",
-            "episodes",
-            "collision rate",
-            "mean speed [m/s]",
-            "efficiency",
-            "max \\|a\\| [m/s^2]",
-            "waiting [s]",
-            "accepted gap [s]",
-        ],
+        [heading.replace("|", "\\|") for _, heading in OVERALL_COLUMNS],
         [
             [
                 condition_label(s["condition"]),
