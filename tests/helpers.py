@@ -14,6 +14,9 @@ from vpi_marl.world import World
 
 REL = 1e-12
 ABS = 1e-12
+#: The parameters by which 0.1.0's ``paper`` preset differs from today's: eq. 10's literal
+#: sum of errors without anti-windup, and a 3 s (30-step) predictor horizon.
+PAPER_010 = {"integral_includes_dt": False, "pi_anti_windup": False, "prediction_steps": 30}
 
 
 def close(value: Any) -> Any:

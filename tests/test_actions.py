@@ -67,5 +67,5 @@ def test_a_wrong_action_for_a_large_box_describes_the_space_in_a_few_words():
     with pytest.raises(ValueError) as info:
         actions.apply(np.zeros(3))
     message = str(info.value)
-    assert message.startswith("action for 'vehicle' has shape (3,); expected Box of shape (30, 4)")
+    assert message.startswith("action for 'vehicle' has shape (3,); expected Box of shape (15, 4)")
     assert len(message) < 150

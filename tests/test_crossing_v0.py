@@ -154,10 +154,10 @@ def test_several_learned_layers_of_a_role_take_a_dict_action():
     env = crossing_v0.parallel_env(vehicle="learned", predictor="learned")
     space = env.action_space("vehicle")
     assert set(space.spaces) == {"vehicle", "predictor"}
-    assert space["predictor"].shape == (30, 4) and space["vehicle"].shape == (1,)
+    assert space["predictor"].shape == (15, 4) and space["vehicle"].shape == (1,)
     assert env.action_space("pedestrian").shape == (2,)
     env.reset(seed=0)
-    prediction = np.zeros((30, 4), np.float32)
+    prediction = np.zeros((15, 4), np.float32)
     env.step({"pedestrian": [0.0, 1.0], "vehicle": {"vehicle": [0.5], "predictor": prediction}})
     assert env.layers.vehicle.u_cmd == 0.5
     assert np.array_equal(env.layers.predictor.offsets, prediction)
@@ -171,7 +171,7 @@ def test_several_learned_layers_of_a_role_take_a_dict_action():
         env.step({"pedestrian": [0.0, 1.0], "vehicle": [0.5]})
     with pytest.raises(ValueError, match=r"'vehicle\.predictor' has shape \(4,\)"):
         env.step({"pedestrian": [0.0, 1.0], "vehicle": {"vehicle": [0.5], "predictor": [0] * 4}})
-    bad = np.full((30, 4), np.nan)
+    bad = np.full((15, 4), np.nan)
     with pytest.raises(ValueError, match=r"'vehicle\.predictor' is not finite"):
         env.step({"pedestrian": [0.0, 1.0], "vehicle": {"vehicle": [0.5], "predictor": bad}})
 
@@ -179,7 +179,7 @@ def test_several_learned_layers_of_a_role_take_a_dict_action():
 def test_a_multidimensional_action_is_clipped_to_its_box():
     env = crossing_v0.parallel_env(pedestrian="social_force", vehicle="oac", predictor="learned")
     env.reset(seed=0)
-    env.step({"vehicle": np.full((30, 4), 1e3)})
+    env.step({"vehicle": np.full((15, 4), 1e3)})
     assert np.array_equal(env.layers.predictor.offsets, env.action_space("vehicle").high)
 
 

@@ -107,7 +107,7 @@ def test_a_prediction_the_track_refuses_is_blamed_on_the_predictor_not_the_contr
     assert failure is not None
     assert failure.startswith(
         "predictor 'malformed' (distribution '<runtime>') raised ValueError: predictor "
-        "'malformed' returned a float64 array of shape (30, 2)"
+        "'malformed' returned a float64 array of shape (15, 2)"
     )
     assert "in check_prediction)" in failure
 

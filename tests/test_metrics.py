@@ -79,16 +79,18 @@ def test_a_pedestrian_with_a_huge_gap_threshold_waits_for_the_vehicle():
     m, rows = result.metrics, result.trajectory
     assert m["yielded"] == "pedestrian" and not m["collided"]
     # Waiting area (y > -1.0 m) after walking > 1.0 m at <= 1.4 m/s, >= ~0.6 m/s: 0.7-2.0 s.
-    # The rear bumper (-26 m at t = 0) passes x = 0 at 26 m / (9.5..10 m/s) = 2.6-2.74 s;
+    # The rear bumper (-26 m at t = 0) passes x = 0 at 26 m / (9.6..10 m/s) = 2.6-2.71 s
+    # (VKC loses up to 4 % to the drag: its integral, x dt, catches up slowly);
     # the transition is judged on the pre-step state: "cross" at the end of the next step.
     assert 2.7 - 1e-9 <= m["crossing_start_time"] <= 2.9 + 1e-9
     assert 0.7 <= m["waiting_time"] <= 2.2
     t_wait = first_t(rows, lambda row: row["ped_state"] == "wait")
     assert m["waiting_time"] == pytest.approx(m["crossing_start_time"] - t_wait)
     # The vehicle occupies the area from front >= -0.27 m (21.23 m: ~2.2 s) to
-    # rear > 0.27 m (26.27 m: ~2.7 s); the pedestrian enters only after that.
+    # rear > 0.27 m (26.27 m: 2.63-2.74 s, the step after: 2.8 s); the pedestrian
+    # enters only after that.
     assert m["vehicle_conflict_entry_time"] == pytest.approx(2.2)
-    assert m["vehicle_conflict_exit_time"] == pytest.approx(2.7)
+    assert m["vehicle_conflict_exit_time"] == pytest.approx(2.8)
     ped_in, _, _, veh_out = conflict_times(rows, P)
     assert m["post_encroachment_time"] > 0.0
     assert m["post_encroachment_time"] == pytest.approx(ped_in - veh_out)
@@ -140,10 +142,10 @@ def test_a_pedestrian_accepting_any_gap_crosses_before_a_far_slow_vehicle(speed)
         # The front needs (36.5 - 0.27) m / 2 m/s ~ 18 s to reach the area: never.
         assert veh_in is None and m["post_encroachment_time"] is None
     else:
-        # (36.5 - 0.27) m / (3.9..4 m/s) = 9.06-9.3 s; the pedestrian left it (>= 3.9 s:
-        # 5.47 m at <= 1.4 m/s) well before.
-        assert 9.1 - 1e-9 <= m["vehicle_conflict_entry_time"] <= 9.3 + 1e-9
-        assert 0.0 < m["post_encroachment_time"] <= 9.3 - 3.9
+        # (36.5 - 0.27) m / (3.8..4 m/s) = 9.06-9.53 s; the pedestrian left it (>= 3.9
+        # s: 5.47 m at <= 1.4 m/s) well before.
+        assert 9.1 - 1e-9 <= m["vehicle_conflict_entry_time"] <= 9.5 + 1e-9
+        assert 0.0 < m["post_encroachment_time"] <= 9.5 - 3.9
         assert m["post_encroachment_time"] == pytest.approx(veh_in - ped_out)
 
 
@@ -273,10 +275,10 @@ def test_efficiency_caps_each_steps_speed_at_the_desired_one(vehicle, options, o
 
 def test_speeding_counts_as_time_over_speed_not_as_efficiency():
     options = scenario(11.5, 6.0, 1.0)
-    literal = run_episode(vehicle="oac", options=options).metrics
-    held = run_episode(
-        vehicle="oac", options=options, integral_includes_dt=True, pi_anti_windup=True
+    literal = run_episode(
+        vehicle="oac", options=options, integral_includes_dt=False, pi_anti_windup=False
     ).metrics
+    held = run_episode(vehicle="oac", options=options).metrics  # the paper preset
     assert literal["time_over_speed"] > 1.0 > held["time_over_speed"] == 0.0
     assert literal["mean_speed"] > 6.0  # the mean speed rewards the overshoot
     assert literal["efficiency"] < 1.0

@@ -10,7 +10,7 @@ from vpi_marl import crossing_v0
 from vpi_marl.observations import GAP_OBS_CAP, PEDESTRIAN_SIZE, VEHICLE_SIZE, Observer
 from vpi_marl.params import make_params
 
-PARAMS = make_params()  # front overhang 3.5 m, R_p = 0.27 m, 30 predicted steps of 0.1 s
+PARAMS = make_params()  # front overhang 3.5 m, R_p = 0.27 m, 15 predicted steps of 0.1 s
 
 
 def _world(**attrs):
@@ -19,7 +19,7 @@ def _world(**attrs):
     return make_world(PARAMS, **(state | attrs))
 
 
-def _walking_feed(x, y0, vy, steps=30, dt=0.1):
+def _walking_feed(x, y0, vy, steps=15, dt=0.1):
     """A feed whose prediction walks straight across the road from (x, y0)."""
     n = np.arange(1, steps + 1)
     predicted = np.column_stack(
@@ -80,7 +80,7 @@ def test_without_an_obstruction_the_vehicle_reads_the_whole_horizon_and_no_targe
     feed = _walking_feed(0.0, -2.0, -0.1)  # walking away from the road
     obs = Observer(PARAMS).vehicle(vehicle_percept(world, feed))
     assert obs[2] == 9.0
-    assert obs[8:] == close((0.0, 30 * 0.1, 0.0))
+    assert obs[8:] == close((0.0, 15 * 0.1, 0.0))
     horizon = Observer(make_params(prediction_steps=12, dt=0.05)).vehicle(
         vehicle_percept(world, feed)
     )
@@ -91,7 +91,7 @@ def test_the_reference_preset_also_tests_the_current_state_with_the_velocity_x_r
     params = make_params("reference")
     world = _world()
     # now at y = -0.2 with vx = 0.5: y + vx > 0, obstructing at step 0, target x - vx
-    feed = FakeFeed([0.3, -0.2, 0.5, 1.4], [[0.3, -5.0, 0.0, 0.0]] * 30)
+    feed = FakeFeed([0.3, -0.2, 0.5, 1.4], [[0.3, -5.0, 0.0, 0.0]] * 15)
     obs = Observer(params).vehicle(vehicle_percept(world, feed))
     assert obs[8:] == close((1.0, 0.0, 0.3 - 0.5 + 21.5))
 

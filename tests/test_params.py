@@ -110,12 +110,13 @@ def test_paper_preset_is_table_one():
         "vehicle_width": 2.0,
         "rear_overhang": 1.0,
         "contour_extension": 0.2,
-        "prediction_steps": 30,
+        "prediction_steps": 15,  # N_pred: Table I's one horizon drives the predictor too
     }
     assert {name: getattr(p, name) for name in table} == table
     assert p.sigma_des_squared is True
     assert p.obstruction_radius == "pedestrian_radius"
     assert p.obstruction_includes_current is False
+    assert p.integral_includes_dt is True and p.pi_anti_windup is True  # eq. 10, physical
     assert p.d_front_grid == (11.5, 16.5, 21.5, 26.5, 31.5, 36.5)
     assert p.speed_grid == (2.0, 4.0, 6.0, 8.0, 10.0)
 
@@ -125,6 +126,9 @@ def test_reference_preset_differences():
     assert (paper.gap_mean, paper.gap_std) == (2.5, 4.0)
     assert (ref.gap_mean, ref.gap_std) == (4.0, 2.5)  # swapped
     assert (paper.mpc_horizon, ref.mpc_horizon) == (15, 30)
+    # one horizon per preset: the predictor's is the MPC's
+    assert (paper.prediction_steps, ref.prediction_steps) == (15, 30)
+    assert (paper.pi_anti_windup, ref.pi_anti_windup) == (True, False)
     assert ref.sigma_des_squared is False
     assert ref.obstruction_radius == "velocity_x"
     assert ref.obstruction_includes_current is True
@@ -139,7 +143,8 @@ def test_reference_preset_differences():
         "obstruction_includes_current",
         "collision_only_while_crossing",
         "finish_rule",
-        "integral_includes_dt",
+        "pi_anti_windup",
+        "prediction_steps",
     }
     same = {f.name for f in dataclasses.fields(Params)} - differing
     assert {n: getattr(ref, n) for n in same} == {n: getattr(paper, n) for n in same}

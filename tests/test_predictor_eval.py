@@ -152,7 +152,7 @@ def test_a_failed_predictor_is_reported_in_its_row_and_the_others_still_run(brok
         "refusing": "factory: RuntimeError: no weights file",
         "raising": "open loop: KeyError: 'track_buffer'",
         "malformed": "open loop: ValueError: predictor 'malformed' returned a float64 array of "
-        "shape (30, 2) with finite values; expected a finite float array of shape (30, 4)",
+        "shape (15, 2) with finite values; expected a finite float array of shape (15, 4)",
         "late": "closed loop, episode 1: KeyError: 'track_buffer'",
     }
     for name in errors:
@@ -236,6 +236,6 @@ def test_a_broken_predictor_is_named():
 
     params = make_params("paper")
     with pytest.raises(
-        ValueError, match=r"predictor 'broken' returned a float64 array of shape \(30, 3\)"
+        ValueError, match=r"predictor 'broken' returned a float64 array of shape \(15, 3\)"
     ):
         displacement_errors(params, "broken", Broken(), np.zeros((30, 4)))

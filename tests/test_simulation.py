@@ -265,13 +265,13 @@ def test_an_action_driven_predictor_decides_the_step_it_is_given_in():
     layers = build_layers(params, predictor="learned")
     sim = Simulation(params, layers)
     sim.reset(PAPER)  # 16.5 m ahead at 10 m/s; the pedestrian is still on the sidewalk
-    free = np.zeros((30, 4))
+    free = np.zeros((15, 4))
     free[:, 1] = -5.0  # predicted well off the road: OAC keeps its speed
     layers.predictor.set_action(free.tolist())
     sim.step()
     u_first = sim.world.veh_u
     assert u_first >= 0.0
-    in_lane = np.zeros((30, 4))
+    in_lane = np.zeros((15, 4))
     in_lane[:, 1] = 1.6 - sim.vehicle_percept.pedestrian.y  # relative: the lane's centre
     layers.predictor.set_action(in_lane.tolist())
     sim.step()  # OAC brakes on this step's prediction, as hard as the rate limit allows

@@ -119,10 +119,10 @@ def test_reset_forgets_the_track_and_resets_the_predictor():
 @pytest.mark.parametrize(
     ("out", "described"),
     [
-        (np.zeros((30, 2)), "a float64 array of shape (30, 2) with finite values"),
-        (np.zeros((30, 4), dtype=np.int64), "a int64 array of shape (30, 4) with finite values"),
-        (np.full((30, 4), np.nan), "a float64 array of shape (30, 4) with non-finite values"),
-        ([[0.0] * 4] * 30, "list [[0.0, 0.0, 0.0, 0.0]"),
+        (np.zeros((15, 2)), "a float64 array of shape (15, 2) with finite values"),
+        (np.zeros((15, 4), dtype=np.int64), "a int64 array of shape (15, 4) with finite values"),
+        (np.full((15, 4), np.nan), "a float64 array of shape (15, 4) with non-finite values"),
+        ([[0.0] * 4] * 15, "list [[0.0, 0.0, 0.0, 0.0]"),
         (None, "NoneType None"),
     ],
 )
@@ -130,7 +130,7 @@ def test_a_malformed_prediction_is_refused_naming_the_predictor(out, described):
     params = make_params()
     track = ObservedTrack(Returns(out), "bad", params)
     _walk(track, params, STATES[:1])
-    expected = "expected a finite float array of shape (30, 4)"
+    expected = "expected a finite float array of shape (15, 4)"
     for _ in range(2):  # refused every time it is asked: a refused output is not kept
         with pytest.raises(ValueError) as info:
             track.predicted()

@@ -90,13 +90,13 @@ class Params(Settings):
     k_p: float = setting(1.0, "1/s", "VKC proportional gain K_P", ge=0.0)
     k_i: float = setting(0.1, "1/s^2", "VKC integral gain K_I", ge=0.0)
     integral_includes_dt: bool = setting(
-        False,
+        True,
         "-",
-        "VKC integral I accumulates (v_0,veh - v) dt (the reference code) instead of the "
-        "paper's sum of (v_0,veh - v)",
+        "VKC integral I accumulates (v_0,veh - v) dt (a physical PI law, as the reference "
+        "code) instead of eq. 10's literal sum of (v_0,veh - v)",
     )
     pi_anti_windup: bool = setting(
-        False,
+        True,
         "-",
         "the PI law's integral is held while the actuator cannot apply its command (the "
         "command or rate limits) or OAC overrides it (conditional integration; neither "
@@ -107,7 +107,9 @@ class Params(Settings):
     w_u: float = setting(1.0, "-", "MPC control weight w_u", ge=0.0)
 
     # -- perception and obstruction test ----------------------------------------------
-    prediction_steps: int = setting(30, "steps", "predictor horizon used by OAC (3.0 s)", ge=1)
+    prediction_steps: int = setting(
+        15, "steps", "predictor horizon N (the prediction OAC and the MPC use)", ge=1
+    )
     obstruction_radius: str = setting(
         "pedestrian_radius",
         "-",
@@ -201,11 +203,12 @@ PRESETS: dict[str, Params] = {
         gap_std=2.5,
         sigma_des_squared=False,
         mpc_horizon=30,
+        prediction_steps=30,
         obstruction_radius="velocity_x",
         obstruction_includes_current=True,
         collision_only_while_crossing=True,
         finish_rule="far_road_edge",
-        integral_includes_dt=True,
+        pi_anti_windup=False,
     ),
 }
 

@@ -47,7 +47,7 @@ class ConstantAccelerationPredictor:
     The acceleration is the finite difference of the last two observed velocities,
     ``(v_k - v_{k-1}) / dt``, with its magnitude clipped to :attr:`max_accel`: walking
     accelerations are small, and a larger difference (a pedestrian stopping at the
-    kerb or starting to cross) extrapolated over a 3 s horizon would predict the
+    kerb or starting to cross) extrapolated over a horizon of seconds would predict the
     pedestrian far away, or walking backwards. With a single observed state (the
     first step of an episode) the acceleration is taken as zero, i.e. the prediction
     is the constant-velocity one.

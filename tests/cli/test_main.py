@@ -249,7 +249,7 @@ def test_a_prediction_the_track_refuses_is_the_predictors_failure(raising_layers
     assert main(["episode", "--seed", "0", "--vehicle", "oac", "--predictor", "nan"]) == 2
     assert capsys.readouterr().err.startswith(
         "vpi-marl: error: predictor 'nan' (distribution '<runtime>') raised ValueError: "
-        "predictor 'nan' returned a float64 array of shape (30, 4) with non-finite values"
+        "predictor 'nan' returned a float64 array of shape (15, 4) with non-finite values"
     )
 
 

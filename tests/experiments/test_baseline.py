@@ -17,13 +17,15 @@ from tests.experiments.helpers import (
     plugin_layers,
     rows_of,
 )
+from tests.helpers import PAPER_010
 from vpi_marl.experiments import baseline, store
 from vpi_marl.experiments.baseline import run_experiment, tasks
 from vpi_marl.experiments.config import Condition, ExperimentConfig, controller_conditions
 
 SMALL = ExperimentConfig(episodes=2, d_fronts=(11.5, 21.5), speeds=(2.0, 10.0))
 #: The configuration of the 0.1.0 store in tests/data/store-0.1.0.
-CONFIG_010 = ExperimentConfig(episodes=2, d_fronts=(21.5,), speeds=(2.0, 10.0))
+# 0.1.0's store, written with 0.1.0's paper preset: reproduced with its settings
+CONFIG_010 = ExperimentConfig(episodes=2, d_fronts=(21.5,), speeds=(2.0, 10.0), overrides=PAPER_010)
 KALMAN_05 = {"type": "kalman", "sigma_a": 0.5}
 
 
@@ -345,7 +347,7 @@ def test_a_prediction_of_the_wrong_shape_is_stored_as_the_predictors_failure(tmp
     assert summary.failed == 1
     assert row["error"].startswith(
         "predictor 'short' (distribution '<runtime>') raised ValueError: predictor 'short' "
-        "returned a float64 array of shape (29, 4)"
+        "returned a float64 array of shape (14, 4)"
     )
 
 

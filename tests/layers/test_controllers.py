@@ -16,14 +16,18 @@ from vpi_marl.layers.controllers import (
 )
 from vpi_marl.params import make_params
 
+#: Eq. 10 as printed: the sum of errors without dt, no anti-windup (0.1.0's paper preset).
+LITERAL = {"integral_includes_dt": False, "pi_anti_windup": False}
+
 # ---------------------------------------------------------------------------------------
 # Eq. 10: PI law, I accumulating (v_ref - v) dt
 # ---------------------------------------------------------------------------------------
 
 
 def test_pi_law_sums_the_errors_as_printed_in_eq_10():
-    law = PIVelocityLaw(make_params("paper"))
-    world = make_world(make_params(), veh_desired_speed=10.0, veh_v=8.0)
+    params = make_params("paper", **LITERAL)
+    law = PIVelocityLaw(params)
+    world = make_world(params, veh_desired_speed=10.0, veh_v=8.0)
     # I(k) = sum of (v_0,veh - v), the current step included: I = 2, then 3
     assert law(vehicle_percept(world)) == close(1.0 * 2.0 + 0.1 * 2.0)
     world.veh_v = 9.0
@@ -63,7 +67,7 @@ def test_with_anti_windup_a_command_the_actuator_cannot_apply_holds_the_integral
     world.veh_v, world.veh_u = 0.0, 7.0  # e = 10: u = 10.1 > u_max = 7
     law(vehicle_percept(world))
     assert law.integral == close(0.12)
-    without = PIVelocityLaw(make_params(integral_includes_dt=True))
+    without = PIVelocityLaw(make_params(integral_includes_dt=True, pi_anti_windup=False))
     without(vehicle_percept(world))
     assert without.integral == close(1.0)  # e dt, whatever the actuator can do
 
@@ -79,12 +83,12 @@ def test_with_anti_windup_oac_braking_holds_the_integral():
 
 
 def test_vkc_is_the_pi_law():
-    params = make_params()
+    params = make_params(**LITERAL)
     controller = VelocityKeepingControl(params)
     world = make_world(params, veh_desired_speed=6.0, veh_v=4.0, veh_s=-10.0, ped_y=1.0)
     feed = FakeFeed([0.0, 1.0, 0.0, 1.4], [[0.0, 1.0, 0.0, 1.4]])
     controller.reset(vehicle_percept(world))
-    # paper preset: I = 2, then 4 (eq. 10's sum of errors)
+    # I = 2, then 4 (eq. 10's sum of errors)
     assert controller.command(vehicle_percept(world, feed)) == close(2.0 + 0.1 * 2.0)
     assert controller.command(vehicle_percept(world, feed)) == close(2.0 + 0.1 * 4.0)
     controller.reset(vehicle_percept(world))
@@ -146,16 +150,16 @@ def test_oac_u_min_when_too_close():
 
 
 def test_oac_falls_back_to_pi_without_obstruction():
-    controller, world = _oac(veh_desired_speed=12.0)
+    controller, world = _oac(make_params(**LITERAL), veh_desired_speed=12.0)
     feed = FakeFeed([0.0, -2.0, 0.0, 1.0], [[0.0, -1.0, 0.0, 1.0], [0.0, -0.3, 0.0, 1.0]])
     assert controller.command(vehicle_percept(world, feed)) == close(
         2.0 + 0.1 * 2.0
-    )  # paper: I = 2
+    )  # eq. 10 as printed: I = 2
 
 
 def test_oac_ignores_prediction_once_front_reaches_pedestrian_x():
     # front = -3.5 + 3.5 = 0 = x_p: the prediction is not used, PI law instead
-    controller, world = _oac(veh_s=-3.5, veh_desired_speed=12.0)
+    controller, world = _oac(make_params(**LITERAL), veh_s=-3.5, veh_desired_speed=12.0)
     feed = FakeFeed([0.0, -0.5, 0.0, 1.0], PREDICTION)
     assert controller.command(vehicle_percept(world, feed)) == close(2.0 + 0.1 * 2.0)
 
@@ -203,9 +207,9 @@ def _worst_overshoot(vehicle, **overrides):
     return worst
 
 
-def test_with_anti_windup_no_pi_controller_overshoots_its_desired_speed_after_braking():
-    physical = {"integral_includes_dt": True, "pi_anti_windup": True}
-    assert _worst_overshoot("vkc", **physical) <= 0.5
-    assert _worst_overshoot("oac", **physical) <= 0.5
-    # the literal eq. 10 (the paper preset today) winds up while OAC brakes
-    assert _worst_overshoot("oac") > 10.0
+def test_in_the_paper_preset_no_controller_overshoots_its_desired_speed_after_braking():
+    # the paper preset reads eq. 10 as a physical PI law: integral x dt, anti-windup
+    for vehicle in ("vkc", "oac", "mpc"):
+        assert _worst_overshoot(vehicle) <= 0.5, vehicle
+    # the literal eq. 10 (0.1.0's paper preset) winds up while OAC brakes
+    assert _worst_overshoot("oac", **LITERAL) > 10.0

@@ -77,7 +77,7 @@ def test_learned_gap_estimator_reports_its_action_as_the_gap():
 
 
 def test_learned_predictor_predicts_its_action_relative_to_now():
-    params = make_params()
+    params = make_params(prediction_steps=30)
     predictor = LearnedPredictor(params)
     space = predictor.action_space
     assert space.shape == (30, 4)

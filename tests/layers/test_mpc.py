@@ -688,7 +688,7 @@ def test_mpc_rejects_a_non_negative_u_min():
 
 def test_mpc_horizon_beyond_the_prediction_is_rejected_by_the_controller():
     make_params("paper", mpc_horizon=40)  # valid on its own...
-    with pytest.raises(ValueError, match=r"mpc_horizon = 40 exceeds prediction_steps = 30"):
+    with pytest.raises(ValueError, match=r"mpc_horizon = 40 exceeds prediction_steps = 15"):
         run_episode(vehicle="mpc", mpc_horizon=40)  # ...but the MPC needs a 40-step prediction
     ModelPredictiveControl(make_params("paper", mpc_horizon=40, prediction_steps=40))
 

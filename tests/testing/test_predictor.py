@@ -31,7 +31,7 @@ class ShortPredictor(ConstantVelocityPredictor):
 
 class FixedHorizonPredictor(ConstantVelocityPredictor):
     def predict(self, history: np.ndarray, horizon: int, dt: float) -> np.ndarray:
-        return super().predict(history, 30, dt)
+        return super().predict(history, 15, dt)
 
 
 class IntegerPredictor(ConstantVelocityPredictor):
@@ -144,8 +144,8 @@ class NoPredict:
 @pytest.mark.parametrize(
     ("broken", "message"),
     [
-        (ShortPredictor, r"shape \(29, 4\).*expected a finite float array of shape \(30, 4\)"),
-        (FixedHorizonPredictor, r"shape \(30, 4\).*shape \(1, 4\).*horizon 1"),
+        (ShortPredictor, r"shape \(14, 4\).*expected a finite float array of shape \(15, 4\)"),
+        (FixedHorizonPredictor, r"shape \(15, 4\).*shape \(1, 4\).*horizon 1"),
         (IntegerPredictor, "returned a int64 array"),
         (ListPredictor, "returned list"),
         (NaNOutputPredictor, "non-finite values"),
@@ -156,7 +156,7 @@ class NoPredict:
         (ViewPredictor, "sharing memory with the history"),
         (TypeErrorOnNaNPredictor, "raised TypeError: cannot handle NaN; reject NaN input"),
         (PoisonedByNaNPredictor, "NaN input must not outlive reset"),
-        (WrongShapeOnNaNPredictor, r"NaN at .*shape \(30, 3\)|shape \(30, 3\).*NaN"),
+        (WrongShapeOnNaNPredictor, r"NaN at .*shape \(15, 3\)|shape \(15, 3\).*NaN"),
         (CrashingPredictor, "raised IndexError: ran off the end"),
         (NoPredict, r"has no predict\(\)"),
     ],
