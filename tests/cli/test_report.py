@@ -14,7 +14,7 @@ def test_report_reads_a_010_store_and_leaves_it_as_it_is(tmp_path, capsys):
     text = (directory / "report.md").read_text()
     assert "## The paper's findings" in text and "Written by vpi_marl 0.1.0" in text
     assert f"## Compared with {directory} (paper)" in text
-    assert "**disagree**" not in text
+    assert "The verdicts agree on all 12 rows." in text  # a run compared with itself
     assert (directory / "results.csv").read_text().splitlines()[0].startswith("condition,")
 
 

@@ -2,6 +2,7 @@
 
 import csv
 import os
+import re
 
 import pytest
 
@@ -21,8 +22,9 @@ def test_the_report_of_a_010_store_reads_it_and_leaves_it_as_it_is(tmp_path):
     text = outputs["report"].read_text()
     assert "Written by vpi_marl 0.1.0" in text
     assert "Episodes stored: 12 (12 completed, 0 failed)" in text
-    assert "(of 5); checked on d_front,0 = 21.5 m (12 episodes)." in text  # the findings
-    assert text.count("- Verdict: ") == 5
+    assert "(of 12 rows)" in text  # the verdict table: the example and one d_front,0
+    assert "| claim | 21.5 m |" in text
+    assert re.search(r"\| example \| crossing start \d+\.\d\d s \(one episode\) \|", text)
     names = sorted(path.name for path in outputs["figures"])
     assert "qualitative_paper_mpc_scene.png" in names and len(names) == 1 + 2 * 3
     exported = list(csv.DictReader(open(outputs["csv"])))
@@ -72,7 +74,11 @@ def test_the_report_compares_with_another_run(tmp_path):
     old = old_store(tmp_path / "old")
     text = build_outputs(tmp_path / "paper", compare=old)["report"].read_text()
     assert f"## Compared with {old} (paper)" in text
-    assert "| finding | this run (paper) |" in text
+    compared = text.split("## Compared")[1]
+    assert re.search(r"The verdicts (agree on all 12 rows\.|differ on \d+ of 12 rows:)", compared)
+    # the example episode is the same (both presets paper): only grid rows can differ
+    differing = re.findall(r"^\| (\d+)\. [^|]+ \| ([^|]+) \|", compared, re.MULTILINE)
+    assert all(int(number) > 2 for number, _ in differing)
 
 
 def test_a_directory_without_results_is_an_error(tmp_path):

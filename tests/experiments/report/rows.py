@@ -1,19 +1,31 @@
 """Hand-made results-store rows in the shape of the paper's Fig. 5 (d_front,0 = 21.5 m).
 
-The pedestrian yields in replicates 0 and 1 (min distance ~1.1 m, kerb to vehicle side),
-not in 2 and 3; VKC collides in replicate 3 at the higher speeds; OAC keeps the largest
-distance and brakes hardest; MPC is smooth, slower than OAC at high speed and faster at
-low speed.
+:func:`paper_like` makes 12 pedestrians per cell: replicates 0-5 yield (tau_gap above
+the initial gap d_front,0 / speed; minimum distance about 1.1 m, kerb to the vehicle's
+side), 6-11 do not (tau_gap below it); VKC collides with replicates 7, 9 and 11 at the
+speeds >= 8 m/s; OAC keeps the largest distance and brakes hardest; MPC is smooth, less
+efficient than OAC at high speed and more at low speed. Values vary a little with the
+replicate, so the bootstrap intervals are not single points; every claim holds.
 """
 
 from vpi_marl.experiments.store import COLUMN_NAMES
 
 SPEEDS = (2.0, 4.0, 8.0, 10.0)
 CONTROLLERS = ("vkc", "oac", "mpc")
+REPLICATES = 12
+#: Replicates from this one on do not yield.
+NOT_YIELDING_FROM = 6
 NOT_YIELDING_DISTANCE = {"vkc": 1.0, "oac": 3.0, "mpc": 2.0}
 MAX_ACCEL = {"vkc": 0.5, "oac": 6.0, "mpc": 2.0}
 SPEED_RATIO = {"vkc": 0.99, "oac": 0.95, "mpc": 0.9}
 MEAN_SPEED = {(10.0, "oac"): 9.5, (10.0, "mpc"): 7.5, (2.0, "oac"): 1.90, (2.0, "mpc"): 1.95}
+EFFICIENCY = {"vkc": 0.99, "oac": 0.95, "mpc": 0.9}
+LOW_SPEED_EFFICIENCY = {"vkc": 0.99, "oac": 0.85, "mpc": 0.92}
+
+
+def jitter(replicate, scale=0.01):
+    """A small deterministic spread over the replicates (0 to 4 x ``scale``)."""
+    return scale * ((7 * replicate) % 5)
 
 
 def row(condition, d_front, speed, replicate, **overrides):
@@ -49,20 +61,30 @@ def row(condition, d_front, speed, replicate, **overrides):
 
 
 def paper_like(d_front=21.5, speeds=SPEEDS, controllers=CONTROLLERS, names=None):
-    """Rows where every finding holds; ``names`` renames the controllers' conditions."""
+    """Rows where every claim holds; ``names`` renames the controllers' conditions."""
     rows = []
     for speed in speeds:
+        gap = d_front / speed
         for controller in controllers:
             mean_speed = MEAN_SPEED.get((speed, controller), speed * SPEED_RATIO[controller])
-            for replicate in range(4):
-                values = {"mean_speed": mean_speed, "max_abs_accel": MAX_ACCEL[controller]}
-                if replicate >= 2:
+            efficiency = (LOW_SPEED_EFFICIENCY if speed == min(speeds) else EFFICIENCY)[controller]
+            for replicate in range(REPLICATES):
+                spread = jitter(replicate)
+                values = {
+                    "mean_speed": mean_speed,
+                    "efficiency": efficiency - spread,
+                    "max_abs_accel": MAX_ACCEL[controller] + spread,
+                    "gap_threshold": gap + 1.0 + spread,
+                    "min_distance": 1.10 + spread,
+                }
+                if replicate >= NOT_YIELDING_FROM:
                     values.update(
                         yielded="vehicle",
                         waiting_time=0.0,
-                        min_distance=NOT_YIELDING_DISTANCE[controller],
+                        gap_threshold=gap - 1.0 - spread,
+                        min_distance=NOT_YIELDING_DISTANCE[controller] + spread,
                     )
-                if controller == "vkc" and speed >= 8.0 and replicate == 3:
+                if controller == "vkc" and speed >= 8.0 and replicate in (7, 9, 11):
                     values.update(collided=1, yielded="collision", min_distance=0.0)
                 name = (names or {}).get(controller, controller)
                 rows.append(row(name, d_front, speed, replicate, **values))

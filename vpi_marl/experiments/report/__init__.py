@@ -4,10 +4,14 @@ Sections, in order: :mod:`~vpi_marl.experiments.report.configuration` (the run's
 settings and each condition's layers), :mod:`~vpi_marl.experiments.report.totals`,
 :mod:`~vpi_marl.experiments.report.per_condition` (per grid cell),
 :mod:`~vpi_marl.experiments.report.whole_grid`,
-:mod:`~vpi_marl.experiments.report.findings` (the paper's findings, per group of
-conditions), :mod:`~vpi_marl.experiments.report.layer_metrics` (what the layers report
-beyond the fixed columns), :mod:`~vpi_marl.experiments.report.figures` and, with another
-run, :mod:`~vpi_marl.experiments.report.comparison`. Their shared helpers are in
+:mod:`~vpi_marl.experiments.report.findings` (the verdict table of the paper's
+findings, per group of conditions: :mod:`~vpi_marl.experiments.report.claims` on the
+grid, :mod:`~vpi_marl.experiments.report.example` on the example episode, judged with
+:mod:`~vpi_marl.experiments.report.verdicts` and
+:mod:`~vpi_marl.experiments.report.intervals`),
+:mod:`~vpi_marl.experiments.report.layer_metrics` (what the layers report beyond the
+fixed columns), :mod:`~vpi_marl.experiments.report.figures` and, with another run,
+:mod:`~vpi_marl.experiments.report.comparison`. Their shared helpers are in
 :mod:`~vpi_marl.experiments.report.common`.
 """
 
@@ -47,11 +51,12 @@ def write_report(
     Args:
         rows: the store's episode rows.
         config: the run's configuration as stored (shown as given; its conditions'
-            layers, or a 0.1.0 store's controllers, name the conditions).
+            layers, or a 0.1.0 store's controllers, name the conditions; its preset and
+            overrides simulate the example episode the findings check).
         out_dir: where ``report.md`` goes (figures are linked relative to it).
         figure_paths: the figures drawn, in the order to show them.
         figure_errors: one line per figure that could not be drawn.
-        compare: another run, whose findings' verdicts are set next to this run's.
+        compare: another run: the rows where its verdicts differ from this run's.
     """
     rows = list(rows)
     out = Path(out_dir)
@@ -63,7 +68,7 @@ def write_report(
     lines += totals.section(rows, config)
     lines += per_condition.section(rows, order)
     lines += whole_grid.section(rows, order)
-    lines += findings.section(rows, conditions, figure_paths, out)
+    lines += findings.section(rows, conditions, figure_paths, out, config)
     lines += layer_metrics.section(rows, order)
     lines += figures.section(figure_paths, out, figure_errors)
     if compare is not None:

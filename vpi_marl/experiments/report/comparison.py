@@ -1,10 +1,12 @@
-"""The report's comparison section: the findings' verdicts of two runs, disagreements marked.
+"""The report's comparison section: where two runs' verdict tables differ.
 
 Typically the same experiment on the other preset (``vpi-marl report DIR --compare
-OTHER``). The findings are checked per group of conditions in each run
-(:func:`~vpi_marl.experiments.report.findings.check_groups`); groups are matched by the
-conditions that play VKC, OAC and MPC, and two runs of one group each are compared
-whatever their conditions' names.
+OTHER``). The verdict table is built per group of conditions in each run
+(:func:`~vpi_marl.experiments.report.findings.check_groups`, each run's example episode
+simulated with its own preset); groups are matched by the conditions that play VKC,
+OAC and MPC, and two runs of one group each are compared whatever their conditions'
+names. Rows are matched by claim and scope; a scope one run lacks (a d_front,0 it did
+not run) is shown as ``-``.
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from vpi_marl.experiments.config import stored_conditions
+from vpi_marl.experiments.report.claims import CLAIMS, CLAIMS_BY_NAME
 from vpi_marl.experiments.report.common import Row, cell, table
-from vpi_marl.experiments.report.findings import FindingGroup, check_groups, verdict
+from vpi_marl.experiments.report.findings import FindingGroup, check_groups, scope_label
+from vpi_marl.experiments.report.verdicts import Check
 
 
 @dataclass(frozen=True)
@@ -27,14 +31,42 @@ class Run:
     rows: Sequence[Row]  #: its episode rows
 
 
+def _checked(run: Run) -> list[tuple[FindingGroup, list[Check]]]:
+    preset = run.config.get("preset")
+    return check_groups(
+        run.rows,
+        stored_conditions(run.config),
+        preset=preset if isinstance(preset, str) else None,
+        overrides=run.config.get("overrides"),
+    )
+
+
+def _differences(mine: Sequence[Check], theirs: Sequence[Check]) -> list[list[str]]:
+    """The rows whose verdicts differ, in the paper's order of claims."""
+    a = {(c.claim, c.scope): c.verdict for c in mine}
+    b = {(c.claim, c.scope): c.verdict for c in theirs}
+    order = {claim.name: i for i, claim in enumerate(CLAIMS)}
+    keys = sorted(dict.fromkeys([*a, *b]), key=lambda key: order[key[0]])  # stable: scopes
+    number = {claim.name: i for i, claim in enumerate(CLAIMS, start=1)}
+    return [
+        [
+            f"{number[claim]}. {CLAIMS_BY_NAME[claim].title}",
+            scope_label(scope),
+            a.get((claim, scope), "-"),
+            b.get((claim, scope), "-"),
+        ]
+        for claim, scope in keys
+        if a.get((claim, scope)) != b.get((claim, scope))
+    ]
+
+
 def section(this: Run, other: Run) -> list[str]:
-    """Markdown lines: per matched group, both runs' verdicts on each finding."""
-    mine = check_groups(this.rows, stored_conditions(this.config))
-    theirs = check_groups(other.rows, stored_conditions(other.config))
+    """Markdown lines: per matched group, the rows whose verdicts differ."""
+    mine, theirs = _checked(this), _checked(other)
     lines = [f"## Compared with {other.label}", ""]
     if not mine or not theirs:
         return [*lines, "One of the runs has no condition playing VKC, OAC or MPC.", ""]
-    pairs: list[tuple[FindingGroup, Any, FindingGroup, Any]] = []
+    pairs: list[tuple[FindingGroup, list[Check], FindingGroup, list[Check]]] = []
     if len(mine) == 1 and len(theirs) == 1:
         pairs.append((mine[0][0], mine[0][1], theirs[0][0], theirs[0][1]))
     else:
@@ -50,10 +82,12 @@ def section(this: Run, other: Run) -> list[str]:
     for group, found, other_group, other_found in pairs:
         if len(pairs) > 1 or group.roles != other_group.roles:
             lines += [f"### {group.label} / {other_group.label}", ""]
-        rows = []
-        for a, b in zip(found, other_found, strict=True):
-            differ = "**disagree**" if a.supported != b.supported else ""
-            rows.append([a.statement, verdict(a), verdict(b), differ])
-        lines += table(["finding", cell(this.label), cell(other.label), ""], rows)
+        differ = _differences(found, other_found)
+        total = len({(c.claim, c.scope) for c in [*found, *other_found]})
+        if not differ:
+            lines += [f"The verdicts agree on all {total} rows.", ""]
+            continue
+        lines += [f"The verdicts differ on {len(differ)} of {total} rows:", ""]
+        lines += table(["claim", "scope", cell(this.label), cell(other.label)], differ)
         lines.append("")
     return lines
