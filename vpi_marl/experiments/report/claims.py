@@ -215,6 +215,7 @@ class Grid:
     COLUMNS = ("collided", "min_distance", "efficiency", "mean_speed", "max_abs_accel")
 
     def __init__(self, rows: Iterable[Row]) -> None:
+        """``rows``: episodes that ran, each ``condition`` one of "vkc", "oac", "mpc"."""
         rows = list(rows)
         keys = sorted({(float(r["d_front"]), float(r["speed"]), int(r["replicate"])) for r in rows})
         index = {key: i for i, key in enumerate(keys)}
@@ -230,8 +231,6 @@ class Grid:
         }
         for row in rows:
             role = str(row["condition"])
-            if role not in self.roles:
-                continue
             i = index[(float(row["d_front"]), float(row["speed"]), int(row["replicate"]))]
             for column in self.COLUMNS:
                 value = row.get(column)
