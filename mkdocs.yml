@@ -85,6 +85,7 @@ nav:
       - Testing helpers: api/testing.md
       - Experiments: api/experiments.md
       - The VCI datasets: api/vci.md
+      - Validation: api/validation.md
 
 validation:
   omitted_files: warn

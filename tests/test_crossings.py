@@ -1,0 +1,160 @@
+"""Crossing statistics on tracks built by hand (exact answers) and on simulated tracks."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vpi_marl import crossings, simulated_tracks
+from vpi_marl.crossings import GapDecision, Road
+from vpi_marl.vci import Clip, Track
+
+FPS = 10.0
+ROAD = Road((0.0, 0.0), (1.0, 0.0), 2.95, 0.0)  # no sample on a threshold
+
+
+def pedestrian() -> Track:
+    """Walks +y at 1 m/s from y = -6.5 for 2.5 s, stands 3 s at y = -4, walks on to y = 6.
+
+    Frame k is at t = (k - 1) / FPS; times in the tests are t, frame times t + 0.1 s.
+    """
+    t = np.arange(156) / FPS
+    y = np.where(t < 2.5, -6.5 + t, np.where(t < 5.5, -4.0, -4 + (t - 5.5)))
+    vy = np.where((t >= 2.5) & (t < 5.5), 0.0, 1.0)
+    return Track(3, np.arange(156) + 1, np.column_stack([np.zeros_like(t), y, 0 * t, vy]))
+
+
+def vehicle(track_id: int, x0: float, speed: float, y: float, frames: int = 161) -> Track:
+    """Drives along x from x0 at ``speed`` (negative: toward -x) in the lane at ``y``."""
+    t = np.arange(frames) / FPS
+    psi = 0.0 if speed > 0 else math.pi
+    states = np.column_stack([x0 + speed * t, np.full_like(t, y), np.full_like(t, psi)])
+    return Track(track_id, np.arange(frames) + 1, np.column_stack([states, abs(speed) + 0 * t]))
+
+
+def clip() -> Clip:
+    """Vehicle 1 passes while the pedestrian waits; vehicle 2 is the gap it takes."""
+    vehicles = (vehicle(1, -20.0, 5.0, -1.5), vehicle(2, 60.0, -4.0, 1.5))
+    return Clip("intersection_01", "crosswalk", (pedestrian(),), vehicles)
+
+
+def moved(c: Clip, road: Road, angle: float, shift: tuple[float, float]) -> tuple[Clip, Road]:
+    """``c`` and ``road`` turned by ``angle`` about the origin and shifted."""
+    rotation = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+
+    def points(xy: np.ndarray) -> np.ndarray:
+        return xy @ rotation.T + np.array(shift)
+
+    def ped(track: Track) -> Track:
+        states = np.column_stack([points(track.states[:, :2]), track.states[:, 2:] @ rotation.T])
+        return Track(track.id, track.frames, states)
+
+    def veh(track: Track) -> Track:
+        s = track.states
+        return Track(
+            track.id, track.frames, np.column_stack([points(s[:, :2]), s[:, 2] + angle, s[:, 3]])
+        )
+
+    turned = Road(
+        tuple(points(np.array([road.origin]))[0]),
+        tuple(rotation @ np.array(road.direction)),
+        road.half_width,
+        road.crossing,
+    )
+    return replace(
+        c, pedestrians=tuple(map(ped, c.pedestrians)), vehicles=tuple(map(veh, c.vehicles))
+    ), turned
+
+
+def test_the_pedestrian_waits_three_seconds_then_crosses():
+    (crossing,) = crossings.crossings(clip(), ROAD, FPS)
+    assert (crossing.pedestrian, crossing.side) == (3, -1)
+    assert crossing.arrival == pytest.approx(0.7)  # t = 0.6 s, past y = -5.95 (3 m out)
+    assert crossing.step == pytest.approx(6.7)  # t = 6.6 s, past y = -2.95 (the kerb)
+    assert crossings.waiting_times(clip(), ROAD, FPS) == pytest.approx([3.0])
+
+
+def test_a_vehicle_that_passes_is_a_rejected_gap_the_next_one_the_accepted_gap():
+    rejected, accepted = crossings.gap_decisions(clip(), ROAD, FPS)
+    # t_gap = (distance to the line - half the vehicle length) / speed
+    assert rejected == GapDecision(3, 1, pytest.approx((17 - 2.25) / 5), False, pytest.approx(0.7))
+    assert accepted == GapDecision(3, 2, pytest.approx((33.6 - 2.25) / 4), True, pytest.approx(6.7))
+
+
+def test_post_encroachment_times_are_exit_to_entry():
+    # vehicle 1 leaves |x| < 2.25 + 0.27 at t = 4.504 s, the pedestrian enters its lane
+    # (|y + 1.5| < 1 + 0.27) at 6.73 s; it leaves vehicle 2's at 12.27 s, which enters at 14.37 s
+    pets = crossings.post_encroachment_times(clip(), ROAD, FPS)
+    assert pets == pytest.approx([6.73 - 4.504, 14.37 - 12.27])
+
+
+def test_a_pet_longer_than_the_limit_and_an_overlap_are_not_counted():
+    later = replace(clip(), vehicles=(vehicle(2, 80.0, -4.0, 1.5, 261),))  # enters at 19.37 s
+    assert crossings.post_encroachment_times(later, ROAD, FPS) == pytest.approx([19.37 - 12.27])
+    late = replace(clip(), vehicles=(vehicle(2, 100.0, -4.0, 1.5, 261),))  # 12.1 s > MAX_PET
+    assert len(crossings.post_encroachment_times(late, ROAD, FPS)) == 0
+    together = replace(clip(), vehicles=(vehicle(1, -34.0, 5.0, -1.5),))  # there at 6.3-7.3 s
+    assert len(crossings.post_encroachment_times(together, ROAD, FPS)) == 0
+
+
+def test_the_statistics_do_not_depend_on_the_frame_of_the_tracks():
+    turned, road = moved(clip(), ROAD, 2.2, (40.0, -7.0))
+    assert crossings.waiting_times(turned, road, FPS) == pytest.approx([3.0])
+    assert [(d.vehicle, d.gap) for d in crossings.gap_decisions(turned, road, FPS)] == [
+        (1, pytest.approx(2.95)),
+        (2, pytest.approx(7.8375)),
+    ]
+    assert crossings.post_encroachment_times(turned, road, FPS) == pytest.approx([2.226, 2.1])
+
+
+def test_the_inferred_road_is_the_travelled_way_and_the_crossing():
+    road = crossings.infer_road(clip())
+    assert road.direction == pytest.approx((1.0, 0.0))
+    assert road.coordinates(np.array([[0.0, 0.0]]))[1] == pytest.approx([0.0], abs=1e-9)
+    # the lanes' centres at y = -1.5 and 1.5, widened by half a lane each side
+    assert road.half_width == pytest.approx(1.5 + crossings.LANE_WIDTH / 2)
+    assert road.crossing == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.7, -2.0])
+def test_infer_road_recovers_the_simulators_road_turned_and_shifted(angle):
+    tracks = simulated_tracks.simulate(episodes=3, seed=1)
+    for c in tracks.dataset.clips:
+        turned, known = moved(c, tracks.road, angle, (12.0, 5.0))
+        road = crossings.infer_road(turned)
+        if np.dot(road.direction, known.direction) < 0:  # the same road, the other way
+            road = Road(
+                road.origin, tuple(-np.array(road.direction)), road.half_width, -road.crossing
+            )
+        assert road.direction == pytest.approx(known.direction, abs=1e-9)
+        assert road.half_width == pytest.approx(known.half_width)
+        s, n = road.coordinates(np.array([known.origin]))
+        assert n == pytest.approx([0.0], abs=1e-6)  # the known axis's point is on the axis
+        assert s - road.crossing == pytest.approx([known.crossing], abs=0.1)  # and the crossing
+
+
+def test_a_side_road_with_more_traffic_is_not_taken_for_the_crossed_road():
+    along_y = [
+        moved(
+            Clip("", "", (), (vehicle(10 + i, -30.0, 10.0, 0.0),)), ROAD, math.pi / 2, (30.0, 0.0)
+        )[0].vehicles[0]
+        for i in range(4)
+    ]
+    c = replace(clip(), vehicles=(*clip().vehicles, *along_y))  # twice the samples, at x = 30
+    assert crossings.infer_road(c).direction == pytest.approx((1.0, 0.0))
+
+
+def test_bad_input_is_named():
+    with pytest.raises(ValueError, match=r"direction = \(1.0, 1.0\): expected a unit vector"):
+        Road((0.0, 0.0), (1.0, 1.0), 3.0, 0.0)
+    with pytest.raises(ValueError, match=r"half_width = 0.0: expected a width > 0"):
+        Road((0.0, 0.0), (1.0, 0.0), 0.0, 0.0)
+    with pytest.raises(ValueError, match=r"fps = 0: expected a frame rate > 0"):
+        crossings.waiting_times(clip(), ROAD, 0)
+    parked = replace(clip(), vehicles=(vehicle(1, 0.0, 0.5, -1.5),))
+    with pytest.raises(ValueError, match=r"clip 'intersection_01': no vehicle moves faster"):
+        crossings.infer_road(parked)
+    alone = replace(clip(), pedestrians=())
+    with pytest.raises(ValueError, match=r"no pedestrian track crosses a road inferred"):
+        crossings.infer_road(alone)
