@@ -41,6 +41,9 @@ VEHICLE_LENGTH = 4.5
 VEHICLE_WIDTH = 2.0
 #: The pedestrian's radius R_p [m] (Table I).
 PED_RADIUS = 0.27
+#: A road's crossing may lie up to this far [m] beyond its moving vehicles' extent along
+#: it (a vehicle that stops short of the crossing to yield).
+EXTENT_MARGIN = 10.0
 #: Longer post-encroachment times [s] are not counted: the road users did not interact
 #: (and a simulated episode of the paper lasts 10 s).
 MAX_PET = 10.0
@@ -116,10 +119,11 @@ def infer_road(clip: Clip) -> Road:
     within ALIGNED_ANGLE of it; then the mode of the samples left, and so on (a side
     road, a turn). A candidate's aligned samples give its axis (the middle of their
     lateral positions' 2nd to 98th percentiles) and its travelled way (that range),
-    widened by half a LANE_WIDTH on each side: the kerbs. The road is the candidate
-    whose axis the most pedestrian tracks cross within the aligned samples' extent
-    along it; the crossing is the median position along the axis of those tracks'
-    first crossings.
+    widened by half a LANE_WIDTH on each side: the kerbs. The pedestrian tracks that
+    cross a candidate's axis within EXTENT_MARGIN of its aligned samples' extent along
+    it are its crossings; the road is the candidate of the most crossings times that
+    extent's length (a long road crossed by many, not the short straight piece of a
+    turn), its crossing the median position of those tracks' first crossings.
 
     Raises:
         ValueError: naming the clip, when no vehicle moves or no pedestrian crosses.
@@ -131,7 +135,7 @@ def infer_road(clip: Clip) -> Road:
             f"clip {clip.name!r}: no vehicle moves faster than {MOVING_SPEED} m/s; its road "
             "cannot be inferred"
         )
-    best: tuple[int, Road] | None = None
+    best: tuple[float, Road] | None = None
     while len(samples):
         road, aligned = _candidate(samples)
         s_aligned, _ = road.coordinates(samples[aligned, :2])
@@ -139,10 +143,12 @@ def infer_road(clip: Clip) -> Road:
         along = [
             s
             for track in clip.pedestrians
-            if (s := _axis_crossing(road, track)) is not None and low <= s <= high
+            if (s := _axis_crossing(road, track)) is not None
+            and low - EXTENT_MARGIN <= s <= high + EXTENT_MARGIN
         ]
-        if along and (best is None or len(along) > best[0]):
-            best = (len(along), replace(road, crossing=float(np.median(along))))
+        score = len(along) * (high - low)
+        if along and (best is None or score > best[0]):
+            best = (score, replace(road, crossing=float(np.median(along))))
         samples = samples[~aligned]
     if best is None:
         raise ValueError(
