@@ -78,8 +78,12 @@ def test_the_pedestrian_waits_three_seconds_then_crosses():
 def test_a_vehicle_that_passes_is_a_rejected_gap_the_next_one_the_accepted_gap():
     rejected, accepted = crossings.gap_decisions(clip(), ROAD, FPS)
     # t_gap = (distance to the line - half the vehicle length) / speed
-    assert rejected == GapDecision(3, 1, pytest.approx((17 - 2.25) / 5), False, pytest.approx(0.7))
-    assert accepted == GapDecision(3, 2, pytest.approx((33.6 - 2.25) / 4), True, pytest.approx(6.7))
+    assert rejected == GapDecision(
+        3, 1, pytest.approx((17 - 2.25) / 5), False, pytest.approx(0.7), pytest.approx(14.75)
+    )
+    assert accepted == GapDecision(
+        3, 2, pytest.approx((33.6 - 2.25) / 4), True, pytest.approx(6.7), pytest.approx(31.35)
+    )
 
 
 def test_post_encroachment_times_are_exit_to_entry():
@@ -158,3 +162,15 @@ def test_bad_input_is_named():
     alone = replace(clip(), pedestrians=())
     with pytest.raises(ValueError, match=r"no pedestrian track crosses a road inferred"):
         crossings.infer_road(alone)
+
+
+def test_vehicle_speeds_are_the_initial_speeds_of_the_vehicles_through_the_crossing():
+    braking = vehicle(3, -20.0, 5.0, -1.5)
+    states = braking.states.copy()
+    states[:, 3] = np.linspace(6.0, 0.5, len(states))  # its speed column only
+    away = vehicle(4, 10.0, 6.0, 1.5)  # starts past the crossing
+    side = vehicle(5, -20.0, 8.0, 20.0)  # beside the road
+    c = replace(clip(), vehicles=(*clip().vehicles, Track(3, braking.frames, states), away, side))
+    assert crossings.vehicle_speeds(c, ROAD) == pytest.approx([5.0, 4.0, 6.0])
+    crawling = replace(clip(), vehicles=(vehicle(6, -5.0, 0.8, -1.5),))
+    assert len(crossings.vehicle_speeds(crawling, ROAD)) == 0

@@ -10,7 +10,8 @@ What is measured, per pedestrian that crosses (:func:`crossings`): the time it s
 the kerb (:func:`waiting_times`), the gaps it rejected and the one it accepted
 (:func:`gap_decisions`, the paper's t_gap = d_front / v_veh, Sec. III-B), and the
 post-encroachment time with each vehicle whose path it crossed
-(:func:`post_encroachment_times`). The thresholds are the named constants below.
+(:func:`post_encroachment_times`); and the speed of each vehicle that drives through the
+crossing (:func:`vehicle_speeds`). The thresholds are the named constants below.
 """
 
 from __future__ import annotations
@@ -108,6 +109,7 @@ class GapDecision:
     gap: float  #: t_gap [s], when offered (rejected) or when the pedestrian stepped (accepted)
     accepted: bool  #: the pedestrian started crossing in front of this vehicle
     time: float  #: when the gap was measured [s]
+    distance: float  #: d_front then: the vehicle's front to the crossing line [m]
 
 
 def infer_road(clip: Clip) -> Road:
@@ -268,16 +270,52 @@ def gap_decisions(clip: Clip, road: Road, fps: float) -> list[GapDecision]:
             passed = np.flatnonzero((front[k:] <= 0) & (times[k:] < crossing.step))
             if len(passed):
                 out.append(
-                    GapDecision(crossing.pedestrian, vehicle.id, float(gap[k]), False, times[k])
+                    GapDecision(
+                        crossing.pedestrian,
+                        vehicle.id,
+                        float(gap[k]),
+                        False,
+                        float(times[k]),
+                        float(front[k]),
+                    )
                 )
             elif times[-1] == crossing.step and approaching[-1]:
                 if accepted is None or gap[-1] < accepted.gap:
                     accepted = GapDecision(
-                        crossing.pedestrian, vehicle.id, float(gap[-1]), True, times[-1]
+                        crossing.pedestrian,
+                        vehicle.id,
+                        float(gap[-1]),
+                        True,
+                        float(times[-1]),
+                        float(front[-1]),
                     )
         if accepted is not None:
             out.append(accepted)
     return sorted(out, key=lambda d: (d.pedestrian, d.time, d.accepted))
+
+
+def vehicle_speeds(clip: Clip, road: Road) -> np.ndarray:
+    """The initial speed [m/s] of each vehicle of ``clip`` that drives through the crossing.
+
+    A vehicle drives through when its centre crosses the line ``s = crossing`` between
+    the kerbs, heading along the road (within ALIGNED_ANGLE); its initial speed is its
+    speed at its first such sample (where it comes into view on the road): what the
+    simulator's initial (and desired) vehicle speed stands for. A vehicle slower than
+    MOVING_SPEED then is left out. One value per vehicle, in track order.
+    """
+    out = []
+    for vehicle in clip.vehicles:
+        s, n = road.coordinates(vehicle.states[:, :2])
+        on_road = (np.abs(n) <= road.half_width) & (
+            np.abs(np.cos(vehicle.states[:, 2] - road.angle)) >= math.cos(ALIGNED_ANGLE)
+        )
+        ahead = s - road.crossing < 0
+        if not ((ahead[:-1] != ahead[1:]) & on_road[:-1] & on_road[1:]).any():
+            continue
+        speed = float(vehicle.states[int(np.argmax(on_road)), 3])
+        if speed >= MOVING_SPEED:
+            out.append(speed)
+    return np.array(out, dtype=float)
 
 
 def post_encroachment_times(clip: Clip, road: Road, fps: float) -> np.ndarray:
