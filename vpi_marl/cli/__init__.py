@@ -26,11 +26,23 @@ from vpi_marl.cli import (
     plugins,
     predictors,
     report,
+    validate,
 )
 from vpi_marl.failures import layer_failure
 
 #: The subcommands, in the order of ``vpi-marl --help``.
-COMMANDS = (demo, episode, baseline, evaluate, report, plugins, predictors, params, data)
+COMMANDS = (
+    demo,
+    episode,
+    baseline,
+    evaluate,
+    report,
+    plugins,
+    predictors,
+    params,
+    data,
+    validate,
+)
 
 #: The package's directory: warnings raised from here are the command's own.
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
