@@ -149,6 +149,32 @@ def test_a_side_road_with_more_traffic_is_not_taken_for_the_crossed_road():
     assert crossings.infer_road(c).direction == pytest.approx((1.0, 0.0))
 
 
+def walker(track_id: int, x0: float, y0: float, vx: float, vy: float, frames: int) -> Track:
+    """A pedestrian walking at constant velocity from (x0, y0)."""
+    t = np.arange(frames) / FPS
+    states = np.column_stack([x0 + vx * t, y0 + vy * t, np.full_like(t, vx), np.full_like(t, vy)])
+    return Track(track_id, np.arange(frames) + 1, states)
+
+
+def test_the_straight_piece_of_a_turn_is_not_taken_for_the_road():
+    # along +x at y = -1.5, a quarter circle of 8 m to heading +y, then along +y
+    path = [(x, -1.5, 0.0) for x in np.arange(-40.0, 0.0, 0.5)]
+    path += [
+        (8 * math.sin(a), -1.5 + 8 * (1 - math.cos(a)), a)
+        for a in np.linspace(0.0, math.pi / 2, 60, endpoint=False)
+    ]
+    path += [(8.0, y, math.pi / 2) for y in np.arange(6.5, 30.0, 0.5)]
+    states = np.array(path)
+    turning = Track(1, np.arange(len(path)) + 1, np.column_stack([states, np.full(len(path), 5.0)]))
+    # four cross the road near the turn (and the axis of the turn's 33-degree piece);
+    # one more crosses only that piece's axis: counted alone, the piece would win
+    peds = [walker(i, -3.0 + 0.3 * i, -9.0, 0.0, 1.0, 200) for i in range(4)]
+    peds.append(walker(9, -5.0, 1.0, 1.2, 0.0, 100))
+    road = crossings.infer_road(Clip("turn", "crosswalk", tuple(peds), (turning,)))
+    assert road.direction == pytest.approx((1.0, 0.0), abs=0.05)
+    assert road.crossing == pytest.approx(-2.6, abs=0.1)  # the four's median
+
+
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match=r"direction = \(1.0, 1.0\): expected a unit vector"):
         Road((0.0, 0.0), (1.0, 1.0), 3.0, 0.0)

@@ -8,7 +8,7 @@ a simulated one's is known (:func:`vpi_marl.simulated_tracks.simulated_road`).
 
 What is measured, per pedestrian that crosses (:func:`crossings`): the time it stood at
 the kerb (:func:`waiting_times`), the gaps it rejected and the one it accepted
-(:func:`gap_decisions`, the paper's t_gap = d_front / v_veh, Sec. III-B), and the
+(:func:`gap_decisions`, the paper's t_gap = d_front / v_veh, eq. 1), and the
 post-encroachment time with each vehicle whose path it crossed
 (:func:`post_encroachment_times`); and the speed of each vehicle that drives through the
 crossing (:func:`vehicle_speeds`). The thresholds are the named constants below.
@@ -99,7 +99,7 @@ class Crossing:
 class GapDecision:
     """A gap a pedestrian at the kerb was offered by an approaching vehicle.
 
-    ``gap`` is the paper's t_gap = d_front / v_veh [s]: the vehicle's front (its centre
+    ``gap`` is the paper's t_gap = d_front / v_veh (eq. 1) [s]: the vehicle's front (its centre
     plus half of VEHICLE_LENGTH) to the pedestrian's crossing line (the line across the
     road through the pedestrian), over the vehicle's speed.
     """
