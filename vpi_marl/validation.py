@@ -114,7 +114,7 @@ def measure(
     fps = dataset.fps
     for clip in chosen:
         try:
-            clip_road = road or crossings.infer_road(clip)
+            clip_road = road if road is not None else crossings.infer_road(clip)
         except ValueError as error:
             skipped.append(str(error))
             continue
