@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from vpi_marl import crossings, simulated_tracks
+from vpi_marl import crossings, run_episode, simulated_tracks
 from vpi_marl.crossings import GapDecision, Road
 from vpi_marl.vci import Clip, Track
 
@@ -200,3 +200,25 @@ def test_vehicle_speeds_are_the_initial_speeds_of_the_vehicles_through_the_cross
     assert crossings.vehicle_speeds(c, ROAD) == pytest.approx([5.0, 4.0, 6.0])
     crawling = replace(clip(), vehicles=(vehicle(6, -5.0, 0.8, -1.5),))
     assert len(crossings.vehicle_speeds(crawling, ROAD)) == 0
+
+
+def test_on_simulated_tracks_the_accepted_gap_is_the_simulators_own_estimate():
+    tracks = simulated_tracks.simulate(episodes=20, seed=3, fps=10.0, time_limit=30.0)
+    compared = 0
+    for clip, metrics in zip(tracks.dataset.clips, tracks.metrics, strict=True):
+        accepted = [d for d in crossings.gap_decisions(clip, tracks.road, 10.0) if d.accepted]
+        if not accepted:
+            continue
+        steps = run_episode(
+            seed=metrics["seed"],
+            options={"vehicle_speed": metrics["vehicle_speed"]},
+            record=True,
+            time_limit=30.0,
+        ).trajectory
+        # frame k is at t = (k - 1) dt; the row of t + dt holds the gap perceived at t,
+        # the row of t the state at t: the pedestrian's first in the vehicle's lane
+        k = round(accepted[0].time * 10.0)
+        assert accepted[0].gap == pytest.approx(steps[k - 1]["gap"], rel=1e-9)
+        assert steps[k - 2]["ped"][1] >= 0 > steps[k - 3]["ped"][1]
+        compared += 1
+    assert compared >= 8
