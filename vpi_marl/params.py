@@ -10,7 +10,9 @@ metadata, and every field can be overridden by name::
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -255,6 +257,54 @@ def read_preset_file(path: str | Path) -> tuple[str, dict[str, Any]]:
     except ValueError as error:
         raise ValueError(f"{where}: {error}") from None
     return base, dict(parameters)
+
+
+def write_preset_file(
+    path: str | Path,
+    base: str,
+    parameters: Mapping[str, Any],
+    comments: Mapping[str, str] | None = None,
+    header: Sequence[str] = (),
+) -> None:
+    """Write a preset file that :func:`read_preset_file` reads back as ``(base, parameters)``.
+
+    ``header`` lines become comments at the top; ``comments`` by parameter name become a
+    comment after the parameter's line, or a comment line of its own for a name not in
+    ``parameters`` (a parameter left at the base's value, say why). The parameters are
+    checked first and the file replaced in one step, so a failure leaves nothing
+    half-written.
+
+    Raises:
+        ValueError: for a path that does not end in ``.toml`` or whose directory does
+            not exist, or parameters that :func:`make_params` refuses.
+    """
+    target = Path(path)
+    if not is_preset_file(target):
+        raise ValueError(f"path = {str(target)!r}: a preset file's name must end in .toml")
+    if not target.parent.is_dir():
+        raise ValueError(f"path = {str(target)!r}: no such directory {str(target.parent)!r}")
+    make_params(base, **parameters)
+    notes = dict(comments or {})
+    lines = [f"# {line}" for line in header]
+    lines += [f"base = {json.dumps(base)}", "", "[parameters]"]
+    for name, value in parameters.items():
+        note = notes.pop(name, "")
+        lines.append(f"{name} = {_toml_value(value)}" + (f"  # {note}" if note else ""))
+    lines += [f"# {name}: {note}" for name, note in notes.items()]
+    temporary = target.with_name(f".{target.name}.partial")
+    temporary.write_text("\n".join(lines) + "\n")
+    temporary.replace(target)
+
+
+def _toml_value(value: Any) -> str:
+    """``value`` (a parameter's: bool, number, text or list of numbers) as TOML."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, tuple | list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(float(value)) if isinstance(value, float) else repr(value)
 
 
 def make_params(preset: str | Path | Params = "paper", **overrides: Any) -> Params:

@@ -1,0 +1,438 @@
+"""Fitting the pedestrian model's parameters to the VCI datasets (``vpi-marl calibrate``).
+
+Three fits, each with its uncertainty and the data it used (docs/calibration.md):
+
+- the desired walking speed N(mu_v0, sigma_v0) (``ped_speed_mean``, ``ped_speed_std``):
+  the mean and standard deviation of the tracks' median speeds
+  (:func:`vpi_marl.vci.walking_speeds`) of free walking, CITR's pedestrian-only clips
+  or DUT's crosswalk, with seeded bootstrap standard errors;
+- the vehicle repulsion A_veh, b_veh of eq. 5 (``repulsion_strength``,
+  ``repulsion_decay``), from CITR's clips with the golf cart: each pedestrian replayed
+  with the project's social force and point-mass motion (:func:`replay`) past the
+  recorded cart, the mean displacement error minimised with SciPy's bounded
+  ``least_squares``, standard errors from a bootstrap over tracks;
+- the accepted-gap threshold tau_gap ~ N(mu_gap, sigma_gap) (``gap_mean``,
+  ``gap_std``), from each pedestrian's rejected and accepted gaps by maximum likelihood
+  with interval censoring (:func:`fit_gap_threshold`), standard errors from the
+  observed information.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares, minimize
+from scipy.special import log_ndtr
+
+from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
+from vpi_marl.layers.social_force import (
+    SocialForcePedestrian,
+    destination_force,
+    vehicle_repulsion,
+)
+from vpi_marl.params import Params, make_params
+from vpi_marl.vci import Clip, Dataset, Track, walking_speeds
+from vpi_marl.world import World
+
+#: The fits by name, with the parameters each estimates.
+FITS: dict[str, tuple[str, ...]] = {
+    "walking_speed": ("ped_speed_mean", "ped_speed_std"),
+    "repulsion": ("repulsion_strength", "repulsion_decay"),
+    "gap_threshold": ("gap_mean", "gap_std"),
+}
+#: The scenes whose pedestrians walk freely, by dataset: CITR's clips without a
+#: vehicle; DUT's crosswalk (the paper's setting; its pedestrians meet few cars).
+FREE_WALKING_SCENES: dict[str, tuple[str, ...]] = {
+    "citr": ("p2p_bi", "p2p_uni"),
+    "dut": ("crosswalk",),
+}
+#: CITR's scenes with the golf cart (front, back, lateral in one or both directions).
+INTERACTION_SCENES: tuple[str, ...] = ("vci_back", "vci_front", "vci_lat_bi", "vci_lat_uni")
+#: The CITR golf cart's contour [m] (an EZ-GO cart, about 2.4 m by 1.2 m), centred on its
+#: tracked position (the dataset tracks the cart's centre) and aligned with psi.
+CART_LENGTH = 2.4
+CART_WIDTH = 1.2
+#: A pedestrian walks freely at samples farther than this from the cart's contour [m]:
+#: the median speed of those samples is the replay's desired speed v0.
+FREE_DISTANCE = 4.0
+#: The bounds of the repulsion fit: A_veh [N] and b_veh [1/m].
+REPULSION_BOUNDS: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 5000.0), (0.05, 10.0))
+#: The starting grid of the repulsion fit (the best point starts ``least_squares``).
+REPULSION_GRID: tuple[tuple[float, ...], tuple[float, ...]] = (
+    (25.0, 50.0, 100.0, 200.0, 400.0, 800.0, 1600.0, 3200.0),
+    (0.25, 0.5, 1.0, 2.0, 4.0, 8.0),
+)
+#: Bootstrap refits for the repulsion's standard errors (each a few seconds on CITR).
+REPULSION_RESAMPLES = 20
+#: Bootstrap resamples for the walking-speed standard errors.
+SPEED_RESAMPLES = 2000
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One parameter's estimate: its value and standard error (None when not estimated).
+
+    ``data`` says what the fit used (counts, scenes); ``note`` how it was estimated or
+    why it was not.
+    """
+
+    name: str
+    value: float | None
+    stderr: float | None
+    data: str
+    note: str
+
+
+class CannotEstimate(ValueError):
+    """A fit that the given data cannot make (the message says what it needs)."""
+
+
+# -- walking speed -------------------------------------------------------------------
+
+
+def fit_walking_speed(dataset: Dataset, rng: np.random.Generator) -> tuple[Estimate, Estimate]:
+    """mu_v0 and sigma_v0: the mean and sample std of the free-walking tracks' median speeds.
+
+    Standard errors: :data:`SPEED_RESAMPLES` bootstrap resamples of the tracks, drawn
+    from ``rng``.
+
+    Raises:
+        CannotEstimate: with fewer than 3 tracks of at least 2 s in the free-walking
+            scenes (:data:`FREE_WALKING_SCENES`).
+    """
+    scenes = FREE_WALKING_SCENES[dataset.name]
+    by_scene = walking_speeds(dataset)
+    speeds = np.concatenate([by_scene.get(scene, np.zeros(0)) for scene in scenes])
+    if len(speeds) < 3:
+        raise CannotEstimate(
+            f"ped_speed_mean, ped_speed_std: {len(speeds)} pedestrian tracks of at least 2 s "
+            f"in the scenes {list(scenes)}; at least 3 are needed"
+        )
+    draws = rng.choice(speeds, size=(SPEED_RESAMPLES, len(speeds)), replace=True)
+    data = f"{len(speeds)} tracks >= 2 s of {', '.join(scenes)}"
+    note = f"each track's median speed; bootstrap SE ({SPEED_RESAMPLES} resamples)"
+    return (
+        Estimate(
+            "ped_speed_mean", float(speeds.mean()), float(draws.mean(axis=1).std()), data, note
+        ),
+        Estimate(
+            "ped_speed_std",
+            float(speeds.std(ddof=1)),
+            float(draws.std(axis=1, ddof=1).std()),
+            data,
+            note,
+        ),
+    )
+
+
+# -- vehicle repulsion ---------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Encounter:
+    """One recorded pedestrian and the vehicle it met, frame by frame.
+
+    ``vehicle`` rows are ``x, y, cos psi, sin psi`` per pedestrian frame, NaN where the
+    vehicle is not recorded; ``free_speed`` [m/s] is the pedestrian's median speed away
+    from the vehicle (:data:`FREE_DISTANCE`).
+    """
+
+    clip: str
+    pedestrian: int
+    positions: np.ndarray
+    velocity: tuple[float, float]
+    vehicle: np.ndarray
+    free_speed: float
+
+
+def _to_cart(px: float, py: float, row: Sequence[float]) -> tuple[float, float]:
+    """A point in the cart's frame (x forward along psi, y to its left)."""
+    dx, dy = px - row[0], py - row[1]
+    return row[2] * dx + row[3] * dy, -row[3] * dx + row[2] * dy
+
+
+CART_BOX = (-0.5 * CART_LENGTH, 0.5 * CART_LENGTH, -0.5 * CART_WIDTH, 0.5 * CART_WIDTH)
+
+
+def encounters(dataset: Dataset, min_duration: float = 2.0) -> list[Encounter]:
+    """The pedestrians of :data:`INTERACTION_SCENES` with their clip's vehicle.
+
+    A clip's first vehicle track is the cart; tracks shorter than ``min_duration`` [s]
+    are left out, as for the walking speeds.
+    """
+    out = []
+    for clip in dataset.clips:
+        if clip.scene not in INTERACTION_SCENES or not clip.vehicles:
+            continue
+        for track in clip.pedestrians:
+            if (track.frames[-1] - track.frames[0]) / dataset.fps >= min_duration:
+                out.append(_encounter(clip, track, clip.vehicles[0]))
+    return out
+
+
+def _encounter(clip: Clip, track: Track, vehicle: Track) -> Encounter:
+    rows = np.full((len(track.frames), 4), np.nan)
+    index = {int(frame): i for i, frame in enumerate(vehicle.frames)}
+    for i, frame in enumerate(track.frames):
+        j = index.get(int(frame))
+        if j is not None:
+            x, y, psi = vehicle.states[j, :3]
+            rows[i] = (x, y, math.cos(psi), math.sin(psi))
+    free = []
+    for (px, py, vx, vy), row in zip(track.states, rows, strict=True):
+        if math.isnan(row[0]) or _cart_distance(px, py, row) > FREE_DISTANCE:
+            free.append(math.hypot(vx, vy))
+    speeds = free if free else list(np.hypot(track.states[:, 2], track.states[:, 3]))
+    return Encounter(
+        clip.name,
+        track.id,
+        track.states[:, :2].copy(),
+        (float(track.states[0, 2]), float(track.states[0, 3])),
+        rows,
+        float(np.median(speeds)),
+    )
+
+
+def _cart_distance(px: float, py: float, row: Sequence[float]) -> float:
+    lx, ly = _to_cart(px, py, row)
+    x_min, x_max, y_min, y_max = CART_BOX
+    return math.hypot(max(x_min - lx, 0.0, lx - x_max), max(y_min - ly, 0.0, ly - y_max))
+
+
+def walk(
+    params: Params,
+    start: Sequence[float],
+    destination: Sequence[float],
+    speed: float,
+    vehicle: np.ndarray,
+    strength: float,
+    decay: float,
+) -> np.ndarray:
+    """The model pedestrian's states ``x, y, vx, vy`` per frame, shape (len(vehicle), 4).
+
+    From ``start`` (x, y, vx, vy), each step of ``params.dt`` applies the destination
+    force toward ``destination`` at the desired speed ``speed`` (eq. 4) plus the vehicle
+    repulsion (eq. 5, A = ``strength``, b = ``decay``) from the cart's contour in
+    ``vehicle``'s row of the step (``x, y, cos psi, sin psi``; NaN: no vehicle), through
+    the point-mass motion (eq. 2). The layers' own functions do the work, without their
+    phases: the pedestrian is in open space for the whole track.
+    """
+    model = SocialForcePedestrian(params)
+    motion = PointMassPedestrian(params)
+    world = World(params)
+    world.ped_x, world.ped_y, world.ped_vx, world.ped_vy = (float(v) for v in start)
+    dest_x, dest_y = float(destination[0]), float(destination[1])
+    rows = vehicle.tolist()
+    out = np.empty((len(rows), 4))
+    out[0] = start
+    for k in range(1, len(rows)):
+        px, py = world.ped_x, world.ped_y
+        fx, fy = destination_force(
+            px, py, world.ped_vx, world.ped_vy, dest_x, dest_y, speed, model.softening, params.k_des
+        )
+        row = rows[k - 1]
+        if strength > 0.0 and not math.isnan(row[0]):
+            lx, ly = _to_cart(px, py, row)
+            rx, ry = vehicle_repulsion(lx, ly, CART_BOX, strength, decay, model.buffer)
+            fx += row[2] * rx - row[3] * ry
+            fy += row[3] * rx + row[2] * ry
+        motion.advance(world, fx, fy)
+        out[k] = world.ped_x, world.ped_y, world.ped_vx, world.ped_vy
+    return out
+
+
+def replay(encounter: Encounter, params: Params, strength: float, decay: float) -> np.ndarray:
+    """The model's positions for a recorded pedestrian, shape (n, 2): :func:`walk`.
+
+    It starts from the recorded first position and velocity and walks to the track's
+    last position at its free speed past the recorded vehicle, ``params.dt`` being the
+    clip's frame interval.
+    """
+    positions = encounter.positions
+    start = (*positions[0], *encounter.velocity)
+    states = walk(
+        params, start, positions[-1], encounter.free_speed, encounter.vehicle, strength, decay
+    )
+    return states[:, :2]
+
+
+def displacement_error(
+    encounter: Encounter, params: Params, strength: float, decay: float
+) -> float:
+    """The mean displacement [m] between :func:`replay` and the recorded positions."""
+    simulated = replay(encounter, params, strength, decay)
+    return float(np.hypot(*(simulated - encounter.positions).T).mean())
+
+
+def fit_repulsion(
+    dataset: Dataset,
+    params: Params,
+    rng: np.random.Generator,
+    resamples: int = REPULSION_RESAMPLES,
+) -> tuple[Estimate, Estimate]:
+    """A_veh and b_veh minimising the mean displacement error over the encounters.
+
+    The start is the best point of :data:`REPULSION_GRID`; from it ``least_squares``
+    (bounded, :data:`REPULSION_BOUNDS`) minimises the residuals sqrt(ADE_i), so that
+    the cost is the sum of the tracks' mean displacement errors (ADE_i, :func:`replay`
+    with ``params`` at the clip's frame interval). Standard errors: the spread of
+    ``resamples`` refits on tracks resampled from ``rng`` (each started from the fit).
+
+    Raises:
+        CannotEstimate: with fewer than 3 encounters (CITR's :data:`INTERACTION_SCENES`).
+    """
+    found = encounters(dataset)
+    if len(found) < 3:
+        raise CannotEstimate(
+            f"repulsion_strength, repulsion_decay: {len(found)} pedestrian tracks with a "
+            f"vehicle in the scenes {list(INTERACTION_SCENES)} (CITR); at least 3 are needed"
+        )
+    replayed = make_params(params, dt=1.0 / dataset.fps)
+    low, high = (np.array(bound) for bound in zip(*REPULSION_BOUNDS, strict=True))
+
+    def mean_error(theta: Sequence[float], weights: np.ndarray) -> float:
+        used = np.flatnonzero(weights)
+        errors = [displacement_error(found[i], replayed, theta[0], theta[1]) for i in used]
+        return float(np.dot(weights[used], errors) / weights.sum())
+
+    def refit(weights: np.ndarray, start: Sequence[float]) -> np.ndarray:
+        used = np.flatnonzero(weights)
+
+        def residuals(theta: np.ndarray) -> np.ndarray:
+            return np.sqrt(
+                [weights[i] * displacement_error(found[i], replayed, *theta) for i in used]
+            )
+
+        result = least_squares(
+            residuals,
+            start,
+            bounds=(low, high),
+            x_scale=[100.0, 1.0],
+            diff_step=1e-3,
+            ftol=1e-6,
+            xtol=1e-4,
+        )
+        return np.asarray(result.x)
+
+    every = np.ones(len(found))
+    grid = [(a, b) for a in REPULSION_GRID[0] for b in REPULSION_GRID[1]]
+    start = min(grid, key=lambda theta: mean_error(theta, every))
+    best = refit(every, start)
+    draws = np.array(
+        [refit(rng.multinomial(len(found), every / len(found)), best) for _ in range(resamples)]
+    ).reshape(-1, 2)
+    stderr: list[float | None] = (
+        [float(v) for v in draws.std(axis=0, ddof=1)] if resamples > 1 else [None, None]
+    )
+    correlation = float(np.corrcoef(draws.T)[0, 1]) if resamples > 2 else math.nan
+    base = (params.repulsion_strength, params.repulsion_decay)
+    clips = len({e.clip for e in found})
+    data = f"{len(found)} pedestrians in {clips} clips of {', '.join(INTERACTION_SCENES)}"
+    note = (
+        f"mean displacement {mean_error(best, every):.3f} m (base "
+        f"{mean_error(base, every):.3f} m, no repulsion {mean_error((0.0, 1.0), every):.3f} m); "
+        f"SE of {resamples} bootstrap refits over tracks, correlation {correlation:.2f}"
+    )
+    return (
+        Estimate("repulsion_strength", float(best[0]), stderr[0], data, note),
+        Estimate("repulsion_decay", float(best[1]), stderr[1], data, note),
+    )
+
+
+# -- gap threshold -------------------------------------------------------------------
+
+
+def fit_gap_threshold(
+    lower: Sequence[float], upper: Sequence[float]
+) -> tuple[float, float, float | None, float | None]:
+    """mu_gap, sigma_gap and their standard errors from censored thresholds.
+
+    Pedestrian i's threshold tau_i ~ N(mu, sigma) lies in (``lower[i]``, ``upper[i]``):
+    above the largest gap they rejected (-inf: none) and below the gap they accepted
+    (+inf: none). The log-likelihood sum log(Phi((u - mu)/sigma) - Phi((l - mu)/sigma))
+    is maximised over (mu, log sigma); the standard errors come from the inverse of its
+    numerical Hessian (None where it is not positive definite: the data do not bound
+    the estimate).
+
+    Raises:
+        CannotEstimate: without at least one finite lower and one finite upper bound,
+            or with a lower bound not below its upper one.
+    """
+    lo = np.asarray(lower, dtype=float)
+    hi = np.asarray(upper, dtype=float)
+    if lo.shape != hi.shape or not np.all(lo < hi):
+        raise CannotEstimate(
+            "gap_mean, gap_std: every pedestrian's largest rejected gap must be below "
+            "their accepted gap"
+        )
+    if not (np.isfinite(lo).any() and np.isfinite(hi).any()):
+        raise CannotEstimate(
+            "gap_mean, gap_std: both rejected and accepted gaps are needed "
+            f"({int(np.isfinite(lo).sum())} pedestrians rejected a gap, "
+            f"{int(np.isfinite(hi).sum())} accepted one)"
+        )
+
+    def negative_log_likelihood(theta: np.ndarray) -> float:
+        mu, sigma = theta[0], math.exp(theta[1])
+        a, b = (lo - mu) / sigma, (hi - mu) / sigma
+        # log(Phi(b) - Phi(a)), stable in either tail
+        upper_tail = a > 0
+        mass = np.where(
+            upper_tail,
+            log_ndtr(-a) + np.log1p(-np.exp(np.minimum(log_ndtr(-b) - log_ndtr(-a), 0.0))),
+            log_ndtr(b) + np.log1p(-np.exp(np.minimum(log_ndtr(a) - log_ndtr(b), 0.0))),
+        )
+        return float(-np.sum(mass))
+
+    finite = np.concatenate([lo[np.isfinite(lo)], hi[np.isfinite(hi)]])
+    spread = float(finite.std()) if len(finite) > 1 and finite.std() > 0 else 1.0
+    start = np.array([float(finite.mean()), math.log(spread)])
+    result = minimize(
+        negative_log_likelihood,
+        start,
+        method="Nelder-Mead",
+        options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 4000},
+    )
+    mu, log_sigma = result.x
+    sigma = math.exp(log_sigma)
+    hessian = _hessian(negative_log_likelihood, result.x)
+    se_mu: float | None = None
+    se_sigma: float | None = None
+    if np.all(np.isfinite(hessian)) and np.all(np.linalg.eigvalsh(hessian) > 0):
+        covariance = np.linalg.inv(hessian)
+        se_mu = float(math.sqrt(covariance[0, 0]))
+        se_sigma = float(sigma * math.sqrt(covariance[1, 1]))  # delta method
+    return float(mu), sigma, se_mu, se_sigma
+
+
+def _hessian(f: Callable[[np.ndarray], float], x: np.ndarray, step: float = 1e-4) -> np.ndarray:
+    """The central-difference Hessian of ``f`` at ``x``."""
+    n = len(x)
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            ei, ej = np.eye(n)[i] * step, np.eye(n)[j] * step
+            out[i, j] = (f(x + ei + ej) - f(x + ei - ej) - f(x - ei + ej) + f(x - ei - ej)) / (
+                4 * step * step
+            )
+    return out
+
+
+def censoring_bounds(
+    decisions: Sequence[tuple[object, float, bool]],
+) -> tuple[list[float], list[float]]:
+    """Each pedestrian's (largest rejected gap, smallest accepted gap) [s], -inf/+inf if none.
+
+    ``decisions`` are ``(pedestrian, gap, accepted)``; a pedestrian whose largest
+    rejected gap is not below their accepted one is left out (no threshold explains
+    them).
+    """
+    by_pedestrian: dict[object, tuple[float, float]] = {}
+    for pedestrian, gap, accepted in decisions:
+        lo, hi = by_pedestrian.get(pedestrian, (-math.inf, math.inf))
+        by_pedestrian[pedestrian] = (lo, min(hi, gap)) if accepted else (max(lo, gap), hi)
+    kept = [(lo, hi) for lo, hi in by_pedestrian.values() if lo < hi]
+    return [lo for lo, _ in kept], [hi for _, hi in kept]
