@@ -22,18 +22,29 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares, minimize
 from scipy.special import log_ndtr
 
+from vpi_marl.crossings import gap_decisions, infer_road
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
 from vpi_marl.layers.social_force import (
     SocialForcePedestrian,
     destination_force,
     vehicle_repulsion,
 )
-from vpi_marl.params import Params, make_params
+from vpi_marl.params import (
+    PRESETS,
+    Params,
+    is_preset_file,
+    make_params,
+    read_preset_file,
+    write_preset_file,
+)
+from vpi_marl.settings import unknown_names
 from vpi_marl.vci import Clip, Dataset, Track, walking_speeds
 from vpi_marl.world import World
 
@@ -49,15 +60,21 @@ FREE_WALKING_SCENES: dict[str, tuple[str, ...]] = {
     "citr": ("p2p_bi", "p2p_uni"),
     "dut": ("crosswalk",),
 }
+#: The scenes with accepted and rejected gaps, by dataset: DUT's crosswalk (CITR's
+#: cart meets its pedestrians in a parking lot, with no kerb to wait at).
+GAP_SCENES: dict[str, tuple[str, ...]] = {"dut": ("crosswalk",)}
 #: CITR's scenes with the golf cart (front, back, lateral in one or both directions).
 INTERACTION_SCENES: tuple[str, ...] = ("vci_back", "vci_front", "vci_lat_bi", "vci_lat_uni")
 #: The CITR golf cart's contour [m] (an EZ-GO cart, about 2.4 m by 1.2 m), centred on its
 #: tracked position (the dataset tracks the cart's centre) and aligned with psi.
 CART_LENGTH = 2.4
 CART_WIDTH = 1.2
-#: A pedestrian walks freely at samples farther than this from the cart's contour [m]:
-#: the median speed of those samples is the replay's desired speed v0.
+#: A pedestrian walks freely at samples farther than this from the cart's contour [m]
+#: (:class:`Encounter`'s free speed).
 FREE_DISTANCE = 4.0
+#: Samples this close to the track's end [m] do not give the free speed (the
+#: pedestrian slows down toward its goal, eq. 4).
+END_DISTANCE = 2.0
 #: The bounds of the repulsion fit: A_veh [N] and b_veh [1/m].
 REPULSION_BOUNDS: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 5000.0), (0.05, 10.0))
 #: The starting grid of the repulsion fit (the best point starts ``least_squares``).
@@ -108,8 +125,8 @@ def fit_walking_speed(dataset: Dataset, rng: np.random.Generator) -> tuple[Estim
     speeds = np.concatenate([by_scene.get(scene, np.zeros(0)) for scene in scenes])
     if len(speeds) < 3:
         raise CannotEstimate(
-            f"ped_speed_mean, ped_speed_std: {len(speeds)} pedestrian tracks of at least 2 s "
-            f"in the scenes {list(scenes)}; at least 3 are needed"
+            f"{len(speeds)} pedestrian tracks of at least 2 s in the {dataset.name} scenes "
+            f"{list(scenes)}; at least 3 are needed"
         )
     draws = rng.choice(speeds, size=(SPEED_RESAMPLES, len(speeds)), replace=True)
     data = f"{len(speeds)} tracks >= 2 s of {', '.join(scenes)}"
@@ -136,8 +153,10 @@ class Encounter:
     """One recorded pedestrian and the vehicle it met, frame by frame.
 
     ``vehicle`` rows are ``x, y, cos psi, sin psi`` per pedestrian frame, NaN where the
-    vehicle is not recorded; ``free_speed`` [m/s] is the pedestrian's median speed away
-    from the vehicle (:data:`FREE_DISTANCE`).
+    vehicle is not recorded; ``free_speed`` [m/s] is the pedestrian's v0: the median,
+    over its samples away from the vehicle (:data:`FREE_DISTANCE`) and from the track's
+    end (:data:`END_DISTANCE`), of the speed over eq. 4's factor d / sqrt(d^2 + c) at
+    the distance d to the end (all samples' median speed if none is free).
     """
 
     clip: str
@@ -148,7 +167,7 @@ class Encounter:
     free_speed: float
 
 
-def _to_cart(px: float, py: float, row: Sequence[float]) -> tuple[float, float]:
+def _to_cart(px: float, py: float, row: Sequence[float] | np.ndarray) -> tuple[float, float]:
     """A point in the cart's frame (x forward along psi, y to its left)."""
     dx, dy = px - row[0], py - row[1]
     return row[2] * dx + row[3] * dy, -row[3] * dx + row[2] * dy
@@ -157,23 +176,25 @@ def _to_cart(px: float, py: float, row: Sequence[float]) -> tuple[float, float]:
 CART_BOX = (-0.5 * CART_LENGTH, 0.5 * CART_LENGTH, -0.5 * CART_WIDTH, 0.5 * CART_WIDTH)
 
 
-def encounters(dataset: Dataset, min_duration: float = 2.0) -> list[Encounter]:
+def encounters(dataset: Dataset, params: Params, min_duration: float = 2.0) -> list[Encounter]:
     """The pedestrians of :data:`INTERACTION_SCENES` with their clip's vehicle.
 
     A clip's first vehicle track is the cart; tracks shorter than ``min_duration`` [s]
-    are left out, as for the walking speeds.
+    are left out, as for the walking speeds. ``params`` gives the destination force's
+    softening, by which each free speed is read (:class:`Encounter`).
     """
+    softening = SocialForcePedestrian(params).softening
     out = []
     for clip in dataset.clips:
         if clip.scene not in INTERACTION_SCENES or not clip.vehicles:
             continue
         for track in clip.pedestrians:
             if (track.frames[-1] - track.frames[0]) / dataset.fps >= min_duration:
-                out.append(_encounter(clip, track, clip.vehicles[0]))
+                out.append(_encounter(clip, track, clip.vehicles[0], softening))
     return out
 
 
-def _encounter(clip: Clip, track: Track, vehicle: Track) -> Encounter:
+def _encounter(clip: Clip, track: Track, vehicle: Track, softening: float) -> Encounter:
     rows = np.full((len(track.frames), 4), np.nan)
     index = {int(frame): i for i, frame in enumerate(vehicle.frames)}
     for i, frame in enumerate(track.frames):
@@ -181,10 +202,15 @@ def _encounter(clip: Clip, track: Track, vehicle: Track) -> Encounter:
         if j is not None:
             x, y, psi = vehicle.states[j, :3]
             rows[i] = (x, y, math.cos(psi), math.sin(psi))
+    end_x, end_y = track.states[-1, :2]
     free = []
     for (px, py, vx, vy), row in zip(track.states, rows, strict=True):
-        if math.isnan(row[0]) or _cart_distance(px, py, row) > FREE_DISTANCE:
-            free.append(math.hypot(vx, vy))
+        to_end = math.hypot(end_x - px, end_y - py)
+        if to_end > END_DISTANCE and (
+            math.isnan(row[0]) or _cart_distance(px, py, row) > FREE_DISTANCE
+        ):
+            # eq. 4's desired speed is v0 d / sqrt(d^2 + c) at a distance d from the goal
+            free.append(math.hypot(vx, vy) * math.sqrt(to_end**2 + softening) / to_end)
     speeds = free if free else list(np.hypot(track.states[:, 2], track.states[:, 3]))
     return Encounter(
         clip.name,
@@ -196,7 +222,7 @@ def _encounter(clip: Clip, track: Track, vehicle: Track) -> Encounter:
     )
 
 
-def _cart_distance(px: float, py: float, row: Sequence[float]) -> float:
+def _cart_distance(px: float, py: float, row: Sequence[float] | np.ndarray) -> float:
     lx, ly = _to_cart(px, py, row)
     x_min, x_max, y_min, y_max = CART_BOX
     return math.hypot(max(x_min - lx, 0.0, lx - x_max), max(y_min - ly, 0.0, ly - y_max))
@@ -284,21 +310,26 @@ def fit_repulsion(
     Raises:
         CannotEstimate: with fewer than 3 encounters (CITR's :data:`INTERACTION_SCENES`).
     """
-    found = encounters(dataset)
+    if dataset.name != "citr":
+        raise CannotEstimate(
+            f"the repulsion is fitted to CITR's clips with the cart {list(INTERACTION_SCENES)}; "
+            f"the {dataset.name} dataset has none (--dataset citr)"
+        )
+    found = encounters(dataset, params)
     if len(found) < 3:
         raise CannotEstimate(
-            f"repulsion_strength, repulsion_decay: {len(found)} pedestrian tracks with a "
-            f"vehicle in the scenes {list(INTERACTION_SCENES)} (CITR); at least 3 are needed"
+            f"{len(found)} pedestrian tracks of at least 2 s with a vehicle in the scenes "
+            f"{list(INTERACTION_SCENES)}; at least 3 are needed"
         )
     replayed = make_params(params, dt=1.0 / dataset.fps)
     low, high = (np.array(bound) for bound in zip(*REPULSION_BOUNDS, strict=True))
 
-    def mean_error(theta: Sequence[float], weights: np.ndarray) -> float:
+    def mean_error(theta: Sequence[float] | np.ndarray, weights: np.ndarray) -> float:
         used = np.flatnonzero(weights)
         errors = [displacement_error(found[i], replayed, theta[0], theta[1]) for i in used]
         return float(np.dot(weights[used], errors) / weights.sum())
 
-    def refit(weights: np.ndarray, start: Sequence[float]) -> np.ndarray:
+    def refit(weights: np.ndarray, start: Sequence[float] | np.ndarray) -> np.ndarray:
         used = np.flatnonzero(weights)
 
         def residuals(theta: np.ndarray) -> np.ndarray:
@@ -365,12 +396,11 @@ def fit_gap_threshold(
     hi = np.asarray(upper, dtype=float)
     if lo.shape != hi.shape or not np.all(lo < hi):
         raise CannotEstimate(
-            "gap_mean, gap_std: every pedestrian's largest rejected gap must be below "
-            "their accepted gap"
+            "every pedestrian's largest rejected gap must be below their accepted gap"
         )
     if not (np.isfinite(lo).any() and np.isfinite(hi).any()):
         raise CannotEstimate(
-            "gap_mean, gap_std: both rejected and accepted gaps are needed "
+            "both rejected and accepted gaps are needed "
             f"({int(np.isfinite(lo).sum())} pedestrians rejected a gap, "
             f"{int(np.isfinite(hi).sum())} accepted one)"
         )
@@ -436,3 +466,170 @@ def censoring_bounds(
         by_pedestrian[pedestrian] = (lo, min(hi, gap)) if accepted else (max(lo, gap), hi)
     kept = [(lo, hi) for lo, hi in by_pedestrian.values() if lo < hi]
     return [lo for lo, _ in kept], [hi for _, hi in kept]
+
+
+def dataset_gaps(dataset: Dataset) -> tuple[list[tuple[object, float, bool]], int, int]:
+    """The gap decisions of :data:`GAP_SCENES` (:func:`vpi_marl.crossings.gap_decisions`).
+
+    Each clip's road is inferred from its vehicles (:func:`vpi_marl.crossings.infer_road`);
+    a clip whose road cannot be inferred is skipped. Returns the decisions as
+    ``((clip, pedestrian), gap, accepted)``, the clips used and the clips skipped.
+    """
+    decisions: list[tuple[object, float, bool]] = []
+    used = skipped = 0
+    for clip in dataset.clips:
+        if clip.scene not in GAP_SCENES.get(dataset.name, ()) or not clip.vehicles:
+            continue
+        try:
+            road = infer_road(clip)
+        except ValueError:
+            skipped += 1
+            continue
+        used += 1
+        decisions += [
+            ((clip.name, d.pedestrian), d.gap, d.accepted)
+            for d in gap_decisions(clip, road, dataset.fps)
+        ]
+    return decisions, used, skipped
+
+
+def fit_dataset_gaps(dataset: Dataset) -> tuple[Estimate, Estimate]:
+    """mu_gap and sigma_gap from the dataset's gaps (:func:`fit_gap_threshold`).
+
+    Raises:
+        CannotEstimate: for a dataset without :data:`GAP_SCENES` or gaps that do not
+            bound the threshold from both sides.
+    """
+    scenes = GAP_SCENES.get(dataset.name, ())
+    if not scenes:
+        raise CannotEstimate(
+            f"the {dataset.name} dataset has no crosswalk with traffic; accepted and "
+            "rejected gaps come from DUT's crosswalk clips (--dataset dut)"
+        )
+    decisions, used, skipped = dataset_gaps(dataset)
+    lower, upper = censoring_bounds(decisions)
+    mu, sigma, se_mu, se_sigma = fit_gap_threshold(lower, upper)
+    rejected = sum(1 for lo in lower if math.isfinite(lo))
+    accepted = sum(1 for hi in upper if math.isfinite(hi))
+    data = (
+        f"{len(lower)} pedestrians in {used} clips of {', '.join(scenes)} ({rejected} "
+        f"rejected a gap, {accepted} accepted one; {skipped} clips without a road)"
+    )
+    note = "maximum likelihood with interval censoring; SE from the observed information"
+    return Estimate("gap_mean", mu, se_mu, data, note), Estimate(
+        "gap_std", sigma, se_sigma, data, note
+    )
+
+
+# -- the whole calibration -----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A calibration's result: the built-in base, the preset's parameters and every estimate.
+
+    ``parameters`` are the base file's (for a preset file as the base) updated with the
+    estimated values; ``estimates`` hold one entry per parameter of the fits run, with
+    ``value`` None where the data could not estimate it (its ``note`` says why).
+    """
+
+    dataset: str
+    base: str
+    parameters: dict[str, Any]
+    estimates: tuple[Estimate, ...]
+    base_values: dict[str, float]
+
+    def write(self, path: str | Path, header: Sequence[str] = ()) -> None:
+        """Write the preset file (:func:`vpi_marl.params.write_preset_file`), with comments.
+
+        Each estimated parameter's line says its standard error and data; each one not
+        estimated is a comment saying why and that the base's value is kept.
+        """
+        comments = {}
+        for estimate in self.estimates:
+            if estimate.value is None:
+                comments[estimate.name] = (
+                    f"not estimated (the base's {self.base_values[estimate.name]!r} is kept): "
+                    f"{estimate.note}"
+                )
+            else:
+                comments[estimate.name] = f"+- {_format(estimate.stderr)} ({estimate.data})"
+        write_preset_file(path, self.base, self.parameters, comments, header)
+
+
+def _rounded(value: float) -> float:
+    """``value`` to 4 significant digits (the estimates' errors are larger)."""
+    return float(f"{value:.4g}")
+
+
+def _format(value: float | None) -> str:
+    return "unknown" if value is None else f"{value:.3g}"
+
+
+def resolve_base(base: str | Path) -> tuple[str, dict[str, Any]]:
+    """A base preset (a built-in name or a preset file) as ``(built-in name, overrides)``.
+
+    Raises:
+        ValueError: for an unknown name or a bad preset file.
+    """
+    if isinstance(base, str) and base in PRESETS:
+        return base, {}
+    if is_preset_file(base):
+        return read_preset_file(base)
+    raise ValueError(
+        f"base = {str(base)!r}: expected one of {sorted(PRESETS)} or a preset file (.toml)"
+    )
+
+
+def calibrate(
+    dataset: Dataset,
+    base: str | Path = "paper",
+    fits: Sequence[str] | None = None,
+    seed: int = 0,
+    resamples: int = REPULSION_RESAMPLES,
+) -> Calibration:
+    """Run ``fits`` (names of :data:`FITS`; None: every one) on ``dataset`` from ``base``.
+
+    Everything random (the bootstraps) draws from one generator seeded with ``seed``.
+    A fit that the data cannot make keeps the base's values (its estimates say why)
+    when ``fits`` is None, and is an error when it was asked for by name.
+
+    Raises:
+        ValueError: for an unknown fit, a bad base, a fit asked for by name that the
+            data cannot make, or data from which no parameter can be estimated.
+    """
+    unknown = sorted(set(fits or ()) - set(FITS))
+    if unknown:
+        raise ValueError(unknown_names("fit", unknown, tuple(FITS)))
+    if isinstance(resamples, bool) or not isinstance(resamples, int) or resamples < 0:
+        raise ValueError(f"resamples = {resamples!r}: expected an integer >= 0")
+    name, overrides = resolve_base(base)
+    params = make_params(name, **overrides)
+    rng = np.random.default_rng(seed)
+    chosen = list(FITS) if fits is None else [fit for fit in FITS if fit in fits]
+    runs: dict[str, Callable[[], tuple[Estimate, Estimate]]] = {
+        "walking_speed": lambda: fit_walking_speed(dataset, rng),
+        "repulsion": lambda: fit_repulsion(dataset, params, rng, resamples),
+        "gap_threshold": lambda: fit_dataset_gaps(dataset),
+    }
+    estimates: list[Estimate] = []
+    for fit in chosen:
+        try:
+            estimates += runs[fit]()
+        except CannotEstimate as error:
+            if fits is not None:
+                raise ValueError(f"--fit {fit} ({', '.join(FITS[fit])}): {error}") from None
+            estimates += [Estimate(p, None, None, "", str(error)) for p in FITS[fit]]
+    found = {e.name: _rounded(e.value) for e in estimates if e.value is not None}
+    if not found:
+        raise ValueError(
+            f"dataset {dataset.name!r}: no parameter can be estimated: "
+            + "; ".join(f"{e.name}: {e.note}" for e in estimates[::2])
+        )
+    return Calibration(
+        dataset.name,
+        name,
+        {**overrides, **found},
+        tuple(estimates),
+        {e.name: getattr(params, e.name) for e in estimates},
+    )

@@ -18,6 +18,7 @@ from typing import Any
 
 from vpi_marl.cli import (
     baseline,
+    calibrate,
     data,
     demo,
     episode,
@@ -30,7 +31,18 @@ from vpi_marl.cli import (
 from vpi_marl.failures import layer_failure
 
 #: The subcommands, in the order of ``vpi-marl --help``.
-COMMANDS = (demo, episode, baseline, evaluate, report, plugins, predictors, params, data)
+COMMANDS = (
+    demo,
+    episode,
+    baseline,
+    evaluate,
+    report,
+    plugins,
+    predictors,
+    params,
+    data,
+    calibrate,
+)
 
 #: The package's directory: warnings raised from here are the command's own.
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
