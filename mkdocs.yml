@@ -65,6 +65,7 @@ nav:
   - Paper vs reference code: paper-vs-reference.md
   - The baseline experiment: experiments.md
   - Real pedestrians: validation.md
+  - Calibration: calibration.md
   - Performance: performance.md
   - Plugin author's guide: plugins.md
   - A learned predictor plugin: learned-predictor.md
@@ -86,6 +87,7 @@ nav:
       - Experiments: api/experiments.md
       - The VCI datasets: api/vci.md
       - Validation: api/validation.md
+      - Calibration: api/calibration.md
 
 validation:
   omitted_files: warn

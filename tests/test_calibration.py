@@ -119,10 +119,11 @@ def test_walking_speed_and_repulsion_are_recovered_from_cart_clips(tmp_path):
     )
     assert estimates["ped_speed_mean"].stderr == pytest.approx(SPEED_STD / math.sqrt(n), rel=0.3)
     # The tracks are the model's own, without noise: what separates the replay from the
-    # generator is the free speed, estimated from each track (its median away from the
-    # cart), so the fit must land within 10 % of the truth.
-    assert estimates["repulsion_strength"].value == pytest.approx(STRENGTH, rel=0.1)
-    assert estimates["repulsion_decay"].value == pytest.approx(DECAY, rel=0.1)
+    # generator is the free speed, estimated from each track (0.2 % off), and the
+    # destination, the track's end (within 5 cm of the generator's); the fit stops at a
+    # 1 % simplex (REPULSION_XATOL). Measured: 0.2 % and 0.8 % off; allowed: 3 %.
+    assert estimates["repulsion_strength"].value == pytest.approx(STRENGTH, rel=0.03)
+    assert estimates["repulsion_decay"].value == pytest.approx(DECAY, rel=0.03)
     assert "24 pedestrians in 6 clips" in estimates["repulsion_strength"].data
     # CITR has no gaps: the base's values are kept and the estimate says why
     assert estimates["gap_mean"].value is None

@@ -10,7 +10,7 @@ Three fits, each with its uncertainty and the data it used (docs/calibration.md)
   ``repulsion_decay``), from CITR's clips with the golf cart: each pedestrian replayed
   with the project's social force and point-mass motion (:func:`replay`) past the
   recorded cart, the mean displacement error minimised with SciPy's bounded
-  ``least_squares``, standard errors from a bootstrap over tracks;
+  Nelder-Mead, standard errors from a bootstrap over tracks;
 - the accepted-gap threshold tau_gap ~ N(mu_gap, sigma_gap) (``gap_mean``,
   ``gap_std``), from each pedestrian's rejected and accepted gaps by maximum likelihood
   with interval censoring (:func:`fit_gap_threshold`), standard errors from the
@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import least_squares, minimize
+from scipy.optimize import minimize
 from scipy.special import log_ndtr
 
 from vpi_marl.crossings import gap_decisions, infer_road
@@ -76,8 +76,10 @@ FREE_DISTANCE = 4.0
 #: pedestrian slows down toward its goal, eq. 4).
 END_DISTANCE = 2.0
 #: The bounds of the repulsion fit: A_veh [N] and b_veh [1/m].
-REPULSION_BOUNDS: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 5000.0), (0.05, 10.0))
-#: The starting grid of the repulsion fit (the best point starts ``least_squares``).
+REPULSION_BOUNDS: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 5000.0), (0.05, 10.0))
+#: The repulsion fit stops when its simplex is this small in log A and log b (1 %).
+REPULSION_XATOL = 0.01
+#: The starting grid of the repulsion fit (its best point starts the minimiser).
 REPULSION_GRID: tuple[tuple[float, ...], tuple[float, ...]] = (
     (25.0, 50.0, 100.0, 200.0, 400.0, 800.0, 1600.0, 3200.0),
     (0.25, 0.5, 1.0, 2.0, 4.0, 8.0),
@@ -301,11 +303,13 @@ def fit_repulsion(
 ) -> tuple[Estimate, Estimate]:
     """A_veh and b_veh minimising the mean displacement error over the encounters.
 
-    The start is the best point of :data:`REPULSION_GRID`; from it ``least_squares``
-    (bounded, :data:`REPULSION_BOUNDS`) minimises the residuals sqrt(ADE_i), so that
-    the cost is the sum of the tracks' mean displacement errors (ADE_i, :func:`replay`
-    with ``params`` at the clip's frame interval). Standard errors: the spread of
-    ``resamples`` refits on tracks resampled from ``rng`` (each started from the fit).
+    The cost is the mean over the tracks of their mean displacement errors (ADE,
+    :func:`displacement_error` with ``params`` at the clip's frame interval). It is
+    flat and, at small scales, rough (a pedestrian passing a little earlier or later
+    behind the cart), so finite-difference gradients mislead: from the best point of
+    :data:`REPULSION_GRID`, SciPy's bounded Nelder-Mead (:data:`REPULSION_BOUNDS`)
+    minimises it over log A and log b. Standard errors: the spread of ``resamples``
+    refits on tracks resampled from ``rng`` (each started from the fit).
 
     Raises:
         CannotEstimate: with fewer than 3 encounters (CITR's :data:`INTERACTION_SCENES`).
@@ -330,23 +334,19 @@ def fit_repulsion(
         return float(np.dot(weights[used], errors) / weights.sum())
 
     def refit(weights: np.ndarray, start: Sequence[float] | np.ndarray) -> np.ndarray:
-        used = np.flatnonzero(weights)
-
-        def residuals(theta: np.ndarray) -> np.ndarray:
-            return np.sqrt(
-                [weights[i] * displacement_error(found[i], replayed, *theta) for i in used]
-            )
-
-        result = least_squares(
-            residuals,
-            start,
-            bounds=(low, high),
-            x_scale=[100.0, 1.0],
-            diff_step=1e-3,
-            ftol=1e-6,
-            xtol=1e-4,
+        # in logarithms: A and b are positive and matter in ratios
+        result = minimize(
+            lambda log_theta: mean_error(np.exp(log_theta), weights),
+            np.log(start),
+            method="Nelder-Mead",
+            bounds=list(zip(np.log(low), np.log(high), strict=True)),
+            options={
+                "xatol": REPULSION_XATOL,
+                "fatol": 1e-5,
+                "initial_simplex": np.log(start) + np.array([[0.0, 0.0], [0.3, 0.0], [0.0, 0.3]]),
+            },
         )
-        return np.asarray(result.x)
+        return np.asarray(np.exp(result.x))
 
     every = np.ones(len(found))
     grid = [(a, b) for a in REPULSION_GRID[0] for b in REPULSION_GRID[1]]

@@ -1,0 +1,115 @@
+"""``vpi-marl calibrate``: the estimates printed, the preset file written, every bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.test_calibration import FPS, _cart_clips, _free_walkers
+from vpi_marl.cli import main
+from vpi_marl.params import make_params
+from vpi_marl.vci import Track, write_clip
+
+
+@pytest.fixture(scope="module")
+def citr_clone(tmp_path_factory):
+    """A CITR-like clone: free walkers and clips with the cart (tests/test_calibration.py)."""
+    root = tmp_path_factory.mktemp("citr")
+    rng = np.random.default_rng(4)
+    _free_walkers(root, rng, n=20)
+    _cart_clips(root, rng, clips=2, per_clip=3)
+    return root
+
+
+def _calibrate(clone, out, *extra):
+    argv = ["calibrate", "--dataset", "citr", str(clone), "--out", str(out), "--fps", str(FPS)]
+    return main([*argv, "--resamples", "2", *extra])
+
+
+def test_calibrate_prints_the_estimates_and_writes_a_preset_file(citr_clone, tmp_path, capsys):
+    out = tmp_path / "mine.toml"
+    with pytest.warns(UserWarning) as warned:
+        assert _calibrate(citr_clone, out, "--seed", "5", "--base", "reference") == 0
+    captured = capsys.readouterr()
+    rows = {line.split()[0]: line.split() for line in captured.out.splitlines() if line}
+    for name in ("ped_speed_mean", "ped_speed_std", "repulsion_strength", "repulsion_decay"):
+        assert rows[name][2] != "-" and rows[name][3] != "-"  # an estimate and its error
+    assert rows["repulsion_strength"][4:7] == ["6", "pedestrians", "in"]
+    assert rows["gap_mean"][2:4] == ["-", "-"]
+    messages = [str(w.message) for w in warned]
+    assert [m.split(" (")[0] for m in messages] == [
+        "gap_mean not estimated",
+        "gap_std not estimated",
+    ]
+    assert messages[0].startswith("gap_mean not estimated (the base's 4.0 is kept): the citr")
+    assert f"wrote {out}" in captured.out
+    params = make_params(out)
+    assert params.ped_speed_mean == pytest.approx(
+        float(rows["ped_speed_mean"][2]), abs=0.0051
+    )  # printed to 2 decimals
+    assert params.gap_mean == make_params("reference").gap_mean  # the base's, kept
+    text = out.read_text()
+    assert 'base = "reference"' in text
+    assert "# gap_mean: not estimated (the base's 4.0 is kept): the citr dataset" in text
+    # the same seed, the same file; the file works as --preset
+    again = tmp_path / "again.toml"
+    with pytest.warns(UserWarning):
+        assert _calibrate(citr_clone, again, "--seed", "5", "--base", "reference") == 0
+    assert again.read_text().replace(str(again), "") == text.replace(str(out), "")
+    capsys.readouterr()
+    assert main(["params", "--preset", str(out)]) == 0
+    assert f"{params.repulsion_decay:.2f}" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            {"path": "missing"},
+            "path = '{root}/missing': no such directory (a clone of the citr dataset)",
+        ),
+        ({"out": "nowhere/mine.toml"}, "--out '{root}/nowhere/mine.toml': no such directory"),
+        ({"out": "mine.json"}, "--out '{root}/mine.json': a preset file's name must end in .toml"),
+        (
+            {"extra": ["--base", "table1"]},
+            "--base 'table1': base = 'table1': expected one of ['paper', 'reference'] or a "
+            "preset file (.toml)",
+        ),
+        (
+            {"extra": ["--fit", "gap_threshold"]},
+            "--fit gap_threshold (gap_mean, gap_std): the citr dataset has no crosswalk",
+        ),
+        ({"extra": ["--resamples", "-1"]}, "resamples = -1: expected an integer >= 0"),
+    ],
+)
+def test_bad_input_is_an_error_naming_it_and_writes_nothing(
+    citr_clone, tmp_path, capsys, change, message
+):
+    clone = tmp_path / change["path"] if "path" in change else citr_clone
+    out = tmp_path / change.get("out", "mine.toml")
+    assert _calibrate(clone, out, *change.get("extra", [])) == 2
+    assert message.format(root=tmp_path) in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even in part
+
+
+def test_a_fit_the_dataset_cannot_make_is_an_error_when_asked_for(tmp_path, capsys):
+    clone = tmp_path / "dut"
+    write_clip(clone, "intersection_01", [Track(1, np.arange(40), np.ones((40, 4)))])
+    out = tmp_path / "mine.toml"
+    argv = ["calibrate", "--dataset", "dut", str(clone), "--out", str(out), "--fit", "repulsion"]
+    assert main(argv) == 2
+    assert (
+        "--fit repulsion (repulsion_strength, repulsion_decay): the repulsion is fitted to "
+        "CITR's clips with the cart"
+    ) in capsys.readouterr().err
+    # nothing at all to estimate: 1 track, no gaps
+    assert main(argv[:-2]) == 2
+    assert "dataset 'dut': no parameter can be estimated" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_an_unknown_dataset_is_a_usage_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["calibrate", "--dataset", "ngsim", str(tmp_path), "--out", "x.toml"])
+    assert exit_info.value.code == 2
+    assert "argument --dataset: invalid choice: 'ngsim'" in capsys.readouterr().err
