@@ -78,8 +78,12 @@ def test_the_pedestrian_waits_three_seconds_then_crosses():
 def test_a_vehicle_that_passes_is_a_rejected_gap_the_next_one_the_accepted_gap():
     rejected, accepted = crossings.gap_decisions(clip(), ROAD, FPS)
     # t_gap = (distance to the line - half the vehicle length) / speed
-    assert rejected == GapDecision(3, 1, pytest.approx((17 - 2.25) / 5), False, pytest.approx(0.7))
-    assert accepted == GapDecision(3, 2, pytest.approx((33.6 - 2.25) / 4), True, pytest.approx(6.7))
+    assert rejected == GapDecision(
+        3, 1, pytest.approx((17 - 2.25) / 5), False, pytest.approx(0.7), pytest.approx(14.75)
+    )
+    assert accepted == GapDecision(
+        3, 2, pytest.approx((33.6 - 2.25) / 4), True, pytest.approx(6.7), pytest.approx(31.35)
+    )
 
 
 def test_post_encroachment_times_are_exit_to_entry():
@@ -145,6 +149,32 @@ def test_a_side_road_with_more_traffic_is_not_taken_for_the_crossed_road():
     assert crossings.infer_road(c).direction == pytest.approx((1.0, 0.0))
 
 
+def walker(track_id: int, x0: float, y0: float, vx: float, vy: float, frames: int) -> Track:
+    """A pedestrian walking at constant velocity from (x0, y0)."""
+    t = np.arange(frames) / FPS
+    states = np.column_stack([x0 + vx * t, y0 + vy * t, np.full_like(t, vx), np.full_like(t, vy)])
+    return Track(track_id, np.arange(frames) + 1, states)
+
+
+def test_the_straight_piece_of_a_turn_is_not_taken_for_the_road():
+    # along +x at y = -1.5, a quarter circle of 8 m to heading +y, then along +y
+    path = [(x, -1.5, 0.0) for x in np.arange(-40.0, 0.0, 0.5)]
+    path += [
+        (8 * math.sin(a), -1.5 + 8 * (1 - math.cos(a)), a)
+        for a in np.linspace(0.0, math.pi / 2, 60, endpoint=False)
+    ]
+    path += [(8.0, y, math.pi / 2) for y in np.arange(6.5, 30.0, 0.5)]
+    states = np.array(path)
+    turning = Track(1, np.arange(len(path)) + 1, np.column_stack([states, np.full(len(path), 5.0)]))
+    # four cross the road near the turn (and the axis of the turn's 33-degree piece);
+    # one more crosses only that piece's axis: counted alone, the piece would win
+    peds = [walker(i, -3.0 + 0.3 * i, -9.0, 0.0, 1.0, 200) for i in range(4)]
+    peds.append(walker(9, -5.0, 1.0, 1.2, 0.0, 100))
+    road = crossings.infer_road(Clip("turn", "crosswalk", tuple(peds), (turning,)))
+    assert road.direction == pytest.approx((1.0, 0.0), abs=0.05)
+    assert road.crossing == pytest.approx(-2.6, abs=0.1)  # the four's median
+
+
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match=r"direction = \(1.0, 1.0\): expected a unit vector"):
         Road((0.0, 0.0), (1.0, 1.0), 3.0, 0.0)
@@ -158,3 +188,15 @@ def test_bad_input_is_named():
     alone = replace(clip(), pedestrians=())
     with pytest.raises(ValueError, match=r"no pedestrian track crosses a road inferred"):
         crossings.infer_road(alone)
+
+
+def test_vehicle_speeds_are_the_initial_speeds_of_the_vehicles_through_the_crossing():
+    braking = vehicle(3, -20.0, 5.0, -1.5)
+    states = braking.states.copy()
+    states[:, 3] = np.linspace(6.0, 0.5, len(states))  # its speed column only
+    away = vehicle(4, 10.0, 6.0, 1.5)  # starts past the crossing
+    side = vehicle(5, -20.0, 8.0, 20.0)  # beside the road
+    c = replace(clip(), vehicles=(*clip().vehicles, Track(3, braking.frames, states), away, side))
+    assert crossings.vehicle_speeds(c, ROAD) == pytest.approx([5.0, 4.0, 6.0])
+    crawling = replace(clip(), vehicles=(vehicle(6, -5.0, 0.8, -1.5),))
+    assert len(crossings.vehicle_speeds(crawling, ROAD)) == 0

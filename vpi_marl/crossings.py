@@ -8,9 +8,10 @@ a simulated one's is known (:func:`vpi_marl.simulated_tracks.simulated_road`).
 
 What is measured, per pedestrian that crosses (:func:`crossings`): the time it stood at
 the kerb (:func:`waiting_times`), the gaps it rejected and the one it accepted
-(:func:`gap_decisions`, the paper's t_gap = d_front / v_veh, Sec. III-B), and the
+(:func:`gap_decisions`, the paper's t_gap = d_front / v_veh, eq. 1), and the
 post-encroachment time with each vehicle whose path it crossed
-(:func:`post_encroachment_times`). The thresholds are the named constants below.
+(:func:`post_encroachment_times`); and the speed of each vehicle that drives through the
+crossing (:func:`vehicle_speeds`). The thresholds are the named constants below.
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ VEHICLE_LENGTH = 4.5
 VEHICLE_WIDTH = 2.0
 #: The pedestrian's radius R_p [m] (Table I).
 PED_RADIUS = 0.27
+#: A road's crossing may lie up to this far [m] beyond its moving vehicles' extent along
+#: it (a vehicle that stops short of the crossing to yield).
+EXTENT_MARGIN = 10.0
 #: Longer post-encroachment times [s] are not counted: the road users did not interact
 #: (and a simulated episode of the paper lasts 10 s).
 MAX_PET = 10.0
@@ -95,7 +99,7 @@ class Crossing:
 class GapDecision:
     """A gap a pedestrian at the kerb was offered by an approaching vehicle.
 
-    ``gap`` is the paper's t_gap = d_front / v_veh [s]: the vehicle's front (its centre
+    ``gap`` is the paper's t_gap = d_front / v_veh (eq. 1) [s]: the vehicle's front (its centre
     plus half of VEHICLE_LENGTH) to the pedestrian's crossing line (the line across the
     road through the pedestrian), over the vehicle's speed.
     """
@@ -105,6 +109,7 @@ class GapDecision:
     gap: float  #: t_gap [s], when offered (rejected) or when the pedestrian stepped (accepted)
     accepted: bool  #: the pedestrian started crossing in front of this vehicle
     time: float  #: when the gap was measured [s]
+    distance: float  #: d_front then: the vehicle's front to the crossing line [m]
 
 
 def infer_road(clip: Clip) -> Road:
@@ -116,10 +121,11 @@ def infer_road(clip: Clip) -> Road:
     within ALIGNED_ANGLE of it; then the mode of the samples left, and so on (a side
     road, a turn). A candidate's aligned samples give its axis (the middle of their
     lateral positions' 2nd to 98th percentiles) and its travelled way (that range),
-    widened by half a LANE_WIDTH on each side: the kerbs. The road is the candidate
-    whose axis the most pedestrian tracks cross within the aligned samples' extent
-    along it; the crossing is the median position along the axis of those tracks'
-    first crossings.
+    widened by half a LANE_WIDTH on each side: the kerbs. The pedestrian tracks that
+    cross a candidate's axis within EXTENT_MARGIN of its aligned samples' extent along
+    it are its crossings; the road is the candidate of the most crossings times that
+    extent's length (a long road crossed by many, not the short straight piece of a
+    turn), its crossing the median position of those tracks' first crossings.
 
     Raises:
         ValueError: naming the clip, when no vehicle moves or no pedestrian crosses.
@@ -131,7 +137,7 @@ def infer_road(clip: Clip) -> Road:
             f"clip {clip.name!r}: no vehicle moves faster than {MOVING_SPEED} m/s; its road "
             "cannot be inferred"
         )
-    best: tuple[int, Road] | None = None
+    best: tuple[float, Road] | None = None
     while len(samples):
         road, aligned = _candidate(samples)
         s_aligned, _ = road.coordinates(samples[aligned, :2])
@@ -139,10 +145,12 @@ def infer_road(clip: Clip) -> Road:
         along = [
             s
             for track in clip.pedestrians
-            if (s := _axis_crossing(road, track)) is not None and low <= s <= high
+            if (s := _axis_crossing(road, track)) is not None
+            and low - EXTENT_MARGIN <= s <= high + EXTENT_MARGIN
         ]
-        if along and (best is None or len(along) > best[0]):
-            best = (len(along), replace(road, crossing=float(np.median(along))))
+        score = len(along) * (high - low)
+        if along and (best is None or score > best[0]):
+            best = (score, replace(road, crossing=float(np.median(along))))
         samples = samples[~aligned]
     if best is None:
         raise ValueError(
@@ -262,16 +270,52 @@ def gap_decisions(clip: Clip, road: Road, fps: float) -> list[GapDecision]:
             passed = np.flatnonzero((front[k:] <= 0) & (times[k:] < crossing.step))
             if len(passed):
                 out.append(
-                    GapDecision(crossing.pedestrian, vehicle.id, float(gap[k]), False, times[k])
+                    GapDecision(
+                        crossing.pedestrian,
+                        vehicle.id,
+                        float(gap[k]),
+                        False,
+                        float(times[k]),
+                        float(front[k]),
+                    )
                 )
             elif times[-1] == crossing.step and approaching[-1]:
                 if accepted is None or gap[-1] < accepted.gap:
                     accepted = GapDecision(
-                        crossing.pedestrian, vehicle.id, float(gap[-1]), True, times[-1]
+                        crossing.pedestrian,
+                        vehicle.id,
+                        float(gap[-1]),
+                        True,
+                        float(times[-1]),
+                        float(front[-1]),
                     )
         if accepted is not None:
             out.append(accepted)
     return sorted(out, key=lambda d: (d.pedestrian, d.time, d.accepted))
+
+
+def vehicle_speeds(clip: Clip, road: Road) -> np.ndarray:
+    """The initial speed [m/s] of each vehicle of ``clip`` that drives through the crossing.
+
+    A vehicle drives through when its centre crosses the line ``s = crossing`` between
+    the kerbs, heading along the road (within ALIGNED_ANGLE); its initial speed is its
+    speed at its first such sample (where it comes into view on the road): what the
+    simulator's initial (and desired) vehicle speed stands for. A vehicle slower than
+    MOVING_SPEED then is left out. One value per vehicle, in track order.
+    """
+    out = []
+    for vehicle in clip.vehicles:
+        s, n = road.coordinates(vehicle.states[:, :2])
+        on_road = (np.abs(n) <= road.half_width) & (
+            np.abs(np.cos(vehicle.states[:, 2] - road.angle)) >= math.cos(ALIGNED_ANGLE)
+        )
+        ahead = s - road.crossing < 0
+        if not ((ahead[:-1] != ahead[1:]) & on_road[:-1] & on_road[1:]).any():
+            continue
+        speed = float(vehicle.states[int(np.argmax(on_road)), 3])
+        if speed >= MOVING_SPEED:
+            out.append(speed)
+    return np.array(out, dtype=float)
 
 
 def post_encroachment_times(clip: Clip, road: Road, fps: float) -> np.ndarray:

@@ -27,6 +27,7 @@ from vpi_marl.cli import (
     plugins,
     predictors,
     report,
+    validate,
 )
 from vpi_marl.failures import layer_failure
 
@@ -41,6 +42,7 @@ COMMANDS = (
     predictors,
     params,
     data,
+    validate,
     calibrate,
 )
 
