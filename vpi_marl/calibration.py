@@ -60,8 +60,9 @@ FREE_WALKING_SCENES: dict[str, tuple[str, ...]] = {
     "citr": ("p2p_bi", "p2p_uni"),
     "dut": ("crosswalk",),
 }
-#: The scenes with accepted and rejected gaps, by dataset: DUT's crosswalk (CITR's
-#: cart meets its pedestrians in a parking lot, with no kerb to wait at).
+#: The scenes whose accepted and rejected gaps give tau_gap, by dataset: DUT's
+#: crosswalk, everyday crossings (CITR's crossings of the cart's path are staged: its
+#: participants walk between marked areas while one of them drives the cart).
 GAP_SCENES: dict[str, tuple[str, ...]] = {"dut": ("crosswalk",)}
 #: CITR's scenes with the golf cart (front, back, lateral in one or both directions).
 INTERACTION_SCENES: tuple[str, ...] = ("vci_back", "vci_front", "vci_lat_bi", "vci_lat_uni")
@@ -122,7 +123,7 @@ def fit_walking_speed(dataset: Dataset, rng: np.random.Generator) -> tuple[Estim
         CannotEstimate: with fewer than 3 tracks of at least 2 s in the free-walking
             scenes (:data:`FREE_WALKING_SCENES`).
     """
-    scenes = FREE_WALKING_SCENES[dataset.name]
+    scenes = FREE_WALKING_SCENES.get(dataset.name, ())
     by_scene = walking_speeds(dataset)
     speeds = np.concatenate([by_scene.get(scene, np.zeros(0)) for scene in scenes])
     if len(speeds) < 3:
@@ -167,6 +168,8 @@ class Encounter:
     velocity: tuple[float, float]
     vehicle: np.ndarray
     free_speed: float
+    #: The smallest distance between the pedestrian's centre and the cart's contour [m].
+    closest: float
 
 
 def _to_cart(px: float, py: float, row: Sequence[float] | np.ndarray) -> tuple[float, float]:
@@ -206,11 +209,12 @@ def _encounter(clip: Clip, track: Track, vehicle: Track, softening: float) -> En
             rows[i] = (x, y, math.cos(psi), math.sin(psi))
     end_x, end_y = track.states[-1, :2]
     free = []
+    closest = math.inf
     for (px, py, vx, vy), row in zip(track.states, rows, strict=True):
         to_end = math.hypot(end_x - px, end_y - py)
-        if to_end > END_DISTANCE and (
-            math.isnan(row[0]) or _cart_distance(px, py, row) > FREE_DISTANCE
-        ):
+        distance = math.inf if math.isnan(row[0]) else _cart_distance(px, py, row)
+        closest = min(closest, distance)
+        if to_end > END_DISTANCE and distance > FREE_DISTANCE:
             # eq. 4's desired speed is v0 d / sqrt(d^2 + c) at a distance d from the goal
             free.append(math.hypot(vx, vy) * math.sqrt(to_end**2 + softening) / to_end)
     speeds = free if free else list(np.hypot(track.states[:, 2], track.states[:, 3]))
@@ -221,6 +225,7 @@ def _encounter(clip: Clip, track: Track, vehicle: Track, softening: float) -> En
         (float(track.states[0, 2]), float(track.states[0, 3])),
         rows,
         float(np.median(speeds)),
+        closest,
     )
 
 
@@ -359,13 +364,20 @@ def fit_repulsion(
         [float(v) for v in draws.std(axis=0, ddof=1)] if resamples > 1 else [None, None]
     )
     correlation = float(np.corrcoef(draws.T)[0, 1]) if resamples > 2 else math.nan
+    # what the data pins down: the force at the distance the pedestrians come to
+    buffer = SocialForcePedestrian(params).buffer
+    closest = float(np.median([e.closest for e in found])) - buffer
+    forces = draws[:, 0] * np.exp(-draws[:, 1] * closest)
+    force_se = f" +- {forces.std(ddof=1):.0f}" if resamples > 1 else ""
     base = (params.repulsion_strength, params.repulsion_decay)
     clips = len({e.clip for e in found})
     data = f"{len(found)} pedestrians in {clips} clips of {', '.join(INTERACTION_SCENES)}"
     note = (
         f"mean displacement {mean_error(best, every):.3f} m (base "
         f"{mean_error(base, every):.3f} m, no repulsion {mean_error((0.0, 1.0), every):.3f} m); "
-        f"SE of {resamples} bootstrap refits over tracks, correlation {correlation:.2f}"
+        f"SE of {resamples} bootstrap refits over tracks, correlation {correlation:.2f}; "
+        f"eq. 5's force at the median closest approach (d = {closest:.2f} m beyond "
+        f"R_p + l_e): {best[0] * math.exp(-best[1] * closest):.0f}{force_se} N"
     )
     return (
         Estimate("repulsion_strength", float(best[0]), stderr[0], data, note),
@@ -503,7 +515,7 @@ def fit_dataset_gaps(dataset: Dataset) -> tuple[Estimate, Estimate]:
     scenes = GAP_SCENES.get(dataset.name, ())
     if not scenes:
         raise CannotEstimate(
-            f"the {dataset.name} dataset has no crosswalk with traffic; accepted and "
+            f"the {dataset.name} dataset has no everyday crosswalk; accepted and "
             "rejected gaps come from DUT's crosswalk clips (--dataset dut)"
         )
     decisions, used, skipped = dataset_gaps(dataset)
@@ -512,8 +524,8 @@ def fit_dataset_gaps(dataset: Dataset) -> tuple[Estimate, Estimate]:
     rejected = sum(1 for lo in lower if math.isfinite(lo))
     accepted = sum(1 for hi in upper if math.isfinite(hi))
     data = (
-        f"{len(lower)} pedestrians in {used} clips of {', '.join(scenes)} ({rejected} "
-        f"rejected a gap, {accepted} accepted one; {skipped} clips without a road)"
+        f"{len(lower)} pedestrians in {used} clips of {', '.join(scenes)}: {rejected} "
+        f"rejected a gap, {accepted} accepted one, {skipped} clips without a road"
     )
     note = "maximum likelihood with interval censoring; SE from the observed information"
     return Estimate("gap_mean", mu, se_mu, data, note), Estimate(

@@ -77,7 +77,7 @@ def test_calibrate_prints_the_estimates_and_writes_a_preset_file(citr_clone, tmp
         ),
         (
             {"extra": ["--fit", "gap_threshold"]},
-            "--fit gap_threshold (gap_mean, gap_std): the citr dataset has no crosswalk",
+            "--fit gap_threshold (gap_mean, gap_std): the citr dataset has no everyday crosswalk",
         ),
         ({"extra": ["--resamples", "-1"]}, "resamples = -1: expected an integer >= 0"),
     ],
