@@ -278,8 +278,11 @@ def test_a_fit_asked_for_that_the_data_cannot_make_is_an_error(tmp_path):
         ValueError, match=r"base = 'table1': expected one of \['paper', 'reference'\]"
     ):
         calibrate(dataset, base="table1")
-    with pytest.raises(ValueError, match=r"resamples = -1: expected an integer >= 0"):
-        calibrate(dataset, resamples=-1)
+    for resamples in (-1, 1, 2.5):
+        with pytest.raises(ValueError, match=rf"resamples = {resamples}: expected 0 .* or an"):
+            calibrate(dataset, resamples=resamples)
+    with pytest.raises(ValueError, match=r"fits = \[\]: expected None \(every fit\) or some"):
+        calibrate(dataset, fits=[])
 
 
 def test_data_from_which_nothing_can_be_estimated_is_an_error(tmp_path):

@@ -613,8 +613,19 @@ def calibrate(
     unknown = sorted(set(fits or ()) - set(FITS))
     if unknown:
         raise ValueError(unknown_names("fit", unknown, tuple(FITS)))
-    if isinstance(resamples, bool) or not isinstance(resamples, int) or resamples < 0:
-        raise ValueError(f"resamples = {resamples!r}: expected an integer >= 0")
+    if fits is not None and not fits:
+        raise ValueError(
+            f"fits = {list(fits)!r}: expected None (every fit) or some of {list(FITS)}"
+        )
+    if (
+        isinstance(resamples, bool)
+        or not isinstance(resamples, int)
+        or not (resamples == 0 or resamples >= 2)
+    ):
+        raise ValueError(
+            f"resamples = {resamples!r}: expected 0 (no standard errors for the repulsion) "
+            "or an integer >= 2"
+        )
     name, overrides = resolve_base(base)
     params = make_params(name, **overrides)
     rng = np.random.default_rng(seed)

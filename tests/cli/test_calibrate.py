@@ -79,7 +79,7 @@ def test_calibrate_prints_the_estimates_and_writes_a_preset_file(citr_clone, tmp
             {"extra": ["--fit", "gap_threshold"]},
             "--fit gap_threshold (gap_mean, gap_std): the citr dataset has no everyday crosswalk",
         ),
-        ({"extra": ["--resamples", "-1"]}, "resamples = -1: expected an integer >= 0"),
+        ({"extra": ["--resamples", "-1"]}, "resamples = -1: expected 0 (no standard errors"),
     ],
 )
 def test_bad_input_is_an_error_naming_it_and_writes_nothing(
