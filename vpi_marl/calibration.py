@@ -30,6 +30,7 @@ from scipy.optimize import minimize
 from scipy.special import log_ndtr
 
 from vpi_marl.crossings import gap_decisions, infer_road
+from vpi_marl.geometry import distance_to_rectangle
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
 from vpi_marl.layers.social_force import (
     SocialForcePedestrian,
@@ -70,6 +71,8 @@ INTERACTION_SCENES: tuple[str, ...] = ("vci_back", "vci_front", "vci_lat_bi", "v
 #: tracked position (the dataset tracks the cart's centre) and aligned with psi.
 CART_LENGTH = 2.4
 CART_WIDTH = 1.2
+#: The cart's contour in its own frame, ``(x_min, x_max, y_min, y_max)`` [m].
+CART_BOX = (-0.5 * CART_LENGTH, 0.5 * CART_LENGTH, -0.5 * CART_WIDTH, 0.5 * CART_WIDTH)
 #: A pedestrian walks freely at samples farther than this from the cart's contour [m]
 #: (:class:`Encounter`'s free speed).
 FREE_DISTANCE = 4.0
@@ -178,9 +181,6 @@ def _to_cart(px: float, py: float, row: Sequence[float] | np.ndarray) -> tuple[f
     return row[2] * dx + row[3] * dy, -row[3] * dx + row[2] * dy
 
 
-CART_BOX = (-0.5 * CART_LENGTH, 0.5 * CART_LENGTH, -0.5 * CART_WIDTH, 0.5 * CART_WIDTH)
-
-
 def encounters(dataset: Dataset, params: Params, min_duration: float = 2.0) -> list[Encounter]:
     """The pedestrians of :data:`INTERACTION_SCENES` with their clip's vehicle.
 
@@ -230,9 +230,8 @@ def _encounter(clip: Clip, track: Track, vehicle: Track, softening: float) -> En
 
 
 def _cart_distance(px: float, py: float, row: Sequence[float] | np.ndarray) -> float:
-    lx, ly = _to_cart(px, py, row)
-    x_min, x_max, y_min, y_max = CART_BOX
-    return math.hypot(max(x_min - lx, 0.0, lx - x_max), max(y_min - ly, 0.0, ly - y_max))
+    """The distance [m] from a point to the cart's contour at ``row``."""
+    return distance_to_rectangle(*_to_cart(px, py, row), *CART_BOX)
 
 
 def walk(
