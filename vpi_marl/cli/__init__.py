@@ -18,6 +18,7 @@ from typing import Any
 
 from vpi_marl.cli import (
     baseline,
+    calibrate,
     data,
     demo,
     episode,
@@ -42,6 +43,7 @@ COMMANDS = (
     params,
     data,
     validate,
+    calibrate,
 )
 
 #: The package's directory: warnings raised from here are the command's own.
