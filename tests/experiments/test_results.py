@@ -24,7 +24,7 @@ def test_the_report_of_a_010_store_reads_it_and_leaves_it_as_it_is(tmp_path):
     assert "Episodes stored: 12 (12 completed, 0 failed)" in text
     assert "(of 12 rows)" in text  # the verdict table: the example and one d_front,0
     assert "| claim | 21.5 m |" in text
-    assert re.search(r"\| example \| crossing start \d+\.\d\d s \(one episode\) \|", text)
+    assert re.search(r"\| example \| switch to crossing \d+\.\d\d s \(one episode\) \|", text)
     names = sorted(path.name for path in outputs["figures"])
     assert "qualitative_paper_mpc_scene.png" in names and len(names) == 1 + 2 * 3
     exported = list(csv.DictReader(open(outputs["csv"])))

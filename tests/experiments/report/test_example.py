@@ -18,31 +18,37 @@ from vpi_marl.scenario import QUALITATIVE_SCENARIO
 PARAMS = make_params("reference")  # R_p = 0.27 m, W_lane = 3.2 m
 
 
-def step(t, y, speed):
-    return {"t": t, "ped": [0.0, y, 0.0, 1.0], "veh": [-10.0, speed]}
+def step(t, y, speed, phase="cross"):
+    return {"t": t, "ped": [0.0, y, 0.0, 1.0], "ped_state": phase, "veh": [-10.0, speed]}
 
 
-def verdicts(start, trajectory):
-    found = judge_example({"crossing_start_time": start}, trajectory, PARAMS)
+def verdicts(switch, trajectory):
+    """The rows of ``trajectory``, the pedestrian waiting until ``switch`` [s] (None: always)."""
+    phased = [
+        dict(row, ped_state="wait" if switch is None or row["t"] <= switch + 1e-9 else "cross")
+        for row in trajectory
+    ]
+    found = judge_example(phased, PARAMS)
     assert [c.claim for c in found] == list(EXAMPLE_CLAIMS)
     return {c.claim: c for c in found}
 
 
-CROSSING = [step(0.1 * k, -1.0 + 0.25 * k, max(0.0, 5.0 - k)) for k in range(30)]
+CROSSING = [step(0.1 * k, -1.0 + 0.25 * k, max(0.0, 5.0 - k)) for k in range(1, 31)]
 
 
 @pytest.mark.parametrize(
     ("start", "verdict"), [(2.2, HOLDS), (2.0, HOLDS), (2.4, HOLDS), (1.9, DOES_NOT_HOLD),
                            (2.6, DOES_NOT_HOLD), (None, DOES_NOT_HOLD)],
 )  # fmt: skip
-def test_the_crossing_starts_within_0_2_s_of_2_2_s(start, verdict):
+def test_the_pedestrian_switches_to_crossing_within_0_2_s_of_2_2_s(start, verdict):
     assert verdicts(start, CROSSING)[CROSSING_START].verdict == verdict
 
 
-def test_the_crossing_start_row_says_by_how_much():
+def test_the_switch_is_the_start_of_the_first_step_spent_crossing():
+    # the first row in "cross" is the step from 2.6 s to 2.7 s: the switch is at 2.6 s
     row = verdicts(2.6, CROSSING)[CROSSING_START]
-    assert row.reason == "crossing start: 0.40 s from 2.2 s (at most 0.2)"
-    assert row.estimates[0].text() == "crossing start 2.60 s (one episode)"
+    assert row.reason == "switch to crossing: 0.40 s from 2.2 s (at most 0.2)"
+    assert row.estimates[0].text() == "switch to crossing 2.60 s (one episode)"
     assert verdicts(None, CROSSING)[CROSSING_START].reason.endswith("never crossed")
 
 
@@ -67,7 +73,9 @@ def test_the_example_is_simulated_with_the_runs_preset_and_mpcs_layers():
     found = {c.claim: c for c in check_example("reference", {}, {"vehicle": "mpc"})}
     result = run_episode("reference", vehicle="mpc", options=dict(QUALITATIVE_SCENARIO))
     start = found[CROSSING_START].estimates[0].value
-    assert start == pytest.approx(result.metrics["crossing_start_time"])
+    # the switch: one step before the end of the first step spent crossing
+    assert start == pytest.approx(result.metrics["crossing_start_time"] - 0.1)
+    assert start == pytest.approx(2.3)  # where the gap 5.27 s first exceeds 4.27 s
     # the authors' code stays at about 0.15 m/s while the pedestrian crosses
     assert found[VEHICLE_STOPPED].verdict == HOLDS
     assert found[VEHICLE_STOPPED].estimates[0].value == pytest.approx(0.15, abs=0.02)
@@ -76,7 +84,9 @@ def test_the_example_is_simulated_with_the_runs_preset_and_mpcs_layers():
     result = run_episode(
         make_params("reference", d_safe=1.0), vehicle="mpc", options=dict(QUALITATIVE_SCENARIO)
     )
-    assert closer[0].estimates[0].value == pytest.approx(result.metrics["crossing_start_time"])
+    assert closer[0].estimates[0].value == pytest.approx(
+        result.metrics["crossing_start_time"] - 0.1
+    )
     assert closer[0].estimates[0].value != start
 
 

@@ -267,9 +267,12 @@ def test_the_efficiency_claims_use_the_mean_speed_for_a_store_without_efficiency
     assert found.verdict == HOLDS  # mean speed 9.5 against 7.5 at 10 m/s
     assert found.estimates[0].label == "OAC - MPC at 10 m/s (mean speed; no efficiency stored)"
     assert found.estimates[0].value == pytest.approx(2.0)
-    # with efficiency stored, it is used: MPC keeps closer to v_0,veh at 10 m/s
-    rows = edit(paper_like(), lambda r: mpc(r) and r["speed"] == 10.0, mean_speed=1.0)
+    # with efficiency stored, it is used: an MPC faster than OAC (12 m/s against 9.5,
+    # speeding) is still the less efficient one at 10 m/s
+    rows = edit(paper_like(), lambda r: mpc(r) and r["speed"] == 10.0, mean_speed=12.0)
     assert verdict(rows, "oac_more_efficient_at_high_speed") == HOLDS
+    without = edit(rows, lambda r: True, efficiency=None)  # the mean speed says otherwise
+    assert verdict(without, "oac_more_efficient_at_high_speed") == DOES_NOT_HOLD
 
 
 def test_failed_rows_are_excluded():

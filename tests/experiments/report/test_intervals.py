@@ -10,7 +10,6 @@ from vpi_marl.experiments.report.intervals import (
     Z_95,
     bootstrap_difference,
     bootstrap_mean,
-    bootstrap_paired_difference,
     generator,
     wilson,
 )
@@ -84,6 +83,11 @@ def test_the_bootstrap_is_reproducible_from_its_seed():
     assert bootstrap_mean(values, generator(3)) == first
     assert bootstrap_mean(values, generator(4)) != first
     assert bootstrap_mean(values, generator(3), resamples=RESAMPLES // 2) != first
+    # each row its own generator: the same seed, another row, other draws
+    assert bootstrap_mean(values, generator(3, "row")) == bootstrap_mean(
+        values, generator(3, "row")
+    )
+    assert bootstrap_mean(values, generator(3, "row")) != bootstrap_mean(values, generator(3))
 
 
 def test_a_constant_sample_has_a_single_point_interval():
@@ -94,11 +98,10 @@ def test_the_paired_difference_resamples_the_pairs_together():
     rng = np.random.default_rng(1)
     shared = rng.normal(0.0, 5.0, size=200)  # the pedestrian's draw, common to both
     a, b = shared + 0.3, shared
-    paired = bootstrap_paired_difference(a, b, generator())
+    paired = bootstrap_mean(a - b, generator())  # the pairs resampled together
     assert paired == pytest.approx((0.3, 0.3))  # the common part cancels
     unpaired = bootstrap_difference(a, b, generator())
     assert unpaired[0] < 0.0 < 0.3 < unpaired[1]  # ignoring the pairing loses it
-    assert bootstrap_paired_difference(a, b, generator()) == bootstrap_mean(a - b, generator())
 
 
 def test_the_difference_of_independent_samples_centres_on_the_difference_of_means():
@@ -117,7 +120,6 @@ def test_the_difference_of_independent_samples_centres_on_the_difference_of_mean
         (lambda rng: bootstrap_mean([[1.0]], rng), r"values: expected a non-empty 1-D"),
         (lambda rng: bootstrap_mean([1.0, np.nan], rng), r"values: expected finite numbers"),
         (lambda rng: bootstrap_mean([1.0], rng, resamples=0), r"resamples = 0"),
-        (lambda rng: bootstrap_paired_difference([1.0], [1.0, 2.0], rng), r"expected pairs"),
         (lambda rng: bootstrap_difference([1.0], [np.inf], rng), r"b: expected finite"),
     ],
 )

@@ -87,12 +87,19 @@ def test_never_fails_on_one_event_and_some_fails_on_none():
     assert count_estimate("VKC", 1, 1000, some=True).verdict == HOLDS
     assert count_estimate("VKC", 0, 1000, some=True).verdict == DOES_NOT_HOLD
     assert count_estimate("VKC", 0, 0, some=True).verdict == CANNOT_TELL
+    # no event says nothing on a handful of episodes: the Wilson upper end of 0 of 2 is 66 %
+    for some in (False, True):
+        few = count_estimate("OAC", 0, 2, some=some)
+        assert few.verdict == CANNOT_TELL and "only 2 episodes" in few.why
+    assert count_estimate("VKC", 1, 2, some=True).verdict == HOLDS  # one proves "some"
+    assert count_estimate("OAC", 1, 2, some=False).verdict == DOES_NOT_HOLD
 
 
 def test_a_row_holds_only_if_every_estimate_holds():
     good = value_estimate("a", 1.0, True, "fine", "s")
     bad = value_estimate("b", 3.0, False, "too late", "s")
     unsure = rate_estimate("c", 11, 20, Side(50.0))
+    assert combine("x", "21.5", []).verdict == CANNOT_TELL
     assert combine("x", "21.5", [good, good]).verdict == HOLDS
     assert combine("x", "21.5", [good, good]).reason == "both estimates on the claim's side"
     row = combine("x", "21.5", [good, unsure])

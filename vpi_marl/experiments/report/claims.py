@@ -200,7 +200,8 @@ CLAIMS: tuple[Claim, ...] = (
 CLAIMS_BY_NAME: dict[str, Claim] = {claim.name: claim for claim in CLAIMS}
 
 
-def _label(role: str) -> str:
+def role_label(role: str) -> str:
+    """A controller's name as the paper writes it: ``"VKC"``."""
     return role.upper()
 
 
@@ -247,6 +248,8 @@ class Grid:
         self.efficiency = (
             "efficiency" if any(np.isfinite(e).any() for e in efficiency) else "mean_speed"
         )
+        #: decimals shown for the efficiency claims' statistic
+        self.digits = 3 if self.efficiency == "efficiency" else 2
 
     def value(self, role: str, column: str) -> np.ndarray:
         """``column`` of ``role`` per pedestrian (NaN where there is none)."""
@@ -262,7 +265,7 @@ _Statistic = Callable[[Grid, np.ndarray, np.random.Generator], "list[Estimate] |
 
 
 def _missing(grid: Grid, needed: Sequence[str]) -> str | None:
-    absent = [_label(r) for r in needed if r not in grid.roles]
+    absent = [role_label(r) for r in needed if r not in grid.roles]
     return f"no episodes of {', '.join(absent)}" if absent else None
 
 
@@ -281,7 +284,7 @@ def _paired(
     for a, b in pairs:
         diff = grid.value(a, column) - grid.value(b, column)
         values = diff[where & np.isfinite(diff)]
-        label = f"{_label(a)} - {_label(b)}"
+        label = f"{role_label(a)} - {role_label(b)}"
         out.append(mean_estimate(label, values, rng, side, unit=unit, digits=digits))
     return out
 
@@ -293,7 +296,7 @@ def _yield_rule(grid: Grid, where: np.ndarray, rng: np.random.Generator) -> list
         yielded = grid.value(role, "yielded")[above]
         yielded = yielded[np.isfinite(yielded)]
         k, n = int(yielded.sum()), int(yielded.size)
-        out.append(rate_estimate(_label(role), k, n, Side(100.0 * MOST_LIKELY)))
+        out.append(rate_estimate(role_label(role), k, n, Side(100.0 * MOST_LIKELY)))
     if not any(e.n for e in out):
         return "no episode whose tau_gap exceeds the initial gap"
     return out
@@ -361,7 +364,7 @@ def _never_collide(grid: Grid, where: np.ndarray, rng: np.random.Generator) -> l
     for role in present:
         collided = grid.value(role, "collided")[where & grid.played(role)]
         k, n = int(collided.sum()), int(collided.size)
-        out.append(count_estimate(_label(role), k, n, some=False))
+        out.append(count_estimate(role_label(role), k, n, some=False))
     return out
 
 
@@ -377,9 +380,8 @@ def _vkc_most_efficient(
     others = [r for r in ("oac", "mpc") if r in grid.roles]
     if "vkc" not in grid.roles or not others:
         return _missing(grid, ["vkc"]) or "no episodes of OAC or MPC"
-    digits = 3 if grid.efficiency == "efficiency" else 2
     pairs = [("vkc", other) for other in others]
-    found = _paired(grid, where, pairs, grid.efficiency, rng, Side(0.0), "", digits)
+    found = _paired(grid, where, pairs, grid.efficiency, rng, Side(0.0), "", grid.digits)
     return _efficiency_label(grid, found)
 
 
@@ -389,15 +391,14 @@ def _at_extreme_speed(high: bool) -> _Statistic:
             return reason
         speeds = np.unique(grid.speed[where])
         speed = float(speeds.max() if high else speeds.min())
-        if speed < HIGH_SPEED_MIN if high else speed > LOW_SPEED_MAX:
+        out_of_range = speed < HIGH_SPEED_MIN if high else speed > LOW_SPEED_MAX
+        if out_of_range:
             listed = ", ".join(f"{s:g}" for s in speeds)
             bound = f">= {HIGH_SPEED_MIN:g}" if high else f"<= {LOW_SPEED_MAX:g}"
             return f"needs a speed {bound} m/s (speeds: {listed} m/s)"
         pair = ("oac", "mpc") if high else ("mpc", "oac")
-        digits = 3 if grid.efficiency == "efficiency" else 2
-        found = _paired(
-            grid, where & (grid.speed == speed), [pair], grid.efficiency, rng, Side(0.0), "", digits
-        )
+        at_speed = where & (grid.speed == speed)
+        found = _paired(grid, at_speed, [pair], grid.efficiency, rng, Side(0.0), "", grid.digits)
         found = [replace(e, label=f"{e.label} at {speed:g} m/s") for e in found]
         return _efficiency_label(grid, found)
 
@@ -448,7 +449,9 @@ def check_findings(rows: Iterable[Row], seed: int = DEFAULT_SEED) -> list[Check]
 
     Failed episodes are left out; a row's ``condition`` names the controller it plays
     (other rows are not used). The rows come claim by claim, in the order of
-    :func:`scopes`; the bootstraps draw from one generator seeded with ``seed``.
+    :func:`scopes`; each row's bootstraps draw from its own generator, seeded with
+    ``seed`` and the row's claim and scope (:func:`intervals.generator`), so that a row's
+    interval does not depend on which other rows there are.
     """
     valid = [
         {**row, "condition": str(row["condition"]).lower()}
@@ -458,7 +461,6 @@ def check_findings(rows: Iterable[Row], seed: int = DEFAULT_SEED) -> list[Check]
     if not valid:
         return [undecided(name, "all", "no successful episodes") for name in GRID_CLAIMS]
     grid = Grid(valid)
-    rng = generator(seed)
     out = []
     checked = scopes(valid)
     for name in GRID_CLAIMS:
@@ -466,7 +468,7 @@ def check_findings(rows: Iterable[Row], seed: int = DEFAULT_SEED) -> list[Check]
             where = np.ones(grid.d_front.size, dtype=bool)
             if scope != "all":
                 where = grid.d_front == float(scope)
-            found = STATISTICS[name](grid, where, rng)
+            found = STATISTICS[name](grid, where, generator(seed, f"{name}:{scope}"))
             if isinstance(found, str):
                 out.append(undecided(name, scope, found))
             else:

@@ -8,8 +8,11 @@ simulates it with the run's preset and parameter overrides (its stored configura
 and the layers of the condition that plays MPC. Two claims are checked on it, without an
 interval (there is one episode):
 
-* the pedestrian starts crossing within :data:`START_TOLERANCE` of
-  :data:`PAPER_CROSSING_START` (the paper's "around t = 2.2 s");
+* the pedestrian switches from waiting to crossing within :data:`START_TOLERANCE` of
+  :data:`PAPER_CROSSING_START` (the paper's "around t = 2.2 s, t_gap > tau_gap, which
+  made the pedestrian switch"): the time of the switch is the start of the first step
+  the pedestrian spends crossing, when the gap it judges by exceeds tau_gap (one step
+  before the metric ``crossing_start_time``, the end of that step);
 * while the pedestrian's body overlaps the vehicle's lane (-R_p < y < W_lane + R_p) the
   vehicle's speed stays at or below :data:`STOPPED_SPEED` (the paper's "fully
   stopped"; the authors' code stays at about 0.15 m/s).
@@ -23,6 +26,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from vpi_marl.experiments.report.verdicts import Check, combine, undecided, value_estimate
+from vpi_marl.failures import layer_failure
 from vpi_marl.params import Params, make_params
 from vpi_marl.runner import run_episode
 from vpi_marl.scenario import QUALITATIVE_SCENARIO
@@ -40,19 +44,18 @@ VEHICLE_STOPPED = "example_vehicle_stopped"
 EXAMPLE_CLAIMS: tuple[str, ...] = (CROSSING_START, VEHICLE_STOPPED)
 
 
-def judge_example(
-    metrics: Mapping[str, Any], trajectory: Sequence[Mapping[str, Any]], params: Params
-) -> list[Check]:
-    """The example's two rows from its episode (``run_episode`` metrics and trajectory)."""
-    start = metrics.get("crossing_start_time")
-    if start is None:
+def judge_example(trajectory: Sequence[Mapping[str, Any]], params: Params) -> list[Check]:
+    """The example's two rows from its episode's trajectory (``run_episode(record=True)``)."""
+    crossing_steps = [row["t"] for row in trajectory if row["ped_state"] == "cross"]
+    if not crossing_steps:
         why = "the pedestrian never crossed"
-        crossing = value_estimate("crossing start", None, False, why, "s")
+        crossing = value_estimate("switch to crossing", None, False, why, "s")
     else:
-        off = abs(float(start) - PAPER_CROSSING_START)
-        ok = off <= START_TOLERANCE + 1e-9  # the start is a multiple of dt
+        start = float(crossing_steps[0]) - params.dt  # the row's t is the step's end
+        off = abs(start - PAPER_CROSSING_START)
+        ok = off <= START_TOLERANCE + 1e-9  # the switch is a multiple of dt
         why = f"{off:.2f} s from {PAPER_CROSSING_START:g} s (at most {START_TOLERANCE:g})"
-        crossing = value_estimate("crossing start", float(start), ok, why, "s")
+        crossing = value_estimate("switch to crossing", start, ok, why, "s")
     low, high = -params.ped_radius, params.lane_width + params.ped_radius
     in_lane = [row["veh"][1] for row in trajectory if low < row["ped"][1] < high]
     if in_lane:
@@ -79,7 +82,7 @@ def _simulated(preset: str, overrides: str, layers: str) -> list[Check]:
         params, seed=0, options=dict(QUALITATIVE_SCENARIO), record=True, **json.loads(layers)
     )
     assert result.trajectory is not None
-    return judge_example(result.metrics, result.trajectory, params)
+    return judge_example(result.trajectory, params)
 
 
 def check_example(
@@ -104,7 +107,12 @@ def check_example(
             json.dumps(dict(overrides or {}), sort_keys=True),
             json.dumps(dict(layers), sort_keys=True),
         )
-    except Exception as error:  # a plugin layer that fails must not cost the report
-        reason = f"the example episode failed: {type(error).__name__}: {error}"
+    except Exception as error:
+        # a layer that raises, or a configuration that cannot be simulated any more (a
+        # preset file gone), must not cost the report; any other error is a bug
+        failure = layer_failure(error)
+        if failure is None and not isinstance(error, ValueError | TypeError | OSError):
+            raise
+        reason = f"the example episode failed: {failure or f'{type(error).__name__}: {error}'}"
         return [undecided(name, "example", reason) for name in EXAMPLE_CLAIMS]
     return list(checks)

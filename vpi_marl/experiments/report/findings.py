@@ -30,7 +30,7 @@ from vpi_marl.experiments.config import (
     spec_type,
 )
 from vpi_marl.experiments.figures import qualitative_figure_names, quantitative_figure_name
-from vpi_marl.experiments.report.claims import CLAIMS, CLAIMS_BY_NAME, check_findings
+from vpi_marl.experiments.report.claims import CLAIMS, CLAIMS_BY_NAME, check_findings, role_label
 from vpi_marl.experiments.report.common import Row, cell, link, table
 from vpi_marl.experiments.report.example import EXAMPLE_CLAIMS, check_example
 from vpi_marl.experiments.report.intervals import DEFAULT_SEED, RESAMPLES
@@ -63,10 +63,6 @@ FIGURE_ROWS: dict[str, str] = {
 _LISTED = 6
 
 
-def _label(role: str) -> str:
-    return role.upper()
-
-
 @dataclass(frozen=True)
 class FindingGroup:
     """Conditions that differ only in the vehicle's layer: the paper's controllers' roles."""
@@ -80,7 +76,7 @@ class FindingGroup:
     @property
     def label(self) -> str:
         """The roles in words: ``VKC = vkc, OAC = oac, MPC = mpc``."""
-        return ", ".join(f"{_label(role)} = {name}" for role, name in self.roles.items())
+        return ", ".join(f"{role_label(role)} = {name}" for role, name in self.roles.items())
 
 
 def paper_groups(
@@ -277,8 +273,8 @@ _INTRO = (
     "them (the paper reports them at 21.5 m and says the others follow a similar "
     "pattern), and on the example episode. Each row gives the statistic with its 95 % "
     "interval: Wilson score for rates; percentile bootstrap for means ({resamples} "
-    "resamples, one generator seeded {seed}), paired over the pedestrians where "
-    "controllers are compared (replicate k of a cell is the same draw for every "
+    "resamples, each row's generator seeded with {seed} and the row), paired over the "
+    "pedestrians where controllers are compared (replicate k of a cell is the same draw for every "
     "condition). The verdict is **holds** when the interval lies on the claim's side, "
     "**does not hold** when it lies on the other side (or the claim is clearly "
     "contradicted: a collision where the paper says none), **cannot tell** when it "

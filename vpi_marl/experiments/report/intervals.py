@@ -5,19 +5,22 @@
 * :func:`bootstrap_mean`: the percentile bootstrap interval of a mean (Efron and
   Tibshirani 1993, ch. 13): the mean of :data:`RESAMPLES` resamples with replacement,
   its 2.5 % and 97.5 % quantiles.
-* :func:`bootstrap_paired_difference`: the same for the mean of a - b over pairs (the
-  same pedestrian met by two conditions): the pairs are resampled together.
+  A paired difference (the same pedestrian met by two conditions) is the mean of the
+  pairs' differences a - b: the pairs are resampled together.
 * :func:`bootstrap_difference`: the difference of two independent samples' means, each
   resampled on its own.
 
-Every bootstrap draws from the numpy Generator it is given, so one generator seeded
-with :data:`DEFAULT_SEED` makes a whole report reproducible. The resamples are drawn
-in blocks of about a million indices, so memory stays small for the 18,000-episode grid.
+Every bootstrap draws from the numpy Generator it is given; the report gives each row
+its own (:func:`generator`), seeded with :data:`DEFAULT_SEED` and the row's name, so a
+report is reproducible and a row's interval does not depend on the other rows. The
+resamples are drawn in blocks of about a million indices, so memory stays small for the
+18,000-episode grid.
 """
 
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Sequence
 
 import numpy as np
@@ -34,9 +37,9 @@ DEFAULT_SEED = 0
 _BLOCK = 1 << 20
 
 
-def generator(seed: int = DEFAULT_SEED) -> np.random.Generator:
-    """The report's random generator: every bootstrap of a report draws from it in turn."""
-    return np.random.default_rng(seed)
+def generator(seed: int = DEFAULT_SEED, key: str = "") -> np.random.Generator:
+    """A random generator for the bootstraps of the row named ``key``, from ``seed``."""
+    return np.random.default_rng([seed, zlib.crc32(key.encode())])
 
 
 def wilson(k: int, n: int, z: float = Z_95) -> tuple[float, float]:
@@ -105,23 +108,6 @@ def bootstrap_mean(
     """
     array = _sample(values, "values")
     return _percentiles(_resampled_means(array, rng, _count(resamples)))
-
-
-def bootstrap_paired_difference(
-    a: Sequence[float] | np.ndarray,
-    b: Sequence[float] | np.ndarray,
-    rng: np.random.Generator,
-    resamples: int = RESAMPLES,
-) -> tuple[float, float]:
-    """The bootstrap interval of the mean of ``a - b`` over pairs resampled together.
-
-    Raises:
-        ValueError: for samples of different lengths, empty or not finite.
-    """
-    first, second = _sample(a, "a"), _sample(b, "b")
-    if first.size != second.size:
-        raise ValueError(f"a and b: expected pairs, got {first.size} and {second.size} values")
-    return bootstrap_mean(first - second, rng, resamples)
 
 
 def bootstrap_difference(

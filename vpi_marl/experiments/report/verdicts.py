@@ -113,8 +113,13 @@ class Check:
 
 
 def combine(claim: str, scope: str, estimates: Sequence[Estimate]) -> Check:
-    """The row of ``estimates``: holds if all hold, does not hold if any does not."""
+    """The row of ``estimates``: holds if all hold, does not hold if any does not.
+
+    Without estimates it cannot tell.
+    """
     estimates = tuple(estimates)
+    if not estimates:
+        return undecided(claim, scope, "no estimates")
     failing = [e for e in estimates if e.verdict == DOES_NOT_HOLD]
     unsure = [e for e in estimates if e.verdict == CANNOT_TELL]
     if failing:
@@ -194,22 +199,22 @@ def rate_estimate(label: str, k: int, n: int, side: Side) -> Estimate:
 def count_estimate(label: str, k: int, n: int, *, some: bool) -> Estimate:
     """A rate that the claim says is above zero (``some``) or zero; the Wilson interval shown.
 
-    One event contradicts "never" and none contradicts "in some cases", so the verdict
-    is the count's, never cannot tell (except without episodes).
+    One event contradicts "never" and proves "in some cases", so those verdicts are the
+    count's. No event says something only over at least :data:`MIN_SAMPLE` episodes:
+    fewer cannot tell (as without episodes).
     """
     if n == 0:
         return Estimate(label, None, None, 0, CANNOT_TELL, "no episodes", count=0)
     interval = wilson(k, n)
-    if some:
-        verdict = HOLDS if k > 0 else DOES_NOT_HOLD
-        why = f"{k} collisions" if k > 0 else f"no collision in {n} episodes"
+    if k > 0:
+        verdict = HOLDS if some else DOES_NOT_HOLD
+        why = f"{k} collision{'s' if k > 1 else ''}"
+    elif n < MIN_SAMPLE:
+        verdict, why = CANNOT_TELL, f"no collision in only {n} episodes (needs {MIN_SAMPLE})"
+    elif some:
+        verdict, why = DOES_NOT_HOLD, f"no collision in {n} episodes"
     else:
-        verdict = HOLDS if k == 0 else DOES_NOT_HOLD
-        why = (
-            f"no collision (at most {_pct(interval[1])} at 95 %)"
-            if k == 0
-            else f"{k} collision{'s' if k > 1 else ''}"
-        )
+        verdict, why = HOLDS, f"no collision (at most {_pct(interval[1])} at 95 %)"
     return Estimate(label, k / n, interval, n, verdict, why, count=k)
 
 
