@@ -75,7 +75,16 @@ def test_the_report_has_the_table_the_figures_and_the_datas_commit(clone, tmp_pa
         assert f"| {title} |" in text
         assert (tmp_path / "out" / f"{key}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"![{key}.png]({key}.png)" in text
-    assert "only 2, 4 m/s, its slow end" in text
+    assert "only 2, 4 m/s: the model is not checked at 6, 8, 10 m/s" in text
+
+
+def test_a_grid_speed_is_covered_only_within_the_datas_range_of_speeds():
+    grid = (2.0, 4.0, 6.0, 8.0, 10.0)
+    assert validation.covered_speeds(grid, np.array([5.0, 7.5, 9.0])) == [6.0, 8.0]
+    assert validation.covered_speeds(grid, np.array([1.1, 4.5])) == [2.0, 4.0]
+    assert validation.covered_speeds(grid, np.array([4.0])) == [4.0]
+    assert validation.covered_speeds(grid, np.array([4.5, 5.5])) == []
+    assert validation.covered_speeds(grid, np.zeros(0)) == []
 
 
 def test_a_statistic_with_too_few_values_is_not_compared(tmp_path):

@@ -245,21 +245,37 @@ def _git_commit(path: Path) -> str | None:
     return done.stdout.strip() or None
 
 
+def covered_speeds(grid: Sequence[float], speeds: np.ndarray) -> list[float]:
+    """The values of ``grid`` within the range of the data's ``speeds``: the speeds it checks.
+
+    A grid speed counts as covered when it lies in [min(speeds), max(speeds)]: data at 5
+    to 9 m/s covers 6 and 8 of 2, 4, ..., 10 m/s, not 2 or 4.
+    """
+    if not len(speeds):
+        return []
+    low, high = float(np.min(speeds)), float(np.max(speeds))
+    return [v for v in grid if low <= v <= high]
+
+
 def _notes(result: Validation, time_limit: float) -> list[str]:
     """What the comparison covers and cannot tell, in sentences."""
     speeds = result.real.values["vehicle_speed"]
     grid = result.speed_grid
-    covered = [v for v in grid if v <= speeds.max()]
+    covered = covered_speeds(grid, speeds)
+    missed = [v for v in grid if v not in covered]
     notes = [
         f"The data's vehicles drive through the crossings at {speeds.min():.2f} to "
         f"{speeds.max():.2f} m/s (median {np.median(speeds):.2f}, {len(speeds)} vehicles); "
-        f"the simulated vehicles' speeds are drawn from these. Of the paper's grid of "
-        f"speeds ({', '.join(f'{v:g}' for v in grid)} m/s) the data covers "
+        f"the simulated vehicles' speeds are drawn from these. Of the preset's grid of "
+        f"speeds ({_speeds(grid)} m/s) the data's range covers "
         + (
-            f"only {', '.join(f'{v:g}' for v in covered)} m/s, its slow end: the model "
-            "is not checked at the higher speeds."
-            if covered and len(covered) < len(grid)
-            else ("none: it is slower than the whole grid." if not covered else "all of it.")
+            "all of it."
+            if not missed
+            else (
+                f"only {_speeds(covered)} m/s: the model is not checked at {_speeds(missed)} m/s."
+                if covered
+                else "none: no grid speed lies within it."
+            )
         ),
         f"Simulated episodes last {time_limit:g} s (the slowest vehicle from the farthest "
         f"start, plus {TIME_AFTER_PASSING:g} s), with the preset's d_front,0 grid, "
@@ -291,6 +307,10 @@ def _notes(result: Validation, time_limit: float) -> list[str]:
             "of the simulated ones."
         )
     return notes
+
+
+def _speeds(values: Sequence[float]) -> str:
+    return ", ".join(f"{v:g}" for v in values)
 
 
 def sides(result: Validation, key: str) -> tuple[np.ndarray, np.ndarray]:
