@@ -95,8 +95,11 @@ def test_the_known_road_is_the_vehicles_lane():
         ({"episodes": 1, "vehicle_speeds": []}, r"vehicle_speeds = \[\]: expected at least one"),
         ({"episodes": 1, "vehicle_speeds": [2.0, 30.0]}, r"30.0 lies outside \[v_min, v_max\]"),
         ({"episodes": 1, "time_limit": -1.0}, r"time_limit"),
+        ({"episodes": 1, "seed": -1}, r"seed = -1: expected an integer >= 0"),
+        ({"episodes": 1, "seed": 1.5}, r"seed = 1.5: expected an integer >= 0"),
+        ({"episodes": 1, "seed": True}, r"seed = True: expected an integer >= 0"),
     ],
 )
 def test_bad_input_is_named(kwargs, message):
     with pytest.raises(ValueError, match=message):
-        simulated_tracks.simulate(seed=0, **kwargs)
+        simulated_tracks.simulate(**{"seed": 0, **kwargs})

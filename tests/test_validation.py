@@ -107,9 +107,25 @@ def test_bad_input_is_named(clone, tmp_path):
         validation.validate("ind", clone)
     with pytest.raises(ValueError, match=r"episodes = 0: expected an integer >= 1"):
         validation.validate("dut", clone, episodes=0)
+    with pytest.raises(ValueError, match=r"seed = -1: expected an integer >= 0"):
+        validation.validate("dut", clone, seed=-1)
     with pytest.raises(ValueError, match=r"no such directory"):
         validation.validate("dut", tmp_path / "nowhere")
     with pytest.raises(ValueError, match=r"no clip of the scenes \['vci_lat_bi', 'vci_lat_uni'\]"):
         validation.validate("citr", clone)
     with pytest.raises(ValueError, match=r"preset = 'nope'"):
         validation.validate("dut", clone, preset="nope")
+
+
+def test_an_out_that_is_a_file_is_named_and_nothing_is_written(tmp_path):
+    assert validation.out_problem(tmp_path / "new" / "dir") is None
+    assert validation.out_problem(tmp_path) is None
+    file = tmp_path / "report"
+    file.write_text("mine")
+    assert validation.out_problem(file) == f"{str(file)!r} is a file; " + (
+        "expected a directory (existing or not) to write in"
+    )
+    assert str(file) in validation.out_problem(file / "below")
+    with pytest.raises(ValueError, match=r"out = .*report': .* is a file"):
+        validation.write_report(None, file)  # type: ignore[arg-type]
+    assert file.read_text() == "mine"

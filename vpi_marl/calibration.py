@@ -46,6 +46,7 @@ from vpi_marl.params import (
     write_preset_file,
 )
 from vpi_marl.settings import unknown_names
+from vpi_marl.simulated_tracks import check_seed
 from vpi_marl.vci import Clip, Dataset, Track, walking_speeds
 from vpi_marl.world import World
 
@@ -606,8 +607,9 @@ def calibrate(
     when ``fits`` is None, and is an error when it was asked for by name.
 
     Raises:
-        ValueError: for an unknown fit, a bad base, a fit asked for by name that the
-            data cannot make, or data from which no parameter can be estimated.
+        ValueError: for an unknown fit, a seed that is not an integer >= 0, a bad base,
+            a fit asked for by name that the data cannot make, or data from which no
+            parameter can be estimated.
     """
     unknown = sorted(set(fits or ()) - set(FITS))
     if unknown:
@@ -625,6 +627,7 @@ def calibrate(
             f"resamples = {resamples!r}: expected 0 (no standard errors for the repulsion) "
             "or an integer >= 2"
         )
+    check_seed(seed)
     name, overrides = resolve_base(base)
     params = make_params(name, **overrides)
     rng = np.random.default_rng(seed)

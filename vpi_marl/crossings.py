@@ -195,7 +195,7 @@ def crossings(clip: Clip, road: Road, fps: float) -> list[Crossing]:
     of its kerb; it waits for the time it spent in the kerb zone slower than
     STANDING_SPEED before it stepped.
     """
-    _check_fps(fps)
+    check_fps(fps)
     out = []
     for track in clip.pedestrians:
         _, n = road.coordinates(track.states[:, :2])
@@ -407,6 +407,7 @@ def _pet(
     return None
 
 
-def _check_fps(fps: float) -> None:
+def check_fps(fps: float) -> None:
+    """Raise ValueError, naming ``fps``, unless it is a finite frame rate > 0 [1/s]."""
     if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps = {fps!r}: expected a frame rate > 0 [1/s]")

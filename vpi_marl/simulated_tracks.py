@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from vpi_marl.crossings import Road
+from vpi_marl.crossings import Road, check_fps
 from vpi_marl.params import Params, make_params
 from vpi_marl.runner import run_episode
 from vpi_marl.simulation import Simulation
@@ -80,13 +80,13 @@ def simulate(
         **overrides: parameter overrides by name (``time_limit=30.0``).
 
     Raises:
-        ValueError: for episodes < 1, a bad fps, an empty speed list or a speed outside
-            [v_min, v_max], and whatever the preset, overrides or layers get wrong.
+        ValueError: for episodes < 1, a seed that is not an integer >= 0, a bad fps, an
+            empty speed list or a speed outside [v_min, v_max], and whatever the preset,
+            overrides or layers get wrong.
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
-    if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps = {fps!r}: expected a frame rate > 0 [1/s]")
+    check_episodes(episodes)
+    check_seed(seed)
+    check_fps(fps)
     params = make_params(preset, **overrides)
     speeds = np.array(params.speed_grid if vehicle_speeds is None else vehicle_speeds, float)
     if not len(speeds):
@@ -115,6 +115,18 @@ def simulate(
         metrics.append({"seed": episode_seed, **result.metrics})
     dataset = Dataset("dut", float(fps), tuple(clips))
     return SimulatedTracks(dataset, simulated_road(params), tuple(metrics))
+
+
+def check_episodes(episodes: int) -> None:
+    """Raise ValueError, naming ``episodes``, unless it is an integer >= 1."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+
+
+def check_seed(seed: int) -> None:
+    """Raise ValueError, naming ``seed``, unless it is an integer >= 0 (a generator's seed)."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed = {seed!r}: expected an integer >= 0")
 
 
 def _append_state(rows: list[list[float]], sim: Simulation) -> None:

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from vpi_marl import crossings
 from vpi_marl.crossings import Road
 from vpi_marl.params import PRESETS, make_params
-from vpi_marl.simulated_tracks import simulate
+from vpi_marl.simulated_tracks import check_episodes, check_seed, simulate
 from vpi_marl.vci import Dataset, read_dataset, walking_speeds
 
 #: The scenes of each dataset where pedestrians cross a vehicle's path: DUT's crosswalk,
@@ -174,14 +174,15 @@ def validate(
     (plus :data:`TIME_AFTER_PASSING`). ``fps`` replaces the dataset's frame rate.
 
     Raises:
-        ValueError: for an unknown dataset, episodes < 1, a bad path or clone, a clone
+        ValueError: for an unknown dataset, episodes < 1, a seed that is not an integer
+            >= 0, a bad path or clone, a clone
             without clips of the crossing scenes, or data without a vehicle through a
             crossing; each names what is wrong.
     """
     if dataset not in CROSSING_SCENES:
         raise ValueError(f"dataset = {dataset!r}: expected one of {sorted(CROSSING_SCENES)}")
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+    check_episodes(episodes)
+    check_seed(seed)
     params = make_params(preset)
     data = read_dataset(dataset, path, fps=fps)
     scenes = CROSSING_SCENES[dataset]
@@ -353,8 +354,28 @@ COMPARISON_HEADERS: tuple[str, ...] = (
 )
 
 
+def out_problem(out: str | Path) -> str | None:
+    """Why :func:`write_report` cannot make ``out`` a directory, or None if it can.
+
+    It can when ``out`` and its parents are directories or do not exist yet; a file in
+    their place is the problem (a caller checks before simulating, not after).
+    """
+    directory = Path(out)
+    for path in (directory, *directory.parents):
+        if path.exists() and not path.is_dir():
+            return f"{str(path)!r} is a file; expected a directory (existing or not) to write in"
+    return None
+
+
 def write_report(result: Validation, out: str | Path) -> list[Path]:
-    """Write ``out/validation.md`` and its figures; returns the files written."""
+    """Write ``out/validation.md`` and its figures; returns the files written.
+
+    Raises:
+        ValueError: when ``out`` or one of its parents is a file (:func:`out_problem`).
+    """
+    problem = out_problem(out)
+    if problem is not None:
+        raise ValueError(f"out = {str(out)!r}: {problem}")
     directory = Path(out)
     directory.mkdir(parents=True, exist_ok=True)
     figures = [

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from tests.test_calibration import FPS, _cart_clips, _free_walkers
+from vpi_marl.cli import calibrate as calibrate_command
 from vpi_marl.cli import main
 from vpi_marl.params import make_params
 from vpi_marl.vci import Track, write_clip
@@ -80,6 +81,7 @@ def test_calibrate_prints_the_estimates_and_writes_a_preset_file(citr_clone, tmp
             "--fit gap_threshold (gap_mean, gap_std): the citr dataset has no everyday crosswalk",
         ),
         ({"extra": ["--resamples", "-1"]}, "resamples = -1: expected 0 (no standard errors"),
+        ({"extra": ["--seed", "-1"]}, "seed = -1: expected an integer >= 0"),
     ],
 )
 def test_bad_input_is_an_error_naming_it_and_writes_nothing(
@@ -90,6 +92,21 @@ def test_bad_input_is_an_error_naming_it_and_writes_nothing(
     assert _calibrate(clone, out, *change.get("extra", [])) == 2
     assert message.format(root=tmp_path) in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []  # nothing written, not even in part
+
+
+def test_an_out_that_is_a_directory_is_named_before_the_fit(
+    citr_clone, tmp_path, capsys, monkeypatch
+):
+    out = tmp_path / "mine.toml"
+    out.mkdir()
+
+    def no_fit(*args, **kwargs):
+        raise AssertionError("the fit ran before --out was checked")
+
+    monkeypatch.setattr(calibrate_command, "calibrate", no_fit)
+    assert _calibrate(citr_clone, out) == 2
+    assert f"--out '{out}': a directory; expected a preset file" in capsys.readouterr().err
+    assert list(out.iterdir()) == []
 
 
 def test_a_fit_the_dataset_cannot_make_is_an_error_when_asked_for(tmp_path, capsys):

@@ -4,6 +4,7 @@ import pytest
 
 from vpi_marl import simulated_tracks
 from vpi_marl.cli import main
+from vpi_marl.cli import validate as validate_command
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +46,8 @@ def test_validate_writes_the_report_and_prints_a_summary(clone, tmp_path, capsys
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--episodes", "0"], "vpi-marl: error: --episodes 0: expected an integer >= 1"),
+        (["--episodes", "0"], "vpi-marl: error: episodes = 0: expected an integer >= 1"),
+        (["--seed", "-1"], "vpi-marl: error: seed = -1: expected an integer >= 0"),
         (["--dataset", "citr"], "no clip of the scenes ['vci_lat_bi', 'vci_lat_uni']"),
     ],
 )
@@ -62,3 +64,17 @@ def test_a_wrong_path_and_an_unknown_dataset_exit_2(tmp_path, capsys):
         main(["validate", "--dataset", "ind", str(tmp_path)])
     assert exit_info.value.code == 2
     assert "argument --dataset: invalid choice: 'ind'" in capsys.readouterr().err
+
+
+def test_an_out_that_is_a_file_exits_2_before_the_simulation(clone, tmp_path, capsys, monkeypatch):
+    file = tmp_path / "report.md"
+    file.write_text("mine")
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("validate ran before --out was checked")
+
+    monkeypatch.setattr(validate_command, "validate", no_simulation)
+    assert main(["validate", "--dataset", "dut", str(clone), "--out", str(file)]) == 2
+    err = capsys.readouterr().err
+    assert f"--out '{file}': '{file}' is a file; expected a directory" in err
+    assert file.read_text() == "mine"

@@ -65,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {args.out!r}: a preset file's name must end in .toml")
     if not out.parent.is_dir():
         raise ValueError(f"--out {args.out!r}: no such directory {str(out.parent)!r}")
+    if out.is_dir():  # checked before the fit, not when writing after it
+        raise ValueError(f"--out {args.out!r}: a directory; expected a preset file to write")
     try:
         resolve_base(args.base)
     except ValueError as error:

@@ -6,7 +6,13 @@ import argparse
 from typing import Any
 
 from vpi_marl.cli.common import add_preset_flag, format_value
-from vpi_marl.validation import CROSSING_SCENES, comparison_rows, validate, write_report
+from vpi_marl.validation import (
+    CROSSING_SCENES,
+    comparison_rows,
+    out_problem,
+    validate,
+    write_report,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -41,8 +47,9 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compare, write the report and print its table's main columns."""
-    if args.episodes < 1:
-        raise ValueError(f"--episodes {args.episodes}: expected an integer >= 1")
+    problem = out_problem(args.out)  # before the simulation, not after it
+    if problem is not None:
+        raise ValueError(f"--out {args.out!r}: {problem}")
     result = validate(
         args.dataset,
         args.path,
