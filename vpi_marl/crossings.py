@@ -333,6 +333,12 @@ def post_encroachment_times(clip: Clip, road: Road, fps: float) -> np.ndarray:
     body). PET is the second one's entry minus the first one's exit, when both are in
     the tracks, the two did not occupy the area together, and it is at most MAX_PET.
     One value per pair, in pedestrian then vehicle order.
+
+    This is not the episode metric ``post_encroachment_time``
+    (:func:`vpi_marl.metrics.episode_metrics`), whose conflict area is the whole lane
+    (0 <= y <= W_lane) because the simulator knows it: here the pedestrian occupies the
+    narrower strip of the vehicle's width (the data gives no lanes), so it leaves sooner
+    and enters later, and this PET is longer (docs/validation.md).
     """
     out = []
     tracks = {track.id: track for track in clip.pedestrians}

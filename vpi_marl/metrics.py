@@ -152,9 +152,11 @@ def episode_metrics(sim: Simulation) -> dict[str, Any]:
     bumper first reaching x = -R_p until its rear bumper has passed x = +R_p.
     ``first_through`` says who left it before the other entered,
     ``post_encroachment_time`` is the time from the first one's exit to the second one's
-    entry, and ``yielded`` who gave way: the pedestrian if the vehicle went first while it
-    waited at the kerb, the vehicle if the pedestrian went first while the vehicle had
-    slowed below YIELD_SLOWDOWN of its initial speed (or was stopped), "none" otherwise
+    entry (not :func:`vpi_marl.crossings.post_encroachment_times`, measured from tracks
+    with the vehicle's width as the conflict area, not the lane: a longer PET), and
+    ``yielded`` who gave way: the pedestrian if the vehicle went first while it waited at
+    the kerb, the vehicle if the pedestrian went first while the vehicle had slowed below
+    YIELD_SLOWDOWN of its initial speed (or was stopped), "none" otherwise
     (docs/models.md, "Metrics").
     """
     stats = sim.stats

@@ -52,7 +52,11 @@ STATISTICS: tuple[tuple[str, str, str], ...] = (
     ("accepted_gap_distance", "accepted gap: the vehicle's d_front", "m"),
     ("accepted_gap_in_view", "accepted gap t_gap, vehicle within the data's view", "s"),
     ("rejected_gap", "rejected gap t_gap", "s"),
-    ("post_encroachment_time", "post-encroachment time", "s"),
+    (
+        "post_encroachment_time",
+        "post-encroachment time (vehicle's width as the conflict area)",
+        "s",
+    ),
     ("vehicle_speed", "vehicle speed entering the road, through the crossing", "m/s"),
 )
 #: What :func:`measure` measures (the statistics but the derived one, and the rejected
