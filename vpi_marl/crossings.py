@@ -45,8 +45,11 @@ PED_RADIUS = 0.27
 #: A road's crossing may lie up to this far [m] beyond its moving vehicles' extent along
 #: it (a vehicle that stops short of the crossing to yield).
 EXTENT_MARGIN = 10.0
-#: Longer post-encroachment times [s] are not counted: the road users did not interact
-#: (and a simulated episode of the paper lasts 10 s).
+#: Longer post-encroachment times [s] are not counted: the road users did not interact.
+#: :func:`post_encroachment_times` pairs every crossing pedestrian with every vehicle that
+#: passes its line in the clip, minutes apart in a recorded one; 10 s is well above the
+#: gaps pedestrians accept (the paper's tau_gap, Table I; DUT's median accepted t_gap is
+#: 4 s, docs/validation.md).
 MAX_PET = 10.0
 
 
