@@ -1,5 +1,6 @@
 """The model against a dataset, on simulated "datasets" written in the VCI layout."""
 
+import shutil
 import subprocess
 
 import numpy as np
@@ -59,17 +60,20 @@ def test_the_same_preset_is_closer_to_its_own_data_than_a_slower_one(clone, tmp_
 
 
 def test_the_report_has_the_table_the_figures_and_the_datas_commit(clone, tmp_path):
-    git = ["git", "-C", str(clone), "-c", "user.name=t", "-c", "user.email=t@t"]
+    repository = tmp_path / "repository"  # the shared clone stays no git clone
+    shutil.copytree(clone, repository)
+    git = ["git", "-C", str(repository), "-c", "user.name=t", "-c", "user.email=t@t"]
     subprocess.run([*git, "init", "-q"], check=True)
     subprocess.run([*git, "add", "."], check=True)
     subprocess.run([*git, "commit", "-q", "-m", "data"], check=True)
     commit = subprocess.run(
         [*git, "rev-parse", "--short", "HEAD"], check=True, capture_output=True, text=True
     ).stdout.strip()
-    result = validation.validate("dut", clone, episodes=20, seed=1)
+    result = validation.validate("dut", repository, episodes=20, seed=1)
     files = validation.write_report(result, tmp_path / "out")
     text = files[0].read_text()
     assert f"git commit `{commit}`" in text
+    assert not (clone / ".git").exists()
     assert "| " + " | ".join(validation.COMPARISON_HEADERS) + " |" in text
     for key, title, _ in validation.STATISTICS:
         assert f"| {title} |" in text
