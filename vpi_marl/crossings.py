@@ -246,55 +246,59 @@ def gap_decisions(clip: Clip, road: Road, fps: float) -> list[GapDecision]:
         track = tracks[crossing.pedestrian]
         t = track.frames / fps
         window = (t >= crossing.arrival) & (t <= crossing.step)
-        frames = track.frames[window]
-        s_ped, _ = road.coordinates(track.states[window, :2])
+        at_kerb = Track(track.id, track.frames[window], track.states[window])
         accepted: GapDecision | None = None
         for vehicle in clip.vehicles:
-            common, mine, theirs = np.intersect1d(frames, vehicle.frames, return_indices=True)
-            if not len(common):
+            decision = _vehicle_decision(crossing, at_kerb, vehicle, road, fps)
+            if decision is None:
                 continue
-            state = vehicle.states[theirs]
-            s_veh, n_veh = road.coordinates(state[:, :2])
-            heading = np.cos(state[:, 2] - road.angle)
-            travel = np.sign(heading)
-            front = travel * (s_ped[mine] - s_veh) - 0.5 * VEHICLE_LENGTH
-            approaching = (
-                (state[:, 3] >= MOVING_SPEED)
-                & (np.abs(heading) >= math.cos(ALIGNED_ANGLE))
-                & (np.abs(n_veh) <= road.half_width)
-                & (front > 0)
-            )
-            gap = np.where(approaching, front / np.maximum(state[:, 3], MOVING_SPEED), np.inf)
-            times = common / fps
-            first = np.flatnonzero(approaching)
-            if not len(first):
-                continue
-            k = int(first[0])
-            passed = np.flatnonzero((front[k:] <= 0) & (times[k:] < crossing.step))
-            if len(passed):
-                out.append(
-                    GapDecision(
-                        crossing.pedestrian,
-                        vehicle.id,
-                        float(gap[k]),
-                        False,
-                        float(times[k]),
-                        float(front[k]),
-                    )
-                )
-            elif times[-1] == crossing.step and approaching[-1]:
-                if accepted is None or gap[-1] < accepted.gap:
-                    accepted = GapDecision(
-                        crossing.pedestrian,
-                        vehicle.id,
-                        float(gap[-1]),
-                        True,
-                        float(times[-1]),
-                        float(front[-1]),
-                    )
+            if not decision.accepted:
+                out.append(decision)
+            elif accepted is None or decision.gap < accepted.gap:
+                accepted = decision
         if accepted is not None:
             out.append(accepted)
     return sorted(out, key=lambda d: (d.pedestrian, d.time, d.accepted))
+
+
+def _vehicle_decision(
+    crossing: Crossing, at_kerb: Track, vehicle: Track, road: Road, fps: float
+) -> GapDecision | None:
+    """The gap ``vehicle`` offered the pedestrian of ``crossing``, or None if it offered none.
+
+    ``at_kerb`` is the pedestrian's track from its arrival to its step. A rejected gap
+    (the vehicle's front reached the line before the step), or a candidate for the
+    accepted one (the vehicle approached at the step), as :func:`gap_decisions` says.
+    """
+    common, mine, theirs = np.intersect1d(at_kerb.frames, vehicle.frames, return_indices=True)
+    if not len(common):
+        return None
+    s_ped, _ = road.coordinates(at_kerb.states[mine, :2])
+    state = vehicle.states[theirs]
+    s_veh, n_veh = road.coordinates(state[:, :2])
+    heading = np.cos(state[:, 2] - road.angle)
+    front = np.sign(heading) * (s_ped - s_veh) - 0.5 * VEHICLE_LENGTH
+    approaching = (
+        (state[:, 3] >= MOVING_SPEED)
+        & (np.abs(heading) >= math.cos(ALIGNED_ANGLE))
+        & (np.abs(n_veh) <= road.half_width)
+        & (front > 0)
+    )
+    first = np.flatnonzero(approaching)
+    if not len(first):
+        return None
+    gap = front / np.maximum(state[:, 3], MOVING_SPEED)
+    times = common / fps
+    k = int(first[0])
+    if ((front[k:] <= 0) & (times[k:] < crossing.step)).any():
+        accepted = False
+    elif times[-1] == crossing.step and approaching[-1]:
+        k, accepted = len(times) - 1, True
+    else:
+        return None
+    return GapDecision(
+        crossing.pedestrian, vehicle.id, float(gap[k]), accepted, float(times[k]), float(front[k])
+    )
 
 
 def vehicle_speeds(clip: Clip, road: Road) -> np.ndarray:

@@ -204,14 +204,15 @@ def validate(
             f"{crossings.MOVING_SPEED} m/s; the simulation has no vehicle speed to match"
         )
     speeds = np.clip(speeds, params.v_min, params.v_max)
-    time_limit = math.ceil(max(params.d_front_grid) / speeds.min() + TIME_AFTER_PASSING)
+    passing = math.ceil(max(params.d_front_grid) / speeds.min() + TIME_AFTER_PASSING)
+    time_limit = float(max(passing, params.time_limit))
     tracks = simulate(
         params,
         episodes=episodes,
         seed=seed,
         vehicle_speeds=speeds.tolist(),
         fps=data.fps,
-        time_limit=float(max(time_limit, params.time_limit)),
+        time_limit=time_limit,
     )
     simulated = measure(tracks.dataset, road=tracks.road)
     distances = np.concatenate(
@@ -230,7 +231,7 @@ def validate(
         tuple(params.d_front_grid),
         float(distances.max()) if len(distances) else None,
     )
-    return replace(result, notes=tuple(_notes(result, max(time_limit, params.time_limit))))
+    return replace(result, notes=tuple(_notes(result, time_limit)))
 
 
 def _git_commit(path: Path) -> str | None:
@@ -455,8 +456,8 @@ def _markdown(result: Validation, figures: Sequence[str]) -> str:
         "| " + " | ".join(COMPARISON_HEADERS) + " |",
         "|" + "---|" * len(COMPARISON_HEADERS),
     ]
-    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in comparison_rows(result)]
     rows = comparison_rows(result)
+    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in rows]
     if any(row[-1] is None for row in rows):
         lines += ["", f"KS distance -: fewer than {MIN_SAMPLES} values on a side (see the notes)."]
     lines += ["", "## Notes", ""]
