@@ -1,5 +1,6 @@
 """The model against a dataset, on simulated "datasets" written in the VCI layout."""
 
+import shutil
 import subprocess
 
 import numpy as np
@@ -59,23 +60,35 @@ def test_the_same_preset_is_closer_to_its_own_data_than_a_slower_one(clone, tmp_
 
 
 def test_the_report_has_the_table_the_figures_and_the_datas_commit(clone, tmp_path):
-    git = ["git", "-C", str(clone), "-c", "user.name=t", "-c", "user.email=t@t"]
+    repository = tmp_path / "repository"  # the shared clone stays no git clone
+    shutil.copytree(clone, repository)
+    git = ["git", "-C", str(repository), "-c", "user.name=t", "-c", "user.email=t@t"]
     subprocess.run([*git, "init", "-q"], check=True)
     subprocess.run([*git, "add", "."], check=True)
     subprocess.run([*git, "commit", "-q", "-m", "data"], check=True)
     commit = subprocess.run(
         [*git, "rev-parse", "--short", "HEAD"], check=True, capture_output=True, text=True
     ).stdout.strip()
-    result = validation.validate("dut", clone, episodes=20, seed=1)
+    result = validation.validate("dut", repository, episodes=20, seed=1)
     files = validation.write_report(result, tmp_path / "out")
     text = files[0].read_text()
     assert f"git commit `{commit}`" in text
+    assert not (clone / ".git").exists()
     assert "| " + " | ".join(validation.COMPARISON_HEADERS) + " |" in text
     for key, title, _ in validation.STATISTICS:
         assert f"| {title} |" in text
         assert (tmp_path / "out" / f"{key}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"![{key}.png]({key}.png)" in text
-    assert "only 2, 4 m/s, its slow end" in text
+    assert "only 2, 4 m/s: the model is not checked at 6, 8, 10 m/s" in text
+
+
+def test_a_grid_speed_is_covered_only_within_the_datas_range_of_speeds():
+    grid = (2.0, 4.0, 6.0, 8.0, 10.0)
+    assert validation.covered_speeds(grid, np.array([5.0, 7.5, 9.0])) == [6.0, 8.0]
+    assert validation.covered_speeds(grid, np.array([1.1, 4.5])) == [2.0, 4.0]
+    assert validation.covered_speeds(grid, np.array([4.0])) == [4.0]
+    assert validation.covered_speeds(grid, np.array([4.5, 5.5])) == []
+    assert validation.covered_speeds(grid, np.zeros(0)) == []
 
 
 def test_a_statistic_with_too_few_values_is_not_compared(tmp_path):
@@ -98,9 +111,25 @@ def test_bad_input_is_named(clone, tmp_path):
         validation.validate("ind", clone)
     with pytest.raises(ValueError, match=r"episodes = 0: expected an integer >= 1"):
         validation.validate("dut", clone, episodes=0)
+    with pytest.raises(ValueError, match=r"seed = -1: expected an integer >= 0"):
+        validation.validate("dut", clone, seed=-1)
     with pytest.raises(ValueError, match=r"no such directory"):
         validation.validate("dut", tmp_path / "nowhere")
     with pytest.raises(ValueError, match=r"no clip of the scenes \['vci_lat_bi', 'vci_lat_uni'\]"):
         validation.validate("citr", clone)
     with pytest.raises(ValueError, match=r"preset = 'nope'"):
         validation.validate("dut", clone, preset="nope")
+
+
+def test_an_out_that_is_a_file_is_named_and_nothing_is_written(tmp_path):
+    assert validation.out_problem(tmp_path / "new" / "dir") is None
+    assert validation.out_problem(tmp_path) is None
+    file = tmp_path / "report"
+    file.write_text("mine")
+    assert validation.out_problem(file) == f"{str(file)!r} is a file; " + (
+        "expected a directory (existing or not) to write in"
+    )
+    assert str(file) in validation.out_problem(file / "below")
+    with pytest.raises(ValueError, match=r"out = .*report': .* is a file"):
+        validation.write_report(None, file)  # type: ignore[arg-type]
+    assert file.read_text() == "mine"

@@ -45,8 +45,11 @@ PED_RADIUS = 0.27
 #: A road's crossing may lie up to this far [m] beyond its moving vehicles' extent along
 #: it (a vehicle that stops short of the crossing to yield).
 EXTENT_MARGIN = 10.0
-#: Longer post-encroachment times [s] are not counted: the road users did not interact
-#: (and a simulated episode of the paper lasts 10 s).
+#: Longer post-encroachment times [s] are not counted: the road users did not interact.
+#: :func:`post_encroachment_times` pairs every crossing pedestrian with every vehicle that
+#: passes its line in the clip, minutes apart in a recorded one; 10 s is well above the
+#: gaps pedestrians accept (the paper's tau_gap, Table I; DUT's median accepted t_gap is
+#: 4 s, docs/validation.md).
 MAX_PET = 10.0
 
 
@@ -195,7 +198,7 @@ def crossings(clip: Clip, road: Road, fps: float) -> list[Crossing]:
     of its kerb; it waits for the time it spent in the kerb zone slower than
     STANDING_SPEED before it stepped.
     """
-    _check_fps(fps)
+    check_fps(fps)
     out = []
     for track in clip.pedestrians:
         _, n = road.coordinates(track.states[:, :2])
@@ -243,55 +246,59 @@ def gap_decisions(clip: Clip, road: Road, fps: float) -> list[GapDecision]:
         track = tracks[crossing.pedestrian]
         t = track.frames / fps
         window = (t >= crossing.arrival) & (t <= crossing.step)
-        frames = track.frames[window]
-        s_ped, _ = road.coordinates(track.states[window, :2])
+        at_kerb = Track(track.id, track.frames[window], track.states[window])
         accepted: GapDecision | None = None
         for vehicle in clip.vehicles:
-            common, mine, theirs = np.intersect1d(frames, vehicle.frames, return_indices=True)
-            if not len(common):
+            decision = _vehicle_decision(crossing, at_kerb, vehicle, road, fps)
+            if decision is None:
                 continue
-            state = vehicle.states[theirs]
-            s_veh, n_veh = road.coordinates(state[:, :2])
-            heading = np.cos(state[:, 2] - road.angle)
-            travel = np.sign(heading)
-            front = travel * (s_ped[mine] - s_veh) - 0.5 * VEHICLE_LENGTH
-            approaching = (
-                (state[:, 3] >= MOVING_SPEED)
-                & (np.abs(heading) >= math.cos(ALIGNED_ANGLE))
-                & (np.abs(n_veh) <= road.half_width)
-                & (front > 0)
-            )
-            gap = np.where(approaching, front / np.maximum(state[:, 3], MOVING_SPEED), np.inf)
-            times = common / fps
-            first = np.flatnonzero(approaching)
-            if not len(first):
-                continue
-            k = int(first[0])
-            passed = np.flatnonzero((front[k:] <= 0) & (times[k:] < crossing.step))
-            if len(passed):
-                out.append(
-                    GapDecision(
-                        crossing.pedestrian,
-                        vehicle.id,
-                        float(gap[k]),
-                        False,
-                        float(times[k]),
-                        float(front[k]),
-                    )
-                )
-            elif times[-1] == crossing.step and approaching[-1]:
-                if accepted is None or gap[-1] < accepted.gap:
-                    accepted = GapDecision(
-                        crossing.pedestrian,
-                        vehicle.id,
-                        float(gap[-1]),
-                        True,
-                        float(times[-1]),
-                        float(front[-1]),
-                    )
+            if not decision.accepted:
+                out.append(decision)
+            elif accepted is None or decision.gap < accepted.gap:
+                accepted = decision
         if accepted is not None:
             out.append(accepted)
     return sorted(out, key=lambda d: (d.pedestrian, d.time, d.accepted))
+
+
+def _vehicle_decision(
+    crossing: Crossing, at_kerb: Track, vehicle: Track, road: Road, fps: float
+) -> GapDecision | None:
+    """The gap ``vehicle`` offered the pedestrian of ``crossing``, or None if it offered none.
+
+    ``at_kerb`` is the pedestrian's track from its arrival to its step. A rejected gap
+    (the vehicle's front reached the line before the step), or a candidate for the
+    accepted one (the vehicle approached at the step), as :func:`gap_decisions` says.
+    """
+    common, mine, theirs = np.intersect1d(at_kerb.frames, vehicle.frames, return_indices=True)
+    if not len(common):
+        return None
+    s_ped, _ = road.coordinates(at_kerb.states[mine, :2])
+    state = vehicle.states[theirs]
+    s_veh, n_veh = road.coordinates(state[:, :2])
+    heading = np.cos(state[:, 2] - road.angle)
+    front = np.sign(heading) * (s_ped - s_veh) - 0.5 * VEHICLE_LENGTH
+    approaching = (
+        (state[:, 3] >= MOVING_SPEED)
+        & (np.abs(heading) >= math.cos(ALIGNED_ANGLE))
+        & (np.abs(n_veh) <= road.half_width)
+        & (front > 0)
+    )
+    first = np.flatnonzero(approaching)
+    if not len(first):
+        return None
+    gap = front / np.maximum(state[:, 3], MOVING_SPEED)
+    times = common / fps
+    k = int(first[0])
+    if ((front[k:] <= 0) & (times[k:] < crossing.step)).any():
+        accepted = False
+    elif times[-1] == crossing.step and approaching[-1]:
+        k, accepted = len(times) - 1, True
+    else:
+        return None
+    return GapDecision(
+        crossing.pedestrian, vehicle.id, float(gap[k]), accepted, float(times[k]), float(front[k])
+    )
 
 
 def vehicle_speeds(clip: Clip, road: Road) -> np.ndarray:
@@ -333,6 +340,12 @@ def post_encroachment_times(clip: Clip, road: Road, fps: float) -> np.ndarray:
     body). PET is the second one's entry minus the first one's exit, when both are in
     the tracks, the two did not occupy the area together, and it is at most MAX_PET.
     One value per pair, in pedestrian then vehicle order.
+
+    This is not the episode metric ``post_encroachment_time``
+    (:func:`vpi_marl.metrics.episode_metrics`), whose conflict area is the whole lane
+    (0 <= y <= W_lane) because the simulator knows it: here the pedestrian occupies the
+    narrower strip of the vehicle's width (the data gives no lanes), so it leaves sooner
+    and enters later, and this PET is longer (docs/validation.md).
     """
     out = []
     tracks = {track.id: track for track in clip.pedestrians}
@@ -407,6 +420,7 @@ def _pet(
     return None
 
 
-def _check_fps(fps: float) -> None:
+def check_fps(fps: float) -> None:
+    """Raise ValueError, naming ``fps``, unless it is a finite frame rate > 0 [1/s]."""
     if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps = {fps!r}: expected a frame rate > 0 [1/s]")

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from vpi_marl import crossings
 from vpi_marl.crossings import Road
 from vpi_marl.params import PRESETS, make_params
-from vpi_marl.simulated_tracks import simulate
+from vpi_marl.simulated_tracks import check_episodes, check_seed, simulate
 from vpi_marl.vci import Dataset, read_dataset, walking_speeds
 
 #: The scenes of each dataset where pedestrians cross a vehicle's path: DUT's crosswalk,
@@ -52,7 +52,11 @@ STATISTICS: tuple[tuple[str, str, str], ...] = (
     ("accepted_gap_distance", "accepted gap: the vehicle's d_front", "m"),
     ("accepted_gap_in_view", "accepted gap t_gap, vehicle within the data's view", "s"),
     ("rejected_gap", "rejected gap t_gap", "s"),
-    ("post_encroachment_time", "post-encroachment time", "s"),
+    (
+        "post_encroachment_time",
+        "post-encroachment time (vehicle's width as the conflict area)",
+        "s",
+    ),
     ("vehicle_speed", "vehicle speed entering the road, through the crossing", "m/s"),
 )
 #: What :func:`measure` measures (the statistics but the derived one, and the rejected
@@ -174,14 +178,15 @@ def validate(
     (plus :data:`TIME_AFTER_PASSING`). ``fps`` replaces the dataset's frame rate.
 
     Raises:
-        ValueError: for an unknown dataset, episodes < 1, a bad path or clone, a clone
+        ValueError: for an unknown dataset, episodes < 1, a seed that is not an integer
+            >= 0, a bad path or clone, a clone
             without clips of the crossing scenes, or data without a vehicle through a
             crossing; each names what is wrong.
     """
     if dataset not in CROSSING_SCENES:
         raise ValueError(f"dataset = {dataset!r}: expected one of {sorted(CROSSING_SCENES)}")
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+    check_episodes(episodes)
+    check_seed(seed)
     params = make_params(preset)
     data = read_dataset(dataset, path, fps=fps)
     scenes = CROSSING_SCENES[dataset]
@@ -199,14 +204,15 @@ def validate(
             f"{crossings.MOVING_SPEED} m/s; the simulation has no vehicle speed to match"
         )
     speeds = np.clip(speeds, params.v_min, params.v_max)
-    time_limit = math.ceil(max(params.d_front_grid) / speeds.min() + TIME_AFTER_PASSING)
+    passing = math.ceil(max(params.d_front_grid) / speeds.min() + TIME_AFTER_PASSING)
+    time_limit = float(max(passing, params.time_limit))
     tracks = simulate(
         params,
         episodes=episodes,
         seed=seed,
         vehicle_speeds=speeds.tolist(),
         fps=data.fps,
-        time_limit=float(max(time_limit, params.time_limit)),
+        time_limit=time_limit,
     )
     simulated = measure(tracks.dataset, road=tracks.road)
     distances = np.concatenate(
@@ -225,7 +231,7 @@ def validate(
         tuple(params.d_front_grid),
         float(distances.max()) if len(distances) else None,
     )
-    return replace(result, notes=tuple(_notes(result, max(time_limit, params.time_limit))))
+    return replace(result, notes=tuple(_notes(result, time_limit)))
 
 
 def _git_commit(path: Path) -> str | None:
@@ -245,21 +251,37 @@ def _git_commit(path: Path) -> str | None:
     return done.stdout.strip() or None
 
 
+def covered_speeds(grid: Sequence[float], speeds: np.ndarray) -> list[float]:
+    """The values of ``grid`` within the range of the data's ``speeds``: the speeds it checks.
+
+    A grid speed counts as covered when it lies in [min(speeds), max(speeds)]: data at 5
+    to 9 m/s covers 6 and 8 of 2, 4, ..., 10 m/s, not 2 or 4.
+    """
+    if not len(speeds):
+        return []
+    low, high = float(np.min(speeds)), float(np.max(speeds))
+    return [v for v in grid if low <= v <= high]
+
+
 def _notes(result: Validation, time_limit: float) -> list[str]:
     """What the comparison covers and cannot tell, in sentences."""
     speeds = result.real.values["vehicle_speed"]
     grid = result.speed_grid
-    covered = [v for v in grid if v <= speeds.max()]
+    covered = covered_speeds(grid, speeds)
+    missed = [v for v in grid if v not in covered]
     notes = [
         f"The data's vehicles drive through the crossings at {speeds.min():.2f} to "
         f"{speeds.max():.2f} m/s (median {np.median(speeds):.2f}, {len(speeds)} vehicles); "
-        f"the simulated vehicles' speeds are drawn from these. Of the paper's grid of "
-        f"speeds ({', '.join(f'{v:g}' for v in grid)} m/s) the data covers "
+        f"the simulated vehicles' speeds are drawn from these. Of the preset's grid of "
+        f"speeds ({_speeds(grid)} m/s) the data's range covers "
         + (
-            f"only {', '.join(f'{v:g}' for v in covered)} m/s, its slow end: the model "
-            "is not checked at the higher speeds."
-            if covered and len(covered) < len(grid)
-            else ("none: it is slower than the whole grid." if not covered else "all of it.")
+            "all of it."
+            if not missed
+            else (
+                f"only {_speeds(covered)} m/s: the model is not checked at {_speeds(missed)} m/s."
+                if covered
+                else "none: no grid speed lies within it."
+            )
         ),
         f"Simulated episodes last {time_limit:g} s (the slowest vehicle from the farthest "
         f"start, plus {TIME_AFTER_PASSING:g} s), with the preset's d_front,0 grid, "
@@ -291,6 +313,10 @@ def _notes(result: Validation, time_limit: float) -> list[str]:
             "of the simulated ones."
         )
     return notes
+
+
+def _speeds(values: Sequence[float]) -> str:
+    return ", ".join(f"{v:g}" for v in values)
 
 
 def sides(result: Validation, key: str) -> tuple[np.ndarray, np.ndarray]:
@@ -333,8 +359,28 @@ COMPARISON_HEADERS: tuple[str, ...] = (
 )
 
 
+def out_problem(out: str | Path) -> str | None:
+    """Why :func:`write_report` cannot make ``out`` a directory, or None if it can.
+
+    It can when ``out`` and its parents are directories or do not exist yet; a file in
+    their place is the problem (a caller checks before simulating, not after).
+    """
+    directory = Path(out)
+    for path in (directory, *directory.parents):
+        if path.exists() and not path.is_dir():
+            return f"{str(path)!r} is a file; expected a directory (existing or not) to write in"
+    return None
+
+
 def write_report(result: Validation, out: str | Path) -> list[Path]:
-    """Write ``out/validation.md`` and its figures; returns the files written."""
+    """Write ``out/validation.md`` and its figures; returns the files written.
+
+    Raises:
+        ValueError: when ``out`` or one of its parents is a file (:func:`out_problem`).
+    """
+    problem = out_problem(out)
+    if problem is not None:
+        raise ValueError(f"out = {str(out)!r}: {problem}")
     directory = Path(out)
     directory.mkdir(parents=True, exist_ok=True)
     figures = [
@@ -410,8 +456,8 @@ def _markdown(result: Validation, figures: Sequence[str]) -> str:
         "| " + " | ".join(COMPARISON_HEADERS) + " |",
         "|" + "---|" * len(COMPARISON_HEADERS),
     ]
-    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in comparison_rows(result)]
     rows = comparison_rows(result)
+    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in rows]
     if any(row[-1] is None for row in rows):
         lines += ["", f"KS distance -: fewer than {MIN_SAMPLES} values on a side (see the notes)."]
     lines += ["", "## Notes", ""]
