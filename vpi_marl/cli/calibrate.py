@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from vpi_marl.calibration import FITS, REPULSION_RESAMPLES, calibrate, resolve_base
-from vpi_marl.cli.common import table
+from vpi_marl.cli.common import add_dataset_arguments, table
 from vpi_marl.params import is_preset_file
 from vpi_marl.vci import LAYOUTS, read_dataset
 
@@ -26,8 +26,7 @@ def add_parser(sub: Any) -> None:
         "and write a preset file (--preset FILE reads it). A fit the dataset cannot make "
         "keeps the base's values, with a warning (an error with --fit).",
     )
-    parser.add_argument("path", metavar="PATH", help="the clone's directory")
-    parser.add_argument("--dataset", required=True, choices=sorted(LAYOUTS))
+    add_dataset_arguments(parser, LAYOUTS)
     parser.add_argument(
         "--out", required=True, metavar="FILE.toml", help="the preset file to write"
     )
@@ -49,11 +48,6 @@ def add_parser(sub: Any) -> None:
         type=int,
         default=REPULSION_RESAMPLES,
         help=f"bootstrap refits for the repulsion's errors (default {REPULSION_RESAMPLES})",
-    )
-    parser.add_argument(
-        "--fps",
-        type=float,
-        help="the video frame rate [1/s] (default: the dataset's published one)",
     )
     parser.set_defaults(func=run)
 

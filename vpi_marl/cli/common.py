@@ -81,6 +81,17 @@ def add_preset_flag(
     parser.add_argument("--preset", default=default, type=preset_argument, help=help)
 
 
+def add_dataset_arguments(parser: argparse.ArgumentParser, datasets: Collection[str]) -> None:
+    """A VCI clone's ``PATH``, its ``--dataset`` (one of ``datasets``) and ``--fps``."""
+    parser.add_argument("path", metavar="PATH", help="the clone's directory")
+    parser.add_argument("--dataset", required=True, choices=sorted(datasets))
+    parser.add_argument(
+        "--fps",
+        type=float,
+        help="the video frame rate [1/s] (default: the dataset's published one)",
+    )
+
+
 def add_set_flag(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """Add the repeatable ``--set NAME=VALUE`` parameter override to ``parser``."""
     parser.add_argument(

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from vpi_marl.cli.common import table
+from vpi_marl.cli.common import add_dataset_arguments, table
 from vpi_marl.vci import LAYOUTS, read_dataset, summary
 
 
@@ -27,13 +27,7 @@ def add_parser(sub: Any) -> None:
         "standard deviation of each track's median speed, tracks of at least 2 s), overall "
         "and per scene type.",
     )
-    brief.add_argument("path", metavar="PATH", help="the clone's directory")
-    brief.add_argument("--dataset", required=True, choices=sorted(LAYOUTS))
-    brief.add_argument(
-        "--fps",
-        type=float,
-        help="the video frame rate [1/s] (default: the dataset's published one)",
-    )
+    add_dataset_arguments(brief, LAYOUTS)
     brief.add_argument("--json", action="store_true", help="print one JSON object instead")
     brief.set_defaults(func=run)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from vpi_marl.cli.common import add_preset_flag, format_value
+from vpi_marl.cli.common import add_dataset_arguments, add_preset_flag, format_value
 from vpi_marl.validation import (
     CROSSING_SCENES,
     comparison_rows,
@@ -27,8 +27,7 @@ def add_parser(sub: Any) -> None:
         "DUT: its crosswalk clips; CITR: its clips of the cart crossing the pedestrians' "
         "way (vci_lat_bi, vci_lat_uni).",
     )
-    parser.add_argument("path", metavar="PATH", help="the clone's directory")
-    parser.add_argument("--dataset", required=True, choices=sorted(CROSSING_SCENES))
+    add_dataset_arguments(parser, CROSSING_SCENES)
     add_preset_flag(parser)
     parser.add_argument(
         "--out", default="validation", metavar="DIR", help="where to write (default validation)"
@@ -37,11 +36,6 @@ def add_parser(sub: Any) -> None:
         "--episodes", type=int, default=200, help="simulated episodes (default 200)"
     )
     parser.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
-    parser.add_argument(
-        "--fps",
-        type=float,
-        help="the video frame rate [1/s] (default: the dataset's published one)",
-    )
     parser.set_defaults(func=run)
 
 
