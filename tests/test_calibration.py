@@ -24,6 +24,7 @@ from vpi_marl.calibration import (
     censoring_bounds,
     encounters,
     fit_gap_threshold,
+    fit_walking_speed,
     replay,
     walk,
 )
@@ -109,15 +110,18 @@ def test_walking_speed_and_repulsion_are_recovered_from_cart_clips(tmp_path):
     result = calibrate(dataset, "paper", seed=3, resamples=3)
     estimates = {e.name: e for e in result.estimates}
     n = len(speeds)
-    # The sample's own mean and std are the target up to the model's start-up and the
-    # median: their sampling errors, sigma/sqrt(n) and sigma/sqrt(2(n-1)), times 3.
+    # v0 read from each track (eq. 4's factor, 0.2 % off); the median and IQR / 1.349
+    # of n normal values have sampling errors 1.25 sigma/sqrt(n) and 1.17 sigma/sqrt(n):
+    # allowed 3 of them.
     assert estimates["ped_speed_mean"].value == pytest.approx(
-        SPEED_MEAN, abs=3 * SPEED_STD / math.sqrt(n)
+        SPEED_MEAN, abs=3 * 1.25 * SPEED_STD / math.sqrt(n)
     )
     assert estimates["ped_speed_std"].value == pytest.approx(
-        SPEED_STD, abs=3 * SPEED_STD / math.sqrt(2 * (n - 1))
+        SPEED_STD, abs=3 * 1.17 * SPEED_STD / math.sqrt(n)
     )
-    assert estimates["ped_speed_mean"].stderr == pytest.approx(SPEED_STD / math.sqrt(n), rel=0.3)
+    assert estimates["ped_speed_mean"].stderr == pytest.approx(
+        1.25 * SPEED_STD / math.sqrt(n), rel=0.35
+    )
     # The tracks are the model's own, without noise: what separates the replay from the
     # generator is the free speed, estimated from each track (0.2 % off), and the
     # destination, the track's end (within 5 cm of the generator's); the fit stops at a
@@ -129,6 +133,23 @@ def test_walking_speed_and_repulsion_are_recovered_from_cart_clips(tmp_path):
     assert estimates["gap_mean"].value is None
     assert "DUT" in estimates["gap_mean"].note
     assert set(result.parameters) == {*FITS["walking_speed"], *FITS["repulsion"]}
+
+
+def test_the_walking_speed_is_recovered_from_simulated_crossings():
+    # DUT-like data: the simulator's crossings with v0 ~ N(1.2, 0.15). Its pedestrians
+    # slow down and wait at the kerb, so the tracks' median speeds average about 1.08
+    # m/s with std 0.29 (the mean and std of them miss v0 by 0.12 and 0.14 m/s); the fit
+    # simulates and matches them. Its standard errors are about 0.02 m/s (800 tracks);
+    # allowed: 0.04 m/s for mu, 0.05 for sigma (measured on 4 seeds: within 0.01 and
+    # 0.047, sigma a little high).
+    data = simulated_tracks.simulate(
+        "paper", episodes=800, seed=21, fps=FPS, ped_speed_mean=SPEED_MEAN, ped_speed_std=SPEED_STD
+    ).dataset
+    mean, std = fit_walking_speed(data, make_params("paper"), np.random.default_rng(4), 400)
+    assert mean.value == pytest.approx(SPEED_MEAN, abs=0.04)
+    assert std.value == pytest.approx(SPEED_STD, abs=0.05)
+    assert 0.005 < mean.stderr < 0.04 and 0.005 < std.stderr < 0.04
+    assert "800 tracks" in mean.data and "updates" in mean.note
 
 
 def test_the_replay_of_a_generated_track_reproduces_it(tmp_path):

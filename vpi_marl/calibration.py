@@ -47,7 +47,8 @@ from vpi_marl.params import (
 )
 from vpi_marl.settings import unknown_names
 from vpi_marl.simulated_tracks import check_seed
-from vpi_marl.vci import Clip, Dataset, Track, walking_speeds
+from vpi_marl.validation import measure, simulate_crossings
+from vpi_marl.vci import MIN_TRACK_DURATION, Clip, Dataset, Track, walking_speeds
 from vpi_marl.world import World
 
 #: The fits by name, with the parameters each estimates.
@@ -92,7 +93,18 @@ REPULSION_GRID: tuple[tuple[float, ...], tuple[float, ...]] = (
 #: Bootstrap refits for the repulsion's standard errors (each a few seconds on CITR).
 REPULSION_RESAMPLES = 20
 #: Bootstrap resamples for the walking-speed standard errors.
-SPEED_RESAMPLES = 2000
+SPEED_RESAMPLES = 1000
+#: The interquartile range of a normal distribution in standard deviations.
+IQR_PER_SIGMA = 1.349
+#: Simulated crossings per update of the walking-speed fit (about 3 s at DUT's rate).
+SPEED_EPISODES = 400
+#: At most this many updates of the simulated walking-speed fit; it stops when mu and
+#: sigma change by less than SPEED_TOLERANCE [m/s].
+SPEED_UPDATES = 8
+SPEED_TOLERANCE = 0.001
+#: The step in mu and sigma [m/s] by which the fit measures how the simulated
+#: statistics move (its standard errors).
+SPEED_STEP = 0.05
 
 
 @dataclass(frozen=True)
@@ -117,39 +129,154 @@ class CannotEstimate(ValueError):
 # -- walking speed -------------------------------------------------------------------
 
 
-def fit_walking_speed(dataset: Dataset, rng: np.random.Generator) -> tuple[Estimate, Estimate]:
-    """mu_v0 and sigma_v0: the mean and sample std of the free-walking tracks' median speeds.
+def location_scale(speeds: np.ndarray) -> tuple[float, float]:
+    """The median and the interquartile range / 1.349 of ``speeds``: mu and sigma of a normal.
 
-    Standard errors: :data:`SPEED_RESAMPLES` bootstrap resamples of the tracks, drawn
-    from ``rng``.
+    Robust: a few tracks of pedestrians who stood most of the time (median speeds near
+    0, in the data and the simulation alike) do not move them.
+    """
+    q25, q50, q75 = np.quantile(speeds, (0.25, 0.5, 0.75))
+    return float(q50), float((q75 - q25) / IQR_PER_SIGMA)
+
+
+def free_speeds(dataset: Dataset, params: Params) -> np.ndarray:
+    """Each free-walking track's v0: :func:`free_speed` of the tracks of at least 2 s."""
+    softening = SocialForcePedestrian(params).softening
+    scenes = FREE_WALKING_SCENES.get(dataset.name, ())
+    return np.array(
+        [
+            free_speed(track.states, softening)
+            for clip in dataset.clips
+            if clip.scene in scenes
+            for track in clip.pedestrians
+            if (track.frames[-1] - track.frames[0]) / dataset.fps >= MIN_TRACK_DURATION
+        ]
+    )
+
+
+def free_speed(states: np.ndarray, softening: float, away: np.ndarray | None = None) -> float:
+    """A track's v0 [m/s]: the median of its speeds over eq. 4's factor d / sqrt(d^2 + c).
+
+    d is each sample's distance to the track's end (the goal); samples within
+    :data:`END_DISTANCE` of it, or not ``away`` (a mask: from a vehicle) are left out;
+    with none left, the median of every sample's speed.
+    """
+    to_end = np.hypot(*(states[-1, :2] - states[:, :2]).T)
+    speed = np.hypot(states[:, 2], states[:, 3])
+    free = to_end > END_DISTANCE
+    if away is not None:
+        free &= away
+    if not free.any():
+        return float(np.median(speed))
+    d = to_end[free]
+    return float(np.median(speed[free] * np.sqrt(d**2 + softening) / d))
+
+
+def fit_walking_speed(
+    dataset: Dataset, params: Params, rng: np.random.Generator, episodes: int = SPEED_EPISODES
+) -> tuple[Estimate, Estimate]:
+    """mu_v0 and sigma_v0 of the free-walking scenes (:data:`FREE_WALKING_SCENES`).
+
+    DUT (its pedestrians cross a road): by simulation. The data's tracks' median speeds
+    (:func:`vpi_marl.vci.walking_speeds`) give a target :func:`location_scale`; the
+    preset's crossings are simulated on the data's vehicle speeds
+    (:func:`vpi_marl.validation.simulate_crossings`, ``episodes`` episodes, one seed
+    from ``rng`` for every update), measured by the same code, and mu <- mu + (target
+    - simulated median), sigma <- sigma * target / simulated scale, until the change
+    is below 0.001 m/s (at most :data:`SPEED_UPDATES` updates). CITR (pedestrians
+    walking between marks, no vehicle, which the simulator does not model): each
+    track's :func:`free_speed`, its location and scale.
+
+    Standard errors: :data:`SPEED_RESAMPLES` bootstrap resamples of the data's tracks
+    (from ``rng``), combined with those of the simulated tracks (the simulation's own
+    noise), over the rate at which the simulated median moves with mu and the scale
+    with sigma (one more simulation each, :data:`SPEED_STEP` further).
 
     Raises:
         CannotEstimate: with fewer than 3 tracks of at least 2 s in the free-walking
-            scenes (:data:`FREE_WALKING_SCENES`).
+            scenes, or DUT data without a vehicle through a crossing.
     """
     scenes = FREE_WALKING_SCENES.get(dataset.name, ())
-    by_scene = walking_speeds(dataset)
-    speeds = np.concatenate([by_scene.get(scene, np.zeros(0)) for scene in scenes])
+    simulated = dataset.name == "dut"
+    if simulated:
+        by_scene = walking_speeds(dataset)
+        speeds = np.concatenate([by_scene.get(scene, np.zeros(0)) for scene in scenes])
+    else:
+        speeds = free_speeds(dataset, params)
     if len(speeds) < 3:
         raise CannotEstimate(
             f"{len(speeds)} pedestrian tracks of at least 2 s in the {dataset.name} scenes "
             f"{list(scenes)}; at least 3 are needed"
         )
-    draws = rng.choice(speeds, size=(SPEED_RESAMPLES, len(speeds)), replace=True)
+    target = location_scale(speeds)
     data = f"{len(speeds)} tracks >= 2 s of {', '.join(scenes)}"
-    note = f"each track's median speed; bootstrap SE ({SPEED_RESAMPLES} resamples)"
-    return (
-        Estimate(
-            "ped_speed_mean", float(speeds.mean()), float(draws.mean(axis=1).std()), data, note
-        ),
-        Estimate(
-            "ped_speed_std",
-            float(speeds.std(ddof=1)),
-            float(draws.std(axis=1, ddof=1).std()),
-            data,
-            note,
-        ),
+    se_data = _bootstrap_se(speeds, rng)
+    if not simulated:
+        note = (
+            "each track's median speed over eq. 4's factor, samples > "
+            f"{END_DISTANCE:g} m from its end; median and IQR / 1.349 of the tracks; "
+            f"bootstrap SE ({SPEED_RESAMPLES} resamples)"
+        )
+        return (
+            Estimate("ped_speed_mean", target[0], se_data[0], data, note),
+            Estimate("ped_speed_std", target[1], se_data[1], data, note),
+        )
+    vehicles = measure(dataset, scenes).values["vehicle_speed"]
+    if not len(vehicles):
+        raise CannotEstimate(
+            f"no vehicle drives through a crossing of {list(scenes)}; the simulation of "
+            "the walking speed needs the data's vehicle speeds"
+        )
+    seed = int(rng.integers(2**63))
+    mu, sigma = target
+    updates = 0
+    while updates < SPEED_UPDATES:
+        updates += 1
+        tried = make_params(params, ped_speed_mean=mu, ped_speed_std=sigma)
+        tracks, _ = simulate_crossings(tried, vehicles, dataset.fps, episodes, seed)
+        sim = np.concatenate(list(walking_speeds(tracks.dataset).values()))
+        location, scale = location_scale(sim)
+        if scale <= 0.0:
+            raise CannotEstimate(
+                f"the simulated walking speeds at ped_speed_std = {sigma:.3g} have no spread"
+            )
+        step = (target[0] - location, sigma * (target[1] / scale - 1.0))
+        mu, sigma = mu + step[0], sigma + step[1]
+        if max(abs(step[0]), abs(step[1])) < SPEED_TOLERANCE:
+            break
+    # how the simulated statistics move with mu and sigma (same seed): the errors'
+    # scale from the statistics' to the parameters'
+    slope = []
+    for name, value, index in (("ped_speed_mean", mu, 0), ("ped_speed_std", sigma, 1)):
+        tried = make_params(
+            params, **{"ped_speed_mean": mu, "ped_speed_std": sigma, name: value + SPEED_STEP}
+        )
+        tracks, _ = simulate_crossings(tried, vehicles, dataset.fps, episodes, seed)
+        moved = location_scale(np.concatenate(list(walking_speeds(tracks.dataset).values())))
+        slope.append((moved[index] - (location, scale)[index]) / SPEED_STEP)
+    se_sim = _bootstrap_se(sim, rng)
+    se_mu = math.hypot(se_data[0], se_sim[0]) / slope[0]
+    se_sigma = math.hypot(se_data[1], se_sim[1]) / slope[1]
+    note = (
+        f"simulated by {updates} updates of mu and sigma until {episodes} simulated "
+        f"crossings on the data's vehicle speeds gave the data's median {target[0]:.3f} "
+        f"and IQR / 1.349 {target[1]:.3f} of the tracks' median speeds (last simulated: "
+        f"{location:.3f}, {scale:.3f}); SE: bootstrap ({SPEED_RESAMPLES} resamples) of "
+        f"the data's tracks ({se_data[0]:.3f}, {se_data[1]:.3f}) and the simulation's "
+        f"({se_sim[0]:.3f}, {se_sim[1]:.3f}) over the simulated statistics' rates "
+        f"{slope[0]:.2f} and {slope[1]:.2f}"
     )
+    return (
+        Estimate("ped_speed_mean", mu, se_mu, data, note),
+        Estimate("ped_speed_std", sigma, se_sigma, data, note),
+    )
+
+
+def _bootstrap_se(speeds: np.ndarray, rng: np.random.Generator) -> tuple[float, float]:
+    """The bootstrap standard errors of :func:`location_scale` of ``speeds``."""
+    draws = rng.choice(speeds, size=(SPEED_RESAMPLES, len(speeds)), replace=True)
+    stats = np.array([location_scale(row) for row in draws])
+    return float(stats[:, 0].std(ddof=1)), float(stats[:, 1].std(ddof=1))
 
 
 # -- vehicle repulsion ---------------------------------------------------------------
@@ -160,10 +287,8 @@ class Encounter:
     """One recorded pedestrian and the vehicle it met, frame by frame.
 
     ``vehicle`` rows are ``x, y, cos psi, sin psi`` per pedestrian frame, NaN where the
-    vehicle is not recorded; ``free_speed`` [m/s] is the pedestrian's v0: the median,
-    over its samples away from the vehicle (:data:`FREE_DISTANCE`) and from the track's
-    end (:data:`END_DISTANCE`), of the speed over eq. 4's factor d / sqrt(d^2 + c) at
-    the distance d to the end (all samples' median speed if none is free).
+    vehicle is not recorded; ``free_speed`` [m/s] is the pedestrian's v0: its
+    :func:`free_speed` over the samples away from the vehicle (:data:`FREE_DISTANCE`).
     """
 
     clip: str
@@ -182,7 +307,9 @@ def _to_cart(px: float, py: float, row: Sequence[float] | np.ndarray) -> tuple[f
     return row[2] * dx + row[3] * dy, -row[3] * dx + row[2] * dy
 
 
-def encounters(dataset: Dataset, params: Params, min_duration: float = 2.0) -> list[Encounter]:
+def encounters(
+    dataset: Dataset, params: Params, min_duration: float = MIN_TRACK_DURATION
+) -> list[Encounter]:
     """The pedestrians of :data:`INTERACTION_SCENES` with their clip's vehicle.
 
     A clip's first vehicle track is the cart; tracks shorter than ``min_duration`` [s]
@@ -208,25 +335,21 @@ def _encounter(clip: Clip, track: Track, vehicle: Track, softening: float) -> En
         if j is not None:
             x, y, psi = vehicle.states[j, :3]
             rows[i] = (x, y, math.cos(psi), math.sin(psi))
-    end_x, end_y = track.states[-1, :2]
-    free = []
-    closest = math.inf
-    for (px, py, vx, vy), row in zip(track.states, rows, strict=True):
-        to_end = math.hypot(end_x - px, end_y - py)
-        distance = math.inf if math.isnan(row[0]) else _cart_distance(px, py, row)
-        closest = min(closest, distance)
-        if to_end > END_DISTANCE and distance > FREE_DISTANCE:
-            # eq. 4's desired speed is v0 d / sqrt(d^2 + c) at a distance d from the goal
-            free.append(math.hypot(vx, vy) * math.sqrt(to_end**2 + softening) / to_end)
-    speeds = free if free else list(np.hypot(track.states[:, 2], track.states[:, 3]))
+    distance = np.array(
+        [
+            math.inf if math.isnan(row[0]) else _cart_distance(px, py, row)
+            for (px, py), row in zip(track.states[:, :2], rows, strict=True)
+        ]
+    )
+    free = free_speed(track.states, softening, away=distance > FREE_DISTANCE)
     return Encounter(
         clip.name,
         track.id,
         track.states[:, :2].copy(),
         (float(track.states[0, 2]), float(track.states[0, 3])),
         rows,
-        float(np.median(speeds)),
-        closest,
+        free,
+        float(distance.min()),
     )
 
 
@@ -633,7 +756,7 @@ def calibrate(
     rng = np.random.default_rng(seed)
     chosen = list(FITS) if fits is None else [fit for fit in FITS if fit in fits]
     runs: dict[str, Callable[[], tuple[Estimate, Estimate]]] = {
-        "walking_speed": lambda: fit_walking_speed(dataset, rng),
+        "walking_speed": lambda: fit_walking_speed(dataset, params, rng),
         "repulsion": lambda: fit_repulsion(dataset, params, rng, resamples),
         "gap_threshold": lambda: fit_dataset_gaps(dataset),
     }

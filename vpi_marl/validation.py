@@ -22,8 +22,8 @@ from matplotlib.figure import Figure
 
 from vpi_marl import crossings
 from vpi_marl.crossings import Road
-from vpi_marl.params import PRESETS, make_params
-from vpi_marl.simulated_tracks import check_episodes, check_seed, simulate
+from vpi_marl.params import PRESETS, Params, make_params
+from vpi_marl.simulated_tracks import SimulatedTracks, check_episodes, check_seed, simulate
 from vpi_marl.vci import Dataset, read_dataset, walking_speeds
 
 #: The scenes of each dataset where pedestrians cross a vehicle's path: DUT's crosswalk,
@@ -203,17 +203,7 @@ def validate(
             f"path = {str(path)!r}: no vehicle drives through a crossing faster than "
             f"{crossings.MOVING_SPEED} m/s; the simulation has no vehicle speed to match"
         )
-    speeds = np.clip(speeds, params.v_min, params.v_max)
-    passing = math.ceil(max(params.d_front_grid) / speeds.min() + TIME_AFTER_PASSING)
-    time_limit = float(max(passing, params.time_limit))
-    tracks = simulate(
-        params,
-        episodes=episodes,
-        seed=seed,
-        vehicle_speeds=speeds.tolist(),
-        fps=data.fps,
-        time_limit=time_limit,
-    )
+    tracks, time_limit = simulate_crossings(params, speeds, data.fps, episodes, seed)
     simulated = measure(tracks.dataset, road=tracks.road)
     distances = np.concatenate(
         [real.values["accepted_gap_distance"], real.values["rejected_gap_distance"]]
@@ -232,6 +222,29 @@ def validate(
         float(distances.max()) if len(distances) else None,
     )
     return replace(result, notes=tuple(_notes(result, time_limit)))
+
+
+def simulate_crossings(
+    params: Params, vehicle_speeds: np.ndarray, fps: float, episodes: int, seed: int
+) -> tuple[SimulatedTracks, float]:
+    """The preset's crossings on the data's vehicle speeds, as tracks, and their time limit [s].
+
+    The speeds (clipped to [v_min, v_max]) are drawn per episode; the episodes last
+    until the slowest vehicle has driven past the farthest start, plus
+    :data:`TIME_AFTER_PASSING` (at least the preset's ``time_limit``).
+    """
+    speeds = np.clip(vehicle_speeds, params.v_min, params.v_max)
+    passing = math.ceil(max(params.d_front_grid) / speeds.min() + TIME_AFTER_PASSING)
+    time_limit = float(max(passing, params.time_limit))
+    tracks = simulate(
+        params,
+        episodes=episodes,
+        seed=seed,
+        vehicle_speeds=speeds.tolist(),
+        fps=fps,
+        time_limit=time_limit,
+    )
+    return tracks, time_limit
 
 
 def _git_commit(path: Path) -> str | None:
