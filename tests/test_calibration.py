@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from vpi_marl import simulated_tracks
+from vpi_marl import calibration, simulated_tracks
 from vpi_marl.calibration import (
     CART_LENGTH,
     CART_WIDTH,
@@ -29,7 +29,7 @@ from vpi_marl.calibration import (
     walk,
 )
 from vpi_marl.params import make_params, read_preset_file
-from vpi_marl.vci import Track, read_dataset, write_clip
+from vpi_marl.vci import Dataset, Track, read_dataset, write_clip
 
 #: The fixtures' frame rate [1/s]: the simulator's own step, to keep the suite fast.
 FPS = 10.0
@@ -227,17 +227,58 @@ def test_the_censored_likelihood_recovers_normal_thresholds(mu, sigma, seed):
 
 
 def test_the_censored_likelihoods_standard_errors_are_honest():
-    """Over 40 seeded samples of 200, the estimates lie within 2 standard errors of the
-    truth in about 95 % of them (200 samples of 400 gave z-scores of mean 0.05 and std
-    1.05 for mu, -0.18 and 1.01 for sigma); at least 80 % must."""
+    """Over 200 seeded samples of 200, the z-scores (estimate - truth) / SE have a
+    standard deviation near 1 (measured: 1.05 for mu, 1.01 for sigma over 200 samples
+    of 400); SEs 1.25 times too small or too large fail."""
     z_mu, z_sigma = [], []
-    for seed in range(40):
+    for seed in range(200):
         decisions = _offered_gaps(np.random.default_rng(100 + seed), 3.0, 1.2, 200)
         est_mu, est_sigma, se_mu, se_sigma = fit_gap_threshold(*censoring_bounds(decisions))
         z_mu.append((est_mu - 3.0) / se_mu)
         z_sigma.append((est_sigma - 1.2) / se_sigma)
-    assert np.mean(np.abs(z_mu) < 2) >= 0.8
-    assert np.mean(np.abs(z_sigma) < 2) >= 0.8
+    assert 0.8 <= np.std(z_mu) <= 1.25
+    assert 0.8 <= np.std(z_sigma) <= 1.25
+
+
+@pytest.mark.parametrize(
+    ("lower", "upper"),
+    [
+        ([5.0, 6.0, -math.inf, -math.inf], [math.inf, math.inf, 1.0, 2.0]),  # sigma -> inf
+        ([1.0, 2.0, -math.inf, -math.inf], [math.inf, math.inf, 5.0, 6.0]),  # sigma -> 0
+        ([1.0, -math.inf], [math.inf, 5.0]),
+    ],
+)
+def test_gaps_that_do_not_bound_the_threshold_are_not_estimated(lower, upper):
+    with pytest.raises(CannotEstimate, match="gap_std: the gaps do not bound the threshold"):
+        fit_gap_threshold(lower, upper)
+
+
+def test_the_gap_fits_data_counts_both_bounds_and_the_pedestrians_dropped(monkeypatch):
+    decisions = [(("c1", 1), 2.0, False), (("c1", 1), 4.0, True)]  # both bounds
+    decisions += [(("c1", 2), 5.0, False), (("c1", 2), 4.5, True)]  # dropped
+    rng = np.random.default_rng(0)
+    for i, tau in enumerate(rng.normal(3.0, 1.0, size=30)):
+        gap = float(rng.uniform(1.0, 5.0))
+        decisions.append((("c2", i), gap, gap > tau))
+    monkeypatch.setattr(calibration, "dataset_gaps", lambda dataset: (decisions, 2, 1))
+    mean, _ = calibration.fit_dataset_gaps(Dataset("dut", 25.0, ()))
+    assert mean.data.startswith("31 pedestrians in 2 clips of crosswalk: ")
+    assert "1 with both bounds; 1 dropped (a rejected gap not below the accepted one), " in (
+        mean.data
+    )
+    assert mean.data.endswith("1 clips without a road")
+
+
+def test_each_fit_draws_from_its_own_generator(tmp_path):
+    rng = np.random.default_rng(7)
+    _free_walkers(tmp_path, rng, n=10)
+    _cart_clips(tmp_path, rng, clips=2, per_clip=3)
+    dataset = read_dataset("citr", tmp_path, fps=FPS)
+    alone = calibrate(dataset, fits=["repulsion"], seed=5, resamples=2).estimates
+    both = calibrate(dataset, fits=["walking_speed", "repulsion"], seed=5, resamples=2)
+    assert both.estimates[2:] == alone
+    other = calibrate(dataset, fits=["repulsion"], seed=6, resamples=2).estimates
+    assert other[0].stderr != alone[0].stderr
 
 
 def test_censoring_bounds_take_the_largest_rejection_and_the_accepted_gap():

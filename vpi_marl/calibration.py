@@ -30,6 +30,7 @@ from scipy.optimize import minimize
 from scipy.special import log_ndtr
 
 from vpi_marl.crossings import gap_decisions, infer_road
+from vpi_marl.experiments.report.intervals import generator
 from vpi_marl.geometry import distance_to_rectangle
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
 from vpi_marl.layers.social_force import (
@@ -513,19 +514,20 @@ def fit_repulsion(
 
 def fit_gap_threshold(
     lower: Sequence[float], upper: Sequence[float]
-) -> tuple[float, float, float | None, float | None]:
+) -> tuple[float, float, float, float]:
     """mu_gap, sigma_gap and their standard errors from censored thresholds.
 
     Pedestrian i's threshold tau_i ~ N(mu, sigma) lies in (``lower[i]``, ``upper[i]``):
     above the largest gap they rejected (-inf: none) and below the gap they accepted
     (+inf: none). The log-likelihood sum log(Phi((u - mu)/sigma) - Phi((l - mu)/sigma))
     is maximised over (mu, log sigma); the standard errors come from the inverse of its
-    numerical Hessian (None where it is not positive definite: the data do not bound
-    the estimate).
+    numerical Hessian.
 
     Raises:
         CannotEstimate: without at least one finite lower and one finite upper bound,
-            or with a lower bound not below its upper one.
+            with a lower bound not below its upper one, or when the likelihood has no
+            maximum (the search fails or its Hessian is not positive definite: the
+            bounds do not pin sigma, e.g. every rejected gap below every accepted one).
     """
     lo = np.asarray(lower, dtype=float)
     hi = np.asarray(upper, dtype=float)
@@ -564,12 +566,19 @@ def fit_gap_threshold(
     mu, log_sigma = result.x
     sigma = math.exp(log_sigma)
     hessian = _hessian(negative_log_likelihood, result.x)
-    se_mu: float | None = None
-    se_sigma: float | None = None
-    if np.all(np.isfinite(hessian)) and np.all(np.linalg.eigvalsh(hessian) > 0):
-        covariance = np.linalg.inv(hessian)
-        se_mu = float(math.sqrt(covariance[0, 0]))
-        se_sigma = float(sigma * math.sqrt(covariance[1, 1]))  # delta method
+    if not (
+        result.success and np.all(np.isfinite(hessian)) and np.all(np.linalg.eigvalsh(hessian) > 0)
+    ):
+        raise CannotEstimate(
+            f"gap_std: the gaps do not bound the threshold: the likelihood has no maximum "
+            f"(the search stopped at mu = {mu:.3g} s, sigma = {sigma:.3g} s"
+            + ("" if result.success else f": {result.message}")
+            + "); every rejected gap below every accepted one lets sigma shrink to 0, "
+            "the other way round grow without bound"
+        )
+    covariance = np.linalg.inv(hessian)
+    se_mu = float(math.sqrt(covariance[0, 0]))
+    se_sigma = float(sigma * math.sqrt(covariance[1, 1]))  # delta method
     return float(mu), sigma, se_mu, se_sigma
 
 
@@ -643,14 +652,21 @@ def fit_dataset_gaps(dataset: Dataset) -> tuple[Estimate, Estimate]:
         )
     decisions, used, skipped = dataset_gaps(dataset)
     lower, upper = censoring_bounds(decisions)
+    dropped = len({pedestrian for pedestrian, _, _ in decisions}) - len(lower)
     mu, sigma, se_mu, se_sigma = fit_gap_threshold(lower, upper)
     rejected = sum(1 for lo in lower if math.isfinite(lo))
     accepted = sum(1 for hi in upper if math.isfinite(hi))
+    both = sum(1 for lo, hi in zip(lower, upper, strict=True) if math.isfinite(lo + hi))
     data = (
         f"{len(lower)} pedestrians in {used} clips of {', '.join(scenes)}: {rejected} "
-        f"rejected a gap, {accepted} accepted one, {skipped} clips without a road"
+        f"rejected a gap, {accepted} accepted one, {both} with both bounds; {dropped} "
+        f"dropped (a rejected gap not below the accepted one), {skipped} clips without "
+        "a road"
     )
-    note = "maximum likelihood with interval censoring; SE from the observed information"
+    note = (
+        "maximum likelihood with censoring (interval for pedestrians with both bounds, "
+        "one-sided for the others); SE from the observed information"
+    )
     return Estimate("gap_mean", mu, se_mu, data, note), Estimate(
         "gap_std", sigma, se_sigma, data, note
     )
@@ -725,7 +741,10 @@ def calibrate(
 ) -> Calibration:
     """Run ``fits`` (names of :data:`FITS`; None: every one) on ``dataset`` from ``base``.
 
-    Everything random (the bootstraps) draws from one generator seeded with ``seed``.
+    Each fit draws everything random (its bootstraps, the walking speed's simulation
+    seed) from its own generator, seeded with ``seed`` and the fit's name
+    (:func:`vpi_marl.experiments.report.intervals.generator`): a fit's result does not
+    depend on which other fits run.
     A fit that the data cannot make keeps the base's values (its estimates say why)
     when ``fits`` is None, and is an error when it was asked for by name.
 
@@ -753,11 +772,14 @@ def calibrate(
     check_seed(seed)
     name, overrides = resolve_base(base)
     params = make_params(name, **overrides)
-    rng = np.random.default_rng(seed)
     chosen = list(FITS) if fits is None else [fit for fit in FITS if fit in fits]
     runs: dict[str, Callable[[], tuple[Estimate, Estimate]]] = {
-        "walking_speed": lambda: fit_walking_speed(dataset, params, rng),
-        "repulsion": lambda: fit_repulsion(dataset, params, rng, resamples),
+        "walking_speed": lambda: fit_walking_speed(
+            dataset, params, generator(seed, "walking_speed")
+        ),
+        "repulsion": lambda: fit_repulsion(
+            dataset, params, generator(seed, "repulsion"), resamples
+        ),
         "gap_threshold": lambda: fit_dataset_gaps(dataset),
     }
     estimates: list[Estimate] = []
