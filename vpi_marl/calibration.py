@@ -734,12 +734,15 @@ def resolve_base(base: str | Path) -> tuple[str, dict[str, Any]]:
 
 def calibrate(
     dataset: Dataset,
-    base: str | Path = "paper",
+    base: str | Path | tuple[str, dict[str, Any]] = "paper",
     fits: Sequence[str] | None = None,
     seed: int = 0,
     resamples: int = REPULSION_RESAMPLES,
 ) -> Calibration:
     """Run ``fits`` (names of :data:`FITS`; None: every one) on ``dataset`` from ``base``.
+
+    ``base`` is a built-in preset's name, a preset file, or :func:`resolve_base`'s
+    result for one (a caller that checked it, without reading the file again).
 
     Each fit draws everything random (its bootstraps, the walking speed's simulation
     seed) from its own generator, seeded with ``seed`` and the fit's name
@@ -770,7 +773,7 @@ def calibrate(
             "or an integer >= 2"
         )
     check_seed(seed)
-    name, overrides = resolve_base(base)
+    name, overrides = base if isinstance(base, tuple) else resolve_base(base)
     params = make_params(name, **overrides)
     chosen = list(FITS) if fits is None else [fit for fit in FITS if fit in fits]
     runs: dict[str, Callable[[], tuple[Estimate, Estimate]]] = {

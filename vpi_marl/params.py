@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
+import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -278,14 +280,14 @@ def write_preset_file(
     half-written.
 
     Raises:
-        ValueError: for a path that does not end in ``.toml`` or whose directory does
-            not exist, or parameters that :func:`make_params` refuses.
+        ValueError: for a path that :func:`preset_file_problem` refuses, parameters that
+            :func:`make_params` refuses, or a failure to write (naming ``path``; the
+            temporary file is removed).
     """
     target = Path(path)
-    if not is_preset_file(target):
-        raise ValueError(f"path = {str(target)!r}: a preset file's name must end in .toml")
-    if not target.parent.is_dir():
-        raise ValueError(f"path = {str(target)!r}: no such directory {str(target.parent)!r}")
+    problem = preset_file_problem(target)
+    if problem is not None:
+        raise ValueError(f"path = {str(target)!r}: {problem}")
     make_params(base, **parameters)
     notes = dict(comments or {})
     lines = [f"# {line}" for line in header]
@@ -294,9 +296,32 @@ def write_preset_file(
         note = notes.pop(name, "")
         lines.append(f"{name} = {_toml_value(value)}" + (f"  # {note}" if note else ""))
     lines += [f"# {name}: {note}" for name, note in notes.items()]
-    temporary = target.with_name(f".{target.name}.partial")
-    temporary.write_text("\n".join(lines) + "\n")
-    temporary.replace(target)
+    # a temporary file of its own in the same directory, renamed over the target
+    handle, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".partial")
+    temporary = Path(name)
+    try:
+        with os.fdopen(handle, "w") as file:
+            file.write("\n".join(lines) + "\n")
+        temporary.replace(target)
+    except OSError as error:
+        temporary.unlink(missing_ok=True)
+        raise ValueError(f"path = {str(target)!r}: cannot write it: {error.strerror}") from None
+
+
+def preset_file_problem(path: str | Path) -> str | None:
+    """Why :func:`write_preset_file` cannot write ``path``, or None if it can.
+
+    The name must end in ``.toml`` after a stem (not ``.toml`` alone, a hidden file), its
+    directory must exist, and it must not be a directory.
+    """
+    target = Path(path)
+    if not is_preset_file(target) or target.name == ".toml":
+        return "a preset file's name must end in .toml (after a name: not .toml alone)"
+    if not target.parent.is_dir():
+        return f"no such directory {str(target.parent)!r}"
+    if target.is_dir():
+        return "a directory; expected a preset file to write"
+    return None
 
 
 def _toml_value(value: Any) -> str:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -9,7 +12,7 @@ from tests.test_calibration import FPS, _cart_clips, _free_walkers
 from vpi_marl.cli import calibrate as calibrate_command
 from vpi_marl.cli import main
 from vpi_marl.params import make_params
-from vpi_marl.vci import Track, write_clip
+from vpi_marl.vci import PEDESTRIAN_SUFFIX, Track, write_clip
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +83,9 @@ def test_calibrate_prints_the_estimates_and_writes_a_preset_file(citr_clone, tmp
             {"extra": ["--fit", "gap_threshold"]},
             "--fit gap_threshold (gap_mean, gap_std): the citr dataset has no everyday crosswalk",
         ),
-        ({"extra": ["--resamples", "-1"]}, "resamples = -1: expected 0 (no standard errors"),
+        ({"out": ".toml"}, "--out '{root}/.toml': a preset file's name must end in .toml (after"),
+        ({"extra": ["--resamples", "-1"]}, "--resamples -1: expected 0 (no standard errors"),
+        ({"extra": ["--resamples", "1"]}, "--resamples 1: expected 0 (no standard errors"),
         ({"extra": ["--seed", "-1"]}, "seed = -1: expected an integer >= 0"),
     ],
 )
@@ -107,6 +112,53 @@ def test_an_out_that_is_a_directory_is_named_before_the_fit(
     assert _calibrate(citr_clone, out) == 2
     assert f"--out '{out}': a directory; expected a preset file" in capsys.readouterr().err
     assert list(out.iterdir()) == []
+
+
+def test_the_file_names_the_whole_command_and_replaces_no_other_temporary(
+    citr_clone, tmp_path, capsys
+):
+    directory = tmp_path / "a dir"
+    directory.mkdir()
+    (directory / ".mine.toml.partial").mkdir()  # another run's name: left alone
+    out = directory / "mine.toml"
+    assert _calibrate(citr_clone, out, "--fit", "walking_speed", "--seed", "3") == 0
+    header = out.read_text().splitlines()[0]
+    assert header == (
+        f"# vpi-marl calibrate --dataset citr {citr_clone} --out '{out}' --base paper "
+        f"--seed 3 --resamples 2 --fit walking_speed --fps {FPS!r}"
+    )
+    assert sorted(p.name for p in directory.iterdir()) == [".mine.toml.partial", "mine.toml"]
+
+
+def test_a_failed_write_names_out_and_leaves_no_temporary(
+    citr_clone, tmp_path, capsys, monkeypatch
+):
+    def refuse(self, target):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(Path, "replace", refuse)
+    out = tmp_path / "mine.toml"
+    assert _calibrate(citr_clone, out, "--fit", "walking_speed") == 2
+    assert f"--out '{out}': path = '{out}': cannot write it: Permission denied" in (
+        capsys.readouterr().err
+    )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_clip_without_its_pedestrian_file_is_reported(citr_clone, tmp_path, capsys):
+    clone = tmp_path / "clone"
+    shutil.copytree(citr_clone, clone)
+    written = write_clip(
+        clone,
+        "vci_front/front_99",
+        [Track(1, np.arange(30), np.ones((30, 4)))],
+        [Track(1, np.arange(30), np.zeros((30, 4)))],
+    )
+    next(f for f in written if f.name.endswith(PEDESTRIAN_SUFFIX)).unlink()
+    assert _calibrate(clone, tmp_path / "mine.toml", "--fit", "walking_speed") == 0
+    assert "vci_front/front_99_traj_ped_filtered.csv (its clip's pedestrians are not" in (
+        capsys.readouterr().out
+    )
 
 
 def test_a_fit_the_dataset_cannot_make_is_an_error_when_asked_for(tmp_path, capsys):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import time
 import warnings
 from pathlib import Path
@@ -10,7 +11,7 @@ from typing import Any
 
 from vpi_marl.calibration import FITS, REPULSION_RESAMPLES, calibrate, resolve_base
 from vpi_marl.cli.common import add_dataset_arguments, table
-from vpi_marl.params import is_preset_file
+from vpi_marl.params import preset_file_problem
 from vpi_marl.vci import LAYOUTS, read_dataset
 
 
@@ -55,19 +56,23 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Fit, print the estimates and write the preset file."""
     out = Path(args.out)
-    if not is_preset_file(out):
-        raise ValueError(f"--out {args.out!r}: a preset file's name must end in .toml")
-    if not out.parent.is_dir():
-        raise ValueError(f"--out {args.out!r}: no such directory {str(out.parent)!r}")
-    if out.is_dir():  # checked before the fit, not when writing after it
-        raise ValueError(f"--out {args.out!r}: a directory; expected a preset file to write")
+    problem = preset_file_problem(out)  # checked before the fit, not when writing after it
+    if problem is not None:
+        raise ValueError(f"--out {args.out!r}: {problem}")
     try:
-        resolve_base(args.base)
+        base = resolve_base(args.base)
     except ValueError as error:
         raise ValueError(f"--base {args.base!r}: {error}") from None
+    if not (args.resamples == 0 or args.resamples >= 2):
+        raise ValueError(
+            f"--resamples {args.resamples}: expected 0 (no standard errors for the "
+            "repulsion) or an integer >= 2"
+        )
     started = time.perf_counter()
     dataset = read_dataset(args.dataset, args.path, fps=args.fps)
-    result = calibrate(dataset, args.base, args.fit, args.seed, args.resamples)
+    for file in dataset.missing:
+        print(f"missing: {file} (its clip's pedestrians are not counted)")
+    result = calibrate(dataset, base, args.fit, args.seed, args.resamples)
     rows = [
         [e.name, result.base_values[e.name], e.value, e.stderr, e.data or "-"]
         for e in result.estimates
@@ -88,13 +93,23 @@ def run(args: argparse.Namespace) -> int:
                 f"{first.note}",
                 stacklevel=1,
             )
-    result.write(
-        out,
-        header=[
-            f"vpi-marl calibrate --dataset {args.dataset} {args.path} --base {args.base} "
-            f"--seed {args.seed}",
-            "each line: the estimate, its standard error and the data it used",
-        ],
-    )
+    command = shlex.join(_command(args))
+    try:
+        result.write(
+            out,
+            header=[command, "each line: the estimate, its standard error and the data it used"],
+        )
+    except ValueError as error:
+        raise ValueError(f"--out {args.out!r}: {error}") from None
     print(f"wrote {out} in {time.perf_counter() - started:.1f} s (use --preset {out})")
     return 0
+
+
+def _command(args: argparse.Namespace) -> list[str]:
+    """The command line that gives the same file: every option, the defaults spelled out."""
+    words = ["vpi-marl", "calibrate", "--dataset", args.dataset, str(args.path)]
+    words += ["--out", str(args.out), "--base", str(args.base), "--seed", str(args.seed)]
+    words += ["--resamples", str(args.resamples)]
+    for fit in args.fit or ():
+        words += ["--fit", fit]
+    return words + ([] if args.fps is None else ["--fps", repr(args.fps)])
