@@ -16,11 +16,10 @@ import pytest
 
 from vpi_marl import calibration, simulated_tracks
 from vpi_marl.calibration import (
-    CART_LENGTH,
-    CART_WIDTH,
     FITS,
     CannotEstimate,
     calibrate,
+    cart_distance,
     censoring_bounds,
     encounters,
     fit_gap_threshold,
@@ -56,50 +55,55 @@ def _free_walkers(root, rng, n=40):
     return speeds
 
 
-def _cart_clips(root, rng, clips=6, per_clip=4):
+def _cart_clips(root, rng, clips=6, per_clip=4, fps=FPS, angle=0.0):
     """Clips of a cart driving along +x past pedestrians crossing its path (+y).
 
     Each pedestrian walks from y = -7 m toward y = +7 m, starting so that it reaches
     the cart's path a little before or after the cart (one that would come within
     0.3 m of the contour is drawn again), and its track ends within 5 cm of its
-    destination; the repulsion is STRENGTH, DECAY. Returns each pedestrian's v0
-    by (clip, id).
+    destination; the repulsion is STRENGTH, DECAY. The scene is then rotated by
+    ``angle`` [rad] (positions, velocities and the cart's psi) and written at ``fps``.
+    Returns each pedestrian's v0 by (clip, id).
     """
-    params = make_params("paper", dt=1.0 / FPS)
-    frames = np.arange(300)
-    t = frames / FPS
+    params = make_params("paper", dt=1.0 / fps)
+    frames = np.arange(round(30 * fps))
+    t = frames / fps
     zeros = np.zeros_like(t)
+    c, s = math.cos(angle), math.sin(angle)
+
+    def rotated(states):
+        x, y, vx, vy = states.T
+        return np.column_stack([c * x - s * y, s * x + c * y, c * vx - s * vy, s * vx + c * vy])
+
     speeds = {}
-    for c in range(clips):
+    for k in range(clips):
         cart_speed = rng.uniform(1.5, 3.5)
         x_cart = -12.0 + cart_speed * t
         rows = np.column_stack([x_cart, zeros, zeros + 1.0, zeros])  # x, y, cos psi, sin psi
-        cart = Track(1, frames, np.column_stack([x_cart, zeros, zeros, zeros + cart_speed]))
+        cart_xy = rotated(np.column_stack([x_cart, zeros, zeros, zeros]))[:, :2]
+        cart = Track(1, frames, np.column_stack([cart_xy, zeros + angle, zeros + cart_speed]))
         pedestrians = []
-        name = f"lateral_{c + 1:02d}"
+        name = f"lateral_{k + 1:02d}"
         while len(pedestrians) < per_clip:
             v0 = rng.normal(1.3, 0.1)
             x0 = rng.uniform(-3.0, 6.0)
             passes = (x0 + 12.0) / cart_speed  # the cart's centre on the pedestrian's line
             start = max(0.0, passes - 7.0 / v0 + rng.uniform(-1.5, 1.5))
-            k0 = round(start * FPS)
+            k0 = round(start * fps)
             states = walk(params, (x0, -7.0, 0.0, v0), (x0, 7.0), v0, rows[k0:], STRENGTH, DECAY)
-            if _closest(states, rows[k0:]) < 0.3:  # no collisions: CITR has none
+            closest = min(
+                cart_distance(px, py, row)
+                for (px, py), row in zip(states[:, :2], rows[k0:], strict=True)
+            )
+            if closest < 0.3:  # no collisions: CITR has none
                 continue
             end = int(np.flatnonzero(np.hypot(states[:, 0] - x0, states[:, 1] - 7.0) < 0.05)[0])
             pedestrians.append(
-                Track(len(pedestrians) + 1, frames[k0 : k0 + end + 1], states[: end + 1])
+                Track(len(pedestrians) + 1, frames[k0 : k0 + end + 1], rotated(states[: end + 1]))
             )
             speeds[(name, len(pedestrians))] = v0
         write_clip(root, f"vci_lat_uni/{name}", pedestrians, [cart])
     return speeds
-
-
-def _closest(states, rows):
-    """The pedestrian's smallest distance [m] to the cart's contour (centre at rows' x)."""
-    dx = np.maximum(np.abs(states[:, 0] - rows[:, 0]) - CART_LENGTH / 2, 0.0)
-    dy = np.maximum(np.abs(states[:, 1] - rows[:, 1]) - CART_WIDTH / 2, 0.0)
-    return float(np.hypot(dx, dy).min())
 
 
 def test_walking_speed_and_repulsion_are_recovered_from_cart_clips(tmp_path):
@@ -150,6 +154,18 @@ def test_the_walking_speed_is_recovered_from_simulated_crossings():
     assert std.value == pytest.approx(SPEED_STD, abs=0.05)
     assert 0.005 < mean.stderr < 0.04 and 0.005 < std.stderr < 0.04
     assert "800 tracks" in mean.data and "updates" in mean.note
+
+
+def test_the_repulsion_is_recovered_at_30_fps_in_a_rotated_scene(tmp_path):
+    # the replay must step at the clip's frame interval (not the preset's dt = 0.1 s)
+    # and turn the cart's contour by its psi; the same 3 % as at 10 fps, heading 0
+    fps = 30.0
+    _cart_clips(tmp_path, np.random.default_rng(11), clips=3, per_clip=4, fps=fps, angle=2.2)
+    dataset = read_dataset("citr", tmp_path, fps=fps)
+    result = calibrate(dataset, "paper", fits=["repulsion"], resamples=0)
+    estimates = {e.name: e.value for e in result.estimates}
+    assert estimates["repulsion_strength"] == pytest.approx(STRENGTH, rel=0.03)
+    assert estimates["repulsion_decay"] == pytest.approx(DECAY, rel=0.03)
 
 
 def test_the_replay_of_a_generated_track_reproduces_it(tmp_path):

@@ -338,7 +338,7 @@ def _encounter(clip: Clip, track: Track, vehicle: Track, softening: float) -> En
             rows[i] = (x, y, math.cos(psi), math.sin(psi))
     distance = np.array(
         [
-            math.inf if math.isnan(row[0]) else _cart_distance(px, py, row)
+            math.inf if math.isnan(row[0]) else cart_distance(px, py, row)
             for (px, py), row in zip(track.states[:, :2], rows, strict=True)
         ]
     )
@@ -354,7 +354,7 @@ def _encounter(clip: Clip, track: Track, vehicle: Track, softening: float) -> En
     )
 
 
-def _cart_distance(px: float, py: float, row: Sequence[float] | np.ndarray) -> float:
+def cart_distance(px: float, py: float, row: Sequence[float] | np.ndarray) -> float:
     """The distance [m] from a point to the cart's contour at ``row``."""
     return distance_to_rectangle(*_to_cart(px, py, row), *CART_BOX)
 
@@ -438,7 +438,8 @@ def fit_repulsion(
     behind the cart), so finite-difference gradients mislead: from the best point of
     :data:`REPULSION_GRID`, SciPy's bounded Nelder-Mead (:data:`REPULSION_BOUNDS`)
     minimises it over log A and log b. Standard errors: the spread of ``resamples``
-    refits on tracks resampled from ``rng`` (each started from the fit).
+    refits on tracks resampled from ``rng``, each started from its resample's own best
+    grid point (every track's error on the grid is computed once).
 
     Raises:
         CannotEstimate: with fewer than 3 encounters (CITR's :data:`INTERACTION_SCENES`).
@@ -479,33 +480,54 @@ def fit_repulsion(
 
     every = np.ones(len(found))
     grid = [(a, b) for a in REPULSION_GRID[0] for b in REPULSION_GRID[1]]
-    start = min(grid, key=lambda theta: mean_error(theta, every))
-    best = refit(every, start)
+    # every track's error at every grid point, once: each resample's own best start
+    on_grid = np.array([[displacement_error(e, replayed, a, b) for e in found] for a, b in grid])
+
+    def fit(weights: np.ndarray) -> np.ndarray:
+        return refit(weights, grid[int(np.argmin(on_grid @ weights))])
+
+    best = fit(every)
     draws = np.array(
-        [refit(rng.multinomial(len(found), every / len(found)), best) for _ in range(resamples)]
+        [fit(rng.multinomial(len(found), every / len(found))) for _ in range(resamples)]
     ).reshape(-1, 2)
     stderr: list[float | None] = (
         [float(v) for v in draws.std(axis=0, ddof=1)] if resamples > 1 else [None, None]
     )
+    base = (params.repulsion_strength, params.repulsion_decay)
+    clips = len({e.clip for e in found})
+    data = f"{len(found)} pedestrians in {clips} clips of {', '.join(INTERACTION_SCENES)}"
+    errors = (mean_error(best, every), mean_error(base, every), mean_error((0.0, 1.0), every))
+    note = _repulsion_note(found, params, best, draws, errors)
+    return (
+        Estimate("repulsion_strength", float(best[0]), stderr[0], data, note),
+        Estimate("repulsion_decay", float(best[1]), stderr[1], data, note),
+    )
+
+
+def _repulsion_note(
+    found: Sequence[Encounter],
+    params: Params,
+    best: np.ndarray,
+    draws: np.ndarray,
+    errors: tuple[float, float, float],
+) -> str:
+    """The repulsion fit's note: its errors, bootstrap and eq. 5's force where it acts.
+
+    ``errors`` are the mean displacements at the fit, the base and with no repulsion;
+    the force at the median closest approach is what the data pins down best.
+    """
+    resamples = len(draws)
     correlation = float(np.corrcoef(draws.T)[0, 1]) if resamples > 2 else math.nan
-    # what the data pins down: the force at the distance the pedestrians come to
     buffer = SocialForcePedestrian(params).buffer
     closest = float(np.median([e.closest for e in found])) - buffer
     forces = draws[:, 0] * np.exp(-draws[:, 1] * closest)
     force_se = f" +- {forces.std(ddof=1):.0f}" if resamples > 1 else ""
-    base = (params.repulsion_strength, params.repulsion_decay)
-    clips = len({e.clip for e in found})
-    data = f"{len(found)} pedestrians in {clips} clips of {', '.join(INTERACTION_SCENES)}"
-    note = (
-        f"mean displacement {mean_error(best, every):.3f} m (base "
-        f"{mean_error(base, every):.3f} m, no repulsion {mean_error((0.0, 1.0), every):.3f} m); "
-        f"SE of {resamples} bootstrap refits over tracks, correlation {correlation:.2f}; "
-        f"eq. 5's force at the median closest approach (d = {closest:.2f} m beyond "
-        f"R_p + l_e): {best[0] * math.exp(-best[1] * closest):.0f}{force_se} N"
-    )
     return (
-        Estimate("repulsion_strength", float(best[0]), stderr[0], data, note),
-        Estimate("repulsion_decay", float(best[1]), stderr[1], data, note),
+        f"mean displacement {errors[0]:.3f} m (base {errors[1]:.3f} m, no repulsion "
+        f"{errors[2]:.3f} m); SE of {resamples} bootstrap refits over tracks, each from "
+        f"its resample's best grid point, correlation {correlation:.2f}; eq. 5's force at "
+        f"the median closest approach (d = {closest:.2f} m beyond R_p + l_e): "
+        f"{best[0] * math.exp(-best[1] * closest):.0f}{force_se} N"
     )
 
 
