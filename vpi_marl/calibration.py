@@ -97,8 +97,8 @@ REPULSION_RESAMPLES = 20
 SPEED_RESAMPLES = 1000
 #: The interquartile range of a normal distribution in standard deviations.
 IQR_PER_SIGMA = 1.349
-#: Simulated crossings per update of the walking-speed fit (about 3 s at DUT's rate).
-SPEED_EPISODES = 400
+#: Simulated crossings per update of the walking-speed fit (about 7 s at DUT's rate).
+SPEED_EPISODES = 1000
 #: At most this many updates of the simulated walking-speed fit; it stops when mu and
 #: sigma change by less than SPEED_TOLERANCE [m/s].
 SPEED_UPDATES = 8
