@@ -3,9 +3,10 @@
 Three fits, each with its uncertainty and the data it used (docs/calibration.md):
 
 - the desired walking speed N(mu_v0, sigma_v0) (``ped_speed_mean``, ``ped_speed_std``):
-  the mean and standard deviation of the tracks' median speeds
-  (:func:`vpi_marl.vci.walking_speeds`) of free walking, CITR's pedestrian-only clips
-  or DUT's crosswalk, with seeded bootstrap standard errors;
+  DUT's crosswalk by simulating the preset's crossings until the median and IQR of
+  their tracks' median speeds (:func:`vpi_marl.vci.walking_speeds`) match the data's,
+  CITR's pedestrian-only clips by each track's speed over eq. 4's factor
+  (:func:`free_speed`), with seeded bootstrap standard errors;
 - the vehicle repulsion A_veh, b_veh of eq. 5 (``repulsion_strength``,
   ``repulsion_decay``), from CITR's clips with the golf cart: each pedestrian replayed
   with the project's social force and point-mass motion (:func:`replay`) past the
@@ -13,8 +14,8 @@ Three fits, each with its uncertainty and the data it used (docs/calibration.md)
   Nelder-Mead, standard errors from a bootstrap over tracks;
 - the accepted-gap threshold tau_gap ~ N(mu_gap, sigma_gap) (``gap_mean``,
   ``gap_std``), from each pedestrian's rejected and accepted gaps by maximum likelihood
-  with interval censoring (:func:`fit_gap_threshold`), standard errors from the
-  observed information.
+  with censoring (:func:`fit_gap_threshold`), standard errors from the observed
+  information.
 """
 
 from __future__ import annotations
