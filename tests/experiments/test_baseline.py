@@ -20,7 +20,13 @@ from tests.experiments.helpers import (
 from tests.helpers import PAPER_010
 from vpi_marl.experiments import baseline, store
 from vpi_marl.experiments.baseline import run_experiment, tasks
-from vpi_marl.experiments.config import Condition, ExperimentConfig, controller_conditions
+from vpi_marl.experiments.config import (
+    Condition,
+    ExperimentConfig,
+    controller_conditions,
+    parameters_record,
+)
+from vpi_marl.params import make_params
 
 SMALL = ExperimentConfig(episodes=2, d_fronts=(11.5, 21.5), speeds=(2.0, 10.0))
 #: The configuration of the 0.1.0 store in tests/data/store-0.1.0.
@@ -214,6 +220,39 @@ def test_rerunning_needs_resume_and_the_same_configuration(tmp_path):
         ValueError, match=r"conditions: stored \['vkc', 'oac', 'mpc'\], requested \['vkc'\]"
     ):
         run_experiment(fewer, tmp_path, resume=True)
+
+
+def _edit_stored_config(directory, **values):
+    connection = store.connect(directory)
+    try:
+        if values.get("parameters") is None:
+            with connection:
+                connection.execute("DELETE FROM config WHERE key = 'parameters'")
+            values.pop("parameters", None)
+        store.save_config(connection, values)
+    finally:
+        connection.close()
+
+
+def test_a_store_whose_preset_meant_other_parameters_is_not_resumed(tmp_path):
+    # a store written when 'paper' meant eq. 10 without dt (as 0.2.0's did): the same
+    # preset's name and overrides, other parameters
+    config = ExperimentConfig(episodes=1, d_fronts=(21.5,), speeds=(10.0,))
+    run_experiment(config, tmp_path)
+    stored = store.load_config(store.open_readonly(tmp_path))["parameters"]
+    assert stored == parameters_record(make_params("paper"))
+    _edit_stored_config(tmp_path, parameters={**stored, "integral_includes_dt": False})
+    with pytest.raises(ValueError, match="different configuration") as error:
+        run_experiment(config, tmp_path, resume=True)
+    assert str(error.value).count("stored") == 1  # only the parameter that differs
+    assert "integral_includes_dt: stored False, requested True" in str(error.value)
+    recorded = store.load_config(store.open_readonly(tmp_path))
+    recorded.pop("wall_time_s")
+    with pytest.raises(ValueError, match="integral_includes_dt: stored False, requested True"):
+        ExperimentConfig.from_dict(recorded)  # as a worker reads it
+    _edit_stored_config(tmp_path, parameters=None)  # a store written before they were
+    with pytest.raises(ValueError, match="parameters: not recorded"):
+        run_experiment(config, tmp_path, resume=True)
 
 
 def test_the_same_experiment_written_two_ways_resumes(tmp_path):

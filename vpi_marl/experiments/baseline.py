@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.experiments import store
-from vpi_marl.experiments.config import ExperimentConfig
+from vpi_marl.experiments.config import ExperimentConfig, parameter_differences
 from vpi_marl.failures import layer_failure
 from vpi_marl.params import Params
 from vpi_marl.scenario import sample_scenario
@@ -295,7 +295,9 @@ def _differences(stored: Mapping[str, Any], requested: Mapping[str, Any]) -> lis
         mine, theirs = stored.get(key), requested.get(key)
         if mine == theirs:
             continue
-        if key == "conditions" and isinstance(mine, dict) and isinstance(theirs, dict):
+        if key == "parameters":
+            out += parameter_differences(mine, theirs if isinstance(theirs, Mapping) else {})
+        elif key == "conditions" and isinstance(mine, dict) and isinstance(theirs, dict):
             if list(mine) != list(theirs):
                 out.append(f"conditions: stored {list(mine)}, requested {list(theirs)}")
             out += [

@@ -255,7 +255,9 @@ class ExperimentConfig:
         """JSON-ready form of a resolved configuration, stored with the results.
 
         ``conditions`` maps each name, in order, to its layers by kind (every kind's
-        spec once resolved); ``version`` is the package's.
+        spec once resolved); ``version`` is the package's; ``parameters`` every model
+        parameter the preset and the overrides give (:func:`parameters_record`), so
+        that a store cannot be resumed by a version whose preset means something else.
         """
         return {
             "version": __version__,
@@ -267,6 +269,7 @@ class ExperimentConfig:
             **({"layers": _spec_configs(self.layers)} if self.layers else {}),
             "seed": self.seed,
             "overrides": dict(self.overrides),
+            "parameters": parameters_record(self.params()),
         }
 
     @classmethod
@@ -283,8 +286,18 @@ class ExperimentConfig:
                 f"the run was made with vpi_marl {version}, this is {__version__}: "
                 "its metrics may differ; start a new run directory"
             )
-        fields = {key: value for key, value in data.items() if key != "version"}
-        return cls(**config_fields(fields, "the stored configuration"))
+        derived = ("version", "parameters")
+        fields = {key: value for key, value in data.items() if key not in derived}
+        config = cls(**config_fields(fields, "the stored configuration"))
+        if "parameters" in data:
+            changed = parameter_differences(data["parameters"], parameters_record(config.params()))
+            if changed:
+                raise ValueError(
+                    f"the stored parameters differ from what preset {config.preset!r} and "
+                    f"the overrides give in this version ({'; '.join(changed)}); start a new "
+                    "run directory"
+                )
+        return config
 
     @classmethod
     def from_toml(cls, path: str | Path) -> ExperimentConfig:
@@ -417,6 +430,38 @@ def read_experiment_file(path: str | Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"experiment file {str(source)!r}: not valid TOML ({error})") from None
     return config_fields(data, f"experiment file {str(source)!r}")
+
+
+def parameters_record(params: Params) -> dict[str, Any]:
+    """Every parameter of ``params`` by name, JSON-ready (tuples as lists)."""
+    return {
+        name: list(value) if isinstance(value, tuple) else value
+        for name, value in dataclasses.asdict(params).items()
+    }
+
+
+def parameter_differences(stored: Any, requested: Mapping[str, Any]) -> list[str]:
+    """``"k_i: stored 0.2, requested 0.1"`` for each parameter that differs."""
+    if not isinstance(stored, Mapping):
+        return [
+            "parameters: not recorded (written before vpi_marl recorded them; a preset may "
+            "mean something else now)"
+        ]
+    return [
+        f"{name}: stored {stored.get(name)!r}, requested {requested.get(name)!r}"
+        for name in sorted(stored.keys() | requested.keys())
+        if stored.get(name) != requested.get(name)
+    ]
+
+
+def stored_parameters(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The parameters a stored run used on top of its preset: all of them, or its overrides.
+
+    All of them where the store records them, so that the run's episodes can be
+    simulated again whatever its preset means now; else (older stores) the overrides.
+    """
+    recorded = config.get("parameters")
+    return dict(recorded) if isinstance(recorded, Mapping) else dict(config.get("overrides") or {})
 
 
 def stored_conditions(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:

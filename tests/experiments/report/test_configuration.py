@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from vpi_marl.experiments.config import stored_conditions
+from vpi_marl.experiments.config import stored_conditions, stored_parameters
 from vpi_marl.experiments.report.configuration import section
 
 KALMAN = {"type": "kalman", "sigma_a": 0.5}
@@ -34,6 +34,28 @@ def test_settings_are_shown_as_json_except_the_conditions():
         '| `note` | "a\\|b" |',  # the pipe escaped: the table keeps its columns
         "",
     ]
+
+
+def test_the_recorded_parameters_are_a_table_of_their_own():
+    config = {"preset": "paper", "parameters": {"dt": 0.1, "speed_grid": [2.0, 10.0]}}
+    lines = section(config, {})
+    assert '| `preset` | "paper" |' in lines and not any("`parameters`" in x for x in lines)
+    at = lines.index("### Parameters")
+    assert lines[at + 4 : at + 8] == [
+        "| parameter | value |",
+        "|---|---|",
+        "| `dt` | 0.1 |",
+        "| `speed_grid` | [2.0, 10.0] |",
+    ]
+
+
+def test_a_run_is_simulated_again_with_its_recorded_parameters_else_its_overrides():
+    recorded = {"preset": "paper", "overrides": {"d_safe": 2.5}, "parameters": {"d_safe": 2.5}}
+    assert stored_parameters(recorded) == {"d_safe": 2.5}
+    recorded["parameters"] = {"d_safe": 2.5, "k_i": 1.0}  # what the preset meant then
+    assert stored_parameters(recorded) == {"d_safe": 2.5, "k_i": 1.0}
+    assert stored_parameters({"overrides": {"d_safe": 2.5}}) == {"d_safe": 2.5}
+    assert stored_parameters({}) == {}
 
 
 def test_conditions_show_the_kinds_any_condition_sets_in_the_kinds_order():

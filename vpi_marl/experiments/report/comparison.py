@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from vpi_marl.experiments.config import stored_conditions
+from vpi_marl.experiments.config import stored_conditions, stored_parameters
 from vpi_marl.experiments.report.claims import CLAIMS, CLAIMS_BY_NAME
 from vpi_marl.experiments.report.common import Row, cell, table
 from vpi_marl.experiments.report.findings import FindingGroup, check_groups, scope_label
@@ -37,7 +37,7 @@ def _checked(run: Run) -> list[tuple[FindingGroup, list[Check]]]:
         run.rows,
         stored_conditions(run.config),
         preset=preset if isinstance(preset, str) else None,
-        overrides=run.config.get("overrides"),
+        overrides=stored_parameters(run.config),
     )
 
 

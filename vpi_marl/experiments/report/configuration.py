@@ -20,7 +20,9 @@ def section(config: Mapping[str, Any], conditions: Mapping[str, Mapping[str, Any
     mapped from its ``controllers`` and ``predictor``, which the report says.
     """
     lines = ["## Configuration", ""]
-    settings = {key: value for key, value in config.items() if key != "conditions"}
+    settings = {
+        key: value for key, value in config.items() if key not in ("conditions", "parameters")
+    }
     if settings:
         lines += table(
             ["setting", "value"],
@@ -29,6 +31,14 @@ def section(config: Mapping[str, Any], conditions: Mapping[str, Mapping[str, Any
     else:
         lines.append("No configuration was recorded.")
     lines.append("")
+    parameters = config.get("parameters")
+    if isinstance(parameters, Mapping):
+        lines += ["### Parameters", "", "Every model parameter the run used.", ""]
+        lines += table(
+            ["parameter", "value"],
+            [[f"`{name}`", json.dumps(value)] for name, value in parameters.items()],
+        )
+        lines.append("")
     if not conditions:
         return lines
     lines += ["### Conditions", ""]

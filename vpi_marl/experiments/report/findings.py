@@ -28,6 +28,7 @@ from vpi_marl.experiments.config import (
     condition_label,
     config_json,
     spec_type,
+    stored_parameters,
 )
 from vpi_marl.experiments.figures import qualitative_figure_names, quantitative_figure_name
 from vpi_marl.experiments.report.claims import CLAIMS, CLAIMS_BY_NAME, check_findings, role_label
@@ -304,7 +305,7 @@ def section(
         rows,
         conditions,
         preset=preset if isinstance(preset, str) else None,
-        overrides=config.get("overrides"),
+        overrides=stored_parameters(config),
     )
     lines = ["## The paper's findings", ""]
     if not checked:
