@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vpi_marl import crossings, run_episode, simulated_tracks
-from vpi_marl.crossings import GapDecision, Road
+from vpi_marl.crossings import GapDecision, KerbWait, Road
 from vpi_marl.vci import Clip, Track
 
 FPS = 10.0
@@ -71,19 +71,49 @@ def test_the_pedestrian_waits_three_seconds_then_crosses():
     (crossing,) = crossings.crossings(clip(), ROAD, FPS)
     assert (crossing.pedestrian, crossing.side) == (3, -1)
     assert crossing.arrival == pytest.approx(0.7)  # t = 0.6 s, past y = -5.95 (3 m out)
+    # it stands at 1.05 m from the kerb (farther than DECISION_DISTANCE): it decides as it
+    # stops, t = 2.5 s, and goes at its last standing sample, t = 5.4 s
+    assert (crossing.decision, crossing.go) == pytest.approx((2.6, 5.5))
     assert crossing.step == pytest.approx(6.7)  # t = 6.6 s, past y = -2.95 (the kerb)
     assert crossings.waiting_times(clip(), ROAD, FPS) == pytest.approx([3.0])
 
 
 def test_a_vehicle_that_passes_is_a_rejected_gap_the_next_one_the_accepted_gap():
     rejected, accepted = crossings.gap_decisions(clip(), ROAD, FPS)
-    # t_gap = (distance to the line - half the vehicle length) / speed
+    # t_gap = (distance to the line - half the vehicle length) / speed, measured when the
+    # pedestrian decides (t = 2.5 s, vehicle 1 at x = -7.5) and when it goes (t = 5.4 s,
+    # vehicle 2 at x = 38.4), not as it enters the kerb zone or steps onto the road
     assert rejected == GapDecision(
-        3, 1, pytest.approx((17 - 2.25) / 5), False, pytest.approx(0.7), pytest.approx(14.75)
+        3, 1, pytest.approx((7.5 - 2.25) / 5), False, pytest.approx(2.6), pytest.approx(5.25)
     )
     assert accepted == GapDecision(
-        3, 2, pytest.approx((33.6 - 2.25) / 4), True, pytest.approx(6.7), pytest.approx(31.35)
+        3, 2, pytest.approx((38.4 - 2.25) / 4), True, pytest.approx(5.5), pytest.approx(36.15)
     )
+
+
+def test_a_vehicle_that_passes_before_the_pedestrian_decides_offers_no_gap():
+    # its front reaches the line at t = 1.55 s, while the pedestrian still walks up
+    early = replace(clip(), vehicles=(vehicle(7, -10.0, 5.0, -1.5), clip().vehicles[1]))
+    assert [d.vehicle for d in crossings.gap_decisions(early, ROAD, FPS)] == [2]
+
+
+def test_a_pedestrian_that_waits_and_does_not_cross_rejects_gaps_only():
+    track = pedestrian()
+    waits = Track(track.id, track.frames[:50], track.states[:50])  # ends at t = 4.9 s
+    c = replace(clip(), pedestrians=(waits,))
+    assert crossings.crossings(c, ROAD, FPS) == []
+    assert crossings.kerb_waits(c, ROAD, FPS) == [
+        KerbWait(3, -1, pytest.approx(2.6), pytest.approx(5.0), pytest.approx(2.4))
+    ]
+    (rejected,) = crossings.gap_decisions(c, ROAD, FPS)
+    assert (rejected.vehicle, rejected.accepted) == (1, False)
+    assert rejected.gap == pytest.approx((7.5 - 2.25) / 5)
+    # walking along the kerb, in the kerb zone but never standing, is not waiting
+    t = np.arange(50) / FPS
+    walker = Track(3, np.arange(50) + 1, np.column_stack([t - 3, -4 + 0 * t, 1 + 0 * t, 0 * t]))
+    along = replace(clip(), pedestrians=(walker,))
+    assert crossings.kerb_waits(along, ROAD, FPS) == []
+    assert crossings.gap_decisions(along, ROAD, FPS) == []
 
 
 def test_post_encroachment_times_are_exit_to_entry():
@@ -106,8 +136,8 @@ def test_the_statistics_do_not_depend_on_the_frame_of_the_tracks():
     turned, road = moved(clip(), ROAD, 2.2, (40.0, -7.0))
     assert crossings.waiting_times(turned, road, FPS) == pytest.approx([3.0])
     assert [(d.vehicle, d.gap) for d in crossings.gap_decisions(turned, road, FPS)] == [
-        (1, pytest.approx(2.95)),
-        (2, pytest.approx(7.8375)),
+        (1, pytest.approx(1.05)),
+        (2, pytest.approx(9.0375)),
     ]
     assert crossings.post_encroachment_times(turned, road, FPS) == pytest.approx([2.226, 2.1])
 
@@ -216,9 +246,25 @@ def test_on_simulated_tracks_the_accepted_gap_is_the_simulators_own_estimate():
             time_limit=30.0,
         ).trajectory
         # frame k is at t = (k - 1) dt; the row of t + dt holds the gap perceived at t,
-        # the row of t the state at t: the pedestrian's first in the vehicle's lane
+        # the row of t the state at t: for a pedestrian that did not stop, the first
+        # within DECISION_DISTANCE of the kerb (y = 0), where it decides
         k = round(accepted[0].time * 10.0)
         assert accepted[0].gap == pytest.approx(steps[k - 1]["gap"], rel=1e-9)
-        assert steps[k - 2]["ped"][1] >= 0 > steps[k - 3]["ped"][1]
-        compared += 1
+        if crossings.crossings(clip, tracks.road, 10.0)[0].waiting == 0:
+            limit = -crossings.DECISION_DISTANCE
+            assert steps[k - 2]["ped"][1] >= limit > steps[k - 3]["ped"][1]
+            compared += 1
     assert compared >= 8
+
+
+def test_on_simulated_tracks_the_decisions_agree_with_the_pedestrians_threshold():
+    # a gap rejected above, or accepted below, the pedestrian's own tau_gap contradicts
+    # it; measured as the pedestrian enters the kerb zone, 15 of 189 decisions did
+    tracks = simulated_tracks.simulate(episodes=200, seed=1, fps=10.0, gap_mean=3.5, gap_std=1.0)
+    decisions = contradicting = 0
+    for clip, metrics in zip(tracks.dataset.clips, tracks.metrics, strict=True):
+        for d in crossings.gap_decisions(clip, tracks.road, 10.0):
+            decisions += 1
+            contradicting += d.accepted != (d.gap > metrics["gap_threshold"])
+    assert decisions >= 150
+    assert contradicting <= 0.01 * decisions

@@ -10,8 +10,15 @@ What is measured, per pedestrian that crosses (:func:`crossings`): the time it s
 the kerb (:func:`waiting_times`), the gaps it rejected and the one it accepted
 (:func:`gap_decisions`, the paper's t_gap = d_front / v_veh, eq. 1), and the
 post-encroachment time with each vehicle whose path it crossed
-(:func:`post_encroachment_times`); and the speed of each vehicle that drives through the
-crossing (:func:`vehicle_speeds`). The thresholds are the named constants below.
+(:func:`post_encroachment_times`); the gaps rejected by each pedestrian that waited at
+the kerb and did not cross in the clip (:func:`kerb_waits`: right-censored decisions);
+and the speed of each vehicle that drives through the crossing (:func:`vehicle_speeds`).
+The thresholds are the named constants below.
+
+The geometry (lane width, vehicle contour, pedestrian radius, waiting area) is the
+paper's (Table I, Sec. IV), not that of the preset a measurement is compared with: the
+same code measures recorded tracks, whose road users are not a preset's, and a figure
+of the data must not change with the preset it is set against (docs/validation.md).
 """
 
 from __future__ import annotations
@@ -21,7 +28,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from vpi_marl.params import PRESETS
 from vpi_marl.vci import Clip, Track
+
+_PAPER = PRESETS["paper"]
 
 #: A vehicle slower than this [m/s] is not moving: it neither shows the road's
 #: direction nor offers a gap (a stopped, yielding vehicle offers none).
@@ -29,19 +39,26 @@ MOVING_SPEED = 1.0
 #: A vehicle whose heading is within this angle [rad] (20 degrees) of the road's axis,
 #: either way, drives along the road.
 ALIGNED_ANGLE = math.radians(20.0)
-#: Lane width [m] (Table I's W_lane): the road is the strip the moving vehicles' centres
+#: Lane width [m] (the paper's W_lane): the road is the strip the moving vehicles' centres
 #: cover, widened by half a lane on each side (:func:`infer_road`).
-LANE_WIDTH = 3.2
+LANE_WIDTH = _PAPER.lane_width
 #: A pedestrian slower than this [m/s] stands (waits).
 STANDING_SPEED = 0.3
 #: The kerb zone [m]: the strip this wide outside the road's edge, where a pedestrian
 #: about to cross waits.
 KERB_ZONE = 3.0
-#: The nominal vehicle contour [m] (Table I's 4.5 m x 2.0 m; the data gives its centre).
-VEHICLE_LENGTH = 4.5
-VEHICLE_WIDTH = 2.0
+#: The decision distance [m]: a pedestrian judges the gaps from its first sample within
+#: this of its kerb, or its first standing in the kerb zone if that comes sooner. The
+#: paper's pedestrian judges them from the moment it reaches its waiting area
+#: (InsideWait(), Sec. III-B), a circle of radius wait_tolerance = 0.5 m centred
+#: wait_y = 0.5 m off the road edge: 1.0 m from the kerb. A vehicle that passes before
+#: that is neither accepted nor rejected: the pedestrian was still walking up.
+DECISION_DISTANCE = _PAPER.wait_tolerance - _PAPER.wait_y
+#: The nominal vehicle contour [m] (the paper's 4.5 m x 2.0 m; the data gives its centre).
+VEHICLE_LENGTH = _PAPER.vehicle_length
+VEHICLE_WIDTH = _PAPER.vehicle_width
 #: The pedestrian's radius R_p [m] (Table I).
-PED_RADIUS = 0.27
+PED_RADIUS = _PAPER.ped_radius
 #: A road's crossing may lie up to this far [m] beyond its moving vehicles' extent along
 #: it (a vehicle that stops short of the crossing to yield).
 EXTENT_MARGIN = 10.0
@@ -94,8 +111,29 @@ class Crossing:
     pedestrian: int  #: its track's id
     side: int  #: the side it came from: -1 (n < 0) or +1
     arrival: float  #: time it came within KERB_ZONE of its kerb [s]
+    decision: float  #: time it began to judge the gaps (DECISION_DISTANCE) [s]
+    #: time it accepted a gap: its decision point, or its last sample standing after it [s]
+    go: float
     step: float  #: time it stepped onto the road (first sample with |n| <= half_width) [s]
     waiting: float  #: time it stood (speed < STANDING_SPEED) in the kerb zone before [s]
+
+
+@dataclass(frozen=True)
+class KerbWait:
+    """A pedestrian that waited at the kerb and did not cross in the clip.
+
+    Its track starts outside the road and never reaches the road's axis; from its
+    decision point (DECISION_DISTANCE) it stays in the kerb zone until ``end`` (it
+    leaves the zone, steps onto the road, or its track ends) and stands there
+    (speed < STANDING_SPEED) for ``waiting`` > 0 s. A pedestrian walking along the
+    kerb without stopping did not wait.
+    """
+
+    pedestrian: int  #: its track's id
+    side: int  #: the side it waited on: -1 (n < 0) or +1
+    decision: float  #: time it began to judge the gaps [s]
+    end: float  #: its last sample in the kerb zone [s]
+    waiting: float  #: time it stood in the kerb zone from its decision to ``end`` [s]
 
 
 @dataclass(frozen=True)
@@ -109,7 +147,7 @@ class GapDecision:
 
     pedestrian: int  #: the pedestrian's track id
     vehicle: int  #: the vehicle's track id
-    gap: float  #: t_gap [s], when offered (rejected) or when the pedestrian stepped (accepted)
+    gap: float  #: t_gap [s], when first offered (rejected) or when the pedestrian went (accepted)
     accepted: bool  #: the pedestrian started crossing in front of this vehicle
     time: float  #: when the gap was measured [s]
     distance: float  #: d_front then: the vehicle's front to the crossing line [m]
@@ -195,29 +233,62 @@ def crossings(clip: Clip, road: Road, fps: float) -> list[Crossing]:
     A pedestrian crosses when its track starts outside the road (|n| > half_width) and
     later reaches the axis (n = 0) from that side. It steps onto the road at its first
     sample inside the kerbs; it arrives at the kerb at its first sample within KERB_ZONE
-    of its kerb; it waits for the time it spent in the kerb zone slower than
-    STANDING_SPEED before it stepped.
+    of its kerb; it decides from its first sample before the step within
+    DECISION_DISTANCE of its kerb or standing in the kerb zone (the step if none); it
+    waits for the time it spent in the kerb zone slower than STANDING_SPEED before it
+    stepped.
     """
     check_fps(fps)
-    out = []
-    for track in clip.pedestrians:
-        _, n = road.coordinates(track.states[:, :2])
-        side = 1 if n[0] > 0 else -1
-        outside = side * n - road.half_width  # > 0 outside the road, on its own side
-        if not outside[0] > 0:
-            continue
-        on_road = np.flatnonzero(outside <= 0)
-        if not len(on_road) or not (side * n[on_road[0] :] <= 0).any():
-            continue
+    return [v for v in _visits(clip, road, fps) if isinstance(v, Crossing)]
+
+
+def kerb_waits(clip: Clip, road: Road, fps: float) -> list[KerbWait]:
+    """The pedestrians of ``clip`` that waited at the kerb and did not cross (:class:`KerbWait`).
+
+    Their rejected gaps are right-censored decisions (:func:`gap_decisions`): the
+    pedestrians with the highest thresholds are the likeliest to be among them.
+    """
+    check_fps(fps)
+    return [v for v in _visits(clip, road, fps) if isinstance(v, KerbWait)]
+
+
+def _visits(clip: Clip, road: Road, fps: float) -> list[Crossing | KerbWait]:
+    """The crossings and the kerb waits of ``clip``'s pedestrians, in track order."""
+    visits = (_visit(track, road, fps) for track in clip.pedestrians)
+    return [v for v in visits if v is not None]
+
+
+def _visit(track: Track, road: Road, fps: float) -> Crossing | KerbWait | None:
+    """The pedestrian's crossing (:func:`crossings`), its kerb wait (:class:`KerbWait`) or None."""
+    _, n = road.coordinates(track.states[:, :2])
+    side = 1 if n[0] > 0 else -1
+    outside = side * n - road.half_width  # > 0 outside the road, on its own side
+    if not outside[0] > 0:
+        return None
+    t = track.frames / fps
+    in_zone = (outside > 0) & (outside <= KERB_ZONE)
+    standing = in_zone & (np.hypot(track.states[:, 2], track.states[:, 3]) < STANDING_SPEED)
+    deciding = standing | (in_zone & (outside <= DECISION_DISTANCE))
+    on_road = np.flatnonzero(outside <= 0)
+    if len(on_road) and (side * n[on_road[0] :] <= 0).any():
         step = int(on_road[0])
-        t = track.frames / fps
-        speed = np.hypot(track.states[:, 2], track.states[:, 3])
-        in_zone = outside[:step] <= KERB_ZONE
-        standing = in_zone & (speed[:step] < STANDING_SPEED)
-        waiting = float(np.diff(t[: step + 1])[standing].sum())
-        arrival = float(t[int(np.argmax(in_zone))]) if in_zone.any() else float(t[step])
-        out.append(Crossing(track.id, side, arrival, float(t[step]), waiting))
-    return out
+        arrival = int(np.argmax(in_zone[:step])) if in_zone[:step].any() else step
+        first = int(np.argmax(deciding[:step])) if deciding[:step].any() else step
+        stood = np.flatnonzero(standing[first:step])
+        go = first + int(stood[-1]) if len(stood) else first
+        waiting = float(np.diff(t[: step + 1])[standing[:step]].sum())
+        arrival_t, decision, go_t, step_t = (float(t[i]) for i in (arrival, first, go, step))
+        return Crossing(track.id, side, arrival_t, decision, go_t, step_t, waiting)
+    if not deciding.any():
+        return None
+    first = int(np.argmax(deciding))
+    left = np.flatnonzero(~in_zone[first:])
+    end = first + int(left[0]) if len(left) else len(t)  # one past its last sample
+    span = t[first : min(end + 1, len(t))]
+    waiting = float(np.diff(span)[standing[first : first + len(span) - 1]].sum())
+    if not waiting > 0:
+        return None
+    return KerbWait(track.id, side, float(t[first]), float(t[end - 1]), waiting)
 
 
 def waiting_times(clip: Clip, road: Road, fps: float) -> np.ndarray:
@@ -230,26 +301,32 @@ def waiting_times(clip: Clip, road: Road, fps: float) -> np.ndarray:
 
 
 def gap_decisions(clip: Clip, road: Road, fps: float) -> list[GapDecision]:
-    """The gaps each crossing pedestrian rejected and the one it accepted, by time.
+    """The gaps each pedestrian at the kerb rejected and the one it accepted, by time.
 
-    While a crossing pedestrian is at the kerb (from its arrival to its step onto the
-    road, :func:`crossings`), a vehicle approaches when it moves at MOVING_SPEED or
-    faster, along the road (heading within ALIGNED_ANGLE of the axis), between the kerbs,
-    toward the pedestrian's crossing line with its front short of it. A vehicle whose
-    front then reaches the line before the pedestrian steps is a rejected gap, its t_gap
-    taken when it first approached in that time. At the step, the approaching vehicle of
-    the smallest t_gap is the accepted gap (none if no vehicle approaches then).
+    While a crossing pedestrian judges the gaps (from its decision point to its step
+    onto the road, :func:`crossings`), a vehicle approaches when it moves at MOVING_SPEED
+    or faster, along the road (heading within ALIGNED_ANGLE of the axis), between the
+    kerbs, toward the pedestrian's crossing line with its front short of it. A vehicle
+    whose front then reaches the line before the pedestrian steps is a rejected gap, its
+    t_gap taken when it first approached in that time. At the step, the approaching
+    vehicle of the smallest t_gap is the accepted gap (none if no vehicle approaches
+    then). A pedestrian that waited and did not cross (:func:`kerb_waits`) rejected the
+    vehicles whose front reached its line from its decision point to the end of its
+    wait, and accepted none.
     """
+    check_fps(fps)
     out: list[GapDecision] = []
     tracks = {track.id: track for track in clip.pedestrians}
-    for crossing in crossings(clip, road, fps):
-        track = tracks[crossing.pedestrian]
+    for visit in _visits(clip, road, fps):
+        track = tracks[visit.pedestrian]
         t = track.frames / fps
-        window = (t >= crossing.arrival) & (t <= crossing.step)
+        last = visit.step if isinstance(visit, Crossing) else visit.end
+        step, go = (visit.step, visit.go) if isinstance(visit, Crossing) else (math.inf, math.inf)
+        window = (t >= visit.decision) & (t <= last)
         at_kerb = Track(track.id, track.frames[window], track.states[window])
         accepted: GapDecision | None = None
         for vehicle in clip.vehicles:
-            decision = _vehicle_decision(crossing, at_kerb, vehicle, road, fps)
+            decision = _vehicle_decision(step, go, at_kerb, vehicle, road, fps)
             if decision is None:
                 continue
             if not decision.accepted:
@@ -262,13 +339,14 @@ def gap_decisions(clip: Clip, road: Road, fps: float) -> list[GapDecision]:
 
 
 def _vehicle_decision(
-    crossing: Crossing, at_kerb: Track, vehicle: Track, road: Road, fps: float
+    step: float, go: float, at_kerb: Track, vehicle: Track, road: Road, fps: float
 ) -> GapDecision | None:
-    """The gap ``vehicle`` offered the pedestrian of ``crossing``, or None if it offered none.
+    """The gap ``vehicle`` offered the pedestrian ``at_kerb``, or None if it offered none.
 
-    ``at_kerb`` is the pedestrian's track from its arrival to its step. A rejected gap
-    (the vehicle's front reached the line before the step), or a candidate for the
-    accepted one (the vehicle approached at the step), as :func:`gap_decisions` says.
+    ``at_kerb`` is the pedestrian's track while it judges the gaps; ``step`` the time it
+    stepped onto the road (inf: it did not). A rejected gap (the vehicle's front reached
+    the line before the step), or a candidate for the accepted one (the vehicle
+    approached at the step), as :func:`gap_decisions` says.
     """
     common, mine, theirs = np.intersect1d(at_kerb.frames, vehicle.frames, return_indices=True)
     if not len(common):
@@ -290,14 +368,14 @@ def _vehicle_decision(
     gap = front / np.maximum(state[:, 3], MOVING_SPEED)
     times = common / fps
     k = int(first[0])
-    if ((front[k:] <= 0) & (times[k:] < crossing.step)).any():
+    if ((front[k:] <= 0) & (times[k:] < step)).any():
         accepted = False
-    elif times[-1] == crossing.step and approaching[-1]:
-        k, accepted = len(times) - 1, True
+    elif times[-1] == step and approaching[-1]:
+        k, accepted = int(np.searchsorted(times, go)), True
     else:
         return None
     return GapDecision(
-        crossing.pedestrian, vehicle.id, float(gap[k]), accepted, float(times[k]), float(front[k])
+        at_kerb.id, vehicle.id, float(gap[k]), accepted, float(times[k]), float(front[k])
     )
 
 
