@@ -150,28 +150,24 @@ def test_the_replay_of_a_generated_track_reproduces_it(tmp_path):
 
 
 def test_the_gap_threshold_is_recovered_from_simulated_crossings(tmp_path):
-    episodes = 200
+    # The paper's start, 2 m from the road edge: the pedestrian walks up and decides in
+    # its waiting area, and so does the measurement (crossings.DECISION_DISTANCE). When
+    # the rejected gaps were taken as the pedestrian entered the kerb zone, these
+    # episodes gave mu 3.87 +- 0.13 s and sigma 1.44 +- 0.16 s (2.8 and 2.7 errors off).
+    episodes = 400
     tracks = simulated_tracks.simulate(
-        episodes=episodes,
-        seed=1,
-        fps=FPS,
-        gap_mean=GAP_MEAN,
-        gap_std=GAP_STD,
-        # the pedestrian starts at the waiting area, so that it decides as it arrives
-        # at the kerb, where the gaps are measured (docs/calibration.md: the bias of a
-        # decision taken later than the measurement)
-        ped_start_y=-0.5,
+        episodes=episodes, seed=1, fps=FPS, gap_mean=GAP_MEAN, gap_std=GAP_STD
     )
     simulated_tracks.write(tmp_path, tracks)
     dataset = read_dataset("dut", tmp_path, fps=FPS)
     result = calibrate(dataset, "paper", fits=["gap_threshold"])
     mean, std = result.estimates
-    # Within 3 of the fit's own standard errors (a 99.7 % interval), and those errors no
-    # more than 5 times an uncensored sample's (sigma/sqrt(n), sigma/sqrt(2n)): each
-    # pedestrian gives one bound only (it crossed at once or waited for the vehicle to
-    # pass), which costs information, but the fit must still be informative.
-    assert mean.value == pytest.approx(GAP_MEAN, abs=3 * mean.stderr)
-    assert std.value == pytest.approx(GAP_STD, abs=3 * std.stderr)
+    # Within 2 of the fit's own standard errors, and those errors no more than 5 times
+    # an uncensored sample's (sigma/sqrt(n), sigma/sqrt(2n)): each pedestrian gives one
+    # bound only (it crossed at once or waited for the vehicle to pass), which costs
+    # information, but the fit must still be informative.
+    assert mean.value == pytest.approx(GAP_MEAN, abs=2 * mean.stderr)
+    assert std.value == pytest.approx(GAP_STD, abs=2 * std.stderr)
     assert mean.stderr < 5 * GAP_STD / math.sqrt(episodes)
     assert std.stderr < 5 * GAP_STD / math.sqrt(2 * episodes)
     assert set(result.parameters) == {"gap_mean", "gap_std"}
