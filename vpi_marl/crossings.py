@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vpi_marl.params import PRESETS
-from vpi_marl.vci import Clip, Track
+from vpi_marl.vci import Clip, Track, check_fps
 
 _PAPER = PRESETS["paper"]
 
@@ -496,9 +496,3 @@ def _pet(
         if first_exit is not None and second_entry is not None and first_exit <= second_entry:
             return second_entry - first_exit
     return None
-
-
-def check_fps(fps: float) -> None:
-    """Raise ValueError, naming ``fps``, unless it is a finite frame rate > 0 [1/s]."""
-    if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps = {fps!r}: expected a frame rate > 0 [1/s]")

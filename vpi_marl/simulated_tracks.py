@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from vpi_marl.crossings import Road, check_fps
+from vpi_marl.crossings import Road
 from vpi_marl.params import Params, make_params
 from vpi_marl.runner import run_episode
 from vpi_marl.simulation import Simulation
 from vpi_marl.specs import SpecLike
-from vpi_marl.vci import LAYOUTS, Clip, Dataset, Track, write_clip
+from vpi_marl.vci import LAYOUTS, Clip, Dataset, Track, check_fps, write_clip
 from vpi_marl.world import CROSSING_X
 
 #: The frame rate of the tracks by default [1/s]: DUT's.

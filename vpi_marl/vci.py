@@ -90,6 +90,12 @@ class Dataset:
     missing: tuple[str, ...] = ()
 
 
+def check_fps(fps: float) -> None:
+    """Raise ValueError, naming ``fps``, unless it is a finite frame rate > 0 [1/s]."""
+    if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps = {fps!r}: expected a frame rate > 0 [1/s]")
+
+
 def read_dataset(name: str, path: str | Path, fps: float | None = None) -> Dataset:
     """Read the filtered tracks of the clone at ``path`` of dataset ``name``.
 
@@ -104,8 +110,7 @@ def read_dataset(name: str, path: str | Path, fps: float | None = None) -> Datas
         raise ValueError(f"dataset = {name!r}: expected one of {sorted(LAYOUTS)}")
     layout = LAYOUTS[name]
     rate = layout.fps if fps is None else fps
-    if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
-        raise ValueError(f"fps = {fps!r}: expected a frame rate > 0 [1/s]")
+    check_fps(rate)
     root = Path(path)
     if not root.is_dir():
         raise ValueError(f"path = {str(root)!r}: no such directory (a clone of the {name} dataset)")

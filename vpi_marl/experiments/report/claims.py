@@ -235,7 +235,7 @@ class Grid:
             i = index[(float(row["d_front"]), float(row["speed"]), int(row["replicate"]))]
             for column in self.COLUMNS:
                 value = row.get(column)
-                if column == "collided":
+                if column == "collided" and value is not None:  # NULL: not known, not 0
                     value = 1.0 if value else 0.0
                 if value is not None and not isinstance(value, str):
                     self._values[(role, column)][i] = float(value)
