@@ -6,6 +6,7 @@ Both output a command before the actuator limits of the vehicle motion layer.
 from __future__ import annotations
 
 from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.layers.vehicle_motion import clamp_command
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import Params
 from vpi_marl.percepts import VehiclePercept
@@ -47,8 +48,8 @@ class PIVelocityLaw:
 
     def _reachable(self, u: float, last: float) -> bool:
         """Whether the actuator can apply ``u`` this step, from ``last`` applied."""
-        low, high = last + self.du_min_step, last + self.du_max_step
-        return max(self.u_min, low) <= u <= min(self.u_max, high)
+        limits = (self.u_min, self.u_max, self.du_min_step, self.du_max_step)
+        return clamp_command(u, last, *limits) == u
 
     def hold(self, percept: VehiclePercept) -> None:
         """A step another law commands: accumulated as usual, unless ``pi_anti_windup``."""

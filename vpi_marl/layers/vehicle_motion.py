@@ -14,6 +14,14 @@ from vpi_marl.params import Params
 from vpi_marl.world import World
 
 
+def clamp_command(
+    u: float, u_prev: float, u_min: float, u_max: float, du_min_step: float, du_max_step: float
+) -> float:
+    """``u`` within the rate limits from ``u_prev`` (eq. 16), then within [u_min, u_max]."""
+    u = min(max(u, u_prev + du_min_step), u_prev + du_max_step)
+    return min(max(u, u_min), u_max)
+
+
 class LongitudinalVehicle:
     """The paper's vehicle dynamics and actuator limits."""
 
@@ -30,9 +38,9 @@ class LongitudinalVehicle:
 
     def limit(self, world: World, u: float) -> float:
         """Rate limit, command bounds, then the speed bounds."""
-        u_prev = world.veh_u
-        u = min(max(u, u_prev + self.du_min_step), u_prev + self.du_max_step)
-        u = min(max(u, self.u_min), self.u_max)
+        u = clamp_command(
+            u, world.veh_u, self.u_min, self.u_max, self.du_min_step, self.du_max_step
+        )
         v_next = self.decay * world.veh_v + self.dt * u
         if v_next > self.v_max:
             u = (self.v_max - self.decay * world.veh_v) / self.dt
