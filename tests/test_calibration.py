@@ -40,15 +40,19 @@ GAP_MEAN, GAP_STD = 3.5, 1.0
 
 
 def _free_walkers(root, rng, n=40):
-    """``n`` pedestrians walking freely for 8 s with v0 ~ N(SPEED_MEAN, SPEED_STD)."""
+    """``n`` pedestrians walking freely to a goal 20 m away, v0 ~ N(SPEED_MEAN, SPEED_STD).
+
+    The tracks last 45 s, so that each ends at its goal (as a recorded track ends
+    where the pedestrian was going, which the free speed is read against).
+    """
     params = make_params("paper", dt=1.0 / FPS)
-    frames = np.arange(80)
+    frames = np.arange(450)
     no_vehicle = np.full((len(frames), 4), np.nan)
     speeds = rng.normal(SPEED_MEAN, SPEED_STD, size=n)
     tracks = []
     for i, v0 in enumerate(speeds):
         y = float(i)  # one lane each
-        states = walk(params, (0.0, y, v0, 0.0), (40.0, y), v0, no_vehicle, 0.0, 1.0)
+        states = walk(params, (0.0, y, v0, 0.0), (20.0, y), v0, no_vehicle, 0.0, 1.0)
         tracks.append(Track(i + 1, frames, states))
     write_clip(root, "p2p_uni/free_walking_01", tracks[: n // 2])
     write_clip(root, "p2p_bi/free_walking_02", tracks[n // 2 :])
@@ -114,9 +118,12 @@ def test_walking_speed_and_repulsion_are_recovered_from_cart_clips(tmp_path):
     result = calibrate(dataset, "paper", seed=3, resamples=3)
     estimates = {e.name: e for e in result.estimates}
     n = len(speeds)
-    # v0 read from each track (eq. 4's factor, 0.2 % off); the median and IQR / 1.349
-    # of n normal values have sampling errors 1.25 sigma/sqrt(n) and 1.17 sigma/sqrt(n):
-    # allowed 3 of them.
+    # v0 read from each track through eq. 4's factor: the median and IQR / 1.349 of the
+    # drawn v0 themselves (measured: 0.03 % and 0.05 % off; allowed 0.5 %), and so the
+    # population's within 3 sampling errors (1.25 and 1.17 sigma / sqrt(n))
+    q75, q25 = np.percentile(speeds, [75, 25])
+    assert estimates["ped_speed_mean"].value == pytest.approx(np.median(speeds), rel=0.005)
+    assert estimates["ped_speed_std"].value == pytest.approx((q75 - q25) / 1.349, rel=0.005)
     assert estimates["ped_speed_mean"].value == pytest.approx(
         SPEED_MEAN, abs=3 * 1.25 * SPEED_STD / math.sqrt(n)
     )

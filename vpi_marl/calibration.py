@@ -230,32 +230,40 @@ def fit_walking_speed(
             "the walking speed needs the data's vehicle speeds"
         )
     seed = int(rng.integers(2**63))
-    mu, sigma = target
-    updates = 0
-    while updates < SPEED_UPDATES:
-        updates += 1
+
+    def simulate_at(mu: float, sigma: float) -> tuple[np.ndarray, tuple[float, float]]:
+        """The simulated tracks' median speeds at (mu, sigma), and their location, scale."""
         tried = make_params(params, ped_speed_mean=mu, ped_speed_std=sigma)
         tracks, _ = simulate_crossings(tried, vehicles, dataset.fps, episodes, seed)
         sim = np.concatenate(list(walking_speeds(tracks.dataset).values()))
-        location, scale = location_scale(sim)
+        return sim, location_scale(sim)
+
+    mu, sigma = target
+    sim, (location, scale) = simulate_at(mu, sigma)
+    updates = 0
+    while updates < SPEED_UPDATES:
         if scale <= 0.0:
             raise CannotEstimate(
                 f"the simulated walking speeds at ped_speed_std = {sigma:.3g} have no spread"
             )
         step = (target[0] - location, sigma * (target[1] / scale - 1.0))
-        mu, sigma = mu + step[0], sigma + step[1]
         if max(abs(step[0]), abs(step[1])) < SPEED_TOLERANCE:
             break
-    # how the simulated statistics move with mu and sigma (same seed): the errors'
-    # scale from the statistics' to the parameters'
+        mu, sigma = mu + step[0], sigma + step[1]
+        sim, (location, scale) = simulate_at(mu, sigma)
+        updates += 1
+    # how the simulated statistics move with mu and sigma (same seed), from the point
+    # (mu, sigma) simulated last: the errors' scale from the statistics' to the
+    # parameters'
     slope = []
-    for name, value, index in (("ped_speed_mean", mu, 0), ("ped_speed_std", sigma, 1)):
-        tried = make_params(
-            params, **{"ped_speed_mean": mu, "ped_speed_std": sigma, name: value + SPEED_STEP}
-        )
-        tracks, _ = simulate_crossings(tried, vehicles, dataset.fps, episodes, seed)
-        moved = location_scale(np.concatenate(list(walking_speeds(tracks.dataset).values())))
+    for index, shifted in ((0, (mu + SPEED_STEP, sigma)), (1, (mu, sigma + SPEED_STEP))):
+        moved = simulate_at(*shifted)[1]
         slope.append((moved[index] - (location, scale)[index]) / SPEED_STEP)
+    if min(slope) <= 0.0:
+        raise CannotEstimate(
+            "the simulated walking speeds do not grow with ped_speed_mean and "
+            f"ped_speed_std (slopes {slope[0]:.3g}, {slope[1]:.3g})"
+        )
     se_sim = _bootstrap_se(sim, rng)
     se_mu = math.hypot(se_data[0], se_sim[0]) / slope[0]
     se_sigma = math.hypot(se_data[1], se_sim[1]) / slope[1]

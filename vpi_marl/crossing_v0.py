@@ -119,7 +119,7 @@ Infos (``infos=``), the same dict for every agent:
   crosses, capped at 100, and ``t`` [s]);
 * ``"none"``: empty dicts, the cheapest.
 
-Arguments: ``preset`` ("paper" or "reference"), ``render_mode`` (None, "rgb_array",
+Arguments: ``preset`` ("paper", "reference" or a preset file), ``render_mode`` (None, "rgb_array",
 or "human" with the ``human`` extra), ``infos`` (above), ``rewards``,
 ``strict_options``, a layer spec for any kind (:data:`vpi_marl.kinds.KINDS`):
 ``pedestrian`` ("learned", "social_force", "policy"), ``vehicle`` ("learned", "vkc",

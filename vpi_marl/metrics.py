@@ -166,7 +166,7 @@ def episode_metrics(sim: Simulation) -> dict[str, Any]:
     dt = sim.params.dt
     duration = stats.moves * dt
     mean_speed = (w.veh_s - sim.initial_s) / duration if duration > 0 else w.veh_v
-    desired = scenario.vehicle_speed
+    desired = w.veh_desired_speed  # as the step's capped sum takes it
     efficiency = (
         stats.capped_speed_sum / (desired * stats.moves) if desired > 0 and stats.moves else None
     )

@@ -198,8 +198,10 @@ def _check_order(low_name: str, low: float, high_name: str, high: float) -> None
 PARAM_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Params))
 
 #: The presets by name. ``paper``: Table I as printed (mu_gap = 2.5 s and sigma_gap =
-#: 4.0 s, most likely printed swapped; N_pred = 15; R_p in the obstruction test).
-#: ``reference``: the published reference code, quirks included.
+#: 4.0 s, most likely printed swapped; N_pred = 15 for the MPC and the predictor; R_p in
+#: the obstruction test), eq. 10 read as a physical PI law (x dt, anti-windup).
+#: ``reference``: the published reference code, quirks included; it sets every
+#: parameter in which it differs from ``paper``, so a change of the defaults keeps it.
 PRESETS: dict[str, Params] = {
     "paper": Params(),
     "reference": Params(
@@ -212,6 +214,7 @@ PRESETS: dict[str, Params] = {
         obstruction_includes_current=True,
         collision_only_while_crossing=True,
         finish_rule="far_road_edge",
+        integral_includes_dt=True,
         pi_anti_windup=False,
     ),
 }

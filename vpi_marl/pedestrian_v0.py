@@ -47,7 +47,7 @@ without ``max_episode_steps``. ``step()`` after the end raises until ``reset()``
 ``mpc_infeasible_steps`` with the MPC).
 
 Arguments: ``render_mode`` (None, "rgb_array", or "human" with the ``human`` extra),
-``preset`` ("paper", "reference"), ``vehicle`` (the simulated vehicle's interaction
+``preset`` ("paper", "reference", a preset file), ``vehicle`` (the simulated vehicle's interaction
 layer: any registered one that takes no actions, such as "vkc", "oac" or "mpc"; default
 "oac"), ``pedestrian`` (the learned pedestrian's layer: an action-driven one, default
 "learned"), ``predictor``, ``gap_estimator``, ``pedestrian_dynamics``,

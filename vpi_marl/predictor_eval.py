@@ -180,7 +180,8 @@ def evaluate_predictors(
     """Score predictors on the same scenarios, in the order given.
 
     Args:
-        preset: "paper", "reference", or a :class:`~vpi_marl.params.Params`.
+        preset: "paper", "reference", a preset file (``.toml``) or a
+            :class:`~vpi_marl.params.Params`.
         episodes: scenarios (:func:`scenarios`).
         seed: seeds the scenarios and the layers that draw random numbers.
         predictors: the predictors' specs (names or ``{"type": name, **settings}``);

@@ -63,7 +63,8 @@ def run_episode(
     """Simulate one episode to the time limit (or a collision), with built-in layers.
 
     Args:
-        preset: "paper", "reference", or a :class:`~vpi_marl.params.Params`.
+        preset: "paper", "reference", a preset file (``.toml``) or a
+            :class:`~vpi_marl.params.Params`.
         seed: seeds the one generator that draws the scenario.
         options: fix any of d_front [m], vehicle_speed [m/s], gap_threshold [s],
             ped_desired_speed [m/s].

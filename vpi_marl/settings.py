@@ -76,6 +76,12 @@ def setting(
     )
 
 
+def check_episodes(episodes: int) -> None:
+    """Raise ValueError, naming ``episodes``, unless it is an integer >= 1."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+
+
 def unknown_names(
     what: str, unknown: Sequence[str], valid: Sequence[str], listing: str | None = None
 ) -> str:

@@ -25,6 +25,7 @@ import numpy as np
 from vpi_marl.crossings import Road
 from vpi_marl.params import Params, make_params
 from vpi_marl.runner import run_episode
+from vpi_marl.settings import check_episodes
 from vpi_marl.simulation import Simulation
 from vpi_marl.specs import SpecLike
 from vpi_marl.vci import LAYOUTS, Clip, Dataset, Track, check_fps, write_clip
@@ -115,12 +116,6 @@ def simulate(
         metrics.append({"seed": episode_seed, **result.metrics})
     dataset = Dataset("dut", float(fps), tuple(clips))
     return SimulatedTracks(dataset, simulated_road(params), tuple(metrics))
-
-
-def check_episodes(episodes: int) -> None:
-    """Raise ValueError, naming ``episodes``, unless it is an integer >= 1."""
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
 
 
 def check_seed(seed: int) -> None:

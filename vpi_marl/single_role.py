@@ -26,7 +26,7 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     Args:
         role: the learned role, "pedestrian" or "vehicle".
         render_mode: None, "human" or "rgb_array".
-        preset: "paper" or "reference".
+        preset: "paper", "reference" or a preset file (``.toml``).
         **kwargs: anything :class:`vpi_marl.crossing_v0.raw_env` accepts: the layer
             specs by kind, ``rewards``, ``strict_options``, ``infos`` and parameter
             overrides by name. A layer of the learned role must take actions, none of

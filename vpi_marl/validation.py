@@ -23,7 +23,8 @@ from matplotlib.figure import Figure
 from vpi_marl import crossings
 from vpi_marl.crossings import Road
 from vpi_marl.params import PRESETS, Params, make_params
-from vpi_marl.simulated_tracks import SimulatedTracks, check_episodes, check_seed, simulate
+from vpi_marl.settings import check_episodes
+from vpi_marl.simulated_tracks import SimulatedTracks, check_seed, simulate
 from vpi_marl.vci import Dataset, read_dataset, walking_speeds
 
 #: The scenes of each dataset where pedestrians cross a vehicle's path: DUT's crosswalk,

@@ -92,7 +92,9 @@ class Dataset:
 
 def check_fps(fps: float) -> None:
     """Raise ValueError, naming ``fps``, unless it is a finite frame rate > 0 [1/s]."""
-    if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
+    if isinstance(fps, bool) or not (
+        isinstance(fps, int | float) and math.isfinite(fps) and fps > 0
+    ):
         raise ValueError(f"fps = {fps!r}: expected a frame rate > 0 [1/s]")
 
 

@@ -48,7 +48,7 @@ without ``max_episode_steps``. ``step()`` after the end raises until ``reset()``
 ``distance``, ``min_distance``, ``t``, ``ped_done``, ``vehicle_done``, ...).
 
 Arguments: ``render_mode`` (None, "rgb_array", or "human" with the ``human`` extra),
-``preset`` ("paper", "reference"), ``pedestrian`` (the simulated pedestrian's
+``preset`` ("paper", "reference", a preset file), ``pedestrian`` (the simulated pedestrian's
 interaction layer: any registered one that takes no actions, default "social_force"),
 ``vehicle`` (the learned vehicle's layer: an action-driven one, default "learned"),
 ``predictor``, ``gap_estimator``, ``pedestrian_dynamics``, ``vehicle_dynamics``,

@@ -75,9 +75,15 @@ def test_the_report_compares_with_another_run(tmp_path):
     text = build_outputs(tmp_path / "paper", compare=old)["report"].read_text()
     assert f"## Compared with {old} (paper)" in text
     compared = text.split("## Compared")[1]
-    assert re.search(r"The verdicts (agree on all 12 rows\.|differ on \d+ of 12 rows:)", compared)
-    # the example episode is the same (both presets paper): only grid rows can differ
+    said = re.search(
+        r"The verdicts (?:agree on all 12 rows\.|differ on (\d+) of 12 rows:)", compared
+    )
+    assert said is not None
+    # the table lists as many rows as the sentence counts; the example episode is the
+    # same (both presets paper, neither store recording other parameters): only grid
+    # rows can differ
     differing = re.findall(r"^\| (\d+)\. [^|]+ \| ([^|]+) \|", compared, re.MULTILINE)
+    assert len(differing) == int(said.group(1) or 0)
     assert all(int(number) > 2 for number, _ in differing)
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from vpi_marl.experiments import store
-from vpi_marl.experiments.config import stored_conditions
+from vpi_marl.experiments.config import stored_conditions, stored_parameters
 from vpi_marl.failures import layer_failure
 
 
@@ -59,7 +59,7 @@ def build_outputs(
                 name,
                 figures_dir,
                 layers,
-                overrides=config.get("overrides") or {},
+                overrides=stored_parameters(config),  # the verdict's example's too
             )
         except Exception as error:  # a plugin that fails must not cost the report
             failure = layer_failure(error) or f"{type(error).__name__}: {error}"

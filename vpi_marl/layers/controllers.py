@@ -28,8 +28,13 @@ class PIVelocityLaw:
         self.k_p, self.k_i = params.k_p, params.k_i
         self.dt = params.dt if params.integral_includes_dt else 1.0
         self.anti_windup = params.pi_anti_windup
-        self.u_min, self.u_max = params.u_min, params.u_max
-        self.du_min_step, self.du_max_step = params.du_min * params.dt, params.du_max * params.dt
+        #: the actuator's limits, as :func:`clamp_command` takes them
+        self.limits = (
+            params.u_min,
+            params.u_max,
+            params.du_min * params.dt,
+            params.du_max * params.dt,
+        )
         self.integral = 0.0
 
     def reset(self) -> None:
@@ -48,8 +53,7 @@ class PIVelocityLaw:
 
     def _reachable(self, u: float, last: float) -> bool:
         """Whether the actuator can apply ``u`` this step, from ``last`` applied."""
-        limits = (self.u_min, self.u_max, self.du_min_step, self.du_max_step)
-        return clamp_command(u, last, *limits) == u
+        return clamp_command(u, last, *self.limits) == u
 
     def hold(self, percept: VehiclePercept) -> None:
         """A step another law commands: accumulated as usual, unless ``pi_anti_windup``."""

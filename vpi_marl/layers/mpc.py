@@ -39,6 +39,7 @@ import numpy as np
 import piqp
 
 from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.layers.vehicle_motion import clamp_command
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import Params
 from vpi_marl.percepts import VehiclePercept
@@ -235,8 +236,8 @@ class ModelPredictiveControl:
                 RuntimeWarning,
                 stacklevel=3,
             )
-        p = self.params
-        return max(p.u_min, percept.u + p.du_min * p.dt)
+        p = self.params  # the hardest braking the actuator allows
+        return clamp_command(p.u_min, percept.u, p.u_min, p.u_max, p.du_min * p.dt, p.du_max * p.dt)
 
     def episode_metrics(self) -> dict[str, Any]:
         """``mpc_infeasible_steps``: steps that used the fallback this episode."""

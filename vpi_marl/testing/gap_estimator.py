@@ -14,6 +14,7 @@ from typing import Any
 
 from vpi_marl.params import Params
 from vpi_marl.percepts import VehicleEstimate
+from vpi_marl.settings import check_episodes
 from vpi_marl.simulation import Layers
 from vpi_marl.testing import harness
 from vpi_marl.testing.harness import Checked, LayerLike, SettingsLike, Subject
@@ -95,7 +96,7 @@ def check_gap_estimator(
         ValueError: for an unknown name, a bad spec or an invalid ``episodes``.
         TypeError: for something that is not a layer, or bad ``settings``.
     """
-    harness.check_count(episodes)
+    check_episodes(episodes)
     resolved = harness.resolve_params(params)
     subject = harness.subject(KIND, estimator, resolved, settings)
     with harness.own_randomness(subject.label, "estimate()"):

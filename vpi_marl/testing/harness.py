@@ -125,12 +125,6 @@ def resolve_params(params: Params | str) -> Params:
     return params if isinstance(params, Params) else make_params(params)
 
 
-def check_count(episodes: int) -> None:
-    """Raise ValueError unless ``episodes`` is an integer >= 1."""
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
-
-
 def _is_built(kind: str, layer: Any) -> bool:
     """An object (not a class) with its kind's methods besides ``reset``: a built layer."""
     methods = [m for m in REQUIRED_METHODS[kind] if m != "reset"]

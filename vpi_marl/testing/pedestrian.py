@@ -17,6 +17,7 @@ import numpy as np
 from vpi_marl.params import Params
 from vpi_marl.percepts import PedestrianPercept
 from vpi_marl.phases import Phase
+from vpi_marl.settings import check_episodes
 from vpi_marl.simulation import Layers
 from vpi_marl.testing import harness
 from vpi_marl.testing.harness import Checked, LayerLike, SettingsLike, Subject
@@ -92,7 +93,7 @@ def check_pedestrian_model(
         ValueError: for an unknown name, a bad spec or an invalid ``episodes``.
         TypeError: for something that is not a layer, or bad ``settings``.
     """
-    harness.check_count(episodes)
+    check_episodes(episodes)
     resolved = harness.resolve_params(params)
     subject = harness.subject(KIND, model, resolved, settings)
     harness.closed_loop(subject, resolved, episodes, seed, _wrap)

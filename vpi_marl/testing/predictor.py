@@ -23,6 +23,7 @@ import numpy as np
 from vpi_marl.params import Params
 from vpi_marl.protocols import Stochastic
 from vpi_marl.scenario import Scenario
+from vpi_marl.settings import check_episodes
 from vpi_marl.simulation import Layers, Simulation, build_layers
 from vpi_marl.testing import harness
 from vpi_marl.testing.harness import Checked, LayerLike, SettingsLike, Subject
@@ -215,7 +216,7 @@ def check_predictor(
         ValueError: for an unknown name, a bad spec or an invalid ``episodes``.
         TypeError: for something that is not a layer, or bad ``settings``.
     """
-    harness.check_count(episodes)
+    check_episodes(episodes)
     resolved = harness.resolve_params(params)
     subject = harness.subject(KIND, predictor, resolved, settings)
     chosen = harness.scenarios(resolved, max(episodes, 2), np.random.default_rng(seed))

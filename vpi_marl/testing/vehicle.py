@@ -15,6 +15,7 @@ import numpy as np
 
 from vpi_marl.params import Params
 from vpi_marl.percepts import VehiclePercept
+from vpi_marl.settings import check_episodes
 from vpi_marl.simulation import Layers
 from vpi_marl.testing import harness
 from vpi_marl.testing.harness import Checked, LayerLike, SettingsLike, Subject
@@ -116,7 +117,7 @@ def check_vehicle_controller(
         ValueError: for an unknown name, a bad spec or an invalid ``episodes``.
         TypeError: for something that is not a layer, or bad ``settings``.
     """
-    harness.check_count(episodes)
+    check_episodes(episodes)
     resolved = harness.resolve_params(params)
     subject = harness.subject(KIND, controller, resolved, settings)
     harness.closed_loop(subject, resolved, episodes, seed, _wrap)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 from vpi_marl.params import Params
+from vpi_marl.settings import check_episodes
 from vpi_marl.simulation import Layers
 from vpi_marl.testing import harness
 from vpi_marl.testing.harness import Checked, Driver, LayerLike, SettingsLike, Subject
@@ -104,7 +105,7 @@ def check_vehicle_dynamics(
         ValueError: for an unknown name, a bad spec or an invalid ``episodes``.
         TypeError: for something that is not a layer, or bad ``settings``.
     """
-    harness.check_count(episodes)
+    check_episodes(episodes)
     resolved = harness.resolve_params(params)
     subject = harness.subject(KIND, dynamics, resolved, settings)
     harness.closed_loop(subject, resolved, episodes, seed, _wrap, DRIVERS)

@@ -404,5 +404,8 @@ def test_each_group_simulates_the_example_with_its_mpc_conditions_layers():
     assert len(found) == 2
     for _, checks in found:  # d_safe = 1 m: the MPC does not stop for the pedestrian
         assert checks[1].claim == EXAMPLE_CLAIMS[1] and checks[1].verdict == DOES_NOT_HOLD
+    # each group's own predictor: the Kalman filter's lag moves the switch to crossing
+    switches = {g.roles["mpc"]: checks[0].estimates[0].value for g, checks in found}
+    assert switches == {"mpc": pytest.approx(4.1), "mpc-close": pytest.approx(4.3)}
     vkc_only = check_groups(paper_like(controllers=("vkc",)), {}, preset="reference")
     assert vkc_only[0][1][0].reason == "no condition plays MPC"
