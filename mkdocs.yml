@@ -79,6 +79,7 @@ nav:
       - Layer contracts: api/protocols.md
       - Kinds, plugins and registry: api/plugins.md
       - Simulation and runner: api/simulation.md
+      - Batched engine: api/batched.md
       - Built-in layers: api/layers.md
       - Rewards: api/rewards.md
       - Trained policies: api/policies.md

@@ -365,7 +365,8 @@ def _encounter(clip: Clip, track: Track, vehicle: Track, softening: float) -> En
 
 def cart_distance(px: float, py: float, row: Sequence[float] | np.ndarray) -> float:
     """The distance [m] from a point to the cart's contour at ``row``."""
-    return distance_to_rectangle(*_to_cart(px, py, row), *CART_BOX)
+    distance: float = distance_to_rectangle(*_to_cart(px, py, row), *CART_BOX)
+    return distance
 
 
 def walk(

@@ -17,6 +17,7 @@ from vpi_marl.phases import Phase
 from vpi_marl.protocols import EpisodeReporter
 
 if TYPE_CHECKING:
+    from vpi_marl.scenario import Scenario
     from vpi_marl.simulation import Simulation
 
 #: The vehicle yielded only if it slowed below this fraction of its initial speed (or
@@ -159,14 +160,36 @@ def episode_metrics(sim: Simulation) -> dict[str, Any]:
     YIELD_SLOWDOWN of its initial speed (or was stopped), "none" otherwise
     (docs/models.md, "Metrics").
     """
-    stats = sim.stats
-    scenario = sim.scenario
-    assert scenario is not None, "reset() first"
+    assert sim.scenario is not None, "reset() first"
     w = sim.world
-    dt = sim.params.dt
+    return metrics_of(
+        sim.stats,
+        sim.scenario,
+        sim.params.dt,
+        (sim.initial_s, w.veh_s, w.veh_v, w.veh_desired_speed),
+        Phase(sim.layers.pedestrian.phase),
+        sim.layer_metrics(),
+        sim.layers.names,
+    )
+
+
+def metrics_of(
+    stats: EpisodeStats,
+    scenario: Scenario,
+    dt: float,
+    vehicle: tuple[float, float, float, float],
+    final_phase: Phase,
+    reported: dict[str, Any],
+    names: dict[str, str],
+) -> dict[str, Any]:
+    """:func:`episode_metrics` from its parts, for either engine.
+
+    ``vehicle`` is ``(initial s, final s, final v, desired v)``; ``reported`` what the
+    layers report (:func:`layer_metrics`), ``names`` the layers' labels by kind.
+    """
+    initial_s, final_s, final_v, desired = vehicle
     duration = stats.moves * dt
-    mean_speed = (w.veh_s - sim.initial_s) / duration if duration > 0 else w.veh_v
-    desired = w.veh_desired_speed  # as the step's capped sum takes it
+    mean_speed = (final_s - initial_s) / duration if duration > 0 else final_v
     efficiency = (
         stats.capped_speed_sum / (desired * stats.moves) if desired > 0 and stats.moves else None
     )
@@ -192,7 +215,7 @@ def episode_metrics(sim: Simulation) -> dict[str, Any]:
         "max_abs_accel": stats.max_abs_accel,
         "crossing_start_time": stats.crossing_start_time,
         "min_vehicle_speed": stats.min_vehicle_speed,
-        "final_ped_state": Phase(sim.layers.pedestrian.phase).label,
+        "final_ped_state": final_phase.label,
         "steps": stats.steps,
         "duration": duration,
         "waiting_time": stats.wait_steps * dt,
@@ -209,6 +232,6 @@ def episode_metrics(sim: Simulation) -> dict[str, Any]:
         "vehicle_speed": scenario.vehicle_speed,
         "gap_threshold": scenario.gap_threshold,
         "ped_desired_speed": scenario.ped_desired_speed,
-        **sim.layer_metrics(),
-        **{f"{kind}_layer": name for kind, name in sim.layers.names.items()},
+        **reported,
+        **{f"{kind}_layer": name for kind, name in names.items()},
     }

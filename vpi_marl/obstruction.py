@@ -8,10 +8,15 @@ the point's v_x (``"velocity_x"``: the code reads column 2 of the prediction arr
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from vpi_marl.params import Params
 from vpi_marl.protocols import PredictionFeed
+
+if TYPE_CHECKING:
+    from vpi_marl.batched.track import BatchedTrack
 
 
 class ObstructionTest:
@@ -49,7 +54,7 @@ class ObstructionTest:
         if self.includes_current:
             x, y = track.x, track.y
             r = track.vx if self.use_velocity_x else self.radius
-            if y + r > 0.0 and y - r < lane_width:
+            if -r < y < lane_width + r:
                 return 0, x - r
         # A Python scan of one column beats the vectorised mask here: it stops at the
         # first hit, and a handful of numpy calls on 30 rows costs more than the loop.
@@ -57,7 +62,7 @@ class ObstructionTest:
         ys = predicted[:, 1].tolist()
         if self.use_velocity_x:
             for n, (y, r) in enumerate(zip(ys, predicted[:, 2].tolist(), strict=True)):
-                if y + r > 0.0 and y - r < lane_width:
+                if -r < y < lane_width + r:
                     return n + 1, float(predicted[n, 0]) - r
             return None
         r = self.radius
@@ -66,3 +71,23 @@ class ObstructionTest:
             if low < y < high:
                 return n + 1, float(predicted[n, 0]) - r
         return None
+
+    def first_batch(self, track: BatchedTrack) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(hit, steps_ahead, target)`` of each episode's first obstructing point.
+
+        :meth:`first` for B episodes, ``(B, n_ped)`` each; ``steps_ahead`` and
+        ``target`` are meaningless where ``hit`` is False.
+        """
+        points = track.predicted()
+        first_step = 1
+        if self.includes_current:
+            points = np.concatenate((track.current()[:, :, None], points), axis=2)
+            first_step = 0
+        y = points[..., 1]
+        r = points[..., 2] if self.use_velocity_x else self.radius
+        obstructs = (-r < y) & (y < self.lane_width + r)
+        index = obstructs.argmax(axis=-1)
+        chosen = np.take_along_axis(points, index[..., None, None], axis=2)[..., 0, :]
+        radius = chosen[..., 2] if self.use_velocity_x else self.radius
+        hit = np.asarray(obstructs.any(axis=-1))
+        return hit, index + first_step, chosen[..., 0] - radius

@@ -11,7 +11,9 @@ report the phase of its position with :class:`PhaseOfPosition`.
 from __future__ import annotations
 
 import enum
+from typing import Any
 
+from vpi_marl.ops import select
 from vpi_marl.params import Params
 
 
@@ -57,12 +59,10 @@ class PhaseOfPosition:
             self.finish_from = params.road_width - params.finish_tolerance
         self.wait_from = params.wait_y - params.wait_tolerance
 
-    def __call__(self, y: float) -> Phase:
-        """The phase at lateral position ``y`` [m]."""
-        if y >= self.finish_from:
-            return _FINISH
-        if y >= 0.0:
-            return _CROSS
-        if y > self.wait_from:
-            return _WAIT
-        return _APPROACH
+    def __call__(self, y: Any) -> Any:
+        """The phase at lateral position ``y`` [m] (a float, or an array of them)."""
+        return select(
+            y >= self.finish_from,
+            _FINISH,
+            select(y >= 0.0, _CROSS, select(y > self.wait_from, _WAIT, _APPROACH)),
+        )

@@ -285,9 +285,10 @@ class Simulation:
         w = self.world
         s = w.veh_s  # the box of World.vehicle_box, from constants looked up once
         y_min, y_max = self._vehicle_y
-        return distance_to_rectangle(
+        distance: float = distance_to_rectangle(
             w.ped_x, w.ped_y, s - self._rear_overhang, s + self._front_overhang, y_min, y_max
         )
+        return distance
 
     def step(self) -> bool:
         """Advance one step; returns True if a collision was detected (nothing moved).

@@ -75,7 +75,17 @@ def test_the_rows_of_the_010_store_are_reproduced_exactly(tmp_path):
     assert all(row[name] is None for row in old for name in added)
     assert all(row[name] is not None for row in new for name in added)
     trimmed = [{k: v for k, v in row.items() if k not in added} for row in new]
-    assert trimmed == [{k: v for k, v in row.items() if k not in added} for row in old]
+    expected = [{k: v for k, v in row.items() if k not in added} for row in old]
+    # Since 0.2 both engines share numpy's exp and sqrt(dx^2 + dy^2) for distances, which
+    # differ from the standard library's exp and hypot in the last bit: every text, flag
+    # and count is the same, and every number to 1e-12 (the largest difference is 1.4e-15).
+    assert [set(row) for row in trimmed] == [set(row) for row in expected]
+    for got, want in zip(trimmed, expected, strict=True):
+        for name, value in want.items():
+            if isinstance(value, float):
+                assert got[name] == pytest.approx(value, rel=1e-12, abs=1e-12), name
+            else:
+                assert got[name] == value, name
 
 
 def test_pedestrian_draws_are_common_to_the_conditions(tmp_path):

@@ -91,8 +91,10 @@ class BatchedPedestrianDynamics(Protocol):
         """Start new episodes in ``rows``."""
 
     def advance(self, world: BatchedWorld, fx: np.ndarray, fy: np.ndarray) -> None:
-        """Advance every pedestrian of ``world`` by one step (the engine keeps the rows
-        that must not move)."""
+        """Advance every pedestrian of ``world`` by one step.
+
+        The engine keeps the rows that must not move.
+        """
 
 
 class BatchedVehicleDynamics(Protocol):

@@ -1,5 +1,6 @@
-"""The batched world and percepts: the per-episode ones (:mod:`vpi_marl.world`,
-:mod:`vpi_marl.percepts`) with an array per field.
+"""The batched world and percepts: an array per field of the per-episode ones.
+
+The per-episode forms are :mod:`vpi_marl.world` and :mod:`vpi_marl.percepts`.
 
 Shapes: ``t`` and ``k`` are ``(B,)``; pedestrian fields ``(B, n_ped)``; vehicle fields
 ``(B, n_veh)``; an estimate of the vehicle seen by each pedestrian ``(B, n_ped)``.
@@ -47,9 +48,7 @@ class BatchedWorld:
         """A world of ``num_envs`` episodes, every field zero."""
         ped = {name: np.zeros((num_envs, n_ped)) for name in PEDESTRIAN_FIELDS}
         veh = {name: np.zeros((num_envs, n_veh)) for name in VEHICLE_FIELDS}
-        return cls(
-            params, np.zeros(num_envs), np.zeros(num_envs, dtype=np.int64), **ped, **veh
-        )
+        return cls(params, np.zeros(num_envs), np.zeros(num_envs, dtype=np.int64), **ped, **veh)
 
     @property
     def num_envs(self) -> int:
@@ -107,7 +106,8 @@ class VehicleEstimates(NamedTuple):
     @classmethod
     def stack(cls, estimates: list[VehicleEstimate]) -> VehicleEstimates:
         """The batched estimate of one per-episode estimate per row."""
-        return cls(*(np.array(column, dtype=float)[:, None] for column in zip(*estimates)))
+        columns = zip(*estimates, strict=True)
+        return cls(*(np.array(column, dtype=float)[:, None] for column in columns))
 
 
 @dataclass(slots=True)

@@ -5,9 +5,16 @@ Both output a command before the actuator limits of the vehicle motion layer.
 
 from __future__ import annotations
 
+import copy
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.batched.state import VehiclePercepts
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.layers.vehicle_motion import clamp_command
 from vpi_marl.obstruction import ObstructionTest
+from vpi_marl.ops import select
 from vpi_marl.params import Params
 from vpi_marl.percepts import VehiclePercept
 
@@ -20,8 +27,8 @@ class PIVelocityLaw:
     ``pi_anti_windup`` (conditional integration) a step whose command the actuator
     cannot apply (beyond [u_min, u_max], or beyond the rate limits from the command
     applied last) keeps the integral as it was, and so does a step the caller overrides
-    (:meth:`hold`): the integral cannot wind up while the vehicle brakes or the
-    actuator lags.
+    (``held``): the integral cannot wind up while the vehicle brakes or the actuator
+    lags. The integral is a float for one episode, an array for many.
     """
 
     def __init__(self, params: Params) -> None:
@@ -35,39 +42,37 @@ class PIVelocityLaw:
             params.du_min * params.dt,
             params.du_max * params.dt,
         )
-        self.integral = 0.0
+        self.integral: Any = 0.0
 
     def reset(self) -> None:
         """Clear the integral."""
         self.integral = 0.0
 
-    def __call__(self, percept: VehiclePercept) -> float:
-        """Accumulate this step's error (unless held for saturation), then the PI command."""
+    def __call__(self, percept: VehiclePercept | VehiclePercepts, applied: Any = True) -> Any:
+        """The PI command; accumulate this step's error unless held (see the class).
+
+        ``applied`` is False for the steps (rows) another law commands: their integral
+        is kept with ``pi_anti_windup`` and accumulated as usual without it.
+        """
         error = percept.desired_speed - percept.v
         integral = self.integral + error * self.dt
         u = self.k_p * error + self.k_i * integral
-        if not self.anti_windup or self._reachable(u, percept.u):
+        if not self.anti_windup:
             self.integral = integral
             return u
-        return self.k_p * error + self.k_i * self.integral
-
-    def _reachable(self, u: float, last: float) -> bool:
-        """Whether the actuator can apply ``u`` this step, from ``last`` applied."""
-        return clamp_command(u, last, *self.limits) == u
-
-    def hold(self, percept: VehiclePercept) -> None:
-        """A step another law commands: accumulated as usual, unless ``pi_anti_windup``."""
-        if not self.anti_windup:
-            self(percept)
+        keep = (clamp_command(u, percept.u, *self.limits) == u) & applied
+        self.integral = select(keep, integral, self.integral)
+        return select(keep, u, self.k_p * error + self.k_i * self.integral)
 
 
-def oac_deceleration(speed: float, distance: float, u_min: float) -> float:
-    """OAC braking: u = -v^2 / (2 d_dec), d_dec = d_front - d_safe (eq. 11); u_min if d_dec < 0."""
-    if distance < 0.0:
-        return u_min
-    if distance == 0.0:
-        return u_min if speed > 0.0 else 0.0
-    return -speed * speed / (2.0 * distance)
+def oac_deceleration(speed: Any, distance: Any, u_min: float) -> Any:
+    """OAC braking: u = -v^2 / (2 d_dec), d_dec = d_front - d_safe (eq. 11); u_min if d_dec < 0.
+
+    At d_dec = 0: u_min if moving, else 0.
+    """
+    ahead = distance > 0.0
+    braking = -speed * speed / (2.0 * select(ahead, distance, 1.0))
+    return select(ahead, braking, select((distance < 0.0) | (speed > 0.0), u_min, 0.0))
 
 
 class VelocityKeepingControl:
@@ -82,7 +87,12 @@ class VelocityKeepingControl:
 
     def command(self, percept: VehiclePercept) -> float:
         """The PI command."""
-        return self.pi(percept)
+        u: float = self.pi(percept)
+        return u
+
+    def batched(self, num_envs: int, n_veh: int = 1) -> BatchedVelocityKeeping:
+        """The batched form (:class:`vpi_marl.batched.protocols.BatchedVehicleController`)."""
+        return BatchedVelocityKeeping(self, num_envs, n_veh)
 
 
 class ObstacleAvoidanceControl:
@@ -109,9 +119,53 @@ class ObstacleAvoidanceControl:
         if front < pedestrian.x:
             hit = self.obstruction.first(pedestrian)
             if hit is not None:
-                self.pi.hold(percept)
-                return oac_deceleration(percept.v, hit[1] - front - self.d_safe, self.u_min)
-        return self.pi(percept)
+                self.pi(percept, applied=False)
+                u: float = oac_deceleration(percept.v, hit[1] - front - self.d_safe, self.u_min)
+                return u
+        u = self.pi(percept)
+        return u
+
+    def batched(self, num_envs: int, n_veh: int = 1) -> BatchedObstacleAvoidance:
+        """The batched form (:class:`vpi_marl.batched.protocols.BatchedVehicleController`)."""
+        return BatchedObstacleAvoidance(self, num_envs, n_veh)
+
+
+class BatchedVelocityKeeping:
+    """:class:`VelocityKeepingControl` for B episodes: one integral per episode."""
+
+    def __init__(self, layer: VelocityKeepingControl, num_envs: int, n_veh: int) -> None:
+        self.pi = copy.copy(layer.pi)
+        self.pi.integral = np.zeros((num_envs, n_veh))
+
+    def reset(self, rows: np.ndarray, percept: VehiclePercepts) -> None:
+        """Clear the integrals of ``rows``."""
+        self.pi.integral[rows] = 0.0
+
+    def command(self, percept: VehiclePercepts) -> np.ndarray:
+        """The PI commands."""
+        u: np.ndarray = self.pi(percept)
+        return u
+
+
+class BatchedObstacleAvoidance(BatchedVelocityKeeping):
+    """:class:`ObstacleAvoidanceControl` for B episodes (the same eq. 11 and PI law)."""
+
+    def __init__(self, layer: ObstacleAvoidanceControl, num_envs: int, n_veh: int) -> None:
+        self.pi = copy.copy(layer.pi)
+        self.pi.integral = np.zeros((num_envs, n_veh))
+        self.layer = layer
+
+    def command(self, percept: VehiclePercepts) -> np.ndarray:
+        """Eq. 11 where a predicted point obstructs (and the front is short of it), else PI."""
+        layer = self.layer
+        front = percept.front
+        track = percept.pedestrian
+        hit, _, target = layer.obstruction.first_batch(track)
+        braking = (front < track.x[:, :1]) & hit[:, :1]
+        u_pi = self.pi(percept, applied=~braking)
+        u_oac = oac_deceleration(percept.v, target[:, :1] - front - layer.d_safe, layer.u_min)
+        u: np.ndarray = np.where(braking, u_oac, u_pi)
+        return u
 
 
 @hookimpl

@@ -34,9 +34,10 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from vpi_marl.batched.state import BatchedWorld, PedestrianPercepts, VehicleEstimates
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
-from vpi_marl.layers.time_gap import TimeGapEstimator
+from vpi_marl.layers.time_gap import BatchedTimeGapEstimator, TimeGapEstimator
 from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
 from vpi_marl.observations import GAP_OBS_CAP
 from vpi_marl.params import Params
@@ -102,6 +103,44 @@ class LearnedPedestrian(VelocityFollowingPedestrian):
         self.vx_cmd = float(action[0])
         self.vy_cmd = float(action[1])
 
+    def batched(self, num_envs: int) -> BatchedLearnedPedestrian:
+        """The batched form: commands per episode, the same force law."""
+        return BatchedLearnedPedestrian(self, num_envs)
+
+
+class BatchedLearnedPedestrian:
+    """:class:`LearnedPedestrian` for B episodes; actions ``(B, 1, 2)``."""
+
+    def __init__(self, layer: LearnedPedestrian, num_envs: int) -> None:
+        self.layer = layer
+        self.action_space = layer.action_space
+        self.vx_cmd = np.zeros((num_envs, 1))
+        self.vy_cmd = np.zeros((num_envs, 1))
+        self.percept: PedestrianPercepts | None = None
+
+    @property
+    def phase(self) -> np.ndarray:
+        """The phase of each position (:class:`PhaseOfPosition`), ``(B, 1)`` int8."""
+        assert self.percept is not None, "reset first"
+        phase: np.ndarray = self.layer.phase_of(self.percept.y).astype(np.int8)
+        return phase
+
+    def reset(self, rows: np.ndarray, percept: PedestrianPercepts) -> None:
+        """Keep the initial velocities of ``rows``."""
+        self.percept = percept
+        self.vx_cmd[rows] = percept.vx[rows]
+        self.vy_cmd[rows] = percept.vy[rows]
+
+    def set_action(self, actions: np.ndarray) -> None:
+        """Store each episode's desired velocity."""
+        self.vx_cmd = actions[:, :, 0].astype(float)
+        self.vy_cmd = actions[:, :, 1].astype(float)
+
+    def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:
+        """k_des (v_cmd - v_p) per episode."""
+        k_des = self.layer.k_des
+        return k_des * (self.vx_cmd - percept.vx), k_des * (self.vy_cmd - percept.vy)
+
 
 class LearnedVehicle:
     """The vehicle's command is the action."""
@@ -120,6 +159,30 @@ class LearnedVehicle:
 
     def command(self, percept: VehiclePercept) -> float:
         """The stored action."""
+        return self.u_cmd
+
+    def batched(self, num_envs: int) -> BatchedCommand:
+        """The batched form: one command per episode."""
+        return BatchedCommand(self.action_space, num_envs)
+
+
+class BatchedCommand:
+    """One stored command per episode (``(B, 1)``), from actions ``(B, 1, 1)``."""
+
+    def __init__(self, action_space: gymnasium.spaces.Box, num_envs: int) -> None:
+        self.action_space = action_space
+        self.u_cmd = np.zeros((num_envs, 1))
+
+    def set_action(self, actions: np.ndarray) -> None:
+        """Store each episode's command."""
+        self.u_cmd = actions[:, :, 0].astype(float)
+
+    def reset(self, rows: np.ndarray, percept: Any = None) -> None:
+        """No command in ``rows`` until their first action."""
+        self.u_cmd[rows] = 0.0
+
+    def command(self, percept: Any) -> np.ndarray:
+        """The stored commands."""
         return self.u_cmd
 
 
@@ -143,6 +206,32 @@ class LearnedGapEstimator(TimeGapEstimator):
         """``time_gap``'s estimate with the action's gap."""
         estimate = super().estimate(world)
         return estimate if self.gap is None else estimate._replace(gap=self.gap)
+
+    def batched(self, num_envs: int) -> BatchedLearnedGapEstimator:
+        """The batched form: one gap per episode (NaN: eq. 1's, until the first action)."""
+        return BatchedLearnedGapEstimator(self, num_envs)
+
+
+class BatchedLearnedGapEstimator(BatchedTimeGapEstimator):
+    """:class:`LearnedGapEstimator` for B episodes; actions ``(B, 1, 1)``."""
+
+    def __init__(self, layer: LearnedGapEstimator, num_envs: int) -> None:
+        super().__init__(layer)
+        self.action_space = layer.action_space
+        self.gap = np.full((num_envs, 1), np.nan)
+
+    def set_action(self, actions: np.ndarray) -> None:
+        """Store each episode's gap [s]."""
+        self.gap = actions[:, :, 0].astype(float)
+
+    def reset(self, rows: np.ndarray) -> None:
+        """Eq. 1's gap in ``rows`` until their first action."""
+        self.gap[rows] = np.nan
+
+    def estimate(self, world: BatchedWorld) -> VehicleEstimates:
+        """``time_gap``'s estimates with the actions' gaps."""
+        estimate = super().estimate(world)
+        return estimate._replace(gap=np.where(np.isnan(self.gap), estimate.gap, self.gap))
 
 
 class LearnedPredictor:
@@ -179,6 +268,38 @@ class LearnedPredictor:
         out[:, :2] += history[-1, :2]
         return out
 
+    def batched(self, num_envs: int) -> BatchedLearnedPredictor:
+        """The batched form: one predicted trajectory per episode."""
+        return BatchedLearnedPredictor(self, num_envs)
+
+
+class BatchedLearnedPredictor:
+    """:class:`LearnedPredictor` for B episodes; actions ``(B, 1, prediction_steps, 4)``."""
+
+    def __init__(self, layer: LearnedPredictor, num_envs: int) -> None:
+        self.layer = layer
+        self.action_space = layer.action_space
+        self.offsets = np.zeros((num_envs, 1, layer.steps, 4))
+
+    def set_action(self, actions: np.ndarray) -> None:
+        """Store each episode's predicted states relative to now."""
+        self.offsets = actions.astype(float).reshape(self.offsets.shape)
+
+    def reset(self, rows: np.ndarray) -> None:
+        """Predict standing still in ``rows`` until their first action."""
+        self.offsets[rows] = 0.0
+
+    def predict(
+        self, history: np.ndarray, length: np.ndarray, horizon: int, dt: float
+    ) -> np.ndarray:
+        """Each episode's action, positions moved to its observed one."""
+        out = self.offsets[:, :, :horizon].copy()
+        now = np.take_along_axis(history, np.maximum(length - 1, 0)[:, None, None, None], axis=2)[
+            :, :, 0
+        ]
+        out[..., :2] += now[:, :, None, :2]
+        return out
+
 
 class LearnedPedestrianMotion(PointMassPedestrian):
     """The pedestrian's acceleration is the action, under ``point_mass``'s limits."""
@@ -197,9 +318,37 @@ class LearnedPedestrianMotion(PointMassPedestrian):
         """No acceleration until the first action."""
         self.ax = self.ay = 0.0
 
-    def advance(self, world: World, fx: float, fy: float) -> None:
+    def advance(self, world: World | BatchedWorld, fx: Any, fy: Any) -> None:
         """Advance under the action's force m_p a (the interaction layer's is not used)."""
         super().advance(world, self.mass * self.ax, self.mass * self.ay)
+
+    def batched(self, num_envs: int) -> BatchedLearnedPedestrianMotion:  # type: ignore[override]
+        """The batched form: one acceleration per episode, the same integration."""
+        return BatchedLearnedPedestrianMotion(self, num_envs)
+
+
+class BatchedLearnedPedestrianMotion:
+    """:class:`LearnedPedestrianMotion` for B episodes; actions ``(B, 1, 2)``."""
+
+    def __init__(self, layer: LearnedPedestrianMotion, num_envs: int) -> None:
+        self.layer = layer
+        self.action_space = layer.action_space
+        self.ax = np.zeros((num_envs, 1))
+        self.ay = np.zeros((num_envs, 1))
+
+    def set_action(self, actions: np.ndarray) -> None:
+        """Store each episode's acceleration [m/s^2]."""
+        self.ax, self.ay = actions[:, :, 0].astype(float), actions[:, :, 1].astype(float)
+
+    def reset(self, rows: np.ndarray) -> None:
+        """No acceleration in ``rows`` until their first action."""
+        self.ax[rows] = 0.0
+        self.ay[rows] = 0.0
+
+    def advance(self, world: BatchedWorld, fx: np.ndarray, fy: np.ndarray) -> None:
+        """Advance under the actions' forces m_p a, as ``point_mass`` integrates."""
+        mass = self.layer.mass
+        PointMassPedestrian.advance(self.layer, world, mass * self.ax, mass * self.ay)
 
 
 class LearnedVehicleMotion(LongitudinalVehicle):
@@ -218,9 +367,34 @@ class LearnedVehicleMotion(LongitudinalVehicle):
         """No command until the first action."""
         self.u_cmd = 0.0
 
-    def limit(self, world: World, u: float) -> float:
+    def limit(self, world: World | BatchedWorld, u: Any) -> Any:
         """The action (not the controller's ``u``) through the actuator limits."""
         return super().limit(world, self.u_cmd)
+
+    def batched(self, num_envs: int) -> BatchedLearnedVehicleMotion:  # type: ignore[override]
+        """The batched form: one command per episode, the same actuator limits."""
+        return BatchedLearnedVehicleMotion(self, num_envs)
+
+
+class BatchedLearnedVehicleMotion(BatchedCommand):
+    """:class:`LearnedVehicleMotion` for B episodes; actions ``(B, 1, 1)``."""
+
+    def __init__(self, layer: LearnedVehicleMotion, num_envs: int) -> None:
+        super().__init__(layer.action_space, num_envs)
+        self.layer = layer
+
+    def reset(self, rows: np.ndarray, percept: Any = None) -> None:
+        """No command in ``rows`` until their first action."""
+        self.u_cmd[rows] = 0.0
+
+    def limit(self, world: BatchedWorld, u: np.ndarray) -> np.ndarray:
+        """The actions (not the controller's ``u``) through ``longitudinal``'s limits."""
+        limited: np.ndarray = LongitudinalVehicle.limit(self.layer, world, self.u_cmd)
+        return limited
+
+    def advance(self, world: BatchedWorld, u: np.ndarray) -> None:
+        """One step of eq. 9 under the applied commands."""
+        self.layer.advance(world, u)
 
 
 @hookimpl

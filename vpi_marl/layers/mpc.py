@@ -237,7 +237,10 @@ class ModelPredictiveControl:
                 stacklevel=3,
             )
         p = self.params  # the hardest braking the actuator allows
-        return clamp_command(p.u_min, percept.u, p.u_min, p.u_max, p.du_min * p.dt, p.du_max * p.dt)
+        u: float = clamp_command(
+            p.u_min, percept.u, p.u_min, p.u_max, p.du_min * p.dt, p.du_max * p.dt
+        )
+        return u
 
     def episode_metrics(self) -> dict[str, Any]:
         """``mpc_infeasible_steps``: steps that used the fallback this episode."""

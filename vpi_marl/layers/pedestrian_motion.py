@@ -7,38 +7,55 @@ position += v dt + f dt^2 / (2 m_p) and velocity += f dt / m_p.
 
 from __future__ import annotations
 
-import math
+from typing import Any
 
+import numpy as np
+
+from vpi_marl.batched.state import BatchedWorld
 from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.ops import norm, select
 from vpi_marl.params import Params
 from vpi_marl.world import World
 
 
 def limit_force(
-    fx: float,
-    fy: float,
-    vx: float,
-    vy: float,
+    fx: Any,
+    fy: Any,
+    vx: Any,
+    vy: Any,
     mass: float,
     max_accel: float,
     max_speed: float,
     dt: float,
-) -> tuple[float, float]:
+) -> tuple[Any, Any]:
     """The force actually applied: within ``mass * max_accel`` and the speed limit."""
     max_force = mass * max_accel
-    norm = math.hypot(fx, fy)
-    if norm > max_force:
-        fx *= max_force / norm
-        fy *= max_force / norm
+    force = norm(fx, fy)
+    strong = force > max_force
+    scale = select(strong, max_force / select(strong, force, 1.0), 1.0)
+    fx = fx * scale
+    fy = fy * scale
     nvx = vx + fx * dt / mass
     nvy = vy + fy * dt / mass
-    speed = math.hypot(nvx, nvy)
-    if speed > max_speed:
-        nvx *= max_speed / speed
-        nvy *= max_speed / speed
-        fx = (nvx - vx) * mass / dt
-        fy = (nvy - vy) * mass / dt
+    speed = norm(nvx, nvy)
+    fast = speed > max_speed
+    slow_down = select(fast, max_speed / select(fast, speed, 1.0), 1.0)
+    fx = select(fast, (nvx * slow_down - vx) * mass / dt, fx)
+    fy = select(fast, (nvy * slow_down - vy) * mass / dt, fy)
     return fx, fy
+
+
+def point_mass_step(
+    x: Any, y: Any, vx: Any, vy: Any, fx: Any, fy: Any, mass: float, dt: float
+) -> tuple[Any, Any, Any, Any]:
+    """``(x, y, vx, vy)`` after one step under the applied force (eq. 2)."""
+    half = dt * dt / (2.0 * mass)
+    return (
+        x + vx * dt + fx * half,
+        y + vy * dt + fy * half,
+        vx + fx * dt / mass,
+        vy + fy * dt / mass,
+    )
 
 
 class PointMassPedestrian:
@@ -53,17 +70,28 @@ class PointMassPedestrian:
     def reset(self) -> None:
         """Stateless: nothing to forget."""
 
-    def advance(self, world: World, fx: float, fy: float) -> None:
-        """Advance the pedestrian by one step under the limited force."""
-        dt = self.dt
-        mass = self.mass
+    def advance(self, world: World | BatchedWorld, fx: Any, fy: Any) -> None:
+        """Advance the pedestrian(s) by one step under the limited force."""
+        dt, mass = self.dt, self.mass
         vx, vy = world.ped_vx, world.ped_vy
         fx, fy = limit_force(fx, fy, vx, vy, mass, self.max_accel, self.max_speed, dt)
-        half = dt * dt / (2.0 * mass)
-        world.ped_x += vx * dt + fx * half
-        world.ped_y += vy * dt + fy * half
-        world.ped_vx = vx + fx * dt / mass
-        world.ped_vy = vy + fy * dt / mass
+        world.ped_x, world.ped_y, world.ped_vx, world.ped_vy = point_mass_step(
+            world.ped_x, world.ped_y, vx, vy, fx, fy, mass, dt
+        )
+
+    def batched(self, num_envs: int) -> BatchedPointMass:
+        """The batched form (:class:`vpi_marl.batched.protocols.BatchedPedestrianDynamics`)."""
+        return BatchedPointMass(self)
+
+
+class BatchedPointMass:
+    """:class:`PointMassPedestrian` for B episodes (the same :meth:`advance`)."""
+
+    def __init__(self, layer: PointMassPedestrian) -> None:
+        self.advance = layer.advance
+
+    def reset(self, rows: np.ndarray) -> None:
+        """Stateless: nothing to forget."""
 
 
 @hookimpl

@@ -10,10 +10,14 @@ vehicle only through its gap estimator's :class:`~vpi_marl.percepts.VehicleEstim
 
 from __future__ import annotations
 
-import math
+from typing import Any
 
+import numpy as np
+
+from vpi_marl.batched.state import PedestrianPercepts
 from vpi_marl.geometry import closest_point
 from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.ops import exp, norm, select, sqrt
 from vpi_marl.params import Params
 from vpi_marl.percepts import PedestrianPercept
 from vpi_marl.phases import Phase
@@ -23,16 +27,16 @@ APPROACH, WAIT, CROSS, FINISH = Phase.APPROACH, Phase.WAIT, Phase.CROSS, Phase.F
 
 
 def destination_force(
-    px: float,
-    py: float,
-    vx: float,
-    vy: float,
-    dest_x: float,
-    dest_y: float,
-    desired_speed: float,
+    px: Any,
+    py: Any,
+    vx: Any,
+    vy: Any,
+    dest_x: Any,
+    dest_y: Any,
+    desired_speed: Any,
     softening: float,
     k_des: float,
-) -> tuple[float, float]:
+) -> tuple[Any, Any]:
     """f_des = k_des (v_d - v_p) with v_d = v0 (s_des - s_p) / sqrt(|s_des - s_p|^2 + c).
 
     Paper eq. 4 with the sign that drives the pedestrian toward its goal (the paper
@@ -41,18 +45,18 @@ def destination_force(
     """
     dx = dest_x - px
     dy = dest_y - py
-    scale = desired_speed / math.sqrt(dx * dx + dy * dy + softening)
+    scale = desired_speed / sqrt(dx * dx + dy * dy + softening)
     return k_des * (scale * dx - vx), k_des * (scale * dy - vy)
 
 
 def vehicle_repulsion(
-    px: float,
-    py: float,
-    box: tuple[float, float, float, float],
+    px: Any,
+    py: Any,
+    box: tuple[Any, Any, Any, Any],
     strength: float,
     decay: float,
     buffer: float,
-) -> tuple[float, float]:
+) -> tuple[Any, Any]:
     """f_veh = A exp(-b d) n (paper eq. 5), d = |s_p - s_inf| - R_p - l_e.
 
     s_inf is the closest point of the vehicle rectangle ``box``; n points from it to the
@@ -61,37 +65,36 @@ def vehicle_repulsion(
     """
     cx, cy = closest_point(px, py, *box)
     ex, ey = px - cx, py - cy
-    dist = math.hypot(ex, ey)
-    if dist == 0.0:
-        return 0.0, 0.0
-    magnitude = strength * math.exp(-decay * (dist - buffer)) / dist
+    dist = norm(ex, ey)
+    inside = dist == 0.0
+    magnitude = select(
+        inside, 0.0, strength * exp(-decay * (dist - buffer)) / select(inside, 1.0, dist)
+    )
     return magnitude * ex, magnitude * ey
 
 
 def crossing_desired_speed(
-    ped_x: float,
-    ped_y: float,
-    desired_speed: float,
-    vehicle_front: float,
-    vehicle_speed: float,
+    ped_x: Any,
+    ped_y: Any,
+    desired_speed: Any,
+    vehicle_front: Any,
+    vehicle_speed: Any,
     lane_width: float,
     radius: float,
-) -> float:
+) -> Any:
     """The desired speed while crossing, raised to beat the vehicle (Sec. III-B, Crossing).
 
     TTC = (x_p - R_p - front) / v_veh, TTF = d_rem / v0 with d_rem = W_lane + R_p - y_p;
-    if 0 < TTC < TTF the desired speed becomes d_rem / TTC, else it stays v0.
+    if v_veh > 0 and 0 < TTC < TTF the desired speed becomes d_rem / TTC, else it stays v0.
     """
-    if vehicle_speed <= 0.0:
-        return desired_speed
-    ttc = (ped_x - radius - vehicle_front) / vehicle_speed
+    moving = vehicle_speed > 0.0
+    ttc = (ped_x - radius - vehicle_front) / select(moving, vehicle_speed, 1.0)
     remaining = lane_width + radius - ped_y
-    if 0.0 < ttc < remaining / desired_speed:
-        return remaining / ttc
-    return desired_speed
+    hurry = moving & (ttc > 0.0) & (ttc < remaining / desired_speed)
+    return select(hurry, remaining / select(hurry, ttc, 1.0), desired_speed)
 
 
-def inside_wait(ped_y: float, params: Params) -> bool:
+def inside_wait(ped_y: Any, params: Params) -> Any:
     """InsideWait(): the waiting area is reached, y > wait_y - wait_tolerance.
 
     The code tests |y - wait_y| < wait_tolerance; coming from the sidewalk the two agree,
@@ -100,7 +103,7 @@ def inside_wait(ped_y: float, params: Params) -> bool:
     return ped_y > params.wait_y - params.wait_tolerance
 
 
-def leaves_lane(ped_y: float, params: Params) -> bool:
+def leaves_lane(ped_y: Any, params: Params) -> Any:
     """Not InsideLane() any more (``finish_rule``).
 
     ``vehicle_lane`` (the paper): the pedestrian's body has left the vehicle's lane,
@@ -112,12 +115,13 @@ def leaves_lane(ped_y: float, params: Params) -> bool:
     return abs(ped_y - params.road_width) < params.finish_tolerance
 
 
-def accepts_gap(percept: PedestrianPercept) -> bool:
+def accepts_gap(percept: PedestrianPercept | PedestrianPercepts) -> Any:
     """Wait -> cross: the gap is accepted (or the vehicle has passed) and it is not across x_p."""
     vehicle = percept.vehicle
-    rear, front = vehicle.rear, vehicle.front
+    rear, front, x = vehicle.rear, vehicle.front, percept.x
     passed = rear > CROSSING_X
-    return (vehicle.gap > percept.gap_threshold or passed) and not (rear < percept.x < front)
+    clear = (rear >= x) | (x >= front)
+    return ((vehicle.gap > percept.gap_threshold) | passed) & clear
 
 
 class SocialForcePedestrian:
@@ -137,41 +141,71 @@ class SocialForcePedestrian:
 
     def force(self, percept: PedestrianPercept) -> tuple[float, float]:
         """This step's force for the current phase, then the phase transition."""
+        fx, fy, self.phase, self.dest_y = self.step(self.phase, self.dest_y, percept)
+        return fx, fy
+
+    def step(
+        self, phase: Any, dest_y: Any, percept: PedestrianPercept | PedestrianPercepts
+    ) -> tuple[Any, Any, Any, Any]:
+        """``(fx, fy, next phase, next destination y)`` for phases and percepts.
+
+        Floats for one episode, arrays for many: the force of the current phase (eq. 3,
+        with eq. 5's repulsion while crossing), then at most one transition, judged on
+        the same percept.
+        """
         p = self.params
-        phase = self.phase
         px, py = percept.x, percept.y
-        speed = percept.desired_speed
         vehicle = percept.vehicle
-        if phase is CROSS:
-            speed = crossing_desired_speed(
-                px, py, speed, vehicle.front, vehicle.speed, p.lane_width, p.ped_radius
-            )
-        fx, fy = destination_force(
-            px,
-            py,
-            percept.vx,
-            percept.vy,
-            CROSSING_X,
-            self.dest_y,
-            speed,
-            self.softening,
-            p.k_des,
+        crossing = phase == CROSS
+        speed = select(
+            crossing,
+            crossing_desired_speed(
+                px,
+                py,
+                percept.desired_speed,
+                vehicle.front,
+                vehicle.speed,
+                p.lane_width,
+                p.ped_radius,
+            ),
+            percept.desired_speed,
         )
-        if phase is CROSS:
-            rx, ry = vehicle_repulsion(
-                px, py, vehicle.box(), p.repulsion_strength, p.repulsion_decay, self.buffer
-            )
-            fx += rx
-            fy += ry
-        if phase is APPROACH:
-            if inside_wait(py, p):
-                self.phase = WAIT
-        elif phase is WAIT:
-            if accepts_gap(percept):
-                self.phase = CROSS
-                self.dest_y = p.destination_y
-        elif phase is CROSS and leaves_lane(py, p):
-            self.phase = FINISH
+        fx, fy = destination_force(
+            px, py, percept.vx, percept.vy, CROSSING_X, dest_y, speed, self.softening, p.k_des
+        )
+        rx, ry = vehicle_repulsion(
+            px, py, vehicle.box(), p.repulsion_strength, p.repulsion_decay, self.buffer
+        )
+        fx = fx + select(crossing, rx, 0.0)
+        fy = fy + select(crossing, ry, 0.0)
+        to_wait = (phase == APPROACH) & inside_wait(py, p)
+        to_cross = (phase == WAIT) & accepts_gap(percept)
+        to_finish = crossing & leaves_lane(py, p)
+        phase = select(to_wait, WAIT, select(to_cross, CROSS, select(to_finish, FINISH, phase)))
+        return fx, fy, phase, select(to_cross, p.destination_y, dest_y)
+
+    def batched(self, num_envs: int, n_ped: int = 1) -> BatchedSocialForcePedestrian:
+        """The batched form (:class:`vpi_marl.batched.protocols.BatchedPedestrianModel`)."""
+        return BatchedSocialForcePedestrian(self, num_envs, n_ped)
+
+
+class BatchedSocialForcePedestrian:
+    """:class:`SocialForcePedestrian` for B episodes: phases and destinations as arrays."""
+
+    def __init__(self, layer: SocialForcePedestrian, num_envs: int, n_ped: int) -> None:
+        self.layer = layer
+        self.phase = np.full((num_envs, n_ped), APPROACH, dtype=np.int8)
+        self.dest_y = np.full((num_envs, n_ped), layer.params.wait_y)
+
+    def reset(self, rows: np.ndarray, percept: PedestrianPercepts) -> None:
+        """Initializing, in ``rows``."""
+        self.phase[rows] = APPROACH
+        self.dest_y[rows] = self.layer.params.wait_y
+
+    def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:
+        """Every episode's force, then its transition (:meth:`SocialForcePedestrian.step`)."""
+        fx, fy, phase, self.dest_y = self.layer.step(self.phase, self.dest_y, percept)
+        self.phase = phase.astype(np.int8, copy=False)
         return fx, fy
 
 

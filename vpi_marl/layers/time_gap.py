@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import numpy as np
+
+from vpi_marl.batched.state import BatchedWorld, VehicleEstimates
 from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.ops import select
 from vpi_marl.params import Params
 from vpi_marl.percepts import VehicleEstimate
 from vpi_marl.world import CROSSING_X, World
@@ -13,15 +18,16 @@ from vpi_marl.world import CROSSING_X, World
 STOPPED_SPEED = 1e-9
 
 
-def time_gap(vehicle_front: float, vehicle_speed: float) -> float:
+def time_gap(vehicle_front: Any, vehicle_speed: Any) -> Any:
     """t_gap [s]: front bumper to the crossing line over the vehicle speed (eq. 1).
 
     Negative once the front bumper has passed the crossing line; ``math.inf`` when the
-    vehicle is stopped.
+    vehicle is stopped. Floats or arrays.
     """
-    if vehicle_speed < STOPPED_SPEED:
-        return math.inf
-    return (CROSSING_X - vehicle_front) / vehicle_speed
+    stopped = vehicle_speed < STOPPED_SPEED
+    return select(
+        stopped, math.inf, (CROSSING_X - vehicle_front) / select(stopped, 1.0, vehicle_speed)
+    )
 
 
 class TimeGapEstimator:
@@ -53,6 +59,36 @@ class TimeGapEstimator:
                 world.veh_u,
                 time_gap(front, v),
             ),
+        )
+
+    def batched(self, num_envs: int) -> BatchedTimeGapEstimator:
+        """The batched form (:class:`vpi_marl.batched.protocols.BatchedGapEstimator`)."""
+        return BatchedTimeGapEstimator(self)
+
+
+class BatchedTimeGapEstimator:
+    """:class:`TimeGapEstimator` for B episodes: each pedestrian sees vehicle 0."""
+
+    def __init__(self, layer: TimeGapEstimator) -> None:
+        self.layer = layer
+
+    def reset(self, rows: np.ndarray) -> None:
+        """Stateless: nothing to forget."""
+
+    def estimate(self, world: BatchedWorld) -> VehicleEstimates:
+        """The vehicle's contour, speed, last command and t_gap [s], ``(B, n_ped)``."""
+        layer = self.layer
+        s, v = world.veh_s[:, :1], world.veh_v[:, :1]
+        front = s + layer.front_overhang
+        shape = world.ped_x.shape
+        return VehicleEstimates(
+            np.broadcast_to(front, shape),
+            np.broadcast_to(s - layer.rear_overhang, shape),
+            np.full(shape, layer.y_min),
+            np.full(shape, layer.y_max),
+            np.broadcast_to(v, shape),
+            np.broadcast_to(world.veh_u[:, :1], shape),
+            np.broadcast_to(time_gap(front, v), shape),
         )
 
 

@@ -9,21 +9,26 @@ then to ``[u_min, u_max]``, then reduced so that v(k+1) stays in ``[v_min, v_max
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.batched.state import BatchedWorld
 from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.ops import clip, select
 from vpi_marl.params import Params
 from vpi_marl.world import World
 
 
 def clamp_command(
-    u: float, u_prev: float, u_min: float, u_max: float, du_min_step: float, du_max_step: float
-) -> float:
+    u: Any, u_prev: Any, u_min: float, u_max: float, du_min_step: float, du_max_step: float
+) -> Any:
     """``u`` within the rate limits from ``u_prev`` (eq. 16), then within [u_min, u_max]."""
-    u = min(max(u, u_prev + du_min_step), u_prev + du_max_step)
-    return min(max(u, u_min), u_max)
+    return clip(clip(u, u_prev + du_min_step, u_prev + du_max_step), u_min, u_max)
 
 
 class LongitudinalVehicle:
-    """The paper's vehicle dynamics and actuator limits."""
+    """The paper's vehicle dynamics and actuator limits (floats or arrays alike)."""
 
     def __init__(self, params: Params) -> None:
         self.dt = params.dt
@@ -36,33 +41,44 @@ class LongitudinalVehicle:
     def reset(self) -> None:
         """Stateless: the previous command lives in the world."""
 
-    def limit(self, world: World, u: float) -> float:
+    def limit(self, world: World | BatchedWorld, u: Any) -> Any:
         """Rate limit, command bounds, then the speed bounds."""
         u = clamp_command(
             u, world.veh_u, self.u_min, self.u_max, self.du_min_step, self.du_max_step
         )
-        v_next = self.decay * world.veh_v + self.dt * u
-        if v_next > self.v_max:
-            u = (self.v_max - self.decay * world.veh_v) / self.dt
-        elif v_next < self.v_min:
-            u = (self.v_min - self.decay * world.veh_v) / self.dt
-        return u
+        free = self.decay * world.veh_v
+        v_next = free + self.dt * u
+        return select(
+            v_next > self.v_max,
+            (self.v_max - free) / self.dt,
+            select(v_next < self.v_min, (self.v_min - free) / self.dt, u),
+        )
 
-    def advance(self, world: World, u: float) -> None:
+    def advance(self, world: World | BatchedWorld, u: Any) -> None:
         """One step of eq. 9 under the applied command ``u``.
 
         The new speed is kept within ``[v_min, v_max]``: :meth:`limit` chose ``u`` to land
         on a bound, and rounding must not carry it past (to -1e-18 m/s, say).
         """
         v = world.veh_v
-        world.veh_s += self.dt * v
-        v_next = self.decay * v + self.dt * u
-        if v_next < self.v_min:
-            v_next = self.v_min
-        elif v_next > self.v_max:
-            v_next = self.v_max
-        world.veh_v = v_next
+        world.veh_s = world.veh_s + self.dt * v
+        world.veh_v = clip(self.decay * v + self.dt * u, self.v_min, self.v_max)
         world.veh_u = u
+
+    def batched(self, num_envs: int) -> BatchedLongitudinal:
+        """The batched form (:class:`vpi_marl.batched.protocols.BatchedVehicleDynamics`)."""
+        return BatchedLongitudinal(self)
+
+
+class BatchedLongitudinal:
+    """:class:`LongitudinalVehicle` for B episodes (the same methods)."""
+
+    def __init__(self, layer: LongitudinalVehicle) -> None:
+        self.limit = layer.limit
+        self.advance = layer.advance
+
+    def reset(self, rows: np.ndarray) -> None:
+        """Stateless: nothing to forget."""
 
 
 @hookimpl

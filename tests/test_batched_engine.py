@@ -1,0 +1,148 @@
+"""The batched engine against the single-episode engine: the same episodes, bit for bit."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
+from vpi_marl.batched.engine import BatchedSimulation
+from vpi_marl.params import make_params
+from vpi_marl.scenario import sample_scenario
+from vpi_marl.simulation import Simulation, build_layers
+
+STATE = ("ped_x", "ped_y", "ped_vx", "ped_vy", "veh_s", "veh_v", "veh_u")
+
+
+def single_episode(params, specs, seed):
+    """The single engine's states after each step and its metrics, for episode ``seed``."""
+    sim = Simulation(params, build_layers(params, **specs))
+    rng = np.random.default_rng(seed)
+    sim.reset(sample_scenario(params, rng), rng)
+    states = []
+    while sim.world.k < params.n_steps:
+        collided = sim.step()
+        states.append([getattr(sim.world, name) for name in STATE])
+        if collided:
+            break
+    return np.array(states), sim.metrics()
+
+
+def batched_episodes(params, specs, seeds, num_envs):
+    """Run ``seeds`` through a batched engine of ``num_envs`` rows, starting each
+    episode in the first free row; the states after each step and the metrics."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PerEpisodeAdapterWarning)
+        sim = BatchedSimulation(params, build_layers(params, **specs), num_envs)
+    queue = list(enumerate(seeds))
+    owner = [None] * num_envs
+    states = {n: [] for n in range(len(seeds))}
+    metrics = {}
+
+    def start(rows):
+        started = []
+        for row in rows:
+            if queue:
+                n, seed = queue.pop(0)
+                owner[row] = n
+                started.append((row, n, seed))
+        if started:
+            rngs = [np.random.default_rng(seed) for _, _, seed in started]
+            scenarios = [sample_scenario(params, rng) for rng in rngs]
+            sim.reset([row for row, _, _ in started], scenarios, rngs)
+
+    start(range(num_envs))
+    while sim.running.any():
+        was = np.flatnonzero(sim.running)
+        sim.step()
+        for row in was:
+            states[owner[row]].append([float(getattr(sim.world, f)[row, 0]) for f in STATE])
+        ended = [row for row in was if not sim.running[row]]
+        for row in ended:
+            metrics[owner[row]] = sim.metrics(row)
+        start(ended)
+    return {n: np.array(s) for n, s in states.items()}, metrics
+
+
+CASES = [
+    ("paper", {"vehicle": "oac"}),
+    ("paper", {"vehicle": "vkc"}),
+    ("reference", {"vehicle": "oac"}),
+    ("reference", {"vehicle": "vkc"}),
+    ("paper", {"vehicle": "oac", "predictor": "kalman"}),
+    ("reference", {"vehicle": "oac", "predictor": "kalman"}),
+]
+
+
+@pytest.mark.parametrize(("preset", "specs"), CASES)
+def test_every_episode_equals_the_single_engines(preset, specs):
+    params = make_params(preset)
+    seeds = [[11, n] for n in range(40)]
+    states, metrics = batched_episodes(params, specs, seeds, num_envs=16)
+    for n, seed in enumerate(seeds):
+        expected_states, expected_metrics = single_episode(params, specs, seed)
+        assert states[n].shape == expected_states.shape
+        np.testing.assert_allclose(states[n], expected_states, rtol=0, atol=1e-9)
+        assert metrics[n] == expected_metrics
+
+
+def test_a_batch_mixes_episodes_that_end_at_different_steps():
+    params = make_params("paper")
+    seeds = [[11, n] for n in range(40)]
+    states, metrics = batched_episodes(params, {"vehicle": "vkc"}, seeds, num_envs=16)
+    assert {len(s) for s in states.values()} != {params.n_steps}
+    assert {m["collided"] for m in metrics.values()} == {True, False}
+    for n in (0, 39):
+        assert metrics[n] == single_episode(params, {"vehicle": "vkc"}, seeds[n])[1]
+
+
+def test_an_episode_does_not_depend_on_the_batch_size():
+    params = make_params("paper")
+    seeds = [[5, n] for n in range(9)]
+    one = batched_episodes(params, {}, seeds, num_envs=1)
+    four = batched_episodes(params, {}, seeds, num_envs=4)
+    for n in range(len(seeds)):
+        np.testing.assert_array_equal(one[0][n], four[0][n])
+        assert one[1][n] == four[1][n]
+
+
+def test_the_per_episode_adapter_runs_a_layer_without_a_batched_form():
+    from vpi_marl.layers.time_gap import TimeGapEstimator
+
+    class PlainEstimator(TimeGapEstimator):
+        batched = None  # only the per-episode protocol
+
+    params = make_params("paper")
+    layers = build_layers(params)
+    layers = layers.replaced({"gap_estimator": "plain"}, gap_estimator=PlainEstimator(params))
+    with pytest.warns(PerEpisodeAdapterWarning, match="gap_estimator = 'plain'"):
+        sim = BatchedSimulation(params, layers, 3)
+    rngs = [np.random.default_rng([3, n]) for n in range(3)]
+    sim.reset(range(3), [sample_scenario(params, rng) for rng in rngs], rngs)
+    while sim.running.any():
+        sim.step()
+    for n in range(3):
+        expected = single_episode(params, {}, [3, n])[1]
+        assert sim.metrics(n) == {**expected, "gap_estimator_layer": "plain"}
+
+
+@pytest.mark.parametrize("num_envs", [0, -1, 1.5, True, "4"])
+def test_a_batch_size_below_one_is_refused(num_envs):
+    params = make_params("paper")
+    with pytest.raises(ValueError, match="num_envs"):
+        BatchedSimulation(params, build_layers(params), num_envs)
+
+
+def test_reset_refuses_rows_out_of_range_and_mismatched_lists():
+    params = make_params("paper")
+    sim = BatchedSimulation(params, build_layers(params), 2)
+    rng = np.random.default_rng(0)
+    scenario = sample_scenario(params, rng)
+    with pytest.raises(ValueError, match=r"outside 0\.\.1"):
+        sim.reset([2], [scenario], [rng])
+    with pytest.raises(ValueError, match="one of each per row"):
+        sim.reset([0, 1], [scenario], [rng])
+    with pytest.raises(ValueError, match="repeat"):
+        sim.reset([1, 1], [scenario, scenario], [rng, rng])

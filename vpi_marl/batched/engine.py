@@ -1,0 +1,421 @@
+"""The batched simulation core: B crossing episodes stepped at once.
+
+:class:`BatchedSimulation` is :class:`vpi_marl.simulation.Simulation` for B episodes:
+the same step, in the same order (the pedestrian's force and transition, the vehicle's
+command and its actuator limits, the collision test before anything moves, both motion
+layers, both roles' perception), the same episode statistics and metrics, computed for
+every episode as numpy arrays. Each episode is its own: :meth:`reset` starts new
+episodes in any rows, with their own scenarios and generators, while the other rows go
+on; a row whose episode has ended (a collision or the time limit) stays as it ended
+until it is reset. Episode i of a batch is the single engine's episode for the same
+scenario and generator, to the last bit for the built-in layers
+(tests/test_batched_engine.py).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.batched.adapter import adapt
+from vpi_marl.batched.state import (
+    PEDESTRIAN_FIELDS,
+    VEHICLE_FIELDS,
+    BatchedWorld,
+    PedestrianPercepts,
+    VehiclePercepts,
+)
+from vpi_marl.batched.track import BatchedTrack
+from vpi_marl.geometry import distance_to_rectangle, inside_inflated
+from vpi_marl.kinds import KINDS
+from vpi_marl.metrics import OVER_SPEED_MARGIN, EpisodeStats, layer_metrics, metrics_of
+from vpi_marl.params import Params
+from vpi_marl.phases import Phase
+from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements
+from vpi_marl.scenario import Scenario
+from vpi_marl.simulation import Layers
+from vpi_marl.world import CROSSING_X
+
+CROSS, WAIT, FINISH = int(Phase.CROSS), int(Phase.WAIT), int(Phase.FINISH)
+
+#: Episode statistics held as counts (int arrays) and running values (float arrays);
+#: event times are NaN until they happen (None in :class:`EpisodeStats`).
+COUNTS = ("steps", "moves", "wait_steps", "over_speed_steps")
+VALUES = (
+    "min_distance",
+    "max_abs_accel",
+    "min_vehicle_speed",
+    "min_speed_before_ped_exit",
+    "capped_speed_sum",
+)
+EVENTS = (
+    "crossing_start_time",
+    "accepted_gap",
+    "finish_time",
+    "ped_entry_time",
+    "ped_exit_time",
+    "vehicle_entry_time",
+    "vehicle_exit_time",
+)
+
+
+def check_num_envs(num_envs: Any) -> int:
+    """``num_envs`` as an int >= 1, or ValueError naming it."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+        raise ValueError(f"num_envs = {num_envs!r}: expected an integer >= 1")
+    return int(num_envs)
+
+
+class BatchedSimulation:
+    """B crossing episodes in lockstep: the batched world, layers, percepts and stats."""
+
+    def __init__(self, params: Params, layers: Layers, num_envs: int) -> None:
+        num_envs = check_num_envs(num_envs)
+        self.params = params
+        self.layers = layers
+        self.num_envs = num_envs
+        #: The batched form of each kind's layer (its own, or the per-episode adapter).
+        self.batched = {
+            kind.name: adapt(kind.name, layers.names[kind.name], layers.built[kind.name], num_envs)
+            for kind in KINDS
+        }
+        self.world = BatchedWorld.zeros(params, num_envs)
+        b = self.batched
+        self.track = BatchedTrack(b["predictor"], layers.names["predictor"], params, num_envs)
+        self.pedestrian = b["pedestrian"]
+        self.vehicle = b["vehicle"]
+        self._estimate = b["gap_estimator"].estimate
+        zeros = np.zeros((num_envs, 1))
+        self.pedestrian_percept = PedestrianPercepts(
+            np.zeros(num_envs),
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+            self._estimate(self.world),
+        )
+        self.vehicle_percept = VehiclePercepts(
+            self.track, np.zeros(num_envs), zeros, zeros, zeros, zeros, zeros
+        )
+        #: Rows whose episode is running (reset and not ended).
+        self.running = np.zeros(num_envs, dtype=bool)
+        self.collided = np.zeros(num_envs, dtype=bool)
+        #: Distance [m] from each pedestrian's centre to the vehicle contour, now.
+        self.distance = np.full((num_envs, 1), math.inf)
+        self.scenarios: list[Scenario | None] = [None] * num_envs
+        self.initial_s = np.zeros((num_envs, 1))
+        self.counts = {name: np.zeros((num_envs, 1), dtype=np.int64) for name in COUNTS}
+        self.values = {name: np.zeros((num_envs, 1)) for name in VALUES}
+        self.events = {name: np.full((num_envs, 1), np.nan) for name in EVENTS}
+        self._stochastic = [
+            (kind, layer) for kind, layer in b.items() if implements(layers.built[kind], Stochastic)
+        ]
+        self._reporters = [
+            (f"{kind} {layers.names[kind]!r}", kind)
+            for kind in b
+            if implements(layers.built[kind], EpisodeReporter)
+        ]
+        self._refresh_estimate = implements(layers.gap_estimator, ActionDriven)
+        self._refresh_prediction = implements(layers.predictor, ActionDriven)
+        self._all = np.arange(num_envs)
+        r = params.ped_radius
+        self._collision_reach = r * math.sqrt(2.0)
+        self._ped_entry_y, self._ped_exit_y = -r, params.lane_width + r
+        self._vehicle_entry_s = CROSSING_X - r - params.front_overhang
+        self._vehicle_exit_s = CROSSING_X + r + params.rear_overhang
+
+    # -- reset ---------------------------------------------------------------------------
+    def reset(
+        self,
+        rows: Sequence[int] | np.ndarray,
+        scenarios: Sequence[Scenario],
+        rngs: Sequence[np.random.Generator | None],
+    ) -> None:
+        """Start new episodes in ``rows``: ``scenarios[n]`` with ``rngs[n]`` in ``rows[n]``.
+
+        Each generator is the episode's (the one its scenario was drawn from): each layer
+        that draws random numbers gets one seeded from it, in kind order, as in
+        :meth:`Simulation.reset`.
+
+        Raises:
+            ValueError: for rows out of range or repeated, or lists of other lengths;
+                without a generator when a layer draws random numbers.
+        """
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        if len(scenarios) != len(rows) or len(rngs) != len(rows):
+            raise ValueError(
+                f"reset: {len(rows)} rows, {len(scenarios)} scenarios and {len(rngs)} "
+                "generators; expected one of each per row"
+            )
+        if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
+            raise ValueError(f"reset: rows {rows.tolist()} outside 0..{self.num_envs - 1}")
+        if len(set(rows.tolist())) != len(rows):
+            raise ValueError(f"reset: rows {rows.tolist()} repeat a row")
+        if self._stochastic:
+            given = [rng for rng in rngs if rng is not None]
+            if len(given) != len(rngs):
+                kinds = ", ".join(kind for kind, _ in self._stochastic)
+                raise ValueError(
+                    f"the {kinds} layer(s) draw random numbers: reset needs each episode's "
+                    "generator"
+                )
+            seeds = [
+                [np.random.default_rng(int(rng.integers(2**63))) for _ in self._stochastic]
+                for rng in given
+            ]
+            for n, (_, layer) in enumerate(self._stochastic):
+                layer.reseed(rows, [per_episode[n] for per_episode in seeds])
+        p = self.params
+        w = self.world
+        column = rows[:, None]
+        w.t[rows] = 0.0
+        w.k[rows] = 0
+        w.ped_x[rows] = CROSSING_X
+        w.ped_y[rows] = p.ped_start_y
+        w.ped_vx[rows] = 0.0
+        speeds = np.array([[s.ped_desired_speed] for s in scenarios])
+        w.ped_vy[rows] = speeds
+        w.ped_desired_speed[rows] = speeds
+        w.gap_threshold[rows] = np.array([[s.gap_threshold] for s in scenarios])
+        w.veh_s[rows] = CROSSING_X - np.array([[s.d_front] for s in scenarios]) - p.front_overhang
+        vehicle_speeds = np.array([[s.vehicle_speed] for s in scenarios])
+        w.veh_v[rows] = vehicle_speeds
+        w.veh_desired_speed[rows] = vehicle_speeds
+        w.veh_u[rows] = 0.0
+        b = self.batched
+        b["gap_estimator"].reset(rows)
+        b["pedestrian_dynamics"].reset(rows)
+        b["vehicle_dynamics"].reset(rows)
+        self.track.reset(rows)
+        self._set_turns(rows)
+        self._perceive(rows)
+        self.pedestrian.reset(rows, self.pedestrian_percept)
+        self.vehicle.reset(rows, self.vehicle_percept)
+        for n, i in enumerate(rows.tolist()):
+            self.scenarios[i] = scenarios[n]
+        self.running[rows] = True
+        self.collided[rows] = False
+        distance = self._distance()
+        self.distance[rows] = distance[rows]
+        self.initial_s[rows] = w.veh_s[rows]
+        for counts in self.counts.values():
+            counts[rows] = 0
+        values = self.values
+        values["min_distance"][rows] = distance[rows]
+        values["max_abs_accel"][rows] = 0.0
+        values["min_vehicle_speed"][rows] = w.veh_v[rows]
+        values["min_speed_before_ped_exit"][rows] = math.inf
+        values["capped_speed_sum"][rows] = 0.0
+        events = self.events
+        for times in events.values():
+            times[rows] = np.nan
+        # A road user that starts inside (or past) the conflict area entered it at t = 0.
+        ped_y, veh_s = w.ped_y[column[:, 0]], w.veh_s[column[:, 0]]
+        events["ped_entry_time"][rows] = np.where(ped_y > self._ped_entry_y, 0.0, np.nan)
+        events["ped_exit_time"][rows] = np.where(ped_y > self._ped_exit_y, 0.0, np.nan)
+        events["vehicle_entry_time"][rows] = np.where(veh_s >= self._vehicle_entry_s, 0.0, np.nan)
+        events["vehicle_exit_time"][rows] = np.where(veh_s > self._vehicle_exit_s, 0.0, np.nan)
+
+    def _set_turns(self, rows: np.ndarray | None) -> None:
+        """Tell the per-episode adapters (and the MPC) which rows to compute."""
+        mask = self.running if rows is None else np.isin(self._all, rows)
+        for layer in self.batched.values():
+            if hasattr(layer, "active"):
+                layer.active = mask
+
+    def _perceive(self, rows: np.ndarray | None = None) -> None:
+        """Both roles perceive the world as it is now (the track grows in ``rows``)."""
+        w = self.world
+        ped = self.pedestrian_percept
+        ped.t, ped.x, ped.y, ped.vx, ped.vy = w.t, w.ped_x, w.ped_y, w.ped_vx, w.ped_vy
+        ped.desired_speed, ped.gap_threshold = w.ped_desired_speed, w.gap_threshold
+        veh = self.vehicle_percept
+        veh.t, veh.s, veh.v, veh.u = w.t, w.veh_s, w.veh_v, w.veh_u
+        veh.desired_speed = w.veh_desired_speed
+        veh.front = w.veh_s + self.params.front_overhang
+        self.track.observe(w, rows)
+        ped.vehicle = self._estimate(w)
+
+    def _distance(self) -> np.ndarray:
+        w = self.world
+        x_min, x_max, y_min, y_max = w.vehicle_box()
+        distance: np.ndarray = distance_to_rectangle(w.ped_x, w.ped_y, x_min, x_max, y_min, y_max)
+        return distance
+
+    # -- step ----------------------------------------------------------------------------
+    def step(self) -> np.ndarray:
+        """Advance every running episode by one step; returns ``(B,)`` collisions.
+
+        A collision ends its episode before anything moves, as the time limit does after
+        ``n_steps`` steps; ended rows are not stepped again until :meth:`reset`.
+        """
+        p = self.params
+        w = self.world
+        running = self.running
+        self._set_turns(None)
+        ped = self.pedestrian_percept
+        if self._refresh_estimate:  # an action-driven perception layer: its output is this action
+            ped.vehicle = self._estimate(w)
+        if self._refresh_prediction:
+            self.track.refresh()
+        gap = ped.vehicle.gap
+        phase_before = self.pedestrian.phase.copy()
+        fx, fy = self.pedestrian.force(ped)
+        u = self.batched["vehicle_dynamics"].limit(w, self.vehicle.command(self.vehicle_percept))
+        phase = self.pedestrian.phase
+        live = running[:, None]
+        counts, values, events = self.counts, self.values, self.events
+        counts["steps"] += live
+        collided = (
+            live
+            & (self.distance <= self._collision_reach)
+            & inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
+        )
+        if p.collision_only_while_crossing:
+            collided &= phase_before == CROSS
+        t_row = np.where(collided[:, 0], w.t, (w.k + 1) * p.dt)[:, None]
+        starts = live & (phase == CROSS) & np.isnan(events["crossing_start_time"])
+        events["crossing_start_time"] = np.where(starts, t_row, events["crossing_start_time"])
+        events["accepted_gap"] = np.where(starts, gap, events["accepted_gap"])
+        finishes = live & (phase == FINISH) & np.isnan(events["finish_time"])
+        events["finish_time"] = np.where(finishes, t_row, events["finish_time"])
+        moving = live & ~collided
+        self._advance(fx, fy, u, moving)
+        moved = moving[:, 0]
+        w.k += moved
+        w.t = np.where(moved, t_row[:, 0], w.t)
+        self._set_turns(np.flatnonzero(moved))
+        self._perceive(np.flatnonzero(moved))
+        counts["moves"] += moving
+        counts["wait_steps"] += moving & (phase_before == WAIT)
+        self._conflict_events(moving, t_row)
+        distance = self.distance = np.where(moving, self._distance(), self.distance)
+        values["min_distance"] = np.where(
+            moving, np.minimum(values["min_distance"], distance), values["min_distance"]
+        )
+        applied = np.abs(u)
+        values["max_abs_accel"] = np.where(
+            moving & (applied > values["max_abs_accel"]), applied, values["max_abs_accel"]
+        )
+        v, desired = w.veh_v, w.veh_desired_speed
+        values["min_vehicle_speed"] = np.where(
+            moving & (v < values["min_vehicle_speed"]), v, values["min_vehicle_speed"]
+        )
+        values["capped_speed_sum"] = values["capped_speed_sum"] + np.where(
+            moving, np.where(v > desired, desired, v), 0.0
+        )
+        counts["over_speed_steps"] += moving & (v - desired > OVER_SPEED_MARGIN) & (v > desired)
+        collided_rows = collided[:, 0]
+        self.collided |= collided_rows
+        self.running = running & ~collided_rows & (w.k < p.n_steps)
+        ended: np.ndarray = collided_rows
+        return ended
+
+    def _advance(self, fx: np.ndarray, fy: np.ndarray, u: np.ndarray, moving: np.ndarray) -> None:
+        """Both motion layers, then every row that must not move put back as it was."""
+        w = self.world
+        before = {
+            name: getattr(w, name).copy() for name in PEDESTRIAN_FIELDS[:4] + VEHICLE_FIELDS[:3]
+        }
+        self._set_turns(np.flatnonzero(moving[:, 0]))
+        b = self.batched
+        b["pedestrian_dynamics"].advance(w, fx, fy)
+        b["vehicle_dynamics"].advance(w, u)
+        for name, old in before.items():
+            setattr(w, name, np.where(moving, getattr(w, name), old))
+
+    def _conflict_events(self, moving: np.ndarray, t_row: np.ndarray) -> None:
+        """Conflict-area events and the speed before the pedestrian's exit (after a step)."""
+        w, events, values = self.world, self.events, self.values
+        before_exit = moving & np.isnan(events["ped_exit_time"])
+        values["min_speed_before_ped_exit"] = np.where(
+            before_exit & (w.veh_v < values["min_speed_before_ped_exit"]),
+            w.veh_v,
+            values["min_speed_before_ped_exit"],
+        )
+        entered = before_exit & (w.ped_y > self._ped_entry_y)
+        events["ped_entry_time"] = np.where(
+            entered & np.isnan(events["ped_entry_time"]), t_row, events["ped_entry_time"]
+        )
+        events["ped_exit_time"] = np.where(
+            entered & (w.ped_y > self._ped_exit_y), t_row, events["ped_exit_time"]
+        )
+        vehicle_in = (
+            moving & np.isnan(events["vehicle_exit_time"]) & (w.veh_s >= self._vehicle_entry_s)
+        )
+        events["vehicle_entry_time"] = np.where(
+            vehicle_in & np.isnan(events["vehicle_entry_time"]),
+            t_row,
+            events["vehicle_entry_time"],
+        )
+        events["vehicle_exit_time"] = np.where(
+            vehicle_in & (w.veh_s > self._vehicle_exit_s), t_row, events["vehicle_exit_time"]
+        )
+
+    # -- status and metrics ----------------------------------------------------------------
+    def status(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(phase, pedestrian_done, vehicle_done)``, ``(B,)`` each (:meth:`Simulation.status`)."""
+        w = self.world
+        phase = self.pedestrian.phase[:, 0]
+        vehicle_done = w.veh_s - self.params.rear_overhang > w.ped_x + self.params.ped_radius
+        return phase, phase == FINISH, vehicle_done[:, 0]
+
+    def stats(self, row: int) -> EpisodeStats:
+        """Episode ``row``'s statistics as the single engine keeps them."""
+
+        def event(name: str) -> float | None:
+            value = float(self.events[name][row, 0])
+            return None if math.isnan(value) else value
+
+        stats = EpisodeStats(collided=bool(self.collided[row]))
+        for name in COUNTS:
+            setattr(stats, name, int(self.counts[name][row, 0]))
+        for name in VALUES:
+            setattr(stats, name, float(self.values[name][row, 0]))
+        for name in EVENTS:
+            setattr(stats, name, event(name))
+        return stats
+
+    def layer_metrics(self, row: int, reserved: Sequence[str] = ()) -> dict[str, Any]:
+        """What the layers report about episode ``row`` (``episode_metrics``)."""
+        reporters = [
+            (label, _RowReporter(self.batched[kind], row)) for label, kind in self._reporters
+        ]
+        return layer_metrics(reporters, reserved)
+
+    def metrics(self, row: int) -> dict[str, Any]:
+        """Episode ``row``'s metrics, as :meth:`Simulation.metrics` gives them."""
+        scenario = self.scenarios[row]
+        if scenario is None:
+            raise ValueError(f"row {row}: no episode has been started there (reset it first)")
+        w = self.world
+        return metrics_of(
+            self.stats(row),
+            scenario,
+            self.params.dt,
+            (
+                float(self.initial_s[row, 0]),
+                float(w.veh_s[row, 0]),
+                float(w.veh_v[row, 0]),
+                float(w.veh_desired_speed[row, 0]),
+            ),
+            Phase(int(self.pedestrian.phase[row, 0])),
+            self.layer_metrics(row),
+            self.layers.names,
+        )
+
+
+class _RowReporter:
+    """One episode's view of a batched reporter (an :class:`EpisodeReporter`)."""
+
+    def __init__(self, layer: Any, row: int) -> None:
+        self.layer, self.row = layer, row
+
+    def episode_metrics(self) -> dict[str, Any]:
+        metrics: dict[str, Any] = self.layer.episode_metrics(self.row)
+        return metrics

@@ -1,0 +1,66 @@
+"""Elementwise operations on floats or numpy arrays: one equation for both engines.
+
+The models' equations are written once, with these and plain arithmetic, and run on
+the floats of one episode (:mod:`vpi_marl.simulation`) and on the arrays of many
+(:mod:`vpi_marl.batched`). On floats each takes the cheap Python path; on arrays,
+numpy's. Both give the same bits: :func:`exp` is numpy's on floats too (the standard
+library's differs from it in the last bit for a few per cent of arguments), and
+distances are ``sqrt(dx^2 + dy^2)`` (:func:`norm`), correctly rounded by both.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+_SCALAR_BOOL = (bool, np.bool_)
+
+
+def select(condition: Any, if_true: Any, if_false: Any) -> Any:
+    """``if_true`` where ``condition`` holds, else ``if_false`` (``np.where`` on arrays).
+
+    Both operands are evaluated: guard divisions with a ``select`` of the divisor.
+    """
+    if isinstance(condition, _SCALAR_BOOL):
+        return if_true if condition else if_false
+    return np.where(condition, if_true, if_false)
+
+
+def minimum(a: Any, b: Any) -> Any:
+    """The smaller of ``a`` and ``b``, elementwise."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a if a <= b else b
+    return np.minimum(a, b)
+
+
+def maximum(a: Any, b: Any) -> Any:
+    """The larger of ``a`` and ``b``, elementwise."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a if a >= b else b
+    return np.maximum(a, b)
+
+
+def clip(x: Any, low: Any, high: Any) -> Any:
+    """``x`` within ``[low, high]``: ``min(max(x, low), high)``."""
+    return minimum(maximum(x, low), high)
+
+
+def sqrt(x: Any) -> Any:
+    """The square root (IEEE: the same bits on floats and arrays)."""
+    if isinstance(x, float):
+        return math.sqrt(x)
+    return np.sqrt(x)
+
+
+def norm(x: Any, y: Any) -> Any:
+    """``sqrt(x^2 + y^2)``, the length of ``(x, y)``."""
+    return sqrt(x * x + y * y)
+
+
+def exp(x: Any) -> Any:
+    """``e^x``, numpy's on floats and arrays alike."""
+    if isinstance(x, float):
+        return float(np.exp(x))
+    return np.exp(x)
