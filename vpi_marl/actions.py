@@ -102,7 +102,7 @@ class AgentActions:
         self.layers = dict(layers)
         names = names or {}
         boxes = {
-            kind: _checked_space(kind, names.get(kind, kind), layer.action_space)
+            kind: checked_space(kind, names.get(kind, kind), layer.action_space)
             for kind, layer in self.layers.items()
         }
         self._limits = {kind: Limits.of(box) for kind, box in boxes.items()}
@@ -159,7 +159,7 @@ class AgentActions:
         ]
 
 
-def _checked_space(kind: str, name: str, space: Any) -> gymnasium.spaces.Box:
+def checked_space(kind: str, name: str, space: Any) -> gymnasium.spaces.Box:
     """A layer's ``action_space``, which must be a ``Box`` with finite bounds."""
     if not isinstance(space, gymnasium.spaces.Box):
         raise ValueError(

@@ -157,7 +157,7 @@ import importlib.util
 import math
 import numbers
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium
 import numpy as np
@@ -167,7 +167,13 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from vpi_marl.actions import AgentActions, checked
 from vpi_marl.kinds import ROLES
-from vpi_marl.observations import GAP_OBS_CAP, Observer
+from vpi_marl.observations import (
+    GAP_OBS_CAP,
+    Observer,
+    global_state,
+    observation_space,
+    state_space,
+)
 from vpi_marl.params import PRESETS, make_params
 from vpi_marl.phases import Phase
 from vpi_marl.rendering import Renderer
@@ -175,6 +181,9 @@ from vpi_marl.rewards import CrossingRewards, RewardFunction
 from vpi_marl.scenario import OPTION_KEYS, sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
 from vpi_marl.specs import own_arguments, split_layer_kwargs
+
+if TYPE_CHECKING:
+    from vpi_marl.batched.env import BatchedCrossingEnv
 
 PEDESTRIAN, VEHICLE = ROLES
 
@@ -258,12 +267,6 @@ def check_render_mode(render_mode: str | None) -> None:
     )
 
 
-def _box(low: list[float], high: list[float]) -> gymnasium.spaces.Box:
-    return gymnasium.spaces.Box(
-        np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32
-    )
-
-
 def _is_number(value: Any) -> bool:
     return isinstance(value, numbers.Real)
 
@@ -321,15 +324,14 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         self.sim = Simulation(self.params, self.layers)
         self.observer = Observer(self.params)
         self._observation_spaces = {
-            role: self._observation_space_of(role) for role in self.possible_agents
+            role: observation_space(self.params, role) for role in self.possible_agents
         }
         self._action_spaces = {role: actions.space for role, actions in self._actions.items()}
         self._single_actions = {role: actions.single for role, actions in self._actions.items()}
-        self._state_space = self._global_state_space()
+        self._state_space = state_space(self.params)
         # Constants of the per-step path, looked up once.
         p = self.params
-        self._front_overhang = p.front_overhang
-        self._ped_max_speed, self._dt = p.ped_max_speed, p.dt
+        self._dt = p.dt
         self._n_steps = p.n_steps
         self._pedestrian_learned = PEDESTRIAN in learned
         self._vehicle_learned = VEHICLE in learned
@@ -341,20 +343,6 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         self._started = False
 
     # -- spaces ------------------------------------------------------------------------
-    def _observation_space_of(self, role: str) -> gymnasium.spaces.Box:
-        p = self.params
-        inf, vp = math.inf, p.ped_max_speed
-        if role == PEDESTRIAN:
-            return _box(
-                [-inf, -inf, -vp, -vp, 0.0, -inf, -inf, p.v_min, p.u_min, -GAP_OBS_CAP],
-                [inf, inf, vp, vp, vp, inf, inf, p.v_max, p.u_max, GAP_OBS_CAP],
-            )
-        horizon = p.prediction_steps * p.dt
-        return _box(
-            [-inf, p.v_min, 0.0, p.u_min, -inf, -inf, -vp, -vp, 0.0, 0.0, -inf],
-            [inf, p.v_max, p.v_max, p.u_max, inf, inf, vp, vp, 1.0, horizon, inf],
-        )
-
     @property
     def np_random(self) -> np.random.Generator:
         """The generator of the scenario draws; ``reset(seed=...)`` replaces it."""
@@ -377,31 +365,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         +-100), the vehicle's front bumper to crossing line [m], speed, desired speed
         [m/s], last applied command [m/s^2], and the time [s].
         """
-        w = self.sim.world
-        return np.array(
-            [
-                w.ped_x,
-                w.ped_y,
-                w.ped_vx,
-                w.ped_vy,
-                min(w.ped_desired_speed, self._ped_max_speed),
-                min(max(w.gap_threshold, -GAP_OBS_CAP), GAP_OBS_CAP),
-                -(w.veh_s + self._front_overhang),
-                w.veh_v,
-                w.veh_desired_speed,
-                w.veh_u,
-                w.t,
-            ],
-            dtype=np.float32,
-        )
-
-    def _global_state_space(self) -> gymnasium.spaces.Box:
-        p = self.params
-        inf, vp = math.inf, p.ped_max_speed
-        return _box(
-            [-inf, -inf, -vp, -vp, 0.0, -GAP_OBS_CAP, -inf, p.v_min, 0.0, p.u_min, 0.0],
-            [inf, inf, vp, vp, vp, GAP_OBS_CAP, inf, p.v_max, p.v_max, p.u_max, p.time_limit],
-        )
+        return np.array(global_state(self.sim.world, self.params), dtype=np.float32)
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         """The observation space of ``agent`` (the same object every call)."""
@@ -622,3 +586,17 @@ def parallel_env(**kwargs: Any) -> raw_env:
 def env(**kwargs: Any) -> Any:
     """The AEC version of :func:`parallel_env` (``parallel_to_aec``)."""
     return parallel_to_aec(parallel_env(**kwargs))
+
+
+def batched_env(num_envs: int, **kwargs: Any) -> BatchedCrossingEnv:
+    """``num_envs`` episodes at once on the batched engine, as dicts of agent -> arrays.
+
+    :class:`vpi_marl.batched.env.BatchedCrossingEnv`: this env's agents, spaces,
+    observations, rewards and episode end for B episodes, with ``(B, ...)`` arrays and
+    automatic reset (``autoreset="next_step"``, ``"same_step"`` or None); keyword
+    arguments as :func:`parallel_env` takes them, besides ``render_mode``,
+    ``strict_options`` and ``infos``.
+    """
+    from vpi_marl.batched.env import BatchedCrossingEnv
+
+    return BatchedCrossingEnv(num_envs, **kwargs)

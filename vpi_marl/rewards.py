@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
+from vpi_marl.ops import minimum, norm, select
+from vpi_marl.params import Params
 from vpi_marl.simulation import Simulation
 from vpi_marl.world import CROSSING_X
 
@@ -64,64 +66,69 @@ class CrossingRewards:
         for name, value in vars(self).items():
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"CrossingRewards.{name} = {value!r}: must be finite and >= 0")
-        self._distance_to_go = 0.0
-        self._ped_vx = self._ped_vy = self._u = 0.0
-        # Per episode: the scales, the lane's y range and the speed-error denominator.
-        self._scales = (1.0, 1.0, 1.0, 1.0)
-        self._lane = (0.0, 0.0)
-        self._radius = self._d_safe = self._destination_y = 0.0
-        self._speed_scale = 1.0
+        self._memory: dict[str, Any] = {}
 
     def reset(self, sim: Simulation) -> None:
         """Remember the initial state and the normalising scales."""
-        world = sim.world
-        p = sim.params
-        self._scales = (
-            1.0 / (world.ped_desired_speed * p.dt),  # progress at the desired speed
-            1.0 / (p.ped_max_accel * p.dt),  # largest speed change in one step
-            1.0 / max(p.u_max, -p.u_min),  # largest command
-            1.0 / (max(p.du_max, -p.du_min) * p.dt),  # largest command change in one step
-        )
-        self._lane = (-p.ped_radius, p.lane_width + p.ped_radius)
-        self._radius, self._d_safe, self._destination_y = p.ped_radius, p.d_safe, p.destination_y
-        v0 = world.veh_desired_speed
-        # speed error = offset - v / scale: (1, v0) from 1 m/s up, (v0, 1) below
-        self._speed_offset, self._speed_scale = (1.0, v0) if v0 >= 1.0 else (v0, 1.0)
-        self._distance_to_go = math.hypot(
-            world.ped_x - CROSSING_X, world.ped_y - self._destination_y
-        )
-        self._ped_vx, self._ped_vy = world.ped_vx, world.ped_vy
-        self._u = world.veh_u
+        self._memory = self.initial(sim.world, sim.params)
 
     def __call__(self, sim: Simulation) -> tuple[float, float]:
         """The step's ``(pedestrian, vehicle)`` rewards."""
-        world = sim.world
-        clearance = sim.distance - self._radius
-        shared = -self.collision if sim.collided else 0.0
-        lane_low, lane_high = self._lane
-        d_safe = self._d_safe
-        if clearance < d_safe and lane_low < world.ped_y < lane_high and d_safe > 0.0:
-            shared -= self.proximity * min(1.0, 1.0 - clearance / d_safe)
+        r_ped, r_veh, self._memory = self.step(
+            sim.world, sim.params, sim.distance, sim.collided, self._memory
+        )
+        return r_ped, r_veh
 
-        progress_scale, dv_scale, u_scale, du_scale = self._scales
+    def initial(self, world: Any, params: Params) -> dict[str, Any]:
+        """What a step's rewards need from the start: the scales and the initial state.
+
+        Floats for one episode, arrays for many (a batched world).
+        """
+        p = params
+        v0 = world.veh_desired_speed
+        # speed error = offset - v / scale: (1, v0) from 1 m/s up, (v0, 1) below
+        above = v0 >= 1.0
+        return {
+            "progress_scale": 1.0 / (world.ped_desired_speed * p.dt),
+            "speed_offset": select(above, 1.0, v0),
+            "speed_scale": select(above, v0, 1.0),
+            "to_go": norm(world.ped_x - CROSSING_X, world.ped_y - p.destination_y),
+            "ped_vx": world.ped_vx,
+            "ped_vy": world.ped_vy,
+            "u": world.veh_u,
+        }
+
+    def step(
+        self, world: Any, params: Params, distance: Any, collided: Any, memory: dict[str, Any]
+    ) -> tuple[Any, Any, dict[str, Any]]:
+        """``(pedestrian, vehicle, memory)``: the step's rewards and the next step's memory."""
+        p = params
+        dv_scale = 1.0 / (p.ped_max_accel * p.dt)  # largest speed change in one step
+        u_scale = 1.0 / max(p.u_max, -p.u_min)  # largest command
+        du_scale = 1.0 / (max(p.du_max, -p.du_min) * p.dt)  # largest change in one step
+        clearance = distance - p.ped_radius
+        shared = select(collided, -self.collision, 0.0)
+        d_safe = p.d_safe
+        if d_safe > 0.0:
+            y = world.ped_y
+            near = (clearance < d_safe) & (-p.ped_radius < y) & (y < p.lane_width + p.ped_radius)
+            penalty = self.proximity * minimum(1.0, 1.0 - clearance / d_safe)
+            shared = shared - select(near, penalty, 0.0)
         vx, vy, veh_u = world.ped_vx, world.ped_vy, world.veh_u
-        to_go = math.hypot(world.ped_x - CROSSING_X, world.ped_y - self._destination_y)
-        dvx, dvy = vx - self._ped_vx, vy - self._ped_vy
+        to_go = norm(world.ped_x - CROSSING_X, world.ped_y - p.destination_y)
+        dvx, dvy = vx - memory["ped_vx"], vy - memory["ped_vy"]
         r_ped = (
             shared
-            + self.progress * (self._distance_to_go - to_go) * progress_scale
+            + self.progress * (memory["to_go"] - to_go) * memory["progress_scale"]
             - self.ped_accel * (dvx * dvx + dvy * dvy) * dv_scale * dv_scale
         )
-
-        speed_error = self._speed_offset - world.veh_v / self._speed_scale
+        speed_error = memory["speed_offset"] - world.veh_v / memory["speed_scale"]
         u = veh_u * u_scale
-        du = (veh_u - self._u) * du_scale
+        du = (veh_u - memory["u"]) * du_scale
         r_veh = (
             shared
             - self.speed * speed_error * speed_error
             - self.accel * u * u
             - self.jerk * du * du
         )
-        self._distance_to_go = to_go
-        self._ped_vx, self._ped_vy, self._u = vx, vy, veh_u
-        return r_ped, r_veh
+        return r_ped, r_veh, {**memory, "to_go": to_go, "ped_vx": vx, "ped_vy": vy, "u": veh_u}

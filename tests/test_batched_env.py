@@ -1,0 +1,152 @@
+"""crossing_v0.batched_env: B episodes as dicts of arrays, equal to B single envs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vpi_marl import crossing_v0
+
+ROLES = [
+    {"pedestrian": "learned", "vehicle": "learned"},
+    {"pedestrian": "social_force", "vehicle": "learned"},
+    {"pedestrian": "learned", "vehicle": "oac"},
+    {"pedestrian": "social_force", "vehicle": "learned", "predictor": "learned"},
+]
+
+
+def random_actions(env, steps, seed):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(steps):
+        step = {}
+        for agent in env.possible_agents:
+            space = env.action_space(agent)
+            spaces = space.spaces if hasattr(space, "spaces") else {None: space}
+            parts = {
+                kind: rng.uniform(box.low, box.high, (env.num_envs, *box.shape)) * 1.2
+                for kind, box in spaces.items()
+            }
+            step[agent] = parts[None] if None in parts else parts
+        out.append(step)
+    return out
+
+
+@pytest.mark.parametrize("layers", ROLES)
+def test_every_row_equals_the_single_env_with_the_rows_generator(layers):
+    num_envs, steps = 6, 60
+    batched = crossing_v0.batched_env(num_envs, autoreset=None, **layers)
+    observations, _ = batched.reset(seed=3)
+    actions = random_actions(batched, steps, 0)
+    rows = [observations]
+    for step in actions:
+        rows.append(batched.step(step))
+    for i in range(num_envs):
+        env = crossing_v0.parallel_env(**layers)
+        env.np_random = np.random.default_rng(np.random.SeedSequence(3, spawn_key=(i,)))
+        obs, _ = env.reset()
+        for agent in obs:
+            np.testing.assert_array_equal(obs[agent], rows[0][agent][i])
+        for t, step in enumerate(actions):
+
+            def row_of(action, i=i):
+                return (
+                    {k: v[i] for k, v in action.items()} if isinstance(action, dict) else action[i]
+                )
+
+            obs, rewards, terminated, truncated, _ = env.step(
+                {agent: row_of(step[agent]) for agent in env.agents}
+            )
+            b_obs, b_rewards, b_terminated, b_truncated, _ = rows[t + 1]
+            for agent in obs:
+                np.testing.assert_array_equal(obs[agent], b_obs[agent][i])
+                assert rewards[agent] == pytest.approx(float(b_rewards[agent][i]), abs=1e-5)
+                assert terminated[agent] == b_terminated[i]
+                assert truncated[agent] == b_truncated[i]
+            if not env.agents:
+                break
+
+
+def test_row_i_does_not_depend_on_the_batch_size():
+    small = crossing_v0.batched_env(2, vehicle="learned", pedestrian="social_force")
+    large = crossing_v0.batched_env(5, vehicle="learned", pedestrian="social_force")
+    a, _ = small.reset(seed=9)
+    b, _ = large.reset(seed=9)
+    np.testing.assert_array_equal(a["vehicle"], b["vehicle"][:2])
+    for _ in range(150):  # past the first automatic resets
+        a, *_ = small.step({"vehicle": np.full(2, -0.5)})
+        b, *_ = large.step({"vehicle": np.full(5, -0.5)})
+        np.testing.assert_array_equal(a["vehicle"], b["vehicle"][:2])
+
+
+def test_next_step_autoreset_starts_the_next_episode_after_the_end():
+    env = crossing_v0.batched_env(3, vehicle="learned", pedestrian="social_force")
+    env.reset(seed=1)
+    ended = np.zeros(3, dtype=bool)
+    for _ in range(env.params.n_steps):
+        _, rewards, terminated, truncated, infos = env.step({"vehicle": np.zeros(3)})
+        ended = terminated | truncated
+        if ended.any():
+            break
+    assert ended.any()
+    _, rewards, terminated, truncated, infos = env.step({"vehicle": np.zeros(3)})
+    assert (infos["t"][ended] == 0.0).all()
+    assert (rewards["vehicle"][ended] == 0.0).all()
+    assert not (terminated[ended] | truncated[ended]).any()
+
+
+def test_same_step_autoreset_reports_the_final_observation():
+    env = crossing_v0.batched_env(
+        2, vehicle="learned", pedestrian="social_force", autoreset="same_step"
+    )
+    env.reset(seed=1)
+    for _ in range(env.params.n_steps):
+        obs, _, terminated, truncated, infos = env.step({"vehicle": np.zeros(2)})
+        if (terminated | truncated).any():
+            break
+    ended = terminated | truncated
+    assert "final_observation" in infos
+    assert (infos["t"][ended] > 0).all()  # the infos of the step that ended them
+    assert not np.array_equal(obs["vehicle"][ended], infos["final_observation"]["vehicle"][ended])
+
+
+@pytest.mark.parametrize(
+    ("action", "match"),
+    [
+        (np.zeros((4, 2)), r"shape \(4, 2\); expected \(4, 1\)"),
+        (np.zeros(3), r"shape \(3,\)"),
+        (np.array([0.0, np.nan, 0.0, np.inf]), "not finite in row 1"),
+        ("fast", "not numeric"),
+    ],
+)
+def test_bad_actions_are_refused_naming_the_row_and_nothing_moves(action, match):
+    env = crossing_v0.batched_env(4, vehicle="learned", pedestrian="social_force")
+    env.reset(seed=0)
+    before = env.sim.world.veh_s.copy()
+    with pytest.raises(ValueError, match=match):
+        env.step({"vehicle": action})
+    np.testing.assert_array_equal(env.sim.world.veh_s, before)
+    assert (env.sim.world.k == 0).all()
+
+
+def test_missing_agents_and_bad_arguments_are_refused():
+    env = crossing_v0.batched_env(2)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="one entry per agent"):
+        env.step({"vehicle": np.zeros(2)})
+    with pytest.raises(ValueError, match="num_envs = 0"):
+        crossing_v0.batched_env(0)
+    with pytest.raises(ValueError, match="autoreset = 'always'"):
+        crossing_v0.batched_env(2, autoreset="always")
+    with pytest.raises(ValueError, match="no layer takes actions"):
+        crossing_v0.batched_env(2, pedestrian="social_force", vehicle="oac")
+
+
+def test_the_global_state_matches_the_single_env():
+    env = crossing_v0.batched_env(3, vehicle="learned", pedestrian="social_force")
+    env.reset(seed=4)
+    single = crossing_v0.parallel_env(vehicle="learned", pedestrian="social_force")
+    single.np_random = np.random.default_rng(np.random.SeedSequence(4, spawn_key=(2,)))
+    single.reset()
+    np.testing.assert_array_equal(env.state()[2], single.state())
+    assert env.state().shape == (3, *env.state_space.shape)

@@ -1,0 +1,343 @@
+"""crossing_v0 for B episodes at once: the core of the vectorised APIs.
+
+:class:`BatchedCrossingEnv` has crossing_v0's agents, spaces, observations, rewards and
+episode end (:mod:`vpi_marl.crossing_v0`), for B episodes stepped together on the
+batched engine (:class:`~vpi_marl.batched.engine.BatchedSimulation`): observations are
+``(B, obs_dim)`` float32 arrays, actions ``(B, *action_shape)``, rewards, terminations
+and truncations ``(B,)``. ``crossing_v0.batched_env``, the Gymnasium vector envs and the
+TorchRL env are thin layers over it.
+
+Seeding: ``reset(seed=s)`` gives row i the generator of
+``numpy.random.SeedSequence(s, spawn_key=(i,))``, and row i draws all its episodes from
+it, so episode n of row i is the same whatever B is. The single env plays the same
+episode with ``env.np_random = numpy.random.default_rng(SeedSequence(s, spawn_key=(i,)))``
+before ``env.reset()``.
+
+Automatic reset (``autoreset``): ``"next_step"`` (Gymnasium's default) resets an ended
+row at the next :meth:`step`, which ignores that row's action and returns its first
+observation with reward 0 and no end; ``"same_step"`` resets it within the step that
+ended it, returning the new episode's first observation and the last one in
+``infos["final_observation"]``; ``None`` leaves ended rows as they are until
+:meth:`reset_rows` (TorchRL's partial resets).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from vpi_marl.actions import checked_space, describe_space
+from vpi_marl.batched.engine import BatchedSimulation, check_num_envs
+from vpi_marl.kinds import ROLES
+from vpi_marl.observations import Observer, global_state, observation_space, state_space
+from vpi_marl.params import make_params
+from vpi_marl.rewards import CrossingRewards
+from vpi_marl.scenario import OPTION_KEYS, sample_scenario
+from vpi_marl.simulation import build_layers
+from vpi_marl.specs import own_arguments, split_layer_kwargs
+
+PEDESTRIAN, VEHICLE = ROLES
+
+#: Allowed values of ``autoreset``.
+AUTORESET_MODES = ("next_step", "same_step", None)
+
+#: The per-row entries of :meth:`BatchedCrossingEnv.step`'s infos, ``(B,)`` arrays.
+INFO_KEYS = (
+    "ped_phase",
+    "gap",
+    "collided",
+    "distance",
+    "min_distance",
+    "t",
+    "ped_done",
+    "vehicle_done",
+    "vehicle_speed",
+    "u",
+    "gap_threshold",
+    "ped_desired_speed",
+)
+
+
+class BatchedCrossingEnv:
+    """crossing_v0 for ``num_envs`` episodes in lockstep (see the module).
+
+    Args:
+        num_envs: B >= 1.
+        preset: "paper", "reference" or a preset file.
+        autoreset: "next_step", "same_step" or None (see the module).
+        rewards: a :class:`~vpi_marl.rewards.CrossingRewards` (its weights).
+        **kwargs: layer specs by kind and parameter overrides, as crossing_v0 takes them
+            (the defaults learn both interaction layers).
+
+    Raises:
+        ValueError: for a bad argument, naming it and what is allowed.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        preset: str = "paper",
+        *,
+        autoreset: str | None = "next_step",
+        rewards: CrossingRewards | None = None,
+        **kwargs: Any,
+    ) -> None:
+        from vpi_marl.crossing_v0 import DEFAULT_ENV_LAYERS, NoAgentsError
+
+        self.num_envs = check_num_envs(num_envs)
+        if autoreset not in AUTORESET_MODES:
+            raise ValueError(f"autoreset = {autoreset!r}: expected one of {list(AUTORESET_MODES)}")
+        if rewards is not None and not isinstance(rewards, CrossingRewards):
+            raise ValueError(
+                f"rewards = {rewards!r}: the batched env takes a "
+                "vpi_marl.rewards.CrossingRewards (its weights)"
+            )
+        self.autoreset = autoreset
+        self.rewards = rewards if rewards is not None else CrossingRewards()
+        specs, params = split_layer_kwargs(kwargs, own_arguments(BatchedCrossingEnv.__init__))
+        self.params = make_params(preset, **params)
+        self.layers = build_layers(self.params, **{**DEFAULT_ENV_LAYERS, **specs})
+        learned = self.layers.learned()
+        if not learned:
+            raise NoAgentsError(
+                "no layer takes actions: at least one layer must be learned, such as "
+                "pedestrian='learned'",
+                dict(self.layers.names),
+            )
+        self.sim = BatchedSimulation(self.params, self.layers, self.num_envs)
+        self.possible_agents = list(learned)
+        self.agents = list(learned)
+        self._kinds = {role: list(kinds) for role, kinds in learned.items()}
+        self._boxes = {
+            role: {
+                kind: checked_space(kind, self.layers.names[kind], layer.action_space)
+                for kind, layer in kinds.items()
+            }
+            for role, kinds in learned.items()
+        }
+        self.action_spaces: dict[str, gymnasium.spaces.Space[Any]] = {
+            role: next(iter(boxes.values()))
+            if len(boxes) == 1
+            else gymnasium.spaces.Dict(dict(boxes.items()))
+            for role, boxes in self._boxes.items()
+        }
+        self.observation_spaces = {
+            role: observation_space(self.params, role) for role in self.possible_agents
+        }
+        self.state_space = state_space(self.params)
+        self.observer = Observer(self.params)
+        self._rngs = [
+            np.random.default_rng(np.random.SeedSequence(None)) for _ in range(self.num_envs)
+        ]
+        self._options: dict[str, Any] = {}
+        self._memory: dict[str, np.ndarray] = {}
+        self._ended = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
+
+    # -- spaces ---------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """One episode's observation space of ``agent`` (crossing_v0's)."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Space[Any]:
+        """One episode's action space of ``agent`` (crossing_v0's)."""
+        return self.action_spaces[agent]
+
+    # -- episodes -------------------------------------------------------------------------
+    def reset(
+        self, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Start an episode in every row; ``options`` fixes draws in all of them.
+
+        Raises:
+            ValueError: for an unknown option or a bad value (see ``sample_scenario``).
+        """
+        if seed is not None or not self._started:
+            root = np.random.SeedSequence(seed)
+            self._rngs = [
+                np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=(i,)))
+                for i in range(self.num_envs)
+            ]
+        self._options = dict(options or {})
+        unknown = sorted(set(self._options) - set(OPTION_KEYS), key=str)
+        if unknown:
+            raise ValueError(f"unknown option(s) {unknown}; valid options: {list(OPTION_KEYS)}")
+        self._started = True
+        self.reset_rows(np.arange(self.num_envs))
+        return self.observations(), self.infos()
+
+    def reset_rows(self, rows: Sequence[int] | np.ndarray) -> None:
+        """Start the next episode of each row in ``rows`` (from its own generator)."""
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        if not self._started:
+            raise RuntimeError("reset_rows() before reset(): call reset() first")
+        if rows.size == 0:
+            return
+        rngs = [self._rngs[i] for i in rows.tolist()]
+        scenarios = [sample_scenario(self.params, rng, self._options) for rng in rngs]
+        sim = self.sim
+        sim.reset(rows, scenarios, rngs)
+        initial = self.rewards.initial(sim.world, self.params)
+        for name, value in initial.items():
+            values = np.broadcast_to(np.asarray(value, dtype=float), (self.num_envs, 1))
+            if name not in self._memory:
+                self._memory[name] = values.copy()
+            self._memory[name][rows] = values[rows]
+        self._ended[rows] = False
+
+    def step(
+        self, actions: Mapping[str, Any]
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, np.ndarray],
+        np.ndarray,
+        np.ndarray,
+        dict[str, Any],
+    ]:
+        """Advance every episode by one step of dt.
+
+        Returns ``(observations, rewards, terminated, truncated, infos)``: observations
+        and rewards by agent, ``(B, obs_dim)`` and ``(B,)``; the rest ``(B,)``.
+
+        Raises:
+            ValueError: for a missing or unknown agent, or an action of the wrong shape,
+                non-numeric or not finite, naming the agent and the first bad row;
+                nothing is stepped.
+            RuntimeError: before :meth:`reset`.
+        """
+        if not self._started:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        pending = self._checked_actions(actions)
+        restart = self._ended.copy() if self.autoreset == "next_step" else None
+        for set_action, values in pending:
+            set_action(values)
+        sim = self.sim
+        was_running = sim.running.copy()
+        collided = sim.step()
+        r_ped, r_veh, self._memory = self.rewards.step(
+            sim.world, self.params, sim.distance, collided[:, None], self._memory
+        )
+        _, ped_done, vehicle_done = sim.status()
+        terminated = was_running & (collided | (ped_done & vehicle_done))
+        truncated = was_running & ~terminated & (sim.world.k >= self.params.n_steps)
+        sim.running &= ~terminated
+        rewards = {PEDESTRIAN: r_ped[:, 0], VEHICLE: r_veh[:, 0]}
+        rewards = {
+            agent: np.where(was_running, rewards[agent], 0.0).astype(np.float32)
+            for agent in self.possible_agents
+        }
+        ended = terminated | truncated
+        if restart is not None and restart.any():
+            self.reset_rows(np.flatnonzero(restart))
+        observations = self.observations()
+        infos = self.infos()
+        if self.autoreset == "same_step" and ended.any():
+            infos["final_observation"] = {agent: obs.copy() for agent, obs in observations.items()}
+            infos["final_info"] = dict(infos)
+            self.reset_rows(np.flatnonzero(ended))
+            observations = self.observations()
+        else:
+            self._ended |= ended
+        return observations, rewards, terminated, truncated, infos
+
+    def _checked_actions(self, actions: Mapping[str, Any]) -> list[tuple[Any, np.ndarray]]:
+        """Every agent's action checked (and clipped) before any is applied."""
+        if not isinstance(actions, Mapping) or set(actions) != set(self.possible_agents):
+            given = sorted(actions) if isinstance(actions, Mapping) else actions
+            raise ValueError(
+                f"actions = {given!r:.80}: expected a dict with one entry per agent "
+                f"{self.possible_agents}"
+            )
+        pending = []
+        for agent, kinds in self._kinds.items():
+            action = actions[agent]
+            if len(kinds) > 1:
+                if not isinstance(action, Mapping) or set(action) != set(kinds):
+                    raise ValueError(
+                        f"action for {agent!r}: expected a dict keyed by kind {sorted(kinds)}"
+                    )
+                parts = [(kind, f"{agent}.{kind}", action[kind]) for kind in kinds]
+            else:
+                parts = [(kinds[0], agent, action)]
+            for kind, name, part in parts:
+                box = self._boxes[agent][kind]
+                layer = self.sim.batched[kind]
+                pending.append((layer.set_action, self._checked(name, box, part)))
+        return pending
+
+    def _checked(self, name: str, box: gymnasium.spaces.Box, action: Any) -> np.ndarray:
+        shape = (self.num_envs, *box.shape)
+        try:
+            array = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise ValueError(
+                f"action for {name!r} is not numeric; expected shape {shape} within "
+                f"{describe_space(box)}"
+            ) from error
+        if array.shape == (self.num_envs,) and box.shape == (1,):
+            array = array[:, None]
+        if array.shape != shape:
+            raise ValueError(
+                f"action for {name!r} has shape {array.shape}; expected {shape} (one row per "
+                f"episode of {describe_space(box)})"
+            )
+        finite = np.isfinite(array.reshape(self.num_envs, -1)).all(axis=1)
+        if not finite.all():
+            row = int(np.flatnonzero(~finite)[0])
+            raise ValueError(
+                f"action for {name!r} is not finite in row {row} ({array[row].tolist()!r:.60}); "
+                f"expected finite values within {describe_space(box)}"
+            )
+        clipped: np.ndarray = np.clip(array, box.low, box.high)[:, None]
+        return clipped
+
+    # -- what the agents see ----------------------------------------------------------------
+    def observations(self) -> dict[str, np.ndarray]:
+        """Each agent's observations now, ``(B, obs_dim)`` float32."""
+        sim = self.sim
+        out = {}
+        if PEDESTRIAN in self.possible_agents:
+            values = self.observer.pedestrian(sim.pedestrian_percept)
+            out[PEDESTRIAN] = np.concatenate(values, axis=1).astype(np.float32)
+        if VEHICLE in self.possible_agents:
+            values = self.observer.vehicles(sim.vehicle_percept)
+            out[VEHICLE] = np.concatenate(
+                [np.broadcast_to(v, (self.num_envs, 1)) for v in values], axis=1
+            ).astype(np.float32)
+        return out
+
+    def state(self) -> np.ndarray:
+        """The global state of every episode, ``(B, 11)`` float32 (crossing_v0's ``state``)."""
+        values = global_state(self.sim.world, self.params)
+        columns = [
+            np.broadcast_to(np.reshape(v, (self.num_envs, -1))[:, :1], (self.num_envs, 1))
+            for v in values
+        ]
+        return np.concatenate(columns, axis=1).astype(np.float32)
+
+    def infos(self) -> dict[str, Any]:
+        """The per-row numbers of crossing_v0's step infos, ``(B,)`` arrays."""
+        sim = self.sim
+        w = sim.world
+        phase, ped_done, vehicle_done = sim.status()
+        return {
+            "ped_phase": phase.astype(np.int64),
+            "gap": np.asarray(sim.pedestrian_percept.vehicle.gap)[:, 0].copy(),
+            "collided": sim.collided.copy(),
+            "distance": sim.distance[:, 0].copy(),
+            "min_distance": sim.values["min_distance"][:, 0].copy(),
+            "t": w.t.copy(),
+            "ped_done": ped_done,
+            "vehicle_done": vehicle_done,
+            "vehicle_speed": w.veh_v[:, 0].copy(),
+            "u": w.veh_u[:, 0].copy(),
+            "gap_threshold": w.gap_threshold[:, 0].copy(),
+            "ped_desired_speed": w.ped_desired_speed[:, 0].copy(),
+        }
+
+    def metrics(self, row: int) -> dict[str, Any]:
+        """The metrics of the episode in ``row`` (so far, or as it ended)."""
+        return self.sim.metrics(row)
