@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -37,8 +38,13 @@ class PerEpisodeAdapterWarning(UserWarning):
 _warned: set[tuple[str, str]] = set()
 
 
-def adapt(kind: str, name: str, layer: Any, num_envs: int) -> Any:
+def adapt(
+    kind: str, name: str, layer: Any, num_envs: int, make: Callable[[], Any] | None = None
+) -> Any:
     """The batched form of ``layer``: its own, or a :class:`PerEpisodeAdapter`.
+
+    The adapter's copies are built by ``make`` (the layer's factory), or else copied
+    from ``layer`` (``copy.deepcopy``).
 
     Raises:
         ValueError: if the layer has neither a batched form nor can be copied per episode.
@@ -46,13 +52,14 @@ def adapt(kind: str, name: str, layer: Any, num_envs: int) -> Any:
     batched = getattr(layer, "batched", None)
     if callable(batched):
         return batched(num_envs)
+    another = make if make is not None else lambda: copy.deepcopy(layer)
     try:
-        copies = [layer] + [copy.deepcopy(layer) for _ in range(num_envs - 1)]
+        copies = [layer] + [another() for _ in range(num_envs - 1)]
     except Exception as error:
         raise ValueError(
             f"{kind} = {name!r} has no batched form (a batched(num_envs) method) and cannot "
-            f"be copied once per episode ({type(error).__name__}: {error}); give it a "
-            "batched form or make it copyable (copy.deepcopy)"
+            f"be built once per episode ({type(error).__name__}: {error}); give it a "
+            "batched form, or make it copyable (copy.deepcopy) or buildable from its spec"
         ) from error
     if (kind, name) not in _warned:
         _warned.add((kind, name))

@@ -15,7 +15,7 @@ scenario and generator, to the last bit for the built-in layers
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -72,14 +72,37 @@ def check_num_envs(num_envs: Any) -> int:
 class BatchedSimulation:
     """B crossing episodes in lockstep: the batched world, layers, percepts and stats."""
 
-    def __init__(self, params: Params, layers: Layers, num_envs: int) -> None:
+    def __init__(
+        self,
+        params: Params,
+        layers: Layers,
+        num_envs: int,
+        factories: Mapping[str, Callable[[], Any]] | None = None,
+    ) -> None:
+        """B = ``num_envs`` episodes of ``layers``.
+
+        A layer without a batched form runs through the per-episode adapter, which
+        builds a copy per episode: from its spec, from ``factories[kind]`` for a layer
+        put in by other means, or else with ``copy.deepcopy``.
+
+        Raises:
+            ValueError: for ``num_envs`` < 1, or a layer that can neither run batched
+                nor be built once per episode.
+        """
         num_envs = check_num_envs(num_envs)
+        self._factories = dict(factories or {})
         self.params = params
         self.layers = layers
         self.num_envs = num_envs
         #: The batched form of each kind's layer (its own, or the per-episode adapter).
         self.batched = {
-            kind.name: adapt(kind.name, layers.names[kind.name], layers.built[kind.name], num_envs)
+            kind.name: adapt(
+                kind.name,
+                layers.names[kind.name],
+                layers.built[kind.name],
+                num_envs,
+                self._factory(kind.name),
+            )
             for kind in KINDS
         }
         self.world = BatchedWorld.zeros(params, num_envs)
@@ -128,6 +151,13 @@ class BatchedSimulation:
         self._ped_entry_y, self._ped_exit_y = -r, params.lane_width + r
         self._vehicle_entry_s = CROSSING_X - r - params.front_overhang
         self._vehicle_exit_s = CROSSING_X + r + params.rear_overhang
+
+    def _factory(self, kind: str) -> Callable[[], Any] | None:
+        """Builds another copy of a kind's layer from its spec, unless it was replaced."""
+        spec = self.layers.specs[kind]
+        if self.layers.names[kind] != spec.label:
+            return self._factories.get(kind)
+        return lambda: spec.build(self.params)
 
     # -- reset ---------------------------------------------------------------------------
     def reset(

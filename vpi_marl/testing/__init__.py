@@ -40,6 +40,10 @@ in :mod:`vpi_marl.testing.harness`, each kind's in its module):
   (:class:`~vpi_marl.protocols.EpisodeReporter`) must return a flat dict of names to
   numbers, text or None, no name the core's (:data:`vpi_marl.metrics.RESERVED_METRICS`,
   :data:`vpi_marl.crossing_v0.INFO_NAMES`).
+* **The batched form** (a separate check, :func:`check_batched_form`): the same
+  episodes in the single-episode and the batched engine, every state and metric
+  compared; a layer without a ``batched`` method is checked through the per-episode
+  adapter.
 * **Determinism and reset**: after the other episodes, the first is run again on the
   same object (the host calls ``reset`` between episodes) and, given a name, a spec or
   a factory, on a freshly built one; every recorded step and metric must be identical.
@@ -51,6 +55,7 @@ from collections.abc import Callable
 
 from vpi_marl.kinds import KIND, KIND_NAMES, KINDS
 from vpi_marl.params import Params
+from vpi_marl.testing.batched import check_batched_form
 from vpi_marl.testing.gap_estimator import check_gap_estimator
 from vpi_marl.testing.harness import (
     LIMIT_RTOL,
@@ -75,6 +80,7 @@ __all__ = [
     "REQUIRED_METHODS",
     "BangBangVehicle",
     "FullForcePedestrian",
+    "check_batched_form",
     "check_gap_estimator",
     "check_layer",
     "check_pedestrian_dynamics",
