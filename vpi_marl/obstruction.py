@@ -24,20 +24,20 @@ class ObstructionTest:
         self.includes_current = params.obstruction_includes_current
 
     def radii(self, points: np.ndarray) -> np.ndarray | float:
-        """The radius used for each point of ``points`` (``(n, 4)`` states)."""
-        return points[:, 2] if self.use_velocity_x else self.radius
+        """The radius used for each point of ``points`` (``(..., n, 4)`` states)."""
+        return points[..., 2] if self.use_velocity_x else self.radius
 
     def mask(self, points: np.ndarray) -> np.ndarray:
-        """Boolean ``(n,)``: which of ``points`` obstruct the lane.
+        """Boolean ``(..., n)``: which of ``points`` (``(..., n, 4)``) obstruct the lane.
 
         ``y + r > 0 and y - r < W`` written as ``|y - W/2| < W/2 + r``.
         """
         half = 0.5 * self.lane_width
-        return np.abs(points[:, 1] - half) < half + self.radii(points)
+        return np.abs(points[..., 1] - half) < half + self.radii(points)
 
     def targets(self, points: np.ndarray) -> np.ndarray:
-        """Longitudinal targets ``x - r`` [m] of ``points``."""
-        return points[:, 0] - self.radii(points)
+        """Longitudinal targets ``x - r`` [m] of ``points`` (``(..., n)`` of ``(..., n, 4)``)."""
+        return points[..., 0] - self.radii(points)
 
     def first(self, track: PredictionFeed) -> tuple[int, float] | None:
         """``(steps_ahead, target)`` of the first obstructing point of ``track``, or None.
