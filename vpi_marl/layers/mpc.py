@@ -137,10 +137,17 @@ class MPCProblem:
             self.h_u[3 * n] = NO_OBSTACLE
 
 
-class ModelPredictiveControl:
-    """MPC on the configured predictor's trajectory (paper eq. 17), solved with PIQP."""
+class PIQPRows:
+    """The QP of eq. 17 in two PIQP solvers set up once, solved one row (episode) at a time.
 
-    def __init__(self, params: Params) -> None:
+    Holds each row's fallback counters; :class:`ModelPredictiveControl` (one row) and
+    :class:`BatchedModelPredictiveControl` (B rows) both solve through :meth:`solve_row`.
+    """
+
+    #: How a fallback warning names the episode (formatted with ``row``).
+    WHERE = "MPC"
+
+    def __init__(self, params: Params, num_rows: int) -> None:
         if params.u_min >= 0.0:
             raise ValueError(
                 f"u_min = {params.u_min!r}: the MPC needs u_min < 0 (its terminal constraint "
@@ -159,10 +166,9 @@ class ModelPredictiveControl:
         self._free_rows = 2 * self.problem.n
         self.free_solver = self._setup(self._free_rows)
         self.obstructed_solver = self._setup(len(self.problem.h_u))
-        self.solver = self.free_solver
-        self.infeasible_steps = 0
-        self.last_status = "solved"
-        self._warned = False
+        self._infeasible = np.zeros(num_rows, dtype=np.int64)
+        self._status = ["solved"] * num_rows
+        self._warned = np.zeros(num_rows, dtype=bool)
 
     def _setup(self, rows: int) -> Any:
         problem = self.problem
@@ -188,11 +194,84 @@ class ModelPredictiveControl:
         )
         return solver
 
+    def _clear(self, rows: Any) -> None:
+        """Start new episodes in ``rows``: no fallback steps, no warning yet."""
+        self._infeasible[rows] = 0
+        self._warned[rows] = False
+        for row in np.atleast_1d(rows).tolist():
+            self._status[row] = "solved"
+
+    def solve_row(
+        self,
+        row: int,
+        s: float,
+        v: float,
+        u_prev: float,
+        v_ref: float,
+        targets: np.ndarray | None,
+        obstructs: np.ndarray | None,
+        t: float,
+    ) -> float:
+        """u(k) of row ``row``'s QP, or the fallback.
+
+        ``targets`` and ``obstructs`` are the obstruction test's output for the next N
+        predicted steps, or None when the prediction is not considered.
+        """
+        problem = self.problem
+        problem.update(s, v, u_prev, v_ref, targets, obstructs)
+        if obstructs is None or not obstructs.any():
+            solver, rows = self.free_solver, self._free_rows
+        else:
+            solver, rows = self.obstructed_solver, len(problem.h_u)
+        try:
+            solver.update(c=problem.c, h_l=problem.h_l[:rows], h_u=problem.h_u[:rows])
+            status = solver.solve()
+            u = float(solver.result.x[0])
+        except Exception as error:  # the episode must go on: fall back, count, warn
+            return self._fallback(row, u_prev, t, f"solver raised {type(error).__name__}: {error}")
+        if status != piqp.PIQP_SOLVED:
+            return self._fallback(row, u_prev, t, None, status.name)
+        if not math.isfinite(u):
+            return self._fallback(row, u_prev, t, "solver returned a non-finite command")
+        self._status[row] = "solved"
+        return u
+
+    def _fallback(
+        self, row: int, u_prev: float, t: float, problem: str | None, status: str = "error"
+    ) -> float:
+        self._infeasible[row] += 1
+        self._status[row] = status
+        if problem is not None and not self._warned[row]:
+            self._warned[row] = True
+            warnings.warn(
+                f"{self.WHERE.format(row=row)} at t = {t:.1f} s: {problem}; applying the "
+                "fallback (further such steps this episode are counted, not warned)",
+                RuntimeWarning,
+                stacklevel=4,
+            )
+        p = self.params  # the hardest braking the actuator allows
+        return clamp_command(p.u_min, u_prev, p.u_min, p.u_max, p.du_min * p.dt, p.du_max * p.dt)
+
+
+class ModelPredictiveControl(PIQPRows):
+    """MPC on the configured predictor's trajectory (paper eq. 17), solved with PIQP."""
+
+    def __init__(self, params: Params) -> None:
+        super().__init__(params, 1)
+
+    @property
+    def infeasible_steps(self) -> int:
+        """Steps that used the fallback this episode."""
+        return int(self._infeasible[0])
+
+    @property
+    def last_status(self) -> str:
+        """PIQP's status of the last step ("solved", a PIQP status name, or "error")."""
+        return self._status[0]
+
     def reset(self, percept: VehiclePercept) -> None:
         """Clear the per-episode counters."""
-        self.infeasible_steps = 0
-        self.last_status = "solved"
-        self._warned = False
+        self._clear(0)
 
     def command(self, percept: VehiclePercept) -> float:
         """u(k) of the QP's solution, or the fallback."""
@@ -202,42 +281,9 @@ class ModelPredictiveControl:
             predicted = pedestrian.predicted()[: self.problem.n]
             obstructs = self.obstruction.mask(predicted)
             targets = self.obstruction.targets(predicted)
-        problem = self.problem
-        problem.update(percept.s, percept.v, percept.u, percept.desired_speed, targets, obstructs)
-        rows = len(problem.h_u)
-        if obstructs is None or not obstructs.any():
-            rows = self._free_rows
-            self.solver = self.free_solver
-        else:
-            self.solver = self.obstructed_solver
-        try:
-            self.solver.update(c=problem.c, h_l=problem.h_l[:rows], h_u=problem.h_u[:rows])
-            status = self.solver.solve()
-            u = float(self.solver.result.x[0])
-        except Exception as error:  # the episode must go on: fall back, count, warn
-            return self._fallback(percept, f"solver raised {type(error).__name__}: {error}")
-        if status != piqp.PIQP_SOLVED:
-            return self._fallback(percept, None, status.name)
-        if not math.isfinite(u):
-            return self._fallback(percept, "solver returned a non-finite command")
-        self.last_status = "solved"
-        return u
-
-    def _fallback(
-        self, percept: VehiclePercept, problem: str | None, status: str = "error"
-    ) -> float:
-        self.infeasible_steps += 1
-        self.last_status = status
-        if problem is not None and not self._warned:
-            self._warned = True
-            warnings.warn(
-                f"MPC at t = {percept.t:.1f} s: {problem}; applying the fallback "
-                "(further such steps this episode are counted, not warned)",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-        p = self.params  # the hardest braking the actuator allows
-        return clamp_command(p.u_min, percept.u, p.u_min, p.u_max, p.du_min * p.dt, p.du_max * p.dt)
+        return self.solve_row(
+            0, percept.s, percept.v, percept.u, percept.desired_speed, targets, obstructs, percept.t
+        )
 
     def episode_metrics(self) -> dict[str, Any]:
         """``mpc_infeasible_steps``: steps that used the fallback this episode."""
