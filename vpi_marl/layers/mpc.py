@@ -27,13 +27,18 @@ for these sizes (N = 15 or 30) it is faster than the sparse one (see
 docs/performance.md). PIQP's Python interface has no warm start (it is an interior
 point method); an absent obstacle row is a large finite bound, because PIQP drops rows
 whose bounds are both infinite at setup.
+
+The batched form (:meth:`ModelPredictiveControl.batched`) sets the two solvers up once
+for B episodes, tests every episode's prediction for obstruction at once and solves the
+active episodes' QPs one after the other through the same per-row solve
+(:meth:`PIQPRows.solve_row`) as the per-episode controller.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import piqp
@@ -43,6 +48,9 @@ from vpi_marl.layers.vehicle_motion import clamp_command
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import Params
 from vpi_marl.percepts import VehiclePercept
+
+if TYPE_CHECKING:
+    from vpi_marl.batched.state import VehiclePercepts
 
 #: Upper bound [m] of a distance row with no obstacle: finite, so PIQP keeps the row.
 NO_OBSTACLE = 1e6
@@ -288,6 +296,91 @@ class ModelPredictiveControl(PIQPRows):
     def episode_metrics(self) -> dict[str, Any]:
         """``mpc_infeasible_steps``: steps that used the fallback this episode."""
         return {"mpc_infeasible_steps": self.infeasible_steps}
+
+    def batched(self, num_envs: int, n_veh: int = 1) -> BatchedModelPredictiveControl:
+        """The batched form: ``num_envs`` episodes of ``n_veh`` vehicles each."""
+        return BatchedModelPredictiveControl(self.params, num_envs, n_veh)
+
+
+def _count(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} = {value!r}: must be an integer >= 1")
+    return int(value)
+
+
+class BatchedModelPredictiveControl(PIQPRows):
+    """The MPC of B episodes: the same two PIQP solvers, one solve per active row and vehicle.
+
+    The obstruction test runs on every row's prediction at once; each active row's QP is
+    then updated and solved by :meth:`PIQPRows.solve_row`, as in the per-episode form.
+    Set :attr:`active` (the engine does, before :meth:`command`) to skip the rows whose
+    episode has ended: they are not solved and get u = 0. A row's fallback steps
+    (:attr:`infeasible_steps`) and its one warning per episode count all its vehicles.
+    """
+
+    WHERE = "MPC in row {row}"
+
+    def __init__(self, params: Params, num_envs: int, n_veh: int = 1) -> None:
+        num_envs, self.n_veh = _count("num_envs", num_envs), _count("n_veh", n_veh)
+        super().__init__(params, num_envs)
+        self.num_envs = num_envs
+        #: ``(B,)`` bool: the rows to solve in the next :meth:`command` (all by default).
+        self.active = np.ones(num_envs, dtype=bool)
+
+    @property
+    def infeasible_steps(self) -> np.ndarray:
+        """``(B,)`` int: each row's fallback steps this episode."""
+        return self._infeasible
+
+    @property
+    def last_status(self) -> list[str]:
+        """Each row's status of its last solve ("solved", a PIQP status name, or "error")."""
+        return self._status
+
+    def reset(self, rows: np.ndarray, percept: VehiclePercepts) -> None:
+        """Clear the counters of rows ``rows``."""
+        self._clear(rows)
+
+    def command(self, percept: VehiclePercepts) -> np.ndarray:
+        """``(B, n_veh)`` u(k) of each active row's QP (or its fallback); 0 elsewhere."""
+        shape = (self.num_envs, self.n_veh)
+        active = np.asarray(self.active)
+        if active.shape != (self.num_envs,) or active.dtype != bool:
+            raise ValueError(
+                f"active has shape {active.shape} and dtype {active.dtype}: must be a bool "
+                f"array of shape ({self.num_envs},)"
+            )
+        pedestrian = percept.pedestrian
+        if pedestrian.x.shape[1] != 1:
+            raise ValueError(
+                f"n_ped = {pedestrian.x.shape[1]}: the MPC avoids one pedestrian per episode"
+            )
+        near = (percept.front < pedestrian.x) & active[:, None]  # (B, n_veh)
+        targets: Any = None
+        obstructs: Any = None
+        if near.any():
+            predicted = pedestrian.predicted()[:, 0, : self.problem.n]
+            obstructs = self.obstruction.mask(predicted)
+            targets = self.obstruction.targets(predicted)
+        u = np.zeros(shape)
+        s, v, u_prev, v_ref = (
+            x.tolist() for x in (percept.s, percept.v, percept.u, percept.desired_speed)
+        )
+        t = np.reshape(percept.t, (self.num_envs, -1))[:, 0].tolist()  # (B,) or (B, n_veh)
+        near_rows = near.tolist()
+        for i in np.flatnonzero(active).tolist():
+            for j in range(self.n_veh):
+                row_targets = row_obstructs = None
+                if near_rows[i][j]:
+                    row_targets, row_obstructs = targets[i], obstructs[i]
+                u[i, j] = self.solve_row(
+                    i, s[i][j], v[i][j], u_prev[i][j], v_ref[i][j], row_targets, row_obstructs, t[i]
+                )
+        return u
+
+    def episode_metrics(self, row: int) -> dict[str, Any]:
+        """``mpc_infeasible_steps``: the row's steps that used the fallback this episode."""
+        return {"mpc_infeasible_steps": int(self._infeasible[row])}
 
 
 @hookimpl
