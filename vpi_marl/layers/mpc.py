@@ -258,7 +258,10 @@ class PIQPRows:
                 stacklevel=4,
             )
         p = self.params  # the hardest braking the actuator allows
-        return clamp_command(p.u_min, u_prev, p.u_min, p.u_max, p.du_min * p.dt, p.du_max * p.dt)
+        u: float = clamp_command(
+            p.u_min, u_prev, p.u_min, p.u_max, p.du_min * p.dt, p.du_max * p.dt
+        )
+        return u
 
 
 class ModelPredictiveControl(PIQPRows):
