@@ -6,7 +6,6 @@ import warnings
 
 import pytest
 
-from vpi_marl import registry
 from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
 from vpi_marl.batched.engine import BatchedSimulation
 from vpi_marl.layers.controllers import BatchedVelocityKeeping, VelocityKeepingControl
@@ -42,20 +41,21 @@ def test_the_batched_form_agrees_with_the_per_episode_form(kind, name, preset):
 def test_every_built_in_layer_has_a_batched_form():
     params = make_params("paper")
     for kind, name in BUILT_IN:
-        if name in ("constant_velocity", "kalman", "mpc"):
+        if name in ("constant_velocity", "kalman"):
             continue  # their batched forms arrive next
         layer = build_layers(params, **{kind: name}).built[kind]
         assert callable(getattr(layer, "batched", None)), f"{kind} {name!r}"
 
 
-@pytest.mark.parametrize("name", ["constant_acceleration", "learned_mlp"])
-def test_a_plugin_predictor_without_a_batched_form_runs_through_the_adapter(name):
-    if name not in registry.layers()["predictor"]:
-        pytest.skip(f"the {name} plugin is not installed")
-    params = make_params("paper")
-    layer = build_layers(params, predictor=name).built["predictor"]
-    assert getattr(layer, "batched", None) is None
-    check_batched_form("predictor", name, num_envs=3)
+def test_the_example_plugin_predictor_runs_through_the_adapter():
+    plugin = pytest.importorskip("vpi_marl_example_predictor")
+    assert not hasattr(plugin.ConstantAccelerationPredictor, "batched")
+    check_batched_form(
+        "predictor",
+        plugin.ConstantAccelerationPredictor,
+        num_envs=3,
+        settings=plugin.ConstantAccelerationSettings,
+    )
 
 
 def test_the_adapter_says_once_that_it_is_slower():

@@ -27,13 +27,18 @@ for these sizes (N = 15 or 30) it is faster than the sparse one (see
 docs/performance.md). PIQP's Python interface has no warm start (it is an interior
 point method); an absent obstacle row is a large finite bound, because PIQP drops rows
 whose bounds are both infinite at setup.
+
+The batched form (:meth:`ModelPredictiveControl.batched`) sets the two solvers up once
+for B episodes, tests every episode's prediction for obstruction at once and solves the
+active episodes' QPs one after the other through the same per-row solve
+(:meth:`PIQPRows.solve_row`) as the per-episode controller.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import piqp
@@ -43,6 +48,9 @@ from vpi_marl.layers.vehicle_motion import clamp_command
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import Params
 from vpi_marl.percepts import VehiclePercept
+
+if TYPE_CHECKING:
+    from vpi_marl.batched.state import VehiclePercepts
 
 #: Upper bound [m] of a distance row with no obstacle: finite, so PIQP keeps the row.
 NO_OBSTACLE = 1e6
@@ -137,10 +145,17 @@ class MPCProblem:
             self.h_u[3 * n] = NO_OBSTACLE
 
 
-class ModelPredictiveControl:
-    """MPC on the configured predictor's trajectory (paper eq. 17), solved with PIQP."""
+class PIQPRows:
+    """The QP of eq. 17 in two PIQP solvers set up once, solved one row (episode) at a time.
 
-    def __init__(self, params: Params) -> None:
+    Holds each row's fallback counters; :class:`ModelPredictiveControl` (one row) and
+    :class:`BatchedModelPredictiveControl` (B rows) both solve through :meth:`solve_row`.
+    """
+
+    #: How a fallback warning names the episode (formatted with ``row``).
+    WHERE = "MPC"
+
+    def __init__(self, params: Params, num_rows: int) -> None:
         if params.u_min >= 0.0:
             raise ValueError(
                 f"u_min = {params.u_min!r}: the MPC needs u_min < 0 (its terminal constraint "
@@ -159,10 +174,9 @@ class ModelPredictiveControl:
         self._free_rows = 2 * self.problem.n
         self.free_solver = self._setup(self._free_rows)
         self.obstructed_solver = self._setup(len(self.problem.h_u))
-        self.solver = self.free_solver
-        self.infeasible_steps = 0
-        self.last_status = "solved"
-        self._warned = False
+        self._infeasible = np.zeros(num_rows, dtype=np.int64)
+        self._status = ["solved"] * num_rows
+        self._warned = np.zeros(num_rows, dtype=bool)
 
     def _setup(self, rows: int) -> Any:
         problem = self.problem
@@ -188,11 +202,87 @@ class ModelPredictiveControl:
         )
         return solver
 
+    def _clear(self, rows: Any) -> None:
+        """Start new episodes in ``rows``: no fallback steps, no warning yet."""
+        self._infeasible[rows] = 0
+        self._warned[rows] = False
+        for row in np.atleast_1d(rows).tolist():
+            self._status[row] = "solved"
+
+    def solve_row(
+        self,
+        row: int,
+        s: float,
+        v: float,
+        u_prev: float,
+        v_ref: float,
+        targets: np.ndarray | None,
+        obstructs: np.ndarray | None,
+        t: float,
+    ) -> float:
+        """u(k) of row ``row``'s QP, or the fallback.
+
+        ``targets`` and ``obstructs`` are the obstruction test's output for the next N
+        predicted steps, or None when the prediction is not considered.
+        """
+        problem = self.problem
+        problem.update(s, v, u_prev, v_ref, targets, obstructs)
+        if obstructs is None or not obstructs.any():
+            solver, rows = self.free_solver, self._free_rows
+        else:
+            solver, rows = self.obstructed_solver, len(problem.h_u)
+        try:
+            solver.update(c=problem.c, h_l=problem.h_l[:rows], h_u=problem.h_u[:rows])
+            status = solver.solve()
+            u = float(solver.result.x[0])
+        except Exception as error:  # the episode must go on: fall back, count, warn
+            return self._fallback(row, u_prev, t, f"solver raised {type(error).__name__}: {error}")
+        if status != piqp.PIQP_SOLVED:
+            return self._fallback(row, u_prev, t, None, status.name)
+        if not math.isfinite(u):
+            return self._fallback(row, u_prev, t, "solver returned a non-finite command")
+        self._status[row] = "solved"
+        return u
+
+    def _fallback(
+        self, row: int, u_prev: float, t: float, problem: str | None, status: str = "error"
+    ) -> float:
+        self._infeasible[row] += 1
+        self._status[row] = status
+        if problem is not None and not self._warned[row]:
+            self._warned[row] = True
+            warnings.warn(
+                f"{self.WHERE.format(row=row)} at t = {t:.1f} s: {problem}; applying the "
+                "fallback (further such steps this episode are counted, not warned)",
+                RuntimeWarning,
+                stacklevel=4,
+            )
+        p = self.params  # the hardest braking the actuator allows
+        u: float = clamp_command(
+            p.u_min, u_prev, p.u_min, p.u_max, p.du_min * p.dt, p.du_max * p.dt
+        )
+        return u
+
+
+class ModelPredictiveControl(PIQPRows):
+    """MPC on the configured predictor's trajectory (paper eq. 17), solved with PIQP."""
+
+    def __init__(self, params: Params) -> None:
+        super().__init__(params, 1)
+
+    @property
+    def infeasible_steps(self) -> int:
+        """Steps that used the fallback this episode."""
+        return int(self._infeasible[0])
+
+    @property
+    def last_status(self) -> str:
+        """PIQP's status of the last step ("solved", a PIQP status name, or "error")."""
+        return self._status[0]
+
     def reset(self, percept: VehiclePercept) -> None:
         """Clear the per-episode counters."""
-        self.infeasible_steps = 0
-        self.last_status = "solved"
-        self._warned = False
+        self._clear(0)
 
     def command(self, percept: VehiclePercept) -> float:
         """u(k) of the QP's solution, or the fallback."""
@@ -202,49 +292,98 @@ class ModelPredictiveControl:
             predicted = pedestrian.predicted()[: self.problem.n]
             obstructs = self.obstruction.mask(predicted)
             targets = self.obstruction.targets(predicted)
-        problem = self.problem
-        problem.update(percept.s, percept.v, percept.u, percept.desired_speed, targets, obstructs)
-        rows = len(problem.h_u)
-        if obstructs is None or not obstructs.any():
-            rows = self._free_rows
-            self.solver = self.free_solver
-        else:
-            self.solver = self.obstructed_solver
-        try:
-            self.solver.update(c=problem.c, h_l=problem.h_l[:rows], h_u=problem.h_u[:rows])
-            status = self.solver.solve()
-            u = float(self.solver.result.x[0])
-        except Exception as error:  # the episode must go on: fall back, count, warn
-            return self._fallback(percept, f"solver raised {type(error).__name__}: {error}")
-        if status != piqp.PIQP_SOLVED:
-            return self._fallback(percept, None, status.name)
-        if not math.isfinite(u):
-            return self._fallback(percept, "solver returned a non-finite command")
-        self.last_status = "solved"
-        return u
-
-    def _fallback(
-        self, percept: VehiclePercept, problem: str | None, status: str = "error"
-    ) -> float:
-        self.infeasible_steps += 1
-        self.last_status = status
-        if problem is not None and not self._warned:
-            self._warned = True
-            warnings.warn(
-                f"MPC at t = {percept.t:.1f} s: {problem}; applying the fallback "
-                "(further such steps this episode are counted, not warned)",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-        p = self.params  # the hardest braking the actuator allows
-        u: float = clamp_command(
-            p.u_min, percept.u, p.u_min, p.u_max, p.du_min * p.dt, p.du_max * p.dt
+        return self.solve_row(
+            0, percept.s, percept.v, percept.u, percept.desired_speed, targets, obstructs, percept.t
         )
-        return u
 
     def episode_metrics(self) -> dict[str, Any]:
         """``mpc_infeasible_steps``: steps that used the fallback this episode."""
         return {"mpc_infeasible_steps": self.infeasible_steps}
+
+    def batched(self, num_envs: int, n_veh: int = 1) -> BatchedModelPredictiveControl:
+        """The batched form: ``num_envs`` episodes of ``n_veh`` vehicles each."""
+        return BatchedModelPredictiveControl(self.params, num_envs, n_veh)
+
+
+def _count(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} = {value!r}: must be an integer >= 1")
+    return int(value)
+
+
+class BatchedModelPredictiveControl(PIQPRows):
+    """The MPC of B episodes: the same two PIQP solvers, one solve per active row and vehicle.
+
+    The obstruction test runs on every row's prediction at once; each active row's QP is
+    then updated and solved by :meth:`PIQPRows.solve_row`, as in the per-episode form.
+    Set :attr:`active` (the engine does, before :meth:`command`) to skip the rows whose
+    episode has ended: they are not solved and get u = 0. A row's fallback steps
+    (:attr:`infeasible_steps`) and its one warning per episode count all its vehicles.
+    """
+
+    WHERE = "MPC in row {row}"
+
+    def __init__(self, params: Params, num_envs: int, n_veh: int = 1) -> None:
+        num_envs, self.n_veh = _count("num_envs", num_envs), _count("n_veh", n_veh)
+        super().__init__(params, num_envs)
+        self.num_envs = num_envs
+        #: ``(B,)`` bool: the rows to solve in the next :meth:`command` (all by default).
+        self.active = np.ones(num_envs, dtype=bool)
+
+    @property
+    def infeasible_steps(self) -> np.ndarray:
+        """``(B,)`` int: each row's fallback steps this episode."""
+        return self._infeasible
+
+    @property
+    def last_status(self) -> list[str]:
+        """Each row's status of its last solve ("solved", a PIQP status name, or "error")."""
+        return self._status
+
+    def reset(self, rows: np.ndarray, percept: VehiclePercepts) -> None:
+        """Clear the counters of rows ``rows``."""
+        self._clear(rows)
+
+    def command(self, percept: VehiclePercepts) -> np.ndarray:
+        """``(B, n_veh)`` u(k) of each active row's QP (or its fallback); 0 elsewhere."""
+        shape = (self.num_envs, self.n_veh)
+        active = np.asarray(self.active)
+        if active.shape != (self.num_envs,) or active.dtype != bool:
+            raise ValueError(
+                f"active has shape {active.shape} and dtype {active.dtype}: must be a bool "
+                f"array of shape ({self.num_envs},)"
+            )
+        pedestrian = percept.pedestrian
+        if pedestrian.x.shape[1] != 1:
+            raise ValueError(
+                f"n_ped = {pedestrian.x.shape[1]}: the MPC avoids one pedestrian per episode"
+            )
+        near = (percept.front < pedestrian.x) & active[:, None]  # (B, n_veh)
+        targets: Any = None
+        obstructs: Any = None
+        if near.any():
+            predicted = pedestrian.predicted()[:, 0, : self.problem.n]
+            obstructs = self.obstruction.mask(predicted)
+            targets = self.obstruction.targets(predicted)
+        u = np.zeros(shape)
+        s, v, u_prev, v_ref = (
+            x.tolist() for x in (percept.s, percept.v, percept.u, percept.desired_speed)
+        )
+        t = np.reshape(percept.t, (self.num_envs, -1))[:, 0].tolist()  # (B,) or (B, n_veh)
+        near_rows = near.tolist()
+        for i in np.flatnonzero(active).tolist():
+            for j in range(self.n_veh):
+                row_targets = row_obstructs = None
+                if near_rows[i][j]:
+                    row_targets, row_obstructs = targets[i], obstructs[i]
+                u[i, j] = self.solve_row(
+                    i, s[i][j], v[i][j], u_prev[i][j], v_ref[i][j], row_targets, row_obstructs, t[i]
+                )
+        return u
+
+    def episode_metrics(self, row: int) -> dict[str, Any]:
+        """``mpc_infeasible_steps``: the row's steps that used the fallback this episode."""
+        return {"mpc_infeasible_steps": int(self._infeasible[row])}
 
 
 @hookimpl

@@ -103,7 +103,8 @@ def _agree(a: Any, b: Any, atol: float) -> bool:
 
 def _actions(layer: Any, rng: np.random.Generator) -> np.ndarray:
     space = layer.action_space
-    return rng.uniform(space.low, space.high)
+    action: np.ndarray = rng.uniform(space.low, space.high)
+    return action
 
 
 def _single(
