@@ -54,9 +54,11 @@ class ObstructionTest:
         """
         obstructs = self.mask(points)
         index = obstructs.argmax(axis=-1)
+        if points.ndim == 2:  # one episode: plain indexing, a tenth of the cost
+            chosen = points[index]
+            return bool(obstructs[index]), int(index) + first_step, float(self.targets(chosen))
         chosen = np.take_along_axis(points, index[..., None, None], axis=-2)[..., 0, :]
-        target = chosen[..., 0] - (chosen[..., 2] if self.use_velocity_x else self.radius)
-        return obstructs.any(axis=-1), index + first_step, target
+        return obstructs.any(axis=-1), index + first_step, self.targets(chosen)
 
     def _points(self, current: np.ndarray, predicted: np.ndarray) -> tuple[np.ndarray, int]:
         """The points to test, and how many steps ahead the first one is."""
@@ -71,7 +73,7 @@ class ObstructionTest:
         ``obstruction_includes_current``), n for the n-th predicted state.
         """
         hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
-        return (int(steps), float(target)) if hit else None
+        return (steps, target) if hit else None
 
     def first_batch(self, track: BatchedTrack) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`first` for B episodes: ``(hit, steps_ahead, target)``, ``(B, n_ped)`` each."""

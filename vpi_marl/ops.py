@@ -15,41 +15,45 @@ from typing import Any
 
 import numpy as np
 
-_SCALAR_BOOL = (bool, np.bool_)
-
-
 def select(condition: Any, if_true: Any, if_false: Any) -> Any:
     """``if_true`` where ``condition`` holds, else ``if_false`` (``np.where`` on arrays).
 
     Both operands are evaluated: guard divisions with a ``select`` of the divisor.
     """
-    if isinstance(condition, _SCALAR_BOOL):
+    if condition is True:
+        return if_true
+    if condition is False:
+        return if_false
+    if isinstance(condition, np.bool_):
         return if_true if condition else if_false
     return np.where(condition, if_true, if_false)
 
 
 def minimum(a: Any, b: Any) -> Any:
     """The smaller of ``a`` and ``b``, elementwise."""
-    if isinstance(a, float) and isinstance(b, float):
+    if type(a) is float and type(b) is float:
         return a if a <= b else b
     return np.minimum(a, b)
 
 
 def maximum(a: Any, b: Any) -> Any:
     """The larger of ``a`` and ``b``, elementwise."""
-    if isinstance(a, float) and isinstance(b, float):
+    if type(a) is float and type(b) is float:
         return a if a >= b else b
     return np.maximum(a, b)
 
 
 def clip(x: Any, low: Any, high: Any) -> Any:
     """``x`` within ``[low, high]``: ``min(max(x, low), high)``."""
-    return minimum(maximum(x, low), high)
+    if type(x) is float and type(low) is float and type(high) is float:
+        x = x if x >= low else low
+        return x if x <= high else high
+    return np.minimum(np.maximum(x, low), high)
 
 
 def sqrt(x: Any) -> Any:
     """The square root (IEEE: the same bits on floats and arrays)."""
-    if isinstance(x, float):
+    if type(x) is float:
         return math.sqrt(x)
     return np.sqrt(x)
 
@@ -61,6 +65,6 @@ def norm(x: Any, y: Any) -> Any:
 
 def exp(x: Any) -> Any:
     """``e^x``, numpy's on floats and arrays alike."""
-    if isinstance(x, float):
+    if type(x) is float:
         return float(np.exp(x))
     return np.exp(x)
