@@ -1,9 +1,13 @@
 """Vehicle perception: the paper's linear predictor (Sec. IV-A).
 
 Only the last observed state is used; it is propagated at the last observed velocity.
+One equation, :func:`extrapolate`, serves the per-episode predictor and its batched form
+(:meth:`ConstantVelocityPredictor.batched`), so the two agree bit for bit.
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -11,31 +15,106 @@ from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.params import Params
 
 
+@functools.lru_cache(maxsize=16)
+def steps_ahead(horizon: int, dt: float) -> np.ndarray:
+    """The read-only ``(horizon, 4)`` rows ``[n dt, n dt, 0, 0]``, n = 1..horizon."""
+    scale = np.zeros((horizon, 4))
+    scale[:, 0] = scale[:, 1] = np.arange(1, horizon + 1) * dt
+    scale.setflags(write=False)
+    return scale
+
+
+def extrapolate(now: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """x(k+n) = x(k) + n dt v(k), v(k+n) = v(k): ``(..., 4)`` states to ``(..., horizon, 4)``.
+
+    ``scale`` is :func:`steps_ahead`. Elementwise only, hence bit-identical on every
+    machine and for every leading shape.
+    """
+    out: np.ndarray = scale * now[..., None, _VELOCITY_TWICE]
+    out += now[..., None, :]
+    return out
+
+
+_VELOCITY_TWICE = np.array([2, 3, 2, 3])
+
+
+def check_history(
+    history: np.ndarray, length: np.ndarray, num_envs: int, n_ped: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``history``, ``length`` as float and int arrays, checked for a batched predictor.
+
+    Raises:
+        ValueError: unless ``history`` is ``(num_envs, n_ped, T, 4)`` with ``T >= 1`` and
+            ``length`` is ``(num_envs,)`` integers in ``[0, T]``.
+    """
+    history = np.asarray(history, dtype=float)
+    shape = history.shape
+    if len(shape) != 4 or shape[:2] != (num_envs, n_ped) or shape[3] != 4 or shape[2] == 0:
+        raise ValueError(
+            f"history of shape {shape}: expected (num_envs, n_ped, T, 4) = "
+            f"({num_envs}, {n_ped}, T, 4) with T >= 1"
+        )
+    length = np.asarray(length)
+    if length.shape != (num_envs,) or length.dtype.kind not in "iu":
+        raise ValueError(
+            f"length of shape {length.shape} and dtype {length.dtype}: expected "
+            f"({num_envs},) integers"
+        )
+    bad = np.flatnonzero((length < 0) | (length > shape[2]))
+    if bad.size:
+        raise ValueError(
+            f"length[{bad[0]}] = {length[bad[0]]}: expected 0 <= length <= {shape[2]} "
+            "(the history's T)"
+        )
+    return history, length
+
+
+def latest(history: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """``(B, n_ped, 4)``: each episode's last observed state (its first row if none yet)."""
+    now: np.ndarray = history[np.arange(len(length)), :, np.maximum(length - 1, 0)]
+    return now
+
+
 class ConstantVelocityPredictor:
     """x(k+n) = x(k) + n dt v(k), v(k+n) = v(k) for n = 1..horizon."""
 
     def __init__(self, params: Params | None = None) -> None:
-        self._horizon, self._dt = 0, 0.0
-        self._scale = np.zeros((0, 4))
+        """Stateless; ``params`` is unused (``dt`` and the horizon come with each call)."""
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
 
     def predict(self, history: np.ndarray, horizon: int, dt: float) -> np.ndarray:
         """The ``(horizon, 4)`` states 1..horizon steps ahead of ``history[-1]``."""
-        if horizon != self._horizon or dt != self._dt:
-            # Row n: [n dt, n dt, 0, 0], so that now + scale * [vx, vy, vx, vy] is the
-            # prediction; elementwise only, hence bit-identical on every machine.
-            self._scale = np.zeros((horizon, 4))
-            self._scale[:, 0] = self._scale[:, 1] = np.arange(1, horizon + 1) * dt
-            self._horizon, self._dt = horizon, dt
-        now = history[-1]
-        out = self._scale * now[_VELOCITY_TWICE]
-        out += now
-        return out  # type: ignore[no-any-return]
+        return extrapolate(history[-1], steps_ahead(horizon, dt))
+
+    def batched(self, num_envs: int, n_ped: int = 1) -> BatchedConstantVelocityPredictor:
+        """The batched form for ``num_envs`` episodes of ``n_ped`` pedestrians."""
+        return BatchedConstantVelocityPredictor(num_envs, n_ped)
 
 
-_VELOCITY_TWICE = np.array([2, 3, 2, 3])
+class BatchedConstantVelocityPredictor:
+    """:class:`ConstantVelocityPredictor` for B episodes (a ``BatchedPredictor``)."""
+
+    def __init__(self, num_envs: int, n_ped: int = 1) -> None:
+        self.num_envs, self.n_ped = num_envs, n_ped
+
+    def reset(self, rows: np.ndarray) -> None:
+        """Stateless: nothing to forget."""
+
+    def predict(
+        self, history: np.ndarray, length: np.ndarray, horizon: int, dt: float
+    ) -> np.ndarray:
+        """``(B, n_ped, horizon, 4)``: each episode's last observed state extrapolated.
+
+        An episode not observed yet (``length`` 0) gets its history's first row
+        extrapolated (finite, and discarded by the engine).
+
+        Raises:
+            ValueError: for a history or lengths of the wrong shape (:func:`check_history`).
+        """
+        history, length = check_history(history, length, self.num_envs, self.n_ped)
+        return extrapolate(latest(history, length), steps_ahead(horizon, dt))
 
 
 @hookimpl
