@@ -131,14 +131,14 @@ def test_predicting_does_not_change_the_filter():
     history = _noisy(_cv_track(20), seed=2)
     predictor = KalmanPredictor(None)
     out = predictor.predict(history, HORIZON, DT)
-    assert predictor.filter is not None
-    mean, cov = predictor.filter.x.copy(), predictor.filter.P.copy()
+    assert predictor.seen == len(history)
+    mean, cov = predictor.bank.mean.copy(), predictor.bank.cov.copy()
     np.testing.assert_array_equal(predictor.predict(history, HORIZON, DT), out)
     predictor.predict(history, 5, DT)  # another horizon: only the propagation changes
-    np.testing.assert_array_equal(predictor.filter.x, mean)
-    np.testing.assert_array_equal(predictor.filter.P, cov)
+    np.testing.assert_array_equal(predictor.bank.mean, mean)
+    np.testing.assert_array_equal(predictor.bank.cov, cov)
     # The prediction is the mean propagated with F, n = 1..horizon.
-    m = mean.ravel()
+    m = mean
     n = np.arange(1, HORIZON + 1)[:, None] * DT
     expected = np.column_stack(
         [m[0] + n * m[2], m[1] + n * m[3], *(np.full_like(n, v) for v in m[2:])]
@@ -222,12 +222,12 @@ def test_incremental_costs_one_filter_step_per_new_row(monkeypatch):
     predictor = KalmanPredictor(None)
     predictor.predict(history[:1], HORIZON, DT)
     calls = []
-    kf = predictor.filter
-    real = kf.update
-    monkeypatch.setattr(kf, "update", lambda z: (calls.append(1), real(z)))
+    bank = predictor.bank
+    real = bank.step
+    monkeypatch.setattr(bank, "step", lambda rows, z: (calls.append(1), real(rows, z)))
     for k in range(2, 101):
         predictor.predict(history[:k], HORIZON, DT)
-    assert predictor.filter is kf
+    assert predictor.bank is bank
     assert len(calls) == 99
     predictor.predict(history, HORIZON, DT)  # nothing new
     assert len(calls) == 99
@@ -243,7 +243,7 @@ def test_reset_starts_a_new_track():
     predictor = KalmanPredictor(None)
     _every_step(predictor, first)
     predictor.reset()
-    assert predictor.filter is None
+    assert predictor.seen == 0
     # Even a history as long as the one seen, or longer, is a new track after reset.
     np.testing.assert_array_equal(predictor.predict(second, HORIZON, DT), _fresh(second))
     predictor.reset()

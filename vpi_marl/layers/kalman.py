@@ -1,6 +1,9 @@
 """Vehicle perception: a Kalman-filter pedestrian predictor (``predictor="kalman"``).
 
-Built on :class:`filterpy.kalman.KalmanFilter`; registered through
+A bank of independent filters in numpy (:class:`KalmanBank`), one per episode and
+pedestrian, stepped at once: the per-episode predictor is a bank of one, its batched form
+(:meth:`KalmanPredictor.batched`) one of B x n_ped, with the same code. filterpy gives
+``Q`` and is the reference the bank is tested against (to 1e-9). Registered through
 ``register_predictors`` like any third-party predictor.
 
 Model
@@ -19,7 +22,12 @@ order_by_dim=False)``). The whole observed state is measured (``H = I``), with
 first observed state with ``P = R``, so the first prediction of an episode is exactly the
 constant-velocity one. The prediction is the filter's mean ``m`` propagated without
 process noise: ``F^n m`` for n = 1..horizon (``F^n`` is ``F`` with ``n dt`` in place of
-``dt``, precomputed for the horizon).
+``dt``), i.e. the constant-velocity predictor's equation
+(:func:`~vpi_marl.layers.constant_velocity.extrapolate`) applied to ``m``.
+
+Each step is filterpy's: predict ``m = F m``, ``P = F P F' + Q``; update with the
+measured state ``z``: ``K = P (P + R)^-1`` (the explicit inverse),
+``m = m + K (z - m)``, ``P = (I - K) P (I - K)' + K R K'`` (Joseph form).
 
 Noise (the settings of :class:`KalmanSettings`, e.g. ``{"type": "kalman", "sigma_a": 0.5}``)
 --------------------------------------------------------------------------------------------
@@ -60,9 +68,10 @@ prediction slightly while the pedestrian changes speed.
 
 Incremental processing
 ----------------------
-The predictor remembers how many rows of the history it has filtered (and the last of
-them). A call whose history continues that one (the same last-seen row, the same ``dt``,
-at least as long) filters only the new rows: one predict/update per simulation step.
+The predictor remembers, per episode, how many rows of the history it has filtered (and
+the last of them). A call whose history continues that one (the same last-seen row, the
+same ``dt``, at least as long) filters only the new rows: one predict/update per
+simulation step, all episodes' at once.
 Anything else (a shorter history, a different ``dt``, a different row where the last
 seen one was, e.g. a new episode without :meth:`KalmanPredictor.reset`) re-initialises
 the filter and filters the whole history, so a call's result depends only on its
@@ -73,12 +82,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
 
 from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.layers.constant_velocity import check_history, extrapolate, latest, steps_ahead
 from vpi_marl.params import Params
 from vpi_marl.settings import Settings, setting
 
@@ -102,6 +112,100 @@ def transition(dt: float) -> np.ndarray:
     return f
 
 
+class KalmanBank:
+    """Independent filters of the module's model, one per index of ``shape``.
+
+    Attributes:
+        mean: ``(*shape, 4)`` the filters' means ``m``.
+        cov: ``(*shape, 4, 4)`` their covariances ``P``.
+    """
+
+    def __init__(self, shape: tuple[int, ...], settings: KalmanSettings) -> None:
+        self.accel_std = settings.sigma_a
+        self.r = np.diag([settings.sigma_p**2] * 2 + [settings.sigma_v**2] * 2)
+        self.mean = np.zeros((*shape, 4))
+        self.cov = np.broadcast_to(self.r, (*shape, 4, 4)).copy()
+        self.dt = math.nan
+        self.f = self.q = np.full((4, 4), math.nan)
+        self._eye = np.eye(4)
+
+    def set_dt(self, dt: float) -> None:
+        """Use the step ``dt``: ``F`` and filterpy's white-noise ``Q``."""
+        self.dt = dt
+        self.f = transition(dt)
+        self.q = Q_discrete_white_noise(
+            dim=2, dt=dt, var=self.accel_std**2, block_size=2, order_by_dim=False
+        )
+
+    def start(self, rows: Any, state: np.ndarray) -> None:
+        """Start the filters ``rows`` (an index of the leading axes) at ``state``, ``P = R``."""
+        self.mean[rows] = state
+        self.cov[rows] = self.r
+
+    def step(self, rows: Any, z: np.ndarray) -> None:
+        """One predict and update of the filters ``rows`` with their measured states ``z``."""
+        f, r = self.f, self.r
+        mean = self.mean[rows] @ f.T  # rows of means: m' = (F m)'.
+        cov = f @ self.cov[rows] @ f.T + self.q
+        gain = cov @ np.linalg.inv(cov + r)
+        mean += (gain @ (z - mean)[..., None])[..., 0]
+        keep = self._eye - gain
+        self.cov[rows] = keep @ cov @ keep.swapaxes(-1, -2) + gain @ r @ gain.swapaxes(-1, -2)
+        self.mean[rows] = mean
+
+
+class BatchedKalmanPredictor:
+    """:class:`KalmanPredictor` for ``num_envs`` episodes of ``n_ped`` pedestrians.
+
+    A ``BatchedPredictor``: one :class:`KalmanBank` of ``(num_envs, n_ped)`` filters and,
+    per episode, the number of history rows filtered (:attr:`seen`) and the last of them.
+    """
+
+    def __init__(self, settings: KalmanSettings, num_envs: int, n_ped: int = 1) -> None:
+        self.num_envs, self.n_ped = num_envs, n_ped
+        self.bank = KalmanBank((num_envs, n_ped), settings)
+        self.seen = np.zeros(num_envs, dtype=np.int64)
+        self._last = np.zeros((num_envs, n_ped, 4))
+        self._rows = np.arange(num_envs)
+
+    def reset(self, rows: np.ndarray) -> None:
+        """Forget the tracks of episodes ``rows``: their next call starts new filters."""
+        self.seen[rows] = 0
+
+    def predict(
+        self, history: np.ndarray, length: np.ndarray, horizon: int, dt: float
+    ) -> np.ndarray:
+        """Filter each episode's rows not seen yet, then propagate the means: ``F^n m``.
+
+        An episode whose history does not continue the one seen (see the module) starts
+        again from its first row; one not observed yet (``length`` 0) gets its history's
+        first row extrapolated (finite, and discarded by the engine).
+
+        Returns:
+            ``(B, n_ped, horizon, 4)`` float64, a new array.
+
+        Raises:
+            ValueError: for a history or lengths of the wrong shape (the message names
+                which and what is expected).
+        """
+        history, length = check_history(history, length, self.num_envs, self.n_ped)
+        bank, seen = self.bank, self.seen
+        if dt != bank.dt:
+            bank.set_dt(dt)
+            seen[:] = 0
+        seen_row = history[self._rows, :, np.maximum(seen - 1, 0)]
+        moved = (seen_row != self._last).any(axis=(1, 2))
+        fresh = np.flatnonzero((seen == 0) | (length < seen) | moved)
+        if fresh.size:
+            bank.start(fresh, history[fresh, :, 0])
+            seen[fresh] = np.minimum(length[fresh], 1)
+        while (rows := np.flatnonzero(seen < length)).size:
+            bank.step(rows, history[rows, :, seen[rows]])
+            seen[rows] += 1
+        self._last = latest(history, length)
+        return extrapolate(bank.mean, steps_ahead(horizon, dt))
+
+
 class KalmanPredictor:
     """A nearly-constant-velocity Kalman filter on ``[x, y, vx, vy]``; see the module.
 
@@ -109,6 +213,8 @@ class KalmanPredictor:
         accel_std: white-noise acceleration standard deviation sigma_a [m/s^2].
         position_std: measurement noise of x and y, sigma_p [m].
         velocity_std: measurement noise of vx and vy, sigma_v [m/s].
+        bank: the track's filter, a :class:`KalmanBank` of one (shape ``()``).
+        seen: the number of history rows filtered (0: none, a new track).
     """
 
     def __init__(
@@ -121,36 +227,17 @@ class KalmanPredictor:
                 each :meth:`predict` call).
             settings: the noise model; ``None`` for :class:`KalmanSettings`' defaults.
         """
-        settings = KalmanSettings() if settings is None else settings
-        self.accel_std = settings.sigma_a
-        self.position_std = settings.sigma_p
-        self.velocity_std = settings.sigma_v
-        self._R = np.diag([self.position_std**2] * 2 + [self.velocity_std**2] * 2).astype(float)
-        #: The filter of the current track, or None before the first call / after reset.
-        self.filter: KalmanFilter | None = None
-        self._dt = math.nan
-        self._seen = 0
+        self.settings = KalmanSettings() if settings is None else settings
+        self.accel_std = self.settings.sigma_a
+        self.position_std = self.settings.sigma_p
+        self.velocity_std = self.settings.sigma_v
+        self.bank = KalmanBank((), self.settings)
+        self.seen = 0
         self._last: list[float] = []
-        self._key: tuple[int, float] = (-1, math.nan)
-        self._powers = np.zeros((0, 4))
 
     def reset(self) -> None:
         """Forget the filter: the next :meth:`predict` starts a new track."""
-        self.filter = None
-        self._seen = 0
-        self._last = []
-
-    def _start(self, state: np.ndarray, dt: float) -> KalmanFilter:
-        kf = KalmanFilter(dim_x=4, dim_z=4)
-        kf.F = transition(dt)
-        kf.H = np.eye(4)
-        kf.R = self._R.copy()
-        kf.Q = Q_discrete_white_noise(
-            dim=2, dt=dt, var=self.accel_std**2, block_size=2, order_by_dim=False
-        )
-        kf.x = np.array(state, dtype=float).reshape(4, 1)
-        kf.P = self._R.copy()
-        return kf
+        self.seen = 0
 
     def predict(self, history: np.ndarray, horizon: int, dt: float) -> np.ndarray:
         """Filter the rows not seen yet, then propagate the filter's mean.
@@ -172,26 +259,23 @@ class KalmanPredictor:
         if history.ndim != 2 or history.shape[1] != 4 or history.shape[0] == 0:
             raise ValueError(f"history of shape {history.shape}: expected (k, 4) with k >= 1")
         k = history.shape[0]
-        seen = self._seen
-        kf = self.filter
-        if kf is None or dt != self._dt or k < seen or history[seen - 1].tolist() != self._last:
-            kf = self.filter = self._start(history[0], dt)
-            self._dt = dt
+        bank, seen = self.bank, self.seen
+        if dt != bank.dt:
+            bank.set_dt(dt)
+            seen = 0
+        # The batched form's bookkeeping on one episode, with floats (faster at B = 1).
+        if seen == 0 or k < seen or history[seen - 1].tolist() != self._last:
+            bank.start(..., history[0])
             seen = 1
         for i in range(seen, k):
-            kf.predict()
-            kf.update(history[i])
-        self._seen = k
+            bank.step(..., history[i])
+        self.seen = k
         self._last = history[k - 1].tolist()
-        if self._key != (horizon, dt):
-            # Rows 4(n-1)..4n-1 hold F^n, so one matrix-vector product gives the horizon.
-            # n dt as the constant-velocity predictor computes it, so that the two agree
-            # on the first step.
-            powers = np.tile(np.eye(4), (horizon, 1, 1))
-            powers[:, 0, 2] = powers[:, 1, 3] = np.arange(1, horizon + 1) * dt
-            self._powers = powers.reshape(4 * horizon, 4)
-            self._key = (horizon, dt)
-        return (self._powers @ kf.x).reshape(horizon, 4)  # type: ignore[no-any-return]
+        return extrapolate(bank.mean, steps_ahead(horizon, dt))
+
+    def batched(self, num_envs: int, n_ped: int = 1) -> BatchedKalmanPredictor:
+        """The batched form, same settings, for ``num_envs`` episodes of ``n_ped`` pedestrians."""
+        return BatchedKalmanPredictor(self.settings, num_envs, n_ped)
 
 
 @hookimpl
