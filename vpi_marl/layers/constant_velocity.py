@@ -17,9 +17,9 @@ from vpi_marl.params import Params
 
 @functools.lru_cache(maxsize=16)
 def steps_ahead(horizon: int, dt: float) -> np.ndarray:
-    """The read-only ``(horizon, 4)`` rows ``[n dt, n dt, 0, 0]``, n = 1..horizon."""
-    scale = np.zeros((horizon, 4))
-    scale[:, 0] = scale[:, 1] = np.arange(1, horizon + 1) * dt
+    """The read-only ``(horizon, 4, 1)`` factors ``[n dt, n dt, 0, 0]``, n = 1..horizon."""
+    scale = np.zeros((horizon, 4, 1))
+    scale[:, 0, 0] = scale[:, 1, 0] = np.arange(1, horizon + 1) * dt
     scale.setflags(write=False)
     return scale
 
@@ -28,11 +28,13 @@ def extrapolate(now: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """x(k+n) = x(k) + n dt v(k), v(k+n) = v(k): ``(..., 4)`` states to ``(..., horizon, 4)``.
 
     ``scale`` is :func:`steps_ahead`. Elementwise only, hence bit-identical on every
-    machine and for every leading shape.
+    machine and for every leading shape; computed with the states on the last axis
+    (``(horizon, 4, states)``), which keeps numpy's inner loops long for a batch.
     """
-    out: np.ndarray = scale * now[..., None, _VELOCITY_TWICE]
-    out += now[..., None, :]
-    return out
+    states = now.reshape(-1, 4).T
+    out: np.ndarray = scale * states[_VELOCITY_TWICE]
+    out += states
+    return out.transpose(2, 0, 1).reshape(*now.shape[:-1], len(scale), 4)
 
 
 _VELOCITY_TWICE = np.array([2, 3, 2, 3])
