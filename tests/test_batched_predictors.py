@@ -281,3 +281,12 @@ def test_kalman_a_history_that_does_not_continue_re_initialises_its_row():
     again = batched.predict(second, length, HORIZON, 0.05)
     fresh = KalmanPredictor().batched(4).predict(second, length, HORIZON, 0.05)
     np.testing.assert_array_equal(again, fresh)
+
+
+@pytest.mark.parametrize("predictor", BUILDERS, ids=["constant_velocity", "kalman"])
+@pytest.mark.parametrize("name", ["num_envs", "n_ped"])
+@pytest.mark.parametrize("value", [0, -1, 1.0, True])
+def test_rejects_a_bad_batch_size(predictor, name, value):
+    sizes = {"num_envs": 2, "n_ped": 1, name: value}
+    with pytest.raises(ValueError, match=f"^{name} = {value!r}: expected an integer >= 1"):
+        predictor.batched(**sizes)

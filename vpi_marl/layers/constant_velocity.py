@@ -40,6 +40,13 @@ def extrapolate(now: np.ndarray, scale: np.ndarray) -> np.ndarray:
 _VELOCITY_TWICE = np.array([2, 3, 2, 3])
 
 
+def check_batch(num_envs: int, n_ped: int) -> None:
+    """Raise ValueError, naming the parameter, unless both are integers >= 1."""
+    for name, value in (("num_envs", num_envs), ("n_ped", n_ped)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} = {value!r}: expected an integer >= 1")
+
+
 def check_history(
     history: np.ndarray, length: np.ndarray, num_envs: int, n_ped: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -99,6 +106,8 @@ class BatchedConstantVelocityPredictor:
     """:class:`ConstantVelocityPredictor` for B episodes (a ``BatchedPredictor``)."""
 
     def __init__(self, num_envs: int, n_ped: int = 1) -> None:
+        """Predict for ``num_envs`` episodes of ``n_ped`` pedestrians (integers >= 1)."""
+        check_batch(num_envs, n_ped)
         self.num_envs, self.n_ped = num_envs, n_ped
 
     def reset(self, rows: np.ndarray) -> None:

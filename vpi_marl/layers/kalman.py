@@ -88,7 +88,13 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 
 from vpi_marl.hookspecs import Register, hookimpl
-from vpi_marl.layers.constant_velocity import check_history, extrapolate, latest, steps_ahead
+from vpi_marl.layers.constant_velocity import (
+    check_batch,
+    check_history,
+    extrapolate,
+    latest,
+    steps_ahead,
+)
 from vpi_marl.params import Params
 from vpi_marl.settings import Settings, setting
 
@@ -162,6 +168,8 @@ class BatchedKalmanPredictor:
     """
 
     def __init__(self, settings: KalmanSettings, num_envs: int, n_ped: int = 1) -> None:
+        """Filters of ``settings`` for ``num_envs`` episodes of ``n_ped`` pedestrians (>= 1)."""
+        check_batch(num_envs, n_ped)
         self.num_envs, self.n_ped = num_envs, n_ped
         self.bank = KalmanBank((num_envs, n_ped), settings)
         self.seen = np.zeros(num_envs, dtype=np.int64)
