@@ -32,9 +32,9 @@ def extrapolate(now: np.ndarray, scale: np.ndarray) -> np.ndarray:
     (``(horizon, 4, states)``), which keeps numpy's inner loops long for a batch.
     """
     states = now.reshape(-1, 4).T
-    out: np.ndarray = scale * states[_VELOCITY_TWICE]
+    out: np.ndarray = scale * states.take(_VELOCITY_TWICE, 0)
     out += states
-    return out.transpose(2, 0, 1).reshape(*now.shape[:-1], len(scale), 4)
+    return out.transpose(2, 0, 1).reshape((*now.shape[:-1], len(scale), 4))
 
 
 _VELOCITY_TWICE = np.array([2, 3, 2, 3])
