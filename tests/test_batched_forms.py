@@ -41,8 +41,6 @@ def test_the_batched_form_agrees_with_the_per_episode_form(kind, name, preset):
 def test_every_built_in_layer_has_a_batched_form():
     params = make_params("paper")
     for kind, name in BUILT_IN:
-        if name in ("constant_velocity", "kalman"):
-            continue  # their batched forms arrive next
         layer = build_layers(params, **{kind: name}).built[kind]
         assert callable(getattr(layer, "batched", None)), f"{kind} {name!r}"
 
