@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+
 def select(condition: Any, if_true: Any, if_false: Any) -> Any:
     """``if_true`` where ``condition`` holds, else ``if_false`` (``np.where`` on arrays).
 
