@@ -122,7 +122,7 @@ class Observer:
         return self.vehicle_values(percept, True, hit[0], hit[1])
 
     def vehicles(self, percept: VehiclePercepts) -> tuple[Any, ...]:
-        """The vehicle's 11 values in each of B episodes, ``(B, 1)`` each."""
+        """The vehicle's 11 values in each of B episodes, ``(B, 1)`` each (or floats)."""
         hit, steps, target = self.obstruction.first_batch(percept.pedestrian)
         return self.vehicle_values(percept, hit[:, :1], steps[:, :1], target[:, :1])
 

@@ -145,7 +145,7 @@ class BatchedSimulation:
         ]
         self._refresh_estimate = implements(layers.gap_estimator, ActionDriven)
         self._refresh_prediction = implements(layers.predictor, ActionDriven)
-        self._all = np.arange(num_envs)
+        self._taking_turns = [layer for layer in b.values() if hasattr(layer, "active")]
         r = params.ped_radius
         self._collision_reach = r * math.sqrt(2.0)
         self._ped_entry_y, self._ped_exit_y = -r, params.lane_width + r
@@ -253,10 +253,15 @@ class BatchedSimulation:
 
     def _set_turns(self, rows: np.ndarray | None) -> None:
         """Tell the per-episode adapters (and the MPC) which rows to compute."""
-        mask = self.running if rows is None else np.isin(self._all, rows)
-        for layer in self.batched.values():
-            if hasattr(layer, "active"):
-                layer.active = mask
+        if not self._taking_turns:
+            return
+        if rows is None:
+            mask = self.running.copy()
+        else:
+            mask = np.zeros(self.num_envs, dtype=bool)
+            mask[rows] = True
+        for layer in self._taking_turns:
+            layer.active = mask
 
     def _perceive(self, rows: np.ndarray | None = None) -> None:
         """Both roles perceive the world as it is now (the track grows in ``rows``)."""
@@ -308,38 +313,40 @@ class BatchedSimulation:
         )
         if p.collision_only_while_crossing:
             collided &= phase_before == CROSS
-        t_row = np.where(collided[:, 0], w.t, (w.k + 1) * p.dt)[:, None]
+        collided_any = bool(collided.any())
+        t_row = (w.k + 1) * p.dt
+        if collided_any:
+            t_row = np.where(collided[:, 0], w.t, t_row)
+        t_row = t_row[:, None]
         starts = live & (phase == CROSS) & np.isnan(events["crossing_start_time"])
-        events["crossing_start_time"] = np.where(starts, t_row, events["crossing_start_time"])
-        events["accepted_gap"] = np.where(starts, gap, events["accepted_gap"])
+        np.copyto(events["crossing_start_time"], t_row, where=starts)
+        np.copyto(events["accepted_gap"], gap, where=starts)
         finishes = live & (phase == FINISH) & np.isnan(events["finish_time"])
-        events["finish_time"] = np.where(finishes, t_row, events["finish_time"])
-        moving = live & ~collided
+        np.copyto(events["finish_time"], t_row, where=finishes)
+        moving = live & ~collided if collided_any else live
         self._advance(fx, fy, u, moving)
         moved = moving[:, 0]
         w.k += moved
-        w.t = np.where(moved, t_row[:, 0], w.t)
-        self._set_turns(np.flatnonzero(moved))
-        self._perceive(np.flatnonzero(moved))
+        np.copyto(w.t, t_row[:, 0], where=moved)
+        moved_rows = None if moved.all() else np.flatnonzero(moved)
+        self._set_turns(moved_rows)
+        self._perceive(moved_rows)
         counts["moves"] += moving
         counts["wait_steps"] += moving & (phase_before == WAIT)
         self._conflict_events(moving, t_row)
-        distance = self.distance = np.where(moving, self._distance(), self.distance)
-        values["min_distance"] = np.where(
-            moving, np.minimum(values["min_distance"], distance), values["min_distance"]
-        )
-        applied = np.abs(u)
-        values["max_abs_accel"] = np.where(
-            moving & (applied > values["max_abs_accel"]), applied, values["max_abs_accel"]
-        )
+        distance = self._distance()
+        np.copyto(self.distance, distance, where=moving)
+        np.minimum(values["min_distance"], distance, out=values["min_distance"], where=moving)
+        np.maximum(values["max_abs_accel"], np.abs(u), out=values["max_abs_accel"], where=moving)
         v, desired = w.veh_v, w.veh_desired_speed
-        values["min_vehicle_speed"] = np.where(
-            moving & (v < values["min_vehicle_speed"]), v, values["min_vehicle_speed"]
+        np.minimum(values["min_vehicle_speed"], v, out=values["min_vehicle_speed"], where=moving)
+        np.add(
+            values["capped_speed_sum"],
+            np.minimum(v, desired),
+            out=values["capped_speed_sum"],
+            where=moving,
         )
-        values["capped_speed_sum"] = values["capped_speed_sum"] + np.where(
-            moving, np.where(v > desired, desired, v), 0.0
-        )
-        counts["over_speed_steps"] += moving & (v - desired > OVER_SPEED_MARGIN) & (v > desired)
+        counts["over_speed_steps"] += moving & (v - desired > OVER_SPEED_MARGIN)
         collided_rows = collided[:, 0]
         self.collided |= collided_rows
         self.running = running & ~collided_rows & (w.k < p.n_steps)
@@ -349,11 +356,16 @@ class BatchedSimulation:
     def _advance(self, fx: np.ndarray, fy: np.ndarray, u: np.ndarray, moving: np.ndarray) -> None:
         """Both motion layers, then every row that must not move put back as it was."""
         w = self.world
+        b = self.batched
+        if moving.all():
+            self._set_turns(None)
+            b["pedestrian_dynamics"].advance(w, fx, fy)
+            b["vehicle_dynamics"].advance(w, u)
+            return
         before = {
             name: getattr(w, name).copy() for name in PEDESTRIAN_FIELDS[:4] + VEHICLE_FIELDS[:3]
         }
         self._set_turns(np.flatnonzero(moving[:, 0]))
-        b = self.batched
         b["pedestrian_dynamics"].advance(w, fx, fy)
         b["vehicle_dynamics"].advance(w, u)
         for name, old in before.items():
@@ -363,28 +375,23 @@ class BatchedSimulation:
         """Conflict-area events and the speed before the pedestrian's exit (after a step)."""
         w, events, values = self.world, self.events, self.values
         before_exit = moving & np.isnan(events["ped_exit_time"])
-        values["min_speed_before_ped_exit"] = np.where(
-            before_exit & (w.veh_v < values["min_speed_before_ped_exit"]),
-            w.veh_v,
-            values["min_speed_before_ped_exit"],
-        )
+        minimum = values["min_speed_before_ped_exit"]
+        np.minimum(minimum, w.veh_v, out=minimum, where=before_exit)
         entered = before_exit & (w.ped_y > self._ped_entry_y)
-        events["ped_entry_time"] = np.where(
-            entered & np.isnan(events["ped_entry_time"]), t_row, events["ped_entry_time"]
+        np.copyto(
+            events["ped_entry_time"], t_row, where=entered & np.isnan(events["ped_entry_time"])
         )
-        events["ped_exit_time"] = np.where(
-            entered & (w.ped_y > self._ped_exit_y), t_row, events["ped_exit_time"]
-        )
+        np.copyto(events["ped_exit_time"], t_row, where=entered & (w.ped_y > self._ped_exit_y))
         vehicle_in = (
             moving & np.isnan(events["vehicle_exit_time"]) & (w.veh_s >= self._vehicle_entry_s)
         )
-        events["vehicle_entry_time"] = np.where(
-            vehicle_in & np.isnan(events["vehicle_entry_time"]),
-            t_row,
+        np.copyto(
             events["vehicle_entry_time"],
+            t_row,
+            where=vehicle_in & np.isnan(events["vehicle_entry_time"]),
         )
-        events["vehicle_exit_time"] = np.where(
-            vehicle_in & (w.veh_s > self._vehicle_exit_s), t_row, events["vehicle_exit_time"]
+        np.copyto(
+            events["vehicle_exit_time"], t_row, where=vehicle_in & (w.veh_s > self._vehicle_exit_s)
         )
 
     # -- status and metrics ----------------------------------------------------------------

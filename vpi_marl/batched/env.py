@@ -300,23 +300,16 @@ class BatchedCrossingEnv:
         sim = self.sim
         out = {}
         if PEDESTRIAN in self.possible_agents:
-            values = self.observer.pedestrian(sim.pedestrian_percept)
-            out[PEDESTRIAN] = np.concatenate(values, axis=1).astype(np.float32)
+            out[PEDESTRIAN] = _columns(
+                self.observer.pedestrian(sim.pedestrian_percept), self.num_envs
+            )
         if VEHICLE in self.possible_agents:
-            values = self.observer.vehicles(sim.vehicle_percept)
-            out[VEHICLE] = np.concatenate(
-                [np.broadcast_to(v, (self.num_envs, 1)) for v in values], axis=1
-            ).astype(np.float32)
+            out[VEHICLE] = _columns(self.observer.vehicles(sim.vehicle_percept), self.num_envs)
         return out
 
     def state(self) -> np.ndarray:
         """The global state of every episode, ``(B, 11)`` float32 (crossing_v0's ``state``)."""
-        values = global_state(self.sim.world, self.params)
-        columns = [
-            np.broadcast_to(np.reshape(v, (self.num_envs, -1))[:, :1], (self.num_envs, 1))
-            for v in values
-        ]
-        return np.concatenate(columns, axis=1).astype(np.float32)
+        return _columns(global_state(self.sim.world, self.params), self.num_envs)
 
     def infos(self) -> dict[str, Any]:
         """The per-row numbers of crossing_v0's step infos, ``(B,)`` arrays."""
@@ -341,3 +334,11 @@ class BatchedCrossingEnv:
     def metrics(self, row: int) -> dict[str, Any]:
         """The metrics of the episode in ``row`` (so far, or as it ended)."""
         return self.sim.metrics(row)
+
+
+def _columns(values: tuple[Any, ...], num_envs: int) -> np.ndarray:
+    """``(B, len(values))`` float32 from ``(B, 1)`` or ``(B,)`` arrays and floats."""
+    out = np.empty((num_envs, len(values)), dtype=np.float32)
+    for column, value in enumerate(values):
+        out[:, column] = value[:, 0] if np.ndim(value) == 2 else value
+    return out

@@ -25,7 +25,9 @@ class BatchedTrack:
         self.name = name
         self.horizon = params.prediction_steps
         self.dt = params.dt
-        self.history = np.zeros((num_envs, n_ped, params.n_steps + 1, 4))
+        self.history = np.zeros((num_envs, params.n_steps + 1, n_ped, 4)).transpose(0, 2, 1, 3)
+        self._steps = params.n_steps + 1
+        self._flat = self.history.transpose(0, 2, 1, 3).reshape(-1, n_ped, 4)
         self.length = np.zeros(num_envs, dtype=np.int64)
         self._rows = np.arange(num_envs)
         self.x = self.y = self.vx = self.vy = np.full((num_envs, n_ped), np.nan)
@@ -41,10 +43,15 @@ class BatchedTrack:
     def observe(self, world: BatchedWorld, rows: np.ndarray | None = None) -> None:
         """Append each pedestrian's current state to the tracks of ``rows`` (all if None)."""
         self.x, self.y, self.vx, self.vy = world.ped_x, world.ped_y, world.ped_vx, world.ped_vy
-        state = np.stack((self.x, self.y, self.vx, self.vy), axis=-1)
-        rows = self._rows if rows is None else rows
-        self.history[rows, :, self.length[rows]] = state[rows]
-        self.length[rows] += 1
+        if rows is None:
+            slots = self._rows * self._steps + self.length
+            self.length += 1
+        else:
+            slots = rows * self._steps + self.length[rows]
+            self.length[rows] += 1
+        flat = self._flat  # (B * (n_steps + 1), n_ped, 4): one row per episode and step
+        for column, values in enumerate((self.x, self.y, self.vx, self.vy)):
+            flat[slots, :, column] = values if rows is None else values[rows]
         self._prediction = None
 
     def refresh(self) -> None:

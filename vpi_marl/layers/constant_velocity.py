@@ -17,27 +17,24 @@ from vpi_marl.params import Params
 
 @functools.lru_cache(maxsize=16)
 def steps_ahead(horizon: int, dt: float) -> np.ndarray:
-    """The read-only ``(horizon, 4, 1)`` factors ``[n dt, n dt, 0, 0]``, n = 1..horizon."""
-    scale = np.zeros((horizon, 4, 1))
-    scale[:, 0, 0] = scale[:, 1, 0] = np.arange(1, horizon + 1) * dt
-    scale.setflags(write=False)
-    return scale
+    """The read-only ``(horizon, 1)`` times ahead ``n dt``, n = 1..horizon."""
+    times = (np.arange(1, horizon + 1) * dt)[:, None]
+    times.setflags(write=False)
+    return times
 
 
-def extrapolate(now: np.ndarray, scale: np.ndarray) -> np.ndarray:
+def extrapolate(now: np.ndarray, times: np.ndarray) -> np.ndarray:
     """x(k+n) = x(k) + n dt v(k), v(k+n) = v(k): ``(..., 4)`` states to ``(..., horizon, 4)``.
 
-    ``scale`` is :func:`steps_ahead`. Elementwise only, hence bit-identical on every
-    machine and for every leading shape; computed with the states on the last axis
-    (``(horizon, 4, states)``), which keeps numpy's inner loops long for a batch.
+    ``times`` is :func:`steps_ahead`. Elementwise only, hence bit-identical on every
+    machine and for every leading shape.
     """
-    states = now.reshape(-1, 4).T
-    out: np.ndarray = scale * states.take(_VELOCITY_TWICE, 0)
-    out += states
-    return out.transpose(2, 0, 1).reshape((*now.shape[:-1], len(scale), 4))
-
-
-_VELOCITY_TWICE = np.array([2, 3, 2, 3])
+    out = np.empty((*now.shape[:-1], len(times), 4))
+    velocity = now[..., None, 2:]
+    np.multiply(times, velocity, out=out[..., :2])
+    out[..., :2] += now[..., None, :2]
+    out[..., 2:] = velocity
+    return out
 
 
 def check_batch(num_envs: int, n_ped: int) -> None:

@@ -71,6 +71,7 @@ class BatchedTimeGapEstimator:
 
     def __init__(self, layer: TimeGapEstimator) -> None:
         self.layer = layer
+        self._sides: tuple[np.ndarray, np.ndarray] | None = None
 
     def reset(self, rows: np.ndarray) -> None:
         """Stateless: nothing to forget."""
@@ -81,15 +82,13 @@ class BatchedTimeGapEstimator:
         s, v = world.veh_s[:, :1], world.veh_v[:, :1]
         front = s + layer.front_overhang
         shape = world.ped_x.shape
-        return VehicleEstimates(
-            np.broadcast_to(front, shape),
-            np.broadcast_to(s - layer.rear_overhang, shape),
-            np.full(shape, layer.y_min),
-            np.full(shape, layer.y_max),
-            np.broadcast_to(v, shape),
-            np.broadcast_to(world.veh_u[:, :1], shape),
-            np.broadcast_to(time_gap(front, v), shape),
-        )
+        if self._sides is None or self._sides[0].shape != shape:
+            self._sides = (np.full(shape, layer.y_min), np.full(shape, layer.y_max))
+        values = (front, s - layer.rear_overhang, v, world.veh_u[:, :1], time_gap(front, v))
+        if shape[1] != 1:  # each pedestrian sees vehicle 0
+            values = tuple(np.broadcast_to(value, shape) for value in values)
+        front, rear, speed, accel, gap = values
+        return VehicleEstimates(front, rear, *self._sides, speed, accel, gap)
 
 
 _new_estimate = tuple.__new__
