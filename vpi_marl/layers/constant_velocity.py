@@ -27,14 +27,18 @@ def extrapolate(now: np.ndarray, times: np.ndarray) -> np.ndarray:
     """x(k+n) = x(k) + n dt v(k), v(k+n) = v(k): ``(..., 4)`` states to ``(..., horizon, 4)``.
 
     ``times`` is :func:`steps_ahead`. Elementwise only, hence bit-identical on every
-    machine and for every leading shape.
+    machine and for every leading shape. Computed component by component over all the
+    states at once (long inner loops for a batch); the result is a view of that
+    ``(4, horizon, states)`` array in the ``(..., horizon, 4)`` layout.
     """
-    out = np.empty((*now.shape[:-1], len(times), 4))
-    velocity = now[..., None, 2:]
-    np.multiply(times, velocity, out=out[..., :2])
-    out[..., :2] += now[..., None, :2]
-    out[..., 2:] = velocity
-    return out
+    states = now.reshape(-1, 4).T  # (4, states)
+    out = np.empty((4, len(times), states.shape[1]))
+    for position, velocity in ((0, 2), (1, 3)):
+        np.multiply(times, states[velocity], out=out[position])
+        out[position] += states[position]
+        out[velocity] = states[velocity]
+    view: np.ndarray = out.transpose(2, 1, 0).reshape((*now.shape[:-1], len(times), 4))
+    return view
 
 
 def check_batch(num_envs: int, n_ped: int) -> None:
