@@ -84,7 +84,13 @@ class BatchedTimeGapEstimator:
         shape = world.ped_x.shape
         if self._sides is None or self._sides[0].shape != shape:
             self._sides = (np.full(shape, layer.y_min), np.full(shape, layer.y_max))
-        values = (front, s - layer.rear_overhang, v, world.veh_u[:, :1], time_gap(front, v))
+        values: tuple[np.ndarray, ...] = (
+            front,
+            s - layer.rear_overhang,
+            v,
+            world.veh_u[:, :1],
+            time_gap(front, v),
+        )
         if shape[1] != 1:  # each pedestrian sees vehicle 0
             values = tuple(np.broadcast_to(value, shape) for value in values)
         front, rear, speed, accel, gap = values
