@@ -145,3 +145,11 @@ class Observer:
             select(hit, steps * self._dt, self._prediction_time),
             select(hit, target - front, 0.0),
         )
+
+
+def as_rows(values: tuple[Any, ...], num_envs: int) -> np.ndarray:
+    """``(B, len(values))`` float32 observations from ``(B, 1)`` or ``(B,)`` arrays and floats."""
+    out = np.empty((num_envs, len(values)), dtype=np.float32)
+    for column, value in enumerate(values):
+        out[:, column] = value[:, 0] if np.ndim(value) == 2 else value
+    return out

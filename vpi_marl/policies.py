@@ -32,6 +32,7 @@ location, ``mid + half * tanh(loc)`` with ``mid, half`` the centre and half-widt
 
 from __future__ import annotations
 
+import json
 import numbers
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -40,15 +41,18 @@ from typing import Any
 
 import numpy as np
 
+from vpi_marl.batched.state import PedestrianPercepts, VehiclePercepts
 from vpi_marl.hookspecs import Register, hookimpl
-from vpi_marl.layers.learned import VelocityFollowingPedestrian
-from vpi_marl.observations import PEDESTRIAN_SIZE, VEHICLE_SIZE, Observer
+from vpi_marl.layers.learned import BatchedVelocityFollowing, VelocityFollowingPedestrian
+from vpi_marl.observations import PEDESTRIAN_SIZE, VEHICLE_SIZE, Observer, as_rows
 from vpi_marl.params import Params
 from vpi_marl.percepts import PedestrianPercept, VehiclePercept
 from vpi_marl.settings import REQUIRED, Settings, setting
 
 FORMAT = "vpi_marl.policy"
 VERSION = 1
+#: A checkpoint whose name ends so is a numpy archive (read and written without torch).
+NUMPY_SUFFIX = ".npz"
 #: The observation and action sizes of each role (see :mod:`vpi_marl.crossing_v0`).
 ROLE_SIZES: dict[str, tuple[int, int]] = {
     "pedestrian": (PEDESTRIAN_SIZE, 2),
@@ -185,13 +189,22 @@ class Policy:
 
     def act(self, observation: Sequence[float]) -> list[float]:
         """The deterministic action for one observation (as the env expects it)."""
-        x = np.asarray(observation, dtype=np.float32)
+        action: list[float] = self.act_batch(np.asarray(observation, dtype=np.float32)).tolist()
+        return action
+
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        """The deterministic actions for ``(..., obs_size)`` observations: ``(..., act_size)``.
+
+        Each row's products are summed in the same order whatever the batch
+        (``np.einsum`` without BLAS), so a row's action does not depend on the others.
+        """
+        x = np.asarray(observations, dtype=np.float32)
         activation = ACTIVATIONS[self.activation]
         for weight, bias in self._layers[:-1]:
-            x = activation(weight @ x + bias)
+            x = activation(np.einsum("...i,oi->...o", x, weight) + bias)
         weight, bias = self._layers[-1]
-        loc = (weight @ x + bias)[: self._mid.shape[0]]
-        action: list[float] = (self._mid + self._half * np.tanh(loc)).tolist()
+        loc = (np.einsum("...i,oi->...o", x, weight) + bias)[..., : self._mid.shape[0]]
+        action: np.ndarray = self._mid + self._half * np.tanh(loc)
         return action
 
 
@@ -231,9 +244,12 @@ def save_checkpoint(
     Raises:
         ValueError: for an invalid entry, or if torch is not installed.
     """
-    torch = _torch()
     for role, entry in policies.items():
         Policy.from_dict(role, entry, source="save_checkpoint")
+    out = Path(path)
+    if out.suffix == NUMPY_SUFFIX:
+        return _save_numpy(out, policies, env, training)
+    torch = _torch()
 
     def tensor(value: Any) -> Any:
         return torch.from_numpy(_numpy(value))
@@ -268,6 +284,70 @@ def save_checkpoint(
     return out
 
 
+def _save_numpy(
+    out: Path,
+    policies: Mapping[str, Mapping[str, Any]],
+    env: Mapping[str, Any],
+    training: Mapping[str, Any] | None,
+) -> Path:
+    """The checkpoint as a numpy ``.npz``: the arrays by path, the rest as JSON."""
+    arrays: dict[str, np.ndarray] = {}
+    layout: dict[str, Any] = {}
+    for role, entry in policies.items():
+        for key in ("obs_loc", "obs_scale", "action_low", "action_high"):
+            arrays[f"{role}/{key}"] = _numpy(entry[key])
+        for index, layer in enumerate(entry["layers"]):
+            arrays[f"{role}/layers/{index}/weight"] = _numpy(layer["weight"])
+            arrays[f"{role}/layers/{index}/bias"] = _numpy(layer["bias"])
+        layout[role] = {
+            "observation_size": int(entry["observation_size"]),
+            "action_size": int(entry["action_size"]),
+            "activation": str(entry["activation"]),
+            "layers": len(entry["layers"]),
+        }
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "env": dict(env),
+        "training": dict(training or {}),
+        "policies": layout,
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    temporary = out.with_name(out.name + ".tmp.npz")
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez_compressed(temporary, **arrays)  # type: ignore[arg-type]
+    temporary.replace(out)  # a reader never sees half a file
+    return out
+
+
+def _load_numpy(source: Path) -> dict[str, Any]:
+    """A ``.npz`` checkpoint as the dict :func:`load_checkpoint` validates."""
+    try:
+        with np.load(source, allow_pickle=False) as archive:
+            header = json.loads(str(archive["header"]))
+            arrays = {name: archive[name] for name in archive.files if name != "header"}
+        policies = {
+            role: {
+                **{key: layout[key] for key in ("observation_size", "action_size", "activation")},
+                **{
+                    key: arrays[f"{role}/{key}"]
+                    for key in ("obs_loc", "obs_scale", "action_low", "action_high")
+                },
+                "layers": [
+                    {
+                        "weight": arrays[f"{role}/layers/{index}/weight"],
+                        "bias": arrays[f"{role}/layers/{index}/bias"],
+                    }
+                    for index in range(int(layout["layers"]))
+                ],
+            }
+            for role, layout in dict(header.get("policies", {})).items()
+        }
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"policy checkpoint {str(source)!r}: not readable ({error})") from error
+    return {**header, "policies": policies}
+
+
 def load_checkpoint(path: str | Path) -> Checkpoint:
     """Read and validate a checkpoint written by :func:`save_checkpoint`.
 
@@ -278,11 +358,16 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     source = Path(path)
     if not source.is_file():
         raise ValueError(f"policy checkpoint {str(source)!r}: no such file")
-    torch = _torch()
-    try:
-        data = torch.load(source, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises many types for a file it cannot read
-        raise ValueError(f"policy checkpoint {str(source)!r}: not readable ({error})") from error
+    if source.suffix == NUMPY_SUFFIX:
+        data = _load_numpy(source)
+    else:
+        torch = _torch()
+        try:
+            data = torch.load(source, map_location="cpu", weights_only=True)
+        except Exception as error:  # torch raises many types for a file it cannot read
+            raise ValueError(
+                f"policy checkpoint {str(source)!r}: not readable ({error})"
+            ) from error
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ValueError(f"policy checkpoint {str(source)!r}: not a {FORMAT} file")
     if data.get("version") != VERSION:
@@ -350,6 +435,25 @@ class PolicyVehicle:
         """The policy's command u [m/s^2] for the vehicle's observation now."""
         return self.policy.act(self.observer.vehicle(percept))[0]
 
+    def batched(self, num_envs: int) -> BatchedPolicyVehicle:
+        """The batched form: the same policy on every episode's observation."""
+        return BatchedPolicyVehicle(self, num_envs)
+
+
+class BatchedPolicyVehicle:
+    """:class:`PolicyVehicle` for B episodes."""
+
+    def __init__(self, layer: PolicyVehicle, num_envs: int) -> None:
+        self.layer, self.num_envs = layer, num_envs
+
+    def reset(self, rows: np.ndarray, percept: VehiclePercepts) -> None:
+        """Nothing to reset: the policy is memoryless."""
+
+    def command(self, percept: VehiclePercepts) -> np.ndarray:
+        """Each episode's command u [m/s^2], ``(B, 1)``."""
+        observations = as_rows(self.layer.observer.vehicles(percept), self.num_envs)
+        return self.layer.policy.act_batch(observations)[:, :1].astype(float)
+
 
 class PolicyPedestrian(VelocityFollowingPedestrian):
     """A pedestrian driven by a trained policy: its desired velocity, as in training."""
@@ -362,6 +466,25 @@ class PolicyPedestrian(VelocityFollowingPedestrian):
     def force(self, percept: PedestrianPercept) -> tuple[float, float]:
         """Take the policy's desired velocity for the observation now, then follow it."""
         self.vx_cmd, self.vy_cmd = self.policy.act(self.observer.pedestrian(percept))
+        return super().force(percept)
+
+    def batched(self, num_envs: int) -> BatchedPolicyPedestrian:
+        """The batched form: the same policy on every episode's observation."""
+        return BatchedPolicyPedestrian(self, num_envs)
+
+
+class BatchedPolicyPedestrian(BatchedVelocityFollowing):
+    """:class:`PolicyPedestrian` for B episodes."""
+
+    def __init__(self, layer: PolicyPedestrian, num_envs: int) -> None:
+        super().__init__(layer, num_envs)
+        self.policy_layer, self.num_envs = layer, num_envs
+
+    def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:
+        """Take each episode's desired velocity from the policy, then follow it."""
+        observations = as_rows(self.policy_layer.observer.pedestrian(percept), self.num_envs)
+        commands = self.policy_layer.policy.act_batch(observations).astype(float)
+        self.vx_cmd, self.vy_cmd = commands[:, :1], commands[:, 1:2]
         return super().force(percept)
 
 

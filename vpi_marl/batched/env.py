@@ -32,7 +32,13 @@ import numpy as np
 from vpi_marl.actions import checked_space, describe_space
 from vpi_marl.batched.engine import BatchedSimulation, check_num_envs
 from vpi_marl.kinds import ROLES
-from vpi_marl.observations import Observer, global_state, observation_space, state_space
+from vpi_marl.observations import (
+    Observer,
+    as_rows,
+    global_state,
+    observation_space,
+    state_space,
+)
 from vpi_marl.params import make_params
 from vpi_marl.rewards import CrossingRewards
 from vpi_marl.scenario import OPTION_KEYS, sample_scenario
@@ -300,16 +306,16 @@ class BatchedCrossingEnv:
         sim = self.sim
         out = {}
         if PEDESTRIAN in self.possible_agents:
-            out[PEDESTRIAN] = _columns(
+            out[PEDESTRIAN] = as_rows(
                 self.observer.pedestrian(sim.pedestrian_percept), self.num_envs
             )
         if VEHICLE in self.possible_agents:
-            out[VEHICLE] = _columns(self.observer.vehicles(sim.vehicle_percept), self.num_envs)
+            out[VEHICLE] = as_rows(self.observer.vehicles(sim.vehicle_percept), self.num_envs)
         return out
 
     def state(self) -> np.ndarray:
         """The global state of every episode, ``(B, 11)`` float32 (crossing_v0's ``state``)."""
-        return _columns(global_state(self.sim.world, self.params), self.num_envs)
+        return as_rows(global_state(self.sim.world, self.params), self.num_envs)
 
     def infos(self) -> dict[str, Any]:
         """The per-row numbers of crossing_v0's step infos, ``(B,)`` arrays."""
@@ -334,11 +340,3 @@ class BatchedCrossingEnv:
     def metrics(self, row: int) -> dict[str, Any]:
         """The metrics of the episode in ``row`` (so far, or as it ended)."""
         return self.sim.metrics(row)
-
-
-def _columns(values: tuple[Any, ...], num_envs: int) -> np.ndarray:
-    """``(B, len(values))`` float32 from ``(B, 1)`` or ``(B,)`` arrays and floats."""
-    out = np.empty((num_envs, len(values)), dtype=np.float32)
-    for column, value in enumerate(values):
-        out[:, column] = value[:, 0] if np.ndim(value) == 2 else value
-    return out

@@ -108,12 +108,11 @@ class LearnedPedestrian(VelocityFollowingPedestrian):
         return BatchedLearnedPedestrian(self, num_envs)
 
 
-class BatchedLearnedPedestrian:
-    """:class:`LearnedPedestrian` for B episodes; actions ``(B, 1, 2)``."""
+class BatchedVelocityFollowing:
+    """:class:`VelocityFollowingPedestrian` for B episodes: commands ``(B, 1)`` each."""
 
-    def __init__(self, layer: LearnedPedestrian, num_envs: int) -> None:
+    def __init__(self, layer: VelocityFollowingPedestrian, num_envs: int) -> None:
         self.layer = layer
-        self.action_space = layer.action_space
         self.vx_cmd = np.zeros((num_envs, 1))
         self.vy_cmd = np.zeros((num_envs, 1))
         self.percept: PedestrianPercepts | None = None
@@ -131,15 +130,23 @@ class BatchedLearnedPedestrian:
         self.vx_cmd[rows] = percept.vx[rows]
         self.vy_cmd[rows] = percept.vy[rows]
 
-    def set_action(self, actions: np.ndarray) -> None:
-        """Store each episode's desired velocity."""
-        self.vx_cmd = actions[:, :, 0].astype(float)
-        self.vy_cmd = actions[:, :, 1].astype(float)
-
     def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:
         """k_des (v_cmd - v_p) per episode."""
         k_des = self.layer.k_des
         return k_des * (self.vx_cmd - percept.vx), k_des * (self.vy_cmd - percept.vy)
+
+
+class BatchedLearnedPedestrian(BatchedVelocityFollowing):
+    """:class:`LearnedPedestrian` for B episodes; actions ``(B, 1, 2)``."""
+
+    def __init__(self, layer: LearnedPedestrian, num_envs: int) -> None:
+        super().__init__(layer, num_envs)
+        self.action_space = layer.action_space
+
+    def set_action(self, actions: np.ndarray) -> None:
+        """Store each episode's desired velocity."""
+        self.vx_cmd = actions[:, :, 0].astype(float)
+        self.vy_cmd = actions[:, :, 1].astype(float)
 
 
 class LearnedVehicle:
