@@ -66,7 +66,7 @@ def test_a_broken_numpy_checkpoint_is_refused_naming_it(tmp_path):
             '{"format": "vpi_marl.policy", "version": 1, "policies": {"vehicle": {"layers": 1}}}'
         ),
     )
-    with pytest.raises(ValueError, match="broken.npz.*not readable"):
+    with pytest.raises(ValueError, match=r"broken\.npz.*not readable"):
         policies.load_checkpoint(path)
 
 
