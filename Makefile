@@ -76,9 +76,14 @@ compat-gymnasium:
 	$(FLOOR_BIN)/mypy vpi_marl
 	SDL_VIDEODRIVER=dummy $(FLOOR_BIN)/python -m pytest -n 2 -q tests/test_single_role.py tests/test_crossing_v0.py
 
-bench: dev
+# The bench extra: VMAS and torchrl, the anchors of the batched engine's figures.
+$(VENV)/.bench-installed: $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[bench]"
+	touch $@
+
+bench: dev $(VENV)/.bench-installed
 	$(BIN)/python benchmarks/bench.py
-	if $(BIN)/python -c "import torchrl" 2>/dev/null; then $(BIN)/python benchmarks/torchrl_throughput.py; fi
+	$(BIN)/python benchmarks/torchrl_throughput.py
 
 # The documented training runs (the rl extra; docs/training.md): torch on one thread.
 $(VENV)/.rl-installed: $(BIN)/python pyproject.toml
