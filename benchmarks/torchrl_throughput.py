@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
 
 import train_torchrl
 from bench import env_steps_per_second
+from torch_threads import TORCH_THREADS, torch_threads
 from torchrl.collectors import Collector
 
 from vpi_marl import crossing_v0
@@ -73,6 +74,30 @@ def collector_frames_per_second(
     return frames / statistics.median(times[1:])
 
 
+def serial_collector_frames_per_second(
+    n_envs: int = 6, frames: int = 6_000, repeats: int = 3
+) -> float:
+    """Today's training collector: frames/s with ``n_envs`` envs in one ``SerialEnv``.
+
+    The training script's defaults (the vehicle learned against the social force
+    pedestrian, ``paper``, ``infos="episode"``, its untrained actor as the policy), the
+    median of ``repeats`` batches of ``frames`` frames after one warm-up batch, torch on
+    :data:`torch_threads.TORCH_THREADS` thread(s).
+    """
+    for name, value in (("n_envs", n_envs), ("frames", frames), ("repeats", repeats)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+    if frames % n_envs:
+        raise ValueError(f"frames must be a multiple of n_envs = {n_envs}, got {frames}")
+    defaults = train_torchrl.parse_args([])
+    roles = ["vehicle"]  # make train's --roles
+    kwargs = train_torchrl.env_kwargs(roles, defaults.preset, defaults.vehicle_controller, {})
+    with torch_threads():
+        return collector_frames_per_second(
+            kwargs, roles, n_envs, "serial", "episode", frames, repeats
+        )
+
+
 def main() -> int:
     """Print the table of docs/performance.md's TorchRL section."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -82,11 +107,11 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="raw env and wrapper only")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    torch.set_num_threads(TORCH_THREADS)
     roles = ["pedestrian", "vehicle"] if args.roles == "both" else [args.roles]
     kwargs = train_torchrl.env_kwargs(roles, "paper", "oac", {})
     raw = env_steps_per_second(20_000, **kwargs, infos=args.infos)
-    print(f"roles {roles}, infos={args.infos!r}, torch threads 1")
+    print(f"roles {roles}, infos={args.infos!r}, torch threads {TORCH_THREADS}")
     print(f"raw PettingZoo env                 {raw:10,.0f} steps/s")
     wrapped = wrapper_steps_per_second(kwargs, args.frames, roles, args.infos)
     print(f"TorchRL wrapper, random actions    {wrapped:10,.0f} steps/s")
