@@ -6,12 +6,18 @@ in instructions (``valgrind --tool=callgrind`` on benchmarks/env_instructions.py
 does not depend on the machine's load, against its anchor measured in the same run: the
 same count for vpi_marl 0.1.0 (its package extracted from git), which the step may
 exceed by at most 5 % (skipped, with a note, where valgrind or the history is missing).
+Then the anchors the batched engine's figures are ratios to, in the same run (section
+"Batched engine anchors"): VMAS ``simple_spread`` env-steps/s at each batch size, today's
+TorchRL collector with 6 envs in ``SerialEnv``, and one env's peak RSS (skipped, with a
+note, where vmas or torchrl is missing: ``make bench`` installs both, the ``bench`` extra).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.metadata
+import importlib.util
 import io
 import json
 import os
@@ -26,11 +32,15 @@ import tempfile
 import time
 import warnings
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from peak_rss import VM_HWM_SOURCE, peak_rss_mib
 from reference_mpc import solve_reference_qp
+from torch_threads import TORCH_THREADS
+from vmas_anchor import BATCH_SIZES, SCENARIO, vmas_missing, vmas_steps_per_second
 
 import vpi_marl
 from vpi_marl import crossing_v0, run_episode
@@ -289,18 +299,22 @@ def instructions_line() -> str:
     )
 
 
-BASELINE_RUN = """
+#: The baseline in a child; its peak RSS is the larger of its own VmHWM and its workers'
+#: ``ru_maxrss`` (its own ``ru_maxrss`` would carry this process's peak across exec).
+BASELINE_RUN = (
+    VM_HWM_SOURCE
+    + """
 import json, resource, sys, tempfile
 from vpi_marl.experiments.baseline import ExperimentConfig, run_experiment
 preset, workers, episodes = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 with tempfile.TemporaryDirectory() as out:
     config = ExperimentConfig(preset=preset, episodes=episodes)
     summary = run_experiment(config, out, workers=workers)
-peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-           resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+peak = max(vm_hwm_kib(), resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 print(json.dumps({"wall": summary.wall_time, "ran": summary.ran, "failed": summary.failed,
                   "peak_mib": peak / 1024}))
 """
+)
 
 
 def baseline_run(preset: str, workers: int, episodes: int) -> dict[str, Any]:
@@ -308,6 +322,74 @@ def baseline_run(preset: str, workers: int, episodes: int) -> dict[str, Any]:
     command = [sys.executable, "-c", BASELINE_RUN, preset, str(workers), str(episodes)]
     result = subprocess.run(command, capture_output=True, text=True, check=True)
     return dict(json.loads(result.stdout.strip().splitlines()[-1]))
+
+
+#: Timed batched steps per VMAS run (each run at every batch size of BATCH_SIZES).
+VMAS_STEPS = 200
+#: Today's training collector, the native TorchRL env's anchor: 6 envs in one SerialEnv.
+SERIAL_COLLECTOR_ENVS = 6
+#: The memory figure's budget at B = 4,096 [MiB], and its floor: a fresh process that
+#: steps one parallel env (both roles learned) through episodes and resets.
+MEMORY_BUDGET_MIB = 300.0
+SINGLE_ENV_MEMORY = """
+from vpi_marl import crossing_v0
+env = crossing_v0.parallel_env(preset="paper")
+env.reset(seed=0)
+for agent in env.possible_agents:
+    env.action_space(agent).seed(0)
+for _ in range(1_000):
+    env.step({a: env.action_space(a).sample() for a in env.agents})
+    if not env.agents:
+        env.reset()
+"""
+
+
+@dataclass(frozen=True)
+class Anchors:
+    """The medians the batched engine's figures are ratios to, measured in this run."""
+
+    vmas: dict[int, float]  # VMAS env-steps/s per num_envs; empty without vmas
+    serial_collector: float | None  # today's collector [frames/s]; None without torchrl
+    single_env_mib: float  # peak RSS of one env's process [MiB]
+
+
+def batched_anchors(repeats: int, quick: bool) -> Anchors:
+    """Measure the batched engine's anchors, printing them (the section of that name)."""
+    print("\nBatched engine anchors (the batched engine's figures are ratios to these)")
+    vmas: dict[int, float] = {}
+    note = vmas_missing()
+    if note is not None:
+        print(f"VMAS {SCENARIO}: skipped, {note}")
+    else:
+        steps = VMAS_STEPS // 4 if quick else VMAS_STEPS
+        version = importlib.metadata.version("vmas")
+        for num_envs in BATCH_SIZES:
+            median, values = median_of(repeats, lambda n=num_envs: vmas_steps_per_second(n, steps))
+            vmas[num_envs] = median
+            print(
+                f"VMAS {SCENARIO} ({version}, CPU, torch threads {TORCH_THREADS}), num_envs "
+                f"{num_envs:,}: {median:,.0f} env-steps/s (min {min(values):,.0f}, max "
+                f"{max(values):,.0f}; {steps} steps a run)"
+            )
+    collector = None
+    if importlib.util.find_spec("torchrl") is None:
+        print("TorchRL collector: skipped, torchrl not installed (the rl or bench extra)")
+    else:
+        from torchrl_throughput import serial_collector_frames_per_second
+
+        frames = 100 * SERIAL_COLLECTOR_ENVS if quick else 1_000 * SERIAL_COLLECTOR_ENVS
+        collector = serial_collector_frames_per_second(SERIAL_COLLECTOR_ENVS, frames, repeats)
+        print(
+            f"TorchRL collector today, {SERIAL_COLLECTOR_ENVS} envs in SerialEnv with the "
+            f"training script's untrained actor: {collector:,.0f} frames/s (median of "
+            f"{repeats} batches of {frames:,} frames)"
+        )
+    single = peak_rss_mib(SINGLE_ENV_MEMORY)
+    print(
+        f"peak RSS of a process stepping one env 1,000 times: {single:.0f} MiB; the budget "
+        f"at B = 4,096: {MEMORY_BUDGET_MIB:.0f} MiB"
+    )
+    return Anchors(vmas, collector, single)
 
 
 def main() -> None:
@@ -382,6 +464,8 @@ def main() -> None:
         f"{min(values):.2f}, max {max(values):.2f}); target {MPC_EPISODE_TARGET_MS} ms: "
         f"{MPC_EPISODE_TARGET_MS / median:.2f}x"
     )
+
+    batched_anchors(args.repeats, args.quick)
 
     if args.skip_baseline:
         return

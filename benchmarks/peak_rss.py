@@ -19,18 +19,23 @@ from pathlib import Path
 
 REPOSITORY = Path(__file__).resolve().parent.parent
 MARKER = "peak_rss_kib"
+#: Source of ``vm_hwm_kib()``, for a child's code: the process's own VmHWM [KiB] (Linux).
+VM_HWM_SOURCE = """
+def vm_hwm_kib():
+    with open("/proc/self/status") as status:
+        return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
+"""
 #: The child: the snippet (argv[1]) as ``__main__`` (``sys.exit(0)`` in it is an end too),
 #: then its VmHWM [KiB] on the last line.
 CHILD = f"""
 import sys
+{VM_HWM_SOURCE}
 try:
     exec(compile(sys.argv[1], "<snippet>", "exec"), {{"__name__": "__main__"}})
 except SystemExit as end:
     if end.code not in (None, 0):
         raise
-with open("/proc/self/status") as status:
-    peak = next(line.split()[1] for line in status if line.startswith("VmHWM:"))
-print("\\n{MARKER}", peak)
+print("\\n{MARKER}", vm_hwm_kib())
 """
 
 
