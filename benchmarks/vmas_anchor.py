@@ -21,7 +21,7 @@ from torch_threads import TORCH_THREADS, torch_threads
 
 SCENARIO = "simple_spread"
 BATCH_SIZES = (1, 64, 1_024, 4_096)
-WARMUP_STEPS = 5  # untimed steps first: the first steps build VMAS's caches
+WARMUP_STEPS = 5  # untimed steps after the reset, before the timed ones
 
 
 def vmas_missing() -> str | None:
