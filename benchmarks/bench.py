@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from batched_engine import batched_figures
 from peak_rss import VM_HWM_SOURCE, peak_rss_mib
 from reference_mpc import solve_reference_qp
 from torch_threads import TORCH_THREADS
@@ -419,6 +420,7 @@ def main() -> None:
     print(f"{platform.machine()} {platform.processor() or ''}, median of {args.repeats} runs\n")
 
     median, values = median_of(args.repeats, lambda: env_steps_per_second(steps))
+    single_env = median
     print(
         f"parallel env, both roles learned: {median:,.0f} steps/s "
         f"(min {min(values):,.0f}, max {max(values):,.0f}); "
@@ -465,7 +467,8 @@ def main() -> None:
         f"{MPC_EPISODE_TARGET_MS / median:.2f}x"
     )
 
-    batched_anchors(args.repeats, args.quick)
+    anchors = batched_anchors(args.repeats, args.quick)
+    batched_figures(single_env, anchors.vmas, args.repeats, args.quick)
 
     if args.skip_baseline:
         return
