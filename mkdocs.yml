@@ -57,6 +57,7 @@ nav:
   - Getting started: getting-started.md
   - Concepts: concepts.md
   - The environment: environment.md
+  - The batched engine: batched.md
   - Training with TorchRL: training.md
   - Gymnasium and RLlib: gymnasium.md
   - Visualisation: visualisation.md
