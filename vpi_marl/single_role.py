@@ -11,13 +11,57 @@ The documentation cards are :mod:`vpi_marl.vehicle_v0` and :mod:`vpi_marl.pedest
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, Protocol, TypeVar
 
 import gymnasium
 import numpy as np
 
 from vpi_marl import crossing_v0
 from vpi_marl.kinds import KINDS, ROLES
+from vpi_marl.simulation import Layers
+
+
+class _RoleEnv(Protocol):
+    possible_agents: list[str]
+    layers: Layers
+
+
+_Env = TypeVar("_Env", bound=_RoleEnv)
+
+
+def learning_only(role: str, make: Callable[[], _Env]) -> _Env:
+    """The env ``make()`` builds, checked to learn ``role`` and nothing of the other role.
+
+    ``make`` builds a crossing_v0 env (per-episode or batched) from the caller's layers;
+    the single-role envs and their vector forms share these checks and messages.
+
+    Raises:
+        ValueError: for a role that is not one, no layer of ``role`` taking actions, or
+            a layer of the other role taking actions, naming the layers.
+    """
+    if role not in ROLES:
+        raise ValueError(f"role = {role!r}: expected one of {list(ROLES)}")
+    try:
+        env = make()
+    except crossing_v0.NoAgentsError as error:
+        chosen = ", ".join(
+            f"{kind.name} = {error.names[kind.name]!r}" for kind in KINDS if kind.role == role
+        )
+        raise ValueError(
+            f"no layer of the {role} takes actions ({chosen}), but this env learns the "
+            f"{role}: choose an action-driven layer such as {role}='learned'"
+        ) from None
+    if env.possible_agents != [role]:  # the other role learns a layer too
+        (other,) = set(ROLES) - {role}
+        names = env.layers.names
+        taking = ", ".join(f"{kind} = {names[kind]!r}" for kind in env.layers.learned()[other])
+        raise ValueError(
+            f"{taking} takes actions, but this env simulates the {other}: choose layers "
+            f"of the {other} that take none (for both roles learned use "
+            "crossing_v0.parallel_env)"
+        )
+    return env
 
 
 class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
@@ -44,28 +88,7 @@ class SingleRoleEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def __init__(
         self, role: str, render_mode: str | None = None, preset: str = "paper", **kwargs: Any
     ) -> None:
-        if role not in ROLES:
-            raise ValueError(f"role = {role!r}: expected one of {list(ROLES)}")
-        try:
-            env = crossing_v0.raw_env(preset, render_mode, **kwargs)
-        except crossing_v0.NoAgentsError as error:
-            chosen = ", ".join(
-                f"{kind.name} = {error.names[kind.name]!r}" for kind in KINDS if kind.role == role
-            )
-            raise ValueError(
-                f"no layer of the {role} takes actions ({chosen}), but this env learns the "
-                f"{role}: choose an action-driven layer such as {role}='learned'"
-            ) from None
-        if env.possible_agents != [role]:  # the other role learns a layer too
-            (other,) = set(ROLES) - {role}
-            names = env.layers.names
-            taking = ", ".join(f"{kind} = {names[kind]!r}" for kind in env.layers.learned()[other])
-            env.close()
-            raise ValueError(
-                f"{taking} takes actions, but this env simulates the {other}: choose layers "
-                f"of the {other} that take none (for both roles learned use "
-                "crossing_v0.parallel_env)"
-            )
+        env = learning_only(role, lambda: crossing_v0.raw_env(preset, render_mode, **kwargs))
         self.role = role
         #: The class metadata, with the env's frame rate (1 / dt).
         self.metadata = {**type(self).metadata, "render_fps": env.metadata["render_fps"]}
