@@ -46,6 +46,7 @@ _register_with_pettingzoo()
 #: The single-role Gymnasium envs: ``gymnasium.make(VEHICLE_ENV_ID)`` after ``import
 #: vpi_marl``, or ``gymnasium.make("vpi_marl:" + VEHICLE_ENV_ID)`` without it (Gymnasium
 #: 1.x imports the module named before the colon; it has no entry-point plugins).
+#: ``gymnasium.make_vec`` of either id gives its native vector env (:mod:`vpi_marl.vector`).
 VEHICLE_ENV_ID = "vpi_marl/Vehicle-v0"
 #: The pedestrian's single-role Gymnasium env (see ``VEHICLE_ENV_ID``).
 PEDESTRIAN_ENV_ID = "vpi_marl/Pedestrian-v0"
@@ -54,12 +55,18 @@ PEDESTRIAN_ENV_ID = "vpi_marl/Pedestrian-v0"
 def _register_with_gymnasium() -> None:
     import gymnasium
 
-    for env_id, entry_point in (
-        (VEHICLE_ENV_ID, "vpi_marl.vehicle_v0:VehicleEnv"),
-        (PEDESTRIAN_ENV_ID, "vpi_marl.pedestrian_v0:PedestrianEnv"),
+    for env_id, entry_point, vector_entry_point in (
+        (VEHICLE_ENV_ID, "vpi_marl.vehicle_v0:VehicleEnv", "vpi_marl.vector:VehicleVectorEnv"),
+        (
+            PEDESTRIAN_ENV_ID,
+            "vpi_marl.pedestrian_v0:PedestrianEnv",
+            "vpi_marl.vector:PedestrianVectorEnv",
+        ),
     ):
         if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point=entry_point)
+            gymnasium.register(
+                env_id, entry_point=entry_point, vector_entry_point=vector_entry_point
+            )
 
 
 _register_with_gymnasium()
