@@ -5,6 +5,8 @@ or ``gymnasium.make("vpi_marl:vpi_marl/Pedestrian-v0")`` without it. The pedestr
 of :mod:`vpi_marl.crossing_v0` with the vehicle driven by its built-in layers (by default
 OAC); the same step, spaces, rewards, infos, options and rendering
 (:class:`vpi_marl.single_role.SingleRoleEnv`).
+``gymnasium.make_vec("vpi_marl/Pedestrian-v0", num_envs=B)`` steps B episodes at once
+on the batched engine (:class:`vpi_marl.vector.PedestrianVectorEnv`, docs/gymnasium.md).
 
 ==================  ===================================================================
 Id                  ``vpi_marl/Pedestrian-v0`` (class :class:`PedestrianEnv`)

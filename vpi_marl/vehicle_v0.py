@@ -5,6 +5,8 @@
 The vehicle agent of :mod:`vpi_marl.crossing_v0` with the pedestrian driven by its
 built-in layers (by default the multi-state social force model); the same step, spaces,
 rewards, infos, options and rendering (:class:`vpi_marl.single_role.SingleRoleEnv`).
+``gymnasium.make_vec("vpi_marl/Vehicle-v0", num_envs=B)`` steps B episodes at once
+on the batched engine (:class:`vpi_marl.vector.VehicleVectorEnv`, docs/gymnasium.md).
 
 ==================  ===================================================================
 Id                  ``vpi_marl/Vehicle-v0`` (class :class:`VehicleEnv`)
