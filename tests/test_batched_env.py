@@ -60,7 +60,7 @@ def test_every_row_equals_the_single_env_with_the_rows_generator(layers):
             b_obs, b_rewards, b_terminated, b_truncated, _ = rows[t + 1]
             for agent in obs:
                 np.testing.assert_array_equal(obs[agent], b_obs[agent][i])
-                assert rewards[agent] == pytest.approx(float(b_rewards[agent][i]), abs=1e-5)
+                assert rewards[agent] == b_rewards[agent][i]
                 assert terminated[agent] == b_terminated[i]
                 assert truncated[agent] == b_truncated[i]
             if not env.agents:

@@ -232,7 +232,7 @@ class BatchedCrossingEnv:
         sim.running &= ~terminated
         rewards = {PEDESTRIAN: r_ped[:, 0], VEHICLE: r_veh[:, 0]}
         rewards = {
-            agent: np.where(was_running, rewards[agent], 0.0).astype(np.float32)
+            agent: np.where(was_running, rewards[agent], 0.0)
             for agent in self.possible_agents
         }
         ended = terminated | truncated
