@@ -232,8 +232,7 @@ class BatchedCrossingEnv:
         sim.running &= ~terminated
         rewards = {PEDESTRIAN: r_ped[:, 0], VEHICLE: r_veh[:, 0]}
         rewards = {
-            agent: np.where(was_running, rewards[agent], 0.0)
-            for agent in self.possible_agents
+            agent: np.where(was_running, rewards[agent], 0.0) for agent in self.possible_agents
         }
         ended = terminated | truncated
         if restart is not None and restart.any():
