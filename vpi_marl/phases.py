@@ -13,6 +13,8 @@ from __future__ import annotations
 import enum
 from typing import Any
 
+import numpy as np
+
 from vpi_marl.ops import select
 from vpi_marl.params import Params
 
@@ -42,6 +44,8 @@ class Phase(enum.IntEnum):
 
 # Looked up once: reading an enum member off its class costs more than a global.
 _APPROACH, _WAIT, _CROSS, _FINISH = Phase.APPROACH, Phase.WAIT, Phase.CROSS, Phase.FINISH
+#: The phases by number.
+_PHASES = (_APPROACH, _WAIT, _CROSS, _FINISH)
 
 
 class PhaseOfPosition:
@@ -60,9 +64,8 @@ class PhaseOfPosition:
         self.wait_from = params.wait_y - params.wait_tolerance
 
     def __call__(self, y: Any) -> Any:
-        """The phase at lateral position ``y`` [m] (a float, or an array of them)."""
-        return select(
-            y >= self.finish_from,
-            _FINISH,
-            select(y >= 0.0, _CROSS, select(y > self.wait_from, _WAIT, _APPROACH)),
+        """The phase at lateral position ``y`` [m] (a float; or an array, of phase numbers)."""
+        code = select(
+            y >= self.finish_from, 3, select(y >= 0.0, 2, select(y > self.wait_from, 1, 0))
         )
+        return code if isinstance(code, np.ndarray) else _PHASES[code]

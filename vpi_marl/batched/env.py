@@ -226,7 +226,8 @@ class BatchedCrossingEnv:
         r_ped, r_veh, self._memory = self.rewards.step(
             sim.world, self.params, sim.distance, collided[:, None], self._memory
         )
-        _, ped_done, vehicle_done = sim.status()
+        status = sim.status()
+        _, ped_done, vehicle_done = status
         terminated = was_running & (collided | (ped_done & vehicle_done))
         truncated = was_running & ~terminated & (sim.world.k >= self.params.n_steps)
         sim.running &= ~terminated
@@ -237,8 +238,9 @@ class BatchedCrossingEnv:
         ended = terminated | truncated
         if restart is not None and restart.any():
             self.reset_rows(np.flatnonzero(restart))
+            status = sim.status()
         observations = self.observations()
-        infos = self.infos()
+        infos = self.infos(status)
         if self.autoreset == "same_step" and ended.any():
             infos["final_observation"] = {agent: obs.copy() for agent, obs in observations.items()}
             infos["final_info"] = dict(infos)
@@ -316,11 +318,16 @@ class BatchedCrossingEnv:
         """The global state of every episode, ``(B, 11)`` float32 (crossing_v0's ``state``)."""
         return as_rows(global_state(self.sim.world, self.params), self.num_envs)
 
-    def infos(self) -> dict[str, Any]:
-        """The per-row numbers of crossing_v0's step infos, ``(B,)`` arrays."""
+    def infos(
+        self, status: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    ) -> dict[str, Any]:
+        """The per-row numbers of crossing_v0's step infos, ``(B,)`` arrays.
+
+        ``status`` is the engine's :meth:`~BatchedSimulation.status` if known already.
+        """
         sim = self.sim
         w = sim.world
-        phase, ped_done, vehicle_done = sim.status()
+        phase, ped_done, vehicle_done = sim.status() if status is None else status
         return {
             "ped_phase": phase.astype(np.int64),
             "gap": np.asarray(sim.pedestrian_percept.vehicle.gap)[:, 0].copy(),
