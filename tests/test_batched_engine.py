@@ -66,21 +66,20 @@ def batched_episodes(params, specs, seeds, num_envs):
     return {n: np.array(s) for n, s in states.items()}, metrics
 
 
+#: Every combination of the built-in simulated layers, in both presets.
 CASES = [
-    ("paper", {"vehicle": "oac"}),
-    ("paper", {"vehicle": "vkc"}),
-    ("reference", {"vehicle": "oac"}),
-    ("reference", {"vehicle": "vkc"}),
-    ("paper", {"vehicle": "oac", "predictor": "kalman"}),
-    ("reference", {"vehicle": "oac", "predictor": "kalman"}),
+    (preset, {"vehicle": vehicle, "predictor": predictor})
+    for preset in ("paper", "reference")
+    for vehicle in ("vkc", "oac", "mpc")
+    for predictor in ("constant_velocity", "kalman")
 ]
 
 
 @pytest.mark.parametrize(("preset", "specs"), CASES)
 def test_every_episode_equals_the_single_engines(preset, specs):
     params = make_params(preset)
-    seeds = [[11, n] for n in range(40)]
-    states, metrics = batched_episodes(params, specs, seeds, num_envs=16)
+    seeds = [[11, n] for n in range(12 if specs["vehicle"] == "mpc" else 40)]
+    states, metrics = batched_episodes(params, specs, seeds, num_envs=5)
     for n, seed in enumerate(seeds):
         expected_states, expected_metrics = single_episode(params, specs, seed)
         assert states[n].shape == expected_states.shape
