@@ -13,7 +13,7 @@ import numpy as np
 
 from vpi_marl.batched.state import BatchedWorld
 from vpi_marl.hookspecs import Register, hookimpl
-from vpi_marl.ops import norm, select
+from vpi_marl.ops import maximum, norm, select
 from vpi_marl.params import Params
 from vpi_marl.world import World
 
@@ -30,16 +30,14 @@ def limit_force(
 ) -> tuple[Any, Any]:
     """The force actually applied: within ``mass * max_accel`` and the speed limit."""
     max_force = mass * max_accel
-    force = norm(fx, fy)
-    strong = force > max_force
-    scale = select(strong, max_force / select(strong, force, 1.0), 1.0)
+    scale = max_force / maximum(norm(fx, fy), max_force)  # exactly 1 within the limit
     fx = fx * scale
     fy = fy * scale
     nvx = vx + fx * dt / mass
     nvy = vy + fy * dt / mass
     speed = norm(nvx, nvy)
     fast = speed > max_speed
-    slow_down = select(fast, max_speed / select(fast, speed, 1.0), 1.0)
+    slow_down = max_speed / maximum(speed, max_speed)
     fx = select(fast, (nvx * slow_down - vx) * mass / dt, fx)
     fy = select(fast, (nvy * slow_down - vy) * mass / dt, fy)
     return fx, fy
