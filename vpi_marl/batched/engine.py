@@ -202,7 +202,6 @@ class BatchedSimulation:
                 layer.reseed(rows, [per_episode[n] for per_episode in seeds])
         p = self.params
         w = self.world
-        column = rows[:, None]
         w.t[rows] = 0.0
         w.k[rows] = 0
         w.ped_x[rows] = CROSSING_X
@@ -245,7 +244,7 @@ class BatchedSimulation:
         for times in events.values():
             times[rows] = np.nan
         # A road user that starts inside (or past) the conflict area entered it at t = 0.
-        ped_y, veh_s = w.ped_y[column[:, 0]], w.veh_s[column[:, 0]]
+        ped_y, veh_s = w.ped_y[rows], w.veh_s[rows]
         events["ped_entry_time"][rows] = np.where(ped_y > self._ped_entry_y, 0.0, np.nan)
         events["ped_exit_time"][rows] = np.where(ped_y > self._ped_exit_y, 0.0, np.nan)
         events["vehicle_entry_time"][rows] = np.where(veh_s >= self._vehicle_entry_s, 0.0, np.nan)
