@@ -150,3 +150,24 @@ def test_the_global_state_matches_the_single_env():
     single.reset()
     np.testing.assert_array_equal(env.state()[2], single.state())
     assert env.state().shape == (3, *env.state_space.shape)
+
+
+def test_a_predictor_through_the_adapter_sees_every_rows_track_as_it_is_now():
+    from vpi_marl.batched.adapter import PredictorAdapter
+    from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
+
+    layers = {"pedestrian": "social_force", "vehicle": "learned"}
+    native = crossing_v0.batched_env(4, **layers)
+    adapted = crossing_v0.batched_env(4, **layers)
+    adapter = PredictorAdapter([ConstantVelocityPredictor() for _ in range(4)])
+    adapted.sim.track.predictor = adapter
+    adapted.sim.batched["predictor"] = adapter
+    a, _ = native.reset(seed=2)
+    b, _ = adapted.reset(seed=2)
+    np.testing.assert_array_equal(a["vehicle"], b["vehicle"])
+    rng = np.random.default_rng(0)
+    for _ in range(2 * native.params.n_steps):  # through the automatic resets
+        action = {"vehicle": rng.uniform(-7.0, 3.0, (4, 1))}
+        a, *_ = native.step(action)
+        b, *_ = adapted.step(action)
+        np.testing.assert_array_equal(a["vehicle"], b["vehicle"])

@@ -112,30 +112,39 @@ def _scratch_world(world: BatchedWorld, i: int, scratch: list[World]) -> World:
 
 
 class PredictorAdapter(PerEpisodeAdapter):
-    """A per-episode predictor per episode, on its episode's observed track."""
+    """A per-episode predictor per episode, on its episode's observed track.
+
+    A row is predicted again when its track has grown or was reset since its last
+    prediction (every time for a predictor driven by actions); the others keep theirs.
+    """
 
     def __init__(self, copies: list[Any]) -> None:
         super().__init__(copies)
         self._out: np.ndarray | None = None
+        self._seen = np.full(len(copies), -1)
+        self._acting = hasattr(self, "action_space")
 
     def reset(self, rows: np.ndarray) -> None:
         """Reset the copies of ``rows``."""
         for i in rows.tolist():
             self.copies[i].reset()
+        self._seen[rows] = -1
 
     def predict(
         self, history: np.ndarray, length: np.ndarray, horizon: int, dt: float
     ) -> np.ndarray:
-        """Each active episode's prediction of pedestrian 0."""
+        """Each episode's prediction of pedestrian 0 (of its track as it is now)."""
         if self._out is None or self._out.shape[2] != horizon:
             self._out = np.zeros((len(self.copies), 1, horizon, 4))
+            self._seen[:] = -1
         out = self._out
-        for i in self.turns():
+        stale = (length > 0) & ((length != self._seen) | self._acting)
+        for i in np.flatnonzero(stale).tolist():
             prediction = self.copies[i].predict(history[i, 0, : length[i]], horizon, dt)
-            check_prediction(
-                f"{type(self.copies[i]).__name__} (episode {i})", prediction, (horizon, 4)
-            )
+            label = f"{type(self.copies[i]).__name__} (episode {i})"
+            check_prediction(label, prediction, (horizon, 4))
             out[i, 0] = prediction
+        self._seen[:] = length
         return out.copy()
 
 
