@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 import pytest
 
-from vpi_marl import crossing_v0
+from vpi_marl import crossing_v0, plugins
+from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
+from vpi_marl.hookspecs import hookimpl
+from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
 
 ROLES = [
     {"pedestrian": "learned", "vehicle": "learned"},
@@ -152,22 +157,40 @@ def test_the_global_state_matches_the_single_env():
     assert env.state().shape == (3, *env.state_space.shape)
 
 
-def test_a_predictor_through_the_adapter_sees_every_rows_track_as_it_is_now():
-    from vpi_marl.batched.adapter import PredictorAdapter
-    from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
+class UnbatchedConstantVelocity(ConstantVelocityPredictor):
+    """The constant-velocity predictor with the per-episode protocol only."""
 
+    batched = None
+
+
+@pytest.fixture
+def unbatched_predictor():
+    @hookimpl
+    def register_predictors(register):
+        register("test_unbatched_cv", UnbatchedConstantVelocity)
+
+    name = plugins.register_plugin(
+        types.SimpleNamespace(register_predictors=register_predictors), name="test_unbatched"
+    )
+    try:
+        yield "test_unbatched_cv"
+    finally:
+        plugins.unregister_plugin(name)
+
+
+def test_a_predictor_through_the_adapter_sees_every_rows_track_as_it_is_now(unbatched_predictor):
     layers = {"pedestrian": "social_force", "vehicle": "learned"}
     native = crossing_v0.batched_env(4, **layers)
-    adapted = crossing_v0.batched_env(4, **layers)
-    adapter = PredictorAdapter([ConstantVelocityPredictor() for _ in range(4)])
-    adapted.sim.track.predictor = adapter
-    adapted.sim.batched["predictor"] = adapter
+    with pytest.warns(PerEpisodeAdapterWarning):
+        adapted = crossing_v0.batched_env(4, predictor=unbatched_predictor, **layers)
     a, _ = native.reset(seed=2)
     b, _ = adapted.reset(seed=2)
     np.testing.assert_array_equal(a["vehicle"], b["vehicle"])
-    rng = np.random.default_rng(0)
-    for _ in range(2 * native.params.n_steps):  # through the automatic resets
-        action = {"vehicle": rng.uniform(-7.0, 3.0, (4, 1))}
-        a, *_ = native.step(action)
+    action = {"vehicle": np.array([[3.0], [3.0], [-7.0], [-7.0]])}  # pass, or stop
+    end_steps = set()
+    for step in range(2 * native.params.n_steps):  # through the automatic resets
+        a, _, terminated, truncated, _ = native.step(action)
         b, *_ = adapted.step(action)
         np.testing.assert_array_equal(a["vehicle"], b["vehicle"])
+        end_steps |= {(row, step) for row in np.flatnonzero(terminated | truncated)}
+    assert len({step for _, step in end_steps}) > 1, "rows must end at different steps"
