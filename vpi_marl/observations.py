@@ -149,6 +149,8 @@ class Observer:
 
 def as_rows(values: tuple[Any, ...], num_envs: int) -> np.ndarray:
     """``(B, len(values))`` float32 observations from ``(B, 1)`` or ``(B,)`` arrays and floats."""
+    if all(np.shape(value) == (num_envs, 1) for value in values):
+        return np.concatenate(values, axis=1, dtype=np.float32)
     out = np.empty((num_envs, len(values)), dtype=np.float32)
     for column, value in enumerate(values):
         out[:, column] = value[:, 0] if np.ndim(value) == 2 else value
