@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import math
+import warnings
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -419,3 +420,20 @@ def test_bad_settings_are_clear_errors(autoloaded: None, spec: object, message: 
         LayerSpec.of("predictor", spec)
     with pytest.raises(ValueError, match=message):  # before anything runs
         crossing_v0.parallel_env(predictor=spec)
+
+
+def test_runs_in_the_batched_engine_through_the_adapter(autoloaded: None) -> None:
+    # No batched form: the batched engine runs one copy per episode (with a one-time
+    # notice, tested in the core) and gives the single engine's episodes.
+    from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
+    from vpi_marl.testing import check_batched_form
+
+    assert not hasattr(ConstantAccelerationPredictor, "batched")
+    check_batched_form("predictor", {"type": "constant_acceleration", "max_accel": 0.5}, atol=0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PerEpisodeAdapterWarning)
+        env = crossing_v0.batched_env(
+            3, predictor="constant_acceleration", pedestrian="social_force", vehicle="learned"
+        )
+    observations, _ = env.reset(seed=0)
+    assert observations["vehicle"].shape == (3, 11)
