@@ -101,7 +101,7 @@ class CrossingRewards:
     def step(
         self, world: Any, params: Params, distance: Any, collided: Any, memory: dict[str, Any]
     ) -> tuple[Any, Any, dict[str, Any]]:
-        """``(pedestrian, vehicle, memory)``: the step's rewards and the next step's memory."""
+        """``(pedestrian, vehicle, memory)``: the step's rewards, ``memory`` updated for the next."""
         p = params
         dv_scale = 1.0 / (p.ped_max_accel * p.dt)  # largest speed change in one step
         u_scale = 1.0 / max(p.u_max, -p.u_min)  # largest command
@@ -131,4 +131,5 @@ class CrossingRewards:
             - self.accel * u * u
             - self.jerk * du * du
         )
-        return r_ped, r_veh, {**memory, "to_go": to_go, "ped_vx": vx, "ped_vy": vy, "u": veh_u}
+        memory.update(to_go=to_go, ped_vx=vx, ped_vy=vy, u=veh_u)
+        return r_ped, r_veh, memory
