@@ -101,7 +101,7 @@ class CrossingRewards:
     def step(
         self, world: Any, params: Params, distance: Any, collided: Any, memory: dict[str, Any]
     ) -> tuple[Any, Any, dict[str, Any]]:
-        """``(pedestrian, vehicle, memory)``: the step's rewards, ``memory`` updated for the next."""
+        """``(pedestrian, vehicle, memory)``: the rewards, and ``memory`` updated in place."""
         p = params
         dv_scale = 1.0 / (p.ped_max_accel * p.dt)  # largest speed change in one step
         u_scale = 1.0 / max(p.u_max, -p.u_min)  # largest command
