@@ -75,6 +75,7 @@ nav:
       - vpi_marl: api/package.md
       - crossing_v0: api/crossing_v0.md
       - Gymnasium envs: api/gymnasium.md
+      - TorchRL env: api/torchrl.md
       - Parameters: api/params.md
       - Layer contracts: api/protocols.md
       - Kinds, plugins and registry: api/plugins.md
