@@ -80,7 +80,8 @@ bench: dev
 	$(BIN)/python benchmarks/bench.py
 	if $(BIN)/python -c "import torchrl" 2>/dev/null; then $(BIN)/python benchmarks/torchrl_throughput.py; fi
 
-# The documented training runs (the rl extra; docs/training.md): torch on one thread.
+# The documented training runs (the rl extra; docs/training.md): 256 episodes at once in
+# vpi_marl.torchrl.CrossingEnv (the batched engine), torch on one thread.
 $(VENV)/.rl-installed: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[rl]"
 	touch $@

@@ -1,16 +1,15 @@
 """Train the crossing roles with TorchRL: IPPO, one policy per role (MAPPO as an option).
 
-TorchRL's PettingZoo wrapper keeps each role a group of its own (``ONE_GROUP_PER_AGENT``),
-so the pedestrian and the vehicle keep their own observation and action spaces, and each
-group gets its own actor (a tanh-squashed Gaussian), critic, GAE and clipped PPO loss.
-The critic sees the role's own observation (``--critic independent``, IPPO) or the env's
-global ``state()`` (``--critic centralised``, MAPPO-style). A role that is not trained is
-simulated by its built-in layer (the social force pedestrian; ``--vehicle-controller``).
-
-The env's default infos (``infos="step"``, numbers only) go through the wrapper as they
-are; the script asks for ``infos="episode"`` instead because its metrics are the episode
-metrics at each episode's end (collisions, mean speed, waiting time, ...), and those 7
-numbers are also cheaper to turn into tensors every step than the 12 of the default.
+The env is :class:`vpi_marl.torchrl.CrossingEnv`: ``--envs`` episodes (256 by default)
+stepped at once on the batched engine, one TorchRL env with ``batch_size=[envs]`` and
+one group per role, so the pedestrian and the vehicle keep their own observation and
+action spaces, and each group gets its own actor (a tanh-squashed Gaussian), critic, GAE
+and clipped PPO loss. The critic sees the role's own observation (``--critic
+independent``, IPPO) or the env's global ``state`` (``--critic centralised``,
+MAPPO-style). A role that is not trained is simulated by its built-in layer (the social
+force pedestrian; ``--vehicle-controller``). The env gives the episode metrics as its
+infos (``infos="episode"``): the script logs them at each episode's end (collisions,
+mean speed, waiting time, ...).
 
 Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
 ``checkpoint_<frames>.pt`` every ``--checkpoint-every`` iterations and ``final.pt``:
@@ -30,10 +29,8 @@ import csv
 import math
 import sys
 import time
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -43,26 +40,17 @@ from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.collectors import Collector
-from torchrl.envs import (
-    Compose,
-    EnvBase,
-    ParallelEnv,
-    RewardSum,
-    SerialEnv,
-    StepCounter,
-    TransformedEnv,
-)
-from torchrl.envs.libs.pettingzoo import PettingZooWrapper
-from torchrl.envs.utils import ExplorationType, MarlGroupMapType, set_exploration_type
+from torchrl.envs import Compose, EnvBase, RewardSum, StepCounter, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from vpi_marl import crossing_v0
 from vpi_marl.cli.common import add_preset_flag, add_set_flag, floats_arg
 from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS
 from vpi_marl.kinds import DEFAULT_LAYERS, ROLES
 from vpi_marl.policies import save_checkpoint
+from vpi_marl.torchrl import CrossingEnv
 
 #: The episode metrics logged per iteration: crossing_v0's ``infos="episode"`` but the time.
 EPISODE_METRICS = tuple(key for key in EPISODE_INFO_KEYS if key != "t")
@@ -72,7 +60,7 @@ EPISODE_METRICS = tuple(key for key in EPISODE_INFO_KEYS if key != "t")
 def env_kwargs(
     roles: Sequence[str], preset: str, vehicle_controller: str, overrides: dict[str, Any]
 ) -> dict[str, Any]:
-    """The ``crossing_v0.parallel_env`` arguments: the trained roles learned, the rest built-in.
+    """The env's arguments (crossing_v0's): the trained roles learned, the rest built-in.
 
     The pedestrian's built-in layer is :data:`vpi_marl.kinds.DEFAULT_LAYERS`'s.
     """
@@ -84,40 +72,9 @@ def env_kwargs(
     }
 
 
-def make_base_env(kwargs: dict[str, Any], centralised: bool, infos: str = "episode") -> EnvBase:
-    """One crossing env in TorchRL's PettingZoo wrapper, each role its own group."""
-    with warnings.catch_warnings():
-        # The wrapper warns for any PettingZoo other than the one it is tested with.
-        warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")
-        return PettingZooWrapper(
-            crossing_v0.parallel_env(infos=infos, **kwargs),
-            group_map=MarlGroupMapType.ONE_GROUP_PER_AGENT,
-            return_state=centralised,
-            done_on_any=True,
-        )
-
-
-def make_env(
-    kwargs: dict[str, Any],
-    roles: Sequence[str],
-    centralised: bool,
-    n_envs: int,
-    vectorise: str,
-    seed: int,
-    infos: str = "episode",
-) -> TransformedEnv:
-    """``n_envs`` crossing envs (in this process or in workers) with step and return counters.
-
-    The groups are the trained ``roles`` (one group per agent).
-    """
-    factory = partial(make_base_env, kwargs, centralised, infos)
-    if n_envs == 1:
-        base: EnvBase = factory()
-    elif vectorise == "serial":
-        base = SerialEnv(n_envs, factory)
-    else:
-        base = ParallelEnv(n_envs, factory, mp_start_method="fork")
-    env = TransformedEnv(
+def with_counters(base: EnvBase, roles: Sequence[str]) -> TransformedEnv:
+    """``base`` with the step counter and each trained role's episode return."""
+    return TransformedEnv(
         base,
         Compose(
             StepCounter(),
@@ -127,6 +84,17 @@ def make_env(
             ),
         ),
     )
+
+
+def make_env(
+    kwargs: dict[str, Any], roles: Sequence[str], n_envs: int, seed: int, infos: str = "episode"
+) -> TransformedEnv:
+    """``n_envs`` crossings in one :class:`CrossingEnv`, with step and return counters.
+
+    The groups are the trained ``roles``; row i's episodes come from the generator of
+    ``numpy.random.SeedSequence(seed, spawn_key=(i,))``.
+    """
+    env = with_counters(CrossingEnv(n_envs, infos=infos, **kwargs), roles)
     env.set_seed(seed)
     return env
 
@@ -400,19 +368,15 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--speeds", type=floats_arg, default=(), help="sample the vehicle speed from these [m/s]"
     )
     add_set_flag(parser)
-    parser.add_argument("--frames", type=int, default=420_000, help="total env steps")
+    parser.add_argument("--frames", type=int, default=430_080, help="total env steps")
     parser.add_argument(
-        "--frames-per-batch", type=int, default=6_000, help="env steps per training iteration"
+        "--frames-per-batch", type=int, default=6_144, help="env steps per training iteration"
     )
-    parser.add_argument("--envs", type=int, default=6, help="envs stepped in one batch")
     parser.add_argument(
-        "--vectorise",
-        choices=["serial", "parallel"],
-        default="serial",
-        help="SerialEnv (one process) or ParallelEnv (one process per env)",
+        "--envs", type=int, default=256, help="episodes stepped at once (the batch of the env)"
     )
     parser.add_argument("--epochs", type=int, default=10, help="PPO passes over each batch")
-    parser.add_argument("--minibatch-size", type=int, default=500, help="env steps")
+    parser.add_argument("--minibatch-size", type=int, default=512, help="env steps")
     parser.add_argument("--lr", type=float, default=3e-4)
     parser.add_argument("--gamma", type=float, default=0.99)
     parser.add_argument("--lmbda", type=float, default=0.95)
@@ -423,8 +387,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--warmup-frames",
         type=int,
-        default=2_000,
-        help="random-action frames that fix the observation normalisation",
+        default=25_600,
+        help="random-action frames that fix the observation normalisation (at least one "
+        "step of every env)",
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
@@ -468,13 +433,12 @@ def train(args: argparse.Namespace) -> Path:
     roles = list(ROLES) if args.roles == "both" else [args.roles]
     kwargs = env_kwargs(roles, args.preset, args.vehicle_controller, overrides_of(args))
     centralised = args.critic == "centralised"
-    probe = crossing_v0.parallel_env(**kwargs)  # checks the arguments, gives the spaces
-    spaces = {role: probe.action_space(role) for role in roles}
-    env = make_env(kwargs, roles, centralised, args.envs, args.vectorise, args.seed)
+    env = make_env(kwargs, roles, args.envs, args.seed)
+    spaces = {role: env.base_env.base.action_space(role) for role in roles}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     try:
-        warmup = env.rollout(max(1, args.warmup_frames // args.envs), break_when_any_done=False)
+        warmup = env.rollout(-(-args.warmup_frames // args.envs), break_when_any_done=False)
         hidden = [int(v) for v in args.hidden.split(",") if v.strip()]
         models = build_roles(roles, spaces, warmup, centralised, hidden, args)
         policy = TensorDictSequential(*(m.actor for m in models))

@@ -1,5 +1,5 @@
-"""TorchRL: the default env in its PettingZoo wrapper, training (examples/train_torchrl.py)
-and the trained policies as layers."""
+"""TorchRL: the default env in its PettingZoo wrapper, training on the native batched env
+(examples/train_torchrl.py) and the trained policies as layers."""
 
 import csv
 import importlib.util
@@ -25,6 +25,7 @@ from vpi_marl.params import make_params
 from vpi_marl.phases import Phase
 from vpi_marl.scenario import sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
+from vpi_marl.torchrl import CrossingEnv
 
 SCRIPT = Path(__file__).parent.parent / "examples" / "train_torchrl.py"
 
@@ -127,7 +128,8 @@ def test_training_on_both_roles_writes_metrics_curve_and_checkpoints(trained_bot
 def test_checkpoint_reproduces_the_deterministic_torchrl_actor(tmp_path):
     roles = ["pedestrian", "vehicle"]
     kwargs = T.env_kwargs(roles, "paper", "oac", {})
-    env = T.make_env(kwargs, roles, False, 1, "serial", 0)
+    env = T.make_env(kwargs, roles, 2, 0)
+    assert isinstance(env.base_env, CrossingEnv) and env.batch_size == (2,)
     data = env.rollout(30, break_when_any_done=False)
     env.close()
     args = T.parse_args([])
