@@ -58,8 +58,8 @@ DONE_KEYS = ("done", "terminated", "truncated")
 
 def box_spec(box: gymnasium.spaces.Box, shape: tuple[int, ...], device: torch.device) -> TensorSpec:
     """A float32 spec of ``shape`` with ``box``'s bounds (``Unbounded`` if it has none)."""
-    low = np.broadcast_to(box.low, box.shape)
-    high = np.broadcast_to(box.high, box.shape)
+    low = np.array(np.broadcast_to(box.low, box.shape), dtype=np.float32)
+    high = np.array(np.broadcast_to(box.high, box.shape), dtype=np.float32)
     if np.isneginf(low).all() and np.isposinf(high).all():
         return Unbounded(shape=shape, dtype=torch.float32, device=device)
     return Bounded(
