@@ -34,7 +34,7 @@ try:
     from tensordict import TensorDict, TensorDictBase
     from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
     from torchrl.envs import EnvBase
-except ImportError as error:  # pragma: no cover - exercised without the extra
+except ImportError as error:  # without the rl extra (tests/test_torchrl_native.py)
     raise ImportError(
         "vpi_marl.torchrl needs torch, torchrl and tensordict: install the rl extra, "
         "pip install 'vpi-marl[rl]'"
@@ -53,6 +53,7 @@ INFO_LEVELS: dict[str, tuple[str, ...]] = {
     "none": (),
 }
 
+#: The end flags of every group and of the root.
 DONE_KEYS = ("done", "terminated", "truncated")
 
 
