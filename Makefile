@@ -85,7 +85,8 @@ bench: dev $(VENV)/.bench-installed
 	$(BIN)/python benchmarks/bench.py
 	$(BIN)/python benchmarks/torchrl_throughput.py
 
-# The documented training runs (the rl extra; docs/training.md): torch on one thread.
+# The documented training runs (the rl extra; docs/training.md): 256 episodes at once in
+# vpi_marl.torchrl.CrossingEnv (the batched engine), torch on one thread.
 $(VENV)/.rl-installed: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[rl]"
 	touch $@
