@@ -174,6 +174,7 @@ from vpi_marl.observations import (
     observation_space,
     state_space,
 )
+from vpi_marl.ops import minimum, select
 from vpi_marl.params import PRESETS, make_params
 from vpi_marl.phases import Phase
 from vpi_marl.rendering import Renderer
@@ -217,6 +218,36 @@ EPISODE_INFO_KEYS = (
     "accepted_gap",
     "t",
 )
+
+
+def episode_info(
+    collided: Any,
+    min_distance: Any,
+    duration: Any,
+    travelled: Any,
+    speed: Any,
+    max_abs_accel: Any,
+    waiting_time: Any,
+    accepted_gap: Any,
+    t: Any,
+) -> dict[str, Any]:
+    """:data:`EPISODE_INFO_KEYS` from the episode's statistics (floats, or arrays of B).
+
+    The mean speed is the distance ``travelled`` over the ``duration`` (the speed now
+    before the first move); the accepted gap is NaN until the pedestrian crosses, capped
+    at :data:`~vpi_marl.observations.GAP_OBS_CAP`.
+    """
+    moved = duration > 0.0
+    return {
+        "collided": collided,
+        "min_distance": min_distance,
+        "mean_speed": select(moved, travelled / select(moved, duration, 1.0), speed),
+        "max_abs_accel": max_abs_accel,
+        "waiting_time": waiting_time,
+        "accepted_gap": minimum(accepted_gap, GAP_OBS_CAP),
+        "t": t,
+    }
+
 
 #: Whether ``render_mode="human"`` can be offered: it needs pygame (the ``human`` extra).
 HUMAN_RENDERING = importlib.util.find_spec("pygame") is not None
@@ -538,19 +569,18 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         """
         sim = self.sim
         stats = sim.stats
-        duration = stats.moves * self._dt
         gap = stats.accepted_gap
-        return {
-            "collided": 1.0 if sim.collided else 0.0,
-            "min_distance": stats.min_distance,
-            "mean_speed": (sim.world.veh_s - sim.initial_s) / duration
-            if duration > 0.0
-            else sim.world.veh_v,
-            "max_abs_accel": stats.max_abs_accel,
-            "waiting_time": stats.wait_steps * self._dt,
-            "accepted_gap": math.nan if gap is None else min(gap, GAP_OBS_CAP),
-            "t": sim.world.t,
-        }
+        return episode_info(
+            float(sim.collided),
+            stats.min_distance,
+            stats.moves * self._dt,
+            sim.world.veh_s - sim.initial_s,
+            sim.world.veh_v,
+            stats.max_abs_accel,
+            stats.wait_steps * self._dt,
+            math.nan if gap is None else gap,
+            sim.world.t,
+        )
 
     # -- rendering ---------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

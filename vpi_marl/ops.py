@@ -31,24 +31,24 @@ def select(condition: Any, if_true: Any, if_false: Any) -> Any:
 
 
 def minimum(a: Any, b: Any) -> Any:
-    """The smaller of ``a`` and ``b``, elementwise."""
+    """The smaller of ``a`` and ``b``, elementwise (NaN if either is, as numpy)."""
     if type(a) is float and type(b) is float:
-        return a if a <= b else b
+        return a if a <= b or a != a else b
     return np.minimum(a, b)
 
 
 def maximum(a: Any, b: Any) -> Any:
-    """The larger of ``a`` and ``b``, elementwise."""
+    """The larger of ``a`` and ``b``, elementwise (NaN if either is, as numpy)."""
     if type(a) is float and type(b) is float:
-        return a if a >= b else b
+        return a if a >= b or a != a else b
     return np.maximum(a, b)
 
 
 def clip(x: Any, low: Any, high: Any) -> Any:
-    """``x`` within ``[low, high]``: ``min(max(x, low), high)``."""
+    """``x`` within ``[low, high]``: ``min(max(x, low), high)`` (NaN stays NaN)."""
     if type(x) is float and type(low) is float and type(high) is float:
-        x = x if x >= low else low
-        return x if x <= high else high
+        x = x if x >= low or x != x else low
+        return x if x <= high or x != x else high
     return np.minimum(np.maximum(x, low), high)
 
 

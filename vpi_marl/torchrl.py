@@ -41,8 +41,7 @@ except ImportError as error:  # without the rl extra (tests/test_torchrl_native.
     ) from error
 
 from vpi_marl.batched.env import INFO_KEYS, BatchedCrossingEnv
-from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS
-from vpi_marl.observations import GAP_OBS_CAP
+from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS, episode_info
 from vpi_marl.rewards import CrossingRewards
 
 #: The values of ``infos`` and their keys: the step infos (crossing_v0's ``infos="step"``
@@ -95,20 +94,19 @@ def episode_infos(env: BatchedCrossingEnv) -> dict[str, np.ndarray]:
     """crossing_v0's ``infos="episode"`` for every row, ``(B,)`` arrays."""
     sim = env.sim
     w = sim.world
-    duration = sim.counts["moves"][:, 0] * env.params.dt
-    travelled = (w.veh_s - sim.initial_s)[:, 0]
-    mean_speed = np.where(
-        duration > 0.0, travelled / np.where(duration > 0.0, duration, 1.0), w.veh_v[:, 0]
+    dt = env.params.dt
+    info: dict[str, np.ndarray] = episode_info(
+        sim.collided.astype(float),
+        sim.values["min_distance"][:, 0],
+        sim.counts["moves"][:, 0] * dt,
+        (w.veh_s - sim.initial_s)[:, 0],
+        w.veh_v[:, 0],
+        sim.values["max_abs_accel"][:, 0],
+        sim.counts["wait_steps"][:, 0] * dt,
+        sim.events["accepted_gap"][:, 0],
+        w.t,
     )
-    return {
-        "collided": sim.collided.astype(float),
-        "min_distance": sim.values["min_distance"][:, 0],
-        "mean_speed": mean_speed,
-        "max_abs_accel": sim.values["max_abs_accel"][:, 0],
-        "waiting_time": sim.counts["wait_steps"][:, 0] * env.params.dt,
-        "accepted_gap": np.minimum(sim.events["accepted_gap"][:, 0], GAP_OBS_CAP),
-        "t": w.t,
-    }
+    return info
 
 
 class CrossingEnv(EnvBase):  # type: ignore[misc]
