@@ -79,6 +79,13 @@ def add_experiment_arguments(parser: argparse.ArgumentParser, *, episodes: int, 
         "--workers", type=int, default=2, help="worker processes, or Ray tasks (default 2)"
     )
     parser.add_argument("--backend", default="process", choices=["process", "ray"])
+    parser.add_argument(
+        "--engine",
+        default="batched",
+        choices=["batched", "single"],
+        help="batched: each chunk's episodes of a condition stepped together as arrays "
+        "(default); single: one episode at a time. The same results either way",
+    )
     parser.add_argument("--ray-address", help="an existing Ray cluster (default: local)")
     parser.add_argument("--out", help=f"run directory (default {out})")
     parser.add_argument("--resume", action="store_true", help="continue a stored run")
@@ -171,6 +178,7 @@ def run_and_report(config: ExperimentConfig, out: str, args: argparse.Namespace)
             resume=args.resume or args.retry_failed,
             retry_failed=args.retry_failed,
             progress=progress,
+            engine=args.engine,
         )
     finally:
         if bar is not None:
@@ -178,8 +186,8 @@ def run_and_report(config: ExperimentConfig, out: str, args: argparse.Namespace)
     print(
         f"{summary.ran} episodes in {summary.wall_time:.1f} s "
         f"({summary.episodes_per_second:,.0f} episodes/s, {args.workers} workers, "
-        f"{args.backend}); {summary.skipped} already stored; {summary.failed} failed now, "
-        f"{summary.failed_in_store} failed in the store"
+        f"{args.backend}, {args.engine} engine); {summary.skipped} already stored; "
+        f"{summary.failed} failed now, {summary.failed_in_store} failed in the store"
         + (" (rerun them with --retry-failed)" if summary.failed_in_store else "")
     )
     outputs = build_outputs(out, {"workers": args.workers})

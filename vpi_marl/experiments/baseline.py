@@ -10,6 +10,14 @@ generator then seeds the layers that draw random numbers
 in one transaction, so an interrupted run resumes with exactly the missing episodes. An
 exception in an episode (a broken plugin, say) is recorded with the episode and the run
 goes on. What runs is an :class:`~vpi_marl.experiments.config.ExperimentConfig`.
+
+Two engines run a chunk and give the same rows to the last bit. The batched engine (the
+default) runs a chunk's episodes of each condition in one
+:class:`~vpi_marl.batched.engine.BatchedSimulation` of up to :data:`BATCH` rows, starting
+the chunk's next episode in each row whose episode has ended; an exception in a batched
+step stops every row, so the condition's unfinished episodes of the chunk then run one by
+one on the single engine, where each failing episode is recorded as it is there. The
+single engine (:class:`~vpi_marl.simulation.Simulation`) runs the episodes one by one.
 """
 
 from __future__ import annotations
@@ -23,23 +31,28 @@ import math
 import signal
 import time
 import uuid
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
+from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
+from vpi_marl.batched.engine import BatchedSimulation
 from vpi_marl.experiments import store
 from vpi_marl.experiments.config import ExperimentConfig, parameter_differences
 from vpi_marl.failures import layer_failure
 from vpi_marl.params import Params
-from vpi_marl.scenario import sample_scenario
+from vpi_marl.scenario import Scenario, sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
 
 __all__ = [
     "BACKENDS",
+    "BATCH",
     "CHUNK",
+    "ENGINES",
     "ExperimentConfig",
     "RunSummary",
     "Task",
@@ -51,10 +64,15 @@ __all__ = [
 ]
 
 BACKENDS = ("process", "ray")
+#: The engines that run a chunk: the batched one (the default) and the single-episode one.
+ENGINES = ("batched", "single")
 PR_SET_PDEATHSIG = 1  # prctl option: the signal a process gets when its parent dies
 #: Episodes per task chunk: large enough to amortise the dispatch, small enough to keep
 #: the losses of a kill and the memory in flight small.
 CHUNK = 60
+#: The most rows of the batched engine: a chunk's episodes of one condition beyond it wait
+#: for a row whose episode has ended.
+BATCH = 64
 
 #: One episode: ``(condition, d_front [m], speed [m/s], replicate)``.
 Task = tuple[str, float, float, int]
@@ -78,71 +96,91 @@ def scenario_seed(
 
 
 # -- the work of one worker ---------------------------------------------------------------
-_simulations: dict[tuple[str, str, str, str], Simulation] = {}
+#: This worker's engines, by run, experiment, condition layers and rows (None: single).
+_simulations: dict[tuple[str, str, str, str, int | None], Simulation | BatchedSimulation] = {}
 
 
-def _simulation(
-    config: ExperimentConfig, params: Params, layers: Mapping[str, Any], run: str
-) -> Simulation:
-    """This worker's simulation of a condition's ``layers`` (every kind's spec), built once.
+def _engine(
+    config: ExperimentConfig,
+    params: Params,
+    layers: Mapping[str, Any],
+    run: str,
+    num_envs: int | None = None,
+) -> Simulation | BatchedSimulation:
+    """This worker's engine for a condition's ``layers`` (every kind's spec), built once.
 
+    A :class:`Simulation`, or with ``num_envs`` a :class:`BatchedSimulation` of that many
+    rows (its layers without a batched form run per episode, silently: docs/experiments.md).
     Kept for the run ``run`` only: the first task of another run forgets them and
     rebuilds its layers, so a plugin registered again or a checkpoint written again
     since is the one it uses.
     """
     if _simulations and next(iter(_simulations))[0] != run:
         _simulations.clear()
-    key = (
+    key = _engine_key(config, layers, run, num_envs)
+    sim = _simulations.get(key)
+    if sim is None:
+        built = build_layers(params, **layers)
+        if num_envs is None:
+            sim = Simulation(params, built)
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", PerEpisodeAdapterWarning)
+                sim = BatchedSimulation(params, built, num_envs)
+        _simulations[key] = sim
+    return sim
+
+
+def _engine_key(
+    config: ExperimentConfig, layers: Mapping[str, Any], run: str, num_envs: int | None
+) -> tuple[str, str, str, str, int | None]:
+    return (
         run,
         config.preset,
         json.dumps(dict(config.overrides), sort_keys=True),
         json.dumps(dict(layers), sort_keys=True),
+        num_envs,
     )
-    sim = _simulations.get(key)
-    if sim is None:
-        sim = _simulations[key] = Simulation(params, build_layers(params, **layers))
-    return sim
 
 
-def run_episode_task(
-    config: ExperimentConfig,
-    params: Params,
-    task: Task,
-    layers: Mapping[str, Any],
-    run: str,
-) -> dict[str, Any]:
-    """One episode of the condition with ``layers`` as a store row.
+def _simulation(
+    config: ExperimentConfig, params: Params, layers: Mapping[str, Any], run: str
+) -> Simulation:
+    """This worker's single-episode simulation of a condition's ``layers``."""
+    return cast(Simulation, _engine(config, params, layers, run))
 
-    An exception is recorded in ``error``, naming the layer that raised it and its
-    distribution when a layer did (:func:`vpi_marl.failures.layer_failure`). The fixed
-    metric columns
-    (:data:`~vpi_marl.experiments.store.METRIC_COLUMNS`) come from the episode's
-    metrics; every other metric the layers report goes to ``extra``.
-    """
+
+def _task_row(config: ExperimentConfig, task: Task) -> dict[str, Any]:
+    """The key columns of a task's row."""
     name, d_front, speed, replicate = task
-    row: dict[str, Any] = {
+    return {
         "condition": name,
         "d_front": d_front,
         "speed": speed,
         "replicate": replicate,
         "seed": config.seed,
     }
-    try:
-        rng = np.random.default_rng(scenario_seed(config.seed, d_front, speed, replicate))
-        scenario = sample_scenario(params, rng, {"d_front": d_front, "vehicle_speed": speed})
-        row["gap_threshold"] = scenario.gap_threshold
-        row["ped_desired_speed"] = scenario.ped_desired_speed
-        sim = _simulation(config, params, layers, run)
-        sim.reset(scenario, rng)
-        sim.run()
-        metrics = sim.metrics()
-        reported = sim.layer_metrics()
-        extra = store.extra_json(
-            {key: value for key, value in reported.items() if key not in store.METRIC_COLUMNS}
-        )
-    except (Exception, SystemExit) as error:  # recorded, and the run goes on
-        row["error"] = layer_failure(error) or f"{type(error).__name__}: {error}"
-        return row
+
+
+def _draw(
+    config: ExperimentConfig, params: Params, task: Task, row: dict[str, Any]
+) -> tuple[Scenario, np.random.Generator]:
+    """The task's scenario and generator (:func:`scenario_seed`); its draws go to ``row``."""
+    _, d_front, speed, replicate = task
+    rng = np.random.default_rng(scenario_seed(config.seed, d_front, speed, replicate))
+    scenario = sample_scenario(params, rng, {"d_front": d_front, "vehicle_speed": speed})
+    row["gap_threshold"] = scenario.gap_threshold
+    row["ped_desired_speed"] = scenario.ped_desired_speed
+    return scenario, rng
+
+
+def _complete(
+    row: dict[str, Any], metrics: Mapping[str, Any], reported: Mapping[str, Any]
+) -> dict[str, Any]:
+    """``row`` with the episode's metrics: the fixed columns, the layers' others in ``extra``."""
+    extra = store.extra_json(
+        {key: value for key, value in reported.items() if key not in store.METRIC_COLUMNS}
+    )
     for column in store.METRIC_COLUMNS:
         if column in metrics:
             row[column] = metrics[column]
@@ -152,16 +190,113 @@ def run_episode_task(
     return row
 
 
-def run_chunk(config_data: dict[str, Any], chunk: Sequence[Task], run: str) -> list[dict[str, Any]]:
+def run_episode_task(
+    config: ExperimentConfig,
+    params: Params,
+    task: Task,
+    layers: Mapping[str, Any],
+    run: str,
+) -> dict[str, Any]:
+    """One episode of the condition with ``layers`` as a store row, on the single engine.
+
+    An exception is recorded in ``error``, naming the layer that raised it and its
+    distribution when a layer did (:func:`vpi_marl.failures.layer_failure`). The fixed
+    metric columns
+    (:data:`~vpi_marl.experiments.store.METRIC_COLUMNS`) come from the episode's
+    metrics; every other metric the layers report goes to ``extra``.
+    """
+    row = _task_row(config, task)
+    try:
+        scenario, rng = _draw(config, params, task, row)
+        sim = _simulation(config, params, layers, run)
+        sim.reset(scenario, rng)
+        sim.run()
+        return _complete(row, sim.metrics(), sim.layer_metrics())
+    except (Exception, SystemExit) as error:  # recorded, and the run goes on
+        return {**row, "error": layer_failure(error) or f"{type(error).__name__}: {error}"}
+
+
+def run_batched_tasks(
+    config: ExperimentConfig,
+    params: Params,
+    chunk: Sequence[Task],
+    layers: Mapping[str, Any],
+    run: str,
+) -> list[dict[str, Any]]:
+    """The rows of ``chunk``'s episodes of one condition (``layers``), run batched.
+
+    The episodes run in one :class:`BatchedSimulation` of ``min(BATCH, len(chunk))``
+    rows, each next episode starting in a row whose episode has ended. After an
+    exception (any row's: they step together) the episodes not yet finished run on the
+    single engine (:func:`run_episode_task`), which records each failing one.
+    """
+    done: dict[Task, dict[str, Any]] = {}
+    num_envs = min(BATCH, len(chunk))
+    try:
+        sim = cast(BatchedSimulation, _engine(config, params, layers, run, num_envs))
+        _run_batch(config, params, sim, chunk, done)
+    except (Exception, SystemExit):  # the unfinished episodes run one by one, below
+        _simulations.pop(_engine_key(config, layers, run, num_envs), None)  # half-stepped
+    return [
+        done[task] if task in done else run_episode_task(config, params, task, layers, run)
+        for task in chunk
+    ]
+
+
+def _run_batch(
+    config: ExperimentConfig,
+    params: Params,
+    sim: BatchedSimulation,
+    chunk: Sequence[Task],
+    done: dict[Task, dict[str, Any]],
+) -> None:
+    """Run ``chunk`` in ``sim``, refilling ended rows; each finished row goes to ``done``."""
+    queue = iter(chunk)
+    owners: list[tuple[Task, dict[str, Any]]] = [(chunk[0], {})] * sim.num_envs
+
+    def start(rows: Sequence[int]) -> None:
+        started, scenarios, rngs = [], [], []
+        for i, task in zip(rows, queue, strict=False):  # until the queue is empty
+            row = _task_row(config, task)
+            scenario, rng = _draw(config, params, task, row)
+            owners[i] = (task, row)
+            started.append(i)
+            scenarios.append(scenario)
+            rngs.append(rng)
+        if started:
+            sim.reset(started, scenarios, rngs)
+
+    start(range(sim.num_envs))
+    while sim.running.any():
+        was = sim.running.copy()
+        sim.step()
+        ended = np.flatnonzero(was & ~sim.running).tolist()
+        for i in ended:
+            task, row = owners[i]
+            done[task] = _complete(row, sim.metrics(i), sim.layer_metrics(i))
+        start(ended)
+
+
+def run_chunk(
+    config_data: dict[str, Any], chunk: Sequence[Task], run: str, engine: str = "batched"
+) -> list[dict[str, Any]]:
     """Run a chunk of tasks of a resolved configuration's :meth:`~ExperimentConfig.as_dict`.
 
     This runs in a worker process, a Ray task or this process; ``run`` identifies the
-    run, whose layers a worker builds once.
+    run, whose layers a worker builds once; ``engine`` is one of :data:`ENGINES`. The
+    rows come in the chunk's order.
     """
     config = ExperimentConfig.from_dict(config_data)
     params = config.params()
     layers = {condition.name: condition.layers for condition in config.conditions}
-    return [run_episode_task(config, params, task, layers[task[0]], run) for task in chunk]
+    if engine == "single":
+        return [run_episode_task(config, params, task, layers[task[0]], run) for task in chunk]
+    rows: dict[Task, dict[str, Any]] = {}
+    for name in dict.fromkeys(task[0] for task in chunk):
+        of_condition = [task for task in chunk if task[0] == name]
+        batch = run_batched_tasks(config, params, of_condition, layers[name], run)
+        rows.update(zip(of_condition, batch, strict=True))
+    return [rows[task] for task in chunk]
 
 
 # -- running and storing -------------------------------------------------------------------
@@ -204,6 +339,7 @@ def run_experiment(
     resume: bool = False,
     retry_failed: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    engine: str = "batched",
 ) -> RunSummary:
     """Run every missing episode of ``config`` and store it under ``out``.
 
@@ -216,9 +352,10 @@ def run_experiment(
         resume: continue a run stored in ``out``; without it, ``out`` must be empty.
         retry_failed: with ``resume``, run the episodes stored with an error again.
         progress: called as ``progress(done, total)`` after every stored chunk.
+        engine: "batched" or "single" (:data:`ENGINES`): the same rows either way.
 
     Raises:
-        ValueError: for an invalid configuration, backend or worker count, a run
+        ValueError: for an invalid configuration, backend, engine or worker count, a run
             directory that already holds results (without ``resume``) or holds a
             different configuration.
     """
@@ -227,6 +364,8 @@ def run_experiment(
         raise ValueError(f"backend = {backend!r}: expected one of {list(BACKENDS)}")
     if backend == "ray" and importlib.util.find_spec("ray") is None:
         raise ValueError("backend = 'ray' needs Ray: pip install 'vpi-marl[ray]'")
+    if engine not in ENGINES:
+        raise ValueError(f"engine = {engine!r}: expected one of {list(ENGINES)}")
     if workers < 1:
         raise ValueError(f"workers = {workers!r}: must be >= 1")
     requested = config.as_dict()
@@ -243,7 +382,7 @@ def run_experiment(
         remaining = total - len(done)
         start = time.perf_counter()
         ran = failed = 0
-        for rows in _execute(config, todo, workers, backend, ray_address):
+        for rows in _execute(config, todo, workers, backend, ray_address, engine):
             store.write_rows(connection, rows)
             ran += len(rows)
             failed += sum(row.get("error") is not None for row in rows)
@@ -316,21 +455,22 @@ def _execute(
     workers: int,
     backend: str,
     ray_address: str | None,
+    engine: str,
 ) -> Iterator[list[dict[str, Any]]]:
     data = config.as_dict()
     run = uuid.uuid4().hex
     chunks = _chunks(todo, CHUNK)
     if backend == "ray":
-        yield from _execute_on_ray(data, chunks, workers, ray_address, run)
+        yield from _execute_on_ray(data, chunks, workers, ray_address, run, engine)
     elif workers == 1:
         for chunk in chunks:
-            yield run_chunk(data, chunk, run)
+            yield run_chunk(data, chunk, run, engine)
     else:
         with concurrent.futures.ProcessPoolExecutor(
             max_workers=workers, initializer=_die_with_parent
         ) as pool:
             yield from _bounded(
-                lambda chunk: pool.submit(run_chunk, data, chunk, run), chunks, 2 * workers
+                lambda chunk: pool.submit(run_chunk, data, chunk, run, engine), chunks, 2 * workers
             )
 
 
@@ -368,6 +508,7 @@ def _execute_on_ray(
     workers: int,
     ray_address: str | None,
     run: str,
+    engine: str,
 ) -> Iterator[list[dict[str, Any]]]:
     try:
         import ray
@@ -383,7 +524,7 @@ def _execute_on_ray(
         remote = ray.remote(run_chunk)
         pending: list[Any] = []
         for chunk in chunks:
-            pending.append(remote.remote(data, chunk, run))
+            pending.append(remote.remote(data, chunk, run, engine))
             if len(pending) >= 2 * workers:
                 finished, pending = ray.wait(pending, num_returns=1)
                 yield from ray.get(finished)
