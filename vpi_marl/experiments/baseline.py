@@ -96,8 +96,11 @@ def scenario_seed(
 
 
 # -- the work of one worker ---------------------------------------------------------------
-#: This worker's engines, by run, experiment, condition layers and rows (None: single).
-_simulations: dict[tuple[str, str, str, str, int | None], Simulation | BatchedSimulation] = {}
+#: This worker's engines, by run, experiment, condition layers and rows (None: single);
+#: None for a condition whose layers cannot run batched.
+_simulations: dict[
+    tuple[str, str, str, str, int | None], Simulation | BatchedSimulation | None
+] = {}
 
 
 def _engine(
@@ -106,29 +109,31 @@ def _engine(
     layers: Mapping[str, Any],
     run: str,
     num_envs: int | None = None,
-) -> Simulation | BatchedSimulation:
+) -> Simulation | BatchedSimulation | None:
     """This worker's engine for a condition's ``layers`` (every kind's spec), built once.
 
     A :class:`Simulation`, or with ``num_envs`` a :class:`BatchedSimulation` of that many
-    rows (its layers without a batched form run per episode, silently: docs/experiments.md).
-    Kept for the run ``run`` only: the first task of another run forgets them and
-    rebuilds its layers, so a plugin registered again or a checkpoint written again
-    since is the one it uses.
+    rows: its layers without a batched form run one copy per episode, silently
+    (docs/experiments.md); None if one of them cannot be copied either (its
+    :class:`ValueError`). Kept for the run ``run`` only: the first task of another run
+    forgets them and rebuilds its layers, so a plugin registered again or a checkpoint
+    written again since is the one it uses.
     """
     if _simulations and next(iter(_simulations))[0] != run:
         _simulations.clear()
     key = _engine_key(config, layers, run, num_envs)
-    sim = _simulations.get(key)
-    if sim is None:
+    if key not in _simulations:
         built = build_layers(params, **layers)
         if num_envs is None:
-            sim = Simulation(params, built)
+            _simulations[key] = Simulation(params, built)
         else:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", PerEpisodeAdapterWarning)
-                sim = BatchedSimulation(params, built, num_envs)
-        _simulations[key] = sim
-    return sim
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", PerEpisodeAdapterWarning)
+                    _simulations[key] = BatchedSimulation(params, built, num_envs)
+            except ValueError:  # a layer neither batched nor copyable: the single engine
+                _simulations[key] = None
+    return _simulations[key]
 
 
 def _engine_key(
@@ -228,13 +233,15 @@ def run_batched_tasks(
     The episodes run in one :class:`BatchedSimulation` of ``min(BATCH, len(chunk))``
     rows, each next episode starting in a row whose episode has ended. After an
     exception (any row's: they step together) the episodes not yet finished run on the
-    single engine (:func:`run_episode_task`), which records each failing one.
+    single engine (:func:`run_episode_task`), which records each failing one; so do all
+    of them when a layer can run neither batched nor one copy per episode.
     """
     done: dict[Task, dict[str, Any]] = {}
     num_envs = min(BATCH, len(chunk))
     try:
-        sim = cast(BatchedSimulation, _engine(config, params, layers, run, num_envs))
-        _run_batch(config, params, sim, chunk, done)
+        sim = _engine(config, params, layers, run, num_envs)
+        if isinstance(sim, BatchedSimulation):
+            _run_batch(config, params, sim, chunk, done)
     except (Exception, SystemExit):  # the unfinished episodes run one by one, below
         _simulations.pop(_engine_key(config, layers, run, num_envs), None)  # half-stepped
     return [
