@@ -9,7 +9,7 @@ from tests.broken_plugins import registered
 from tests.experiments.helpers import config_of, rows_of
 from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
 from vpi_marl.batched.engine import BatchedSimulation
-from vpi_marl.experiments import baseline
+from vpi_marl.experiments import baseline, store
 from vpi_marl.experiments.baseline import run_experiment
 from vpi_marl.experiments.config import Condition, ExperimentConfig, controller_conditions
 from vpi_marl.layers.controllers import VelocityKeepingControl
@@ -47,11 +47,18 @@ def single(request, tmp_path_factory):
     return request.param, stored(out)
 
 
-@pytest.mark.parametrize("batch", [1, 5, baseline.BATCH])
-def test_the_batched_engine_stores_the_single_engines_rows(single, tmp_path, monkeypatch, batch):
+@pytest.mark.parametrize(
+    ("chunk", "batch", "sizes"),
+    [(1, baseline.BATCH, [1]), (5, baseline.BATCH, [2, 5]), (baseline.CHUNK, 5, [5])],
+)
+def test_the_batched_engine_stores_the_single_engines_rows(
+    single, tmp_path, monkeypatch, chunk, batch, sizes
+):
+    # 12 episodes per condition in chunks of 1; of 5, 5 and 2; in one of 12 run in 5 rows
+    # (``sizes``: the rows of the batched engines)
     preset, expected = single
+    monkeypatch.setattr(baseline, "CHUNK", chunk)
     monkeypatch.setattr(baseline, "BATCH", batch)
-    monkeypatch.setattr(baseline, "CHUNK", 72)  # one chunk: 12 episodes per condition
     monkeypatch.setattr(baseline, "_simulations", {})
     run_experiment(small(preset), tmp_path)  # batched: the default
     config, rows = stored(tmp_path)
@@ -68,14 +75,13 @@ def test_the_batched_engine_stores_the_single_engines_rows(single, tmp_path, mon
     for (*_, layers, num_envs), engine in baseline._simulations.items():
         engines.setdefault(layers, {})[num_envs] = engine
     assert len(engines) == len(CONDITIONS)
-    rows_per_batch = min(batch, 12)
     for layers, by_rows in engines.items():
-        if batchable(params, json.loads(layers), rows_per_batch):
-            assert list(by_rows) == [rows_per_batch]
-            assert isinstance(by_rows[rows_per_batch], BatchedSimulation)
+        if batchable(params, json.loads(layers), sizes[-1]):
+            assert sorted(by_rows) == sizes
+            assert all(isinstance(engine, BatchedSimulation) for engine in by_rows.values())
         else:  # its episodes ran one by one
-            assert by_rows[rows_per_batch] is None and isinstance(by_rows[None], Simulation)
-    assert batchable(params, {"vehicle": "oac", "predictor": "kalman"}, 12)
+            assert by_rows[sizes[-1]] is None and isinstance(by_rows[None], Simulation)
+    assert batchable(params, {"vehicle": "oac", "predictor": "kalman"}, sizes[-1])
 
 
 def batchable(params, layers, num_envs):
@@ -89,9 +95,23 @@ def batchable(params, layers, num_envs):
     return True
 
 
+def test_rows_refilled_from_a_chunks_queue_give_the_single_engines_rows(single, monkeypatch):
+    # one chunk of every episode, 12 per condition in 5 rows: each row runs 2 or 3 episodes
+    preset, expected = single
+    monkeypatch.setattr(baseline, "BATCH", 5)
+    config = small(preset).resolved()
+    chunk = list(baseline.tasks(config))
+    rows = baseline.run_chunk(config.as_dict(), chunk, "refill")
+    expected_rows = {tuple(row[k] for k in store.KEY_COLUMNS): row for row in expected[1]}
+    assert len(rows) == len(chunk) == len(expected_rows)
+    for task, row in zip(chunk, rows, strict=True):  # in the chunk's order
+        want = expected_rows[task]
+        assert {name: row.get(name) for name in want} == want
+
+
 def test_two_workers_store_the_single_engines_rows(single, tmp_path, monkeypatch):
     preset, expected = single
-    monkeypatch.setattr(baseline, "CHUNK", 17)  # 5 chunks, cutting conditions and cells
+    monkeypatch.setattr(baseline, "CHUNK", 7)  # 12 chunks of 7 or 5, on both workers
     run_experiment(small(preset), tmp_path, workers=2)
     assert stored(tmp_path) == expected
 
@@ -138,7 +158,7 @@ def test_a_failing_layers_episodes_are_stored_as_failed_and_the_others_run(
         speeds=(2.0, 10.0),
         conditions=(*controller_conditions(["oac"]), Condition("bad", {"vehicle": "bad"})),
     )
-    monkeypatch.setattr(baseline, "BATCH", 4)  # the failure hits a batch mixing both speeds
+    monkeypatch.setattr(baseline, "CHUNK", 4)  # the failure hits a batch mixing both speeds
     with registered("failing-vehicle", ("vehicle", "bad", layer)):
         batched = run_experiment(config, tmp_path / "batched")
         single = run_experiment(config, tmp_path / "single", engine="single")

@@ -11,13 +11,14 @@ in one transaction, so an interrupted run resumes with exactly the missing episo
 exception in an episode (a broken plugin, say) is recorded with the episode and the run
 goes on. What runs is an :class:`~vpi_marl.experiments.config.ExperimentConfig`.
 
-Two engines run a chunk and give the same rows to the last bit. The batched engine (the
-default) runs a chunk's episodes of each condition in one
-:class:`~vpi_marl.batched.engine.BatchedSimulation` of up to :data:`BATCH` rows, starting
-the chunk's next episode in each row whose episode has ended; an exception in a batched
-step stops every row, so the condition's unfinished episodes of the chunk then run one by
-one on the single engine, where each failing episode is recorded as it is there. The
-single engine (:class:`~vpi_marl.simulation.Simulation`) runs the episodes one by one.
+Two engines run the chunks and give the same rows to the last bit. The single engine
+(:class:`~vpi_marl.simulation.Simulation`) runs chunks of :data:`CHUNK` episodes one by
+one. The batched engine (the default) runs chunks of :data:`CHUNK` episodes of one
+condition each, a chunk's episodes of a condition in one
+:class:`~vpi_marl.batched.engine.BatchedSimulation` of up to :data:`BATCH` rows (the next
+episode starting in each row whose episode has ended); an exception in a batched step
+stops every row, so the condition's unfinished episodes of the chunk then run one by one
+on the single engine, where each failing episode is recorded as it is there.
 """
 
 from __future__ import annotations
@@ -67,11 +68,12 @@ BACKENDS = ("process", "ray")
 #: The engines that run a chunk: the batched one (the default) and the single-episode one.
 ENGINES = ("batched", "single")
 PR_SET_PDEATHSIG = 1  # prctl option: the signal a process gets when its parent dies
-#: Episodes per task chunk: large enough to amortise the dispatch, small enough to keep
-#: the losses of a kill and the memory in flight small.
+#: Episodes per task chunk: large enough to amortise the dispatch (and, of one condition,
+#: the batched step), small enough to keep the losses of a kill and the memory in flight
+#: small.
 CHUNK = 60
-#: The most rows of the batched engine: a chunk's episodes of one condition beyond it wait
-#: for a row whose episode has ended.
+#: The most rows of a batched engine: a chunk's episodes of a condition beyond it wait for
+#: a row whose episode has ended.
 BATCH = 64
 
 #: One episode: ``(condition, d_front [m], speed [m/s], replicate)``.
@@ -238,12 +240,15 @@ def run_batched_tasks(
     """
     done: dict[Task, dict[str, Any]] = {}
     num_envs = min(BATCH, len(chunk))
+    key = None
     try:
+        key = _engine_key(config, layers, run, num_envs)
         sim = _engine(config, params, layers, run, num_envs)
         if isinstance(sim, BatchedSimulation):
             _run_batch(config, params, sim, chunk, done)
     except (Exception, SystemExit):  # the unfinished episodes run one by one, below
-        _simulations.pop(_engine_key(config, layers, run, num_envs), None)  # half-stepped
+        if key is not None:
+            _simulations.pop(key, None)  # no engine left half-stepped
     return [
         done[task] if task in done else run_episode_task(config, params, task, layers, run)
         for task in chunk
@@ -323,6 +328,17 @@ class RunSummary:
     def episodes_per_second(self) -> float:
         """Episodes run now per wall-clock second."""
         return self.ran / self.wall_time if self.wall_time > 0 else math.inf
+
+
+def _condition_chunks(items: Iterator[Task], size: int) -> Iterator[list[Task]]:
+    """``items`` in chunks of ``size`` tasks of one condition each (the rest at the end)."""
+    pending: dict[str, list[Task]] = {}
+    for item in items:
+        chunk = pending.setdefault(item[0], [])
+        chunk.append(item)
+        if len(chunk) == size:
+            yield pending.pop(item[0])
+    yield from pending.values()
 
 
 def _chunks(items: Iterator[Task], size: int) -> Iterator[list[Task]]:
@@ -466,7 +482,10 @@ def _execute(
 ) -> Iterator[list[dict[str, Any]]]:
     data = config.as_dict()
     run = uuid.uuid4().hex
-    chunks = _chunks(todo, CHUNK)
+    if engine == "single":
+        chunks = _chunks(todo, CHUNK)
+    else:
+        chunks = _condition_chunks(todo, CHUNK)
     if backend == "ray":
         yield from _execute_on_ray(data, chunks, workers, ray_address, run, engine)
     elif workers == 1:
