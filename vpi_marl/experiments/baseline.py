@@ -57,6 +57,7 @@ __all__ = [
     "ExperimentConfig",
     "RunSummary",
     "Task",
+    "run_batched_tasks",
     "run_chunk",
     "run_episode_task",
     "run_experiment",
