@@ -182,7 +182,7 @@ class EpisodeReporter(Protocol):
 
 
 @functools.cache
-def _members(protocol: type) -> tuple[str, ...]:
+def members(protocol: type) -> tuple[str, ...]:
     """The attributes and methods a protocol declares (what ``isinstance`` tests for)."""
     declared = set(vars(protocol).get("__annotations__", {}))
     declared |= {name for name in vars(protocol) if not name.startswith("_")}
@@ -197,4 +197,4 @@ def implements(layer: object, protocol: type) -> bool:
     microseconds on Python 3.11), and building a scenario's layers asks it about a dozen
     times.
     """
-    return all(hasattr(layer, name) for name in _members(protocol))
+    return all(hasattr(layer, name) for name in members(protocol))

@@ -24,9 +24,10 @@ from vpi_marl.batched.state import (
     VehiclePercepts,
 )
 from vpi_marl.batched.track import BatchedTrack
+from vpi_marl.kinds import KIND
 from vpi_marl.percepts import PedestrianPercept, VehiclePercept
 from vpi_marl.phases import Phase
-from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements
+from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements, members
 from vpi_marl.track import check_prediction
 from vpi_marl.world import World
 
@@ -50,7 +51,8 @@ def adapt(
         ValueError: if the layer has neither a batched form nor can be copied per episode.
     """
     batched = getattr(layer, "batched", None)
-    if callable(batched):
+    stale = _overridden_since_batched(kind, layer)
+    if callable(batched) and not stale:
         return batched(num_envs)
     another = make if make is not None else lambda: copy.deepcopy(layer)
     try:
@@ -63,14 +65,34 @@ def adapt(
         ) from error
     if (kind, name) not in _warned:
         _warned.add((kind, name))
+        why = (
+            f"overrides {', '.join(stale)} but inherits its batched form"
+            if stale
+            else "has no batched form"
+        )
         warnings.warn(
-            f"{kind} = {name!r} has no batched form: the batched engine runs one copy per "
-            "episode (correct, but as slow as that many single episodes; see "
-            "docs/plugins.md, 'The batched form')",
+            f"{kind} = {name!r} {why}: the batched engine runs one copy per episode "
+            "(correct, but as slow as that many single episodes; see docs/plugins.md, "
+            "'The batched form')",
             PerEpisodeAdapterWarning,
             stacklevel=3,
         )
     return ADAPTERS[kind](copies)
+
+
+def _overridden_since_batched(kind: str, layer: Any) -> list[str]:
+    """The kind's methods a subclass redefines below the class that defines ``batched``.
+
+    A subclass of a built-in layer that changes, say, ``predict`` but not ``batched``
+    would otherwise run the parent's batched form: it runs through the adapter instead.
+    """
+    classes = type(layer).__mro__
+    owner = next((n for n, cls in enumerate(classes) if "batched" in vars(cls)), None)
+    if owner is None:
+        return []
+    methods = [*members(KIND[kind].protocol), "set_action"]
+    below = classes[:owner]
+    return [name for name in methods if any(name in vars(cls) for cls in below)]
 
 
 class PerEpisodeAdapter:
