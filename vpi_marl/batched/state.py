@@ -66,10 +66,6 @@ class BatchedWorld:
             p.lane_centre_y + half,
         )
 
-    def state(self) -> dict[str, np.ndarray]:
-        """Every per-agent field by name (the arrays themselves, not copies)."""
-        return {name: getattr(self, name) for name in PEDESTRIAN_FIELDS + VEHICLE_FIELDS}
-
     def row(self, i: int, world: World) -> World:
         """Write episode ``i`` (agent 0 of each role) into the per-episode ``world``."""
         world.t = float(self.t[i])
