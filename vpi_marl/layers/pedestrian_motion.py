@@ -7,6 +7,7 @@ position += v dt + f dt^2 / (2 m_p) and velocity += f dt / m_p.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -30,9 +31,10 @@ def limit_force(
 ) -> tuple[Any, Any]:
     """The force actually applied: within ``mass * max_accel`` and the speed limit."""
     max_force = mass * max_accel
-    scale = max_force / maximum(norm(fx, fy), max_force)  # exactly 1 within the limit
-    fx = fx * scale
-    fy = fy * scale
+    if max_force < math.inf:  # a ratio exactly 1 within the limit
+        scale = max_force / maximum(norm(fx, fy), max_force)
+        fx = fx * scale
+        fy = fy * scale
     nvx = vx + fx * dt / mass
     nvy = vy + fy * dt / mass
     speed = norm(nvx, nvy)
