@@ -145,3 +145,23 @@ def test_reset_refuses_rows_out_of_range_and_mismatched_lists():
         sim.reset([0, 1], [scenario], [rng])
     with pytest.raises(ValueError, match="repeat"):
         sim.reset([1, 1], [scenario, scenario], [rng, rng])
+
+
+@pytest.mark.parametrize("preset", ["paper", "reference"])
+def test_an_ended_episode_stays_as_it_ended_while_the_others_run(preset):
+    params = make_params(preset)
+    sim = BatchedSimulation(params, build_layers(params, vehicle="oac"), 2)
+    rngs = [np.random.default_rng([17, n]) for n in range(2)]
+    sim.reset([0], [sample_scenario(params, rngs[0])], [rngs[0]])
+    for _ in range(50):
+        sim.step()
+    sim.reset([1], [sample_scenario(params, rngs[1])], [rngs[1]])
+    while sim.running[0]:
+        sim.step()
+    ended = sim.metrics(0), [value[0] for value in sim.status()], sim.pedestrian.phase[0, 0]
+    while sim.running.any():
+        sim.step()
+    assert sim.metrics(0) == ended[0]
+    assert [value[0] for value in sim.status()] == ended[1]
+    assert sim.pedestrian.phase[0, 0] == ended[2]
+    assert sim.metrics(0) == single_episode(params, {"vehicle": "oac"}, [17, 0])[1]

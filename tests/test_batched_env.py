@@ -111,7 +111,8 @@ def test_same_step_autoreset_reports_the_final_observation():
             break
     ended = terminated | truncated
     assert "final_observation" in infos
-    assert (infos["t"][ended] > 0).all()  # the infos of the step that ended them
+    assert (infos["t"][ended] == 0.0).all()  # the new episodes' infos
+    assert (infos["final_info"]["t"][ended] > 0).all()  # those of the step that ended them
     assert not np.array_equal(obs["vehicle"][ended], infos["final_observation"]["vehicle"][ended])
 
 
@@ -194,3 +195,32 @@ def test_a_predictor_through_the_adapter_sees_every_rows_track_as_it_is_now(unba
         np.testing.assert_array_equal(a["vehicle"], b["vehicle"])
         end_steps |= {(row, step) for row in np.flatnonzero(terminated | truncated)}
     assert len({step for _, step in end_steps}) > 1, "rows must end at different steps"
+
+
+def test_a_bad_reset_changes_nothing():
+    env = crossing_v0.batched_env(2, pedestrian="social_force", vehicle="learned")
+    env.reset(seed=5)
+    with pytest.raises(ValueError, match="d_front"):
+        env.reset(seed=6, options={"d_front": "far"})
+    for rows, match in (([-1], "outside 0..1"), ([0, 0], "repeat"), ([True, False], "integers")):
+        with pytest.raises(ValueError, match=match):
+            env.reset_rows(rows)
+    again = crossing_v0.batched_env(2, pedestrian="social_force", vehicle="learned")
+    again.reset(seed=5)
+    for _ in range(2 * env.params.n_steps):  # the same episodes, through automatic resets
+        a, *_ = env.step({"vehicle": np.zeros(2)})
+        b, *_ = again.step({"vehicle": np.zeros(2)})
+        np.testing.assert_array_equal(a["vehicle"], b["vehicle"])
+
+
+def test_a_rewards_subclass_that_the_batched_env_would_not_call_is_refused():
+    from vpi_marl.rewards import CrossingRewards
+
+    class Bonus(CrossingRewards):
+        def __call__(self, sim):
+            r_ped, r_veh = super().__call__(sim)
+            return r_ped + 1.0, r_veh
+
+    with pytest.raises(ValueError, match="not __call__ or reset"):
+        crossing_v0.batched_env(2, rewards=Bonus())
+    crossing_v0.batched_env(2, rewards=CrossingRewards(collision=50.0))

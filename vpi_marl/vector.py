@@ -171,16 +171,14 @@ class SingleRoleVectorEnv(gymnasium.vector.VectorEnv[np.ndarray, Any, np.ndarray
         )
         ended = terminated | truncated
         final = step_infos.pop("final_observation", None)
-        step_infos.pop("final_info", None)
-        if final is None:
-            infos = _masked(step_infos, self._all)
-        else:  # same-step autoreset: the reset rows' infos are their new episode's
-            infos = _masked(self.batched.infos(), self._all)
+        final_info = step_infos.pop("final_info", None)
+        infos = _masked(step_infos, self._all)  # same-step: the reset rows' new episode's
+        if final is not None:
             final_obs = np.full(self.num_envs, None, dtype=object)
             for row in np.flatnonzero(ended).tolist():
                 final_obs[row] = final[role][row]
             infos["final_obs"], infos["_final_obs"] = final_obs, ended.copy()
-            infos["final_info"], infos["_final_info"] = _masked(step_infos, ended), ended.copy()
+            infos["final_info"], infos["_final_info"] = _masked(final_info, ended), ended.copy()
         return observations[role], rewards[role].astype(np.float64), terminated, truncated, infos
 
 

@@ -176,16 +176,12 @@ class BatchedSimulation:
             ValueError: for rows out of range or repeated, or lists of other lengths;
                 without a generator when a layer draws random numbers.
         """
-        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        rows = self.checked_rows(rows)
         if len(scenarios) != len(rows) or len(rngs) != len(rows):
             raise ValueError(
                 f"reset: {len(rows)} rows, {len(scenarios)} scenarios and {len(rngs)} "
                 "generators; expected one of each per row"
             )
-        if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
-            raise ValueError(f"reset: rows {rows.tolist()} outside 0..{self.num_envs - 1}")
-        if len(set(rows.tolist())) != len(rows):
-            raise ValueError(f"reset: rows {rows.tolist()} repeat a row")
         if self._stochastic:
             given = [rng for rng in rngs if rng is not None]
             if len(given) != len(rngs):
@@ -249,6 +245,18 @@ class BatchedSimulation:
         events["ped_exit_time"][rows] = np.where(ped_y > self._ped_exit_y, 0.0, np.nan)
         events["vehicle_entry_time"][rows] = np.where(veh_s >= self._vehicle_entry_s, 0.0, np.nan)
         events["vehicle_exit_time"][rows] = np.where(veh_s > self._vehicle_exit_s, 0.0, np.nan)
+
+    def checked_rows(self, rows: Sequence[int] | np.ndarray) -> np.ndarray:
+        """``rows`` as an int array, or ValueError unless distinct integers in ``0..B-1``."""
+        given = np.asarray(rows).reshape(-1)
+        if given.size and given.dtype.kind not in "iu":
+            raise ValueError(f"rows = {given.tolist()!r:.60}: expected row numbers (integers)")
+        checked = given.astype(np.int64)
+        if checked.size and (checked.min() < 0 or checked.max() >= self.num_envs):
+            raise ValueError(f"reset: rows {checked.tolist()} outside 0..{self.num_envs - 1}")
+        if len(set(checked.tolist())) != len(checked):
+            raise ValueError(f"reset: rows {checked.tolist()} repeat a row")
+        return checked
 
     def _set_turns(self, rows: np.ndarray | None) -> None:
         """Tell the per-episode adapters (and the MPC) which rows to compute."""

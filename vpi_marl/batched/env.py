@@ -96,10 +96,15 @@ class BatchedCrossingEnv:
         self.num_envs = check_num_envs(num_envs)
         if autoreset not in AUTORESET_MODES:
             raise ValueError(f"autoreset = {autoreset!r}: expected one of {list(AUTORESET_MODES)}")
-        if rewards is not None and not isinstance(rewards, CrossingRewards):
+        if rewards is not None and not (
+            isinstance(rewards, CrossingRewards)
+            and type(rewards).__call__ is CrossingRewards.__call__
+            and type(rewards).reset is CrossingRewards.reset
+        ):
             raise ValueError(
                 f"rewards = {rewards!r}: the batched env takes a "
-                "vpi_marl.rewards.CrossingRewards (its weights)"
+                "vpi_marl.rewards.CrossingRewards (its weights; a subclass may change "
+                "initial() and step(), which it calls, not __call__ or reset)"
             )
         self.autoreset = autoreset
         self.rewards = rewards if rewards is not None else CrossingRewards()
@@ -161,25 +166,32 @@ class BatchedCrossingEnv:
         Raises:
             ValueError: for an unknown option or a bad value (see ``sample_scenario``).
         """
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(OPTION_KEYS), key=str)
+        if unknown:
+            raise ValueError(f"unknown option(s) {unknown}; valid options: {list(OPTION_KEYS)}")
+        sample_scenario(self.params, np.random.default_rng(0), options)  # bad values raise
         if seed is not None or not self._started:
             root = np.random.SeedSequence(seed)
             self._rngs = [
                 np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=(i,)))
                 for i in range(self.num_envs)
             ]
-        self._options = dict(options or {})
-        unknown = sorted(set(self._options) - set(OPTION_KEYS), key=str)
-        if unknown:
-            raise ValueError(f"unknown option(s) {unknown}; valid options: {list(OPTION_KEYS)}")
+        self._options = options
         self._started = True
         self.reset_rows(np.arange(self.num_envs))
         return self.observations(), self.infos()
 
     def reset_rows(self, rows: Sequence[int] | np.ndarray) -> None:
-        """Start the next episode of each row in ``rows`` (from its own generator)."""
-        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        """Start the next episode of each row in ``rows`` (from its own generator).
+
+        Raises:
+            ValueError: for rows that are not distinct integers in ``0..B-1`` (nothing
+                is drawn then).
+        """
         if not self._started:
             raise RuntimeError("reset_rows() before reset(): call reset() first")
+        rows = self.sim.checked_rows(rows)
         if rows.size == 0:
             return
         rngs = [self._rngs[i] for i in rows.tolist()]
@@ -242,10 +254,10 @@ class BatchedCrossingEnv:
         observations = self.observations()
         infos = self.infos(status)
         if self.autoreset == "same_step" and ended.any():
-            infos["final_observation"] = {agent: obs.copy() for agent, obs in observations.items()}
-            infos["final_info"] = dict(infos)
+            final = {agent: obs.copy() for agent, obs in observations.items()}
             self.reset_rows(np.flatnonzero(ended))
             observations = self.observations()
+            infos = {**self.infos(), "final_observation": final, "final_info": infos}
         else:
             self._ended |= ended
         return observations, rewards, terminated, truncated, infos

@@ -136,6 +136,9 @@ class BatchedVelocityKeeping:
     def __init__(self, layer: VelocityKeepingControl, num_envs: int, n_veh: int) -> None:
         self.pi = copy.copy(layer.pi)
         self.pi.integral = np.zeros((num_envs, n_veh))
+        #: ``(B,)``: the rows whose episodes run (set by the engine); the others keep
+        #: their integral as their episodes ended.
+        self.active = np.ones(num_envs, dtype=bool)
 
     def reset(self, rows: np.ndarray, percept: VehiclePercepts) -> None:
         """Clear the integrals of ``rows``."""
@@ -143,7 +146,9 @@ class BatchedVelocityKeeping:
 
     def command(self, percept: VehiclePercepts) -> np.ndarray:
         """The PI commands."""
+        before = self.pi.integral
         u: np.ndarray = self.pi(percept)
+        self.pi.integral = np.where(self.active[:, None], self.pi.integral, before)
         return u
 
 
@@ -151,8 +156,7 @@ class BatchedObstacleAvoidance(BatchedVelocityKeeping):
     """:class:`ObstacleAvoidanceControl` for B episodes (the same eq. 11 and PI law)."""
 
     def __init__(self, layer: ObstacleAvoidanceControl, num_envs: int, n_veh: int) -> None:
-        self.pi = copy.copy(layer.pi)
-        self.pi.integral = np.zeros((num_envs, n_veh))
+        super().__init__(layer, num_envs, n_veh)  # type: ignore[arg-type]
         self.layer = layer
 
     def command(self, percept: VehiclePercepts) -> np.ndarray:
@@ -162,7 +166,9 @@ class BatchedObstacleAvoidance(BatchedVelocityKeeping):
         track = percept.pedestrian
         hit, _, target = layer.obstruction.first_batch(track)
         braking = (front < track.x[:, :1]) & hit[:, :1]
+        before = self.pi.integral
         u_pi = self.pi(percept, applied=~braking)
+        self.pi.integral = np.where(self.active[:, None], self.pi.integral, before)
         u_oac = oac_deceleration(percept.v, target[:, :1] - front - layer.d_safe, layer.u_min)
         u: np.ndarray = np.where(braking, u_oac, u_pi)
         return u

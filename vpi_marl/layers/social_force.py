@@ -196,6 +196,9 @@ class BatchedSocialForcePedestrian:
         self.layer = layer
         self.phase = np.full((num_envs, n_ped), APPROACH, dtype=np.int8)
         self.dest_y = np.full((num_envs, n_ped), layer.params.wait_y)
+        #: ``(B,)``: the rows whose episodes run (set by the engine); the others keep
+        #: their phase and destination as their episodes ended.
+        self.active = np.ones(num_envs, dtype=bool)
 
     def reset(self, rows: np.ndarray, percept: PedestrianPercepts) -> None:
         """Initializing, in ``rows``."""
@@ -204,8 +207,10 @@ class BatchedSocialForcePedestrian:
 
     def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:
         """Every episode's force, then its transition (:meth:`SocialForcePedestrian.step`)."""
-        fx, fy, phase, self.dest_y = self.layer.step(self.phase, self.dest_y, percept)
-        self.phase = phase.astype(np.int8, copy=False)
+        fx, fy, phase, dest_y = self.layer.step(self.phase, self.dest_y, percept)
+        running = self.active[:, None]
+        self.phase = np.where(running, phase, self.phase).astype(np.int8, copy=False)
+        self.dest_y = np.where(running, dest_y, self.dest_y)
         return fx, fy
 
 
