@@ -11,13 +11,19 @@ force pedestrian; ``--vehicle-controller``). The env gives the episode metrics a
 infos (``infos="episode"``): the script logs them at each episode's end (collisions,
 mean speed, waiting time, ...).
 
-Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
-``checkpoint_<frames>.pt`` every ``--checkpoint-every`` iterations and ``final.pt``:
-the deterministic actors in the format of :mod:`vpi_marl.policies`. A trained role is
-then the layer ``policy`` with the checkpoint as its setting, which needs torch alone::
+Training for the rare dangerous starts: ``--oversample SHARE`` draws that share of
+the episodes from the grid cells ``--oversample-d-front`` x ``--oversample-speeds``
+(the env's ``scenario_mix``); ``--reward NAME=VALUE`` sets a weight of
+:class:`~vpi_marl.rewards.CrossingRewards`.
 
-    vpi_marl.run_episode(vehicle={"type": "policy", "checkpoint": "results/x/final.pt"})
-    vpi-marl episode --vehicle policy:checkpoint=results/x/final.pt
+Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
+``checkpoint_<frames>.npz`` every ``--checkpoint-every`` iterations and ``final.npz``:
+the deterministic actors in the format of :mod:`vpi_marl.policies` (numpy archives by
+default, ``--checkpoint-format pt`` for torch files). A trained role is then the layer
+``policy`` with the checkpoint as its setting, which needs numpy alone::
+
+    vpi_marl.run_episode(vehicle={"type": "policy", "checkpoint": "results/x/final.npz"})
+    vpi-marl episode --vehicle policy:checkpoint=results/x/final.npz
 
 Run ``python examples/train_torchrl.py --help``; ``make train`` is the documented run.
 """
@@ -30,7 +36,7 @@ import math
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +56,7 @@ from vpi_marl.cli.common import add_preset_flag, add_set_flag, floats_arg
 from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS
 from vpi_marl.kinds import DEFAULT_LAYERS, ROLES
 from vpi_marl.policies import save_checkpoint
+from vpi_marl.rewards import CrossingRewards
 from vpi_marl.torchrl import CrossingEnv
 
 #: The episode metrics logged per iteration: crossing_v0's ``infos="episode"`` but the time.
@@ -87,16 +94,56 @@ def with_counters(base: EnvBase, roles: Sequence[str]) -> TransformedEnv:
 
 
 def make_env(
-    kwargs: dict[str, Any], roles: Sequence[str], n_envs: int, seed: int, infos: str = "episode"
+    kwargs: dict[str, Any],
+    roles: Sequence[str],
+    n_envs: int,
+    seed: int,
+    infos: str = "episode",
+    **options: Any,
 ) -> TransformedEnv:
     """``n_envs`` crossings in one :class:`CrossingEnv`, with step and return counters.
 
     The groups are the trained ``roles``; row i's episodes come from the generator of
-    ``numpy.random.SeedSequence(seed, spawn_key=(i,))``.
+    ``numpy.random.SeedSequence(seed, spawn_key=(i,))``. ``options`` are the env's own
+    (``rewards``, ``scenario_mix``).
     """
-    env = with_counters(CrossingEnv(n_envs, infos=infos, **kwargs), roles)
+    env = with_counters(CrossingEnv(n_envs, infos=infos, **options, **kwargs), roles)
     env.set_seed(seed)
     return env
+
+
+def scenario_mix(args: argparse.Namespace) -> list[tuple[float, dict[str, float]]] | None:
+    """The env's ``scenario_mix`` for ``--oversample`` (None for 0).
+
+    That share of the episodes starts in the cells ``--oversample-d-front`` x
+    ``--oversample-speeds`` (equally), the rest anywhere in the grid.
+    """
+    if args.oversample == 0.0:
+        return None
+    cells = [
+        {"d_front": d, "vehicle_speed": v}
+        for d in args.oversample_d_front
+        for v in args.oversample_speeds
+    ]
+    share = args.oversample / len(cells)
+    return [(1.0 - args.oversample, {}), *((share, cell) for cell in cells)]
+
+
+def reward_arg(text: str) -> tuple[str, float]:
+    """An argparse ``type`` for ``--reward NAME=VALUE``: a weight of CrossingRewards."""
+    name, sep, value = text.partition("=")
+    names = [field.name for field in fields(CrossingRewards)]
+    if not sep or name.strip() not in names:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE with NAME one of {names}")
+    try:
+        return name.strip(), float(value)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"{text!r}: the value is not a number") from error
+
+
+def rewards_of(args: argparse.Namespace) -> CrossingRewards:
+    """The rewards with ``--reward NAME=VALUE``'s weights (ValueError if one is bad)."""
+    return CrossingRewards(**dict(args.reward))
 
 
 # -- networks ------------------------------------------------------------------------------
@@ -368,6 +415,32 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--speeds", type=floats_arg, default=(), help="sample the vehicle speed from these [m/s]"
     )
     add_set_flag(parser)
+    parser.add_argument(
+        "--oversample",
+        type=float,
+        default=0.0,
+        help="share of the episodes drawn from the --oversample-* cells, in [0, 1)",
+    )
+    parser.add_argument(
+        "--oversample-d-front",
+        type=floats_arg,
+        default=(11.5, 16.5, 21.5),
+        help="the oversampled cells' d_front,0 [m]",
+    )
+    parser.add_argument(
+        "--oversample-speeds",
+        type=floats_arg,
+        default=(8.0, 10.0),
+        help="the oversampled cells' vehicle speeds [m/s]",
+    )
+    parser.add_argument(
+        "--reward",
+        action="append",
+        default=[],
+        type=reward_arg,
+        metavar="NAME=VALUE",
+        help="a weight of vpi_marl.rewards.CrossingRewards, e.g. collision=200; repeatable",
+    )
     parser.add_argument("--frames", type=int, default=430_080, help="total env steps")
     parser.add_argument(
         "--frames-per-batch", type=int, default=6_144, help="env steps per training iteration"
@@ -394,6 +467,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
     parser.add_argument("--checkpoint-every", type=int, default=10, help="iterations")
+    parser.add_argument(
+        "--checkpoint-format", choices=["npz", "pt"], default="npz", help="numpy or torch file"
+    )
     parser.add_argument("--out", default="results/train-vehicle")
     args = parser.parse_args(argv)
     for name in (
@@ -408,6 +484,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
+    if not 0.0 <= args.oversample < 1.0:
+        parser.error(f"--oversample = {args.oversample}: must be in [0, 1)")
+    if args.oversample and not (args.oversample_d_front and args.oversample_speeds):
+        parser.error("--oversample needs at least one --oversample-d-front and -speeds value")
     if args.frames_per_batch % args.envs:
         parser.error(
             f"--frames-per-batch = {args.frames_per_batch}: must be a multiple of "
@@ -427,13 +507,20 @@ def overrides_of(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def train(args: argparse.Namespace) -> Path:
-    """Train, writing the metrics, the learning curve and the checkpoints; returns ``final.pt``."""
+    """Train, writing the metrics, the learning curve and the checkpoints; returns ``final``."""
     torch.set_num_threads(args.torch_threads)
     torch.manual_seed(args.seed)
     roles = list(ROLES) if args.roles == "both" else [args.roles]
     kwargs = env_kwargs(roles, args.preset, args.vehicle_controller, overrides_of(args))
     centralised = args.critic == "centralised"
-    env = make_env(kwargs, roles, args.envs, args.seed)
+    env = make_env(
+        kwargs,
+        roles,
+        args.envs,
+        args.seed,
+        rewards=rewards_of(args),
+        scenario_mix=scenario_mix(args),
+    )
     spaces = {role: env.base_env.base.action_space(role) for role in roles}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -485,14 +572,20 @@ def train(args: argparse.Namespace) -> Path:
                 )
                 if iteration % args.checkpoint_every == 0:
                     save(
-                        out / f"checkpoint_{frames}.pt",
+                        out / f"checkpoint_{frames}.{args.checkpoint_format}",
                         models,
                         spaces,
                         kwargs,
                         {**info, "frames": frames},
                     )
         collector.shutdown()
-        final = save(out / "final.pt", models, spaces, kwargs, {**info, "frames": frames})
+        final = save(
+            out / f"final.{args.checkpoint_format}",
+            models,
+            spaces,
+            kwargs,
+            {**info, "frames": frames},
+        )
         write_learning_curve(rows, roles, out / "learning_curve.png")
     finally:
         if not env.is_closed:

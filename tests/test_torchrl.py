@@ -114,8 +114,8 @@ def test_training_on_both_roles_writes_metrics_curve_and_checkpoints(trained_bot
             assert math.isfinite(float(row[f"loss_objective_{role}"]))
             assert math.isfinite(float(row[f"loss_critic_{role}"]))
     assert (out / "learning_curve.png").stat().st_size > 1000
-    assert final == out / "final.pt"
-    first = policies.load_checkpoint(out / "checkpoint_100.pt")
+    assert final == out / "final.npz"
+    first = policies.load_checkpoint(out / "checkpoint_100.npz")
     last = policies.load_checkpoint(final)
     assert set(last.policies) == {"pedestrian", "vehicle"}
     assert last.training["algorithm"] == "MAPPO"
@@ -276,3 +276,35 @@ def test_command_line_overrides_become_env_parameters(capsys):
         with pytest.raises(SystemExit):
             T.parse_args(argv)
         assert message in capsys.readouterr().err
+
+
+def test_oversampling_and_reward_weights_reach_the_env():
+    args = T.parse_args(
+        [
+            *("--oversample", "0.4", "--oversample-d-front", "11.5,16.5"),
+            *("--oversample-speeds", "10", "--reward", "collision=200", "--reward", "speed=0.3"),
+        ]
+    )
+    assert T.scenario_mix(args) == [
+        (pytest.approx(0.6), {}),
+        (0.2, {"d_front": 11.5, "vehicle_speed": 10.0}),
+        (0.2, {"d_front": 16.5, "vehicle_speed": 10.0}),
+    ]
+    rewards = T.rewards_of(args)
+    assert (rewards.collision, rewards.speed, rewards.accel) == (200.0, 0.3, 0.01)
+    assert T.scenario_mix(T.parse_args([])) is None
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--oversample", "1"], "--oversample = 1.0: must be in"),
+        (["--oversample", "0.5", "--oversample-speeds", ""], "needs at least one"),
+        (["--reward", "colision=3"], "NAME one of"),
+        (["--reward", "speed=fast"], "not a number"),
+    ],
+)
+def test_bad_training_flags_are_refused(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        T.parse_args(argv)
+    assert message in capsys.readouterr().err

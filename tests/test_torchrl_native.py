@@ -187,3 +187,53 @@ def test_without_the_rl_extra_the_import_names_it(monkeypatch):
     monkeypatch.delitem(sys.modules, "vpi_marl.torchrl")
     with pytest.raises(ImportError, match=r"install the rl extra, pip install 'vpi-marl\[rl\]'"):
         importlib.import_module("vpi_marl.torchrl")
+
+
+# -- weighted scenarios (scenario_mix) --------------------------------------------------------
+def test_a_scenario_mix_draws_its_share_of_episodes_from_the_chosen_cells():
+    cell = {"d_front": 11.5, "vehicle_speed": 10.0}
+    env = CrossingEnv(400, pedestrian="social_force", scenario_mix=[(0.25, {}), (0.75, cell)])
+    env.set_seed(3)
+    env.reset()
+    chosen = [(s.d_front, s.vehicle_speed) == (11.5, 10.0) for s in env.base.sim.scenarios]
+    # 0.75 of the rows, plus the plain draws that land there (1 in 30): about 0.76
+    assert 0.68 < np.mean(chosen) < 0.84
+    only = CrossingEnv(5, pedestrian="social_force", scenario_mix=[(1.0, cell)])
+    only.set_seed(3)
+    only.reset()
+    assert {(s.d_front, s.vehicle_speed) for s in only.base.sim.scenarios} == {(11.5, 10.0)}
+    # the pedestrians' draws of a row are still its own (the rows do not depend on B)
+    other = CrossingEnv(9, pedestrian="social_force", scenario_mix=[(1.0, cell)])
+    other.set_seed(3)
+    other.reset()
+    assert other.base.sim.scenarios[:5] == only.base.sim.scenarios
+
+
+def test_a_zero_weight_entry_is_never_drawn():
+    env = CrossingEnv(
+        200, pedestrian="social_force", scenario_mix=[(0.0, {"d_front": 11.5}), (1.0, {})]
+    )
+    env.set_seed(0)
+    env.reset()
+    env.base.reset_rows(np.arange(200))
+    grid = env.base.params.d_front_grid
+    draws = [s.d_front for s in env.base.sim.scenarios]
+    assert set(draws) <= set(grid) and len(set(draws)) > 1
+    assert draws.count(11.5) < 0.4 * len(draws)
+
+
+@pytest.mark.parametrize(
+    ("mix", "message"),
+    [
+        ([(-1.0, {})], r"scenario_mix\[0\] weight = -1.0"),
+        ([(1.0, {}), (float("nan"), {})], r"scenario_mix\[1\] weight = nan"),
+        ([(0.0, {})], "weights sum to > 0"),
+        ([], "weights sum to > 0"),
+        ([(1.0, {"d_front": 11.5, "colour": 1})], r"scenario_mix\[0\]: unknown option"),
+        ([(1.0, {"vehicle_speed": 99.0})], r"scenario_mix\[0\]: options\['vehicle_speed'\]"),
+        ([{"d_front": 11.5}], r"scenario_mix\[0\] = .*\(weight, options\) pair"),
+    ],
+)
+def test_a_bad_scenario_mix_is_refused_naming_the_entry(mix, message):
+    with pytest.raises(ValueError, match=message):
+        CrossingEnv(2, pedestrian="social_force", scenario_mix=mix)

@@ -19,6 +19,13 @@ observation with reward 0 and no end; ``"same_step"`` resets it within the step 
 ended it, returning the new episode's first observation and the last one in
 ``infos["final_observation"]``; ``None`` leaves ended rows as they are until
 :meth:`reset_rows` (TorchRL's partial resets).
+
+Weighted scenarios (``scenario_mix``, for training): a list of ``(weight, options)``;
+each new episode first picks one entry with probability proportional to its weight
+(one draw from its row's generator), then draws its scenario with that entry's options
+(``sample_scenario``'s, as in ``reset(options=...)``, which take precedence), so a share
+of the episodes can start in chosen cells of the grid (the rare dangerous ones). An
+entry ``(w, {})`` is the plain draw. Without it the episodes are crossing_v0's.
 """
 
 from __future__ import annotations
@@ -75,6 +82,8 @@ class BatchedCrossingEnv:
         preset: "paper", "reference" or a preset file.
         autoreset: "next_step", "same_step" or None (see the module).
         rewards: a :class:`~vpi_marl.rewards.CrossingRewards` (its weights).
+        scenario_mix: ``(weight, options)`` pairs to draw each episode's scenario from
+            (see the module); None: crossing_v0's draw.
         **kwargs: layer specs by kind and parameter overrides, as crossing_v0 takes them
             (the defaults learn both interaction layers).
 
@@ -89,6 +98,7 @@ class BatchedCrossingEnv:
         *,
         autoreset: str | None = "next_step",
         rewards: CrossingRewards | None = None,
+        scenario_mix: Sequence[tuple[float, Mapping[str, Any]]] | None = None,
         **kwargs: Any,
     ) -> None:
         from vpi_marl.crossing_v0 import DEFAULT_ENV_LAYERS, NoAgentsError
@@ -114,6 +124,7 @@ class BatchedCrossingEnv:
                 dict(self.layers.names),
             )
         self.sim = BatchedSimulation(self.params, self.layers, self.num_envs)
+        self._mix = checked_mix(scenario_mix, self.params)
         self.possible_agents = list(learned)
         self.agents = list(learned)
         self._kinds = {role: list(kinds) for role, kinds in learned.items()}
@@ -183,7 +194,7 @@ class BatchedCrossingEnv:
         if rows.size == 0:
             return
         rngs = [self._rngs[i] for i in rows.tolist()]
-        scenarios = [sample_scenario(self.params, rng, self._options) for rng in rngs]
+        scenarios = [sample_scenario(self.params, rng, self._row_options(rng)) for rng in rngs]
         sim = self.sim
         sim.reset(rows, scenarios, rngs)
         initial = self.rewards.initial(sim.world, self.params)
@@ -193,6 +204,14 @@ class BatchedCrossingEnv:
                 self._memory[name] = values.copy()
             self._memory[name][rows] = values[rows]
         self._ended[rows] = False
+
+    def _row_options(self, rng: np.random.Generator) -> dict[str, Any]:
+        """The options of a row's next episode: a ``scenario_mix`` entry's, then reset's."""
+        if self._mix is None:
+            return self._options
+        weights, entries = self._mix
+        entry = entries[int(np.searchsorted(weights, rng.random(), side="right"))]
+        return {**entry, **self._options}
 
     def step(
         self, actions: Mapping[str, Any]
@@ -340,3 +359,40 @@ class BatchedCrossingEnv:
     def metrics(self, row: int) -> dict[str, Any]:
         """The metrics of the episode in ``row`` (so far, or as it ended)."""
         return self.sim.metrics(row)
+
+
+def checked_mix(
+    mix: Sequence[tuple[float, Mapping[str, Any]]] | None, params: Any
+) -> tuple[np.ndarray, list[dict[str, Any]]] | None:
+    """``scenario_mix`` as (cumulative probabilities, options), checked; None stays None.
+
+    Raises:
+        ValueError: for an entry that is not ``(weight, options)``, a negative or
+            non-finite weight, weights summing to 0, or options ``sample_scenario``
+            rejects; naming the entry.
+    """
+    if mix is None:
+        return None
+    weights, entries = [], []
+    for n, entry in enumerate(mix):
+        if not (isinstance(entry, Sequence) and len(entry) == 2 and isinstance(entry[1], Mapping)):
+            raise ValueError(
+                f"scenario_mix[{n}] = {entry!r:.80}: expected a (weight, options) pair"
+            )
+        weight, options = entry
+        if isinstance(weight, bool) or not isinstance(weight, int | float):
+            raise ValueError(f"scenario_mix[{n}] weight = {weight!r}: expected a number >= 0")
+        if not (np.isfinite(weight) and weight >= 0.0):
+            raise ValueError(f"scenario_mix[{n}] weight = {weight!r}: must be finite and >= 0")
+        try:
+            sample_scenario(params, np.random.default_rng(0), dict(options))
+        except ValueError as error:
+            raise ValueError(f"scenario_mix[{n}]: {error}") from error
+        weights.append(float(weight))
+        entries.append(dict(options))
+    total = sum(weights)
+    if not entries or total <= 0.0:
+        raise ValueError(f"scenario_mix = {mix!r:.80}: expected entries whose weights sum to > 0")
+    cumulative = np.cumsum(weights) / total
+    cumulative[-1] = 1.0
+    return cumulative, entries
