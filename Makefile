@@ -12,7 +12,7 @@ LEARNED_PLUGIN := plugins/vpi-marl-learned-predictor
 LEARNED_PLUGIN_SPEC := $(LEARNED_PLUGIN)$(if $(filter all,$(subst $(comma), ,$(EXTRAS))),[train],)
 
 .PHONY: demo test lint typecheck unit bench baseline baseline-compare install dev clean docs docs-check
-.PHONY: train train-both
+.PHONY: train train-pedestrian train-check train-both
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -85,14 +85,33 @@ bench: dev $(VENV)/.bench-installed
 	$(BIN)/python benchmarks/bench.py
 	$(BIN)/python benchmarks/torchrl_throughput.py
 
-# The documented training runs (the rl extra; docs/training.md): 256 episodes at once in
-# vpi_marl.torchrl.CrossingEnv (the batched engine), torch on one thread.
+# The documented training runs (the rl extra; docs/training.md) in
+# vpi_marl.torchrl.CrossingEnv (the batched engine), torch on one thread. `make train`
+# and `make train-pedestrian` reproduce the shipped policies of vpi_marl/trained/ (the
+# layers vehicle="ppo" and pedestrian="ppo") from the seed; `make train-check` compares.
 $(VENV)/.rl-installed: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[rl]"
 	touch $@
 
+TRAIN_BATCHES := --envs 1024 --frames-per-batch 32768 --minibatch-size 2048 --epochs 8 \
+	--checkpoint-every 8
+TRAIN_VEHICLE := $(TRAIN_BATCHES) --frames 4194304 --oversample 0.5 \
+	--reward collision=140 --reward speed=0.3 --reward accel=0.1 --reward proximity=0.1
+
 train: $(VENV)/.rl-installed
-	$(BIN)/python examples/train_torchrl.py --roles vehicle --out results/train-vehicle
+	$(BIN)/python examples/train_torchrl.py --roles vehicle $(TRAIN_VEHICLE) \
+		--out results/train-vehicle
+
+train-pedestrian: $(VENV)/.rl-installed
+	$(BIN)/python examples/train_torchrl.py --roles pedestrian $(TRAIN_BATCHES) \
+		--frames 1048576 --out results/train-pedestrian
+
+# The policies of the last `make train` / `make train-pedestrian` against the shipped ones.
+train-check: $(VENV)/.rl-installed
+	$(BIN)/python -c 'import numpy as np; from vpi_marl.policies import SHIPPED_CHECKPOINTS as S; \
+	same = {r: all(np.array_equal(np.load(f"results/train-{r}/final.npz")[k], v) \
+	for k, v in np.load(S[r]).items() if k != "header") for r in S}; \
+	print(same); assert all(same.values()), "not the shipped policies"'
 
 train-both: $(VENV)/.rl-installed
 	$(BIN)/python examples/train_torchrl.py --roles both --out results/train-both

@@ -417,6 +417,33 @@ class PolicySettings(Settings):
     )
 
 
+#: The trained policies shipped with the package (numpy archives, docs/training.md):
+#: each role's is the default checkpoint of its ``ppo`` layer.
+TRAINED = Path(__file__).parent / "trained"
+SHIPPED_CHECKPOINTS: dict[str, Path] = {
+    "vehicle": TRAINED / "ppo_vehicle.npz",
+    "pedestrian": TRAINED / "ppo_pedestrian.npz",
+}
+
+
+@dataclass(frozen=True)
+class ShippedVehicleSettings(PolicySettings):
+    """The vehicle's ``ppo`` layer: the shipped policy unless ``checkpoint`` names another."""
+
+    checkpoint: str = setting(
+        str(SHIPPED_CHECKPOINTS["vehicle"]), "-", "path of the policy checkpoint"
+    )
+
+
+@dataclass(frozen=True)
+class ShippedPedestrianSettings(PolicySettings):
+    """The pedestrian's ``ppo`` layer: the shipped policy unless ``checkpoint`` names another."""
+
+    checkpoint: str = setting(
+        str(SHIPPED_CHECKPOINTS["pedestrian"]), "-", "path of the policy checkpoint"
+    )
+
+
 def _policy(settings: PolicySettings, role: str) -> Policy:
     return load_policy(settings.checkpoint, role)
 
@@ -495,11 +522,19 @@ def policy_spec(checkpoint: str | Path) -> dict[str, str]:
 
 @hookimpl
 def register_pedestrian_models(register: Register) -> None:
-    """Register ``policy``: a pedestrian driven by a trained policy (setting ``checkpoint``)."""
+    """Register ``policy`` and ``ppo``: a pedestrian driven by a trained policy.
+
+    ``policy`` needs its ``checkpoint``; ``ppo``'s is the shipped one by default.
+    """
     register("policy", PolicyPedestrian, settings=PolicySettings)
+    register("ppo", PolicyPedestrian, settings=ShippedPedestrianSettings)
 
 
 @hookimpl
 def register_vehicle_controllers(register: Register) -> None:
-    """Register ``policy``: a vehicle driven by a trained policy (setting ``checkpoint``)."""
+    """Register ``policy`` and ``ppo``: a vehicle driven by a trained policy.
+
+    ``policy`` needs its ``checkpoint``; ``ppo``'s is the shipped one by default.
+    """
     register("policy", PolicyVehicle, settings=PolicySettings)
+    register("ppo", PolicyVehicle, settings=ShippedVehicleSettings)

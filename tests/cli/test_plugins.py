@@ -53,7 +53,9 @@ def test_every_layer_is_listed_with_its_plugin_distribution_and_settings(capsys)
             entry.name,
             entry.plugin,
             entry.distribution,
-            ", ".join(entry.settings.names()).replace("checkpoint", "checkpoint (required)")
+            ", ".join(entry.settings.names()).replace(
+                "checkpoint", "checkpoint (required)" if entry.name == "policy" else "checkpoint"
+            )
             if entry.settings
             else "-",
         )
