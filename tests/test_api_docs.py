@@ -103,7 +103,7 @@ def test_every_module_is_in_the_api_reference_or_internal() -> None:
     packages = {
         info.name for info in pkgutil.walk_packages(vpi_marl.__path__, "vpi_marl.") if info.ispkg
     }
-    placed = set(MODULES) | packages
+    placed = set(MODULES) | set(RENDERED) | packages  # a module needing an extra is rendered
     missing = sorted(name for name in found - placed if not _internal(name))
     assert missing == [], "add them to a docs/api page or to INTERNAL"
 

@@ -107,3 +107,20 @@ def test_bad_arguments_to_the_check_are_refused():
         check_batched_form("wheel", "oac")
     with pytest.raises(ValueError, match="num_envs = 0"):
         check_batched_form("vehicle", "oac", num_envs=0)
+
+
+def test_a_subclass_that_changes_a_method_but_not_the_batched_form_runs_per_episode():
+    from vpi_marl.batched import adapter
+    from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
+
+    class Slower(ConstantVelocityPredictor):
+        def predict(self, history, horizon, dt):
+            return 0.5 * super().predict(history, horizon, dt)
+
+    params = make_params("paper")
+    layers = build_layers(params).replaced({"predictor": "slower"}, predictor=Slower())
+    adapter._warned.discard(("predictor", "slower"))
+    with pytest.warns(PerEpisodeAdapterWarning, match="overrides predict but inherits"):
+        sim = BatchedSimulation(params, layers, 2, {"predictor": Slower})
+    assert isinstance(sim.batched["predictor"], adapter.PredictorAdapter)
+    check_batched_form("predictor", Slower, num_envs=2, atol=0.0)

@@ -24,9 +24,10 @@ from vpi_marl.batched.state import (
     VehiclePercepts,
 )
 from vpi_marl.batched.track import BatchedTrack
+from vpi_marl.kinds import KIND
 from vpi_marl.percepts import PedestrianPercept, VehiclePercept
 from vpi_marl.phases import Phase
-from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements
+from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements, members
 from vpi_marl.track import check_prediction
 from vpi_marl.world import World
 
@@ -50,7 +51,8 @@ def adapt(
         ValueError: if the layer has neither a batched form nor can be copied per episode.
     """
     batched = getattr(layer, "batched", None)
-    if callable(batched):
+    stale = _overridden_since_batched(kind, layer)
+    if callable(batched) and not stale:
         return batched(num_envs)
     another = make if make is not None else lambda: copy.deepcopy(layer)
     try:
@@ -63,14 +65,34 @@ def adapt(
         ) from error
     if (kind, name) not in _warned:
         _warned.add((kind, name))
+        why = (
+            f"overrides {', '.join(stale)} but inherits its batched form"
+            if stale
+            else "has no batched form"
+        )
         warnings.warn(
-            f"{kind} = {name!r} has no batched form: the batched engine runs one copy per "
-            "episode (correct, but as slow as that many single episodes; see "
-            "docs/plugins.md, 'The batched form')",
+            f"{kind} = {name!r} {why}: the batched engine runs one copy per episode "
+            "(correct, but as slow as that many single episodes; see docs/plugins.md, "
+            "'The batched form')",
             PerEpisodeAdapterWarning,
             stacklevel=3,
         )
     return ADAPTERS[kind](copies)
+
+
+def _overridden_since_batched(kind: str, layer: Any) -> list[str]:
+    """The kind's methods a subclass redefines below the class that defines ``batched``.
+
+    A subclass of a built-in layer that changes, say, ``predict`` but not ``batched``
+    would otherwise run the parent's batched form: it runs through the adapter instead.
+    """
+    classes = type(layer).__mro__
+    owner = next((n for n, cls in enumerate(classes) if "batched" in vars(cls)), None)
+    if owner is None:
+        return []
+    methods = [*members(KIND[kind].protocol), "set_action"]
+    below = classes[:owner]
+    return [name for name in methods if any(name in vars(cls) for cls in below)]
 
 
 class PerEpisodeAdapter:
@@ -112,30 +134,39 @@ def _scratch_world(world: BatchedWorld, i: int, scratch: list[World]) -> World:
 
 
 class PredictorAdapter(PerEpisodeAdapter):
-    """A per-episode predictor per episode, on its episode's observed track."""
+    """A per-episode predictor per episode, on its episode's observed track.
+
+    A row is predicted again when its track has grown or was reset since its last
+    prediction (every time for a predictor driven by actions); the others keep theirs.
+    """
 
     def __init__(self, copies: list[Any]) -> None:
         super().__init__(copies)
         self._out: np.ndarray | None = None
+        self._seen = np.full(len(copies), -1)
+        self._acting = hasattr(self, "action_space")
 
     def reset(self, rows: np.ndarray) -> None:
         """Reset the copies of ``rows``."""
         for i in rows.tolist():
             self.copies[i].reset()
+        self._seen[rows] = -1
 
     def predict(
         self, history: np.ndarray, length: np.ndarray, horizon: int, dt: float
     ) -> np.ndarray:
-        """Each active episode's prediction of pedestrian 0."""
+        """Each episode's prediction of pedestrian 0 (of its track as it is now)."""
         if self._out is None or self._out.shape[2] != horizon:
             self._out = np.zeros((len(self.copies), 1, horizon, 4))
+            self._seen[:] = -1
         out = self._out
-        for i in self.turns():
+        stale = (length > 0) & ((length != self._seen) | self._acting)
+        for i in np.flatnonzero(stale).tolist():
             prediction = self.copies[i].predict(history[i, 0, : length[i]], horizon, dt)
-            check_prediction(
-                f"{type(self.copies[i]).__name__} (episode {i})", prediction, (horizon, 4)
-            )
+            label = f"{type(self.copies[i]).__name__} (episode {i})"
+            check_prediction(label, prediction, (horizon, 4))
             out[i, 0] = prediction
+        self._seen[:] = length
         return out.copy()
 
 
