@@ -10,7 +10,7 @@ import pytest
 from gymnasium.vector.utils import batch_space
 
 import vpi_marl
-from vpi_marl.batched.env import INFO_KEYS
+from vpi_marl.crossing_v0 import STEP_INFO_KEYS
 from vpi_marl.vector import (
     AutoresetMode,
     PedestrianVectorEnv,
@@ -63,7 +63,7 @@ def _sync_with_the_rows_generators(env_id, num_envs, seed, **kwargs):
     return sync
 
 
-def _assert_infos_equal(native, sync, keys=INFO_KEYS):
+def _assert_infos_equal(native, sync, keys=STEP_INFO_KEYS):
     for key in keys:
         mask = sync[f"_{key}"]
         np.testing.assert_array_equal(native[f"_{key}"], mask, err_msg=key)
@@ -166,8 +166,8 @@ def test_make_vec_gives_the_native_env_with_its_spaces_and_metadata():
         assert spec.vector_entry_point == f"vpi_marl.vector:{cls.__name__}"
         obs, infos = envs.reset(seed=0)
         assert obs.shape == (4, *single.observation_space.shape)
-        assert set(infos) == set(INFO_KEYS) | {f"_{key}" for key in INFO_KEYS}
-        assert all(infos[f"_{key}"].all() for key in INFO_KEYS)
+        assert set(infos) == set(STEP_INFO_KEYS) | {f"_{key}" for key in STEP_INFO_KEYS}
+        assert all(infos[f"_{key}"].all() for key in STEP_INFO_KEYS)
 
 
 def test_arguments_reach_the_batched_env():

@@ -40,14 +40,14 @@ except ImportError as error:  # without the rl extra (tests/test_torchrl_native.
         "pip install 'vpi-marl[rl]'"
     ) from error
 
-from vpi_marl.batched.env import INFO_KEYS, BatchedCrossingEnv
-from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS, episode_info
+from vpi_marl.batched.env import BatchedCrossingEnv
+from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS, STEP_INFO_KEYS, episode_info
 from vpi_marl.rewards import CrossingRewards
 
 #: The values of ``infos`` and their keys: the step infos (crossing_v0's ``infos="step"``
 #: without the layers' own metrics), the episode's metrics so far (its ``"episode"``), none.
 INFO_LEVELS: dict[str, tuple[str, ...]] = {
-    "step": INFO_KEYS,
+    "step": STEP_INFO_KEYS,
     "episode": EPISODE_INFO_KEYS,
     "none": (),
 }

@@ -23,7 +23,7 @@ Seeding: ``reset(seed=s)`` gives row i the generator of
 single-role env whose ``np_random`` is that generator, whatever B is (``SyncVectorEnv``
 seeds its env i with ``s + i`` instead).
 
-Infos: crossing_v0's step numbers (:data:`vpi_marl.batched.env.INFO_KEYS`) as
+Infos: crossing_v0's step numbers (:data:`vpi_marl.crossing_v0.STEP_INFO_KEYS`) as
 ``(B,)`` arrays, each with its ``"_key"`` mask; the simulated layers' own metrics (the
 single env's ``mpc_infeasible_steps``) are not among them. ``render_mode`` is None only
 (render an episode with the single-role env). Bad input raises ``ValueError``: the

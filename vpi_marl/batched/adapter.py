@@ -27,7 +27,7 @@ from vpi_marl.batched.track import BatchedTrack
 from vpi_marl.kinds import KIND
 from vpi_marl.percepts import PedestrianPercept, VehiclePercept
 from vpi_marl.phases import Phase
-from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements, members
+from vpi_marl.protocols import ActionDriven, implements, members
 from vpi_marl.track import check_prediction
 from vpi_marl.world import World
 
@@ -104,8 +104,6 @@ class PerEpisodeAdapter:
         first = copies[0]
         if implements(first, ActionDriven):
             self.action_space = first.action_space
-        self.stochastic = implements(first, Stochastic)
-        self.reports = implements(first, EpisodeReporter)
 
     def turns(self) -> list[int]:
         """The rows to step now."""

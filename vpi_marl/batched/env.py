@@ -57,22 +57,6 @@ PEDESTRIAN, VEHICLE = ROLES
 #: Allowed values of ``autoreset``.
 AUTORESET_MODES = ("next_step", "same_step", None)
 
-#: The per-row entries of :meth:`BatchedCrossingEnv.step`'s infos, ``(B,)`` arrays.
-INFO_KEYS = (
-    "ped_phase",
-    "gap",
-    "collided",
-    "distance",
-    "min_distance",
-    "t",
-    "ped_done",
-    "vehicle_done",
-    "vehicle_speed",
-    "u",
-    "gap_threshold",
-    "ped_desired_speed",
-)
-
 
 class BatchedCrossingEnv:
     """crossing_v0 for ``num_envs`` episodes in lockstep (see the module).

@@ -17,51 +17,39 @@ from vpi_marl.params import Params
 
 @functools.lru_cache(maxsize=16)
 def steps_ahead(horizon: int, dt: float) -> np.ndarray:
-    """The read-only ``(horizon, 1)`` times ahead ``n dt``, n = 1..horizon."""
-    times = (np.arange(1, horizon + 1) * dt)[:, None]
-    times.setflags(write=False)
-    return times
+    """The read-only ``(horizon, 4)`` factors ``[n dt, n dt, 0, 0]``, n = 1..horizon."""
+    factors = np.zeros((horizon, 4))
+    factors[:, :2] = (np.arange(1, horizon + 1) * dt)[:, None]
+    factors.setflags(write=False)
+    return factors
 
 
-def extrapolate(now: np.ndarray, times: np.ndarray) -> np.ndarray:
+def extrapolate(now: np.ndarray, factors: np.ndarray) -> np.ndarray:
     """x(k+n) = x(k) + n dt v(k), v(k+n) = v(k): ``(..., 4)`` states to ``(..., horizon, 4)``.
 
-    ``times`` is :func:`steps_ahead`. Elementwise only, hence bit-identical on every
-    machine and for every leading shape: the positions are ``n dt v + x`` and the
-    velocities ``v`` (``0 v + v`` for one state). One state is computed row by row (two
-    numpy calls); a batch component by component over all its states at once (long
-    inner loops), returned as a view of that ``(4, horizon, states)`` array in the
-    ``(..., horizon, 4)`` layout.
+    ``factors`` is :func:`steps_ahead`. Elementwise only, hence bit-identical on every
+    machine and for every leading shape: the positions are ``n dt v + x``, the
+    velocities ``v`` (``0 v + v`` for one state: the same bits for finite v). One state
+    is computed as a ``(horizon, 4)`` array (two numpy calls); a batch component by
+    component over all its states at once (long inner loops), returned as a view of
+    that ``(4, horizon, states)`` array in the ``(..., horizon, 4)`` layout.
     """
     if now.ndim == 1:
-        out: np.ndarray = _rows(times) * now[_VELOCITY_TWICE]
+        out: np.ndarray = factors * now[_VELOCITY_TWICE]
         out += now
         return out
+    times = factors[:, :1]
     states = now.reshape(-1, 4).T  # (4, states)
-    components = np.empty((4, len(times), states.shape[1]))
+    components = np.empty((4, len(factors), states.shape[1]))
     for position, velocity in ((0, 2), (1, 3)):
         np.multiply(times, states[velocity], out=components[position])
         components[position] += states[position]
-        components[velocity] = states[velocity]
-    view: np.ndarray = components.transpose(2, 1, 0).reshape((*now.shape[:-1], len(times), 4))
+        components[velocity] = states[velocity]  # 0 v + v to the bit, v finite
+    view: np.ndarray = components.transpose(2, 1, 0).reshape((*now.shape[:-1], len(factors), 4))
     return view
 
 
 _VELOCITY_TWICE = np.array([2, 3, 2, 3])
-
-
-#: :func:`_rows` of each ``times`` array seen (by identity: :func:`steps_ahead` caches them).
-_ROWS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _rows(times: np.ndarray) -> np.ndarray:
-    """``(horizon, 4)`` factors ``[n dt, n dt, 0, 0]`` of :func:`extrapolate`'s one state."""
-    known = _ROWS.get(id(times))
-    if known is None or known[0] is not times:
-        rows = np.zeros((len(times), 4))
-        rows[:, :2] = times
-        known = _ROWS[id(times)] = (times, rows)
-    return known[1]
 
 
 def check_batch(num_envs: int, n_ped: int) -> None:

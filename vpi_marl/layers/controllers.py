@@ -146,8 +146,12 @@ class BatchedVelocityKeeping:
 
     def command(self, percept: VehiclePercepts) -> np.ndarray:
         """The PI commands."""
+        return self._pi(percept, True)
+
+    def _pi(self, percept: VehiclePercepts, applied: Any) -> np.ndarray:
+        """The PI law's commands; the integrals of ended episodes stay as they were."""
         before = self.pi.integral
-        u: np.ndarray = self.pi(percept)
+        u: np.ndarray = self.pi(percept, applied)
         self.pi.integral = np.where(self.active[:, None], self.pi.integral, before)
         return u
 
@@ -166,9 +170,7 @@ class BatchedObstacleAvoidance(BatchedVelocityKeeping):
         track = percept.pedestrian
         hit, _, target = layer.obstruction.first_batch(track)
         braking = (front < track.x[:, :1]) & hit[:, :1]
-        before = self.pi.integral
-        u_pi = self.pi(percept, applied=~braking)
-        self.pi.integral = np.where(self.active[:, None], self.pi.integral, before)
+        u_pi = self._pi(percept, ~braking)
         u_oac = oac_deceleration(percept.v, target[:, :1] - front - layer.d_safe, layer.u_min)
         u: np.ndarray = np.where(braking, u_oac, u_pi)
         return u
