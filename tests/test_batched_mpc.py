@@ -216,7 +216,7 @@ def test_batched_mpc_equals_the_per_episode_mpc_row_by_row(schedule):
             else:  # a simulated step: the replay is faithful
                 assert expected == snap.command
             worst = max(worst, abs(u[i, 0] - expected))
-            assert abs(u[i, 0] - expected) <= 1e-12, f"row {i}, step {k}"
+            assert u[i, 0] == expected, f"row {i}, step {k}"
             assert batched.infeasible_steps[i] == singles[i].infeasible_steps
             assert batched.last_status[i] == singles[i].last_status
             assert batched.episode_metrics(i) == singles[i].episode_metrics()

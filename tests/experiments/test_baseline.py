@@ -79,11 +79,14 @@ def test_the_rows_of_the_010_store_are_reproduced_exactly(tmp_path):
     # Since 0.2 both engines share numpy's exp and sqrt(dx^2 + dy^2) for distances, which
     # differ from the standard library's exp and hypot in the last bit: every text, flag
     # and count is the same, and every number to 1e-12 (the largest difference is 1.4e-15).
+    # The MPC's steps whose unconstrained optimum is feasible take it exactly instead of
+    # PIQP's solution to its tolerances: its rows differ by up to 5.5e-9 (1.4e-9 relative).
     assert [set(row) for row in trimmed] == [set(row) for row in expected]
     for got, want in zip(trimmed, expected, strict=True):
+        tolerance = 1e-8 if want["condition"] == "mpc" else 1e-12
         for name, value in want.items():
             if isinstance(value, float):
-                assert got[name] == pytest.approx(value, rel=1e-12, abs=1e-12), name
+                assert got[name] == pytest.approx(value, rel=tolerance, abs=tolerance), name
             else:
                 assert got[name] == value, name
 

@@ -489,6 +489,54 @@ def test_piqp_matches_the_paper_qp_along_closed_loop_episodes(mpc_test_layers, p
     assert len(degenerate) <= 3
 
 
+def unconstrained_minimiser(
+    p: Params, s0: float, v0: float, u_prev: float, v_ref: float, targets: dict[int, float]
+) -> tuple[float, float]:
+    """u(k) minimising eq. QP_problem's cost under the dynamics alone (CVXPY), and its
+    margin: the smallest slack of the QP's inequalities at that point (< 0: one fails)."""
+    u, _, v, bounds, obstacle = constraints_and_variables(p, s0, v0, u_prev, targets)
+    cost = p.w_v * cp.sum_squares(v[1:] - v_ref) + p.w_u * cp.sum_squares(u)
+    problem = cp.Problem(cp.Minimize(cost), bounds[:4])  # s(k), v(k) and the dynamics
+    problem.solve(solver=SOLVER, **SOLVER_OPTIONS)
+    slack = min(-float(np.max(c.expr.value)) for c in [*bounds[4:], *obstacle])
+    return float(u.value[0]), slack
+
+
+@pytest.mark.parametrize(("preset", "options"), CLOSED_LOOP, ids=CLOSED_LOOP_IDS)
+def test_the_unconstrained_optimum_is_taken_exactly_where_it_is_feasible(
+    mpc_test_layers, preset, options
+):
+    """Where the cost's minimiser satisfies every constraint it is the QP's solution, and
+    the controller returns it without a PIQP solve; elsewhere PIQP solves the step."""
+    p = make_params(preset)
+    _, log = recorded_episode(preset, options)
+    controller = ModelPredictiveControl(p)
+    solves = []
+    solve_row = controller.solve_row
+    controller.solve_row = lambda *args: solves.append(args) or solve_row(*args)
+    taken = worst = 0.0
+    for k, record in enumerate(log):
+        w = record.world
+        targets = expected_targets(preset, p, w, record.prediction)
+        u_free, margin = unconstrained_minimiser(
+            p, w.veh_s, w.veh_v, w.veh_u, w.veh_desired_speed, targets
+        )
+        if abs(margin) < 1e-7:  # on a constraint's boundary: either answer is right
+            continue
+        before = len(solves)
+        feed = FakeFeed([w.ped_x, w.ped_y, w.ped_vx, w.ped_vy], record.prediction)
+        u = controller.command(vehicle_percept(w, feed))
+        if margin > 0.0:
+            assert len(solves) == before, f"step {k}: PIQP solved a free optimum"
+            assert u == pytest.approx(u_free, abs=1e-8), f"step {k}"
+            taken += 1
+            worst = max(worst, abs(u - u_free))
+        else:
+            assert len(solves) == before + 1, f"step {k}: a violated optimum was taken"
+    print(f"{preset} {options}: {taken:.0f} of {len(log)} steps exact, max |du0| {worst:.1e}")
+    assert taken >= 10 and len(solves) >= 3
+
+
 # -- golden episodes (published reference code, SCS) -----------------------------------------
 def _golden_id(episode):
     return f"x0={episode['x0']}-v0={episode['v0']}-gap={episode['thr_gap']}"

@@ -14,6 +14,11 @@ bounds are updated each step:
 * terminal (eq. 13), if the last predicted state obstructs the lane:
   target(k+N) - (s(k+N) + front_overhang) >= v_max / (2 |u_min|) v(k+N) + d_safe.
 
+The cost is strictly convex, so where its unconstrained minimiser -P^-1 c (linear in v(k)
+and v_0,veh, its coefficients computed once) satisfies every constraint, it is the QP's
+solution and is taken without a solve (:meth:`MPCProblem.unconstrained`; about 4 steps
+in 5 of the paper's grid, most of them with no obstruction). PIQP solves the others.
+
 The obstruction targets come from whichever predictor is configured, through
 ``PredictionFeed.predicted()``, and only while the front bumper has not reached the
 observed pedestrian's x. When PIQP reports anything but solved (or raises, or returns NaN), the
@@ -29,9 +34,9 @@ point method); an absent obstacle row is a large finite bound, because PIQP drop
 whose bounds are both infinite at setup.
 
 The batched form (:meth:`ModelPredictiveControl.batched`) sets the two solvers up once
-for B episodes, tests every episode's prediction for obstruction at once and solves the
-active episodes' QPs one after the other through the same per-row solve
-(:meth:`PIQPRows.solve_row`) as the per-episode controller.
+for B episodes, tests every episode's prediction for obstruction and its unconstrained
+optimum at once, and solves the other active episodes' QPs one after the other through
+the same per-row solve (:meth:`PIQPRows.solve_row`) as the per-episode controller.
 """
 
 from __future__ import annotations
@@ -110,6 +115,47 @@ class MPCProblem:
         self.u_upper = np.full(n, params.u_max)
         self._terminal_free = model.s_free[-1] + self.terminal_slope * model.v_free[-1]
         self._margin = params.front_overhang + params.d_safe
+        # The unconstrained optimum -P^-1 c is linear in (v, v_ref): x = v a + v_ref b,
+        # and so is every constraint row of it, G x = v (G a) + v_ref (G b).
+        per_speed = -np.linalg.solve(self.hessian, self._cost_per_speed)
+        per_reference = np.linalg.solve(self.hessian, self._cost_per_reference)
+        self._optimum = (per_speed, per_reference)
+        self._rows_of_optimum = (self.constraints @ per_speed, self.constraints @ per_reference)
+
+    def unconstrained(
+        self, s: Any, v: Any, u_prev: Any, v_ref: Any, targets: Any, obstructs: Any
+    ) -> tuple[Any, Any]:
+        """``(u0, feasible)`` of the QP's unconstrained optimum, for one row or B rows.
+
+        The cost is strictly convex, so where its unconstrained minimiser satisfies every
+        constraint it is the QP's solution, exactly (up to rounding), and no solver is
+        needed. Floats and None for one row; ``(B,)`` arrays, ``(B, N)`` ``targets`` and
+        ``obstructs`` (None: the free problem of every row) for B rows, with the same
+        elementwise arithmetic, so the two give the same bits.
+        """
+        n, p = self.n, self.params
+        v, v_ref = np.asarray(v)[..., None], np.asarray(v_ref)[..., None]
+        per_speed, per_reference = self._optimum
+        x = v * per_speed + v_ref * per_reference
+        rows_speed, rows_reference = self._rows_of_optimum
+        g = v * rows_speed + v_ref * rows_reference  # G x
+        speed = g[..., :n] + self.model.v_free * v  # v(k+1..k+N)
+        rate = g[..., n : 2 * n]
+        rate_lower = np.full_like(rate, p.du_min * p.dt)
+        rate_upper = np.full_like(rate, p.du_max * p.dt)
+        rate_lower[..., 0] += u_prev
+        rate_upper[..., 0] += u_prev
+        feasible = (
+            ((x >= p.u_min) & (x <= p.u_max)).all(axis=-1)
+            & ((speed >= p.v_min) & (speed <= p.v_max)).all(axis=-1)
+            & ((rate >= rate_lower) & (rate <= rate_upper)).all(axis=-1)
+        )
+        if targets is not None and obstructs is not None:
+            limit = targets - self._margin - np.asarray(s)[..., None]  # (..., N)
+            clear = g[..., 2 * n : 3 * n] <= limit - self.model.s_free * v
+            terminal = g[..., 3 * n] <= limit[..., -1] - self._terminal_free * v[..., 0]
+            feasible &= (clear | ~obstructs).all(axis=-1) & (terminal | ~obstructs[..., -1])
+        return x[..., 0], feasible
 
     def update(
         self,
@@ -241,6 +287,9 @@ class PIQPRows:
             return self._fallback(row, u_prev, t, None, status.name)
         if not math.isfinite(u):
             return self._fallback(row, u_prev, t, "solver returned a non-finite command")
+        return self._solved(row, u)
+
+    def _solved(self, row: int, u: float) -> float:
         self._status[row] = "solved"
         return u
 
@@ -292,9 +341,11 @@ class ModelPredictiveControl(PIQPRows):
             predicted = pedestrian.predicted()[: self.problem.n]
             obstructs = self.obstruction.mask(predicted)
             targets = self.obstruction.targets(predicted)
-        return self.solve_row(
-            0, percept.s, percept.v, percept.u, percept.desired_speed, targets, obstructs, percept.t
-        )
+        s, v, u_prev, v_ref = percept.s, percept.v, percept.u, percept.desired_speed
+        u0, feasible = self.problem.unconstrained(s, v, u_prev, v_ref, targets, obstructs)
+        if feasible:
+            return self._solved(0, float(u0))
+        return self.solve_row(0, s, v, u_prev, v_ref, targets, obstructs, percept.t)
 
     def episode_metrics(self) -> dict[str, Any]:
         """``mpc_infeasible_steps``: steps that used the fallback this episode."""
@@ -346,7 +397,6 @@ class BatchedModelPredictiveControl(PIQPRows):
 
     def command(self, percept: VehiclePercepts) -> np.ndarray:
         """``(B, n_veh)`` u(k) of each active row's QP (or its fallback); 0 elsewhere."""
-        shape = (self.num_envs, self.n_veh)
         active = np.asarray(self.active)
         if active.shape != (self.num_envs,) or active.dtype != bool:
             raise ValueError(
@@ -365,20 +415,30 @@ class BatchedModelPredictiveControl(PIQPRows):
             predicted = pedestrian.predicted()[:, 0, : self.problem.n]
             obstructs = self.obstruction.mask(predicted)
             targets = self.obstruction.targets(predicted)
-        u = np.zeros(shape)
-        s, v, u_prev, v_ref = (
-            x.tolist() for x in (percept.s, percept.v, percept.u, percept.desired_speed)
-        )
+        s, v, u_prev, v_ref = percept.s, percept.v, percept.u, percept.desired_speed
+        considered = None if obstructs is None else obstructs[:, None, :] & near[:, :, None]
+        row_targets = None if targets is None else targets[:, None, :]
+        optimum, feasible = self.problem.unconstrained(
+            s, v, u_prev, v_ref, row_targets, considered
+        )  # (B, n_veh) each
+        u = np.where(feasible & active[:, None], optimum, 0.0)
         t = np.reshape(percept.t, (self.num_envs, -1))[:, 0].tolist()  # (B,) or (B, n_veh)
-        near_rows = near.tolist()
-        for i in np.flatnonzero(active).tolist():
-            for j in range(self.n_veh):
-                row_targets = row_obstructs = None
-                if near_rows[i][j]:
-                    row_targets, row_obstructs = targets[i], obstructs[i]
-                u[i, j] = self.solve_row(
-                    i, s[i][j], v[i][j], u_prev[i][j], v_ref[i][j], row_targets, row_obstructs, t[i]
-                )
+        for i, j in zip(*np.nonzero(active[:, None] & ~feasible), strict=True):
+            row_targets = row_obstructs = None
+            if near[i, j]:
+                row_targets, row_obstructs = targets[i], obstructs[i]
+            u[i, j] = self.solve_row(
+                int(i),
+                float(s[i, j]),
+                float(v[i, j]),
+                float(u_prev[i, j]),
+                float(v_ref[i, j]),
+                row_targets,
+                row_obstructs,
+                t[i],
+            )
+        for i in np.flatnonzero(active & feasible[:, -1]).tolist():  # the last vehicle's
+            self._solved(i, 0.0)
         return u
 
     def episode_metrics(self, row: int) -> dict[str, Any]:
