@@ -19,6 +19,7 @@ import vpi_marl
 from vpi_marl import cli, crossing_v0, plugins, registry
 from vpi_marl.params import make_params
 from vpi_marl.predictor_eval import evaluate_predictors, scenarios
+from vpi_marl.simulation import Simulation
 from vpi_marl.specs import LayerSpec
 from vpi_marl.testing import check_predictor
 
@@ -379,10 +380,21 @@ def test_other_weights_through_a_spec(autoloaded: None, tmp_path: Path) -> None:
     spec = {"type": plugin.NAME, "weights": str(path)}
     built = LayerSpec.of("predictor", spec).build(make_params("paper"))
     assert built.weights == path.resolve()
-    shipped_run = vpi_marl.run_episode(predictor=plugin.NAME, vehicle="mpc", seed=3).metrics
-    other_run = vpi_marl.run_episode(predictor=spec, vehicle="mpc", seed=3).metrics
+    predictions: dict[str, list[np.ndarray]] = {"shipped": [], "other": []}
+
+    def episode(name: str, predictor: object) -> dict[str, object]:
+        def seen(sim: Simulation) -> None:
+            predictions[name].append(sim.track.predicted().copy())
+
+        result = vpi_marl.run_episode(predictor=predictor, vehicle="mpc", seed=3, on_step=seen)
+        return result.metrics
+
+    episode("shipped", plugin.NAME)
+    other_run = episode("other", spec)
     assert other_run["predictor_layer"] == f"{plugin.NAME}(weights={str(path)!r})"
-    assert other_run["min_distance"] != shipped_run["min_distance"]
+    # The episode predicts with the other network (the MPC's trajectory may still be the
+    # same: where no constraint binds, the prediction does not change its optimum).
+    assert not np.array_equal(predictions["other"][1], predictions["shipped"][1])
     with pytest.raises(ValueError, match="no such file"):
         vpi_marl.run_episode(predictor={"type": plugin.NAME, "weights": "missing.npz"})
     with pytest.raises(ValueError, match=r"unknown setting\(s\) \['weight'\]"):
