@@ -37,6 +37,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from baseline_engines import TARGET_RATIO as ENGINE_RATIO_TARGET
+from baseline_engines import experiment_run
 from batched_engine import batched_figures
 from peak_rss import VM_HWM_SOURCE, peak_rss_mib
 from reference_mpc import solve_reference_qp
@@ -489,6 +491,18 @@ def main() -> None:
         print(line)
     speedup = runs[("paper", 1)]["wall"] / runs[("paper", 2)]["wall"]
     print(f"baseline speedup from 1 to 2 workers (paper): {speedup:.2f}x")
+    engines = {
+        engine: experiment_run(engine, "paper", 2, episodes_per_condition)
+        for engine in ("single", "batched")
+    }
+    ratio = engines["batched"]["wall"] / engines["single"]["wall"]
+    cpu_ratio = engines["batched"]["cpu"] / engines["single"]["cpu"]
+    print(
+        f"baseline, paper, {engines['batched']['ran']:,} episodes, 2 workers, batched engine "
+        f"{engines['batched']['wall']:.1f} s / single engine {engines['single']['wall']:.1f} s"
+        f" = {ratio:.2f}x (CPU {cpu_ratio:.2f}x); target {ENGINE_RATIO_TARGET}x: "
+        f"{'met' if ratio <= ENGINE_RATIO_TARGET else 'NOT met'}"
+    )
 
 
 if __name__ == "__main__":
