@@ -9,6 +9,7 @@ import dataclasses
 import math
 import types
 
+import numpy as np
 import pytest
 
 from tests.helpers import close, make_world
@@ -42,6 +43,7 @@ def test_the_documented_defaults():
         "progress": 0.1,
         "ped_accel": 0.01,
         "speed": 0.1,
+        "overspeed": 0.0,
         "accel": 0.01,
         "jerk": 0.01,
     }
@@ -149,3 +151,36 @@ def test_a_slow_vehicle_at_its_desired_speed_pays_no_speed_cost():
 def test_below_1_m_s_the_speed_error_is_in_m_s(v0, v, cost):
     sim = _sim(veh_v=v, veh_desired_speed=v0)
     assert _started(sim, speed=1.0, accel=0.0, jerk=0.0)(sim)[1] == close(-cost)
+
+
+# (v0, v, vehicle reward with overspeed 2 and the other weights at their defaults)
+OVERSPEED = [
+    (8.0, 10.0, -0.1 * 0.25**2 - 2.0 * 0.25**2),  # 25 % too fast: both terms
+    (8.0, 6.0, -0.1 * 0.25**2),  # 25 % too slow: the speed term only
+    (8.0, 8.0, 0.0),  # at the desired speed: nothing
+    (0.5, 1.0, -0.1 * 0.5**2 - 2.0 * 0.5**2),  # below 1 m/s in m/s: 0.5 m/s too fast
+]
+
+
+@pytest.mark.parametrize(("v0", "v", "reward"), OVERSPEED)
+def test_overspeed_charges_only_the_speed_above_the_desired_one(v0, v, reward):
+    sim = _sim(veh_v=v, veh_desired_speed=v0)
+    assert _started(sim, overspeed=2.0)(sim)[1] == close(reward)
+    assert _started(sim)(sim)[1] == close(-0.1 * (v0 - v) ** 2 / max(v0, 1.0) ** 2)
+
+
+def test_overspeed_on_arrays_equals_it_on_floats():
+    """The batched env calls the same step with one row per episode."""
+    rewards, params = CrossingRewards(overspeed=2.0), make_params()
+    sims = [_sim(veh_v=v, veh_desired_speed=v0) for v0, v, _ in OVERSPEED]
+    names = ("ped_x", "ped_y", "ped_vx", "ped_vy", "ped_desired_speed")
+    names += ("veh_v", "veh_u", "veh_desired_speed")
+    world = types.SimpleNamespace(
+        **{name: np.array([getattr(sim.world, name) for sim in sims]) for name in names}
+    )
+    memory = rewards.initial(world, params)
+    distance, collided = np.full(len(sims), FAR), np.zeros(len(sims), dtype=bool)
+    _, r_veh, _ = rewards.step(world, params, distance, collided, memory)
+    floats = [_started(sim, overspeed=2.0)(sim)[1] for sim in sims]
+    assert r_veh.tolist() == floats
+    assert r_veh == close([reward for *_, reward in OVERSPEED])

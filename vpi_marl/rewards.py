@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from vpi_marl.ops import minimum, norm, select
+from vpi_marl.ops import maximum, minimum, norm, select
 from vpi_marl.params import Params
 from vpi_marl.simulation import Simulation
 from vpi_marl.world import CROSSING_X
@@ -43,7 +43,10 @@ class CrossingRewards:
 
     Vehicle efficiency: ``-speed * ((v_0,veh - v) / max(v_0,veh, 1 m/s))^2``, so
     ``(1 - v / v_0,veh)^2`` at the paper's speeds and zero at the desired speed below
-    1 m/s too (a vehicle told to stand still is not paid to move); smoothness:
+    1 m/s too (a vehicle told to stand still is not paid to move), and
+    ``-overspeed * max(0, v / v_0,veh - 1)^2`` on top for driving faster than desired
+    (``max(0, v - v_0,veh)^2`` below 1 m/s): the speed term alone charges 10 % too fast
+    as little as 10 % too slow; smoothness:
     ``-accel * (u / u_max)^2 - jerk * (du / (du_max dt))^2``.
 
     The collision penalty is an order of magnitude above the largest efficiency cost of
@@ -59,6 +62,7 @@ class CrossingRewards:
     progress: float = 0.1
     ped_accel: float = 0.01
     speed: float = 0.1
+    overspeed: float = 0.0
     accel: float = 0.01
     jerk: float = 0.01
 
@@ -123,11 +127,13 @@ class CrossingRewards:
             - self.ped_accel * (dvx * dvx + dvy * dvy) * dv_scale * dv_scale
         )
         speed_error = memory["speed_offset"] - world.veh_v / memory["speed_scale"]
+        over = maximum(0.0, -speed_error)
         u = veh_u * u_scale
         du = (veh_u - memory["u"]) * du_scale
         r_veh = (
             shared
             - self.speed * speed_error * speed_error
+            - self.overspeed * over * over
             - self.accel * u * u
             - self.jerk * du * du
         )
