@@ -16,10 +16,15 @@ the episodes from the grid cells ``--oversample-d-front`` x ``--oversample-speed
 (the env's ``scenario_mix``); ``--reward NAME=VALUE`` sets a weight of
 :class:`~vpi_marl.rewards.CrossingRewards`.
 
+Fine-tuning (a curriculum over rewards): ``--init DIR/training_state.pt`` starts from
+an earlier run's actors, critics and observation normalisation instead of new ones (a
+new optimiser), for example with other ``--reward`` weights.
+
 Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
 ``checkpoint_<frames>.npz`` every ``--checkpoint-every`` iterations and ``final.npz``:
 the deterministic actors in the format of :mod:`vpi_marl.policies` (numpy archives by
-default, ``--checkpoint-format pt`` for torch files). A trained role is then the layer
+default, ``--checkpoint-format pt`` for torch files); ``training_state.pt``: every
+trained role's actor and critic, what ``--init`` reads. A trained role is then the layer
 ``policy`` with the checkpoint as its setting, which needs numpy alone::
 
     vpi_marl.run_episode(vehicle={"type": "policy", "checkpoint": "results/x/final.npz"})
@@ -292,6 +297,33 @@ def build_roles(
     ]
 
 
+def save_training_state(path: Path, models: Sequence[RoleModels]) -> None:
+    """Every role's actor and critic networks (with their normalisation), for ``--init``."""
+    state = {
+        m.role: {"actor": m.actor_net.state_dict(), "critic": m.critic.state_dict()} for m in models
+    }
+    torch.save(state, path)
+
+
+def load_training_state(path: Path, models: Sequence[RoleModels]) -> None:
+    """Load :func:`save_training_state`'s networks into ``models`` (same roles and sizes)."""
+    state = torch.load(path, weights_only=True)
+    roles = [m.role for m in models]
+    if sorted(state) != sorted(roles):
+        raise ValueError(
+            f"--init = {path}: holds the roles {sorted(state)}, this run trains {roles}"
+        )
+    for m in models:
+        try:
+            m.actor_net.load_state_dict(state[m.role]["actor"])
+            m.critic.load_state_dict(state[m.role]["critic"])
+        except RuntimeError as error:
+            raise ValueError(
+                f"--init = {path}: the {m.role}'s networks do not fit this run's "
+                f"(--hidden, --critic, the observation): {error}"
+            ) from error
+
+
 def policy_entry(models: RoleModels, action_space: Any) -> dict[str, Any]:
     """The role's deterministic actor as a :mod:`vpi_marl.policies` checkpoint entry."""
     normalise, mlp = models.actor_net[0], models.actor_net[1]
@@ -464,6 +496,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="random-action frames that fix the observation normalisation (at least one "
         "step of every env)",
     )
+    parser.add_argument(
+        "--init",
+        default=None,
+        help="start from this training_state.pt of an earlier run (fine-tuning)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
     parser.add_argument("--checkpoint-every", type=int, default=10, help="iterations")
@@ -484,6 +521,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
+    if args.init is not None and not Path(args.init).is_file():
+        parser.error(f"--init = {args.init}: no such file (a run's training_state.pt)")
     if not 0.0 <= args.oversample < 1.0:
         parser.error(f"--oversample = {args.oversample}: must be in [0, 1)")
     if args.oversample and not (args.oversample_d_front and args.oversample_speeds):
@@ -528,6 +567,8 @@ def train(args: argparse.Namespace) -> Path:
         warmup = env.rollout(-(-args.warmup_frames // args.envs), break_when_any_done=False)
         hidden = [int(v) for v in args.hidden.split(",") if v.strip()]
         models = build_roles(roles, spaces, warmup, centralised, hidden, args)
+        if args.init is not None:
+            load_training_state(Path(args.init), models)
         policy = TensorDictSequential(*(m.actor for m in models))
         collector = Collector(
             env,
@@ -586,6 +627,7 @@ def train(args: argparse.Namespace) -> Path:
             kwargs,
             {**info, "frames": frames},
         )
+        save_training_state(out / "training_state.pt", models)
         write_learning_curve(rows, roles, out / "learning_curve.png")
     finally:
         if not env.is_closed:

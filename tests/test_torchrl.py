@@ -4,6 +4,7 @@
 import csv
 import importlib.util
 import math
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -123,6 +124,39 @@ def test_training_on_both_roles_writes_metrics_curve_and_checkpoints(trained_bot
     for role in ("pedestrian", "vehicle"):  # the PPO update changed every actor
         before, after = first.policy(role).layers[0][0], last.policy(role).layers[0][0]
         assert not np.array_equal(before, after)
+
+
+def test_init_resumes_from_a_runs_training_state(trained_both, tmp_path):
+    """--init loads the earlier run's actors and critics: the first update starts from them."""
+    out, final = trained_both
+    state = out / "training_state.pt"
+    assert state.is_file()
+    flags = ["--roles", "both", "--critic", "centralised", "--init", str(state), "--lr", "0"]
+    args = T.parse_args([*TINY, *flags, "--frames", "100", "--seed", "1", "--out", str(tmp_path)])
+    torch_threads = torch.get_num_threads()
+    try:
+        resumed = policies.load_checkpoint(T.train(args))
+    finally:
+        torch.set_num_threads(torch_threads)
+    earlier = policies.load_checkpoint(final)
+    for role in ("pedestrian", "vehicle"):  # a zero learning rate keeps the loaded weights
+        before, after = earlier.policy(role), resumed.policy(role)
+        np.testing.assert_array_equal(before.obs_loc, after.obs_loc)  # not this seed's
+        np.testing.assert_array_equal(before.obs_scale, after.obs_scale)
+        for (w0, b0), (w1, b1) in zip(before.layers, after.layers, strict=True):
+            np.testing.assert_array_equal(w0, w1)
+            np.testing.assert_array_equal(b0, b1)
+
+
+def test_init_with_other_roles_or_sizes_is_a_clear_error(trained_both, tmp_path):
+    state = trained_both[0] / "training_state.pt"
+    for argv, message in [
+        (["--roles", "vehicle"], "holds the roles ['pedestrian', 'vehicle'], this run trains"),
+        (["--roles", "both", "--critic", "centralised", "--hidden", "8"], "do not fit"),
+    ]:
+        args = T.parse_args([*TINY, *argv, "--init", str(state), "--out", str(tmp_path)])
+        with pytest.raises(ValueError, match=re.escape(message)):
+            T.train(args)
 
 
 def test_checkpoint_reproduces_the_deterministic_torchrl_actor(tmp_path):
