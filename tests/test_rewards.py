@@ -30,6 +30,15 @@ def _sim(distance=FAR, collided=False, params=None, **world):
     )
 
 
+def _batched_world(sims):
+    """The worlds of ``sims`` as one batched world: an array per field, a row per episode."""
+    names = ("ped_x", "ped_y", "ped_vx", "ped_vy", "ped_desired_speed")
+    names += ("veh_v", "veh_u", "veh_desired_speed")
+    return types.SimpleNamespace(
+        **{name: np.array([getattr(sim.world, name) for sim in sims]) for name in names}
+    )
+
+
 def _started(sim, **rewards):
     reward = CrossingRewards(**rewards)
     reward.reset(sim)
@@ -46,6 +55,7 @@ def test_the_documented_defaults():
         "overspeed": 0.0,
         "accel": 0.01,
         "jerk": 0.01,
+        "peak_accel": 0.0,
     }
     # a collision costs ten times a vehicle standing still for a whole episode
     standing = _sim(veh_v=0.0)
@@ -173,14 +183,40 @@ def test_overspeed_on_arrays_equals_it_on_floats():
     """The batched env calls the same step with one row per episode."""
     rewards, params = CrossingRewards(overspeed=2.0), make_params()
     sims = [_sim(veh_v=v, veh_desired_speed=v0) for v0, v, _ in OVERSPEED]
-    names = ("ped_x", "ped_y", "ped_vx", "ped_vy", "ped_desired_speed")
-    names += ("veh_v", "veh_u", "veh_desired_speed")
-    world = types.SimpleNamespace(
-        **{name: np.array([getattr(sim.world, name) for sim in sims]) for name in names}
-    )
+    world = _batched_world(sims)
     memory = rewards.initial(world, params)
     distance, collided = np.full(len(sims), FAR), np.zeros(len(sims), dtype=bool)
     _, r_veh, _ = rewards.step(world, params, distance, collided, memory)
     floats = [_started(sim, overspeed=2.0)(sim)[1] for sim in sims]
     assert r_veh.tolist() == floats
     assert r_veh == close([reward for *_, reward in OVERSPEED])
+
+
+def test_peak_accel_charges_each_new_largest_command_once():
+    """An episode pays peak_accel * max |u| / u_max in all (u_max = 7 m/s^2)."""
+    sim = _sim()
+    reward = _started(sim, peak_accel=7.0, accel=0.0, jerk=0.0)
+    paid = []
+    for u in (-3.5, -2.0, 5.0, 5.0, -1.0, -6.0):
+        sim.world.veh_u = u
+        paid.append(reward(sim)[1])
+    assert paid == close([-3.5, 0.0, -1.5, 0.0, 0.0, -1.0])  # the new |u| above the old
+    assert sum(paid) == close(-6.0)
+    reward.reset(_sim())  # a new episode starts from its own command
+    sim.world.veh_u = -1.0
+    assert reward(sim)[1] == close(-1.0)
+
+
+def test_peak_accel_on_arrays_equals_it_on_floats():
+    rewards, params = CrossingRewards(peak_accel=3.0), make_params()
+    sims = [_sim(veh_u=u) for u in (0.0, -2.0, 4.0)]
+    world = _batched_world(sims)
+    memory = rewards.initial(world, params)
+    distance, collided = np.full(len(sims), FAR), np.zeros(len(sims), dtype=bool)
+    floats = [_started(sim, peak_accel=3.0) for sim in sims]
+    for u in (-3.0, 1.0, 5.0):
+        world.veh_u = np.full(len(sims), u)
+        _, r_veh, memory = rewards.step(world, params, distance, collided, memory)
+        for sim in sims:
+            sim.world.veh_u = u
+        assert r_veh.tolist() == [reward(sim)[1] for reward, sim in zip(floats, sims, strict=True)]

@@ -47,7 +47,10 @@ class CrossingRewards:
     ``-overspeed * max(0, v / v_0,veh - 1)^2`` on top for driving faster than desired
     (``max(0, v - v_0,veh)^2`` below 1 m/s): the speed term alone charges 10 % too fast
     as little as 10 % too slow; smoothness:
-    ``-accel * (u / u_max)^2 - jerk * (du / (du_max dt))^2``.
+    ``-accel * (u / u_max)^2 - jerk * (du / (du_max dt))^2``, and
+    ``-peak_accel * (m_t - m_(t-1)) / u_max`` where m_t is the largest |u| of the
+    episode so far: an episode pays ``peak_accel * max |u| / u_max`` in all, its
+    largest command (the experiment's ``max_abs_accel``) rather than every one.
 
     The collision penalty is an order of magnitude above the largest efficiency cost of
     a whole episode (``speed`` times 100 steps = 10 for a vehicle that stands still
@@ -65,6 +68,7 @@ class CrossingRewards:
     overspeed: float = 0.0
     accel: float = 0.01
     jerk: float = 0.01
+    peak_accel: float = 0.0
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -100,6 +104,7 @@ class CrossingRewards:
             "ped_vx": world.ped_vx,
             "ped_vy": world.ped_vy,
             "u": world.veh_u,
+            "peak_u": abs(world.veh_u),
         }
 
     def step(
@@ -130,12 +135,14 @@ class CrossingRewards:
         over = maximum(0.0, -speed_error)
         u = veh_u * u_scale
         du = (veh_u - memory["u"]) * du_scale
+        peak_u = maximum(memory["peak_u"], abs(veh_u))
         r_veh = (
             shared
             - self.speed * speed_error * speed_error
             - self.overspeed * over * over
             - self.accel * u * u
             - self.jerk * du * du
+            - self.peak_accel * (peak_u - memory["peak_u"]) * u_scale
         )
-        memory.update(to_go=to_go, ped_vx=vx, ped_vy=vy, u=veh_u)
+        memory.update(to_go=to_go, ped_vx=vx, ped_vy=vy, u=veh_u, peak_u=peak_u)
         return r_ped, r_veh, memory
