@@ -88,7 +88,8 @@ bench: dev $(VENV)/.bench-installed
 # The documented training runs (the rl extra; docs/training.md) in
 # vpi_marl.torchrl.CrossingEnv (the batched engine), torch on one thread. `make train`
 # and `make train-pedestrian` reproduce the shipped policies of vpi_marl/trained/ (the
-# layers vehicle="ppo" and pedestrian="ppo") from the seed; `make train-check` compares.
+# layers vehicle="ppo" and pedestrian="ppo") from the seed where torch computes as on
+# the machine that trained them (docs/training.md); `make train-check` compares.
 $(VENV)/.rl-installed: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[rl]"
 	touch $@
