@@ -73,3 +73,40 @@ def test_obstruction_includes_current():
     # a current state outside the lane falls through to the predictions
     outside = np.array([0.0, -2.0, 0.0, 1.0])
     assert with_current.first(FakeFeed(outside, POINTS)) == (2, close(2.0 - 0.27))
+
+
+def test_constant_velocity_shortcut_is_the_test_on_the_prediction():
+    # first_ahead (the constant-velocity predictor's points, not built) gives the bits of
+    # first_of on the built prediction, for one state and for a batch, every rule
+    from vpi_marl.layers.constant_velocity import extrapolate, steps_ahead, times_ahead
+
+    rng = np.random.default_rng(4)
+    states = np.column_stack(
+        [rng.uniform(-3, 3, 400), rng.uniform(-3, 6, 400), rng.uniform(-2, 2, (400, 2))]
+    )
+    states[::7, 1] = -0.27  # on the near edge with R_p
+    states[::11, 3] = 0.0  # standing still
+    for settings in (
+        {},
+        {"obstruction_radius": "velocity_x"},
+        {"obstruction_includes_current": True},
+        {"obstruction_radius": "velocity_x", "obstruction_includes_current": True},
+    ):
+        test = ObstructionTest(make_params(**settings))
+        first_step = 0 if test.includes_current else 1
+        predicted = extrapolate(states, steps_ahead(15, 0.1))
+        points = predicted
+        if test.includes_current:
+            points = np.concatenate((states[:, None], predicted), axis=1)
+        hit, steps, target = test.first_of(points, first_step)
+        x, y, vx, vy = states.T
+        got = test.first_ahead(x, y, vx, vy, times_ahead(15, 0.1))
+        np.testing.assert_array_equal(got[0], hit)
+        np.testing.assert_array_equal(got[1][hit], steps[hit])
+        np.testing.assert_array_equal(got[2][hit], target[hit])
+        assert 0 < hit.sum() < len(hit)
+        for i in range(0, 400, 13):  # one state, floats
+            one = test.first_ahead(*states[i].tolist(), times_ahead(15, 0.1))
+            assert bool(one[0]) == hit[i]
+            if hit[i]:
+                assert (int(one[1]), float(one[2])) == (steps[i], target[i])

@@ -12,6 +12,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from vpi_marl.layers.constant_velocity import (
+    BatchedConstantVelocityPredictor,
+    ConstantVelocityPredictor,
+    ahead,
+    times_ahead,
+)
+from vpi_marl.ops import select
 from vpi_marl.params import Params
 from vpi_marl.protocols import PredictionFeed
 
@@ -37,9 +44,7 @@ class ObstructionTest:
 
         ``y + r > 0 and y - r < W``, written ``-r < y < W + r``.
         """
-        y = points[..., 1]
-        r = self.radii(points)
-        obstructs: np.ndarray = (-r < y) & (y < self.lane_width + r)
+        obstructs: np.ndarray = self.obstructs(points[..., 1], self.radii(points))
         return obstructs
 
     def targets(self, points: np.ndarray) -> np.ndarray:
@@ -66,16 +71,52 @@ class ObstructionTest:
             return np.concatenate((current[..., None, :], predicted), axis=-2), 0
         return predicted, 1
 
+    def first_ahead(
+        self, x: Any, y: Any, vx: Any, vy: Any, times: np.ndarray
+    ) -> tuple[Any, Any, Any]:
+        """:meth:`first_of` on the constant-velocity prediction of ``(x, y, vx, vy)``.
+
+        The same points and the same test, without building the ``(..., horizon, 4)``
+        prediction: each predicted ``y`` is :func:`~vpi_marl.layers.constant_velocity.ahead`
+        of the state, ``times`` (``n dt``, n = 1..horizon) along a new leading axis, and
+        the radius is the state's (the prediction keeps v_x); the target's ``x`` is
+        computed at the first obstructing step only. Floats or ``(...)`` arrays.
+        """
+        r = vx if self.use_velocity_x else self.radius
+        steps = times.reshape(-1, *([1] * np.ndim(y)))
+        obstructs = self.obstructs(ahead(y, vy, steps), r)  # (horizon, ...)
+        index = obstructs.argmax(axis=0)
+        hit = obstructs.any(axis=0)
+        target = ahead(x, vx, times[index]) - r
+        if not self.includes_current:
+            return hit, index + 1, target
+        now = self.obstructs(y, r)
+        return hit | now, select(now, 0, index + 1), select(now, x - r, target)
+
+    def obstructs(self, y: Any, r: Any) -> Any:
+        """Whether points at ``y`` of radius ``r`` obstruct the lane (see :meth:`mask`)."""
+        return (-r < y) & (y < self.lane_width + r)
+
     def first(self, track: PredictionFeed) -> tuple[int, float] | None:
         """``(steps_ahead, target)`` of the first obstructing point of ``track``, or None.
 
         ``steps_ahead`` is 0 for the current state (tested only when
-        ``obstruction_includes_current``), n for the n-th predicted state.
+        ``obstruction_includes_current``), n for the n-th predicted state. The
+        constant-velocity predictor's points are tested without building them
+        (:meth:`first_ahead`).
         """
+        if type(getattr(track, "predictor", None)) is ConstantVelocityPredictor:
+            times = times_ahead(track.horizon, track.dt)  # type: ignore[attr-defined]
+            hit, steps, target = self.first_ahead(track.x, track.y, track.vx, track.vy, times)
+            return (int(steps), float(target)) if hit else None
         hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
         return (steps, target) if hit else None
 
     def first_batch(self, track: BatchedTrack) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`first` for B episodes: ``(hit, steps_ahead, target)``, ``(B, n_ped)`` each."""
-        hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
+        if type(track.predictor) is BatchedConstantVelocityPredictor:
+            times = times_ahead(track.horizon, track.dt)
+            hit, steps, target = self.first_ahead(track.x, track.y, track.vx, track.vy, times)
+        else:
+            hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
         return np.asarray(hit), np.asarray(steps), np.asarray(target)

@@ -8,6 +8,7 @@ One equation, :func:`extrapolate`, serves the per-episode predictor and its batc
 from __future__ import annotations
 
 import functools
+from typing import Any
 
 import numpy as np
 
@@ -16,34 +17,49 @@ from vpi_marl.params import Params
 
 
 @functools.lru_cache(maxsize=16)
+def times_ahead(horizon: int, dt: float) -> np.ndarray:
+    """The read-only ``(horizon,)`` times ``n dt`` [s], n = 1..horizon."""
+    times = np.arange(1, horizon + 1) * dt
+    times.setflags(write=False)
+    return times
+
+
+@functools.lru_cache(maxsize=16)
 def steps_ahead(horizon: int, dt: float) -> np.ndarray:
     """The read-only ``(horizon, 4)`` factors ``[n dt, n dt, 0, 0]``, n = 1..horizon."""
     factors = np.zeros((horizon, 4))
-    factors[:, :2] = (np.arange(1, horizon + 1) * dt)[:, None]
+    factors[:, :2] = times_ahead(horizon, dt)[:, None]
     factors.setflags(write=False)
     return factors
+
+
+def ahead(now: Any, velocity: Any, times: Any) -> Any:
+    """``now + n dt v``: a position ``n dt = times`` ahead at velocity ``v`` (one equation).
+
+    Floats or arrays that broadcast; on ``[x, y, vx, vy]`` states with ``velocity``
+    ``[vx, vy, vx, vy]`` and ``times`` ``[n dt, n dt, 0, 0]`` it moves the positions and
+    keeps the velocities (``0 v + v``: the same bits for finite v).
+    """
+    return times * velocity + now
 
 
 def extrapolate(now: np.ndarray, factors: np.ndarray) -> np.ndarray:
     """x(k+n) = x(k) + n dt v(k), v(k+n) = v(k): ``(..., 4)`` states to ``(..., horizon, 4)``.
 
-    ``factors`` is :func:`steps_ahead`. Elementwise only, hence bit-identical on every
-    machine and for every leading shape: the positions are ``n dt v + x``, the
-    velocities ``v`` (``0 v + v`` for one state: the same bits for finite v). One state
-    is computed as a ``(horizon, 4)`` array (two numpy calls); a batch component by
-    component over all its states at once (long inner loops), returned as a view of
-    that ``(4, horizon, states)`` array in the ``(..., horizon, 4)`` layout.
+    ``factors`` is :func:`steps_ahead`. Elementwise only (:func:`ahead`), hence
+    bit-identical on every machine and for every leading shape. One state is computed
+    as a ``(horizon, 4)`` array (two numpy calls); a batch component by component over
+    all its states at once (long inner loops), returned as a view of that
+    ``(4, horizon, states)`` array in the ``(..., horizon, 4)`` layout.
     """
     if now.ndim == 1:
-        out: np.ndarray = factors * now[_VELOCITY_TWICE]
-        out += now
+        out: np.ndarray = ahead(now, now[_VELOCITY_TWICE], factors)
         return out
     times = factors[:, :1]
     states = now.reshape(-1, 4).T  # (4, states)
     components = np.empty((4, len(factors), states.shape[1]))
     for position, velocity in ((0, 2), (1, 3)):
-        np.multiply(times, states[velocity], out=components[position])
-        components[position] += states[position]
+        components[position] = ahead(states[position], states[velocity], times)
         components[velocity] = states[velocity]  # 0 v + v to the bit, v finite
     view: np.ndarray = components.transpose(2, 1, 0).reshape((*now.shape[:-1], len(factors), 4))
     return view
