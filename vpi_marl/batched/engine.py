@@ -132,9 +132,16 @@ class BatchedSimulation:
         self.distance = np.full((num_envs, 1), math.inf)
         self.scenarios: list[Scenario | None] = [None] * num_envs
         self.initial_s = np.zeros((num_envs, 1))
-        self.counts = {name: np.zeros((num_envs, 1), dtype=np.int64) for name in COUNTS}
-        self.values = {name: np.zeros((num_envs, 1)) for name in VALUES}
-        self.events = {name: np.full((num_envs, 1), np.nan) for name in EVENTS}
+        # One array per kind of statistic, one (B, 1) column view per statistic: a
+        # reset writes a row of each array at once.
+        self._counts = np.zeros((num_envs, len(COUNTS)), dtype=np.int64)
+        self._values = np.zeros((num_envs, len(VALUES)))
+        self._events = np.full((num_envs, len(EVENTS)), np.nan)
+        self.counts = _columns(self._counts, COUNTS)
+        self.values = _columns(self._values, VALUES)
+        self.events = _columns(self._events, EVENTS)
+        #: A new episode's running values (min_distance and min_vehicle_speed set apart).
+        self._initial_values = np.array([[0.0, 0.0, 0.0, math.inf, 0.0]])
         self._stochastic = [
             (kind, layer) for kind, layer in b.items() if implements(layers.built[kind], Stochastic)
         ]
@@ -176,7 +183,15 @@ class BatchedSimulation:
             ValueError: for rows out of range or repeated, or lists of other lengths;
                 without a generator when a layer draws random numbers.
         """
-        rows = self.checked_rows(rows)
+        self.start(self.checked_rows(rows), scenarios, rngs)
+
+    def start(
+        self,
+        rows: np.ndarray,
+        scenarios: Sequence[Scenario],
+        rngs: Sequence[np.random.Generator | None],
+    ) -> None:
+        """:meth:`reset` of ``rows`` already checked (:meth:`checked_rows`)."""
         if len(scenarios) != len(rows) or len(rngs) != len(rows):
             raise ValueError(
                 f"reset: {len(rows)} rows, {len(scenarios)} scenarios and {len(rngs)} "
@@ -203,12 +218,15 @@ class BatchedSimulation:
         w.ped_x[rows] = CROSSING_X
         w.ped_y[rows] = p.ped_start_y
         w.ped_vx[rows] = 0.0
-        speeds = np.array([[s.ped_desired_speed] for s in scenarios])
+        drawn = np.array(
+            [(s.ped_desired_speed, s.gap_threshold, s.d_front, s.vehicle_speed) for s in scenarios]
+        )
+        speeds = drawn[:, :1]
         w.ped_vy[rows] = speeds
         w.ped_desired_speed[rows] = speeds
-        w.gap_threshold[rows] = np.array([[s.gap_threshold] for s in scenarios])
-        w.veh_s[rows] = CROSSING_X - np.array([[s.d_front] for s in scenarios]) - p.front_overhang
-        vehicle_speeds = np.array([[s.vehicle_speed] for s in scenarios])
+        w.gap_threshold[rows] = drawn[:, 1:2]
+        w.veh_s[rows] = CROSSING_X - drawn[:, 2:3] - p.front_overhang
+        vehicle_speeds = drawn[:, 3:]
         w.veh_v[rows] = vehicle_speeds
         w.veh_desired_speed[rows] = vehicle_speeds
         w.veh_u[rows] = 0.0
@@ -225,20 +243,16 @@ class BatchedSimulation:
             self.scenarios[i] = scenarios[n]
         self.running[rows] = True
         self.collided[rows] = False
-        distance = self._distance()
-        self.distance[rows] = distance[rows]
+        distance = self._distance()[rows]
+        self.distance[rows] = distance
         self.initial_s[rows] = w.veh_s[rows]
-        for counts in self.counts.values():
-            counts[rows] = 0
+        self._counts[rows] = 0
+        self._values[rows] = self._initial_values
         values = self.values
-        values["min_distance"][rows] = distance[rows]
-        values["max_abs_accel"][rows] = 0.0
+        values["min_distance"][rows] = distance
         values["min_vehicle_speed"][rows] = w.veh_v[rows]
-        values["min_speed_before_ped_exit"][rows] = math.inf
-        values["capped_speed_sum"][rows] = 0.0
+        self._events[rows] = np.nan
         events = self.events
-        for times in events.values():
-            times[rows] = np.nan
         # A road user that starts inside (or past) the conflict area entered it at t = 0.
         ped_y, veh_s = w.ped_y[rows], w.veh_s[rows]
         events["ped_entry_time"][rows] = np.where(ped_y > self._ped_entry_y, 0.0, np.nan)
@@ -452,6 +466,11 @@ class BatchedSimulation:
             self.layer_metrics(row),
             self.layers.names,
         )
+
+
+def _columns(table: np.ndarray, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """``{name: (B, 1) view of table's column}`` for the columns ``names``, in order."""
+    return {name: table[:, n : n + 1] for n, name in enumerate(names)}
 
 
 class _RowReporter:

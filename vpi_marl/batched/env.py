@@ -192,13 +192,18 @@ class BatchedCrossingEnv:
         rngs = [self._rngs[i] for i in rows.tolist()]
         scenarios = [sample_scenario(self.params, rng, self._row_options(rng)) for rng in rngs]
         sim = self.sim
-        sim.reset(rows, scenarios, rngs)
+        sim.start(rows, scenarios, rngs)
         initial = self.rewards.initial(sim.world, self.params)
+        shape = (self.num_envs, 1)
         for name, value in initial.items():
-            values = np.broadcast_to(np.asarray(value, dtype=float), (self.num_envs, 1))
-            if name not in self._memory:
-                self._memory[name] = values.copy()
-            self._memory[name][rows] = values[rows]
+            memory = self._memory.get(name)
+            if memory is not None and type(value) is np.ndarray and value.shape == shape:
+                memory[rows] = value[rows]  # the usual case: a (B, 1) array of floats
+                continue
+            values = np.broadcast_to(np.asarray(value, dtype=float), shape)
+            if memory is None:
+                memory = self._memory[name] = values.copy()
+            memory[rows] = values[rows]
         self._ended[rows] = False
 
     def _row_options(self, rng: np.random.Generator) -> dict[str, Any]:
@@ -306,14 +311,14 @@ class BatchedCrossingEnv:
                 f"action for {name!r} has shape {array.shape}; expected {shape} (one row per "
                 f"episode of {describe_space(box)})"
             )
-        finite = np.isfinite(array.reshape(self.num_envs, -1)).all(axis=1)
-        if not finite.all():
+        if not np.isfinite(array).all():
+            finite = np.isfinite(array.reshape(self.num_envs, -1)).all(axis=1)
             row = int(np.flatnonzero(~finite)[0])
             raise ValueError(
                 f"action for {name!r} is not finite in row {row} ({array[row].tolist()!r:.60}); "
                 f"expected finite values within {describe_space(box)}"
             )
-        clipped: np.ndarray = np.clip(array, box.low, box.high)[:, None]
+        clipped: np.ndarray = np.minimum(np.maximum(array, box.low), box.high)[:, None]
         return clipped
 
     # -- what the agents see ----------------------------------------------------------------

@@ -116,12 +116,21 @@ class BatchedVelocityFollowing:
         self.vx_cmd = np.zeros((num_envs, 1))
         self.vy_cmd = np.zeros((num_envs, 1))
         self.percept: PedestrianPercepts | None = None
+        # Asked for several times a step: worked out once per set of positions.
+        self._phase_at: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def phase(self) -> np.ndarray:
-        """The phase of each position (:class:`PhaseOfPosition`), ``(B, 1)`` int8."""
+        """The phase of each position (:class:`PhaseOfPosition`), ``(B, 1)`` int8, read-only."""
         assert self.percept is not None, "reset first"
-        phase: np.ndarray = self.layer.phase_of(self.percept.y).astype(np.int8)
+        y = self.percept.y
+        if self._phase_at is not None:
+            seen, phase = self._phase_at
+            if seen.shape == y.shape and (seen == y).all():
+                return phase
+        phase = np.asarray(self.layer.phase_of(y), dtype=np.int8)
+        phase.setflags(write=False)
+        self._phase_at = (y.copy(), phase)
         return phase
 
     def reset(self, rows: np.ndarray, percept: PedestrianPercepts) -> None:
