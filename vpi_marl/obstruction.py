@@ -8,6 +8,7 @@ the point's v_x (``"velocity_x"``: the code reads column 2 of the prediction arr
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -83,15 +84,18 @@ class ObstructionTest:
         computed at the first obstructing step only. Floats or ``(...)`` arrays.
         """
         r = vx if self.use_velocity_x else self.radius
-        steps = times.reshape(-1, *([1] * np.ndim(y)))
-        obstructs = self.obstructs(ahead(y, vy, steps), r)  # (horizon, ...)
-        index = obstructs.argmax(axis=0)
-        hit = obstructs.any(axis=0)
-        target = ahead(x, vx, times[index]) - r
+        shape = (-1, *([1] * np.ndim(y)))
+        obstructs = self.obstructs(ahead(y, vy, times.reshape(shape)), r)  # (horizon, ...)
+        horizon = len(times)
+        # horizon + 1 - the first obstructing step (0: none), as the largest of
+        # horizon + 1 - n over the obstructing n: one reduction along the horizon
+        rank = (obstructs * _countdown(horizon).reshape(shape)).max(axis=0)
+        steps = horizon + 1 - rank
+        target = ahead(x, vx, np.take(times, steps - 1, mode="clip")) - r
         if not self.includes_current:
-            return hit, index + 1, target
+            return rank > 0, steps, target
         now = self.obstructs(y, r)
-        return hit | now, select(now, 0, index + 1), select(now, x - r, target)
+        return (rank > 0) | now, select(now, 0, steps), select(now, x - r, target)
 
     def obstructs(self, y: Any, r: Any) -> Any:
         """Whether points at ``y`` of radius ``r`` obstruct the lane (see :meth:`mask`)."""
@@ -120,3 +124,11 @@ class ObstructionTest:
         else:
             hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
         return np.asarray(hit), np.asarray(steps), np.asarray(target)
+
+
+@functools.lru_cache(maxsize=16)
+def _countdown(horizon: int) -> np.ndarray:
+    """The read-only ``(horizon,)`` integers horizon, horizon - 1, ..., 1."""
+    countdown = np.arange(horizon, 0, -1, dtype=np.int16 if horizon < 2**15 else np.int64)
+    countdown.setflags(write=False)
+    return countdown
