@@ -81,9 +81,17 @@ class ObstructionTest:
         prediction: each predicted ``y`` is :func:`~vpi_marl.layers.constant_velocity.ahead`
         of the state, ``times`` (``n dt``, n = 1..horizon) along a new leading axis, and
         the radius is the state's (the prediction keeps v_x); the target's ``x`` is
-        computed at the first obstructing step only. Floats or ``(...)`` arrays.
+        computed at the first obstructing step only. Floats (one episode: the steps in
+        turn) or ``(...)`` arrays (all steps at once).
         """
         r = vx if self.use_velocity_x else self.radius
+        if type(y) is float:  # one episode: the points in turn, up to the first
+            if self.includes_current and self.obstructs(y, r):
+                return True, 0, x - r
+            for n, t in enumerate(times.tolist(), 1):
+                if self.obstructs(ahead(y, vy, t), r):
+                    return True, n, ahead(x, vx, t) - r
+            return False, 0, 0.0
         shape = (-1, *([1] * np.ndim(y)))
         obstructs = self.obstructs(ahead(y, vy, times.reshape(shape)), r)  # (horizon, ...)
         horizon = len(times)
