@@ -246,6 +246,9 @@ class BatchedCrossingEnv:
         r_ped, r_veh, self._memory = self.rewards.step(
             sim.world, self.params, sim.distance, collided[:, None], self._memory
         )
+        if restart is not None and restart.any():
+            # rows that were not running: their end below is False whatever their status
+            self.reset_rows(np.flatnonzero(restart))
         status = sim.status()
         _, ped_done, vehicle_done = status
         terminated = was_running & (collided | (ped_done & vehicle_done))
@@ -256,9 +259,6 @@ class BatchedCrossingEnv:
             agent: np.where(was_running, rewards[agent], 0.0) for agent in self.possible_agents
         }
         ended = terminated | truncated
-        if restart is not None and restart.any():
-            self.reset_rows(np.flatnonzero(restart))
-            status = sim.status()
         observations = self.observations()
         infos = self.infos(status)
         if self.autoreset == "same_step" and ended.any():
