@@ -1,5 +1,7 @@
 """The lane-obstruction test of OAC and MPC (paper Sec. IV-C), with both radius rules."""
 
+import itertools
+
 import numpy as np
 
 from tests.helpers import FakeFeed, close
@@ -81,16 +83,22 @@ def test_constant_velocity_shortcut_is_the_test_on_the_prediction():
     from vpi_marl.layers.constant_velocity import extrapolate, steps_ahead, times_ahead
 
     rng = np.random.default_rng(4)
-    states = np.column_stack(
+    near = np.column_stack(
         [rng.uniform(-3, 3, 400), rng.uniform(-3, 6, 400), rng.uniform(-2, 2, (400, 2))]
     )
-    states[::7, 1] = -0.27  # on the near edge with R_p
-    states[::11, 3] = 0.0  # standing still
-    for settings in (
-        {},
-        {"obstruction_radius": "velocity_x"},
-        {"obstruction_includes_current": True},
-        {"obstruction_radius": "velocity_x", "obstruction_includes_current": True},
+    near[::7, 1] = -0.27  # on the near edge with R_p
+    near[::11, 3] = 0.0  # standing still
+    far = near.copy()  # most of them out of reach of the lane: only a few are moved
+    far[::3, 1] = -20.0
+    far[1::3, 1] = 20.0
+    for states, settings in itertools.product(
+        (near, far),
+        (
+            {},
+            {"obstruction_radius": "velocity_x"},
+            {"obstruction_includes_current": True},
+            {"obstruction_radius": "velocity_x", "obstruction_includes_current": True},
+        ),
     ):
         test = ObstructionTest(make_params(**settings))
         first_step = 0 if test.includes_current else 1

@@ -149,7 +149,8 @@ class Observer:
 
 def as_rows(values: tuple[Any, ...], num_envs: int) -> np.ndarray:
     """``(B, len(values))`` float32 observations from ``(B, 1)`` or ``(B,)`` arrays and floats."""
-    if all(np.shape(value) == (num_envs, 1) for value in values):
+    shape = (num_envs, 1)
+    if all(type(value) is np.ndarray and value.shape == shape for value in values):
         return np.concatenate(values, axis=1, dtype=np.float32)
     out = np.empty((num_envs, len(values)), dtype=np.float32)
     for column, value in enumerate(values):

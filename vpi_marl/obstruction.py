@@ -92,12 +92,8 @@ class ObstructionTest:
                 if self.obstructs(ahead(y, vy, t), r):
                     return True, n, ahead(x, vx, t) - r
             return False, 0, 0.0
-        shape = (-1, *([1] * np.ndim(y)))
-        obstructs = self.obstructs(ahead(y, vy, times.reshape(shape)), r)  # (horizon, ...)
         horizon = len(times)
-        # horizon + 1 - the first obstructing step (0: none), as the largest of
-        # horizon + 1 - n over the obstructing n: one reduction along the horizon
-        rank = (obstructs * _countdown(horizon).reshape(shape)).max(axis=0)
+        rank = self._ranks(y, vy, r, times)
         steps = horizon + 1 - rank
         target = ahead(x, vx, np.take(times, steps - 1, mode="clip")) - r
         if not self.includes_current:
@@ -105,9 +101,38 @@ class ObstructionTest:
         now = self.obstructs(y, r)
         return (rank > 0) | now, select(now, 0, steps), select(now, x - r, target)
 
+    def _ranks(self, y: np.ndarray, vy: np.ndarray, r: Any, times: np.ndarray) -> np.ndarray:
+        """``horizon + 1 -`` the first obstructing step of each state (0: none).
+
+        The largest of ``horizon + 1 - n`` over the obstructing n: one reduction along
+        the horizon. Rounding is monotonic, so each state's predicted y run monotonically
+        from its first step's to its last's; the states whose range misses the lane
+        cannot obstruct and are not moved along the horizon (when they are most).
+        """
+        countdown = _countdown(len(times))
+        first, last = ahead(y, vy, times[0]), ahead(y, vy, times[-1])
+        may = self.overlaps(np.minimum(first, last), np.maximum(first, last), r)
+        rows = np.flatnonzero(may)
+        if 2 * rows.size > may.size:  # most may: all at once, (horizon, ...)
+            shape = (-1, *([1] * y.ndim))
+            obstructs = self.obstructs(ahead(y, vy, times.reshape(shape)), r)
+            ranks: np.ndarray = (obstructs * countdown.reshape(shape)).max(axis=0)
+            return ranks
+        ranks = np.zeros(may.shape, dtype=countdown.dtype)
+        if rows.size:
+            r_rows = r.reshape(-1)[rows] if isinstance(r, np.ndarray) else r
+            ahead_y = ahead(y.reshape(-1)[rows], vy.reshape(-1)[rows], times[:, None])
+            obstructs = self.obstructs(ahead_y, r_rows)  # (horizon, rows)
+            ranks.reshape(-1)[rows] = (obstructs * countdown[:, None]).max(axis=0)
+        return ranks
+
     def obstructs(self, y: Any, r: Any) -> Any:
         """Whether points at ``y`` of radius ``r`` obstruct the lane (see :meth:`mask`)."""
-        return (-r < y) & (y < self.lane_width + r)
+        return self.overlaps(y, y, r)
+
+    def overlaps(self, low: Any, high: Any, r: Any) -> Any:
+        """Whether some point in ``[low, high]`` of radius ``r`` would obstruct the lane."""
+        return (-r < high) & (low < self.lane_width + r)
 
     def first(self, track: PredictionFeed) -> tuple[int, float] | None:
         """``(steps_ahead, target)`` of the first obstructing point of ``track``, or None.

@@ -243,7 +243,7 @@ class BatchedSimulation:
             self.scenarios[i] = scenarios[n]
         self.running[rows] = True
         self.collided[rows] = False
-        distance = self._distance()[rows]
+        distance = self._distance(rows)
         self.distance[rows] = distance
         self.initial_s[rows] = w.veh_s[rows]
         self._counts[rows] = 0
@@ -297,10 +297,12 @@ class BatchedSimulation:
         self.track.observe(w, rows)
         ped.vehicle = self._estimate(w)
 
-    def _distance(self) -> np.ndarray:
+    def _distance(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """Each pedestrian's distance to the vehicle contour now (of ``rows`` if given)."""
         w = self.world
-        x_min, x_max, y_min, y_max = w.vehicle_box()
-        distance: np.ndarray = distance_to_rectangle(w.ped_x, w.ped_y, x_min, x_max, y_min, y_max)
+        x_min, x_max, y_min, y_max = w.vehicle_box(rows)
+        px, py = (w.ped_x, w.ped_y) if rows is None else (w.ped_x[rows], w.ped_y[rows])
+        distance: np.ndarray = distance_to_rectangle(px, py, x_min, x_max, y_min, y_max)
         return distance
 
     # -- step ----------------------------------------------------------------------------

@@ -55,13 +55,19 @@ class BatchedWorld:
         """B, the number of episodes."""
         return len(self.t)
 
-    def vehicle_box(self) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """The vehicle rectangles ``(x_min, x_max, y_min, y_max)`` [m]; x ``(B, n_veh)``."""
+    def vehicle_box(
+        self, rows: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """The vehicle rectangles ``(x_min, x_max, y_min, y_max)`` [m]; x ``(B, n_veh)``.
+
+        Of the episodes ``rows`` only (x ``(len(rows), n_veh)``) if given.
+        """
         p = self.params
         half = 0.5 * p.vehicle_width
+        s = self.veh_s if rows is None else self.veh_s[rows]
         return (
-            self.veh_s - p.rear_overhang,
-            self.veh_s + p.front_overhang,
+            s - p.rear_overhang,
+            s + p.front_overhang,
             p.lane_centre_y - half,
             p.lane_centre_y + half,
         )
