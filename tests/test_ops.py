@@ -48,3 +48,10 @@ def test_select_takes_one_branch_on_bools_and_numpys_where_on_arrays():
     np.testing.assert_array_equal(
         ops.select(np.array([True, False]), np.array([1.0, 1.0]), 2.0), [1.0, 2.0]
     )
+
+
+def test_any_true_on_bools_numpy_bools_and_arrays():
+    assert ops.any_true(True) is True and ops.any_true(False) is False
+    assert ops.any_true(np.bool_(True)) is True and ops.any_true(np.float64(1.0) > 2.0) is False
+    assert ops.any_true(np.array([[False], [True]])) is True
+    assert ops.any_true(np.zeros((3, 1), dtype=bool)) is False

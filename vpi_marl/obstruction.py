@@ -112,7 +112,7 @@ class ObstructionTest:
         countdown = _countdown(len(times))
         first, last = ahead(y, vy, times[0]), ahead(y, vy, times[-1])
         may = self.overlaps(np.minimum(first, last), np.maximum(first, last), r)
-        rows = np.flatnonzero(may)
+        rows = may.reshape(-1).nonzero()[0]
         if 2 * rows.size > may.size:  # most may: all at once, (horizon, ...)
             shape = (-1, *([1] * y.ndim))
             obstructs = self.obstructs(ahead(y, vy, times.reshape(shape)), r)

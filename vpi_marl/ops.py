@@ -30,6 +30,13 @@ def select(condition: Any, if_true: Any, if_false: Any) -> Any:
     return np.where(condition, if_true, if_false)
 
 
+def any_true(condition: Any) -> bool:
+    """Whether ``condition`` holds (a bool) or holds anywhere (an array)."""
+    if type(condition) is bool:
+        return condition
+    return bool(condition.any())
+
+
 def minimum(a: Any, b: Any) -> Any:
     """The smaller of ``a`` and ``b``, elementwise (NaN if either is, as numpy)."""
     if type(a) is float and type(b) is float:

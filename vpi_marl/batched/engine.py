@@ -329,14 +329,13 @@ class BatchedSimulation:
         live = running[:, None]
         counts, values, events = self.counts, self.values, self.events
         counts["steps"] += live
-        collided = (
-            live
-            & (self.distance <= self._collision_reach)
-            & inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
-        )
-        if p.collision_only_while_crossing:
-            collided &= phase_before == CROSS
-        collided_any = bool(collided.any())
+        collided = live & (self.distance <= self._collision_reach)
+        collided_any = bool(collided.any())  # none within reach: no contour test
+        if collided_any:
+            collided &= inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
+            if p.collision_only_while_crossing:
+                collided &= phase_before == CROSS
+            collided_any = bool(collided.any())
         t_row = (w.k + 1) * p.dt
         if collided_any:
             t_row = np.where(collided[:, 0], w.t, t_row)

@@ -14,7 +14,7 @@ import numpy as np
 
 from vpi_marl.batched.state import BatchedWorld
 from vpi_marl.hookspecs import Register, hookimpl
-from vpi_marl.ops import maximum, norm, select
+from vpi_marl.ops import any_true, maximum, norm, select
 from vpi_marl.params import Params
 from vpi_marl.world import World
 
@@ -39,6 +39,8 @@ def limit_force(
     nvy = vy + fy * dt / mass
     speed = norm(nvx, nvy)
     fast = speed > max_speed
+    if not any_true(fast):  # the force as it is everywhere
+        return fx, fy
     slow_down = max_speed / maximum(speed, max_speed)
     fx = select(fast, (nvx * slow_down - vx) * mass / dt, fx)
     fy = select(fast, (nvy * slow_down - vy) * mass / dt, fy)

@@ -24,6 +24,8 @@ from vpi_marl.phases import Phase
 from vpi_marl.world import CROSSING_X
 
 APPROACH, WAIT, CROSS, FINISH = Phase.APPROACH, Phase.WAIT, Phase.CROSS, Phase.FINISH
+# The codes as plain ints, to compare with: an array compares with an enum member slowly.
+_APPROACH, _WAIT, _CROSS = int(APPROACH), int(WAIT), int(CROSS)
 
 
 def destination_force(
@@ -156,7 +158,7 @@ class SocialForcePedestrian:
         p = self.params
         px, py = percept.x, percept.y
         vehicle = percept.vehicle
-        crossing = phase == CROSS
+        crossing = phase == _CROSS
         speed = select(
             crossing,
             crossing_desired_speed(
@@ -178,8 +180,8 @@ class SocialForcePedestrian:
         )
         fx = fx + select(crossing, rx, 0.0)
         fy = fy + select(crossing, ry, 0.0)
-        to_wait = (phase == APPROACH) & inside_wait(py, p)
-        to_cross = (phase == WAIT) & accepts_gap(percept)
+        to_wait = (phase == _APPROACH) & inside_wait(py, p)
+        to_cross = (phase == _WAIT) & accepts_gap(percept)
         to_finish = crossing & leaves_lane(py, p)
         phase = select(to_wait, WAIT, select(to_cross, CROSS, select(to_finish, FINISH, phase)))
         return fx, fy, phase, select(to_cross, p.destination_y, dest_y)
