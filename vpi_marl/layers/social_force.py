@@ -17,7 +17,7 @@ import numpy as np
 from vpi_marl.batched.state import PedestrianPercepts
 from vpi_marl.geometry import closest_point
 from vpi_marl.hookspecs import Register, hookimpl
-from vpi_marl.ops import exp, norm, select, sqrt
+from vpi_marl.ops import any_true, exp, norm, select, sqrt
 from vpi_marl.params import Params
 from vpi_marl.percepts import PedestrianPercept
 from vpi_marl.phases import Phase
@@ -159,27 +159,23 @@ class SocialForcePedestrian:
         px, py = percept.x, percept.y
         vehicle = percept.vehicle
         crossing = phase == _CROSS
-        speed = select(
-            crossing,
-            crossing_desired_speed(
-                px,
-                py,
-                percept.desired_speed,
-                vehicle.front,
-                vehicle.speed,
-                p.lane_width,
-                p.ped_radius,
-            ),
-            percept.desired_speed,
-        )
+        anyone_crossing = any_true(crossing)  # else the crossing terms are not worked out
+        speed = percept.desired_speed
+        rx = ry = 0.0
+        if anyone_crossing:
+            hurried = crossing_desired_speed(
+                px, py, speed, vehicle.front, vehicle.speed, p.lane_width, p.ped_radius
+            )
+            speed = select(crossing, hurried, speed)
+            rx, ry = vehicle_repulsion(
+                px, py, vehicle.box(), p.repulsion_strength, p.repulsion_decay, self.buffer
+            )
+            rx, ry = select(crossing, rx, 0.0), select(crossing, ry, 0.0)
         fx, fy = destination_force(
             px, py, percept.vx, percept.vy, CROSSING_X, dest_y, speed, self.softening, p.k_des
         )
-        rx, ry = vehicle_repulsion(
-            px, py, vehicle.box(), p.repulsion_strength, p.repulsion_decay, self.buffer
-        )
-        fx = fx + select(crossing, rx, 0.0)
-        fy = fy + select(crossing, ry, 0.0)
+        fx = fx + rx
+        fy = fy + ry
         to_wait = (phase == _APPROACH) & inside_wait(py, p)
         to_cross = (phase == _WAIT) & accepts_gap(percept)
         to_finish = crossing & leaves_lane(py, p)
