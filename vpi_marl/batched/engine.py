@@ -340,10 +340,12 @@ class BatchedSimulation:
         if collided_any:
             t_row = np.where(collided[:, 0], w.t, t_row)
         t_row = t_row[:, None]
-        starts = live & (phase == CROSS) & np.isnan(events["crossing_start_time"])
+        # which events have not happened yet, read once (each column before it changes)
+        pending = _columns(np.isnan(self._events), EVENTS)
+        starts = live & (phase == CROSS) & pending["crossing_start_time"]
         np.copyto(events["crossing_start_time"], t_row, where=starts)
         np.copyto(events["accepted_gap"], gap, where=starts)
-        finishes = live & (phase == FINISH) & np.isnan(events["finish_time"])
+        finishes = live & (phase == FINISH) & pending["finish_time"]
         np.copyto(events["finish_time"], t_row, where=finishes)
         moving = live & ~collided if collided_any else live
         self._advance(fx, fy, u, moving)
@@ -355,7 +357,7 @@ class BatchedSimulation:
         self._perceive(moved_rows)
         counts["moves"] += moving
         counts["wait_steps"] += moving & (phase_before == WAIT)
-        self._conflict_events(moving, t_row)
+        self._conflict_events(moving, t_row, pending)
         distance = self._distance()
         np.copyto(self.distance, distance, where=moving)
         np.minimum(values["min_distance"], distance, out=values["min_distance"], where=moving)
@@ -393,24 +395,23 @@ class BatchedSimulation:
         for name, old in before.items():
             setattr(w, name, np.where(moving, getattr(w, name), old))
 
-    def _conflict_events(self, moving: np.ndarray, t_row: np.ndarray) -> None:
-        """Conflict-area events and the speed before the pedestrian's exit (after a step)."""
+    def _conflict_events(
+        self, moving: np.ndarray, t_row: np.ndarray, pending: dict[str, np.ndarray]
+    ) -> None:
+        """Conflict-area events and the speed before the pedestrian's exit (after a step).
+
+        ``pending``: which events had not happened before this step.
+        """
         w, events, values = self.world, self.events, self.values
-        before_exit = moving & np.isnan(events["ped_exit_time"])
+        before_exit = moving & pending["ped_exit_time"]
         minimum = values["min_speed_before_ped_exit"]
         np.minimum(minimum, w.veh_v, out=minimum, where=before_exit)
         entered = before_exit & (w.ped_y > self._ped_entry_y)
-        np.copyto(
-            events["ped_entry_time"], t_row, where=entered & np.isnan(events["ped_entry_time"])
-        )
+        np.copyto(events["ped_entry_time"], t_row, where=entered & pending["ped_entry_time"])
         np.copyto(events["ped_exit_time"], t_row, where=entered & (w.ped_y > self._ped_exit_y))
-        vehicle_in = (
-            moving & np.isnan(events["vehicle_exit_time"]) & (w.veh_s >= self._vehicle_entry_s)
-        )
+        vehicle_in = moving & pending["vehicle_exit_time"] & (w.veh_s >= self._vehicle_entry_s)
         np.copyto(
-            events["vehicle_entry_time"],
-            t_row,
-            where=vehicle_in & np.isnan(events["vehicle_entry_time"]),
+            events["vehicle_entry_time"], t_row, where=vehicle_in & pending["vehicle_entry_time"]
         )
         np.copyto(
             events["vehicle_exit_time"], t_row, where=vehicle_in & (w.veh_s > self._vehicle_exit_s)

@@ -15,7 +15,7 @@ import numpy as np
 
 from vpi_marl.batched.state import BatchedWorld
 from vpi_marl.hookspecs import Register, hookimpl
-from vpi_marl.ops import clip, select
+from vpi_marl.ops import any_true, clip, select
 from vpi_marl.params import Params
 from vpi_marl.world import World
 
@@ -48,10 +48,13 @@ class LongitudinalVehicle:
         )
         free = self.decay * world.veh_v
         v_next = free + self.dt * u
+        above, below = v_next > self.v_max, v_next < self.v_min
+        if not (any_true(above) or any_true(below)):  # within the bounds everywhere
+            return u
         return select(
-            v_next > self.v_max,
+            above,
             (self.v_max - free) / self.dt,
-            select(v_next < self.v_min, (self.v_min - free) / self.dt, u),
+            select(below, (self.v_min - free) / self.dt, u),
         )
 
     def advance(self, world: World | BatchedWorld, u: Any) -> None:
