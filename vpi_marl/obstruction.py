@@ -8,10 +8,18 @@ the point's v_x (``"velocity_x"``: the code reads column 2 of the prediction arr
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from vpi_marl.layers.constant_velocity import (
+    BatchedConstantVelocityPredictor,
+    ConstantVelocityPredictor,
+    ahead,
+    times_ahead,
+)
+from vpi_marl.ops import select
 from vpi_marl.params import Params
 from vpi_marl.protocols import PredictionFeed
 
@@ -37,9 +45,7 @@ class ObstructionTest:
 
         ``y + r > 0 and y - r < W``, written ``-r < y < W + r``.
         """
-        y = points[..., 1]
-        r = self.radii(points)
-        obstructs: np.ndarray = (-r < y) & (y < self.lane_width + r)
+        obstructs: np.ndarray = self.obstructs(points[..., 1], self.radii(points))
         return obstructs
 
     def targets(self, points: np.ndarray) -> np.ndarray:
@@ -66,16 +72,96 @@ class ObstructionTest:
             return np.concatenate((current[..., None, :], predicted), axis=-2), 0
         return predicted, 1
 
+    def first_ahead(
+        self, x: Any, y: Any, vx: Any, vy: Any, times: np.ndarray
+    ) -> tuple[Any, Any, Any]:
+        """:meth:`first_of` on the constant-velocity prediction of ``(x, y, vx, vy)``.
+
+        The same points and the same test, without building the ``(..., horizon, 4)``
+        prediction: each predicted ``y`` is :func:`~vpi_marl.layers.constant_velocity.ahead`
+        of the state, ``times`` (``n dt``, n = 1..horizon) along a new leading axis, and
+        the radius is the state's (the prediction keeps v_x); the target's ``x`` is
+        computed at the first obstructing step only. Floats (one episode: the steps in
+        turn) or ``(...)`` arrays (all steps at once).
+        """
+        r = vx if self.use_velocity_x else self.radius
+        if type(y) is float:  # one episode: the points in turn, up to the first
+            if self.includes_current and self.obstructs(y, r):
+                return True, 0, x - r
+            for n, t in enumerate(times.tolist(), 1):
+                if self.obstructs(ahead(y, vy, t), r):
+                    return True, n, ahead(x, vx, t) - r
+            return False, 0, 0.0
+        horizon = len(times)
+        rank = self._ranks(y, vy, r, times)
+        steps = horizon + 1 - rank
+        target = ahead(x, vx, np.take(times, steps - 1, mode="clip")) - r
+        if not self.includes_current:
+            return rank > 0, steps, target
+        now = self.obstructs(y, r)
+        return (rank > 0) | now, select(now, 0, steps), select(now, x - r, target)
+
+    def _ranks(self, y: np.ndarray, vy: np.ndarray, r: Any, times: np.ndarray) -> np.ndarray:
+        """``horizon + 1 -`` the first obstructing step of each state (0: none).
+
+        The largest of ``horizon + 1 - n`` over the obstructing n: one reduction along
+        the horizon. Rounding is monotonic, so each state's predicted y run monotonically
+        from its first step's to its last's; the states whose range misses the lane
+        cannot obstruct and are not moved along the horizon (when they are most).
+        """
+        countdown = _countdown(len(times))
+        first, last = ahead(y, vy, times[0]), ahead(y, vy, times[-1])
+        may = self.overlaps(np.minimum(first, last), np.maximum(first, last), r)
+        rows = may.reshape(-1).nonzero()[0]
+        if 2 * rows.size > may.size:  # most may: all at once, (horizon, ...)
+            shape = (-1, *([1] * y.ndim))
+            obstructs = self.obstructs(ahead(y, vy, times.reshape(shape)), r)
+            ranks: np.ndarray = (obstructs * countdown.reshape(shape)).max(axis=0)
+            return ranks
+        ranks = np.zeros(may.shape, dtype=countdown.dtype)
+        if rows.size:
+            r_rows = r.reshape(-1)[rows] if isinstance(r, np.ndarray) else r
+            ahead_y = ahead(y.reshape(-1)[rows], vy.reshape(-1)[rows], times[:, None])
+            obstructs = self.obstructs(ahead_y, r_rows)  # (horizon, rows)
+            ranks.reshape(-1)[rows] = (obstructs * countdown[:, None]).max(axis=0)
+        return ranks
+
+    def obstructs(self, y: Any, r: Any) -> Any:
+        """Whether points at ``y`` of radius ``r`` obstruct the lane (see :meth:`mask`)."""
+        return self.overlaps(y, y, r)
+
+    def overlaps(self, low: Any, high: Any, r: Any) -> Any:
+        """Whether some point in ``[low, high]`` of radius ``r`` would obstruct the lane."""
+        return (-r < high) & (low < self.lane_width + r)
+
     def first(self, track: PredictionFeed) -> tuple[int, float] | None:
         """``(steps_ahead, target)`` of the first obstructing point of ``track``, or None.
 
         ``steps_ahead`` is 0 for the current state (tested only when
-        ``obstruction_includes_current``), n for the n-th predicted state.
+        ``obstruction_includes_current``), n for the n-th predicted state. The
+        constant-velocity predictor's points are tested without building them
+        (:meth:`first_ahead`).
         """
+        if type(getattr(track, "predictor", None)) is ConstantVelocityPredictor:
+            times = times_ahead(track.horizon, track.dt)  # type: ignore[attr-defined]
+            hit, steps, target = self.first_ahead(track.x, track.y, track.vx, track.vy, times)
+            return (int(steps), float(target)) if hit else None
         hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
         return (steps, target) if hit else None
 
     def first_batch(self, track: BatchedTrack) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`first` for B episodes: ``(hit, steps_ahead, target)``, ``(B, n_ped)`` each."""
-        hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
+        if type(track.predictor) is BatchedConstantVelocityPredictor:
+            times = times_ahead(track.horizon, track.dt)
+            hit, steps, target = self.first_ahead(track.x, track.y, track.vx, track.vy, times)
+        else:
+            hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
         return np.asarray(hit), np.asarray(steps), np.asarray(target)
+
+
+@functools.lru_cache(maxsize=16)
+def _countdown(horizon: int) -> np.ndarray:
+    """The read-only ``(horizon,)`` integers horizon, horizon - 1, ..., 1."""
+    countdown = np.arange(horizon, 0, -1, dtype=np.int16 if horizon < 2**15 else np.int64)
+    countdown.setflags(write=False)
+    return countdown

@@ -192,13 +192,18 @@ class BatchedCrossingEnv:
         rngs = [self._rngs[i] for i in rows.tolist()]
         scenarios = [sample_scenario(self.params, rng, self._row_options(rng)) for rng in rngs]
         sim = self.sim
-        sim.reset(rows, scenarios, rngs)
+        sim.start(rows, scenarios, rngs)
         initial = self.rewards.initial(sim.world, self.params)
+        shape = (self.num_envs, 1)
         for name, value in initial.items():
-            values = np.broadcast_to(np.asarray(value, dtype=float), (self.num_envs, 1))
-            if name not in self._memory:
-                self._memory[name] = values.copy()
-            self._memory[name][rows] = values[rows]
+            memory = self._memory.get(name)
+            if memory is not None and type(value) is np.ndarray and value.shape == shape:
+                memory[rows] = value[rows]  # the usual case: a (B, 1) array of floats
+                continue
+            values = np.broadcast_to(np.asarray(value, dtype=float), shape)
+            if memory is None:
+                memory = self._memory[name] = values.copy()
+            memory[rows] = values[rows]
         self._ended[rows] = False
 
     def _row_options(self, rng: np.random.Generator) -> dict[str, Any]:
@@ -241,6 +246,9 @@ class BatchedCrossingEnv:
         r_ped, r_veh, self._memory = self.rewards.step(
             sim.world, self.params, sim.distance, collided[:, None], self._memory
         )
+        if restart is not None and restart.any():
+            # rows that were not running: their end below is False whatever their status
+            self.reset_rows(np.flatnonzero(restart))
         status = sim.status()
         _, ped_done, vehicle_done = status
         terminated = was_running & (collided | (ped_done & vehicle_done))
@@ -251,9 +259,6 @@ class BatchedCrossingEnv:
             agent: np.where(was_running, rewards[agent], 0.0) for agent in self.possible_agents
         }
         ended = terminated | truncated
-        if restart is not None and restart.any():
-            self.reset_rows(np.flatnonzero(restart))
-            status = sim.status()
         observations = self.observations()
         infos = self.infos(status)
         if self.autoreset == "same_step" and ended.any():
@@ -306,14 +311,14 @@ class BatchedCrossingEnv:
                 f"action for {name!r} has shape {array.shape}; expected {shape} (one row per "
                 f"episode of {describe_space(box)})"
             )
-        finite = np.isfinite(array.reshape(self.num_envs, -1)).all(axis=1)
-        if not finite.all():
+        if not np.isfinite(array).all():
+            finite = np.isfinite(array.reshape(self.num_envs, -1)).all(axis=1)
             row = int(np.flatnonzero(~finite)[0])
             raise ValueError(
                 f"action for {name!r} is not finite in row {row} ({array[row].tolist()!r:.60}); "
                 f"expected finite values within {describe_space(box)}"
             )
-        clipped: np.ndarray = np.clip(array, box.low, box.high)[:, None]
+        clipped: np.ndarray = np.minimum(np.maximum(array, box.low), box.high)[:, None]
         return clipped
 
     # -- what the agents see ----------------------------------------------------------------

@@ -17,13 +17,15 @@ import numpy as np
 from vpi_marl.batched.state import PedestrianPercepts
 from vpi_marl.geometry import closest_point
 from vpi_marl.hookspecs import Register, hookimpl
-from vpi_marl.ops import exp, norm, select, sqrt
+from vpi_marl.ops import any_true, exp, norm, select, sqrt
 from vpi_marl.params import Params
 from vpi_marl.percepts import PedestrianPercept
 from vpi_marl.phases import Phase
 from vpi_marl.world import CROSSING_X
 
 APPROACH, WAIT, CROSS, FINISH = Phase.APPROACH, Phase.WAIT, Phase.CROSS, Phase.FINISH
+# The codes as plain ints, to compare with: an array compares with an enum member slowly.
+_APPROACH, _WAIT, _CROSS = int(APPROACH), int(WAIT), int(CROSS)
 
 
 def destination_force(
@@ -156,30 +158,26 @@ class SocialForcePedestrian:
         p = self.params
         px, py = percept.x, percept.y
         vehicle = percept.vehicle
-        crossing = phase == CROSS
-        speed = select(
-            crossing,
-            crossing_desired_speed(
-                px,
-                py,
-                percept.desired_speed,
-                vehicle.front,
-                vehicle.speed,
-                p.lane_width,
-                p.ped_radius,
-            ),
-            percept.desired_speed,
-        )
+        crossing = phase == _CROSS
+        anyone_crossing = any_true(crossing)  # else the crossing terms are not worked out
+        speed = percept.desired_speed
+        rx = ry = 0.0
+        if anyone_crossing:
+            hurried = crossing_desired_speed(
+                px, py, speed, vehicle.front, vehicle.speed, p.lane_width, p.ped_radius
+            )
+            speed = select(crossing, hurried, speed)
+            rx, ry = vehicle_repulsion(
+                px, py, vehicle.box(), p.repulsion_strength, p.repulsion_decay, self.buffer
+            )
+            rx, ry = select(crossing, rx, 0.0), select(crossing, ry, 0.0)
         fx, fy = destination_force(
             px, py, percept.vx, percept.vy, CROSSING_X, dest_y, speed, self.softening, p.k_des
         )
-        rx, ry = vehicle_repulsion(
-            px, py, vehicle.box(), p.repulsion_strength, p.repulsion_decay, self.buffer
-        )
-        fx = fx + select(crossing, rx, 0.0)
-        fy = fy + select(crossing, ry, 0.0)
-        to_wait = (phase == APPROACH) & inside_wait(py, p)
-        to_cross = (phase == WAIT) & accepts_gap(percept)
+        fx = fx + rx
+        fy = fy + ry
+        to_wait = (phase == _APPROACH) & inside_wait(py, p)
+        to_cross = (phase == _WAIT) & accepts_gap(percept)
         to_finish = crossing & leaves_lane(py, p)
         phase = select(to_wait, WAIT, select(to_cross, CROSS, select(to_finish, FINISH, phase)))
         return fx, fy, phase, select(to_cross, p.destination_y, dest_y)
