@@ -50,7 +50,8 @@ class ObstructionTest:
 
     def targets(self, points: np.ndarray) -> np.ndarray:
         """Longitudinal targets ``x - r`` [m] of ``points`` (``(..., n)`` of ``(..., n, 4)``)."""
-        return points[..., 0] - self.radii(points)
+        targets: np.ndarray = points[..., 0] - self.radii(points)
+        return targets
 
     def first_of(self, points: np.ndarray, first_step: int) -> tuple[Any, Any, Any]:
         """``(hit, steps_ahead, target)`` of the first obstructing one of ``points``.

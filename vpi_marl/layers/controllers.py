@@ -120,10 +120,12 @@ class ObstacleAvoidanceControl:
             hit = self.obstruction.first(pedestrian)
             if hit is not None:
                 self.pi(percept, applied=False)
-                u: float = oac_deceleration(percept.v, hit[1] - front - self.d_safe, self.u_min)
-                return u
-        u = self.pi(percept)
-        return u
+                braking: float = oac_deceleration(
+                    percept.v, hit[1] - front - self.d_safe, self.u_min
+                )
+                return braking
+        cruising: float = self.pi(percept)
+        return cruising
 
     def batched(self, num_envs: int, n_veh: int = 1) -> BatchedObstacleAvoidance:
         """The batched form (:class:`vpi_marl.batched.protocols.BatchedVehicleController`)."""
