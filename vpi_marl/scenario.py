@@ -61,8 +61,8 @@ def sample_scenario(
     Raises:
         ValueError: for an unknown option key or an invalid value.
     """
-    options = dict(options or {})
-    unknown = sorted(set(options) - set(OPTION_KEYS))
+    options = options or {}
+    unknown = sorted(set(options) - set(OPTION_KEYS)) if options else []
     if unknown:
         raise ValueError(f"unknown option(s) {unknown}; valid options: {list(OPTION_KEYS)}")
     d_front = float(params.d_front_grid[rng.integers(len(params.d_front_grid))])
