@@ -146,6 +146,10 @@ def test_init_resumes_from_a_runs_training_state(trained_both, tmp_path):
         for (w0, b0), (w1, b1) in zip(before.layers, after.layers, strict=True):
             np.testing.assert_array_equal(w0, w1)
             np.testing.assert_array_equal(b0, b1)
+    loaded, kept = torch.load(state), torch.load(tmp_path / "training_state.pt")
+    for role in ("pedestrian", "vehicle"):  # the critics too, normalisation included
+        for name, tensor in loaded[role]["critic"].items():
+            assert torch.equal(kept[role]["critic"][name], tensor), (role, name)
 
 
 def test_init_with_other_roles_or_sizes_is_a_clear_error(trained_both, tmp_path):

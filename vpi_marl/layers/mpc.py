@@ -140,15 +140,14 @@ class MPCProblem:
         rows_speed, rows_reference = self._rows_of_optimum
         g = v * rows_speed + v_ref * rows_reference  # G x
         speed = g[..., :n] + self.model.v_free * v  # v(k+1..k+N)
-        rate = g[..., n : 2 * n]
-        rate_lower = np.full_like(rate, p.du_min * p.dt)
-        rate_upper = np.full_like(rate, p.du_max * p.dt)
-        rate_lower[..., 0] += u_prev
-        rate_upper[..., 0] += u_prev
+        rate, first_rate = g[..., n + 1 : 2 * n], g[..., n]  # the first is u(k) - u(k-1)
+        rate_low, rate_high = p.du_min * p.dt, p.du_max * p.dt
         feasible = (
             ((x >= p.u_min) & (x <= p.u_max)).all(axis=-1)
             & ((speed >= p.v_min) & (speed <= p.v_max)).all(axis=-1)
-            & ((rate >= rate_lower) & (rate <= rate_upper)).all(axis=-1)
+            & ((rate >= rate_low) & (rate <= rate_high)).all(axis=-1)
+            & (first_rate >= rate_low + u_prev)
+            & (first_rate <= rate_high + u_prev)
         )
         if targets is not None and obstructs is not None:
             limit = targets - self._margin - np.asarray(s)[..., None]  # (..., N)
