@@ -16,9 +16,12 @@ the episodes from the grid cells ``--oversample-d-front`` x ``--oversample-speed
 (the env's ``scenario_mix``); ``--reward NAME=VALUE`` sets a weight of
 :class:`~vpi_marl.rewards.CrossingRewards`.
 
-Fine-tuning (a curriculum over rewards): ``--init DIR/training_state.pt`` starts from
-an earlier run's actors, critics and observation normalisation instead of new ones (a
-new optimiser), for example with other ``--reward`` weights.
+A curriculum over rewards: ``--reward-from NAME=VALUE@FRAMES`` sets a weight once
+FRAMES env steps have been collected (for example a smoothness cost switched on after
+the policy has learned to be safe, while it still explores). Fine-tuning:
+``--init DIR/training_state.pt`` starts from an earlier run's actors, critics and
+observation normalisation instead of new ones (a new optimiser), for example with other
+``--reward`` weights.
 
 Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
 ``checkpoint_<frames>.npz`` every ``--checkpoint-every`` iterations and ``final.npz``:
@@ -144,6 +147,35 @@ def reward_arg(text: str) -> tuple[str, float]:
         return name.strip(), float(value)
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"{text!r}: the value is not a number") from error
+
+
+def scheduled_reward_arg(text: str) -> tuple[str, float, int]:
+    """An argparse ``type`` for ``--reward-from NAME=VALUE@FRAMES``."""
+    weight, sep, frames = text.rpartition("@")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE@FRAMES")
+    name, value = reward_arg(weight)
+    try:
+        CrossingRewards(**{name: value})
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"{text!r}: {error}") from error
+    if not frames.strip().isdigit():
+        raise argparse.ArgumentTypeError(f"{text!r}: FRAMES must be an integer >= 0")
+    return name, value, int(frames)
+
+
+def apply_schedule(
+    rewards: CrossingRewards, pending: list[tuple[str, float, int]], frames: int
+) -> list[str]:
+    """Set the weights of ``pending`` due at ``frames`` (in FRAMES order), removing them.
+
+    Returns the weights set, as ``NAME=VALUE``.
+    """
+    due = sorted((entry for entry in pending if frames >= entry[2]), key=lambda e: e[2])
+    for entry in due:
+        pending.remove(entry)
+        setattr(rewards, entry[0], entry[1])
+    return [f"{name}={value:g}" for name, value, _ in due]
 
 
 def rewards_of(args: argparse.Namespace) -> CrossingRewards:
@@ -473,6 +505,15 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         metavar="NAME=VALUE",
         help="a weight of vpi_marl.rewards.CrossingRewards, e.g. collision=200; repeatable",
     )
+    parser.add_argument(
+        "--reward-from",
+        action="append",
+        default=[],
+        type=scheduled_reward_arg,
+        metavar="NAME=VALUE@FRAMES",
+        help="set a reward weight once FRAMES env steps are collected, e.g. "
+        "peak_accel=1@1048576; repeatable",
+    )
     parser.add_argument("--frames", type=int, default=430_080, help="total env steps")
     parser.add_argument(
         "--frames-per-batch", type=int, default=6_144, help="env steps per training iteration"
@@ -552,12 +593,14 @@ def train(args: argparse.Namespace) -> Path:
     roles = list(ROLES) if args.roles == "both" else [args.roles]
     kwargs = env_kwargs(roles, args.preset, args.vehicle_controller, overrides_of(args))
     centralised = args.critic == "centralised"
+    rewards = rewards_of(args)
+    schedule = list(args.reward_from)
     env = make_env(
         kwargs,
         roles,
         args.envs,
         args.seed,
-        rewards=rewards_of(args),
+        rewards=rewards,
         scenario_mix=scenario_mix(args),
     )
     spaces = {role: env.base_env.base.action_space(role) for role in roles}
@@ -569,6 +612,7 @@ def train(args: argparse.Namespace) -> Path:
         models = build_roles(roles, spaces, warmup, centralised, hidden, args)
         if args.init is not None:
             load_training_state(Path(args.init), models)
+        apply_schedule(rewards, schedule, 0)
         policy = TensorDictSequential(*(m.actor for m in models))
         collector = Collector(
             env,
@@ -611,6 +655,9 @@ def train(args: argparse.Namespace) -> Path:
                     ),
                     flush=True,
                 )
+                changed = apply_schedule(rewards, schedule, frames)
+                if changed:
+                    print(f"from frame {frames}: {', '.join(changed)}", flush=True)
                 if iteration % args.checkpoint_every == 0:
                     save(
                         out / f"checkpoint_{frames}.{args.checkpoint_format}",

@@ -333,9 +333,41 @@ def test_oversampling_and_reward_weights_reach_the_env():
     assert T.scenario_mix(T.parse_args([])) is None
 
 
+def test_scheduled_reward_weights_are_set_once_due():
+    args = T.parse_args(["--reward-from", "peak_accel=2@300", "--reward-from", "peak_accel=1@100"])
+    rewards, pending = T.rewards_of(args), list(args.reward_from)
+    assert T.apply_schedule(rewards, pending, 0) == [] and rewards.peak_accel == 0.0
+    assert T.apply_schedule(rewards, pending, 100) == ["peak_accel=1"]
+    assert T.apply_schedule(rewards, pending, 200) == [] and rewards.peak_accel == 1.0
+    assert T.apply_schedule(rewards, pending, 300) == ["peak_accel=2"] and pending == []
+    assert rewards.peak_accel == 2.0
+
+
+def test_a_scheduled_weight_reaches_the_training_env(tmp_path, monkeypatch, capsys):
+    envs = []
+
+    def recording_make_env(*args, **kwargs):
+        envs.append(make_env(*args, **kwargs))
+        return envs[-1]
+
+    make_env = T.make_env
+    monkeypatch.setattr(T, "make_env", recording_make_env)
+    argv = [*TINY, "--reward-from", "proximity=5@100", "--out", str(tmp_path)]
+    torch_threads = torch.get_num_threads()
+    try:
+        T.train(T.parse_args(argv))
+    finally:
+        torch.set_num_threads(torch_threads)
+    assert "from frame 100: proximity=5" in capsys.readouterr().out
+    assert envs[0].base_env.base.rewards.proximity == 5.0
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
+        (["--reward-from", "peak_accel=1"], "expected NAME=VALUE@FRAMES"),
+        (["--reward-from", "peak_accel=-1@5"], "must be finite and >= 0"),
+        (["--reward-from", "peak_accel=1@x"], "FRAMES must be an integer"),
         (["--oversample", "1"], "--oversample = 1.0: must be in"),
         (["--oversample", "0.5", "--oversample-speeds", ""], "needs at least one"),
         (["--reward", "colision=3"], "NAME one of"),
