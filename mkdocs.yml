@@ -63,6 +63,7 @@ nav:
   - Visualisation: visualisation.md
   - Parameters: parameters.md
   - The models: models.md
+  - Euro NCAP tests: ncap.md
   - Paper vs reference code: paper-vs-reference.md
   - The baseline experiment: experiments.md
   - Real pedestrians: validation.md
@@ -91,6 +92,7 @@ nav:
       - The VCI datasets: api/vci.md
       - Validation: api/validation.md
       - Calibration: api/calibration.md
+      - Euro NCAP tests: api/ncap.md
 
 validation:
   omitted_files: warn

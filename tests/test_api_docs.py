@@ -123,6 +123,7 @@ _PROTOCOLS = {
     "PedestrianDynamics",
     "PedestrianModel",
     "Predictor",
+    "ScenarioSampler",
     "VehicleController",
     "VehicleDynamics",
 }

@@ -15,7 +15,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, ren
 
 import vpi_marl
 from vpi_marl import crossing_v0, registry
-from vpi_marl.kinds import KIND_NAMES
+from vpi_marl.kinds import STEP_KINDS
 from vpi_marl.params import make_params
 from vpi_marl.phases import Phase
 
@@ -24,15 +24,19 @@ HAVE_PYGAME = importlib.util.find_spec("pygame") is not None
 OPTIONS = {"d_front": 16.5, "vehicle_speed": 10.0, "gap_threshold": 4.27, "ped_desired_speed": 1.59}
 
 
+STEP_KIND_NAMES = [kind.name for kind in STEP_KINDS]
+
+
 def _combinations():
-    """Every combination of registered layers that builds by name, with a learned one."""
+    """Every combination of the road users' registered layers that builds by name, with a
+    learned one (in the default scenario; each scenario has its own tests)."""
     names = [
         sorted(n for n, e in registry.layers()[kind].items() if not e.required_settings)
-        for kind in KIND_NAMES
+        for kind in STEP_KIND_NAMES
     ]
     for chosen in itertools.product(*names):
         if "learned" in chosen:
-            yield dict(zip(KIND_NAMES, chosen, strict=True))
+            yield dict(zip(STEP_KIND_NAMES, chosen, strict=True))
 
 
 COMBINATIONS = list(_combinations())
@@ -74,7 +78,7 @@ def test_the_defaults_pass_every_pettingzoo_test(quiet):
 
 def test_the_combinations_cover_every_registered_layer():
     assert len(COMBINATIONS) >= 100
-    for kind in KIND_NAMES:
+    for kind in STEP_KIND_NAMES:
         used = {c[kind] for c in COMBINATIONS}
         assert used == {n for n, e in registry.layers()[kind].items() if not e.required_settings}
         assert "learned" in used, kind
@@ -139,7 +143,7 @@ def test_agents_are_the_roles_with_a_learned_layer():
     assert (str(again), again.names) == (str(info.value), info.value.names)
 
 
-@pytest.mark.parametrize("kind", KIND_NAMES)
+@pytest.mark.parametrize("kind", STEP_KIND_NAMES)
 def test_any_kind_can_be_learned_and_its_output_is_the_action(kind):
     others = {"pedestrian": "social_force", "vehicle": "oac"}
     env = crossing_v0.parallel_env(**{**others, kind: "learned"})

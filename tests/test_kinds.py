@@ -6,14 +6,30 @@ import pytest
 
 from vpi_marl import hookspecs, plugins, protocols, registry, testing
 from vpi_marl.cli.common import add_layer_flags
-from vpi_marl.kinds import DEFAULT_LAYERS, KIND, KIND_NAMES, KINDS, ROLES, STAGES
+from vpi_marl.kinds import (
+    DEFAULT_LAYERS,
+    KIND,
+    KIND_NAMES,
+    KINDS,
+    ROLES,
+    SETUP,
+    STAGES,
+    STEP_KINDS,
+    WORLD,
+)
 
 
 def test_every_role_has_one_layer_per_stage():
-    assert {(k.role, k.stage) for k in KINDS} == {(r, s) for r in ROLES for s in STAGES}
-    assert len(KINDS) == len(ROLES) * len(STAGES)
+    assert {(k.role, k.stage) for k in STEP_KINDS} == {(r, s) for r in ROLES for s in STAGES}
+    assert len(STEP_KINDS) == len(ROLES) * len(STAGES)
     for role in ROLES:  # each role's stack in the table, perception first
         assert [k.stage for k in KINDS if k.role == role] == list(STAGES)
+
+
+def test_the_world_set_up_is_the_one_kind_outside_the_stacks():
+    assert [k.name for k in KINDS if k not in STEP_KINDS] == ["scenario"]
+    assert (KIND["scenario"].role, KIND["scenario"].stage) == (WORLD, SETUP)
+    assert KIND_NAMES[: len(STEP_KINDS)] == tuple(k.name for k in STEP_KINDS)
 
 
 def test_the_table_names_real_protocols_defaults_and_checks():

@@ -56,6 +56,13 @@ BUILTIN_LAYERS: dict[tuple[str, str], str] = {
     ("predictor", "learned"): "vpi_marl.layers.learned",
     ("pedestrian_dynamics", "learned"): "vpi_marl.layers.learned",
     ("vehicle_dynamics", "learned"): "vpi_marl.layers.learned",
+    ("scenario", "paper_crossing"): "vpi_marl.layers.scenarios",
+    ("pedestrian", "ncap_target"): "vpi_marl.layers.ncap_target",
+    ("scenario", "ncap_cpna_25"): "vpi_marl.ncap.scenarios",
+    ("scenario", "ncap_cpna_50"): "vpi_marl.ncap.scenarios",
+    ("scenario", "ncap_cpna_75"): "vpi_marl.ncap.scenarios",
+    ("scenario", "ncap_cpfa_50"): "vpi_marl.ncap.scenarios",
+    ("scenario", "ncap_cpla_50"): "vpi_marl.ncap.scenarios",
 }
 
 EXAMPLE_LAYER = "constant_acceleration"

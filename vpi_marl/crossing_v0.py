@@ -119,20 +119,22 @@ Infos (``infos=``), the same dict for every agent:
   crosses, capped at 100, and ``t`` [s]);
 * ``"none"``: empty dicts, the cheapest.
 
-Arguments: ``preset`` ("paper", "reference" or a preset file), ``render_mode`` (None, "rgb_array",
-or "human" with the ``human`` extra), ``infos`` (above), ``rewards``,
+Arguments: ``preset`` ("paper", "reference" or a preset file), ``render_mode`` (None,
+"rgb_array", or "human" with the ``human`` extra), ``infos`` (above), ``rewards``,
 ``strict_options``, a layer spec for any kind (:data:`vpi_marl.kinds.KINDS`):
 ``pedestrian`` ("learned", "social_force", "policy"), ``vehicle`` ("learned", "vkc",
 "oac", "mpc", "policy"), ``gap_estimator`` ("time_gap", "learned"), ``predictor``
 ("constant_velocity", "kalman", "learned"), ``pedestrian_dynamics`` ("point_mass",
-"learned"), ``vehicle_dynamics`` ("longitudinal", "learned"), or any registered
-third-party name, each also as ``{"type": name, **settings}`` (``predictor={"type":
-"kalman", "sigma_a": 0.5}``); and any parameter of :class:`vpi_marl.params.Params` by
-name (``d_safe=2.5``). ``reset(seed=..., options=...)`` accepts ``d_front`` [m],
-``vehicle_speed`` [m/s], ``gap_threshold`` [s] and ``ped_desired_speed`` [m/s];
-anything not fixed is sampled as in the paper. An unknown option key is ignored with a
-``UserWarning`` naming it and the valid keys; ``strict_options=True`` makes it a
-``ValueError``.
+"learned"), ``vehicle_dynamics`` ("longitudinal", "learned"), ``scenario`` (the
+episodes' initial conditions: "paper_crossing", the default, or a Euro NCAP test such as
+"ncap_cpna_25"), or any registered third-party name, each also as ``{"type": name,
+**settings}`` (``predictor={"type": "kalman", "sigma_a": 0.5}``); and any parameter of
+:class:`vpi_marl.params.Params` by name (``d_safe=2.5``). ``reset(seed=...,
+options=...)`` fixes the scenario's draws by key (its ``option_keys``; the paper's
+crossing: ``d_front`` [m], ``vehicle_speed`` [m/s], ``gap_threshold`` [s] and
+``ped_desired_speed`` [m/s]); anything not fixed is sampled as in the paper. An unknown
+option key is ignored with a ``UserWarning`` naming it and the valid keys;
+``strict_options=True`` makes it a ``ValueError``.
 
 Rendering: ``render_mode="rgb_array"`` makes ``render()`` return ``(H, W, 3)`` uint8
 frames (224 x 720 with the presets): the road, the vehicle's contour, the pedestrian,
@@ -179,7 +181,6 @@ from vpi_marl.params import PRESETS, make_params
 from vpi_marl.phases import Phase
 from vpi_marl.rendering import Renderer
 from vpi_marl.rewards import CrossingRewards, RewardFunction
-from vpi_marl.scenario import OPTION_KEYS, sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
 from vpi_marl.specs import own_arguments, split_layer_kwargs
 
@@ -421,17 +422,19 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
+        sampler = self.layers.scenario
         if options:
-            unknown = sorted(set(options) - set(OPTION_KEYS), key=str)
+            keys = sampler.option_keys
+            unknown = sorted(set(options) - set(keys), key=str)
             if unknown and not self.strict_options:
                 warnings.warn(
                     f"reset(options=...): ignoring unknown option(s) {unknown}; valid "
-                    f"options: {list(OPTION_KEYS)} (strict_options=True makes this an error)",
+                    f"options: {list(keys)} (strict_options=True makes this an error)",
                     UserWarning,
                     stacklevel=2,
                 )
-                options = {k: v for k, v in options.items() if k in OPTION_KEYS}
-        scenario = sample_scenario(self.params, self._rng, options)
+                options = {k: v for k, v in options.items() if k in keys}
+        scenario = sampler.sample(self._rng, options or {})
         self.sim.reset(scenario, self._rng)
         self.rewards.reset(self.sim)
         self.agents = list(self.possible_agents)

@@ -1,5 +1,8 @@
 """The one table of layer kinds: each role's perception, interaction and motion layer.
 
+And the world's set-up, the ``scenario`` kind (role ``"world"``, stage ``"setup"``): the
+layer that draws each episode's initial conditions.
+
 :data:`KINDS` drives everything that lists the kinds: the registration hooks
 (:mod:`vpi_marl.hookspecs`), the layer keyword arguments of the environments, the runner
 and the experiment, the command line's ``--layer KIND=...`` and per-kind flags, the
@@ -17,6 +20,8 @@ from vpi_marl import protocols
 ROLES: tuple[str, str] = ("pedestrian", "vehicle")
 #: The three stages of a role's stack (paper Fig. 2), in the order of a step.
 STAGES: tuple[str, str, str] = ("perception", "interaction", "motion")
+#: The role and stage of the kinds that are no road user's: the world's set-up.
+WORLD, SETUP = "world", "setup"
 
 
 @dataclass(frozen=True)
@@ -24,8 +29,8 @@ class LayerKind:
     """One layer kind: who has it, how it is registered, its contract and its default."""
 
     name: str  #: the kind, also its keyword argument and its ``--layer`` name
-    role: str  #: "pedestrian" or "vehicle"
-    stage: str  #: "perception", "interaction" or "motion"
+    role: str  #: "pedestrian", "vehicle", or "world" (the set-up of an episode)
+    stage: str  #: "perception", "interaction" or "motion"; "setup" for the world
     hook: str  #: the registration hook a plugin implements
     protocol: type  #: the contract its layers satisfy (:mod:`vpi_marl.protocols`)
     default: str  #: the layer used when none is named
@@ -99,11 +104,23 @@ KINDS: tuple[LayerKind, ...] = (
         "check_vehicle_dynamics",
         "the vehicle's actuator limits and longitudinal dynamics",
     ),
+    LayerKind(
+        "scenario",
+        WORLD,
+        SETUP,
+        "register_scenarios",
+        protocols.ScenarioSampler,
+        "paper_crossing",
+        "check_scenario",
+        "each episode's initial conditions: who starts where, how fast, with which gap",
+    ),
 )
 
 #: The kinds by name.
 KIND: dict[str, LayerKind] = {kind.name: kind for kind in KINDS}
 #: Every kind's name, in the table's order.
 KIND_NAMES: tuple[str, ...] = tuple(KIND)
+#: The kinds of the road users' stacks, stepped every step (all but the world's set-up).
+STEP_KINDS: tuple[LayerKind, ...] = tuple(kind for kind in KINDS if kind.role in ROLES)
 #: The default layer of every kind.
 DEFAULT_LAYERS: dict[str, str] = {kind.name: kind.default for kind in KINDS}

@@ -34,6 +34,9 @@ DEFAULT_PLUGINS: tuple[str, ...] = (
     "vpi_marl.layers.learned",
     "vpi_marl.layers.pedestrian_motion",
     "vpi_marl.layers.vehicle_motion",
+    "vpi_marl.layers.scenarios",
+    "vpi_marl.layers.ncap_target",
+    "vpi_marl.ncap.scenarios",
     "vpi_marl.policies",
 )
 

@@ -16,6 +16,7 @@ the world; only motion layers write the world.
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium
@@ -23,7 +24,27 @@ import numpy as np
 
 from vpi_marl.percepts import PedestrianPercept, VehicleEstimate, VehiclePercept
 from vpi_marl.phases import Phase
+from vpi_marl.scenario import Scenario
 from vpi_marl.world import World
+
+
+class ScenarioSampler(Protocol):
+    """World set-up: draws each episode's initial conditions (the ``scenario`` kind).
+
+    Called once per episode, before any layer's ``reset``; never during a step.
+    """
+
+    #: The draws ``options`` may fix, by key (what ``env.reset(options=...)`` takes).
+    option_keys: tuple[str, ...]
+
+    def sample(self, rng: np.random.Generator, options: Mapping[str, Any]) -> Scenario:
+        """The next episode's :class:`~vpi_marl.scenario.Scenario`, drawn from ``rng`` only.
+
+        ``options`` fixes draws by key (keys of :attr:`option_keys`); the other draws
+        are made as if it were empty. Raises ``ValueError`` for an unknown key or a bad
+        value, naming it and what is allowed.
+        """
+        ...
 
 
 class Predictor(Protocol):

@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.params import Params, make_params
-from vpi_marl.scenario import sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
 from vpi_marl.specs import own_arguments, split_layer_kwargs
 
@@ -66,8 +65,8 @@ def run_episode(
         preset: "paper", "reference", a preset file (``.toml``) or a
             :class:`~vpi_marl.params.Params`.
         seed: seeds the one generator that draws the scenario.
-        options: fix any of d_front [m], vehicle_speed [m/s], gap_threshold [s],
-            ped_desired_speed [m/s].
+        options: fix draws of the scenario layer (the paper's crossing: any of
+            d_front [m], vehicle_speed [m/s], gap_threshold [s], ped_desired_speed [m/s]).
         record: keep the per-step trajectory.
         on_step: called with the simulation after the reset and after every step (the
             step that detects a collision included), e.g. to draw frames
@@ -92,7 +91,7 @@ def run_episode(
     )
     sim = Simulation(resolved, layers, record=record)
     rng = np.random.default_rng(seed)
-    sim.reset(sample_scenario(resolved, rng, options), rng)
+    sim.reset(layers.scenario.sample(rng, options or {}), rng)
     if on_step is not None:
         on_step(sim)
     sim.run(on_step)

@@ -1,8 +1,10 @@
 """The initial conditions of an episode: the paper's grid and its sampled humans.
 
-Everything random in a scenario is drawn from one generator, always in the same order
-(the vehicle's start, tau_gap, v0), so fixing one draw through ``options`` leaves the
-others unchanged.
+:class:`Scenario` is what a scenario layer (the ``scenario`` kind, :mod:`vpi_marl.kinds`)
+draws for each episode; :func:`sample_scenario` is the paper's draw, the default layer
+``paper_crossing`` (:mod:`vpi_marl.layers.scenarios`). Everything random in it is drawn
+from one generator, always in the same order (the vehicle's start, tau_gap, v0), so
+fixing one draw through ``options`` leaves the others unchanged.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.params import Params
+from vpi_marl.world import CROSSING_X
 
 #: Keys accepted in ``options`` by :func:`sample_scenario` (and ``env.reset``).
 OPTION_KEYS: tuple[str, ...] = ("d_front", "vehicle_speed", "gap_threshold", "ped_desired_speed")
@@ -31,12 +34,27 @@ QUALITATIVE_SCENARIO: dict[str, float] = {
 
 @dataclass(frozen=True)
 class Scenario:
-    """The initial conditions of one episode."""
+    """The initial conditions of one episode.
+
+    The pedestrian starts at the near kerb on the crossing line, ``(0, ped_start_y)``,
+    walking across at v0, unless ``ped_start`` and ``ped_velocity`` say otherwise (a
+    test target that starts elsewhere, at rest or walking along the road).
+    """
 
     d_front: float  #: front bumper to the crossing line at t = 0 [m]
     vehicle_speed: float  #: initial and desired vehicle speed [m/s]
     gap_threshold: float  #: the pedestrian's accepted gap tau_gap [s]
     ped_desired_speed: float  #: the pedestrian's desired walking speed v0 [m/s]
+    #: the pedestrian's position (x, y) at t = 0 [m]; None: (0, ped_start_y)
+    ped_start: tuple[float, float] | None = None
+    #: the pedestrian's velocity (vx, vy) at t = 0 [m/s]; None: (0, v0)
+    ped_velocity: tuple[float, float] | None = None
+
+    def pedestrian_start(self, params: Params) -> tuple[float, float, float, float]:
+        """The pedestrian's ``(x, y, vx, vy)`` at t = 0."""
+        x, y = (CROSSING_X, params.ped_start_y) if self.ped_start is None else self.ped_start
+        vx, vy = (0.0, self.ped_desired_speed) if self.ped_velocity is None else self.ped_velocity
+        return x, y, vx, vy
 
 
 def _finite(name: str, value: Any) -> float:

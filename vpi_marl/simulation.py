@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.geometry import distance_to_rectangle, inside_inflated
-from vpi_marl.kinds import KINDS, ROLES
+from vpi_marl.kinds import ROLES, STEP_KINDS
 from vpi_marl.metrics import OVER_SPEED_MARGIN, EpisodeStats, episode_metrics, layer_metrics
 from vpi_marl.params import Params
 from vpi_marl.percepts import PedestrianPercept, VehicleEstimate, VehiclePercept
@@ -66,7 +66,7 @@ class Layers:
     def learned(self) -> dict[str, dict[str, ActionDriven]]:
         """The layers that take RL actions: role -> {kind: layer}, roles and kinds in order."""
         out: dict[str, dict[str, ActionDriven]] = {}
-        for kind in KINDS:
+        for kind in STEP_KINDS:
             layer = self.built[kind.name]
             if implements(layer, ActionDriven):
                 out.setdefault(kind.role, {})[kind.name] = layer
@@ -82,7 +82,7 @@ class Layers:
         """``(kind, layer)`` of every layer that draws random numbers, in kind order."""
         return [
             (kind.name, layer)
-            for kind in KINDS
+            for kind in STEP_KINDS
             if implements(layer := self.built[kind.name], Stochastic)
         ]
 
@@ -90,7 +90,7 @@ class Layers:
         """``(label, layer)`` of every layer that reports episode metrics."""
         return [
             (f"{kind.name} {self.names[kind.name]!r}", layer)
-            for kind in KINDS
+            for kind in STEP_KINDS
             if implements(layer := self.built[kind.name], EpisodeReporter)
         ]
 
@@ -188,8 +188,7 @@ class Simulation:
         p = self.params
         w = self.world
         w.t, w.k = 0.0, 0
-        w.ped_x, w.ped_y = CROSSING_X, p.ped_start_y
-        w.ped_vx, w.ped_vy = 0.0, scenario.ped_desired_speed
+        w.ped_x, w.ped_y, w.ped_vx, w.ped_vy = scenario.pedestrian_start(p)
         w.ped_desired_speed = scenario.ped_desired_speed
         w.gap_threshold = scenario.gap_threshold
         w.veh_s = CROSSING_X - scenario.d_front - p.front_overhang

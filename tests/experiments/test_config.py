@@ -188,6 +188,10 @@ def test_condition_text_that_does_not_parse_says_the_form(text, message):
             ),
             "condition 'x': vehicle .* could not be built: ValueError: .*no.pt",
         ),
+        (
+            ExperimentConfig(layers={"scenario": "ncap_cpna_25"}),
+            r"condition 'vkc': scenario 'ncap_cpna_25' does not take the option\(s\) \['d_front'\]",
+        ),
         (ExperimentConfig(layers={"car": "oac"}), r"base layers: unknown layer kind\(s\)"),
         (ExperimentConfig(layers={"predictor": "oracle"}), "base layers: predictor = 'oracle'"),
         (

@@ -7,7 +7,7 @@ import pytest
 
 from tests.helpers import FakeFeed, close, make_world, pedestrian_percept, vehicle_percept
 from vpi_marl import registry
-from vpi_marl.kinds import KIND_NAMES
+from vpi_marl.kinds import STEP_KINDS
 from vpi_marl.layers.learned import (
     LearnedGapEstimator,
     LearnedPedestrian,
@@ -23,7 +23,7 @@ from vpi_marl.phases import Phase
 from vpi_marl.protocols import ActionDriven
 
 
-@pytest.mark.parametrize("kind", KIND_NAMES)
+@pytest.mark.parametrize("kind", [kind.name for kind in STEP_KINDS])
 def test_every_kind_has_a_learned_layer_that_takes_actions(kind):
     assert registry.takes_actions(kind, "learned")
     layer = registry.resolve(kind, "learned").build(make_params())

@@ -67,6 +67,7 @@ def test_required_members_come_from_the_protocols() -> None:
         "predictor",
         "pedestrian",
         "vehicle",
+        "scenario",
     }
 
 
@@ -201,7 +202,7 @@ LEARNED = {
 }
 
 
-@pytest.mark.parametrize("kind", KIND_NAMES)
+@pytest.mark.parametrize("kind", LEARNED)
 def test_a_layer_of_any_kind_that_takes_actions_is_driven(kind: str) -> None:
     layer = _counting(LEARNED[kind])
     testing.check_layer(kind, layer, episodes=2)

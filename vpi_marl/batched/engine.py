@@ -30,7 +30,7 @@ from vpi_marl.batched.state import (
 )
 from vpi_marl.batched.track import BatchedTrack
 from vpi_marl.geometry import distance_to_rectangle, inside_inflated
-from vpi_marl.kinds import KINDS
+from vpi_marl.kinds import STEP_KINDS
 from vpi_marl.metrics import OVER_SPEED_MARGIN, EpisodeStats, layer_metrics, metrics_of
 from vpi_marl.params import Params
 from vpi_marl.phases import Phase
@@ -103,7 +103,7 @@ class BatchedSimulation:
                 num_envs,
                 self._factory(kind.name),
             )
-            for kind in KINDS
+            for kind in STEP_KINDS
         }
         self.world = BatchedWorld.zeros(params, num_envs)
         b = self.batched
@@ -215,18 +215,26 @@ class BatchedSimulation:
         w = self.world
         w.t[rows] = 0.0
         w.k[rows] = 0
-        w.ped_x[rows] = CROSSING_X
-        w.ped_y[rows] = p.ped_start_y
-        w.ped_vx[rows] = 0.0
         drawn = np.array(
-            [(s.ped_desired_speed, s.gap_threshold, s.d_front, s.vehicle_speed) for s in scenarios]
+            [
+                (
+                    s.ped_desired_speed,
+                    s.gap_threshold,
+                    s.d_front,
+                    s.vehicle_speed,
+                    *s.pedestrian_start(p),
+                )
+                for s in scenarios
+            ]
         )
-        speeds = drawn[:, :1]
-        w.ped_vy[rows] = speeds
-        w.ped_desired_speed[rows] = speeds
+        w.ped_x[rows] = drawn[:, 4:5]
+        w.ped_y[rows] = drawn[:, 5:6]
+        w.ped_vx[rows] = drawn[:, 6:7]
+        w.ped_vy[rows] = drawn[:, 7:8]
+        w.ped_desired_speed[rows] = drawn[:, :1]
         w.gap_threshold[rows] = drawn[:, 1:2]
         w.veh_s[rows] = CROSSING_X - drawn[:, 2:3] - p.front_overhang
-        vehicle_speeds = drawn[:, 3:]
+        vehicle_speeds = drawn[:, 3:4]
         w.veh_v[rows] = vehicle_speeds
         w.veh_desired_speed[rows] = vehicle_speeds
         w.veh_u[rows] = 0.0

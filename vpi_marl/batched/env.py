@@ -23,7 +23,7 @@ ended it, returning the new episode's first observation and the last one in
 Weighted scenarios (``scenario_mix``, for training): a list of ``(weight, options)``;
 each new episode first picks one entry with probability proportional to its weight
 (one draw from its row's generator), then draws its scenario with that entry's options
-(``sample_scenario``'s, as in ``reset(options=...)``, which take precedence), so a share
+(the scenario layer's, as in ``reset(options=...)``, which take precedence), so a share
 of the episodes can start in chosen cells of the grid (the rare dangerous ones). An
 entry ``(w, {})`` is the plain draw. Without it the episodes are crossing_v0's.
 """
@@ -48,7 +48,6 @@ from vpi_marl.observations import (
 )
 from vpi_marl.params import make_params
 from vpi_marl.rewards import CrossingRewards
-from vpi_marl.scenario import OPTION_KEYS, sample_scenario
 from vpi_marl.simulation import build_layers
 from vpi_marl.specs import own_arguments, split_layer_kwargs
 
@@ -113,7 +112,8 @@ class BatchedCrossingEnv:
                 dict(self.layers.names),
             )
         self.sim = BatchedSimulation(self.params, self.layers, self.num_envs)
-        self._mix = checked_mix(scenario_mix, self.params)
+        self._sample = self.layers.scenario.sample
+        self._mix = checked_mix(scenario_mix, self.layers.scenario)
         self.possible_agents = list(learned)
         self.agents = list(learned)
         self._kinds = {role: list(kinds) for role, kinds in learned.items()}
@@ -159,13 +159,14 @@ class BatchedCrossingEnv:
         """Start an episode in every row; ``options`` fixes draws in all of them.
 
         Raises:
-            ValueError: for an unknown option or a bad value (see ``sample_scenario``).
+            ValueError: for an unknown option or a bad value (the scenario layer's).
         """
         options = dict(options or {})
-        unknown = sorted(set(options) - set(OPTION_KEYS), key=str)
+        keys = self.layers.scenario.option_keys
+        unknown = sorted(set(options) - set(keys), key=str)
         if unknown:
-            raise ValueError(f"unknown option(s) {unknown}; valid options: {list(OPTION_KEYS)}")
-        sample_scenario(self.params, np.random.default_rng(0), options)  # bad values raise
+            raise ValueError(f"unknown option(s) {unknown}; valid options: {list(keys)}")
+        self._sample(np.random.default_rng(0), options)  # bad values raise
         if seed is not None or not self._started:
             root = np.random.SeedSequence(seed)
             self._rngs = [
@@ -190,7 +191,8 @@ class BatchedCrossingEnv:
         if rows.size == 0:
             return
         rngs = [self._rngs[i] for i in rows.tolist()]
-        scenarios = [sample_scenario(self.params, rng, self._row_options(rng)) for rng in rngs]
+        sample = self._sample
+        scenarios = [sample(rng, self._row_options(rng)) for rng in rngs]
         sim = self.sim
         sim.start(rows, scenarios, rngs)
         initial = self.rewards.initial(sim.world, self.params)
@@ -369,14 +371,14 @@ class BatchedCrossingEnv:
 
 
 def checked_mix(
-    mix: Sequence[tuple[float, Mapping[str, Any]]] | None, params: Any
+    mix: Sequence[tuple[float, Mapping[str, Any]]] | None, sampler: Any
 ) -> tuple[np.ndarray, list[dict[str, Any]]] | None:
     """``scenario_mix`` as (cumulative probabilities, options), checked; None stays None.
 
     Raises:
         ValueError: for an entry that is not ``(weight, options)``, a negative or
-            non-finite weight, weights summing to 0, or options ``sample_scenario``
-            rejects; naming the entry.
+            non-finite weight, weights summing to 0, or options the scenario layer
+            ``sampler`` rejects; naming the entry.
     """
     if mix is None:
         return None
@@ -392,7 +394,7 @@ def checked_mix(
         if not (np.isfinite(weight) and weight >= 0.0):
             raise ValueError(f"scenario_mix[{n}] weight = {weight!r}: must be finite and >= 0")
         try:
-            sample_scenario(params, np.random.default_rng(0), dict(options))
+            sampler.sample(np.random.default_rng(0), dict(options))
         except ValueError as error:
             raise ValueError(f"scenario_mix[{n}]: {error}") from error
         weights.append(float(weight))

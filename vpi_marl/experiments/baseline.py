@@ -46,7 +46,8 @@ from vpi_marl.experiments import store
 from vpi_marl.experiments.config import ExperimentConfig, parameter_differences
 from vpi_marl.failures import layer_failure
 from vpi_marl.params import Params
-from vpi_marl.scenario import Scenario, sample_scenario
+from vpi_marl.protocols import ScenarioSampler
+from vpi_marl.scenario import Scenario
 from vpi_marl.simulation import Simulation, build_layers
 
 __all__ = [
@@ -171,12 +172,15 @@ def _task_row(config: ExperimentConfig, task: Task) -> dict[str, Any]:
 
 
 def _draw(
-    config: ExperimentConfig, params: Params, task: Task, row: dict[str, Any]
+    config: ExperimentConfig, sampler: ScenarioSampler, task: Task, row: dict[str, Any]
 ) -> tuple[Scenario, np.random.Generator]:
-    """The task's scenario and generator (:func:`scenario_seed`); its draws go to ``row``."""
+    """The task's scenario from the condition's scenario layer, and its generator.
+
+    The generator is :func:`scenario_seed`'s; the draws go to ``row``.
+    """
     _, d_front, speed, replicate = task
     rng = np.random.default_rng(scenario_seed(config.seed, d_front, speed, replicate))
-    scenario = sample_scenario(params, rng, {"d_front": d_front, "vehicle_speed": speed})
+    scenario = sampler.sample(rng, {"d_front": d_front, "vehicle_speed": speed})
     row["gap_threshold"] = scenario.gap_threshold
     row["ped_desired_speed"] = scenario.ped_desired_speed
     return scenario, rng
@@ -215,8 +219,8 @@ def run_episode_task(
     """
     row = _task_row(config, task)
     try:
-        scenario, rng = _draw(config, params, task, row)
         sim = _simulation(config, params, layers, run)
+        scenario, rng = _draw(config, sim.layers.scenario, task, row)
         sim.reset(scenario, rng)
         sim.run()
         return _complete(row, sim.metrics(), sim.layer_metrics())
@@ -271,7 +275,7 @@ def _run_batch(
         started, scenarios, rngs = [], [], []
         for i, task in zip(rows, queue, strict=False):  # until the queue is empty
             row = _task_row(config, task)
-            scenario, rng = _draw(config, params, task, row)
+            scenario, rng = _draw(config, sim.layers.scenario, task, row)
             owners[i] = (task, row)
             started.append(i)
             scenarios.append(scenario)

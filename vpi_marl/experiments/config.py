@@ -59,6 +59,8 @@ FILE_KEYS: tuple[str, ...] = (
     "layers",
     "conditions",
 )
+#: The scenario options the experiment fixes in every grid cell.
+GRID_OPTIONS = ("d_front", "vehicle_speed")
 #: The layers of a 0.1.0 store's conditions that its configuration does not name: that
 #: version's defaults (its pedestrian was always the social force model).
 LEGACY_LAYERS: dict[str, str] = {
@@ -68,7 +70,11 @@ LEGACY_LAYERS: dict[str, str] = {
     "predictor": "constant_velocity",
     "vehicle": "oac",
     "vehicle_dynamics": "longitudinal",
+    "scenario": "paper_crossing",
 }
+#: The scenario of a stored condition that names none: stores written before the
+#: scenario kind existed ran the paper's crossing.
+LEGACY_SCENARIO = LEGACY_LAYERS["scenario"]
 
 
 @dataclass(frozen=True)
@@ -333,6 +339,14 @@ def _built(
         "the experiment needs layers that do not (a trained policy runs as "
         "{'type': 'policy', 'checkpoint': PATH})",
     )
+    missing = [key for key in GRID_OPTIONS if key not in built["scenario"].option_keys]
+    if missing:
+        raise ValueError(
+            f"condition {condition.name!r}: scenario {specs['scenario'].label!r} does not "
+            f"take the option(s) {missing}: the experiment fixes d_front,0 and the speed of "
+            "each grid cell, so its scenario must take both (the Euro NCAP tests run with "
+            "vpi-marl ncap)"
+        )
     return specs
 
 
@@ -467,14 +481,18 @@ def stored_parameters(config: Mapping[str, Any]) -> dict[str, Any]:
 def stored_conditions(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """Each condition's layers (kind -> spec) as a stored configuration records them.
 
-    A store of this version records them (``conditions``). A 0.1.0 store recorded its
+    A store of this version records them (``conditions``; one written before the
+    scenario kind existed gets the paper's crossing). A 0.1.0 store recorded its
     ``controllers``, its ``predictor`` and its ``learned`` conditions (trained
     policies); their layers are mapped to this form: the controller (or the policies)
     with the predictor, every other kind as 0.1.0 ran it (:data:`LEGACY_LAYERS`). An
     empty configuration records nothing.
     """
     if "conditions" in config:
-        return {str(name): dict(layers) for name, layers in dict(config["conditions"]).items()}
+        return {
+            str(name): {**dict(layers), "scenario": dict(layers).get("scenario", LEGACY_SCENARIO)}
+            for name, layers in dict(config["conditions"]).items()
+        }
     predictor = config.get("predictor", LEGACY_LAYERS["predictor"])
     out = {
         str(name): {**LEGACY_LAYERS, "vehicle": name, "predictor": predictor}

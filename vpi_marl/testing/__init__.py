@@ -36,6 +36,9 @@ in :mod:`vpi_marl.testing.harness`, each kind's in its module):
   motion layers, and only in their own agent's fields; the motion layers' limits kept
   (up to :data:`LIMIT_RTOL`); interaction layers and predictors unable to reach the
   world; numpy's and Python's global random states untouched.
+* **Scenarios** (the world's set-up, :func:`check_scenario`) are checked on their draws
+  instead: valid initial conditions, drawn from the given generator only, options
+  honoured, and each drawn episode run on both engines (:mod:`vpi_marl.testing.scenario`).
 * **Episode metrics**: a layer that reports them
   (:class:`~vpi_marl.protocols.EpisodeReporter`) must return a flat dict of names to
   numbers, text or None, no name the core's (:data:`vpi_marl.metrics.RESERVED_METRICS`,
@@ -68,6 +71,7 @@ from vpi_marl.testing.harness import (
 from vpi_marl.testing.pedestrian import check_pedestrian_model
 from vpi_marl.testing.pedestrian_dynamics import check_pedestrian_dynamics
 from vpi_marl.testing.predictor import check_predictor
+from vpi_marl.testing.scenario import check_scenario
 from vpi_marl.testing.stress import BangBangVehicle, FullForcePedestrian
 from vpi_marl.testing.vehicle import check_vehicle_controller
 from vpi_marl.testing.vehicle_dynamics import check_vehicle_dynamics
@@ -86,6 +90,7 @@ __all__ = [
     "check_pedestrian_dynamics",
     "check_pedestrian_model",
     "check_predictor",
+    "check_scenario",
     "check_vehicle_controller",
     "check_vehicle_dynamics",
 ]
@@ -97,6 +102,7 @@ _BY_NAME: dict[str, Callable[..., None]] = {
         check_pedestrian_model,
         check_pedestrian_dynamics,
         check_predictor,
+        check_scenario,
         check_vehicle_controller,
         check_vehicle_dynamics,
     )

@@ -27,7 +27,6 @@ from vpi_marl.batched.engine import BatchedSimulation
 from vpi_marl.kinds import KIND, KIND_NAMES
 from vpi_marl.params import Params
 from vpi_marl.protocols import ActionDriven, implements
-from vpi_marl.scenario import sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
 from vpi_marl.testing.harness import LayerLike, SettingsLike, resolve_params, subject
 
@@ -112,7 +111,7 @@ def _single(
 ) -> tuple[np.ndarray, dict[str, Any]]:
     sim = Simulation(params, layers)
     rng = np.random.default_rng([seed, n])
-    sim.reset(sample_scenario(params, rng), rng)
+    sim.reset(layers.scenario.sample(rng, {}), rng)
     layer = layers.built[kind]
     acting = implements(layer, ActionDriven)
     actions = np.random.default_rng([seed, n, 1])
@@ -132,7 +131,7 @@ def _batched(
 ) -> tuple[list[np.ndarray], list[dict[str, Any]]]:
     num_envs = sim.num_envs
     rngs = [np.random.default_rng([seed, n]) for n in range(num_envs)]
-    sim.reset(np.arange(num_envs), [sample_scenario(params, rng) for rng in rngs], rngs)
+    sim.reset(np.arange(num_envs), [sim.layers.scenario.sample(rng, {}) for rng in rngs], rngs)
     layer = sim.batched[kind]
     acting = implements(sim.layers.built[kind], ActionDriven)
     action_rngs = [np.random.default_rng([seed, n, 1]) for n in range(num_envs)]

@@ -55,7 +55,12 @@ from vpi_marl.specs import LayerSpec
 from vpi_marl.world import World
 
 #: The paper's qualitative scenario (Sec. VI-A): the first episode of every check.
-PAPER_EXAMPLE = Scenario(**QUALITATIVE_SCENARIO)
+PAPER_EXAMPLE = Scenario(
+    QUALITATIVE_SCENARIO["d_front"],
+    QUALITATIVE_SCENARIO["vehicle_speed"],
+    QUALITATIVE_SCENARIO["gap_threshold"],
+    QUALITATIVE_SCENARIO["ped_desired_speed"],
+)
 
 #: Relative tolerance of the motion layers' limits (floating-point slack only).
 LIMIT_RTOL = 1e-9

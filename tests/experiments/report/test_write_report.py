@@ -53,8 +53,8 @@ def test_report_has_every_section_in_order(tmp_path):
     assert "`conditions`" not in text  # shown as the table of layers instead
     assert "### Conditions" in text
     assert (
-        "| VKC | time_gap | social_force | point_mass | constant_velocity | vkc | longitudinal |"
-        in text
+        "| VKC | time_gap | social_force | point_mass | constant_velocity | vkc | longitudinal "
+        "| paper_crossing |" in text
     )
     assert "Episodes stored: 145 (144 completed, 1 failed)" in text
     assert "RuntimeError: plugin exploded" in text
@@ -71,7 +71,7 @@ def test_report_has_every_section_in_order(tmp_path):
     assert not re.search(r"<[a-zA-Z/!]", text)  # markdown only, no HTML
     # settings, the example's rows and each claim's, the verdict table, layers, whole grid,
     # per cell
-    assert _table_widths(text) == {3, 5, 8, 9, 19}
+    assert _table_widths(text) == {3, 5, 9, 19}
     assert re.search(r"^\| VKC \| \d+ \| \d+% \|", text, flags=re.MULTILINE)
 
 
