@@ -46,7 +46,7 @@ from torch_threads import TORCH_THREADS
 from vmas_anchor import BATCH_SIZES, SCENARIO, vmas_missing, vmas_steps_per_second
 
 import vpi_marl
-from vpi_marl import crossing_v0, run_episode
+from vpi_marl import crossing_v0, ncap, run_episode
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import make_params
 from vpi_marl.percepts import VehiclePercept
@@ -59,6 +59,7 @@ ENV_STEPS_TARGET = 50_000.0  # [steps/s], parallel env with both roles learned
 OAC_EPISODE_TARGET_MS = 2.0  # [ms], a whole 100-step social force + OAC episode
 MPC_STEP_TARGET_US = {"paper": 120.0, "reference": 300.0}  # [us], median control step
 MPC_EPISODE_TARGET_MS = 15.0  # [ms], a whole 100-step MPC episode, paper preset
+NCAP_GRID_BUDGET_S = 60.0  # [s], vpi-marl ncap's whole v4.5.1 grid for OAC on 2 cores
 #: The anchor of the instruction count: the last commit of vpi_marl 0.1.0. Its package is
 #: extracted with ``git archive`` and counted in the same run; the step may cost at most
 #: ENV_STEP_INSTRUCTIONS_LIMIT times as much.
@@ -170,6 +171,13 @@ def mpc_episode_ms(episodes: int) -> float:
     for seed in range(episodes):
         run_episode("paper", vehicle="mpc", seed=seed, options=QUALITATIVE_SCENARIO)
     return (time.perf_counter() - start) / episodes * 1e3
+
+
+def ncap_grid_s(vehicle: str) -> tuple[float, int]:
+    """Wall time [s] of the Euro NCAP v4.5.1 grid for ``vehicle``, and its test points."""
+    start = time.perf_counter()
+    points = ncap.run_tests(ncap.tests_of("v4.5.1"), "v4.5.1", layers={"vehicle": vehicle})
+    return time.perf_counter() - start, len(points)
 
 
 def callgrind_instructions(steps: int, package_root: Path) -> int:
@@ -468,6 +476,15 @@ def main() -> None:
         f"{min(values):.2f}, max {max(values):.2f}); target {MPC_EPISODE_TARGET_MS} ms: "
         f"{MPC_EPISODE_TARGET_MS / median:.2f}x"
     )
+
+    for vehicle in ("oac", "mpc"):
+        points = ncap_grid_s(vehicle)[1]
+        median, values = median_of(args.repeats, lambda v=vehicle: ncap_grid_s(v)[0])
+        print(
+            f"vpi-marl ncap's grid, {vehicle.upper()}, v4.5.1 ({points} test points): "
+            f"{median:.2f} s (min {min(values):.2f}, max {max(values):.2f}); budget "
+            f"{NCAP_GRID_BUDGET_S:.0f} s: {NCAP_GRID_BUDGET_S / median:.0f}x"
+        )
 
     anchors = batched_anchors(args.repeats, args.quick)
     batched_figures(single_env, anchors.vmas, args.repeats, args.quick)

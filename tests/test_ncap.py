@@ -46,14 +46,9 @@ def test_cpla_starts_at_the_encodings_trigger_gap(kmh, gap):
 
 
 def test_the_grids_of_both_protocols():
-    assert [t.name for t in ncap.tests_of("v4.5.1")] == ["CPNA-25", "CPNA-75", "CPFA-50", "CPLA-50"]
-    assert [t.name for t in ncap.tests_of("2026")] == [
-        "CPNA-25",
-        "CPNA-50",
-        "CPNA-75",
-        "CPFA-50",
-        "CPLA-50",
-    ]
+    names = ["CPNA-25", "CPNA-75", "CPFA-50", "CPNCO-50", "CPLA-50"]
+    assert [t.name for t in ncap.tests_of("v4.5.1")] == names
+    assert [t.name for t in ncap.tests_of("2026")] == [*names[:1], "CPNA-50", *names[1:]]
     assert ncap.TESTS["CPNA-25"].speeds("v4.5.1") == tuple(range(10, 61, 5))
     assert ncap.TESTS["CPLA-50"].speeds("v4.5.1") == tuple(range(20, 61, 5))
     assert ncap.TESTS["CPLA-50"].speeds("2026") == tuple(range(10, 61, 10))
@@ -64,7 +59,7 @@ def test_the_grids_of_both_protocols():
     ("protocol", "names", "message"),
     [
         ("v4.5.1", "CPNA-50", "'CPNA-50' is not a test of protocol v4.5.1"),
-        ("v4.5.1", "CPNCO-50", "'CPNCO-50' is not a test of protocol v4.5.1"),
+        ("v4.5.1", "CPNA-25,CPLA-25", "'CPLA-25' is not a test of protocol v4.5.1"),
         ("v4.5.1", " , ", "expected test names"),
         ("2025", None, "protocol = '2025': expected one of ['v4.5.1', '2026']"),
     ],
@@ -134,7 +129,7 @@ def test_the_target_accelerates_over_its_distance_then_holds_its_speed():
 
 
 def test_both_engines_run_the_grid_alike():
-    for name in ("CPNA-25", "CPFA-50", "CPLA-50"):
+    for name in ("CPNA-25", "CPFA-50", "CPNCO-50", "CPLA-50"):
         kwargs = ncap.env_kwargs(name)
         params = make_params("paper", time_limit=kwargs["time_limit"])
         layers = build_layers(
@@ -169,7 +164,7 @@ def test_colour_bands():
 
 def test_a_vehicle_that_does_not_brake_hits_every_target():
     points = ncap.run_tests(ncap.tests_of("2026"), "2026", layers={"vehicle": "vkc"})
-    assert len(points) == 30 and all(p.collided for p in points)
+    assert len(points) == 36 and all(p.collided for p in points)
     for p in points:
         assert p.colour == "red" and p.score == 0.0 and p.error is None
         assert 0.9 * p.speed_kmh < p.impact_speed_kmh <= p.speed_kmh

@@ -62,6 +62,7 @@ BUILTIN_LAYERS: dict[tuple[str, str], str] = {
     ("scenario", "ncap_cpna_50"): "vpi_marl.ncap.scenarios",
     ("scenario", "ncap_cpna_75"): "vpi_marl.ncap.scenarios",
     ("scenario", "ncap_cpfa_50"): "vpi_marl.ncap.scenarios",
+    ("scenario", "ncap_cpnco_50"): "vpi_marl.ncap.scenarios",
     ("scenario", "ncap_cpla_50"): "vpi_marl.ncap.scenarios",
 }
 

@@ -91,6 +91,10 @@ index  meaning                                                   unit    bounds
 10     that state's target minus own front bumper (0 if none)    m       +-inf
 =====  ========================================================  ======  ===============
 
+In a scenario with occluders (Euro NCAP's CPNCO-50), a pedestrian the vehicle has not
+perceived yet reads as one standing far behind and off the road: 4-7 are ``(-100, -10, 0, 0)``
+(:data:`vpi_marl.observations.UNSEEN_PEDESTRIAN`) and nothing obstructs.
+
 Rewards (:class:`vpi_marl.rewards.CrossingRewards`, replaceable with ``rewards=``):
 safety (a collision penalty and a proximity penalty within d_safe, shared), efficiency
 (pedestrian progress to its destination; vehicle speed tracking) and smoothness

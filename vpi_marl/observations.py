@@ -26,6 +26,12 @@ if TYPE_CHECKING:
 #: Gap observations are clipped to +-this [s]; a stopped vehicle reads +this.
 GAP_OBS_CAP = 100.0
 
+#: What the vehicle observes of a pedestrian it has not perceived yet (hidden behind an
+#: occluder): ``(x - front, y, vx, vy)`` of one standing far off the road and already
+#: passed, 100 m behind the front bumper and 10 m beside the near kerb [m, m/s], with no
+#: obstruction predicted: nobody ahead to yield to.
+UNSEEN_PEDESTRIAN = (-100.0, -10.0, 0.0, 0.0)
+
 #: Length of each role's observation.
 PEDESTRIAN_SIZE, VEHICLE_SIZE = 10, 11
 
@@ -132,15 +138,20 @@ class Observer:
         """The 11 values, given the first obstructing predicted point (if ``hit``)."""
         front = percept.front
         track = percept.pedestrian
+        pedestrian = (track.x - front, track.y, track.vx, track.vy)
+        if not getattr(track, "all_seen", True):  # occluded: UNSEEN_PEDESTRIAN where x is NaN
+            seen = track.x == track.x
+            pedestrian = tuple(
+                select(seen, value, unseen)
+                for value, unseen in zip(pedestrian, UNSEEN_PEDESTRIAN, strict=True)
+            )
+            hit = hit & seen
         return (
             -front,
             percept.v,
             percept.desired_speed,
             percept.u,
-            track.x - front,
-            track.y,
-            track.vx,
-            track.vy,
+            *pedestrian,
             select(hit, 1.0, 0.0),
             select(hit, steps * self._dt, self._prediction_time),
             select(hit, target - front, 0.0),

@@ -147,6 +147,8 @@ class ObstructionTest:
             times = times_ahead(track.horizon, track.dt)  # type: ignore[attr-defined]
             hit, steps, target = self.first_ahead(track.x, track.y, track.vx, track.vy, times)
             return (int(steps), float(target)) if hit else None
+        if not getattr(track, "all_seen", True):  # not perceived yet: nothing to predict
+            return None
         hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
         return (steps, target) if hit else None
 
@@ -157,6 +159,8 @@ class ObstructionTest:
             hit, steps, target = self.first_ahead(track.x, track.y, track.vx, track.vy, times)
         else:
             hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
+        if not track.all_seen:  # no obstruction where the pedestrian is not perceived yet
+            hit = np.asarray(hit) & ~track.waiting[:, None]
         return np.asarray(hit), np.asarray(steps), np.asarray(target)
 
 

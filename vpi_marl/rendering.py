@@ -1,10 +1,11 @@
 """Top-down frames of the crossing: the one drawing code of ``render()``, videos and figures.
 
 A frame is the scene (road and lanes, the vehicle's contour, the pedestrian's disc of
-radius R_p, the waiting area, the destination and the vehicle's predicted pedestrian
-positions, lighter further ahead) above a caption strip (time, speeds, the vehicle's
-command, the pedestrian's state, its gap estimate and accepted gap). Everything is drawn
-with numpy; the caption's glyphs are rasterised once (:mod:`vpi_marl.text`).
+radius R_p, the waiting area, the destination, a scenario's parked cars and the
+vehicle's predicted pedestrian positions, lighter further ahead) above a caption strip
+(time, speeds, the vehicle's command, the pedestrian's state, its gap estimate and
+accepted gap). Everything is drawn with numpy; the caption's glyphs are rasterised once
+(:mod:`vpi_marl.text`).
 ``human`` mode shows frames in a pygame window (the ``human`` extra).
 
 The view is fixed on the crossing: x in :data:`VIEW_X`, y from ``ped_start_y - 1.5`` to
@@ -39,6 +40,7 @@ ROAD: Colour = (70, 70, 75)
 MARKING: Colour = (240, 240, 240)
 VEHICLE: Colour = (240, 200, 30)
 VEHICLE_OUTLINE: Colour = (25, 25, 25)
+OCCLUDER: Colour = (120, 130, 150)  #: a scenario's parked cars
 PEDESTRIAN: Colour = (220, 40, 40)
 PREDICTION: Colour = (150, 60, 190)
 DESTINATION: Colour = (40, 80, 220)
@@ -180,30 +182,40 @@ class Renderer:
         blended = colour + (patch[mask] - colour) * transmitted[mask][:, None]
         patch[mask] = (blended + 0.5).astype(np.uint8)
 
-    def _vehicle(self, frame: np.ndarray, world: World) -> None:
-        """The vehicle's contour: filled, outlined where its edges are in view."""
-        x_min, x_max, y_min, y_max = world.vehicle_box()
+    def _box(
+        self, frame: np.ndarray, bounds: tuple[float, float, float, float], colour: Colour
+    ) -> None:
+        """A rectangle ``(x_min, x_max, y_min, y_max)``: filled, outlined where in view."""
+        x_min, x_max, y_min, y_max = bounds
         box = frame[self._rows(y_min, y_max), self._cols(x_min, x_max)]
         if box.size == 0:
             return
-        box[:] = VEHICLE
+        box[:] = colour
         box[0], box[-1] = VEHICLE_OUTLINE, VEHICLE_OUTLINE
         if x_min >= VIEW_X[0]:
             box[:, 0] = VEHICLE_OUTLINE
         if x_max <= VIEW_X[1]:
             box[:, -1] = VEHICLE_OUTLINE
 
-    def scene(self, world: World, prediction: np.ndarray | None) -> np.ndarray:
+    def scene(
+        self,
+        world: World,
+        prediction: np.ndarray | None,
+        occluders: tuple[tuple[float, float, float, float], ...] = (),
+    ) -> np.ndarray:
         """The ``(scene_height, W, 3)`` uint8 scene of ``world``, without the caption.
 
         ``prediction`` holds the predicted pedestrian states (x, y first), nearest first;
         they are drawn furthest first, each more opaque than the one after it.
+        ``occluders`` (a scenario's parked cars) are drawn under the road users.
         """
         p = self.params
         frame = self.background.copy()
+        for bounds in occluders:
+            self._box(frame, bounds, OCCLUDER)
         if prediction is not None and len(prediction):
             self._predictions(frame, prediction[:, :2], p.ped_radius)
-        self._vehicle(frame, world)
+        self._box(frame, world.vehicle_box(), VEHICLE)
         self._disc(frame, world.ped_x, world.ped_y, p.ped_radius, PEDESTRIAN)
         return frame
 
@@ -223,8 +235,9 @@ class Renderer:
         simulation has been reset.
         """
         prediction = sim.track.predicted() if sim.track.length else None
+        occluders = sim.scenario.occluders if sim.scenario is not None else ()
         out = np.empty((self.height, self.width, 3), dtype=np.uint8)
-        out[: self.scene_height] = self.scene(sim.world, prediction)
+        out[: self.scene_height] = self.scene(sim.world, prediction, occluders)
         out[self.scene_height :] = self.caption(caption_lines(sim))
         return out
 

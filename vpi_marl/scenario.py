@@ -38,7 +38,8 @@ class Scenario:
 
     The pedestrian starts at the near kerb on the crossing line, ``(0, ped_start_y)``,
     walking across at v0, unless ``ped_start`` and ``ped_velocity`` say otherwise (a
-    test target that starts elsewhere, at rest or walking along the road).
+    test target that starts elsewhere, at rest or walking along the road). Nothing
+    blocks the view unless ``occluders`` are given.
     """
 
     d_front: float  #: front bumper to the crossing line at t = 0 [m]
@@ -49,12 +50,49 @@ class Scenario:
     ped_start: tuple[float, float] | None = None
     #: the pedestrian's velocity (vx, vy) at t = 0 [m/s]; None: (0, v0)
     ped_velocity: tuple[float, float] | None = None
+    #: static occluders (parked cars), each ``(x_min, x_max, y_min, y_max)`` [m]: the
+    #: vehicle perceives the pedestrian from the first step its line of sight to it
+    #: (front bumper centre to the pedestrian's centre) crosses none of them
+    occluders: tuple[tuple[float, float, float, float], ...] = ()
 
     def pedestrian_start(self, params: Params) -> tuple[float, float, float, float]:
         """The pedestrian's ``(x, y, vx, vy)`` at t = 0."""
         x, y = (CROSSING_X, params.ped_start_y) if self.ped_start is None else self.ped_start
         vx, vy = (0.0, self.ped_desired_speed) if self.ped_velocity is None else self.ped_velocity
         return x, y, vx, vy
+
+    def check_layout(self, params: Params) -> None:
+        """Raise ValueError unless the pedestrian starts clear of the vehicle and occluders.
+
+        Each occluder must be four finite numbers with ``x_min < x_max``, ``y_min <
+        y_max``; the pedestrian's body (radius R_p; its bounding square) must not overlap
+        the vehicle's rectangle at t = 0 or any occluder. The message names the field.
+        """
+        x, y, _, _ = self.pedestrian_start(params)
+        r = params.ped_radius
+        front = CROSSING_X - self.d_front
+        half = 0.5 * params.vehicle_width
+        centre = params.lane_centre_y
+        vehicle = (front - params.vehicle_length, front, centre - half, centre + half)
+        boxes = [("the vehicle", vehicle)]
+        for n, box in enumerate(self.occluders):
+            if not (
+                len(box) == 4
+                and all(math.isfinite(v) for v in box)
+                and box[0] < box[1]
+                and box[2] < box[3]
+            ):
+                raise ValueError(
+                    f"occluders[{n}] = {box!r}: expected finite (x_min, x_max, y_min, y_max) "
+                    "with x_min < x_max and y_min < y_max [m]"
+                )
+            boxes.append((f"occluders[{n}]", box))
+        for name, (x_min, x_max, y_min, y_max) in boxes:
+            if x_min - r < x < x_max + r and y_min - r < y < y_max + r:
+                raise ValueError(
+                    f"ped_start = {(x, y)!r}: the pedestrian (radius {r} m) starts inside "
+                    f"{name} {(x_min, x_max, y_min, y_max)!r}; it must start clear of it"
+                )
 
 
 def _finite(name: str, value: Any) -> float:

@@ -198,7 +198,7 @@ class Simulation:
         layers.gap_estimator.reset()
         layers.pedestrian_dynamics.reset()
         layers.vehicle_dynamics.reset()
-        self.track.reset()
+        self.track.reset(scenario.occluders)
         ped, veh = self.pedestrian_percept, self.vehicle_percept
         ped.desired_speed, ped.gap_threshold = w.ped_desired_speed, w.gap_threshold
         veh.desired_speed = w.veh_desired_speed

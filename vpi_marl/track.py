@@ -1,4 +1,11 @@
-"""The vehicle's view of the pedestrian: the observed track and its predictor's output."""
+"""The vehicle's view of the pedestrian: the observed track and its predictor's output.
+
+Behind an occluder (a scenario's parked car) the pedestrian is not perceived: the track
+starts at the first step the vehicle's line of sight to it is clear
+(:func:`vpi_marl.geometry.sight_blocked`) and is kept from then on; until then the
+current state is NaN (``x != x``), so no layer finds the pedestrian ahead or in the lane,
+and :attr:`ObservedTrack.all_seen` is False.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from vpi_marl.geometry import sight_blocked
 from vpi_marl.params import Params
 from vpi_marl.protocols import Predictor
 from vpi_marl.world import World
@@ -31,15 +39,38 @@ class ObservedTrack:
         self.length = 0
         self.x = self.y = self.vx = self.vy = math.nan
         self._prediction: np.ndarray | None = None
+        self._front_overhang, self._sensor_y = params.front_overhang, params.lane_centre_y
+        #: ``(1, K, 4)`` occluders of the episode, None without any.
+        self._occluders: np.ndarray | None = None
+        #: Whether the pedestrian has been perceived (always, without occluders).
+        self.all_seen = True
 
-    def reset(self) -> None:
-        """Forget the track and reset the predictor."""
+    def reset(self, occluders: tuple[tuple[float, float, float, float], ...] = ()) -> None:
+        """Forget the track and reset the predictor; ``occluders`` block the view."""
         self.predictor.reset()
         self.length = 0
         self._prediction = None
+        self._occluders = np.array(occluders, dtype=float).reshape(1, -1, 4) if occluders else None
+        self.all_seen = True
 
     def observe(self, world: World) -> None:
-        """Append the current pedestrian state (at most ``n_steps + 1`` per episode)."""
+        """Append the current pedestrian state (at most ``n_steps + 1`` per episode).
+
+        Not until the pedestrian is first in the line of sight, in an occluded scenario.
+        """
+        if self.length == 0 and self._occluders is not None:
+            self.all_seen = not bool(
+                sight_blocked(
+                    np.array([world.veh_s + self._front_overhang]),
+                    np.array([self._sensor_y]),
+                    np.array([world.ped_x]),
+                    np.array([world.ped_y]),
+                    self._occluders,
+                )[0]
+            )
+            if not self.all_seen:
+                self.x = self.y = self.vx = self.vy = math.nan
+                return
         row = self.history[self.length]
         x = self.x = world.ped_x
         y = self.y = world.ped_y

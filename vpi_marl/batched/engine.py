@@ -216,22 +216,24 @@ class BatchedSimulation:
         w.t[rows] = 0.0
         w.k[rows] = 0
         drawn = np.array(
-            [
-                (
-                    s.ped_desired_speed,
-                    s.gap_threshold,
-                    s.d_front,
-                    s.vehicle_speed,
-                    *s.pedestrian_start(p),
-                )
-                for s in scenarios
-            ]
+            [(s.ped_desired_speed, s.gap_threshold, s.d_front, s.vehicle_speed) for s in scenarios]
         )
-        w.ped_x[rows] = drawn[:, 4:5]
-        w.ped_y[rows] = drawn[:, 5:6]
-        w.ped_vx[rows] = drawn[:, 6:7]
-        w.ped_vy[rows] = drawn[:, 7:8]
-        w.ped_desired_speed[rows] = drawn[:, :1]
+        speeds = drawn[:, :1]
+        w.ped_x[rows] = CROSSING_X  # the paper's start, then the scenarios' own (rare)
+        w.ped_y[rows] = p.ped_start_y
+        w.ped_vx[rows] = 0.0
+        w.ped_vy[rows] = speeds
+        elsewhere = [
+            n
+            for n, s in enumerate(scenarios)
+            if s.ped_start is not None or s.ped_velocity is not None
+        ]
+        if elsewhere:
+            starts = np.array([scenarios[n].pedestrian_start(p) for n in elsewhere])
+            chosen = rows[elsewhere]
+            w.ped_x[chosen], w.ped_y[chosen] = starts[:, :1], starts[:, 1:2]
+            w.ped_vx[chosen], w.ped_vy[chosen] = starts[:, 2:3], starts[:, 3:]
+        w.ped_desired_speed[rows] = speeds
         w.gap_threshold[rows] = drawn[:, 1:2]
         w.veh_s[rows] = CROSSING_X - drawn[:, 2:3] - p.front_overhang
         vehicle_speeds = drawn[:, 3:4]
@@ -242,7 +244,7 @@ class BatchedSimulation:
         b["gap_estimator"].reset(rows)
         b["pedestrian_dynamics"].reset(rows)
         b["vehicle_dynamics"].reset(rows)
-        self.track.reset(rows)
+        self.track.reset(rows, [s.occluders for s in scenarios])
         self._set_turns(rows)
         self._perceive(rows)
         self.pedestrian.reset(rows, self.pedestrian_percept)

@@ -4,7 +4,10 @@ The batched :class:`~vpi_marl.track.ObservedTrack`: ``history`` is a preallocate
 ``(B, n_ped, n_steps + 1, 4)`` array of observed states ``[x, y, vx, vy]``, ``length``
 the ``(B,)`` number of rows observed in each episode; the current state is also held in
 ``x``, ``y``, ``vx``, ``vy`` (``(B, n_ped)``). The prediction is computed at most once
-per step, for every episode at once, and only when a layer asks for it.
+per step, for every episode at once, and only when a layer asks for it. An episode with
+occluders starts its track at the first step in the line of sight, as the single
+engine's (:mod:`vpi_marl.track`): until then its row of ``x`` ... is NaN and its
+``length`` 0.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.batched.state import BatchedWorld
+from vpi_marl.geometry import sight_blocked
 from vpi_marl.params import Params
 
 
@@ -33,16 +37,71 @@ class BatchedTrack:
         self.x = self.y = self.vx = self.vy = np.full((num_envs, n_ped), np.nan)
         self._prediction: np.ndarray | None = None
         self._shape = (num_envs, n_ped, self.horizon, 4)
+        self._front_overhang, self._sensor_y = params.front_overhang, params.lane_centre_y
+        #: ``(B, K, 4)`` occluders per episode (NaN rows: none), and the episodes whose
+        #: pedestrian is not perceived yet.
+        self._occluders = np.full((num_envs, 0, 4), np.nan)
+        self.waiting = np.zeros(num_envs, dtype=bool)
+        #: Whether every episode's pedestrian is perceived (the usual case: no occluders).
+        self.all_seen = True
 
-    def reset(self, rows: np.ndarray) -> None:
-        """Forget the tracks of episodes ``rows`` and reset the predictor's rows."""
+    def reset(
+        self,
+        rows: np.ndarray,
+        occluders: list[tuple[tuple[float, float, float, float], ...]] | None = None,
+    ) -> None:
+        """Forget the tracks of episodes ``rows`` and reset the predictor's rows.
+
+        ``occluders[n]`` are those of ``rows[n]``'s new episode (none if None).
+        """
         self.predictor.reset(rows)
         self.length[rows] = 0
         self._prediction = None
+        if self._occluders.shape[1]:
+            self._occluders[rows] = np.nan
+        if occluders is not None and any(occluders):
+            most = max(len(boxes) for boxes in occluders)
+            if most > self._occluders.shape[1]:
+                grown = np.full((len(self.length), most, 4), np.nan)
+                grown[:, : self._occluders.shape[1]] = self._occluders
+                self._occluders = grown
+            for row, boxes in zip(rows.tolist(), occluders, strict=True):
+                if boxes:
+                    self._occluders[row, : len(boxes)] = boxes
+        if self._occluders.shape[1]:
+            self.waiting[rows] = np.isfinite(self._occluders[rows]).all(axis=-1).any(axis=-1)
+            self.all_seen = not self.waiting.any()
+
+    def _in_sight(self, world: BatchedWorld, rows: np.ndarray | None) -> np.ndarray | None:
+        """``rows`` without those whose pedestrian is still hidden (marked as seen else)."""
+        candidates = np.flatnonzero(self.waiting)
+        if rows is not None:
+            candidates = np.intersect1d(candidates, rows)
+        if candidates.size:
+            hidden = sight_blocked(
+                world.veh_s[candidates, 0] + self._front_overhang,
+                np.full(candidates.size, self._sensor_y),
+                world.ped_x[candidates, 0],
+                world.ped_y[candidates, 0],
+                self._occluders[candidates],
+            )
+            self.waiting[candidates[~hidden]] = False
+        self.all_seen = not self.waiting.any()
+        observed = np.arange(len(self.length)) if rows is None else rows
+        return observed[~self.waiting[observed]]
 
     def observe(self, world: BatchedWorld, rows: np.ndarray | None = None) -> None:
-        """Append each pedestrian's current state to the tracks of ``rows`` (all if None)."""
+        """Append each pedestrian's current state to the tracks of ``rows`` (all if None).
+
+        Not for episodes whose pedestrian is still hidden behind an occluder.
+        """
         self.x, self.y, self.vx, self.vy = world.ped_x, world.ped_y, world.ped_vx, world.ped_vy
+        if not self.all_seen:
+            rows = self._in_sight(world, rows)
+            hidden = self.waiting[:, None]
+            self.x, self.y, self.vx, self.vy = (
+                np.where(hidden, np.nan, value) for value in (self.x, self.y, self.vx, self.vy)
+            )
         if rows is None:
             slots = self._rows * self._steps + self.length
             self.length += 1

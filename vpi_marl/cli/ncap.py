@@ -27,7 +27,7 @@ def add_parser(sub: Any) -> None:
     """Add the ``ncap`` command to ``sub``."""
     parser = sub.add_parser(
         "ncap",
-        help="the Euro NCAP pedestrian tests (CPNA, CPFA, CPLA) for a vehicle",
+        help="the Euro NCAP pedestrian tests (CPNA, CPFA, CPNCO, CPLA) for a vehicle",
         description="Run the Euro NCAP AEB pedestrian tests for a vehicle stack: each test "
         "at each of its protocol's speeds, the target on its fixed path timed to meet "
         "the vehicle at the impact location. Reports per test and speed whether the "

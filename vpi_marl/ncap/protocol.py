@@ -6,14 +6,16 @@ The tests of the AEB VRU test protocol v4.5.1 (Euro NCAP, 2024; the default,
 sets them: the target's start offset from the vehicle's centreline, its acceleration
 distance and speed, the impact location as a share of the vehicle's width measured from
 the side the target comes from, and the vehicle's test speeds. Where the 2026 protocol
-differs: speeds in steps of 10 km/h (CPLA from 10 km/h) and CPNA-50 added.
+differs: speeds in steps of 10 km/h (CPLA from 10 km/h) and CPNA-50 added. CPNCO-50's
+child runs out from behind two parked cars (:func:`parked_cars`), which hide it from
+the vehicle until its line of sight is clear (:mod:`vpi_marl.track`).
 
 In this model's frame the vehicle drives along +x in the near lane and the near kerb is
 at y < 0: right-hand traffic, so the nearside is the low-y side. The target is the
 model's pedestrian (a disc of radius R_p), the vehicle the preset's rectangle; impact
-locations are shares of the preset's vehicle width. Not modelled: CPNCO (the child
-behind parked cars, which needs occluded perception), night runs, the protocol's
-tolerances.
+locations are shares of the preset's vehicle width. Not modelled: night runs, the
+protocol's tolerances, the child's smaller body (CPNCO's target is the preset's disc
+too; the parked cars are placed for the child's 0.298 m width along the road).
 
 The colour of a test point follows the speed reduction achieved, as a share of the
 test speed: Green avoided, then Yellow >= 75 %, Orange >= 50 %, Brown >= 25 %, Red
@@ -55,6 +57,7 @@ class NcapTest:
     speeds_kmh: dict[str, tuple[float, ...]]  #: the vehicle's test speeds by protocol
     start_offset: float = 0.0  #: lateral start from the vehicle's centreline [m] (crossing)
     steady_distance: float = 0.0  #: walk at full speed before the impact [m] (along)
+    obstructed: bool = False  #: the target starts behind two parked cars (CPNCO)
 
     @property
     def scenario_name(self) -> str:
@@ -101,6 +104,7 @@ TESTS: dict[str, NcapTest] = {
         NcapTest("CPNA-50", "nearside", 5.0, 1.0, 50.0, {"2026": V2026_SPEEDS}, start_offset=4.0),
         NcapTest("CPNA-75", "nearside", 5.0, 1.0, 75.0, BOTH, start_offset=4.0),
         NcapTest("CPFA-50", "farside", 8.0, 1.5, 50.0, BOTH, start_offset=6.0),
+        NcapTest("CPNCO-50", "nearside", 5.0, 1.0, 50.0, BOTH, start_offset=4.0, obstructed=True),
         NcapTest(
             "CPLA-50",
             "along",
@@ -143,6 +147,31 @@ def tests_of(protocol: str, names: str | None = None) -> list[NcapTest]:
     if not chosen:
         raise ValueError(f"tests = {names!r}: expected test names, e.g. CPNA-25,CPFA-50")
     return chosen
+
+
+#: CPNCO's parked cars, nearer first, ``(length, width)`` [m], and the child's width
+#: along the road [m] (the OpenSCENARIO encoding's catalogue).
+SMALL_CAR, LARGE_CAR, CHILD_WIDTH = (4.316, 1.79), (4.418, 1.82), 0.298
+#: CPNCO's gaps [m]: the vehicle's side to the large car's, the small car's front to
+#: the child, and bumper to bumper between the cars.
+SIDE_GAP, CHILD_GAP, CAR_GAP = 1.0, 1.0, 1.0
+
+
+def parked_cars(params: Params) -> tuple[tuple[float, float, float, float], ...]:
+    """CPNCO's two parked cars as occluders ``(x_min, x_max, y_min, y_max)`` [m].
+
+    Both on the nearside, their centrelines ``SIDE_GAP + w_vehicle / 2 + w_large / 2``
+    right of the vehicle's (a 1 m gap between the vehicle's side and the large car's),
+    the small car's front ``CHILD_GAP`` before the child's face, the large car
+    ``CAR_GAP`` behind it.
+    """
+    centre = params.lane_centre_y - (SIDE_GAP + 0.5 * params.vehicle_width + 0.5 * LARGE_CAR[1])
+    small_front = CROSSING_X - 0.5 * CHILD_WIDTH - CHILD_GAP
+    large_front = small_front - SMALL_CAR[0] - CAR_GAP
+    return tuple(
+        (front - length, front, centre - 0.5 * width, centre + 0.5 * width)
+        for front, (length, width) in ((small_front, SMALL_CAR), (large_front, LARGE_CAR))
+    )
 
 
 def impact_y(test: NcapTest, params: Params, impact: float) -> float:
@@ -216,14 +245,20 @@ def scenario_of(test: NcapTest, params: Params, speed: float, impact: float) -> 
     else:
         d_front = speed * time + p.ped_radius
         start = (CROSSING_X, start_y(test, p))
-    return Scenario(
+    scenario = Scenario(
         d_front=d_front,
         vehicle_speed=speed,
         gap_threshold=0.0,
         ped_desired_speed=v_t,
         ped_start=start,
         ped_velocity=(0.0, 0.0),
+        occluders=parked_cars(p) if test.obstructed else (),
     )
+    try:
+        scenario.check_layout(p)
+    except ValueError as error:
+        raise ValueError(f"{test.name}: {error}") from None
+    return scenario
 
 
 #: The colour bands, best first: (name, lowest speed reduction [share of the test

@@ -4,13 +4,14 @@
 :class:`~vpi_marl.scenario.Scenario` whose numbers are finite: ``d_front`` >= 0, the
 vehicle's speed within the preset's ``[v_min, v_max]``, the pedestrian's desired speed
 in ``(0, ped_max_speed]``, its start position and velocity (if given) pairs of finite
-numbers, within the speed limit. It must draw from ``rng`` alone (the global random
-states untouched; the same seed gives the same scenario, on the same object and on a
-freshly built one) and leave ``options`` as it was given. Fixing an option key that is
-a field of the scenario (``vehicle_speed``, say) to the value an unfixed draw gave must
-give that value; an unknown key must raise ``ValueError``. Then each drawn scenario is
-run to its end with the default layers, on the single engine and the batched engine,
-which must agree on every episode's metrics.
+numbers, within the speed limit, its start clear of the vehicle and of the occluders,
+which must be well-formed (:meth:`~vpi_marl.scenario.Scenario.check_layout`). It must
+draw from ``rng`` alone (the global random states untouched; the same seed gives the
+same scenario, on the same object and on a freshly built one) and leave ``options`` as
+it was given. Fixing an option key that is a field of the scenario (``vehicle_speed``,
+say) to the value an unfixed draw gave must give that value; an unknown key must raise
+``ValueError``. Then each drawn scenario is run to its end with the default layers, on
+the single engine and the batched engine, which must agree on every episode's metrics.
 """
 
 from __future__ import annotations
@@ -72,6 +73,10 @@ def expect_scenario(label: str, out: Any, params: Params) -> Scenario:
             f"{label}: {what}.ped_velocity = {(vx, vy)!r} is faster than ped_max_speed = "
             f"{params.ped_max_speed} m/s"
         )
+    try:
+        out.check_layout(params)
+    except (ValueError, TypeError) as error:
+        raise AssertionError(f"{label}: {what}: {error}") from None
     return out
 
 
