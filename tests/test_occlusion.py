@@ -138,6 +138,20 @@ def test_a_start_inside_an_occluder_or_the_vehicle_is_refused():
         Scenario(20.0, 8.0, 3.0, 1.4, occluders=((0.0, math.inf, 0.0, 1.0),)).check_layout(PAPER)
 
 
+def test_both_engines_refuse_a_start_inside_an_occluder_before_anything_changes():
+    params, layers = _cpnco_layers("oac")
+    inside = Scenario(20.0, 8.0, 3.0, 1.4, occluders=((-1.0, 1.0, -3.0, -1.5),))
+    with pytest.raises(ValueError, match=re.escape("starts inside occluders[0]")):
+        Simulation(params, layers).reset(inside)
+    batched = BatchedSimulation(params, layers, 2)
+    fine = Scenario(16.5, 10.0, 4.27, 1.59)
+    batched.reset(np.arange(2), [fine, fine], [None, None])
+    before = batched.world.veh_s.copy()
+    with pytest.raises(ValueError, match=re.escape("reset of row 1: ped_start = (0.0, -2.0)")):
+        batched.reset(np.arange(2), [fine, inside], [None, None])
+    assert np.array_equal(batched.world.veh_s, before)
+
+
 def test_the_frames_draw_the_parked_cars():
     env = crossing_v0.parallel_env(
         **ncap.env_kwargs("CPNCO-50"), vehicle="learned", render_mode="rgb_array"

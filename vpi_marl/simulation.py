@@ -174,8 +174,13 @@ class Simulation:
         generator seeded from it, in kind order; nothing is drawn from it otherwise.
 
         Raises:
-            ValueError: without ``rng`` when a layer draws random numbers.
+            ValueError: without ``rng`` when a layer draws random numbers; for a
+                scenario whose pedestrian starts inside the vehicle or an occluder
+                (:meth:`~vpi_marl.scenario.Scenario.check_layout`, for a start or
+                occluders of its own).
         """
+        if scenario.ped_start is not None or scenario.occluders:
+            scenario.check_layout(self.params)
         if self._stochastic:
             if rng is None:
                 kinds = [kind for kind, _ in self._stochastic]

@@ -33,6 +33,17 @@ def test_ncap_writes_the_table_the_report_and_a_chart_per_test(capsys, tmp_path)
         assert (out / f"ncap_{name}.png").stat().st_size > 5_000
 
 
+def test_ncap_moves_the_impact_location(capsys, tmp_path):
+    argv = ["ncap", "--vehicle", "vkc", "--tests", "CPFA-50", "--impact", "90"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    assert "impact at 90 %" in capsys.readouterr().out
+    at_90 = [float(r["impact_speed_kmh"]) for r in csv.DictReader(open(tmp_path / "results.csv"))]
+    points = ncap.run_tests([ncap.TESTS["CPFA-50"]], layers={"vehicle": "vkc"}, impact=90.0)
+    assert at_90 == pytest.approx([p.impact_speed_kmh for p in points], rel=1e-12)
+    default = ncap.run_tests([ncap.TESTS["CPFA-50"]], layers={"vehicle": "vkc"})
+    assert [p.impact_speed_kmh for p in points] != [p.impact_speed_kmh for p in default]
+
+
 def test_ncap_runs_the_2026_grid_with_the_layers_given(capsys, tmp_path):
     argv = ["ncap", "--protocol", "2026", "--tests", "CPNA-50", "--out", str(tmp_path)]
     assert main([*argv, "--vehicle", "mpc", "--predictor", "kalman"]) == 0
@@ -49,6 +60,7 @@ def test_ncap_runs_the_2026_grid_with_the_layers_given(capsys, tmp_path):
         (["--tests", "CPNA-50"], "'CPNA-50' is not a test of protocol v4.5.1"),
         (["--vehicle", "nope"], "vehicle = 'nope' is not registered"),
         (["--vehicle", "learned"], "takes RL actions"),
+        (["--impact", "120"], "impact = 120.0 %: must lie in [0, 100]"),
     ],
 )
 def test_bad_ncap_input_is_a_usage_error(argv, message, capsys, tmp_path):

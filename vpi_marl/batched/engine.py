@@ -181,7 +181,9 @@ class BatchedSimulation:
 
         Raises:
             ValueError: for rows out of range or repeated, or lists of other lengths;
-                without a generator when a layer draws random numbers.
+                without a generator when a layer draws random numbers; for a scenario
+                whose pedestrian starts inside the vehicle or an occluder (nothing is
+                reset then).
         """
         self.start(self.checked_rows(rows), scenarios, rngs)
 
@@ -197,6 +199,12 @@ class BatchedSimulation:
                 f"reset: {len(rows)} rows, {len(scenarios)} scenarios and {len(rngs)} "
                 "generators; expected one of each per row"
             )
+        for row, scenario in zip(rows.tolist(), scenarios, strict=True):
+            if scenario.ped_start is not None or scenario.occluders:
+                try:
+                    scenario.check_layout(self.params)
+                except ValueError as error:
+                    raise ValueError(f"reset of row {row}: {error}") from None
         if self._stochastic:
             given = [rng for rng in rngs if rng is not None]
             if len(given) != len(rngs):

@@ -47,6 +47,14 @@ def add_parser(sub: Any) -> None:
         help="v4.5.1: AEB VRU test protocol v4.5.1 (speeds 10-60 km/h in 5 km/h steps); "
         "2026: Crash Avoidance - Frontal Collisions v1.1 (10 km/h steps, CPNA-50 added)",
     )
+    parser.add_argument(
+        "--impact",
+        type=float,
+        default=None,
+        metavar="PERCENT",
+        help="impact location for every test, in [0, 100] %% of the vehicle width from "
+        "the target's side (default: each test's own, e.g. 25 for CPNA-25)",
+    )
     parser.add_argument("--out", default="results/ncap", help="output directory")
     add_preset_flag(parser)
     add_set_flag(parser)
@@ -70,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     specs.setdefault("vehicle", "oac")
     tests = tests_of(args.protocol, args.tests)
     start = time.perf_counter()
-    points = run_tests(tests, args.protocol, args.preset, specs, dict(args.set))
+    points = run_tests(tests, args.protocol, args.preset, specs, dict(args.set), args.impact)
     elapsed = time.perf_counter() - start
     vehicle = spec_label(specs["vehicle"])
     out = Path(args.out)
@@ -91,9 +99,10 @@ def run(args: argparse.Namespace) -> int:
                 summary[name],
             ]
         )
+    impact = "" if args.impact is None else f", impact at {args.impact:g} %"
     print(
         f"vehicle {vehicle}, {PROTOCOL_NAMES[args.protocol]} (approximation), preset "
-        f"{args.preset!r}: {len(points)} test points in {elapsed:.1f} s"
+        f"{args.preset!r}{impact}: {len(points)} test points in {elapsed:.1f} s"
     )
     print(table(["test", "points", "avoided", "colour by speed [km/h]", "score"], rows))
     print(f"score over the tests: {summary['all']:.2f} (approximate)")

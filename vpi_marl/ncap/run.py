@@ -93,19 +93,24 @@ def run_tests(
     preset: str = "paper",
     layers: Mapping[str, SpecLike] | None = None,
     overrides: Mapping[str, Any] | None = None,
+    impact: float | None = None,
 ) -> list[TestPoint]:
     """Every test point of ``tests`` under ``protocol`` for the vehicle stack ``layers``.
 
     ``layers`` are the vehicle's (``vehicle``, ``predictor``, ``vehicle_dynamics``);
-    the scenario and the target come from each test; ``overrides`` are parameters.
+    the scenario and the target come from each test; ``overrides`` are parameters;
+    ``impact`` [%] replaces every test's impact location (the 2026 protocol's extended
+    range, say).
 
     Raises:
-        ValueError: for bad layers, parameters or a test not in ``protocol``.
+        ValueError: for bad layers, parameters, an impact location outside [0, 100] %
+            or a test not in ``protocol``.
     """
     points = []
     for test in tests:
         speeds = test.speeds_in(protocol)
-        kwargs = env_kwargs(test, make_params(preset, **dict(overrides or {})), protocol=protocol)
+        resolved = make_params(preset, **dict(overrides or {}))
+        kwargs = env_kwargs(test, resolved, protocol=protocol, impact=impact)
         params = make_params(
             preset, **{**dict(overrides or {}), "time_limit": kwargs["time_limit"]}
         )
