@@ -52,6 +52,8 @@ def pedestrian_percept(world: World, gap: float | None = None) -> PedestrianPerc
 class FakeFeed:
     """A minimal PredictionFeed: a fixed current state and prediction."""
 
+    all_seen = True
+
     def __init__(self, current: Any, predicted: Any) -> None:
         self._current = np.array(current, dtype=float)
         self._predicted = np.array(predicted, dtype=float).reshape(-1, 4)

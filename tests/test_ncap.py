@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test, render_test
 
-from vpi_marl import crossing_v0, hookimpl, ncap, plugins, testing
+from vpi_marl import crossing_v0, hookimpl, ncap, plugins, run_episode, testing
 from vpi_marl.batched.engine import BatchedSimulation
 from vpi_marl.layers.controllers import ObstacleAvoidanceControl
 from vpi_marl.ncap.protocol import KMH, impact_y, start_y, time_to_impact
 from vpi_marl.params import make_params
+from vpi_marl.scenario import Scenario
 from vpi_marl.simulation import Simulation, build_layers
 
 PAPER = make_params("paper")
@@ -152,9 +153,23 @@ def test_both_engines_run_the_grid_alike():
             assert batched.world.veh_v[n, 0] == single.world.veh_v
 
 
+def test_a_farside_target_enters_the_conflict_area_at_the_far_edge():
+    """From the far side the lane is crossed the other way: in at W + R_p, out at -R_p."""
+    kwargs = ncap.env_kwargs("CPFA-50")
+    result = run_episode(**kwargs, vehicle="oac", options={"vehicle_speed": 30 * KMH}, record=True)
+    m, r = result.metrics, PAPER.ped_radius
+    rows = {round(row["t"], 6): row["ped"][1] for row in result.trajectory}
+    entry, leave = m["ped_conflict_entry_time"], m["ped_conflict_exit_time"]
+    assert 0.0 < entry < leave
+    assert rows[round(entry, 6)] < PAPER.lane_width + r < rows[round(entry - PAPER.dt, 6)]
+    assert rows[round(leave, 6)] < -r < rows[round(leave - PAPER.dt, 6)]
+    assert m["post_encroachment_time"] == pytest.approx(m["vehicle_conflict_entry_time"] - leave)
+
+
 # -- the grid --------------------------------------------------------------------------
 def test_colour_bands():
     assert ncap.colour(False, 0.0) == ("green", 1.0)
+    assert ncap.colour(True, 1.0) == ("green", 1.0)  # touched at standstill
     assert ncap.colour(True, 0.8) == ("yellow", 0.75)
     assert ncap.colour(True, 0.75) == ("yellow", 0.75)
     assert ncap.colour(True, 0.6) == ("orange", 0.5)
@@ -208,6 +223,29 @@ def test_a_failing_point_is_recorded_and_the_grid_goes_on():
     assert all("too fast for me" in p.error and p.colour == "failed" for p in failed)
     assert all(math.isnan(p.score) for p in failed)
     assert len(points) == 11 and all(p.error is None for p in points[:7])
+
+
+def test_a_bad_grid_is_refused_before_any_test_runs():
+    calls = []
+
+    class Counting(ObstacleAvoidanceControl):
+        def command(self, percept):
+            calls.append(1)
+            return super().command(percept)
+
+    with pytest.raises(ValueError, match=re.escape("CPNA-50 is not a test of protocol v4.5.1")):
+        ncap.run_tests([ncap.TESTS["CPNA-25"], ncap.TESTS["CPNA-50"]], "v4.5.1")
+    with pytest.raises(ValueError, match=re.escape("time_limit = 5.0: each NCAP test sets")):
+        ncap.run_tests([ncap.TESTS["CPNA-25"]], overrides={"time_limit": 5.0})
+    with pytest.raises(ValueError, match=re.escape("protocol = '2025': expected one of")):
+        ncap.env_kwargs("CPNA-25", protocol="2025")
+    assert calls == []
+
+
+def test_malformed_occluders_are_named():
+    for box in [(1.0,), ("a", 1.0, 0.0, 1.0), 3.0]:
+        with pytest.raises(ValueError, match=re.escape("occluders[0] = ")):
+            Scenario(20.0, 8.0, 3.0, 1.4, occluders=(box,)).check_layout(PAPER)
 
 
 def test_speeds_out_of_range_and_learned_vehicles_are_refused():

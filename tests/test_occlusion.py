@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 
 from vpi_marl import crossing_v0, ncap
+from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
 from vpi_marl.batched.engine import BatchedSimulation
 from vpi_marl.geometry import sight_blocked
 from vpi_marl.ncap.protocol import KMH, parked_cars
-from vpi_marl.observations import UNSEEN_PEDESTRIAN
+from vpi_marl.observations import UNSEEN_PEDESTRIAN, Observer
+from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import make_params
 from vpi_marl.rendering import OCCLUDER, Renderer
 from vpi_marl.scenario import Scenario
@@ -136,6 +138,45 @@ def test_a_start_inside_an_occluder_or_the_vehicle_is_refused():
         Scenario(20.0, 8.0, 3.0, 1.4, occluders=((1.0, 0.0, 0.0, 1.0),)).check_layout(PAPER)
     with pytest.raises(ValueError, match="expected finite"):
         Scenario(20.0, 8.0, 3.0, 1.4, occluders=((0.0, math.inf, 0.0, 1.0),)).check_layout(PAPER)
+
+
+class SeesOnlyWhatIsPerceived:
+    """A per-episode controller (no batched form): brakes for what the feed shows."""
+
+    def __init__(self, params):
+        self.obstruction = ObstructionTest(params)
+        self.observer = Observer(params)
+
+    def reset(self, percept):
+        """Nothing to forget."""
+
+    def command(self, percept):
+        feed = percept.pedestrian
+        values = self.observer.vehicle(percept)
+        assert all(math.isfinite(v) for v in values)  # no NaN reaches an observation
+        if not feed.all_seen:
+            assert math.isnan(feed.x) and np.isnan(feed.current()).all()
+        return -2.0 if self.obstruction.first(feed) is not None else 0.5
+
+
+def test_a_per_episode_vehicle_layer_sees_the_same_hidden_child_in_both_engines():
+    params, layers = _cpnco_layers("oac")
+    layers = layers.replaced({"vehicle": "sees_only"}, vehicle=SeesOnlyWhatIsPerceived(params))
+    scenarios = [
+        layers.scenario.sample(np.random.default_rng(0), {"vehicle_speed": v * KMH})
+        for v in (20, 40)
+    ]
+    factories = {"vehicle": lambda: SeesOnlyWhatIsPerceived(params)}
+    with pytest.warns(PerEpisodeAdapterWarning):
+        batched = BatchedSimulation(params, layers, 2, factories=factories)
+    batched.reset(np.arange(2), scenarios, [None, None])
+    while batched.running.any():
+        batched.step()
+    for n, scenario in enumerate(scenarios):
+        sim = Simulation(params, layers)
+        sim.reset(scenario)
+        sim.run()
+        assert batched.metrics(n) == sim.metrics()
 
 
 def test_both_engines_refuse_a_start_inside_an_occluder_before_anything_changes():

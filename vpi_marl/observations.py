@@ -139,13 +139,12 @@ class Observer:
         front = percept.front
         track = percept.pedestrian
         pedestrian = (track.x - front, track.y, track.vx, track.vy)
-        if not getattr(track, "all_seen", True):  # occluded: UNSEEN_PEDESTRIAN where x is NaN
+        if not track.all_seen:  # occluded: UNSEEN_PEDESTRIAN where x is NaN (hit is False)
             seen = track.x == track.x
             pedestrian = tuple(
                 select(seen, value, unseen)
                 for value, unseen in zip(pedestrian, UNSEEN_PEDESTRIAN, strict=True)
             )
-            hit = hit & seen
         return (
             -front,
             percept.v,

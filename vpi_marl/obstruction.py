@@ -147,7 +147,7 @@ class ObstructionTest:
             times = times_ahead(track.horizon, track.dt)  # type: ignore[attr-defined]
             hit, steps, target = self.first_ahead(track.x, track.y, track.vx, track.vy, times)
             return (int(steps), float(target)) if hit else None
-        if not getattr(track, "all_seen", True):  # not perceived yet: nothing to predict
+        if not track.all_seen:  # not perceived yet: nothing to predict
             return None
         hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
         return (steps, target) if hit else None

@@ -131,8 +131,15 @@ class VehicleDynamics(Protocol):
 
 
 class PredictionFeed(Protocol):
-    """The vehicle's view of the pedestrian: the observed track and its prediction."""
+    """The vehicle's view of the pedestrian: the observed track and its prediction.
 
+    In a scenario with occluders the pedestrian may not be perceived yet
+    (:attr:`all_seen` False): then ``x``, ``y``, ``vx``, ``vy`` and :meth:`current` are
+    NaN, :meth:`observed` is empty and :meth:`predicted` means nothing.
+    """
+
+    #: Whether the pedestrian has been perceived (always, without occluders).
+    all_seen: bool
     #: The latest observed pedestrian position x [m].
     x: float
     #: The latest observed pedestrian position y [m].
@@ -143,7 +150,7 @@ class PredictionFeed(Protocol):
     vy: float
 
     def current(self) -> np.ndarray:
-        """The pedestrian state observed now, ``[x, y, vx, vy]``."""
+        """The pedestrian state observed now, ``[x, y, vx, vy]`` (NaN if not perceived)."""
         ...
 
     def observed(self) -> np.ndarray:

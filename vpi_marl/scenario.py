@@ -76,17 +76,21 @@ class Scenario:
         vehicle = (front - params.vehicle_length, front, centre - half, centre + half)
         boxes = [("the vehicle", vehicle)]
         for n, box in enumerate(self.occluders):
+            try:
+                bounds = tuple(float(v) for v in box)
+            except (TypeError, ValueError):
+                bounds = ()
             if not (
-                len(box) == 4
-                and all(math.isfinite(v) for v in box)
-                and box[0] < box[1]
-                and box[2] < box[3]
+                len(bounds) == 4
+                and all(math.isfinite(v) for v in bounds)
+                and bounds[0] < bounds[1]
+                and bounds[2] < bounds[3]
             ):
                 raise ValueError(
                     f"occluders[{n}] = {box!r}: expected finite (x_min, x_max, y_min, y_max) "
                     "with x_min < x_max and y_min < y_max [m]"
                 )
-            boxes.append((f"occluders[{n}]", box))
+            boxes.append((f"occluders[{n}]", bounds))
         for name, (x_min, x_max, y_min, y_max) in boxes:
             if x_min - r < x < x_max + r and y_min - r < y < y_max + r:
                 raise ValueError(

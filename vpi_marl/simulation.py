@@ -139,10 +139,14 @@ class Simulation:
         # The conflict area (the lane at the crossing line) as bounds on ped_y and veh_s:
         # the body overlaps the lane once ped_y > -R_p and has left it once
         # ped_y > W_lane + R_p; the vehicle occupies the line widened by R_p from
-        # front >= -R_p until rear > +R_p.
+        # front >= -R_p until rear > +R_p. A pedestrian that starts beyond the lane's far
+        # edge (a scenario's far side) crosses the other way: its y is mirrored about the
+        # lane (W_lane - y) for these tests.
         r = params.ped_radius
         self._ped_entry_y = -r
         self._ped_exit_y = params.lane_width + r
+        self._lane_width = params.lane_width
+        self._from_far_side = False
         self._vehicle_entry_s = CROSSING_X - r - params.front_overhang
         self._vehicle_exit_s = CROSSING_X + r + params.rear_overhang
         #: ``(label, layer)`` of the layers that report episode metrics.
@@ -223,14 +227,17 @@ class Simulation:
         self.collided = False
         self._s0 = w.veh_s
         # A road user that starts inside (or past) the conflict area entered it at t = 0.
-        if w.ped_y > self._ped_entry_y:
+        self._from_far_side = w.ped_y > self._ped_exit_y
+        if self._crossed(w.ped_y) > self._ped_entry_y:
             stats.ped_entry_time = 0.0
-            if w.ped_y > self._ped_exit_y:
-                stats.ped_exit_time = 0.0
         if w.veh_s >= self._vehicle_entry_s:
             stats.vehicle_entry_time = 0.0
             if w.veh_s > self._vehicle_exit_s:
                 stats.vehicle_exit_time = 0.0
+
+    def _crossed(self, y: float) -> float:
+        """How far across the lane the pedestrian is: y, or W_lane - y from the far side."""
+        return self._lane_width - y if self._from_far_side else y
 
     def _perceive(self) -> None:
         """Both roles perceive the world as it is now: own states, track and estimate."""
@@ -351,10 +358,11 @@ class Simulation:
         if stats.ped_exit_time is None:
             if w.veh_v < stats.min_speed_before_ped_exit:
                 stats.min_speed_before_ped_exit = w.veh_v
-            if w.ped_y > self._ped_entry_y:
+            crossed = self._crossed(w.ped_y)
+            if crossed > self._ped_entry_y:
                 if stats.ped_entry_time is None:
                     stats.ped_entry_time = t_row
-                if w.ped_y > self._ped_exit_y:
+                if crossed > self._ped_exit_y:
                     stats.ped_exit_time = t_row
         if stats.vehicle_exit_time is None and w.veh_s >= self._vehicle_entry_s:
             if stats.vehicle_entry_time is None:

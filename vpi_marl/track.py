@@ -85,7 +85,9 @@ class ObservedTrack:
         self._prediction = None
 
     def current(self) -> np.ndarray:
-        """The latest observed state ``[x, y, vx, vy]``."""
+        """The latest observed state ``[x, y, vx, vy]`` (NaN before it is perceived)."""
+        if self.length == 0:
+            return np.full(4, np.nan)
         row: np.ndarray = self.history[self.length - 1]
         return row
 

@@ -246,6 +246,11 @@ class RowFeed:
         self.track, self.i = track, i
 
     @property
+    def all_seen(self) -> bool:
+        """Whether the episode's pedestrian has been perceived."""
+        return not bool(self.track.waiting[self.i])
+
+    @property
     def x(self) -> float:
         """The observed x now [m]."""
         return float(self.track.x[self.i, 0])
@@ -266,8 +271,11 @@ class RowFeed:
         return float(self.track.vy[self.i, 0])
 
     def current(self) -> np.ndarray:
-        """The state observed now."""
-        current: np.ndarray = self.track.history[self.i, 0, self.track.length[self.i] - 1]
+        """The state observed now (NaN before the pedestrian is perceived)."""
+        length = self.track.length[self.i]
+        if length == 0:
+            return np.full(4, np.nan)
+        current: np.ndarray = self.track.history[self.i, 0, length - 1]
         return current
 
     def observed(self) -> np.ndarray:

@@ -156,6 +156,10 @@ class BatchedSimulation:
         r = params.ped_radius
         self._collision_reach = r * math.sqrt(2.0)
         self._ped_entry_y, self._ped_exit_y = -r, params.lane_width + r
+        # Pedestrians that start beyond the lane's far edge cross the other way: their y
+        # is mirrored about the lane for the conflict-area tests (Simulation._crossed).
+        self._from_far_side = np.zeros((num_envs, 1), dtype=bool)
+        self._any_from_far_side = False
         self._vehicle_entry_s = CROSSING_X - r - params.front_overhang
         self._vehicle_exit_s = CROSSING_X + r + params.rear_overhang
 
@@ -273,8 +277,11 @@ class BatchedSimulation:
         events = self.events
         # A road user that starts inside (or past) the conflict area entered it at t = 0.
         ped_y, veh_s = w.ped_y[rows], w.veh_s[rows]
-        events["ped_entry_time"][rows] = np.where(ped_y > self._ped_entry_y, 0.0, np.nan)
-        events["ped_exit_time"][rows] = np.where(ped_y > self._ped_exit_y, 0.0, np.nan)
+        far = ped_y > self._ped_exit_y
+        self._from_far_side[rows] = far
+        self._any_from_far_side = bool(self._from_far_side.any())
+        crossed = np.where(far, self.params.lane_width - ped_y, ped_y)
+        events["ped_entry_time"][rows] = np.where(crossed > self._ped_entry_y, 0.0, np.nan)
         events["vehicle_entry_time"][rows] = np.where(veh_s >= self._vehicle_entry_s, 0.0, np.nan)
         events["vehicle_exit_time"][rows] = np.where(veh_s > self._vehicle_exit_s, 0.0, np.nan)
 
@@ -424,9 +431,12 @@ class BatchedSimulation:
         before_exit = moving & pending["ped_exit_time"]
         minimum = values["min_speed_before_ped_exit"]
         np.minimum(minimum, w.veh_v, out=minimum, where=before_exit)
-        entered = before_exit & (w.ped_y > self._ped_entry_y)
+        crossed = w.ped_y
+        if self._any_from_far_side:
+            crossed = np.where(self._from_far_side, self.params.lane_width - crossed, crossed)
+        entered = before_exit & (crossed > self._ped_entry_y)
         np.copyto(events["ped_entry_time"], t_row, where=entered & pending["ped_entry_time"])
-        np.copyto(events["ped_exit_time"], t_row, where=entered & (w.ped_y > self._ped_exit_y))
+        np.copyto(events["ped_exit_time"], t_row, where=entered & (crossed > self._ped_exit_y))
         vehicle_in = moving & pending["vehicle_exit_time"] & (w.veh_s >= self._vehicle_entry_s)
         np.copyto(
             events["vehicle_entry_time"], t_row, where=vehicle_in & pending["vehicle_entry_time"]

@@ -17,11 +17,12 @@ locations are shares of the preset's vehicle width. Not modelled: night runs, th
 protocol's tolerances, the child's smaller body (CPNCO's target is the preset's disc
 too; the parked cars are placed for the child's 0.298 m width along the road).
 
-The colour of a test point follows the speed reduction achieved, as a share of the
-test speed: Green avoided, then Yellow >= 75 %, Orange >= 50 %, Brown >= 25 %, Red
-below; it scores 1, 0.75, 0.5, 0.25 or 0 of the point's value. These bands and factors
-are an approximation (the VRU assessment protocol's exact rules and per-speed points
-are not applied): the score of a test is the mean factor over its speeds.
+The colour of a test point follows the speed reduction achieved, as a share of the test
+speed: Green avoided (or touched at standstill), then Yellow >= 75 %, Orange >= 50 %,
+Brown >= 25 %, Red below; it scores 1, 0.75, 0.5, 0.25 or 0 of the point's value. These
+bands and factors are an approximation (the VRU assessment protocol's exact rules and
+per-speed points are not applied): the score of a test is the mean factor over its
+speeds.
 """
 
 from __future__ import annotations
@@ -262,7 +263,7 @@ def scenario_of(test: NcapTest, params: Params, speed: float, impact: float) -> 
 
 
 #: The colour bands, best first: (name, lowest speed reduction [share of the test
-#: speed], score factor). Green is an avoided collision.
+#: speed], score factor). Green is an avoided collision (or one at standstill).
 BANDS: tuple[tuple[str, float, float], ...] = (
     ("green", 1.0, 1.0),
     ("yellow", 0.75, 0.75),
@@ -273,8 +274,12 @@ BANDS: tuple[tuple[str, float, float], ...] = (
 
 
 def colour(collided: bool, reduction: float) -> tuple[str, float]:
-    """``(band, score factor)`` of a test point from its speed reduction (a share)."""
-    if not collided:
+    """``(band, score factor)`` of a test point from its speed reduction (a share).
+
+    Green also for a contact at standstill (a reduction of 100 %): the target walked into
+    a vehicle that had stopped, where the protocol's run ends.
+    """
+    if not collided or reduction >= 1.0:
         return BANDS[0][0], BANDS[0][2]
     for name, lowest, factor in BANDS[1:]:
         if reduction >= lowest:

@@ -116,7 +116,7 @@ def charts(points: Sequence[TestPoint], out: Path, vehicle: str) -> list[Path]:
         avoided = [p.speed_kmh for p in mine if not p.collided and p.error is None]
         axes.scatter(avoided, [0.0] * len(avoided), marker="^", s=60, zorder=3,
                      color=BAND_COLOURS["green"], label="avoided")  # fmt: skip
-        top = max(speeds) + 5.0
+        top = max(*speeds, *impacts) + 5.0  # an accelerating vehicle hits faster
         axes.plot([0.0, top], [0.0, top], color="0.6", linestyle="--", label="no braking")
         axes.set(
             xlim=(0.0, top),

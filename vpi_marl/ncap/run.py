@@ -9,6 +9,7 @@ recorded with its error, and the others still run.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -69,6 +70,8 @@ def env_kwargs(
         ValueError: for an unknown test, protocol or impact location outside [0, 100] %.
     """
     chosen = _test(test)
+    if protocol is not None:
+        chosen.speeds_in(protocol)  # an unknown protocol, or one without the test, raises
     params = preset if isinstance(preset, Params) else make_params(preset)
     location = chosen.impact if impact is None else impact
     scenario: dict[str, Any] = {"type": chosen.scenario_name}
@@ -103,17 +106,22 @@ def run_tests(
     range, say).
 
     Raises:
-        ValueError: for bad layers, parameters, an impact location outside [0, 100] %
-            or a test not in ``protocol``.
+        ValueError: for bad layers, parameters (``time_limit`` among them: each test
+            sets its own), an impact location outside [0, 100] % or a test not in
+            ``protocol``; before any test runs.
     """
-    points = []
-    for test in tests:
-        speeds = test.speeds_in(protocol)
-        resolved = make_params(preset, **dict(overrides or {}))
-        kwargs = env_kwargs(test, resolved, protocol=protocol, impact=impact)
-        params = make_params(
-            preset, **{**dict(overrides or {}), "time_limit": kwargs["time_limit"]}
+    overrides = dict(overrides or {})
+    if "time_limit" in overrides:
+        raise ValueError(
+            f"time_limit = {overrides['time_limit']!r}: each NCAP test sets its own (the "
+            f"time to its nominal impact + {RUN_ON:g} s); leave it out"
         )
+    base = make_params(preset, **overrides)
+    grids = [(test, test.speeds_in(protocol)) for test in tests]
+    sims = []  # every test's layers built (and so checked) before any runs
+    for test, speeds in grids:
+        kwargs = env_kwargs(test, base, protocol=protocol, impact=impact)
+        params = dataclasses.replace(base, time_limit=kwargs["time_limit"])
         given = {
             **dict(layers or {}),
             "scenario": kwargs["scenario"],
@@ -121,10 +129,8 @@ def run_tests(
         }
         built = build_layers(params, **given)
         built.refuse_learned("", "the NCAP tests run built-in or trained (policy) layers")
-        sim = Simulation(params, built)
-        for speed_kmh in speeds:
-            points.append(_run_point(sim, test, speed_kmh))
-    return points
+        sims.append((Simulation(params, built), test, speeds))
+    return [_run_point(sim, test, speed) for sim, test, speeds in sims for speed in speeds]
 
 
 def _run_point(sim: Simulation, test: NcapTest, speed_kmh: float) -> TestPoint:

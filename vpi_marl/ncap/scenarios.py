@@ -5,8 +5,10 @@ speed fixed by ``options={"vehicle_speed": v}`` [m/s], or else at one of its pro
 test speeds drawn uniformly. Settings: ``impact`` (the impact location [% of the
 vehicle width], default the test's) and ``protocol`` (whose speeds are drawn; by
 default the first protocol with the test). The
-target itself is the pedestrian layer ``ncap_target``; :func:`vpi_marl.ncap.env_kwargs`
-gives a test's every argument.
+target itself is the pedestrian layer ``ncap_target``, with the test's path and
+acceleration distance: the scenario's timing assumes them, and
+:func:`vpi_marl.ncap.env_kwargs` gives a test's scenario, target and time limit
+together.
 """
 
 from __future__ import annotations
