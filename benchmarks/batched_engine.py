@@ -41,20 +41,34 @@ for _ in range(250):
 """
 
 
+#: Steps before the timing starts: an episode's length, so that the timed steps reset the
+#: episodes that end in them as a long run does (the first episodes all start together
+#: and end together, about 100 steps later).
+WARM_UP_STEPS = 100
+
+
 def batched_steps_per_second(num_envs: int, steps: int, **layers: str) -> float:
-    """Env-steps/s (B x steps / wall time) of ``crossing_v0.batched_env``, random actions."""
+    """Env-steps/s (B x steps / wall time) of ``crossing_v0.batched_env``, random actions.
+
+    Timed after :data:`WARM_UP_STEPS` steps, in the steady state of automatic resets.
+    """
     env = crossing_v0.batched_env(num_envs, preset="paper", **layers)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    actions = []
-    for _ in range(steps):
-        step = {}
-        for agent in env.possible_agents:
-            space = env.action_space(agent)
-            step[agent] = rng.uniform(space.low, space.high, (num_envs, *space.shape))
-        actions.append(step)
-    for step in actions[:5]:
+    spaces = {agent: env.action_space(agent) for agent in env.possible_agents}
+
+    def draw(count: int) -> list[dict[str, np.ndarray]]:
+        return [
+            {
+                agent: rng.uniform(space.low, space.high, (num_envs, *space.shape))
+                for agent, space in spaces.items()
+            }
+            for _ in range(count)
+        ]
+
+    for step in draw(WARM_UP_STEPS):
         env.step(step)
+    actions = draw(steps)
     start = time.perf_counter()
     for step in actions:
         env.step(step)
@@ -63,7 +77,10 @@ def batched_steps_per_second(num_envs: int, steps: int, **layers: str) -> float:
 
 def batched_figures(single_env: float, vmas: dict[int, float], repeats: int, quick: bool) -> None:
     """Print env-steps/s per case and B with the ratios, then the memory at B = 4,096."""
-    print("\nBatched engine (crossing_v0.batched_env, paper preset, autoreset next_step)")
+    print(
+        "\nBatched engine (crossing_v0.batched_env, paper preset, autoreset next_step, "
+        f"timed after {WARM_UP_STEPS} steps)"
+    )
     for case, layers in CASES.items():
         for num_envs in BATCH_SIZES:
             steps = max(20, (2_000 if quick else 20_000) // num_envs)
