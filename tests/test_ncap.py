@@ -242,6 +242,15 @@ def test_a_bad_grid_is_refused_before_any_test_runs():
     assert calls == []
 
 
+def test_a_crossing_target_on_an_along_the_lane_start_is_refused():
+    kwargs = {"scenario": "ncap_cpla_50", "pedestrian": "ncap_target", "vehicle": "learned"}
+    message = "path = 'across' but the target starts inside the vehicle's lane (y = 1.6 m"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        crossing_v0.parallel_env(**kwargs).reset(seed=0)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        crossing_v0.batched_env(2, **kwargs).reset(seed=0)
+
+
 def test_malformed_occluders_are_named():
     for box in [(1.0,), ("a", 1.0, 0.0, 1.0), 3.0]:
         with pytest.raises(ValueError, match=re.escape("occluders[0] = ")):

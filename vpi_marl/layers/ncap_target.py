@@ -60,7 +60,13 @@ class NcapTarget:
         return Phase(self._phase)
 
     def reset(self, percept: PedestrianPercept) -> None:
-        """Start: toward the vehicle's lane centre (across), or forward (along)."""
+        """Start: toward the vehicle's lane centre (across), or forward (along).
+
+        Raises:
+            ValueError: for a target that starts inside the vehicle's lane with
+                ``path="across"`` (a CPLA start, which needs ``path="along"``).
+        """
+        check_start(self.params, self.settings, np.array([percept.y]))
         self._direction = start_direction(self.params, self._along, percept.y)
         self._phase = CROSS
 
@@ -74,6 +80,19 @@ class NcapTarget:
     def batched(self, num_envs: int) -> BatchedNcapTarget:
         """The batched form (:class:`vpi_marl.batched.protocols.BatchedPedestrianModel`)."""
         return BatchedNcapTarget(self, num_envs)
+
+
+def check_start(params: Params, settings: TargetSettings, y: np.ndarray) -> None:
+    """ValueError if a crossing target (``path="across"``) starts inside the vehicle's lane."""
+    if settings.path == "across":
+        inside = np.abs(y - params.lane_centre_y) < 0.5 * params.lane_width
+        if inside.any():
+            raise ValueError(
+                f"pedestrian ncap_target: path = 'across' but the target starts inside the "
+                f"vehicle's lane (y = {float(y[inside][0])!r} m, the lane spans "
+                f"[0, {params.lane_width}] m); a target walking along the lane (CPLA) "
+                "needs path = 'along' (ncap.env_kwargs gives a test's target)"
+            )
 
 
 def start_direction(params: Params, along: bool, y: Any) -> Any:
@@ -118,6 +137,7 @@ class BatchedNcapTarget:
     def reset(self, rows: np.ndarray, percept: PedestrianPercepts) -> None:
         """Start the episodes of ``rows``."""
         layer = self.layer
+        check_start(layer.params, layer.settings, percept.y[rows])
         self.direction[rows] = start_direction(layer.params, layer._along, percept.y[rows])
         self.phase[rows] = CROSS
 
