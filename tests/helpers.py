@@ -7,9 +7,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from vpi_marl.batched.engine import BatchedSimulation
 from vpi_marl.layers.time_gap import TimeGapEstimator
 from vpi_marl.params import Params, make_params
 from vpi_marl.percepts import PedestrianPercept, VehiclePercept
+from vpi_marl.simulation import Simulation
 from vpi_marl.world import World
 
 REL = 1e-12
@@ -112,3 +114,20 @@ def constant_policy_entry(role: str, bias: Any = None, low: Any = None, high: An
         "action_low": list(default_low if low is None else low),
         "action_high": list(default_high if high is None else high),
     }
+
+
+def run_both_engines(params, layers, scenarios, factories=None):
+    """Each scenario run to its end in a row of one batched engine, and on the single
+    engine one after the other (so one set of layers serves them all): ``(batched,
+    singles)``, each single run's ``(metrics, world)`` read as it ended."""
+    batched = BatchedSimulation(params, layers, len(scenarios), factories=factories)
+    batched.reset(np.arange(len(scenarios)), scenarios, [None] * len(scenarios))
+    while batched.running.any():
+        batched.step()
+    singles = []
+    for scenario in scenarios:
+        sim = Simulation(params, layers)
+        sim.reset(scenario)
+        sim.run()
+        singles.append((sim.metrics(), sim.world))
+    return batched, singles

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test, render_test
 
+from tests.helpers import run_both_engines
 from vpi_marl import crossing_v0, hookimpl, ncap, plugins, run_episode, testing
-from vpi_marl.batched.engine import BatchedSimulation
 from vpi_marl.layers.controllers import ObstacleAvoidanceControl
 from vpi_marl.ncap.protocol import KMH, impact_y, start_y, time_to_impact
 from vpi_marl.params import make_params
 from vpi_marl.scenario import Scenario
-from vpi_marl.simulation import Simulation, build_layers
+from vpi_marl.simulation import build_layers
 
 PAPER = make_params("paper")
 CROSSING = ("CPNA-25", "CPNA-75", "CPFA-50")
@@ -141,16 +141,10 @@ def test_both_engines_run_the_grid_alike():
             layers.scenario.sample(np.random.default_rng(0), {"vehicle_speed": v * KMH})
             for v in speeds
         ]
-        batched = BatchedSimulation(params, layers, len(speeds))
-        batched.reset(np.arange(len(speeds)), scenarios, [None] * len(speeds))
-        while batched.running.any():
-            batched.step()
-        for n, scenario in enumerate(scenarios):
-            single = Simulation(params, layers)
-            single.reset(scenario)
-            single.run()
-            assert batched.metrics(n) == single.metrics(), (name, speeds[n])
-            assert batched.world.veh_v[n, 0] == single.world.veh_v
+        batched, singles = run_both_engines(params, layers, scenarios)
+        for n, (metrics, world) in enumerate(singles):
+            assert batched.metrics(n) == metrics, (name, speeds[n])
+            assert batched.world.veh_v[n, 0] == world.veh_v
 
 
 def test_a_farside_target_enters_the_conflict_area_at_the_far_edge():

@@ -8,6 +8,7 @@ import re
 import numpy as np
 import pytest
 
+from tests.helpers import run_both_engines
 from vpi_marl import crossing_v0, ncap
 from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
 from vpi_marl.batched.engine import BatchedSimulation
@@ -168,15 +169,9 @@ def test_a_per_episode_vehicle_layer_sees_the_same_hidden_child_in_both_engines(
     ]
     factories = {"vehicle": lambda: SeesOnlyWhatIsPerceived(params)}
     with pytest.warns(PerEpisodeAdapterWarning):
-        batched = BatchedSimulation(params, layers, 2, factories=factories)
-    batched.reset(np.arange(2), scenarios, [None, None])
-    while batched.running.any():
-        batched.step()
-    for n, scenario in enumerate(scenarios):
-        sim = Simulation(params, layers)
-        sim.reset(scenario)
-        sim.run()
-        assert batched.metrics(n) == sim.metrics()
+        batched, singles = run_both_engines(params, layers, scenarios, factories)
+    for n, (metrics, _) in enumerate(singles):
+        assert batched.metrics(n) == metrics
 
 
 def test_both_engines_refuse_a_start_inside_an_occluder_before_anything_changes():

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from vpi_marl.ops import clip, maximum, norm
+from vpi_marl.ops import clip, maximum, norm, select
 
 
 def closest_point(
@@ -49,6 +49,15 @@ def inside_inflated(
         & (y_min - margin < py)
         & (py < y_max + margin)
     )
+
+
+def across_lane(y: Any, from_far_side: Any, lane_width: float) -> Any:
+    """How far across the lane a pedestrian is, for the conflict-area tests [m].
+
+    ``y`` for one who crosses from the near kerb; ``W_lane - y`` (mirrored about the
+    lane) for one who starts beyond its far edge and crosses the other way.
+    """
+    return select(from_far_side, lane_width - y, y)
 
 
 def sight_blocked(

@@ -10,6 +10,7 @@ fixing one draw through ``options`` leaves the others unchanged.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,6 +62,11 @@ class Scenario:
         vx, vy = (0.0, self.ped_desired_speed) if self.ped_velocity is None else self.ped_velocity
         return x, y, vx, vy
 
+    @property
+    def custom_layout(self) -> bool:
+        """Whether the pedestrian starts elsewhere than the kerb, or occluders stand."""
+        return self.ped_start is not None or bool(self.occluders)
+
     def check_layout(self, params: Params) -> None:
         """Raise ValueError unless the pedestrian starts clear of the vehicle and occluders.
 
@@ -99,7 +105,15 @@ class Scenario:
                 )
 
 
-def _finite(name: str, value: Any) -> float:
+def check_option_keys(options: Mapping[str, Any], keys: tuple[str, ...]) -> None:
+    """Raise ValueError naming the keys of ``options`` not in ``keys``, and the valid ones."""
+    unknown = sorted(set(options) - set(keys), key=str)
+    if unknown:
+        raise ValueError(f"unknown option(s) {unknown}; valid options: {list(keys)}")
+
+
+def finite_option(name: str, value: Any) -> float:
+    """``options[name]`` as a float, or ValueError unless it is a finite number."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
         raise ValueError(f"options[{name!r}] = {value!r}: expected a finite number")
     number = float(value)
@@ -122,9 +136,8 @@ def sample_scenario(
         ValueError: for an unknown option key or an invalid value.
     """
     options = options or {}
-    unknown = sorted(set(options) - set(OPTION_KEYS)) if options else []
-    if unknown:
-        raise ValueError(f"unknown option(s) {unknown}; valid options: {list(OPTION_KEYS)}")
+    if options:
+        check_option_keys(options, OPTION_KEYS)
     d_front = float(params.d_front_grid[rng.integers(len(params.d_front_grid))])
     speed = float(params.speed_grid[rng.integers(len(params.speed_grid))])
     gap_threshold = float(rng.normal(params.gap_mean, params.gap_std))
@@ -132,18 +145,18 @@ def sample_scenario(
     while not 0.0 < v0 <= params.ped_max_speed:
         v0 = float(rng.normal(params.ped_speed_mean, params.ped_speed_std))
     if "d_front" in options:
-        d_front = _finite("d_front", options["d_front"])
+        d_front = finite_option("d_front", options["d_front"])
     if "vehicle_speed" in options:
-        speed = _finite("vehicle_speed", options["vehicle_speed"])
+        speed = finite_option("vehicle_speed", options["vehicle_speed"])
         if not params.v_min <= speed <= params.v_max:
             raise ValueError(
                 f"options['vehicle_speed'] = {speed!r}: must lie in "
                 f"[v_min, v_max] = [{params.v_min}, {params.v_max}] m/s"
             )
     if "gap_threshold" in options:
-        gap_threshold = _finite("gap_threshold", options["gap_threshold"])
+        gap_threshold = finite_option("gap_threshold", options["gap_threshold"])
     if "ped_desired_speed" in options:
-        v0 = _finite("ped_desired_speed", options["ped_desired_speed"])
+        v0 = finite_option("ped_desired_speed", options["ped_desired_speed"])
         if not 0.0 < v0 <= params.ped_max_speed:
             raise ValueError(
                 f"options['ped_desired_speed'] = {v0!r}: must lie in "

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from vpi_marl.geometry import distance_to_rectangle, inside_inflated
+from vpi_marl.geometry import across_lane, distance_to_rectangle, inside_inflated
 from vpi_marl.kinds import ROLES, STEP_KINDS
 from vpi_marl.metrics import OVER_SPEED_MARGIN, EpisodeStats, episode_metrics, layer_metrics
 from vpi_marl.params import Params
@@ -183,7 +183,7 @@ class Simulation:
                 (:meth:`~vpi_marl.scenario.Scenario.check_layout`, for a start or
                 occluders of its own).
         """
-        if scenario.ped_start is not None or scenario.occluders:
+        if scenario.custom_layout:
             scenario.check_layout(self.params)
         if self._stochastic:
             if rng is None:
@@ -228,16 +228,12 @@ class Simulation:
         self._s0 = w.veh_s
         # A road user that starts inside (or past) the conflict area entered it at t = 0.
         self._from_far_side = w.ped_y > self._ped_exit_y
-        if self._crossed(w.ped_y) > self._ped_entry_y:
+        if across_lane(w.ped_y, self._from_far_side, self._lane_width) > self._ped_entry_y:
             stats.ped_entry_time = 0.0
         if w.veh_s >= self._vehicle_entry_s:
             stats.vehicle_entry_time = 0.0
             if w.veh_s > self._vehicle_exit_s:
                 stats.vehicle_exit_time = 0.0
-
-    def _crossed(self, y: float) -> float:
-        """How far across the lane the pedestrian is: y, or W_lane - y from the far side."""
-        return self._lane_width - y if self._from_far_side else y
 
     def _perceive(self) -> None:
         """Both roles perceive the world as it is now: own states, track and estimate."""
@@ -358,7 +354,7 @@ class Simulation:
         if stats.ped_exit_time is None:
             if w.veh_v < stats.min_speed_before_ped_exit:
                 stats.min_speed_before_ped_exit = w.veh_v
-            crossed = self._crossed(w.ped_y)
+            crossed = across_lane(w.ped_y, self._from_far_side, self._lane_width)
             if crossed > self._ped_entry_y:
                 if stats.ped_entry_time is None:
                     stats.ped_entry_time = t_row

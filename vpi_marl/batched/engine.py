@@ -29,7 +29,7 @@ from vpi_marl.batched.state import (
     VehiclePercepts,
 )
 from vpi_marl.batched.track import BatchedTrack
-from vpi_marl.geometry import distance_to_rectangle, inside_inflated
+from vpi_marl.geometry import across_lane, distance_to_rectangle, inside_inflated
 from vpi_marl.kinds import STEP_KINDS
 from vpi_marl.metrics import OVER_SPEED_MARGIN, EpisodeStats, layer_metrics, metrics_of
 from vpi_marl.params import Params
@@ -157,7 +157,7 @@ class BatchedSimulation:
         self._collision_reach = r * math.sqrt(2.0)
         self._ped_entry_y, self._ped_exit_y = -r, params.lane_width + r
         # Pedestrians that start beyond the lane's far edge cross the other way: their y
-        # is mirrored about the lane for the conflict-area tests (Simulation._crossed).
+        # is mirrored about the lane for the conflict-area tests (geometry.across_lane).
         self._from_far_side = np.zeros((num_envs, 1), dtype=bool)
         self._any_from_far_side = False
         self._vehicle_entry_s = CROSSING_X - r - params.front_overhang
@@ -204,7 +204,7 @@ class BatchedSimulation:
                 "generators; expected one of each per row"
             )
         for row, scenario in zip(rows.tolist(), scenarios, strict=True):
-            if scenario.ped_start is not None or scenario.occluders:
+            if scenario.custom_layout:
                 try:
                     scenario.check_layout(self.params)
                 except ValueError as error:
@@ -279,8 +279,9 @@ class BatchedSimulation:
         ped_y, veh_s = w.ped_y[rows], w.veh_s[rows]
         far = ped_y > self._ped_exit_y
         self._from_far_side[rows] = far
-        self._any_from_far_side = bool(self._from_far_side.any())
-        crossed = np.where(far, self.params.lane_width - ped_y, ped_y)
+        if self._any_from_far_side or far.any():  # else it stays False without a pass
+            self._any_from_far_side = bool(self._from_far_side.any())
+        crossed = across_lane(ped_y, far, self.params.lane_width)
         events["ped_entry_time"][rows] = np.where(crossed > self._ped_entry_y, 0.0, np.nan)
         events["vehicle_entry_time"][rows] = np.where(veh_s >= self._vehicle_entry_s, 0.0, np.nan)
         events["vehicle_exit_time"][rows] = np.where(veh_s > self._vehicle_exit_s, 0.0, np.nan)
@@ -431,9 +432,9 @@ class BatchedSimulation:
         before_exit = moving & pending["ped_exit_time"]
         minimum = values["min_speed_before_ped_exit"]
         np.minimum(minimum, w.veh_v, out=minimum, where=before_exit)
-        crossed = w.ped_y
+        crossed = w.ped_y  # the mirror costs a pass over B only where someone needs it
         if self._any_from_far_side:
-            crossed = np.where(self._from_far_side, self.params.lane_width - crossed, crossed)
+            crossed = across_lane(crossed, self._from_far_side, self.params.lane_width)
         entered = before_exit & (crossed > self._ped_entry_y)
         np.copyto(events["ped_entry_time"], t_row, where=entered & pending["ped_entry_time"])
         np.copyto(events["ped_exit_time"], t_row, where=entered & (crossed > self._ped_exit_y))

@@ -48,6 +48,7 @@ from vpi_marl.observations import (
 )
 from vpi_marl.params import make_params
 from vpi_marl.rewards import CrossingRewards
+from vpi_marl.scenario import check_option_keys
 from vpi_marl.simulation import build_layers
 from vpi_marl.specs import own_arguments, split_layer_kwargs
 
@@ -162,10 +163,7 @@ class BatchedCrossingEnv:
             ValueError: for an unknown option or a bad value (the scenario layer's).
         """
         options = dict(options or {})
-        keys = self.layers.scenario.option_keys
-        unknown = sorted(set(options) - set(keys), key=str)
-        if unknown:
-            raise ValueError(f"unknown option(s) {unknown}; valid options: {list(keys)}")
+        check_option_keys(options, self.layers.scenario.option_keys)
         self._sample(np.random.default_rng(0), options)  # bad values raise
         if seed is not None or not self._started:
             root = np.random.SeedSequence(seed)

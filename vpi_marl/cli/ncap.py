@@ -15,7 +15,15 @@ from typing import Any
 
 from vpi_marl.cli.common import add_layer_flags, add_preset_flag, add_set_flag, layer_specs, table
 from vpi_marl.ncap.protocol import PROTOCOL_NAMES, PROTOCOLS, tests_of
-from vpi_marl.ncap.report import APPROXIMATION, charts, markdown, scores, test_names, write_csv
+from vpi_marl.ncap.report import (
+    APPROXIMATION,
+    avoided,
+    charts,
+    markdown,
+    scores,
+    test_names,
+    write_csv,
+)
 from vpi_marl.ncap.run import run_tests
 from vpi_marl.specs import spec_label
 
@@ -94,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
             [
                 name,
                 len(mine),
-                sum(not p.collided and p.error is None for p in mine),
+                avoided(mine),
                 " ".join(f"{p.speed_kmh:g}:{p.colour[0].upper()}" for p in mine),
                 summary[name],
             ]

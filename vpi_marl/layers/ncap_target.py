@@ -50,7 +50,6 @@ class NcapTarget:
     def __init__(self, params: Params, settings: TargetSettings | None = None) -> None:
         self.params = params
         self.settings = settings or TargetSettings()
-        self._along = self.settings.path == "along"
         self._direction = 1.0
         self._phase = CROSS
 
@@ -67,7 +66,7 @@ class NcapTarget:
                 ``path="across"`` (a CPLA start, which needs ``path="along"``).
         """
         check_start(self.params, self.settings, np.array([percept.y]))
-        self._direction = start_direction(self.params, self._along, percept.y)
+        self._direction = start_direction(self.params, self.settings, percept.y)
         self._phase = CROSS
 
     def force(self, percept: PedestrianPercept) -> tuple[float, float]:
@@ -95,9 +94,9 @@ def check_start(params: Params, settings: TargetSettings, y: np.ndarray) -> None
             )
 
 
-def start_direction(params: Params, along: bool, y: Any) -> Any:
+def start_direction(params: Params, settings: TargetSettings, y: Any) -> Any:
     """+1 toward +y from below the vehicle's lane centre, -1 from above; +1 along the road."""
-    if along:
+    if settings.path == "along":
         return y * 0.0 + 1.0
     return select(y < params.lane_centre_y, 1.0, -1.0)
 
@@ -138,7 +137,7 @@ class BatchedNcapTarget:
         """Start the episodes of ``rows``."""
         layer = self.layer
         check_start(layer.params, layer.settings, percept.y[rows])
-        self.direction[rows] = start_direction(layer.params, layer._along, percept.y[rows])
+        self.direction[rows] = start_direction(layer.params, layer.settings, percept.y[rows])
         self.phase[rows] = CROSS
 
     def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:

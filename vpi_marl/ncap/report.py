@@ -37,6 +37,11 @@ def test_names(points: Sequence[TestPoint]) -> list[str]:
     return list(dict.fromkeys(point.test for point in points))
 
 
+def avoided(points: Sequence[TestPoint]) -> int:
+    """How many of ``points`` ran and did not collide."""
+    return sum(not point.collided and point.error is None for point in points)
+
+
 def scores(points: Sequence[TestPoint]) -> dict[str, float]:
     """Each test's score (mean factor over its points; NaN if one failed) and ``"all"``."""
     out = {}
@@ -60,8 +65,7 @@ def markdown(points: Sequence[TestPoint], vehicle: str, protocol: str) -> str:
     ]
     for name in test_names(points):
         mine = [point for point in points if point.test == name]
-        avoided = sum(not point.collided and point.error is None for point in mine)
-        lines.append(f"| {name} | {len(mine)} | {avoided} | {summary[name]:.2f} |")
+        lines.append(f"| {name} | {len(mine)} | {avoided(mine)} | {summary[name]:.2f} |")
     lines += [f"| all | {len(points)} | | {summary['all']:.2f} |", ""]
     for name in test_names(points):
         lines += [
@@ -113,8 +117,8 @@ def charts(points: Sequence[TestPoint], out: Path, vehicle: str) -> list[Path]:
         figure, axes = plt.subplots(figsize=(6.0, 3.6))
         width = 0.8 * min((b - a for a, b in itertools.pairwise(speeds)), default=5.0)
         axes.bar(speeds, impacts, width=width, color=[BAND_COLOURS[p.colour] for p in mine])
-        avoided = [p.speed_kmh for p in mine if not p.collided and p.error is None]
-        axes.scatter(avoided, [0.0] * len(avoided), marker="^", s=60, zorder=3,
+        avoided_speeds = [p.speed_kmh for p in mine if not p.collided and p.error is None]
+        axes.scatter(avoided_speeds, [0.0] * len(avoided_speeds), marker="^", s=60, zorder=3,
                      color=BAND_COLOURS["green"], label="avoided")  # fmt: skip
         top = max(*speeds, *impacts) + 5.0  # an accelerating vehicle hits faster
         axes.plot([0.0, top], [0.0, top], color="0.6", linestyle="--", label="no braking")

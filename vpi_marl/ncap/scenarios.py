@@ -13,7 +13,6 @@ together.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -23,7 +22,7 @@ import numpy as np
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.ncap.protocol import KMH, PROTOCOLS, TESTS, NcapTest, scenario_of
 from vpi_marl.params import Params
-from vpi_marl.scenario import Scenario
+from vpi_marl.scenario import Scenario, check_option_keys, finite_option
 from vpi_marl.settings import Settings, setting
 
 
@@ -62,19 +61,10 @@ class NcapScenario:
 
     def sample(self, rng: np.random.Generator, options: Mapping[str, Any]) -> Scenario:
         """The run at ``options["vehicle_speed"]`` [m/s], else at a drawn test speed."""
-        unknown = sorted(set(options) - set(self.option_keys), key=str)
-        if unknown:
-            raise ValueError(
-                f"unknown option(s) {unknown}; valid options: {list(self.option_keys)}"
-            )
+        check_option_keys(options, self.option_keys)
         speed = self.speeds[int(rng.integers(len(self.speeds)))] * KMH
         if "vehicle_speed" in options:
-            value = options["vehicle_speed"]
-            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
-                raise ValueError(f"options['vehicle_speed'] = {value!r}: expected a number")
-            speed = float(value)
-            if not math.isfinite(speed):
-                raise ValueError(f"options['vehicle_speed'] = {speed!r}: expected a finite number")
+            speed = finite_option("vehicle_speed", options["vehicle_speed"])
         return scenario_of(self.test, self.params, speed, self.impact)
 
 
