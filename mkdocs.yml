@@ -64,6 +64,7 @@ nav:
   - Parameters: parameters.md
   - The models: models.md
   - Euro NCAP tests: ncap.md
+  - Crowds: crowds.md
   - Paper vs reference code: paper-vs-reference.md
   - The baseline experiment: experiments.md
   - Real pedestrians: validation.md
@@ -93,6 +94,7 @@ nav:
       - Validation: api/validation.md
       - Calibration: api/calibration.md
       - Euro NCAP tests: api/ncap.md
+      - Crowds: api/crowd.md
 
 validation:
   omitted_files: warn

@@ -3,6 +3,7 @@
 import itertools
 
 import numpy as np
+import pytest
 
 from tests.helpers import FakeFeed, close
 from vpi_marl.obstruction import ObstructionTest
@@ -118,3 +119,34 @@ def test_constant_velocity_shortcut_is_the_test_on_the_prediction():
             assert bool(one[0]) == hit[i]
             if hit[i]:
                 assert (int(one[1]), float(one[2])) == (steps[i], target[i])
+
+
+@pytest.mark.parametrize("radius", ["pedestrian_radius", "velocity_x"])
+def test_the_batch_finds_the_first_obstructing_step_of_every_kind_of_state(radius):
+    # the first step from the crossing of the lane's edge (give or take a step of
+    # rounding, tested exactly), against the test on every built point: states that land
+    # on an edge at some step, creep, stand, rush across within one step, or are unseen
+    from vpi_marl.layers.constant_velocity import extrapolate, steps_ahead, times_ahead
+
+    test = ObstructionTest(make_params(obstruction_radius=radius))
+    rng = np.random.default_rng(7)
+    n, horizon = 20_000, 30
+    times = times_ahead(horizon, 0.1)
+    y = rng.uniform(-12.0, 15.0, n)
+    vy = rng.normal(0.0, 2.0, n)
+    step = rng.integers(1, horizon + 1, n)
+    edges = np.array([-0.27, 3.47, 0.0, 3.2])
+    lands = rng.random(n) < 0.3  # exactly on an edge at step `step`
+    y = np.where(lands, rng.choice(edges, n) - vy * times[step - 1], y)
+    vy[::17] = 0.0
+    vy[1::17] = 1e-13
+    vy[2::17] = 80.0  # across the lane within one step
+    x, vx = rng.uniform(-5.0, 40.0, n), rng.normal(0.0, 0.5, n)
+    y[:5] = np.nan
+    states = np.column_stack([x, y, vx, vy])
+    hit, steps, target = test.first_of(extrapolate(states, steps_ahead(horizon, 0.1)), 1)
+    got = test.first_ahead(x, y, vx, vy, times)
+    np.testing.assert_array_equal(got[0], hit)
+    np.testing.assert_array_equal(got[1][hit], steps[hit])
+    np.testing.assert_array_equal(got[2][hit], target[hit])
+    assert 0.1 < hit.mean() < 0.9

@@ -47,6 +47,7 @@ BUILTIN_LAYERS: dict[tuple[str, str], str] = {
     ("vehicle", "vkc"): "vpi_marl.layers.controllers",
     ("vehicle", "oac"): "vpi_marl.layers.controllers",
     ("vehicle", "mpc"): "vpi_marl.layers.mpc",
+    ("vehicle", "idm"): "vpi_marl.layers.idm",
     ("vehicle", "learned"): "vpi_marl.layers.learned",
     ("vehicle", "policy"): "vpi_marl.policies",
     ("vehicle", "ppo"): "vpi_marl.policies",
@@ -64,6 +65,7 @@ BUILTIN_LAYERS: dict[tuple[str, str], str] = {
     ("scenario", "ncap_cpfa_50"): "vpi_marl.ncap.scenarios",
     ("scenario", "ncap_cpnco_50"): "vpi_marl.ncap.scenarios",
     ("scenario", "ncap_cpla_50"): "vpi_marl.ncap.scenarios",
+    ("scenario", "crowd_crossing"): "vpi_marl.crowd.scenario",
 }
 
 EXAMPLE_LAYER = "constant_acceleration"

@@ -171,3 +171,12 @@ def checked_space(kind: str, name: str, space: Any) -> gymnasium.spaces.Box:
             "expected finite ones (out-of-range actions are clipped to them)"
         )
     return space
+
+
+def refuse_agents(agents: list[str], actions: Mapping[str, Any]) -> None:
+    """Raise ValueError for ``actions`` that miss one of ``agents`` or name another."""
+    missing = [agent for agent in agents if agent not in actions]
+    if missing:
+        raise ValueError(f"no action for agent(s) {missing}; expected {agents}")
+    extra = sorted(set(actions) - set(agents))
+    raise ValueError(f"actions for unknown agent(s) {extra}; agents: {agents}")

@@ -171,7 +171,7 @@ from gymnasium.error import DependencyNotInstalled
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from vpi_marl.actions import AgentActions, checked
+from vpi_marl.actions import AgentActions, checked, refuse_agents
 from vpi_marl.kinds import ROLES
 from vpi_marl.observations import (
     GAP_OBS_CAP,
@@ -448,14 +448,6 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             self.render()
         return self._observations(), self._infos_of(info, self.agents)
 
-    def _refuse_agents(self, actions: dict[str, Any]) -> None:
-        """Raise ValueError for actions that miss an agent or name an unknown one."""
-        missing = [agent for agent in self.agents if agent not in actions]
-        if missing:
-            raise ValueError(f"no action for agent(s) {missing}; expected {self.agents}")
-        extra = sorted(set(actions) - set(self.agents))
-        raise ValueError(f"actions for unknown agent(s) {extra}; agents: {self.agents}")
-
     def step(
         self, actions: dict[str, Any]
     ) -> tuple[
@@ -473,7 +465,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         pending = []  # every action checked before any is applied
         for agent in self.agents:
             if agent not in actions:
-                self._refuse_agents(actions)
+                refuse_agents(self.agents, actions)
             single = self._single_actions[agent]
             if single is None:
                 pending += self._actions[agent].check(actions[agent])
@@ -481,7 +473,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
                 set_action, box, limits = single
                 pending.append((set_action, checked(agent, box, limits, actions[agent])))
         if len(actions) != len(self.agents):
-            self._refuse_agents(actions)
+            refuse_agents(self.agents, actions)
         for set_action, values in pending:
             set_action(values)
 

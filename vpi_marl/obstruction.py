@@ -8,7 +8,6 @@ the point's v_x (``"velocity_x"``: the code reads column 2 of the prediction arr
 
 from __future__ import annotations
 
-import functools
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -25,6 +24,10 @@ from vpi_marl.protocols import PredictionFeed
 
 if TYPE_CHECKING:
     from vpi_marl.batched.track import BatchedTrack
+
+
+#: Up to this many predicted points (states x horizon) a batch is tested step by step.
+WHOLE_HORIZON_POINTS = 65_536
 
 
 class ObstructionTest:
@@ -94,38 +97,44 @@ class ObstructionTest:
                     return True, n, ahead(x, vx, t) - r
             return False, 0, 0.0
         horizon = len(times)
-        rank = self._ranks(y, vy, r, times)
-        steps = horizon + 1 - rank
+        first = self._first_steps(y, vy, r, times)
+        hit = first > 0
+        steps = np.where(hit, first, horizon + 1)
         target = ahead(x, vx, np.take(times, steps - 1, mode="clip")) - r
         if not self.includes_current:
-            return rank > 0, steps, target
+            return hit, steps, target
         now = self.obstructs(y, r)
-        return (rank > 0) | now, select(now, 0, steps), select(now, x - r, target)
+        return hit | now, select(now, 0, steps), select(now, x - r, target)
 
-    def _ranks(self, y: np.ndarray, vy: np.ndarray, r: Any, times: np.ndarray) -> np.ndarray:
-        """``horizon + 1 -`` the first obstructing step of each state (0: none).
+    def _first_steps(self, y: np.ndarray, vy: np.ndarray, r: Any, times: np.ndarray) -> np.ndarray:
+        """The first step n (1..horizon) whose predicted point obstructs; 0 where none does.
 
-        The largest of ``horizon + 1 - n`` over the obstructing n: one reduction along
-        the horizon. Rounding is monotonic, so each state's predicted y run monotonically
-        from its first step's to its last's; the states whose range misses the lane
-        cannot obstruct and are not moved along the horizon (when they are most).
+        The predicted y, ``ahead(y, vy, n dt)``, runs monotonically along the horizon (as
+        rounding is monotonic), so the obstructing steps are one run of consecutive n and
+        the first is where y crosses into ``(-r, W + r)``: the solution of the linear
+        equation, rounded up, give or take one step of rounding. The three steps around
+        it are tested exactly as the per-episode loop tests each step, so the answer is
+        that loop's to the bit, without moving every state along the whole horizon. A
+        small batch (up to :data:`WHOLE_HORIZON_POINTS` points) is tested on every step at
+        once instead, in fewer numpy calls.
         """
-        countdown = _countdown(len(times))
-        first, last = ahead(y, vy, times[0]), ahead(y, vy, times[-1])
-        may = self.overlaps(np.minimum(first, last), np.maximum(first, last), r)
-        rows = may.reshape(-1).nonzero()[0]
-        if 2 * rows.size > may.size:  # most may: all at once, (horizon, ...)
-            shape = (-1, *([1] * y.ndim))
-            obstructs = self.obstructs(ahead(y, vy, times.reshape(shape)), r)
-            ranks: np.ndarray = (obstructs * countdown.reshape(shape)).max(axis=0)
-            return ranks
-        ranks = np.zeros(may.shape, dtype=countdown.dtype)
-        if rows.size:
-            r_rows = r.reshape(-1)[rows] if isinstance(r, np.ndarray) else r
-            ahead_y = ahead(y.reshape(-1)[rows], vy.reshape(-1)[rows], times[:, None])
-            obstructs = self.obstructs(ahead_y, r_rows)  # (horizon, rows)
-            ranks.reshape(-1)[rows] = (obstructs * countdown[:, None]).max(axis=0)
-        return ranks
+        horizon = len(times)
+        if np.size(y) * horizon <= WHOLE_HORIZON_POINTS:
+            inside = self.obstructs(ahead(y, vy, times.reshape(-1, *([1] * np.ndim(y)))), r)
+            whole: np.ndarray = np.where(inside.any(axis=0), inside.argmax(axis=0) + 1, 0)
+            return whole
+        entry = np.where(vy > 0.0, -r, self.lane_width + r)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            steps_to_entry = (entry - y) / (vy * times[0])
+            guess = np.floor(steps_to_entry) + 1.0
+        guess = np.where(np.isfinite(guess), guess, 1.0)
+        guess = np.clip(guess, 1.0, float(horizon)).astype(np.int64)
+        first = np.zeros(np.shape(guess), dtype=np.int64)
+        for offset in (-1, 0, 1):
+            n = np.clip(guess + offset, 1, horizon)
+            found = (first == 0) & self.obstructs(ahead(y, vy, times[n - 1]), r)
+            first = np.where(found, n, first)
+        return first
 
     def obstructs(self, y: Any, r: Any) -> Any:
         """Whether points at ``y`` of radius ``r`` obstruct the lane (see :meth:`mask`)."""
@@ -162,11 +171,3 @@ class ObstructionTest:
         if not track.all_seen:  # no obstruction where the pedestrian is not perceived yet
             hit = np.asarray(hit) & ~track.waiting[:, None]
         return np.asarray(hit), np.asarray(steps), np.asarray(target)
-
-
-@functools.lru_cache(maxsize=16)
-def _countdown(horizon: int) -> np.ndarray:
-    """The read-only ``(horizon,)`` integers horizon, horizon - 1, ..., 1."""
-    countdown = np.arange(horizon, 0, -1, dtype=np.int16 if horizon < 2**15 else np.int64)
-    countdown.setflags(write=False)
-    return countdown

@@ -13,6 +13,7 @@ pedestrian reads its phase off it).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -68,3 +69,6 @@ class VehiclePercept:
     v: float = 0.0  #: own speed [m/s]
     u: float = 0.0  #: own command applied in the last step [m/s^2]
     desired_speed: float = 0.0  #: own desired speed v_0,veh [m/s]
+    #: bumper-to-bumper gap [m] to the vehicle ahead in the same lane (inf: none)
+    leader_gap: float = math.inf
+    leader_speed: float = 0.0  #: that vehicle's speed [m/s] (0 when there is none)

@@ -72,10 +72,18 @@ def caption_lines(sim: Simulation) -> tuple[str, str]:
 class Renderer:
     """Draws frames for one parameter set; the static background is drawn once."""
 
-    def __init__(self, params: Params) -> None:
+    def __init__(
+        self, params: Params, view_y: tuple[float, float] | None = None, marks: bool = True
+    ) -> None:
+        """Frames of ``params``' road.
+
+        ``view_y`` [m] overrides the rows in view; ``marks=False`` leaves out the
+        paper's waiting area and destination.
+        """
         self.params = params
-        self.y_low = params.ped_start_y - 1.5
-        self.y_high = params.destination_y + 1.0
+        self.marks = marks
+        self.y_low = params.ped_start_y - 1.5 if view_y is None else view_y[0]
+        self.y_high = params.destination_y + 1.0 if view_y is None else view_y[1]
         self.width = round((VIEW_X[1] - VIEW_X[0]) * PIXELS_PER_METRE)
         #: Rows of the scene; the caption strip lies below them.
         self.scene_height = round((self.y_high - self.y_low) * PIXELS_PER_METRE)
@@ -118,8 +126,9 @@ class Renderer:
             rows = self._rows(lane * p.lane_width - line, lane * p.lane_width + line)
             band = frame[rows]
             band[np.broadcast_to(dashes, band.shape[:2])] = MARKING
-        self._disc(frame, CROSSING_X, p.wait_y, p.wait_tolerance, PEDESTRIAN, ring=0.08)
-        self._cross_mark(frame, CROSSING_X, p.destination_y, 0.35, DESTINATION)
+        if self.marks:
+            self._disc(frame, CROSSING_X, p.wait_y, p.wait_tolerance, PEDESTRIAN, ring=0.08)
+            self._cross_mark(frame, CROSSING_X, p.destination_y, 0.35, DESTINATION)
         return frame
 
     def _disc(
@@ -217,6 +226,22 @@ class Renderer:
             self._predictions(frame, prediction[:, :2], p.ped_radius)
         self._box(frame, world.vehicle_box(), VEHICLE)
         self._disc(frame, world.ped_x, world.ped_y, p.ped_radius, PEDESTRIAN)
+        return frame
+
+    def crowd_scene(
+        self,
+        vehicles: list[tuple[float, float, float, float]],
+        pedestrians: list[tuple[float, float]],
+        occluders: tuple[tuple[float, float, float, float], ...] = (),
+    ) -> np.ndarray:
+        """The scene of a crowd: occluders, then every vehicle rectangle and pedestrian disc."""
+        frame = self.background.copy()
+        for bounds in occluders:
+            self._box(frame, bounds, OCCLUDER)
+        for bounds in vehicles:
+            self._box(frame, bounds, VEHICLE)
+        for x, y in pedestrians:
+            self._disc(frame, x, y, self.params.ped_radius, PEDESTRIAN)
         return frame
 
     def caption(self, lines: tuple[str, ...]) -> np.ndarray:

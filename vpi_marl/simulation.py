@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.geometry import across_lane, distance_to_rectangle, inside_inflated
 from vpi_marl.kinds import ROLES, STEP_KINDS
 from vpi_marl.metrics import OVER_SPEED_MARGIN, EpisodeStats, episode_metrics, layer_metrics
@@ -104,7 +105,13 @@ def build_layers(params: Params, **specs: SpecLike) -> Layers:
         ValueError: for an unknown kind, an unregistered name or bad settings.
     """
     checked = layer_specs(**specs)
-    return Layers(checked, {kind: spec.build(params) for kind, spec in checked.items()})
+    layers = Layers(checked, {kind: spec.build(params) for kind, spec in checked.items()})
+    if is_crowd(layers.scenario):
+        raise ValueError(
+            f"scenario = {layers.names['scenario']!r} places a crowd: run it in "
+            "vpi_marl.crowd_crossing_v0 (this engine runs one pedestrian and one vehicle)"
+        )
+    return layers
 
 
 class Simulation:

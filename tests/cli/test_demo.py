@@ -29,7 +29,7 @@ def test_demo_prints_one_row_per_controller_and_preset(capsys):
 
 def test_the_controllers_run_by_name_and_take_no_actions():
     # learned takes RL actions, policy needs its checkpoint; ppo is the shipped policy
-    assert built_in_controllers() == ["vkc", "oac", "mpc", "ppo"]
+    assert built_in_controllers() == ["vkc", "oac", "mpc", "idm", "ppo"]
 
 
 class LateFailure(VelocityKeepingControl):

@@ -8,6 +8,7 @@ Shapes: ``t`` and ``k`` are ``(B,)``; pedestrian fields ``(B, n_ped)``; vehicle 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -137,3 +138,6 @@ class VehiclePercepts:
     v: np.ndarray
     u: np.ndarray
     desired_speed: np.ndarray
+    #: bumper-to-bumper gap [m] to the vehicle ahead in the same lane (inf: none)
+    leader_gap: np.ndarray | float = math.inf
+    leader_speed: np.ndarray | float = 0.0  #: that vehicle's speed [m/s]

@@ -12,6 +12,12 @@ it was given. Fixing an option key that is a field of the scenario (``vehicle_sp
 say) to the value an unfixed draw gave must give that value; an unknown key must raise
 ``ValueError``. Then each drawn scenario is run to its end with the default layers, on
 the single engine and the batched engine, which must agree on every episode's metrics.
+
+A crowd scenario (one with a road, :func:`vpi_marl.crowd.scenario.is_crowd`) must
+return a :class:`~vpi_marl.crowd.scenario.CrowdScenario` of its ``n_ped`` pedestrians
+and ``n_veh`` vehicles whose road users start clear of each other and of the occluders,
+drawn from ``rng`` alone, refusing unknown option keys; its draws run to their end on
+the crowd engine must end alike in one batch and one by one.
 """
 
 from __future__ import annotations
@@ -23,6 +29,8 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.batched.engine import BatchedSimulation
+from vpi_marl.crowd.engine import CrowdSimulation
+from vpi_marl.crowd.scenario import CrowdScenario, is_crowd
 from vpi_marl.params import Params
 from vpi_marl.scenario import Scenario
 from vpi_marl.settings import check_episodes
@@ -100,6 +108,19 @@ def _option_keys(subject: Subject) -> tuple[str, ...]:
     return keys
 
 
+def _refuses_unknown_options(subject: Subject, seed: int) -> None:
+    """AssertionError unless ``sample()`` refuses an unknown option key."""
+    try:
+        subject.layer.sample(np.random.default_rng(seed), {UNKNOWN_KEY: 1.0})
+    except ValueError:
+        pass
+    else:
+        raise AssertionError(
+            f"{subject.label}: sample(options={{{UNKNOWN_KEY!r}: 1.0}}) did not raise "
+            "ValueError; an unknown option key must be refused, naming the valid ones"
+        )
+
+
 def _directly(subject: Subject, params: Params, episodes: int, seed: int) -> list[Scenario]:
     keys = _option_keys(subject)
     drawn = [_sample(subject, subject.layer, params, seed + n, {}) for n in range(episodes)]
@@ -126,15 +147,7 @@ def _directly(subject: Subject, params: Params, episodes: int, seed: int) -> lis
                 f"{subject.label}: sample(options={{{key!r}: {value!r}}}) gave {key} = "
                 f"{getattr(fixed, key)!r}"
             )
-    try:
-        subject.layer.sample(np.random.default_rng(seed), {UNKNOWN_KEY: 1.0})
-    except ValueError:
-        pass
-    else:
-        raise AssertionError(
-            f"{subject.label}: sample(options={{{UNKNOWN_KEY!r}: 1.0}}) did not raise "
-            "ValueError; an unknown option key must be refused, naming the valid ones"
-        )
+    _refuses_unknown_options(subject, seed)
     return drawn
 
 
@@ -183,6 +196,76 @@ def check_scenario(
     check_episodes(episodes)
     resolved = harness.resolve_params(params)
     subject = harness.subject(KIND, scenario, resolved, settings)
+    if is_crowd(subject.layer):
+        with harness.own_randomness(subject.label, "sample()"):
+            crowds = _crowds_directly(subject, resolved, episodes, seed)
+        _crowd_episodes(subject, resolved, crowds)
+        return
     with harness.own_randomness(subject.label, "sample()"):
         drawn = _directly(subject, resolved, episodes, seed)
     _episodes(subject, resolved, drawn, seed)
+
+
+def _crowd_draw(subject: Subject, layer: Any, params: Params, seed: int) -> CrowdScenario:
+    """One crowd draw, checked: a CrowdScenario whose road users start clear of each other."""
+    out = layer.sample(np.random.default_rng(seed), {})
+    if not isinstance(out, CrowdScenario):
+        raise AssertionError(
+            f"{subject.label}: sample() returned {out!r:.80}; a crowd scenario (it has a "
+            "road) must return a vpi_marl.crowd.scenario.CrowdScenario"
+        )
+    if (out.n_ped, out.n_veh) != (layer.n_ped, layer.n_veh):
+        raise AssertionError(
+            f"{subject.label}: sample() placed {out.n_ped} pedestrians and {out.n_veh} "
+            f"vehicles; its n_ped and n_veh say {layer.n_ped} and {layer.n_veh}"
+        )
+    try:
+        out.check_layout(layer.road.params(params), layer.road)
+    except ValueError as error:
+        raise AssertionError(f"{subject.label}: sample(): {error}") from None
+    return out
+
+
+def _crowds_directly(
+    subject: Subject, params: Params, episodes: int, seed: int
+) -> list[CrowdScenario]:
+    """The crowd draws: valid, from the generator alone, unknown options refused."""
+    _option_keys(subject)
+    drawn = [_crowd_draw(subject, subject.layer, params, seed + n) for n in range(episodes)]
+    layers = [subject.layer] + ([subject.make()] if subject.make is not None else [])
+    for layer in layers:
+        again = [_crowd_draw(subject, layer, params, seed + n) for n in range(episodes)]
+        if any(_crowd_fields(a) != _crowd_fields(b) for a, b in zip(again, drawn, strict=True)):
+            raise AssertionError(
+                f"{subject.label}: sample() with the same seed gave another crowd; it must "
+                "draw from the generator it is given only"
+            )
+    _refuses_unknown_options(subject, seed)
+    return drawn
+
+
+def _crowd_fields(scenario: CrowdScenario) -> list[Any]:
+    return [
+        value.tolist() if isinstance(value, np.ndarray) else value
+        for value in dataclasses.astuple(scenario)
+    ]
+
+
+def _crowd_episodes(subject: Subject, params: Params, scenarios: list[CrowdScenario]) -> None:
+    """The draws run to their end on the crowd engine, together and one by one, alike."""
+    layer = subject.layer
+
+    def run(batch: list[CrowdScenario]) -> list[dict[str, Any]]:
+        sim = CrowdSimulation(params, layer.road, layer.veh_lane, layer.n_ped, len(batch))
+        sim.reset(np.arange(len(batch)), batch)
+        while sim.running.any():
+            sim.step()
+        return [sim.metrics(n) for n in range(len(batch))]
+
+    together = run(scenarios)
+    for n, scenario in enumerate(scenarios):
+        if run([scenario])[0] != together[n]:
+            raise AssertionError(
+                f"{subject.label}: crowd episode {n} ends otherwise in a batch of "
+                f"{len(scenarios)} than alone"
+            )

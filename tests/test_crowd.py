@@ -1,0 +1,332 @@
+"""Crowds: the equations, the lane-by-lane pedestrian, the engine and crowd_crossing_v0."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+from vpi_marl import crowd_crossing_v0, registry
+from vpi_marl.crowd.engine import CrowdSimulation
+from vpi_marl.crowd.pedestrians import WAIT, CrowdPedestrianSettings, pedestrian_repulsion
+from vpi_marl.crowd.scenario import CrowdCrossing, CrowdScenario, CrowdSettings, Road, is_crowd
+from vpi_marl.layers.idm import IdmSettings, idm_acceleration
+from vpi_marl.params import make_params
+from vpi_marl.runner import run_episode
+
+PAPER = make_params("paper")
+
+
+def crowd_scenarios() -> list[str]:
+    """Every registered crowd scenario."""
+    entries = registry.layers()["scenario"]
+    return sorted(name for name, entry in entries.items() if is_crowd(entry.build(PAPER)))
+
+
+def one_on_one(d_front, speed, tau, v0, params, lane=0, ped_y=None, far=False):
+    """A hand-made crowd scenario of one pedestrian at x = 0 and one vehicle."""
+    return CrowdScenario(
+        np.array([0.0]),
+        np.array([params.ped_start_y if ped_y is None else ped_y]),
+        np.array([far]),
+        np.array([0.0]),
+        np.array([v0]),
+        np.array([tau]),
+        np.array([lane]),
+        np.array([-d_front - params.front_overhang]),
+        np.array([speed]),
+    )
+
+
+def run_to_end(sim):
+    while sim.running.any():
+        sim.step()
+
+
+# -- equations -----------------------------------------------------------------------------
+def test_pedestrian_repulsion_is_the_exponential_social_force():
+    x = np.array([[0.0, 0.8, 50.0]])
+    y = np.zeros((1, 3))
+    present = np.array([[True, True, False]])
+    fx, fy = pedestrian_repulsion(x, y, present, 0.54, 2000.0, 0.08)
+    magnitude = 2000.0 * math.exp((0.54 - 0.8) / 0.08)
+    assert fx[0, 0] == pytest.approx(-magnitude, rel=1e-12)  # pushed away from j, to -x
+    assert fx[0, 1] == pytest.approx(magnitude, rel=1e-12)
+    assert fx[0, 2] == 0.0 and (fy == 0.0).all()  # absent: no force, none from it
+
+
+def test_idm_equations():
+    settings = IdmSettings()
+    a, b, s0, headway = 1.0, 1.5, 2.0, 1.0
+    # free road: a (1 - (v / v0)^4)
+    assert idm_acceleration(5.0, 10.0, math.inf, 0.0, settings) == pytest.approx(a * (1 - 0.5**4))
+    # at standstill behind a standing leader at the minimum gap: no acceleration
+    assert idm_acceleration(0.0, 10.0, s0, 0.0, settings) == pytest.approx(0.0)
+    # closing in: s* = s0 + v T + v dv / (2 sqrt(a b))
+    v, dv, gap = 8.0, 3.0, 20.0
+    wanted = s0 + v * headway + v * dv / (2 * math.sqrt(a * b))
+    expected = a * (1 - (v / 10.0) ** 4 - (wanted / gap) ** 2)
+    assert idm_acceleration(v, 10.0, gap, v - dv, settings) == pytest.approx(expected)
+    assert idm_acceleration(v, 10.0, 0.0, 0.0, settings) == -math.inf
+
+
+def test_idm_is_a_vehicle_controller_of_the_one_on_one_crossing():
+    metrics = run_episode("paper", seed=3, vehicle="idm").metrics
+    assert metrics["vehicle_layer"] == "idm" and not math.isnan(metrics["mean_speed"])
+
+
+# -- one pedestrian, one vehicle: the single engine ---------------------------------------
+@pytest.mark.parametrize("preset", ["paper", "reference"])
+@pytest.mark.parametrize("vehicle", ["vkc", "oac", "mpc"])
+def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle):
+    """On a one-lane road the crowd engine steps the paper's episode, to the bit."""
+    params = make_params(preset, num_lanes=1)
+    road = Road(params.lane_width, (1,))
+    settings = CrowdPedestrianSettings(destination_beyond=params.destination_y - params.lane_width)
+    for case in range(8):
+        rng = np.random.default_rng(case)
+        d_front = float(rng.choice(params.d_front_grid))
+        speed = float(rng.choice(params.speed_grid))
+        tau, v0 = float(rng.normal(4.0, 2.5)), float(np.clip(rng.normal(1.4, 0.2), 0.5, 2.4))
+        options = dict(
+            d_front=d_front, vehicle_speed=speed, gap_threshold=tau, ped_desired_speed=v0
+        )
+        single = run_episode(params, seed=0, options=options, record=True, vehicle=vehicle)
+        sim = CrowdSimulation(
+            params,
+            road,
+            np.array([0]),
+            1,
+            1,
+            vehicle=vehicle,
+            car_following=None,
+            pedestrian_settings=settings,
+            clear_x=1e9,
+        )
+        sim.reset([0], [one_on_one(d_front, speed, tau, v0, params)])
+        for row in single.trajectory:
+            assert sim.running[0]
+            sim.step()
+            w = sim.world
+            got = [w.ped_x[0, 0], w.ped_y[0, 0], w.ped_vx[0, 0], w.ped_vy[0, 0], w.veh_s[0, 0]]
+            assert [*got, w.veh_v[0, 0]] == list(row["ped"]) + list(row["veh"]), (case, row["t"])
+        metrics = sim.metrics(0)
+        assert metrics["collided"] == single.metrics["collided"]
+        crowd_ped = metrics["pedestrians"][0]
+        assert crowd_ped["crossing_start_time"] == single.metrics["crossing_start_time"]
+        assert crowd_ped["min_distance"] == pytest.approx(single.metrics["min_distance"], abs=0)
+
+
+# -- the lane-by-lane pedestrian ------------------------------------------------------------
+def two_lane_sim(vehicle="vkc", n_ped=1, lanes=(1,)):
+    road = Road(3.2, (1, -1))
+    return CrowdSimulation(PAPER, road, np.array(lanes), n_ped, 1, vehicle=vehicle)
+
+
+def test_a_pedestrian_waits_on_the_lane_line_for_the_far_lane():
+    """The near lane is empty; a vehicle comes in the far lane: cross one, wait, cross on."""
+    sim = two_lane_sim()
+    # the far lane's vehicle drives toward -x: 25 m away with 8 m/s, a 3 s gap at the line
+    scenario = one_on_one(25.0, 8.0, 4.0, 1.4, PAPER, lane=1)
+    sim.reset([0], [scenario])
+    phases, lanes = [], []
+    while sim.running[0]:
+        sim.step()
+        phases.append(int(sim.pedestrians.phase[0, 0]))
+        lanes.append(int(sim.pedestrians.lane[0, 0]))
+    metrics = sim.metrics(0)["pedestrians"][0]
+    on_line = [ph == WAIT and ln == 1 for ph, ln in zip(phases, lanes, strict=True)]
+    assert any(on_line), "never waited on the lane line"
+    assert metrics["lane_line_waiting_time"] == pytest.approx(0.1 * sum(on_line))
+    assert metrics["accepted_gaps"][0] is None  # nothing came in the near lane
+    assert metrics["finish_time"] is not None and not metrics["collided"]
+    # it waited while the vehicle was still to come, and went on once it had passed
+    assert sim.metrics(0)["vehicles"][0]["clear_time"] < metrics["finish_time"]
+
+
+def test_pedestrians_from_the_far_kerb_cross_toward_the_near_one():
+    sim = two_lane_sim(lanes=(0,))
+    scenario = one_on_one(60.0, 5.0, 4.0, 1.4, PAPER, ped_y=6.4 + 2.0, far=True)
+    sim.reset([0], [scenario])
+    run_to_end(sim)
+    assert sim.world.ped_y[0, 0] < -0.27 and sim.metrics(0)["pedestrians"][0]["finish_time"]
+
+
+def test_crowd_pedestrians_keep_apart():
+    sampler = CrowdCrossing(
+        PAPER,
+        CrowdSettings(
+            pedestrians_near=12, pedestrians_far=12, crosswalk_width=4.0, spawn_window=0.0
+        ),
+    )
+    sim = CrowdSimulation(PAPER, sampler.road, sampler.veh_lane, sampler.n_ped, 4)
+    sim.reset(np.arange(4), [sampler.sample(np.random.default_rng(n), {}) for n in range(4)])
+    closest = np.inf
+    while sim.running.any():
+        sim.step()
+        w = sim.world
+        d = np.hypot(w.ped_x[:, :, None] - w.ped_x[:, None], w.ped_y[:, :, None] - w.ped_y[:, None])
+        d[:, np.arange(24), np.arange(24)] = np.inf
+        closest = min(closest, float(d.min()))
+    assert closest > 0.3  # the discs (0.54 m across) overlap at most a little in a crush
+
+
+def test_a_pedestrian_behind_parked_cars_is_not_perceived_until_in_sight():
+    settings = CrowdSettings(
+        pedestrians_near=1,
+        pedestrians_far=0,
+        lanes=1,
+        vehicles_per_lane=1,
+        parked_cars=2,
+        crosswalk_width=0.7,
+    )
+    sampler = CrowdCrossing(PAPER, settings)
+    sim = CrowdSimulation(PAPER, sampler.road, sampler.veh_lane, 1, 1)
+    scenario = sampler.sample(np.random.default_rng(0), {})
+    sim.reset([0], [scenario])
+    seen_at = None
+    while sim.running[0] and seen_at is None:
+        if sim.perceived[0, 0, 0]:
+            seen_at = float(sim.world.ped_y[0, 0])
+        sim.step()
+    assert not sim.perceived[0, 0, 0] or seen_at is not None
+    assert seen_at is not None and seen_at > scenario.ped_y[0]  # it had to walk into view
+
+
+def test_episode_i_is_the_same_whatever_b():
+    sampler = CrowdCrossing(PAPER, CrowdSettings())
+    scenarios = [sampler.sample(np.random.default_rng(n), {}) for n in range(5)]
+    alone = CrowdSimulation(PAPER, sampler.road, sampler.veh_lane, sampler.n_ped, 1)
+    alone.reset([0], [scenarios[3]])
+    run_to_end(alone)
+    batch = CrowdSimulation(PAPER, sampler.road, sampler.veh_lane, sampler.n_ped, 5)
+    batch.reset(np.arange(5), scenarios)
+    run_to_end(batch)
+    assert batch.metrics(3) == alone.metrics(0)
+
+
+# -- bad input ----------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"lanes": 0}, "lanes = 0"),
+        ({"lanes": 5}, "lanes = 5"),
+        ({"lane_width": 2.0}, "lane_width = 2.0"),
+        ({"pedestrians_near": 16}, "pedestrians_near = 16: at most 15"),
+        ({"pedestrians_near": 0, "pedestrians_far": 0}, "expected 1 to 50"),
+        ({"lanes": 4, "vehicles_per_lane": 5}, "at most 16 vehicles"),
+        ({"speed_min": 12.0}, "speed_min = 12.0 exceeds speed_max"),
+        ({"parked_cars": 5}, "parked_cars = 5"),
+    ],
+)
+def test_crowd_settings_refuse_bad_values(settings, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+        CrowdSettings(**settings)
+
+
+def test_overlapping_spawns_and_spawns_inside_vehicles_are_refused():
+    road = Road(3.2, (1, -1))
+    sim = CrowdSimulation(PAPER, road, np.array([0]), 2, 1)
+    good = one_on_one(20.0, 5.0, 4.0, 1.4, PAPER)
+    overlapping = CrowdScenario(
+        np.array([0.0, 0.3]),
+        np.array([-2.0, -2.0]),
+        np.zeros(2, bool),
+        np.zeros(2),
+        np.full(2, 1.4),
+        np.full(2, 4.0),
+        good.veh_lane,
+        good.veh_s,
+        good.vehicle_speed,
+    )
+    with pytest.raises(ValueError, match=r"pedestrian_0 and pedestrian_1 start 0\.300 m apart"):
+        sim.reset([0], [overlapping])
+    inside = CrowdScenario(
+        np.array([-20.0, 5.0]),
+        np.array([1.6, -2.0]),
+        np.zeros(2, bool),
+        np.zeros(2),
+        np.full(2, 1.4),
+        np.full(2, 4.0),
+        good.veh_lane,
+        good.veh_s,
+        good.vehicle_speed,
+    )
+    with pytest.raises(ValueError, match=r"pedestrian_0 starts at .* inside vehicle_0"):
+        sim.reset([0], [inside])
+
+
+def test_the_one_on_one_engines_and_the_crowd_env_refuse_each_others_scenarios():
+    with pytest.raises(
+        ValueError, match=r"'crowd_crossing' places a crowd: run it in vpi_marl\.crowd_crossing_v0"
+    ):
+        run_episode("paper", seed=0, scenario="crowd_crossing")
+    with pytest.raises(ValueError, match="one-on-one scenario"):
+        crowd_crossing_v0.parallel_env(scenario="paper_crossing")
+
+
+# -- crowd_crossing_v0 ----------------------------------------------------------------------
+@pytest.mark.parametrize("name", crowd_scenarios())
+def test_crowd_env_passes_the_pettingzoo_tests(name):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parallel_api_test(crowd_crossing_v0.parallel_env(scenario=name), num_cycles=250)
+    parallel_seed_test(lambda: crowd_crossing_v0.parallel_env(scenario=name))
+    env = crowd_crossing_v0.parallel_env(scenario=name, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3
+
+
+def test_crowd_env_with_several_lanes_parked_cars_and_a_subset_learned():
+    spec = {"type": "crowd_crossing", "lanes": 3, "parked_cars": 2, "vehicles_per_lane": 2}
+    env = crowd_crossing_v0.parallel_env(scenario=spec, learned=["vehicle_0", "pedestrian_4"])
+    assert env.possible_agents == ["pedestrian_4", "vehicle_0"]
+    observations, _ = env.reset(seed=4)
+    assert observations["pedestrian_4"].shape == (crowd_crossing_v0.PEDESTRIAN_OBS,)
+    assert observations["vehicle_0"].shape == (crowd_crossing_v0.VEHICLE_OBS,)
+    ended = False
+    while env.agents:
+        _, _, terms, truncs, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+        for agent in terms:
+            if (terms[agent] or truncs[agent]) and "episode" in infos[agent]:
+                ended = True
+                assert len(infos[agent]["episode"]["pedestrians"]) == 6
+    assert ended
+
+
+@pytest.mark.parametrize(
+    ("scenario", "vehicle"),
+    [
+        ({"type": "crowd_crossing", "vehicles_per_lane": 0}, "oac"),
+        ({"type": "crowd_crossing", "pedestrians_near": 1, "pedestrians_far": 0}, "mpc"),
+        ({"type": "crowd_crossing", "lanes": 4, "vehicles_per_lane": 4}, "ppo"),
+    ],
+)
+def test_crowd_env_runs_without_vehicles_alone_and_full(scenario, vehicle):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parallel_api_test(
+            crowd_crossing_v0.parallel_env(scenario=scenario, vehicle=vehicle), num_cycles=120
+        )
+
+
+def test_crowd_env_refuses_bad_actions_and_agent_lists():
+    env = crowd_crossing_v0.parallel_env()
+    env.reset(seed=0)
+    actions = {a: env.action_space(a).sample() for a in env.agents}
+    actions["pedestrian_0"] = np.array([np.nan, 0.0])
+    with pytest.raises(ValueError, match="pedestrian_0"):
+        env.step(actions)
+    del actions["pedestrian_0"]
+    with pytest.raises(ValueError, match=r"no action for agent\(s\) \['pedestrian_0'\]"):
+        env.step(actions)
+    with pytest.raises(ValueError, match="vehicle = 'learned' takes RL actions"):
+        crowd_crossing_v0.parallel_env(vehicle="learned")
+    with pytest.raises(ValueError, match="unknown agent"):
+        crowd_crossing_v0.parallel_env(learned=["vehicle_9"])
+    with pytest.raises(ValueError, match="leaves no agent"):
+        crowd_crossing_v0.parallel_env(learned=[])

@@ -1,0 +1,524 @@
+"""The crowd engine: B episodes of several pedestrians and vehicles, stepped at once.
+
+Arrays have a leading batch axis and an agent axis per role (pedestrians ``(B, n_ped)``,
+vehicles ``(B, n_veh)``, the vehicle states in their lanes' frames,
+:mod:`vpi_marl.crowd.scenario`). One step is the paper's order
+(:class:`vpi_marl.simulation.Simulation`): every pedestrian's force and transition
+(:mod:`vpi_marl.crowd.pedestrians`), every vehicle's command and its actuator limits
+(:mod:`vpi_marl.crowd.vehicles`), the collision test before anything moves, both motion
+layers (the presets' point mass and longitudinal dynamics), then perception. A
+pedestrian appears at its spawn time (until then it is absent: it exerts no force,
+cannot be hit and is not perceived). A collision of any pedestrian with any vehicle
+ends its episode, as does the time limit, or every pedestrian finished and every
+vehicle clear of the crosswalk. Learned agents take their commands from
+:meth:`CrowdSimulation.set_actions`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from vpi_marl import registry
+from vpi_marl.batched.state import BatchedWorld, VehiclePercepts
+from vpi_marl.crowd.pedestrians import (
+    CROSS,
+    FINISH,
+    WAIT,
+    CrowdPedestrianSettings,
+    CrowdSocialForce,
+)
+from vpi_marl.crowd.scenario import CrowdScenario, Road
+from vpi_marl.crowd.vehicles import LaneFrames, Watcher
+from vpi_marl.geometry import distance_to_rectangle, inside_inflated, sight_blocked
+from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
+from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
+from vpi_marl.params import Params
+from vpi_marl.specs import LayerSpec, SpecLike
+
+
+def batched_vehicle_layer(spec: LayerSpec, params: Params, rows: int, what: str) -> Any:
+    """The batched form of a vehicle controller for ``rows`` vehicle rows, or ValueError."""
+    if registry.takes_actions("vehicle", spec.type):
+        raise ValueError(
+            f"{what} = {spec.label!r} takes RL actions: a crowd's learned vehicles are "
+            "chosen by agent (crowd_crossing_v0's learned=...), the others need a controller"
+        )
+    layer = spec.build(params)
+    make = getattr(layer, "batched", None)
+    if make is None:
+        raise ValueError(
+            f"{what} = {spec.label!r} has no batched form: the crowd runs a vehicle "
+            "controller on every vehicle at once (see the plugin guide, 'the batched form')"
+        )
+    return make(rows)
+
+
+class CrowdSimulation:
+    """B crowd episodes in lockstep (see the module)."""
+
+    def __init__(
+        self,
+        params: Params,
+        road: Road,
+        veh_lane: np.ndarray,
+        n_ped: int,
+        num_envs: int,
+        vehicle: SpecLike = "oac",
+        car_following: SpecLike | None = "idm",
+        pedestrian_settings: CrowdPedestrianSettings | None = None,
+        learned_pedestrians: Sequence[int] = (),
+        learned_vehicles: Sequence[int] = (),
+        clear_x: float = 3.0,
+    ) -> None:
+        """Crowds of ``n_ped`` pedestrians and the vehicles of lanes ``veh_lane``.
+
+        ``vehicle`` is every vehicle's interaction layer, ``car_following`` the layer
+        whose command caps it behind a leader (None: none); ``clear_x`` [m] is where a
+        vehicle's rear bumper has cleared the crosswalk (lane frame).
+
+        Raises:
+            ValueError: for a vehicle layer without a batched form.
+        """
+        self.params = road.params(params)
+        p = self.params
+        self.road = road
+        self.num_envs, self.n_ped, self.n_veh = num_envs, n_ped, len(veh_lane)
+        rows = num_envs * self.n_veh
+        self.world = BatchedWorld.zeros(p, num_envs, n_ped, self.n_veh)
+        self.frames = LaneFrames(p, road, np.asarray(veh_lane, dtype=np.int64))
+        self.pedestrians = CrowdSocialForce(
+            p,
+            road,
+            self.frames.lane,
+            pedestrian_settings or CrowdPedestrianSettings(),
+            num_envs,
+            n_ped,
+        )
+        self.pedestrian_motion = PointMassPedestrian(p)
+        self.vehicle_motion = LongitudinalVehicle(p)
+        self.vehicle_spec = LayerSpec.of("vehicle", vehicle)
+        self.vehicle = batched_vehicle_layer(self.vehicle_spec, p, max(rows, 1), "vehicle")
+        self.following_spec = (
+            None if car_following is None else LayerSpec.of("vehicle", car_following)
+        )
+        self.following = (
+            None
+            if self.following_spec is None
+            else batched_vehicle_layer(self.following_spec, p, max(rows, 1), "car_following")
+        )
+        self.watcher = Watcher(p, self.frames, max(rows, 1))
+        self.learned_pedestrian = np.zeros(n_ped, dtype=bool)
+        self.learned_pedestrian[list(learned_pedestrians)] = True
+        self.learned_vehicle = np.zeros(self.n_veh, dtype=bool)
+        self.learned_vehicle[list(learned_vehicles)] = True
+        self.ped_command = np.zeros((num_envs, n_ped, 2))  # own-frame desired velocity
+        self.veh_command = np.zeros((num_envs, self.n_veh))
+        self.clear_x = clear_x
+        self.from_far_side = np.zeros((num_envs, n_ped), dtype=bool)
+        self.spawn_time = np.zeros((num_envs, n_ped))
+        self.present = np.zeros((num_envs, n_ped), dtype=bool)
+        self.perceived = np.zeros((num_envs, self.n_veh, n_ped), dtype=bool)
+        self.occluders = np.full((num_envs, 0, 4), np.nan)
+        self.running = np.zeros(num_envs, dtype=bool)
+        self.collided = np.zeros(num_envs, dtype=bool)
+        #: ``(B, n_ped, n_veh)``: each pedestrian's distance to each vehicle contour [m]
+        self.distance = np.full((num_envs, n_ped, self.n_veh), np.inf)
+        self.scenarios: list[CrowdScenario | None] = [None] * num_envs
+        self._reach = p.ped_radius * math.sqrt(2.0)
+        self._zero_stats(np.arange(num_envs))
+
+    # -- statistics ----------------------------------------------------------------------
+    def _zero_stats(self, rows: np.ndarray) -> None:
+        """Per-agent statistics of new episodes in ``rows`` (allocated at the first call)."""
+        b, n, k, lanes = self.num_envs, self.n_ped, self.n_veh, self.road.lanes
+        if not hasattr(self, "steps"):
+            self.steps = np.zeros(b, dtype=np.int64)
+            self.wait_steps = np.zeros((b, n), dtype=np.int64)
+            self.line_wait_steps = np.zeros((b, n), dtype=np.int64)
+            self.crossing_start_time = np.full((b, n), np.nan)
+            self.finish_time = np.full((b, n), np.nan)
+            self.accepted_gap = np.full((b, n, lanes), np.nan)
+            self.ped_min_distance = np.full((b, n), np.inf)
+            self.ped_collided = np.zeros((b, n), dtype=bool)
+            self.veh_min_distance = np.full((b, k), np.inf)
+            self.veh_min_speed = np.full((b, k), np.inf)
+            self.veh_speed_sum = np.zeros((b, k))
+            self.veh_max_abs_accel = np.zeros((b, k))
+            self.veh_collided = np.zeros((b, k), dtype=bool)
+            self.veh_clear_time = np.full((b, k), np.nan)
+        self.steps[rows] = 0
+        for name in ("wait_steps", "line_wait_steps"):
+            getattr(self, name)[rows] = 0
+        for name in ("crossing_start_time", "finish_time", "accepted_gap", "veh_clear_time"):
+            getattr(self, name)[rows] = np.nan
+        for name in ("ped_min_distance", "veh_min_distance", "veh_min_speed"):
+            getattr(self, name)[rows] = np.inf
+        self.veh_speed_sum[rows] = 0.0
+        self.veh_max_abs_accel[rows] = 0.0
+        self.ped_collided[rows] = False
+        self.veh_collided[rows] = False
+
+    # -- reset ---------------------------------------------------------------------------
+    def reset(self, rows: Sequence[int] | np.ndarray, scenarios: Sequence[CrowdScenario]) -> None:
+        """Start ``scenarios[n]`` in ``rows[n]``.
+
+        Raises:
+            ValueError: for a scenario of other agent counts or lanes, or one whose road
+                users start inside each other or an occluder (nothing is reset then).
+        """
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        if len(rows) != len(scenarios):
+            raise ValueError(f"reset: {len(rows)} rows and {len(scenarios)} scenarios")
+        for row, scenario in zip(rows.tolist(), scenarios, strict=True):
+            if scenario.n_ped != self.n_ped or scenario.n_veh != self.n_veh:
+                raise ValueError(
+                    f"reset of row {row}: the scenario has {scenario.n_ped} pedestrians and "
+                    f"{scenario.n_veh} vehicles; this engine runs {self.n_ped} and {self.n_veh}"
+                )
+            if not np.array_equal(scenario.veh_lane, self.frames.lane):
+                raise ValueError(
+                    f"reset of row {row}: veh_lane = {scenario.veh_lane.tolist()}; this "
+                    f"engine's vehicles drive in lanes {self.frames.lane.tolist()}"
+                )
+            try:
+                scenario.check_layout(self.params, self.road)
+            except ValueError as error:
+                raise ValueError(f"reset of row {row}: {error}") from None
+        w = self.world
+        w.t[rows] = 0.0
+        w.k[rows] = 0
+        stack = np.stack
+        w.ped_x[rows] = stack([s.ped_x for s in scenarios])
+        w.ped_y[rows] = stack([s.ped_y for s in scenarios])
+        far = stack([s.from_far_side for s in scenarios])
+        speeds = stack([s.ped_desired_speed for s in scenarios])
+        self.from_far_side[rows] = far
+        w.ped_vx[rows] = 0.0
+        w.ped_vy[rows] = np.where(far, -speeds, speeds)
+        w.ped_desired_speed[rows] = speeds
+        w.gap_threshold[rows] = stack([s.gap_threshold for s in scenarios])
+        self.spawn_time[rows] = stack([s.spawn_time for s in scenarios])
+        w.veh_s[rows] = stack([s.veh_s for s in scenarios])
+        vehicle_speeds = stack([s.vehicle_speed for s in scenarios])
+        w.veh_v[rows] = vehicle_speeds
+        w.veh_desired_speed[rows] = vehicle_speeds
+        w.veh_u[rows] = 0.0
+        most = max(len(s.occluders) for s in scenarios)
+        if most > self.occluders.shape[1]:
+            grown = np.full((self.num_envs, most, 4), np.nan)
+            grown[:, : self.occluders.shape[1]] = self.occluders
+            self.occluders = grown
+        self.occluders[rows] = np.nan
+        for row, scenario in zip(rows.tolist(), scenarios, strict=True):
+            if scenario.occluders:
+                self.occluders[row, : len(scenario.occluders)] = scenario.occluders
+            self.scenarios[row] = scenario
+        self.pedestrians.reset(rows, w.ped_x[rows])
+        self.present[rows] = self.spawn_time[rows] <= 0.0
+        self.perceived[rows] = False
+        self.ped_command[rows] = 0.0
+        self.veh_command[rows] = 0.0
+        vehicle_rows = (rows[:, None] * self.n_veh + np.arange(self.n_veh)).reshape(-1)
+        percept = self._vehicle_percept()
+        self.vehicle.reset(vehicle_rows, percept)
+        if self.following is not None:
+            self.following.reset(vehicle_rows, percept)
+        self._perceive(rows)
+        self.running[rows] = True
+        self.collided[rows] = False
+        self._zero_stats(rows)
+        self.distance[rows] = self._distance_now(rows)
+        distance = self.distances()
+        self.ped_min_distance[rows] = distance.min(axis=-1, initial=np.inf)[rows]
+        self.veh_min_distance[rows] = distance.min(axis=-2, initial=np.inf)[rows]
+        self.veh_min_speed[rows] = w.veh_v[rows]
+
+    # -- perception ----------------------------------------------------------------------
+    def _perceive(self, rows: np.ndarray | None = None) -> None:
+        """Each vehicle perceives the present pedestrians in its line of sight (for good)."""
+        visible = np.broadcast_to(self.present[:, None, :], self.perceived.shape)
+        if self.occluders.shape[1] and np.isfinite(self.occluders).any():
+            w = self.world
+            frames = self.frames
+            sensor_x = frames.direction * (w.veh_s + self.params.front_overhang)
+            shape = self.perceived.shape
+            sx = np.broadcast_to(sensor_x[..., None], shape)
+            sy = np.broadcast_to(frames.centre_y[None, :, None], shape)
+            px = np.broadcast_to(w.ped_x[:, None, :], shape)
+            py = np.broadcast_to(w.ped_y[:, None, :], shape)
+            boxes = np.broadcast_to(
+                self.occluders[:, None, None], (*shape, *self.occluders.shape[1:])
+            )
+            visible = visible & ~sight_blocked(sx, sy, px, py, boxes)
+        if rows is None:
+            self.perceived |= visible
+        else:
+            self.perceived[rows] |= visible[rows]
+
+    def _vehicle_percept(self) -> VehiclePercepts:
+        """Every vehicle's one-on-one percept, ``(B * n_veh, 1)`` rows (see crowd.vehicles)."""
+        w, p = self.world, self.params
+        view = self.watcher.update(w.veh_s, (w.ped_x, w.ped_y, w.ped_vx, w.ped_vy), self.perceived)
+        gap, speed = self.frames.leaders(w.veh_s, w.veh_v)
+        column = (-1, 1)
+        return VehiclePercepts(
+            view,  # type: ignore[arg-type]
+            np.repeat(w.t, self.n_veh),
+            w.veh_s.reshape(column),
+            (w.veh_s + p.front_overhang).reshape(column),
+            w.veh_v.reshape(column),
+            w.veh_u.reshape(column),
+            w.veh_desired_speed.reshape(column),
+            gap.reshape(column),
+            speed.reshape(column),
+        )
+
+    def _distance_now(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """``(B, n_ped, n_veh)`` distance [m] from each pedestrian to each vehicle contour.
+
+        Of the episodes ``rows`` only if given.
+        """
+        w = self.world
+        chosen = slice(None) if rows is None else rows
+        boxes = (side[chosen, None, :] for side in self.frames.boxes(w.veh_s))
+        distance: np.ndarray = distance_to_rectangle(
+            w.ped_x[chosen, :, None], w.ped_y[chosen, :, None], *boxes
+        )
+        return distance
+
+    def distances(self) -> np.ndarray:
+        """Each present pedestrian's distance [m] to each vehicle now, ``(B, n_ped, n_veh)``.
+
+        Infinite for the absent.
+        """
+        return np.where(self.present[..., None], self.distance, np.inf)
+
+    # -- actions -------------------------------------------------------------------------
+    def set_actions(
+        self, pedestrians: np.ndarray | None = None, vehicles: np.ndarray | None = None
+    ) -> None:
+        """Commands of the learned agents for the next step (finite, within their spaces).
+
+        ``pedestrians``: ``(B, n_learned_ped, 2)`` desired velocities [m/s] in each one's
+        own frame (along the road, across it away from its kerb); ``vehicles``:
+        ``(B, n_learned_veh)`` commands u [m/s^2].
+        """
+        if pedestrians is not None:
+            self.ped_command[:, self.learned_pedestrian] = pedestrians
+        if vehicles is not None:
+            self.veh_command[:, self.learned_vehicle] = vehicles
+
+    # -- step ----------------------------------------------------------------------------
+    def step(self) -> np.ndarray:
+        """Advance every running episode by one step; returns ``(B,)`` collisions."""
+        p, w = self.params, self.world
+        running = self.running
+        self.present |= self.spawn_time <= w.t[:, None] + 1e-9
+        self._perceive()
+        present = self.present
+        traffic = self.frames.traffic(w.ped_x, w.veh_s, w.veh_v, self.distance)
+        phase_before = self.pedestrians.phase.copy()
+        lane_before = self.pedestrians.lane.copy()
+        fx, fy, accepted, offered = self.pedestrians.force(
+            w.ped_x,
+            w.ped_y,
+            w.ped_vx,
+            w.ped_vy,
+            w.ped_desired_speed,
+            w.gap_threshold,
+            self.from_far_side,
+            present,
+            traffic,
+        )
+        if self.learned_pedestrian.any():
+            fx, fy = self._learned_force(fx, fy)
+        u = self._commands()
+        u = self.vehicle_motion.limit(w, u)
+        # collisions, before anything moves
+        distance = self.distances()
+        collided = (distance <= self._reach) & running[:, None, None]
+        if collided.any():
+            x_min, x_max, y_min, y_max = (side[:, None, :] for side in self.frames.boxes(w.veh_s))
+            collided &= inside_inflated(
+                w.ped_x[..., None], w.ped_y[..., None], x_min, x_max, y_min, y_max, p.ped_radius
+            )
+        collided_rows = np.asarray(collided.any(axis=(1, 2)))
+        moving = running & ~collided_rows
+        t_next = (w.k + 1) * p.dt
+        live = moving[:, None] & present
+        self._record_pedestrians(live, phase_before, lane_before, accepted, offered, t_next)
+        self._advance(fx, fy, u, moving)
+        w.k += moving
+        w.t = np.where(moving, t_next, w.t)
+        self.steps += moving
+        self._record_vehicles(moving, u, t_next)
+        self.ped_collided |= collided.any(axis=2)
+        self.veh_collided |= collided.any(axis=1)
+        self.collided |= collided_rows
+        done = self.pedestrian_done().all(axis=1) & self.vehicle_done().all(axis=1)
+        self.running = moving & (w.k < p.n_steps) & ~done
+        return collided_rows
+
+    def _learned_force(self, fx: np.ndarray, fy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The learned pedestrians' k_des (v_cmd - v), their command in their own frame."""
+        w, k_des = self.world, self.params.k_des
+        side = np.where(self.from_far_side, -1.0, 1.0)
+        cmd_x, cmd_y = self.ped_command[..., 0], side * self.ped_command[..., 1]
+        learned = self.learned_pedestrian[None, :] & self.present
+        fx = np.where(learned, k_des * (cmd_x - w.ped_vx), fx)
+        fy = np.where(learned, k_des * (cmd_y - w.ped_vy), fy)
+        q = np.where(self.from_far_side, self.road.width - w.ped_y, w.ped_y)
+        by_position = np.where(
+            q < 0.0, WAIT, np.where(q < self.road.width + self.params.ped_radius, CROSS, FINISH)
+        )
+        phase = self.pedestrians.phase
+        self.pedestrians.phase = np.where(learned, by_position, phase).astype(np.int8)
+        return fx, fy
+
+    def _commands(self) -> np.ndarray:
+        """Every vehicle's command before its actuator limits, ``(B, n_veh)``."""
+        shape = (self.num_envs, self.n_veh)
+        if self.n_veh == 0:
+            return np.zeros(shape)
+        active = np.repeat(self.running, self.n_veh)
+        for layer in (self.vehicle, self.following):
+            if layer is not None and hasattr(layer, "active"):
+                layer.active = active
+        percept = self._vehicle_percept()
+        u = np.asarray(self.vehicle.command(percept), dtype=float).reshape(shape)
+        if self.following is not None:
+            following = np.asarray(self.following.command(percept), dtype=float).reshape(shape)
+            has_leader = np.isfinite(percept.leader_gap).reshape(shape)
+            u = np.where(has_leader, np.minimum(u, following), u)
+        if self.learned_vehicle.any():
+            u = np.where(self.learned_vehicle[None, :], self.veh_command, u)
+        return u
+
+    def _advance(self, fx: np.ndarray, fy: np.ndarray, u: np.ndarray, moving: np.ndarray) -> None:
+        """Both motion layers; absent pedestrians and rows that must not move kept."""
+        w = self.world
+        names = ("ped_x", "ped_y", "ped_vx", "ped_vy", "veh_s", "veh_v", "veh_u")
+        before = {name: getattr(w, name).copy() for name in names}
+        self.pedestrian_motion.advance(w, fx, fy)
+        self.vehicle_motion.advance(w, u)
+        ped_moves = moving[:, None] & self.present
+        for name, old in before.items():
+            keep = ped_moves if name.startswith("ped") else moving[:, None]
+            setattr(w, name, np.where(keep, getattr(w, name), old))
+
+    def _record_pedestrians(
+        self,
+        live: np.ndarray,
+        phase: np.ndarray,
+        lane: np.ndarray,
+        accepted: np.ndarray,
+        offered: np.ndarray,
+        t_next: np.ndarray,
+    ) -> None:
+        """Waits, accepted gaps and event times of this step's transitions."""
+        waiting = live & (phase == WAIT)
+        self.wait_steps += waiting
+        self.line_wait_steps += waiting & (lane > 0)
+        took = live & (accepted >= 0)
+        b, n = np.nonzero(took)
+        self.accepted_gap[b, n, accepted[b, n]] = offered[b, n]
+        t = t_next[:, None]
+        starts = took & (accepted == 0) & np.isnan(self.crossing_start_time)
+        self.crossing_start_time = np.where(starts, t, self.crossing_start_time)
+        finished = live & (self.pedestrians.phase == FINISH) & np.isnan(self.finish_time)
+        self.finish_time = np.where(finished, t, self.finish_time)
+
+    def _record_vehicles(self, moving: np.ndarray, u: np.ndarray, t_next: np.ndarray) -> None:
+        """Speeds, commands, distances and clearing times after this step."""
+        w = self.world
+        live = moving[:, None]
+        self.veh_speed_sum += np.where(live, w.veh_v, 0.0)
+        self.veh_min_speed = np.where(
+            live, np.minimum(self.veh_min_speed, w.veh_v), self.veh_min_speed
+        )
+        self.veh_max_abs_accel = np.where(
+            live, np.maximum(self.veh_max_abs_accel, np.abs(u)), self.veh_max_abs_accel
+        )
+        self.distance = self._distance_now()
+        distance = self.distances()
+        self.ped_min_distance = np.where(
+            live,
+            np.minimum(self.ped_min_distance, distance.min(axis=-1, initial=np.inf)),
+            self.ped_min_distance,
+        )
+        self.veh_min_distance = np.where(
+            live,
+            np.minimum(self.veh_min_distance, distance.min(axis=-2, initial=np.inf)),
+            self.veh_min_distance,
+        )
+        cleared = live & self.vehicle_done() & np.isnan(self.veh_clear_time)
+        self.veh_clear_time = np.where(cleared, t_next[:, None], self.veh_clear_time)
+
+    # -- status and metrics --------------------------------------------------------------
+    def pedestrian_done(self) -> np.ndarray:
+        """``(B, n_ped)``: finished crossing."""
+        done: np.ndarray = np.equal(self.pedestrians.phase, FINISH)
+        return done
+
+    def vehicle_done(self) -> np.ndarray:
+        """``(B, n_veh)``: the rear bumper has cleared the crosswalk."""
+        done: np.ndarray = self.world.veh_s - self.params.rear_overhang > self.clear_x
+        return done
+
+    def metrics(self, row: int) -> dict[str, Any]:
+        """Episode ``row``'s metrics: the episode's, then each agent's (see docs/crowds.md)."""
+        if self.scenarios[row] is None:
+            raise ValueError(f"row {row}: no episode has been started there (reset it first)")
+        dt = self.params.dt
+        steps = int(self.steps[row])
+
+        def number(value: Any) -> float | None:
+            value = float(value)
+            return None if math.isnan(value) or math.isinf(value) else value
+
+        pedestrians = [
+            {
+                "waiting_time": int(self.wait_steps[row, i]) * dt,
+                "lane_line_waiting_time": int(self.line_wait_steps[row, i]) * dt,
+                "accepted_gaps": [number(g) for g in self.accepted_gap[row, i]],
+                "crossing_start_time": number(self.crossing_start_time[row, i]),
+                "finish_time": number(self.finish_time[row, i]),
+                "min_distance": number(self.ped_min_distance[row, i]),
+                "collided": bool(self.ped_collided[row, i]),
+                "from_far_side": bool(self.from_far_side[row, i]),
+            }
+            for i in range(self.n_ped)
+        ]
+        vehicles = [
+            {
+                "lane": int(self.frames.lane[j]),
+                "mean_speed": float(self.veh_speed_sum[row, j]) / steps if steps else None,
+                "min_speed": number(self.veh_min_speed[row, j]),
+                "max_abs_accel": float(self.veh_max_abs_accel[row, j]),
+                "min_distance": number(self.veh_min_distance[row, j]),
+                "clear_time": number(self.veh_clear_time[row, j]),
+                "collided": bool(self.veh_collided[row, j]),
+            }
+            for j in range(self.n_veh)
+        ]
+        finished = [ped["finish_time"] is not None for ped in pedestrians]
+        return {
+            "collided": bool(self.collided[row]),
+            "steps": steps,
+            "duration": steps * dt,
+            "n_ped": self.n_ped,
+            "n_veh": self.n_veh,
+            "finished": sum(finished),
+            "mean_waiting_time": float(np.mean(self.wait_steps[row])) * dt if self.n_ped else None,
+            "min_distance": number(self.ped_min_distance[row].min(initial=np.inf)),
+            "pedestrians": pedestrians,
+            "vehicles": vehicles,
+            "vehicle_layer": self.vehicle_spec.label,
+            "car_following_layer": None
+            if self.following_spec is None
+            else self.following_spec.label,
+        }

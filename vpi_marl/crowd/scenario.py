@@ -1,0 +1,335 @@
+"""Crowd scenarios: the road, who appears on it, and each episode's draw.
+
+A crowd scenario is a layer of the ``scenario`` kind (:mod:`vpi_marl.kinds`) whose
+``sample(rng, options)`` returns a :class:`CrowdScenario` (several pedestrians and
+vehicles) instead of the one-on-one :class:`~vpi_marl.scenario.Scenario`; it carries
+its :class:`Road`, which is how an engine tells the two apart (:func:`is_crowd`). The
+one-on-one engines refuse it; :mod:`vpi_marl.crowd_crossing_v0` runs it.
+
+Coordinates are the paper's: x along the road, the crossing at x = 0, y across it, the
+road occupying ``0 <= y <= lanes * lane_width``, lane 0 the near one. A vehicle's state
+``s`` is in its lane's frame: along its direction of travel, 0 at the crossing line, so
+a vehicle of a lane driving toward -x is at world x = -s (:meth:`Road.world_x`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.hookspecs import Register, hookimpl
+from vpi_marl.params import Params
+from vpi_marl.scenario import check_option_keys
+from vpi_marl.settings import Settings, setting
+
+#: The most pedestrians and vehicles a crowd scenario may place.
+MAX_PEDESTRIANS = 50
+MAX_VEHICLES = 16
+#: Spacing [m] of the spawn slots on a kerb (a pedestrian's diameter, 0.54 m, and a
+#: hand's breadth), and their rows behind the start line.
+SLOT_SPACING = 0.7
+SLOT_ROWS = 3
+#: Gap [m] between parked cars, and their length and width [m] (a small car).
+PARKED_GAP = 1.0
+PARKED_LENGTH, PARKED_WIDTH = 4.0, 1.8
+
+
+@dataclass(frozen=True)
+class Road:
+    """The lanes: their count, width and directions (+1 toward +x, -1 toward -x)."""
+
+    lane_width: float
+    directions: tuple[int, ...]
+
+    @property
+    def lanes(self) -> int:
+        """The number of lanes."""
+        return len(self.directions)
+
+    @property
+    def width(self) -> float:
+        """The road's width [m]."""
+        return self.lanes * self.lane_width
+
+    def params(self, params: Params) -> Params:
+        """``params`` with this road's lane count and width."""
+        return dataclasses.replace(params, num_lanes=self.lanes, lane_width=self.lane_width)
+
+    def world_x(self, lane: Any, s: Any) -> Any:
+        """World x of lane-frame position ``s`` in ``lane`` (an index or an array)."""
+        return np.asarray(self.directions)[lane] * s
+
+
+@dataclass(frozen=True)
+class CrowdSettings(Settings):
+    """Who appears at the crossing; the desired speeds and gap thresholds are the preset's.
+
+    Pedestrians start on spawn slots on their kerb within the crosswalk (``x`` within
+    ``crosswalk_width / 2`` of the crossing line, up to three rows behind the paper's
+    start line), walking toward the road at their desired speed, each at its own time
+    drawn uniformly from ``[0, spawn_window]``. Vehicles drive in every lane, the first
+    of each with its front bumper ``first_distance`` from the crossing line, the others
+    behind it at front-to-front time headways drawn from ``[headway_min, headway_max]``
+    at their own speeds (drawn from ``[speed_min, speed_max]``, also their desired speed).
+    """
+
+    lanes: int = setting(2, "-", "number of lanes", ge=1, le=4)
+    lane_width: float = setting(3.2, "m", "lane width", ge=2.5, le=4.5)
+    traffic: str = setting(
+        "two_way",
+        "-",
+        "'two_way': the near half of the lanes toward +x, the far half toward -x; "
+        "'one_way': every lane toward +x",
+        choices=("two_way", "one_way"),
+    )
+    pedestrians_near: int = setting(3, "-", "pedestrians starting at the near kerb", ge=0)
+    pedestrians_far: int = setting(3, "-", "pedestrians starting at the far kerb", ge=0)
+    vehicles_per_lane: int = setting(1, "-", "vehicles in each lane", ge=0)
+    crosswalk_width: float = setting(4.0, "m", "width of the crosswalk the spawns fill", ge=0.7)
+    spawn_window: float = setting(3.0, "s", "pedestrians appear within [0, this]", ge=0.0)
+    first_distance_min: float = setting(
+        15.0, "m", "first vehicle of a lane: front bumper to the crossing, at least", ge=0.0
+    )
+    first_distance_max: float = setting(35.0, "m", "... at most", ge=0.0)
+    headway_min: float = setting(1.5, "s", "front-to-front time headway, at least", gt=0.0)
+    headway_max: float = setting(3.5, "s", "... at most", gt=0.0)
+    speed_min: float = setting(6.0, "m/s", "vehicle speed, at least", ge=0.0)
+    speed_max: float = setting(10.0, "m/s", "vehicle speed, at most", ge=0.0)
+    parked_cars: int = setting(
+        0, "-", "parked cars on the near kerb's side, upstream of the crosswalk", ge=0, le=4
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for low, high in (
+            ("first_distance_min", "first_distance_max"),
+            ("headway_min", "headway_max"),
+            ("speed_min", "speed_max"),
+        ):
+            if getattr(self, low) > getattr(self, high):
+                raise ValueError(
+                    f"{low} = {getattr(self, low)!r} exceeds {high} = {getattr(self, high)!r}"
+                )
+        capacity = kerb_capacity(self.crosswalk_width)
+        for name in ("pedestrians_near", "pedestrians_far"):
+            if getattr(self, name) > capacity:
+                raise ValueError(
+                    f"{name} = {getattr(self, name)}: at most {capacity} fit on a kerb of "
+                    f"crosswalk_width = {self.crosswalk_width:g} m (slots {SLOT_SPACING} m "
+                    f"apart, {SLOT_ROWS} rows); widen the crosswalk"
+                )
+        n_ped = self.pedestrians_near + self.pedestrians_far
+        if not 1 <= n_ped <= MAX_PEDESTRIANS:
+            raise ValueError(
+                f"pedestrians_near + pedestrians_far = {n_ped}: expected 1 to "
+                f"{MAX_PEDESTRIANS} pedestrians"
+            )
+        n_veh = self.lanes * self.vehicles_per_lane
+        if n_veh > MAX_VEHICLES:
+            raise ValueError(
+                f"lanes x vehicles_per_lane = {self.lanes} x {self.vehicles_per_lane} = "
+                f"{n_veh}: at most {MAX_VEHICLES} vehicles"
+            )
+
+    @property
+    def road(self) -> Road:
+        """The road these settings lay out."""
+        if self.traffic == "one_way":
+            directions = (1,) * self.lanes
+        else:
+            near = (self.lanes + 1) // 2
+            directions = (1,) * near + (-1,) * (self.lanes - near)
+        return Road(self.lane_width, directions)
+
+
+def kerb_capacity(crosswalk_width: float) -> int:
+    """How many spawn slots a kerb has within a crosswalk this wide [m]."""
+    return SLOT_ROWS * (int(crosswalk_width / SLOT_SPACING + 1e-9))
+
+
+@dataclass(frozen=True, eq=False)
+class CrowdScenario:
+    """One episode's initial conditions: ``(n_ped,)`` and ``(n_veh,)`` arrays."""
+
+    ped_x: np.ndarray  #: start x [m]
+    ped_y: np.ndarray  #: start y [m]
+    from_far_side: np.ndarray  #: bool: starts at the far kerb (crosses toward -y)
+    spawn_time: np.ndarray  #: when it appears [s]
+    ped_desired_speed: np.ndarray  #: v0 [m/s]
+    gap_threshold: np.ndarray  #: tau_gap [s]
+    veh_lane: np.ndarray  #: int: its lane
+    veh_s: np.ndarray  #: lane-frame reference position s [m] (see the module)
+    vehicle_speed: np.ndarray  #: initial and desired speed [m/s]
+    occluders: tuple[tuple[float, float, float, float], ...] = ()
+
+    @property
+    def n_ped(self) -> int:
+        """The number of pedestrians."""
+        return len(self.ped_x)
+
+    @property
+    def n_veh(self) -> int:
+        """The number of vehicles."""
+        return len(self.veh_s)
+
+    def check_layout(self, params: Params, road: Road) -> None:
+        """Raise ValueError unless every road user starts clear of every other and the cars.
+
+        Pedestrians' discs (radius R_p) must not overlap each other, a vehicle or an
+        occluder; vehicles must be in a lane of ``road`` and not overlap in it. The
+        message names the road users.
+        """
+        r = params.ped_radius
+        if self.veh_lane.size and not (
+            (self.veh_lane >= 0).all() and (self.veh_lane < road.lanes).all()
+        ):
+            raise ValueError(f"veh_lane = {self.veh_lane.tolist()}: lanes are 0..{road.lanes - 1}")
+        boxes = [(f"vehicle_{j}", box) for j, box in enumerate(self.vehicle_boxes(params, road))]
+        boxes += [(f"occluders[{n}]", box) for n, box in enumerate(self.occluders)]
+        for i in range(self.n_ped):
+            x, y = float(self.ped_x[i]), float(self.ped_y[i])
+            for name, (x_min, x_max, y_min, y_max) in boxes:
+                if x_min - r < x < x_max + r and y_min - r < y < y_max + r:
+                    raise ValueError(
+                        f"pedestrian_{i} starts at {(x, y)!r}, inside {name} "
+                        f"{(x_min, x_max, y_min, y_max)!r}; it must start clear of it"
+                    )
+        dx = self.ped_x[:, None] - self.ped_x[None, :]
+        dy = self.ped_y[:, None] - self.ped_y[None, :]
+        close = np.triu(np.hypot(dx, dy) < 2.0 * r, k=1)
+        if close.any():
+            i, j = (int(n) for n in np.argwhere(close)[0])
+            raise ValueError(
+                f"pedestrian_{i} and pedestrian_{j} start {math.hypot(dx[i, j], dy[i, j]):.3f} m "
+                f"apart: their discs (radius {r} m) overlap; spawns must be at least "
+                f"{2 * r:g} m apart"
+            )
+        for lane in range(road.lanes):
+            in_lane = np.flatnonzero(self.veh_lane == lane)
+            order = in_lane[np.argsort(-self.veh_s[in_lane])]
+            for ahead, behind in itertools.pairwise(order):
+                gap = (self.veh_s[ahead] - params.rear_overhang) - (
+                    self.veh_s[behind] + params.front_overhang
+                )
+                if gap <= 0.0:
+                    raise ValueError(
+                        f"vehicle_{behind} starts {gap:.3f} m behind vehicle_{ahead} in lane "
+                        f"{lane}: vehicles of a lane must start with a gap > 0"
+                    )
+
+    def vehicle_boxes(self, params: Params, road: Road) -> list[tuple[float, float, float, float]]:
+        """Each vehicle's rectangle ``(x_min, x_max, y_min, y_max)`` at t = 0 [m]."""
+        out = []
+        half = 0.5 * params.vehicle_width
+        for lane, s in zip(self.veh_lane.tolist(), self.veh_s.tolist(), strict=True):
+            ends = (
+                road.world_x(lane, s - params.rear_overhang),
+                road.world_x(lane, s + params.front_overhang),
+            )
+            centre = (lane + 0.5) * road.lane_width
+            out.append((float(min(ends)), float(max(ends)), centre - half, centre + half))
+        return out
+
+
+class CrowdCrossing:
+    """``crowd_crossing``: pedestrians from both kerbs, traffic in every lane.
+
+    Each episode draws, from its generator and in this order: the pedestrians' slots
+    (a permutation per kerb), spawn times, tau_gap and v0 (the preset's normal
+    distributions, v0 redrawn into ``(0, ped_max_speed]``), then each lane's first
+    distance and each vehicle's headway and speed. ``options`` may fix none of them.
+    """
+
+    option_keys: tuple[str, ...] = ()
+
+    def __init__(self, params: Params, settings: CrowdSettings | None = None) -> None:
+        self.params = params
+        self.settings = settings or CrowdSettings()
+        self.road = self.settings.road
+        s = self.settings
+        self.n_ped = s.pedestrians_near + s.pedestrians_far
+        self.n_veh = s.lanes * s.vehicles_per_lane
+        self.occluders = parked_cars(s, self.params)
+        #: each vehicle's lane, lane by lane, the front-most of each first
+        self.veh_lane = np.repeat(np.arange(s.lanes), s.vehicles_per_lane)
+
+    def sample(self, rng: np.random.Generator, options: Mapping[str, Any]) -> CrowdScenario:
+        """One episode's draw (see the class)."""
+        if options:
+            check_option_keys(options, self.option_keys)
+        p, s, road = self.params, self.settings, self.road
+        xs, ys, far = [], [], []
+        columns = int(s.crosswalk_width / SLOT_SPACING + 1e-9)
+        for count, from_far in ((s.pedestrians_near, False), (s.pedestrians_far, True)):
+            slots = rng.permutation(columns * SLOT_ROWS)[:count]
+            column, row = slots % columns, slots // columns
+            x = (column - 0.5 * (columns - 1)) * SLOT_SPACING
+            depth = p.ped_start_y - row * SLOT_SPACING  # y < 0: behind the near kerb
+            xs.append(x)
+            ys.append(road.width - depth if from_far else depth)
+            far.append(np.full(count, from_far))
+        spawn = rng.uniform(0.0, s.spawn_window, self.n_ped)
+        gap = rng.normal(p.gap_mean, p.gap_std, self.n_ped)
+        v0 = rng.normal(p.ped_speed_mean, p.ped_speed_std, self.n_ped)
+        redraw = ~((v0 > 0.0) & (v0 <= p.ped_max_speed))
+        while redraw.any():
+            v0[redraw] = rng.normal(p.ped_speed_mean, p.ped_speed_std, int(redraw.sum()))
+            redraw = ~((v0 > 0.0) & (v0 <= p.ped_max_speed))
+        lanes: list[int] = []
+        positions: list[float] = []
+        speeds: list[float] = []
+        for lane in range(road.lanes):
+            front = -rng.uniform(s.first_distance_min, s.first_distance_max)
+            for _ in range(s.vehicles_per_lane):
+                speed = rng.uniform(s.speed_min, s.speed_max)
+                if positions and lanes[-1] == lane:
+                    spacing = rng.uniform(s.headway_min, s.headway_max) * speed
+                    front -= max(spacing, p.vehicle_length + 1.0)
+                lanes.append(lane)
+                positions.append(front - p.front_overhang)
+                speeds.append(speed)
+        return CrowdScenario(
+            np.concatenate(xs),
+            np.concatenate(ys),
+            np.concatenate(far),
+            spawn,
+            v0,
+            gap,
+            np.array(lanes, dtype=np.int64),
+            np.array(positions, dtype=float),
+            np.array(speeds, dtype=float),
+            self.occluders,
+        )
+
+
+def parked_cars(
+    settings: CrowdSettings, params: Params
+) -> tuple[tuple[float, float, float, float], ...]:
+    """The parked cars: in a row beside the near kerb, upstream of the crosswalk (x < 0).
+
+    Each ``PARKED_LENGTH`` x ``PARKED_WIDTH`` m, ``PARKED_GAP`` m apart, the first
+    ``PARKED_GAP`` m short of the crosswalk, their road side 0.2 m off the kerb (y = 0).
+    """
+    out = []
+    x_max = -0.5 * settings.crosswalk_width - PARKED_GAP
+    for _ in range(settings.parked_cars):
+        out.append((x_max - PARKED_LENGTH, x_max, -0.2 - PARKED_WIDTH, -0.2))
+        x_max -= PARKED_LENGTH + PARKED_GAP
+    return tuple(out)
+
+
+def is_crowd(sampler: Any) -> bool:
+    """Whether a scenario layer is a crowd scenario (it carries a :class:`Road`)."""
+    return isinstance(getattr(sampler, "road", None), Road)
+
+
+@hookimpl
+def register_scenarios(register: Register) -> None:
+    """Register ``crowd_crossing``."""
+    register("crowd_crossing", CrowdCrossing, settings=CrowdSettings)

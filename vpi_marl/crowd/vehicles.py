@@ -1,0 +1,186 @@
+"""The vehicles of a crowd: lane frames, whom each one watches, and whom it follows.
+
+Each vehicle's interaction layer is a built-in vehicle controller's batched form, run
+on ``B x n_veh`` rows, one per vehicle: it sees the crowd through the paper's one-on-one
+percept, in its own lane's frame (x along its direction of travel, y from its lane's
+right-hand edge, so the lane is ``0 <= y <= W_lane`` whichever way it drives), with one
+pedestrian in it, :class:`WatchedPedestrian`: the one whose constant-velocity prediction
+first obstructs its lane nearest ahead of its front bumper (the obstruction test of OAC
+and MPC, :class:`~vpi_marl.obstruction.ObstructionTest`, on every perceived
+pedestrian), or, when none does, the nearest perceived pedestrian ahead. A pedestrian
+hidden behind an occluder is not perceived until the vehicle's first step with a clear
+line of sight (:func:`~vpi_marl.geometry.sight_blocked`); one behind the front bumper is
+not watched. The percept also carries the gap to the vehicle ahead in the same lane,
+for the car-following layer (:mod:`vpi_marl.layers.idm`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vpi_marl.crowd.pedestrians import LaneTraffic
+from vpi_marl.crowd.scenario import Road
+from vpi_marl.layers.constant_velocity import (
+    BatchedConstantVelocityPredictor,
+    extrapolate,
+    steps_ahead,
+    times_ahead,
+)
+from vpi_marl.obstruction import ObstructionTest
+from vpi_marl.params import Params
+
+
+class LaneFrames:
+    """The lane frame of each vehicle slot, ``(n_veh,)`` arrays."""
+
+    def __init__(self, params: Params, road: Road, veh_lane: np.ndarray) -> None:
+        self.params, self.road = params, road
+        self.lane = veh_lane
+        self.direction = np.asarray(road.directions, dtype=float)[veh_lane]
+        width = road.lane_width
+        self.edge = np.where(self.direction > 0.0, veh_lane * width, (veh_lane + 1) * width)
+        self.centre_y = (veh_lane + 0.5) * width
+        half = 0.5 * params.vehicle_width
+        self.y_min, self.y_max = self.centre_y - half, self.centre_y + half
+
+    def boxes(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Each vehicle's world rectangle from its lane-frame ``s`` (``(B, n_veh)``)."""
+        p = self.params
+        rear = self.direction * (s - p.rear_overhang)
+        front = self.direction * (s + p.front_overhang)
+        y_min = np.broadcast_to(self.y_min, s.shape)
+        y_max = np.broadcast_to(self.y_max, s.shape)
+        return np.minimum(rear, front), np.maximum(rear, front), y_min, y_max
+
+    def to_lane(
+        self, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Pedestrian states ``(B, n_ped)`` in each vehicle's frame, ``(B, n_veh, n_ped)``."""
+        d = self.direction[:, None]
+        edge = self.edge[:, None]
+        return (
+            d * x[:, None, :],
+            d * (y[:, None, :] - edge),
+            d * vx[:, None, :],
+            d * vy[:, None, :],
+        )
+
+    def traffic(
+        self, x: np.ndarray, s: np.ndarray, v: np.ndarray, distance: np.ndarray
+    ) -> LaneTraffic:
+        """What the pedestrians at world ``x`` (``(B, n_ped)``) see of the vehicles.
+
+        ``distance`` is ``(B, n_ped, n_veh)``: each pedestrian's distance to each vehicle
+        contour [m], which picks its nearest vehicle.
+        """
+        p = self.params
+        x_min, x_max, y_min, y_max = self.boxes(s)
+        if distance.shape[-1]:
+            nearest = distance.argmin(axis=-1)
+            box = (
+                np.take_along_axis(x_min, nearest, 1),
+                np.take_along_axis(x_max, nearest, 1),
+                y_min[0][nearest],
+                y_max[0][nearest],
+            )
+        else:  # no vehicle: a box no one is near
+            far, zero = np.full(x.shape, np.inf), np.zeros(x.shape)
+            box = (far, far, zero, zero)
+        return LaneTraffic(
+            self.direction * x[..., None],
+            (s + p.front_overhang)[:, None, :],
+            (s - p.rear_overhang)[:, None, :],
+            v[:, None, :],
+            box,
+        )
+
+    def leaders(self, s: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(gap, speed)`` of the vehicle ahead of each in its lane (inf, 0: none).
+
+        The gap is bumper to bumper [m]: the leader's rear less the follower's front.
+        """
+        p = self.params
+        if not s.shape[-1]:
+            return np.full(s.shape, np.inf), np.zeros(s.shape)
+        same_lane = self.lane[:, None] == self.lane[None, :]
+        ahead = same_lane[None] & (s[:, None, :] > s[:, :, None])  # (B, follower, leader)
+        leader_s = np.where(ahead, s[:, None, :], np.inf)
+        nearest = leader_s.argmin(axis=-1)[..., None]
+        has = ahead.any(axis=-1)
+        gap = (
+            np.take_along_axis(leader_s, nearest, -1)[..., 0]
+            - p.rear_overhang
+            - (s + p.front_overhang)
+        )
+        speed = np.take_along_axis(v[:, None, :].repeat(len(self.lane), 1), nearest, -1)[..., 0]
+        return np.where(has, gap, np.inf), np.where(has, speed, 0.0)
+
+
+class WatchedPedestrian:
+    """The pedestrian each vehicle row watches, as a one-pedestrian batched track.
+
+    It offers what the built-in controllers read of a
+    :class:`~vpi_marl.batched.track.BatchedTrack` with the constant-velocity predictor:
+    ``x``, ``y``, ``vx``, ``vy`` (``(R, 1)``, NaN where the row watches nobody),
+    ``waiting`` (``(R,)``: watching nobody), ``all_seen``, :meth:`current` and
+    :meth:`predicted`.
+    """
+
+    def __init__(self, params: Params, rows: int) -> None:
+        self.predictor = BatchedConstantVelocityPredictor(rows)
+        self.name = "constant_velocity"
+        self.horizon = params.prediction_steps
+        self.dt = params.dt
+        nan = np.full((rows, 1), np.nan)
+        self.x = self.y = self.vx = self.vy = nan
+        self.waiting = np.ones(rows, dtype=bool)
+        self.all_seen = False
+        self.index = np.zeros(rows, dtype=np.int64)
+
+    def current(self) -> np.ndarray:
+        """The watched states, ``(R, 1, 4)``."""
+        return np.stack((self.x, self.y, self.vx, self.vy), axis=-1)
+
+    def predicted(self) -> np.ndarray:
+        """Their constant-velocity prediction, ``(R, 1, horizon, 4)``."""
+        predicted: np.ndarray = extrapolate(self.current(), steps_ahead(self.horizon, self.dt))
+        return predicted
+
+
+class Watcher:
+    """Chooses each vehicle's watched pedestrian (see the module)."""
+
+    def __init__(self, params: Params, frames: LaneFrames, rows: int) -> None:
+        self.frames = frames
+        self.obstruction = ObstructionTest(params)
+        self.times = times_ahead(params.prediction_steps, params.dt)
+        self.front_overhang = params.front_overhang
+        self.view = WatchedPedestrian(params, rows)
+
+    def update(
+        self,
+        s: np.ndarray,
+        ped: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        perceived: np.ndarray,
+    ) -> WatchedPedestrian:
+        """Each vehicle's watched pedestrian, now.
+
+        ``ped`` are the pedestrians' ``(B, n_ped)`` world states, ``perceived`` which of
+        them each vehicle perceives (``(B, n_veh, n_ped)``), ``s`` is ``(B, n_veh)``.
+        """
+        x, y, vx, vy = self.frames.to_lane(*ped)
+        front = (s + self.front_overhang)[..., None]
+        hit, _, target = self.obstruction.first_ahead(x, y, vx, vy, self.times)
+        ahead = perceived & (front < x)
+        obstructing = ahead & hit
+        score = np.where(obstructing, target, np.where(ahead, 1e6 + x, np.inf))
+        index = score.argmin(axis=-1)[..., None]
+        watching = ahead.any(axis=-1).reshape(-1)
+        view = self.view
+        for name, values in (("x", x), ("y", y), ("vx", vx), ("vy", vy)):
+            chosen = np.take_along_axis(values, index, -1).reshape(-1, 1)
+            setattr(view, name, np.where(watching[:, None], chosen, np.nan))
+        view.waiting = ~watching
+        view.all_seen = bool(watching.all())
+        view.index = index.reshape(-1)
+        return view
