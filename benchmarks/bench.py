@@ -40,6 +40,7 @@ import numpy as np
 from baseline_engines import TARGET_RATIO as ENGINE_RATIO_TARGET
 from baseline_engines import experiment_run
 from batched_engine import batched_figures
+from crowd_engine import crowd_figures
 from peak_rss import VM_HWM_SOURCE, peak_rss_mib
 from reference_mpc import solve_reference_qp
 from torch_threads import TORCH_THREADS
@@ -488,6 +489,7 @@ def main() -> None:
 
     anchors = batched_anchors(args.repeats, args.quick)
     batched_figures(single_env, anchors.vmas, args.repeats, args.quick)
+    crowd_figures(args.repeats, args.quick)
 
     if args.skip_baseline:
         return

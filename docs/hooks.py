@@ -10,6 +10,9 @@ A page includes generated content with a marker comment on a line of its own:
   with each kind's hook, protocol, default, check and built-in layers.
 * ``<!-- generated: layer-settings -->``: the settings of every built-in layer that has
   some, with their defaults, units, allowed values and descriptions.
+* ``<!-- generated: crowd-env-card -->``, ``crowd-settings``, ``crowd-pedestrian-settings``:
+  :mod:`vpi_marl.crowd_crossing_v0`'s card, the ``crowd_crossing`` scenario's settings and
+  the crowd pedestrian's.
 
 The docstrings use a little reStructuredText (cross-reference roles such as
 ``:class:`~vpi_marl.params.Params```, simple tables, underlined headings, ``::`` before
@@ -23,14 +26,17 @@ from __future__ import annotations
 import dataclasses
 import html
 import re
+import types
 from typing import Any
 
 import griffe
 
-from vpi_marl import crossing_v0, plugins, registry
+from vpi_marl import crossing_v0, crowd_crossing_v0, plugins, registry
+from vpi_marl.crowd.pedestrians import CrowdPedestrianSettings
+from vpi_marl.crowd.scenario import CrowdSettings
 from vpi_marl.kinds import KINDS
 from vpi_marl.params import PRESETS, Params
-from vpi_marl.settings import REQUIRED, allowed
+from vpi_marl.settings import REQUIRED, Settings, allowed
 
 MARKER = re.compile(r"^<!-- generated: ([a-z-]+) -->$", flags=re.MULTILINE)
 _BORDER = re.compile(r"^=+( +=+)+ *$")
@@ -161,12 +167,11 @@ class RestructuredText(griffe.Extension):
             obj.docstring.value = rst_to_markdown(obj.docstring.value, module)
 
 
-def env_card() -> str:
-    """The module docstring of :mod:`vpi_marl.crossing_v0` as Markdown, title dropped."""
-    doc = crossing_v0.__doc__ or ""
+def env_card(module: types.ModuleType = crossing_v0) -> str:
+    """The module docstring of an env (:mod:`vpi_marl.crossing_v0`) as Markdown, title dropped."""
+    doc = module.__doc__ or ""
     summary, _, body = doc.strip().partition("\n")
-    module = crossing_v0.__name__
-    return f"*{summary.strip()}*\n\n{rst_to_markdown(body.strip(), module)}"
+    return f"*{summary.strip()}*\n\n{rst_to_markdown(body.strip(), module.__name__)}"
 
 
 def _builtin_layers() -> dict[str, list[registry.LayerEntry]]:
@@ -195,6 +200,15 @@ def kinds_table() -> str:
     return "\n".join(lines)
 
 
+def settings_table(settings: type[Settings]) -> list[str]:
+    """The Markdown table of a settings class: default, unit, allowed values, meaning."""
+    out = ["| setting | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
+    for name, default, unit, allowed_text, doc in settings.describe():
+        shown = "required" if default is REQUIRED else f"`{default!r}`"
+        out.append(f"| `{name}` | {shown} | {_cell(unit)} | {_cell(allowed_text)} | {_cell(doc)} |")
+    return out
+
+
 def layer_settings() -> str:
     """A Markdown table per built-in layer with settings."""
     out = []
@@ -202,17 +216,8 @@ def layer_settings() -> str:
         for entry in entries:
             if entry.settings is None:
                 continue
-            out += [
-                f"**`{kind}` `{entry.name}`** (`{entry.settings.__name__}`)",
-                "",
-                "| setting | default | unit | allowed | meaning |",
-                "|---|---|---|---|---|",
-            ]
-            for name, default, unit, allowed_text, doc in entry.settings.describe():
-                shown = "required" if default is REQUIRED else f"`{default!r}`"
-                out.append(
-                    f"| `{name}` | {shown} | {_cell(unit)} | {_cell(allowed_text)} | {_cell(doc)} |"
-                )
+            out += [f"**`{kind}` `{entry.name}`** (`{entry.settings.__name__}`)", ""]
+            out += settings_table(entry.settings)
             out.append("")
     return "\n".join(out).rstrip()
 
@@ -222,6 +227,9 @@ GENERATORS = {
     "env-card": env_card,
     "kinds": kinds_table,
     "layer-settings": layer_settings,
+    "crowd-env-card": lambda: env_card(crowd_crossing_v0),
+    "crowd-settings": lambda: "\n".join(settings_table(CrowdSettings)),
+    "crowd-pedestrian-settings": lambda: "\n".join(settings_table(CrowdPedestrianSettings)),
 }
 
 

@@ -85,7 +85,11 @@ def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle):
     """On a one-lane road the crowd engine steps the paper's episode, to the bit."""
     params = make_params(preset, num_lanes=1)
     road = Road(params.lane_width, (1,))
-    settings = CrowdPedestrianSettings(destination_beyond=params.destination_y - params.lane_width)
+    settings = CrowdPedestrianSettings(
+        destination_beyond=params.destination_y - params.lane_width,
+        body_clearance=0.0,
+        vehicle_contact_strength=0.0,
+    )
     for case in range(8):
         rng = np.random.default_rng(case)
         d_front = float(rng.choice(params.d_front_grid))

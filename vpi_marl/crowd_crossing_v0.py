@@ -49,7 +49,7 @@ Environment card
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium
@@ -101,12 +101,16 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         vehicle: SpecLike = "oac",
         car_following: SpecLike | None = "idm",
         learned: str | Sequence[str] = "all",
-        pedestrian_settings: CrowdPedestrianSettings | None = None,
+        pedestrian_settings: CrowdPedestrianSettings | Mapping[str, Any] | None = None,
         time_limit: float = 20.0,
         strict_options: bool = False,
         **params: Any,
     ) -> None:
         check_render_mode(render_mode)
+        if isinstance(pedestrian_settings, Mapping):
+            pedestrian_settings = CrowdPedestrianSettings.from_mapping(
+                dict(pedestrian_settings), "pedestrian_settings"
+            )
         if not isinstance(strict_options, bool):
             raise ValueError(f"strict_options = {strict_options!r}: expected True or False")
         self.strict_options = strict_options

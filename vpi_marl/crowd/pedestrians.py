@@ -12,11 +12,15 @@ the vehicle of the lane being crossed. Three things are the crowd's:
   on the line (phase WAIT again) if it rejects it. A lane's gap is accepted when every
   vehicle in it offers a gap above tau_gap or has passed, and none is across the
   pedestrian's x (the paper's rule, :func:`~vpi_marl.layers.social_force.accepts_gap`,
-  with the pedestrian's own x for the crossing line);
+  with the pedestrian's own x for the crossing line, and the vehicle's contour kept
+  ``body_clearance`` from that x: in a crowd vehicles stop anywhere, also just short of
+  a pedestrian's path);
 * pedestrian-pedestrian repulsion, :func:`pedestrian_repulsion`;
 * vehicle repulsion from the nearest vehicle (its contour nearest the pedestrian's
   centre), on the road (crossing, or waiting on a lane line), where the paper has it
-  while crossing.
+  while crossing; and that vehicle's contour repelling as a wall does in the crowd
+  model (``vehicle_contact_strength``), so that the crowd's push cannot walk anyone
+  into a car.
 """
 
 from __future__ import annotations
@@ -59,12 +63,28 @@ class CrowdPedestrianSettings(Settings):
         "walking into each other keep their centres over 0.3 m apart (tests/test_crowd.py)",
         gt=0.0,
     )
+    vehicle_contact_strength: float = setting(
+        2000.0,
+        "N",
+        "a vehicle's contour repels as a pedestrian does, A exp((R_p - d) / B_ped) from "
+        "its nearest point (Helbing et al.'s wall term), in every phase: a crowd's push "
+        "must not walk anyone into a car",
+        ge=0.0,
+    )
     lane_decision_distance: float = setting(
         1.0,
         "m",
         "the next lane is judged this far before its line (the kerb's: wait_y - "
         "wait_tolerance, 1.0 m in the presets)",
         gt=0.0,
+    )
+    body_clearance: float = setting(
+        0.47,
+        "m",
+        "a vehicle counts as passed, or clear of the pedestrian's path, once its contour is "
+        "this far from the pedestrian's x (the paper: its centre; here R_p + l_e, so that "
+        "no one steps into a car stopped beside its path)",
+        ge=0.0,
     )
     destination_beyond: float = setting(
         3.6,
@@ -201,8 +221,9 @@ class CrowdSocialForce:
     ) -> np.ndarray:
         """Whether each pedestrian accepts the gap of its ``lane`` (see the module)."""
         in_lane = self.veh_lane == self.world_lane(lane, from_far_side)[..., None]
-        passed = traffic.rear > traffic.x
-        clear = (traffic.rear >= traffic.x) | (traffic.x >= traffic.front)
+        margin = self.settings.body_clearance
+        passed = traffic.rear - margin > traffic.x
+        clear = (traffic.rear - margin >= traffic.x) | (traffic.x >= traffic.front + margin)
         fine = ((gaps > gap_threshold[..., None]) | passed) & clear
         accepted: np.ndarray = (fine | ~in_lane).all(axis=-1)
         return accepted
@@ -260,6 +281,16 @@ class CrowdSocialForce:
             )
             fx = fx + np.where(on_road, rx, 0.0)
             fy = fy + np.where(on_road, ry, 0.0)
+        if s.vehicle_contact_strength > 0.0 and traffic.x.shape[-1]:
+            cx, cy = vehicle_repulsion(
+                x,
+                y,
+                traffic.nearest_box,
+                s.vehicle_contact_strength,
+                1.0 / s.repulsion_range,
+                p.ped_radius,
+            )
+            fx, fy = fx + cx, fy + cy
         if s.repulsion_strength > 0.0 and x.shape[-1] > 1:
             px_, py_ = pedestrian_repulsion(
                 x, y, present, 2.0 * p.ped_radius, s.repulsion_strength, s.repulsion_range
