@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 import warnings
 
+import gymnasium
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
+import vpi_marl
 from vpi_marl import crowd_crossing_v0, registry
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.pedestrians import WAIT, CrowdPedestrianSettings, pedestrian_repulsion
@@ -334,3 +336,85 @@ def test_crowd_env_refuses_bad_actions_and_agent_lists():
         crowd_crossing_v0.parallel_env(learned=["vehicle_9"])
     with pytest.raises(ValueError, match="leaves no agent"):
         crowd_crossing_v0.parallel_env(learned=[])
+
+
+# -- the batched env ----------------------------------------------------------------------
+def test_the_batched_env_rows_are_the_parallel_envs_episodes_whatever_b():
+    learned = ["vehicle_0", "pedestrian_2"]
+    alone = crowd_crossing_v0.parallel_env(learned=learned)
+    observations, _ = alone.reset(seed=3)
+    for num_envs in (1, 3):
+        batched = crowd_crossing_v0.batched_env(num_envs, learned=learned)
+        rows, _ = batched.reset(seed=3)
+        for agent in learned:
+            np.testing.assert_array_equal(rows[agent][0], observations[agent])
+    still = {a: np.zeros(alone.action_space(a).shape) for a in learned}
+    zeros = {a: np.zeros((3, *batched.action_space(a).shape)) for a in learned}
+    for _ in range(40):
+        if not alone.agents:
+            break
+        obs, rewards, _, _, _ = alone.step({a: still[a] for a in alone.agents})
+        rows, row_rewards, _, _, _ = batched.step(zeros)
+        for agent in obs:
+            np.testing.assert_array_equal(rows[agent][0], obs[agent])
+            assert row_rewards[agent][0] == rewards[agent]
+
+
+def test_the_batched_env_ends_agents_and_resets_rows():
+    env = crowd_crossing_v0.batched_env(4, learned="pedestrians")
+    env.reset(seed=0)
+    actions = {a: np.tile([0.0, 1.4], (4, 1)) for a in env.possible_agents}  # walk across
+    finished, episodes = 0, {}
+    for _ in range(260):
+        _, rewards, terminated, truncated, infos = env.step(actions)
+        for agent in env.possible_agents:
+            ended = terminated[agent] | truncated[agent]
+            finished += int(ended.sum())
+            assert not (ended & ~np.isfinite(rewards[agent])).any()
+        episodes.update(infos["episodes"])
+    assert finished > 0 and episodes
+    assert all(len(m["pedestrians"]) == 6 for m in episodes.values())
+
+
+def test_the_batched_env_names_the_bad_row_and_agent():
+    env = crowd_crossing_v0.batched_env(3, learned=["vehicle_1"])
+    env.reset(seed=0)
+    bad = np.zeros((3, 1))
+    bad[2, 0] = np.nan
+    with pytest.raises(ValueError, match=r"action for 'vehicle_1' is not finite in row 2"):
+        env.step({"vehicle_1": bad})
+    with pytest.raises(ValueError, match=r"has shape \(2, 1\); expected \(3, 1\)"):
+        env.step({"vehicle_1": np.zeros((2, 1))})
+    with pytest.raises(ValueError, match="num_envs = 0"):
+        crowd_crossing_v0.batched_env(0)
+
+
+# -- Gymnasium ------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "env_id", [vpi_marl.CROWD_VEHICLE_ENV_ID, vpi_marl.CROWD_PEDESTRIAN_ENV_ID]
+)
+def test_one_agent_of_a_crowd_is_a_gymnasium_env_and_a_native_vector_env(env_id):
+    from gymnasium.utils.env_checker import check_env
+
+    from vpi_marl.crowd.gym import CrowdAgentEnv, CrowdAgentVectorEnv
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the checker's advice on asymmetric boxes
+        check_env(gymnasium.make(env_id, render_mode="rgb_array").unwrapped)
+    vector = gymnasium.make_vec(env_id, num_envs=4, vectorization_mode="vector_entry_point")
+    assert isinstance(vector, CrowdAgentVectorEnv)
+    assert vector.metadata["autoreset_mode"].value == "NextStep"
+    single = gymnasium.make(env_id).unwrapped
+    first, _ = single.reset(seed=2)
+    rows, _ = vector.reset(seed=2)
+    np.testing.assert_array_equal(rows[0], first)
+    ended = np.zeros(4, dtype=bool)
+    for _ in range(250):
+        before = ended.copy()
+        rows, rewards, terminated, truncated, _ = vector.step(vector.action_space.sample())
+        assert (rewards[before] == 0).all() and not (terminated | truncated)[before].any()
+        ended = terminated | truncated
+    with pytest.raises(ValueError, match="render_mode = 'human'"):
+        CrowdAgentEnv(render_mode="human")
+    with pytest.raises(ValueError, match="unknown agent"):
+        gymnasium.make(env_id, agent="vehicle_7")

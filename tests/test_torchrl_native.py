@@ -237,3 +237,38 @@ def test_a_zero_weight_entry_is_never_drawn():
 def test_a_bad_scenario_mix_is_refused_naming_the_entry(mix, message):
     with pytest.raises(ValueError, match=message):
         CrossingEnv(2, pedestrian="social_force", scenario_mix=mix)
+
+
+# -- crowds --------------------------------------------------------------------------------
+def test_the_crowd_env_passes_torchrl_checks_and_resets_rows_on_its_own():
+    from vpi_marl.torchrl import CrowdCrossingEnv
+
+    env = CrowdCrossingEnv(4)
+    check_env_specs(env)
+    assert env.observation_spec["pedestrian", "observation"].shape == (4, 6, 48)
+    assert env.action_spec["vehicle", "action"].shape == (4, 2, 1)
+    subset = CrowdCrossingEnv(3, learned=["vehicle_0"], scenario={"type": "crowd_crossing"})
+    check_env_specs(subset)
+    assert list(subset.groups) == ["vehicle"]
+    rollout = subset.rollout(250, break_when_any_done=False)
+    done = rollout["next", "done"]
+    assert done.any()  # some crowds ended and were reset in their rows
+    # an agent that has ended stays done with reward 0 until its row is reset
+    agent_done = rollout["next", "vehicle", "done"][..., 0, 0]
+    reward = rollout["next", "vehicle", "reward"][..., 0, 0]
+    after = agent_done[:, :-1] & ~done[:, :-1, 0]
+    assert (reward[:, 1:][after] == 0).all()
+
+
+def test_the_crowd_env_rows_are_the_batched_envs_rows():
+    from vpi_marl import crowd_crossing_v0
+    from vpi_marl.torchrl import CrowdCrossingEnv
+
+    env = CrowdCrossingEnv(2, learned="vehicles")
+    env.set_seed(5)
+    first = env.reset()
+    batched = crowd_crossing_v0.batched_env(2, learned="vehicles")
+    observations, _ = batched.reset(seed=5)
+    np.testing.assert_array_equal(
+        first["vehicle", "observation"][:, 0].numpy(), observations["vehicle_0"]
+    )

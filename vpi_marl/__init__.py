@@ -51,6 +51,10 @@ _register_with_pettingzoo()
 VEHICLE_ENV_ID = "vpi_marl/Vehicle-v0"
 #: The pedestrian's single-role Gymnasium env (see ``VEHICLE_ENV_ID``).
 PEDESTRIAN_ENV_ID = "vpi_marl/Pedestrian-v0"
+#: ``vehicle_0`` of a crowd learned, the rest simulated (:mod:`vpi_marl.crowd.gym`).
+CROWD_VEHICLE_ENV_ID = "vpi_marl/CrowdVehicle-v0"
+#: ``pedestrian_0`` of a crowd learned, the rest simulated (:mod:`vpi_marl.crowd.gym`).
+CROWD_PEDESTRIAN_ENV_ID = "vpi_marl/CrowdPedestrian-v0"
 
 
 def _register_with_gymnasium() -> None:
@@ -68,11 +72,24 @@ def _register_with_gymnasium() -> None:
             gymnasium.register(
                 env_id, entry_point=entry_point, vector_entry_point=vector_entry_point
             )
+    for env_id, agent in (
+        (CROWD_VEHICLE_ENV_ID, "vehicle_0"),
+        (CROWD_PEDESTRIAN_ENV_ID, "pedestrian_0"),
+    ):
+        if env_id not in gymnasium.registry:
+            gymnasium.register(
+                env_id,
+                entry_point="vpi_marl.crowd.gym:CrowdAgentEnv",
+                vector_entry_point="vpi_marl.crowd.gym:CrowdAgentVectorEnv",
+                kwargs={"agent": agent},
+            )
 
 
 _register_with_gymnasium()
 
 __all__ = [
+    "CROWD_PEDESTRIAN_ENV_ID",
+    "CROWD_VEHICLE_ENV_ID",
     "ENV_ID",
     "KINDS",
     "PEDESTRIAN_ENV_ID",

@@ -317,3 +317,175 @@ class CrossingEnv(EnvBase):  # type: ignore[misc]
         values = self.base.infos() if self.infos == "step" else episode_infos(self.base)
         keys = self._info_keys
         return self._tensor(np.stack([values[key] for key in keys], axis=1).astype(np.float32))
+
+
+class CrowdCrossingEnv(EnvBase):  # type: ignore[misc]
+    """crowd_crossing_v0 for ``num_envs`` crowds as a TorchRL env.
+
+    ``batch_size=[B]``; one group per role with learned agents, ``"pedestrian"`` and
+    ``"vehicle"``, each with an agent axis of its learned agents in order
+    (``("pedestrian", "observation")`` ``[B, n, 48]``, ``("vehicle", "action")``
+    ``[B, k, 1]``), and per agent ``reward`` ``[B, n, 1]`` and ``done``, ``terminated``,
+    ``truncated`` ``[B, n, 1]``: an agent that has ended stays done, with reward 0,
+    until its row is reset (:mod:`vpi_marl.crowd.env`). The root's ``done``,
+    ``terminated`` and ``truncated`` ``[B, 1]`` are its row's episode's, and ``state``
+    ``[B, 5 n_ped + 3 n_veh + 1]`` the global state. ``"_reset"`` resets its rows only;
+    ``set_seed(s)`` seeds row i with ``SeedSequence(s, spawn_key=(i,))``, as
+    ``crowd_crossing_v0.batched_env(B).reset(seed=s)``.
+
+    Args:
+        num_envs: B >= 1.
+        device: where the tensors go (the engine runs on the CPU).
+        **kwargs: as ``crowd_crossing_v0.batched_env`` takes them (not ``autoreset``).
+    """
+
+    def __init__(
+        self, num_envs: int = 1, *, device: str | torch.device = "cpu", **kwargs: Any
+    ) -> None:
+        from vpi_marl.crowd.env import BatchedCrowdEnv
+
+        base = BatchedCrowdEnv(num_envs, autoreset=None, **kwargs)
+        super().__init__(device=device, batch_size=torch.Size([base.num_envs]))
+        self.base = base
+        self.groups = {
+            role: [a for a in base.possible_agents if base.index[a][0] == role]
+            for role in ("pedestrian", "vehicle")
+        }
+        self.groups = {role: agents for role, agents in self.groups.items() if agents}
+        b = base.num_envs
+        self._row_ended = np.zeros(b, dtype=bool)
+        self._row_terminated = np.zeros(b, dtype=bool)
+        self._agent_ended = {role: np.zeros((b, len(a)), bool) for role, a in self.groups.items()}
+        self._agent_truncated = {
+            role: np.zeros((b, len(a)), bool) for role, a in self.groups.items()
+        }
+        self._started = self._seeded = False
+        self._make_specs()
+
+    @property
+    def num_envs(self) -> int:
+        """B, the number of crowds stepped together."""
+        return self.base.num_envs
+
+    def _make_specs(self) -> None:
+        base, device = self.base, self.device
+        b = base.num_envs
+        observation: dict[str, TensorSpec] = {}
+        action: dict[str, TensorSpec] = {}
+        reward: dict[str, TensorSpec] = {}
+        done: dict[str, TensorSpec] = dict(done_specs((b, 1), device))
+        for role, agents in self.groups.items():
+            group = (b, len(agents))
+            first = agents[0]
+            obs_space, act_space = base.observation_space(first), base.action_space(first)
+            observation[role] = Composite(
+                {"observation": box_spec(obs_space, (*group, *obs_space.shape), device)},
+                shape=group,
+                device=device,
+            )
+            action[role] = Composite(
+                {"action": box_spec(act_space, (*group, *act_space.shape), device)},
+                shape=group,
+                device=device,
+            )
+            reward[role] = Composite(
+                {"reward": Unbounded(shape=(*group, 1), dtype=torch.float32, device=device)},
+                shape=group,
+                device=device,
+            )
+            done[role] = Composite(done_specs((*group, 1), device), shape=group, device=device)
+        state = box_spec(base.state_space, (b, *base.state_space.shape), device)
+        self.observation_spec = Composite(
+            {**observation, "state": state}, shape=(b,), device=device
+        )
+        self.action_spec = Composite(action, shape=(b,), device=device)
+        self.reward_spec = Composite(reward, shape=(b,), device=device)
+        self.done_spec = Composite(done, shape=(b,), device=device)
+
+    def _set_seed(self, seed: int | None) -> None:
+        """Reseed every row (``BatchedCrowdEnv.reset(seed=...)``); None: fresh entropy."""
+        if seed is None:
+            seed = int(np.random.SeedSequence().entropy)  # type: ignore[arg-type]
+        self.base.reset(seed=seed)
+        self._started = self._seeded = True
+        self._clear(None)
+
+    def _clear(self, rows: np.ndarray | None) -> None:
+        chosen = slice(None) if rows is None else rows
+        self._row_ended[chosen] = False
+        self._row_terminated[chosen] = False
+        for role in self.groups:
+            self._agent_ended[role][chosen] = False
+            self._agent_truncated[role][chosen] = False
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        """Start new crowds in the rows of ``"_reset"`` (every row without it)."""
+        rows = None
+        if tensordict is not None and tensordict.get("_reset", None) is not None:
+            mask = tensordict.get("_reset").reshape(self.num_envs, -1).any(-1)
+            rows = np.flatnonzero(mask.cpu().numpy())
+        base = self.base
+        if self._seeded:
+            self._seeded = False
+        elif not self._started:
+            base.reset()
+            self._started = True
+        else:
+            base.reset_rows(np.arange(self.num_envs) if rows is None else rows)
+        self._clear(rows)
+        return self._output(base.observations(), None)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """One step of every crowd: the actions to numpy, the engine's arrays to tensors."""
+        actions: dict[str, np.ndarray] = {}
+        for role, agents in self.groups.items():
+            values = tensordict.get((role, "action"))
+            if tuple(values.shape[:2]) != (self.num_envs, len(agents)):
+                raise ValueError(
+                    f"action for group {role!r} has shape {tuple(values.shape)}; expected "
+                    f"({self.num_envs}, {len(agents)}, ...): one row per crowd, one per agent"
+                )
+            array = values.detach().cpu().numpy()
+            for n, agent in enumerate(agents):
+                actions[agent] = array[:, n]
+        was_running = self.base.sim.running.copy()
+        observations, rewards, terminated, truncated, _ = self.base.step(actions)
+        ended = was_running & ~self.base.sim.running
+        self._row_ended |= ended
+        self._row_terminated |= ended & self.base.sim.collided
+        for role, agents in self.groups.items():
+            for n, agent in enumerate(agents):
+                self._agent_ended[role][:, n] |= terminated[agent] | truncated[agent]
+                self._agent_truncated[role][:, n] |= truncated[agent]
+        return self._output(observations, rewards)
+
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        tensor = torch.from_numpy(np.ascontiguousarray(array))
+        return tensor if self.device.type == "cpu" else tensor.to(self.device)
+
+    def _output(
+        self, observations: Mapping[str, np.ndarray], rewards: Mapping[str, np.ndarray] | None
+    ) -> TensorDictBase:
+        base, b = self.base, self.base.num_envs
+        row_done = self._row_ended[:, None].copy()
+        row_terminated = self._row_terminated[:, None].copy()
+        out: dict[str, Any] = {
+            "state": self._tensor(base.state()),
+            "done": self._tensor(row_done),
+            "terminated": self._tensor(row_terminated),
+            "truncated": self._tensor(row_done & ~row_terminated),
+        }
+        for role, agents in self.groups.items():
+            ended = self._agent_ended[role] | self._row_ended[:, None]
+            truncated_agent = self._agent_truncated[role]
+            entries: dict[str, Any] = {
+                "observation": self._tensor(np.stack([observations[a] for a in agents], 1)),
+                "done": self._tensor(ended[..., None]),
+                "terminated": self._tensor((ended & ~truncated_agent)[..., None]),
+                "truncated": self._tensor(truncated_agent[..., None]),
+            }
+            if rewards is not None:
+                table = np.stack([rewards[a] for a in agents], 1).astype(np.float32)
+                entries["reward"] = self._tensor(table[..., None])
+            out[role] = TensorDict(entries, batch_size=(b, len(agents)), device=self.device)
+        return TensorDict(out, batch_size=(b,), device=self.device)
