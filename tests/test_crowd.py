@@ -124,6 +124,9 @@ def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle):
         crowd_ped = metrics["pedestrians"][0]
         assert crowd_ped["crossing_start_time"] == single.metrics["crossing_start_time"]
         assert crowd_ped["min_distance"] == pytest.approx(single.metrics["min_distance"], abs=0)
+        pet = single.metrics["post_encroachment_time"]
+        if pet is not None:  # the same events, with the crossing line at the pedestrian's x
+            assert crowd_ped["post_encroachment_times"][0] == pytest.approx(pet, abs=1e-9)
 
 
 # -- the lane-by-lane pedestrian ------------------------------------------------------------

@@ -68,6 +68,9 @@ from vpi_marl.crowd.scenario import SLOT_ROWS, SLOT_SPACING
 from vpi_marl.rendering import Renderer
 from vpi_marl.specs import SpecLike
 
+#: The x range [m] of a crowd's frames: both directions' approaches.
+CROWD_VIEW_X = (-30.0, 30.0)
+
 __all__ = ["PEDESTRIAN_OBS", "VEHICLE_OBS", "batched_env", "parallel_env", "raw_env"]
 
 
@@ -240,7 +243,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
 def crowd_renderer(params: Any, road_width: float) -> Renderer:
     """A renderer whose view holds both kerbs' spawn slots (no paper marks)."""
     depth = SLOT_ROWS * SLOT_SPACING - params.ped_start_y + 0.5
-    return Renderer(params, view_y=(-depth, road_width + depth), marks=False)
+    return Renderer(params, view_y=(-depth, road_width + depth), marks=False, view_x=CROWD_VIEW_X)
 
 
 def crowd_frame(renderer: Renderer, sim: Any, row: int) -> np.ndarray:

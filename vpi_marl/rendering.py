@@ -8,10 +8,11 @@ accepted gap). Everything is drawn with numpy; the caption's glyphs are rasteris
 (:mod:`vpi_marl.text`).
 ``human`` mode shows frames in a pygame window (the ``human`` extra).
 
-The view is fixed on the crossing: x in :data:`VIEW_X`, y from ``ped_start_y - 1.5`` to
-``destination_y + 1`` [m], :data:`PIXELS_PER_METRE` pixels per metre; :meth:`Renderer.pixel`
-is the metre-to-pixel map. The frame height is rounded up to a multiple of 16 pixels
-(the caption strip takes the rest), so video encoders take frames unscaled.
+The view is fixed on the crossing (unless given): x in :data:`VIEW_X`, y from
+``ped_start_y - 1.5`` to ``destination_y + 1`` [m], :data:`PIXELS_PER_METRE` pixels per
+metre; :meth:`Renderer.pixel` is the metre-to-pixel map. The frame height is rounded up
+to a multiple of 16 pixels (the caption strip takes the rest), so video encoders take
+frames unscaled.
 """
 
 from __future__ import annotations
@@ -73,24 +74,29 @@ class Renderer:
     """Draws frames for one parameter set; the static background is drawn once."""
 
     def __init__(
-        self, params: Params, view_y: tuple[float, float] | None = None, marks: bool = True
+        self,
+        params: Params,
+        view_y: tuple[float, float] | None = None,
+        marks: bool = True,
+        view_x: tuple[float, float] = VIEW_X,
     ) -> None:
         """Frames of ``params``' road.
 
-        ``view_y`` [m] overrides the rows in view; ``marks=False`` leaves out the
-        paper's waiting area and destination.
+        ``view_y`` [m] overrides the rows in view, ``view_x`` the columns;
+        ``marks=False`` leaves out the paper's waiting area and destination.
         """
         self.params = params
         self.marks = marks
+        self.view_x = view_x
         self.y_low = params.ped_start_y - 1.5 if view_y is None else view_y[0]
         self.y_high = params.destination_y + 1.0 if view_y is None else view_y[1]
-        self.width = round((VIEW_X[1] - VIEW_X[0]) * PIXELS_PER_METRE)
+        self.width = round((view_x[1] - view_x[0]) * PIXELS_PER_METRE)
         #: Rows of the scene; the caption strip lies below them.
         self.scene_height = round((self.y_high - self.y_low) * PIXELS_PER_METRE)
         self.text = mono_text(CAPTION_FONT_SIZE)
         needed = self.scene_height + CAPTION_LINES * self.text.line_height + 2 * CAPTION_MARGIN
         self.height = -(-needed // FRAME_BLOCK) * FRAME_BLOCK
-        self.xs = VIEW_X[0] + (np.arange(self.width) + 0.5) / PIXELS_PER_METRE
+        self.xs = view_x[0] + (np.arange(self.width) + 0.5) / PIXELS_PER_METRE
         self.ys = self.y_high - (np.arange(self.scene_height) + 0.5) / PIXELS_PER_METRE
         self.background = self._draw_background()
         self._blank_caption = np.empty((self.height - self.scene_height, self.width, 3), np.uint8)
@@ -102,7 +108,7 @@ class Renderer:
         """The ``(row, column)`` of the scene pixel that contains the point ``(x, y)`` [m]."""
         return (
             math.floor((self.y_high - y) * PIXELS_PER_METRE),
-            math.floor((x - VIEW_X[0]) * PIXELS_PER_METRE),
+            math.floor((x - self.view_x[0]) * PIXELS_PER_METRE),
         )
 
     def _rows(self, y_min: float, y_max: float) -> slice:
@@ -171,8 +177,8 @@ class Renderer:
         radius = max(radius, 1.5 / PIXELS_PER_METRE)
         xs, ys = points[:, 0], points[:, 1]
         seen = (
-            (xs > VIEW_X[0] - radius)
-            & (xs < VIEW_X[1] + radius)
+            (xs > self.view_x[0] - radius)
+            & (xs < self.view_x[1] + radius)
             & (ys > self.y_low - radius)
             & (ys < self.y_high + radius)
         )
@@ -201,9 +207,9 @@ class Renderer:
             return
         box[:] = colour
         box[0], box[-1] = VEHICLE_OUTLINE, VEHICLE_OUTLINE
-        if x_min >= VIEW_X[0]:
+        if x_min >= self.view_x[0]:
             box[:, 0] = VEHICLE_OUTLINE
-        if x_max <= VIEW_X[1]:
+        if x_max <= self.view_x[1]:
             box[:, -1] = VEHICLE_OUTLINE
 
     def scene(

@@ -19,6 +19,7 @@ from typing import Any
 from vpi_marl.cli import (
     baseline,
     calibrate,
+    crowd,
     data,
     demo,
     episode,
@@ -39,6 +40,7 @@ COMMANDS = (
     baseline,
     evaluate,
     ncap,
+    crowd,
     report,
     plugins,
     predictors,

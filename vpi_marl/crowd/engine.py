@@ -150,6 +150,14 @@ class CrowdSimulation:
             self.veh_max_abs_accel = np.zeros((b, k))
             self.veh_collided = np.zeros((b, k), dtype=bool)
             self.veh_clear_time = np.full((b, k), np.nan)
+            #: per pedestrian and vehicle: when each entered their conflict area first and
+            #: when it left it last (:meth:`_record_conflicts`), NaN until it does
+            self.conflict_times = {
+                name: np.full((b, n, k), np.nan)
+                for name in ("ped_entry", "ped_exit", "veh_entry", "veh_exit")
+            }
+        for times in self.conflict_times.values():
+            times[rows] = np.nan
         self.steps[rows] = 0
         for name in ("wait_steps", "line_wait_steps"):
             getattr(self, name)[rows] = 0
@@ -457,6 +465,58 @@ class CrowdSimulation:
         )
         cleared = live & self.vehicle_done() & np.isnan(self.veh_clear_time)
         self.veh_clear_time = np.where(cleared, t_next[:, None], self.veh_clear_time)
+        self._record_conflicts(moving, t_next)
+
+    def _record_conflicts(self, moving: np.ndarray, t: np.ndarray) -> None:
+        """The conflict areas each pedestrian and vehicle occupy now, at time ``t`` (B,).
+
+        The conflict area of pedestrian i and vehicle j is the vehicle's lane at the
+        pedestrian's x: the pedestrian occupies it while its body overlaps the lane
+        (``y`` within the lane widened by R_p), the vehicle while its body covers that x
+        widened by R_p (the one-on-one engine's conflict area, with the crossing line
+        at the pedestrian's x). An entry is the first step inside, an exit the first step
+        outside after the last inside.
+        """
+        if not self.n_veh:
+            return
+        w, p, frames = self.world, self.params, self.frames
+        r = p.ped_radius
+        lane_low = (frames.lane * self.road.lane_width - r)[None, None, :]
+        lane_high = lane_low + self.road.lane_width + 2.0 * r
+        y = w.ped_y[..., None]
+        live = moving[:, None, None] & self.present[..., None]
+        ped_in = live & (y > lane_low) & (y < lane_high)
+        x = frames.direction * w.ped_x[..., None]
+        s = w.veh_s[:, None, :]
+        veh_in = live & (x > s - p.rear_overhang - r) & (x < s + p.front_overhang + r)
+        now = np.broadcast_to(t[:, None, None], ped_in.shape)
+        times = self.conflict_times
+        for who, inside in (("ped", ped_in), ("veh", veh_in)):
+            entry, exit_ = times[f"{who}_entry"], times[f"{who}_exit"]
+            outside = live & ~inside
+            np.copyto(exit_, now, where=outside & ~np.isnan(entry) & np.isnan(exit_))
+            np.copyto(exit_, np.nan, where=inside)  # back in: it has not left (yet)
+            np.copyto(entry, now, where=inside & np.isnan(entry))
+
+    def post_encroachment_times(self, row: int) -> np.ndarray:
+        """``(n_ped, n_veh)`` PET [s] of each pedestrian and vehicle in episode ``row``.
+
+        The time from the first road user's exit from their conflict area to the second's
+        entry (:meth:`_record_conflicts`; the one-on-one metric's
+        :func:`vpi_marl.metrics.encounter`); 0 where they were in it at the same time;
+        NaN where one of them never entered it.
+        """
+        times = {name: values[row] for name, values in self.conflict_times.items()}
+        ped_first = times["ped_exit"] <= times["veh_entry"]
+        veh_first = times["veh_exit"] <= times["ped_entry"]
+        pet = np.where(
+            ped_first,
+            times["veh_entry"] - times["ped_exit"],
+            np.where(veh_first, times["ped_entry"] - times["veh_exit"], 0.0),
+        )
+        entered = ~np.isnan(times["ped_entry"]) & ~np.isnan(times["veh_entry"])
+        out: np.ndarray = np.where(entered, pet, np.nan)
+        return out
 
     # -- status and metrics --------------------------------------------------------------
     def pedestrian_done(self) -> np.ndarray:
@@ -480,9 +540,11 @@ class CrowdSimulation:
             value = float(value)
             return None if math.isnan(value) or math.isinf(value) else value
 
+        pet = self.post_encroachment_times(row)
         pedestrians = [
             {
                 "waiting_time": int(self.wait_steps[row, i]) * dt,
+                "post_encroachment_times": [number(value) for value in pet[i]],
                 "lane_line_waiting_time": int(self.line_wait_steps[row, i]) * dt,
                 "accepted_gaps": [number(g) for g in self.accepted_gap[row, i]],
                 "crossing_start_time": number(self.crossing_start_time[row, i]),
@@ -515,6 +577,7 @@ class CrowdSimulation:
             "finished": sum(finished),
             "mean_waiting_time": float(np.mean(self.wait_steps[row])) * dt if self.n_ped else None,
             "min_distance": number(self.ped_min_distance[row].min(initial=np.inf)),
+            "min_post_encroachment_time": number(np.nanmin(pet, initial=np.inf)),
             "pedestrians": pedestrians,
             "vehicles": vehicles,
             "vehicle_layer": self.vehicle_spec.label,

@@ -1,0 +1,61 @@
+"""``vpi-marl crowd``: crowd episodes, their per-agent tables, the video and the errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from vpi_marl.cli import main
+
+
+def test_crowd_runs_the_episodes_and_writes_every_agents_row(capsys, tmp_path):
+    out = tmp_path / "crowd"
+    video = tmp_path / "crowd.gif"
+    argv = [
+        "crowd",
+        "--episodes",
+        "4",
+        "--scenario",
+        "crowd_crossing:lanes=2,parked_cars=1,pedestrians_near=2,pedestrians_far=1",
+        "--out",
+        str(out),
+        "--video",
+        str(video),
+    ]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "4 crowds of crowd_crossing(" in printed and "(3 pedestrians, 2 vehicles)" in printed
+    assert "accepted gap, lane 2 from the kerb, median [s]" in printed
+    assert video.stat().st_size > 0
+    episodes = list(csv.DictReader(open(out / "episodes.csv")))
+    pedestrians = list(csv.DictReader(open(out / "pedestrians.csv")))
+    vehicles = list(csv.DictReader(open(out / "vehicles.csv")))
+    assert len(episodes) == 4 and len(pedestrians) == 12 and len(vehicles) == 8
+    assert {row["agent"] for row in pedestrians} == {f"pedestrian_{i}" for i in range(3)}
+    assert len(json.loads(pedestrians[0]["post_encroachment_times"])) == 2
+
+
+def test_crowd_summary_as_json_is_the_same_run_for_the_same_seed(capsys, tmp_path):
+    argv = ["crowd", "--episodes", "3", "--seed", "4", "--json", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out) == first
+    assert first["episodes"] == 3
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--episodes", "0"], "--episodes 0: expected an integer >= 1"),
+        (["--scenario", "paper_crossing"], "one-on-one scenario"),
+        (["--fps", "5"], "--fps 5 without --video"),
+        (["--scenario", "crowd_crossing:lanes=9"], "lanes = 9"),
+        (["--vehicle", "learned"], "vehicle = 'learned' takes RL actions"),
+    ],
+)
+def test_crowd_refuses_bad_input_naming_it(capsys, tmp_path, argv, message):
+    assert main(["crowd", "--out", str(tmp_path), *argv]) == 2
+    assert message in capsys.readouterr().err

@@ -1,0 +1,236 @@
+"""``vpi-marl crowd``: crowd episodes, their per-agent metrics, and a video (docs/crowds.md).
+
+Runs ``--episodes`` crowds of a crowd scenario at once on the crowd engine (episode n
+drawn from ``SeedSequence(seed, spawn_key=(n,))``, as row n of
+``crowd_crossing_v0.batched_env``), prints the metrics aggregated over the episodes and
+their road users, and writes to ``--out`` one CSV row per episode, per pedestrian and
+per vehicle; ``--video`` animates the first episode, every road user and parked car.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import statistics
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vpi_marl.cli.common import add_preset_flag, add_set_flag, format_value, table
+from vpi_marl.crowd.engine import CrowdSimulation
+from vpi_marl.crowd.scenario import is_crowd
+from vpi_marl.params import make_params
+from vpi_marl.specs import LayerSpec, parse_spec_text
+from vpi_marl.video import VideoWriter
+
+#: The columns of the per-agent CSV files beyond ``episode`` and ``agent``.
+PEDESTRIAN_COLUMNS = (
+    "from_far_side",
+    "waiting_time",
+    "lane_line_waiting_time",
+    "accepted_gaps",
+    "crossing_start_time",
+    "finish_time",
+    "min_distance",
+    "post_encroachment_times",
+    "collided",
+)
+VEHICLE_COLUMNS = (
+    "lane",
+    "mean_speed",
+    "min_speed",
+    "max_abs_accel",
+    "min_distance",
+    "clear_time",
+    "collided",
+)
+EPISODE_COLUMNS = (
+    "collided",
+    "steps",
+    "duration",
+    "finished",
+    "mean_waiting_time",
+    "min_distance",
+    "min_post_encroachment_time",
+)
+
+
+def add_parser(sub: Any) -> None:
+    """Add the ``crowd`` command to ``sub``."""
+    parser = sub.add_parser(
+        "crowd",
+        help="crowd episodes (several pedestrians and vehicles) and their per-agent metrics",
+        description="Run crowd episodes of a crowd scenario on the crowd engine, print the "
+        "metrics aggregated over episodes and road users, write them per episode, "
+        "pedestrian and vehicle, and optionally a video of the first episode.",
+    )
+    parser.add_argument(
+        "--scenario",
+        default="crowd_crossing",
+        metavar="SPEC",
+        help="a crowd scenario, NAME[:KEY=VALUE,...] (default crowd_crossing; e.g. "
+        "crowd_crossing:lanes=3,parked_cars=2)",
+    )
+    parser.add_argument(
+        "--vehicle", default="oac", metavar="SPEC", help="every vehicle's controller (default oac)"
+    )
+    parser.add_argument(
+        "--car-following",
+        default="idm",
+        metavar="SPEC",
+        help="the layer that caps a vehicle behind a leader (default idm; none: no cap)",
+    )
+    parser.add_argument("--episodes", type=int, default=100, help="crowds to run (default 100)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    parser.add_argument(
+        "--time-limit", type=float, default=20.0, help="episode length [s] (default 20)"
+    )
+    add_preset_flag(parser)
+    add_set_flag(parser)
+    parser.add_argument("--out", default="results/crowd", help="output directory")
+    parser.add_argument(
+        "--video",
+        metavar="PATH",
+        help="animate the first episode (.gif, or .mp4 with the video extra)",
+    )
+    parser.add_argument("--fps", type=float, help="frames per second of --video (default 1/dt)")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the crowds, print the summary, write the CSV files (and the video)."""
+    if isinstance(args.episodes, bool) or args.episodes < 1:
+        raise ValueError(f"--episodes {args.episodes}: expected an integer >= 1")
+    if args.fps is not None and args.video is None:
+        raise ValueError(f"--fps {args.fps:g} without --video: the frame rate is the video's")
+    params = make_params(args.preset, time_limit=args.time_limit, **dict(args.set))
+    scenario = LayerSpec.of("scenario", parse_spec_text("scenario", args.scenario))
+    sampler = scenario.build(params)
+    if not is_crowd(sampler):
+        raise ValueError(
+            f"--scenario {args.scenario!r} is a one-on-one scenario: run it with "
+            "vpi-marl episode or vpi-marl baseline"
+        )
+    following = None if args.car_following == "none" else args.car_following
+    sim = CrowdSimulation(
+        params,
+        sampler.road,
+        sampler.veh_lane,
+        sampler.n_ped,
+        args.episodes,
+        vehicle=parse_spec_text("vehicle", args.vehicle),
+        car_following=None if following is None else parse_spec_text("vehicle", following),
+        clear_x=0.5 * sampler.settings.crosswalk_width + params.ped_radius,
+    )
+    root = np.random.SeedSequence(args.seed)
+    rngs = [
+        np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=(n,)))
+        for n in range(args.episodes)
+    ]
+    sim.reset(np.arange(args.episodes), [sampler.sample(rng, {}) for rng in rngs])
+    written = []
+    if args.video is None:
+        while sim.running.any():
+            sim.step()
+    else:
+        from vpi_marl.crowd_crossing_v0 import crowd_frame, crowd_renderer
+
+        renderer = crowd_renderer(sim.params, sim.road.width)
+        fps = 1.0 / params.dt if args.fps is None else args.fps
+        with VideoWriter(args.video, fps) as writer:
+            writer.append(crowd_frame(renderer, sim, 0))
+            while sim.running.any():
+                filming = bool(sim.running[0])
+                sim.step()
+                if filming:
+                    writer.append(crowd_frame(renderer, sim, 0))
+        written.append(f"video written to {args.video} ({writer.frames} frames, {fps:g} fps)")
+    episodes = [sim.metrics(n) for n in range(args.episodes)]
+    out = Path(args.out)
+    write_tables(out, episodes)
+    written.append(f"episodes.csv, pedestrians.csv and vehicles.csv written to {out}")
+    summary = summarise(episodes)
+    header = (
+        f"{args.episodes} crowds of {scenario.label} ({sampler.n_ped} pedestrians, "
+        f"{sampler.n_veh} vehicles), vehicle {sim.vehicle_spec.label}, car following "
+        f"{'none' if sim.following_spec is None else sim.following_spec.label}, preset "
+        f"{args.preset}, seed {args.seed}"
+    )
+    if args.json:
+        print(json.dumps({"run": header, **summary}, indent=2))
+    else:
+        print(header)
+        print(table(["metric", "value"], [[k, format_value(v)] for k, v in summary.items()]))
+        for line in written:
+            print(line)
+    return 0
+
+
+def _values(rows: list[dict[str, Any]], key: str) -> list[float]:
+    return [row[key] for row in rows if row[key] is not None]
+
+
+def _median(values: list[float]) -> float | None:
+    return statistics.median(values) if values else None
+
+
+def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    """The crowds' metrics over episodes, pedestrians and vehicles (see docs/crowds.md)."""
+    pedestrians = [p for e in episodes for p in e["pedestrians"]]
+    vehicles = [v for e in episodes for v in e["vehicles"]]
+    lanes = max((len(p["accepted_gaps"]) for p in pedestrians), default=0)
+    pets = [t for p in pedestrians for t in p["post_encroachment_times"] if t is not None]
+    summary: dict[str, Any] = {
+        "episodes": len(episodes),
+        "episodes with a collision": sum(e["collided"] for e in episodes),
+        "pedestrians across [%]": 100.0
+        * _share([p["finish_time"] is not None for p in pedestrians]),
+        "waiting time, mean [s]": _mean(_values(pedestrians, "waiting_time")),
+        "waited on a lane line [%]": 100.0
+        * _share([p["lane_line_waiting_time"] > 0 for p in pedestrians]),
+    }
+    for lane in range(lanes):
+        gaps = [p["accepted_gaps"][lane] for p in pedestrians if p["accepted_gaps"][lane]]
+        summary[f"accepted gap, lane {lane + 1} from the kerb, median [s]"] = _median(gaps)
+    summary["PET, median [s]"] = _median(pets)
+    summary["PET under 1 s [%]"] = 100.0 * _share([t < 1.0 for t in pets])
+    summary["pedestrian min distance, median [m]"] = _median(_values(pedestrians, "min_distance"))
+    summary["vehicle mean speed, mean [m/s]"] = _mean(_values(vehicles, "mean_speed"))
+    summary["vehicle max |a|, max [m/s^2]"] = max(_values(vehicles, "max_abs_accel"), default=None)
+    return summary
+
+
+def _mean(values: list[float]) -> float | None:
+    return statistics.fmean(values) if values else None
+
+
+def _share(flags: list[bool]) -> float:
+    return sum(flags) / len(flags) if flags else math.nan
+
+
+def write_tables(out: Path, episodes: list[dict[str, Any]]) -> None:
+    """``episodes.csv``, ``pedestrians.csv`` and ``vehicles.csv`` in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "episodes.csv", "w", newline="") as file:
+        writer = csv.writer(file)
+        writer.writerow(["episode", *EPISODE_COLUMNS])
+        for n, episode in enumerate(episodes):
+            writer.writerow([n, *(episode[key] for key in EPISODE_COLUMNS)])
+    for name, key, columns in (
+        ("pedestrians.csv", "pedestrians", PEDESTRIAN_COLUMNS),
+        ("vehicles.csv", "vehicles", VEHICLE_COLUMNS),
+    ):
+        with open(out / name, "w", newline="") as file:
+            writer = csv.writer(file)
+            writer.writerow(["episode", "agent", *columns])
+            for n, episode in enumerate(episodes):
+                for i, agent in enumerate(episode[key]):
+                    cells = [
+                        json.dumps(agent[c]) if isinstance(agent[c], list) else agent[c]
+                        for c in columns
+                    ]
+                    writer.writerow([n, f"{key[:-1]}_{i}", *cells])
