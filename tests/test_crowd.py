@@ -55,8 +55,8 @@ def test_pedestrian_repulsion_is_the_exponential_social_force():
     present = np.array([[True, True, False]])
     fx, fy = pedestrian_repulsion(x, y, present, 0.54, 2000.0, 0.08)
     magnitude = 2000.0 * math.exp((0.54 - 0.8) / 0.08)
-    assert fx[0, 0] == pytest.approx(-magnitude, rel=1e-12)  # pushed away from j, to -x
-    assert fx[0, 1] == pytest.approx(magnitude, rel=1e-12)
+    assert fx[0, 0] == pytest.approx(-magnitude, rel=1e-5)  # pushed away from j, to -x
+    assert fx[0, 1] == pytest.approx(magnitude, rel=1e-5)  # (pairs in float32)
     assert fx[0, 2] == 0.0 and (fy == 0.0).all()  # absent: no force, none from it
 
 

@@ -18,7 +18,7 @@ from vpi_marl.layers.constant_velocity import (
     ahead,
     times_ahead,
 )
-from vpi_marl.ops import select
+from vpi_marl.ops import maximum, minimum, select
 from vpi_marl.params import Params
 from vpi_marl.protocols import PredictionFeed
 
@@ -135,6 +135,19 @@ class ObstructionTest:
             found = (first == 0) & self.obstructs(ahead(y, vy, times[n - 1]), r)
             first = np.where(found, n, first)
         return first
+
+    def within_reach(self, y: Any, vx: Any, vy: Any, times: np.ndarray) -> Any:
+        """Whether the constant-velocity prediction of ``(y, vy)`` may obstruct the lane.
+
+        False where :meth:`first_ahead` must find no obstruction over ``times``: its
+        predicted y stays out of ``(-r, W + r)`` from the first step to the last.
+        """
+        r = vx if self.use_velocity_x else self.radius
+        first, last = ahead(y, vy, times[0]), ahead(y, vy, times[-1])
+        reach = self.overlaps(minimum(first, last), maximum(first, last), r)
+        if self.includes_current:
+            reach = reach | self.obstructs(y, r)
+        return reach
 
     def obstructs(self, y: Any, r: Any) -> Any:
         """Whether points at ``y`` of radius ``r`` obstruct the lane (see :meth:`mask`)."""

@@ -28,7 +28,9 @@ def test_python_m_vpi_marl_cli_runs_the_command():
 
 def test_every_command_is_a_module_with_add_parser_and_run():
     names = [command.__name__.rpartition(".")[2] for command in cli.COMMANDS]
-    commands = "demo episode baseline evaluate ncap crowd report plugins predictors params data validate"
+    commands = (
+        "demo episode baseline evaluate ncap crowd report plugins predictors params data validate"
+    )
     commands += " calibrate"
     assert names == commands.split()
     help_text = build_parser().format_help()

@@ -116,31 +116,34 @@ def pedestrian_repulsion(
     eq. 2, without the contact terms), ``d_ij`` the distance between centres, ``n_ij``
     the unit vector from j to i, ``diameter`` = 2 R_p. ``(B, n)`` arrays in, ``(B, n)``
     force components [N] out; zero between coincident pedestrians and from absent ones
-    (moved :data:`FAR_AWAY` for the sum, where the exponential is 0).
+    (moved :data:`FAR_AWAY` for the sum, where the exponential is 0). The pairs are
+    worked out in float32, :data:`PAIRS_PER_CHUNK` at a time: the B x n^2 terms are most
+    of a crowd's step, and float32 halves their cost (within 1 N of float64 on forces of
+    up to thousands of N; tests/test_crowd.py).
     """
     b, n = px.shape
-    x_all = np.where(present, px, FAR_AWAY)
-    fx, fy = np.empty((b, n)), np.empty((b, n))
+    x_all = np.where(present, px, FAR_AWAY).astype(np.float32)
+    y_all = py.astype(np.float32)
+    fx, fy = np.empty((b, n), np.float32), np.empty((b, n), np.float32)
     rows = max(1, PAIRS_PER_CHUNK // (n * n))
+    contact, scale = np.float32(diameter), np.float32(1.0 / range_)
     for start in range(0, b, rows):
         chunk = slice(start, start + rows)
-        x, y = x_all[chunk], py[chunk]
+        x, y = x_all[chunk], y_all[chunk]
         dx = x[:, :, None] - x[:, None, :]
         dy = y[:, :, None] - y[:, None, :]
         distance = dx * dx
         term = dy * dy
         distance += term
         np.sqrt(distance, out=distance)
-        np.maximum(distance, 1e-12, out=distance)  # itself (and coincident): dx = dy = 0
-        np.subtract(diameter, distance, out=term)
-        term /= range_
+        np.maximum(distance, np.float32(1e-6), out=distance)  # itself: dx = dy = 0
+        np.subtract(contact, distance, out=term)
+        term *= scale
         np.exp(term, out=term)
         term /= distance
         fx[chunk] = np.einsum("bij,bij->bi", term, dx)
         fy[chunk] = np.einsum("bij,bij->bi", term, dy)
-    fx *= strength
-    fy *= strength
-    return fx, fy
+    return strength * fx.astype(float), strength * fy.astype(float)
 
 
 class LaneTraffic(NamedTuple):

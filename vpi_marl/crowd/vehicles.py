@@ -170,10 +170,15 @@ class Watcher:
         """
         x, y, vx, vy = self.frames.to_lane(*ped)
         front = (s + self.front_overhang)[..., None]
-        hit, _, target = self.obstruction.first_ahead(x, y, vx, vy, self.times)
         ahead = perceived & (front < x)
-        obstructing = ahead & hit
-        score = np.where(obstructing, target, np.where(ahead, 1e6 + x, np.inf))
+        # the obstruction test on the pedestrians ahead whose prediction reaches the lane
+        tested = np.flatnonzero(ahead & self.obstruction.within_reach(y, vx, vy, self.times))
+        target = np.full(x.shape, np.inf)
+        if tested.size:
+            cx, cy, cvx, cvy = (values.reshape(-1)[tested] for values in (x, y, vx, vy))
+            hit, _, first = self.obstruction.first_ahead(cx, cy, cvx, cvy, self.times)
+            target.reshape(-1)[tested] = np.where(hit, first, np.inf)
+        score = np.where(np.isfinite(target), target, np.where(ahead, 1e6 + x, np.inf))
         index = score.argmin(axis=-1)[..., None]
         watching = ahead.any(axis=-1).reshape(-1)
         view = self.view
