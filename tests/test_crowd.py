@@ -421,3 +421,79 @@ def test_one_agent_of_a_crowd_is_a_gymnasium_env_and_a_native_vector_env(env_id)
         CrowdAgentEnv(render_mode="human")
     with pytest.raises(ValueError, match="unknown agent"):
         gymnasium.make(env_id, agent="vehicle_7")
+
+
+# -- agents that have ended, learned pedestrians ------------------------------------------
+def test_an_ended_agents_actions_are_ignored():
+    env = crowd_crossing_v0.batched_env(2, learned="pedestrians", autoreset=None)
+    env.reset(seed=1)
+    across = {a: np.tile([0.0, 1.5], (2, 1)) for a in env.possible_agents}
+    back = {a: np.tile([0.0, -2.0], (2, 1)) for a in env.possible_agents}
+    sim = env.sim
+    while env.active["pedestrian_0"][0]:
+        env.step(across)
+    q = lambda: pedestrians_progress(sim)[0, 0]  # noqa: E731
+    before = q()
+    for _ in range(10):
+        env.step(back)  # ignored for pedestrian_0: it walks on, away from the road
+    assert q() > before and sim.pedestrian_done()[0, 0]
+
+
+def pedestrians_progress(sim):
+    from vpi_marl.crowd.pedestrians import progress
+
+    return progress(sim.world.ped_y, sim.from_far_side, sim.road.width)
+
+
+def test_a_learned_vehicle_clear_of_the_crosswalk_drives_on_by_its_controller():
+    env = crowd_crossing_v0.batched_env(1, learned=["vehicle_0"], autoreset=None)
+    env.reset(seed=2)
+    sim = env.sim
+    go = {"vehicle_0": np.full((1, 1), 3.0)}
+    while env.active["vehicle_0"][0] and sim.running[0]:
+        env.step(go)
+    if sim.running[0]:
+        env.step({"vehicle_0": np.full((1, 1), -7.0)})  # ignored: OAC's command applies
+        assert sim.world.veh_u[0, 0] > -7.0
+
+
+def test_the_first_example_of_the_docs_always_ends_with_the_episode_info():
+    for seed in range(6):
+        env = crowd_crossing_v0.parallel_env(learned=["vehicle_0"])
+        env.reset(seed=seed)
+        while env.agents:
+            actions = {a: env.action_space(a).sample() for a in env.agents}
+            *_, infos = env.step(actions)
+        assert "episode" in infos["vehicle_0"], seed
+
+
+def test_a_far_kerb_pedestrians_action_is_in_its_own_frame_as_its_observation():
+    everyone_at_once = {"type": "crowd_crossing", "spawn_window": 0.0}
+    env = crowd_crossing_v0.batched_env(
+        1, learned="pedestrians", autoreset=None, scenario=everyone_at_once
+    )
+    observations, _ = env.reset(seed=0)
+    command = {a: np.array([[1.0, 1.0]]) for a in env.possible_agents}
+    for _ in range(8):
+        observations, *_ = env.step(command)
+    near, far = observations["pedestrian_0"][0], observations["pedestrian_5"][0]
+    assert env.sim.from_far_side[0, 5] and not env.sim.from_far_side[0, 0]
+    np.testing.assert_allclose(near[2:4], [1.0, 1.0], atol=0.05)  # (vx, vq) own frame
+    np.testing.assert_allclose(far[2:4], [1.0, 1.0], atol=0.05)
+
+
+def test_a_learned_pedestrians_metrics_follow_its_position():
+    env = crowd_crossing_v0.batched_env(1, learned=["pedestrian_0"], autoreset=None)
+    env.reset(seed=3)
+    sim = env.sim
+    walk = {"pedestrian_0": np.array([[0.0, 1.3]])}
+    entered = None
+    while sim.running[0]:
+        env.step(walk)
+        if entered is None and pedestrians_progress(sim)[0, 0] >= 0.0:
+            entered = float(sim.world.t[0])
+    metrics = sim.metrics(0)["pedestrians"][0]
+    assert metrics["waiting_time"] == 0.0  # walking steadily: never waiting
+    assert metrics["accepted_gaps"] == [None, None]  # a learned pedestrian judges no gap
+    # the phase of the position at a step's start, applied from the next step
+    assert metrics["crossing_start_time"] == pytest.approx(entered + sim.params.dt)

@@ -150,3 +150,22 @@ def test_the_batch_finds_the_first_obstructing_step_of_every_kind_of_state(radiu
     np.testing.assert_array_equal(got[1][hit], steps[hit])
     np.testing.assert_array_equal(got[2][hit], target[hit])
     assert 0.1 < hit.mean() < 0.9
+
+
+def test_the_batch_is_exact_where_a_step_is_a_few_ulps_of_the_position():
+    # |vy dt| of a few ulps of y: rounding can move the crossing by many steps there
+    from vpi_marl.layers.constant_velocity import extrapolate, steps_ahead, times_ahead
+
+    test = ObstructionTest(make_params())
+    rng = np.random.default_rng(11)
+    n, horizon = 40_000, 30
+    edge = test.lane_width + test.radius
+    y = edge + rng.choice([-1.0, 1.0], n) * rng.uniform(0.0, 4e-15, n)
+    vy = rng.choice([-1.0, 1.0], n) * 10.0 ** rng.uniform(-17.0, -13.0, n)
+    x, vx = np.zeros(n), np.zeros(n)
+    states = np.column_stack([x, y, vx, vy])
+    hit, steps, _ = test.first_of(extrapolate(states, steps_ahead(horizon, 0.1)), 1)
+    got = test.first_ahead(x, y, vx, vy, times_ahead(horizon, 0.1))
+    np.testing.assert_array_equal(got[0], hit)
+    np.testing.assert_array_equal(got[1][hit], steps[hit])
+    assert 0 < hit.sum() < n

@@ -272,3 +272,19 @@ def test_the_crowd_env_rows_are_the_batched_envs_rows():
     np.testing.assert_array_equal(
         first["vehicle", "observation"][:, 0].numpy(), observations["vehicle_0"]
     )
+
+
+def test_a_crowd_whose_road_users_are_all_done_is_terminated_not_truncated():
+    from vpi_marl.torchrl import CrowdCrossingEnv
+
+    env = CrowdCrossingEnv(2, learned="pedestrians")
+    env.set_seed(0)
+    td = env.reset()
+    walk = torch.tensor([0.0, 1.5]).expand(2, 6, 2).clone()
+    for _ in range(199):
+        td["pedestrian", "action"] = walk
+        td = env.step(td)["next"]
+        if td["done"].all():
+            break
+    assert td["done"].all() and td["terminated"].all() and not td["truncated"].any()
+    assert env.base.sim.world.k.max() < env.base.params.n_steps

@@ -162,11 +162,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
                 stacklevel=2,
             )
             options = {k: v for k, v in (options or {}).items() if k in keys}
-        if seed is not None or not self.base.started:
-            observations, _ = self.base.reset(seed=seed, options=options)
-        else:
-            self.base.reset_rows([0], options or {})
-            observations = self.base.observations()
+        observations = self.base.next_episodes(seed, options)
         self.agents = list(self.possible_agents)
         self._started = True
         if self.render_mode == "human":
@@ -202,12 +198,14 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         t = float(infos["t"][0])
         live = self.agents
         out_infos: dict[str, dict[str, Any]] = {a: {"t": t} for a in live}
+        terms = {a: bool(terminated[a][0]) for a in live}
+        truncs = {a: bool(truncated[a][0]) for a in live}
         episode = infos["episodes"].get(0)
+        if episode is None and all(terms[a] or truncs[a] for a in live):
+            episode = self._run_to_end(rows)
         if episode is not None:
             for agent in live:
                 out_infos[agent]["episode"] = episode
-        terms = {a: bool(terminated[a][0]) for a in live}
-        truncs = {a: bool(truncated[a][0]) for a in live}
         self.agents = [a for a in live if not (terms[a] or truncs[a])]
         if self.render_mode == "human":
             self.render()
@@ -218,6 +216,17 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             truncs,
             out_infos,
         )
+
+    def _run_to_end(self, idle: dict[str, np.ndarray]) -> dict[str, Any]:
+        """The crowd's episode run on to its end once every learned agent has ended.
+
+        Their actions are ignored from then on (``idle``); the episode's metrics.
+        """
+        while True:
+            _, _, _, _, infos = self.base.step(idle)
+            if 0 in infos["episodes"]:
+                episode: dict[str, Any] = infos["episodes"][0]
+                return episode
 
     # -- rendering -----------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

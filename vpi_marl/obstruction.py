@@ -28,6 +28,10 @@ if TYPE_CHECKING:
 
 #: Up to this many predicted points (states x horizon) a batch is tested step by step.
 WHOLE_HORIZON_POINTS = 65_536
+#: A state whose step vy dt is under this many ulps of its distance to the lane's edge
+#: is tested step by step: there rounding may move the first step by more than one.
+ROUNDING_ULPS = 64
+EPSILON = float(np.finfo(float).eps)
 
 
 class ObstructionTest:
@@ -114,19 +118,18 @@ class ObstructionTest:
         the first is where y crosses into ``(-r, W + r)``: the solution of the linear
         equation, rounded up, give or take one step of rounding. The three steps around
         it are tested exactly as the per-episode loop tests each step, so the answer is
-        that loop's to the bit, without moving every state along the whole horizon. A
-        small batch (up to :data:`WHOLE_HORIZON_POINTS` points) is tested on every step at
-        once instead, in fewer numpy calls.
+        that loop's to the bit, without moving every state along the whole horizon. The
+        states whose step ``vy dt`` is within a few ulps of their distance to the edge
+        (rounding could move the crossing by more than a step), and a small batch (up to
+        :data:`WHOLE_HORIZON_POINTS` points), are tested on every step instead.
         """
         horizon = len(times)
         if np.size(y) * horizon <= WHOLE_HORIZON_POINTS:
-            inside = self.obstructs(ahead(y, vy, times.reshape(-1, *([1] * np.ndim(y)))), r)
-            whole: np.ndarray = np.where(inside.any(axis=0), inside.argmax(axis=0) + 1, 0)
-            return whole
+            return self._first_steps_on_every_step(y, vy, r, times)
         entry = np.where(vy > 0.0, -r, self.lane_width + r)
+        step = vy * times[0]
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            steps_to_entry = (entry - y) / (vy * times[0])
-            guess = np.floor(steps_to_entry) + 1.0
+            guess = np.floor((entry - y) / step) + 1.0
         guess = np.where(np.isfinite(guess), guess, 1.0)
         guess = np.clip(guess, 1.0, float(horizon)).astype(np.int64)
         first = np.zeros(np.shape(guess), dtype=np.int64)
@@ -134,6 +137,21 @@ class ObstructionTest:
             n = np.clip(guess + offset, 1, horizon)
             found = (first == 0) & self.obstructs(ahead(y, vy, times[n - 1]), r)
             first = np.where(found, n, first)
+        scale = np.maximum(np.abs(y), np.abs(entry))
+        delicate = np.flatnonzero((np.abs(step) < ROUNDING_ULPS * EPSILON * scale) & (step != 0))
+        if delicate.size:
+            r_delicate = r.reshape(-1)[delicate] if isinstance(r, np.ndarray) else r
+            first.reshape(-1)[delicate] = self._first_steps_on_every_step(
+                y.reshape(-1)[delicate], vy.reshape(-1)[delicate], r_delicate, times
+            )
+        return first
+
+    def _first_steps_on_every_step(
+        self, y: np.ndarray, vy: np.ndarray, r: Any, times: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`_first_steps` by testing every step of the horizon at once."""
+        inside = self.obstructs(ahead(y, vy, times.reshape(-1, *([1] * np.ndim(y)))), r)
+        first: np.ndarray = np.where(inside.any(axis=0), inside.argmax(axis=0) + 1, 0)
         return first
 
     def within_reach(self, y: Any, vx: Any, vy: Any, times: np.ndarray) -> Any:

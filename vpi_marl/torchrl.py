@@ -448,11 +448,9 @@ class CrowdCrossingEnv(EnvBase):  # type: ignore[misc]
             array = values.detach().cpu().numpy()
             for n, agent in enumerate(agents):
                 actions[agent] = array[:, n]
-        was_running = self.base.sim.running.copy()
-        observations, rewards, terminated, truncated, _ = self.base.step(actions)
-        ended = was_running & ~self.base.sim.running
-        self._row_ended |= ended
-        self._row_terminated |= ended & self.base.sim.collided
+        observations, rewards, terminated, truncated, infos = self.base.step(actions)
+        self._row_ended |= infos["terminated_rows"] | infos["truncated_rows"]
+        self._row_terminated |= infos["terminated_rows"]
         for role, agents in self.groups.items():
             for n, agent in enumerate(agents):
                 self._agent_ended[role][:, n] |= terminated[agent] | truncated[agent]

@@ -21,6 +21,7 @@ import numpy as np
 
 from vpi_marl.cli.common import add_preset_flag, add_set_flag, format_value, table
 from vpi_marl.crowd.engine import CrowdSimulation
+from vpi_marl.crowd.env import row_generators
 from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.params import make_params
 from vpi_marl.specs import LayerSpec, parse_spec_text
@@ -124,13 +125,9 @@ def run(args: argparse.Namespace) -> int:
         args.episodes,
         vehicle=parse_spec_text("vehicle", args.vehicle),
         car_following=None if following is None else parse_spec_text("vehicle", following),
-        clear_x=0.5 * sampler.settings.crosswalk_width + params.ped_radius,
+        clear_x=sampler.clear_x,
     )
-    root = np.random.SeedSequence(args.seed)
-    rngs = [
-        np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=(n,)))
-        for n in range(args.episodes)
-    ]
+    rngs = row_generators(args.seed, args.episodes)
     sim.reset(np.arange(args.episodes), [sampler.sample(rng, {}) for rng in rngs])
     written = []
     if args.video is None:
@@ -194,7 +191,9 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         * _share([p["lane_line_waiting_time"] > 0 for p in pedestrians]),
     }
     for lane in range(lanes):
-        gaps = [p["accepted_gaps"][lane] for p in pedestrians if p["accepted_gaps"][lane]]
+        gaps = [
+            p["accepted_gaps"][lane] for p in pedestrians if p["accepted_gaps"][lane] is not None
+        ]
         summary[f"accepted gap, lane {lane + 1} from the kerb, median [s]"] = _median(gaps)
     summary["PET, median [s]"] = _median(pets)
     summary["PET under 1 s [%]"] = 100.0 * _share([t < 1.0 for t in pets])

@@ -25,17 +25,20 @@ import numpy as np
 from vpi_marl import registry
 from vpi_marl.batched.state import BatchedWorld, VehiclePercepts
 from vpi_marl.crowd.pedestrians import (
+    APPROACH,
     CROSS,
     FINISH,
     WAIT,
     CrowdPedestrianSettings,
     CrowdSocialForce,
+    progress,
 )
 from vpi_marl.crowd.scenario import CrowdScenario, Road
 from vpi_marl.crowd.vehicles import LaneFrames, Watcher
 from vpi_marl.geometry import distance_to_rectangle, inside_inflated, sight_blocked
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
 from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
+from vpi_marl.ops import fold_last
 from vpi_marl.params import Params
 from vpi_marl.specs import LayerSpec, SpecLike
 
@@ -241,7 +244,7 @@ class CrowdSimulation:
         self._zero_stats(rows)
         self.distance[rows] = self._distance_now(rows)
         distance = self.distances()
-        self.ped_min_distance[rows] = distance.min(axis=-1, initial=np.inf)[rows]
+        self.ped_min_distance[rows] = fold_last(np.minimum, distance, np.inf)[rows]
         self.veh_min_distance[rows] = distance.min(axis=-2, initial=np.inf)[rows]
         self.veh_min_speed[rows] = w.veh_v[rows]
 
@@ -349,6 +352,9 @@ class CrowdSimulation:
         # collisions, before anything moves
         distance = self.distances()
         collided = (distance <= self._reach) & running[:, None, None]
+        if p.collision_only_while_crossing:  # the preset's rule: on the road, the crowd's
+            on_road = (phase_before == CROSS) | ((phase_before == WAIT) & (lane_before > 0))
+            collided &= on_road[..., None]
         if collided.any():
             x_min, x_max, y_min, y_max = (side[:, None, :] for side in self.frames.boxes(w.veh_s))
             collided &= inside_inflated(
@@ -362,7 +368,7 @@ class CrowdSimulation:
         self._advance(fx, fy, u, moving)
         w.k += moving
         w.t = np.where(moving, t_next, w.t)
-        self.steps += moving
+        self.steps += running  # the one-on-one engine's count: the collision step too
         self._record_vehicles(moving, u, t_next)
         self.ped_collided |= collided.any(axis=2)
         self.veh_collided |= collided.any(axis=1)
@@ -372,19 +378,27 @@ class CrowdSimulation:
         return collided_rows
 
     def _learned_force(self, fx: np.ndarray, fy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The learned pedestrians' k_des (v_cmd - v), their command in their own frame."""
+        """The learned pedestrians' k_des (v_cmd - v), their command in their own frame.
+
+        Their phase is that of their position: approach on the pavement, cross on the
+        road, finish past it for good; once finished they walk on at v0, their actions
+        ignored (their episode has ended).
+        """
         w, k_des = self.world, self.params.k_des
         side = np.where(self.from_far_side, -1.0, 1.0)
-        cmd_x, cmd_y = self.ped_command[..., 0], side * self.ped_command[..., 1]
         learned = self.learned_pedestrian[None, :] & self.present
+        phase = self.pedestrians.phase
+        finished = phase == FINISH
+        cmd_x = np.where(finished, 0.0, side * self.ped_command[..., 0])
+        cmd_y = side * np.where(finished, w.ped_desired_speed, self.ped_command[..., 1])
         fx = np.where(learned, k_des * (cmd_x - w.ped_vx), fx)
         fy = np.where(learned, k_des * (cmd_y - w.ped_vy), fy)
-        q = np.where(self.from_far_side, self.road.width - w.ped_y, w.ped_y)
-        by_position = np.where(
-            q < 0.0, WAIT, np.where(q < self.road.width + self.params.ped_radius, CROSS, FINISH)
-        )
-        phase = self.pedestrians.phase
+        q = progress(w.ped_y, self.from_far_side, self.road.width)
+        on_road = np.where(q < self.road.width + self.params.ped_radius, CROSS, FINISH)
+        by_position = np.where(finished, FINISH, np.where(q < 0.0, APPROACH, on_road))
         self.pedestrians.phase = np.where(learned, by_position, phase).astype(np.int8)
+        lanes = np.clip(np.floor(q / self.road.lane_width), 0, self.road.lanes - 1)
+        self.pedestrians.lane = np.where(learned, lanes.astype(np.int64), self.pedestrians.lane)
         return fx, fy
 
     def _commands(self) -> np.ndarray:
@@ -402,8 +416,9 @@ class CrowdSimulation:
             following = np.asarray(self.following.command(percept), dtype=float).reshape(shape)
             has_leader = np.isfinite(percept.leader_gap).reshape(shape)
             u = np.where(has_leader, np.minimum(u, following), u)
-        if self.learned_vehicle.any():
-            u = np.where(self.learned_vehicle[None, :], self.veh_command, u)
+        if self.learned_vehicle.any():  # once clear of the crosswalk: the controller's
+            commanded = self.learned_vehicle[None, :] & ~self.vehicle_done()
+            u = np.where(commanded, self.veh_command, u)
         return u
 
     def _advance(self, fx: np.ndarray, fy: np.ndarray, u: np.ndarray, moving: np.ndarray) -> None:
@@ -431,11 +446,12 @@ class CrowdSimulation:
         waiting = live & (phase == WAIT)
         self.wait_steps += waiting
         self.line_wait_steps += waiting & (lane > 0)
-        took = live & (accepted >= 0)
+        took = live & (accepted >= 0) & ~self.learned_pedestrian  # a learned one judges none
         b, n = np.nonzero(took)
         self.accepted_gap[b, n, accepted[b, n]] = offered[b, n]
         t = t_next[:, None]
-        starts = took & (accepted == 0) & np.isnan(self.crossing_start_time)
+        crossing = live & (self.pedestrians.phase == CROSS)  # from the next step on
+        starts = crossing & np.isnan(self.crossing_start_time)
         self.crossing_start_time = np.where(starts, t, self.crossing_start_time)
         finished = live & (self.pedestrians.phase == FINISH) & np.isnan(self.finish_time)
         self.finish_time = np.where(finished, t, self.finish_time)
@@ -455,7 +471,7 @@ class CrowdSimulation:
         distance = self.distances()
         self.ped_min_distance = np.where(
             live,
-            np.minimum(self.ped_min_distance, distance.min(axis=-1, initial=np.inf)),
+            np.minimum(self.ped_min_distance, fold_last(np.minimum, distance, np.inf)),
             self.ped_min_distance,
         )
         self.veh_min_distance = np.where(
@@ -571,7 +587,7 @@ class CrowdSimulation:
         return {
             "collided": bool(self.collided[row]),
             "steps": steps,
-            "duration": steps * dt,
+            "duration": float(self.world.t[row]),
             "n_ped": self.n_ped,
             "n_veh": self.n_veh,
             "finished": sum(finished),

@@ -37,7 +37,7 @@ from vpi_marl.crowd.observations import (
     pedestrian_observations,
     vehicle_observations,
 )
-from vpi_marl.crowd.pedestrians import CrowdPedestrianSettings
+from vpi_marl.crowd.pedestrians import CrowdPedestrianSettings, progress
 from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.params import make_params
 from vpi_marl.scenario import check_option_keys
@@ -49,6 +49,15 @@ COLLISION_REWARD = -100.0
 AUTORESET_MODES = ("next_step", None)
 #: Bound of the observation boxes (the observations are finite and much smaller).
 OBSERVATION_BOUND = 1e6
+
+
+def row_generators(seed: int | None, count: int) -> list[np.random.Generator]:
+    """Row i's generator: ``SeedSequence(seed, spawn_key=(i,))`` (fresh entropy if None)."""
+    root = np.random.SeedSequence(seed)
+    return [
+        np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=(i,)))
+        for i in range(count)
+    ]
 
 
 def learned_agents(learned: Any, pedestrians: list[str], vehicles: list[str]) -> list[str]:
@@ -154,7 +163,7 @@ class BatchedCrowdEnv:
             pedestrian_settings=pedestrian_settings,
             learned_pedestrians=[i for i, a in enumerate(self.pedestrians) if a in chosen],
             learned_vehicles=[j for j, a in enumerate(self.vehicles) if a in chosen],
-            clear_x=0.5 * self.sampler.settings.crosswalk_width + base.ped_radius,
+            clear_x=self.sampler.clear_x,
         )
         p = self.params = self.sim.params
         ped_box = gymnasium.spaces.Box(-p.ped_max_speed, p.ped_max_speed, (2,), np.float64)
@@ -208,15 +217,24 @@ class BatchedCrowdEnv:
         options = dict(options or {})
         check_option_keys(options, self.sampler.option_keys)
         if seed is not None or not self._started:
-            root = np.random.SeedSequence(seed)
-            self._rngs = [
-                np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=(i,)))
-                for i in range(self.num_envs)
-            ]
+            self._rngs = row_generators(seed, self.num_envs)
         self._options = options
         self._started = True
         self.reset_rows(np.arange(self.num_envs))
         return self.observations(), self.infos()
+
+    def next_episodes(
+        self, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> dict[str, np.ndarray]:
+        """Every row's next episode, and the observations.
+
+        :meth:`reset` with a seed (or the first time), else each row's next draw from
+        its generator.
+        """
+        if seed is not None or not self._started:
+            return self.reset(seed=seed, options=options)[0]
+        self.reset_rows(np.arange(self.num_envs), options or {})
+        return self.observations()
 
     def reset_rows(
         self, rows: Sequence[int] | np.ndarray, options: Mapping[str, Any] | None = None
@@ -242,8 +260,7 @@ class BatchedCrowdEnv:
 
     def _progress_now(self) -> np.ndarray:
         w, sim = self.sim.world, self.sim
-        progress: np.ndarray = np.where(sim.from_far_side, sim.road.width - w.ped_y, w.ped_y)
-        return progress
+        return progress(w.ped_y, sim.from_far_side, sim.road.width)
 
     def step(
         self, actions: Mapping[str, Any]
@@ -257,8 +274,10 @@ class BatchedCrowdEnv:
         """Advance every crowd by one step of dt (see the module for the ends).
 
         Returns ``(observations, rewards, terminated, truncated, infos)``, each by agent
-        (``(B, obs_dim)`` and ``(B,)`` arrays) but ``infos``: ``t`` ``(B,)`` and
-        ``episodes``, the metrics of each row whose episode ended in this step.
+        (``(B, obs_dim)`` and ``(B,)`` arrays) but ``infos``: ``t`` ``(B,)``,
+        ``episodes``, the metrics of each row whose episode ended in this step, and
+        ``terminated_rows`` / ``truncated_rows`` ``(B,)``, how the rows' episodes ended
+        in this step (a collision or everyone done / the time limit).
 
         Raises:
             ValueError: for a missing or unknown agent, an action of the wrong shape,
@@ -299,17 +318,22 @@ class BatchedCrowdEnv:
         if restart is not None and restart.any():
             self.reset_rows(np.flatnonzero(restart))
         self._ended |= ended_rows
-        infos = {**self.infos(), "episodes": episodes}
+        infos = {
+            **self.infos(),
+            "episodes": episodes,
+            "terminated_rows": ended_rows & ~truncated_rows,
+            "truncated_rows": truncated_rows,
+        }
         return self.observations(), rewards, terminated, truncated, infos
 
     def _rewards(self, was_running: np.ndarray) -> dict[str, np.ndarray]:
         """Each agent's reward of this step (see the card), ``(B,)``."""
         sim = self.sim
         w = sim.world
-        progress = self._progress_now()
-        ped = (progress - self._progress) / sim.road.width
+        now = self._progress_now()
+        ped = (now - self._progress) / sim.road.width
         ped = ped + COLLISION_REWARD * sim.ped_collided * was_running[:, None]
-        self._progress = progress
+        self._progress = now
         v, v0 = w.veh_v, w.veh_desired_speed
         moving = v0 > 0.0
         efficiency = np.where(moving, np.minimum(v, v0) / np.where(moving, v0, 1.0), 1.0)

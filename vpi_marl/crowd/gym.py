@@ -54,12 +54,7 @@ class CrowdAgentEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start a crowd (``seed``: row 0 of ``batched_env(B).reset(seed=seed)``)."""
         super().reset(seed=seed)
-        if seed is not None or not self.base.started:
-            observations, _ = self.base.reset(seed=seed, options=options)
-        else:
-            self.base.reset_rows([0], options or {})
-            observations = self.base.observations()
-        return observations[self.agent][0], {"t": 0.0}
+        return self.base.next_episodes(seed, options)[self.agent][0], {"t": 0.0}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One step of the crowd under the agent's ``action``."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from vpi_marl.crowd.engine import CrowdSimulation
+from vpi_marl.crowd.pedestrians import progress
 
 NEAREST_VEHICLES = 4
 NEAREST_PEDESTRIANS = 4
@@ -51,7 +52,7 @@ def pedestrian_observations(sim: CrowdSimulation) -> np.ndarray:
     w, road = sim.world, sim.road
     far = sim.from_far_side
     side = np.where(far, -1.0, 1.0)
-    q = np.where(far, road.width - w.ped_y, w.ped_y)
+    q = progress(w.ped_y, far, road.width)
     present = sim.present
     own = np.stack(
         (

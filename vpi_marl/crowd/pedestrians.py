@@ -4,8 +4,8 @@ Each pedestrian runs the paper's state machine (approach -> wait -> cross -> fin
 its own crossing frame: ``x`` along the road, ``q`` its progress across it from its
 kerb (``q = y`` from the near kerb, ``road width - y`` from the far one). The paper's
 terms are its own functions, on ``(B, n_ped)`` arrays: the destination force (eq. 4),
-the vehicle repulsion (eq. 5, from every vehicle) and the desired-speed raise against
-the vehicle of the lane being crossed. Three things are the crowd's:
+the vehicle repulsion (eq. 5, from the nearest vehicle) and the desired-speed raise
+against the vehicle of the lane being crossed. Three things are the crowd's:
 
 * gap acceptance per lane: at the kerb it judges the first lane; while crossing, at
   ``lane_decision_distance`` before each lane line it judges the next lane, and waits
@@ -38,6 +38,7 @@ from vpi_marl.layers.social_force import (
     vehicle_repulsion,
 )
 from vpi_marl.layers.time_gap import time_gap
+from vpi_marl.ops import argmin_last, fold_last
 from vpi_marl.params import Params
 from vpi_marl.phases import Phase
 from vpi_marl.settings import Settings, setting
@@ -87,10 +88,11 @@ class CrowdPedestrianSettings(Settings):
         ge=0.0,
     )
     destination_beyond: float = setting(
-        3.6,
+        6.0,
         "m",
-        "the destination lies this far past the far road edge (the paper's y = 10 m on "
-        "a 6.4 m road)",
+        "the destination lies this far past the far road edge: past the far kerb's spawn "
+        "rows (the paper's 3.6 m, y = 10 m on a 6.4 m road, would leave the pedestrians "
+        "who have crossed standing on them)",
         gt=0.0,
     )
 
@@ -144,6 +146,12 @@ def pedestrian_repulsion(
         fx[chunk] = np.einsum("bij,bij->bi", term, dx)
         fy[chunk] = np.einsum("bij,bij->bi", term, dy)
     return strength * fx.astype(float), strength * fy.astype(float)
+
+
+def progress(y: np.ndarray, from_far_side: np.ndarray, road_width: float) -> np.ndarray:
+    """Each pedestrian's progress q [m] across the road from its kerb."""
+    q: np.ndarray = np.where(from_far_side, road_width - y, y)
+    return q
 
 
 class LaneTraffic(NamedTuple):
@@ -228,7 +236,7 @@ class CrowdSocialForce:
         passed = traffic.rear - margin > traffic.x
         clear = (traffic.rear - margin >= traffic.x) | (traffic.x >= traffic.front + margin)
         fine = ((gaps > gap_threshold[..., None]) | passed) & clear
-        accepted: np.ndarray = (fine | ~in_lane).all(axis=-1)
+        accepted: np.ndarray = fold_last(np.logical_and, fine | ~in_lane, True)
         return accepted
 
     def force(
@@ -252,7 +260,7 @@ class CrowdSocialForce:
         """
         p, s = self.params, self.settings
         side = np.where(from_far_side, -1.0, 1.0)
-        q = np.where(from_far_side, self.road.width - y, y)
+        q = progress(y, from_far_side, self.road.width)
         vq = side * vy
         phase, lane = self.phase, self.lane
         crossing = phase == CROSS
@@ -265,8 +273,8 @@ class CrowdSocialForce:
         room = traffic.x - p.ped_radius - traffic.front
         approaching = in_lane & (room > 0.0)
         if crossing.any() and approaching.any():
-            nearest = np.where(approaching, room, np.inf).argmin(axis=-1)[..., None]
-            has = approaching.any(axis=-1)
+            nearest = argmin_last(np.where(approaching, room, np.inf))[..., None]
+            has = fold_last(np.logical_or, approaching, False)
             front = np.where(has, np.take_along_axis(traffic.front, nearest, -1)[..., 0], -np.inf)
             vehicle_speed = np.take_along_axis(traffic.speed, nearest, -1)[..., 0]
             ped_x = np.take_along_axis(traffic.x, nearest, -1)[..., 0]
@@ -313,7 +321,7 @@ class CrowdSocialForce:
         accepted = np.where(live & (to_cross | onward), judged, -1)
         judged_lane = self.veh_lane == self.world_lane(judged, from_far_side)[..., None]
         approaching_judged = judged_lane & (traffic.front < traffic.x)
-        offered = np.where(approaching_judged, gaps, np.inf).min(axis=-1, initial=np.inf)
+        offered = fold_last(np.minimum, np.where(approaching_judged, gaps, np.inf), np.inf)
         new_phase = np.where(to_wait, WAIT, phase)
         new_phase = np.where(to_cross, CROSS, new_phase)
         new_phase = np.where(halt, WAIT, new_phase)

@@ -84,8 +84,8 @@ class CrowdSettings(Settings):
     traffic: str = setting(
         "two_way",
         "-",
-        "'two_way': the near half of the lanes toward +x, the far half toward -x; "
-        "'one_way': every lane toward +x",
+        "'two_way': the near half of the lanes (the middle one too, for an odd count) "
+        "toward +x, the others toward -x; 'one_way': every lane toward +x",
         choices=("two_way", "one_way"),
     )
     pedestrians_near: int = setting(3, "-", "pedestrians starting at the near kerb", ge=0)
@@ -148,9 +148,14 @@ class CrowdSettings(Settings):
         return Road(self.lane_width, directions)
 
 
+def slot_columns(crosswalk_width: float) -> int:
+    """How many columns of spawn slots fit across a crosswalk this wide [m]."""
+    return int(crosswalk_width / SLOT_SPACING + 1e-9)
+
+
 def kerb_capacity(crosswalk_width: float) -> int:
     """How many spawn slots a kerb has within a crosswalk this wide [m]."""
-    return SLOT_ROWS * (int(crosswalk_width / SLOT_SPACING + 1e-9))
+    return SLOT_ROWS * slot_columns(crosswalk_width)
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,7 +248,8 @@ class CrowdCrossing:
     Each episode draws, from its generator and in this order: the pedestrians' slots
     (a permutation per kerb), spawn times, tau_gap and v0 (the preset's normal
     distributions, v0 redrawn into ``(0, ped_max_speed]``), then each lane's first
-    distance and each vehicle's headway and speed. ``options`` may fix none of them.
+    distance and each vehicle's speed and (behind the first) headway. ``options`` may
+    fix none of them.
     """
 
     option_keys: tuple[str, ...] = ()
@@ -258,6 +264,8 @@ class CrowdCrossing:
         self.occluders = parked_cars(s, self.params)
         #: each vehicle's lane, lane by lane, the front-most of each first
         self.veh_lane = np.repeat(np.arange(s.lanes), s.vehicles_per_lane)
+        #: where a vehicle's rear bumper has cleared the crosswalk [m] (lane frame)
+        self.clear_x = 0.5 * s.crosswalk_width + params.ped_radius
 
     def sample(self, rng: np.random.Generator, options: Mapping[str, Any]) -> CrowdScenario:
         """One episode's draw (see the class)."""
@@ -265,7 +273,7 @@ class CrowdCrossing:
             check_option_keys(options, self.option_keys)
         p, s, road = self.params, self.settings, self.road
         xs, ys, far = [], [], []
-        columns = int(s.crosswalk_width / SLOT_SPACING + 1e-9)
+        columns = slot_columns(s.crosswalk_width)
         for count, from_far in ((s.pedestrians_near, False), (s.pedestrians_far, True)):
             slots = rng.permutation(columns * SLOT_ROWS)[:count]
             column, row = slots % columns, slots // columns

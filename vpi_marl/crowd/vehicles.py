@@ -27,6 +27,7 @@ from vpi_marl.layers.constant_velocity import (
     times_ahead,
 )
 from vpi_marl.obstruction import ObstructionTest
+from vpi_marl.ops import argmin_last, fold_last
 from vpi_marl.params import Params
 
 
@@ -76,7 +77,7 @@ class LaneFrames:
         p = self.params
         x_min, x_max, y_min, y_max = self.boxes(s)
         if distance.shape[-1]:
-            nearest = distance.argmin(axis=-1)
+            nearest = argmin_last(distance)
             box = (
                 np.take_along_axis(x_min, nearest, 1),
                 np.take_along_axis(x_max, nearest, 1),
@@ -105,8 +106,8 @@ class LaneFrames:
         same_lane = self.lane[:, None] == self.lane[None, :]
         ahead = same_lane[None] & (s[:, None, :] > s[:, :, None])  # (B, follower, leader)
         leader_s = np.where(ahead, s[:, None, :], np.inf)
-        nearest = leader_s.argmin(axis=-1)[..., None]
-        has = ahead.any(axis=-1)
+        nearest = argmin_last(leader_s)[..., None]
+        has = fold_last(np.logical_or, ahead, False)
         gap = (
             np.take_along_axis(leader_s, nearest, -1)[..., 0]
             - p.rear_overhang
