@@ -8,7 +8,7 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test, parallel_seed_test
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import vpi_marl
 from vpi_marl import crowd_crossing_v0, registry
@@ -270,7 +270,9 @@ def test_overlapping_spawns_and_spawns_inside_vehicles_are_refused():
 
 def test_the_one_on_one_engines_and_the_crowd_env_refuse_each_others_scenarios():
     with pytest.raises(
-        ValueError, match=r"'crowd_crossing' places a crowd: run it in vpi_marl\.crowd_crossing_v0"
+        ValueError,
+        match=r"'crowd_crossing' places a crowd: run it in vpi_marl\.crowd_crossing_v0 or with "
+        "vpi-marl crowd",
     ):
         run_episode("paper", seed=0, scenario="crowd_crossing")
     with pytest.raises(ValueError, match="one-on-one scenario"):
@@ -278,16 +280,29 @@ def test_the_one_on_one_engines_and_the_crowd_env_refuse_each_others_scenarios()
 
 
 # -- crowd_crossing_v0 ----------------------------------------------------------------------
+@pytest.fixture
+def real_time_off(monkeypatch):
+    """``human`` rendering at real time sleeps 1 / fps per frame: not in the tests."""
+    pygame = pytest.importorskip("pygame", reason="render_mode='human' needs the human extra")
+
+    class Clock:
+        def tick(self, fps=0):
+            return 0
+
+    monkeypatch.setattr(pygame.time, "Clock", Clock)
+
+
 @pytest.mark.parametrize("name", crowd_scenarios())
-def test_crowd_env_passes_the_pettingzoo_tests(name):
+def test_crowd_env_passes_the_pettingzoo_tests(name, real_time_off):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         parallel_api_test(crowd_crossing_v0.parallel_env(scenario=name), num_cycles=250)
     parallel_seed_test(lambda: crowd_crossing_v0.parallel_env(scenario=name))
-    env = crowd_crossing_v0.parallel_env(scenario=name, render_mode="rgb_array")
-    env.reset(seed=0)
-    frame = env.render()
-    assert frame.dtype == np.uint8 and frame.ndim == 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        api_test(crowd_crossing_v0.env(scenario=name), num_cycles=100)
+    pytest.importorskip("pygame", reason="render_test tries render_mode='human'")
+    render_test(lambda render_mode: crowd_crossing_v0.env(scenario=name, render_mode=render_mode))
 
 
 def test_crowd_env_with_several_lanes_parked_cars_and_a_subset_learned():

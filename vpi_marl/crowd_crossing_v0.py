@@ -58,6 +58,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
 
 from vpi_marl.actions import Limits, checked, refuse_agents
 from vpi_marl.crossing_v0 import check_render_mode, metadata
@@ -71,7 +72,7 @@ from vpi_marl.specs import SpecLike
 #: The x range [m] of a crowd's frames: both directions' approaches.
 CROWD_VIEW_X = (-30.0, 30.0)
 
-__all__ = ["PEDESTRIAN_OBS", "VEHICLE_OBS", "batched_env", "parallel_env", "raw_env"]
+__all__ = ["PEDESTRIAN_OBS", "VEHICLE_OBS", "batched_env", "env", "parallel_env", "raw_env"]
 
 
 class raw_env(ParallelEnv[str, np.ndarray, Any]):
@@ -281,6 +282,11 @@ def crowd_frame(renderer: Renderer, sim: Any, row: int) -> np.ndarray:
 def parallel_env(**kwargs: Any) -> raw_env:
     """The parallel environment; keyword arguments as in the module docstring."""
     return raw_env(**kwargs)
+
+
+def env(**kwargs: Any) -> Any:
+    """The AEC version of :func:`parallel_env` (``parallel_to_aec``)."""
+    return parallel_to_aec(parallel_env(**kwargs))
 
 
 def batched_env(num_envs: int, **kwargs: Any) -> BatchedCrowdEnv:

@@ -109,7 +109,8 @@ def build_layers(params: Params, **specs: SpecLike) -> Layers:
     if is_crowd(layers.scenario):
         raise ValueError(
             f"scenario = {layers.names['scenario']!r} places a crowd: run it in "
-            "vpi_marl.crowd_crossing_v0 (this engine runs one pedestrian and one vehicle)"
+            "vpi_marl.crowd_crossing_v0 or with vpi-marl crowd (this engine runs one "
+            "pedestrian and one vehicle)"
         )
     return layers
 
