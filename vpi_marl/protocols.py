@@ -47,6 +47,27 @@ class ScenarioSampler(Protocol):
         ...
 
 
+class CrowdScenarioSampler(Protocol):
+    """A crowd's set-up (the ``scenario`` kind, for ``crowd_crossing_v0``).
+
+    It carries its road, which tells it from a :class:`ScenarioSampler`
+    (:func:`vpi_marl.crowd.scenario.is_crowd`).
+    """
+
+    #: The lanes: their width and directions (:class:`vpi_marl.crowd.scenario.Road`).
+    road: Any
+    n_ped: int  #: pedestrians per episode
+    n_veh: int  #: vehicles per episode
+    veh_lane: np.ndarray  #: ``(n_veh,)`` each vehicle's lane
+    clear_x: float  #: where a vehicle's rear bumper has cleared the crosswalk [m]
+    #: The draws ``options`` may fix, by key.
+    option_keys: tuple[str, ...]
+
+    def sample(self, rng: np.random.Generator, options: Mapping[str, Any]) -> Any:
+        """The next episode's :class:`~vpi_marl.crowd.scenario.CrowdScenario`, from ``rng``."""
+        ...
+
+
 class Predictor(Protocol):
     """Vehicle perception: predicts the pedestrian's future states."""
 

@@ -231,6 +231,17 @@ def _crowds_directly(
 ) -> list[CrowdScenario]:
     """The crowd draws: valid, from the generator alone, unknown options refused."""
     _option_keys(subject)
+    layer = subject.layer
+    for name in ("n_ped", "n_veh"):
+        value = getattr(layer, name, None)
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+            raise AssertionError(f"{subject.label}: {name} = {value!r}; expected an integer >= 0")
+    lanes = np.asarray(getattr(layer, "veh_lane", None))
+    if lanes.shape != (layer.n_veh,) or lanes.dtype.kind not in "iu":
+        raise AssertionError(
+            f"{subject.label}: veh_lane = {lanes!r:.60}; expected {layer.n_veh} lane indices"
+        )
+    harness.real(subject.label, "clear_x", getattr(layer, "clear_x", None))
     drawn = [_crowd_draw(subject, subject.layer, params, seed + n) for n in range(episodes)]
     layers = [subject.layer] + ([subject.make()] if subject.make is not None else [])
     for layer in layers:
