@@ -217,6 +217,22 @@ def test_episode_i_is_the_same_whatever_b():
     assert batch.metrics(3) == alone.metrics(0)
 
 
+def test_the_papers_grid_variables_can_be_fixed_and_leave_the_other_draws():
+    sampler = CrowdCrossing(PAPER, CrowdSettings(vehicles_per_lane=2))
+    free = sampler.sample(np.random.default_rng(5), {})
+    fixed = sampler.sample(np.random.default_rng(5), {"d_front": 16.5, "vehicle_speed": 10.0})
+    first = [0, 2]  # each lane's first vehicle
+    np.testing.assert_array_equal(fixed.veh_s[first], -16.5 - PAPER.front_overhang)
+    assert (fixed.vehicle_speed == 10.0).all()
+    np.testing.assert_array_equal(fixed.ped_x, free.ped_x)  # the pedestrians as drawn
+    np.testing.assert_array_equal(fixed.gap_threshold, free.gap_threshold)
+    env = crowd_crossing_v0.parallel_env(learned=["vehicle_0"], strict_options=True)
+    observations, _ = env.reset(seed=0, options={"vehicle_speed": 4.0})
+    assert observations["vehicle_0"][1] == pytest.approx(4.0)  # its speed
+    with pytest.raises(ValueError, match=r"options\['vehicle_speed'\] = 30.0: must lie in"):
+        sampler.sample(np.random.default_rng(0), {"vehicle_speed": 30.0})
+
+
 # -- bad input ----------------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("settings", "message"),

@@ -46,6 +46,18 @@ def test_crowd_summary_as_json_is_the_same_run_for_the_same_seed(capsys, tmp_pat
     assert first["episodes"] == 3
 
 
+def test_crowd_grid_runs_every_cell_of_the_papers_grid(capsys, tmp_path):
+    assert main(["crowd", "--grid", "--episodes", "1", "--out", str(tmp_path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    cells = summary["cells"]
+    assert len(cells) == 30 and summary["episodes"] == 30
+    assert {(c["d_front"], c["vehicle_speed"]) for c in cells} == {
+        (d, v) for d in (11.5, 16.5, 21.5, 26.5, 31.5, 36.5) for v in (2.0, 4.0, 6.0, 8.0, 10.0)
+    }
+    rows = list(csv.DictReader(open(tmp_path / "episodes.csv")))
+    assert rows[0]["d_front"] == "11.5" and rows[0]["vehicle_speed"] == "2.0"
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [

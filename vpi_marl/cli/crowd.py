@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import statistics
 from pathlib import Path
 from typing import Any
@@ -49,6 +48,8 @@ VEHICLE_COLUMNS = (
     "collided",
 )
 EPISODE_COLUMNS = (
+    "d_front",
+    "vehicle_speed",
     "collided",
     "steps",
     "duration",
@@ -99,6 +100,12 @@ def add_parser(sub: Any) -> None:
     )
     parser.add_argument("--fps", type=float, help="frames per second of --video (default 1/dt)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument(
+        "--grid",
+        action="store_true",
+        help="the paper's grid: --episodes crowds per cell of the preset's d_front,0 x speed "
+        "grid (every lane's first vehicle, every vehicle's speed), a summary per cell",
+    )
     parser.set_defaults(func=run)
 
 
@@ -116,19 +123,22 @@ def run(args: argparse.Namespace) -> int:
             f"--scenario {args.scenario!r} is a one-on-one scenario: run it with "
             "vpi-marl episode or vpi-marl baseline"
         )
+    cells = grid_cells(params, sampler) if args.grid else [{}]
+    count = len(cells) * args.episodes
     following = None if args.car_following == "none" else args.car_following
     sim = CrowdSimulation(
         params,
         sampler.road,
         sampler.veh_lane,
         sampler.n_ped,
-        args.episodes,
+        count,
         vehicle=parse_spec_text("vehicle", args.vehicle),
         car_following=None if following is None else parse_spec_text("vehicle", following),
         clear_x=sampler.clear_x,
     )
-    rngs = row_generators(args.seed, args.episodes)
-    sim.reset(np.arange(args.episodes), [sampler.sample(rng, {}) for rng in rngs])
+    rngs = row_generators(args.seed, count)
+    options = [cell for cell in cells for _ in range(args.episodes)]
+    sim.reset(np.arange(count), [sampler.sample(rngs[n], options[n]) for n in range(count)])
     written = []
     if args.video is None:
         while sim.running.any():
@@ -146,13 +156,19 @@ def run(args: argparse.Namespace) -> int:
                 if filming:
                     writer.append(crowd_frame(renderer, sim, 0))
         written.append(f"video written to {args.video} ({writer.frames} frames, {fps:g} fps)")
-    episodes = [sim.metrics(n) for n in range(args.episodes)]
+    episodes = [{**options[n], **sim.metrics(n)} for n in range(count)]
     out = Path(args.out)
     write_tables(out, episodes)
     written.append(f"episodes.csv, pedestrians.csv and vehicles.csv written to {out}")
     summary = summarise(episodes)
+    if args.grid:
+        summary["cells"] = [
+            {**cell, **summarise(episodes[n * args.episodes : (n + 1) * args.episodes])}
+            for n, cell in enumerate(cells)
+        ]
+    per_cell = f" in each of {len(cells)} cells of the grid" if args.grid else ""
     header = (
-        f"{args.episodes} crowds of {scenario.label} ({sampler.n_ped} pedestrians, "
+        f"{args.episodes} crowds{per_cell} of {scenario.label} ({sampler.n_ped} pedestrians, "
         f"{sampler.n_veh} vehicles), vehicle {sim.vehicle_spec.label}, car following "
         f"{'none' if sim.following_spec is None else sim.following_spec.label}, preset "
         f"{args.preset}, seed {args.seed}"
@@ -161,10 +177,51 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"run": header, **summary}, indent=2))
     else:
         print(header)
-        print(table(["metric", "value"], [[k, format_value(v)] for k, v in summary.items()]))
+        shown = [[k, format_value(v)] for k, v in summary.items() if k != "cells"]
+        print(table(["metric", "value"], shown))
+        if args.grid:
+            print(grid_table(summary["cells"]))
         for line in written:
             print(line)
     return 0
+
+
+#: The columns of ``--grid``'s table: (header, summary key).
+GRID_COLUMNS = (
+    ("d_front [m]", "d_front"),
+    ("speed [m/s]", "vehicle_speed"),
+    ("collisions", "episodes with a collision"),
+    ("across [%]", "pedestrians across [%]"),
+    ("waiting [s]", "waiting time, mean [s]"),
+    ("PET [s]", "PET, median [s]"),
+    ("PET < 1 s [%]", "PET under 1 s [%]"),
+    ("vehicle speed [m/s]", "vehicle mean speed, mean [m/s]"),
+)
+
+
+def grid_cells(params: Any, sampler: Any) -> list[dict[str, float]]:
+    """The paper's grid as ``options``: every d_front,0 with every speed of the preset.
+
+    Raises:
+        ValueError: for a crowd scenario that cannot fix them.
+    """
+    missing = [key for key in ("d_front", "vehicle_speed") if key not in sampler.option_keys]
+    if missing:
+        raise ValueError(
+            f"--grid: the scenario's options {list(sampler.option_keys)} lack {missing}: it "
+            "cannot be set to the grid's cells"
+        )
+    return [
+        {"d_front": float(d), "vehicle_speed": float(v)}
+        for d in params.d_front_grid
+        for v in params.speed_grid
+    ]
+
+
+def grid_table(cells: list[dict[str, Any]]) -> str:
+    """One row per cell of the grid (:data:`GRID_COLUMNS`)."""
+    rows = [[format_value(cell[key]) for _, key in GRID_COLUMNS] for cell in cells]
+    return table([header for header, _ in GRID_COLUMNS], rows)
 
 
 def _values(rows: list[dict[str, Any]], key: str) -> list[float]:
@@ -184,11 +241,11 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "episodes": len(episodes),
         "episodes with a collision": sum(e["collided"] for e in episodes),
-        "pedestrians across [%]": 100.0
-        * _share([p["finish_time"] is not None for p in pedestrians]),
+        "pedestrians across [%]": _percent([p["finish_time"] is not None for p in pedestrians]),
         "waiting time, mean [s]": _mean(_values(pedestrians, "waiting_time")),
-        "waited on a lane line [%]": 100.0
-        * _share([p["lane_line_waiting_time"] > 0 for p in pedestrians]),
+        "waited on a lane line [%]": _percent(
+            [p["lane_line_waiting_time"] > 0 for p in pedestrians]
+        ),
     }
     for lane in range(lanes):
         gaps = [
@@ -196,7 +253,7 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         ]
         summary[f"accepted gap, lane {lane + 1} from the kerb, median [s]"] = _median(gaps)
     summary["PET, median [s]"] = _median(pets)
-    summary["PET under 1 s [%]"] = 100.0 * _share([t < 1.0 for t in pets])
+    summary["PET under 1 s [%]"] = _percent([t < 1.0 for t in pets])
     summary["pedestrian min distance, median [m]"] = _median(_values(pedestrians, "min_distance"))
     summary["vehicle mean speed, mean [m/s]"] = _mean(_values(vehicles, "mean_speed"))
     summary["vehicle max |a|, max [m/s^2]"] = max(_values(vehicles, "max_abs_accel"), default=None)
@@ -207,8 +264,8 @@ def _mean(values: list[float]) -> float | None:
     return statistics.fmean(values) if values else None
 
 
-def _share(flags: list[bool]) -> float:
-    return sum(flags) / len(flags) if flags else math.nan
+def _percent(flags: list[bool]) -> float | None:
+    return 100.0 * sum(flags) / len(flags) if flags else None
 
 
 def write_tables(out: Path, episodes: list[dict[str, Any]]) -> None:
@@ -218,7 +275,7 @@ def write_tables(out: Path, episodes: list[dict[str, Any]]) -> None:
         writer = csv.writer(file)
         writer.writerow(["episode", *EPISODE_COLUMNS])
         for n, episode in enumerate(episodes):
-            writer.writerow([n, *(episode[key] for key in EPISODE_COLUMNS)])
+            writer.writerow([n, *(episode.get(key) for key in EPISODE_COLUMNS)])
     for name, key, columns in (
         ("pedestrians.csv", "pedestrians", PEDESTRIAN_COLUMNS),
         ("vehicles.csv", "vehicles", VEHICLE_COLUMNS),

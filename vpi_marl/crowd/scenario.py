@@ -25,7 +25,7 @@ import numpy as np
 
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.params import Params
-from vpi_marl.scenario import check_option_keys
+from vpi_marl.scenario import check_option_keys, finite_option
 from vpi_marl.settings import Settings, setting
 
 #: The most pedestrians and vehicles a crowd scenario may place.
@@ -242,6 +242,10 @@ class CrowdScenario:
         return out
 
 
+#: The draws ``CrowdCrossing.sample`` lets ``options`` fix: the paper's grid variables.
+CROWD_OPTION_KEYS = ("d_front", "vehicle_speed")
+
+
 class CrowdCrossing:
     """``crowd_crossing``: pedestrians from both kerbs, traffic in every lane.
 
@@ -249,10 +253,14 @@ class CrowdCrossing:
     (a permutation per kerb), spawn times, tau_gap and v0 (the preset's normal
     distributions, v0 redrawn into ``(0, ped_max_speed]``), then each lane's first
     distance and each vehicle's speed and (behind the first) headway. ``options`` may
-    fix none of them.
+    fix the paper's grid variables (:data:`CROWD_OPTION_KEYS`): ``d_front``, the first
+    vehicle of every lane's front bumper to the crossing line [m], and
+    ``vehicle_speed``, every vehicle's initial and desired speed [m/s] (the followers
+    keep their headways at it); everything is drawn all the same, so fixing one leaves
+    the other draws as they were.
     """
 
-    option_keys: tuple[str, ...] = ()
+    option_keys: tuple[str, ...] = CROWD_OPTION_KEYS
 
     def __init__(self, params: Params, settings: CrowdSettings | None = None) -> None:
         self.params = params
@@ -272,6 +280,18 @@ class CrowdCrossing:
         if options:
             check_option_keys(options, self.option_keys)
         p, s, road = self.params, self.settings, self.road
+        fixed_front = fixed_speed = None
+        if "d_front" in options:
+            fixed_front = finite_option("d_front", options["d_front"])
+            if fixed_front < 0.0:
+                raise ValueError(f"options['d_front'] = {fixed_front!r}: must be >= 0 [m]")
+        if "vehicle_speed" in options:
+            fixed_speed = finite_option("vehicle_speed", options["vehicle_speed"])
+            if not p.v_min <= fixed_speed <= p.v_max:
+                raise ValueError(
+                    f"options['vehicle_speed'] = {fixed_speed!r}: must lie in [v_min, v_max] "
+                    f"= [{p.v_min}, {p.v_max}] m/s"
+                )
         xs, ys, far = [], [], []
         columns = slot_columns(s.crosswalk_width)
         for count, from_far in ((s.pedestrians_near, False), (s.pedestrians_far, True)):
@@ -294,8 +314,12 @@ class CrowdCrossing:
         speeds: list[float] = []
         for lane in range(road.lanes):
             front = -rng.uniform(s.first_distance_min, s.first_distance_max)
+            if fixed_front is not None:
+                front = -fixed_front
             for _ in range(s.vehicles_per_lane):
                 speed = rng.uniform(s.speed_min, s.speed_max)
+                if fixed_speed is not None:
+                    speed = fixed_speed
                 if positions and lanes[-1] == lane:
                     spacing = rng.uniform(s.headway_min, s.headway_max) * speed
                     front -= max(spacing, p.vehicle_length + 1.0)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -206,9 +207,11 @@ def check_scenario(
     _episodes(subject, resolved, drawn, seed)
 
 
-def _crowd_draw(subject: Subject, layer: Any, params: Params, seed: int) -> CrowdScenario:
+def _crowd_draw(
+    subject: Subject, layer: Any, params: Params, seed: int, options: dict[str, Any] | None = None
+) -> CrowdScenario:
     """One crowd draw, checked: a CrowdScenario whose road users start clear of each other."""
-    out = layer.sample(np.random.default_rng(seed), {})
+    out = layer.sample(np.random.default_rng(seed), options or {})
     if not isinstance(out, CrowdScenario):
         raise AssertionError(
             f"{subject.label}: sample() returned {out!r:.80}; a crowd scenario (it has a "
@@ -252,7 +255,33 @@ def _crowds_directly(
                 "draw from the generator it is given only"
             )
     _refuses_unknown_options(subject, seed)
+    first = drawn[0]
+    for key, check in CROWD_OPTION_CHECKS.items():
+        if key not in layer.option_keys or not first.n_veh:
+            continue
+        value = check(first, params)
+        fixed = _crowd_draw(subject, layer, params, seed, {key: value})
+        if check(fixed, params) != value:
+            raise AssertionError(
+                f"{subject.label}: sample(options={{{key!r}: {value!r}}}) gave "
+                f"{key} = {check(fixed, params)!r}"
+            )
     return drawn
+
+
+def _first_d_front(scenario: CrowdScenario, params: Params) -> float:
+    return float(-(scenario.veh_s[0] + params.front_overhang))
+
+
+def _first_speed(scenario: CrowdScenario, params: Params) -> float:
+    return float(scenario.vehicle_speed[0])
+
+
+#: What fixing each of the paper's grid options must give a crowd (its first vehicle's).
+CROWD_OPTION_CHECKS: dict[str, Callable[[CrowdScenario, Params], float]] = {
+    "d_front": _first_d_front,
+    "vehicle_speed": _first_speed,
+}
 
 
 def _crowd_fields(scenario: CrowdScenario) -> list[Any]:
