@@ -56,18 +56,6 @@ def quiet():
         yield
 
 
-@pytest.fixture
-def real_time_off(monkeypatch):
-    """``human`` rendering at real time sleeps 1 / fps per frame: not in the tests."""
-    pygame = pytest.importorskip("pygame", reason="render_mode='human' needs the human extra")
-
-    class Clock:
-        def tick(self, fps=0):
-            return 0
-
-    monkeypatch.setattr(pygame.time, "Clock", Clock)
-
-
 # -- the ecosystem's checks, on the default constructors ---------------------------------
 def test_the_defaults_pass_every_pettingzoo_test(quiet):
     parallel_api_test(crossing_v0.parallel_env(), 300)

@@ -296,18 +296,6 @@ def test_the_one_on_one_engines_and_the_crowd_env_refuse_each_others_scenarios()
 
 
 # -- crowd_crossing_v0 ----------------------------------------------------------------------
-@pytest.fixture
-def real_time_off(monkeypatch):
-    """``human`` rendering at real time sleeps 1 / fps per frame: not in the tests."""
-    pygame = pytest.importorskip("pygame", reason="render_mode='human' needs the human extra")
-
-    class Clock:
-        def tick(self, fps=0):
-            return 0
-
-    monkeypatch.setattr(pygame.time, "Clock", Clock)
-
-
 @pytest.mark.parametrize("name", crowd_scenarios())
 def test_crowd_env_passes_the_pettingzoo_tests(name, real_time_off):
     with warnings.catch_warnings():

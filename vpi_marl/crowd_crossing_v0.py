@@ -40,8 +40,12 @@ Environment card
   crosswalk; the time limit (``time_limit``, default 20 s here) truncates the rest.
   ``infos[agent]`` hold ``t``; at the end each agent's info holds ``episode``, the
   crowd metrics (:meth:`vpi_marl.crowd.engine.CrowdSimulation.metrics`).
-* **Seeding**: ``reset(seed=s)`` seeds the scenario's draws; the same seed gives the
-  same episode, row 0's of ``batched_env(B).reset(seed=s)`` whatever B is.
+* **Seeding and options**: ``reset(seed=s)`` seeds the scenario's draws; the same seed
+  gives the same episode, row 0's of ``batched_env(B).reset(seed=s)`` whatever B is.
+  ``reset(options=...)`` takes the scenario's option keys (``crowd_crossing``'s:
+  ``d_front``, every lane's first vehicle's front bumper to the crossing line [m], and
+  ``vehicle_speed``, every vehicle's speed [m/s]); an unknown key is ignored with a
+  warning, or refused with ``strict_options=True``.
 * **Batched**: ``crowd_crossing_v0.batched_env(B)`` steps B crowds as dicts of agent ->
   ``(B, ...)`` arrays with automatic reset (:mod:`vpi_marl.crowd.env`);
   ``vpi_marl.torchrl.CrowdCrossingEnv`` is the same as a native TorchRL env.

@@ -90,6 +90,47 @@ def done_specs(shape: tuple[int, ...], device: torch.device) -> dict[str, Tensor
     }
 
 
+#: The kinds of spec a group has.
+GROUP_SPECS = ("observation", "action", "reward", "done")
+
+
+def group_specs(
+    observation: dict[str, TensorSpec],
+    action: TensorSpec,
+    group: tuple[int, ...],
+    device: torch.device,
+) -> dict[str, Composite]:
+    """A group's ``observation``, ``action``, ``reward`` and ``done`` specs (``group``-shaped)."""
+    return {
+        "observation": Composite(observation, shape=group, device=device),
+        "action": Composite({"action": action}, shape=group, device=device),
+        "reward": Composite(
+            {"reward": Unbounded(shape=(*group, 1), dtype=torch.float32, device=device)},
+            shape=group,
+            device=device,
+        ),
+        "done": Composite(done_specs((*group, 1), device), shape=group, device=device),
+    }
+
+
+def set_specs(
+    env: EnvBase, groups: dict[str, dict[str, Composite]], state: gymnasium.spaces.Box
+) -> None:
+    """``env``'s four root specs from its groups' (:func:`group_specs`) and its state space."""
+    b, device = env.batch_size[0], env.device
+    entries = {kind: {role: specs[kind] for role, specs in groups.items()} for kind in GROUP_SPECS}
+    env.observation_spec = Composite(
+        {**entries["observation"], "state": box_spec(state, (b, *state.shape), device)},
+        shape=(b,),
+        device=device,
+    )
+    env.action_spec = Composite(entries["action"], shape=(b,), device=device)
+    env.reward_spec = Composite(entries["reward"], shape=(b,), device=device)
+    env.done_spec = Composite(
+        {**done_specs((b, 1), device), **entries["done"]}, shape=(b,), device=device
+    )
+
+
 def episode_infos(env: BatchedCrossingEnv) -> dict[str, np.ndarray]:
     """crossing_v0's ``infos="episode"`` for every row, ``(B,)`` arrays."""
     sim = env.sim
@@ -162,15 +203,14 @@ class CrossingEnv(EnvBase):  # type: ignore[misc]
     def _make_specs(self) -> None:
         base, device = self.base, self.device
         b = base.num_envs
-        observation: dict[str, TensorSpec] = {}
-        action: dict[str, TensorSpec] = {}
-        reward: dict[str, TensorSpec] = {}
-        done: dict[str, TensorSpec] = dict(done_specs((b, 1), device))
         info_keys = self._info_keys
+        groups = {}
         for role in self.groups:
             group = (b, 1)
             space = base.observation_space(role)
-            entries = {"observation": box_spec(space, (*group, *space.shape), device)}
+            entries: dict[str, TensorSpec] = {
+                "observation": box_spec(space, (*group, *space.shape), device)
+            }
             if info_keys:
                 entries["info"] = Composite(
                     {
@@ -180,22 +220,9 @@ class CrossingEnv(EnvBase):  # type: ignore[misc]
                     shape=group,
                     device=device,
                 )
-            observation[role] = Composite(entries, shape=group, device=device)
             role_action = action_spec(base.action_space(role), group, device)
-            action[role] = Composite({"action": role_action}, shape=group, device=device)
-            reward[role] = Composite(
-                {"reward": Unbounded(shape=(*group, 1), dtype=torch.float32, device=device)},
-                shape=group,
-                device=device,
-            )
-            done[role] = Composite(done_specs((*group, 1), device), shape=group, device=device)
-        state = box_spec(base.state_space, (b, *base.state_space.shape), device)
-        self.observation_spec = Composite(
-            {**observation, "state": state}, shape=(b,), device=device
-        )
-        self.action_spec = Composite(action, shape=(b,), device=device)
-        self.reward_spec = Composite(reward, shape=(b,), device=device)
-        self.done_spec = Composite(done, shape=(b,), device=device)
+            groups[role] = group_specs(entries, role_action, group, device)
+        set_specs(self, groups, base.state_space)
 
     # -- episodes --------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
@@ -369,38 +396,17 @@ class CrowdCrossingEnv(EnvBase):  # type: ignore[misc]
 
     def _make_specs(self) -> None:
         base, device = self.base, self.device
-        b = base.num_envs
-        observation: dict[str, TensorSpec] = {}
-        action: dict[str, TensorSpec] = {}
-        reward: dict[str, TensorSpec] = {}
-        done: dict[str, TensorSpec] = dict(done_specs((b, 1), device))
+        groups = {}
         for role, agents in self.groups.items():
-            group = (b, len(agents))
-            first = agents[0]
-            obs_space, act_space = base.observation_space(first), base.action_space(first)
-            observation[role] = Composite(
+            group = (base.num_envs, len(agents))
+            obs_space, act_space = base.observation_space(agents[0]), base.action_space(agents[0])
+            groups[role] = group_specs(
                 {"observation": box_spec(obs_space, (*group, *obs_space.shape), device)},
-                shape=group,
-                device=device,
+                box_spec(act_space, (*group, *act_space.shape), device),
+                group,
+                device,
             )
-            action[role] = Composite(
-                {"action": box_spec(act_space, (*group, *act_space.shape), device)},
-                shape=group,
-                device=device,
-            )
-            reward[role] = Composite(
-                {"reward": Unbounded(shape=(*group, 1), dtype=torch.float32, device=device)},
-                shape=group,
-                device=device,
-            )
-            done[role] = Composite(done_specs((*group, 1), device), shape=group, device=device)
-        state = box_spec(base.state_space, (b, *base.state_space.shape), device)
-        self.observation_spec = Composite(
-            {**observation, "state": state}, shape=(b,), device=device
-        )
-        self.action_spec = Composite(action, shape=(b,), device=device)
-        self.reward_spec = Composite(reward, shape=(b,), device=device)
-        self.done_spec = Composite(done, shape=(b,), device=device)
+        set_specs(self, groups, base.state_space)
 
     def _set_seed(self, seed: int | None) -> None:
         """Reseed every row (``BatchedCrowdEnv.reset(seed=...)``); None: fresh entropy."""
