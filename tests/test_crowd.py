@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import gymnasium
@@ -217,6 +218,28 @@ def test_episode_i_is_the_same_whatever_b():
     assert batch.metrics(3) == alone.metrics(0)
 
 
+def test_each_kerb_may_have_its_own_speeds_and_gap_thresholds():
+    settings = CrowdSettings(
+        pedestrians_near=15,
+        pedestrians_far=15,
+        desired_speeds=(1.0, 0.05, 2.0, 0.05),
+        gap_thresholds=(6.0, 0.0),
+    )
+    scenario = CrowdCrossing(PAPER, settings).sample(np.random.default_rng(0), {})
+    far = scenario.from_far_side
+    assert abs(scenario.ped_desired_speed[~far].mean() - 1.0) < 0.05
+    assert abs(scenario.ped_desired_speed[far].mean() - 2.0) < 0.05
+    assert (scenario.gap_threshold == 6.0).all()
+    default = CrowdCrossing(PAPER, CrowdSettings()).sample(np.random.default_rng(0), {})
+    given = CrowdSettings(
+        desired_speeds=(PAPER.ped_speed_mean, PAPER.ped_speed_std),
+        gap_thresholds=(PAPER.gap_mean, PAPER.gap_std),
+    )
+    same = CrowdCrossing(PAPER, given).sample(np.random.default_rng(0), {})
+    np.testing.assert_array_equal(same.ped_desired_speed, default.ped_desired_speed)
+    np.testing.assert_array_equal(same.gap_threshold, default.gap_threshold)
+
+
 def test_the_papers_grid_variables_can_be_fixed_and_leave_the_other_draws():
     sampler = CrowdCrossing(PAPER, CrowdSettings(vehicles_per_lane=2))
     free = sampler.sample(np.random.default_rng(5), {})
@@ -245,10 +268,12 @@ def test_the_papers_grid_variables_can_be_fixed_and_leave_the_other_draws():
         ({"lanes": 4, "vehicles_per_lane": 5}, "at most 16 vehicles"),
         ({"speed_min": 12.0}, "speed_min = 12.0 exceeds speed_max"),
         ({"parked_cars": 5}, "parked_cars = 5"),
+        ({"gap_thresholds": (1.0, 2.0, 3.0)}, "gap_thresholds = [1.0, 2.0, 3.0]: expected"),
+        ({"desired_speeds": (1.4, -0.2)}, "desired_speeds = (1.4, -0.2): element"),
     ],
 )
 def test_crowd_settings_refuse_bad_values(settings, message):
-    with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+    with pytest.raises(ValueError, match=re.escape(message)):
         CrowdSettings(**settings)
 
 

@@ -104,6 +104,20 @@ class CrowdSettings(Settings):
     parked_cars: int = setting(
         0, "-", "parked cars on the near kerb's side, upstream of the crosswalk", ge=0, le=4
     )
+    desired_speeds: tuple[float, ...] | None = setting(
+        None,
+        "m/s",
+        "the pedestrians' desired speed v0 ~ N(mean, std): (mean, std) for both kerbs, or "
+        "(near mean, near std, far mean, far std); None: the preset's ped_speed_mean and "
+        "ped_speed_std",
+        ge=0.0,
+    )
+    gap_thresholds: tuple[float, ...] | None = setting(
+        None,
+        "s",
+        "their gap threshold tau_gap ~ N(mean, std), given as desired_speeds is; None: the "
+        "preset's gap_mean and gap_std",
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -116,6 +130,15 @@ class CrowdSettings(Settings):
                 raise ValueError(
                     f"{low} = {getattr(self, low)!r} exceeds {high} = {getattr(self, high)!r}"
                 )
+        for name in ("desired_speeds", "gap_thresholds"):
+            given = getattr(self, name)
+            if given is not None and len(given) not in (2, 4):
+                raise ValueError(
+                    f"{name} = {list(given)!r}: expected (mean, std) or (near mean, near std, "
+                    "far mean, far std)"
+                )
+            if given is not None and min(given[1::2]) < 0.0:
+                raise ValueError(f"{name} = {list(given)!r}: a standard deviation is negative")
         capacity = kerb_capacity(self.crosswalk_width)
         for name in ("pedestrians_near", "pedestrians_far"):
             if getattr(self, name) > capacity:
@@ -303,11 +326,14 @@ class CrowdCrossing:
             ys.append(road.width - depth if from_far else depth)
             far.append(np.full(count, from_far))
         spawn = rng.uniform(0.0, s.spawn_window, self.n_ped)
-        gap = rng.normal(p.gap_mean, p.gap_std, self.n_ped)
-        v0 = rng.normal(p.ped_speed_mean, p.ped_speed_std, self.n_ped)
+        far_side = np.concatenate(far)
+        gap_mean, gap_std = per_kerb(s.gap_thresholds, (p.gap_mean, p.gap_std), far_side)
+        gap = rng.normal(gap_mean, gap_std)
+        v0_mean, v0_std = per_kerb(s.desired_speeds, (p.ped_speed_mean, p.ped_speed_std), far_side)
+        v0 = rng.normal(v0_mean, v0_std)
         redraw = ~((v0 > 0.0) & (v0 <= p.ped_max_speed))
         while redraw.any():
-            v0[redraw] = rng.normal(p.ped_speed_mean, p.ped_speed_std, int(redraw.sum()))
+            v0[redraw] = rng.normal(v0_mean[redraw], v0_std[redraw])
             redraw = ~((v0 > 0.0) & (v0 <= p.ped_max_speed))
         lanes: list[int] = []
         positions: list[float] = []
@@ -329,7 +355,7 @@ class CrowdCrossing:
         return CrowdScenario(
             np.concatenate(xs),
             np.concatenate(ys),
-            np.concatenate(far),
+            far_side,
             spawn,
             v0,
             gap,
@@ -338,6 +364,17 @@ class CrowdCrossing:
             np.array(speeds, dtype=float),
             self.occluders,
         )
+
+
+def per_kerb(
+    given: tuple[float, ...] | None, preset: tuple[float, float], far_side: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(mean, std)`` per pedestrian from a (mean, std) or per-kerb setting, else the preset's."""
+    values = preset if given is None else given
+    near, far = values[:2], values[2:] or values[:2]
+    mean = np.where(far_side, far[0], near[0])
+    std = np.where(far_side, far[1], near[1])
+    return mean, std
 
 
 def parked_cars(
