@@ -14,7 +14,12 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, ren
 import vpi_marl
 from vpi_marl import crowd_crossing_v0, registry
 from vpi_marl.crowd.engine import CrowdSimulation
-from vpi_marl.crowd.pedestrians import WAIT, CrowdPedestrianSettings, pedestrian_repulsion
+from vpi_marl.crowd.pedestrians import (
+    WAIT,
+    CrowdPedestrianSettings,
+    pedestrian_repulsion,
+    progress,
+)
 from vpi_marl.crowd.scenario import CrowdCrossing, CrowdScenario, CrowdSettings, Road, is_crowd
 from vpi_marl.layers.idm import IdmSettings, idm_acceleration
 from vpi_marl.params import make_params
@@ -197,12 +202,12 @@ def test_a_pedestrian_behind_parked_cars_is_not_perceived_until_in_sight():
     sim = CrowdSimulation(PAPER, sampler.road, sampler.veh_lane, 1, 1)
     scenario = sampler.sample(np.random.default_rng(0), {})
     sim.reset([0], [scenario])
+    assert not sim.perceived[0, 0, 0]  # behind the cars at the start
     seen_at = None
     while sim.running[0] and seen_at is None:
         if sim.perceived[0, 0, 0]:
             seen_at = float(sim.world.ped_y[0, 0])
         sim.step()
-    assert not sim.perceived[0, 0, 0] or seen_at is not None
     assert seen_at is not None and seen_at > scenario.ped_y[0]  # it had to walk into view
 
 
@@ -468,37 +473,41 @@ def test_one_agent_of_a_crowd_is_a_gymnasium_env_and_a_native_vector_env(env_id)
 
 
 # -- agents that have ended, learned pedestrians ------------------------------------------
-def test_an_ended_agents_actions_are_ignored():
-    env = crowd_crossing_v0.batched_env(2, learned="pedestrians", autoreset=None)
-    env.reset(seed=1)
-    across = {a: np.tile([0.0, 1.5], (2, 1)) for a in env.possible_agents}
-    back = {a: np.tile([0.0, -2.0], (2, 1)) for a in env.possible_agents}
-    sim = env.sim
-    while env.active["pedestrian_0"][0]:
-        env.step(across)
-    q = lambda: pedestrians_progress(sim)[0, 0]  # noqa: E731
-    before = q()
-    for _ in range(10):
-        env.step(back)  # ignored for pedestrian_0: it walks on, away from the road
-    assert q() > before and sim.pedestrian_done()[0, 0]
+def ended_twins(learned, seed, drive, until_ended):
+    """Two batched envs stepped alike by ``drive`` until ``until_ended`` has ended."""
+    twins = [crowd_crossing_v0.batched_env(1, learned=learned, autoreset=None) for _ in range(2)]
+    for env in twins:
+        env.reset(seed=seed)
+    while twins[0].active[until_ended][0] and twins[0].sim.running[0]:
+        for env in twins:
+            env.step(drive)
+    assert twins[0].sim.running[0], "the crowd ended with the agent: pick another seed"
+    return twins
 
 
-def pedestrians_progress(sim):
-    from vpi_marl.crowd.pedestrians import progress
+def same_world(a, b):
+    return all(
+        np.array_equal(getattr(a.sim.world, name), getattr(b.sim.world, name))
+        for name in ("ped_x", "ped_y", "ped_vx", "ped_vy", "veh_s", "veh_v", "veh_u")
+    )
 
-    return progress(sim.world.ped_y, sim.from_far_side, sim.road.width)
+
+def test_an_ended_pedestrians_actions_are_ignored():
+    across = {"pedestrian_0": np.array([[0.0, 1.5]])}
+    calm, wild = ended_twins(["pedestrian_0"], 1, across, "pedestrian_0")
+    for _ in range(10):  # opposite commands: the same steps, walking on away from the road
+        calm.step(across)
+        wild.step({"pedestrian_0": np.array([[2.0, -2.0]])})
+    assert same_world(calm, wild) and calm.sim.pedestrian_done()[0, 0]
 
 
 def test_a_learned_vehicle_clear_of_the_crosswalk_drives_on_by_its_controller():
-    env = crowd_crossing_v0.batched_env(1, learned=["vehicle_0"], autoreset=None)
-    env.reset(seed=2)
-    sim = env.sim
     go = {"vehicle_0": np.full((1, 1), 3.0)}
-    while env.active["vehicle_0"][0] and sim.running[0]:
-        env.step(go)
-    if sim.running[0]:
-        env.step({"vehicle_0": np.full((1, 1), -7.0)})  # ignored: OAC's command applies
-        assert sim.world.veh_u[0, 0] > -7.0
+    calm, wild = ended_twins(["vehicle_0"], 2, go, "vehicle_0")
+    for _ in range(5):  # opposite commands: the controller's in both
+        calm.step(go)
+        wild.step({"vehicle_0": np.full((1, 1), -7.0)})
+    assert same_world(calm, wild)
 
 
 def test_the_first_example_of_the_docs_always_ends_with_the_episode_info():
@@ -534,7 +543,7 @@ def test_a_learned_pedestrians_metrics_follow_its_position():
     entered = None
     while sim.running[0]:
         env.step(walk)
-        if entered is None and pedestrians_progress(sim)[0, 0] >= 0.0:
+        if entered is None and progress(sim.world.ped_y, sim.from_far_side, 6.4)[0, 0] >= 0:
             entered = float(sim.world.t[0])
     metrics = sim.metrics(0)["pedestrians"][0]
     assert metrics["waiting_time"] == 0.0  # walking steadily: never waiting

@@ -81,9 +81,9 @@ def exp(x: Any) -> Any:
 def fold_last(ufunc: np.ufunc, values: np.ndarray, initial: Any) -> np.ndarray:
     """``ufunc.reduce(values, axis=-1, initial=initial)``, one slice of the last axis at a time.
 
-    numpy reduces a short last axis (a crowd's few vehicles) one output at a time, some
-    ten times slower than a few whole-array passes, one per slice; the result is the
-    same (``minimum``, ``maximum``, ``logical_and``, ``logical_or``: exact).
+    numpy reduces a short last axis (a crowd's few vehicles) one output at a time, 7-15
+    times slower than a few whole-array passes, one per slice (docs/performance.md); the
+    result is the same (``minimum``, ``maximum``, ``logical_and``, ``logical_or``: exact).
     """
     out = np.full(values.shape[:-1], initial, dtype=values.dtype)
     for j in range(values.shape[-1]):

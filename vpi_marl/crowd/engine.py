@@ -60,6 +60,25 @@ def batched_vehicle_layer(spec: LayerSpec, params: Params, rows: int, what: str)
     return make(rows)
 
 
+#: The per-agent statistics, reset to their allocated values with each new episode.
+STATISTICS = (
+    "steps",
+    "wait_steps",
+    "line_wait_steps",
+    "crossing_start_time",
+    "finish_time",
+    "accepted_gap",
+    "ped_min_distance",
+    "ped_collided",
+    "veh_min_distance",
+    "veh_min_speed",
+    "veh_speed_sum",
+    "veh_max_abs_accel",
+    "veh_collided",
+    "veh_clear_time",
+)
+
+
 class CrowdSimulation:
     """B crowd episodes in lockstep (see the module)."""
 
@@ -132,46 +151,41 @@ class CrowdSimulation:
         self.distance = np.full((num_envs, n_ped, self.n_veh), np.inf)
         self.scenarios: list[CrowdScenario | None] = [None] * num_envs
         self._reach = p.ped_radius * math.sqrt(2.0)
-        self._zero_stats(np.arange(num_envs))
+        self._allocate_stats()
 
     # -- statistics ----------------------------------------------------------------------
-    def _zero_stats(self, rows: np.ndarray) -> None:
-        """Per-agent statistics of new episodes in ``rows`` (allocated at the first call)."""
+    def _allocate_stats(self) -> None:
+        """The per-agent statistics, each allocated at its value for a new episode."""
         b, n, k, lanes = self.num_envs, self.n_ped, self.n_veh, self.road.lanes
-        if not hasattr(self, "steps"):
-            self.steps = np.zeros(b, dtype=np.int64)
-            self.wait_steps = np.zeros((b, n), dtype=np.int64)
-            self.line_wait_steps = np.zeros((b, n), dtype=np.int64)
-            self.crossing_start_time = np.full((b, n), np.nan)
-            self.finish_time = np.full((b, n), np.nan)
-            self.accepted_gap = np.full((b, n, lanes), np.nan)
-            self.ped_min_distance = np.full((b, n), np.inf)
-            self.ped_collided = np.zeros((b, n), dtype=bool)
-            self.veh_min_distance = np.full((b, k), np.inf)
-            self.veh_min_speed = np.full((b, k), np.inf)
-            self.veh_speed_sum = np.zeros((b, k))
-            self.veh_max_abs_accel = np.zeros((b, k))
-            self.veh_collided = np.zeros((b, k), dtype=bool)
-            self.veh_clear_time = np.full((b, k), np.nan)
-            #: per pedestrian and vehicle: when each entered their conflict area first and
-            #: when it left it last (:meth:`_record_conflicts`), NaN until it does
-            self.conflict_times = {
-                name: np.full((b, n, k), np.nan)
-                for name in ("ped_entry", "ped_exit", "veh_entry", "veh_exit")
-            }
+        self.steps = np.zeros(b, dtype=np.int64)
+        self.wait_steps = np.zeros((b, n), dtype=np.int64)
+        self.line_wait_steps = np.zeros((b, n), dtype=np.int64)
+        self.crossing_start_time = np.full((b, n), np.nan)
+        self.finish_time = np.full((b, n), np.nan)
+        self.accepted_gap = np.full((b, n, lanes), np.nan)
+        self.ped_min_distance = np.full((b, n), np.inf)
+        self.ped_collided = np.zeros((b, n), dtype=bool)
+        self.veh_min_distance = np.full((b, k), np.inf)
+        self.veh_min_speed = np.full((b, k), np.inf)
+        self.veh_speed_sum = np.zeros((b, k))
+        self.veh_max_abs_accel = np.zeros((b, k))
+        self.veh_collided = np.zeros((b, k), dtype=bool)
+        self.veh_clear_time = np.full((b, k), np.nan)
+        #: each statistic's value at the start of an episode (one row)
+        self._new_episode = {name: getattr(self, name)[0].copy() for name in STATISTICS}
+        #: per pedestrian and vehicle: when each entered their conflict area first and
+        #: when it left it last (:meth:`_record_conflicts`), NaN until it does
+        self.conflict_times = {
+            name: np.full((b, n, k), np.nan)
+            for name in ("ped_entry", "ped_exit", "veh_entry", "veh_exit")
+        }
+
+    def _zero_stats(self, rows: np.ndarray) -> None:
+        """The per-agent statistics of new episodes in ``rows``."""
+        for name, initial in self._new_episode.items():
+            getattr(self, name)[rows] = initial
         for times in self.conflict_times.values():
             times[rows] = np.nan
-        self.steps[rows] = 0
-        for name in ("wait_steps", "line_wait_steps"):
-            getattr(self, name)[rows] = 0
-        for name in ("crossing_start_time", "finish_time", "accepted_gap", "veh_clear_time"):
-            getattr(self, name)[rows] = np.nan
-        for name in ("ped_min_distance", "veh_min_distance", "veh_min_speed"):
-            getattr(self, name)[rows] = np.inf
-        self.veh_speed_sum[rows] = 0.0
-        self.veh_max_abs_accel[rows] = 0.0
-        self.ped_collided[rows] = False
-        self.veh_collided[rows] = False
 
     # -- reset ---------------------------------------------------------------------------
     def reset(self, rows: Sequence[int] | np.ndarray, scenarios: Sequence[CrowdScenario]) -> None:
@@ -253,18 +267,21 @@ class CrowdSimulation:
         """Each vehicle perceives the present pedestrians in its line of sight (for good)."""
         visible = np.broadcast_to(self.present[:, None, :], self.perceived.shape)
         if self.occluders.shape[1] and np.isfinite(self.occluders).any():
-            w = self.world
-            frames = self.frames
-            sensor_x = frames.direction * (w.veh_s + self.params.front_overhang)
-            shape = self.perceived.shape
-            sx = np.broadcast_to(sensor_x[..., None], shape)
-            sy = np.broadcast_to(frames.centre_y[None, :, None], shape)
-            px = np.broadcast_to(w.ped_x[:, None, :], shape)
-            py = np.broadcast_to(w.ped_y[:, None, :], shape)
-            boxes = np.broadcast_to(
-                self.occluders[:, None, None], (*shape, *self.occluders.shape[1:])
-            )
-            visible = visible & ~sight_blocked(sx, sy, px, py, boxes)
+            # the line of sight of the pairs not perceived yet only (it is for good)
+            pending = visible & ~self.perceived
+            if rows is not None:
+                chosen = np.zeros(self.num_envs, dtype=bool)
+                chosen[rows] = True
+                pending = pending & chosen[:, None, None]
+            b, j, i = np.nonzero(pending)
+            if b.size:
+                w, frames = self.world, self.frames
+                sensor_x = frames.direction[j] * (w.veh_s[b, j] + self.params.front_overhang)
+                blocked = sight_blocked(
+                    sensor_x, frames.centre_y[j], w.ped_x[b, i], w.ped_y[b, i], self.occluders[b]
+                )
+                self.perceived[b[~blocked], j[~blocked], i[~blocked]] = True
+            return
         if rows is None:
             self.perceived |= visible
         else:

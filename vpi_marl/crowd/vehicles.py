@@ -129,14 +129,12 @@ class WatchedPedestrian:
 
     def __init__(self, params: Params, rows: int) -> None:
         self.predictor = BatchedConstantVelocityPredictor(rows)
-        self.name = "constant_velocity"
         self.horizon = params.prediction_steps
         self.dt = params.dt
         nan = np.full((rows, 1), np.nan)
         self.x = self.y = self.vx = self.vy = nan
         self.waiting = np.ones(rows, dtype=bool)
         self.all_seen = False
-        self.index = np.zeros(rows, dtype=np.int64)
 
     def current(self) -> np.ndarray:
         """The watched states, ``(R, 1, 4)``."""
@@ -188,5 +186,4 @@ class Watcher:
             setattr(view, name, np.where(watching[:, None], chosen, np.nan))
         view.waiting = ~watching
         view.all_seen = bool(watching.all())
-        view.index = index.reshape(-1)
         return view
