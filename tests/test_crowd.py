@@ -130,6 +130,14 @@ def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle):
         crowd_ped = metrics["pedestrians"][0]
         assert crowd_ped["crossing_start_time"] == single.metrics["crossing_start_time"]
         assert crowd_ped["min_distance"] == pytest.approx(single.metrics["min_distance"], abs=0)
+        crowd_veh = metrics["vehicles"][0]
+        for name, single_name in (
+            ("efficiency", "efficiency"),
+            ("time_over_speed", "time_over_speed"),
+            ("max_abs_accel", "max_abs_accel"),
+            ("min_speed", "min_vehicle_speed"),
+        ):
+            assert crowd_veh[name] == single.metrics[single_name], (case, name)
         pet = single.metrics["post_encroachment_time"]
         if pet is not None:  # the same events, with the crossing line at the pedestrian's x
             assert crowd_ped["post_encroachment_times"][0] == pytest.approx(pet, abs=1e-9)

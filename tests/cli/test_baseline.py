@@ -227,3 +227,14 @@ def test_a_small_grid_end_to_end_on_both_presets_and_compared(tmp_path, capsys):
     assert main(["report", str(paper), "--compare", str(reference)]) == 0
     report = (paper / "report.md").read_text()
     assert "## Compared with" in report and "(reference)" in report
+
+
+def test_the_baseline_runs_on_a_crowd_scenario(tmp_path, capsys):
+    crowd = "crowd_crossing:pedestrians_near=2,pedestrians_far=1"
+    argv = ["baseline", *ONE_CELL, "--controllers", "oac", "--scenario", crowd]
+    assert main([*argv, "--set", "time_limit=20", "--out", str(tmp_path)]) == 0
+    assert "1 episodes in" in capsys.readouterr().out
+    (row,) = rows_of(tmp_path)
+    assert row["error"] is None and row["efficiency"] is not None
+    assert (tmp_path / "agents.csv").read_text().count("\n") == 1 + 3 + 2  # header, 5 users
+    assert "## Road users (crowd conditions)" in (tmp_path / "report.md").read_text()

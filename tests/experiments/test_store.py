@@ -122,3 +122,38 @@ def test_a_store_without_the_newer_columns_is_read_but_not_added_to(tmp_path):
     assert (tmp_path / store.DATABASE).read_bytes() == before
     _, (row,) = store.read_run(tmp_path)
     assert (row["mean_speed"], row["efficiency"], row["time_over_speed"]) == (3.9, None, None)
+
+
+def test_road_users_are_written_with_their_episode_and_deleted_with_its_failure(tmp_path):
+    agents = [
+        {"agent": "pedestrian_0", "role": "pedestrian", "accepted_gaps": [4.5, None]},
+        {"agent": "vehicle_0", "role": "vehicle", "lane": 1, "efficiency": 0.8},
+    ]
+    connection = store.connect(tmp_path)
+    store.write_rows(
+        connection,
+        [_row(replicate=0, agents=agents), _row(replicate=1, error="boom", agents=agents[:1])],
+    )
+    assert [(a["replicate"], a["agent"]) for a in store.read_agents(connection)] == [
+        (0, "pedestrian_0"),
+        (0, "vehicle_0"),
+        (1, "pedestrian_0"),
+    ]
+    (pedestrian, vehicle, _) = store.read_agents(connection)
+    assert pedestrian["accepted_gaps"] == [4.5, None] and pedestrian["lane"] is None
+    assert (vehicle["lane"], vehicle["efficiency"], vehicle["accepted_gaps"]) == (1, 0.8, None)
+    with pytest.raises(sqlite3.IntegrityError):  # one transaction: the episode is not kept
+        store.write_rows(connection, [_row(replicate=2, agents=[agents[0], agents[0]])])
+    assert len(store.done_keys(connection)) == 2
+    assert store.delete_failed(connection) == 1
+    assert [a["replicate"] for a in store.read_agents(connection)] == [0, 0]
+    connection.close()
+    store.export_csv(store.read_run_agents(tmp_path), tmp_path / "agents.csv",
+                     store.AGENT_COLUMN_NAMES)  # fmt: skip
+    with open(tmp_path / "agents.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert json.loads(rows[0]["accepted_gaps"]) == [4.5, None]
+
+
+def test_a_store_from_before_the_agents_table_has_no_road_users(tmp_path):
+    assert store.read_run_agents(old_store(tmp_path)) == []

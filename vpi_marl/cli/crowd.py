@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import statistics
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +21,7 @@ from vpi_marl.cli.common import add_preset_flag, add_set_flag, format_value, tab
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.env import row_generators
 from vpi_marl.crowd.scenario import is_crowd
+from vpi_marl.crowd.summary import summarise
 from vpi_marl.params import make_params
 from vpi_marl.specs import LayerSpec, parse_spec_text
 from vpi_marl.video import VideoWriter
@@ -29,6 +29,9 @@ from vpi_marl.video import VideoWriter
 #: The columns of the per-agent CSV files beyond ``episode`` and ``agent``.
 PEDESTRIAN_COLUMNS = (
     "from_far_side",
+    "spawn_time",
+    "desired_speed",
+    "gap_threshold",
     "waiting_time",
     "lane_line_waiting_time",
     "accepted_gaps",
@@ -40,7 +43,10 @@ PEDESTRIAN_COLUMNS = (
 )
 VEHICLE_COLUMNS = (
     "lane",
+    "desired_speed",
     "mean_speed",
+    "efficiency",
+    "time_over_speed",
     "min_speed",
     "max_abs_accel",
     "min_distance",
@@ -222,50 +228,6 @@ def grid_table(cells: list[dict[str, Any]]) -> str:
     """One row per cell of the grid (:data:`GRID_COLUMNS`)."""
     rows = [[format_value(cell[key]) for _, key in GRID_COLUMNS] for cell in cells]
     return table([header for header, _ in GRID_COLUMNS], rows)
-
-
-def _values(rows: list[dict[str, Any]], key: str) -> list[float]:
-    return [row[key] for row in rows if row[key] is not None]
-
-
-def _median(values: list[float]) -> float | None:
-    return statistics.median(values) if values else None
-
-
-def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
-    """The crowds' metrics over episodes, pedestrians and vehicles (see docs/crowds.md)."""
-    pedestrians = [p for e in episodes for p in e["pedestrians"]]
-    vehicles = [v for e in episodes for v in e["vehicles"]]
-    lanes = max((len(p["accepted_gaps"]) for p in pedestrians), default=0)
-    pets = [t for p in pedestrians for t in p["post_encroachment_times"] if t is not None]
-    summary: dict[str, Any] = {
-        "episodes": len(episodes),
-        "episodes with a collision": sum(e["collided"] for e in episodes),
-        "pedestrians across [%]": _percent([p["finish_time"] is not None for p in pedestrians]),
-        "waiting time, mean [s]": _mean(_values(pedestrians, "waiting_time")),
-        "waited on a lane line [%]": _percent(
-            [p["lane_line_waiting_time"] > 0 for p in pedestrians]
-        ),
-    }
-    for lane in range(lanes):
-        gaps = [
-            p["accepted_gaps"][lane] for p in pedestrians if p["accepted_gaps"][lane] is not None
-        ]
-        summary[f"accepted gap, lane {lane + 1} from the kerb, median [s]"] = _median(gaps)
-    summary["PET, median [s]"] = _median(pets)
-    summary["PET under 1 s [%]"] = _percent([t < 1.0 for t in pets])
-    summary["pedestrian min distance, median [m]"] = _median(_values(pedestrians, "min_distance"))
-    summary["vehicle mean speed, mean [m/s]"] = _mean(_values(vehicles, "mean_speed"))
-    summary["vehicle max |a|, max [m/s^2]"] = max(_values(vehicles, "max_abs_accel"), default=None)
-    return summary
-
-
-def _mean(values: list[float]) -> float | None:
-    return statistics.fmean(values) if values else None
-
-
-def _percent(flags: list[bool]) -> float | None:
-    return 100.0 * sum(flags) / len(flags) if flags else None
 
 
 def write_tables(out: Path, episodes: list[dict[str, Any]]) -> None:

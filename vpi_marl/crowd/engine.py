@@ -38,8 +38,10 @@ from vpi_marl.crowd.vehicles import LaneFrames, Watcher
 from vpi_marl.geometry import distance_to_rectangle, inside_inflated, sight_blocked
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
 from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
+from vpi_marl.metrics import OVER_SPEED_MARGIN
 from vpi_marl.ops import fold_last
 from vpi_marl.params import Params
+from vpi_marl.protocols import CrowdScenarioSampler
 from vpi_marl.specs import LayerSpec, SpecLike
 
 
@@ -73,6 +75,8 @@ STATISTICS = (
     "veh_min_distance",
     "veh_min_speed",
     "veh_speed_sum",
+    "veh_capped_speed_sum",
+    "veh_over_speed_steps",
     "veh_max_abs_accel",
     "veh_collided",
     "veh_clear_time",
@@ -150,8 +154,31 @@ class CrowdSimulation:
         #: ``(B, n_ped, n_veh)``: each pedestrian's distance to each vehicle contour [m]
         self.distance = np.full((num_envs, n_ped, self.n_veh), np.inf)
         self.scenarios: list[CrowdScenario | None] = [None] * num_envs
+        #: The scenario layer whose episodes run here, when built by :meth:`of_scenario`.
+        self.sampler: CrowdScenarioSampler | None = None
         self._reach = p.ped_radius * math.sqrt(2.0)
         self._allocate_stats()
+
+    @classmethod
+    def of_scenario(
+        cls, params: Params, sampler: CrowdScenarioSampler, num_envs: int, **options: Any
+    ) -> CrowdSimulation:
+        """The crowds of a crowd scenario layer (its road, agents and lanes), ``num_envs`` rows.
+
+        ``options`` are the other arguments of the constructor; the engine keeps
+        ``sampler``, whose episodes it runs.
+        """
+        sim = cls(
+            params,
+            sampler.road,
+            sampler.veh_lane,
+            sampler.n_ped,
+            num_envs,
+            clear_x=sampler.clear_x,
+            **options,
+        )
+        sim.sampler = sampler
+        return sim
 
     # -- statistics ----------------------------------------------------------------------
     def _allocate_stats(self) -> None:
@@ -168,6 +195,8 @@ class CrowdSimulation:
         self.veh_min_distance = np.full((b, k), np.inf)
         self.veh_min_speed = np.full((b, k), np.inf)
         self.veh_speed_sum = np.zeros((b, k))
+        self.veh_capped_speed_sum = np.zeros((b, k))  # min(v, v_0,veh) summed [m/s]
+        self.veh_over_speed_steps = np.zeros((b, k), dtype=np.int64)
         self.veh_max_abs_accel = np.zeros((b, k))
         self.veh_collided = np.zeros((b, k), dtype=bool)
         self.veh_clear_time = np.full((b, k), np.nan)
@@ -478,6 +507,9 @@ class CrowdSimulation:
         w = self.world
         live = moving[:, None]
         self.veh_speed_sum += np.where(live, w.veh_v, 0.0)
+        desired = w.veh_desired_speed
+        self.veh_capped_speed_sum += np.where(live, np.minimum(w.veh_v, desired), 0.0)
+        self.veh_over_speed_steps += live & (w.veh_v - desired > OVER_SPEED_MARGIN)
         self.veh_min_speed = np.where(
             live, np.minimum(self.veh_min_speed, w.veh_v), self.veh_min_speed
         )
@@ -562,12 +594,20 @@ class CrowdSimulation:
         done: np.ndarray = self.world.veh_s - self.params.rear_overhang > self.clear_x
         return done
 
+    def _efficiency(self, row: int, j: int, moves: int) -> float | None:
+        """Vehicle j's mean of min(v, v_0,veh) / v_0,veh over the moved steps (Sec. VI-B)."""
+        desired = float(self.world.veh_desired_speed[row, j])
+        if desired <= 0.0 or not moves:
+            return None
+        return float(self.veh_capped_speed_sum[row, j]) / (desired * moves)
+
     def metrics(self, row: int) -> dict[str, Any]:
         """Episode ``row``'s metrics: the episode's, then each agent's (see docs/crowds.md)."""
         if self.scenarios[row] is None:
             raise ValueError(f"row {row}: no episode has been started there (reset it first)")
         dt = self.params.dt
-        steps = int(self.steps[row])
+        steps, moves = int(self.steps[row]), int(self.world.k[row])
+        w = self.world
 
         def number(value: Any) -> float | None:
             value = float(value)
@@ -585,13 +625,19 @@ class CrowdSimulation:
                 "min_distance": number(self.ped_min_distance[row, i]),
                 "collided": bool(self.ped_collided[row, i]),
                 "from_far_side": bool(self.from_far_side[row, i]),
+                "spawn_time": float(self.spawn_time[row, i]),
+                "desired_speed": float(w.ped_desired_speed[row, i]),
+                "gap_threshold": float(w.gap_threshold[row, i]),
             }
             for i in range(self.n_ped)
         ]
         vehicles = [
             {
                 "lane": int(self.frames.lane[j]),
+                "desired_speed": float(w.veh_desired_speed[row, j]),
                 "mean_speed": float(self.veh_speed_sum[row, j]) / steps if steps else None,
+                "efficiency": self._efficiency(row, j, moves),
+                "time_over_speed": int(self.veh_over_speed_steps[row, j]) * dt,
                 "min_speed": number(self.veh_min_speed[row, j]),
                 "max_abs_accel": float(self.veh_max_abs_accel[row, j]),
                 "min_distance": number(self.veh_min_distance[row, j]),

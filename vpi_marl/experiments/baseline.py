@@ -42,13 +42,17 @@ import numpy as np
 
 from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
 from vpi_marl.batched.engine import BatchedSimulation
+from vpi_marl.crowd.engine import CrowdSimulation
+from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.experiments import store
 from vpi_marl.experiments.config import ExperimentConfig, parameter_differences
+from vpi_marl.experiments.crowds import crowd_row, crowd_simulation
 from vpi_marl.failures import layer_failure
 from vpi_marl.params import Params
 from vpi_marl.protocols import ScenarioSampler
 from vpi_marl.scenario import Scenario
 from vpi_marl.simulation import Simulation, build_layers
+from vpi_marl.specs import LayerSpec
 
 __all__ = [
     "BACKENDS",
@@ -80,6 +84,8 @@ BATCH = 64
 
 #: One episode: ``(condition, d_front [m], speed [m/s], replicate)``.
 Task = tuple[str, float, float, int]
+#: What runs a condition's episodes: one at a time, batched, or crowds.
+Engine = Simulation | BatchedSimulation | CrowdSimulation
 
 
 def tasks(config: ExperimentConfig) -> Iterator[Task]:
@@ -102,9 +108,7 @@ def scenario_seed(
 # -- the work of one worker ---------------------------------------------------------------
 #: This worker's engines, by run, experiment, condition layers and rows (None: single);
 #: None for a condition whose layers cannot run batched.
-_simulations: dict[
-    tuple[str, str, str, str, int | None], Simulation | BatchedSimulation | None
-] = {}
+_simulations: dict[tuple[str, str, str, str, int | None], Engine | None] = {}
 
 
 def _engine(
@@ -113,20 +117,26 @@ def _engine(
     layers: Mapping[str, Any],
     run: str,
     num_envs: int | None = None,
-) -> Simulation | BatchedSimulation | None:
+) -> Engine | None:
     """This worker's engine for a condition's ``layers`` (every kind's spec), built once.
 
     A :class:`Simulation`, or with ``num_envs`` a :class:`BatchedSimulation` of that many
     rows: its layers without a batched form run one copy per episode, silently
     (docs/experiments.md); None if one of them cannot be copied either (its
-    :class:`ValueError`). Kept for the run ``run`` only: the first task of another run
-    forgets them and rebuilds its layers, so a plugin registered again or a checkpoint
-    written again since is the one it uses.
+    :class:`ValueError`). A crowd scenario's is a
+    :class:`~vpi_marl.crowd.engine.CrowdSimulation` of ``num_envs`` rows, or one. Kept
+    for the run ``run`` only: the first task of another run forgets them and rebuilds
+    its layers, so a plugin registered again or a checkpoint written again since is the
+    one it uses.
     """
     if _simulations and next(iter(_simulations))[0] != run:
         _simulations.clear()
     key = _engine_key(config, layers, run, num_envs)
     if key not in _simulations:
+        sampler = LayerSpec.of("scenario", layers["scenario"]).build(params)
+        if is_crowd(sampler):  # the crowd engine, one row for the single engine's episodes
+            _simulations[key] = crowd_simulation(params, sampler, layers, num_envs or 1)
+            return _simulations[key]
         built = build_layers(params, **layers)
         if num_envs is None:
             _simulations[key] = Simulation(params, built)
@@ -154,9 +164,9 @@ def _engine_key(
 
 def _simulation(
     config: ExperimentConfig, params: Params, layers: Mapping[str, Any], run: str
-) -> Simulation:
+) -> Simulation | CrowdSimulation:
     """This worker's single-episode simulation of a condition's ``layers``."""
-    return cast(Simulation, _engine(config, params, layers, run))
+    return cast(Simulation | CrowdSimulation, _engine(config, params, layers, run))
 
 
 def _task_row(config: ExperimentConfig, task: Task) -> dict[str, Any]:
@@ -173,17 +183,26 @@ def _task_row(config: ExperimentConfig, task: Task) -> dict[str, Any]:
 
 def _draw(
     config: ExperimentConfig, sampler: ScenarioSampler, task: Task, row: dict[str, Any]
-) -> tuple[Scenario, np.random.Generator]:
+) -> tuple[Any, np.random.Generator]:
     """The task's scenario from the condition's scenario layer, and its generator.
 
-    The generator is :func:`scenario_seed`'s; the draws go to ``row``.
+    The generator is :func:`scenario_seed`'s; a one-on-one scenario's pedestrian draws
+    go to ``row`` (a crowd's are its ``agents`` rows).
     """
     _, d_front, speed, replicate = task
     rng = np.random.default_rng(scenario_seed(config.seed, d_front, speed, replicate))
     scenario = sampler.sample(rng, {"d_front": d_front, "vehicle_speed": speed})
-    row["gap_threshold"] = scenario.gap_threshold
-    row["ped_desired_speed"] = scenario.ped_desired_speed
+    if isinstance(scenario, Scenario):
+        row["gap_threshold"] = scenario.gap_threshold
+        row["ped_desired_speed"] = scenario.ped_desired_speed
     return scenario, rng
+
+
+def _sampler(sim: Engine) -> Any:
+    """The scenario layer of an engine."""
+    if isinstance(sim, CrowdSimulation):
+        return sim.sampler
+    return sim.layers.scenario
 
 
 def _complete(
@@ -220,7 +239,12 @@ def run_episode_task(
     row = _task_row(config, task)
     try:
         sim = _simulation(config, params, layers, run)
-        scenario, rng = _draw(config, sim.layers.scenario, task, row)
+        scenario, rng = _draw(config, _sampler(sim), task, row)
+        if isinstance(sim, CrowdSimulation):
+            sim.reset([0], [scenario])
+            while sim.running[0]:
+                sim.step()
+            return crowd_row(row, sim.metrics(0))
         sim.reset(scenario, rng)
         sim.run()
         return _complete(row, sim.metrics(), sim.layer_metrics())
@@ -249,8 +273,8 @@ def run_batched_tasks(
     try:
         key = _engine_key(config, layers, run, num_envs)
         sim = _engine(config, params, layers, run, num_envs)
-        if isinstance(sim, BatchedSimulation):
-            _run_batch(config, params, sim, chunk, done)
+        if isinstance(sim, BatchedSimulation | CrowdSimulation):
+            _run_batch(config, sim, chunk, done)
     except (Exception, SystemExit):  # the unfinished episodes run one by one, below
         if key is not None:
             _simulations.pop(key, None)  # no engine left half-stepped
@@ -262,25 +286,29 @@ def run_batched_tasks(
 
 def _run_batch(
     config: ExperimentConfig,
-    params: Params,
-    sim: BatchedSimulation,
+    sim: BatchedSimulation | CrowdSimulation,
     chunk: Sequence[Task],
     done: dict[Task, dict[str, Any]],
 ) -> None:
     """Run ``chunk`` in ``sim``, refilling ended rows; each finished row goes to ``done``."""
     queue = iter(chunk)
     owners: list[tuple[Task, dict[str, Any]]] = [(chunk[0], {})] * sim.num_envs
+    sampler = _sampler(sim)
 
     def start(rows: Sequence[int]) -> None:
         started, scenarios, rngs = [], [], []
         for i, task in zip(rows, queue, strict=False):  # until the queue is empty
             row = _task_row(config, task)
-            scenario, rng = _draw(config, sim.layers.scenario, task, row)
+            scenario, rng = _draw(config, sampler, task, row)
             owners[i] = (task, row)
             started.append(i)
             scenarios.append(scenario)
             rngs.append(rng)
-        if started:
+        if not started:
+            return
+        if isinstance(sim, CrowdSimulation):  # a crowd's layers draw nothing
+            sim.reset(started, scenarios)
+        else:
             sim.reset(started, scenarios, rngs)
 
     start(range(sim.num_envs))
@@ -290,7 +318,10 @@ def _run_batch(
         ended = np.flatnonzero(was & ~sim.running).tolist()
         for i in ended:
             task, row = owners[i]
-            done[task] = _complete(row, sim.metrics(i), sim.layer_metrics(i))
+            if isinstance(sim, CrowdSimulation):
+                done[task] = crowd_row(row, sim.metrics(i))
+            else:
+                done[task] = _complete(row, sim.metrics(i), sim.layer_metrics(i))
         start(ended)
 
 

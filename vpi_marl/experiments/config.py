@@ -27,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from vpi_marl import __version__
+from vpi_marl.crowd.scenario import is_crowd
+from vpi_marl.experiments.crowds import check_crowd_condition
 from vpi_marl.failures import describe_layer
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import PARAM_NAMES, Params, is_preset_file, make_params, read_preset_file
@@ -347,6 +349,8 @@ def _built(
             "each grid cell, so its scenario must take both (the Euro NCAP tests run with "
             "vpi-marl ncap)"
         )
+    if is_crowd(built["scenario"]):
+        check_crowd_condition(condition.name, specs, params)
     return specs
 
 

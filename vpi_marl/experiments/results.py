@@ -11,7 +11,9 @@ from typing import Any
 
 from vpi_marl.experiments import store
 from vpi_marl.experiments.config import stored_conditions, stored_parameters
+from vpi_marl.experiments.crowds import runs_crowds
 from vpi_marl.failures import layer_failure
+from vpi_marl.params import make_params
 
 
 def build_outputs(
@@ -21,9 +23,12 @@ def build_outputs(
 ) -> dict[str, Any]:
     """Export the stored episodes, draw the figures and write ``report.md``.
 
-    CSV always, Parquet when pyarrow is installed. The qualitative figures are drawn
-    for every condition, with its layers; one that cannot be drawn (a layer that fails)
-    is listed in the report. With ``compare`` (another run directory, typically the
+    CSV always (``results.csv``, and ``agents.csv`` for the road users of crowd
+    episodes), Parquet (``results.parquet``, ``agents.parquet``) when pyarrow is
+    installed. The qualitative figures are drawn for
+    every condition with its layers but those that run crowds (the paper's example is
+    one pedestrian and one vehicle); one that cannot be drawn (a layer that fails) is
+    listed in the report. With ``compare`` (another run directory, typically the
     other preset's), the report ends with both runs' verdicts on the paper's findings,
     disagreements marked. ``extra_config`` adds to the configuration the report shows.
     Returns the paths written.
@@ -46,14 +51,22 @@ def build_outputs(
     config.update(extra_config or {})
     csv_path = directory / "results.csv"
     store.export_csv(rows, csv_path)
+    agents = store.read_run_agents(directory)
+    agents_path = directory / "agents.csv"
     parquet_path = directory / "results.parquet"
     parquet = store.export_parquet(rows, parquet_path)
+    if agents:
+        store.export_csv(agents, agents_path, store.AGENT_COLUMN_NAMES)
+        store.export_parquet(agents, directory / "agents.parquet")
     figures_dir = directory / "figures"
     conditions = stored_conditions(config)
     figures = quantitative_figures(rows, figures_dir, list(conditions))
     figure_errors = []
     for name, layers in conditions.items():
         try:
+            params = make_params(config["preset"], **stored_parameters(config))
+            if runs_crowds(layers, params):  # the paper's example is one on one
+                continue
             figures += qualitative_figures(
                 config["preset"],
                 name,
@@ -65,10 +78,11 @@ def build_outputs(
             failure = layer_failure(error) or f"{type(error).__name__}: {error}"
             figure_errors.append(f"{name}: {failure}")
     report = write_report(
-        rows, config, directory, figures, figure_errors=figure_errors, compare=other
+        rows, config, directory, figures, figure_errors=figure_errors, compare=other, agents=agents
     )
     return {
         "csv": csv_path,
+        "agents_csv": agents_path if agents else None,
         "parquet": parquet_path if parquet else None,
         "figures": figures,
         "report": report,

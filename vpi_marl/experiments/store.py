@@ -5,7 +5,8 @@ transaction, so a run killed at any moment (SIGKILL included) loses at most the 
 in flight and never leaves a half-written, duplicated or silently skipped episode. The
 episode key (condition, d_front, speed, replicate) is the primary key: ``--resume``
 runs exactly the missing keys. Every metric a layer reports that is not a fixed column
-is kept, as JSON, in the ``extra`` column.
+is kept, as JSON, in the ``extra`` column. A crowd episode's road users are rows of a
+second table, ``agents`` (:data:`AGENT_COLUMNS`), written in the episode's transaction.
 
 Stores written by vpi_marl 0.1.0 (their key column is ``controller``) are read as they
 are: :func:`read_rows` names that column ``condition`` and gives them no ``extra``.
@@ -56,6 +57,36 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("extra", "TEXT"),  # JSON: the layers' other metrics ({name: value}); NULL if none
 )
 COLUMN_NAMES: tuple[str, ...] = tuple(name for name, _ in COLUMNS)
+#: The columns of ``agents``: one row per road user of a crowd episode (one-on-one
+#: episodes have none), keyed by the episode's key and the agent's name. NULL where a
+#: metric is not the role's or not defined (see docs/crowds.md's metrics).
+AGENT_COLUMNS: tuple[tuple[str, str], ...] = (
+    *COLUMNS[: len(KEY_COLUMNS)],
+    ("agent", "TEXT NOT NULL"),  # pedestrian_i or vehicle_j
+    ("role", "TEXT NOT NULL"),  # 'pedestrian' or 'vehicle'
+    ("lane", "INTEGER"),  # a vehicle's lane, 0 at the near kerb
+    ("from_far_side", "INTEGER"),  # 0/1: a pedestrian from the far kerb
+    ("spawn_time", "REAL"),  # when a pedestrian appears [s]
+    ("desired_speed", "REAL"),  # v0 of a pedestrian, v_0,veh of a vehicle [m/s]
+    ("gap_threshold", "REAL"),  # a pedestrian's tau_gap [s]
+    ("waiting_time", "REAL"),  # in phase wait, at the kerb or on a lane line [s]
+    ("lane_line_waiting_time", "REAL"),  # of which on a lane line [s]
+    ("accepted_gaps", "TEXT"),  # JSON: the accepted t_gap per lane from its kerb [s]
+    ("crossing_start_time", "REAL"),  # [s]
+    ("finish_time", "REAL"),  # [s], NULL if it did not get across
+    ("min_distance", "REAL"),  # to any road user of the other role [m]
+    ("post_encroachment_times", "TEXT"),  # JSON: a pedestrian's PET per vehicle [s]
+    ("collided", "INTEGER"),  # 0/1
+    ("mean_speed", "REAL"),  # a vehicle's [m/s]
+    ("min_speed", "REAL"),  # [m/s]
+    ("efficiency", "REAL"),  # mean of min(v, v_0,veh) / v_0,veh over the steps
+    ("time_over_speed", "REAL"),  # [s]
+    ("max_abs_accel", "REAL"),  # [m/s^2]
+    ("clear_time", "REAL"),  # its rear past the crosswalk [s]
+)
+AGENT_COLUMN_NAMES: tuple[str, ...] = tuple(name for name, _ in AGENT_COLUMNS)
+#: The agent columns that hold lists, stored as JSON text.
+AGENT_LIST_COLUMNS = ("accepted_gaps", "post_encroachment_times")
 #: The columns that hold an episode's metrics (:meth:`vpi_marl.simulation.Simulation.metrics`).
 METRIC_COLUMNS: tuple[str, ...] = COLUMN_NAMES[COLUMN_NAMES.index("collided") : -1]
 #: 0.1.0's name of the ``condition`` column (its conditions were the controllers).
@@ -137,6 +168,10 @@ def connect(directory: str | Path) -> sqlite3.Connection:
     with connection:
         connection.execute(f"CREATE TABLE IF NOT EXISTS episodes ({columns}, PRIMARY KEY ({key}))")
         connection.execute("CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT)")
+        agent_columns = ", ".join(f"{name} {kind}" for name, kind in AGENT_COLUMNS)
+        connection.execute(
+            f"CREATE TABLE IF NOT EXISTS agents ({agent_columns}, PRIMARY KEY ({key}, agent))"
+        )
     return connection
 
 
@@ -187,7 +222,12 @@ def done_keys(connection: sqlite3.Connection) -> set[tuple[str, float, float, in
 
 def delete_failed(connection: sqlite3.Connection) -> int:
     """Delete the episodes stored with an error (to run them again); how many."""
+    key = ", ".join(KEY_COLUMNS)
     with connection:
+        connection.execute(
+            f"DELETE FROM agents WHERE ({key}) IN "
+            f"(SELECT {key} FROM episodes WHERE error IS NOT NULL)"
+        )
         return connection.execute("DELETE FROM episodes WHERE error IS NOT NULL").rowcount
 
 
@@ -199,13 +239,54 @@ def count_failed(connection: sqlite3.Connection) -> int:
 
 
 def write_rows(connection: sqlite3.Connection, rows: Sequence[Mapping[str, Any]]) -> None:
-    """Insert a batch of episode rows in one transaction (missing columns are NULL)."""
+    """Insert a batch of episode rows in one transaction (missing columns are NULL).
+
+    A row's ``agents`` (a crowd episode's road users, dicts of
+    :data:`AGENT_COLUMN_NAMES` less the key) go to the ``agents`` table in the same
+    transaction.
+    """
     placeholders = ", ".join("?" for _ in COLUMN_NAMES)
     values = [tuple(row.get(name) for name in COLUMN_NAMES) for row in rows]
+    agents = [_agent_values(row, agent) for row in rows for agent in row.get("agents", ())]
     with connection:
         connection.executemany(
             f"INSERT INTO episodes ({', '.join(COLUMN_NAMES)}) VALUES ({placeholders})", values
         )
+        connection.executemany(
+            f"INSERT INTO agents ({', '.join(AGENT_COLUMN_NAMES)}) VALUES "
+            f"({', '.join('?' for _ in AGENT_COLUMN_NAMES)})",
+            agents,
+        )
+
+
+def _agent_values(row: Mapping[str, Any], agent: Mapping[str, Any]) -> tuple[Any, ...]:
+    """An ``agents`` row: the episode's key, then the agent's columns (lists as JSON)."""
+    values = {**agent, **{name: row[name] for name in KEY_COLUMNS}}
+    for name in AGENT_LIST_COLUMNS:
+        if values.get(name) is not None:
+            values[name] = json.dumps(values[name])
+    return tuple(values.get(name) for name in AGENT_COLUMN_NAMES)
+
+
+def read_agents(connection: sqlite3.Connection) -> list[dict[str, Any]]:
+    """Every stored road user of a crowd episode (:data:`AGENT_COLUMN_NAMES`), in key order.
+
+    Lists are read back from their JSON; a store without the table (written before it
+    existed) has none.
+    """
+    tables = {row[0] for row in connection.execute(_TABLES)}
+    if "agents" not in tables:
+        return []
+    order = ", ".join((*KEY_COLUMNS, "role", "agent"))
+    query = f"SELECT {', '.join(AGENT_COLUMN_NAMES)} FROM agents ORDER BY {order}"
+    out = []
+    for values in connection.execute(query):
+        agent = dict(zip(AGENT_COLUMN_NAMES, values, strict=True))
+        for name in AGENT_LIST_COLUMNS:
+            if agent[name] is not None:
+                agent[name] = json.loads(agent[name])
+        out.append(agent)
+    return out
 
 
 def read_rows(connection: sqlite3.Connection) -> Iterator[dict[str, Any]]:
@@ -228,6 +309,19 @@ def read_run(directory: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]
     connection = open_readonly(directory)
     try:
         return load_config(connection), list(read_rows(connection))
+    finally:
+        connection.close()
+
+
+def read_run_agents(directory: str | Path) -> list[dict[str, Any]]:
+    """The ``agents`` rows of a run directory's store (:func:`read_agents`), read-only.
+
+    Raises:
+        ValueError: if the directory holds no store.
+    """
+    connection = open_readonly(directory)
+    try:
+        return read_agents(connection)
     finally:
         connection.close()
 
@@ -263,12 +357,22 @@ def extra_metrics(row: Mapping[str, Any]) -> dict[str, Any]:
     return dict(json.loads(text)) if text else {}
 
 
-def export_csv(rows: Iterable[Mapping[str, Any]], path: str | Path) -> None:
-    """Write episode rows as CSV (every column, ``extra`` as its JSON text)."""
+def export_csv(
+    rows: Iterable[Mapping[str, Any]],
+    path: str | Path,
+    columns: Sequence[str] = COLUMN_NAMES,
+) -> None:
+    """Write rows as CSV: every column, ``extra`` as its JSON text.
+
+    ``columns`` are the episodes' by default; :data:`AGENT_COLUMN_NAMES` for agents,
+    whose lists are written as JSON.
+    """
     with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=COLUMN_NAMES)
+        writer = csv.DictWriter(handle, fieldnames=columns)
         writer.writeheader()
-        writer.writerows(rows)
+        writer.writerows(
+            {k: json.dumps(v) if isinstance(v, list) else v for k, v in row.items()} for row in rows
+        )
 
 
 def export_parquet(rows: Iterable[Mapping[str, Any]], path: str | Path) -> bool:

@@ -4,6 +4,7 @@ Sections, in order: :mod:`~vpi_marl.experiments.report.configuration` (the run's
 settings and each condition's layers), :mod:`~vpi_marl.experiments.report.totals`,
 :mod:`~vpi_marl.experiments.report.per_condition` (per grid cell),
 :mod:`~vpi_marl.experiments.report.whole_grid`,
+:mod:`~vpi_marl.experiments.report.road_users` (crowd conditions' road users),
 :mod:`~vpi_marl.experiments.report.findings` (the verdict table of the paper's
 findings, per group of conditions: :mod:`~vpi_marl.experiments.report.claims` on the
 grid, :mod:`~vpi_marl.experiments.report.example` on the example episode, judged with
@@ -29,6 +30,7 @@ from vpi_marl.experiments.report import (
     findings,
     layer_metrics,
     per_condition,
+    road_users,
     totals,
     whole_grid,
 )
@@ -45,6 +47,7 @@ def write_report(
     *,
     figure_errors: Sequence[str] = (),
     compare: comparison.Run | None = None,
+    agents: Sequence[Mapping[str, Any]] = (),
 ) -> Path:
     """Write ``out_dir/report.md`` and return its path.
 
@@ -57,6 +60,7 @@ def write_report(
         figure_paths: the figures drawn, in the order to show them.
         figure_errors: one line per figure that could not be drawn.
         compare: another run: the rows where its verdicts differ from this run's.
+        agents: the store's road users of crowd episodes (its ``agents`` rows).
     """
     rows = list(rows)
     out = Path(out_dir)
@@ -68,6 +72,7 @@ def write_report(
     lines += totals.section(rows, config)
     lines += per_condition.section(rows, order)
     lines += whole_grid.section(rows, order)
+    lines += road_users.section(agents, order)
     lines += findings.section(rows, conditions, figure_paths, out, config)
     lines += layer_metrics.section(rows, order)
     lines += figures.section(figure_paths, out, figure_errors)

@@ -434,6 +434,17 @@ STATISTICS: dict[str, _Statistic] = {
     "mpc_more_efficient_at_low_speed": _at_extreme_speed(high=False),
     "mpc_smoother_than_oac": _mpc_smoother,
 }
+#: The claims about who yields: they need each episode's one-on-one encounter.
+ENCOUNTER_CLAIMS: tuple[str, ...] = (
+    "yield_when_threshold_exceeds_initial_gap",
+    "similar_distance_when_pedestrian_yields",
+    "yield_distance_value",
+    "oac_safest_when_not_yielding",
+)
+NO_ENCOUNTER = (
+    "no episode has a one-on-one encounter (who yielded is NULL: crowd episodes have "
+    "several pedestrians, whose metrics are the road-user section's)"
+)
 #: The claims checked on the grid, in the paper's order.
 GRID_CLAIMS: tuple[str, ...] = tuple(c.name for c in CLAIMS if c.name in STATISTICS)
 
@@ -463,7 +474,11 @@ def check_findings(rows: Iterable[Row], seed: int = DEFAULT_SEED) -> list[Check]
     grid = Grid(valid)
     out = []
     checked = scopes(valid)
+    encounters = any(row.get("yielded") is not None for row in valid)
     for name in GRID_CLAIMS:
+        if name in ENCOUNTER_CLAIMS and not encounters:
+            out += [undecided(name, scope, NO_ENCOUNTER) for scope in checked]
+            continue
         for scope in checked:
             where = np.ones(grid.d_front.size, dtype=bool)
             if scope != "all":

@@ -25,6 +25,7 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from vpi_marl.experiments.crowds import runs_crowds
 from vpi_marl.experiments.report.verdicts import Check, combine, undecided, value_estimate
 from vpi_marl.failures import layer_failure
 from vpi_marl.params import Params, make_params
@@ -93,8 +94,9 @@ def check_example(
     """The example's rows, simulated with ``preset``, ``overrides`` and MPC's ``layers``.
 
     Cannot tell (with the reason) when the configuration names no preset, no condition
-    plays MPC (``layers`` is None), or the episode fails; the result is cached per
-    configuration, so the report and its comparison simulate it once.
+    plays MPC (``layers`` is None), that condition runs crowds, or the episode fails;
+    the result is cached per configuration, so the report and its comparison simulate
+    it once.
     """
     if layers is None:
         return [undecided(name, "example", "no condition plays MPC") for name in EXAMPLE_CLAIMS]
@@ -102,6 +104,13 @@ def check_example(
         reason = "the store's configuration names no preset to simulate the example with"
         return [undecided(name, "example", reason) for name in EXAMPLE_CLAIMS]
     try:
+        if runs_crowds(layers, make_params(preset, **dict(overrides or {}))):
+            reason = (
+                f"the condition that plays MPC runs crowds (scenario "
+                f"{layers.get('scenario')!r}); the paper's example is one pedestrian and one "
+                "vehicle"
+            )
+            return [undecided(name, "example", reason) for name in EXAMPLE_CLAIMS]
         checks = _simulated(
             preset,
             json.dumps(dict(overrides or {}), sort_keys=True),

@@ -1,0 +1,241 @@
+"""The experiment on crowd scenarios: rows and road users, engines, failures, the report."""
+
+import numpy as np
+import pytest
+
+from tests.broken_plugins import registered
+from tests.experiments.helpers import rows_of
+from vpi_marl.crowd.engine import CrowdSimulation
+from vpi_marl.experiments import baseline, store
+from vpi_marl.experiments.baseline import run_experiment, scenario_seed
+from vpi_marl.experiments.config import Condition, ExperimentConfig, controller_conditions
+from vpi_marl.experiments.report.example import EXAMPLE_CLAIMS, check_example
+from vpi_marl.experiments.results import build_outputs
+from vpi_marl.layers.controllers import BatchedVelocityKeeping, VelocityKeepingControl
+from vpi_marl.specs import LayerSpec
+
+#: A small crowd: 2 pedestrians per kerb, one vehicle in each of two lanes.
+CROWD = {"type": "crowd_crossing", "pedestrians_near": 2, "pedestrians_far": 2}
+
+
+def crowd_config(conditions=None, episodes=3):
+    return ExperimentConfig(
+        episodes=episodes,
+        d_fronts=(11.5, 21.5),
+        speeds=(4.0, 8.0),
+        layers={"scenario": CROWD},
+        overrides={"time_limit": 20.0},
+        conditions=controller_conditions(["vkc", "oac"])
+        if conditions is None
+        else tuple(conditions),
+    )
+
+
+def agents_of(directory):
+    return store.read_run_agents(directory)
+
+
+@pytest.fixture(scope="module")
+def crowd_run(tmp_path_factory):
+    """The small crowd experiment on the batched engine and two workers (24 episodes)."""
+    out = tmp_path_factory.mktemp("crowd")
+    summary = run_experiment(crowd_config(), out, workers=2)
+    return out, summary
+
+
+def test_every_crowd_episode_is_a_row_with_a_row_per_road_user(crowd_run):
+    out, summary = crowd_run
+    assert (summary.ran, summary.failed) == (24, 0)
+    rows, agents = rows_of(out), agents_of(out)
+    assert len(rows) == 24 and len(agents) == 24 * (4 + 2)
+    for row in rows:
+        assert row["error"] is None and row["collided"] in (0, 1)
+        assert row["gap_threshold"] is None and row["yielded"] is None  # per road user
+        of_row = [
+            a
+            for a in agents
+            if all(a[k] == row[k] for k in ("condition", "d_front", "speed", "replicate"))
+        ]
+        assert sorted(a["agent"] for a in of_row) == [
+            "pedestrian_0",
+            "pedestrian_1",
+            "pedestrian_2",
+            "pedestrian_3",
+            "vehicle_0",
+            "vehicle_1",
+        ]
+        vehicles = [a for a in of_row if a["role"] == "vehicle"]
+        pedestrians = [a for a in of_row if a["role"] == "pedestrian"]
+        assert row["max_abs_accel"] == max(v["max_abs_accel"] for v in vehicles)
+        assert row["efficiency"] == pytest.approx(np.mean([v["efficiency"] for v in vehicles]))
+        assert row["min_distance"] == min(p["min_distance"] for p in pedestrians)
+        assert row["collided"] == int(any(a["collided"] for a in of_row))
+        assert all(v["desired_speed"] == row["speed"] for v in vehicles)
+        assert all(len(p["accepted_gaps"]) == 2 for p in pedestrians)  # one per lane
+        assert all(len(p["post_encroachment_times"]) == 2 for p in pedestrians)  # per vehicle
+
+
+def test_a_crowd_row_is_the_crowd_engines_episode_of_the_replicates_draws(crowd_run):
+    out, _ = crowd_run
+    config = crowd_config().resolved()
+    params = config.params()
+    sampler = LayerSpec.of("scenario", CROWD).build(params)
+    sim = CrowdSimulation.of_scenario(params, sampler, 1, vehicle="oac", car_following="idm")
+    rng = np.random.default_rng(scenario_seed(0, 21.5, 8.0, 2))
+    sim.reset([0], [sampler.sample(rng, {"d_front": 21.5, "vehicle_speed": 8.0})])
+    while sim.running[0]:
+        sim.step()
+    expected = sim.metrics(0)
+    key = ("oac", 21.5, 8.0, 2)
+    (row,) = [r for r in rows_of(out) if tuple(r[k] for k in store.KEY_COLUMNS) == key]
+    assert row["steps"] == expected["steps"] and row["duration"] == expected["duration"]
+    assert row["min_distance"] == expected["min_distance"]
+    agents = [a for a in agents_of(out) if tuple(a[k] for k in store.KEY_COLUMNS) == key]
+    for agent in agents:
+        role, index = agent["agent"].rsplit("_", 1)
+        want = expected[f"{role}s"][int(index)]
+        assert {name: agent[name] for name in want} == {
+            name: int(value) if isinstance(value, bool) else value for name, value in want.items()
+        }
+
+
+def test_every_condition_meets_the_same_crowd(crowd_run):
+    out, _ = crowd_run
+    draws = {}
+    for agent in agents_of(out):
+        if agent["role"] == "pedestrian":
+            key = (agent["d_front"], agent["speed"], agent["replicate"], agent["agent"])
+            drawn = (agent["desired_speed"], agent["gap_threshold"], agent["spawn_time"])
+            draws.setdefault(key, set()).add(drawn)
+    assert len(draws) == 12 * 4 and all(len(found) == 1 for found in draws.values())
+
+
+def test_the_single_engine_and_one_worker_store_the_same_crowds(crowd_run, tmp_path, monkeypatch):
+    out, _ = crowd_run
+    monkeypatch.setattr(baseline, "CHUNK", 5)  # batches refilled across chunks of 5
+    monkeypatch.setattr(baseline, "BATCH", 3)
+    run_experiment(crowd_config(), tmp_path / "batched", workers=1)
+    run_experiment(crowd_config(), tmp_path / "single", engine="single")
+    for directory in (tmp_path / "batched", tmp_path / "single"):
+        assert rows_of(directory) == rows_of(out)
+        assert agents_of(directory) == agents_of(out)
+
+
+def test_a_crowd_condition_mixes_with_a_one_on_one_condition(tmp_path):
+    config = ExperimentConfig(
+        episodes=2,
+        d_fronts=(21.5,),
+        speeds=(8.0,),
+        overrides={"time_limit": 20.0},
+        conditions=(Condition("oac"), Condition("oac-crowd", {"scenario": CROWD})),
+    )
+    run_experiment(config, tmp_path)
+    rows = {row["condition"]: row for row in rows_of(tmp_path)}
+    assert rows["oac"]["gap_threshold"] is not None and rows["oac"]["yielded"] is not None
+    assert rows["oac-crowd"]["gap_threshold"] is None
+    assert {a["condition"] for a in agents_of(tmp_path)} == {"oac-crowd"}
+
+
+class BatchedFailingAtSpeed(BatchedVelocityKeeping):
+    """Batched VKC that raises half a second into a step of any row faster than 5 m/s."""
+
+    def command(self, percept):
+        if np.any((percept.t > 0.5) & (percept.desired_speed > 5.0)):
+            raise RuntimeError("lost its map at speed")
+        return super().command(percept)
+
+
+class CrowdFailingAtSpeed(VelocityKeepingControl):
+    def batched(self, num_envs, n_veh=1):
+        return BatchedFailingAtSpeed(self, num_envs, n_veh)
+
+
+def test_a_failing_crowd_step_stores_its_episodes_as_failed_and_runs_the_others(tmp_path):
+    config = crowd_config([Condition("bad", {"vehicle": "bad"})], episodes=2)
+    with registered("failing-crowd-vehicle", ("vehicle", "bad", CrowdFailingAtSpeed)):
+        summary = run_experiment(config, tmp_path)
+    assert (summary.ran, summary.failed) == (8, 4)  # the 8 m/s episodes, one by one
+    rows = rows_of(tmp_path)
+    for row in rows:
+        if row["speed"] == 8.0:
+            assert "RuntimeError: lost its map at speed" in row["error"]
+            assert row["collided"] is None
+        else:
+            assert row["error"] is None and row["collided"] is not None
+    stored = {(a["speed"], a["replicate"], a["d_front"]) for a in agents_of(tmp_path)}
+    assert {speed for speed, _, _ in stored} == {4.0}  # no road users of a failed episode
+
+
+class Unbatched(VelocityKeepingControl):
+    batched = None  # the per-episode protocol only
+
+
+class BrokenBatched(VelocityKeepingControl):
+    def batched(self, num_envs, n_veh=1):
+        return 1 / 0
+
+
+@pytest.mark.parametrize(
+    ("layers", "message"),
+    [
+        (
+            {"predictor": "kalman"},
+            r"condition 'oac': predictor = 'kalman' cannot run with scenario "
+            r"'crowd_crossing.*allowed: 'constant_velocity'",
+        ),
+        (
+            {"pedestrian": "ncap_target"},
+            r"pedestrian = 'ncap_target' cannot run with scenario .*allowed: 'social_force'",
+        ),
+        ({"vehicle": "learned"}, r"condition 'oac': vehicle = 'learned' takes RL actions"),
+        (
+            {"vehicle": "unbatched"},
+            r"condition 'oac': vehicle = 'unbatched' has no batched form",
+        ),
+        (
+            {"vehicle": "broken-batched"},
+            r"condition 'oac': vehicle = 'broken-batched'"
+            r"'s batched form could not be built: ZeroDivisionError",
+        ),
+    ],
+)
+def test_a_crowd_condition_the_crowd_engine_cannot_run_is_refused(tmp_path, layers, message):
+    config = crowd_config([Condition("oac", layers)])
+    with (
+        registered(
+            "crowd-vehicles",
+            ("vehicle", "unbatched", Unbatched),
+            ("vehicle", "broken-batched", BrokenBatched),
+        ),
+        pytest.raises(ValueError, match=message),
+    ):
+        run_experiment(config, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_report_aggregates_the_road_users_and_skips_the_one_on_one_example(crowd_run):
+    out, _ = crowd_run
+    outputs = build_outputs(out)
+    report = outputs["report"].read_text()
+    assert "## Road users (crowd conditions)" in report
+    section = report.split("## Road users (crowd conditions)")[1].split("\n## ")[0]
+    assert "| pedestrians | 48 | 48 |" in section  # 12 episodes of 4 pedestrians each
+    assert "accepted gap, lane 2 from the kerb, median [s]" in section
+    assert "### Per grid cell" in section and section.count("| 21.5 | 8 |") == 2
+    assert "the condition that plays MPC runs crowds" not in report  # no MPC here
+    assert "no episode has a one-on-one encounter" in report
+    assert "could not be drawn" not in report
+    assert (
+        outputs["agents_csv"]
+        .read_text()
+        .splitlines()[0]
+        .startswith("condition,d_front,speed,replicate,agent,role,")
+    )
+
+
+def test_the_examples_claims_are_not_judged_on_a_crowd():
+    checks = check_example("paper", {}, {"vehicle": "mpc", "scenario": CROWD})
+    assert [check.claim for check in checks] == list(EXAMPLE_CLAIMS)
+    for check in checks:
+        assert check.verdict == "cannot tell"
+        assert "the condition that plays MPC runs crowds" in check.reason

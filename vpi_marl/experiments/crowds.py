@@ -1,0 +1,131 @@
+"""The experiment on crowd scenarios: which layers run there, the engine, and the rows.
+
+A condition whose scenario is a crowd scenario (``crowd_crossing``, docs/crowds.md)
+runs on the crowd engine (:class:`~vpi_marl.crowd.engine.CrowdSimulation`): its
+``vehicle`` layer drives every vehicle (any controller with a batched form), IDM caps a
+vehicle behind a leader, and the pedestrians are the crowd's social force model. The
+other kinds are the crowd engine's own models, so a condition must leave them at their
+defaults (:data:`CROWD_MODELS`); :func:`check_crowd_condition` says which one it did
+not. Each episode is one row of the ``episodes`` table, its columns aggregated over the
+road users (:func:`crowd_row`, documented in docs/experiments.md), and one row per road
+user in the ``agents`` table (:data:`vpi_marl.experiments.store.AGENT_COLUMNS`).
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from collections.abc import Mapping
+from typing import Any
+
+from vpi_marl.crowd.engine import CrowdSimulation, batched_vehicle_layer
+from vpi_marl.crowd.scenario import is_crowd
+from vpi_marl.kinds import DEFAULT_LAYERS
+from vpi_marl.params import Params
+from vpi_marl.specs import LayerSpec
+
+#: The kinds whose model the crowd engine has built in: each must be this default.
+CROWD_MODELS: dict[str, str] = {
+    "gap_estimator": "time_gap",
+    "pedestrian": "social_force",
+    "pedestrian_dynamics": "point_mass",
+    "predictor": "constant_velocity",
+    "vehicle_dynamics": "longitudinal",
+}
+#: The layer that caps a vehicle behind a leader in the experiment's crowds.
+CAR_FOLLOWING = "idm"
+
+
+def check_crowd_condition(name: str, specs: Mapping[str, LayerSpec], params: Params) -> None:
+    """Raise ValueError unless the crowd engine can run condition ``name``'s ``specs``."""
+    for kind, model in CROWD_MODELS.items():
+        spec = specs[kind]
+        if spec.type != model:
+            raise ValueError(
+                f"condition {name!r}: {kind} = {spec.label!r} cannot run with scenario "
+                f"{specs['scenario'].label!r}: the crowd engine's {kind} is its own "
+                f"{model!r} (allowed: {model!r})"
+            )
+    spec = specs["vehicle"]
+    try:
+        batched_vehicle_layer(spec, params, 1, "vehicle")
+    except ValueError as error:
+        raise ValueError(f"condition {name!r}: {error}") from None
+    except Exception as error:  # any failure of a plugin's batched form: say whose
+        raise ValueError(
+            f"condition {name!r}: vehicle = {spec.label!r}'s batched form could not be "
+            f"built: {type(error).__name__}: {error}"
+        ) from error
+
+
+def runs_crowds(layers: Mapping[str, Any], params: Params) -> bool:
+    """Whether a condition's ``layers`` (by kind; the default scenario if none) run crowds."""
+    spec = LayerSpec.of("scenario", layers.get("scenario", DEFAULT_LAYERS["scenario"]))
+    return is_crowd(spec.build(params))
+
+
+def crowd_simulation(
+    params: Params, sampler: Any, layers: Mapping[str, Any], num_envs: int
+) -> CrowdSimulation:
+    """The crowd engine of ``sampler`` (a crowd scenario) for a condition's ``layers``."""
+    return CrowdSimulation.of_scenario(
+        params, sampler, num_envs, vehicle=layers["vehicle"], car_following=CAR_FOLLOWING
+    )
+
+
+def crowd_row(row: dict[str, Any], metrics: Mapping[str, Any]) -> dict[str, Any]:
+    """``row`` (the key) completed from a crowd episode's metrics, with its ``agents``.
+
+    The episode's columns: ``collided`` (any road user), ``min_distance`` and
+    ``post_encroachment_time`` (the least over pedestrian-vehicle pairs),
+    ``min_vehicle_speed`` (the least of any vehicle) and ``max_abs_accel`` (the largest);
+    ``mean_speed``, ``efficiency`` and ``time_over_speed`` (means over the vehicles);
+    ``waiting_time`` (mean over the pedestrians), ``accepted_gap`` (mean over the
+    pedestrians of the gap accepted at their kerb) and ``crossing_duration`` (mean over
+    those who finished); ``extra`` gives the counts. The columns of one-on-one encounters
+    (``gap_threshold``, ``ped_desired_speed``, ``crossing_start_time``, ``yielded``,
+    ``first_through``, ``final_ped_state``, ``mpc_infeasible_steps``) stay NULL: each
+    road user's draws and metrics are its ``agents`` row.
+    """
+    pedestrians, vehicles = metrics["pedestrians"], metrics["vehicles"]
+    durations = [
+        p["finish_time"] - p["crossing_start_time"]
+        for p in pedestrians
+        if p["finish_time"] is not None and p["crossing_start_time"] is not None
+    ]
+    row.update(
+        collided=int(metrics["collided"]),
+        min_distance=metrics["min_distance"],
+        mean_speed=_mean([v["mean_speed"] for v in vehicles]),
+        efficiency=_mean([v["efficiency"] for v in vehicles]),
+        time_over_speed=_mean([v["time_over_speed"] for v in vehicles]),
+        max_abs_accel=max((v["max_abs_accel"] for v in vehicles), default=None),
+        min_vehicle_speed=min(
+            (v["min_speed"] for v in vehicles if v["min_speed"] is not None), default=None
+        ),
+        waiting_time=metrics["mean_waiting_time"],
+        accepted_gap=_mean([p["accepted_gaps"][0] for p in pedestrians if p["accepted_gaps"]]),
+        crossing_duration=_mean(durations),
+        post_encroachment_time=metrics["min_post_encroachment_time"],
+        steps=metrics["steps"],
+        duration=metrics["duration"],
+        extra=json.dumps(
+            {
+                "pedestrians": metrics["n_ped"],
+                "vehicles": metrics["n_veh"],
+                "pedestrians_across": metrics["finished"],
+            }
+        ),
+    )
+    row["agents"] = [
+        {"agent": f"{role}_{i}", "role": role, **agent}
+        for role, agents in (("pedestrian", pedestrians), ("vehicle", vehicles))
+        for i, agent in enumerate(agents)
+    ]
+    return row
+
+
+def _mean(values: list[float | None]) -> float | None:
+    """The mean of the values that are not None (None if there are none)."""
+    found = [value for value in values if value is not None]
+    return statistics.fmean(found) if found else None
