@@ -558,3 +558,79 @@ def test_a_learned_pedestrians_metrics_follow_its_position():
     assert metrics["accepted_gaps"] == [None, None]  # a learned pedestrian judges no gap
     # the phase of the position at a step's start, applied from the next step
     assert metrics["crossing_start_time"] == pytest.approx(entered + sim.params.dt)
+
+
+# -- mixed traffic: one interaction layer per vehicle --------------------------------------
+def four_vehicle_crowds(vehicle, num_envs=16):
+    params = make_params("paper", time_limit=20.0)
+    sampler = CrowdCrossing(params, CrowdSettings(vehicles_per_lane=2))
+    sim = CrowdSimulation.of_scenario(params, sampler, num_envs, vehicle=vehicle)
+    rngs = [np.random.default_rng(n) for n in range(num_envs)]
+    sim.reset(np.arange(num_envs), [sampler.sample(rng, {}) for rng in rngs])
+    return sim
+
+
+def test_each_vehicle_runs_its_own_layer_as_it_would_among_its_like():
+    """From the same state, each vehicle's command is the one its layer gives alone."""
+    mixed = four_vehicle_crowds(["mpc", "idm", "oac", "idm"])
+    alike = {name: four_vehicle_crowds(name) for name in ("mpc", "idm", "oac")}
+    mixed_commands = mixed._commands
+
+    def commands_checked():
+        """The mixed commands, each vehicle's checked against its alike sim's, from here."""
+        u = mixed_commands()
+        for name, sim in alike.items():  # each alike sim commands once a step
+            for field in ("ped_x", "ped_y", "ped_vx", "ped_vy", "veh_s", "veh_v", "veh_u", "t"):
+                setattr(sim.world, field, getattr(mixed.world, field).copy())
+            sim.perceived, sim.running = mixed.perceived.copy(), mixed.running.copy()
+            expected = sim._commands()
+            for j, layer in enumerate(["mpc", "idm", "oac", "idm"]):
+                if layer == name:
+                    np.testing.assert_array_equal(u[:, j], expected[:, j], name)
+        checked.append(u)
+        return u
+
+    checked = []
+    mixed._commands = commands_checked
+    for _ in range(40):
+        mixed.step()
+    assert len(checked) == 40
+    assert len(mixed.vehicle_groups) == 3
+    metrics = mixed.metrics(0)
+    assert [v["layer"] for v in metrics["vehicles"]] == ["mpc", "idm", "oac", "idm"]
+    assert metrics["vehicle_layer"] == "[mpc, idm, oac, idm]"
+    assert four_vehicle_crowds("oac").metrics(0)["vehicle_layer"] == "oac"
+
+
+def test_a_list_of_one_layer_is_that_layer_for_every_vehicle():
+    listed, one = four_vehicle_crowds(["oac"] * 4), four_vehicle_crowds("oac")
+    for _ in range(40):
+        listed.step()
+        one.step()
+    np.testing.assert_array_equal(listed.world.veh_s, one.world.veh_s)
+    assert listed.vehicle_label == "oac" and len(listed.vehicle_groups) == 1
+
+
+@pytest.mark.parametrize(
+    ("vehicle", "message"),
+    [
+        (["oac", "idm"], r"vehicle = \['oac', 'idm'\]: 2 specs for 4 vehicles"),
+        (["oac", "idm", "nope", "oac"], r"vehicle\[2\]: .*'nope'"),
+        (["oac", "learned", "oac", "oac"], r"vehicle\[1\] = 'learned' takes RL actions"),
+    ],
+)
+def test_a_bad_list_of_vehicle_layers_is_refused(vehicle, message):
+    with pytest.raises(ValueError, match=message):
+        four_vehicle_crowds(vehicle)
+
+
+def test_the_env_takes_one_vehicle_layer_per_vehicle():
+    env = crowd_crossing_v0.parallel_env(
+        vehicle=["mpc", "idm"], learned=["pedestrian_0"], time_limit=5.0
+    )
+    env.reset(seed=0)
+    infos = {}
+    while env.agents:
+        _, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+    episode = infos["pedestrian_0"]["episode"]
+    assert [v["layer"] for v in episode["vehicles"]] == ["mpc", "idm"]

@@ -10,7 +10,8 @@ Environment card
   ``learned`` chooses which agents take actions: ``"all"`` (default), ``"pedestrians"``,
   ``"vehicles"`` or a list of agent names; the others are driven by their layers (the
   lane-by-lane social force pedestrian, :mod:`vpi_marl.crowd.pedestrians`; ``vehicle=``
-  for every vehicle, capped by ``car_following=`` behind a leader). At least one agent
+  for every vehicle, or a list of one per vehicle, capped by ``car_following=`` behind a
+  leader). At least one agent
   must be learned.
 * **Actions**: a pedestrian's ``Box(-v_p,max, v_p,max, (2,))``: its desired velocity
   [m/s] in its own frame (along the road, across it away from its kerb), followed with
@@ -90,7 +91,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         render_mode: str | None = None,
         *,
         scenario: SpecLike = "crowd_crossing",
-        vehicle: SpecLike = "oac",
+        vehicle: SpecLike | Sequence[SpecLike] = "oac",
         car_following: SpecLike | None = "idm",
         learned: str | Sequence[str] = "all",
         pedestrian_settings: CrowdPedestrianSettings | Mapping[str, Any] | None = None,

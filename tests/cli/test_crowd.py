@@ -37,6 +37,14 @@ def test_crowd_runs_the_episodes_and_writes_every_agents_row(capsys, tmp_path):
     assert len(json.loads(pedestrians[0]["post_encroachment_times"])) == 2
 
 
+def test_crowd_runs_one_controller_per_vehicle(capsys, tmp_path):
+    argv = ["crowd", "--episodes", "2", "--vehicle", "mpc; idm", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    assert "vehicle [mpc, idm], car following idm" in capsys.readouterr().out
+    vehicles = list(csv.DictReader(open(tmp_path / "vehicles.csv")))
+    assert [row["layer"] for row in vehicles] == ["mpc", "idm"] * 2
+
+
 def test_crowd_summary_as_json_is_the_same_run_for_the_same_seed(capsys, tmp_path):
     argv = ["crowd", "--episodes", "3", "--seed", "4", "--json", "--out", str(tmp_path)]
     assert main(argv) == 0
@@ -66,6 +74,7 @@ def test_crowd_grid_runs_every_cell_of_the_papers_grid(capsys, tmp_path):
         (["--fps", "5"], "--fps 5 without --video"),
         (["--scenario", "crowd_crossing:lanes=9"], "lanes = 9"),
         (["--vehicle", "learned"], "vehicle = 'learned' takes RL actions"),
+        (["--vehicle", "oac;idm;mpc"], "3 specs for 2 vehicles"),
     ],
 )
 def test_crowd_refuses_bad_input_naming_it(capsys, tmp_path, argv, message):

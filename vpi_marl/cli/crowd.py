@@ -43,6 +43,7 @@ PEDESTRIAN_COLUMNS = (
 )
 VEHICLE_COLUMNS = (
     "lane",
+    "layer",
     "desired_speed",
     "mean_speed",
     "efficiency",
@@ -83,7 +84,11 @@ def add_parser(sub: Any) -> None:
         "crowd_crossing:lanes=3,parked_cars=2)",
     )
     parser.add_argument(
-        "--vehicle", default="oac", metavar="SPEC", help="every vehicle's controller (default oac)"
+        "--vehicle",
+        default="oac",
+        metavar="SPEC[;SPEC...]",
+        help="every vehicle's controller (default oac), or one per vehicle separated by ';' "
+        "(vehicle_0 first), e.g. 'mpc;idm;idm;idm'",
     )
     parser.add_argument(
         "--car-following",
@@ -138,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         sampler.veh_lane,
         sampler.n_ped,
         count,
-        vehicle=parse_spec_text("vehicle", args.vehicle),
+        vehicle=vehicle_arg(args.vehicle),
         car_following=None if following is None else parse_spec_text("vehicle", following),
         clear_x=sampler.clear_x,
     )
@@ -175,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
     per_cell = f" in each of {len(cells)} cells of the grid" if args.grid else ""
     header = (
         f"{args.episodes} crowds{per_cell} of {scenario.label} ({sampler.n_ped} pedestrians, "
-        f"{sampler.n_veh} vehicles), vehicle {sim.vehicle_spec.label}, car following "
+        f"{sampler.n_veh} vehicles), vehicle {sim.vehicle_label}, car following "
         f"{'none' if sim.following_spec is None else sim.following_spec.label}, preset "
         f"{args.preset}, seed {args.seed}"
     )
@@ -190,6 +195,14 @@ def run(args: argparse.Namespace) -> int:
         for line in written:
             print(line)
     return 0
+
+
+def vehicle_arg(text: str) -> Any:
+    """``--vehicle``'s spec, or the list of one per vehicle (``;``-separated)."""
+    parts = [part.strip() for part in text.split(";")]
+    if len(parts) == 1:
+        return parse_spec_text("vehicle", parts[0])
+    return [parse_spec_text("vehicle", part) for part in parts]
 
 
 #: The columns of ``--grid``'s table: (header, summary key).

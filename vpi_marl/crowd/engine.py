@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -62,6 +63,42 @@ def batched_vehicle_layer(spec: LayerSpec, params: Params, rows: int, what: str)
     return make(rows)
 
 
+def vehicle_specs(vehicle: SpecLike | Sequence[SpecLike], n_veh: int) -> list[LayerSpec]:
+    """Each vehicle's interaction layer: ``vehicle`` for all, or a list of one per vehicle.
+
+    Raises:
+        ValueError: for a list of another length, or a bad spec (naming the vehicle).
+    """
+    if not isinstance(vehicle, list | tuple):
+        return [LayerSpec.of("vehicle", vehicle)] * n_veh
+    if len(vehicle) != n_veh:
+        raise ValueError(
+            f"vehicle = {list(vehicle)!r}: {len(vehicle)} specs for {n_veh} vehicles; give "
+            "one spec for every vehicle, or a list of one per vehicle (vehicle_0 first)"
+        )
+    specs = []
+    for j, spec in enumerate(vehicle):
+        try:
+            specs.append(LayerSpec.of("vehicle", spec))
+        except ValueError as error:
+            raise ValueError(f"vehicle[{j}]: {error}") from None
+    return specs
+
+
+@dataclass
+class VehicleGroup:
+    """The vehicles that run one interaction layer: its batched form on every vehicle row.
+
+    ``columns`` (``(n_veh,)``) marks the group's vehicles, None when it is every vehicle;
+    the layer computes the others' rows too (they are not used), except where it
+    computes active rows only (``active``: the running rows of the group's vehicles).
+    """
+
+    spec: LayerSpec
+    layer: Any
+    columns: np.ndarray | None
+
+
 #: The per-agent statistics, reset to their allocated values with each new episode.
 STATISTICS = (
     "steps",
@@ -93,7 +130,7 @@ class CrowdSimulation:
         veh_lane: np.ndarray,
         n_ped: int,
         num_envs: int,
-        vehicle: SpecLike = "oac",
+        vehicle: SpecLike | Sequence[SpecLike] = "oac",
         car_following: SpecLike | None = "idm",
         pedestrian_settings: CrowdPedestrianSettings | None = None,
         learned_pedestrians: Sequence[int] = (),
@@ -102,12 +139,14 @@ class CrowdSimulation:
     ) -> None:
         """Crowds of ``n_ped`` pedestrians and the vehicles of lanes ``veh_lane``.
 
-        ``vehicle`` is every vehicle's interaction layer, ``car_following`` the layer
-        whose command caps it behind a leader (None: none); ``clear_x`` [m] is where a
-        vehicle's rear bumper has cleared the crosswalk (lane frame).
+        ``vehicle`` is every vehicle's interaction layer, or a list of one per vehicle
+        (``vehicle_0`` first: mixed traffic); ``car_following`` the layer whose command
+        caps it behind a leader (None: none); ``clear_x`` [m] is where a vehicle's rear
+        bumper has cleared the crosswalk (lane frame).
 
         Raises:
-            ValueError: for a vehicle layer without a batched form.
+            ValueError: for a vehicle layer without a batched form, or a list of vehicle
+                layers of another length than the vehicles.
         """
         self.params = road.params(params)
         p = self.params
@@ -126,8 +165,8 @@ class CrowdSimulation:
         )
         self.pedestrian_motion = PointMassPedestrian(p)
         self.vehicle_motion = LongitudinalVehicle(p)
-        self.vehicle_spec = LayerSpec.of("vehicle", vehicle)
-        self.vehicle = batched_vehicle_layer(self.vehicle_spec, p, max(rows, 1), "vehicle")
+        self.vehicle_specs = vehicle_specs(vehicle, self.n_veh)
+        self.vehicle_groups = self._vehicle_groups(vehicle, max(rows, 1))
         self.following_spec = (
             None if car_following is None else LayerSpec.of("vehicle", car_following)
         )
@@ -158,6 +197,33 @@ class CrowdSimulation:
         self.sampler: CrowdScenarioSampler | None = None
         self._reach = p.ped_radius * math.sqrt(2.0)
         self._allocate_stats()
+
+    def _vehicle_groups(
+        self, vehicle: SpecLike | Sequence[SpecLike], rows: int
+    ) -> list[VehicleGroup]:
+        """One group per distinct vehicle layer, in the order the vehicles first use it."""
+        p = self.params
+        if not isinstance(vehicle, list | tuple):
+            spec = LayerSpec.of("vehicle", vehicle)  # built even without vehicles: checked
+            return [VehicleGroup(spec, batched_vehicle_layer(spec, p, rows, "vehicle"), None)]
+        groups: list[VehicleGroup] = []
+        for j, spec in enumerate(self.vehicle_specs):
+            group = next((g for g in groups if g.spec == spec), None)
+            if group is None:
+                layer = batched_vehicle_layer(spec, p, rows, f"vehicle[{j}]")
+                group = VehicleGroup(spec, layer, np.zeros(self.n_veh, dtype=bool))
+                groups.append(group)
+            assert group.columns is not None
+            group.columns[j] = True
+        return groups
+
+    @property
+    def vehicle_label(self) -> str:
+        """The vehicles' interaction layer, or each vehicle's in a list when they differ."""
+        labels = [spec.label for spec in self.vehicle_specs]
+        if len(self.vehicle_groups) == 1:
+            return self.vehicle_groups[0].spec.label
+        return "[" + ", ".join(labels) + "]"
 
     @classmethod
     def of_scenario(
@@ -278,7 +344,8 @@ class CrowdSimulation:
         self.veh_command[rows] = 0.0
         vehicle_rows = (rows[:, None] * self.n_veh + np.arange(self.n_veh)).reshape(-1)
         percept = self._vehicle_percept()
-        self.vehicle.reset(vehicle_rows, percept)
+        for group in self.vehicle_groups:
+            group.layer.reset(vehicle_rows, percept)
         if self.following is not None:
             self.following.reset(vehicle_rows, percept)
         self._perceive(rows)
@@ -453,11 +520,17 @@ class CrowdSimulation:
         if self.n_veh == 0:
             return np.zeros(shape)
         active = np.repeat(self.running, self.n_veh)
-        for layer in (self.vehicle, self.following):
-            if layer is not None and hasattr(layer, "active"):
-                layer.active = active
+        if self.following is not None and hasattr(self.following, "active"):
+            self.following.active = active
         percept = self._vehicle_percept()
-        u = np.asarray(self.vehicle.command(percept), dtype=float).reshape(shape)
+        u = np.zeros(shape)
+        for group in self.vehicle_groups:
+            columns = group.columns
+            if hasattr(group.layer, "active"):
+                mine = active if columns is None else active & np.tile(columns, self.num_envs)
+                group.layer.active = mine
+            command = np.asarray(group.layer.command(percept), dtype=float).reshape(shape)
+            u = command if columns is None else np.where(columns, command, u)
         if self.following is not None:
             following = np.asarray(self.following.command(percept), dtype=float).reshape(shape)
             has_leader = np.isfinite(percept.leader_gap).reshape(shape)
@@ -634,6 +707,7 @@ class CrowdSimulation:
         vehicles = [
             {
                 "lane": int(self.frames.lane[j]),
+                "layer": self.vehicle_specs[j].label,
                 "desired_speed": float(w.veh_desired_speed[row, j]),
                 "mean_speed": float(self.veh_speed_sum[row, j]) / steps if steps else None,
                 "efficiency": self._efficiency(row, j, moves),
@@ -659,7 +733,7 @@ class CrowdSimulation:
             "min_post_encroachment_time": number(np.nanmin(pet, initial=np.inf)),
             "pedestrians": pedestrians,
             "vehicles": vehicles,
-            "vehicle_layer": self.vehicle_spec.label,
+            "vehicle_layer": self.vehicle_label,
             "car_following_layer": None
             if self.following_spec is None
             else self.following_spec.label,

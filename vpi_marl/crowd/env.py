@@ -102,7 +102,8 @@ class BatchedCrowdEnv:
         preset: "paper", "reference" or a preset file.
         autoreset: "next_step" or None (see the module).
         scenario: a crowd scenario's spec (default ``crowd_crossing``).
-        vehicle: every vehicle's controller, for the vehicles not learned.
+        vehicle: every vehicle's controller, for the vehicles not learned, or a list of
+            one per vehicle (vehicle_0 first: mixed traffic).
         car_following: the layer that caps it behind a leader (None: none).
         learned: "all", "pedestrians", "vehicles" or a list of agent names.
         pedestrian_settings: the crowd pedestrian's settings, or a mapping of them.
@@ -120,7 +121,7 @@ class BatchedCrowdEnv:
         *,
         autoreset: str | None = "next_step",
         scenario: SpecLike = "crowd_crossing",
-        vehicle: SpecLike = "oac",
+        vehicle: SpecLike | Sequence[SpecLike] = "oac",
         car_following: SpecLike | None = "idm",
         learned: str | Sequence[str] = "all",
         pedestrian_settings: CrowdPedestrianSettings | Mapping[str, Any] | None = None,
