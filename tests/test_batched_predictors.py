@@ -184,6 +184,30 @@ def test_kalman_bank_equals_filterpy(settings, num_envs):
     assert (batched.seen == stop).all()
 
 
+def test_a_bank_of_many_filters_each_as_a_bank_of_one_to_the_bit():
+    """Whichever rows a step takes, and however many, each filter is the lone filter's."""
+    from vpi_marl.layers.kalman import KalmanBank
+
+    rng = np.random.default_rng(7)
+    walks = np.stack([_walk(rng, 60) for _ in range(24)]).reshape(2, 3, 4, 60, 4)
+    many = KalmanBank((2, 3, 4), KalmanSettings())
+    many.set_dt(DT)
+    many.start(..., walks[..., 0, :])
+    taken = np.zeros((2, 3, 4), dtype=np.int64)  # rows each filter has taken
+    for _ in range(1, 60):
+        rows = rng.random((2, 3, 4)) < 0.7  # a different subset each step
+        many.step(rows, walks[rows, taken[rows] + 1])
+        taken[rows] += 1
+    for index in np.ndindex(2, 3, 4):
+        one = KalmanBank((), KalmanSettings())
+        one.set_dt(DT)
+        one.start(..., walks[index][0])
+        for n in range(1, taken[index] + 1):
+            one.step(..., walks[index][n])
+        np.testing.assert_array_equal(many.mean[index], one.mean)
+        np.testing.assert_array_equal(many.cov[index], one.cov)
+
+
 def test_kalman_filters_one_step_per_new_row_for_all_rows_at_once(monkeypatch):
     rng = np.random.default_rng(2)
     history = np.stack([_walk(rng, 30) for _ in range(8)])[:, None]

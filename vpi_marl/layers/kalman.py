@@ -149,9 +149,15 @@ class KalmanBank:
         self.cov[rows] = self.r
 
     def step(self, rows: Any, z: np.ndarray) -> None:
-        """One predict and update of the filters ``rows`` with their measured states ``z``."""
+        """One predict and update of the filters ``rows`` with their measured states ``z``.
+
+        ``F m`` is the constant-velocity equation one step ahead, elementwise
+        (:func:`~vpi_marl.layers.constant_velocity.extrapolate`): the same bits for a bank
+        of one and for any rows of a bank of many (a matrix product of many rows may
+        round ``x + dt v`` differently from one of a single row).
+        """
         f, r = self.f, self.r
-        mean = self.mean[rows] @ f.T  # rows of means: m' = (F m)'.
+        mean = extrapolate(self.mean[rows], steps_ahead(1, self.dt))[..., 0, :]
         cov = f @ self.cov[rows] @ f.T + self.q
         gain = cov @ np.linalg.inv(cov + r)
         mean += (gain @ (z - mean)[..., None])[..., 0]
