@@ -208,6 +208,30 @@ def test_a_bank_of_many_filters_each_as_a_bank_of_one_to_the_bit():
         np.testing.assert_array_equal(many.cov[index], one.cov)
 
 
+def test_a_bank_works_the_covariance_out_once_per_age(monkeypatch):
+    from vpi_marl.layers.kalman import KalmanBank
+
+    bank = KalmanBank((3, 4), KalmanSettings())
+    bank.set_dt(DT)
+    sizes = []
+    real = bank._covariance_step
+    monkeypatch.setattr(
+        bank, "_covariance_step", lambda cov: (sizes.append(len(cov)), real(cov))[1]
+    )
+    rng = np.random.default_rng(5)
+    bank.start(..., rng.normal(size=(3, 4, 4)))
+    bank.step(..., rng.normal(size=(3, 4, 4)))
+    bank.start((slice(None), 0), rng.normal(size=(3, 4)))  # column 0 starts again
+    bank.step(..., rng.normal(size=(3, 4, 4)))
+    later = np.zeros((3, 4), dtype=bool)
+    later[1:, 1:] = True
+    bank.step(later, rng.normal(size=(6, 4)))
+    assert sizes == [1, 2, 1] and bank.age.tolist() == [[1, 2, 2, 2], [1, 3, 3, 3], [1, 3, 3, 3]]
+    # filters of one age hold the same P, those of another do not
+    np.testing.assert_array_equal(bank.cov[0, 1], bank.cov[0, 3])
+    assert not np.array_equal(bank.cov[0, 0], bank.cov[0, 1])
+
+
 def test_kalman_filters_one_step_per_new_row_for_all_rows_at_once(monkeypatch):
     rng = np.random.default_rng(2)
     history = np.stack([_walk(rng, 30) for _ in range(8)])[:, None]

@@ -121,9 +121,15 @@ def transition(dt: float) -> np.ndarray:
 class KalmanBank:
     """Independent filters of the module's model, one per index of ``shape``.
 
+    ``P`` and the gain ``K`` do not depend on the measurements: from ``P = R`` at the
+    start, every filter's ``P`` after n steps is the same, so a step works ``P`` and
+    ``K`` out once for each age among its filters and hands them to every filter of
+    that age (the same bits as each working them out itself).
+
     Attributes:
         mean: ``(*shape, 4)`` the filters' means ``m``.
         cov: ``(*shape, 4, 4)`` their covariances ``P``.
+        age: ``(*shape)`` their steps since they started.
     """
 
     def __init__(self, shape: tuple[int, ...], settings: KalmanSettings) -> None:
@@ -131,12 +137,17 @@ class KalmanBank:
         self.r = np.diag([settings.sigma_p**2] * 2 + [settings.sigma_v**2] * 2)
         self.mean = np.zeros((*shape, 4))
         self.cov = np.broadcast_to(self.r, (*shape, 4, 4)).copy()
+        self.age = np.zeros(shape, dtype=np.int64)
         self.dt = math.nan
         self.f = self.q = np.full((4, 4), math.nan)
         self._eye = np.eye(4)
+        self._index = np.arange(self.age.size).reshape(shape)
 
     def set_dt(self, dt: float) -> None:
-        """Use the step ``dt``: ``F`` and filterpy's white-noise ``Q``."""
+        """Use the step ``dt``: ``F`` and filterpy's white-noise ``Q``.
+
+        For the filters started from now on: those of one age must share their ``P``.
+        """
         self.dt = dt
         self.f = transition(dt)
         self.q = Q_discrete_white_noise(
@@ -147,6 +158,7 @@ class KalmanBank:
         """Start the filters ``rows`` (an index of the leading axes) at ``state``, ``P = R``."""
         self.mean[rows] = state
         self.cov[rows] = self.r
+        self.age[rows] = 0
 
     def step(self, rows: Any, z: np.ndarray) -> None:
         """One predict and update of the filters ``rows`` with their measured states ``z``.
@@ -156,14 +168,38 @@ class KalmanBank:
         of one and for any rows of a bank of many (a matrix product of many rows may
         round ``x + dt v`` differently from one of a single row).
         """
-        f, r = self.f, self.r
         mean = extrapolate(self.mean[rows], steps_ahead(1, self.dt))[..., 0, :]
-        cov = f @ self.cov[rows] @ f.T + self.q
-        gain = cov @ np.linalg.inv(cov + r)
+        age = self.age[rows]
+        if age.ndim == 0:  # one filter
+            gain, cov = self._covariance_step(self.cov[rows])
+        else:  # P and K once per age (see the class)
+            ages = age.reshape(-1)
+            one = np.empty(int(ages.max(initial=0)) + 1, dtype=np.int64)
+            one[ages] = self._index[rows].reshape(-1)  # a filter of each age
+            present = np.flatnonzero(np.bincount(ages))
+            gains, covs = self._covariance_step(self.cov.reshape(-1, 4, 4)[one[present]])
+            position = np.empty_like(one)
+            position[present] = np.arange(present.size)
+            shape = (*age.shape, 4, 4)
+            gain = gains[position[ages]].reshape(shape)
+            cov = covs[position[ages]].reshape(shape)
         mean += (gain @ (z - mean)[..., None])[..., 0]
-        keep = self._eye - gain
-        self.cov[rows] = keep @ cov @ keep.swapaxes(-1, -2) + gain @ r @ gain.swapaxes(-1, -2)
+        self.cov[rows] = cov
         self.mean[rows] = mean
+        self.age[rows] += 1
+
+    def _covariance_step(self, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(K, P)`` of one step from the covariances ``cov`` (``(..., 4, 4)``).
+
+        Predict ``P = F P F' + Q``; gain ``K = P (P + R)^-1``; update (Joseph form)
+        ``P = (I - K) P (I - K)' + K R K'``.
+        """
+        f, r = self.f, self.r
+        cov = f @ cov @ f.T + self.q
+        gain = cov @ np.linalg.inv(cov + r)
+        keep = self._eye - gain
+        updated = keep @ cov @ keep.swapaxes(-1, -2) + gain @ r @ gain.swapaxes(-1, -2)
+        return gain, updated
 
 
 class BatchedKalmanPredictor:
