@@ -89,8 +89,13 @@ def test_idm_is_a_vehicle_controller_of_the_one_on_one_crossing():
 # -- one pedestrian, one vehicle: the single engine ---------------------------------------
 @pytest.mark.parametrize("preset", ["paper", "reference"])
 @pytest.mark.parametrize("vehicle", ["vkc", "oac", "mpc"])
-def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle):
-    """On a one-lane road the crowd engine steps the paper's episode, to the bit."""
+@pytest.mark.parametrize("predictor", ["constant_velocity", "kalman"])
+def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle, predictor):
+    """On a one-lane road the crowd engine steps the paper's episode, to the bit.
+
+    With either predictor: the crowd's filter of the vehicle and the pedestrian is the
+    single engine's (and with OAC and the MPC the filter changes some of the episodes).
+    """
     params = make_params(preset, num_lanes=1)
     road = Road(params.lane_width, (1,))
     settings = CrowdPedestrianSettings(
@@ -98,6 +103,7 @@ def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle):
         body_clearance=0.0,
         vehicle_contact_strength=0.0,
     )
+    changed = 0
     for case in range(8):
         rng = np.random.default_rng(case)
         d_front = float(rng.choice(params.d_front_grid))
@@ -106,7 +112,12 @@ def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle):
         options = dict(
             d_front=d_front, vehicle_speed=speed, gap_threshold=tau, ped_desired_speed=v0
         )
-        single = run_episode(params, seed=0, options=options, record=True, vehicle=vehicle)
+        single = run_episode(
+            params, seed=0, options=options, record=True, vehicle=vehicle, predictor=predictor
+        )
+        if predictor != "constant_velocity":
+            plain = run_episode(params, seed=0, options=options, record=True, vehicle=vehicle)
+            changed += plain.trajectory != single.trajectory
         sim = CrowdSimulation(
             params,
             road,
@@ -115,6 +126,7 @@ def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle):
             1,
             vehicle=vehicle,
             car_following=None,
+            predictor=predictor,
             pedestrian_settings=settings,
             clear_x=1e9,
         )
@@ -141,6 +153,8 @@ def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle):
         pet = single.metrics["post_encroachment_time"]
         if pet is not None:  # the same events, with the crossing line at the pedestrian's x
             assert crowd_ped["post_encroachment_times"][0] == pytest.approx(pet, abs=1e-9)
+    if predictor != "constant_velocity" and vehicle != "vkc":
+        assert changed
 
 
 # -- the lane-by-lane pedestrian ------------------------------------------------------------

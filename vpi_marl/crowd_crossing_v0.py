@@ -11,8 +11,9 @@ Environment card
   ``"vehicles"`` or a list of agent names; the others are driven by their layers (the
   lane-by-lane social force pedestrian, :mod:`vpi_marl.crowd.pedestrians`; ``vehicle=``
   for every vehicle, or a list of one per vehicle, capped by ``car_following=`` behind a
-  leader). At least one agent
-  must be learned.
+  leader, each predicting the pedestrians it perceives with ``predictor=``:
+  ``constant_velocity`` by default, or ``kalman``, a filter per vehicle and pedestrian).
+  At least one agent must be learned.
 * **Actions**: a pedestrian's ``Box(-v_p,max, v_p,max, (2,))``: its desired velocity
   [m/s] in its own frame (along the road, across it away from its kerb), followed with
   the relaxation k_des (v_cmd - v); a vehicle's ``Box(u_min, u_max, (1,))``: its
@@ -93,6 +94,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         scenario: SpecLike = "crowd_crossing",
         vehicle: SpecLike | Sequence[SpecLike] = "oac",
         car_following: SpecLike | None = "idm",
+        predictor: SpecLike = "constant_velocity",
         learned: str | Sequence[str] = "all",
         pedestrian_settings: CrowdPedestrianSettings | Mapping[str, Any] | None = None,
         time_limit: float = 20.0,
@@ -110,6 +112,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             scenario=scenario,
             vehicle=vehicle,
             car_following=car_following,
+            predictor=predictor,
             learned=learned,
             pedestrian_settings=pedestrian_settings,
             time_limit=time_limit,

@@ -80,6 +80,14 @@ class ObstructionTest:
             return np.concatenate((current[..., None, :], predicted), axis=-2), 0
         return predicted, 1
 
+    def first_in(self, current: np.ndarray, predicted: np.ndarray) -> tuple[Any, Any, Any]:
+        """:meth:`first_of` on the current states and their prediction.
+
+        ``current`` ``(..., 4)`` (tested only with ``obstruction_includes_current``),
+        ``predicted`` ``(..., horizon, 4)``.
+        """
+        return self.first_of(*self._points(current, predicted))
+
     def first_ahead(
         self, x: Any, y: Any, vx: Any, vy: Any, times: np.ndarray
     ) -> tuple[Any, Any, Any]:
@@ -154,17 +162,22 @@ class ObstructionTest:
         first: np.ndarray = np.where(inside.any(axis=0), inside.argmax(axis=0) + 1, 0)
         return first
 
-    def within_reach(self, y: Any, vx: Any, vy: Any, times: np.ndarray) -> Any:
+    def within_reach(
+        self, y: Any, vx: Any, vy: Any, times: np.ndarray, now: tuple[Any, Any] | None = None
+    ) -> Any:
         """Whether the constant-velocity prediction of ``(y, vy)`` may obstruct the lane.
 
         False where :meth:`first_ahead` must find no obstruction over ``times``: its
         predicted y stays out of ``(-r, W + r)`` from the first step to the last.
+        ``now`` is the current state's ``(y, vx)`` where the prediction starts from
+        another state (a filter's estimate; :meth:`first_in`), else ``(y, vx)``.
         """
         r = vx if self.use_velocity_x else self.radius
         first, last = ahead(y, vy, times[0]), ahead(y, vy, times[-1])
         reach = self.overlaps(minimum(first, last), maximum(first, last), r)
         if self.includes_current:
-            reach = reach | self.obstructs(y, r)
+            now_y, now_vx = (y, vx) if now is None else now
+            reach = reach | self.obstructs(now_y, now_vx if self.use_velocity_x else self.radius)
         return reach
 
     def obstructs(self, y: Any, r: Any) -> Any:
@@ -189,7 +202,7 @@ class ObstructionTest:
             return (int(steps), float(target)) if hit else None
         if not track.all_seen:  # not perceived yet: nothing to predict
             return None
-        hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
+        hit, steps, target = self.first_in(track.current(), track.predicted())
         return (steps, target) if hit else None
 
     def first_batch(self, track: BatchedTrack) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -198,7 +211,7 @@ class ObstructionTest:
             times = times_ahead(track.horizon, track.dt)
             hit, steps, target = self.first_ahead(track.x, track.y, track.vx, track.vy, times)
         else:
-            hit, steps, target = self.first_of(*self._points(track.current(), track.predicted()))
+            hit, steps, target = self.first_in(track.current(), track.predicted())
         if not track.all_seen:  # no obstruction where the pedestrian is not perceived yet
             hit = np.asarray(hit) & ~track.waiting[:, None]
         return np.asarray(hit), np.asarray(steps), np.asarray(target)

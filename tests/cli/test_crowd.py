@@ -66,6 +66,22 @@ def test_crowd_grid_runs_every_cell_of_the_papers_grid(capsys, tmp_path):
     assert rows[0]["d_front"] == "11.5" and rows[0]["vehicle_speed"] == "2.0"
 
 
+def test_crowd_predictor_flag_chooses_every_vehicles_predictor(capsys, tmp_path):
+    runs = {}
+    for predictor in ("constant_velocity", "kalman:sigma_a=0.3"):
+        argv = ["crowd", "--episodes", "6", "--json", "--out", str(tmp_path)]
+        assert main([*argv, "--predictor", predictor]) == 0
+        runs[predictor] = json.loads(capsys.readouterr().out)
+    assert main(["crowd", "--episodes", "6", "--json", "--out", str(tmp_path)]) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert "predictor constant_velocity," in default["run"]
+    assert default == runs["constant_velocity"]
+    kalman = runs["kalman:sigma_a=0.3"]
+    assert "predictor kalman(sigma_a=0.3)," in kalman["run"]
+    speed = "vehicle mean speed, mean [m/s]"
+    assert kalman[speed] != default[speed]
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
@@ -75,6 +91,9 @@ def test_crowd_grid_runs_every_cell_of_the_papers_grid(capsys, tmp_path):
         (["--scenario", "crowd_crossing:lanes=9"], "lanes = 9"),
         (["--vehicle", "learned"], "vehicle = 'learned' takes RL actions"),
         (["--vehicle", "oac;idm;mpc"], "3 specs for 2 vehicles"),
+        (["--predictor", "learned"], "predictor = 'learned' takes RL actions"),
+        (["--predictor", "nonesuch"], "predictor = 'nonesuch' is not registered"),
+        (["--predictor", "kalman:sigma_a=-1"], "sigma_a = -1: must be > 0"),
     ],
 )
 def test_crowd_refuses_bad_input_naming_it(capsys, tmp_path, argv, message):

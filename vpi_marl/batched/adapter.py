@@ -51,7 +51,7 @@ def adapt(
         ValueError: if the layer has neither a batched form nor can be copied per episode.
     """
     batched = getattr(layer, "batched", None)
-    stale = _overridden_since_batched(kind, layer)
+    stale = overridden_since(kind, layer)
     if callable(batched) and not stale:
         return batched(num_envs)
     another = make if make is not None else lambda: copy.deepcopy(layer)
@@ -80,14 +80,16 @@ def adapt(
     return ADAPTERS[kind](copies)
 
 
-def _overridden_since_batched(kind: str, layer: Any) -> list[str]:
-    """The kind's methods a subclass redefines below the class that defines ``batched``.
+def overridden_since(kind: str, layer: Any, form: str = "batched") -> list[str]:
+    """The kind's methods a subclass redefines below the class that defines ``form``.
 
     A subclass of a built-in layer that changes, say, ``predict`` but not ``batched``
-    would otherwise run the parent's batched form: it runs through the adapter instead.
+    would otherwise run the parent's batched form: it runs through the adapter instead
+    (and a predictor's crowd form, ``filters``, is refused). ``layer``: a layer or its
+    class.
     """
-    classes = type(layer).__mro__
-    owner = next((n for n, cls in enumerate(classes) if "batched" in vars(cls)), None)
+    classes = (layer if isinstance(layer, type) else type(layer)).__mro__
+    owner = next((n for n, cls in enumerate(classes) if form in vars(cls)), None)
     if owner is None:
         return []
     methods = [*members(KIND[kind].protocol), "set_action"]

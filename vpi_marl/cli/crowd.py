@@ -96,6 +96,14 @@ def add_parser(sub: Any) -> None:
         metavar="SPEC",
         help="the layer that caps a vehicle behind a leader (default idm; none: no cap)",
     )
+    parser.add_argument(
+        "--predictor",
+        default="constant_velocity",
+        metavar="SPEC",
+        help="how every vehicle predicts each pedestrian it perceives (default "
+        "constant_velocity; kalman: one filter per vehicle and pedestrian, e.g. "
+        "kalman:sigma_a=0.5)",
+    )
     parser.add_argument("--episodes", type=int, default=100, help="crowds to run (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
     parser.add_argument(
@@ -145,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
         count,
         vehicle=vehicle_arg(args.vehicle),
         car_following=None if following is None else parse_spec_text("vehicle", following),
+        predictor=parse_spec_text("predictor", args.predictor),
         clear_x=sampler.clear_x,
     )
     rngs = row_generators(args.seed, count)
@@ -181,7 +190,8 @@ def run(args: argparse.Namespace) -> int:
     header = (
         f"{args.episodes} crowds{per_cell} of {scenario.label} ({sampler.n_ped} pedestrians, "
         f"{sampler.n_veh} vehicles), vehicle {sim.vehicle_label}, car following "
-        f"{'none' if sim.following_spec is None else sim.following_spec.label}, preset "
+        f"{'none' if sim.following_spec is None else sim.following_spec.label}, predictor "
+        f"{sim.predictor_spec.label}, preset "
         f"{args.preset}, seed {args.seed}"
     )
     if args.json:

@@ -35,7 +35,7 @@ from vpi_marl.crowd.pedestrians import (
     progress,
 )
 from vpi_marl.crowd.scenario import CrowdScenario, Road
-from vpi_marl.crowd.vehicles import LaneFrames, Watcher
+from vpi_marl.crowd.vehicles import LaneFrames, Watcher, crowd_filters
 from vpi_marl.geometry import distance_to_rectangle, inside_inflated, sight_blocked
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
 from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
@@ -132,6 +132,7 @@ class CrowdSimulation:
         num_envs: int,
         vehicle: SpecLike | Sequence[SpecLike] = "oac",
         car_following: SpecLike | None = "idm",
+        predictor: SpecLike = "constant_velocity",
         pedestrian_settings: CrowdPedestrianSettings | None = None,
         learned_pedestrians: Sequence[int] = (),
         learned_vehicles: Sequence[int] = (),
@@ -141,12 +142,15 @@ class CrowdSimulation:
 
         ``vehicle`` is every vehicle's interaction layer, or a list of one per vehicle
         (``vehicle_0`` first: mixed traffic); ``car_following`` the layer whose command
-        caps it behind a leader (None: none); ``clear_x`` [m] is where a vehicle's rear
-        bumper has cleared the crosswalk (lane frame).
+        caps it behind a leader (None: none); ``predictor`` how every vehicle predicts
+        each pedestrian it perceives (``constant_velocity``, or one filter per vehicle
+        and pedestrian: ``kalman``; :mod:`vpi_marl.crowd.vehicles`); ``clear_x`` [m] is
+        where a vehicle's rear bumper has cleared the crosswalk (lane frame).
 
         Raises:
-            ValueError: for a vehicle layer without a batched form, or a list of vehicle
-                layers of another length than the vehicles.
+            ValueError: for a vehicle layer without a batched form, a list of vehicle
+                layers of another length than the vehicles, or a predictor without a
+                crowd form.
         """
         self.params = road.params(params)
         p = self.params
@@ -175,7 +179,9 @@ class CrowdSimulation:
             if self.following_spec is None
             else batched_vehicle_layer(self.following_spec, p, max(rows, 1), "car_following")
         )
-        self.watcher = Watcher(p, self.frames, max(rows, 1))
+        self.predictor_spec = LayerSpec.of("predictor", predictor)
+        filters = crowd_filters(self.predictor_spec, p, (num_envs, self.n_veh, n_ped))
+        self.watcher = Watcher(p, self.frames, max(rows, 1), filters)
         self.learned_pedestrian = np.zeros(n_ped, dtype=bool)
         self.learned_pedestrian[list(learned_pedestrians)] = True
         self.learned_vehicle = np.zeros(self.n_veh, dtype=bool)
@@ -340,6 +346,7 @@ class CrowdSimulation:
         self.pedestrians.reset(rows, w.ped_x[rows])
         self.present[rows] = self.spawn_time[rows] <= 0.0
         self.perceived[rows] = False
+        self.watcher.forget(rows)
         self.ped_command[rows] = 0.0
         self.veh_command[rows] = 0.0
         vehicle_rows = (rows[:, None] * self.n_veh + np.arange(self.n_veh)).reshape(-1)
@@ -443,6 +450,7 @@ class CrowdSimulation:
         running = self.running
         self.present |= self.spawn_time <= w.t[:, None] + 1e-9
         self._perceive()
+        self.watcher.observe((w.ped_x, w.ped_y, w.ped_vx, w.ped_vy), self.perceived, running)
         present = self.present
         traffic = self.frames.traffic(w.ped_x, w.veh_s, w.veh_v, self.distance)
         phase_before = self.pedestrians.phase.copy()
@@ -734,6 +742,7 @@ class CrowdSimulation:
             "pedestrians": pedestrians,
             "vehicles": vehicles,
             "vehicle_layer": self.vehicle_label,
+            "predictor_layer": self.predictor_spec.label,
             "car_following_layer": None
             if self.following_spec is None
             else self.following_spec.label,

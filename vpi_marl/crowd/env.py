@@ -105,6 +105,8 @@ class BatchedCrowdEnv:
         vehicle: every vehicle's controller, for the vehicles not learned, or a list of
             one per vehicle (vehicle_0 first: mixed traffic).
         car_following: the layer that caps it behind a leader (None: none).
+        predictor: how every vehicle predicts each pedestrian it perceives
+            (``constant_velocity``, or ``kalman``: a filter per vehicle and pedestrian).
         learned: "all", "pedestrians", "vehicles" or a list of agent names.
         pedestrian_settings: the crowd pedestrian's settings, or a mapping of them.
         time_limit: the episode length [s].
@@ -123,6 +125,7 @@ class BatchedCrowdEnv:
         scenario: SpecLike = "crowd_crossing",
         vehicle: SpecLike | Sequence[SpecLike] = "oac",
         car_following: SpecLike | None = "idm",
+        predictor: SpecLike = "constant_velocity",
         learned: str | Sequence[str] = "all",
         pedestrian_settings: CrowdPedestrianSettings | Mapping[str, Any] | None = None,
         time_limit: float = 20.0,
@@ -161,6 +164,7 @@ class BatchedCrowdEnv:
             self.num_envs,
             vehicle=vehicle,
             car_following=car_following,
+            predictor=predictor,
             pedestrian_settings=pedestrian_settings,
             learned_pedestrians=[i for i, a in enumerate(self.pedestrians) if a in chosen],
             learned_vehicles=[j for j, a in enumerate(self.vehicles) if a in chosen],

@@ -4,24 +4,40 @@ Each vehicle's interaction layer is a built-in vehicle controller's batched form
 on ``B x n_veh`` rows, one per vehicle: it sees the crowd through the paper's one-on-one
 percept, in its own lane's frame (x along its direction of travel, y from its lane's
 right-hand edge, so the lane is ``0 <= y <= W_lane`` whichever way it drives), with one
-pedestrian in it, :class:`WatchedPedestrian`: the one whose constant-velocity prediction
-first obstructs its lane nearest ahead of its front bumper (the obstruction test of OAC
-and MPC, :class:`~vpi_marl.obstruction.ObstructionTest`, on every perceived
-pedestrian), or, when none does, the nearest perceived pedestrian ahead. A pedestrian
-hidden behind an occluder is not perceived until the vehicle's first step with a clear
-line of sight (:func:`~vpi_marl.geometry.sight_blocked`); one behind the front bumper is
-not watched. The percept also carries the gap to the vehicle ahead in the same lane,
-for the car-following layer (:mod:`vpi_marl.layers.idm`).
+pedestrian in it, :class:`WatchedPedestrian`: the one whose prediction first obstructs
+its lane nearest ahead of its front bumper (the obstruction test of OAC and MPC,
+:class:`~vpi_marl.obstruction.ObstructionTest`, on every perceived pedestrian), or, when
+none does, the nearest perceived pedestrian ahead. A pedestrian hidden behind an
+occluder is not perceived until the vehicle's first step with a clear line of sight
+(:func:`~vpi_marl.geometry.sight_blocked`); one behind the front bumper is not watched.
+The percept also carries the gap to the vehicle ahead in the same lane, for the
+car-following layer (:mod:`vpi_marl.layers.idm`).
+
+The prediction is the predictor's (``predictor=``, :func:`crowd_filters`): with
+``constant_velocity`` the observed state extrapolated; with a filter bank (``kalman``'s
+crowd form, :meth:`~vpi_marl.layers.kalman.KalmanPredictor.filters`) one filter per
+vehicle and pedestrian, ``(B, n_veh, n_ped)``, in the vehicle's lane frame, started at
+the pedestrian's state of the vehicle's first step that perceives it and stepped with
+its state at every further step of the episode (:meth:`Watcher.observe`), its mean
+extrapolated. The watched pedestrian's ``x`` ... and :meth:`WatchedPedestrian.current`
+stay what the vehicle observes now, as the one-on-one track's
+(:class:`~vpi_marl.track.ObservedTrack`), so one pedestrian and one vehicle on one lane
+are the single engine's episode with either predictor.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
+from vpi_marl import registry
+from vpi_marl.batched.adapter import overridden_since
 from vpi_marl.crowd.pedestrians import LaneTraffic
 from vpi_marl.crowd.scenario import Road
 from vpi_marl.layers.constant_velocity import (
     BatchedConstantVelocityPredictor,
+    ConstantVelocityPredictor,
     extrapolate,
     steps_ahead,
     times_ahead,
@@ -29,6 +45,8 @@ from vpi_marl.layers.constant_velocity import (
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.ops import argmin_last, fold_last
 from vpi_marl.params import Params
+from vpi_marl.protocols import ActionDriven, implements
+from vpi_marl.specs import LayerSpec
 
 
 class LaneFrames:
@@ -56,7 +74,10 @@ class LaneFrames:
     def to_lane(
         self, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Pedestrian states ``(B, n_ped)`` in each vehicle's frame, ``(B, n_veh, n_ped)``."""
+        """Pedestrian states ``(B, n_ped)`` in each vehicle's frame, ``(B, n_veh, n_ped)``.
+
+        The identity on the near lane of a one-way road (+x, edge at y = 0), to the bit.
+        """
         d = self.direction[:, None]
         edge = self.edge[:, None]
         return (
@@ -117,22 +138,75 @@ class LaneFrames:
         return np.where(has, gap, np.inf), np.where(has, speed, 0.0)
 
 
+def crowd_filters(spec: LayerSpec, params: Params, shape: tuple[int, ...]) -> Any:
+    """The crowd form of predictor ``spec`` for ``shape`` pairs; None for constant velocity.
+
+    A predictor runs in crowds through a ``filters(shape)`` method returning a bank of
+    independent filters (``set_dt``, ``start(rows, z)``, ``step(rows, z)``, ``mean``: the
+    :class:`~vpi_marl.layers.kalman.KalmanBank` protocol) whose mean, extrapolated at
+    constant velocity, is its prediction.
+
+    Raises:
+        ValueError: for a predictor that takes RL actions, or one without a crowd form
+            (naming it and the predictors that have one).
+    """
+    layer = spec.build(params)
+    if type(layer) is ConstantVelocityPredictor:
+        return None
+    if implements(layer, ActionDriven):
+        raise ValueError(
+            f"predictor = {spec.label!r} takes RL actions, which no agent of a crowd gives "
+            f"(a prediction per vehicle and pedestrian); expected one of {crowd_predictors()}"
+        )
+    make = getattr(layer, "filters", None)
+    stale = overridden_since("predictor", layer, "filters")
+    if not callable(make) or stale:
+        why = (
+            f"overrides {', '.join(stale)} but inherits its crowd form"
+            if stale
+            else "has no crowd form"
+        )
+        raise ValueError(
+            f"predictor = {spec.label!r} {why} (a filters(shape) method: one filter per "
+            f"vehicle and pedestrian, see the plugin guide); expected one of "
+            f"{crowd_predictors()}"
+        )
+    filters = make(shape)
+    filters.set_dt(params.dt)
+    return filters
+
+
+def crowd_predictors() -> list[str]:
+    """The registered predictors that run in crowds (see :func:`crowd_filters`)."""
+    return [
+        name
+        for name, entry in sorted(registry.layers()["predictor"].items())
+        if entry.factory is ConstantVelocityPredictor
+        or (
+            callable(getattr(entry.factory, "filters", None))
+            and not overridden_since("predictor", entry.factory, "filters")
+        )
+    ]
+
+
 class WatchedPedestrian:
     """The pedestrian each vehicle row watches, as a one-pedestrian batched track.
 
     It offers what the built-in controllers read of a
-    :class:`~vpi_marl.batched.track.BatchedTrack` with the constant-velocity predictor:
-    ``x``, ``y``, ``vx``, ``vy`` (``(R, 1)``, NaN where the row watches nobody),
-    ``waiting`` (``(R,)``: watching nobody), ``all_seen``, :meth:`current` and
-    :meth:`predicted`.
+    :class:`~vpi_marl.batched.track.BatchedTrack`: ``x``, ``y``, ``vx``, ``vy``
+    (``(R, 1)``, the observed state, NaN where the row watches nobody), ``waiting``
+    (``(R,)``: watching nobody), ``all_seen``, :meth:`current` and :meth:`predicted`;
+    ``predictor`` is the constant-velocity predictor's batched form or the filters.
     """
 
-    def __init__(self, params: Params, rows: int) -> None:
-        self.predictor = BatchedConstantVelocityPredictor(rows)
+    def __init__(self, params: Params, rows: int, filters: Any = None) -> None:
+        self.predictor = BatchedConstantVelocityPredictor(rows) if filters is None else filters
         self.horizon = params.prediction_steps
         self.dt = params.dt
         nan = np.full((rows, 1), np.nan)
         self.x = self.y = self.vx = self.vy = nan
+        #: ``(R, 1, 4)``: the filter's estimate of the watched pedestrian (None: none kept)
+        self.estimate = None if filters is None else np.full((rows, 1, 4), np.nan)
         self.waiting = np.ones(rows, dtype=bool)
         self.all_seen = False
 
@@ -141,20 +215,60 @@ class WatchedPedestrian:
         return np.stack((self.x, self.y, self.vx, self.vy), axis=-1)
 
     def predicted(self) -> np.ndarray:
-        """Their constant-velocity prediction, ``(R, 1, horizon, 4)``."""
-        predicted: np.ndarray = extrapolate(self.current(), steps_ahead(self.horizon, self.dt))
+        """Their prediction, ``(R, 1, horizon, 4)``.
+
+        The current state, or the filter's estimate, extrapolated at constant velocity.
+        """
+        now = self.current() if self.estimate is None else self.estimate
+        predicted: np.ndarray = extrapolate(now, steps_ahead(self.horizon, self.dt))
         return predicted
 
 
 class Watcher:
     """Chooses each vehicle's watched pedestrian (see the module)."""
 
-    def __init__(self, params: Params, frames: LaneFrames, rows: int) -> None:
+    def __init__(self, params: Params, frames: LaneFrames, rows: int, filters: Any = None) -> None:
         self.frames = frames
         self.obstruction = ObstructionTest(params)
         self.times = times_ahead(params.prediction_steps, params.dt)
+        self.steps = steps_ahead(params.prediction_steps, params.dt)
         self.front_overhang = params.front_overhang
-        self.view = WatchedPedestrian(params, rows)
+        self.filters = filters
+        #: ``(B, n_veh, n_ped)``: the pairs whose filter has started (with filters only)
+        self.tracked = None if filters is None else np.zeros(filters.mean.shape[:-1], dtype=bool)
+        self.view = WatchedPedestrian(params, rows, filters)
+
+    def forget(self, rows: np.ndarray) -> None:
+        """New episodes in ``rows``: their filters start again at their first observation."""
+        if self.tracked is not None:
+            self.tracked[rows] = False
+
+    def observe(
+        self,
+        ped: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        perceived: np.ndarray,
+        running: np.ndarray,
+    ) -> None:
+        """This step's observation of every perceived pedestrian, in the filters.
+
+        A pair perceived for the first time starts its filter at the state now, the
+        others take a step with it; the pairs of episodes not ``running`` (``(B,)``) are
+        left as they are. Once per step, before the vehicles' commands; nothing to do
+        without filters.
+        """
+        if self.filters is None or self.tracked is None:
+            return
+        observed = perceived & running[:, None, None]
+        if not observed.any():
+            return
+        z = np.stack(self.frames.to_lane(*ped), axis=-1)
+        tracked = self.tracked
+        new, old = observed & ~tracked, observed & tracked
+        if new.any():
+            self.filters.start(new, z[new])
+            tracked |= new
+        if old.any():
+            self.filters.step(old, z[old])
 
     def update(
         self,
@@ -166,17 +280,34 @@ class Watcher:
 
         ``ped`` are the pedestrians' ``(B, n_ped)`` world states, ``perceived`` which of
         them each vehicle perceives (``(B, n_veh, n_ped)``), ``s`` is ``(B, n_veh)``.
+        With filters only the pairs with an estimate count as perceived.
         """
         x, y, vx, vy = self.frames.to_lane(*ped)
         front = (s + self.front_overhang)[..., None]
+        filters = self.filters
+        if self.tracked is not None:
+            perceived = perceived & self.tracked
         ahead = perceived & (front < x)
-        # the obstruction test on the pedestrians ahead whose prediction reaches the lane
-        tested = np.flatnonzero(ahead & self.obstruction.within_reach(y, vx, vy, self.times))
         target = np.full(x.shape, np.inf)
-        if tested.size:
-            cx, cy, cvx, cvy = (values.reshape(-1)[tested] for values in (x, y, vx, vy))
-            hit, _, first = self.obstruction.first_ahead(cx, cy, cvx, cvy, self.times)
-            target.reshape(-1)[tested] = np.where(hit, first, np.inf)
+        # the obstruction test on the pedestrians ahead whose prediction reaches the lane
+        if filters is None:
+            reach = self.obstruction.within_reach(y, vx, vy, self.times)
+            tested = np.flatnonzero(ahead & reach)
+            if tested.size:
+                cx, cy, cvx, cvy = (values.reshape(-1)[tested] for values in (x, y, vx, vy))
+                hit, _, first = self.obstruction.first_ahead(cx, cy, cvx, cvy, self.times)
+                target.reshape(-1)[tested] = np.where(hit, first, np.inf)
+        else:
+            mean = filters.mean
+            reach = self.obstruction.within_reach(
+                mean[..., 1], mean[..., 2], mean[..., 3], self.times, now=(y, vx)
+            )
+            tested = np.flatnonzero(ahead & reach)
+            if tested.size:
+                current = np.stack((x, y, vx, vy), axis=-1).reshape(-1, 4)[tested]
+                predicted = extrapolate(mean.reshape(-1, 4)[tested], self.steps)
+                hit, _, first = self.obstruction.first_in(current, predicted)
+                target.reshape(-1)[tested] = np.where(hit, first, np.inf)
         score = np.where(np.isfinite(target), target, np.where(ahead, 1e6 + x, np.inf))
         index = score.argmin(axis=-1)[..., None]
         watching = ahead.any(axis=-1).reshape(-1)
@@ -184,6 +315,9 @@ class Watcher:
         for name, values in (("x", x), ("y", y), ("vx", vx), ("vy", vy)):
             chosen = np.take_along_axis(values, index, -1).reshape(-1, 1)
             setattr(view, name, np.where(watching[:, None], chosen, np.nan))
+        if filters is not None:
+            estimate = np.take_along_axis(filters.mean, index[..., None], -2).reshape(-1, 1, 4)
+            view.estimate = np.where(watching[:, None, None], estimate, np.nan)
         view.waiting = ~watching
         view.all_seen = bool(watching.all())
         return view

@@ -76,6 +76,13 @@ Anything else (a shorter history, a different ``dt``, a different row where the 
 seen one was, e.g. a new episode without :meth:`KalmanPredictor.reset`) re-initialises
 the filter and filters the whole history, so a call's result depends only on its
 history and ``dt``, however the predictor was called before.
+
+In crowds
+---------
+The crowd engine runs a bank of one filter per vehicle and pedestrian
+(:meth:`KalmanPredictor.filters`, ``crowd_crossing_v0.parallel_env(predictor="kalman")``),
+each started at the vehicle's first sight of the pedestrian and stepped once per step
+(:mod:`vpi_marl.crowd.vehicles`); the bank gives every filter the bits of a lone one.
 """
 
 from __future__ import annotations
@@ -326,6 +333,16 @@ class KalmanPredictor:
     def batched(self, num_envs: int, n_ped: int = 1) -> BatchedKalmanPredictor:
         """The batched form, same settings, for ``num_envs`` episodes of ``n_ped`` pedestrians."""
         return BatchedKalmanPredictor(self.settings, num_envs, n_ped)
+
+    def filters(self, shape: tuple[int, ...]) -> KalmanBank:
+        """Its crowd form: a bank of filters of its settings, one per index of ``shape``.
+
+        The crowd engine keeps one per vehicle and pedestrian, ``(B, n_veh, n_ped)``,
+        starts each at the pedestrian's first observed state and steps it with each
+        further one (:class:`vpi_marl.crowd.vehicles.Watcher`); the prediction is the
+        mean extrapolated, as :meth:`predict`'s.
+        """
+        return KalmanBank(shape, self.settings)
 
 
 @hookimpl
