@@ -123,10 +123,10 @@ def test_constant_velocity_batched_equals_per_episode_exactly(tracks, num_envs, 
 
 @pytest.mark.parametrize("settings", SETTINGS, ids=["default", "tuned"])
 @pytest.mark.parametrize("num_envs, n_ped", [(1, 1), (7, 1), (5, 2)])
-def test_kalman_batched_equals_per_episode(tracks, settings, num_envs, n_ped):
+def test_kalman_batched_equals_per_episode_to_the_bit(tracks, settings, num_envs, n_ped):
     batched = KalmanPredictor(None, settings).batched(num_envs, n_ped)
     _check_against_single(
-        lambda: KalmanPredictor(None, settings), batched, tracks, num_envs, n_ped, 1e-12
+        lambda: KalmanPredictor(None, settings), batched, tracks, num_envs, n_ped, 0
     )
 
 
@@ -324,7 +324,7 @@ def test_kalman_a_history_that_does_not_continue_re_initialises_its_row():
         out, KalmanPredictor().batched(4).predict(second, length, HORIZON, DT)
     )
     single = KalmanPredictor().predict(second[2, 0, :35], HORIZON, DT)
-    np.testing.assert_allclose(out[2, 0], single, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(out[2, 0], single)
     # A different dt starts every row again.
     again = batched.predict(second, length, HORIZON, 0.05)
     fresh = KalmanPredictor().batched(4).predict(second, length, HORIZON, 0.05)
