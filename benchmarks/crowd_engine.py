@@ -4,8 +4,10 @@ The anchor is the batched engine's step with the default layers (the social forc
 pedestrian, OAC), measured in the same run; the crowd steps with OAC on every vehicle
 and IDM behind a leader. Both are timed from the same state of their episodes (after
 :data:`WARM_UP_STEPS`), everyone running, no resets. The curve is the step's cost for
-1 to 50 pedestrians with the 4 vehicles, and its cost per added pedestrian. Called by
-bench.py; on its own: ``python benchmarks/crowd_engine.py [--quick]``.
+1 to 50 pedestrians with the 4 vehicles, and its cost per added pedestrian; then the
+step of 20 pedestrians with each vehicle's Kalman filter per pedestrian
+(``predictor="kalman"``) against the constant-velocity one. Called by bench.py; on its
+own: ``python benchmarks/crowd_engine.py [--quick]``.
 """
 
 from __future__ import annotations
@@ -57,11 +59,15 @@ def crowd_settings(n_ped: int) -> CrowdSettings:
     )
 
 
-def crowd_step_ms(n_ped: int, num_envs: int, steps: int) -> float:
+def crowd_step_ms(
+    n_ped: int, num_envs: int, steps: int, predictor: str = "constant_velocity"
+) -> float:
     """ms per step of the crowd engine with ``n_ped`` pedestrians and 4 vehicles."""
     params = _params()
     sampler = CrowdCrossing(params, crowd_settings(n_ped))
-    sim = CrowdSimulation(params, sampler.road, sampler.veh_lane, sampler.n_ped, num_envs)
+    sim = CrowdSimulation(
+        params, sampler.road, sampler.veh_lane, sampler.n_ped, num_envs, predictor=predictor
+    )
     scenarios = [sampler.sample(np.random.default_rng(n), {}) for n in range(num_envs)]
     sim.reset(np.arange(num_envs), scenarios)
     return _timed(sim.step, steps)
@@ -102,6 +108,13 @@ def crowd_figures(repeats: int, quick: bool) -> None:
     print(
         f"crowd step, linear fit over {counts.min()}-{counts.max()} pedestrians: "
         f"{intercept:.2f} ms + {slope:.2f} ms per pedestrian"
+    )
+    values = [crowd_step_ms(20, NUM_ENVS, steps, "kalman") for _ in range(repeats)]
+    kalman = statistics.median(values)
+    print(
+        f"crowd step, 20 pedestrians, 4 vehicles, predictor kalman: {kalman:.2f} ms (min "
+        f"{min(values):.2f}, max {max(values):.2f}); {kalman / costs[20]:.1f}x the "
+        "constant-velocity step"
     )
 
 
