@@ -11,6 +11,7 @@ from vpi_marl.experiments.baseline import run_experiment, scenario_seed
 from vpi_marl.experiments.config import Condition, ExperimentConfig, controller_conditions
 from vpi_marl.experiments.report.example import EXAMPLE_CLAIMS, check_example
 from vpi_marl.experiments.results import build_outputs
+from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
 from vpi_marl.layers.controllers import BatchedVelocityKeeping, VelocityKeepingControl
 from vpi_marl.specs import LayerSpec
 
@@ -99,6 +100,36 @@ def test_a_crowd_row_is_the_crowd_engines_episode_of_the_replicates_draws(crowd_
         }
 
 
+def test_a_crowd_condition_may_predict_with_a_kalman_filter_per_pair(tmp_path):
+    conditions = [
+        Condition("oac", {"vehicle": "oac"}),
+        Condition("oac-kalman", {"vehicle": "oac", "predictor": "kalman"}),
+    ]
+    config = crowd_config(conditions, episodes=2)
+    run_experiment(config, tmp_path, workers=1)
+    rows = {tuple(r[k] for k in store.KEY_COLUMNS): r for r in rows_of(tmp_path)}
+    assert len(rows) == 16 and all(r["error"] is None for r in rows.values())
+    params = config.resolved().params()
+    sampler = LayerSpec.of("scenario", CROWD).build(params)
+    sim = CrowdSimulation.of_scenario(
+        params, sampler, 1, vehicle="oac", car_following="idm", predictor="kalman"
+    )
+    rng = np.random.default_rng(scenario_seed(0, 21.5, 8.0, 1))
+    sim.reset([0], [sampler.sample(rng, {"d_front": 21.5, "vehicle_speed": 8.0})])
+    while sim.running[0]:
+        sim.step()
+    row = rows["oac-kalman", 21.5, 8.0, 1]
+    assert (row["steps"], row["min_distance"]) == (
+        sim.metrics(0)["steps"],
+        sim.metrics(0)["min_distance"],
+    )
+    cells = [key[1:] for key in rows if key[0] == "oac"]
+    assert any(
+        rows[("oac", *cell)]["mean_speed"] != rows[("oac-kalman", *cell)]["mean_speed"]
+        for cell in cells
+    )
+
+
 def test_every_condition_meets_the_same_crowd(crowd_run):
     out, _ = crowd_run
     draws = {}
@@ -170,6 +201,10 @@ class Unbatched(VelocityKeepingControl):
     batched = None  # the per-episode protocol only
 
 
+class HistoryOnly(ConstantVelocityPredictor):
+    """A predictor without a crowd form."""
+
+
 class BrokenBatched(VelocityKeepingControl):
     def batched(self, num_envs, n_veh=1):
         return 1 / 0
@@ -179,9 +214,9 @@ class BrokenBatched(VelocityKeepingControl):
     ("layers", "message"),
     [
         (
-            {"predictor": "kalman"},
-            r"condition 'oac': predictor = 'kalman' cannot run with scenario "
-            r"'crowd_crossing.*allowed: 'constant_velocity'",
+            {"predictor": "history-only"},
+            r"condition 'oac': predictor = 'history-only' has no crowd form .*expected one "
+            r"of \['constant_velocity', 'kalman'\]",
         ),
         (
             {"pedestrian": "ncap_target"},
@@ -206,6 +241,7 @@ def test_a_crowd_condition_the_crowd_engine_cannot_run_is_refused(tmp_path, laye
             "crowd-vehicles",
             ("vehicle", "unbatched", Unbatched),
             ("vehicle", "broken-batched", BrokenBatched),
+            ("predictor", "history-only", HistoryOnly),
         ),
         pytest.raises(ValueError, match=message),
     ):

@@ -2,8 +2,10 @@
 
 A condition whose scenario is a crowd scenario (``crowd_crossing``, docs/crowds.md)
 runs on the crowd engine (:class:`~vpi_marl.crowd.engine.CrowdSimulation`): its
-``vehicle`` layer drives every vehicle (any controller with a batched form), IDM caps a
-vehicle behind a leader, and the pedestrians are the crowd's social force model. The
+``vehicle`` layer drives every vehicle (any controller with a batched form), its
+``predictor`` is every vehicle's prediction of each pedestrian (one with a crowd form:
+``constant_velocity``, ``kalman``), IDM caps a vehicle behind a leader, and the
+pedestrians are the crowd's social force model. The
 other kinds are the crowd engine's own models, so a condition must leave them at their
 defaults (:data:`CROWD_MODELS`); :func:`check_crowd_condition` says which one it did
 not. Each episode is one row of the ``episodes`` table, its columns aggregated over the
@@ -20,6 +22,7 @@ from typing import Any
 
 from vpi_marl.crowd.engine import CrowdSimulation, batched_vehicle_layer
 from vpi_marl.crowd.scenario import is_crowd
+from vpi_marl.crowd.vehicles import crowd_filters
 from vpi_marl.kinds import DEFAULT_LAYERS
 from vpi_marl.params import Params
 from vpi_marl.specs import LayerSpec
@@ -29,7 +32,6 @@ CROWD_MODELS: dict[str, str] = {
     "gap_estimator": "time_gap",
     "pedestrian": "social_force",
     "pedestrian_dynamics": "point_mass",
-    "predictor": "constant_velocity",
     "vehicle_dynamics": "longitudinal",
 }
 #: The layer that caps a vehicle behind a leader in the experiment's crowds.
@@ -46,6 +48,10 @@ def check_crowd_condition(name: str, specs: Mapping[str, LayerSpec], params: Par
                 f"{specs['scenario'].label!r}: the crowd engine's {kind} is its own "
                 f"{model!r} (allowed: {model!r})"
             )
+    try:
+        crowd_filters(specs["predictor"], params, (1, 1, 1))
+    except ValueError as error:
+        raise ValueError(f"condition {name!r}: {error}") from None
     spec = specs["vehicle"]
     try:
         batched_vehicle_layer(spec, params, 1, "vehicle")
@@ -69,7 +75,12 @@ def crowd_simulation(
 ) -> CrowdSimulation:
     """The crowd engine of ``sampler`` (a crowd scenario) for a condition's ``layers``."""
     return CrowdSimulation.of_scenario(
-        params, sampler, num_envs, vehicle=layers["vehicle"], car_following=CAR_FOLLOWING
+        params,
+        sampler,
+        num_envs,
+        vehicle=layers["vehicle"],
+        car_following=CAR_FOLLOWING,
+        predictor=layers["predictor"],
     )
 
 
