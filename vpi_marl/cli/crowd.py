@@ -145,16 +145,13 @@ def run(args: argparse.Namespace) -> int:
     cells = grid_cells(params, sampler) if args.grid else [{}]
     count = len(cells) * args.episodes
     following = None if args.car_following == "none" else args.car_following
-    sim = CrowdSimulation(
+    sim = CrowdSimulation.of_scenario(
         params,
-        sampler.road,
-        sampler.veh_lane,
-        sampler.n_ped,
+        sampler,
         count,
         vehicle=vehicle_arg(args.vehicle),
         car_following=None if following is None else parse_spec_text("vehicle", following),
         predictor=parse_spec_text("predictor", args.predictor),
-        clear_x=sampler.clear_x,
     )
     rngs = row_generators(args.seed, count)
     options = [cell for cell in cells for _ in range(args.episodes)]

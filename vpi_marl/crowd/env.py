@@ -156,11 +156,9 @@ class BatchedCrowdEnv:
         self.index = {name: ("pedestrian", i) for i, name in enumerate(self.pedestrians)}
         self.index.update({name: ("vehicle", j) for j, name in enumerate(self.vehicles)})
         chosen = set(self.possible_agents)
-        self.sim = CrowdSimulation(
+        self.sim = CrowdSimulation.of_scenario(
             base,
-            self.sampler.road,
-            self.sampler.veh_lane,
-            n_ped,
+            self.sampler,
             self.num_envs,
             vehicle=vehicle,
             car_following=car_following,
@@ -168,7 +166,6 @@ class BatchedCrowdEnv:
             pedestrian_settings=pedestrian_settings,
             learned_pedestrians=[i for i, a in enumerate(self.pedestrians) if a in chosen],
             learned_vehicles=[j for j, a in enumerate(self.vehicles) if a in chosen],
-            clear_x=self.sampler.clear_x,
         )
         p = self.params = self.sim.params
         ped_box = gymnasium.spaces.Box(-p.ped_max_speed, p.ped_max_speed, (2,), np.float64)
