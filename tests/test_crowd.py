@@ -137,6 +137,7 @@ def test_one_pedestrian_one_lane_is_the_single_engine(preset, vehicle, predictor
             w = sim.world
             got = [w.ped_x[0, 0], w.ped_y[0, 0], w.ped_vx[0, 0], w.ped_vy[0, 0], w.veh_s[0, 0]]
             assert [*got, w.veh_v[0, 0]] == list(row["ped"]) + list(row["veh"]), (case, row["t"])
+        assert not sim.running[0]  # it ends where the single engine's episode ends
         metrics = sim.metrics(0)
         assert metrics["collided"] == single.metrics["collided"]
         crowd_ped = metrics["pedestrians"][0]
@@ -601,7 +602,7 @@ def test_each_vehicle_runs_its_own_layer_as_it_would_among_its_like():
             for j, layer in enumerate(["mpc", "idm", "oac", "idm"]):
                 if layer == name:
                     np.testing.assert_array_equal(u[:, j], expected[:, j], name)
-        checked.append(u)
+        checked.append((u, mixed.running.copy()))
         return u
 
     checked = []
@@ -609,6 +610,12 @@ def test_each_vehicle_runs_its_own_layer_as_it_would_among_its_like():
     for _ in range(40):
         mixed.step()
     assert len(checked) == 40
+    # the MPC solved for vehicle_0's running rows only, at the last step
+    mpc = next(group for group in mixed.vehicle_groups if group.spec.label == "mpc")
+    running = np.repeat(checked[-1][1], 4)
+    assert running.any()
+    mine = np.tile([True, False, False, False], 16) & running
+    assert mpc.layer.active.tolist() == mine.tolist()
     assert len(mixed.vehicle_groups) == 3
     metrics = mixed.metrics(0)
     assert [v["layer"] for v in metrics["vehicles"]] == ["mpc", "idm", "oac", "idm"]

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from tests.helpers import FakeFeed, close
+from vpi_marl.layers.constant_velocity import extrapolate, steps_ahead, times_ahead
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import make_params
 
@@ -169,3 +170,37 @@ def test_the_batch_is_exact_where_a_step_is_a_few_ulps_of_the_position():
     np.testing.assert_array_equal(got[0], hit)
     np.testing.assert_array_equal(got[1][hit], steps[hit])
     assert 0 < hit.sum() < n
+
+
+@pytest.mark.parametrize("preset", ["paper", "reference"])
+def test_within_reach_keeps_every_obstruction_of_a_prediction_from_an_estimate(preset):
+    """A filter's estimate predicts; the current state is tested with ``includes_current``.
+
+    ``within_reach(..., now=current)`` may prune only states that cannot obstruct:
+    every hit of ``first_in(current, prediction)`` must be within reach. ``reference``
+    tests the current state too, so leaving ``now`` out would miss hits there.
+    """
+    params = make_params(preset)
+    test = ObstructionTest(params)
+    rng = np.random.default_rng(0)
+    n = 20_000
+    current = np.stack(
+        [
+            rng.uniform(0, 30, n),
+            rng.uniform(-6, 9, n),
+            rng.normal(0, 1, n),
+            rng.normal(0, 1.5, n),
+        ],
+        axis=-1,
+    )
+    estimate = current + rng.normal(0, 0.5, (n, 4))
+    times = times_ahead(params.prediction_steps, params.dt)
+    steps = steps_ahead(params.prediction_steps, params.dt)
+    now = (current[:, 1], current[:, 2])
+    reach = test.within_reach(estimate[:, 1], estimate[:, 2], estimate[:, 3], times, now=now)
+    hit, _, _ = test.first_in(current, extrapolate(estimate, steps))
+    assert hit.sum() > 1_000 and (~reach).sum() > 1_000  # both cases are exercised
+    assert not (hit & ~reach).any()
+    if params.obstruction_includes_current:
+        without_now = test.within_reach(estimate[:, 1], estimate[:, 2], estimate[:, 3], times)
+        assert (hit & ~without_now).any()  # the current state's hits need ``now``

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from vpi_marl.kinds import KIND_NAMES
+from vpi_marl.ops import minimum
 from vpi_marl.phases import Phase
 from vpi_marl.protocols import EpisodeReporter
 
@@ -100,6 +101,30 @@ class EpisodeStats:
     #: [m/s]; the moved steps that ended more than OVER_SPEED_MARGIN above it.
     capped_speed_sum: float = 0.0
     over_speed_steps: int = 0
+
+
+def capped_speed(v: Any, desired: Any) -> Any:
+    """min(v, v_0,veh): the speed the efficiency counts (none above the desired one)."""
+    return minimum(v, desired)
+
+
+def over_speed(v: Any, desired: Any) -> Any:
+    """Whether the speed is more than :data:`OVER_SPEED_MARGIN` above v_0,veh."""
+    return v - desired > OVER_SPEED_MARGIN
+
+
+def efficiency(capped_speed_sum: float, desired: float, moves: int) -> float | None:
+    """The mean of min(v, v_0,veh) / v_0,veh over ``moves`` steps (Sec. VI-B).
+
+    ``capped_speed_sum`` sums :func:`capped_speed` over them; None without a desired
+    speed or a step.
+    """
+    return capped_speed_sum / (desired * moves) if desired > 0 and moves else None
+
+
+def crossing_duration(start: float | None, finish: float | None) -> float | None:
+    """From the crossing start to the finish [s]; None if either is missing."""
+    return finish - start if start is not None and finish is not None else None
 
 
 def encounter(stats: EpisodeStats) -> tuple[str | None, float | None]:
@@ -190,10 +215,6 @@ def metrics_of(
     initial_s, final_s, final_v, desired = vehicle
     duration = stats.moves * dt
     mean_speed = (final_s - initial_s) / duration if duration > 0 else final_v
-    efficiency = (
-        stats.capped_speed_sum / (desired * stats.moves) if desired > 0 and stats.moves else None
-    )
-    start, finish = stats.crossing_start_time, stats.finish_time
     first, pet = encounter(stats)
     if stats.collided:
         yielded = "collision"
@@ -210,7 +231,7 @@ def metrics_of(
         "collided": stats.collided,
         "min_distance": stats.min_distance,
         "mean_speed": mean_speed,
-        "efficiency": efficiency,
+        "efficiency": efficiency(stats.capped_speed_sum, desired, stats.moves),
         "time_over_speed": stats.over_speed_steps * dt,
         "max_abs_accel": stats.max_abs_accel,
         "crossing_start_time": stats.crossing_start_time,
@@ -220,7 +241,7 @@ def metrics_of(
         "duration": duration,
         "waiting_time": stats.wait_steps * dt,
         "accepted_gap": stats.accepted_gap,
-        "crossing_duration": (finish - start if start is not None and finish is not None else None),
+        "crossing_duration": crossing_duration(stats.crossing_start_time, stats.finish_time),
         "ped_conflict_entry_time": stats.ped_entry_time,
         "ped_conflict_exit_time": stats.ped_exit_time,
         "vehicle_conflict_entry_time": stats.vehicle_entry_time,

@@ -23,7 +23,13 @@ import numpy as np
 from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.geometry import across_lane, distance_to_rectangle, inside_inflated
 from vpi_marl.kinds import ROLES, STEP_KINDS
-from vpi_marl.metrics import OVER_SPEED_MARGIN, EpisodeStats, episode_metrics, layer_metrics
+from vpi_marl.metrics import (
+    EpisodeStats,
+    capped_speed,
+    episode_metrics,
+    layer_metrics,
+    over_speed,
+)
 from vpi_marl.params import Params
 from vpi_marl.percepts import PedestrianPercept, VehicleEstimate, VehiclePercept
 from vpi_marl.phases import Phase
@@ -382,12 +388,8 @@ class Simulation:
         if v < stats.min_vehicle_speed:
             stats.min_vehicle_speed = v
         desired = w.veh_desired_speed
-        if v > desired:  # efficiency counts no speed above the desired one
-            stats.capped_speed_sum += desired
-            if v - desired > OVER_SPEED_MARGIN:
-                stats.over_speed_steps += 1
-        else:
-            stats.capped_speed_sum += v
+        stats.capped_speed_sum += capped_speed(v, desired)
+        stats.over_speed_steps += over_speed(v, desired)
         if self.record:
             self._record(t_row, phase, u, gap)
         return False

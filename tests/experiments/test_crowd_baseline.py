@@ -1,5 +1,7 @@
 """The experiment on crowd scenarios: rows and road users, engines, failures, the report."""
 
+import statistics
+
 import numpy as np
 import pytest
 
@@ -67,10 +69,30 @@ def test_every_crowd_episode_is_a_row_with_a_row_per_road_user(crowd_run):
         ]
         vehicles = [a for a in of_row if a["role"] == "vehicle"]
         pedestrians = [a for a in of_row if a["role"] == "pedestrian"]
+
+        def mean(values):
+            found = [v for v in values if v is not None]
+            return statistics.fmean(found) if found else None
+
         assert row["max_abs_accel"] == max(v["max_abs_accel"] for v in vehicles)
-        assert row["efficiency"] == pytest.approx(np.mean([v["efficiency"] for v in vehicles]))
+        assert row["min_vehicle_speed"] == min(v["min_speed"] for v in vehicles)
+        for column in ("mean_speed", "efficiency", "time_over_speed"):
+            assert row[column] == mean(v[column] for v in vehicles), column
         assert row["min_distance"] == min(p["min_distance"] for p in pedestrians)
+        assert row["waiting_time"] == pytest.approx(mean(p["waiting_time"] for p in pedestrians))
+        kerb_gaps = [p["accepted_gaps"][0] for p in pedestrians]
+        kerb_gaps = [gap for gap in kerb_gaps if gap is not None]
+        assert row["accepted_gap"] == (statistics.median(kerb_gaps) if kerb_gaps else None)
+        durations = [
+            p["finish_time"] - p["crossing_start_time"]
+            for p in pedestrians
+            if p["finish_time"] is not None
+        ]
+        assert row["crossing_duration"] == mean(durations)
+        pets = [t for p in pedestrians for t in p["post_encroachment_times"] if t is not None]
+        assert row["post_encroachment_time"] == min(pets, default=None)
         assert row["collided"] == int(any(a["collided"] for a in of_row))
+        assert row["extra"] is None and row["mpc_infeasible_steps"] is None
         assert all(v["desired_speed"] == row["speed"] for v in vehicles)
         assert all(len(p["accepted_gaps"]) == 2 for p in pedestrians)  # one per lane
         assert all(len(p["post_encroachment_times"]) == 2 for p in pedestrians)  # per vehicle
@@ -165,6 +187,12 @@ def test_a_crowd_condition_mixes_with_a_one_on_one_condition(tmp_path):
     assert rows["oac"]["gap_threshold"] is not None and rows["oac"]["yielded"] is not None
     assert rows["oac-crowd"]["gap_threshold"] is None
     assert {a["condition"] for a in agents_of(tmp_path)} == {"oac-crowd"}
+    names = sorted(path.name for path in build_outputs(tmp_path)["figures"])
+    assert names == [
+        "qualitative_paper_oac_evolution.png",
+        "qualitative_paper_oac_scene.png",
+        "quantitative_dfront_21.5.png",
+    ]  # the one-on-one condition's only
 
 
 class BatchedFailingAtSpeed(BatchedVelocityKeeping):
@@ -210,6 +238,16 @@ class BrokenBatched(VelocityKeepingControl):
         return 1 / 0
 
 
+class Noisy(VelocityKeepingControl):
+    """VKC with command noise from the episode's generator (a Stochastic layer)."""
+
+    def reseed(self, rng):
+        self.rng = rng
+
+    def command(self, percept):
+        return super().command(percept) + 0.3 * self.rng.normal()
+
+
 @pytest.mark.parametrize(
     ("layers", "message"),
     [
@@ -228,6 +266,10 @@ class BrokenBatched(VelocityKeepingControl):
             r"condition 'oac': vehicle = 'unbatched' has no batched form",
         ),
         (
+            {"vehicle": "noisy"},
+            r"condition 'oac': vehicle = 'noisy' draws random numbers .* cannot run in crowds",
+        ),
+        (
             {"vehicle": "broken-batched"},
             r"condition 'oac': vehicle = 'broken-batched'"
             r"'s batched form could not be built: ZeroDivisionError",
@@ -241,6 +283,7 @@ def test_a_crowd_condition_the_crowd_engine_cannot_run_is_refused(tmp_path, laye
             "crowd-vehicles",
             ("vehicle", "unbatched", Unbatched),
             ("vehicle", "broken-batched", BrokenBatched),
+            ("vehicle", "noisy", Noisy),
             ("predictor", "history-only", HistoryOnly),
         ),
         pytest.raises(ValueError, match=message),
@@ -261,6 +304,10 @@ def test_the_report_aggregates_the_road_users_and_skips_the_one_on_one_example(c
     assert "the condition that plays MPC runs crowds" not in report  # no MPC here
     assert "no episode has a one-on-one encounter" in report
     assert "could not be drawn" not in report
+    assert outputs["figures"] == []  # the paper's figures are of one-on-one episodes
+    per_cell = report.split("## Per condition\n")[1].split("\n## ")[0]
+    (line,) = [line for line in per_cell.splitlines() if line.startswith("| 21.5 | 8 | OAC |")]
+    assert line.split(" | ")[6:8] == ["-", "-"]  # no yield shares: who yielded is NULL
     assert (
         outputs["agents_csv"]
         .read_text()

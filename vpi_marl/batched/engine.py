@@ -31,7 +31,13 @@ from vpi_marl.batched.state import (
 from vpi_marl.batched.track import BatchedTrack
 from vpi_marl.geometry import across_lane, distance_to_rectangle, inside_inflated
 from vpi_marl.kinds import STEP_KINDS
-from vpi_marl.metrics import OVER_SPEED_MARGIN, EpisodeStats, layer_metrics, metrics_of
+from vpi_marl.metrics import (
+    EpisodeStats,
+    capped_speed,
+    layer_metrics,
+    metrics_of,
+    over_speed,
+)
 from vpi_marl.params import Params
 from vpi_marl.phases import Phase
 from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements
@@ -392,11 +398,11 @@ class BatchedSimulation:
         np.minimum(values["min_vehicle_speed"], v, out=values["min_vehicle_speed"], where=moving)
         np.add(
             values["capped_speed_sum"],
-            np.minimum(v, desired),
+            capped_speed(v, desired),
             out=values["capped_speed_sum"],
             where=moving,
         )
-        counts["over_speed_steps"] += moving & (v - desired > OVER_SPEED_MARGIN)
+        counts["over_speed_steps"] += moving & over_speed(v, desired)
         collided_rows = collided[:, 0]
         self.collided |= collided_rows
         self.running = running & ~collided_rows & (w.k < p.n_steps)

@@ -88,7 +88,7 @@ def add_parser(sub: Any) -> None:
         default="oac",
         metavar="SPEC[;SPEC...]",
         help="every vehicle's controller (default oac), or one per vehicle separated by ';' "
-        "(vehicle_0 first), e.g. 'mpc;idm;idm;idm'",
+        "(vehicle_0 first), e.g. 'mpc;idm'",
     )
     parser.add_argument(
         "--car-following",
@@ -205,11 +205,21 @@ def run(args: argparse.Namespace) -> int:
 
 
 def vehicle_arg(text: str) -> Any:
-    """``--vehicle``'s spec, or the list of one per vehicle (``;``-separated)."""
+    """``--vehicle``'s spec, or the list of one per vehicle (``;``-separated).
+
+    Raises:
+        ValueError: for a spec that does not parse, naming the vehicle it is for.
+    """
     parts = [part.strip() for part in text.split(";")]
     if len(parts) == 1:
         return parse_spec_text("vehicle", parts[0])
-    return [parse_spec_text("vehicle", part) for part in parts]
+    specs = []
+    for j, part in enumerate(parts):
+        try:
+            specs.append(parse_spec_text("vehicle", part))
+        except ValueError as error:
+            raise ValueError(f"--vehicle {text!r}: vehicle_{j}'s spec {part!r}: {error}") from None
+    return specs
 
 
 #: The columns of ``--grid``'s table: (header, summary key).

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl import registry
+from vpi_marl.batched.protocols import BatchedStochastic
 from vpi_marl.batched.state import BatchedWorld, VehiclePercepts
 from vpi_marl.crowd.pedestrians import (
     APPROACH,
@@ -39,10 +40,10 @@ from vpi_marl.crowd.vehicles import LaneFrames, Watcher, crowd_filters
 from vpi_marl.geometry import distance_to_rectangle, inside_inflated, sight_blocked
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
 from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
-from vpi_marl.metrics import OVER_SPEED_MARGIN
+from vpi_marl.metrics import capped_speed, efficiency, over_speed
 from vpi_marl.ops import fold_last
 from vpi_marl.params import Params
-from vpi_marl.protocols import CrowdScenarioSampler
+from vpi_marl.protocols import CrowdScenarioSampler, Stochastic, implements
 from vpi_marl.specs import LayerSpec, SpecLike
 
 
@@ -60,7 +61,14 @@ def batched_vehicle_layer(spec: LayerSpec, params: Params, rows: int, what: str)
             f"{what} = {spec.label!r} has no batched form: the crowd runs a vehicle "
             "controller on every vehicle at once (see the plugin guide, 'the batched form')"
         )
-    return make(rows)
+    batched = make(rows)
+    if implements(layer, Stochastic) or implements(batched, BatchedStochastic):
+        raise ValueError(
+            f"{what} = {spec.label!r} draws random numbers (it has reseed): the crowd "
+            "engine gives its vehicle layers no generator, so it cannot run in crowds; "
+            "expected a deterministic controller (vkc, oac, mpc, idm, ppo, ...)"
+        )
+    return batched
 
 
 def vehicle_specs(vehicle: SpecLike | Sequence[SpecLike], n_veh: int) -> list[LayerSpec]:
@@ -74,7 +82,7 @@ def vehicle_specs(vehicle: SpecLike | Sequence[SpecLike], n_veh: int) -> list[La
     if len(vehicle) != n_veh:
         raise ValueError(
             f"vehicle = {list(vehicle)!r}: {len(vehicle)} specs for {n_veh} vehicles; give "
-            "one spec for every vehicle, or a list of one per vehicle (vehicle_0 first)"
+            "one spec (for all the vehicles), or a list of one per vehicle (vehicle_0 first)"
         )
     specs = []
     for j, spec in enumerate(vehicle):
@@ -589,8 +597,8 @@ class CrowdSimulation:
         live = moving[:, None]
         self.veh_speed_sum += np.where(live, w.veh_v, 0.0)
         desired = w.veh_desired_speed
-        self.veh_capped_speed_sum += np.where(live, np.minimum(w.veh_v, desired), 0.0)
-        self.veh_over_speed_steps += live & (w.veh_v - desired > OVER_SPEED_MARGIN)
+        self.veh_capped_speed_sum += np.where(live, capped_speed(w.veh_v, desired), 0.0)
+        self.veh_over_speed_steps += live & over_speed(w.veh_v, desired)
         self.veh_min_speed = np.where(
             live, np.minimum(self.veh_min_speed, w.veh_v), self.veh_min_speed
         )
@@ -675,13 +683,6 @@ class CrowdSimulation:
         done: np.ndarray = self.world.veh_s - self.params.rear_overhang > self.clear_x
         return done
 
-    def _efficiency(self, row: int, j: int, moves: int) -> float | None:
-        """Vehicle j's mean of min(v, v_0,veh) / v_0,veh over the moved steps (Sec. VI-B)."""
-        desired = float(self.world.veh_desired_speed[row, j])
-        if desired <= 0.0 or not moves:
-            return None
-        return float(self.veh_capped_speed_sum[row, j]) / (desired * moves)
-
     def metrics(self, row: int) -> dict[str, Any]:
         """Episode ``row``'s metrics: the episode's, then each agent's (see docs/crowds.md)."""
         if self.scenarios[row] is None:
@@ -718,7 +719,11 @@ class CrowdSimulation:
                 "layer": self.vehicle_specs[j].label,
                 "desired_speed": float(w.veh_desired_speed[row, j]),
                 "mean_speed": float(self.veh_speed_sum[row, j]) / steps if steps else None,
-                "efficiency": self._efficiency(row, j, moves),
+                "efficiency": efficiency(
+                    float(self.veh_capped_speed_sum[row, j]),
+                    float(w.veh_desired_speed[row, j]),
+                    moves,
+                ),
                 "time_over_speed": int(self.veh_over_speed_steps[row, j]) * dt,
                 "min_speed": number(self.veh_min_speed[row, j]),
                 "max_abs_accel": float(self.veh_max_abs_accel[row, j]),

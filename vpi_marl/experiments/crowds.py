@@ -15,7 +15,6 @@ user in the ``agents`` table (:data:`vpi_marl.experiments.store.AGENT_COLUMNS`).
 
 from __future__ import annotations
 
-import json
 import statistics
 from collections.abc import Mapping
 from typing import Any
@@ -24,6 +23,7 @@ from vpi_marl.crowd.engine import CrowdSimulation, batched_vehicle_layer
 from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.crowd.vehicles import crowd_filters
 from vpi_marl.kinds import DEFAULT_LAYERS
+from vpi_marl.metrics import crossing_duration
 from vpi_marl.params import Params
 from vpi_marl.specs import LayerSpec
 
@@ -91,19 +91,16 @@ def crowd_row(row: dict[str, Any], metrics: Mapping[str, Any]) -> dict[str, Any]
     ``post_encroachment_time`` (the least over pedestrian-vehicle pairs),
     ``min_vehicle_speed`` (the least of any vehicle) and ``max_abs_accel`` (the largest);
     ``mean_speed``, ``efficiency`` and ``time_over_speed`` (means over the vehicles);
-    ``waiting_time`` (mean over the pedestrians), ``accepted_gap`` (mean over the
-    pedestrians of the gap accepted at their kerb) and ``crossing_duration`` (mean over
-    those who finished); ``extra`` gives the counts. The columns of one-on-one encounters
-    (``gap_threshold``, ``ped_desired_speed``, ``crossing_start_time``, ``yielded``,
-    ``first_through``, ``final_ped_state``, ``mpc_infeasible_steps``) stay NULL: each
-    road user's draws and metrics are its ``agents`` row.
+    ``waiting_time`` (mean over the pedestrians), ``accepted_gap`` (the median over the
+    pedestrians of the gap accepted at their kerb: a creeping vehicle offers gaps of
+    thousands of seconds) and ``crossing_duration`` (mean over those who finished). The
+    columns of one-on-one encounters (``gap_threshold``, ``ped_desired_speed``,
+    ``crossing_start_time``, ``yielded``, ``first_through``, ``final_ped_state``,
+    ``mpc_infeasible_steps``) and ``extra`` stay NULL: each road user's draws and
+    metrics are its ``agents`` row.
     """
     pedestrians, vehicles = metrics["pedestrians"], metrics["vehicles"]
-    durations = [
-        p["finish_time"] - p["crossing_start_time"]
-        for p in pedestrians
-        if p["finish_time"] is not None and p["crossing_start_time"] is not None
-    ]
+    durations = [crossing_duration(p["crossing_start_time"], p["finish_time"]) for p in pedestrians]
     row.update(
         collided=int(metrics["collided"]),
         min_distance=metrics["min_distance"],
@@ -115,18 +112,11 @@ def crowd_row(row: dict[str, Any], metrics: Mapping[str, Any]) -> dict[str, Any]
             (v["min_speed"] for v in vehicles if v["min_speed"] is not None), default=None
         ),
         waiting_time=metrics["mean_waiting_time"],
-        accepted_gap=_mean([p["accepted_gaps"][0] for p in pedestrians if p["accepted_gaps"]]),
+        accepted_gap=_median([p["accepted_gaps"][0] for p in pedestrians if p["accepted_gaps"]]),
         crossing_duration=_mean(durations),
         post_encroachment_time=metrics["min_post_encroachment_time"],
         steps=metrics["steps"],
         duration=metrics["duration"],
-        extra=json.dumps(
-            {
-                "pedestrians": metrics["n_ped"],
-                "vehicles": metrics["n_veh"],
-                "pedestrians_across": metrics["finished"],
-            }
-        ),
     )
     row["agents"] = [
         {"agent": f"{role}_{i}", "role": role, **agent}
@@ -140,3 +130,9 @@ def _mean(values: list[float | None]) -> float | None:
     """The mean of the values that are not None (None if there are none)."""
     found = [value for value in values if value is not None]
     return statistics.fmean(found) if found else None
+
+
+def _median(values: list[float | None]) -> float | None:
+    """The median of the values that are not None (None if there are none)."""
+    found = [value for value in values if value is not None]
+    return statistics.median(found) if found else None

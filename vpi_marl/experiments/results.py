@@ -25,13 +25,13 @@ def build_outputs(
 
     CSV always (``results.csv``, and ``agents.csv`` for the road users of crowd
     episodes), Parquet (``results.parquet``, ``agents.parquet``) when pyarrow is
-    installed. The qualitative figures are drawn for
-    every condition with its layers but those that run crowds (the paper's example is
-    one pedestrian and one vehicle); one that cannot be drawn (a layer that fails) is
-    listed in the report. With ``compare`` (another run directory, typically the
-    other preset's), the report ends with both runs' verdicts on the paper's findings,
-    disagreements marked. ``extra_config`` adds to the configuration the report shows.
-    Returns the paths written.
+    installed. The paper's figures are drawn for every condition but those that run
+    crowds (they plot one pedestrian and one vehicle): the quantitative ones from the
+    rows, the qualitative ones with each condition's layers; one that cannot be drawn
+    (a layer that fails) is listed in the report. With ``compare`` (another run
+    directory, typically the other preset's), the report ends with both runs' verdicts
+    on the paper's findings, disagreements marked. ``extra_config`` adds to the
+    configuration the report shows. Returns the paths written.
 
     Raises:
         ValueError: if ``out`` (or ``compare``) holds no results.
@@ -60,13 +60,14 @@ def build_outputs(
         store.export_parquet(agents, directory / "agents.parquet")
     figures_dir = directory / "figures"
     conditions = stored_conditions(config)
-    figures = quantitative_figures(rows, figures_dir, list(conditions))
+    crowds = _crowd_conditions(config, conditions)
+    one_on_one = [row for row in rows if row["condition"] not in crowds]
+    figures = quantitative_figures(one_on_one, figures_dir, list(conditions))
     figure_errors = []
     for name, layers in conditions.items():
+        if name in crowds:  # the paper's figures are of one pedestrian and one vehicle
+            continue
         try:
-            params = make_params(config["preset"], **stored_parameters(config))
-            if runs_crowds(layers, params):  # the paper's example is one on one
-                continue
             figures += qualitative_figures(
                 config["preset"],
                 name,
@@ -87,3 +88,19 @@ def build_outputs(
         "figures": figures,
         "report": report,
     }
+
+
+def _crowd_conditions(config: dict[str, Any], conditions: dict[str, Any]) -> set[str]:
+    """The conditions that run crowds (one whose scenario cannot be built counts as not)."""
+    try:
+        params = make_params(config["preset"], **stored_parameters(config))
+    except Exception:  # a preset file gone: the figures' loop reports it
+        return set()
+    found = set()
+    for name, layers in conditions.items():
+        try:
+            if runs_crowds(layers, params):
+                found.add(name)
+        except Exception:  # a scenario plugin gone or broken: the figures' loop reports it
+            continue
+    return found

@@ -270,7 +270,9 @@ def _agent_values(row: Mapping[str, Any], agent: Mapping[str, Any]) -> tuple[Any
 
 
 def read_agents(connection: sqlite3.Connection) -> list[dict[str, Any]]:
-    """Every stored road user of a crowd episode (:data:`AGENT_COLUMN_NAMES`), in key order.
+    """Every stored road user of a crowd episode (:data:`AGENT_COLUMN_NAMES`), in order.
+
+    Episode by episode in key order, then its pedestrians and its vehicles by number.
 
     Lists are read back from their JSON; a store without the table (written before it
     existed) has none.
@@ -278,7 +280,9 @@ def read_agents(connection: sqlite3.Connection) -> list[dict[str, Any]]:
     tables = {row[0] for row in connection.execute(_TABLES)}
     if "agents" not in tables:
         return []
-    order = ", ".join((*KEY_COLUMNS, "role", "agent"))
+    # pedestrian_0, pedestrian_1, ..., pedestrian_10 (by number), then the vehicles
+    number = "CAST(substr(agent, instr(agent, '_') + 1) AS INTEGER)"
+    order = ", ".join((*KEY_COLUMNS, "role", number))
     query = f"SELECT {', '.join(AGENT_COLUMN_NAMES)} FROM agents ORDER BY {order}"
     out = []
     for values in connection.execute(query):

@@ -39,9 +39,9 @@ def summarise(rows: Iterable[Row], order: Sequence[str] = ()) -> list[dict[str, 
 
     Keys: d_front, speed, condition, episodes (stored rows, failures included),
     failures, valid, collisions, collision_rate, yield_pedestrian, yield_vehicle,
-    yield_collision, yield_none (shares of the valid episodes; None when there are
-    none), and for every metric of :data:`SUMMARY_METRICS` ``<metric>_mean``,
-    ``<metric>_std`` and ``<metric>_n``.
+    yield_collision, yield_none (shares of the valid episodes that record who yielded;
+    None when none does, as in crowds), and for every metric of :data:`SUMMARY_METRICS`
+    ``<metric>_mean``, ``<metric>_std`` and ``<metric>_n``.
     """
     groups: dict[tuple[float, float, str], list[Row]] = {}
     for row in rows:
@@ -63,9 +63,10 @@ def summarise(rows: Iterable[Row], order: Sequence[str] = ()) -> list[dict[str, 
             "collisions": sum(1 for row in valid if collided(row)),
             "collision_rate": rate(valid, collided),
         }
+        known = [row for row in valid if row.get("yielded") is not None]  # crowds: none
         for outcome in ("pedestrian", "vehicle", "collision", "none"):
-            count = sum(1 for row in valid if row.get("yielded") == outcome)
-            summary[f"yield_{outcome}"] = count / len(valid) if valid else None
+            count = sum(1 for row in known if row["yielded"] == outcome)
+            summary[f"yield_{outcome}"] = count / len(known) if known else None
         for column, _ in SUMMARY_METRICS:
             found = values(valid, column)
             summary[f"{column}_mean"] = mean(found)
