@@ -157,3 +157,19 @@ def test_road_users_are_written_with_their_episode_and_deleted_with_its_failure(
 
 def test_a_store_from_before_the_agents_table_has_no_road_users(tmp_path):
     assert store.read_run_agents(old_store(tmp_path)) == []
+
+
+def test_an_agents_table_without_the_newer_columns_is_read_but_not_added_to(tmp_path):
+    connection = store.connect(tmp_path)
+    with connection:
+        connection.execute("ALTER TABLE agents DROP COLUMN layer")
+    connection.execute(
+        "INSERT INTO agents (condition, d_front, speed, replicate, agent, role, lane) "
+        "VALUES ('oac', 21.5, 10.0, 0, 'vehicle_0', 'vehicle', 1)"
+    )
+    connection.commit()
+    connection.close()
+    (agent,) = store.read_run_agents(tmp_path)
+    assert (agent["lane"], agent["layer"]) == (1, None)
+    with pytest.raises(ValueError, match=r"written before the column\(s\) \['agents.layer'\]"):
+        store.connect(tmp_path)

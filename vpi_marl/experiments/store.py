@@ -148,11 +148,13 @@ def connect(directory: str | Path) -> sqlite3.Connection:
         try:
             legacy = is_legacy(check)
             present = _columns(check)
+            agents = [row[1] for row in check.execute("PRAGMA table_info(agents)")]
         finally:
             check.close()
         if legacy:
             raise ValueError(legacy_message(path))
         absent = [name for name in COLUMN_NAMES if name not in present]
+        absent += [f"agents.{name}" for name in AGENT_COLUMN_NAMES if agents and name not in agents]
         if present and absent:
             raise ValueError(
                 f"{directory} holds results written before the column(s) {absent} were "
@@ -275,15 +277,17 @@ def read_agents(connection: sqlite3.Connection) -> list[dict[str, Any]]:
     Episode by episode in key order, then its pedestrians and its vehicles by number.
 
     Lists are read back from their JSON; a store without the table (written before it
-    existed) has none.
+    existed) has none, and a column the table lacks is None.
     """
     tables = {row[0] for row in connection.execute(_TABLES)}
     if "agents" not in tables:
         return []
+    present = {row[1] for row in connection.execute("PRAGMA table_info(agents)")}
+    selected = [name if name in present else f"NULL AS {name}" for name in AGENT_COLUMN_NAMES]
     # pedestrian_0, pedestrian_1, ..., pedestrian_10 (by number), then the vehicles
     number = "CAST(substr(agent, instr(agent, '_') + 1) AS INTEGER)"
     order = ", ".join((*KEY_COLUMNS, "role", number))
-    query = f"SELECT {', '.join(AGENT_COLUMN_NAMES)} FROM agents ORDER BY {order}"
+    query = f"SELECT {', '.join(selected)} FROM agents ORDER BY {order}"
     out = []
     for values in connection.execute(query):
         agent = dict(zip(AGENT_COLUMN_NAMES, values, strict=True))
