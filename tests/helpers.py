@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from vpi_marl.batched.engine import BatchedSimulation
+from vpi_marl.crowd.scenario import CrowdSettings
 from vpi_marl.layers.time_gap import TimeGapEstimator
 from vpi_marl.params import Params, make_params
 from vpi_marl.percepts import PedestrianPercept, VehiclePercept
@@ -131,3 +132,14 @@ def run_both_engines(params, layers, scenarios, factories=None):
         sim.run()
         singles.append((sim.metrics(), sim.world))
     return batched, singles
+
+
+#: A crowd of one pedestrian behind two parked cars, one vehicle on a one-lane road.
+HIDDEN_PEDESTRIAN = CrowdSettings(
+    pedestrians_near=1,
+    pedestrians_far=0,
+    lanes=1,
+    vehicles_per_lane=1,
+    parked_cars=2,
+    crosswalk_width=0.7,
+)

@@ -12,6 +12,7 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import vpi_marl
+from tests.helpers import HIDDEN_PEDESTRIAN
 from vpi_marl import crowd_crossing_v0, registry
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.pedestrians import (
@@ -213,15 +214,7 @@ def test_crowd_pedestrians_keep_apart():
 
 
 def test_a_pedestrian_behind_parked_cars_is_not_perceived_until_in_sight():
-    settings = CrowdSettings(
-        pedestrians_near=1,
-        pedestrians_far=0,
-        lanes=1,
-        vehicles_per_lane=1,
-        parked_cars=2,
-        crosswalk_width=0.7,
-    )
-    sampler = CrowdCrossing(PAPER, settings)
+    sampler = CrowdCrossing(PAPER, HIDDEN_PEDESTRIAN)
     sim = CrowdSimulation(PAPER, sampler.road, sampler.veh_lane, 1, 1)
     scenario = sampler.sample(np.random.default_rng(0), {})
     sim.reset([0], [scenario])
@@ -309,32 +302,24 @@ def test_overlapping_spawns_and_spawns_inside_vehicles_are_refused():
     road = Road(3.2, (1, -1))
     sim = CrowdSimulation(PAPER, road, np.array([0]), 2, 1)
     good = one_on_one(20.0, 5.0, 4.0, 1.4, PAPER)
-    overlapping = CrowdScenario(
-        np.array([0.0, 0.3]),
-        np.array([-2.0, -2.0]),
-        np.zeros(2, bool),
-        np.zeros(2),
-        np.full(2, 1.4),
-        np.full(2, 4.0),
-        good.veh_lane,
-        good.veh_s,
-        good.vehicle_speed,
-    )
+
+    def two_pedestrians_at(x, y):
+        return CrowdScenario(
+            np.array(x),
+            np.array(y),
+            np.zeros(2, bool),
+            np.zeros(2),
+            np.full(2, 1.4),
+            np.full(2, 4.0),
+            good.veh_lane,
+            good.veh_s,
+            good.vehicle_speed,
+        )
+
     with pytest.raises(ValueError, match=r"pedestrian_0 and pedestrian_1 start 0\.300 m apart"):
-        sim.reset([0], [overlapping])
-    inside = CrowdScenario(
-        np.array([-20.0, 5.0]),
-        np.array([1.6, -2.0]),
-        np.zeros(2, bool),
-        np.zeros(2),
-        np.full(2, 1.4),
-        np.full(2, 4.0),
-        good.veh_lane,
-        good.veh_s,
-        good.vehicle_speed,
-    )
+        sim.reset([0], [two_pedestrians_at([0.0, 0.3], [-2.0, -2.0])])
     with pytest.raises(ValueError, match=r"pedestrian_0 starts at .* inside vehicle_0"):
-        sim.reset([0], [inside])
+        sim.reset([0], [two_pedestrians_at([-20.0, 5.0], [1.6, -2.0])])
 
 
 def test_the_one_on_one_engines_and_the_crowd_env_refuse_each_others_scenarios():

@@ -16,6 +16,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import vpi_marl
 from tests.broken_plugins import registered
+from tests.helpers import HIDDEN_PEDESTRIAN
 from vpi_marl import crowd_crossing_v0
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.scenario import CrowdCrossing, CrowdSettings, Road
@@ -173,15 +174,7 @@ def test_an_episodes_filters_do_not_depend_on_the_batch():
 
 
 def test_a_pedestrian_behind_parked_cars_is_filtered_from_its_first_sight():
-    settings = CrowdSettings(
-        pedestrians_near=1,
-        pedestrians_far=0,
-        lanes=1,
-        vehicles_per_lane=1,
-        parked_cars=2,
-        crosswalk_width=0.7,
-    )
-    sampler = CrowdCrossing(PAPER, settings)
+    sampler = CrowdCrossing(PAPER, HIDDEN_PEDESTRIAN)
     sim = CrowdSimulation(PAPER, sampler.road, sampler.veh_lane, 1, 1, predictor="kalman")
     sim.reset([0], [sampler.sample(np.random.default_rng(0), {})])
     track, hidden_steps = [], 0

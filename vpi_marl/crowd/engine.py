@@ -97,14 +97,16 @@ def vehicle_specs(vehicle: SpecLike | Sequence[SpecLike], n_veh: int) -> list[La
 class VehicleGroup:
     """The vehicles that run one interaction layer: its batched form on every vehicle row.
 
-    ``columns`` (``(n_veh,)``) marks the group's vehicles, None when it is every vehicle;
-    the layer computes the others' rows too (they are not used), except where it
-    computes active rows only (``active``: the running rows of the group's vehicles).
+    ``columns`` (``(n_veh,)``) marks the group's vehicles and ``rows`` (``(B * n_veh,)``)
+    their rows, both None when it is every vehicle; the layer computes the others' rows
+    too (they are not used), except where it computes active rows only (``active``: the
+    running rows of the group's vehicles).
     """
 
     spec: LayerSpec
     layer: Any
     columns: np.ndarray | None
+    rows: np.ndarray | None
 
 
 #: The per-agent statistics, reset to their allocated values with each new episode.
@@ -219,16 +221,18 @@ class CrowdSimulation:
         p = self.params
         if not isinstance(vehicle, list | tuple):
             spec = LayerSpec.of("vehicle", vehicle)  # built even without vehicles: checked
-            return [VehicleGroup(spec, batched_vehicle_layer(spec, p, rows, "vehicle"), None)]
-        groups: list[VehicleGroup] = []
-        for j, spec in enumerate(self.vehicle_specs):
-            group = next((g for g in groups if g.spec == spec), None)
-            if group is None:
-                layer = batched_vehicle_layer(spec, p, rows, f"vehicle[{j}]")
-                group = VehicleGroup(spec, layer, np.zeros(self.n_veh, dtype=bool))
-                groups.append(group)
-            assert group.columns is not None
-            group.columns[j] = True
+            layer = batched_vehicle_layer(spec, p, rows, "vehicle")
+            return [VehicleGroup(spec, layer, None, None)]
+        distinct: list[LayerSpec] = []  # compared, not hashed: settings may be lists
+        for spec in self.vehicle_specs:
+            if spec not in distinct:
+                distinct.append(spec)
+        groups = []
+        for spec in distinct:
+            columns = np.array([mine == spec for mine in self.vehicle_specs])
+            where = f"vehicle[{int(columns.argmax())}]"
+            layer = batched_vehicle_layer(spec, p, rows, where)
+            groups.append(VehicleGroup(spec, layer, columns, np.tile(columns, self.num_envs)))
         return groups
 
     @property
@@ -541,12 +545,10 @@ class CrowdSimulation:
         percept = self._vehicle_percept()
         u = np.zeros(shape)
         for group in self.vehicle_groups:
-            columns = group.columns
             if hasattr(group.layer, "active"):
-                mine = active if columns is None else active & np.tile(columns, self.num_envs)
-                group.layer.active = mine
+                group.layer.active = active if group.rows is None else active & group.rows
             command = np.asarray(group.layer.command(percept), dtype=float).reshape(shape)
-            u = command if columns is None else np.where(columns, command, u)
+            u = command if group.columns is None else np.where(group.columns, command, u)
         if self.following is not None:
             following = np.asarray(self.following.command(percept), dtype=float).reshape(shape)
             has_leader = np.isfinite(percept.leader_gap).reshape(shape)

@@ -49,7 +49,7 @@ from vpi_marl.experiments.config import ExperimentConfig, parameter_differences
 from vpi_marl.experiments.crowds import crowd_row, crowd_simulation
 from vpi_marl.failures import layer_failure
 from vpi_marl.params import Params
-from vpi_marl.protocols import ScenarioSampler
+from vpi_marl.protocols import CrowdScenarioSampler, ScenarioSampler
 from vpi_marl.scenario import Scenario
 from vpi_marl.simulation import Simulation, build_layers
 from vpi_marl.specs import LayerSpec
@@ -182,7 +182,10 @@ def _task_row(config: ExperimentConfig, task: Task) -> dict[str, Any]:
 
 
 def _draw(
-    config: ExperimentConfig, sampler: ScenarioSampler, task: Task, row: dict[str, Any]
+    config: ExperimentConfig,
+    sampler: ScenarioSampler | CrowdScenarioSampler,
+    task: Task,
+    row: dict[str, Any],
 ) -> tuple[Any, np.random.Generator]:
     """The task's scenario from the condition's scenario layer, and its generator.
 
@@ -196,13 +199,6 @@ def _draw(
         row["gap_threshold"] = scenario.gap_threshold
         row["ped_desired_speed"] = scenario.ped_desired_speed
     return scenario, rng
-
-
-def _sampler(sim: Engine) -> Any:
-    """The scenario layer of an engine."""
-    if isinstance(sim, CrowdSimulation):
-        return sim.sampler
-    return sim.layers.scenario
 
 
 def _complete(
@@ -239,12 +235,11 @@ def run_episode_task(
     row = _task_row(config, task)
     try:
         sim = _simulation(config, params, layers, run)
-        scenario, rng = _draw(config, _sampler(sim), task, row)
-        if isinstance(sim, CrowdSimulation):
-            sim.reset([0], [scenario])
-            while sim.running[0]:
-                sim.step()
-            return crowd_row(row, sim.metrics(0))
+        if isinstance(sim, CrowdSimulation):  # the crowd engine's one form: a batch of one
+            done: dict[Task, dict[str, Any]] = {}
+            _run_batch(config, sim, [task], done)
+            return done[task]
+        scenario, rng = _draw(config, sim.layers.scenario, task, row)
         sim.reset(scenario, rng)
         sim.run()
         return _complete(row, sim.metrics(), sim.layer_metrics())
@@ -293,7 +288,8 @@ def _run_batch(
     """Run ``chunk`` in ``sim``, refilling ended rows; each finished row goes to ``done``."""
     queue = iter(chunk)
     owners: list[tuple[Task, dict[str, Any]]] = [(chunk[0], {})] * sim.num_envs
-    sampler = _sampler(sim)
+    sampler = sim.layers.scenario if isinstance(sim, BatchedSimulation) else sim.sampler
+    assert sampler is not None  # the experiment builds crowd engines from their scenario
 
     def start(rows: Sequence[int]) -> None:
         started, scenarios, rngs = [], [], []

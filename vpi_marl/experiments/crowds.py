@@ -5,12 +5,12 @@ runs on the crowd engine (:class:`~vpi_marl.crowd.engine.CrowdSimulation`): its
 ``vehicle`` layer drives every vehicle (any controller with a batched form), its
 ``predictor`` is every vehicle's prediction of each pedestrian (one with a crowd form:
 ``constant_velocity``, ``kalman``), IDM caps a vehicle behind a leader, and the
-pedestrians are the crowd's social force model. The
-other kinds are the crowd engine's own models, so a condition must leave them at their
-defaults (:data:`CROWD_MODELS`); :func:`check_crowd_condition` says which one it did
-not. Each episode is one row of the ``episodes`` table, its columns aggregated over the
-road users (:func:`crowd_row`, documented in docs/experiments.md), and one row per road
-user in the ``agents`` table (:data:`vpi_marl.experiments.store.AGENT_COLUMNS`).
+pedestrians are the crowd's social force model. The other kinds are the crowd engine's
+own models, so a condition must leave them at their defaults (:data:`CROWD_MODELS`);
+:func:`check_crowd_condition` says which one it did not. Each episode is one row of
+the ``episodes`` table, its columns aggregated over the road users (:func:`crowd_row`,
+documented in docs/experiments.md), and one row per road user in the ``agents`` table
+(:data:`vpi_marl.experiments.store.AGENT_COLUMNS`).
 """
 
 from __future__ import annotations
