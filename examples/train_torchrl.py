@@ -63,7 +63,7 @@ from torchrl.objectives.value import GAE
 from vpi_marl.cli.common import add_preset_flag, add_set_flag, floats_arg
 from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS
 from vpi_marl.kinds import DEFAULT_LAYERS, ROLES
-from vpi_marl.policies import save_checkpoint
+from vpi_marl.policies import FEATURES, save_checkpoint
 from vpi_marl.rewards import CrossingRewards
 from vpi_marl.torchrl import CrossingEnv
 
@@ -137,6 +137,23 @@ def scenario_mix(args: argparse.Namespace) -> list[tuple[float, dict[str, float]
     return [(1.0 - args.oversample, {}), *((share, cell) for cell in cells)]
 
 
+def names_arg(text: str) -> tuple[str, ...]:
+    """``--features``: comma-separated names of the vehicle's :data:`FEATURES`."""
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    allowed = list(FEATURES["vehicle"])
+    for name in names:
+        if name not in allowed:
+            raise argparse.ArgumentTypeError(f"feature {name!r} is not one of {allowed}")
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"features {list(names)}: each name at most once")
+    return names
+
+
+def features_of(args: argparse.Namespace, role: str) -> tuple[str, ...]:
+    """The derived inputs of ``role``'s networks: ``--features`` for the vehicle."""
+    return tuple(args.features) if role == "vehicle" else ()
+
+
 def reward_arg(text: str) -> tuple[str, float]:
     """An argparse ``type`` for ``--reward NAME=VALUE``: a weight of CrossingRewards."""
     name, sep, value = text.partition("=")
@@ -185,16 +202,29 @@ def rewards_of(args: argparse.Namespace) -> CrossingRewards:
 
 # -- networks ------------------------------------------------------------------------------
 class Normalise(nn.Module):
-    """A fixed affine map ``(x - loc) / scale``, kept with the network (buffers)."""
+    """A fixed affine map ``(x - loc) / scale``, kept with the network (buffers).
 
-    def __init__(self, loc: torch.Tensor, scale: torch.Tensor) -> None:
+    With ``features``, ``x`` is first followed by those derived inputs of ``role``
+    (:data:`vpi_marl.policies.FEATURES`), as :class:`vpi_marl.policies.Policy` does.
+    """
+
+    def __init__(
+        self, loc: torch.Tensor, scale: torch.Tensor, role: str = "", features: Sequence[str] = ()
+    ) -> None:
         super().__init__()
         self.register_buffer("loc", loc.clone())
         self.register_buffer("scale", scale.clone())
+        self.role, self.features = role, tuple(features)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Normalise ``x``."""
-        return (x - self.loc) / self.scale
+        """Normalise ``x`` (followed by its features)."""
+        return (with_features(x, self.role, self.features) - self.loc) / self.scale
+
+
+def with_features(x: torch.Tensor, role: str, features: Sequence[str]) -> torch.Tensor:
+    """``x`` followed by the ``features`` of ``role`` (:data:`vpi_marl.policies.FEATURES`)."""
+    columns = [FEATURES[role][name](x) for name in features]
+    return torch.cat([x, *columns], dim=-1) if columns else x
 
 
 class AgentDim(nn.Module):
@@ -210,6 +240,7 @@ class RoleModels:
     """One role's actor, critic, advantage and loss."""
 
     role: str
+    features: tuple[str, ...]
     actor: ProbabilisticActor
     actor_net: nn.Sequential
     critic: TensorDictModule
@@ -234,11 +265,15 @@ def build_role(
     hidden: Sequence[int],
     args: argparse.Namespace,
 ) -> RoleModels:
-    """Actor, critic (own observation, or the state if ``state_stats``), GAE and PPO loss."""
+    """Actor, critic (own observation, or the state if ``state_stats``), GAE and PPO loss.
+
+    ``obs_stats`` normalise the observation followed by the role's ``args.features``.
+    """
+    features = features_of(args, role)
     obs_size = obs_stats[0].shape[0]
     act_size = int(np.prod(action_space.shape))
     actor_net = nn.Sequential(
-        Normalise(*obs_stats),
+        Normalise(*obs_stats, role, features),
         MLP(
             in_features=obs_size,
             out_features=2 * act_size,
@@ -263,7 +298,7 @@ def build_role(
     )
     if state_stats is None:
         critic_net = nn.Sequential(
-            Normalise(*obs_stats),
+            Normalise(*obs_stats, role, features),
             MLP(
                 in_features=obs_size,
                 out_features=1,
@@ -303,7 +338,7 @@ def build_role(
         normalize_advantage=True,
     )
     loss.set_keys(action=(role, "action"), sample_log_prob=(role, "action_log_prob"), **keys)
-    return RoleModels(role, actor, actor_net, critic, gae, loss)
+    return RoleModels(role, features, actor, actor_net, critic, gae, loss)
 
 
 def build_roles(
@@ -320,7 +355,9 @@ def build_roles(
         build_role(
             role,
             spaces[role],
-            normalisation(warmup.get((role, "observation"))),
+            normalisation(
+                with_features(warmup.get((role, "observation")), role, features_of(args, role))
+            ),
             state_stats,
             hidden,
             args,
@@ -361,8 +398,9 @@ def policy_entry(models: RoleModels, action_space: Any) -> dict[str, Any]:
     normalise, mlp = models.actor_net[0], models.actor_net[1]
     linears = [layer for layer in mlp if isinstance(layer, nn.Linear)]
     return {
-        "observation_size": linears[0].in_features,
+        "observation_size": linears[0].in_features - len(models.features),
         "action_size": linears[-1].out_features // 2,
+        "features": list(models.features),
         "obs_loc": normalise.loc,
         "obs_scale": normalise.scale,
         "activation": "tanh",
@@ -531,6 +569,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--max-grad-norm", type=float, default=1.0)
     parser.add_argument("--hidden", default="64,64", help="hidden layer widths")
     parser.add_argument(
+        "--features",
+        type=names_arg,
+        default=(),
+        help="derived inputs appended to the vehicle's observation, of "
+        f"vpi_marl.policies.FEATURES: {', '.join(FEATURES['vehicle'])}",
+    )
+    parser.add_argument(
         "--warmup-frames",
         type=int,
         default=25_600,
@@ -568,6 +613,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error(f"--oversample = {args.oversample}: must be in [0, 1)")
     if args.oversample and not (args.oversample_d_front and args.oversample_speeds):
         parser.error("--oversample needs at least one --oversample-d-front and -speeds value")
+    if args.features and args.roles == "pedestrian":
+        parser.error(
+            "--features: derived inputs of the vehicle's observation; --roles "
+            "pedestrian trains no vehicle"
+        )
     if args.frames_per_batch % args.envs:
         parser.error(
             f"--frames-per-batch = {args.frames_per_batch}: must be a multiple of "

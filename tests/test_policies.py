@@ -2,6 +2,7 @@
 the action scaling. Only the checkpoint round trip needs torch (the ``rl`` extra)."""
 
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -145,6 +146,71 @@ def test_malformed_values_are_refused_naming_the_entry(change, message):
     assert str(info.value).startswith(f"ck.pt, vehicle: {message}")
 
 
+def vehicle_observation(v, hit, target):
+    """A vehicle observation at speed ``v`` [m/s] whose first obstruction (if ``hit``) is
+    ``target`` [m] ahead of the front bumper."""
+    return [-20.0, v, 6.0, 0.0, 15.0, -1.0, 0.0, 1.0, float(hit), 1.2 if hit else 3.0, target]
+
+
+@pytest.mark.parametrize(
+    ("v", "hit", "target", "expected"),
+    [
+        (8.0, True, 12.0, 1.5),  # 12 m at 8 m/s
+        (2.0, True, 12.0, 6.0),
+        (0.1, True, 2.0, 4.0),  # slower than 0.5 m/s counts as 0.5 m/s
+        (0.5, True, 30.0, 20.0),  # capped at 20 s
+        (8.0, True, -1.0, 0.0),  # an obstruction already reached
+        (8.0, False, 0.0, 20.0),  # nothing obstructs
+    ],
+)
+def test_the_time_to_the_obstruction_is_distance_over_speed(v, hit, target, expected):
+    observation = np.array([vehicle_observation(v, hit, target)], dtype=np.float32)
+    (time,) = policies.time_to_obstruction(observation)[0]
+    assert time == pytest.approx(expected, rel=1e-6)
+
+
+def test_a_policy_with_features_appends_them_before_its_first_layer():
+    weight0 = np.zeros((2, 12))
+    weight0[0, 11] = 1.0  # the hidden unit 0 is the normalised time to the obstruction
+    entry = vehicle_entry(
+        features=["time_to_obstruction"],
+        obs_loc=[0.0] * 11 + [10.0],
+        obs_scale=[1.0] * 11 + [5.0],
+        layers=[{"weight": weight0, "bias": [0.0, 0.0]}, vehicle_entry()["layers"][1]],
+    )
+    policy = Policy.from_dict("vehicle", entry)
+    assert policy.features == ("time_to_obstruction",)
+    for v, hit, target, time in [(8.0, True, 12.0, 1.5), (8.0, False, 0.0, 20.0)]:
+        location = 0.5 * math.tanh((time - 10.0) / 5.0) + 0.25 * math.tanh(0.0) + 0.1
+        (action,) = policy.act(vehicle_observation(v, hit, target))
+        assert action == pytest.approx(1.0 + 2.0 * math.tanh(location), rel=1e-6)
+    rows = np.array([vehicle_observation(8.0, True, 12.0), vehicle_observation(2.0, True, 12.0)])
+    batch = policy.act_batch(rows)
+    assert batch.shape == (2, 1) and batch[0, 0] == policy.act(rows[0])[0]
+
+
+@pytest.mark.parametrize(
+    ("role", "change", "message"),
+    [
+        ("vehicle", {"features": "time_to_obstruction"}, "features = 'time_to_obstruction'"),
+        ("vehicle", {"features": ["speed"]}, "feature 'speed' is not one of"),
+        ("pedestrian", {"features": ["time_to_obstruction"]}, "feature 'time_to_obstruction'"),
+        (
+            "vehicle",
+            {"features": ["time_to_obstruction"] * 2},
+            "features = ['time_to_obstruction', 'time_to_obstruction']: each name at most once",
+        ),
+        ("vehicle", {"features": ["time_to_obstruction"]}, "obs_loc: expected finite values of"),
+    ],
+)
+def test_bad_features_are_refused_naming_them(role, change, message):
+    entry = vehicle_entry(**change)
+    if role == "pedestrian":
+        entry = pedestrian_entry([0.0] * 4) | change
+    with pytest.raises(ValueError, match=re.escape(f"ck.pt, {role}: {message}")):
+        Policy.from_dict(role, entry, source="ck.pt")
+
+
 def test_a_whole_size_of_any_numeric_type_is_taken():
     entry = vehicle_entry(observation_size=11.0, action_size=np.int64(1))
     assert Policy.from_dict("vehicle", entry).act(np.zeros(11)) == pytest.approx(
@@ -193,7 +259,7 @@ def test_a_checkpoint_round_trip_keeps_the_actions_and_notes(tmp_path):
     # another version, another format, no policy
     data = torch.load(path, weights_only=True)
     for change, message in [
-        ({"version": 2}, "version 2, this vpi_marl reads version 1"),
+        ({"version": 3}, "version 3, this vpi_marl reads versions 1, 2"),
         ({"format": "other"}, "not a vpi_marl.policy file"),
         ({"policies": {}}, "holds no policy"),
     ]:

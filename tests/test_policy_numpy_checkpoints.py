@@ -10,20 +10,22 @@ from vpi_marl.policies import policy_spec
 from vpi_marl.testing import check_batched_form
 
 
-def random_entry(role, seed=0, hidden=16):
+def random_entry(role, seed=0, hidden=16, features=()):
     """A policy entry with random weights (actions vary with the observation)."""
     rng = np.random.default_rng(seed)
     observation_size, action_size = policies.ROLE_SIZES[role]
+    inputs = observation_size + len(features)
     low, high = {"vehicle": ([-7.0], [3.0]), "pedestrian": ([-2.0, -2.0], [2.0, 2.0])}[role]
     return {
         "observation_size": observation_size,
         "action_size": action_size,
-        "obs_loc": rng.normal(size=observation_size),
-        "obs_scale": rng.uniform(1.0, 5.0, observation_size),
+        "features": list(features),
+        "obs_loc": rng.normal(size=inputs),
+        "obs_scale": rng.uniform(1.0, 5.0, inputs),
         "activation": "tanh",
         "layers": [
             {
-                "weight": rng.normal(size=(hidden, observation_size)),
+                "weight": rng.normal(size=(hidden, inputs)),
                 "bias": rng.normal(size=hidden),
             },
             {
@@ -36,11 +38,15 @@ def random_entry(role, seed=0, hidden=16):
     }
 
 
-@pytest.fixture
-def checkpoint(tmp_path):
+@pytest.fixture(params=[(), ("time_to_obstruction",)], ids=["observation", "features"])
+def checkpoint(tmp_path, request):
+    features = {"vehicle": request.param, "pedestrian": ()}
     return policies.save_checkpoint(
         tmp_path / "policy.npz",
-        {role: random_entry(role, n) for n, role in enumerate(policies.ROLE_SIZES)},
+        {
+            role: random_entry(role, n, features=features[role])
+            for n, role in enumerate(policies.ROLE_SIZES)
+        },
         env={"preset": "paper"},
         training={"algorithm": "test", "frames": 3},
     )
@@ -52,10 +58,17 @@ def test_a_numpy_checkpoint_round_trips_without_torch(checkpoint, monkeypatch):
     assert loaded.env == {"preset": "paper"}
     assert loaded.training == {"algorithm": "test", "frames": 3}
     vehicle = loaded.policy("vehicle")
-    entry = random_entry("vehicle", 1)
+    entry = random_entry("vehicle", 1, features=vehicle.features)
     np.testing.assert_array_equal(vehicle.layers[0][0], np.float32(entry["layers"][0]["weight"]))
     observation = np.linspace(-1.0, 1.0, 11)
     assert -7.0 <= vehicle.act(observation)[0] <= 3.0
+
+
+def test_version_1_checkpoints_are_read_as_policies_without_features():
+    for role, path in policies.SHIPPED_CHECKPOINTS.items():
+        with np.load(path) as archive:
+            assert '"version": 1' in str(archive["header"])
+        assert policies.load_checkpoint(path).policy(role).features == ()
 
 
 def test_a_broken_numpy_checkpoint_is_refused_naming_it(tmp_path):

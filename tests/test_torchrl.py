@@ -163,14 +163,15 @@ def test_init_with_other_roles_or_sizes_is_a_clear_error(trained_both, tmp_path)
             T.train(args)
 
 
-def test_checkpoint_reproduces_the_deterministic_torchrl_actor(tmp_path):
+@pytest.mark.parametrize("features", [[], ["--features", "time_to_obstruction"]])
+def test_checkpoint_reproduces_the_deterministic_torchrl_actor(tmp_path, features):
     roles = ["pedestrian", "vehicle"]
     kwargs = T.env_kwargs(roles, "paper", "oac", {})
     env = T.make_env(kwargs, roles, 2, 0)
     assert isinstance(env.base_env, CrossingEnv) and env.batch_size == (2,)
     data = env.rollout(30, break_when_any_done=False)
     env.close()
-    args = T.parse_args([])
+    args = T.parse_args(features)
     probe = crossing_v0.parallel_env(**kwargs)
     models = T.build_roles(
         roles, {r: probe.action_space(r) for r in roles}, data, False, [16, 16], args
@@ -181,6 +182,7 @@ def test_checkpoint_reproduces_the_deterministic_torchrl_actor(tmp_path):
                 p.add_(0.3 * torch.randn_like(p))
     path = T.save(tmp_path / "p.pt", models, {r: probe.action_space(r) for r in roles}, kwargs, {})
     checkpoint = policies.load_checkpoint(path)
+    assert checkpoint.policy("vehicle").features == tuple(features[1:])
     acted = T.deterministic_actions(models, data.clone())
     for role in roles:
         observations = data.get((role, "observation")).reshape(
@@ -310,6 +312,8 @@ def test_command_line_overrides_become_env_parameters(capsys):
         (["--d-front", "11.5,x"], "argument --d-front: '11.5,x': expected numbers"),
         (["--preset", "table1"], "argument --preset: preset 'table1': expected one of"),
         (["--minibatch-size", "0"], "--minibatch-size = 0: must be >= 1"),
+        (["--features", "speed"], "argument --features: feature 'speed' is not one of"),
+        (["--roles", "pedestrian", "--features", "time_to_obstruction"], "trains no vehicle"),
     ):
         with pytest.raises(SystemExit):
             T.parse_args(argv)

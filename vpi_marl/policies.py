@@ -7,13 +7,14 @@ file from elsewhere cannot run code when loaded. Its layout (:data:`FORMAT`, ver
 :data:`VERSION`)::
 
     {
-      "format": "vpi_marl.policy", "version": 1,
+      "format": "vpi_marl.policy", "version": 2,
       "env": {...},        # the crossing_v0.parallel_env keyword arguments of training
       "training": {...},   # free-form: algorithm, frames, seed, command line, ...
       "policies": {
         "vehicle": {       # and/or "pedestrian"
           "observation_size": 11, "action_size": 1,
-          "obs_loc": tensor(11), "obs_scale": tensor(11),
+          "features": ["time_to_obstruction"],   # optional, FEATURES' names
+          "obs_loc": tensor(12), "obs_scale": tensor(12),
           "activation": "tanh",
           "layers": [{"weight": tensor(out, in), "bias": tensor(out)}, ...],
           "action_low": tensor(1), "action_high": tensor(1),
@@ -21,7 +22,9 @@ file from elsewhere cannot run code when loaded. Its layout (:data:`FORMAT`, ver
       },
     }
 
-The network maps the normalised observation ``(obs - obs_loc) / obs_scale`` through
+The network's input is the observation followed by the derived ``features`` of it
+(:data:`FEATURES`, none by default; version 1 files have none). It maps the normalised
+input ``(input - obs_loc) / obs_scale`` through
 the linear layers (``activation`` between them) to ``2 * action_size`` outputs, the
 location and the pre-softplus scale of a tanh-squashed Gaussian (TorchRL's
 ``NormalParamExtractor`` + ``TanhNormal``). The deterministic action is the squashed
@@ -50,7 +53,9 @@ from vpi_marl.percepts import PedestrianPercept, VehiclePercept
 from vpi_marl.settings import REQUIRED, Settings, setting
 
 FORMAT = "vpi_marl.policy"
-VERSION = 1
+VERSION = 2
+#: The versions this vpi_marl reads: 1 is version 2 without ``features``.
+READABLE_VERSIONS = (1, 2)
 #: A checkpoint whose name ends so is a numpy archive (read and written without torch).
 NUMPY_SUFFIX = ".npz"
 #: The observation and action sizes of each role (see :mod:`vpi_marl.crossing_v0`).
@@ -62,6 +67,42 @@ ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "tanh": np.tanh,
     "relu": lambda x: np.maximum(x, 0.0),
 }
+
+#: The time to the obstruction of a vehicle that nothing obstructs, and its cap [s].
+OBSTRUCTION_TIME_CAP = 20.0
+#: The speed below which the time to the obstruction is taken at this speed [m/s].
+OBSTRUCTION_TIME_MIN_SPEED = 0.5
+
+
+def time_to_obstruction(observation: Any) -> Any:
+    """The vehicle's time to reach its first predicted obstruction at its speed [s].
+
+    ``(target - front) / max(v, 0.5 m/s)`` from the observation's columns 10 and 1,
+    clipped to [0, 20] s; 20 s when nothing obstructs (column 8 is 0). The ratio a
+    small tanh network approximates poorly from its two normalised inputs; it tells a
+    pedestrian 1 s ahead of the vehicle from one 10 s ahead (docs/training.md). Takes a
+    numpy array or a torch tensor ``(..., 11)`` and returns ``(..., 1)`` of the same kind.
+    """
+    hit = observation[..., 8:9]
+    speed = observation[..., 1:2].clip(min=OBSTRUCTION_TIME_MIN_SPEED)
+    time = (observation[..., 10:11] / speed).clip(min=0.0, max=OBSTRUCTION_TIME_CAP)
+    return hit * time + (1.0 - hit) * OBSTRUCTION_TIME_CAP
+
+
+#: Derived inputs a policy may append to its role's observation, by role and name: each
+#: maps ``(..., observation_size)`` to ``(..., 1)``, numpy or torch alike.
+FEATURES: dict[str, dict[str, Callable[[Any], Any]]] = {
+    "pedestrian": {},
+    "vehicle": {"time_to_obstruction": time_to_obstruction},
+}
+
+
+def with_features(observations: np.ndarray, role: str, features: Sequence[str]) -> np.ndarray:
+    """``observations`` ``(..., n)`` followed by the ``features`` of ``role``, float32."""
+    if not features:
+        return observations
+    columns = [FEATURES[role][name](observations) for name in features]
+    return np.concatenate([observations, *columns], axis=-1, dtype=np.float32)
 
 
 def _torch() -> Any:
@@ -112,6 +153,20 @@ def _size(data: Mapping[str, Any], key: str, where: str) -> int:
     return int(whole)
 
 
+def _features(value: Any, role: str, where: str) -> tuple[str, ...]:
+    """A checkpoint entry's ``features``: names of :data:`FEATURES` (ValueError otherwise)."""
+    if isinstance(value, str) or not isinstance(value, Sequence):
+        raise ValueError(f"{where}: features = {value!r:.60}: expected a list of names")
+    names = tuple(str(name) for name in value)
+    allowed = list(FEATURES[role])
+    for name in names:
+        if name not in allowed:
+            raise ValueError(f"{where}: feature {name!r} is not one of {allowed} for the {role}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"{where}: features = {list(names)}: each name at most once")
+    return names
+
+
 @dataclass(frozen=True, eq=False)
 class Policy:
     """A role's deterministic policy: observation -> action, in numpy."""
@@ -123,6 +178,7 @@ class Policy:
     activation: str
     action_low: np.ndarray
     action_high: np.ndarray
+    features: tuple[str, ...] = ()
     _layers: tuple[tuple[np.ndarray, np.ndarray], ...] = field(init=False, repr=False)
     _mid: np.ndarray = field(init=False, repr=False)
     _half: np.ndarray = field(init=False, repr=False)
@@ -150,8 +206,10 @@ class Policy:
             if not isinstance(data["layers"], Sequence) or isinstance(data["layers"], str):
                 raise ValueError(f"{where}: layers = {data['layers']!r:.60}: expected a list")
             raw_layers = list(data["layers"])
-            loc = _array(data["obs_loc"], f"{where}: obs_loc", (obs_size,))
-            scale = _array(data["obs_scale"], f"{where}: obs_scale", (obs_size,))
+            features = _features(data.get("features", ()), role, where)
+            width = obs_size + len(features)
+            loc = _array(data["obs_loc"], f"{where}: obs_loc", (width,))
+            scale = _array(data["obs_scale"], f"{where}: obs_scale", (width,))
             low = _array(data["action_low"], f"{where}: action_low", (act_size,))
             high = _array(data["action_high"], f"{where}: action_high", (act_size,))
         except KeyError as error:
@@ -163,7 +221,6 @@ class Policy:
         if not raw_layers:
             raise ValueError(f"{where}: no layers")
         layers = []
-        width = obs_size
         for index, layer in enumerate(raw_layers):
             name = f"{where}: layer {index}"
             try:
@@ -176,7 +233,7 @@ class Policy:
             width = out
         if width != 2 * act_size:
             raise ValueError(f"{where}: {width} outputs in the last layer, expected {2 * act_size}")
-        return cls(role, loc, scale, tuple(layers), activation, low, high)
+        return cls(role, loc, scale, tuple(layers), activation, low, high, features)
 
     def __post_init__(self) -> None:
         # Per-step work kept small: the normalisation folded into the first layer
@@ -195,10 +252,11 @@ class Policy:
     def act_batch(self, observations: np.ndarray) -> np.ndarray:
         """The deterministic actions for ``(..., obs_size)`` observations: ``(..., act_size)``.
 
+        The :attr:`features` are appended to each observation first.
         Each row's products are summed in the same order whatever the batch
         (``np.einsum`` without BLAS), so a row's action does not depend on the others.
         """
-        x = np.asarray(observations, dtype=np.float32)
+        x = with_features(np.asarray(observations, dtype=np.float32), self.role, self.features)
         activation = ACTIVATIONS[self.activation]
         for weight, bias in self._layers[:-1]:
             x = activation(np.einsum("...i,oi->...o", x, weight) + bias)
@@ -263,6 +321,7 @@ def save_checkpoint(
             role: {
                 "observation_size": int(entry["observation_size"]),
                 "action_size": int(entry["action_size"]),
+                "features": [str(name) for name in entry.get("features", ())],
                 "obs_loc": tensor(entry["obs_loc"]),
                 "obs_scale": tensor(entry["obs_scale"]),
                 "activation": str(entry["activation"]),
@@ -302,6 +361,7 @@ def _save_numpy(
         layout[role] = {
             "observation_size": int(entry["observation_size"]),
             "action_size": int(entry["action_size"]),
+            "features": [str(name) for name in entry.get("features", ())],
             "activation": str(entry["activation"]),
             "layers": len(entry["layers"]),
         }
@@ -329,6 +389,7 @@ def _load_numpy(source: Path) -> dict[str, Any]:
         policies = {
             role: {
                 **{key: layout[key] for key in ("observation_size", "action_size", "activation")},
+                "features": layout.get("features", []),
                 **{
                     key: arrays[f"{role}/{key}"]
                     for key in ("obs_loc", "obs_scale", "action_low", "action_high")
@@ -370,10 +431,10 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
             ) from error
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ValueError(f"policy checkpoint {str(source)!r}: not a {FORMAT} file")
-    if data.get("version") != VERSION:
+    if data.get("version") not in READABLE_VERSIONS:
         raise ValueError(
             f"policy checkpoint {str(source)!r}: version {data.get('version')!r}, "
-            f"this vpi_marl reads version {VERSION}"
+            f"this vpi_marl reads versions {', '.join(map(str, READABLE_VERSIONS))}"
         )
     policies = {
         str(role): Policy.from_dict(str(role), entry, source=str(source))
