@@ -60,11 +60,14 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
+from vpi_marl.batched.env import BatchedCrossingEnv
 from vpi_marl.cli.common import add_preset_flag, add_set_flag, floats_arg
 from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS
 from vpi_marl.kinds import DEFAULT_LAYERS, ROLES
 from vpi_marl.policies import FEATURES, save_checkpoint
 from vpi_marl.rewards import CrossingRewards
+from vpi_marl.simulation import build_layers
+from vpi_marl.specs import LayerSpec
 from vpi_marl.torchrl import CrossingEnv
 
 #: The episode metrics logged per iteration: crossing_v0's ``infos="episode"`` but the time.
@@ -410,6 +413,88 @@ def policy_entry(models: RoleModels, action_space: Any) -> dict[str, Any]:
     }
 
 
+# -- imitation -----------------------------------------------------------------------------
+def demonstrations(
+    teacher: str, kwargs: dict[str, Any], args: argparse.Namespace
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The vehicle's observations and ``teacher``'s commands in ``--imitate-frames`` steps.
+
+    The teacher (a vehicle layer spec, such as ``mpc``) drives ``--envs`` episodes of the
+    training env (its scenarios, ``--oversample`` included, seeded from ``--seed``): each
+    step it commands from the vehicle's percept, as it would as the vehicle's layer, and
+    that command is the learned vehicle's action, so the episodes are the teacher's.
+    Returns ``(N, 11)`` observations and ``(N, 1)`` commands [m/s^2] of the running rows.
+    """
+    env = BatchedCrossingEnv(args.envs, autoreset=None, scenario_mix=scenario_mix(args), **kwargs)
+    layers = build_layers(env.params, vehicle=LayerSpec.of("vehicle", teacher))
+    layer = layers.built["vehicle"]
+    if layers.learned() or not hasattr(layer, "batched"):
+        raise ValueError(
+            f"--imitate = {teacher!r}: expected a vehicle layer that commands by itself, "
+            "with a batched form (vkc, oac, mpc, ppo, ...)"
+        )
+    command = layer.batched(args.envs)
+    space = env.action_space("vehicle")
+    observations, actions = [], []
+    env.reset(seed=args.seed)
+    rows = np.arange(args.envs)
+    command.reset(rows, env.sim.vehicle_percept)
+    for _ in range(-(-args.imitate_frames // args.envs)):
+        running = env.sim.running.copy()
+        observation = env.observations()["vehicle"]
+        action = np.clip(command.command(env.sim.vehicle_percept), space.low, space.high)
+        observations.append(observation[running])
+        actions.append(action[running])
+        env.step({"vehicle": action})
+        ended = rows[~env.sim.running]
+        if ended.size:
+            env.reset_rows(ended)
+            command.reset(ended, env.sim.vehicle_percept)
+    return (
+        torch.as_tensor(np.concatenate(observations), dtype=torch.float32),
+        torch.as_tensor(np.concatenate(actions), dtype=torch.float32),
+    )
+
+
+def imitate(
+    models: RoleModels,
+    observations: torch.Tensor,
+    actions: torch.Tensor,
+    action_space: Any,
+    args: argparse.Namespace,
+    generator: torch.Generator,
+) -> dict[str, float]:
+    """Behaviour cloning: fit the actor's deterministic action to the teacher's commands.
+
+    ``--imitate-epochs`` passes of minibatches (``--minibatch-size``, Adam at ``--lr``)
+    on the mean squared error of ``mid + half * tanh(loc)`` against the command
+    (normalised by the half-width), plus that of the Gaussian's scale against
+    ``--imitate-std``, PPO's exploration from the cloned policy. Returns the last
+    epoch's mean errors.
+    """
+    low = torch.as_tensor(action_space.low)
+    high = torch.as_tensor(action_space.high)
+    mid, half = 0.5 * (high + low), 0.5 * (high - low)
+    optimiser = torch.optim.Adam(models.actor_net.parameters(), lr=args.lr)
+    errors: dict[str, float] = {}
+    for _ in range(args.imitate_epochs):
+        sums = {"imitation_action_error": 0.0, "imitation_scale_error": 0.0}
+        order = torch.randperm(observations.shape[0], generator=generator)
+        batches = order.split(args.minibatch_size)
+        for index in batches:
+            loc, scale = models.actor_net(observations[index])
+            action_error = (((mid + half * torch.tanh(loc)) - actions[index]) / half) ** 2
+            scale_error = (scale - args.imitate_std) ** 2
+            loss = action_error.mean() + scale_error.mean()
+            optimiser.zero_grad()
+            loss.backward()  # type: ignore[no-untyped-call]
+            optimiser.step()
+            sums["imitation_action_error"] += float(action_error.mean().detach())
+            sums["imitation_scale_error"] += float(scale_error.mean().detach())
+        errors = {name: value / len(batches) for name, value in sums.items()}
+    return errors
+
+
 # -- one iteration -------------------------------------------------------------------------
 def ppo_update(
     data: TensorDictBase,
@@ -417,8 +502,12 @@ def ppo_update(
     optimiser: torch.optim.Optimizer,
     args: argparse.Namespace,
     generator: torch.Generator,
+    critic_only: bool = False,
 ) -> dict[str, float]:
-    """GAE on the batch, then ``--epochs`` passes of clipped-PPO minibatch steps per role."""
+    """GAE on the batch, then ``--epochs`` passes of clipped-PPO minibatch steps per role.
+
+    With ``critic_only`` (``--critic-warmup``'s iterations) only the critics learn.
+    """
     with torch.no_grad():
         for m in models:
             m.gae(data)
@@ -433,7 +522,10 @@ def ppo_update(
             total = torch.zeros(())
             for m in models:
                 out = m.loss(batch)
-                total = total + out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                if critic_only:
+                    total = total + out["loss_critic"]
+                else:
+                    total = total + out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
                 for key in ("loss_objective", "loss_critic", "entropy"):
                     name = f"{key}_{m.role}"
                     sums[name] = sums.get(name, 0.0) + float(out[key].detach().mean())
@@ -583,6 +675,34 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "step of every env)",
     )
     parser.add_argument(
+        "--imitate",
+        default=None,
+        metavar="SPEC",
+        help="first clone this vehicle layer's commands (behaviour cloning, e.g. mpc), "
+        "then run PPO from the cloned actor",
+    )
+    parser.add_argument(
+        "--imitate-frames",
+        type=int,
+        default=131_072,
+        help="env steps of the teacher's demonstrations",
+    )
+    parser.add_argument(
+        "--imitate-epochs", type=int, default=30, help="cloning passes over the demonstrations"
+    )
+    parser.add_argument(
+        "--imitate-std",
+        type=float,
+        default=0.3,
+        help="the cloned Gaussian's scale (before the tanh), PPO's initial exploration",
+    )
+    parser.add_argument(
+        "--critic-warmup",
+        type=int,
+        default=0,
+        help="first iterations in which only the critics learn (after --imitate or --init)",
+    )
+    parser.add_argument(
         "--init",
         default=None,
         help="start from this training_state.pt of an earlier run (fine-tuning)",
@@ -604,9 +724,19 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "torch_threads",
         "checkpoint_every",
         "warmup_frames",
+        "imitate_frames",
+        "imitate_epochs",
     ):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
+    if args.critic_warmup < 0:
+        parser.error(f"--critic-warmup = {args.critic_warmup}: must be >= 0")
+    if not (math.isfinite(args.imitate_std) and args.imitate_std > 0.0):
+        parser.error(f"--imitate-std = {args.imitate_std}: must be finite and > 0")
+    if args.imitate is not None and args.roles != "vehicle":
+        parser.error(f"--imitate clones a vehicle layer: --roles vehicle, not {args.roles}")
+    if args.imitate is not None and args.init is not None:
+        parser.error("--imitate and --init both set the starting actor: give one")
     if args.init is not None and not Path(args.init).is_file():
         parser.error(f"--init = {args.init}: no such file (a run's training_state.pt)")
     if not 0.0 <= args.oversample < 1.0:
@@ -662,6 +792,15 @@ def train(args: argparse.Namespace) -> Path:
         models = build_roles(roles, spaces, warmup, centralised, hidden, args)
         if args.init is not None:
             load_training_state(Path(args.init), models)
+        generator = torch.Generator().manual_seed(args.seed)
+        if args.imitate is not None:
+            observations, actions = demonstrations(args.imitate, kwargs, args)
+            errors = imitate(models[0], observations, actions, spaces["vehicle"], args, generator)
+            print(
+                f"cloned {args.imitate} on {observations.shape[0]} steps: "
+                + ", ".join(f"{k} {v:.3g}" for k, v in errors.items()),
+                flush=True,
+            )
         apply_schedule(rewards, schedule, 0)
         policy = TensorDictSequential(*(m.actor for m in models))
         collector = Collector(
@@ -672,7 +811,6 @@ def train(args: argparse.Namespace) -> Path:
             auto_register_policy_transforms=False,
         )
         optimiser = torch.optim.Adam([p for m in models for p in m.loss.parameters()], lr=args.lr)
-        generator = torch.Generator().manual_seed(args.seed)
         info = {
             "algorithm": "MAPPO" if centralised else "IPPO",
             "args": vars(args),
@@ -688,7 +826,8 @@ def train(args: argparse.Namespace) -> Path:
                 frames += data.numel()
                 row: dict[str, Any] = {"iteration": iteration, "frames": frames}
                 row.update(episode_metrics(data, roles))
-                row.update(ppo_update(data, models, optimiser, args, generator))
+                warming = iteration <= args.critic_warmup
+                row.update(ppo_update(data, models, optimiser, args, generator, warming))
                 collector.update_policy_weights_()
                 row["wall_time_s"] = time.perf_counter() - start
                 rows.append(row)

@@ -21,7 +21,9 @@ from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 import vpi_marl
 from tests.helpers import constant_policy_entry
 from vpi_marl import crossing_v0, policies
+from vpi_marl.batched.engine import BatchedSimulation
 from vpi_marl.cli import main
+from vpi_marl.observations import Observer, as_rows
 from vpi_marl.params import make_params
 from vpi_marl.phases import Phase
 from vpi_marl.scenario import sample_scenario
@@ -382,3 +384,88 @@ def test_bad_training_flags_are_refused(argv, message, capsys):
     with pytest.raises(SystemExit):
         T.parse_args(argv)
     assert message in capsys.readouterr().err
+
+
+# -- behaviour cloning before PPO (--imitate) ----------------------------------------------
+def test_demonstrations_are_the_teachers_episodes():
+    """The recorded observations are those of the teacher driving the vehicle itself."""
+    args = T.parse_args([*TINY, "--envs", "1", "--imitate", "oac", "--imitate-frames", "150"])
+    kwargs = T.env_kwargs(["vehicle"], "paper", "oac", {})
+    observations, actions = T.demonstrations("oac", kwargs, args)
+    assert observations.shape[1:] == (11,) and actions.shape == (observations.shape[0], 1)
+    params = make_params("paper")
+    layers = build_layers(params, vehicle="oac")
+    rng = np.random.default_rng(np.random.SeedSequence(args.seed, spawn_key=(0,)))
+    sim = BatchedSimulation(params, layers, 1)
+    sim.start(np.array([0]), [layers.scenario.sample(rng, {})], [rng])
+    observer, expected = Observer(params), []
+    while sim.running[0]:  # the first episode, driven by OAC as its own layer
+        expected.append(as_rows(observer.vehicles(sim.vehicle_percept), 1)[0])
+        collided = sim.step()
+        _, pedestrian_done, vehicle_done = sim.status()
+        if collided[0] or (pedestrian_done[0] and vehicle_done[0]):  # where the env ends it
+            break
+    assert 10 < len(expected) < observations.shape[0]  # a second episode followed
+    np.testing.assert_array_equal(observations[: len(expected)].numpy(), np.array(expected))
+    low, high = params.u_min, params.u_max
+    assert ((actions >= low) & (actions <= high)).all() and actions.std() > 0.1
+
+
+def test_cloning_fits_the_actor_to_the_teachers_commands():
+    args = T.parse_args(["--imitate", "oac", "--imitate-epochs", "200", "--minibatch-size", "64"])
+    rng = torch.Generator().manual_seed(0)
+    observations = torch.randn(256, 11, generator=rng)
+    actions = (2.0 * torch.tanh(observations[:, :1])).clamp(-7.0, 7.0)  # a smooth "teacher"
+    probe = crossing_v0.parallel_env(pedestrian="social_force", vehicle="learned")
+    space = probe.action_space("vehicle")
+    stats = (torch.zeros(11), torch.ones(11))
+    models = T.build_role("vehicle", space, stats, None, [32, 32], args)
+    before = T.imitate(
+        models, observations, actions, space, T.parse_args(["--imitate-epochs", "1"]), rng
+    )
+    errors = T.imitate(models, observations, actions, space, args, rng)
+    assert errors["imitation_action_error"] < 0.1 * before["imitation_action_error"]
+    with torch.no_grad():
+        _, scale = models.actor_net(observations)
+    assert abs(float(scale.mean()) - 0.3) < 0.02  # --imitate-std
+    assert float((scale - 0.3).abs().max()) < 0.2
+
+
+def test_critic_warmup_leaves_the_cloned_actor_unchanged(tmp_path):
+    flags = ["--imitate", "oac", "--imitate-frames", "100", "--critic-warmup", "2"]
+    args = T.parse_args([*TINY, *flags, "--out", str(tmp_path)])
+    torch_threads = torch.get_num_threads()
+    try:
+        T.train(args)
+    finally:
+        torch.set_num_threads(torch_threads)
+    first = policies.load_checkpoint(tmp_path / "checkpoint_100.npz").policy("vehicle")
+    second = policies.load_checkpoint(tmp_path / "final.npz").policy("vehicle")
+    for (w0, b0), (w1, b1) in zip(first.layers, second.layers, strict=True):
+        np.testing.assert_array_equal(w0, w1)  # only the critic learned in iterations 1-2
+        np.testing.assert_array_equal(b0, b1)
+    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    assert float(rows[-1]["loss_critic_vehicle"]) != float(rows[0]["loss_critic_vehicle"])
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--roles", "both", "--imitate", "mpc"], "--imitate clones a vehicle layer"),
+        (["--imitate", "mpc", "--init", __file__], "--imitate and --init both set"),
+        (["--critic-warmup", "-1"], "--critic-warmup = -1: must be >= 0"),
+        (["--imitate-std", "0"], "--imitate-std = 0.0: must be finite and > 0"),
+        (["--imitate-frames", "0"], "--imitate-frames = 0: must be >= 1"),
+    ],
+)
+def test_bad_imitation_flags_are_refused_naming_them(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        T.parse_args(argv)
+    assert message in capsys.readouterr().err
+
+
+def test_a_teacher_without_a_batched_form_is_refused():
+    args = T.parse_args([*TINY, "--imitate", "learned"])
+    kwargs = T.env_kwargs(["vehicle"], "paper", "oac", {})
+    with pytest.raises(ValueError, match="--imitate = 'learned': expected a vehicle layer that"):
+        T.demonstrations("learned", kwargs, args)
