@@ -414,46 +414,105 @@ def policy_entry(models: RoleModels, action_space: Any) -> dict[str, Any]:
 
 
 # -- imitation -----------------------------------------------------------------------------
-def demonstrations(
-    teacher: str, kwargs: dict[str, Any], args: argparse.Namespace
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """The vehicle's observations and ``teacher``'s commands in ``--imitate-frames`` steps.
+class Demonstrations:
+    """The vehicle's observations in episodes of the training env, with a teacher's commands.
 
-    The teacher (a vehicle layer spec, such as ``mpc``) drives ``--envs`` episodes of the
-    training env (its scenarios, ``--oversample`` included, seeded from ``--seed``): each
-    step it commands from the vehicle's percept, as it would as the vehicle's layer, and
-    that command is the learned vehicle's action, so the episodes are the teacher's.
-    Returns ``(N, 11)`` observations and ``(N, 1)`` commands [m/s^2] of the running rows.
+    The teacher (a vehicle layer spec, such as ``mpc``) commands each step from the
+    vehicle's percept, as it would as the vehicle's layer, in ``--envs`` episodes of the
+    training env (its scenarios, ``--oversample`` included, seeded from ``--seed``). Who
+    drives is :meth:`collect`'s choice: the teacher (its command is the learned
+    vehicle's action, so the episodes are the teacher's), or the cloned actor, the
+    teacher's commands then labelling the states the actor visits (DAgger). Episodes
+    run on from one collection to the next.
     """
-    env = BatchedCrossingEnv(args.envs, autoreset=None, scenario_mix=scenario_mix(args), **kwargs)
-    layers = build_layers(env.params, vehicle=LayerSpec.of("vehicle", teacher))
-    layer = layers.built["vehicle"]
-    if layers.learned() or not hasattr(layer, "batched"):
-        raise ValueError(
-            f"--imitate = {teacher!r}: expected a vehicle layer that commands by itself, "
-            "with a batched form (vkc, oac, mpc, ppo, ...)"
+
+    def __init__(self, teacher: str, kwargs: dict[str, Any], args: argparse.Namespace) -> None:
+        self.env = BatchedCrossingEnv(
+            args.envs, autoreset=None, scenario_mix=scenario_mix(args), **kwargs
         )
-    command = layer.batched(args.envs)
-    space = env.action_space("vehicle")
-    observations, actions = [], []
-    env.reset(seed=args.seed)
-    rows = np.arange(args.envs)
-    command.reset(rows, env.sim.vehicle_percept)
-    for _ in range(-(-args.imitate_frames // args.envs)):
-        running = env.sim.running.copy()
-        observation = env.observations()["vehicle"]
-        action = np.clip(command.command(env.sim.vehicle_percept), space.low, space.high)
-        observations.append(observation[running])
-        actions.append(action[running])
-        env.step({"vehicle": action})
-        ended = rows[~env.sim.running]
-        if ended.size:
-            env.reset_rows(ended)
-            command.reset(ended, env.sim.vehicle_percept)
-    return (
-        torch.as_tensor(np.concatenate(observations), dtype=torch.float32),
-        torch.as_tensor(np.concatenate(actions), dtype=torch.float32),
-    )
+        layers = build_layers(self.env.params, vehicle=LayerSpec.of("vehicle", teacher))
+        layer = layers.built["vehicle"]
+        if layers.learned() or not hasattr(layer, "batched"):
+            raise ValueError(
+                f"--imitate = {teacher!r}: expected a vehicle layer that commands by itself, "
+                "with a batched form (vkc, oac, mpc, ppo, ...)"
+            )
+        self.teacher = layer.batched(args.envs)
+        self.space = self.env.action_space("vehicle")
+        self.steps = -(-args.imitate_frames // args.envs)
+        self.rows = np.arange(args.envs)
+        self.env.reset(seed=args.seed)
+        self.teacher.reset(self.rows, self.env.sim.vehicle_percept)
+
+    def collect(self, driver: Any = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``--imitate-frames`` steps: ``(N, 11)`` observations, ``(N, 1)`` commands [m/s^2].
+
+        ``driver`` maps ``(B, 11)`` observations to ``(B, 1)`` actions (None: the
+        teacher drives). Only the rows running at a step are recorded.
+        """
+        env, sim = self.env, self.env.sim
+        observations, actions = [], []
+        for _ in range(self.steps):
+            running = sim.running.copy()
+            observation = env.observations()["vehicle"]
+            command = self.teacher.command(sim.vehicle_percept)
+            action = np.clip(command, self.space.low, self.space.high)
+            observations.append(observation[running])
+            actions.append(action[running])
+            driving = action if driver is None else driver(observation)
+            env.step({"vehicle": driving})
+            ended = self.rows[~sim.running]
+            if ended.size:
+                env.reset_rows(ended)
+                self.teacher.reset(ended, sim.vehicle_percept)
+        return (
+            torch.as_tensor(np.concatenate(observations), dtype=torch.float32),
+            torch.as_tensor(np.concatenate(actions), dtype=torch.float32),
+        )
+
+
+def deterministic_actor(models: RoleModels, action_space: Any) -> Any:
+    """The actor's deterministic action as a function of ``(B, n)`` numpy observations."""
+    low = torch.as_tensor(action_space.low)
+    high = torch.as_tensor(action_space.high)
+
+    def act(observations: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            loc, _ = models.actor_net(torch.as_tensor(observations, dtype=torch.float32))
+            action = 0.5 * (high + low) + 0.5 * (high - low) * torch.tanh(loc)
+        result: np.ndarray = action.numpy().astype(float)
+        return result
+
+    return act
+
+
+def clone(
+    teacher: str,
+    models: RoleModels,
+    kwargs: dict[str, Any],
+    action_space: Any,
+    args: argparse.Namespace,
+    generator: torch.Generator,
+) -> None:
+    """``--imitate-rounds`` rounds of cloning ``teacher``: its own episodes, then DAgger.
+
+    Round 1 fits the actor to the teacher's episodes; each later round adds the states
+    the cloned actor visits, labelled with the teacher's commands, and fits again on
+    everything collected so far.
+    """
+    source = Demonstrations(teacher, kwargs, args)
+    observations, actions = source.collect()
+    for round_ in range(1, args.imitate_rounds + 1):
+        if round_ > 1:
+            visited, labels = source.collect(deterministic_actor(models, action_space))
+            observations = torch.cat([observations, visited])
+            actions = torch.cat([actions, labels])
+        errors = imitate(models, observations, actions, action_space, args, generator)
+        print(
+            f"cloning {teacher}, round {round_}, {observations.shape[0]} steps: "
+            + ", ".join(f"{k} {v:.3g}" for k, v in errors.items()),
+            flush=True,
+        )
 
 
 def imitate(
@@ -691,6 +750,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--imitate-epochs", type=int, default=30, help="cloning passes over the demonstrations"
     )
     parser.add_argument(
+        "--imitate-rounds",
+        type=int,
+        default=1,
+        help="rounds of cloning: the teacher's episodes, then (DAgger) the cloned actor's, "
+        "labelled by the teacher",
+    )
+    parser.add_argument(
         "--imitate-std",
         type=float,
         default=0.3,
@@ -726,6 +792,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "warmup_frames",
         "imitate_frames",
         "imitate_epochs",
+        "imitate_rounds",
     ):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
@@ -794,13 +861,7 @@ def train(args: argparse.Namespace) -> Path:
             load_training_state(Path(args.init), models)
         generator = torch.Generator().manual_seed(args.seed)
         if args.imitate is not None:
-            observations, actions = demonstrations(args.imitate, kwargs, args)
-            errors = imitate(models[0], observations, actions, spaces["vehicle"], args, generator)
-            print(
-                f"cloned {args.imitate} on {observations.shape[0]} steps: "
-                + ", ".join(f"{k} {v:.3g}" for k, v in errors.items()),
-                flush=True,
-            )
+            clone(args.imitate, models[0], kwargs, spaces["vehicle"], args, generator)
         apply_schedule(rewards, schedule, 0)
         policy = TensorDictSequential(*(m.actor for m in models))
         collector = Collector(

@@ -391,7 +391,7 @@ def test_demonstrations_are_the_teachers_episodes():
     """The recorded observations are those of the teacher driving the vehicle itself."""
     args = T.parse_args([*TINY, "--envs", "1", "--imitate", "oac", "--imitate-frames", "150"])
     kwargs = T.env_kwargs(["vehicle"], "paper", "oac", {})
-    observations, actions = T.demonstrations("oac", kwargs, args)
+    observations, actions = T.Demonstrations("oac", kwargs, args).collect()
     assert observations.shape[1:] == (11,) and actions.shape == (observations.shape[0], 1)
     params = make_params("paper")
     layers = build_layers(params, vehicle="oac")
@@ -409,6 +409,19 @@ def test_demonstrations_are_the_teachers_episodes():
     np.testing.assert_array_equal(observations[: len(expected)].numpy(), np.array(expected))
     low, high = params.u_min, params.u_max
     assert ((actions >= low) & (actions <= high)).all() and actions.std() > 0.1
+
+
+def test_dagger_records_the_drivers_states_with_the_teachers_commands():
+    args = T.parse_args([*TINY, "--imitate", "oac", "--imitate-frames", "40"])
+    kwargs = T.env_kwargs(["vehicle"], "paper", "oac", {})
+    own, commands = T.Demonstrations("oac", kwargs, args).collect()
+    visited, labels = T.Demonstrations("oac", kwargs, args).collect(
+        lambda observations: np.zeros((len(observations), 1))
+    )
+    torch.testing.assert_close(visited[:2], own[:2])  # the same starts, the same commands
+    torch.testing.assert_close(labels[:2], commands[:2])
+    assert (visited[2:, 3] == 0.0).all()  # then the driver's states: it commanded 0
+    assert (labels[2:] != 0.0).any() and not torch.equal(visited, own)
 
 
 def test_cloning_fits_the_actor_to_the_teachers_commands():
@@ -456,6 +469,7 @@ def test_critic_warmup_leaves_the_cloned_actor_unchanged(tmp_path):
         (["--critic-warmup", "-1"], "--critic-warmup = -1: must be >= 0"),
         (["--imitate-std", "0"], "--imitate-std = 0.0: must be finite and > 0"),
         (["--imitate-frames", "0"], "--imitate-frames = 0: must be >= 1"),
+        (["--imitate-rounds", "0"], "--imitate-rounds = 0: must be >= 1"),
     ],
 )
 def test_bad_imitation_flags_are_refused_naming_them(argv, message, capsys):
@@ -468,4 +482,17 @@ def test_a_teacher_without_a_batched_form_is_refused():
     args = T.parse_args([*TINY, "--imitate", "learned"])
     kwargs = T.env_kwargs(["vehicle"], "paper", "oac", {})
     with pytest.raises(ValueError, match="--imitate = 'learned': expected a vehicle layer that"):
-        T.demonstrations("learned", kwargs, args)
+        T.Demonstrations("learned", kwargs, args)
+
+
+def test_each_dagger_round_adds_the_cloned_actors_states(capsys):
+    args = T.parse_args(
+        [*TINY, "--imitate", "oac", "--imitate-frames", "20", "--imitate-rounds", "3"]
+    )
+    kwargs = T.env_kwargs(["vehicle"], "paper", "oac", {})
+    probe = crossing_v0.parallel_env(pedestrian="social_force", vehicle="learned")
+    space = probe.action_space("vehicle")
+    models = T.build_role("vehicle", space, (torch.zeros(11), torch.ones(11)), None, [8], args)
+    T.clone("oac", models, kwargs, space, args, torch.Generator().manual_seed(0))
+    sizes = [int(m) for m in re.findall(r"round \d, (\d+) steps", capsys.readouterr().out)]
+    assert len(sizes) == 3 and sizes[0] < sizes[1] < sizes[2] <= 3 * 20
