@@ -493,35 +493,57 @@ def clone(
     action_space: Any,
     args: argparse.Namespace,
     generator: torch.Generator,
-) -> None:
+) -> Imitation:
     """``--imitate-rounds`` rounds of cloning ``teacher``: its own episodes, then DAgger.
 
     Round 1 fits the actor to the teacher's episodes; each later round adds the states
     the cloned actor visits, labelled with the teacher's commands, and fits again on
     everything collected so far.
+    Returns the demonstrations, weighted by ``--imitate-weight`` for PPO's loss.
     """
     source = Demonstrations(teacher, kwargs, args)
-    observations, actions = source.collect()
+    low = torch.as_tensor(action_space.low)
+    high = torch.as_tensor(action_space.high)
+    imitation = Imitation(models, *source.collect(), 0.5 * (high + low), 0.5 * (high - low))
     for round_ in range(1, args.imitate_rounds + 1):
         if round_ > 1:
             visited, labels = source.collect(deterministic_actor(models, action_space))
-            observations = torch.cat([observations, visited])
-            actions = torch.cat([actions, labels])
-        errors = imitate(models, observations, actions, action_space, args, generator)
+            imitation.observations = torch.cat([imitation.observations, visited])
+            imitation.actions = torch.cat([imitation.actions, labels])
+        errors = imitate(imitation, args, generator)
         print(
-            f"cloning {teacher}, round {round_}, {observations.shape[0]} steps: "
+            f"cloning {teacher}, round {round_}, {imitation.observations.shape[0]} steps: "
             + ", ".join(f"{k} {v:.3g}" for k, v in errors.items()),
             flush=True,
         )
+    imitation.weight = args.imitate_weight
+    return imitation
+
+
+@dataclass
+class Imitation:
+    """The teacher's commands that the vehicle's actor is fitted to, and how strongly."""
+
+    models: RoleModels
+    observations: torch.Tensor
+    actions: torch.Tensor
+    mid: torch.Tensor
+    half: torch.Tensor
+    #: The weight of the cloning error in PPO's loss (``--imitate-weight``, decayed).
+    weight: float = 0.0
+
+    def action_error(self, index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The deterministic action's squared error and the Gaussian's scale on ``index``.
+
+        The error is against the demonstrations' commands, normalised by the half-width.
+        """
+        loc, scale = self.models.actor_net(self.observations[index])
+        action = self.mid + self.half * torch.tanh(loc)
+        return ((action - self.actions[index]) / self.half) ** 2, scale
 
 
 def imitate(
-    models: RoleModels,
-    observations: torch.Tensor,
-    actions: torch.Tensor,
-    action_space: Any,
-    args: argparse.Namespace,
-    generator: torch.Generator,
+    imitation: Imitation, args: argparse.Namespace, generator: torch.Generator
 ) -> dict[str, float]:
     """Behaviour cloning: fit the actor's deterministic action to the teacher's commands.
 
@@ -531,18 +553,14 @@ def imitate(
     ``--imitate-std``, PPO's exploration from the cloned policy. Returns the last
     epoch's mean errors.
     """
-    low = torch.as_tensor(action_space.low)
-    high = torch.as_tensor(action_space.high)
-    mid, half = 0.5 * (high + low), 0.5 * (high - low)
-    optimiser = torch.optim.Adam(models.actor_net.parameters(), lr=args.lr)
+    optimiser = torch.optim.Adam(imitation.models.actor_net.parameters(), lr=args.lr)
     errors: dict[str, float] = {}
     for _ in range(args.imitate_epochs):
         sums = {"imitation_action_error": 0.0, "imitation_scale_error": 0.0}
-        order = torch.randperm(observations.shape[0], generator=generator)
+        order = torch.randperm(imitation.observations.shape[0], generator=generator)
         batches = order.split(args.minibatch_size)
         for index in batches:
-            loc, scale = models.actor_net(observations[index])
-            action_error = (((mid + half * torch.tanh(loc)) - actions[index]) / half) ** 2
+            action_error, scale = imitation.action_error(index)
             scale_error = (scale - args.imitate_std) ** 2
             loss = action_error.mean() + scale_error.mean()
             optimiser.zero_grad()
@@ -562,10 +580,14 @@ def ppo_update(
     args: argparse.Namespace,
     generator: torch.Generator,
     critic_only: bool = False,
+    imitation: Imitation | None = None,
 ) -> dict[str, float]:
     """GAE on the batch, then ``--epochs`` passes of clipped-PPO minibatch steps per role.
 
-    With ``critic_only`` (``--critic-warmup``'s iterations) only the critics learn.
+    With ``critic_only`` (``--critic-warmup``'s iterations) only the critics learn. With
+    an ``imitation`` of positive weight, each step adds that weight times the cloning
+    error on as many demonstrations, drawn at random (DAPG-style: PPO kept near the
+    teacher while the weight decays).
     """
     with torch.no_grad():
         for m in models:
@@ -588,6 +610,14 @@ def ppo_update(
                 for key in ("loss_objective", "loss_critic", "entropy"):
                     name = f"{key}_{m.role}"
                     sums[name] = sums.get(name, 0.0) + float(out[key].detach().mean())
+            if imitation is not None and imitation.weight > 0.0 and not critic_only:
+                size = imitation.observations.shape[0]
+                demos = torch.randint(size, (index.shape[0],), generator=generator)
+                error = imitation.action_error(demos)[0].mean()
+                total = total + imitation.weight * error
+                sums["imitation_action_error"] = sums.get("imitation_action_error", 0.0) + float(
+                    error.detach()
+                )
             optimiser.zero_grad()
             total.backward()
             nn.utils.clip_grad_norm_(parameters, args.max_grad_norm)
@@ -763,6 +793,18 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="the cloned Gaussian's scale (before the tanh), PPO's initial exploration",
     )
     parser.add_argument(
+        "--imitate-weight",
+        type=float,
+        default=0.0,
+        help="weight of the cloning error in PPO's loss (0: cloning only sets the start)",
+    )
+    parser.add_argument(
+        "--imitate-decay",
+        type=float,
+        default=1.0,
+        help="factor on --imitate-weight after each PPO iteration, in (0, 1]",
+    )
+    parser.add_argument(
         "--critic-warmup",
         type=int,
         default=0,
@@ -796,6 +838,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
+    if not (math.isfinite(args.imitate_weight) and args.imitate_weight >= 0.0):
+        parser.error(f"--imitate-weight = {args.imitate_weight}: must be finite and >= 0")
+    if not 0.0 < args.imitate_decay <= 1.0:
+        parser.error(f"--imitate-decay = {args.imitate_decay}: must be in (0, 1]")
+    if args.imitate_weight and args.imitate is None:
+        parser.error("--imitate-weight needs --imitate (the teacher whose commands it keeps)")
     if args.critic_warmup < 0:
         parser.error(f"--critic-warmup = {args.critic_warmup}: must be >= 0")
     if not (math.isfinite(args.imitate_std) and args.imitate_std > 0.0):
@@ -860,8 +908,9 @@ def train(args: argparse.Namespace) -> Path:
         if args.init is not None:
             load_training_state(Path(args.init), models)
         generator = torch.Generator().manual_seed(args.seed)
+        imitation = None
         if args.imitate is not None:
-            clone(args.imitate, models[0], kwargs, spaces["vehicle"], args, generator)
+            imitation = clone(args.imitate, models[0], kwargs, spaces["vehicle"], args, generator)
         apply_schedule(rewards, schedule, 0)
         policy = TensorDictSequential(*(m.actor for m in models))
         collector = Collector(
@@ -888,7 +937,10 @@ def train(args: argparse.Namespace) -> Path:
                 row: dict[str, Any] = {"iteration": iteration, "frames": frames}
                 row.update(episode_metrics(data, roles))
                 warming = iteration <= args.critic_warmup
-                row.update(ppo_update(data, models, optimiser, args, generator, warming))
+                row.update(ppo_update(data, models, optimiser, args, generator, warming, imitation))
+                if imitation is not None and not warming:
+                    row["imitation_weight"] = imitation.weight
+                    imitation.weight *= args.imitate_decay
                 collector.update_policy_weights_()
                 row["wall_time_s"] = time.perf_counter() - start
                 rows.append(row)

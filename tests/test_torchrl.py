@@ -433,10 +433,10 @@ def test_cloning_fits_the_actor_to_the_teachers_commands():
     space = probe.action_space("vehicle")
     stats = (torch.zeros(11), torch.ones(11))
     models = T.build_role("vehicle", space, stats, None, [32, 32], args)
-    before = T.imitate(
-        models, observations, actions, space, T.parse_args(["--imitate-epochs", "1"]), rng
-    )
-    errors = T.imitate(models, observations, actions, space, args, rng)
+    low, high = torch.as_tensor(space.low), torch.as_tensor(space.high)
+    imitation = T.Imitation(models, observations, actions, (high + low) / 2, (high - low) / 2)
+    before = T.imitate(imitation, T.parse_args(["--imitate-epochs", "1"]), rng)
+    errors = T.imitate(imitation, args, rng)
     assert errors["imitation_action_error"] < 0.1 * before["imitation_action_error"]
     with torch.no_grad():
         _, scale = models.actor_net(observations)
@@ -470,6 +470,9 @@ def test_critic_warmup_leaves_the_cloned_actor_unchanged(tmp_path):
         (["--imitate-std", "0"], "--imitate-std = 0.0: must be finite and > 0"),
         (["--imitate-frames", "0"], "--imitate-frames = 0: must be >= 1"),
         (["--imitate-rounds", "0"], "--imitate-rounds = 0: must be >= 1"),
+        (["--imitate-weight", "1"], "--imitate-weight needs --imitate"),
+        (["--imitate", "mpc", "--imitate-weight", "-1"], "--imitate-weight = -1.0: must be"),
+        (["--imitate", "mpc", "--imitate-decay", "0"], "--imitate-decay = 0.0: must be in"),
     ],
 )
 def test_bad_imitation_flags_are_refused_naming_them(argv, message, capsys):
@@ -496,3 +499,17 @@ def test_each_dagger_round_adds_the_cloned_actors_states(capsys):
     T.clone("oac", models, kwargs, space, args, torch.Generator().manual_seed(0))
     sizes = [int(m) for m in re.findall(r"round \d, (\d+) steps", capsys.readouterr().out)]
     assert len(sizes) == 3 and sizes[0] < sizes[1] < sizes[2] <= 3 * 20
+
+
+def test_the_cloning_error_joins_ppos_loss_with_a_decaying_weight(tmp_path):
+    flags = ["--imitate", "oac", "--imitate-frames", "100", "--imitate-weight", "2"]
+    flags += ["--imitate-decay", "0.5", "--frames", "300"]
+    args = T.parse_args([*TINY, *flags, "--out", str(tmp_path)])
+    torch_threads = torch.get_num_threads()
+    try:
+        T.train(args)
+    finally:
+        torch.set_num_threads(torch_threads)
+    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    assert [float(row["imitation_weight"]) for row in rows] == [2.0, 1.0, 0.5]
+    assert all(float(row["imitation_action_error"]) > 0.0 for row in rows)
