@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -64,11 +66,20 @@ def test_a_numpy_checkpoint_round_trips_without_torch(checkpoint, monkeypatch):
     assert -7.0 <= vehicle.act(observation)[0] <= 3.0
 
 
-def test_version_1_checkpoints_are_read_as_policies_without_features():
-    for role, path in policies.SHIPPED_CHECKPOINTS.items():
-        with np.load(path) as archive:
-            assert '"version": 1' in str(archive["header"])
-        assert policies.load_checkpoint(path).policy(role).features == ()
+def test_version_1_checkpoints_are_read_as_policies_without_features(tmp_path):
+    """0.1.0's layout: version 1, no ``features`` key."""
+    path = policies.save_checkpoint(tmp_path / "v2.npz", {"vehicle": random_entry("vehicle")}, {})
+    with np.load(path) as archive:
+        arrays = {name: archive[name] for name in archive.files}
+    header = json.loads(str(arrays["header"]))
+    assert header["version"] == 2
+    del header["policies"]["vehicle"]["features"]
+    arrays["header"] = np.array(json.dumps({**header, "version": 1}))
+    np.savez(tmp_path / "v1.npz", **arrays)
+    old = policies.load_checkpoint(tmp_path / "v1.npz").policy("vehicle")
+    assert old.features == ()
+    observation = np.linspace(-1.0, 1.0, 11)
+    assert old.act(observation) == policies.load_checkpoint(path).policy("vehicle").act(observation)
 
 
 def test_a_broken_numpy_checkpoint_is_refused_naming_it(tmp_path):
