@@ -938,9 +938,11 @@ def train(args: argparse.Namespace) -> Path:
                 row.update(episode_metrics(data, roles))
                 warming = iteration <= args.critic_warmup
                 row.update(ppo_update(data, models, optimiser, args, generator, warming, imitation))
-                if imitation is not None and not warming:
-                    row["imitation_weight"] = imitation.weight
-                    imitation.weight *= args.imitate_decay
+                if imitation is not None:  # the same columns in every row
+                    row["imitation_weight"] = 0.0 if warming else imitation.weight
+                    row.setdefault("imitation_action_error", math.nan)
+                    if not warming:
+                        imitation.weight *= args.imitate_decay
                 collector.update_policy_weights_()
                 row["wall_time_s"] = time.perf_counter() - start
                 rows.append(row)

@@ -503,7 +503,7 @@ def test_each_dagger_round_adds_the_cloned_actors_states(capsys):
 
 def test_the_cloning_error_joins_ppos_loss_with_a_decaying_weight(tmp_path):
     flags = ["--imitate", "oac", "--imitate-frames", "100", "--imitate-weight", "2"]
-    flags += ["--imitate-decay", "0.5", "--frames", "300"]
+    flags += ["--imitate-decay", "0.5", "--frames", "400", "--critic-warmup", "1"]
     args = T.parse_args([*TINY, *flags, "--out", str(tmp_path)])
     torch_threads = torch.get_num_threads()
     try:
@@ -511,5 +511,6 @@ def test_the_cloning_error_joins_ppos_loss_with_a_decaying_weight(tmp_path):
     finally:
         torch.set_num_threads(torch_threads)
     rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
-    assert [float(row["imitation_weight"]) for row in rows] == [2.0, 1.0, 0.5]
-    assert all(float(row["imitation_action_error"]) > 0.0 for row in rows)
+    assert [float(row["imitation_weight"]) for row in rows] == [0.0, 2.0, 1.0, 0.5]
+    assert math.isnan(float(rows[0]["imitation_action_error"]))  # only the critic learned
+    assert all(float(row["imitation_action_error"]) > 0.0 for row in rows[1:])
