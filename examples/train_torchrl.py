@@ -64,7 +64,10 @@ from vpi_marl.batched.env import BatchedCrossingEnv
 from vpi_marl.cli.common import add_preset_flag, add_set_flag, floats_arg
 from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS
 from vpi_marl.kinds import DEFAULT_LAYERS, ROLES
-from vpi_marl.policies import FEATURES, save_checkpoint
+from vpi_marl.params import make_params
+from vpi_marl.policies import FEATURES, check_features, save_checkpoint, with_features
+from vpi_marl.protocols import Stochastic, implements
+from vpi_marl.registry import takes_actions
 from vpi_marl.rewards import CrossingRewards
 from vpi_marl.simulation import build_layers
 from vpi_marl.specs import LayerSpec
@@ -142,14 +145,10 @@ def scenario_mix(args: argparse.Namespace) -> list[tuple[float, dict[str, float]
 
 def names_arg(text: str) -> tuple[str, ...]:
     """``--features``: comma-separated names of the vehicle's :data:`FEATURES`."""
-    names = tuple(name.strip() for name in text.split(",") if name.strip())
-    allowed = list(FEATURES["vehicle"])
-    for name in names:
-        if name not in allowed:
-            raise argparse.ArgumentTypeError(f"feature {name!r} is not one of {allowed}")
-    if len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(f"features {list(names)}: each name at most once")
-    return names
+    try:
+        return check_features([n.strip() for n in text.split(",") if n.strip()], "vehicle")
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def features_of(args: argparse.Namespace, role: str) -> tuple[str, ...]:
@@ -222,12 +221,6 @@ class Normalise(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Normalise ``x`` (followed by its features)."""
         return (with_features(x, self.role, self.features) - self.loc) / self.scale
-
-
-def with_features(x: torch.Tensor, role: str, features: Sequence[str]) -> torch.Tensor:
-    """``x`` followed by the ``features`` of ``role`` (:data:`vpi_marl.policies.FEATURES`)."""
-    columns = [FEATURES[role][name](x) for name in features]
-    return torch.cat([x, *columns], dim=-1) if columns else x
 
 
 class AgentDim(nn.Module):
@@ -392,7 +385,7 @@ def load_training_state(path: Path, models: Sequence[RoleModels]) -> None:
         except RuntimeError as error:
             raise ValueError(
                 f"--init = {path}: the {m.role}'s networks do not fit this run's "
-                f"(--hidden, --critic, the observation): {error}"
+                f"(--hidden, --critic, --features, the observation): {error}"
             ) from error
 
 
@@ -414,6 +407,28 @@ def policy_entry(models: RoleModels, action_space: Any) -> dict[str, Any]:
 
 
 # -- imitation -----------------------------------------------------------------------------
+def teacher_layer(teacher: str, params: Any) -> Any:
+    """The vehicle layer of ``--imitate``'s spec, built with ``params``.
+
+    Raises:
+        ValueError: for a bad spec, or a layer that takes RL actions, has no batched
+            form or draws random numbers (its batched form would not be seeded here).
+    """
+    try:
+        spec = LayerSpec.of("vehicle", teacher)
+    except ValueError as error:
+        raise ValueError(f"--imitate = {teacher!r}: {error}") from None
+    if takes_actions("vehicle", spec.type):
+        raise ValueError(f"--imitate = {teacher!r}: takes RL actions; expected a controller")
+    layer = build_layers(params, vehicle=spec).built["vehicle"]
+    if not hasattr(layer, "batched") or implements(layer, Stochastic):
+        raise ValueError(
+            f"--imitate = {teacher!r}: expected a deterministic vehicle controller with a "
+            "batched form (vkc, oac, mpc, ppo, ...)"
+        )
+    return layer
+
+
 class Demonstrations:
     """The vehicle's observations in episodes of the training env, with a teacher's commands.
 
@@ -430,14 +445,7 @@ class Demonstrations:
         self.env = BatchedCrossingEnv(
             args.envs, autoreset=None, scenario_mix=scenario_mix(args), **kwargs
         )
-        layers = build_layers(self.env.params, vehicle=LayerSpec.of("vehicle", teacher))
-        layer = layers.built["vehicle"]
-        if layers.learned() or not hasattr(layer, "batched"):
-            raise ValueError(
-                f"--imitate = {teacher!r}: expected a vehicle layer that commands by itself, "
-                "with a batched form (vkc, oac, mpc, ppo, ...)"
-            )
-        self.teacher = layer.batched(args.envs)
+        self.teacher = teacher_layer(teacher, self.env.params).batched(args.envs)
         self.space = self.env.action_space("vehicle")
         self.steps = -(-args.imitate_frames // args.envs)
         self.rows = np.arange(args.envs)
@@ -471,21 +479,6 @@ class Demonstrations:
         )
 
 
-def deterministic_actor(models: RoleModels, action_space: Any) -> Any:
-    """The actor's deterministic action as a function of ``(B, n)`` numpy observations."""
-    low = torch.as_tensor(action_space.low)
-    high = torch.as_tensor(action_space.high)
-
-    def act(observations: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            loc, _ = models.actor_net(torch.as_tensor(observations, dtype=torch.float32))
-            action = 0.5 * (high + low) + 0.5 * (high - low) * torch.tanh(loc)
-        result: np.ndarray = action.numpy().astype(float)
-        return result
-
-    return act
-
-
 def clone(
     teacher: str,
     models: RoleModels,
@@ -507,7 +500,7 @@ def clone(
     imitation = Imitation(models, *source.collect(), 0.5 * (high + low), 0.5 * (high - low))
     for round_ in range(1, args.imitate_rounds + 1):
         if round_ > 1:
-            visited, labels = source.collect(deterministic_actor(models, action_space))
+            visited, labels = source.collect(imitation.act)
             imitation.observations = torch.cat([imitation.observations, visited])
             imitation.actions = torch.cat([imitation.actions, labels])
         errors = imitate(imitation, args, generator)
@@ -540,6 +533,13 @@ class Imitation:
         loc, scale = self.models.actor_net(self.observations[index])
         action = self.mid + self.half * torch.tanh(loc)
         return ((action - self.actions[index]) / self.half) ** 2, scale
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        """The actor's deterministic actions for ``(B, n)`` observations (DAgger's driver)."""
+        with torch.no_grad():
+            loc, _ = self.models.actor_net(torch.as_tensor(observations, dtype=torch.float32))
+            action: np.ndarray = (self.mid + self.half * torch.tanh(loc)).numpy()
+        return action.astype(float)
 
 
 def imitate(
@@ -802,7 +802,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--imitate-decay",
         type=float,
         default=1.0,
-        help="factor on --imitate-weight after each PPO iteration, in (0, 1]",
+        help="factor on --imitate-weight after each iteration in which the actor learns, in (0, 1]",
     )
     parser.add_argument(
         "--critic-warmup",
@@ -842,8 +842,22 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error(f"--imitate-weight = {args.imitate_weight}: must be finite and >= 0")
     if not 0.0 < args.imitate_decay <= 1.0:
         parser.error(f"--imitate-decay = {args.imitate_decay}: must be in (0, 1]")
-    if args.imitate_weight and args.imitate is None:
-        parser.error("--imitate-weight needs --imitate (the teacher whose commands it keeps)")
+    if args.imitate is None:
+        cloning = ("imitate_frames", "imitate_epochs", "imitate_rounds", "imitate_std")
+        for name in (*cloning, "imitate_weight", "imitate_decay"):
+            if getattr(args, name) != parser.get_default(name):
+                parser.error(f"--{name.replace('_', '-')} needs --imitate (the teacher)")
+    else:
+        try:
+            teacher_layer(args.imitate, make_params(args.preset, **overrides_of(args)))
+        except ValueError as error:
+            parser.error(str(error))
+    iterations = -(-args.frames // args.frames_per_batch)
+    if args.critic_warmup >= iterations:
+        parser.error(
+            f"--critic-warmup = {args.critic_warmup}: must be below the run's {iterations} "
+            "iterations (--frames / --frames-per-batch), or no actor would learn"
+        )
     if args.critic_warmup < 0:
         parser.error(f"--critic-warmup = {args.critic_warmup}: must be >= 0")
     if not (math.isfinite(args.imitate_std) and args.imitate_std > 0.0):

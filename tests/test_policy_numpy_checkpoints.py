@@ -66,20 +66,24 @@ def test_a_numpy_checkpoint_round_trips_without_torch(checkpoint, monkeypatch):
     assert -7.0 <= vehicle.act(observation)[0] <= 3.0
 
 
-def test_version_1_checkpoints_are_read_as_policies_without_features(tmp_path):
-    """0.1.0's layout: version 1, no ``features`` key."""
-    path = policies.save_checkpoint(tmp_path / "v2.npz", {"vehicle": random_entry("vehicle")}, {})
-    with np.load(path) as archive:
+def test_a_checkpoint_is_version_2_only_with_features(tmp_path):
+    """Without features the file is 0.1.0's version 1, which older readers take."""
+
+    def header(path):
+        with np.load(path) as archive:
+            return json.loads(str(archive["header"]))
+
+    plain = policies.save_checkpoint(tmp_path / "v1.npz", {"vehicle": random_entry("vehicle")}, {})
+    entry = random_entry("vehicle", features=["time_to_obstruction"])
+    derived = policies.save_checkpoint(tmp_path / "v2.npz", {"vehicle": entry}, {})
+    assert (header(plain)["version"], header(derived)["version"]) == (1, 2)
+    assert policies.load_checkpoint(plain).policy("vehicle").features == ()
+    with np.load(derived) as archive:
         arrays = {name: archive[name] for name in archive.files}
-    header = json.loads(str(arrays["header"]))
-    assert header["version"] == 2
-    del header["policies"]["vehicle"]["features"]
-    arrays["header"] = np.array(json.dumps({**header, "version": 1}))
-    np.savez(tmp_path / "v1.npz", **arrays)
-    old = policies.load_checkpoint(tmp_path / "v1.npz").policy("vehicle")
-    assert old.features == ()
-    observation = np.linspace(-1.0, 1.0, 11)
-    assert old.act(observation) == policies.load_checkpoint(path).policy("vehicle").act(observation)
+    arrays["header"] = np.array(json.dumps({**header(derived), "version": 1}))
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ValueError, match=r"bad\.npz': version 1 has no features"):
+        policies.load_checkpoint(tmp_path / "bad.npz")
 
 
 def test_a_broken_numpy_checkpoint_is_refused_naming_it(tmp_path):

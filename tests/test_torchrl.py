@@ -435,7 +435,7 @@ def test_cloning_fits_the_actor_to_the_teachers_commands():
     models = T.build_role("vehicle", space, stats, None, [32, 32], args)
     low, high = torch.as_tensor(space.low), torch.as_tensor(space.high)
     imitation = T.Imitation(models, observations, actions, (high + low) / 2, (high - low) / 2)
-    before = T.imitate(imitation, T.parse_args(["--imitate-epochs", "1"]), rng)
+    before = T.imitate(imitation, T.parse_args(["--imitate", "oac", "--imitate-epochs", "1"]), rng)
     errors = T.imitate(imitation, args, rng)
     assert errors["imitation_action_error"] < 0.1 * before["imitation_action_error"]
     with torch.no_grad():
@@ -444,21 +444,71 @@ def test_cloning_fits_the_actor_to_the_teachers_commands():
     assert float((scale - 0.3).abs().max()) < 0.2
 
 
-def test_critic_warmup_leaves_the_cloned_actor_unchanged(tmp_path):
+def test_critic_warmup_leaves_the_cloned_actor_unchanged(tmp_path, monkeypatch):
+    cloned = {}
+
+    def spy(teacher, models, *rest):
+        imitation = clone(teacher, models, *rest)
+        cloned["actor"] = {k: v.clone() for k, v in models.actor_net.state_dict().items()}
+        cloned["critic"] = {k: v.clone() for k, v in models.critic.state_dict().items()}
+        return imitation
+
+    clone = T.clone
+    monkeypatch.setattr(T, "clone", spy)
     flags = ["--imitate", "oac", "--imitate-frames", "100", "--critic-warmup", "2"]
-    args = T.parse_args([*TINY, *flags, "--out", str(tmp_path)])
+    args = T.parse_args([*TINY, *flags, "--frames", "300", "--out", str(tmp_path)])
     torch_threads = torch.get_num_threads()
     try:
         T.train(args)
     finally:
         torch.set_num_threads(torch_threads)
-    first = policies.load_checkpoint(tmp_path / "checkpoint_100.npz").policy("vehicle")
-    second = policies.load_checkpoint(tmp_path / "final.npz").policy("vehicle")
-    for (w0, b0), (w1, b1) in zip(first.layers, second.layers, strict=True):
-        np.testing.assert_array_equal(w0, w1)  # only the critic learned in iterations 1-2
-        np.testing.assert_array_equal(b0, b1)
-    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
-    assert float(rows[-1]["loss_critic_vehicle"]) != float(rows[0]["loss_critic_vehicle"])
+    linears = [v.numpy() for k, v in cloned["actor"].items() if k.endswith(("weight", "bias"))]
+    for name, changed in [("checkpoint_200", False), ("final", True)]:
+        policy = policies.load_checkpoint(tmp_path / f"{name}.npz").policy("vehicle")
+        arrays = [array for layer in policy.layers for array in layer]
+        same = all(np.array_equal(a, b) for a, b in zip(arrays, linears, strict=True))
+        assert same is not changed, name  # the actor learns from iteration 3 on
+    critic = torch.load(tmp_path / "training_state.pt")["vehicle"]["critic"]
+    assert any(not torch.equal(critic[k], v) for k, v in cloned["critic"].items())
+
+
+def test_the_cloning_weight_changes_ppos_update_only_when_positive():
+    """Weight 0 is PPO's update bit for bit (``make train`` reproduces the shipped policy)."""
+    roles = ["vehicle"]
+    kwargs = T.env_kwargs(roles, "paper", "oac", {})
+    env = T.make_env(kwargs, roles, 2, 0)
+    args = T.parse_args(["--epochs", "2", "--minibatch-size", "25", "--imitate", "oac"])
+    space = crossing_v0.parallel_env(**kwargs).action_space("vehicle")
+    warmup = env.rollout(20, break_when_any_done=False)
+
+    def fresh():  # the same initial networks each time
+        torch.manual_seed(0)
+        return T.build_roles(roles, {"vehicle": space}, warmup, False, [16], args)[0]
+
+    with torch.no_grad():
+        data = env.rollout(50, policy=fresh().actor, break_when_any_done=False)
+    env.close()
+    low, high = torch.as_tensor(space.low), torch.as_tensor(space.high)
+    demos = data.get(("vehicle", "observation")).reshape(-1, 11)
+
+    def updated(weight):
+        models = fresh()
+        before = [p.detach().clone() for p in models.actor_net.parameters()]
+        optimiser = torch.optim.Adam(models.loss.parameters(), lr=1e-3)
+        imitation = None
+        if weight is not None:
+            commands = torch.zeros(demos.shape[0], 1)
+            imitation = T.Imitation(models, demos, commands, (high + low) / 2, (high - low) / 2)
+            imitation.weight = weight
+        generator = torch.Generator().manual_seed(0)
+        T.ppo_update(data.clone(), [models], optimiser, args, generator, False, imitation)
+        after = [p.detach().clone() for p in models.actor_net.parameters()]
+        assert not all(torch.equal(a, b) for a, b in zip(before, after, strict=True))
+        return after
+
+    plain, zero, two = updated(None), updated(0.0), updated(2.0)
+    assert all(torch.equal(a, b) for a, b in zip(plain, zero, strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(plain, two, strict=True))
 
 
 @pytest.mark.parametrize(
@@ -467,10 +517,14 @@ def test_critic_warmup_leaves_the_cloned_actor_unchanged(tmp_path):
         (["--roles", "both", "--imitate", "mpc"], "--imitate clones a vehicle layer"),
         (["--imitate", "mpc", "--init", __file__], "--imitate and --init both set"),
         (["--critic-warmup", "-1"], "--critic-warmup = -1: must be >= 0"),
-        (["--imitate-std", "0"], "--imitate-std = 0.0: must be finite and > 0"),
+        (["--imitate", "mpc", "--imitate-std", "0"], "--imitate-std = 0.0: must be finite and"),
         (["--imitate-frames", "0"], "--imitate-frames = 0: must be >= 1"),
         (["--imitate-rounds", "0"], "--imitate-rounds = 0: must be >= 1"),
         (["--imitate-weight", "1"], "--imitate-weight needs --imitate"),
+        (["--imitate-rounds", "3"], "--imitate-rounds needs --imitate"),
+        (["--imitate", "nope"], "--imitate = 'nope': vehicle = 'nope' is not registered"),
+        (["--imitate", "learned"], "--imitate = 'learned': takes RL actions"),
+        (["--critic-warmup", "70"], "--critic-warmup = 70: must be below the run's 70"),
         (["--imitate", "mpc", "--imitate-weight", "-1"], "--imitate-weight = -1.0: must be"),
         (["--imitate", "mpc", "--imitate-decay", "0"], "--imitate-decay = 0.0: must be in"),
     ],
@@ -479,13 +533,6 @@ def test_bad_imitation_flags_are_refused_naming_them(argv, message, capsys):
     with pytest.raises(SystemExit):
         T.parse_args(argv)
     assert message in capsys.readouterr().err
-
-
-def test_a_teacher_without_a_batched_form_is_refused():
-    args = T.parse_args([*TINY, "--imitate", "learned"])
-    kwargs = T.env_kwargs(["vehicle"], "paper", "oac", {})
-    with pytest.raises(ValueError, match="--imitate = 'learned': expected a vehicle layer that"):
-        T.Demonstrations("learned", kwargs, args)
 
 
 def test_each_dagger_round_adds_the_cloned_actors_states(capsys):

@@ -7,7 +7,7 @@ file from elsewhere cannot run code when loaded. Its layout (:data:`FORMAT`, ver
 :data:`VERSION`)::
 
     {
-      "format": "vpi_marl.policy", "version": 2,
+      "format": "vpi_marl.policy", "version": 2,  # 1 when no policy has features
       "env": {...},        # the crossing_v0.parallel_env keyword arguments of training
       "training": {...},   # free-form: algorithm, frames, seed, command line, ...
       "policies": {
@@ -23,7 +23,8 @@ file from elsewhere cannot run code when loaded. Its layout (:data:`FORMAT`, ver
     }
 
 The network's input is the observation followed by the derived ``features`` of it
-(:data:`FEATURES`, none by default; version 1 files have none). It maps the normalised
+(:data:`FEATURES`, none by default; version 1 files have none and a checkpoint without
+them is written as version 1). It maps the normalised
 input ``(input - obs_loc) / obs_scale`` through
 the linear layers (``activation`` between them) to ``2 * action_size`` outputs, the
 location and the pre-softplus scale of a tanh-squashed Gaussian (TorchRL's
@@ -54,8 +55,14 @@ from vpi_marl.settings import REQUIRED, Settings, setting
 
 FORMAT = "vpi_marl.policy"
 VERSION = 2
-#: The versions this vpi_marl reads: 1 is version 2 without ``features``.
+#: The versions this vpi_marl reads: 1 is version 2 without ``features``, and a
+#: checkpoint without features is written as version 1, so older readers take it.
 READABLE_VERSIONS = (1, 2)
+
+
+def _version(policies: Mapping[str, Mapping[str, Any]]) -> int:
+    """The version a checkpoint of ``policies`` is written as: 1 unless one has features."""
+    return VERSION if any(entry.get("features") for entry in policies.values()) else 1
 #: A checkpoint whose name ends so is a numpy archive (read and written without torch).
 NUMPY_SUFFIX = ".npz"
 #: The observation and action sizes of each role (see :mod:`vpi_marl.crossing_v0`).
@@ -97,12 +104,33 @@ FEATURES: dict[str, dict[str, Callable[[Any], Any]]] = {
 }
 
 
-def with_features(observations: np.ndarray, role: str, features: Sequence[str]) -> np.ndarray:
-    """``observations`` ``(..., n)`` followed by the ``features`` of ``role``, float32."""
+def with_features(observations: Any, role: str, features: Sequence[str]) -> Any:
+    """``observations`` ``(..., n)`` followed by the ``features`` of ``role``.
+
+    A numpy array (float32 with features) or a torch tensor alike; unchanged without
+    features.
+    """
     if not features:
         return observations
     columns = [FEATURES[role][name](observations) for name in features]
-    return np.concatenate([observations, *columns], axis=-1, dtype=np.float32)
+    if isinstance(observations, np.ndarray):
+        return np.concatenate([observations, *columns], axis=-1, dtype=np.float32)
+    return _torch().cat([observations, *columns], dim=-1)
+
+
+def check_features(names: Sequence[str], role: str) -> tuple[str, ...]:
+    """``names`` as a tuple if each is one of ``role``'s :data:`FEATURES`, at most once.
+
+    Raises:
+        ValueError: naming the first unknown or repeated name and the allowed ones.
+    """
+    allowed = list(FEATURES[role])
+    for name in names:
+        if name not in allowed:
+            raise ValueError(f"feature {name!r} is not one of {allowed} for the {role}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"features = {list(names)}: each name at most once")
+    return tuple(names)
 
 
 def _torch() -> Any:
@@ -157,14 +185,10 @@ def _features(value: Any, role: str, where: str) -> tuple[str, ...]:
     """A checkpoint entry's ``features``: names of :data:`FEATURES` (ValueError otherwise)."""
     if isinstance(value, str) or not isinstance(value, Sequence):
         raise ValueError(f"{where}: features = {value!r:.60}: expected a list of names")
-    names = tuple(str(name) for name in value)
-    allowed = list(FEATURES[role])
-    for name in names:
-        if name not in allowed:
-            raise ValueError(f"{where}: feature {name!r} is not one of {allowed} for the {role}")
-    if len(set(names)) != len(names):
-        raise ValueError(f"{where}: features = {list(names)}: each name at most once")
-    return names
+    try:
+        return check_features([str(name) for name in value], role)
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -314,7 +338,7 @@ def save_checkpoint(
 
     data = {
         "format": FORMAT,
-        "version": VERSION,
+        "version": _version(policies),
         "env": dict(env),
         "training": dict(training or {}),
         "policies": {
@@ -367,7 +391,7 @@ def _save_numpy(
         }
     header = {
         "format": FORMAT,
-        "version": VERSION,
+        "version": _version(policies),
         "env": dict(env),
         "training": dict(training or {}),
         "policies": layout,
@@ -440,6 +464,10 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         str(role): Policy.from_dict(str(role), entry, source=str(source))
         for role, entry in dict(data.get("policies", {})).items()
     }
+    if data["version"] == 1 and any(policy.features for policy in policies.values()):
+        raise ValueError(
+            f"policy checkpoint {str(source)!r}: version 1 has no features (version 2 does)"
+        )
     if not policies:
         raise ValueError(f"policy checkpoint {str(source)!r}: holds no policy")
     return Checkpoint(source, policies, dict(data.get("env", {})), dict(data.get("training", {})))
