@@ -63,6 +63,8 @@ READABLE_VERSIONS = (1, 2)
 def _version(policies: Mapping[str, Mapping[str, Any]]) -> int:
     """The version a checkpoint of ``policies`` is written as: 1 unless one has features."""
     return VERSION if any(entry.get("features") for entry in policies.values()) else 1
+
+
 #: A checkpoint whose name ends so is a numpy archive (read and written without torch).
 NUMPY_SUFFIX = ".npz"
 #: The observation and action sizes of each role (see :mod:`vpi_marl.crossing_v0`).
