@@ -491,8 +491,8 @@ def clone(
 
     Round 1 fits the actor to the teacher's episodes; each later round adds the states
     the cloned actor visits, labelled with the teacher's commands, and fits again on
-    everything collected so far.
-    Returns the demonstrations, weighted by ``--imitate-weight`` for PPO's loss.
+    everything collected so far. Returns the demonstrations, weighted by
+    ``--imitate-weight`` for PPO's loss.
     """
     source = Demonstrations(teacher, kwargs, args)
     low = torch.as_tensor(action_space.low)
