@@ -495,9 +495,7 @@ def clone(
     ``--imitate-weight`` for PPO's loss.
     """
     source = Demonstrations(teacher, kwargs, args)
-    low = torch.as_tensor(action_space.low)
-    high = torch.as_tensor(action_space.high)
-    imitation = Imitation(models, *source.collect(), 0.5 * (high + low), 0.5 * (high - low))
+    imitation = Imitation(models, *source.collect(), action_space)
     for round_ in range(1, args.imitate_rounds + 1):
         if round_ > 1:
             visited, labels = source.collect(imitation.act)
@@ -520,26 +518,34 @@ class Imitation:
     models: RoleModels
     observations: torch.Tensor
     actions: torch.Tensor
-    mid: torch.Tensor
-    half: torch.Tensor
+    action_space: Any
     #: The weight of the cloning error in PPO's loss (``--imitate-weight``, decayed).
     weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        low = torch.as_tensor(self.action_space.low)
+        high = torch.as_tensor(self.action_space.high)
+        self._mid, self._half = 0.5 * (high + low), 0.5 * (high - low)
+
+    def _act(self, observations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The deterministic action ``mid + half * tanh(loc)`` and the Gaussian's scale."""
+        loc, scale = self.models.actor_net(observations)
+        return self._mid + self._half * torch.tanh(loc), scale
 
     def action_error(self, index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The deterministic action's squared error and the Gaussian's scale on ``index``.
 
         The error is against the demonstrations' commands, normalised by the half-width.
         """
-        loc, scale = self.models.actor_net(self.observations[index])
-        action = self.mid + self.half * torch.tanh(loc)
-        return ((action - self.actions[index]) / self.half) ** 2, scale
+        action, scale = self._act(self.observations[index])
+        return ((action - self.actions[index]) / self._half) ** 2, scale
 
     def act(self, observations: np.ndarray) -> np.ndarray:
         """The actor's deterministic actions for ``(B, n)`` observations (DAgger's driver)."""
         with torch.no_grad():
-            loc, _ = self.models.actor_net(torch.as_tensor(observations, dtype=torch.float32))
-            action: np.ndarray = (self.mid + self.half * torch.tanh(loc)).numpy()
-        return action.astype(float)
+            action, _ = self._act(torch.as_tensor(observations, dtype=torch.float32))
+        result: np.ndarray = action.numpy().astype(float)
+        return result
 
 
 def imitate(

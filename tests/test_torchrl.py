@@ -433,8 +433,7 @@ def test_cloning_fits_the_actor_to_the_teachers_commands():
     space = probe.action_space("vehicle")
     stats = (torch.zeros(11), torch.ones(11))
     models = T.build_role("vehicle", space, stats, None, [32, 32], args)
-    low, high = torch.as_tensor(space.low), torch.as_tensor(space.high)
-    imitation = T.Imitation(models, observations, actions, (high + low) / 2, (high - low) / 2)
+    imitation = T.Imitation(models, observations, actions, space)
     before = T.imitate(imitation, T.parse_args(["--imitate", "oac", "--imitate-epochs", "1"]), rng)
     errors = T.imitate(imitation, args, rng)
     assert errors["imitation_action_error"] < 0.1 * before["imitation_action_error"]
@@ -488,7 +487,6 @@ def test_the_cloning_weight_changes_ppos_update_only_when_positive():
     with torch.no_grad():
         data = env.rollout(50, policy=fresh().actor, break_when_any_done=False)
     env.close()
-    low, high = torch.as_tensor(space.low), torch.as_tensor(space.high)
     demos = data.get(("vehicle", "observation")).reshape(-1, 11)
 
     def updated(weight):
@@ -498,7 +496,7 @@ def test_the_cloning_weight_changes_ppos_update_only_when_positive():
         imitation = None
         if weight is not None:
             commands = torch.zeros(demos.shape[0], 1)
-            imitation = T.Imitation(models, demos, commands, (high + low) / 2, (high - low) / 2)
+            imitation = T.Imitation(models, demos, commands, space)
             imitation.weight = weight
         generator = torch.Generator().manual_seed(0)
         T.ppo_update(data.clone(), [models], optimiser, args, generator, False, imitation)
