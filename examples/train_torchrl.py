@@ -859,10 +859,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         except ValueError as error:
             parser.error(str(error))
     iterations = -(-args.frames // args.frames_per_batch)
-    if args.critic_warmup >= iterations:
+    cloned_only = args.imitate is not None and args.critic_warmup == iterations
+    if args.critic_warmup >= iterations and not cloned_only:
         parser.error(
             f"--critic-warmup = {args.critic_warmup}: must be below the run's {iterations} "
-            "iterations (--frames / --frames-per-batch), or no actor would learn"
+            "iterations (--frames / --frames-per-batch), or no actor would learn (with "
+            "--imitate it may equal them: the clone is then the result)"
         )
     if args.critic_warmup < 0:
         parser.error(f"--critic-warmup = {args.critic_warmup}: must be >= 0")

@@ -533,6 +533,14 @@ def test_bad_imitation_flags_are_refused_naming_them(argv, message, capsys):
     assert message in capsys.readouterr().err
 
 
+def test_a_warmup_as_long_as_the_run_is_allowed_only_after_cloning(capsys):
+    flags = [*TINY, "--frames", "300", "--critic-warmup", "3"]  # TINY: 100 per batch
+    assert T.parse_args([*flags, "--imitate", "oac"]).critic_warmup == 3
+    with pytest.raises(SystemExit):
+        T.parse_args(flags)
+    assert "--critic-warmup = 3: must be below the run's 3 iterations" in capsys.readouterr().err
+
+
 def test_each_dagger_round_adds_the_cloned_actors_states(capsys):
     args = T.parse_args(
         [*TINY, "--imitate", "oac", "--imitate-frames", "20", "--imitate-rounds", "3"]
