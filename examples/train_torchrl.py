@@ -70,7 +70,7 @@ from vpi_marl.protocols import Stochastic, implements
 from vpi_marl.registry import takes_actions
 from vpi_marl.rewards import CrossingRewards
 from vpi_marl.simulation import build_layers
-from vpi_marl.specs import LayerSpec
+from vpi_marl.specs import LayerSpec, parse_spec_text
 from vpi_marl.torchrl import CrossingEnv
 
 #: The episode metrics logged per iteration: crossing_v0's ``infos="episode"`` but the time.
@@ -415,7 +415,7 @@ def teacher_layer(teacher: str, params: Any) -> Any:
             form or draws random numbers (its batched form would not be seeded here).
     """
     try:
-        spec = LayerSpec.of("vehicle", teacher)
+        spec = LayerSpec.of("vehicle", parse_spec_text("vehicle", teacher))
     except ValueError as error:
         raise ValueError(f"--imitate = {teacher!r}: {error}") from None
     if takes_actions("vehicle", spec.type):
@@ -773,8 +773,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--imitate",
         default=None,
         metavar="SPEC",
-        help="first clone this vehicle layer's commands (behaviour cloning, e.g. mpc), "
-        "then run PPO from the cloned actor",
+        help="first clone this vehicle layer's commands (behaviour cloning, e.g. mpc or "
+        "mpc:w_u=0.3), then run PPO from the cloned actor",
     )
     parser.add_argument(
         "--imitate-frames",

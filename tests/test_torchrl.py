@@ -522,6 +522,7 @@ def test_the_cloning_weight_changes_ppos_update_only_when_positive():
         (["--imitate-rounds", "3"], "--imitate-rounds needs --imitate"),
         (["--imitate", "nope"], "--imitate = 'nope': vehicle = 'nope' is not registered"),
         (["--imitate", "learned"], "--imitate = 'learned': takes RL actions"),
+        (["--imitate", "mpc:w_u=-1"], "--imitate = 'mpc:w_u=-1': vehicle 'mpc': w_u = -1: must"),
         (["--critic-warmup", "70"], "--critic-warmup = 70: must be below the run's 70"),
         (["--imitate", "mpc", "--imitate-weight", "-1"], "--imitate-weight = -1.0: must be"),
         (["--imitate", "mpc", "--imitate-decay", "0"], "--imitate-decay = 0.0: must be in"),
@@ -531,6 +532,11 @@ def test_bad_imitation_flags_are_refused_naming_them(argv, message, capsys):
     with pytest.raises(SystemExit):
         T.parse_args(argv)
     assert message in capsys.readouterr().err
+
+
+def test_the_teacher_is_a_spec_with_its_settings():
+    teacher = T.teacher_layer("mpc:w_u=0.3", make_params("paper"))
+    assert (teacher.params.w_v, teacher.params.w_u) == (1.0, 0.3)
 
 
 def test_a_warmup_as_long_as_the_run_is_allowed_only_after_cloning(capsys):

@@ -33,6 +33,10 @@ docs/performance.md). PIQP's Python interface has no warm start (it is an interi
 point method); an absent obstacle row is a large finite bound, because PIQP drops rows
 whose bounds are both infinite at setup.
 
+The cost weights are the preset's ``w_v`` and ``w_u`` unless the layer's settings give
+others (:class:`MPCSettings`, ``mpc:w_u=0.3``), so a tuned MPC runs next to the paper's
+in one experiment; only their ratio changes the solution.
+
 The batched form (:meth:`ModelPredictiveControl.batched`) sets the two solvers up once
 for B episodes, tests every episode's prediction for obstruction and its unconstrained
 optimum at once, and solves the other active episodes' QPs one after the other through
@@ -41,8 +45,10 @@ the same per-row solve (:meth:`PIQPRows.solve_row`) as the per-episode controlle
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -53,6 +59,7 @@ from vpi_marl.layers.vehicle_motion import clamp_command
 from vpi_marl.obstruction import ObstructionTest
 from vpi_marl.params import Params
 from vpi_marl.percepts import VehiclePercept
+from vpi_marl.settings import Settings, setting
 
 if TYPE_CHECKING:
     from vpi_marl.batched.state import VehiclePercepts
@@ -63,6 +70,20 @@ NO_OBSTACLE = 1e6
 #: PIQP's absolute and relative tolerances (its defaults are 1e-8 and 1e-9).
 SOLVER_EPS_ABS = 1e-7
 SOLVER_EPS_REL = 1e-8
+
+
+@dataclass(frozen=True)
+class MPCSettings(Settings):
+    """The cost weights of eq. 17, where they should differ from the preset's."""
+
+    w_v: float | None = setting(None, "-", "speed-tracking weight w_v (None: the preset's)", ge=0.0)
+    w_u: float | None = setting(None, "-", "control weight w_u (None: the preset's)", ge=0.0)
+
+    def applied(self, params: Params) -> Params:
+        """``params`` with the weights given here."""
+        given = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        given = {name: value for name, value in given.items() if value is not None}
+        return dataclasses.replace(params, **given) if given else params
 
 
 class CondensedModel:
@@ -315,8 +336,8 @@ class PIQPRows:
 class ModelPredictiveControl(PIQPRows):
     """MPC on the configured predictor's trajectory (paper eq. 17), solved with PIQP."""
 
-    def __init__(self, params: Params) -> None:
-        super().__init__(params, 1)
+    def __init__(self, params: Params, settings: MPCSettings | None = None) -> None:
+        super().__init__(params if settings is None else settings.applied(params), 1)
 
     @property
     def infeasible_steps(self) -> int:
@@ -448,4 +469,4 @@ class BatchedModelPredictiveControl(PIQPRows):
 @hookimpl
 def register_vehicle_controllers(register: Register) -> None:
     """Register ``mpc``."""
-    register("mpc", ModelPredictiveControl)
+    register("mpc", ModelPredictiveControl, settings=MPCSettings)
