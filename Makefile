@@ -97,7 +97,9 @@ $(VENV)/.rl-installed: $(BIN)/python pyproject.toml
 TRAIN_BATCHES := --envs 1024 --frames-per-batch 32768 --minibatch-size 2048 --epochs 8 \
 	--checkpoint-every 8
 TRAIN_VEHICLE := $(TRAIN_BATCHES) --frames 4194304 --oversample 0.5 \
-	--reward collision=140 --reward speed=0.3 --reward accel=0.1 --reward proximity=0.1
+	--reward collision=140 --reward speed=0.6 --reward accel=0.1 --reward proximity=0 \
+	--features time_to_obstruction --imitate mpc:w_u=0.3 --imitate-rounds 4 \
+	--imitate-frames 65536 --imitate-weight 100 --critic-warmup 4 --seed 1
 
 train: $(VENV)/.rl-installed
 	$(BIN)/python examples/train_torchrl.py --roles vehicle $(TRAIN_VEHICLE) \

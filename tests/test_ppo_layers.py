@@ -29,7 +29,8 @@ def test_the_ppo_layers_are_registered_with_the_shipped_checkpoints(role):
     checkpoint = policies.load_checkpoint(default)
     assert checkpoint.env["preset"] == "paper"
     assert checkpoint.training["algorithm"] in ("IPPO", "MAPPO")
-    assert checkpoint.policy(role).obs_loc.shape == (policies.ROLE_SIZES[role][0],)
+    policy = checkpoint.policy(role)  # the normalisation covers its derived inputs too
+    assert policy.obs_loc.shape == (policies.ROLE_SIZES[role][0] + len(policy.features),)
 
 
 def test_the_ppo_layers_load_and_run_without_torch():
