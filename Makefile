@@ -12,7 +12,7 @@ LEARNED_PLUGIN := plugins/vpi-marl-learned-predictor
 LEARNED_PLUGIN_SPEC := $(LEARNED_PLUGIN)$(if $(filter all,$(subst $(comma), ,$(EXTRAS))),[train],)
 
 .PHONY: demo test lint typecheck unit bench baseline baseline-compare install dev clean docs docs-check
-.PHONY: train train-pedestrian train-check train-both
+.PHONY: train train-pedestrian train-check train-both train-crowd
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -118,6 +118,10 @@ train-check: $(VENV)/.rl-installed
 
 train-both: $(VENV)/.rl-installed
 	$(BIN)/python examples/train_torchrl.py --roles both --out results/train-both
+
+# The crowd's vehicles trained among the social force crowd (docs/crowds.md).
+train-crowd: $(VENV)/.rl-installed
+	$(BIN)/python examples/train_crowd_torchrl.py --learn vehicles --out results/train-crowd
 
 clean:
 	rm -rf $(VENV) build site *.egg-info .mypy_cache .ruff_cache .pytest_cache

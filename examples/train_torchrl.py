@@ -652,21 +652,49 @@ def episode_metrics(data: TensorDictBase, roles: Sequence[str]) -> dict[str, flo
 
 
 # -- outputs -------------------------------------------------------------------------------
+class MetricsLog:
+    """``metrics.csv``: one row per iteration, the first row's keys as the columns.
+
+    Each row is printed too, without the losses.
+    """
+
+    def __init__(self, handle: Any) -> None:
+        self.handle = handle
+        self.writer: csv.DictWriter[str] | None = None
+
+    def write(self, row: dict[str, Any]) -> None:
+        """Append ``row`` to the file (flushed) and print it."""
+        if self.writer is None:
+            self.writer = csv.DictWriter(self.handle, fieldnames=list(row))
+            self.writer.writeheader()
+        self.writer.writerow(row)
+        self.handle.flush()
+        shown = (f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items())
+        print(", ".join(s for s in shown if not s.startswith("loss")), flush=True)
+
+
 def write_learning_curve(rows: Sequence[dict[str, Any]], roles: Sequence[str], path: Path) -> None:
     """The learning curve: returns per role, collision rate, mean speed (and waiting time)."""
+    panels = [("episode return", [f"return_{r}" for r in roles])]
+    panels += [("collision rate", ["collision_rate"])]
+    panels += [("vehicle mean speed [m/s]", ["mean_speed"])]
+    if "pedestrian" in roles:
+        panels += [("pedestrian waiting [s]", ["waiting_time"])]
+    learning_curve(rows, panels, path)
+
+
+def learning_curve(
+    rows: Sequence[dict[str, Any]], panels: Sequence[tuple[str, Sequence[str]]], path: Path
+) -> None:
+    """One panel per ``(label, columns)`` of ``rows`` against the frames, saved to ``path``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    panels = [("return", [f"return_{r}" for r in roles], "episode return")]
-    panels += [("collisions", ["collision_rate"], "collision rate")]
-    panels += [("speed", ["mean_speed"], "vehicle mean speed [m/s]")]
-    if "pedestrian" in roles:
-        panels += [("waiting", ["waiting_time"], "pedestrian waiting [s]")]
     figure = Figure(figsize=(3.2 * len(panels), 3.0), dpi=90)
     FigureCanvasAgg(figure)
     axes = figure.subplots(1, len(panels), squeeze=False)[0]
     frames = [row["frames"] / 1000.0 for row in rows]
-    for ax, (_, columns, label) in zip(axes, panels, strict=True):
+    for ax, (label, columns) in zip(axes, panels, strict=True):
         for column in columns:
             ax.plot(frames, [row[column] for row in rows], label=column.replace("return_", ""))
         ax.set_xlabel("frames [thousands]")
@@ -676,6 +704,51 @@ def write_learning_curve(rows: Sequence[dict[str, Any]], roles: Sequence[str], p
             ax.legend(frameon=False)
     figure.tight_layout()
     figure.savefig(path)
+
+
+def add_ppo_flags(parser: argparse.ArgumentParser, **defaults: Any) -> None:
+    """The run's size and PPO's settings, with ``defaults`` replacing this script's."""
+    chosen = {
+        "frames": 430_080,
+        "frames_per_batch": 6_144,
+        "envs": 256,
+        "epochs": 10,
+        "minibatch_size": 512,
+        "gamma": 0.99,
+        "hidden": "64,64",
+        **defaults,
+    }
+    parser.add_argument("--frames", type=int, default=chosen["frames"], help="total env steps")
+    parser.add_argument(
+        "--frames-per-batch",
+        type=int,
+        default=chosen["frames_per_batch"],
+        help="env steps per training iteration",
+    )
+    parser.add_argument(
+        "--envs", type=int, default=chosen["envs"], help="episodes stepped at once (the env's B)"
+    )
+    parser.add_argument(
+        "--epochs", type=int, default=chosen["epochs"], help="PPO passes over each batch"
+    )
+    parser.add_argument(
+        "--minibatch-size", type=int, default=chosen["minibatch_size"], help="env steps"
+    )
+    parser.add_argument("--lr", type=float, default=3e-4)
+    parser.add_argument("--gamma", type=float, default=chosen["gamma"])
+    parser.add_argument("--lmbda", type=float, default=0.95)
+    parser.add_argument("--clip-epsilon", type=float, default=0.2)
+    parser.add_argument("--entropy", type=float, default=1e-3)
+    parser.add_argument("--max-grad-norm", type=float, default=1.0)
+    parser.add_argument("--hidden", default=chosen["hidden"], help="hidden layer widths")
+
+
+def check_counts(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str) -> None:
+    """Refuse a count below 1: ``names``, :func:`add_ppo_flags`' and the shared ones."""
+    shared = ("frames", "frames_per_batch", "envs", "epochs", "minibatch_size")
+    for name in (*shared, "torch_threads", "warmup_frames", *names):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -739,22 +812,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="set a reward weight once FRAMES env steps are collected, e.g. "
         "peak_accel=1@1048576; repeatable",
     )
-    parser.add_argument("--frames", type=int, default=430_080, help="total env steps")
-    parser.add_argument(
-        "--frames-per-batch", type=int, default=6_144, help="env steps per training iteration"
-    )
-    parser.add_argument(
-        "--envs", type=int, default=256, help="episodes stepped at once (the batch of the env)"
-    )
-    parser.add_argument("--epochs", type=int, default=10, help="PPO passes over each batch")
-    parser.add_argument("--minibatch-size", type=int, default=512, help="env steps")
-    parser.add_argument("--lr", type=float, default=3e-4)
-    parser.add_argument("--gamma", type=float, default=0.99)
-    parser.add_argument("--lmbda", type=float, default=0.95)
-    parser.add_argument("--clip-epsilon", type=float, default=0.2)
-    parser.add_argument("--entropy", type=float, default=1e-3)
-    parser.add_argument("--max-grad-norm", type=float, default=1.0)
-    parser.add_argument("--hidden", default="64,64", help="hidden layer widths")
+    add_ppo_flags(parser)
     parser.add_argument(
         "--features",
         type=names_arg,
@@ -829,21 +887,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--out", default="results/train-vehicle")
     args = parser.parse_args(argv)
-    for name in (
-        "frames",
-        "frames_per_batch",
-        "envs",
-        "epochs",
-        "minibatch_size",
-        "torch_threads",
-        "checkpoint_every",
-        "warmup_frames",
-        "imitate_frames",
-        "imitate_epochs",
-        "imitate_rounds",
-    ):
-        if getattr(args, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
+    check_counts(parser, args, "checkpoint_every", "imitate_frames", "imitate_epochs")
+    check_counts(parser, args, "imitate_rounds")
     if not (math.isfinite(args.imitate_weight) and args.imitate_weight >= 0.0):
         parser.error(f"--imitate-weight = {args.imitate_weight}: must be finite and >= 0")
     if not 0.0 < args.imitate_decay <= 1.0:
@@ -953,7 +998,7 @@ def train(args: argparse.Namespace) -> Path:
         start = time.perf_counter()
         metrics_path = out / "metrics.csv"
         with open(metrics_path, "w", newline="") as handle:
-            writer: csv.DictWriter[str] | None = None
+            log = MetricsLog(handle)
             for iteration, data in enumerate(collector, start=1):
                 frames += data.numel()
                 row: dict[str, Any] = {"iteration": iteration, "frames": frames}
@@ -968,19 +1013,7 @@ def train(args: argparse.Namespace) -> Path:
                 collector.update_policy_weights_()
                 row["wall_time_s"] = time.perf_counter() - start
                 rows.append(row)
-                if writer is None:
-                    writer = csv.DictWriter(handle, fieldnames=list(row))
-                    writer.writeheader()
-                writer.writerow(row)
-                handle.flush()
-                print(
-                    ", ".join(
-                        f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
-                        for k, v in row.items()
-                        if not k.startswith("loss")
-                    ),
-                    flush=True,
-                )
+                log.write(row)
                 changed = apply_schedule(rewards, schedule, frames)
                 if changed:
                     print(f"from frame {frames}: {', '.join(changed)}", flush=True)

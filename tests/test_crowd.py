@@ -420,6 +420,21 @@ def test_the_batched_env_rows_are_the_parallel_envs_episodes_whatever_b():
             assert row_rewards[agent][0] == rewards[agent]
 
 
+def test_a_vehicles_reward_charges_its_lost_speed_and_its_command():
+    env = crowd_crossing_v0.batched_env(3, learned="vehicles", autoreset=None)
+    env.reset(seed=2)
+    commands = np.array([[0.0], [-3.0], [1.5]])  # one per row, every vehicle
+    for _ in range(5):
+        _, rewards, _, _, _ = env.step({a: commands for a in env.possible_agents})
+        w = env.sim.world
+        for agent in env.possible_agents:
+            j = env.index[agent][1]
+            v, v0, u = w.veh_v[:, j], w.veh_desired_speed[:, j], w.veh_u[:, j]
+            expected = -0.1 * ((v0 - v) / np.maximum(v0, 1.0)) ** 2 - 0.01 * u**2
+            np.testing.assert_allclose(rewards[agent], expected, rtol=0, atol=1e-12)
+    assert (rewards["vehicle_0"][1] < rewards["vehicle_0"][0] <= 0.0).all()  # braking costs
+
+
 def test_the_batched_env_ends_agents_and_resets_rows():
     env = crowd_crossing_v0.batched_env(4, learned="pedestrians")
     env.reset(seed=0)

@@ -337,9 +337,8 @@ class BatchedCrowdEnv:
         ped = ped + COLLISION_REWARD * sim.ped_collided * was_running[:, None]
         self._progress = now
         v, v0 = w.veh_v, w.veh_desired_speed
-        moving = v0 > 0.0
-        efficiency = np.where(moving, np.minimum(v, v0) / np.where(moving, v0, 1.0), 1.0)
-        veh = 0.1 * efficiency - 0.01 * w.veh_u**2
+        speed_error = (v0 - v) / np.maximum(v0, 1.0)
+        veh = -0.1 * speed_error**2 - 0.01 * w.veh_u**2
         veh = veh + COLLISION_REWARD * sim.veh_collided * was_running[:, None]
         table = {"pedestrian": ped, "vehicle": veh}
         return {a: table[self.index[a][0]][:, self.index[a][1]] for a in self.possible_agents}

@@ -1,0 +1,249 @@
+"""Train a crowd's vehicles, pedestrians or both with TorchRL: PPO, one policy per role.
+
+The env is :class:`vpi_marl.torchrl.CrowdCrossingEnv`: ``--envs`` crowds of a crowd
+scenario (``crowd_crossing`` by default: 3 + 3 pedestrians, a vehicle in each of two
+lanes) stepped at once, one group per role that learns (``--learn``), with an agent
+axis. Each role has one actor and one critic applied to every agent of its group
+(parameter sharing; the critic reads the agent's own observation, IPPO), built as
+:mod:`train_torchrl` builds a role's; the road users that do not learn are driven by
+their layers (the crowd's social force pedestrians, ``--vehicle`` for the vehicles).
+The rewards are the env's (its card, :mod:`vpi_marl.crowd_crossing_v0`).
+
+At the end the deterministic policy drives ``--eval-episodes`` crowds drawn from
+``--eval-seed``, and the same crowds run again with the built-in layers alone
+(``--vehicle`` for every vehicle, the social force pedestrians), both summarised as
+``vpi-marl crowd`` summarises them::
+
+    python examples/train_crowd_torchrl.py --learn vehicles --out results/train-crowd
+
+(``make train-crowd``, about 7 minutes on 2 cores; docs/crowds.md has its results.)
+
+Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
+``training_state.pt`` (every trained role's actor and critic) and ``evaluation.json``
+(the two summaries). Run ``python examples/train_crowd_torchrl.py --help``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torchrl.collectors import Collector
+from train_torchrl import (
+    MetricsLog,
+    RoleModels,
+    add_ppo_flags,
+    build_roles,
+    check_counts,
+    deterministic_actions,
+    learning_curve,
+    ppo_update,
+    save_training_state,
+    with_counters,
+)
+
+from vpi_marl.cli.common import format_value, table
+from vpi_marl.crowd.engine import CrowdSimulation
+from vpi_marl.crowd.env import BatchedCrowdEnv, row_generators
+from vpi_marl.crowd.scenario import is_crowd
+from vpi_marl.crowd.summary import summarise
+from vpi_marl.params import make_params
+from vpi_marl.specs import LayerSpec, parse_spec_text
+from vpi_marl.torchrl import CrowdCrossingEnv
+
+#: ``--learn`` -> the env's ``learned`` and the roles that train.
+LEARN = {"vehicles": ["vehicle"], "pedestrians": ["pedestrian"], "all": ["pedestrian", "vehicle"]}
+
+
+def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The crowd env's arguments (``crowd_crossing_v0.batched_env``'s)."""
+    return {
+        "scenario": parse_spec_text("scenario", args.scenario),
+        "learned": args.learn,
+        "vehicle": parse_spec_text("vehicle", args.vehicle),
+        "preset": args.preset,
+        "time_limit": args.time_limit,
+    }
+
+
+def iteration_metrics(data: TensorDictBase, roles: Sequence[str]) -> dict[str, float]:
+    """Means over the episodes that ended in the batch: each agent's return, the length."""
+    done = data.get(("next", "done")).squeeze(-1)
+    out: dict[str, float] = {"episodes": float(done.sum())}
+    for role in roles:
+        returns = data.get(("next", role, "episode_reward"))[done]
+        out[f"return_{role}"] = float(returns.mean()) if returns.numel() else math.nan
+    lengths = data.get(("next", "step_count"))[done]
+    out["episode_length"] = float(lengths.float().mean()) if lengths.numel() else math.nan
+    return out
+
+
+def learned_crowds(
+    models: Sequence[RoleModels], kwargs: dict[str, Any], episodes: int, seed: int
+) -> list[dict[str, Any]]:
+    """The crowds of ``seed`` driven by the deterministic policy: each row's metrics."""
+    env = BatchedCrowdEnv(episodes, autoreset=None, **kwargs)
+    observations, _ = env.reset(seed=seed)
+    groups = {m.role: [a for a in env.possible_agents if env.index[a][0] == m.role] for m in models}
+    while env.sim.running.any():
+        data = TensorDict(
+            {
+                role: {
+                    "observation": torch.as_tensor(np.stack([observations[a] for a in agents], 1))
+                }
+                for role, agents in groups.items()
+            },
+            batch_size=[episodes],
+        )
+        data = deterministic_actions(models, data)
+        actions = {
+            agent: data.get((role, "action"))[:, i].numpy().astype(float)
+            for role, agents in groups.items()
+            for i, agent in enumerate(agents)
+        }
+        observations, *_ = env.step(actions)
+    return [env.sim.metrics(row) for row in range(episodes)]
+
+
+def built_in_crowds(kwargs: dict[str, Any], episodes: int, seed: int) -> list[dict[str, Any]]:
+    """The same crowds of ``seed`` with the built-in layers alone: each row's metrics."""
+    params = make_params(kwargs["preset"], time_limit=kwargs["time_limit"])
+    sampler = LayerSpec.of("scenario", kwargs["scenario"]).build(params)
+    sim = CrowdSimulation.of_scenario(params, sampler, episodes, vehicle=kwargs["vehicle"])
+    rngs = row_generators(seed, episodes)
+    sim.reset(np.arange(episodes), [sampler.sample(rng, {}) for rng in rngs])
+    while sim.running.any():
+        sim.step()
+    return [sim.metrics(row) for row in range(episodes)]
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The command line."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--learn", choices=list(LEARN), default="vehicles")
+    parser.add_argument(
+        "--scenario", default="crowd_crossing", help="a crowd scenario, NAME[:KEY=VALUE,...]"
+    )
+    parser.add_argument(
+        "--vehicle",
+        default="oac",
+        help="the vehicles' layer when they do not learn, and the baseline's",
+    )
+    parser.add_argument("--preset", default="paper")
+    parser.add_argument("--time-limit", type=float, default=20.0, help="episode length [s]")
+    add_ppo_flags(
+        parser,
+        frames=2_097_152,
+        frames_per_batch=16_384,
+        envs=512,
+        epochs=8,
+        minibatch_size=2048,
+        gamma=0.995,
+        hidden="128,128",
+    )
+    parser.add_argument(
+        "--warmup-frames",
+        type=int,
+        default=25_600,
+        help="random-action frames that fix the observation normalisation",
+    )
+    parser.add_argument("--eval-episodes", type=int, default=500, help="crowds of the evaluation")
+    parser.add_argument("--eval-seed", type=int, default=1, help="seed of the evaluation's crowds")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--out", default="results/train-crowd")
+    args = parser.parse_args(argv)
+    check_counts(parser, args, "eval_episodes")
+    if not (math.isfinite(args.time_limit) and args.time_limit > 0):
+        parser.error(f"--time-limit = {args.time_limit}: must be finite and > 0")
+    try:
+        sampler = LayerSpec.of("scenario", parse_spec_text("scenario", args.scenario)).build(
+            make_params(args.preset, time_limit=args.time_limit)
+        )
+        LayerSpec.of("vehicle", parse_spec_text("vehicle", args.vehicle))
+    except ValueError as error:
+        parser.error(str(error))
+    if not is_crowd(sampler):
+        parser.error(
+            f"--scenario = {args.scenario!r}: a one-on-one scenario; train it with train_torchrl.py"
+        )
+    args.features = ()  # the crowd's observations have no derived inputs
+    return args
+
+
+def train(args: argparse.Namespace) -> dict[str, Any]:
+    """Train, write the outputs, evaluate; returns the two summaries."""
+    torch.set_num_threads(args.torch_threads)
+    torch.manual_seed(args.seed)
+    roles = LEARN[args.learn]
+    kwargs = env_kwargs(args)
+    crowd = CrowdCrossingEnv(args.envs, **kwargs)
+    spaces = {role: crowd.base.action_space(agents[0]) for role, agents in crowd.groups.items()}
+    env = with_counters(crowd, roles)
+    env.set_seed(args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        warmup = env.rollout(-(-args.warmup_frames // args.envs), break_when_any_done=False)
+        hidden = [int(v) for v in args.hidden.split(",") if v.strip()]
+        models = build_roles(roles, spaces, warmup, False, hidden, args)
+        generator = torch.Generator().manual_seed(args.seed)
+        collector = Collector(
+            env,
+            TensorDictSequential(*(m.actor for m in models)),
+            frames_per_batch=args.frames_per_batch,
+            total_frames=args.frames,
+            auto_register_policy_transforms=False,
+        )
+        optimiser = torch.optim.Adam([p for m in models for p in m.loss.parameters()], lr=args.lr)
+        rows: list[dict[str, Any]] = []
+        frames, start = 0, time.perf_counter()
+        with open(out / "metrics.csv", "w", newline="") as handle:
+            log = MetricsLog(handle)
+            for iteration, data in enumerate(collector, start=1):
+                frames += data.numel()
+                row: dict[str, Any] = {"iteration": iteration, "frames": frames}
+                row.update(iteration_metrics(data, roles))
+                row.update(ppo_update(data, models, optimiser, args, generator))
+                collector.update_policy_weights_()
+                row["wall_time_s"] = time.perf_counter() - start
+                rows.append(row)
+                log.write(row)
+        collector.shutdown()
+        save_training_state(out / "training_state.pt", models)
+        panels = [("episode return per agent", [f"return_{r}" for r in roles])]
+        panels += [("episode length [steps]", ["episode_length"])]
+        learning_curve(rows, panels, out / "learning_curve.png")
+    finally:
+        if not env.is_closed:
+            env.close()
+    learned = summarise(learned_crowds(models, kwargs, args.eval_episodes, args.eval_seed))
+    built_in = summarise(built_in_crowds(kwargs, args.eval_episodes, args.eval_seed))
+    evaluation = {"learned": learned, "built_in": built_in, "args": vars(args)}
+    (out / "evaluation.json").write_text(json.dumps(evaluation, indent=2, default=str))
+    return evaluation
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: train, then print the evaluation's two summaries side by side."""
+    args = parse_args(argv)
+    evaluation = train(args)
+    learned, built_in = evaluation["learned"], evaluation["built_in"]
+    print(f"{args.eval_episodes} crowds of --eval-seed {args.eval_seed}, {args.scenario}")
+    shown = [[k, format_value(v), format_value(built_in[k])] for k, v in learned.items()]
+    print(table(["metric", f"learned {args.learn}", f"built-in ({args.vehicle})"], shown))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

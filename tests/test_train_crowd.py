@@ -1,0 +1,105 @@
+"""examples/train_crowd_torchrl.py: PPO on vpi_marl.torchrl.CrowdCrossingEnv, and its evaluation."""
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch", reason="needs the rl extra: pip install 'vpi-marl[rl]'")
+pytest.importorskip("torchrl", reason="needs the rl extra: pip install 'vpi-marl[rl]'")
+
+import torch
+
+from vpi_marl.cli import main
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+if "train_torchrl" not in sys.modules:
+    _load("train_torchrl")
+C = _load("train_crowd_torchrl")
+
+TINY = [
+    "--frames", "256", "--frames-per-batch", "128", "--envs", "8", "--epochs", "1",
+    "--minibatch-size", "64", "--warmup-frames", "32", "--hidden", "16", "--eval-episodes", "6",
+]  # fmt: skip
+
+
+def _train(tmp_path, *flags):
+    threads = torch.get_num_threads()
+    try:
+        args = C.parse_args([*TINY, *flags, "--out", str(tmp_path)])
+        return args, C.train(args)
+    finally:
+        torch.set_num_threads(threads)
+
+
+@pytest.mark.parametrize("learn", ["vehicles", "pedestrians", "all"])
+def test_a_tiny_run_trains_every_group_and_writes_its_outputs(tmp_path, learn):
+    _, evaluation = _train(tmp_path, "--learn", learn)
+    rows = (tmp_path / "metrics.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2  # the header, two iterations
+    for role in C.LEARN[learn]:
+        assert f"return_{role}" in rows[0] and f"loss_objective_{role}" in rows[0]
+    state = torch.load(tmp_path / "training_state.pt")
+    assert sorted(state) == sorted(C.LEARN[learn])
+    assert (tmp_path / "learning_curve.png").stat().st_size > 1000
+    stored = json.loads((tmp_path / "evaluation.json").read_text())
+    assert stored["learned"]["episodes"] == stored["built_in"]["episodes"] == 6
+    assert stored["learned"] == json.loads(json.dumps(evaluation["learned"], default=str))
+
+
+def test_the_evaluation_runs_the_same_crowds_twice(tmp_path):
+    args, _ = _train(tmp_path)
+    models = C.build_roles(
+        ["vehicle"],
+        {"vehicle": C.CrowdCrossingEnv(1, **C.env_kwargs(args)).base.action_space("vehicle_0")},
+        C.CrowdCrossingEnv(2, **C.env_kwargs(args)).rollout(3, break_when_any_done=False),
+        False,
+        [8],
+        args,
+    )
+    kwargs = C.env_kwargs(args)
+    learned = C.learned_crowds(models, kwargs, 5, seed=7)
+    built_in = C.built_in_crowds(kwargs, 5, seed=7)
+    draws = ("from_far_side", "spawn_time", "desired_speed", "gap_threshold")
+    for a, b in zip(learned, built_in, strict=True):  # the same pedestrians in each row
+        assert [[p[k] for k in draws] for p in a["pedestrians"]] == [
+            [p[k] for k in draws] for p in b["pedestrians"]
+        ]
+    assert C.learned_crowds(models, kwargs, 5, seed=7) == learned  # deterministic
+
+
+def test_the_built_in_crowds_are_vpi_marl_crowds(tmp_path, capsys):
+    args = C.parse_args([*TINY, "--vehicle", "mpc"])
+    built_in = C.summarise(C.built_in_crowds(C.env_kwargs(args), 6, seed=3))
+    main(["crowd", "--episodes", "6", "--seed", "3", "--vehicle", "mpc", "--json"])
+    printed = json.loads(capsys.readouterr().out)
+    assert {k: printed[k] for k in built_in} == json.loads(json.dumps(built_in))
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--scenario", "paper_crossing"], "a one-on-one scenario; train it with train_torchrl"),
+        (["--scenario", "crowd_crossing:lanes=0"], "lanes = 0"),
+        (["--vehicle", "nope"], "vehicle = 'nope' is not registered"),
+        (["--eval-episodes", "0"], "--eval-episodes = 0: must be >= 1"),
+        (["--time-limit", "-1"], "--time-limit = -1.0: must be finite and > 0"),
+        (["--learn", "cars"], "invalid choice: 'cars'"),
+    ],
+)
+def test_bad_flags_are_refused_naming_them(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        C.parse_args(argv)
+    assert message in capsys.readouterr().err
