@@ -16,7 +16,7 @@ At the end the deterministic policy drives ``--eval-episodes`` crowds drawn from
 
     python examples/train_crowd_torchrl.py --learn vehicles --out results/train-crowd
 
-(``make train-crowd``, about 7 minutes on 2 cores; docs/crowds.md has its results.)
+(``make train-crowd``, 7-8 minutes on a shared 2-core VM; docs/crowds.md has its results.)
 
 Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
 ``training_state.pt`` (every trained role's actor and critic) and ``evaluation.json``
