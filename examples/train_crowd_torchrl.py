@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDict
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
 from train_torchrl import (
@@ -44,8 +44,9 @@ from train_torchrl import (
     RoleModels,
     add_ppo_flags,
     build_roles,
-    check_counts,
+    check_run_flags,
     deterministic_actions,
+    episode_returns,
     learning_curve,
     ppo_update,
     save_training_state,
@@ -61,7 +62,7 @@ from vpi_marl.params import make_params
 from vpi_marl.specs import LayerSpec, parse_spec_text
 from vpi_marl.torchrl import CrowdCrossingEnv
 
-#: ``--learn`` -> the env's ``learned`` and the roles that train.
+#: ``--learn`` (the env's ``learned``) -> the roles that train.
 LEARN = {"vehicles": ["vehicle"], "pedestrians": ["pedestrian"], "all": ["pedestrian", "vehicle"]}
 
 
@@ -74,18 +75,6 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         "preset": args.preset,
         "time_limit": args.time_limit,
     }
-
-
-def iteration_metrics(data: TensorDictBase, roles: Sequence[str]) -> dict[str, float]:
-    """Means over the episodes that ended in the batch: each agent's return, the length."""
-    done = data.get(("next", "done")).squeeze(-1)
-    out: dict[str, float] = {"episodes": float(done.sum())}
-    for role in roles:
-        returns = data.get(("next", role, "episode_reward"))[done]
-        out[f"return_{role}"] = float(returns.mean()) if returns.numel() else math.nan
-    lengths = data.get(("next", "step_count"))[done]
-    out["episode_length"] = float(lengths.float().mean()) if lengths.numel() else math.nan
-    return out
 
 
 def learned_crowds(
@@ -151,19 +140,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         gamma=0.995,
         hidden="128,128",
     )
-    parser.add_argument(
-        "--warmup-frames",
-        type=int,
-        default=25_600,
-        help="random-action frames that fix the observation normalisation",
-    )
     parser.add_argument("--eval-episodes", type=int, default=500, help="crowds of the evaluation")
     parser.add_argument("--eval-seed", type=int, default=1, help="seed of the evaluation's crowds")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
     parser.add_argument("--out", default="results/train-crowd")
     args = parser.parse_args(argv)
-    check_counts(parser, args, "eval_episodes")
+    check_run_flags(parser, args, "eval_episodes")
+    if args.eval_seed == args.seed:
+        parser.error(
+            f"--eval-seed = {args.eval_seed}: the training's --seed, so the evaluation would "
+            "run the training's first crowds; give another"
+        )
     if not (math.isfinite(args.time_limit) and args.time_limit > 0):
         parser.error(f"--time-limit = {args.time_limit}: must be finite and > 0")
     try:
@@ -213,7 +200,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             for iteration, data in enumerate(collector, start=1):
                 frames += data.numel()
                 row: dict[str, Any] = {"iteration": iteration, "frames": frames}
-                row.update(iteration_metrics(data, roles))
+                row.update(episode_returns(data, roles))
                 row.update(ppo_update(data, models, optimiser, args, generator))
                 collector.update_policy_weights_()
                 row["wall_time_s"] = time.perf_counter() - start

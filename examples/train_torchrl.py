@@ -632,22 +632,33 @@ def ppo_update(
     return {name: value / steps for name, value in sums.items()}
 
 
-def episode_metrics(data: TensorDictBase, roles: Sequence[str]) -> dict[str, float]:
-    """Means over the episodes that ended in the batch (NaN when none did)."""
+def finite_mean(values: torch.Tensor) -> float:
+    """The mean of the finite ``values`` (NaN when there are none)."""
+    values = values[torch.isfinite(values)]
+    return float(values.float().mean()) if values.numel() else math.nan
+
+
+def episode_returns(data: TensorDictBase, roles: Sequence[str]) -> dict[str, float]:
+    """The episodes that ended in the batch: their count, mean return per role and length.
+
+    A role's return is per agent; the means are NaN when no episode ended.
+    """
     done = data.get(("next", "done")).squeeze(-1)
     out: dict[str, float] = {"episodes": float(done.sum())}
-
-    def mean(values: torch.Tensor) -> float:
-        values = values[torch.isfinite(values)]
-        return float(values.float().mean()) if values.numel() else math.nan
-
     for role in roles:
-        out[f"return_{role}"] = mean(data.get(("next", role, "episode_reward"))[done])
-    out["episode_length"] = mean(data.get(("next", "step_count"))[done])
+        out[f"return_{role}"] = finite_mean(data.get(("next", role, "episode_reward"))[done])
+    out["episode_length"] = finite_mean(data.get(("next", "step_count"))[done])
+    return out
+
+
+def episode_metrics(data: TensorDictBase, roles: Sequence[str]) -> dict[str, float]:
+    """:func:`episode_returns`, then the env's episode metrics, means over the same episodes."""
+    out = episode_returns(data, roles)
+    done = data.get(("next", "done")).squeeze(-1)
     info = data.get(("next", roles[0], "info"))
     for key in EPISODE_METRICS:
         name = "collision_rate" if key == "collided" else key
-        out[name] = mean(info.get(key)[done])
+        out[name] = finite_mean(info.get(key)[done])
     return out
 
 
@@ -741,14 +752,27 @@ def add_ppo_flags(parser: argparse.ArgumentParser, **defaults: Any) -> None:
     parser.add_argument("--entropy", type=float, default=1e-3)
     parser.add_argument("--max-grad-norm", type=float, default=1.0)
     parser.add_argument("--hidden", default=chosen["hidden"], help="hidden layer widths")
+    parser.add_argument(
+        "--warmup-frames",
+        type=int,
+        default=25_600,
+        help="random-action frames that fix the observation normalisation (at least one "
+        "step of every env)",
+    )
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
 
 
-def check_counts(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str) -> None:
-    """Refuse a count below 1: ``names``, :func:`add_ppo_flags`' and the shared ones."""
+def check_run_flags(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str) -> None:
+    """Refuse counts below 1 (:func:`add_ppo_flags`' and ``names``), batches not of whole steps."""
     shared = ("frames", "frames_per_batch", "envs", "epochs", "minibatch_size")
     for name in (*shared, "torch_threads", "warmup_frames", *names):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
+    if args.frames_per_batch % args.envs:
+        parser.error(
+            f"--frames-per-batch = {args.frames_per_batch}: must be a multiple of "
+            f"--envs = {args.envs}"
+        )
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -821,13 +845,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         f"vpi_marl.policies.FEATURES: {', '.join(FEATURES['vehicle'])}",
     )
     parser.add_argument(
-        "--warmup-frames",
-        type=int,
-        default=25_600,
-        help="random-action frames that fix the observation normalisation (at least one "
-        "step of every env)",
-    )
-    parser.add_argument(
         "--imitate",
         default=None,
         metavar="SPEC",
@@ -880,15 +897,15 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="start from this training_state.pt of an earlier run (fine-tuning)",
     )
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
     parser.add_argument("--checkpoint-every", type=int, default=10, help="iterations")
     parser.add_argument(
         "--checkpoint-format", choices=["npz", "pt"], default="npz", help="numpy or torch file"
     )
     parser.add_argument("--out", default="results/train-vehicle")
     args = parser.parse_args(argv)
-    check_counts(parser, args, "checkpoint_every", "imitate_frames", "imitate_epochs")
-    check_counts(parser, args, "imitate_rounds")
+    check_run_flags(
+        parser, args, "checkpoint_every", "imitate_frames", "imitate_epochs", "imitate_rounds"
+    )
     if not (math.isfinite(args.imitate_weight) and args.imitate_weight >= 0.0):
         parser.error(f"--imitate-weight = {args.imitate_weight}: must be finite and >= 0")
     if not 0.0 < args.imitate_decay <= 1.0:
@@ -929,11 +946,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error(
             "--features: derived inputs of the vehicle's observation; --roles "
             "pedestrian trains no vehicle"
-        )
-    if args.frames_per_batch % args.envs:
-        parser.error(
-            f"--frames-per-batch = {args.frames_per_batch}: must be a multiple of "
-            f"--envs = {args.envs}"
         )
     return args
 

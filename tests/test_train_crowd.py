@@ -56,27 +56,29 @@ def test_a_tiny_run_trains_every_group_and_writes_its_outputs(tmp_path, learn):
     assert (tmp_path / "learning_curve.png").stat().st_size > 1000
     stored = json.loads((tmp_path / "evaluation.json").read_text())
     assert stored["learned"]["episodes"] == stored["built_in"]["episodes"] == 6
-    assert stored["learned"] == json.loads(json.dumps(evaluation["learned"], default=str))
+    assert stored["learned"]["vehicles"] == 6 * 2 and stored["learned"]["pedestrians"] == 6 * 6
+    assert evaluation["built_in"]["episodes with a collision"] <= 6
 
 
-def test_the_evaluation_runs_the_same_crowds_twice(tmp_path):
-    args, _ = _train(tmp_path)
-    models = C.build_roles(
-        ["vehicle"],
-        {"vehicle": C.CrowdCrossingEnv(1, **C.env_kwargs(args)).base.action_space("vehicle_0")},
-        C.CrowdCrossingEnv(2, **C.env_kwargs(args)).rollout(3, break_when_any_done=False),
-        False,
-        [8],
-        args,
-    )
+def test_the_evaluation_runs_the_same_crowds_twice():
+    args = C.parse_args(TINY)
     kwargs = C.env_kwargs(args)
+    env = C.CrowdCrossingEnv(2, **kwargs)
+    space = {"vehicle": env.base.action_space("vehicle_0")}
+    warmup = env.rollout(3, break_when_any_done=False)
+    models = C.build_roles(["vehicle"], space, warmup, False, [8], args)
     learned = C.learned_crowds(models, kwargs, 5, seed=7)
     built_in = C.built_in_crowds(kwargs, 5, seed=7)
-    draws = ("from_far_side", "spawn_time", "desired_speed", "gap_threshold")
-    for a, b in zip(learned, built_in, strict=True):  # the same pedestrians in each row
-        assert [[p[k] for k in draws] for p in a["pedestrians"]] == [
-            [p[k] for k in draws] for p in b["pedestrians"]
-        ]
+    draws = {
+        "pedestrians": ("from_far_side", "spawn_time", "desired_speed", "gap_threshold"),
+        "vehicles": ("lane", "desired_speed"),
+    }
+    for a, b in zip(learned, built_in, strict=True):  # the same road users in each row
+        for role, keys in draws.items():
+            assert [[u[k] for k in keys] for u in a[role]] == [
+                [u[k] for k in keys] for u in b[role]
+            ]
+    assert [v["layer"] for v in built_in[0]["vehicles"]] == ["oac", "oac"]
     assert C.learned_crowds(models, kwargs, 5, seed=7) == learned  # deterministic
 
 
@@ -97,6 +99,8 @@ def test_the_built_in_crowds_are_vpi_marl_crowds(tmp_path, capsys):
         (["--eval-episodes", "0"], "--eval-episodes = 0: must be >= 1"),
         (["--time-limit", "-1"], "--time-limit = -1.0: must be finite and > 0"),
         (["--learn", "cars"], "invalid choice: 'cars'"),
+        (["--eval-seed", "0"], "--eval-seed = 0: the training's --seed"),
+        (["--envs", "3"], "--frames-per-batch = 16384: must be a multiple of --envs = 3"),
     ],
 )
 def test_bad_flags_are_refused_naming_them(argv, message, capsys):

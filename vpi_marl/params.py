@@ -162,6 +162,7 @@ class Params(Settings):
                 f"ped_speed_mean = {self.ped_speed_mean!r} exceeds ped_max_speed = "
                 f"{self.ped_max_speed!r}: the desired walking speed must be reachable"
             )
+        check_mpc_weights(self.w_v, self.w_u)
         if self.vehicle_width > self.lane_width:
             raise ValueError(
                 f"vehicle_width = {self.vehicle_width!r} exceeds lane_width = "
@@ -188,6 +189,12 @@ class Params(Settings):
     def n_steps(self) -> int:
         """Number of steps in an episode: ``round(time_limit / dt)``."""
         return max(1, round(self.time_limit / self.dt))
+
+
+def check_mpc_weights(w_v: float | None, w_u: float | None) -> None:
+    """Raise ValueError if both MPC weights are 0: the cost then has no unique optimum."""
+    if w_v == 0.0 and w_u == 0.0:
+        raise ValueError(f"w_v = {w_v!r} and w_u = {w_u!r}: the MPC's cost needs one of them > 0")
 
 
 def _check_order(low_name: str, low: float, high_name: str, high: float) -> None:

@@ -28,8 +28,20 @@ def test_the_batched_form_takes_the_tuned_weights():
 
 @pytest.mark.parametrize(
     ("settings", "message"),
-    [({"w_u": -0.1}, "w_u = -0.1: must be >= 0"), ({"w_x": 1.0}, "unknown setting(s) ['w_x']")],
+    [
+        ({"w_u": -0.1}, "w_u = -0.1: must be >= 0"),
+        ({"w_x": 1.0}, "unknown setting(s) ['w_x']"),
+        ({"w_u": 0.0, "w_v": 0.0}, "w_v = 0.0 and w_u = 0.0: the MPC's cost needs one of them > 0"),
+    ],
 )
 def test_bad_weights_are_refused_naming_them(settings, message):
     with pytest.raises(ValueError, match=re.escape(message)):
         run_episode("paper", seed=0, vehicle={"type": "mpc", **settings})
+
+
+def test_zero_weights_from_the_settings_and_the_preset_together_are_refused():
+    with pytest.raises(ValueError, match=re.escape("w_v = 0.0 and w_u = 0.0")):
+        run_episode("paper", seed=0, vehicle={"type": "mpc", "w_u": 0.0}, w_v=0.0)
+    with pytest.raises(ValueError, match=re.escape("w_v = 0.0 and w_u = 0.0")):
+        make_params("paper", w_v=0.0, w_u=0.0)
+    assert run_episode("paper", seed=0, vehicle={"type": "mpc", "w_u": 0.0}).metrics["steps"] > 0

@@ -57,7 +57,7 @@ import piqp
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.layers.vehicle_motion import clamp_command
 from vpi_marl.obstruction import ObstructionTest
-from vpi_marl.params import Params
+from vpi_marl.params import Params, check_mpc_weights
 from vpi_marl.percepts import VehiclePercept
 from vpi_marl.settings import Settings, setting
 
@@ -78,6 +78,10 @@ class MPCSettings(Settings):
 
     w_v: float | None = setting(None, "-", "speed-tracking weight w_v (None: the preset's)", ge=0.0)
     w_u: float | None = setting(None, "-", "control weight w_u (None: the preset's)", ge=0.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_mpc_weights(self.w_v, self.w_u)
 
     def applied(self, params: Params) -> Params:
         """``params`` with the weights given here."""

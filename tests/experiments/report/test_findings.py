@@ -4,6 +4,7 @@ import pytest
 
 from tests.experiments.report.rows import SPEEDS, edit, failed, paper_like
 from vpi_marl.experiments.config import ExperimentConfig, stored_conditions
+from vpi_marl.experiments.report import findings
 from vpi_marl.experiments.report.claims import (
     CLAIMS,
     GRID_CLAIMS,
@@ -346,6 +347,21 @@ def test_several_candidates_for_a_role_make_a_group_each():
         {"oac": "oac", "mpc": "mpc"},
         {"oac": "oac", "mpc": "mpc-30"},
     ]
+
+
+def test_the_report_says_why_there_are_several_groups(tmp_path):
+    rows = paper_like(controllers=("oac", "mpc"))
+    rows += paper_like(controllers=("mpc",), names={"mpc": "mpc-tuned"})
+    by_settings = {"oac": layers("oac"), "mpc": layers("mpc")}
+    by_settings["mpc-tuned"] = layers({"type": "mpc", "w_u": 0.3})
+    by_predictor = {**by_settings, "mpc-tuned": layers("mpc", predictor=KALMAN)}
+    by_predictor["oac-k"] = layers("oac", predictor=KALMAN)
+    same = "\n".join(findings.section(rows, by_settings, [], tmp_path))
+    assert "2 groups with the same other layers, several conditions playing one" in same
+    assert "differ in layers other than the vehicle's" not in same
+    rows_k = rows + paper_like(controllers=("oac",), names={"oac": "oac-k"})
+    apart = "\n".join(findings.section(rows_k, by_predictor, [], tmp_path))
+    assert "2 groups that differ in layers other than the vehicle's" in apart
 
 
 def test_with_no_group_of_two_the_groups_of_one_are_checked():

@@ -341,9 +341,12 @@ def section(
             lines += [f"Played by: {group.label}.", ""]
         return lines + _table_lines(found, "###", by_name, out_dir, example_figures(group))
     apart = differing_layers([group for group, _ in checked])
+    if any(apart.values()):
+        why = "that differ in layers other than the vehicle's"
+    else:  # the same other layers: several conditions play one controller
+        why = "with the same other layers, several conditions playing one controller"
     lines += [
-        f"The conditions form {len(checked)} groups that differ in layers other than the "
-        "vehicle's; the verdict table is built for each.",
+        f"The conditions form {len(checked)} groups {why}; the verdict table is built for each.",
         "",
     ]
     for index, (group, found) in enumerate(checked):
