@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDict
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
 from train_torchrl import (
@@ -75,6 +75,23 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         "preset": args.preset,
         "time_limit": args.time_limit,
     }
+
+
+def mask_ended_steps(data: TensorDictBase, role_models: RoleModels) -> None:
+    """Zero the advantage where the role's agent had already ended, normalise the rest.
+
+    An agent that has ended (across, clear of the crosswalk) stays in its group, done,
+    until its row restarts; its actions there do nothing, so with a zero advantage they
+    add nothing to the policy's loss. The other steps' advantages are normalised over the
+    batch (the loss's own normalisation, over every step, is switched off).
+    """
+    role = role_models.role
+    live = ~data.get((role, "done"))
+    advantage = data.get((role, "advantage"))
+    kept = advantage[live]
+    scale = kept.std().clamp_min(1e-8) if kept.numel() > 1 else torch.ones(())
+    centred = (advantage - (kept.mean() if kept.numel() else 0.0)) / scale
+    data.set((role, "advantage"), torch.where(live, centred, torch.zeros_like(advantage)))
 
 
 def learned_crowds(
@@ -140,6 +157,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         gamma=0.995,
         hidden="128,128",
     )
+    parser.add_argument(
+        "--mask-ended",
+        action="store_true",
+        help="leave out of the policy's loss the steps of agents that had already ended",
+    )
     parser.add_argument("--eval-episodes", type=int, default=500, help="crowds of the evaluation")
     parser.add_argument("--eval-seed", type=int, default=1, help="seed of the evaluation's crowds")
     parser.add_argument("--seed", type=int, default=0)
@@ -184,6 +206,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         warmup = env.rollout(-(-args.warmup_frames // args.envs), break_when_any_done=False)
         hidden = [int(v) for v in args.hidden.split(",") if v.strip()]
         models = build_roles(roles, spaces, warmup, False, hidden, args)
+        after_gae = mask_ended_steps if args.mask_ended else None
+        for m in models:  # mask_ended_steps normalises the advantages of the live steps
+            m.loss.normalize_advantage = not args.mask_ended
         generator = torch.Generator().manual_seed(args.seed)
         collector = Collector(
             env,
@@ -201,7 +226,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
                 frames += data.numel()
                 row: dict[str, Any] = {"iteration": iteration, "frames": frames}
                 row.update(episode_returns(data, roles))
-                row.update(ppo_update(data, models, optimiser, args, generator))
+                row.update(
+                    ppo_update(data, models, optimiser, args, generator, after_gae=after_gae)
+                )
                 collector.update_policy_weights_()
                 row["wall_time_s"] = time.perf_counter() - start
                 rows.append(row)

@@ -43,7 +43,7 @@ import csv
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -587,8 +587,11 @@ def ppo_update(
     generator: torch.Generator,
     critic_only: bool = False,
     imitation: Imitation | None = None,
+    after_gae: Callable[[TensorDictBase, RoleModels], None] | None = None,
 ) -> dict[str, float]:
     """GAE on the batch, then ``--epochs`` passes of clipped-PPO minibatch steps per role.
+
+    ``after_gae(data, models)`` may then change each role's advantages in place.
 
     With ``critic_only`` (``--critic-warmup``'s iterations) only the critics learn. With
     an ``imitation`` of positive weight, each step adds that weight times the cloning
@@ -598,6 +601,8 @@ def ppo_update(
     with torch.no_grad():
         for m in models:
             m.gae(data)
+            if after_gae is not None:
+                after_gae(data, m)
     flat = data.reshape(-1)
     parameters = [p for m in models for p in m.loss.parameters()]
     sums: dict[str, float] = {}

@@ -3,6 +3,7 @@
 import importlib.util
 import json
 import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -44,9 +45,11 @@ def _train(tmp_path, *flags):
         torch.set_num_threads(threads)
 
 
-@pytest.mark.parametrize("learn", ["vehicles", "pedestrians", "all"])
-def test_a_tiny_run_trains_every_group_and_writes_its_outputs(tmp_path, learn):
-    _, evaluation = _train(tmp_path, "--learn", learn)
+@pytest.mark.parametrize(
+    ("learn", "flags"), [("vehicles", []), ("pedestrians", []), ("all", ["--mask-ended"])]
+)
+def test_a_tiny_run_trains_every_group_and_writes_its_outputs(tmp_path, learn, flags):
+    _, evaluation = _train(tmp_path, "--learn", learn, *flags)
     rows = (tmp_path / "metrics.csv").read_text().splitlines()
     assert len(rows) == 1 + 2  # the header, two iterations
     for role in C.LEARN[learn]:
@@ -58,6 +61,17 @@ def test_a_tiny_run_trains_every_group_and_writes_its_outputs(tmp_path, learn):
     assert stored["learned"]["episodes"] == stored["built_in"]["episodes"] == 6
     assert stored["learned"]["vehicles"] == 6 * 2 and stored["learned"]["pedestrians"] == 6 * 6
     assert evaluation["built_in"]["episodes with a collision"] <= 6
+
+
+def test_the_steps_of_agents_that_had_ended_add_nothing_to_the_policys_loss():
+    done = torch.tensor([[[False], [True]], [[False], [False]], [[True], [True]]])
+    advantage = torch.tensor([[[1.0], [9.0]], [[2.0], [4.0]], [[-7.0], [5.0]]])
+    data = C.TensorDict({"vehicle": {"done": done, "advantage": advantage}}, batch_size=[3])
+    C.mask_ended_steps(data, types.SimpleNamespace(role="vehicle"))
+    out = data.get(("vehicle", "advantage"))
+    assert (out[done] == 0).all()
+    live = torch.tensor([1.0, 2.0, 4.0])
+    assert torch.allclose(out[~done], (live - live.mean()) / live.std())
 
 
 def test_the_evaluation_runs_the_same_crowds_twice():
