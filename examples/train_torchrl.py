@@ -591,7 +591,8 @@ def ppo_update(
 ) -> dict[str, float]:
     """GAE on the batch, then ``--epochs`` passes of clipped-PPO minibatch steps per role.
 
-    ``after_gae(data, models)`` may then change each role's advantages in place.
+    ``after_gae(data, role_models)``, called for each role after its GAE, may change its
+    advantages in place.
 
     With ``critic_only`` (``--critic-warmup``'s iterations) only the critics learn. With
     an ``imitation`` of positive weight, each step adds that weight times the cloning
@@ -722,41 +723,37 @@ def learning_curve(
     figure.savefig(path)
 
 
-def add_ppo_flags(parser: argparse.ArgumentParser, **defaults: Any) -> None:
-    """The run's size and PPO's settings, with ``defaults`` replacing this script's."""
-    chosen = {
-        "frames": 430_080,
-        "frames_per_batch": 6_144,
-        "envs": 256,
-        "epochs": 10,
-        "minibatch_size": 512,
-        "gamma": 0.99,
-        "hidden": "64,64",
-        **defaults,
-    }
-    parser.add_argument("--frames", type=int, default=chosen["frames"], help="total env steps")
+def add_ppo_flags(
+    parser: argparse.ArgumentParser,
+    *,
+    frames: int = 430_080,
+    frames_per_batch: int = 6_144,
+    envs: int = 256,
+    epochs: int = 10,
+    minibatch_size: int = 512,
+    gamma: float = 0.99,
+    hidden: str = "64,64",
+) -> None:
+    """The run's size and PPO's settings as flags, with these defaults."""
+    parser.add_argument("--frames", type=int, default=frames, help="total env steps")
     parser.add_argument(
         "--frames-per-batch",
         type=int,
-        default=chosen["frames_per_batch"],
+        default=frames_per_batch,
         help="env steps per training iteration",
     )
     parser.add_argument(
-        "--envs", type=int, default=chosen["envs"], help="episodes stepped at once (the env's B)"
+        "--envs", type=int, default=envs, help="episodes stepped at once (the env's B)"
     )
-    parser.add_argument(
-        "--epochs", type=int, default=chosen["epochs"], help="PPO passes over each batch"
-    )
-    parser.add_argument(
-        "--minibatch-size", type=int, default=chosen["minibatch_size"], help="env steps"
-    )
+    parser.add_argument("--epochs", type=int, default=epochs, help="PPO passes over each batch")
+    parser.add_argument("--minibatch-size", type=int, default=minibatch_size, help="env steps")
     parser.add_argument("--lr", type=float, default=3e-4)
-    parser.add_argument("--gamma", type=float, default=chosen["gamma"])
+    parser.add_argument("--gamma", type=float, default=gamma)
     parser.add_argument("--lmbda", type=float, default=0.95)
     parser.add_argument("--clip-epsilon", type=float, default=0.2)
     parser.add_argument("--entropy", type=float, default=1e-3)
     parser.add_argument("--max-grad-norm", type=float, default=1.0)
-    parser.add_argument("--hidden", default=chosen["hidden"], help="hidden layer widths")
+    parser.add_argument("--hidden", default=hidden, help="hidden layer widths")
     parser.add_argument(
         "--warmup-frames",
         type=int,

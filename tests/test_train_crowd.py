@@ -49,7 +49,7 @@ def _train(tmp_path, *flags):
     ("learn", "flags"), [("vehicles", []), ("pedestrians", []), ("all", ["--mask-ended"])]
 )
 def test_a_tiny_run_trains_every_group_and_writes_its_outputs(tmp_path, learn, flags):
-    _, evaluation = _train(tmp_path, "--learn", learn, *flags)
+    args, evaluation = _train(tmp_path, "--learn", learn, *flags)
     rows = (tmp_path / "metrics.csv").read_text().splitlines()
     assert len(rows) == 1 + 2  # the header, two iterations
     for role in C.LEARN[learn]:
@@ -60,7 +60,8 @@ def test_a_tiny_run_trains_every_group_and_writes_its_outputs(tmp_path, learn, f
     stored = json.loads((tmp_path / "evaluation.json").read_text())
     assert stored["learned"]["episodes"] == stored["built_in"]["episodes"] == 6
     assert stored["learned"]["vehicles"] == 6 * 2 and stored["learned"]["pedestrians"] == 6 * 6
-    assert evaluation["built_in"]["episodes with a collision"] <= 6
+    again = C.summarise(C.built_in_crowds(C.env_kwargs(args), 6, seed=args.eval_seed))
+    assert evaluation["built_in"] == again  # the built-in layers on the evaluation's crowds
 
 
 def test_the_steps_of_agents_that_had_ended_add_nothing_to_the_policys_loss():
@@ -99,7 +100,20 @@ def test_the_evaluation_runs_the_same_crowds_twice():
 def test_the_built_in_crowds_are_vpi_marl_crowds(tmp_path, capsys):
     args = C.parse_args([*TINY, "--vehicle", "mpc"])
     built_in = C.summarise(C.built_in_crowds(C.env_kwargs(args), 6, seed=3))
-    main(["crowd", "--episodes", "6", "--seed", "3", "--vehicle", "mpc", "--json"])
+    main(
+        [
+            "crowd",
+            "--episodes",
+            "6",
+            "--seed",
+            "3",
+            "--vehicle",
+            "mpc",
+            "--json",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     printed = json.loads(capsys.readouterr().out)
     assert {k: printed[k] for k in built_in} == json.loads(json.dumps(built_in))
 
