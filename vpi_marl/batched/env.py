@@ -125,6 +125,13 @@ class BatchedCrossingEnv:
             }
             for role, kinds in learned.items()
         }
+        # The bounds as float64: clipping float64 actions to float32 bounds casts them
+        # every step, three times the cost of the clip.
+        self._bounds = {
+            (role, kind): (box.low.astype(np.float64), box.high.astype(np.float64))
+            for role, boxes in self._boxes.items()
+            for kind, box in boxes.items()
+        }
         self.action_spaces: dict[str, gymnasium.spaces.Space[Any]] = {
             role: next(iter(boxes.values()))
             if len(boxes) == 1
@@ -292,10 +299,17 @@ class BatchedCrossingEnv:
             for kind, name, part in parts:
                 box = self._boxes[agent][kind]
                 layer = self.sim.batched[kind]
-                pending.append((layer.set_action, self._checked(name, box, part)))
+                checked = self._checked(name, box, self._bounds[agent, kind], part)
+                pending.append((layer.set_action, checked))
         return pending
 
-    def _checked(self, name: str, box: gymnasium.spaces.Box, action: Any) -> np.ndarray:
+    def _checked(
+        self,
+        name: str,
+        box: gymnasium.spaces.Box,
+        bounds: tuple[np.ndarray, np.ndarray],
+        action: Any,
+    ) -> np.ndarray:
         shape = (self.num_envs, *box.shape)
         try:
             array = np.asarray(action, dtype=np.float64)
@@ -318,7 +332,8 @@ class BatchedCrossingEnv:
                 f"action for {name!r} is not finite in row {row} ({array[row].tolist()!r:.60}); "
                 f"expected finite values within {describe_space(box)}"
             )
-        clipped: np.ndarray = np.minimum(np.maximum(array, box.low), box.high)[:, None]
+        low, high = bounds
+        clipped: np.ndarray = np.minimum(np.maximum(array, low), high)[:, None]
         return clipped
 
     # -- what the agents see ----------------------------------------------------------------
