@@ -127,7 +127,7 @@ def built_in_crowds(kwargs: dict[str, Any], episodes: int, seed: int) -> list[di
     sampler = LayerSpec.of("scenario", kwargs["scenario"]).build(params)
     sim = CrowdSimulation.of_scenario(params, sampler, episodes, vehicle=kwargs["vehicle"])
     rngs = row_generators(seed, episodes)
-    sim.reset(np.arange(episodes), [sampler.sample(rng, {}) for rng in rngs])
+    sim.reset(np.arange(episodes), [sampler.sample(rng, {}) for rng in rngs], rngs)
     while sim.running.any():
         sim.step()
     return [sim.metrics(row) for row in range(episodes)]

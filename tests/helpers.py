@@ -9,6 +9,7 @@ import pytest
 
 from vpi_marl.batched.engine import BatchedSimulation
 from vpi_marl.crowd.scenario import CrowdSettings
+from vpi_marl.layers.controllers import BatchedVelocityKeeping, VelocityKeepingControl
 from vpi_marl.layers.time_gap import TimeGapEstimator
 from vpi_marl.params import Params, make_params
 from vpi_marl.percepts import PedestrianPercept, VehiclePercept
@@ -143,3 +144,32 @@ HIDDEN_PEDESTRIAN = CrowdSettings(
     parked_cars=2,
     crosswalk_width=0.7,
 )
+
+
+class NoisyVelocityKeeping(VelocityKeepingControl):
+    """VKC with a command noise of 0.3 N(0, 1) m/s^2 a step, from the episode's generator."""
+
+    def reseed(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def command(self, percept: Any) -> float:
+        return float(super().command(percept) + 0.3 * self.rng.normal())
+
+    def batched(self, num_envs: int, n_veh: int = 1) -> BatchedNoisyVelocityKeeping:
+        return BatchedNoisyVelocityKeeping(self, num_envs, n_veh)
+
+
+class BatchedNoisyVelocityKeeping(BatchedVelocityKeeping):
+    """:class:`NoisyVelocityKeeping` for B rows: one generator per row, one draw a step."""
+
+    def __init__(self, layer: NoisyVelocityKeeping, num_envs: int, n_veh: int) -> None:
+        super().__init__(layer, num_envs, n_veh)
+        self.rngs: list[np.random.Generator | None] = [None] * num_envs
+
+    def reseed(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        for row, rng in zip(rows.tolist(), rngs, strict=True):
+            self.rngs[row] = rng
+
+    def command(self, percept: Any) -> np.ndarray:
+        noise = [[0.0 if rng is None else rng.normal()] for rng in self.rngs]
+        return super().command(percept) + 0.3 * np.array(noise)

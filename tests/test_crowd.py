@@ -12,7 +12,8 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import vpi_marl
-from tests.helpers import HIDDEN_PEDESTRIAN
+from tests.broken_plugins import registered
+from tests.helpers import HIDDEN_PEDESTRIAN, NoisyVelocityKeeping
 from vpi_marl import crowd_crossing_v0, registry
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.pedestrians import (
@@ -237,6 +238,52 @@ def test_episode_i_is_the_same_whatever_b():
     batch.reset(np.arange(5), scenarios)
     run_to_end(batch)
     assert batch.metrics(3) == alone.metrics(0)
+
+
+def test_a_random_vehicle_layer_draws_from_each_episodes_generator_whatever_b():
+    with registered("noisy-vehicle", ("vehicle", "noisy", NoisyVelocityKeeping)):
+        plain = crowd_crossing_v0.batched_env(2, vehicle="vkc", learned="pedestrians")
+        runs = {
+            b: crowd_crossing_v0.batched_env(b, vehicle="noisy", learned="pedestrians")
+            for b in (2, 5)
+        }
+        for env in (plain, *runs.values()):
+            env.reset(seed=4)
+            for _ in range(30):
+                env.step({a: np.zeros((env.num_envs, 2)) for a in env.possible_agents})
+    speeds = {b: env.sim.world.veh_v[:2] for b, env in runs.items()}
+    np.testing.assert_array_equal(speeds[2], speeds[5])  # row i's noise is row i's
+    assert not np.array_equal(speeds[2], plain.sim.world.veh_v)  # and it is applied
+
+
+def test_a_random_vehicle_layer_needs_the_episodes_generators():
+    sampler = CrowdCrossing(PAPER, CrowdSettings())
+    scenario = sampler.sample(np.random.default_rng(0), {})
+    with registered("noisy-vehicle", ("vehicle", "noisy", NoisyVelocityKeeping)):
+        sim = CrowdSimulation.of_scenario(PAPER, sampler, 1, vehicle=["vkc", "noisy"])
+    with pytest.raises(ValueError, match=r"vehicle layer\(s\) 'noisy' draw random numbers"):
+        sim.reset([0], [scenario])
+    assert not sim.running.any()  # nothing was reset
+    sim.reset([0], [scenario], [np.random.default_rng(0)])
+    assert sim.running.all()
+
+
+def test_a_vehicle_layer_that_changes_its_command_but_not_its_batched_form_is_refused():
+    from vpi_marl.layers.controllers import ObstacleAvoidanceControl
+
+    class AlwaysBrake(ObstacleAvoidanceControl):
+        def command(self, percept):
+            return -3.0
+
+    sampler = CrowdCrossing(PAPER, CrowdSettings())
+    with (
+        registered("always-brake", ("vehicle", "always-brake", AlwaysBrake)),
+        pytest.raises(
+            ValueError,
+            match=r"vehicle = 'always-brake' overrides command but inherits its batched form",
+        ),
+    ):
+        CrowdSimulation.of_scenario(PAPER, sampler, 1, vehicle="always-brake")
 
 
 def test_each_kerb_may_have_its_own_speeds_and_gap_thresholds():

@@ -7,6 +7,7 @@ import pytest
 
 from tests.broken_plugins import registered
 from tests.experiments.helpers import rows_of
+from tests.helpers import NoisyVelocityKeeping
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.experiments import baseline, store
 from vpi_marl.experiments.baseline import run_experiment, scenario_seed
@@ -248,6 +249,16 @@ class Noisy(VelocityKeepingControl):
         return super().command(percept) + 0.3 * self.rng.normal()
 
 
+class NoisyUnseeded(VelocityKeepingControl):
+    """Draws random numbers per episode, but its batched form (VKC's own) takes no generators."""
+
+    def reseed(self, rng):
+        self.rng = rng
+
+    def batched(self, num_envs, n_veh=1):
+        return BatchedVelocityKeeping(self, num_envs, n_veh)
+
+
 @pytest.mark.parametrize(
     ("layers", "message"),
     [
@@ -267,7 +278,13 @@ class Noisy(VelocityKeepingControl):
         ),
         (
             {"vehicle": "noisy"},
-            r"condition 'oac': vehicle = 'noisy' draws random numbers .* cannot run in crowds",
+            r"condition 'oac': vehicle = 'noisy' overrides command but inherits its "
+            r"batched form, which would run in its place",
+        ),
+        (
+            {"vehicle": "noisy-unseeded"},
+            r"condition 'oac': vehicle = 'noisy-unseeded' draws random numbers \(it has "
+            r"reseed\) but its batched form has no reseed\(rows, rngs\)",
         ),
         (
             {"vehicle": "broken-batched"},
@@ -284,6 +301,7 @@ def test_a_crowd_condition_the_crowd_engine_cannot_run_is_refused(tmp_path, laye
             ("vehicle", "unbatched", Unbatched),
             ("vehicle", "broken-batched", BrokenBatched),
             ("vehicle", "noisy", Noisy),
+            ("vehicle", "noisy-unseeded", NoisyUnseeded),
             ("predictor", "history-only", HistoryOnly),
         ),
         pytest.raises(ValueError, match=message),
@@ -322,3 +340,19 @@ def test_the_examples_claims_are_not_judged_on_a_crowd():
     for check in checks:
         assert check.verdict == "cannot tell"
         assert "the condition that plays MPC runs crowds" in check.reason
+
+
+def test_a_random_crowd_vehicle_gives_the_same_store_on_one_worker_and_two(tmp_path):
+    config = crowd_config([Condition("noisy", {"vehicle": "noisy-crowd"})], episodes=2)
+    with registered("noisy-crowd-vehicle", ("vehicle", "noisy-crowd", NoisyVelocityKeeping)):
+        one = run_experiment(config, tmp_path / "one", workers=1)
+        two = run_experiment(config, tmp_path / "two", workers=2)
+        run_experiment(
+            crowd_config([Condition("noisy", {"vehicle": "vkc"})], episodes=2), tmp_path / "vkc"
+        )
+    assert (one.ran, one.failed) == (two.ran, two.failed) == (8, 0)
+    assert rows_of(tmp_path / "one") == rows_of(tmp_path / "two")
+    assert agents_of(tmp_path / "one") == agents_of(tmp_path / "two")
+    noisy_speeds = [a["mean_speed"] for a in agents_of(tmp_path / "one") if a["role"] == "vehicle"]
+    plain_speeds = [a["mean_speed"] for a in agents_of(tmp_path / "vkc") if a["role"] == "vehicle"]
+    assert noisy_speeds != plain_speeds  # the noise is drawn and applied

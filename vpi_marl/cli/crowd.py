@@ -155,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     )
     rngs = row_generators(args.seed, count)
     options = [cell for cell in cells for _ in range(args.episodes)]
-    sim.reset(np.arange(count), [sampler.sample(rngs[n], options[n]) for n in range(count)])
+    sim.reset(np.arange(count), [sampler.sample(rngs[n], options[n]) for n in range(count)], rngs)
     written = []
     if args.video is None:
         while sim.running.any():

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl import registry
+from vpi_marl.batched.adapter import overridden_since
 from vpi_marl.batched.protocols import BatchedStochastic
 from vpi_marl.batched.state import BatchedWorld, VehiclePercepts
 from vpi_marl.crowd.pedestrians import (
@@ -61,12 +62,20 @@ def batched_vehicle_layer(spec: LayerSpec, params: Params, rows: int, what: str)
             f"{what} = {spec.label!r} has no batched form: the crowd runs a vehicle "
             "controller on every vehicle at once (see the plugin guide, 'the batched form')"
         )
-    batched = make(rows)
-    if implements(layer, Stochastic) or implements(batched, BatchedStochastic):
+    stale = overridden_since("vehicle", layer)
+    if stale:
         raise ValueError(
-            f"{what} = {spec.label!r} draws random numbers (it has reseed): the crowd "
-            "engine gives its vehicle layers no generator, so it cannot run in crowds; "
-            "expected a deterministic controller (vkc, oac, mpc, idm, ppo, ...)"
+            f"{what} = {spec.label!r} overrides {', '.join(stale)} but inherits its "
+            "batched form, which would run in its place: the crowd runs a vehicle "
+            "controller's batched form on every vehicle at once; give the layer its own "
+            "batched(num_envs) (see the plugin guide, 'the batched form')"
+        )
+    batched = make(rows)
+    if implements(layer, Stochastic) and not implements(batched, BatchedStochastic):
+        raise ValueError(
+            f"{what} = {spec.label!r} draws random numbers (it has reseed) but its batched "
+            "form has no reseed(rows, rngs): the crowd would run it without its "
+            "episodes' generators; give the batched form a reseed (see the plugin guide)"
         )
     return batched
 
@@ -189,6 +198,12 @@ class CrowdSimulation:
             if self.following_spec is None
             else batched_vehicle_layer(self.following_spec, p, max(rows, 1), "car_following")
         )
+        #: The vehicle layers that draw random numbers (each computes every vehicle's row).
+        self._stochastic = [
+            layer
+            for layer in [group.layer for group in self.vehicle_groups] + [self.following]
+            if layer is not None and implements(layer, BatchedStochastic)
+        ]
         self.predictor_spec = LayerSpec.of("predictor", predictor)
         filters = crowd_filters(self.predictor_spec, p, (num_envs, self.n_veh, n_ped))
         self.watcher = Watcher(p, self.frames, max(rows, 1), filters)
@@ -301,16 +316,34 @@ class CrowdSimulation:
             times[rows] = np.nan
 
     # -- reset ---------------------------------------------------------------------------
-    def reset(self, rows: Sequence[int] | np.ndarray, scenarios: Sequence[CrowdScenario]) -> None:
-        """Start ``scenarios[n]`` in ``rows[n]``.
+    def reset(
+        self,
+        rows: Sequence[int] | np.ndarray,
+        scenarios: Sequence[CrowdScenario],
+        rngs: Sequence[np.random.Generator] | None = None,
+    ) -> None:
+        """Start ``scenarios[n]`` in ``rows[n]``, with ``rngs[n]`` its episode's generator.
+
+        The generators are needed only when a vehicle layer draws random numbers
+        (``reseed``): each such layer gets one generator per vehicle of the episode,
+        seeded from the episode's (layers in the order of the vehicles' groups, then the
+        car-following layer; vehicles in order), as
+        :meth:`vpi_marl.simulation.Simulation.reset` seeds its layers.
 
         Raises:
-            ValueError: for a scenario of other agent counts or lanes, or one whose road
-                users start inside each other or an occluder (nothing is reset then).
+            ValueError: for a scenario of other agent counts or lanes, one whose road
+                users start inside each other or an occluder, or no generators when a
+                vehicle layer draws random numbers (nothing is reset then).
         """
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         if len(rows) != len(scenarios):
             raise ValueError(f"reset: {len(rows)} rows and {len(scenarios)} scenarios")
+        if self._stochastic and (rngs is None or len(rngs) != len(rows)):
+            raise ValueError(
+                f"reset: the vehicle layer(s) {self._stochastic_labels()} draw random "
+                f"numbers: reset needs each episode's generator (rngs, one per row; got "
+                f"{'none' if rngs is None else len(rngs)} for {len(rows)} rows)"
+            )
         for row, scenario in zip(rows.tolist(), scenarios, strict=True):
             if scenario.n_ped != self.n_ped or scenario.n_veh != self.n_veh:
                 raise ValueError(
@@ -362,6 +395,9 @@ class CrowdSimulation:
         self.ped_command[rows] = 0.0
         self.veh_command[rows] = 0.0
         vehicle_rows = (rows[:, None] * self.n_veh + np.arange(self.n_veh)).reshape(-1)
+        if self._stochastic:
+            assert rngs is not None  # checked above
+            self._reseed(vehicle_rows, rngs)
         percept = self._vehicle_percept()
         for group in self.vehicle_groups:
             group.layer.reset(vehicle_rows, percept)
@@ -376,6 +412,34 @@ class CrowdSimulation:
         self.ped_min_distance[rows] = fold_last(np.minimum, distance, np.inf)[rows]
         self.veh_min_distance[rows] = distance.min(axis=-2, initial=np.inf)[rows]
         self.veh_min_speed[rows] = w.veh_v[rows]
+
+    def _reseed(self, vehicle_rows: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
+        """Each random layer's generators for the vehicles (``vehicle_rows``) of new episodes.
+
+        A layer computes every vehicle's row (a group's other vehicles' too, unused), so
+        it gets a generator for each.
+        """
+        seeds = [
+            [[int(rng.integers(2**63)) for _ in range(self.n_veh)] for _ in self._stochastic]
+            for rng in rngs
+        ]
+        for n, layer in enumerate(self._stochastic):
+            layer.reseed(
+                vehicle_rows,
+                [np.random.default_rng(seed) for episode in seeds for seed in episode[n]],
+            )
+
+    def _stochastic_labels(self) -> str:
+        """The labels of the vehicle layers that draw random numbers."""
+        labels = [
+            group.spec.label
+            for group in self.vehicle_groups
+            if implements(group.layer, BatchedStochastic)
+        ]
+        if self.following is not None and implements(self.following, BatchedStochastic):
+            assert self.following_spec is not None
+            labels.append(f"{self.following_spec.label} (car following)")
+        return ", ".join(repr(label) for label in labels)
 
     # -- perception ----------------------------------------------------------------------
     def _perceive(self, rows: np.ndarray | None = None) -> None:

@@ -253,8 +253,9 @@ class BatchedCrowdEnv:
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         if rows.size == 0:
             return
-        scenarios = [self.sampler.sample(self._rngs[i], self._options) for i in rows.tolist()]
-        self.sim.reset(rows, scenarios)
+        rngs = [self._rngs[i] for i in rows.tolist()]
+        scenarios = [self.sampler.sample(rng, self._options) for rng in rngs]
+        self.sim.reset(rows, scenarios, rngs)
         self._progress[rows] = self._progress_now()[rows]
         for active in self.active.values():
             active[rows] = True

@@ -302,10 +302,7 @@ def _run_batch(
             rngs.append(rng)
         if not started:
             return
-        if isinstance(sim, CrowdSimulation):  # a crowd's layers draw nothing
-            sim.reset(started, scenarios)
-        else:
-            sim.reset(started, scenarios, rngs)
+        sim.reset(started, scenarios, rngs)
 
     start(range(sim.num_envs))
     while sim.running.any():
