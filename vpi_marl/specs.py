@@ -108,11 +108,14 @@ class LayerSpec:
         return {"type": self.type, **dict(self.given)}
 
 
-def spec_label(spec: str | Mapping[str, Any]) -> str:
+def spec_label(spec: str | Mapping[str, Any] | Sequence[Any]) -> str:
     """A spec as given or stored, in one word: ``kalman``, or ``kalman(sigma_a=0.5)``.
 
-    Settings in name order. The name need not be registered (a store's old spec).
+    Settings in name order; a list of specs (one per vehicle of a crowd) in brackets,
+    ``[oac, idm]``. The name need not be registered (a store's old spec).
     """
+    if isinstance(spec, list | tuple):
+        return "[" + ", ".join(spec_label(one) for one in spec) + "]"
     if isinstance(spec, Mapping):
         settings = ", ".join(f"{k}={v!r}" for k, v in sorted(spec.items()) if k != "type")
         return f"{spec.get('type')}({settings})" if settings else str(spec.get("type"))
@@ -211,7 +214,7 @@ def parse_spec_text(kind: str, text: str) -> str | dict[str, Any]:
         return name
     entry = registry.resolve(kind, name)
     settings: dict[str, Any] = {}
-    for pair in _split_pairs(rest, form):
+    for pair in split_outside(rest, form):
         key, eq, raw = pair.partition("=")
         key = key.strip()
         if not eq or not key:
@@ -222,8 +225,10 @@ def parse_spec_text(kind: str, text: str) -> str | dict[str, Any]:
     return {"type": name, **settings}
 
 
-def _split_pairs(text: str, form: str) -> list[str]:
-    """``text`` split at the commas outside brackets and double quotes (``g=[1, 2],k=3``).
+def split_outside(text: str, form: str, separator: str = ",") -> list[str]:
+    """``text`` split at each ``separator`` outside brackets and double quotes.
+
+    ``g=[1, 2],k=3`` splits at the second comma only.
 
     Raises:
         ValueError: ``"{form}; ..."`` for an unclosed double quote or unbalanced brackets.
@@ -241,7 +246,7 @@ def _split_pairs(text: str, form: str) -> list[str]:
             depth -= 1
             if depth < 0:
                 raise ValueError(f"{form}; {text!r} closes a bracket it did not open")
-        elif char == "," and depth == 0:
+        elif char == separator and depth == 0:
             pairs.append(text[start:i])
             start = i + 1
     if quoted or depth:

@@ -96,6 +96,16 @@ def test_the_stored_form_records_every_conditions_specs_and_round_trips():
             {"vehicle": "mpc", "predictor": {"type": "kalman", "sigma_a": 0.5, "sigma_p": 0.1}},
         ),
         ("gaps=gap_estimator=time_gap", "gaps", {"gap_estimator": "time_gap"}),
+        (
+            "mixed=vehicle=[mpc:w_u=0.3,w_v=2; idm];car_following=none",
+            "mixed",
+            {"vehicle": [{"type": "mpc", "w_u": 0.3, "w_v": 2.0}, "idm"], "car_following": "none"},
+        ),
+        (
+            "follow=car_following=idm:max_accel=1.5",
+            "follow",
+            {"car_following": {"type": "idm", "max_accel": 1.5}},
+        ),
     ],
 )
 def test_condition_text_parses(text, name, layers):
@@ -115,6 +125,10 @@ def test_condition_text_parses(text, name, layers):
         ("x=predictor=kalman:sigma_a", "'sigma_a' is not KEY=VALUE"),
         ("x=predictor=:sigma_a=1", "expected NAME[:KEY=VALUE,...]"),
         ("x=predictor=nope:a=1", "predictor = 'nope' is not registered"),
+        ("x=vehicle=[oac;vkc", "leaves a bracket open"),
+        ("x=vehicle=[oac;nope:a=1]", "vehicle[1]: vehicle = 'nope' is not registered"),
+        ("x=car_following=nope:a=1", "vehicle = 'nope' is not registered"),
+        ("x=car_following=idm;car_following=none", "the car_following layer is given twice"),
     ],
 )
 def test_condition_text_that_does_not_parse_says_the_form(text, message):

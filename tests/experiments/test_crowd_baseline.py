@@ -1,5 +1,6 @@
 """The experiment on crowd scenarios: rows and road users, engines, failures, the report."""
 
+import dataclasses
 import statistics
 
 import numpy as np
@@ -11,7 +12,12 @@ from tests.helpers import NoisyVelocityKeeping
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.experiments import baseline, store
 from vpi_marl.experiments.baseline import run_experiment, scenario_seed
-from vpi_marl.experiments.config import Condition, ExperimentConfig, controller_conditions
+from vpi_marl.experiments.config import (
+    Condition,
+    ExperimentConfig,
+    controller_conditions,
+    stored_conditions,
+)
 from vpi_marl.experiments.report.example import EXAMPLE_CLAIMS, check_example
 from vpi_marl.experiments.results import build_outputs
 from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
@@ -342,17 +348,132 @@ def test_the_examples_claims_are_not_judged_on_a_crowd():
         assert "the condition that plays MPC runs crowds" in check.reason
 
 
-def test_a_random_crowd_vehicle_gives_the_same_store_on_one_worker_and_two(tmp_path):
+def test_a_random_crowd_vehicle_gives_the_same_store_in_batches_and_one_by_one(tmp_path):
+    """Each episode's draws are its own whatever its batch: so whatever the workers too.
+
+    (The layer is registered in this process only, which worker processes started by
+    another method than fork would not see: the batches stand in for the workers.)
+    """
     config = crowd_config([Condition("noisy", {"vehicle": "noisy-crowd"})], episodes=2)
     with registered("noisy-crowd-vehicle", ("vehicle", "noisy-crowd", NoisyVelocityKeeping)):
-        one = run_experiment(config, tmp_path / "one", workers=1)
-        two = run_experiment(config, tmp_path / "two", workers=2)
+        batched = run_experiment(config, tmp_path / "batched")
+        single = run_experiment(config, tmp_path / "single", engine="single")
         run_experiment(
             crowd_config([Condition("noisy", {"vehicle": "vkc"})], episodes=2), tmp_path / "vkc"
         )
-    assert (one.ran, one.failed) == (two.ran, two.failed) == (8, 0)
-    assert rows_of(tmp_path / "one") == rows_of(tmp_path / "two")
-    assert agents_of(tmp_path / "one") == agents_of(tmp_path / "two")
-    noisy_speeds = [a["mean_speed"] for a in agents_of(tmp_path / "one") if a["role"] == "vehicle"]
-    plain_speeds = [a["mean_speed"] for a in agents_of(tmp_path / "vkc") if a["role"] == "vehicle"]
-    assert noisy_speeds != plain_speeds  # the noise is drawn and applied
+    assert (batched.ran, batched.failed) == (single.ran, single.failed) == (8, 0)
+    assert rows_of(tmp_path / "batched") == rows_of(tmp_path / "single")
+    assert agents_of(tmp_path / "batched") == agents_of(tmp_path / "single")
+    noisy = [a["mean_speed"] for a in agents_of(tmp_path / "batched") if a["role"] == "vehicle"]
+    plain = [a["mean_speed"] for a in agents_of(tmp_path / "vkc") if a["role"] == "vehicle"]
+    assert noisy != plain  # the noise is drawn and applied
+
+
+#: Two vehicles in each lane: the second of each follows the first.
+FOLLOWING = {**CROWD, "vehicles_per_lane": 2}
+
+
+def test_a_crowd_condition_gives_one_layer_per_vehicle_and_its_car_following(tmp_path):
+    conditions = [
+        Condition("mixed", {"vehicle": ["oac", "vkc", "idm", {"type": "oac"}]}),
+        Condition("no-following", {"vehicle": "oac", "car_following": "none"}),
+        Condition("oac", {"vehicle": "oac"}),
+    ]
+    config = dataclasses.replace(
+        crowd_config(conditions, episodes=1), layers={"scenario": FOLLOWING}
+    )
+    summary = run_experiment(config, tmp_path)
+    assert (summary.ran, summary.failed) == (12, 0)
+    stored = stored_conditions(store.read_run(tmp_path)[0])
+    assert stored["mixed"]["vehicle"] == ["oac", "vkc", "idm", "oac"]
+    assert stored["mixed"]["car_following"] == "idm"  # the default, recorded
+    assert stored["no-following"]["car_following"] == "none"
+    agents = agents_of(tmp_path)
+    layers = {a["agent"]: a["layer"] for a in agents if a["condition"] == "mixed"}
+    assert layers == {
+        "vehicle_0": "oac",
+        "vehicle_1": "vkc",
+        "vehicle_2": "idm",
+        "vehicle_3": "oac",
+    } | {f"pedestrian_{i}": None for i in range(4)}
+    params = config.resolved().params()
+    sampler = LayerSpec.of("scenario", FOLLOWING).build(params)
+    for name, following in (("no-following", None), ("oac", "idm")):
+        sim = CrowdSimulation.of_scenario(params, sampler, 1, car_following=following)
+        rng = np.random.default_rng(scenario_seed(0, 11.5, 8.0, 0))
+        sim.reset([0], [sampler.sample(rng, {"d_front": 11.5, "vehicle_speed": 8.0})])
+        while sim.running[0]:
+            sim.step()
+        expected = [v["mean_speed"] for v in sim.metrics(0)["vehicles"]]
+        key = (name, 11.5, 8.0, 0)
+        got = [
+            a["mean_speed"]
+            for a in sorted(agents, key=lambda a: a["agent"])
+            if tuple(a[k] for k in store.KEY_COLUMNS) == key and a["role"] == "vehicle"
+        ]
+        assert got == expected, name
+    speeds = {
+        name: [a["mean_speed"] for a in agents if a["condition"] == name and a["role"] == "vehicle"]
+        for name in ("no-following", "oac")
+    }
+    assert speeds["no-following"] != speeds["oac"]  # the followers drive differently
+    report = build_outputs(tmp_path)["report"].read_text()
+    assert "| mixed | " in report and "[oac, vkc, idm, oac]" in report
+    assert "car_following" in report.split("### Conditions")[1]
+
+
+@pytest.mark.parametrize(
+    ("condition", "scenario", "message"),
+    [
+        (
+            {"vehicle": ["oac", "vkc"]},
+            FOLLOWING,
+            r"condition 'x': vehicle = \[oac, vkc\]: 2 specs for the 4 vehicles of scenario",
+        ),
+        (
+            {"vehicle": ["oac", "learned"]},
+            CROWD,
+            r"condition 'x': vehicle\[1\] = 'learned' takes RL actions",
+        ),
+        ({"vehicle": []}, CROWD, r"condition 'x': vehicle = \[\]: expected one spec"),
+        (
+            {"vehicle": ["oac", "nope"]},
+            CROWD,
+            r"condition 'x': vehicle\[1\]: .*'nope'",
+        ),
+        (
+            {"car_following": "nope"},
+            CROWD,
+            r"condition 'x': car_following: .*'nope'.* \(or 'none' for no car following\)",
+        ),
+        (
+            {"car_following": "learned"},
+            CROWD,
+            r"condition 'x': car_following = 'learned' takes RL actions",
+        ),
+        (
+            {"vehicle": ["oac"]},
+            "paper_crossing",
+            r"condition 'x': vehicle = \[oac\]: a list of vehicle layers is for crowd "
+            r"scenarios; scenario 'paper_crossing' has one vehicle",
+        ),
+        (
+            {"car_following": "idm"},
+            "paper_crossing",
+            r"condition 'x': car_following = 'idm': a car-following layer is for crowd "
+            r"scenarios",
+        ),
+        (
+            {"car_folowing": "idm"},
+            CROWD,
+            r"unknown layer kind\(s\) \['car_folowing'\].*and car_following on a crowd",
+        ),
+    ],
+)
+def test_bad_vehicle_lists_and_car_following_are_refused(tmp_path, condition, scenario, message):
+    config = dataclasses.replace(
+        crowd_config([Condition("x", condition)]), layers={"scenario": scenario}
+    )
+    with pytest.raises(ValueError, match=message):
+        run_experiment(config, tmp_path / "out")
+    assert not (tmp_path / "out").exists()

@@ -11,7 +11,7 @@ from vpi_marl.cli.baseline import add_experiment_arguments, experiment_fields, r
 from vpi_marl.cli.common import table
 from vpi_marl.kinds import KIND_NAMES
 from vpi_marl.params import PARAM_NAMES
-from vpi_marl.specs import LayerSpec, spec_label, spec_text
+from vpi_marl.specs import spec_label, spec_text
 
 if TYPE_CHECKING:
     from vpi_marl.policies import Checkpoint
@@ -138,19 +138,21 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _warn_other_layers(
-    name: str, checkpoints: dict[str, tuple[str, Checkpoint]], evaluated: dict[str, LayerSpec]
+    name: str, checkpoints: dict[str, tuple[str, Checkpoint]], evaluated: dict[str, Any]
 ) -> None:
     """Warn for each layer a checkpoint was trained with that the learned condition replaces.
 
     ``evaluated`` are the learned condition ``name``'s specs by kind; a checkpoint's env
     record names the layers of its training run (``"learned"`` for the trained roles).
     """
+    from vpi_marl.experiments.config import spec_config
+
     for role, (path, checkpoint) in checkpoints.items():
         trained = checkpoint.env
         for kind in KIND_NAMES:
             if kind not in trained or trained[kind] == "learned" or kind == role:
                 continue
-            was, now = spec_label(trained[kind]), evaluated[kind].label
+            was, now = spec_label(trained[kind]), spec_label(spec_config(evaluated[kind]))
             if was != now:
                 flag = shlex.quote(f"{kind}={spec_text(trained[kind])}")
                 warnings.warn(

@@ -27,14 +27,27 @@ from pathlib import Path
 from typing import Any
 
 from vpi_marl import __version__
+from vpi_marl.crowd.engine import vehicle_specs
 from vpi_marl.crowd.scenario import is_crowd
-from vpi_marl.experiments.crowds import check_crowd_condition
+from vpi_marl.experiments.crowds import (
+    CAR_FOLLOWING,
+    DEFAULT_CAR_FOLLOWING,
+    car_following_spec,
+    check_crowd_condition,
+)
 from vpi_marl.failures import describe_layer
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import PARAM_NAMES, Params, is_preset_file, make_params, read_preset_file
 from vpi_marl.settings import unknown_names
 from vpi_marl.simulation import Layers
-from vpi_marl.specs import LayerSpec, SpecLike, parse_spec_text, split_kind
+from vpi_marl.specs import (
+    LayerSpec,
+    SpecLike,
+    parse_spec_text,
+    spec_label,
+    split_kind,
+    split_outside,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -48,7 +61,9 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 NAME_RULE = "letters, digits and _ . + - (starting with a letter or digit)"
 #: The command line's form of a condition (``--condition``).
 CONDITION_FORM = (
-    "NAME=KIND=SPEC[;KIND=SPEC...] (e.g. mpc-kalman=vehicle=mpc;predictor=kalman:sigma_a=0.5)"
+    "NAME=KIND=SPEC[;KIND=SPEC...] (e.g. mpc-kalman=vehicle=mpc;predictor=kalman:sigma_a=0.5; "
+    "on a crowd scenario also vehicle=[SPEC;SPEC...], one per vehicle, and "
+    "car_following=SPEC or none)"
 )
 #: The keys of a TOML experiment file (and of the stored configuration, with ``version``).
 FILE_KEYS: tuple[str, ...] = (
@@ -84,33 +99,61 @@ class Condition:
     """One condition of the experiment: a name and layer specs by kind.
 
     ``layers`` maps a kind (:data:`vpi_marl.kinds.KIND_NAMES`) to a spec; the kinds it
-    leaves out take the experiment's base layers, then the defaults.
+    leaves out take the experiment's base layers, then the defaults. A condition on a
+    crowd scenario may also give ``vehicle`` as a list, one spec per vehicle (mixed
+    traffic), and :data:`CAR_FOLLOWING`, the layer that caps a vehicle behind a leader
+    (``"none"`` for none; :data:`DEFAULT_CAR_FOLLOWING` if not given).
     """
 
     name: str
     layers: Mapping[str, SpecLike] = field(default_factory=dict)
 
-    def specs(self, base: Mapping[str, SpecLike] | None = None) -> dict[str, LayerSpec]:
+    def specs(self, base: Mapping[str, SpecLike] | None = None) -> dict[str, Any]:
         """Every kind's checked spec: this condition's, else ``base``'s, else the default.
+
+        Each is a :class:`LayerSpec`, but a ``vehicle`` list, which is a tuple of them;
+        :data:`CAR_FOLLOWING` is there where given (this condition's or ``base``'s), a
+        :class:`LayerSpec` or None (``"none"``).
 
         Raises:
             ValueError: for an unknown kind or a bad spec, naming the condition.
         """
-        unknown = sorted(set(self.layers) - set(KIND_NAMES))
+        keys = (*KIND_NAMES, CAR_FOLLOWING)
+        unknown = sorted(set(self.layers) - set(keys))
         if unknown:
             raise ValueError(
-                f"condition {self.name!r}: unknown layer kind(s) {unknown}; "
-                f"kinds: {', '.join(KIND_NAMES)}"
+                f"condition {self.name!r}: unknown layer kind(s) {unknown}; kinds: "
+                f"{', '.join(KIND_NAMES)} (and {CAR_FOLLOWING} on a crowd scenario)"
             )
         given = {**DEFAULT_LAYERS, **(base or {}), **self.layers}
         try:
-            return {kind: LayerSpec.of(kind, given[kind]) for kind in KIND_NAMES}
+            specs: dict[str, Any] = {
+                kind: LayerSpec.of(kind, given[kind]) for kind in KIND_NAMES if kind != "vehicle"
+            }
+            vehicle = given["vehicle"]
+            if isinstance(vehicle, list | tuple) and not vehicle:
+                raise ValueError("vehicle = []: expected one spec, or a list of one per vehicle")
+            specs["vehicle"] = (
+                tuple(vehicle_specs(vehicle, len(vehicle)))
+                if isinstance(vehicle, list | tuple)
+                else LayerSpec.of("vehicle", vehicle)
+            )
+            if CAR_FOLLOWING in given:
+                specs[CAR_FOLLOWING] = car_following_spec(given[CAR_FOLLOWING])
         except ValueError as error:
             raise ValueError(f"condition {self.name!r}: {error}") from None
+        return {key: specs[key] for key in keys if key in specs}
 
     def config(self) -> dict[str, Any]:
         """The layers as given, JSON-ready (:meth:`vpi_marl.specs.LayerSpec.as_config`)."""
         return _spec_configs(self.layers)
+
+
+def each_spec(spec: LayerSpec | tuple[LayerSpec, ...] | None) -> tuple[LayerSpec, ...]:
+    """The layer specs of one entry of :meth:`Condition.specs`: none, one or a list's."""
+    if spec is None:
+        return ()
+    return spec if isinstance(spec, tuple) else (spec,)
 
 
 def controller_conditions(controllers: Iterable[str]) -> tuple[Condition, ...]:
@@ -134,21 +177,47 @@ def parse_condition_text(text: str) -> Condition:
         ValueError: for text that does not parse (no name, no layer, an unknown or
             repeated kind, a spec that does not parse), saying what the form is.
     """
-    form = f"--condition {text!r}: expected {CONDITION_FORM}"
+    where = f"--condition {text!r}"
+    form = f"{where}: expected {CONDITION_FORM}"
     name, sep, rest = text.partition("=")
     name = name.strip()
     if not name or not sep or not rest.strip():
         raise ValueError(f"{form}; give the name and at least one KIND=SPEC")
     layers: dict[str, SpecLike] = {}
-    for part in rest.split(";"):
-        kind, spec = split_kind(part, f"--condition {text!r}", form)
+    for part in split_outside(rest, form, ";"):
+        key, _, spec = part.partition("=")
+        if key.strip() == CAR_FOLLOWING:
+            kind, spec = CAR_FOLLOWING, spec.strip()
+        else:
+            kind, spec = split_kind(part, where, form)
         if kind in layers:
             raise ValueError(f"{form}; the {kind} layer is given twice")
         try:
-            layers[kind] = parse_spec_text(kind, spec)
+            layers[kind] = _parse_entry(kind, spec, form)
         except ValueError as error:
-            raise ValueError(f"--condition {text!r}: {error}") from None
+            raise ValueError(f"{where}: {error}") from None
     return Condition(name, layers)
+
+
+def _parse_entry(kind: str, text: str, form: str) -> SpecLike:
+    """One ``KIND=SPEC`` of a condition's text: a spec, a vehicle list, a car-following layer.
+
+    ``vehicle=[SPEC;SPEC...]`` is one spec per vehicle; ``car_following=none`` is none.
+    """
+    if kind == CAR_FOLLOWING:
+        return "none" if text == "none" else parse_spec_text("vehicle", text)
+    if kind == "vehicle" and text.startswith("["):
+        if not text.endswith("]"):
+            raise ValueError(f"{form}; vehicle = {text!r}: a list is [SPEC;SPEC...]")
+        parts = split_outside(text[1:-1], form, ";")
+        specs = []
+        for j, part in enumerate(parts):
+            try:
+                specs.append(parse_spec_text("vehicle", part.strip()))
+            except ValueError as error:
+                raise ValueError(f"vehicle[{j}]: {error}") from None
+        return specs
+    return parse_spec_text(kind, text)
 
 
 @dataclass(frozen=True)
@@ -313,35 +382,50 @@ class ExperimentConfig:
         return cls(**read_experiment_file(path))
 
 
-def _spec_configs(specs: Mapping[str, SpecLike]) -> dict[str, Any]:
-    """``specs`` by kind, JSON-ready: each :class:`LayerSpec` as users write it."""
-    return {
-        kind: spec.as_config() if isinstance(spec, LayerSpec) else spec
-        for kind, spec in specs.items()
-    }
+def _spec_configs(specs: Mapping[str, Any]) -> dict[str, Any]:
+    """``specs`` by kind, JSON-ready: each :class:`LayerSpec` as users write it.
+
+    A list stays a list (of specs as written); no car-following layer is ``"none"``.
+    """
+    return {kind: spec_config(spec) for kind, spec in specs.items()}
 
 
-def _built(
-    condition: Condition, base: Mapping[str, LayerSpec], params: Params
-) -> dict[str, LayerSpec]:
-    """``condition``'s every spec, its layers built once to check them."""
+def spec_config(spec: Any) -> Any:
+    """One entry of :meth:`Condition.specs` (or a spec as given) as users write it."""
+    if isinstance(spec, LayerSpec):
+        return spec.as_config()
+    if isinstance(spec, list | tuple):
+        return [spec_config(one) for one in spec]
+    return "none" if spec is None else spec
+
+
+def _built(condition: Condition, base: Mapping[str, LayerSpec], params: Params) -> dict[str, Any]:
+    """``condition``'s every spec (:meth:`Condition.specs`), its layers built once to check them.
+
+    A crowd condition gets :data:`CAR_FOLLOWING` (:data:`DEFAULT_CAR_FOLLOWING` unless
+    given), so that the stored configuration names it.
+    """
     specs = condition.specs(base)
-    built = {}
-    for kind, spec in specs.items():
-        try:
-            built[kind] = spec.build(params)
-        except Exception as error:  # any failure of a plugin's factory: say whose
-            layer = describe_layer(kind, spec.label, spec.type)
-            raise ValueError(
-                f"condition {condition.name!r}: {layer} could not be built: "
-                f"{type(error).__name__}: {error}"
-            ) from error
-    Layers(specs, built).refuse_learned(
+    built: dict[str, Any] = {}
+    for kind, entry in specs.items():
+        for spec in each_spec(entry):
+            try:
+                layer = spec.build(params)
+            except Exception as error:  # any failure of a plugin's factory: say whose
+                what = describe_layer(kind, spec.label, spec.type)
+                raise ValueError(
+                    f"condition {condition.name!r}: {what} could not be built: "
+                    f"{type(error).__name__}: {error}"
+                ) from error
+            built.setdefault(kind, layer)
+    first = {kind: each_spec(specs[kind])[0] for kind in KIND_NAMES}  # a list's first
+    Layers(first, built).refuse_learned(
         f"condition {condition.name!r}: ",
         "the experiment needs layers that do not (a trained policy runs as "
         "{'type': 'policy', 'checkpoint': PATH})",
     )
-    missing = [key for key in GRID_OPTIONS if key not in built["scenario"].option_keys]
+    scenario = built["scenario"]
+    missing = [key for key in GRID_OPTIONS if key not in scenario.option_keys]
     if missing:
         raise ValueError(
             f"condition {condition.name!r}: scenario {specs['scenario'].label!r} does not "
@@ -349,9 +433,27 @@ def _built(
             "each grid cell, so its scenario must take both (the Euro NCAP tests run with "
             "vpi-marl ncap)"
         )
-    if is_crowd(built["scenario"]):
-        check_crowd_condition(condition.name, specs, params)
+    if is_crowd(scenario):
+        specs.setdefault(CAR_FOLLOWING, car_following_spec(DEFAULT_CAR_FOLLOWING))
+        check_crowd_condition(condition.name, specs, params, scenario)
+        return specs
+    for key, what in (
+        ("vehicle", "a list of vehicle layers"),
+        (CAR_FOLLOWING, "a car-following layer"),
+    ):
+        if key in specs and (key == CAR_FOLLOWING or isinstance(specs[key], tuple)):
+            raise ValueError(
+                f"condition {condition.name!r}: {key} = {_label(specs[key])}: {what} is for "
+                f"crowd scenarios; scenario {specs['scenario'].label!r} has one vehicle"
+            )
     return specs
+
+
+def _label(entry: LayerSpec | tuple[LayerSpec, ...] | None) -> str:
+    """An entry of :meth:`Condition.specs` in one word (a list's in brackets)."""
+    if isinstance(entry, tuple):
+        return "[" + ", ".join(spec.label for spec in entry) + "]"
+    return "none" if entry is None else repr(entry.label)
 
 
 def config_fields(data: Mapping[str, Any], source: str) -> dict[str, Any]:
@@ -513,7 +615,13 @@ def stored_conditions(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
 
 
 def spec_type(spec: Any) -> str:
-    """The registered name of a stored spec (a name or ``{"type": name, ...}``)."""
+    """The registered name of a stored spec (a name or ``{"type": name, ...}``).
+
+    A list's (one spec per vehicle) is the name they share, else the list's label.
+    """
+    if isinstance(spec, list | tuple):
+        names = {spec_type(one) for one in spec}
+        return names.pop() if len(names) == 1 else spec_label(spec)
     return str(spec.get("type")) if isinstance(spec, Mapping) else str(spec)
 
 

@@ -2,12 +2,14 @@
 
 A condition whose scenario is a crowd scenario (``crowd_crossing``, docs/crowds.md)
 runs on the crowd engine (:class:`~vpi_marl.crowd.engine.CrowdSimulation`): its
-``vehicle`` layer drives every vehicle (any controller with a batched form), its
-``predictor`` is every vehicle's prediction of each pedestrian (one with a crowd form:
-``constant_velocity``, ``kalman``), IDM caps a vehicle behind a leader, and the
-pedestrians are the crowd's social force model. The other kinds are the crowd engine's
-own models, so a condition must leave them at their defaults (:data:`CROWD_MODELS`);
-:func:`check_crowd_condition` says which one it did not. Each episode is one row of
+``vehicle`` layer drives every vehicle (any controller with a batched form; or a list,
+one per vehicle: mixed traffic), its ``predictor`` is every vehicle's prediction of each
+pedestrian (one with a crowd form: ``constant_velocity``, ``kalman``), its
+:data:`CAR_FOLLOWING` layer (IDM unless it says otherwise, ``"none"`` for none) caps a
+vehicle behind a leader, and the pedestrians are the crowd's social force model. The
+other kinds are the crowd engine's own models, so a condition must leave them at their
+defaults (:data:`CROWD_MODELS`); :func:`check_crowd_condition` says which one it did
+not. Each episode is one row of
 the ``episodes`` table, its columns aggregated over the road users (:func:`crowd_row`,
 documented in docs/experiments.md), and one row per road user in the ``agents`` table
 (:data:`vpi_marl.experiments.store.AGENT_COLUMNS`).
@@ -25,7 +27,8 @@ from vpi_marl.crowd.vehicles import crowd_filters
 from vpi_marl.kinds import DEFAULT_LAYERS
 from vpi_marl.metrics import crossing_duration
 from vpi_marl.params import Params
-from vpi_marl.specs import LayerSpec
+from vpi_marl.protocols import CrowdScenarioSampler
+from vpi_marl.specs import LayerSpec, SpecLike
 
 #: The kinds whose model the crowd engine has built in: each must be this default.
 CROWD_MODELS: dict[str, str] = {
@@ -34,12 +37,35 @@ CROWD_MODELS: dict[str, str] = {
     "pedestrian_dynamics": "point_mass",
     "vehicle_dynamics": "longitudinal",
 }
-#: The layer that caps a vehicle behind a leader in the experiment's crowds.
-CAR_FOLLOWING = "idm"
+#: A crowd condition's key beside the kinds: the vehicle layer that caps a vehicle behind
+#: a leader in its lane (a car-following law), or ``"none"``.
+CAR_FOLLOWING = "car_following"
+#: The car-following layer of a crowd condition that gives none.
+DEFAULT_CAR_FOLLOWING = "idm"
 
 
-def check_crowd_condition(name: str, specs: Mapping[str, LayerSpec], params: Params) -> None:
-    """Raise ValueError unless the crowd engine can run condition ``name``'s ``specs``."""
+def car_following_spec(spec: SpecLike) -> LayerSpec | None:
+    """A crowd condition's :data:`CAR_FOLLOWING` spec: a vehicle layer, None for ``"none"``.
+
+    Raises:
+        ValueError: for a spec that is not a vehicle layer's, naming the key.
+    """
+    if spec is None or spec == "none":
+        return None
+    try:
+        return LayerSpec.of("vehicle", spec)
+    except ValueError as error:
+        raise ValueError(f"{CAR_FOLLOWING}: {error} (or 'none' for no car following)") from None
+
+
+def check_crowd_condition(
+    name: str, specs: Mapping[str, Any], params: Params, scenario: CrowdScenarioSampler
+) -> None:
+    """Raise ValueError unless the crowd engine can run condition ``name``'s ``specs``.
+
+    ``specs`` are :meth:`~vpi_marl.experiments.config.Condition.specs`' (a ``vehicle``
+    list has one spec per vehicle of ``scenario``, the condition's scenario layer).
+    """
     for kind, model in CROWD_MODELS.items():
         spec = specs[kind]
         if spec.type != model:
@@ -52,16 +78,30 @@ def check_crowd_condition(name: str, specs: Mapping[str, LayerSpec], params: Par
         crowd_filters(specs["predictor"], params, (1, 1, 1))
     except ValueError as error:
         raise ValueError(f"condition {name!r}: {error}") from None
-    spec = specs["vehicle"]
-    try:
-        batched_vehicle_layer(spec, params, 1, "vehicle")
-    except ValueError as error:
-        raise ValueError(f"condition {name!r}: {error}") from None
-    except Exception as error:  # any failure of a plugin's batched form: say whose
-        raise ValueError(
-            f"condition {name!r}: vehicle = {spec.label!r}'s batched form could not be "
-            f"built: {type(error).__name__}: {error}"
-        ) from error
+    vehicle = specs["vehicle"]
+    if isinstance(vehicle, tuple):
+        if len(vehicle) != scenario.n_veh:
+            raise ValueError(
+                f"condition {name!r}: vehicle = [{', '.join(s.label for s in vehicle)}]: "
+                f"{len(vehicle)} specs for the {scenario.n_veh} vehicles of scenario "
+                f"{specs['scenario'].label!r}; give one spec, or one per vehicle"
+            )
+        layers = [(f"vehicle[{j}]", spec) for j, spec in enumerate(vehicle)]
+    else:
+        layers = [("vehicle", vehicle)]
+    following = specs.get(CAR_FOLLOWING)
+    if following is not None:
+        layers.append((CAR_FOLLOWING, following))
+    for what, spec in layers:
+        try:
+            batched_vehicle_layer(spec, params, 1, what)
+        except ValueError as error:
+            raise ValueError(f"condition {name!r}: {error}") from None
+        except Exception as error:  # any failure of a plugin's batched form: say whose
+            raise ValueError(
+                f"condition {name!r}: {what} = {spec.label!r}'s batched form could not be "
+                f"built: {type(error).__name__}: {error}"
+            ) from error
 
 
 def runs_crowds(layers: Mapping[str, Any], params: Params) -> bool:
@@ -79,7 +119,7 @@ def crowd_simulation(
         sampler,
         num_envs,
         vehicle=layers["vehicle"],
-        car_following=CAR_FOLLOWING,
+        car_following=car_following_spec(layers.get(CAR_FOLLOWING, DEFAULT_CAR_FOLLOWING)),
         predictor=layers["predictor"],
     )
 

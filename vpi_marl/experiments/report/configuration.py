@@ -7,6 +7,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from vpi_marl.experiments.config import condition_label
+from vpi_marl.experiments.crowds import CAR_FOLLOWING
 from vpi_marl.experiments.report.common import table
 from vpi_marl.kinds import KIND_NAMES
 from vpi_marl.specs import spec_label
@@ -48,7 +49,9 @@ def section(config: Mapping[str, Any], conditions: Mapping[str, Mapping[str, Any
             "predictor; the other layers are the ones that version always used.",
             "",
         ]
-    kinds = [kind for kind in KIND_NAMES if any(kind in c for c in conditions.values())]
+    kinds = [
+        kind for kind in (*KIND_NAMES, CAR_FOLLOWING) if any(kind in c for c in conditions.values())
+    ]
     lines += table(
         ["condition", *kinds],
         [
