@@ -82,10 +82,11 @@ def batched_figures(single_env: float, vmas: dict[int, float], repeats: int, qui
         f"timed after {WARM_UP_STEPS} steps)"
     )
     for case, layers in CASES.items():
+        medians = {}
         for num_envs in BATCH_SIZES:
             steps = max(20, (2_000 if quick else 20_000) // num_envs)
             values = [batched_steps_per_second(num_envs, steps, **layers) for _ in range(repeats)]
-            median = statistics.median(values)
+            median = medians[num_envs] = statistics.median(values)
             line = (
                 f"{case}, B = {num_envs:,}: {median:,.0f} env-steps/s (min {min(values):,.0f}, "
                 f"max {max(values):,.0f}); {median / single_env:.1f}x the single env"
@@ -95,10 +96,28 @@ def batched_figures(single_env: float, vmas: dict[int, float], repeats: int, qui
             if num_envs in vmas:
                 line += f"; {median / vmas[num_envs]:.2f}x VMAS simple_spread"
             print(line)
+        print(step_cost_model(case, medians, single_env))
     memory = peak_rss_mib(MEMORY)
     print(
         f"peak RSS, B = 4,096 both roles learned, 250 steps: {memory:.0f} MiB; budget "
         f"{MEMORY_BUDGET_MIB:.0f} MiB: {MEMORY_BUDGET_MIB / memory:.2f}x"
+    )
+
+
+def step_cost_model(case: str, rates: dict[int, float], single_env: float) -> str:
+    """The step's cost as a fixed part and a part per episode, fitted from B >= 64.
+
+    Said against what 100x the single env at B = 1,024 would need: a step of
+    ``1024 / (100 x single env steps/s)``.
+    """
+    sizes = np.array([b for b in rates if b >= 64], dtype=float)
+    seconds = np.array([b / rates[int(b)] for b in sizes])
+    per_episode, fixed = np.polyfit(sizes, seconds, 1)
+    needed = 1_024 / (SINGLE_ENV_RATIO_TARGET * single_env)
+    return (
+        f"{case}: a step costs about {fixed * 1e6:,.0f} us + {per_episode * 1e9:,.0f} ns per "
+        f"episode (fit over B >= 64); {SINGLE_ENV_RATIO_TARGET:.0f}x the single env at "
+        f"B = 1,024 needs a step of {needed * 1e6:,.0f} us"
     )
 
 

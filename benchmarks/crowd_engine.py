@@ -5,7 +5,8 @@ pedestrian, OAC), measured in the same run; the crowd steps with OAC on every ve
 and IDM behind a leader. Both are timed from the same state of their episodes (after
 :data:`WARM_UP_STEPS`), everyone running, no resets. The curve is the step's cost for
 1 to 50 pedestrians with the 4 vehicles, and its cost per added pedestrian; then the
-step of 20 pedestrians with each vehicle's Kalman filter per pedestrian
+ratio at each B of :data:`RATIO_BATCH_SIZES` (20 pedestrians); then the step of 20
+pedestrians with each vehicle's Kalman filter per pedestrian
 (``predictor="kalman"``) against the constant-velocity one. Called by bench.py; on its
 own: ``python benchmarks/crowd_engine.py [--quick]``.
 """
@@ -29,6 +30,8 @@ CROWD_RATIO_TARGET = 10.0
 NUM_ENVS = 1_024
 WARM_UP_STEPS = 5
 CURVE = (1, 2, 5, 10, 20, 30, 40, 50)
+#: The batch sizes of the ratio's curve over B (20 pedestrians, 4 vehicles).
+RATIO_BATCH_SIZES = (1, 16, 64, 256, 1_024, 4_096)
 #: Two lanes, two-way, two vehicles in each.
 VEHICLES_PER_LANE = 2
 
@@ -109,6 +112,14 @@ def crowd_figures(repeats: int, quick: bool) -> None:
         f"crowd step, linear fit over {counts.min()}-{counts.max()} pedestrians: "
         f"{intercept:.2f} ms + {slope:.2f} ms per pedestrian"
     )
+    for num_envs in RATIO_BATCH_SIZES if not quick else (64, NUM_ENVS):
+        one = statistics.median(one_on_one_step_ms(num_envs, steps) for _ in range(repeats))
+        crowd = statistics.median(crowd_step_ms(20, num_envs, steps) for _ in range(repeats))
+        print(
+            f"B = {num_envs:,}: crowd step, 20 pedestrians, 4 vehicles, {crowd:.2f} ms; "
+            f"one-on-one step {one:.3f} ms; {crowd / one:.1f}x (target at most "
+            f"{CROWD_RATIO_TARGET:.0f}x)"
+        )
     values = [crowd_step_ms(20, NUM_ENVS, steps, "kalman") for _ in range(repeats)]
     kalman = statistics.median(values)
     print(

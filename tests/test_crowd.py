@@ -261,11 +261,22 @@ def test_a_random_vehicle_layer_needs_the_episodes_generators():
     scenario = sampler.sample(np.random.default_rng(0), {})
     with registered("noisy-vehicle", ("vehicle", "noisy", NoisyVelocityKeeping)):
         sim = CrowdSimulation.of_scenario(PAPER, sampler, 1, vehicle=["vkc", "noisy"])
-    with pytest.raises(ValueError, match=r"vehicle layer\(s\) 'noisy' draw random numbers"):
-        sim.reset([0], [scenario])
-    assert not sim.running.any()  # nothing was reset
     sim.reset([0], [scenario], [np.random.default_rng(0)])
-    assert sim.running.all()
+    for _ in range(5):
+        sim.step()
+    before = sim.metrics(0)
+    with pytest.raises(ValueError, match=r"vehicle layer\(s\) 'noisy' draw random numbers"):
+        sim.reset([0], [sampler.sample(np.random.default_rng(1), {})])
+    with pytest.raises(ValueError, match=r"reset: 1 rows and 2 generators \(rngs\)"):
+        sim.reset([0], [scenario], [np.random.default_rng(0)] * 2)
+    assert sim.metrics(0) == before  # nothing was reset
+
+
+def test_no_car_following_is_none_or_none_in_words():
+    sampler = CrowdCrossing(PAPER, CrowdSettings(vehicles_per_lane=2))
+    for none in (None, "none"):
+        sim = CrowdSimulation.of_scenario(PAPER, sampler, 1, car_following=none)
+        assert sim.following is None and sim.following_spec is None
 
 
 def test_a_vehicle_layer_that_changes_its_command_but_not_its_batched_form_is_refused():

@@ -126,6 +126,7 @@ def test_condition_text_parses(text, name, layers):
         ("x=predictor=:sigma_a=1", "expected NAME[:KEY=VALUE,...]"),
         ("x=predictor=nope:a=1", "predictor = 'nope' is not registered"),
         ("x=vehicle=[oac;vkc", "leaves a bracket open"),
+        ("x=vehicle=[]", "vehicle = []: expected one spec, or a list of one per vehicle"),
         ("x=vehicle=[oac;nope:a=1]", "vehicle[1]: vehicle = 'nope' is not registered"),
         ("x=car_following=nope:a=1", "vehicle = 'nope' is not registered"),
         ("x=car_following=idm;car_following=none", "the car_following layer is given twice"),

@@ -422,6 +422,32 @@ def test_a_crowd_condition_gives_one_layer_per_vehicle_and_its_car_following(tmp
     assert "car_following" in report.split("### Conditions")[1]
 
 
+def test_the_base_layers_may_give_a_vehicle_list_and_the_car_following(tmp_path):
+    config = dataclasses.replace(
+        crowd_config([Condition("mixed", {}), Condition("oac", {"vehicle": "oac"})], episodes=1),
+        layers={
+            "scenario": FOLLOWING,
+            "vehicle": ["oac", "vkc", "idm", "oac"],
+            "car_following": "none",
+        },
+    )
+    stored = config.resolved().as_dict()["conditions"]
+    assert stored["mixed"]["vehicle"] == ["oac", "vkc", "idm", "oac"]
+    assert stored["oac"]["vehicle"] == "oac"
+    assert stored["mixed"]["car_following"] == stored["oac"]["car_following"] == "none"
+
+
+def test_a_car_following_layer_that_cannot_be_built_is_named(tmp_path):
+    bad = {"type": "policy", "checkpoint": str(tmp_path / "missing.npz")}
+    for layers, named in (
+        ({"car_following": bad}, 'car_following = vehicle "policy'),
+        ({"vehicle": ["oac", bad]}, 'vehicle[1] = vehicle "policy'),
+    ):
+        with pytest.raises(ValueError, match=r"condition 'x': ") as error:
+            crowd_config([Condition("x", layers)]).resolved()
+        assert named in str(error.value) and "could not be built" in str(error.value)
+
+
 @pytest.mark.parametrize(
     ("condition", "scenario", "message"),
     [

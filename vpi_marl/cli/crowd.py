@@ -144,13 +144,12 @@ def run(args: argparse.Namespace) -> int:
         )
     cells = grid_cells(params, sampler) if args.grid else [{}]
     count = len(cells) * args.episodes
-    following = None if args.car_following == "none" else args.car_following
     sim = CrowdSimulation.of_scenario(
         params,
         sampler,
         count,
         vehicle=vehicle_arg(args.vehicle),
-        car_following=None if following is None else parse_spec_text("vehicle", following),
+        car_following=parse_spec_text("vehicle", args.car_following),
         predictor=parse_spec_text("predictor", args.predictor),
     )
     rngs = row_generators(args.seed, count)

@@ -80,6 +80,20 @@ def batched_vehicle_layer(spec: LayerSpec, params: Params, rows: int, what: str)
     return batched
 
 
+def car_following_spec(spec: SpecLike) -> LayerSpec | None:
+    """A car-following spec checked: a vehicle layer's, or None for None or ``"none"``.
+
+    Raises:
+        ValueError: for a spec that is not a vehicle layer's, naming ``car_following``.
+    """
+    if spec is None or spec == "none":
+        return None
+    try:
+        return LayerSpec.of("vehicle", spec)
+    except ValueError as error:
+        raise ValueError(f"car_following: {error} (or 'none' for no car following)") from None
+
+
 def vehicle_specs(vehicle: SpecLike | Sequence[SpecLike], n_veh: int) -> list[LayerSpec]:
     """Each vehicle's interaction layer: ``vehicle`` for all, or a list of one per vehicle.
 
@@ -161,10 +175,11 @@ class CrowdSimulation:
 
         ``vehicle`` is every vehicle's interaction layer, or a list of one per vehicle
         (``vehicle_0`` first: mixed traffic); ``car_following`` the layer whose command
-        caps it behind a leader (None: none); ``predictor`` how every vehicle predicts
-        each pedestrian it perceives (``constant_velocity``, or one filter per vehicle
-        and pedestrian: ``kalman``; :mod:`vpi_marl.crowd.vehicles`); ``clear_x`` [m] is
-        where a vehicle's rear bumper has cleared the crosswalk (lane frame).
+        caps it behind a leader (None or ``"none"``: none); ``predictor`` how every
+        vehicle predicts each pedestrian it perceives (``constant_velocity``, or one
+        filter per vehicle and pedestrian: ``kalman``; :mod:`vpi_marl.crowd.vehicles`);
+        ``clear_x`` [m] is where a vehicle's rear bumper has cleared the crosswalk (lane
+        frame).
 
         Raises:
             ValueError: for a vehicle layer without a batched form, a list of vehicle
@@ -190,9 +205,7 @@ class CrowdSimulation:
         self.vehicle_motion = LongitudinalVehicle(p)
         self.vehicle_specs = vehicle_specs(vehicle, self.n_veh)
         self.vehicle_groups = self._vehicle_groups(vehicle, max(rows, 1))
-        self.following_spec = (
-            None if car_following is None else LayerSpec.of("vehicle", car_following)
-        )
+        self.following_spec = car_following_spec(car_following)
         self.following = (
             None
             if self.following_spec is None
@@ -338,11 +351,12 @@ class CrowdSimulation:
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         if len(rows) != len(scenarios):
             raise ValueError(f"reset: {len(rows)} rows and {len(scenarios)} scenarios")
-        if self._stochastic and (rngs is None or len(rngs) != len(rows)):
+        if rngs is not None and len(rngs) != len(rows):
+            raise ValueError(f"reset: {len(rows)} rows and {len(rngs)} generators (rngs)")
+        if self._stochastic and rngs is None:
             raise ValueError(
                 f"reset: the vehicle layer(s) {self._stochastic_labels()} draw random "
-                f"numbers: reset needs each episode's generator (rngs, one per row; got "
-                f"{'none' if rngs is None else len(rngs)} for {len(rows)} rows)"
+                "numbers: reset needs each episode's generator (rngs, one per row)"
             )
         for row, scenario in zip(rows.tolist(), scenarios, strict=True):
             if scenario.n_ped != self.n_ped or scenario.n_veh != self.n_veh:

@@ -104,7 +104,7 @@ class BatchedCrowdEnv:
         scenario: a crowd scenario's spec (default ``crowd_crossing``).
         vehicle: every vehicle's controller, for the vehicles not learned, or a list of
             one per vehicle (vehicle_0 first: mixed traffic).
-        car_following: the layer that caps it behind a leader (None: none).
+        car_following: the layer that caps it behind a leader (None or ``"none"``: none).
         predictor: how every vehicle predicts each pedestrian it perceives
             (``constant_velocity``, or ``kalman``: a filter per vehicle and pedestrian).
         learned: "all", "pedestrians", "vehicles" or a list of agent names.

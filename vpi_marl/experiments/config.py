@@ -27,14 +27,9 @@ from pathlib import Path
 from typing import Any
 
 from vpi_marl import __version__
-from vpi_marl.crowd.engine import vehicle_specs
+from vpi_marl.crowd.engine import car_following_spec, vehicle_specs
 from vpi_marl.crowd.scenario import is_crowd
-from vpi_marl.experiments.crowds import (
-    CAR_FOLLOWING,
-    DEFAULT_CAR_FOLLOWING,
-    car_following_spec,
-    check_crowd_condition,
-)
+from vpi_marl.experiments.crowds import CAR_FOLLOWING, DEFAULT_CAR_FOLLOWING, check_crowd_condition
 from vpi_marl.failures import describe_layer
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import PARAM_NAMES, Params, is_preset_file, make_params, read_preset_file
@@ -118,35 +113,50 @@ class Condition:
         Raises:
             ValueError: for an unknown kind or a bad spec, naming the condition.
         """
-        keys = (*KIND_NAMES, CAR_FOLLOWING)
-        unknown = sorted(set(self.layers) - set(keys))
-        if unknown:
-            raise ValueError(
-                f"condition {self.name!r}: unknown layer kind(s) {unknown}; kinds: "
-                f"{', '.join(KIND_NAMES)} (and {CAR_FOLLOWING} on a crowd scenario)"
-            )
+        _check_keys(self.layers, f"condition {self.name!r}")
         given = {**DEFAULT_LAYERS, **(base or {}), **self.layers}
         try:
-            specs: dict[str, Any] = {
-                kind: LayerSpec.of(kind, given[kind]) for kind in KIND_NAMES if kind != "vehicle"
-            }
-            vehicle = given["vehicle"]
-            if isinstance(vehicle, list | tuple) and not vehicle:
-                raise ValueError("vehicle = []: expected one spec, or a list of one per vehicle")
-            specs["vehicle"] = (
-                tuple(vehicle_specs(vehicle, len(vehicle)))
-                if isinstance(vehicle, list | tuple)
-                else LayerSpec.of("vehicle", vehicle)
-            )
-            if CAR_FOLLOWING in given:
-                specs[CAR_FOLLOWING] = car_following_spec(given[CAR_FOLLOWING])
+            return {key: checked_entry(key, given[key]) for key in ENTRY_KEYS if key in given}
         except ValueError as error:
             raise ValueError(f"condition {self.name!r}: {error}") from None
-        return {key: specs[key] for key in keys if key in specs}
 
     def config(self) -> dict[str, Any]:
         """The layers as given, JSON-ready (:meth:`vpi_marl.specs.LayerSpec.as_config`)."""
         return _spec_configs(self.layers)
+
+
+#: Why an empty vehicle list is refused.
+EMPTY_VEHICLE_LIST = "vehicle = []: expected one spec, or a list of one per vehicle"
+#: The keys of a condition's layers (and of the base layers), in order.
+ENTRY_KEYS = (*KIND_NAMES, CAR_FOLLOWING)
+
+
+def _check_keys(layers: Mapping[str, Any], where: str) -> None:
+    """Raise ValueError naming ``where`` for keys of ``layers`` not in :data:`ENTRY_KEYS`."""
+    unknown = sorted(set(layers) - set(ENTRY_KEYS))
+    if unknown:
+        raise ValueError(
+            f"{where}: unknown layer kind(s) {unknown}; kinds: {', '.join(KIND_NAMES)} (and "
+            f"{CAR_FOLLOWING} on a crowd scenario)"
+        )
+
+
+def checked_entry(key: str, spec: Any) -> Any:
+    """One entry of a condition's layers checked (:meth:`Condition.specs`).
+
+    A kind's :class:`LayerSpec`; for ``vehicle`` a list gives a tuple of them (one per
+    vehicle); :data:`CAR_FOLLOWING` a vehicle layer's :class:`LayerSpec`, or None.
+
+    Raises:
+        ValueError: for a bad spec, or an empty vehicle list.
+    """
+    if key == CAR_FOLLOWING:
+        return car_following_spec(spec)
+    if key == "vehicle" and isinstance(spec, list | tuple):
+        if not spec:
+            raise ValueError(EMPTY_VEHICLE_LIST)
+        return tuple(vehicle_specs(spec, len(spec)))
+    return LayerSpec.of(key, spec)
 
 
 def each_spec(spec: LayerSpec | tuple[LayerSpec, ...] | None) -> tuple[LayerSpec, ...]:
@@ -209,6 +219,8 @@ def _parse_entry(kind: str, text: str, form: str) -> SpecLike:
     if kind == "vehicle" and text.startswith("["):
         if not text.endswith("]"):
             raise ValueError(f"{form}; vehicle = {text!r}: a list is [SPEC;SPEC...]")
+        if not text[1:-1].strip():
+            raise ValueError(EMPTY_VEHICLE_LIST)
         parts = split_outside(text[1:-1], form, ";")
         specs = []
         for j, part in enumerate(parts):
@@ -309,22 +321,18 @@ class ExperimentConfig:
                 )
             seen[name.lower()] = name
 
-    def _checked_base(self) -> dict[str, LayerSpec]:
-        unknown = sorted(set(self.layers) - set(KIND_NAMES))
-        if unknown:
-            raise ValueError(
-                f"base layers: unknown layer kind(s) {unknown}; kinds: {', '.join(KIND_NAMES)}"
-            )
+    def _checked_base(self) -> dict[str, Any]:
+        _check_keys(self.layers, "base layers")
         try:
-            base = {kind: LayerSpec.of(kind, spec) for kind, spec in self.layers.items()}
+            base = {kind: checked_entry(kind, spec) for kind, spec in self.layers.items()}
         except ValueError as error:
             raise ValueError(f"base layers: {error}") from None
         for kind, spec in base.items():
             if all(kind in condition.layers for condition in self.conditions):
                 raise ValueError(
-                    f"base layers: {kind} = {spec.label!r} is replaced by every condition's "
-                    f"own {kind} layer ({', '.join(self.names())}); give it in a condition "
-                    "instead (to run one controller: --controllers NAME)"
+                    f"base layers: {kind} = {entry_label(spec)} is replaced by every "
+                    f"condition's own {kind} layer ({', '.join(self.names())}); give it in a "
+                    "condition instead (to run one controller: --controllers NAME)"
                 )
         return base
 
@@ -407,17 +415,19 @@ def _built(condition: Condition, base: Mapping[str, LayerSpec], params: Params) 
     """
     specs = condition.specs(base)
     built: dict[str, Any] = {}
-    for kind, entry in specs.items():
-        for spec in each_spec(entry):
+    for key, entry in specs.items():
+        for j, spec in enumerate(each_spec(entry)):
             try:
                 layer = spec.build(params)
             except Exception as error:  # any failure of a plugin's factory: say whose
-                what = describe_layer(kind, spec.label, spec.type)
+                what = describe_layer(spec.kind, spec.label, spec.type)
+                if isinstance(entry, tuple) or key == CAR_FOLLOWING:
+                    what = f"{key}[{j}] = {what}" if isinstance(entry, tuple) else f"{key} = {what}"
                 raise ValueError(
                     f"condition {condition.name!r}: {what} could not be built: "
                     f"{type(error).__name__}: {error}"
                 ) from error
-            built.setdefault(kind, layer)
+            built.setdefault(key, layer)
     first = {kind: each_spec(specs[kind])[0] for kind in KIND_NAMES}  # a list's first
     Layers(first, built).refuse_learned(
         f"condition {condition.name!r}: ",
@@ -443,13 +453,13 @@ def _built(condition: Condition, base: Mapping[str, LayerSpec], params: Params) 
     ):
         if key in specs and (key == CAR_FOLLOWING or isinstance(specs[key], tuple)):
             raise ValueError(
-                f"condition {condition.name!r}: {key} = {_label(specs[key])}: {what} is for "
+                f"condition {condition.name!r}: {key} = {entry_label(specs[key])}: {what} is for "
                 f"crowd scenarios; scenario {specs['scenario'].label!r} has one vehicle"
             )
     return specs
 
 
-def _label(entry: LayerSpec | tuple[LayerSpec, ...] | None) -> str:
+def entry_label(entry: LayerSpec | tuple[LayerSpec, ...] | None) -> str:
     """An entry of :meth:`Condition.specs` in one word (a list's in brackets)."""
     if isinstance(entry, tuple):
         return "[" + ", ".join(spec.label for spec in entry) + "]"

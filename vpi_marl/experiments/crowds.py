@@ -21,14 +21,14 @@ import statistics
 from collections.abc import Mapping
 from typing import Any
 
-from vpi_marl.crowd.engine import CrowdSimulation, batched_vehicle_layer
+from vpi_marl.crowd.engine import CrowdSimulation, batched_vehicle_layer, car_following_spec
 from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.crowd.vehicles import crowd_filters
 from vpi_marl.kinds import DEFAULT_LAYERS
 from vpi_marl.metrics import crossing_duration
 from vpi_marl.params import Params
 from vpi_marl.protocols import CrowdScenarioSampler
-from vpi_marl.specs import LayerSpec, SpecLike
+from vpi_marl.specs import LayerSpec
 
 #: The kinds whose model the crowd engine has built in: each must be this default.
 CROWD_MODELS: dict[str, str] = {
@@ -42,20 +42,6 @@ CROWD_MODELS: dict[str, str] = {
 CAR_FOLLOWING = "car_following"
 #: The car-following layer of a crowd condition that gives none.
 DEFAULT_CAR_FOLLOWING = "idm"
-
-
-def car_following_spec(spec: SpecLike) -> LayerSpec | None:
-    """A crowd condition's :data:`CAR_FOLLOWING` spec: a vehicle layer, None for ``"none"``.
-
-    Raises:
-        ValueError: for a spec that is not a vehicle layer's, naming the key.
-    """
-    if spec is None or spec == "none":
-        return None
-    try:
-        return LayerSpec.of("vehicle", spec)
-    except ValueError as error:
-        raise ValueError(f"{CAR_FOLLOWING}: {error} (or 'none' for no car following)") from None
 
 
 def check_crowd_condition(
