@@ -77,13 +77,17 @@ def test_evaluate_errors(tmp_path, capsys, argv, message):
     assert not (tmp_path / "run").exists()
 
 
-def test_evaluate_applies_the_training_overrides_but_not_its_grid(tmp_path, recwarn):
+def test_evaluate_applies_the_training_overrides_but_not_its_grid(tmp_path, recwarn, capsys):
     trained = {"time_limit": 1.5, "d_safe": 2.5}
     grid = {"d_front_grid": [11.5], "speed_grid": [4.0]}
     path = vehicle_checkpoint(tmp_path / "v.pt", **trained, **grid)
     argv = ["evaluate", "--vehicle-policy", str(path), "--episodes", "1", "--speeds", "10"]
     argv += ["--controllers", "vkc", "--workers", "1", "--out", str(tmp_path / "run")]
     assert main(argv) == 0
+    assert (
+        "every condition, the baselines' included, runs with the parameters the policy was "
+        "trained with: d_safe = 2.5, time_limit = 1.5 (--set NAME=VALUE replaces one)"
+    ) in capsys.readouterr().out
     assert not [w for w in recwarn if "trained" in str(w.message)]
     config = config_of(tmp_path / "run")
     assert config["overrides"] == trained
@@ -93,7 +97,7 @@ def test_evaluate_applies_the_training_overrides_but_not_its_grid(tmp_path, recw
     assert max(row["steps"] for row in rows) <= 15  # time_limit = 1.5 s
 
 
-def test_evaluate_set_and_the_file_replace_a_training_override_with_a_warning(tmp_path):
+def test_evaluate_set_and_the_file_replace_a_training_override_with_a_warning(tmp_path, capsys):
     path = vehicle_checkpoint(tmp_path / "v.pt", time_limit=1.5, d_safe=2.0)
     exp = tmp_path / "exp.toml"
     exp.write_text("[overrides]\nd_safe = 3.0\n")
@@ -102,6 +106,7 @@ def test_evaluate_set_and_the_file_replace_a_training_override_with_a_warning(tm
     with pytest.warns(RuntimeWarning) as warned:
         assert main(argv) == 0
     messages = [str(w.message) for w in warned]
+    assert "runs with the parameters the policy was trained with" not in capsys.readouterr().out
     assert any(m.startswith("--set time_limit=1.0 replaces time_limit = 1.5") for m in messages)
     assert any(m.startswith(f"{exp}: overrides.d_safe=3.0 replaces d_safe = 2.0") for m in messages)
     assert config_of(tmp_path / "run")["overrides"] == {"time_limit": 1.0, "d_safe": 3.0}

@@ -127,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         args, checkpoints, fields.get("preset"), fields.get("overrides", {})
     )
     _warn_other_layers(args.name, checkpoints, learned.specs(fields.get("layers")))
+    _say_trained_parameters(checkpoints, fields["overrides"])
     fields["preset"] = preset or "paper"
     out = args.out or "results/evaluate"
     status = run_and_report(ExperimentConfig(**fields), out, args)
@@ -135,6 +136,28 @@ def run(args: argparse.Namespace) -> int:
     keys = [key for key, _ in OVERALL_COLUMNS]
     print(table([h for _, h in OVERALL_COLUMNS], [[row[k] for k in keys] for row in summary]))
     return status
+
+
+def _say_trained_parameters(
+    checkpoints: dict[str, tuple[str, Checkpoint]], overrides: dict[str, Any]
+) -> None:
+    """Print the checkpoints' parameters the evaluation applies: to every condition.
+
+    Parameters are the model's, not one condition's: a policy trained with an MPC weight,
+    say, also changes the MPC it is compared with.
+    """
+    trained = {
+        name: value
+        for _, checkpoint in checkpoints.values()
+        for name, value in checkpoint_overrides(checkpoint.env).items()
+        if overrides.get(name) == value
+    }
+    if trained:
+        listed = ", ".join(f"{name} = {value!r}" for name, value in sorted(trained.items()))
+        print(
+            f"every condition, the baselines' included, runs with the parameters the policy "
+            f"was trained with: {listed} (--set NAME=VALUE replaces one)"
+        )
 
 
 def _warn_other_layers(
