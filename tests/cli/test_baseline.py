@@ -238,3 +238,25 @@ def test_the_baseline_runs_on_a_crowd_scenario(tmp_path, capsys):
     assert row["error"] is None and row["efficiency"] is not None
     assert (tmp_path / "agents.csv").read_text().count("\n") == 1 + 3 + 2  # header, 5 users
     assert "## Road users (crowd conditions)" in (tmp_path / "report.md").read_text()
+
+
+def test_car_following_is_a_base_layer_of_the_crowd_conditions(tmp_path):
+    crowd = ["--scenario", "crowd_crossing:vehicles_per_lane=2", "--set", "time_limit=20"]
+    assert fields("--car-following", "none")["layers"] == {"car_following": "none"}
+    assert fields("--car-following", "idm:max_accel=1.5")["layers"] == {
+        "car_following": {"type": "idm", "max_accel": 1.5}
+    }
+    argv = ["baseline", *crowd, *ONE_CELL, "--controllers", "oac", "--car-following", "none"]
+    assert main([*argv, "--out", str(tmp_path / "run")]) == 0
+    assert config_of(tmp_path / "run")["conditions"]["oac"]["car_following"] == "none"
+
+
+def test_a_bad_car_following_flag_says_why(tmp_path, capsys):
+    argv = ["baseline", *ONE_CELL, "--out", str(tmp_path / "x")]
+    assert main([*argv, "--car-following", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "--car-following 'nope': car_following: vehicle = 'nope' is not registered" in err
+    assert main([*argv, "--car-following", "idm"]) == 2  # the paper's crossing: nobody follows
+    err = capsys.readouterr().err
+    assert "base layers: car_following = 'idm': no condition runs a crowd scenario" in err
+    assert not (tmp_path / "x").exists()

@@ -437,6 +437,19 @@ def test_the_base_layers_may_give_a_vehicle_list_and_the_car_following(tmp_path)
     assert stored["mixed"]["car_following"] == stored["oac"]["car_following"] == "none"
 
 
+def test_a_base_car_following_leaves_the_one_on_one_conditions_alone():
+    conditions = [
+        Condition("crowd", {"scenario": FOLLOWING}),
+        Condition("paper", {"scenario": "paper_crossing"}),
+    ]
+    config = dataclasses.replace(
+        crowd_config(conditions), layers={"car_following": "none", "vehicle": "oac"}
+    )
+    stored = config.resolved().as_dict()["conditions"]
+    assert stored["crowd"]["car_following"] == "none"
+    assert "car_following" not in stored["paper"]
+
+
 def test_a_car_following_layer_that_cannot_be_built_is_named(tmp_path):
     bad = {"type": "policy", "checkpoint": str(tmp_path / "missing.npz")}
     for layers, named in (

@@ -101,6 +101,12 @@ def add_experiment_arguments(parser: argparse.ArgumentParser, *, episodes: int, 
             for kind in KINDS
         },
     )
+    parser.add_argument(
+        "--car-following",
+        metavar="SPEC",
+        help="on a crowd scenario: the vehicle layer that caps a vehicle behind a leader, "
+        "for every condition that does not give its own, or none (default idm)",
+    )
 
 
 def experiment_fields(args: argparse.Namespace) -> dict[str, Any]:
@@ -118,10 +124,13 @@ def experiment_fields(args: argparse.Namespace) -> dict[str, Any]:
             condition or layer that does not parse.
     """
     from vpi_marl.experiments.config import (
+        checked_entry,
         controller_conditions,
+        parse_condition_entry,
         parse_condition_text,
         read_experiment_file,
     )
+    from vpi_marl.experiments.crowds import CAR_FOLLOWING
 
     fields: dict[str, Any] = read_experiment_file(args.config) if args.config else {}
     given = {
@@ -137,6 +146,12 @@ def experiment_fields(args: argparse.Namespace) -> dict[str, Any]:
         conditions = controller_conditions(n.strip() for n in names if n.strip())
         fields["conditions"] = (*conditions, *map(parse_condition_text, args.condition))
     layers = layer_specs(args)
+    if args.car_following is not None:
+        try:
+            layers[CAR_FOLLOWING] = parse_condition_entry(CAR_FOLLOWING, args.car_following)
+            checked_entry(CAR_FOLLOWING, layers[CAR_FOLLOWING])
+        except ValueError as error:
+            raise ValueError(f"--car-following {args.car_following!r}: {error}") from None
     if layers:
         fields["layers"] = {**fields.get("layers", {}), **layers}
     if args.set:

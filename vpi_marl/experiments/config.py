@@ -203,16 +203,20 @@ def parse_condition_text(text: str) -> Condition:
         if kind in layers:
             raise ValueError(f"{form}; the {kind} layer is given twice")
         try:
-            layers[kind] = _parse_entry(kind, spec, form)
+            layers[kind] = parse_condition_entry(kind, spec, form)
         except ValueError as error:
             raise ValueError(f"{where}: {error}") from None
     return Condition(name, layers)
 
 
-def _parse_entry(kind: str, text: str, form: str) -> SpecLike:
+def parse_condition_entry(kind: str, text: str, form: str = CONDITION_FORM) -> SpecLike:
     """One ``KIND=SPEC`` of a condition's text: a spec, a vehicle list, a car-following layer.
 
     ``vehicle=[SPEC;SPEC...]`` is one spec per vehicle; ``car_following=none`` is none.
+    ``form`` starts the message of text that does not parse.
+
+    Raises:
+        ValueError: for text that does not parse.
     """
     if kind == CAR_FOLLOWING:
         return "none" if text == "none" else parse_spec_text("vehicle", text)
@@ -290,6 +294,11 @@ class ExperimentConfig:
             dataclasses.replace(condition, layers=_built(condition, base, params))
             for condition in self.conditions
         )
+        if CAR_FOLLOWING in base and not any(CAR_FOLLOWING in c.layers for c in conditions):
+            raise ValueError(
+                f"base layers: {CAR_FOLLOWING} = {entry_label(base[CAR_FOLLOWING])}: no "
+                "condition runs a crowd scenario, whose vehicles it would follow with"
+            )
         d_fronts = tuple(float(d) for d in self.d_fronts) or params.d_front_grid
         speeds = tuple(float(s) for s in self.speeds) or params.speed_grid
         for name, values in (("d_fronts", d_fronts), ("speeds", speeds)):
@@ -447,6 +456,8 @@ def _built(condition: Condition, base: Mapping[str, LayerSpec], params: Params) 
         specs.setdefault(CAR_FOLLOWING, car_following_spec(DEFAULT_CAR_FOLLOWING))
         check_crowd_condition(condition.name, specs, params, scenario)
         return specs
+    if CAR_FOLLOWING in specs and CAR_FOLLOWING not in condition.layers:
+        del specs[CAR_FOLLOWING]  # a base layer: for the crowd conditions only
     for key, what in (
         ("vehicle", "a list of vehicle layers"),
         (CAR_FOLLOWING, "a car-following layer"),
