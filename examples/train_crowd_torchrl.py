@@ -19,8 +19,12 @@ At the end the deterministic policy drives ``--eval-episodes`` crowds drawn from
 (``make train-crowd``, 7-8 minutes on a shared 2-core VM; docs/crowds.md has its results.)
 
 Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.png``,
-``training_state.pt`` (every trained role's actor and critic) and ``evaluation.json``
-(the two summaries). Run ``python examples/train_crowd_torchrl.py --help``.
+``training_state.pt`` (every trained role's actor and critic), ``final.npz`` (each
+trained role's deterministic actor, the ``crowd_vehicle`` and ``crowd_pedestrian``
+policies of a :mod:`vpi_marl.policies` checkpoint: ``crowd_policy:checkpoint=...``
+drives a crowd's vehicles with the first, :mod:`vpi_marl.crowd.policy`) and
+``evaluation.json`` (the two summaries). Run ``python examples/train_crowd_torchrl.py
+--help``.
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ from train_torchrl import (
     deterministic_actions,
     episode_returns,
     learning_curve,
+    policy_entry,
     ppo_update,
     save_training_state,
     with_counters,
@@ -59,6 +64,7 @@ from vpi_marl.crowd.env import BatchedCrowdEnv, row_generators
 from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.crowd.summary import summarise
 from vpi_marl.params import make_params
+from vpi_marl.policies import save_checkpoint
 from vpi_marl.specs import LayerSpec, parse_spec_text
 from vpi_marl.torchrl import CrowdCrossingEnv
 
@@ -235,6 +241,12 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
                 log.write(row)
         collector.shutdown()
         save_training_state(out / "training_state.pt", models)
+        save_checkpoint(
+            out / "final.npz",
+            {f"crowd_{m.role}": policy_entry(m, spaces[m.role]) for m in models},
+            env=kwargs,
+            training={"algorithm": "PPO", "frames": frames, "command": sys.argv},
+        )
         panels = [("episode return per agent", [f"return_{r}" for r in roles])]
         panels += [("episode length [steps]", ["episode_length"])]
         learning_curve(rows, panels, out / "learning_curve.png")

@@ -90,7 +90,12 @@ def vehicle_percept(world: World, feed: Any = None) -> VehiclePercept:
 
 
 #: Action bounds of the policy entries made by :func:`constant_policy_entry`.
-POLICY_BOUNDS = {"vehicle": ([-7.0], [7.0]), "pedestrian": ([-2.0, -2.0], [2.0, 2.0])}
+POLICY_BOUNDS = {
+    "vehicle": ([-7.0], [7.0]),
+    "pedestrian": ([-2.0, -2.0], [2.0, 2.0]),
+    "crowd_vehicle": ([-7.0], [7.0]),
+    "crowd_pedestrian": ([-2.0, -2.0], [2.0, 2.0]),
+}
 
 
 def constant_policy_entry(role: str, bias: Any = None, low: Any = None, high: Any = None):

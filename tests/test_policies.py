@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tests.helpers import constant_policy_entry
-from vpi_marl import crossing_v0, policies
+from vpi_marl import crossing_v0, crowd_crossing_v0, policies
 from vpi_marl.policies import ROLE_SIZES, Checkpoint, Policy
 
 
@@ -48,10 +48,17 @@ def pedestrian_entry(bias):
 
 def test_role_sizes_are_the_envs_observation_and_action_sizes():
     env = crossing_v0.parallel_env()
-    assert set(ROLE_SIZES) == set(env.possible_agents)
+    crowd = crowd_crossing_v0.parallel_env(learned="all")
+    agents = {
+        **{role: (env, role) for role in env.possible_agents},
+        "crowd_pedestrian": (crowd, "pedestrian_0"),
+        "crowd_vehicle": (crowd, "vehicle_0"),
+    }
+    assert set(ROLE_SIZES) == set(agents)
     for role, (observation_size, action_size) in ROLE_SIZES.items():
-        assert env.observation_space(role).shape == (observation_size,)
-        assert env.action_space(role).shape == (action_size,)
+        of, agent = agents[role]
+        assert of.observation_space(agent).shape == (observation_size,)
+        assert of.action_space(agent).shape == (action_size,)
 
 
 @pytest.mark.parametrize(
@@ -99,7 +106,12 @@ def test_actions_are_scaled_into_each_dimensions_range():
 @pytest.mark.parametrize(
     ("role", "change", "message"),
     [
-        ("cyclist", {}, "ck.pt: role 'cyclist' is not one of ['pedestrian', 'vehicle']"),
+        (
+            "cyclist",
+            {},
+            "ck.pt: role 'cyclist' is not one of ['pedestrian', 'vehicle', 'crowd_pedestrian', "
+            "'crowd_vehicle']",
+        ),
         ("vehicle", {"obs_loc": [math.nan] * 11}, "ck.pt, vehicle: obs_loc: expected finite"),
         ("vehicle", {"action_high": [-1.0]}, "ck.pt, vehicle: obs_scale must be > 0 and action"),
         ("vehicle", {"layers": []}, "ck.pt, vehicle: no layers"),

@@ -47,7 +47,7 @@ def checkpoint(tmp_path, request):
         tmp_path / "policy.npz",
         {
             role: random_entry(role, n, features=features[role])
-            for n, role in enumerate(policies.ROLE_SIZES)
+            for n, role in enumerate(("pedestrian", "vehicle"))  # the one-on-one roles
         },
         env={"preset": "paper"},
         training={"algorithm": "test", "frames": 3},

@@ -11,8 +11,10 @@ import pytest
 pytest.importorskip("torch", reason="needs the rl extra: pip install 'vpi-marl[rl]'")
 pytest.importorskip("torchrl", reason="needs the rl extra: pip install 'vpi-marl[rl]'")
 
+import numpy as np
 import torch
 
+from vpi_marl import policies
 from vpi_marl.cli import main
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
@@ -62,6 +64,33 @@ def test_a_tiny_run_trains_every_group_and_writes_its_outputs(tmp_path, learn, f
     assert stored["learned"]["vehicles"] == 6 * 2 and stored["learned"]["pedestrians"] == 6 * 6
     again = C.summarise(C.built_in_crowds(C.env_kwargs(args), 6, seed=args.eval_seed))
     assert evaluation["built_in"] == again  # the built-in layers on the evaluation's crowds
+    checkpoint = policies.load_checkpoint(tmp_path / "final.npz")
+    assert sorted(checkpoint.policies) == sorted(f"crowd_{role}" for role in C.LEARN[learn])
+    assert checkpoint.env == json.loads(json.dumps(C.env_kwargs(args)))
+
+
+def test_the_trained_vehicles_drive_vpi_marl_crowd_as_crowd_policy(tmp_path, capsys):
+    args, _ = _train(tmp_path / "run", "--learn", "vehicles")
+    kwargs = C.env_kwargs(args)
+    env = C.CrowdCrossingEnv(2, **kwargs)
+    space = {"vehicle": env.base.action_space("vehicle_0")}
+    rollout = env.rollout(5, break_when_any_done=False)
+    models = C.build_roles(["vehicle"], space, rollout, False, [16], args)
+    sys.modules["train_torchrl"].load_training_state(tmp_path / "run" / "training_state.pt", models)
+    observations = rollout.get(("vehicle", "observation"))
+    data = C.deterministic_actions(
+        models, C.TensorDict({"vehicle": {"observation": observations}}, [2, 5])
+    )
+    policy = policies.load_policy(tmp_path / "run" / "final.npz", "crowd_vehicle")
+    np.testing.assert_allclose(  # the numpy policy is the trained actor
+        policy.act_batch(observations.numpy()),
+        data.get(("vehicle", "action")).numpy(),
+        rtol=1e-5,
+        atol=1e-5,
+    )
+    spec = f"crowd_policy:checkpoint={tmp_path / 'run' / 'final.npz'}"
+    assert main(["crowd", "--episodes", "2", "--vehicle", spec, "--out", str(tmp_path / "c")]) == 0
+    assert "crowd_policy" in capsys.readouterr().out
 
 
 def test_the_steps_of_agents_that_had_ended_add_nothing_to_the_policys_loss():

@@ -40,6 +40,7 @@ DEFAULT_PLUGINS: tuple[str, ...] = (
     "vpi_marl.layers.ncap_target",
     "vpi_marl.ncap.scenarios",
     "vpi_marl.policies",
+    "vpi_marl.crowd.policy",
 )
 
 BUILTIN_DISTRIBUTION = "vpi-marl"

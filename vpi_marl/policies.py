@@ -11,7 +11,7 @@ file from elsewhere cannot run code when loaded. Its layout (:data:`FORMAT`, ver
       "env": {...},        # the crossing_v0.parallel_env keyword arguments of training
       "training": {...},   # free-form: algorithm, frames, seed, command line, ...
       "policies": {
-        "vehicle": {       # and/or "pedestrian"
+        "vehicle": {       # and/or "pedestrian" (or a crowd's: "crowd_vehicle", ...)
           "observation_size": 11, "action_size": 1,
           "features": ["time_to_obstruction"],   # optional, FEATURES' names
           "obs_loc": tensor(12), "obs_scale": tensor(12),
@@ -46,6 +46,8 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.batched.state import PedestrianPercepts, VehiclePercepts
+from vpi_marl.crowd.observations import PEDESTRIAN_OBS as CROWD_PEDESTRIAN_OBS
+from vpi_marl.crowd.observations import VEHICLE_OBS as CROWD_VEHICLE_OBS
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.layers.learned import BatchedVelocityFollowing, VelocityFollowingPedestrian
 from vpi_marl.observations import PEDESTRIAN_SIZE, VEHICLE_SIZE, Observer, as_rows
@@ -71,6 +73,10 @@ NUMPY_SUFFIX = ".npz"
 ROLE_SIZES: dict[str, tuple[int, int]] = {
     "pedestrian": (PEDESTRIAN_SIZE, 2),
     "vehicle": (VEHICLE_SIZE, 1),
+    # policies trained in crowds (examples/train_crowd_torchrl.py; crowd_crossing_v0's
+    # observations): the vehicle's drives the layer crowd_policy (vpi_marl.crowd.policy)
+    "crowd_pedestrian": (CROWD_PEDESTRIAN_OBS, 2),
+    "crowd_vehicle": (CROWD_VEHICLE_OBS, 1),
 }
 ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "tanh": np.tanh,
@@ -103,6 +109,8 @@ def time_to_obstruction(observation: Any) -> Any:
 FEATURES: dict[str, dict[str, Callable[[Any], Any]]] = {
     "pedestrian": {},
     "vehicle": {"time_to_obstruction": time_to_obstruction},
+    "crowd_pedestrian": {},
+    "crowd_vehicle": {},
 }
 
 

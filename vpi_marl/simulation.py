@@ -59,6 +59,10 @@ class Layers:
 
     def __post_init__(self) -> None:
         self.names = {kind: self.names.get(kind, spec.label) for kind, spec in self.specs.items()}
+        for kind, layer in self.built.items():
+            why = getattr(layer, "crowd_only", None)  # vpi_marl.crowd.policy
+            if why:
+                raise ValueError(f"{kind} = {self.names[kind]!r} cannot run here: {why}")
 
     def __getattr__(self, kind: str) -> Any:
         built = self.__dict__.get("built", {})

@@ -54,7 +54,10 @@ def test_every_layer_is_listed_with_its_plugin_distribution_and_settings(capsys)
             entry.plugin,
             entry.distribution,
             ", ".join(entry.settings.names()).replace(
-                "checkpoint", "checkpoint (required)" if entry.name == "policy" else "checkpoint"
+                "checkpoint",
+                "checkpoint (required)"
+                if entry.name in ("policy", "crowd_policy")
+                else "checkpoint",
             )
             if entry.settings
             else "-",

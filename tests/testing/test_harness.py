@@ -46,14 +46,19 @@ def test_every_kind_has_its_check() -> None:
 
 
 def test_every_built_in_layer_is_checked_but_the_trained_policy() -> None:
-    # The trained policy needs a checkpoint (a required setting): it is left out.
+    # The trained policies need a checkpoint (a required setting): they are left out
+    # (crowd_policy, which drives crowds only, is checked in tests/test_crowd_policy.py).
     left_out = [
         (kind, name)
         for kind in KIND_NAMES
         for name in registry.names(kind)
         if name not in built_ins(kind)
     ]
-    assert left_out == [("pedestrian", "policy"), ("vehicle", "policy")]
+    assert left_out == [
+        ("pedestrian", "policy"),
+        ("vehicle", "crowd_policy"),
+        ("vehicle", "policy"),
+    ]
     assert all(built_ins(kind) for kind in KIND_NAMES)
 
 

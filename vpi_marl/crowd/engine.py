@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 
-from vpi_marl import registry
 from vpi_marl.batched.adapter import overridden_since
 from vpi_marl.batched.protocols import BatchedStochastic
 from vpi_marl.batched.state import BatchedWorld, VehiclePercepts
@@ -44,18 +43,18 @@ from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
 from vpi_marl.metrics import capped_speed, efficiency, over_speed
 from vpi_marl.ops import fold_last
 from vpi_marl.params import Params
-from vpi_marl.protocols import CrowdScenarioSampler, Stochastic, implements
+from vpi_marl.protocols import ActionDriven, CrowdScenarioSampler, Stochastic, implements
 from vpi_marl.specs import LayerSpec, SpecLike
 
 
 def batched_vehicle_layer(spec: LayerSpec, params: Params, rows: int, what: str) -> Any:
     """The batched form of a vehicle controller for ``rows`` vehicle rows, or ValueError."""
-    if registry.takes_actions("vehicle", spec.type):
+    layer = spec.build(params)
+    if implements(layer, ActionDriven):
         raise ValueError(
             f"{what} = {spec.label!r} takes RL actions: a crowd's learned vehicles are "
             "chosen by agent (crowd_crossing_v0's learned=...), the others need a controller"
         )
-    layer = spec.build(params)
     make = getattr(layer, "batched", None)
     if make is None:
         raise ValueError(
@@ -622,10 +621,18 @@ class CrowdSimulation:
             self.following.active = active
         percept = self._vehicle_percept()
         u = np.zeros(shape)
+        observed = None  # the vehicles' crowd observations, for a layer that reads them
         for group in self.vehicle_groups:
             if hasattr(group.layer, "active"):
                 group.layer.active = active if group.rows is None else active & group.rows
-            command = np.asarray(group.layer.command(percept), dtype=float).reshape(shape)
+            if hasattr(group.layer, "crowd_command"):  # vpi_marl.crowd.policy
+                if observed is None:
+                    from vpi_marl.crowd.observations import vehicle_observations
+
+                    observed = vehicle_observations(self)
+                command = group.layer.crowd_command(observed)
+            else:
+                command = np.asarray(group.layer.command(percept), dtype=float).reshape(shape)
             u = command if group.columns is None else np.where(group.columns, command, u)
         if self.following is not None:
             following = np.asarray(self.following.command(percept), dtype=float).reshape(shape)

@@ -437,12 +437,6 @@ def _built(condition: Condition, base: Mapping[str, LayerSpec], params: Params) 
                     f"{type(error).__name__}: {error}"
                 ) from error
             built.setdefault(key, layer)
-    first = {kind: each_spec(specs[kind])[0] for kind in KIND_NAMES}  # a list's first
-    Layers(first, built).refuse_learned(
-        f"condition {condition.name!r}: ",
-        "the experiment needs layers that do not (a trained policy runs as "
-        "{'type': 'policy', 'checkpoint': PATH})",
-    )
     scenario = built["scenario"]
     missing = [key for key in GRID_OPTIONS if key not in scenario.option_keys]
     if missing:
@@ -467,6 +461,15 @@ def _built(condition: Condition, base: Mapping[str, LayerSpec], params: Params) 
                 f"condition {condition.name!r}: {key} = {entry_label(specs[key])}: {what} is for "
                 f"crowd scenarios; scenario {specs['scenario'].label!r} has one vehicle"
             )
+    try:
+        layers = Layers({k: specs[k] for k in KIND_NAMES}, {k: built[k] for k in KIND_NAMES})
+    except ValueError as error:  # a layer for crowds only
+        raise ValueError(f"condition {condition.name!r}: {error}") from None
+    layers.refuse_learned(
+        f"condition {condition.name!r}: ",
+        "the experiment needs layers that do not (a trained policy runs as "
+        "{'type': 'policy', 'checkpoint': PATH})",
+    )
     return specs
 
 
