@@ -649,14 +649,14 @@ def test_each_vehicle_runs_its_own_layer_as_it_would_among_its_like():
     alike = {name: four_vehicle_crowds(name) for name in ("mpc", "idm", "oac")}
     mixed_commands = mixed._commands
 
-    def commands_checked():
+    def commands_checked(observed):
         """The mixed commands, each vehicle's checked against its alike sim's, from here."""
-        u = mixed_commands()
+        u = mixed_commands(observed)
         for name, sim in alike.items():  # each alike sim commands once a step
             for field in ("ped_x", "ped_y", "ped_vx", "ped_vy", "veh_s", "veh_v", "veh_u", "t"):
                 setattr(sim.world, field, getattr(mixed.world, field).copy())
             sim.perceived, sim.running = mixed.perceived.copy(), mixed.running.copy()
-            expected = sim._commands()
+            expected = sim._commands(observed)
             for j, layer in enumerate(["mpc", "idm", "oac", "idm"]):
                 if layer == name:
                     np.testing.assert_array_equal(u[:, j], expected[:, j], name)

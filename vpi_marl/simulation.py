@@ -115,14 +115,14 @@ def build_layers(params: Params, **specs: SpecLike) -> Layers:
         ValueError: for an unknown kind, an unregistered name or bad settings.
     """
     checked = layer_specs(**specs)
-    layers = Layers(checked, {kind: spec.build(params) for kind, spec in checked.items()})
-    if is_crowd(layers.scenario):
+    built = {kind: spec.build(params) for kind, spec in checked.items()}
+    if is_crowd(built["scenario"]):
         raise ValueError(
-            f"scenario = {layers.names['scenario']!r} places a crowd: run it in "
+            f"scenario = {checked['scenario'].label!r} places a crowd: run it in "
             "vpi_marl.crowd_crossing_v0 or with vpi-marl crowd (this engine runs one "
             "pedestrian and one vehicle)"
         )
-    return layers
+    return Layers(checked, built)
 
 
 class Simulation:

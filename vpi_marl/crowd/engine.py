@@ -47,8 +47,14 @@ from vpi_marl.protocols import ActionDriven, CrowdScenarioSampler, Stochastic, i
 from vpi_marl.specs import LayerSpec, SpecLike
 
 
-def batched_vehicle_layer(spec: LayerSpec, params: Params, rows: int, what: str) -> Any:
-    """The batched form of a vehicle controller for ``rows`` vehicle rows, or ValueError."""
+def batched_vehicle_layer(
+    spec: LayerSpec, params: Params, rows: int, what: str, following: bool = False
+) -> Any:
+    """The batched form of a vehicle controller for ``rows`` vehicle rows, or ValueError.
+
+    ``following``: for the car-following layer, which takes each vehicle's one-on-one
+    view of its leader (a layer that reads the crowd's observations cannot).
+    """
     layer = spec.build(params)
     if implements(layer, ActionDriven):
         raise ValueError(
@@ -70,6 +76,12 @@ def batched_vehicle_layer(spec: LayerSpec, params: Params, rows: int, what: str)
             "batched(num_envs) (see the plugin guide, 'the batched form')"
         )
     batched = make(rows)
+    if following and hasattr(batched, "crowd_command"):
+        raise ValueError(
+            f"{what} = {spec.label!r} reads the crowd's observations: it drives vehicles as "
+            "their vehicle layer (vehicle=...), not as the car-following layer, which "
+            "takes each vehicle's view of its leader (idm, or another controller)"
+        )
     if implements(layer, Stochastic) and not implements(batched, BatchedStochastic):
         raise ValueError(
             f"{what} = {spec.label!r} draws random numbers (it has reseed) but its batched "
@@ -208,7 +220,9 @@ class CrowdSimulation:
         self.following = (
             None
             if self.following_spec is None
-            else batched_vehicle_layer(self.following_spec, p, max(rows, 1), "car_following")
+            else batched_vehicle_layer(
+                self.following_spec, p, max(rows, 1), "car_following", following=True
+            )
         )
         #: The vehicle layers that draw random numbers (each computes every vehicle's row).
         self._stochastic = [
@@ -537,6 +551,9 @@ class CrowdSimulation:
         """Advance every running episode by one step; returns ``(B,)`` collisions."""
         p, w = self.params, self.world
         running = self.running
+        # what a layer that reads the crowd's observations sees: the env's, before this
+        # step's spawns and perception (a learned agent acts on the same)
+        observed = self._observations_for_layers()
         self.present |= self.spawn_time <= w.t[:, None] + 1e-9
         self._perceive()
         self.watcher.observe((w.ped_x, w.ped_y, w.ped_vx, w.ped_vy), self.perceived, running)
@@ -557,7 +574,7 @@ class CrowdSimulation:
         )
         if self.learned_pedestrian.any():
             fx, fy = self._learned_force(fx, fy)
-        u = self._commands()
+        u = self._commands(observed)
         u = self.vehicle_motion.limit(w, u)
         # collisions, before anything moves
         distance = self.distances()
@@ -611,8 +628,20 @@ class CrowdSimulation:
         self.pedestrians.lane = np.where(learned, lanes.astype(np.int64), self.pedestrians.lane)
         return fx, fy
 
-    def _commands(self) -> np.ndarray:
-        """Every vehicle's command before its actuator limits, ``(B, n_veh)``."""
+    def _observations_for_layers(self) -> np.ndarray | None:
+        """The vehicles' crowd observations if a vehicle layer reads them (else None)."""
+        if not any(hasattr(group.layer, "crowd_command") for group in self.vehicle_groups):
+            return None
+        from vpi_marl.crowd.observations import vehicle_observations
+
+        return vehicle_observations(self)
+
+    def _commands(self, observed: np.ndarray | None) -> np.ndarray:
+        """Every vehicle's command before its actuator limits, ``(B, n_veh)``.
+
+        ``observed`` are the vehicles' crowd observations for a layer that reads them
+        (:meth:`_observations_for_layers`).
+        """
         shape = (self.num_envs, self.n_veh)
         if self.n_veh == 0:
             return np.zeros(shape)
@@ -621,16 +650,11 @@ class CrowdSimulation:
             self.following.active = active
         percept = self._vehicle_percept()
         u = np.zeros(shape)
-        observed = None  # the vehicles' crowd observations, for a layer that reads them
         for group in self.vehicle_groups:
             if hasattr(group.layer, "active"):
                 group.layer.active = active if group.rows is None else active & group.rows
-            if hasattr(group.layer, "crowd_command"):  # vpi_marl.crowd.policy
-                if observed is None:
-                    from vpi_marl.crowd.observations import vehicle_observations
-
-                    observed = vehicle_observations(self)
-                command = group.layer.crowd_command(observed)
+            if observed is not None and hasattr(group.layer, "crowd_command"):
+                command = group.layer.crowd_command(observed)  # vpi_marl.crowd.policy
             else:
                 command = np.asarray(group.layer.command(percept), dtype=float).reshape(shape)
             u = command if group.columns is None else np.where(group.columns, command, u)

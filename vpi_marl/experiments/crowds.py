@@ -80,7 +80,7 @@ def check_crowd_condition(
         layers.append((CAR_FOLLOWING, following))
     for what, spec in layers:
         try:
-            batched_vehicle_layer(spec, params, 1, what)
+            batched_vehicle_layer(spec, params, 1, what, following=what == CAR_FOLLOWING)
         except ValueError as error:
             raise ValueError(f"condition {name!r}: {error}") from None
         except Exception as error:  # any failure of a plugin's batched form: say whose

@@ -192,6 +192,7 @@ def subject(kind: str, layer: LayerLike, params: Params, settings: SettingsLike 
             )
         built = Subject(kind, type(layer).__name__, layer, None)
         expect_members(kind, built.label, layer)
+        refuse_crowd_only(built.label, layer)
         return built
     elif callable(layer):
         name = getattr(layer, "__qualname__", None) or repr(layer)
@@ -226,7 +227,16 @@ def subject(kind: str, layer: LayerLike, params: Params, settings: SettingsLike 
         expect_members(kind, label, made)
         return made
 
-    return Subject(kind, name, make(), make)
+    made = make()
+    refuse_crowd_only(label, made)
+    return Subject(kind, name, made, make)
+
+
+def refuse_crowd_only(label: str, layer: Any) -> None:
+    """ValueError for a layer that runs in crowds only: the checks run one-on-one episodes."""
+    why = getattr(layer, "crowd_only", None)  # vpi_marl.crowd.policy
+    if why:
+        raise ValueError(f"{label}: {why}; the checks run one-on-one episodes")
 
 
 def expect_members(kind: str, label: str, layer: Any) -> None:
