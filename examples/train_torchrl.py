@@ -66,8 +66,7 @@ from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS
 from vpi_marl.kinds import DEFAULT_LAYERS, ROLES
 from vpi_marl.params import make_params
 from vpi_marl.policies import FEATURES, check_features, save_checkpoint, with_features
-from vpi_marl.protocols import Stochastic, implements
-from vpi_marl.registry import takes_actions
+from vpi_marl.protocols import ActionDriven, Stochastic, implements
 from vpi_marl.rewards import CrossingRewards
 from vpi_marl.simulation import build_layers
 from vpi_marl.specs import LayerSpec, parse_spec_text
@@ -418,9 +417,9 @@ def teacher_layer(teacher: str, params: Any) -> Any:
         spec = LayerSpec.of("vehicle", parse_spec_text("vehicle", teacher))
     except ValueError as error:
         raise ValueError(f"--imitate = {teacher!r}: {error}") from None
-    if takes_actions("vehicle", spec.type):
-        raise ValueError(f"--imitate = {teacher!r}: takes RL actions; expected a controller")
     layer = build_layers(params, vehicle=spec).built["vehicle"]
+    if implements(layer, ActionDriven):  # the built layer: a spec may need its settings
+        raise ValueError(f"--imitate = {teacher!r}: takes RL actions; expected a controller")
     if not hasattr(layer, "batched") or implements(layer, Stochastic):
         raise ValueError(
             f"--imitate = {teacher!r}: expected a deterministic vehicle controller with a "

@@ -537,6 +537,9 @@ def test_bad_imitation_flags_are_refused_naming_them(argv, message, capsys):
 def test_the_teacher_is_a_spec_with_its_settings():
     teacher = T.teacher_layer("mpc:w_u=0.3", make_params("paper"))
     assert (teacher.params.w_v, teacher.params.w_u) == (1.0, 0.3)
+    shipped = policies.SHIPPED_CHECKPOINTS["vehicle"]  # a required setting, given
+    teacher = T.teacher_layer(f"policy:checkpoint={shipped}", make_params("paper"))
+    assert teacher.policy is policies.load_policy(shipped, "vehicle")
 
 
 def test_a_warmup_as_long_as_the_run_is_allowed_only_after_cloning(capsys):
