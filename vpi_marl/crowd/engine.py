@@ -224,12 +224,18 @@ class CrowdSimulation:
                 self.following_spec, p, max(rows, 1), "car_following", following=True
             )
         )
-        #: The vehicle layers that draw random numbers (each computes every vehicle's row).
+        #: ``(label, layer)`` of the vehicle layers that draw random numbers (each computes
+        #: every vehicle's row).
+        labelled = [(group.spec.label, group.layer) for group in self.vehicle_groups]
+        if self.following_spec is not None:
+            labelled.append((f"{self.following_spec.label} (car following)", self.following))
         self._stochastic = [
-            layer
-            for layer in [group.layer for group in self.vehicle_groups] + [self.following]
-            if layer is not None and implements(layer, BatchedStochastic)
+            (label, layer) for label, layer in labelled if implements(layer, BatchedStochastic)
         ]
+        #: Whether a vehicle layer reads the crowd's observations (vpi_marl.crowd.policy).
+        self._reads_observations = any(
+            hasattr(group.layer, "crowd_command") for group in self.vehicle_groups
+        )
         self.predictor_spec = LayerSpec.of("predictor", predictor)
         filters = crowd_filters(self.predictor_spec, p, (num_envs, self.n_veh, n_ped))
         self.watcher = Watcher(p, self.frames, max(rows, 1), filters)
@@ -367,9 +373,10 @@ class CrowdSimulation:
         if rngs is not None and len(rngs) != len(rows):
             raise ValueError(f"reset: {len(rows)} rows and {len(rngs)} generators (rngs)")
         if self._stochastic and rngs is None:
+            labels = ", ".join(repr(label) for label, _ in self._stochastic)
             raise ValueError(
-                f"reset: the vehicle layer(s) {self._stochastic_labels()} draw random "
-                "numbers: reset needs each episode's generator (rngs, one per row)"
+                f"reset: the vehicle layer(s) {labels} draw random numbers: reset needs "
+                "each episode's generator (rngs, one per row)"
             )
         for row, scenario in zip(rows.tolist(), scenarios, strict=True):
             if scenario.n_ped != self.n_ped or scenario.n_veh != self.n_veh:
@@ -450,23 +457,11 @@ class CrowdSimulation:
             [[int(rng.integers(2**63)) for _ in range(self.n_veh)] for _ in self._stochastic]
             for rng in rngs
         ]
-        for n, layer in enumerate(self._stochastic):
+        for n, (_, layer) in enumerate(self._stochastic):
             layer.reseed(
                 vehicle_rows,
                 [np.random.default_rng(seed) for episode in seeds for seed in episode[n]],
             )
-
-    def _stochastic_labels(self) -> str:
-        """The labels of the vehicle layers that draw random numbers."""
-        labels = [
-            group.spec.label
-            for group in self.vehicle_groups
-            if implements(group.layer, BatchedStochastic)
-        ]
-        if self.following is not None and implements(self.following, BatchedStochastic):
-            assert self.following_spec is not None
-            labels.append(f"{self.following_spec.label} (car following)")
-        return ", ".join(repr(label) for label in labels)
 
     # -- perception ----------------------------------------------------------------------
     def _perceive(self, rows: np.ndarray | None = None) -> None:
@@ -630,7 +625,7 @@ class CrowdSimulation:
 
     def _observations_for_layers(self) -> np.ndarray | None:
         """The vehicles' crowd observations if a vehicle layer reads them (else None)."""
-        if not any(hasattr(group.layer, "crowd_command") for group in self.vehicle_groups):
+        if not self._reads_observations:
             return None
         from vpi_marl.crowd.observations import vehicle_observations
 

@@ -294,6 +294,7 @@ class ExperimentConfig:
             dataclasses.replace(condition, layers=_built(condition, base, params))
             for condition in self.conditions
         )
+        # every crowd condition has a car-following entry now, the others none
         if CAR_FOLLOWING in base and not any(CAR_FOLLOWING in c.layers for c in conditions):
             raise ValueError(
                 f"base layers: {CAR_FOLLOWING} = {entry_label(base[CAR_FOLLOWING])}: no "
