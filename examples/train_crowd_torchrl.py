@@ -22,7 +22,7 @@ Outputs in ``--out``: ``metrics.csv`` (one row per iteration), ``learning_curve.
 ``training_state.pt`` (every trained role's actor and critic), ``final.npz`` (each
 trained role's deterministic actor, the ``crowd_vehicle`` and ``crowd_pedestrian``
 policies of a :mod:`vpi_marl.policies` checkpoint: ``crowd_policy:checkpoint=...``
-drives a crowd's vehicles with the first, :mod:`vpi_marl.crowd.policy`) and
+drives a crowd's road users of either role with them, :mod:`vpi_marl.crowd.policy`) and
 ``evaluation.json`` (the two summaries). Run ``python examples/train_crowd_torchrl.py
 --help``.
 """

@@ -1,4 +1,4 @@
-"""``crowd_policy``: a vehicle policy trained in crowds drives a crowd's vehicles."""
+"""``crowd_policy``: policies trained in crowds drive a crowd's vehicles or pedestrians."""
 
 import math
 
@@ -12,9 +12,11 @@ from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.env import BatchedCrowdEnv
 from vpi_marl.crowd.observations import vehicle_observations
 from vpi_marl.crowd.scenario import CrowdCrossing, CrowdSettings
+from vpi_marl.experiments import store
 from vpi_marl.experiments.baseline import run_experiment
 from vpi_marl.experiments.config import Condition, ExperimentConfig
 from vpi_marl.params import make_params
+from vpi_marl.specs import LayerSpec
 from vpi_marl.testing import check_layer
 
 PARAMS = make_params("paper", time_limit=20.0)
@@ -161,3 +163,168 @@ def test_a_one_on_one_policy_with_its_checkpoint_runs_in_crowds_as_ppo_does():
         for sim in runs:
             sim.step()
     np.testing.assert_array_equal(runs[0].world.veh_v, runs[1].world.veh_v)
+
+
+# -- the pedestrian layer ------------------------------------------------------------------
+#: The desired velocity the constant pedestrian policy gives [m/s] (its own frame).
+STROLL = (0.3, 0.9)
+
+
+def strolling_checkpoint(path):
+    """A crowd pedestrian policy that always asks for STROLL: tanh(loc) = STROLL / 2."""
+    bias = [math.atanh(STROLL[0] / 2.0), math.atanh(STROLL[1] / 2.0), 0.0, 0.0]
+    entry = constant_policy_entry("crowd_pedestrian", bias=bias)
+    return policies.save_checkpoint(path, {"crowd_pedestrian": entry}, env={})
+
+
+def random_pedestrian_checkpoint(path, seed=0, hidden=16):
+    """A crowd pedestrian policy of random weights: each pedestrian's command differs."""
+    rng = np.random.default_rng(seed)
+    size, _ = policies.ROLE_SIZES["crowd_pedestrian"]
+    entry = {
+        "observation_size": size,
+        "action_size": 2,
+        "obs_loc": rng.normal(size=size),
+        "obs_scale": rng.uniform(1.0, 5.0, size),
+        "activation": "tanh",
+        "layers": [
+            {"weight": rng.normal(size=(hidden, size)), "bias": rng.normal(size=hidden)},
+            {"weight": rng.normal(size=(4, hidden)), "bias": np.array([0.0, 1.0, 0.0, 0.0])},
+        ],
+        "action_low": [-2.0, -2.0],
+        "action_high": [2.0, 2.0],
+    }
+    return policies.save_checkpoint(path, {"crowd_pedestrian": entry}, env={})
+
+
+def pedestrian_spec(path):
+    return {"type": "crowd_policy", "checkpoint": str(path)}
+
+
+def test_the_pedestrian_policy_gives_every_pedestrian_its_desired_velocity(tmp_path):
+    sampler = CrowdCrossing(PARAMS, CrowdSettings())
+    spec = pedestrian_spec(strolling_checkpoint(tmp_path / "p.npz"))
+    sim = CrowdSimulation.of_scenario(PARAMS, sampler, 3, pedestrian=spec)
+    sim.reset(np.arange(3), [sampler.sample(np.random.default_rng(n), {}) for n in range(3)])
+    for _ in range(40):  # 4 s: k_des (v_cmd - v) has relaxed to the command
+        sim.step()
+    walking = sim.present & ~sim.pedestrian_done() & sim.running[:, None]
+    assert walking.sum() >= 6
+    side = np.where(sim.from_far_side, -1.0, 1.0)
+    np.testing.assert_allclose((side * sim.world.ped_vx)[walking], STROLL[0], atol=0.05)
+    np.testing.assert_allclose((side * sim.world.ped_vy)[walking], STROLL[1], atol=0.05)
+    metrics = sim.metrics(0)
+    assert metrics["pedestrian_layer"] == f"crowd_policy(checkpoint={spec['checkpoint']!r})"
+    assert all(ped["accepted_gaps"] == [None, None] for ped in metrics["pedestrians"])
+    assert all(ped["waiting_time"] == 0.0 for ped in metrics["pedestrians"])
+    assert {ped["layer"] for ped in metrics["pedestrians"]} == {metrics["pedestrian_layer"]}
+
+
+def test_the_pedestrian_layer_walks_as_the_policy_walks_the_envs_learned_pedestrians(tmp_path):
+    """The same observations, so the same commands, every step of the episode (a learned
+    pedestrian across walks on at its desired speed, as the layer's does)."""
+    path = random_pedestrian_checkpoint(tmp_path / "r.npz")
+    policy = policies.load_policy(path, "crowd_pedestrian")
+    env = BatchedCrowdEnv(4, autoreset=None, learned="pedestrians", time_limit=20.0)
+    observations, _ = env.reset(seed=3)
+    layer = CrowdSimulation.of_scenario(
+        env.sim.params, env.sampler, 4, pedestrian=pedestrian_spec(path)
+    )
+    layer.reset(np.arange(4), env.sim.scenarios)
+    walkers = [agent for agent in env.possible_agents if agent.startswith("pedestrian")]
+    steps = 0
+    while env.sim.running.any():
+        actions = policy.act_batch(np.stack([observations[a] for a in walkers], 1))
+        observations, *_ = env.step({a: actions[:, i] for i, a in enumerate(walkers)})
+        layer.step()
+        for name in ("ped_x", "ped_y", "ped_vx", "ped_vy", "veh_s", "veh_v"):
+            np.testing.assert_array_equal(getattr(layer.world, name), getattr(env.sim.world, name))
+        np.testing.assert_array_equal(layer.pedestrians.phase, env.sim.pedestrians.phase)
+        steps += 1
+    assert steps > 20 and np.ptp(layer.world.ped_vy[layer.present]) > 0.1
+
+    def walkers_metrics(sim):  # all but the layer that drove them
+        return [
+            [{**ped, "layer": None} for ped in sim.metrics(row)["pedestrians"]] for row in range(4)
+        ]
+
+    assert walkers_metrics(layer) == walkers_metrics(env.sim)
+
+
+def test_the_env_drives_its_unlearned_pedestrians_with_the_layer(tmp_path):
+    spec = pedestrian_spec(strolling_checkpoint(tmp_path / "p.npz"))
+    env = BatchedCrowdEnv(2, autoreset=None, learned=["pedestrian_0", "vehicle_0"], pedestrian=spec)
+    env.reset(seed=0)
+    standing = {agent: np.zeros(env.action_space(agent).shape) for agent in env.possible_agents}
+    for _ in range(40):
+        env.step({agent: np.broadcast_to(a, (2, *a.shape)) for agent, a in standing.items()})
+    sim = env.sim
+    side = np.where(sim.from_far_side, -1.0, 1.0)
+    others = sim.present[:, 1:] & ~sim.pedestrian_done()[:, 1:] & sim.running[:, None]
+    assert others.any()
+    np.testing.assert_allclose((side * sim.world.ped_vy)[:, 1:][others], STROLL[1], atol=0.05)
+    learned = sim.present[:, 0] & ~sim.pedestrian_done()[:, 0]  # its actions: stand still
+    np.testing.assert_allclose(sim.world.ped_vy[:, 0][learned], 0.0, atol=0.05)
+    layers = [ped["layer"] for ped in sim.metrics(0)["pedestrians"]]
+    assert layers == ["learned"] + [LayerSpec.of("pedestrian", spec).label] * 5
+
+
+@pytest.mark.parametrize(
+    ("pedestrian", "message"),
+    [
+        ("learned", r"pedestrian = 'learned' takes RL actions: a crowd's learned pedestrians"),
+        ("ppo", r"pedestrian = 'ppo' has no crowd form: .*\('social_force'\)"),
+        ("ncap_target", r"pedestrian = 'ncap_target' has no crowd form"),
+    ],
+)
+def test_a_pedestrian_layer_without_a_crowd_form_is_refused(pedestrian, message):
+    sampler = CrowdCrossing(PARAMS, CrowdSettings())
+    with pytest.raises(ValueError, match=message):
+        CrowdSimulation.of_scenario(PARAMS, sampler, 1, pedestrian=pedestrian)
+
+
+def test_the_one_on_one_engines_refuse_the_pedestrian_layer(tmp_path):
+    spec = pedestrian_spec(strolling_checkpoint(tmp_path / "p.npz"))
+    message = r'pedestrian = "crowd_policy\(checkpoint=.*\)" cannot run here: it drives a crowd'
+    with pytest.raises(ValueError, match=message):
+        crossing_v0.parallel_env(pedestrian=spec)
+    with pytest.raises(ValueError, match=message):
+        run_episode(pedestrian=spec, seed=0)
+    config = ExperimentConfig(episodes=1, conditions=(Condition("walker", {"pedestrian": spec}),))
+    with pytest.raises(ValueError, match=f"condition 'walker': {message}"):
+        config.resolved()
+    with pytest.raises(ValueError, match=r"crowd's pedestrians only .*; the checks run one-on"):
+        check_layer("pedestrian", spec)
+
+
+def test_a_checkpoint_without_a_crowd_pedestrian_policy_is_refused(tmp_path):
+    path = braking_checkpoint(tmp_path / "v.npz")
+    sampler = CrowdCrossing(PARAMS, CrowdSettings())
+    with pytest.raises(ValueError, match=r"holds no crowd_pedestrian policy \(it holds: \["):
+        CrowdSimulation.of_scenario(PARAMS, sampler, 1, pedestrian=pedestrian_spec(path))
+
+
+def test_a_crowd_condition_of_the_experiment_runs_the_pedestrian_layer(tmp_path):
+    spec = pedestrian_spec(strolling_checkpoint(tmp_path / "p.npz"))
+    config = ExperimentConfig(
+        episodes=1,
+        d_fronts=(21.5,),
+        speeds=(8.0,),
+        layers={"scenario": "crowd_crossing", "vehicle": "vkc"},
+        overrides={"time_limit": 20.0},
+        conditions=(Condition("strolling", {"pedestrian": spec}), Condition("crowd", {})),
+    )
+    summary = run_experiment(config, tmp_path / "run")
+    assert (summary.ran, summary.failed) == (2, 0)
+    rows = {row["condition"]: row for row in rows_of(tmp_path / "run")}
+    assert rows["strolling"]["waiting_time"] == 0.0  # it judges no gap: it walks on
+    assert rows["crowd"]["waiting_time"] > 0.0
+    layers = {
+        (agent["condition"], agent["layer"])
+        for agent in store.read_run_agents(tmp_path / "run")
+        if agent["role"] == "pedestrian"
+    }
+    assert layers == {
+        ("strolling", LayerSpec.of("pedestrian", spec).label),
+        ("crowd", "social_force"),
+    }

@@ -8,8 +8,10 @@ Environment card
   front-most of each lane first), as many as the scenario places (default
   ``crowd_crossing``: 3 + 3 pedestrians, one vehicle in each of two lanes, two-way).
   ``learned`` chooses which agents take actions: ``"all"`` (default), ``"pedestrians"``,
-  ``"vehicles"`` or a list of agent names; the others are driven by their layers (the
-  lane-by-lane social force pedestrian, :mod:`vpi_marl.crowd.pedestrians`; ``vehicle=``
+  ``"vehicles"`` or a list of agent names; the others are driven by their layers
+  (``pedestrian=``: the lane-by-lane social force pedestrian by default,
+  :mod:`vpi_marl.crowd.pedestrians`, or a policy trained in crowds, ``crowd_policy``
+  with its ``checkpoint``, :mod:`vpi_marl.crowd.policy`; ``vehicle=``
   for every vehicle, or a list of one per vehicle, capped by ``car_following=`` behind a
   leader, each predicting the pedestrians it perceives with ``predictor=``:
   ``constant_velocity`` by default, or ``kalman``, a filter per vehicle and pedestrian).
@@ -97,6 +99,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         vehicle: SpecLike | Sequence[SpecLike] = "oac",
         car_following: SpecLike | None = "idm",
         predictor: SpecLike = "constant_velocity",
+        pedestrian: SpecLike = "social_force",
         learned: str | Sequence[str] = "all",
         pedestrian_settings: CrowdPedestrianSettings | Mapping[str, Any] | None = None,
         time_limit: float = 20.0,
@@ -115,6 +118,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             vehicle=vehicle,
             car_following=car_following,
             predictor=predictor,
+            pedestrian=pedestrian,
             learned=learned,
             pedestrian_settings=pedestrian_settings,
             time_limit=time_limit,

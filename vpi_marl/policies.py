@@ -74,7 +74,7 @@ ROLE_SIZES: dict[str, tuple[int, int]] = {
     "pedestrian": (PEDESTRIAN_SIZE, 2),
     "vehicle": (VEHICLE_SIZE, 1),
     # policies trained in crowds (examples/train_crowd_torchrl.py; crowd_crossing_v0's
-    # observations): the vehicle's drives the layer crowd_policy (vpi_marl.crowd.policy)
+    # observations): each drives its role's layer crowd_policy (vpi_marl.crowd.policy)
     "crowd_pedestrian": (CROWD_PEDESTRIAN_OBS, 2),
     "crowd_vehicle": (CROWD_VEHICLE_OBS, 1),
 }

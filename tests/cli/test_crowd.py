@@ -7,6 +7,8 @@ import json
 
 import pytest
 
+from tests.helpers import constant_policy_entry
+from vpi_marl import policies
 from vpi_marl.cli import main
 
 
@@ -82,6 +84,20 @@ def test_crowd_predictor_flag_chooses_every_vehicles_predictor(capsys, tmp_path)
     assert kalman[speed] != default[speed]
 
 
+def test_crowd_pedestrian_flag_chooses_every_pedestrians_model(capsys, tmp_path):
+    entry = constant_policy_entry("crowd_pedestrian", bias=[0.0, 0.5, 0.0, 0.0])
+    path = policies.save_checkpoint(tmp_path / "p.npz", {"crowd_pedestrian": entry}, env={})
+    argv = ["crowd", "--episodes", "3", "--json", "--out", str(tmp_path)]
+    assert main([*argv, "--pedestrian", f"crowd_policy:checkpoint={path}"]) == 0
+    walking = json.loads(capsys.readouterr().out)
+    assert f"pedestrian crowd_policy(checkpoint={str(path)!r})," in walking["run"]
+    assert main(argv) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert "pedestrian social_force," in default["run"]
+    waiting = "waiting time, mean [s]"
+    assert walking[waiting] == 0.0 and default[waiting] > 0.0
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
@@ -94,6 +110,8 @@ def test_crowd_predictor_flag_chooses_every_vehicles_predictor(capsys, tmp_path)
         (["--predictor", "learned"], "predictor = 'learned' takes RL actions"),
         (["--predictor", "nonesuch"], "predictor = 'nonesuch' is not registered"),
         (["--predictor", "kalman:sigma_a=-1"], "sigma_a = -1: must be > 0"),
+        (["--pedestrian", "ppo"], "pedestrian = 'ppo' has no crowd form"),
+        (["--pedestrian", "learned"], "pedestrian = 'learned' takes RL actions"),
     ],
 )
 def test_crowd_refuses_bad_input_naming_it(capsys, tmp_path, argv, message):

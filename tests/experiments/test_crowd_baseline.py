@@ -275,7 +275,8 @@ class NoisyUnseeded(VelocityKeepingControl):
         ),
         (
             {"pedestrian": "ncap_target"},
-            r"pedestrian = 'ncap_target' cannot run with scenario .*allowed: 'social_force'",
+            r"condition 'oac': pedestrian = 'ncap_target' has no crowd form: a crowd's "
+            r"pedestrians are its social force model \('social_force'\)",
         ),
         ({"vehicle": "learned"}, r"condition 'oac': vehicle = 'learned' takes RL actions"),
         (
@@ -395,7 +396,7 @@ def test_a_crowd_condition_gives_one_layer_per_vehicle_and_its_car_following(tmp
         "vehicle_1": "vkc",
         "vehicle_2": "idm",
         "vehicle_3": "oac",
-    } | {f"pedestrian_{i}": None for i in range(4)}
+    } | {f"pedestrian_{i}": "social_force" for i in range(4)}
     params = config.resolved().params()
     sampler = LayerSpec.of("scenario", FOLLOWING).build(params)
     for name, following in (("no-following", None), ("oac", "idm")):

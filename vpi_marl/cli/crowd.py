@@ -28,6 +28,7 @@ from vpi_marl.video import VideoWriter
 
 #: The columns of the per-agent CSV files beyond ``episode`` and ``agent``.
 PEDESTRIAN_COLUMNS = (
+    "layer",
     "from_far_side",
     "spawn_time",
     "desired_speed",
@@ -104,6 +105,13 @@ def add_parser(sub: Any) -> None:
         "constant_velocity; kalman: one filter per vehicle and pedestrian, e.g. "
         "kalman:sigma_a=0.5)",
     )
+    parser.add_argument(
+        "--pedestrian",
+        default="social_force",
+        metavar="SPEC",
+        help="every pedestrian's model (default social_force, the crowd's; or a policy "
+        "trained in crowds: crowd_policy:checkpoint=final.npz)",
+    )
     parser.add_argument("--episodes", type=int, default=100, help="crowds to run (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
     parser.add_argument(
@@ -151,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
         vehicle=vehicle_arg(args.vehicle),
         car_following=parse_spec_text("vehicle", args.car_following),
         predictor=parse_spec_text("predictor", args.predictor),
+        pedestrian=parse_spec_text("pedestrian", args.pedestrian),
     )
     rngs = row_generators(args.seed, count)
     options = [cell for cell in cells for _ in range(args.episodes)]
@@ -187,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
         f"{args.episodes} crowds{per_cell} of {scenario.label} ({sampler.n_ped} pedestrians, "
         f"{sampler.n_veh} vehicles), vehicle {sim.vehicle_label}, car following "
         f"{'none' if sim.following_spec is None else sim.following_spec.label}, predictor "
-        f"{sim.predictor_spec.label}, preset "
+        f"{sim.predictor_spec.label}, pedestrian {sim.pedestrian_spec.label}, preset "
         f"{args.preset}, seed {args.seed}"
     )
     if args.json:

@@ -11,7 +11,9 @@ pedestrian appears at its spawn time (until then it is absent: it exerts no forc
 cannot be hit and is not perceived). A collision of any pedestrian with any vehicle
 ends its episode, as does the time limit, or every pedestrian finished and every
 vehicle clear of the crosswalk. Learned agents take their commands from
-:meth:`CrowdSimulation.set_actions`.
+:meth:`CrowdSimulation.set_actions`; the other pedestrians are the crowd's social force
+model, or all follow the commands of a pedestrian layer with a crowd form
+(:func:`crowd_pedestrian_layer`).
 """
 
 from __future__ import annotations
@@ -39,12 +41,45 @@ from vpi_marl.crowd.scenario import CrowdScenario, Road
 from vpi_marl.crowd.vehicles import LaneFrames, Watcher, crowd_filters
 from vpi_marl.geometry import distance_to_rectangle, inside_inflated, sight_blocked
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
+from vpi_marl.layers.social_force import SocialForcePedestrian
 from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
 from vpi_marl.metrics import capped_speed, efficiency, over_speed
 from vpi_marl.ops import fold_last
 from vpi_marl.params import Params
 from vpi_marl.protocols import ActionDriven, CrowdScenarioSampler, Stochastic, implements
 from vpi_marl.specs import LayerSpec, SpecLike
+
+
+def crowd_pedestrian_layer(spec: LayerSpec, params: Params, num_envs: int) -> Any:
+    """The crowd form of pedestrian layer ``spec`` for B crowds; None for ``social_force``.
+
+    ``social_force`` is the crowd's own social force model
+    (:class:`~vpi_marl.crowd.pedestrians.CrowdSocialForce`). Another layer runs in
+    crowds through its batched form's ``crowd_command(observations)``: every pedestrian's
+    desired velocity in its own frame, ``(B, n_ped, 2)`` [m/s], from its
+    :mod:`vpi_marl.crowd_crossing_v0` observation (:mod:`vpi_marl.crowd.policy`).
+
+    Raises:
+        ValueError: for a layer that takes RL actions or has no crowd form.
+    """
+    layer = spec.build(params)
+    if type(layer) is SocialForcePedestrian:
+        return None
+    if implements(layer, ActionDriven):
+        raise ValueError(
+            f"pedestrian = {spec.label!r} takes RL actions: a crowd's learned pedestrians "
+            "are chosen by agent (crowd_crossing_v0's learned=...), the others need a model"
+        )
+    make = getattr(layer, "batched", None)
+    batched = make(num_envs) if callable(make) else None
+    if not callable(getattr(batched, "crowd_command", None)):
+        raise ValueError(
+            f"pedestrian = {spec.label!r} has no crowd form: a crowd's pedestrians are its "
+            "social force model ('social_force') or follow a layer whose batched form "
+            "gives each one's desired velocity from its crowd observation (crowd_command, "
+            "such as 'crowd_policy' with its checkpoint; see the plugin guide)"
+        )
+    return batched
 
 
 def batched_vehicle_layer(
@@ -177,6 +212,7 @@ class CrowdSimulation:
         vehicle: SpecLike | Sequence[SpecLike] = "oac",
         car_following: SpecLike | None = "idm",
         predictor: SpecLike = "constant_velocity",
+        pedestrian: SpecLike = "social_force",
         pedestrian_settings: CrowdPedestrianSettings | None = None,
         learned_pedestrians: Sequence[int] = (),
         learned_vehicles: Sequence[int] = (),
@@ -189,13 +225,15 @@ class CrowdSimulation:
         caps it behind a leader (None or ``"none"``: none); ``predictor`` how every
         vehicle predicts each pedestrian it perceives (``constant_velocity``, or one
         filter per vehicle and pedestrian: ``kalman``; :mod:`vpi_marl.crowd.vehicles`);
-        ``clear_x`` [m] is where a vehicle's rear bumper has cleared the crosswalk (lane
-        frame).
+        ``pedestrian`` the model of every pedestrian but the learned ones (the crowd's
+        social force model, or a layer with a crowd form: :func:`crowd_pedestrian_layer`),
+        ``pedestrian_settings`` the crowd social force model's settings; ``clear_x`` [m]
+        is where a vehicle's rear bumper has cleared the crosswalk (lane frame).
 
         Raises:
             ValueError: for a vehicle layer without a batched form, a list of vehicle
-                layers of another length than the vehicles, or a predictor without a
-                crowd form.
+                layers of another length than the vehicles, or a predictor or pedestrian
+                layer without a crowd form.
         """
         self.params = road.params(params)
         p = self.params
@@ -241,6 +279,11 @@ class CrowdSimulation:
         self.watcher = Watcher(p, self.frames, max(rows, 1), filters)
         self.learned_pedestrian = np.zeros(n_ped, dtype=bool)
         self.learned_pedestrian[list(learned_pedestrians)] = True
+        self.pedestrian_spec = LayerSpec.of("pedestrian", pedestrian)
+        self.pedestrian_layer = crowd_pedestrian_layer(self.pedestrian_spec, p, num_envs)
+        #: the pedestrians who follow a command: the learned ones' actions, or the
+        #: pedestrian layer's when it is not the social force model
+        self.commanded_pedestrian = self.learned_pedestrian | (self.pedestrian_layer is not None)
         self.learned_vehicle = np.zeros(self.n_veh, dtype=bool)
         self.learned_vehicle[list(learned_vehicles)] = True
         self.ped_command = np.zeros((num_envs, n_ped, 2))  # own-frame desired velocity
@@ -548,7 +591,7 @@ class CrowdSimulation:
         running = self.running
         # what a layer that reads the crowd's observations sees: the env's, before this
         # step's spawns and perception (a learned agent acts on the same)
-        observed = self._observations_for_layers()
+        ped_observed, observed = self._observations_for_layers()
         self.present |= self.spawn_time <= w.t[:, None] + 1e-9
         self._perceive()
         self.watcher.observe((w.ped_x, w.ped_y, w.ped_vx, w.ped_vy), self.perceived, running)
@@ -567,8 +610,12 @@ class CrowdSimulation:
             present,
             traffic,
         )
-        if self.learned_pedestrian.any():
-            fx, fy = self._learned_force(fx, fy)
+        if ped_observed is not None:
+            by_layer = ~self.learned_pedestrian
+            command = self.pedestrian_layer.crowd_command(ped_observed)
+            self.ped_command[:, by_layer] = command[:, by_layer]
+        if self.commanded_pedestrian.any():
+            fx, fy = self._commanded_force(fx, fy)
         u = self._commands(observed)
         u = self.vehicle_motion.limit(w, u)
         # collisions, before anything moves
@@ -599,16 +646,16 @@ class CrowdSimulation:
         self.running = moving & (w.k < p.n_steps) & ~done
         return collided_rows
 
-    def _learned_force(self, fx: np.ndarray, fy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The learned pedestrians' k_des (v_cmd - v), their command in their own frame.
+    def _commanded_force(self, fx: np.ndarray, fy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The commanded pedestrians' k_des (v_cmd - v), their command in their own frame.
 
         Their phase is that of their position: approach on the pavement, cross on the
-        road, finish past it for good; once finished they walk on at v0, their actions
+        road, finish past it for good; once finished they walk on at v0, their commands
         ignored (their episode has ended).
         """
         w, k_des = self.world, self.params.k_des
         side = np.where(self.from_far_side, -1.0, 1.0)
-        learned = self.learned_pedestrian[None, :] & self.present
+        learned = self.commanded_pedestrian[None, :] & self.present
         phase = self.pedestrians.phase
         finished = phase == FINISH
         cmd_x = np.where(finished, 0.0, side * self.ped_command[..., 0])
@@ -623,13 +670,16 @@ class CrowdSimulation:
         self.pedestrians.lane = np.where(learned, lanes.astype(np.int64), self.pedestrians.lane)
         return fx, fy
 
-    def _observations_for_layers(self) -> np.ndarray | None:
-        """The vehicles' crowd observations if a vehicle layer reads them (else None)."""
-        if not self._reads_observations:
-            return None
-        from vpi_marl.crowd.observations import vehicle_observations
+    def _observations_for_layers(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The pedestrians' and the vehicles' crowd observations (None: no layer reads them)."""
+        if self.pedestrian_layer is None and not self._reads_observations:
+            return None, None
+        from vpi_marl.crowd.observations import pedestrian_observations, vehicle_observations
 
-        return vehicle_observations(self)
+        return (
+            None if self.pedestrian_layer is None else pedestrian_observations(self),
+            vehicle_observations(self) if self._reads_observations else None,
+        )
 
     def _commands(self, observed: np.ndarray | None) -> np.ndarray:
         """Every vehicle's command before its actuator limits, ``(B, n_veh)``.
@@ -687,7 +737,7 @@ class CrowdSimulation:
         waiting = live & (phase == WAIT)
         self.wait_steps += waiting
         self.line_wait_steps += waiting & (lane > 0)
-        took = live & (accepted >= 0) & ~self.learned_pedestrian  # a learned one judges none
+        took = live & (accepted >= 0) & ~self.commanded_pedestrian  # they judge no gap
         b, n = np.nonzero(took)
         self.accepted_gap[b, n, accepted[b, n]] = offered[b, n]
         t = t_next[:, None]
@@ -813,6 +863,7 @@ class CrowdSimulation:
                 "min_distance": number(self.ped_min_distance[row, i]),
                 "collided": bool(self.ped_collided[row, i]),
                 "from_far_side": bool(self.from_far_side[row, i]),
+                "layer": "learned" if self.learned_pedestrian[i] else self.pedestrian_spec.label,
                 "spawn_time": float(self.spawn_time[row, i]),
                 "desired_speed": float(w.ped_desired_speed[row, i]),
                 "gap_threshold": float(w.gap_threshold[row, i]),
@@ -853,6 +904,7 @@ class CrowdSimulation:
             "pedestrians": pedestrians,
             "vehicles": vehicles,
             "vehicle_layer": self.vehicle_label,
+            "pedestrian_layer": self.pedestrian_spec.label,
             "predictor_layer": self.predictor_spec.label,
             "car_following_layer": None
             if self.following_spec is None

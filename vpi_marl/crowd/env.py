@@ -107,6 +107,9 @@ class BatchedCrowdEnv:
         car_following: the layer that caps it behind a leader (None or ``"none"``: none).
         predictor: how every vehicle predicts each pedestrian it perceives
             (``constant_velocity``, or ``kalman``: a filter per vehicle and pedestrian).
+        pedestrian: the model of the pedestrians not learned: the crowd's social force
+            model (``social_force``), or a layer with a crowd form, such as a policy
+            trained in crowds (``crowd_policy`` with its ``checkpoint``).
         learned: "all", "pedestrians", "vehicles" or a list of agent names.
         pedestrian_settings: the crowd pedestrian's settings, or a mapping of them.
         time_limit: the episode length [s].
@@ -126,6 +129,7 @@ class BatchedCrowdEnv:
         vehicle: SpecLike | Sequence[SpecLike] = "oac",
         car_following: SpecLike | None = "idm",
         predictor: SpecLike = "constant_velocity",
+        pedestrian: SpecLike = "social_force",
         learned: str | Sequence[str] = "all",
         pedestrian_settings: CrowdPedestrianSettings | Mapping[str, Any] | None = None,
         time_limit: float = 20.0,
@@ -163,6 +167,7 @@ class BatchedCrowdEnv:
             vehicle=vehicle,
             car_following=car_following,
             predictor=predictor,
+            pedestrian=pedestrian,
             pedestrian_settings=pedestrian_settings,
             learned_pedestrians=[i for i, a in enumerate(self.pedestrians) if a in chosen],
             learned_vehicles=[j for j, a in enumerate(self.vehicles) if a in chosen],

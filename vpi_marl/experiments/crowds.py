@@ -6,10 +6,11 @@ runs on the crowd engine (:class:`~vpi_marl.crowd.engine.CrowdSimulation`): its
 one per vehicle: mixed traffic), its ``predictor`` is every vehicle's prediction of each
 pedestrian (one with a crowd form: ``constant_velocity``, ``kalman``), its
 :data:`CAR_FOLLOWING` layer (IDM unless it says otherwise, ``"none"`` for none) caps a
-vehicle behind a leader, and the pedestrians are the crowd's social force model. The
-other kinds are the crowd engine's own models, so a condition must leave them at their
-defaults (:data:`CROWD_MODELS`); :func:`check_crowd_condition` says which one it did
-not. Each episode is one row of
+vehicle behind a leader, and its ``pedestrian`` layer is every pedestrian's model (the
+crowd's social force model, ``social_force``, or a layer with a crowd form such as a
+policy trained in crowds, ``crowd_policy``). The other kinds are the crowd engine's own
+models, so a condition must leave them at their defaults (:data:`CROWD_MODELS`);
+:func:`check_crowd_condition` says which one it did not. Each episode is one row of
 the ``episodes`` table, its columns aggregated over the road users (:func:`crowd_row`,
 documented in docs/experiments.md), and one row per road user in the ``agents`` table
 (:data:`vpi_marl.experiments.store.AGENT_COLUMNS`).
@@ -21,7 +22,12 @@ import statistics
 from collections.abc import Mapping
 from typing import Any
 
-from vpi_marl.crowd.engine import CrowdSimulation, batched_vehicle_layer, car_following_spec
+from vpi_marl.crowd.engine import (
+    CrowdSimulation,
+    batched_vehicle_layer,
+    car_following_spec,
+    crowd_pedestrian_layer,
+)
 from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.crowd.vehicles import crowd_filters
 from vpi_marl.kinds import DEFAULT_LAYERS
@@ -33,7 +39,6 @@ from vpi_marl.specs import LayerSpec
 #: The kinds whose model the crowd engine has built in: each must be this default.
 CROWD_MODELS: dict[str, str] = {
     "gap_estimator": "time_gap",
-    "pedestrian": "social_force",
     "pedestrian_dynamics": "point_mass",
     "vehicle_dynamics": "longitudinal",
 }
@@ -62,6 +67,7 @@ def check_crowd_condition(
             )
     try:
         crowd_filters(specs["predictor"], params, (1, 1, 1))
+        crowd_pedestrian_layer(specs["pedestrian"], params, 1)
     except ValueError as error:
         raise ValueError(f"condition {name!r}: {error}") from None
     vehicle = specs["vehicle"]
@@ -107,6 +113,7 @@ def crowd_simulation(
         vehicle=layers["vehicle"],
         car_following=car_following_spec(layers.get(CAR_FOLLOWING, DEFAULT_CAR_FOLLOWING)),
         predictor=layers["predictor"],
+        pedestrian=layers["pedestrian"],
     )
 
 

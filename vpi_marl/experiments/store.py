@@ -65,7 +65,7 @@ AGENT_COLUMNS: tuple[tuple[str, str], ...] = (
     ("agent", "TEXT NOT NULL"),  # pedestrian_i or vehicle_j
     ("role", "TEXT NOT NULL"),  # 'pedestrian' or 'vehicle'
     ("lane", "INTEGER"),  # a vehicle's lane, 0 at the near kerb
-    ("layer", "TEXT"),  # a vehicle's interaction layer
+    ("layer", "TEXT"),  # the road user's interaction layer ('learned': its actions)
     ("from_far_side", "INTEGER"),  # 0/1: a pedestrian from the far kerb
     ("spawn_time", "REAL"),  # when a pedestrian appears [s]
     ("desired_speed", "REAL"),  # v0 of a pedestrian, v_0,veh of a vehicle [m/s]
