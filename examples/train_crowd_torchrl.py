@@ -46,11 +46,15 @@ from torchrl.collectors import Collector
 from train_torchrl import (
     MetricsLog,
     RoleModels,
+    add_imitation_flags,
     add_ppo_flags,
     build_roles,
+    check_imitation_flags,
     check_run_flags,
+    clone,
     deterministic_actions,
     episode_returns,
+    imitation_columns,
     learning_curve,
     policy_entry,
     ppo_update,
@@ -59,8 +63,9 @@ from train_torchrl import (
 )
 
 from vpi_marl.cli.common import format_value, table
-from vpi_marl.crowd.engine import CrowdSimulation
+from vpi_marl.crowd.engine import CrowdSimulation, batched_vehicle_layer
 from vpi_marl.crowd.env import BatchedCrowdEnv, row_generators
+from vpi_marl.crowd.observations import vehicle_observations
 from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.crowd.summary import summarise
 from vpi_marl.params import make_params
@@ -98,6 +103,82 @@ def mask_ended_steps(data: TensorDictBase, role_models: RoleModels) -> None:
     scale = kept.std().clamp_min(1e-8) if kept.numel() > 1 else torch.ones(())
     centred = (advantage - (kept.mean() if kept.numel() else 0.0)) / scale
     data.set((role, "advantage"), torch.where(live, centred, torch.zeros_like(advantage)))
+
+
+class CrowdDemonstrations:
+    """The vehicles' crowd observations with a teacher's commands (``--imitate``).
+
+    The teacher (a vehicle layer spec, such as ``oac``) is the ``vehicle=`` layer of
+    ``--envs`` crowds of the training's scenario (seeded from ``--seed``); each step
+    labels every vehicle's observation (:func:`vehicle_observations`, the env's) with
+    the teacher's command for it, capped behind a leader as the crowd caps it
+    (``CrowdSimulation.layer_command``). Who drives is :meth:`collect`'s choice: the
+    teacher (its own crowds), or the cloned actor, whose vehicles the crowd then treats
+    as learned (DAgger: the teacher labels the states the actor visits). Only vehicles
+    still in their episode (not clear of the crosswalk) are recorded; crowds run on
+    from one collection to the next, each row restarted from its generator when it ends.
+    """
+
+    def __init__(self, teacher: str, kwargs: dict[str, Any], args: argparse.Namespace) -> None:
+        params = make_params(kwargs["preset"], time_limit=kwargs["time_limit"])
+        self.sampler = LayerSpec.of("scenario", kwargs["scenario"]).build(params)
+        self.steps = -(-args.imitate_frames // args.envs)
+        vehicles = range(self.sampler.n_veh)
+        #: the teacher's crowds, and the actor's (its vehicles learned)
+        self.crowds = {
+            driven: CrowdSimulation.of_scenario(
+                params,
+                self.sampler,
+                args.envs,
+                vehicle=parse_spec_text("vehicle", teacher),
+                learned_vehicles=vehicles if driven else (),
+            )
+            for driven in (False, True)
+        }
+        self.rngs = {driven: row_generators(args.seed, args.envs) for driven in self.crowds}
+        for driven in self.crowds:
+            self._restart(driven, np.arange(args.envs))
+        self.low, self.high = params.u_min, params.u_max
+
+    def _restart(self, driven: bool, rows: np.ndarray) -> None:
+        rngs = [self.rngs[driven][row] for row in rows.tolist()]
+        scenarios = [self.sampler.sample(rng, {}) for rng in rngs]
+        self.crowds[driven].reset(rows, scenarios, rngs)
+
+    def collect(self, driver: Any = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``--imitate-frames`` steps: ``(N, 39)`` observations, ``(N, 1)`` commands [m/s^2].
+
+        ``driver`` maps ``(B, n_veh, 39)`` observations to ``(B, n_veh, 1)`` actions
+        (None: the teacher drives).
+        """
+        driven = driver is not None
+        sim = self.crowds[driven]
+        observations, labels = [], []
+        for _ in range(self.steps):
+            observed = vehicle_observations(sim)
+            live = sim.running[:, None] & ~sim.vehicle_done()
+            if driven:
+                actions = np.asarray(driver(observed), dtype=float)[..., 0]
+                sim.set_actions(vehicles=np.clip(actions, self.low, self.high))
+            sim.step()
+            observations.append(observed[live])
+            labels.append(np.clip(sim.layer_command, self.low, self.high)[live][:, None])
+            ended = np.flatnonzero(~sim.running)
+            if ended.size:
+                self._restart(driven, ended)
+        return (
+            torch.as_tensor(np.concatenate(observations), dtype=torch.float32),
+            torch.as_tensor(np.concatenate(labels), dtype=torch.float32),
+        )
+
+
+def check_teacher(teacher: str, params: Any) -> None:
+    """ValueError unless ``teacher`` is a vehicle layer a crowd's vehicles can run."""
+    try:
+        spec = LayerSpec.of("vehicle", parse_spec_text("vehicle", teacher))
+    except ValueError as error:
+        raise ValueError(f"--imitate = {teacher!r}: {error}") from None
+    batched_vehicle_layer(spec, params, 1, "--imitate")  # names it in its errors
 
 
 def learned_crowds(
@@ -168,6 +249,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help="leave out of the policy's loss the steps of agents that had already ended",
     )
+    add_imitation_flags(
+        parser,
+        "first clone this vehicle layer's commands in crowds (behaviour cloning, e.g. oac), "
+        "then run PPO from the cloned actor",
+    )
     parser.add_argument("--eval-episodes", type=int, default=500, help="crowds of the evaluation")
     parser.add_argument("--eval-seed", type=int, default=1, help="seed of the evaluation's crowds")
     parser.add_argument("--seed", type=int, default=0)
@@ -192,6 +278,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error(
             f"--scenario = {args.scenario!r}: a one-on-one scenario; train it with train_torchrl.py"
         )
+    params = make_params(args.preset, time_limit=args.time_limit)
+    check_imitation_flags(parser, args, lambda teacher: check_teacher(teacher, params))
+    if args.imitate is not None and "vehicle" not in LEARN[args.learn]:
+        parser.error(f"--imitate clones a vehicle layer: --learn vehicles or all, not {args.learn}")
     args.features = ()  # the crowd's observations have no derived inputs
     return args
 
@@ -216,6 +306,11 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         for m in models:  # mask_ended_steps normalises the advantages of the live steps
             m.loss.normalize_advantage = not args.mask_ended
         generator = torch.Generator().manual_seed(args.seed)
+        imitation = None
+        if args.imitate is not None:
+            vehicles = next(m for m in models if m.role == "vehicle")
+            source = CrowdDemonstrations(args.imitate, kwargs, args)
+            imitation = clone(source, args.imitate, vehicles, spaces["vehicle"], args, generator)
         collector = Collector(
             env,
             TensorDictSequential(*(m.actor for m in models)),
@@ -232,9 +327,13 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
                 frames += data.numel()
                 row: dict[str, Any] = {"iteration": iteration, "frames": frames}
                 row.update(episode_returns(data, roles))
+                warming = iteration <= args.critic_warmup
                 row.update(
-                    ppo_update(data, models, optimiser, args, generator, after_gae=after_gae)
+                    ppo_update(
+                        data, models, optimiser, args, generator, warming, imitation, after_gae
+                    )
                 )
+                imitation_columns(row, imitation, warming, args)
                 collector.update_policy_weights_()
                 row["wall_time_s"] = time.perf_counter() - start
                 rows.append(row)

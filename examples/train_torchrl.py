@@ -479,21 +479,21 @@ class Demonstrations:
 
 
 def clone(
+    source: Any,
     teacher: str,
     models: RoleModels,
-    kwargs: dict[str, Any],
     action_space: Any,
     args: argparse.Namespace,
     generator: torch.Generator,
 ) -> Imitation:
     """``--imitate-rounds`` rounds of cloning ``teacher``: its own episodes, then DAgger.
 
+    ``source`` collects the demonstrations (:class:`Demonstrations`' ``collect(driver)``).
     Round 1 fits the actor to the teacher's episodes; each later round adds the states
     the cloned actor visits, labelled with the teacher's commands, and fits again on
     everything collected so far. Returns the demonstrations, weighted by
     ``--imitate-weight`` for PPO's loss.
     """
-    source = Demonstrations(teacher, kwargs, args)
     imitation = Imitation(models, *source.collect(), action_space)
     for round_ in range(1, args.imitate_rounds + 1):
         if round_ > 1:
@@ -575,6 +575,18 @@ def imitate(
             sums["imitation_scale_error"] += float(scale_error.mean().detach())
         errors = {name: value / len(batches) for name, value in sums.items()}
     return errors
+
+
+def imitation_columns(
+    row: dict[str, Any], imitation: Imitation | None, warming: bool, args: argparse.Namespace
+) -> None:
+    """An iteration's cloning columns (the same in every row), then the weight's decay."""
+    if imitation is None:
+        return
+    row["imitation_weight"] = 0.0 if warming else imitation.weight
+    row.setdefault("imitation_action_error", math.nan)
+    if not warming:
+        imitation.weight *= args.imitate_decay
 
 
 # -- one iteration -------------------------------------------------------------------------
@@ -763,6 +775,59 @@ def add_ppo_flags(
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
 
 
+def add_imitation_flags(
+    parser: argparse.ArgumentParser, teacher_help: str, frames: int = 131_072
+) -> None:
+    """Behaviour cloning's flags and ``--critic-warmup`` (:func:`check_imitation_flags`)."""
+    parser.add_argument(
+        "--imitate",
+        default=None,
+        metavar="SPEC",
+        help=teacher_help,
+    )
+    parser.add_argument(
+        "--imitate-frames",
+        type=int,
+        default=frames,
+        help="env steps of the teacher's demonstrations",
+    )
+    parser.add_argument(
+        "--imitate-epochs", type=int, default=30, help="cloning passes over the demonstrations"
+    )
+    parser.add_argument(
+        "--imitate-rounds",
+        type=int,
+        default=1,
+        help="rounds of cloning: the teacher's episodes, then (DAgger) the cloned actor's, "
+        "labelled by the teacher",
+    )
+    parser.add_argument(
+        "--imitate-std",
+        type=float,
+        default=0.3,
+        help="the cloned Gaussian's scale (before the tanh), PPO's initial exploration",
+    )
+    parser.add_argument(
+        "--imitate-weight",
+        type=float,
+        default=0.0,
+        help="weight of the cloning error in PPO's loss (0: cloning only sets the start)",
+    )
+    parser.add_argument(
+        "--imitate-decay",
+        type=float,
+        default=1.0,
+        help="factor on --imitate-weight after each iteration in which the actor learns, in (0, 1]",
+    )
+    parser.add_argument(
+        "--critic-warmup",
+        type=int,
+        default=0,
+        help="first iterations in which only the critics learn (after cloning, or from "
+        "another starting actor)",
+    )
+
+
 def check_run_flags(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str) -> None:
     """Refuse counts below 1 (:func:`add_ppo_flags`' and ``names``), batches not of whole steps."""
     shared = ("frames", "frames_per_batch", "envs", "epochs", "minibatch_size")
@@ -774,6 +839,44 @@ def check_run_flags(parser: argparse.ArgumentParser, args: argparse.Namespace, *
             f"--frames-per-batch = {args.frames_per_batch}: must be a multiple of "
             f"--envs = {args.envs}"
         )
+
+
+def check_imitation_flags(
+    parser: argparse.ArgumentParser,
+    args: argparse.Namespace,
+    check_teacher: Callable[[str], Any],
+) -> None:
+    """Refuse bad :func:`add_imitation_flags` values.
+
+    ``check_teacher(spec)`` raises ValueError for a teacher the script cannot clone.
+    """
+    check_run_flags(parser, args, "imitate_frames", "imitate_epochs", "imitate_rounds")
+    if not (math.isfinite(args.imitate_weight) and args.imitate_weight >= 0.0):
+        parser.error(f"--imitate-weight = {args.imitate_weight}: must be finite and >= 0")
+    if not 0.0 < args.imitate_decay <= 1.0:
+        parser.error(f"--imitate-decay = {args.imitate_decay}: must be in (0, 1]")
+    if args.imitate is None:
+        cloning = ("imitate_frames", "imitate_epochs", "imitate_rounds", "imitate_std")
+        for name in (*cloning, "imitate_weight", "imitate_decay"):
+            if getattr(args, name) != parser.get_default(name):
+                parser.error(f"--{name.replace('_', '-')} needs --imitate (the teacher)")
+    else:
+        try:
+            check_teacher(args.imitate)
+        except ValueError as error:
+            parser.error(str(error))
+    iterations = -(-args.frames // args.frames_per_batch)
+    cloned_only = args.imitate is not None and args.critic_warmup == iterations
+    if args.critic_warmup >= iterations and not cloned_only:
+        parser.error(
+            f"--critic-warmup = {args.critic_warmup}: must be below the run's {iterations} "
+            "iterations (--frames / --frames-per-batch), or no actor would learn (with "
+            "--imitate it may equal them: the clone is then the result)"
+        )
+    if args.critic_warmup < 0:
+        parser.error(f"--critic-warmup = {args.critic_warmup}: must be >= 0")
+    if not (math.isfinite(args.imitate_std) and args.imitate_std > 0.0):
+        parser.error(f"--imitate-std = {args.imitate_std}: must be finite and > 0")
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -845,52 +948,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="derived inputs appended to the vehicle's observation, of "
         f"vpi_marl.policies.FEATURES: {', '.join(FEATURES['vehicle'])}",
     )
-    parser.add_argument(
-        "--imitate",
-        default=None,
-        metavar="SPEC",
-        help="first clone this vehicle layer's commands (behaviour cloning, e.g. mpc or "
+    add_imitation_flags(
+        parser,
+        "first clone this vehicle layer's commands (behaviour cloning, e.g. mpc or "
         "mpc:w_u=0.3), then run PPO from the cloned actor",
-    )
-    parser.add_argument(
-        "--imitate-frames",
-        type=int,
-        default=131_072,
-        help="env steps of the teacher's demonstrations",
-    )
-    parser.add_argument(
-        "--imitate-epochs", type=int, default=30, help="cloning passes over the demonstrations"
-    )
-    parser.add_argument(
-        "--imitate-rounds",
-        type=int,
-        default=1,
-        help="rounds of cloning: the teacher's episodes, then (DAgger) the cloned actor's, "
-        "labelled by the teacher",
-    )
-    parser.add_argument(
-        "--imitate-std",
-        type=float,
-        default=0.3,
-        help="the cloned Gaussian's scale (before the tanh), PPO's initial exploration",
-    )
-    parser.add_argument(
-        "--imitate-weight",
-        type=float,
-        default=0.0,
-        help="weight of the cloning error in PPO's loss (0: cloning only sets the start)",
-    )
-    parser.add_argument(
-        "--imitate-decay",
-        type=float,
-        default=1.0,
-        help="factor on --imitate-weight after each iteration in which the actor learns, in (0, 1]",
-    )
-    parser.add_argument(
-        "--critic-warmup",
-        type=int,
-        default=0,
-        help="first iterations in which only the critics learn (after --imitate or --init)",
     )
     parser.add_argument(
         "--init",
@@ -904,35 +965,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--out", default="results/train-vehicle")
     args = parser.parse_args(argv)
-    check_run_flags(
-        parser, args, "checkpoint_every", "imitate_frames", "imitate_epochs", "imitate_rounds"
+    check_run_flags(parser, args, "checkpoint_every")
+    check_imitation_flags(
+        parser,
+        args,
+        lambda teacher: teacher_layer(teacher, make_params(args.preset, **overrides_of(args))),
     )
-    if not (math.isfinite(args.imitate_weight) and args.imitate_weight >= 0.0):
-        parser.error(f"--imitate-weight = {args.imitate_weight}: must be finite and >= 0")
-    if not 0.0 < args.imitate_decay <= 1.0:
-        parser.error(f"--imitate-decay = {args.imitate_decay}: must be in (0, 1]")
-    if args.imitate is None:
-        cloning = ("imitate_frames", "imitate_epochs", "imitate_rounds", "imitate_std")
-        for name in (*cloning, "imitate_weight", "imitate_decay"):
-            if getattr(args, name) != parser.get_default(name):
-                parser.error(f"--{name.replace('_', '-')} needs --imitate (the teacher)")
-    else:
-        try:
-            teacher_layer(args.imitate, make_params(args.preset, **overrides_of(args)))
-        except ValueError as error:
-            parser.error(str(error))
-    iterations = -(-args.frames // args.frames_per_batch)
-    cloned_only = args.imitate is not None and args.critic_warmup == iterations
-    if args.critic_warmup >= iterations and not cloned_only:
-        parser.error(
-            f"--critic-warmup = {args.critic_warmup}: must be below the run's {iterations} "
-            "iterations (--frames / --frames-per-batch), or no actor would learn (with "
-            "--imitate it may equal them: the clone is then the result)"
-        )
-    if args.critic_warmup < 0:
-        parser.error(f"--critic-warmup = {args.critic_warmup}: must be >= 0")
-    if not (math.isfinite(args.imitate_std) and args.imitate_std > 0.0):
-        parser.error(f"--imitate-std = {args.imitate_std}: must be finite and > 0")
     if args.imitate is not None and args.roles != "vehicle":
         parser.error(f"--imitate clones a vehicle layer: --roles vehicle, not {args.roles}")
     if args.imitate is not None and args.init is not None:
@@ -990,7 +1028,8 @@ def train(args: argparse.Namespace) -> Path:
         generator = torch.Generator().manual_seed(args.seed)
         imitation = None
         if args.imitate is not None:
-            imitation = clone(args.imitate, models[0], kwargs, spaces["vehicle"], args, generator)
+            source = Demonstrations(args.imitate, kwargs, args)
+            imitation = clone(source, args.imitate, models[0], spaces["vehicle"], args, generator)
         apply_schedule(rewards, schedule, 0)
         policy = TensorDictSequential(*(m.actor for m in models))
         collector = Collector(
@@ -1018,11 +1057,7 @@ def train(args: argparse.Namespace) -> Path:
                 row.update(episode_metrics(data, roles))
                 warming = iteration <= args.critic_warmup
                 row.update(ppo_update(data, models, optimiser, args, generator, warming, imitation))
-                if imitation is not None:  # the same columns in every row
-                    row["imitation_weight"] = 0.0 if warming else imitation.weight
-                    row.setdefault("imitation_action_error", math.nan)
-                    if not warming:
-                        imitation.weight *= args.imitate_decay
+                imitation_columns(row, imitation, warming, args)
                 collector.update_policy_weights_()
                 row["wall_time_s"] = time.perf_counter() - start
                 rows.append(row)

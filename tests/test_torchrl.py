@@ -446,8 +446,8 @@ def test_cloning_fits_the_actor_to_the_teachers_commands():
 def test_critic_warmup_leaves_the_cloned_actor_unchanged(tmp_path, monkeypatch):
     cloned = {}
 
-    def spy(teacher, models, *rest):
-        imitation = clone(teacher, models, *rest)
+    def spy(source, teacher, models, *rest):
+        imitation = clone(source, teacher, models, *rest)
         cloned["actor"] = {k: v.clone() for k, v in models.actor_net.state_dict().items()}
         cloned["critic"] = {k: v.clone() for k, v in models.critic.state_dict().items()}
         return imitation
@@ -558,7 +558,8 @@ def test_each_dagger_round_adds_the_cloned_actors_states(capsys):
     probe = crossing_v0.parallel_env(pedestrian="social_force", vehicle="learned")
     space = probe.action_space("vehicle")
     models = T.build_role("vehicle", space, (torch.zeros(11), torch.ones(11)), None, [8], args)
-    T.clone("oac", models, kwargs, space, args, torch.Generator().manual_seed(0))
+    source = T.Demonstrations("oac", kwargs, args)
+    T.clone(source, "oac", models, space, args, torch.Generator().manual_seed(0))
     sizes = [int(m) for m in re.findall(r"round \d, (\d+) steps", capsys.readouterr().out)]
     assert len(sizes) == 3 and sizes[0] < sizes[1] < sizes[2] <= 3 * 20
 

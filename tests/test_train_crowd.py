@@ -158,9 +158,57 @@ def test_the_built_in_crowds_are_vpi_marl_crowds(tmp_path, capsys):
         (["--learn", "cars"], "invalid choice: 'cars'"),
         (["--eval-seed", "0"], "--eval-seed = 0: the training's --seed"),
         (["--envs", "3"], "--frames-per-batch = 16384: must be a multiple of --envs = 3"),
+        (["--imitate", "learned"], "--imitate = 'learned' takes RL actions"),
+        (["--imitate", "nope"], "--imitate = 'nope': vehicle = 'nope' is not registered"),
+        (["--imitate", "oac", "--learn", "pedestrians"], "--imitate clones a vehicle layer"),
+        (["--imitate-rounds", "2"], "--imitate-rounds needs --imitate (the teacher)"),
+        (["--imitate", "oac", "--imitate-decay", "0"], "--imitate-decay = 0.0: must be in (0, 1]"),
     ],
 )
 def test_bad_flags_are_refused_naming_them(argv, message, capsys):
     with pytest.raises(SystemExit):
         C.parse_args(argv)
     assert message in capsys.readouterr().err
+
+
+# -- behaviour cloning before PPO (--imitate) ----------------------------------------------
+def test_the_teachers_demonstrations_label_each_live_vehicle_with_its_command():
+    """In the teacher's own crowds each label is the command it drove with: replayed as
+    a learned vehicle's actions, the labels drive the same crowds, state for state."""
+    args = C.parse_args([*TINY, "--imitate", "oac", "--imitate-frames", "400"])
+    source = C.CrowdDemonstrations("oac", C.env_kwargs(args), args)
+    teacher = source.crowds[False]
+    replay = C.CrowdDemonstrations("oac", C.env_kwargs(args), args).crowds[True]
+    for _ in range(30):
+        observed = C.vehicle_observations(teacher)
+        np.testing.assert_array_equal(observed, C.vehicle_observations(replay))
+        teacher.step()
+        replay.set_actions(vehicles=teacher.layer_command)
+        replay.step()
+        np.testing.assert_array_equal(teacher.world.veh_v, replay.world.veh_v)
+    observations, labels = source.collect()
+    assert observations.shape[1:] == (39,) and labels.shape[1:] == (1,)
+    assert len(observations) == len(labels) > 0
+    assert float(labels.min()) < -1.0  # OAC brakes for the crowd in some of them
+
+
+def test_dagger_labels_the_states_the_actor_visits_with_the_teachers_commands():
+    args = C.parse_args([*TINY, "--imitate", "oac", "--imitate-frames", "200"])
+    source = C.CrowdDemonstrations("oac", C.env_kwargs(args), args)
+    observations, labels = source.collect(lambda obs: np.full((*obs.shape[:2], 1), 3.0))
+    assert len(observations) == len(labels) > 0
+    sim = source.crowds[True]
+    assert np.all(sim.world.veh_u[sim.running & ~sim.vehicle_done().any(axis=1)] > 0.0)
+    speeds = observations[:, 1].numpy()  # own speed: the accelerating actor's crowds
+    assert speeds.max() > 8.0 and float(labels.min()) < 0.0  # where OAC would brake
+
+
+def test_a_tiny_run_clones_the_teacher_then_trains(tmp_path, capsys):
+    flags = ["--imitate", "oac", "--imitate-frames", "200", "--imitate-rounds", "2"]
+    _train(tmp_path, *flags, "--imitate-weight", "1", "--critic-warmup", "1")
+    printed = capsys.readouterr().out
+    assert "cloning oac, round 1," in printed and "cloning oac, round 2," in printed
+    rows = (tmp_path / "metrics.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    weights = [row.split(",")[header.index("imitation_weight")] for row in rows[1:]]
+    assert [float(w) for w in weights] == [0.0, 1.0]  # the critic's warm-up, then PPO

@@ -288,6 +288,10 @@ class CrowdSimulation:
         self.learned_vehicle[list(learned_vehicles)] = True
         self.ped_command = np.zeros((num_envs, n_ped, 2))  # own-frame desired velocity
         self.veh_command = np.zeros((num_envs, self.n_veh))
+        #: ``(B, n_veh)``: each vehicle's command from its layers in the last step, the
+        #: learned ones' too (the ``vehicle=`` layer's, capped behind a leader; before
+        #: the actuator limits): what a teacher commands (examples/train_crowd_torchrl.py)
+        self.layer_command = np.zeros((num_envs, self.n_veh))
         self.clear_x = clear_x
         self.from_far_side = np.zeros((num_envs, n_ped), dtype=bool)
         self.spawn_time = np.zeros((num_envs, n_ped))
@@ -707,6 +711,7 @@ class CrowdSimulation:
             following = np.asarray(self.following.command(percept), dtype=float).reshape(shape)
             has_leader = np.isfinite(percept.leader_gap).reshape(shape)
             u = np.where(has_leader, np.minimum(u, following), u)
+        self.layer_command = u
         if self.learned_vehicle.any():  # once clear of the crosswalk: the controller's
             commanded = self.learned_vehicle[None, :] & ~self.vehicle_done()
             u = np.where(commanded, self.veh_command, u)
