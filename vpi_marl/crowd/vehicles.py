@@ -288,27 +288,31 @@ class Watcher:
         if self.tracked is not None:
             perceived = perceived & self.tracked
         ahead = perceived & (front < x)
-        target = np.full(x.shape, np.inf)
-        # the obstruction test on the pedestrians ahead whose prediction reaches the lane
-        if filters is None:
-            reach = self.obstruction.within_reach(y, vx, vy, self.times)
-            tested = np.flatnonzero(ahead & reach)
+        # the nearest ahead by x (1e6 + x), unless the obstruction test finds a target
+        score = np.full(x.shape, np.inf)
+        np.add(x, 1e6, out=score, where=ahead)
+        candidates = np.flatnonzero(ahead)
+        if candidates.size:
+            # the obstruction test on those whose prediction reaches the lane
+            cy, cvx, cvy = (values.reshape(-1)[candidates] for values in (y, vx, vy))
+            if filters is None:
+                reach = self.obstruction.within_reach(cy, cvx, cvy, self.times)
+            else:
+                mean = filters.mean.reshape(-1, 4)[candidates]
+                reach = self.obstruction.within_reach(
+                    mean[:, 1], mean[:, 2], mean[:, 3], self.times, now=(cy, cvx)
+                )
+            tested = candidates[reach]
             if tested.size:
-                cx, cy, cvx, cvy = (values.reshape(-1)[tested] for values in (x, y, vx, vy))
-                hit, _, first = self.obstruction.first_ahead(cx, cy, cvx, cvy, self.times)
-                target.reshape(-1)[tested] = np.where(hit, first, np.inf)
-        else:
-            mean = filters.mean
-            reach = self.obstruction.within_reach(
-                mean[..., 1], mean[..., 2], mean[..., 3], self.times, now=(y, vx)
-            )
-            tested = np.flatnonzero(ahead & reach)
-            if tested.size:
-                current = np.stack((x, y, vx, vy), axis=-1).reshape(-1, 4)[tested]
-                predicted = extrapolate(mean.reshape(-1, 4)[tested], self.steps)
-                hit, _, first = self.obstruction.first_in(current, predicted)
-                target.reshape(-1)[tested] = np.where(hit, first, np.inf)
-        score = np.where(np.isfinite(target), target, np.where(ahead, 1e6 + x, np.inf))
+                tx, ty, tvx, tvy = (values.reshape(-1)[tested] for values in (x, y, vx, vy))
+                if filters is None:
+                    hit, _, first = self.obstruction.first_ahead(tx, ty, tvx, tvy, self.times)
+                else:
+                    current = np.stack((tx, ty, tvx, tvy), axis=-1)
+                    predicted = extrapolate(mean[reach], self.steps)
+                    hit, _, first = self.obstruction.first_in(current, predicted)
+                flat = score.reshape(-1)
+                flat[tested] = np.where(hit & np.isfinite(first), first, flat[tested])
         index = score.argmin(axis=-1)[..., None]
         watching = ahead.any(axis=-1).reshape(-1)
         view = self.view
