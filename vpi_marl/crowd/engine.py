@@ -301,7 +301,8 @@ class CrowdSimulation:
         self.running = np.zeros(num_envs, dtype=bool)
         self.collided = np.zeros(num_envs, dtype=bool)
         #: ``(B, n_ped, n_veh)``: each pedestrian's distance to each vehicle contour [m]
-        self.distance = np.full((num_envs, n_ped, self.n_veh), np.inf)
+        #: (a view of ``(B, n_veh, n_ped)``, :meth:`_distance_now`)
+        self.distance = np.full((num_envs, self.n_veh, n_ped), np.inf).transpose(0, 2, 1)
         self.scenarios: list[CrowdScenario | None] = [None] * num_envs
         #: The scenario layer whose episodes run here, when built by :meth:`of_scenario`.
         self.sampler: CrowdScenarioSampler | None = None
@@ -380,10 +381,11 @@ class CrowdSimulation:
         self.veh_clear_time = np.full((b, k), np.nan)
         #: each statistic's value at the start of an episode (one row)
         self._new_episode = {name: getattr(self, name)[0].copy() for name in STATISTICS}
-        #: per pedestrian and vehicle: when each entered their conflict area first and
-        #: when it left it last (:meth:`_record_conflicts`), NaN until it does
+        #: per pedestrian and vehicle, ``(B, n_ped, n_veh)``: when each entered their
+        #: conflict area first and when it left it last (:meth:`_record_conflicts`), NaN
+        #: until it does (views of ``(B, n_veh, n_ped)`` arrays)
         self.conflict_times = {
-            name: np.full((b, n, k), np.nan)
+            name: np.full((b, k, n), np.nan).transpose(0, 2, 1)
             for name in ("ped_entry", "ped_exit", "veh_entry", "veh_exit")
         }
 
@@ -491,7 +493,7 @@ class CrowdSimulation:
         self.distance[rows] = self._distance_now(rows)
         distance = self.distances()
         self.ped_min_distance[rows] = fold_last(np.minimum, distance, np.inf)[rows]
-        self.veh_min_distance[rows] = distance.min(axis=-2, initial=np.inf)[rows]
+        self.veh_min_distance[rows] = fold_last(np.minimum, distance.swapaxes(1, 2), np.inf)[rows]
         self.veh_min_speed[rows] = w.veh_v[rows]
 
     def _reseed(self, vehicle_rows: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
@@ -556,22 +558,25 @@ class CrowdSimulation:
     def _distance_now(self, rows: np.ndarray | None = None) -> np.ndarray:
         """``(B, n_ped, n_veh)`` distance [m] from each pedestrian to each vehicle contour.
 
-        Of the episodes ``rows`` only if given.
+        Of the episodes ``rows`` only if given. Worked out as ``(B, n_veh, n_ped)`` (numpy
+        broadcasts over the pedestrians' axis in longer runs) and returned as its view.
         """
         w = self.world
         chosen = slice(None) if rows is None else rows
-        boxes = (side[chosen, None, :] for side in self.frames.boxes(w.veh_s))
+        boxes = (side[chosen, :, None] for side in self.frames.boxes(w.veh_s))
         distance: np.ndarray = distance_to_rectangle(
-            w.ped_x[chosen, :, None], w.ped_y[chosen, :, None], *boxes
+            w.ped_x[chosen, None, :], w.ped_y[chosen, None, :], *boxes
         )
-        return distance
+        return distance.transpose(0, 2, 1)
 
     def distances(self) -> np.ndarray:
         """Each present pedestrian's distance [m] to each vehicle now, ``(B, n_ped, n_veh)``.
 
         Infinite for the absent.
         """
-        return np.where(self.present[..., None], self.distance, np.inf)
+        distance = self.distance.copy(order="K")
+        distance[~self.present] = np.inf
+        return distance
 
     # -- actions -------------------------------------------------------------------------
     def set_actions(
@@ -623,12 +628,12 @@ class CrowdSimulation:
         u = self._commands(observed)
         u = self.vehicle_motion.limit(w, u)
         # collisions, before anything moves
-        distance = self.distances()
-        collided = (distance <= self._reach) & running[:, None, None]
-        if p.collision_only_while_crossing:  # the preset's rule: on the road, the crowd's
-            on_road = (phase_before == CROSS) | ((phase_before == WAIT) & (lane_before > 0))
-            collided &= on_road[..., None]
-        if collided.any():
+        collided = (self.distance <= self._reach) & running[:, None, None]
+        if collided.any():  # of present pedestrians, inside the inflated rectangle
+            collided &= present[..., None]
+            if p.collision_only_while_crossing:  # the preset's rule: on the road, the crowd's
+                on_road = (phase_before == CROSS) | ((phase_before == WAIT) & (lane_before > 0))
+                collided &= on_road[..., None]
             x_min, x_max, y_min, y_max = (side[:, None, :] for side in self.frames.boxes(w.veh_s))
             collided &= inside_inflated(
                 w.ped_x[..., None], w.ped_y[..., None], x_min, x_max, y_min, y_max, p.ped_radius
@@ -643,8 +648,9 @@ class CrowdSimulation:
         w.t = np.where(moving, t_next, w.t)
         self.steps += running  # the one-on-one engine's count: the collision step too
         self._record_vehicles(moving, u, t_next)
-        self.ped_collided |= collided.any(axis=2)
-        self.veh_collided |= collided.any(axis=1)
+        if collided_rows.any():
+            self.ped_collided |= collided.any(axis=2)
+            self.veh_collided |= collided.any(axis=1)
         self.collided |= collided_rows
         done = self.pedestrian_done().all(axis=1) & self.vehicle_done().all(axis=1)
         self.running = moving & (w.k < p.n_steps) & ~done
@@ -775,7 +781,9 @@ class CrowdSimulation:
         )
         self.veh_min_distance = np.where(
             live,
-            np.minimum(self.veh_min_distance, distance.min(axis=-2, initial=np.inf)),
+            np.minimum(
+                self.veh_min_distance, fold_last(np.minimum, distance.swapaxes(1, 2), np.inf)
+            ),
             self.veh_min_distance,
         )
         cleared = live & self.vehicle_done() & np.isnan(self.veh_clear_time)
@@ -790,22 +798,23 @@ class CrowdSimulation:
         (``y`` within the lane widened by R_p), the vehicle while its body covers that x
         widened by R_p (the one-on-one engine's conflict area, with the crossing line
         at the pedestrian's x). An entry is the first step inside, an exit the first step
-        outside after the last inside.
+        outside after the last inside. Worked out as ``(B, n_veh, n_ped)``, the layout of
+        the times (see :meth:`_allocate_stats`).
         """
         if not self.n_veh:
             return
         w, p, frames = self.world, self.params, self.frames
         r = p.ped_radius
-        lane_low = (frames.lane * self.road.lane_width - r)[None, None, :]
+        lane_low = (frames.lane * self.road.lane_width - r)[None, :, None]
         lane_high = lane_low + self.road.lane_width + 2.0 * r
-        y = w.ped_y[..., None]
-        live = moving[:, None, None] & self.present[..., None]
+        y = w.ped_y[:, None, :]
+        live = (moving[:, None] & self.present)[:, None, :]
         ped_in = live & (y > lane_low) & (y < lane_high)
-        x = frames.direction * w.ped_x[..., None]
-        s = w.veh_s[:, None, :]
+        x = frames.direction[:, None] * w.ped_x[:, None, :]
+        s = w.veh_s[..., None]
         veh_in = live & (x > s - p.rear_overhang - r) & (x < s + p.front_overhang + r)
         now = np.broadcast_to(t[:, None, None], ped_in.shape)
-        times = self.conflict_times
+        times = {name: values.transpose(0, 2, 1) for name, values in self.conflict_times.items()}
         for who, inside in (("ped", ped_in), ("veh", veh_in)):
             entry, exit_ = times[f"{who}_entry"], times[f"{who}_exit"]
             outside = live & ~inside
