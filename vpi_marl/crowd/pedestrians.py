@@ -157,7 +157,9 @@ def progress(y: np.ndarray, from_far_side: np.ndarray, road_width: float) -> np.
 class LaneTraffic(NamedTuple):
     """The vehicles as each pedestrian sees them, ``(B, n_ped, n_veh)`` (lane frames)."""
 
-    x: np.ndarray  #: the pedestrian's x in each vehicle's lane frame [m]
+    #: the pedestrian's x in each vehicle's lane frame [m], laid out ``(B, n_veh, n_ped)``
+    #: (numpy broadcasts in longer runs there than over the vehicles' axis)
+    x: np.ndarray
     front: np.ndarray  #: each vehicle's front bumper, lane frame [m]
     rear: np.ndarray  #: its rear bumper [m]
     speed: np.ndarray  #: its speed [m/s]
@@ -222,16 +224,23 @@ class CrowdSocialForce:
         world: np.ndarray = np.where(from_far_side, last - np.minimum(lane, last), lane)
         return world
 
+    def in_lane(self, lane: np.ndarray, from_far_side: np.ndarray) -> np.ndarray:
+        """``(B, n_ped, n_veh)``: which vehicles drive in each pedestrian's ``lane``.
+
+        Laid out ``(B, n_veh, n_ped)``, as the traffic's x (:class:`LaneTraffic`).
+        """
+        world = self.world_lane(lane, from_far_side)
+        in_lane: np.ndarray = (self.veh_lane[:, None] == world[:, None, :]).transpose(0, 2, 1)
+        return in_lane
+
     def accepts(
         self,
-        lane: np.ndarray,
-        from_far_side: np.ndarray,
+        in_lane: np.ndarray,
         gap_threshold: np.ndarray,
         traffic: LaneTraffic,
         gaps: np.ndarray,
     ) -> np.ndarray:
-        """Whether each pedestrian accepts the gap of its ``lane`` (see the module)."""
-        in_lane = self.veh_lane == self.world_lane(lane, from_far_side)[..., None]
+        """Whether each pedestrian accepts the gap of its lane (``in_lane``; see the module)."""
         margin = self.settings.body_clearance
         passed = traffic.rear - margin > traffic.x
         clear = (traffic.rear - margin >= traffic.x) | (traffic.x >= traffic.front + margin)
@@ -269,7 +278,7 @@ class CrowdSocialForce:
         gaps = lane_gaps(traffic)
         # the raised desired speed against the nearest approaching vehicle of the lane
         speed = desired_speed
-        in_lane = self.veh_lane == self.world_lane(lane, from_far_side)[..., None]
+        in_lane = self.in_lane(lane, from_far_side)
         room = traffic.x - p.ped_radius - traffic.front
         approaching = in_lane & (room > 0.0)
         if crossing.any() and approaching.any():
@@ -311,7 +320,8 @@ class CrowdSocialForce:
         last = self.road.lanes - 1
         deciding = crossing & (lane < last) & (q > (lane + 1) * width - s.lane_decision_distance)
         judged = np.where(deciding, lane + 1, lane)
-        accepts = self.accepts(judged, from_far_side, gap_threshold, traffic, gaps)
+        judged_lane = self.in_lane(judged, from_far_side)
+        accepts = self.accepts(judged_lane, gap_threshold, traffic, gaps)
         to_wait = (phase == APPROACH) & inside_wait(q, p)
         to_cross = (phase == WAIT) & accepts
         onward = deciding & accepts
@@ -319,7 +329,6 @@ class CrowdSocialForce:
         to_finish = crossing & self.leaves_road(q) & ~deciding
         live = present
         accepted = np.where(live & (to_cross | onward), judged, -1)
-        judged_lane = self.veh_lane == self.world_lane(judged, from_far_side)[..., None]
         approaching_judged = judged_lane & (traffic.front < traffic.x)
         offered = fold_last(np.minimum, np.where(approaching_judged, gaps, np.inf), np.inf)
         new_phase = np.where(to_wait, WAIT, phase)

@@ -109,7 +109,7 @@ class LaneFrames:
             far, zero = np.full(x.shape, np.inf), np.zeros(x.shape)
             box = (far, far, zero, zero)
         return LaneTraffic(
-            self.direction * x[..., None],
+            (self.direction[:, None] * x[:, None, :]).transpose(0, 2, 1),
             (s + p.front_overhang)[:, None, :],
             (s - p.rear_overhang)[:, None, :],
             v[:, None, :],
