@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tests.experiments.helpers import rows_of
-from tests.helpers import constant_policy_entry
+from tests.helpers import POLICY_BOUNDS, constant_policy_entry
 from vpi_marl import crossing_v0, policies, run_episode
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.env import BatchedCrowdEnv
@@ -55,24 +55,28 @@ def test_the_policy_commands_every_vehicle_from_its_crowd_observation(tmp_path):
     assert np.abs(mixed.world.veh_u[:, 1]).max() < 0.5
 
 
-def random_checkpoint(path, seed=0, hidden=16):
-    """A crowd vehicle policy of random weights: its commands vary with the observation."""
+def random_checkpoint(path, role="crowd_vehicle", seed=0, hidden=16, output_bias=None):
+    """A crowd policy of ``role`` with random weights: its actions vary with the observation."""
     rng = np.random.default_rng(seed)
-    size, _ = policies.ROLE_SIZES["crowd_vehicle"]
+    size, actions = policies.ROLE_SIZES[role]
+    low, high = POLICY_BOUNDS[role]
     entry = {
         "observation_size": size,
-        "action_size": 1,
+        "action_size": actions,
         "obs_loc": rng.normal(size=size),
         "obs_scale": rng.uniform(1.0, 5.0, size),
         "activation": "tanh",
         "layers": [
             {"weight": rng.normal(size=(hidden, size)), "bias": rng.normal(size=hidden)},
-            {"weight": rng.normal(size=(2, hidden)), "bias": np.zeros(2)},
+            {
+                "weight": rng.normal(size=(2 * actions, hidden)),
+                "bias": np.zeros(2 * actions) if output_bias is None else output_bias,
+            },
         ],
-        "action_low": [-7.0],
-        "action_high": [3.0],
+        "action_low": low,
+        "action_high": high,
     }
-    return policies.save_checkpoint(path, {"crowd_vehicle": entry}, env={})
+    return policies.save_checkpoint(path, {role: entry}, env={})
 
 
 def test_the_layer_drives_as_the_policy_drives_the_envs_learned_vehicles(tmp_path):
@@ -177,26 +181,6 @@ def strolling_checkpoint(path):
     return policies.save_checkpoint(path, {"crowd_pedestrian": entry}, env={})
 
 
-def random_pedestrian_checkpoint(path, seed=0, hidden=16):
-    """A crowd pedestrian policy of random weights: each pedestrian's command differs."""
-    rng = np.random.default_rng(seed)
-    size, _ = policies.ROLE_SIZES["crowd_pedestrian"]
-    entry = {
-        "observation_size": size,
-        "action_size": 2,
-        "obs_loc": rng.normal(size=size),
-        "obs_scale": rng.uniform(1.0, 5.0, size),
-        "activation": "tanh",
-        "layers": [
-            {"weight": rng.normal(size=(hidden, size)), "bias": rng.normal(size=hidden)},
-            {"weight": rng.normal(size=(4, hidden)), "bias": np.array([0.0, 1.0, 0.0, 0.0])},
-        ],
-        "action_low": [-2.0, -2.0],
-        "action_high": [2.0, 2.0],
-    }
-    return policies.save_checkpoint(path, {"crowd_pedestrian": entry}, env={})
-
-
 def pedestrian_spec(path):
     return {"type": "crowd_policy", "checkpoint": str(path)}
 
@@ -223,7 +207,8 @@ def test_the_pedestrian_policy_gives_every_pedestrian_its_desired_velocity(tmp_p
 def test_the_pedestrian_layer_walks_as_the_policy_walks_the_envs_learned_pedestrians(tmp_path):
     """The same observations, so the same commands, every step of the episode (a learned
     pedestrian across walks on at its desired speed, as the layer's does)."""
-    path = random_pedestrian_checkpoint(tmp_path / "r.npz")
+    # walking across (the across location's bias 1) at commands that differ by pedestrian
+    path = random_checkpoint(tmp_path / "r.npz", "crowd_pedestrian", output_bias=[0, 1, 0, 0])
     policy = policies.load_policy(path, "crowd_pedestrian")
     env = BatchedCrowdEnv(4, autoreset=None, learned="pedestrians", time_limit=20.0)
     observations, _ = env.reset(seed=3)
