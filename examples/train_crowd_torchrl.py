@@ -120,30 +120,33 @@ class CrowdDemonstrations:
     """
 
     def __init__(self, teacher: str, kwargs: dict[str, Any], args: argparse.Namespace) -> None:
-        params = make_params(kwargs["preset"], time_limit=kwargs["time_limit"])
-        self.sampler = LayerSpec.of("scenario", kwargs["scenario"]).build(params)
+        self.params = make_params(kwargs["preset"], time_limit=kwargs["time_limit"])
+        self.sampler = LayerSpec.of("scenario", kwargs["scenario"]).build(self.params)
+        self.teacher = parse_spec_text("vehicle", teacher)
+        self.envs, self.seed = args.envs, args.seed
         self.steps = -(-args.imitate_frames // args.envs)
-        vehicles = range(self.sampler.n_veh)
-        #: the teacher's crowds, and the actor's (its vehicles learned)
-        self.crowds = {
-            driven: CrowdSimulation.of_scenario(
-                params,
+        #: the teacher's crowds (False) and the actor's (True: its vehicles learned), each
+        #: started when first driven, with their rows' generators
+        self._crowds: dict[bool, tuple[CrowdSimulation, list[np.random.Generator]]] = {}
+
+    def crowd(self, driven: bool) -> CrowdSimulation:
+        """The teacher's crowds, or the actor's (``driven``)."""
+        if driven not in self._crowds:
+            sim = CrowdSimulation.of_scenario(
+                self.params,
                 self.sampler,
-                args.envs,
-                vehicle=parse_spec_text("vehicle", teacher),
-                learned_vehicles=vehicles if driven else (),
+                self.envs,
+                vehicle=self.teacher,
+                learned_vehicles=range(self.sampler.n_veh) if driven else (),
             )
-            for driven in (False, True)
-        }
-        self.rngs = {driven: row_generators(args.seed, args.envs) for driven in self.crowds}
-        for driven in self.crowds:
-            self._restart(driven, np.arange(args.envs))
-        self.low, self.high = params.u_min, params.u_max
+            self._crowds[driven] = sim, row_generators(self.seed, self.envs)
+            self._restart(driven, np.arange(self.envs))
+        return self._crowds[driven][0]
 
     def _restart(self, driven: bool, rows: np.ndarray) -> None:
-        rngs = [self.rngs[driven][row] for row in rows.tolist()]
-        scenarios = [self.sampler.sample(rng, {}) for rng in rngs]
-        self.crowds[driven].reset(rows, scenarios, rngs)
+        sim, generators = self._crowds[driven]
+        rngs = [generators[row] for row in rows.tolist()]
+        sim.reset(rows, [self.sampler.sample(rng, {}) for rng in rngs], rngs)
 
     def collect(self, driver: Any = None) -> tuple[torch.Tensor, torch.Tensor]:
         """``--imitate-frames`` steps: ``(N, 39)`` observations, ``(N, 1)`` commands [m/s^2].
@@ -152,17 +155,18 @@ class CrowdDemonstrations:
         (None: the teacher drives).
         """
         driven = driver is not None
-        sim = self.crowds[driven]
+        sim = self.crowd(driven)
+        low, high = self.params.u_min, self.params.u_max
         observations, labels = [], []
         for _ in range(self.steps):
             observed = vehicle_observations(sim)
             live = sim.running[:, None] & ~sim.vehicle_done()
             if driven:
                 actions = np.asarray(driver(observed), dtype=float)[..., 0]
-                sim.set_actions(vehicles=np.clip(actions, self.low, self.high))
+                sim.set_actions(vehicles=np.clip(actions, low, high))
             sim.step()
             observations.append(observed[live])
-            labels.append(np.clip(sim.layer_command, self.low, self.high)[live][:, None])
+            labels.append(np.clip(sim.layer_command, low, high)[live][:, None])
             ended = np.flatnonzero(~sim.running)
             if ended.size:
                 self._restart(driven, ended)
@@ -280,6 +284,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         )
     params = make_params(args.preset, time_limit=args.time_limit)
     check_imitation_flags(parser, args, lambda teacher: check_teacher(teacher, params))
+    if args.imitate is None and args.critic_warmup:
+        parser.error(
+            f"--critic-warmup = {args.critic_warmup} needs --imitate: it keeps the cloned "
+            "actor while the critic learns (this script has no other starting actor)"
+        )
     if args.imitate is not None and "vehicle" not in LEARN[args.learn]:
         parser.error(f"--imitate clones a vehicle layer: --learn vehicles or all, not {args.learn}")
     args.features = ()  # the crowd's observations have no derived inputs

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from tests.broken_plugins import registered
 from tests.experiments.helpers import rows_of
 from tests.helpers import POLICY_BOUNDS, constant_policy_entry
 from vpi_marl import crossing_v0, policies, run_episode
@@ -204,11 +205,26 @@ def test_the_pedestrian_policy_gives_every_pedestrian_its_desired_velocity(tmp_p
     assert {ped["layer"] for ped in metrics["pedestrians"]} == {metrics["pedestrian_layer"]}
 
 
-def test_the_pedestrian_layer_walks_as_the_policy_walks_the_envs_learned_pedestrians(tmp_path):
-    """The same observations, so the same commands, every step of the episode (a learned
-    pedestrian across walks on at its desired speed, as the layer's does)."""
+def hurrying_checkpoint(path):
+    """Bounds of +-4 m/s asking for 3 m/s across: more than the preset's v_p,max allows."""
+    bias = [0.0, math.atanh(3.0 / 4.0), 0.0, 0.0]
+    entry = constant_policy_entry("crowd_pedestrian", bias=bias, low=[-4.0, -4.0], high=[4.0, 4.0])
+    return policies.save_checkpoint(path, {"crowd_pedestrian": entry}, env={})
+
+
+@pytest.mark.parametrize("policy", ["random", "hurrying"])
+def test_the_pedestrian_layer_walks_as_the_policy_walks_the_envs_learned_pedestrians(
+    tmp_path, policy
+):
+    """The same observations, so the same commands (clipped to the action space, as the
+    env clips a learned pedestrian's), every step of the episode (a learned pedestrian
+    across walks on at its desired speed, as the layer's does)."""
     # walking across (the across location's bias 1) at commands that differ by pedestrian
-    path = random_checkpoint(tmp_path / "r.npz", "crowd_pedestrian", output_bias=[0, 1, 0, 0])
+    path = (
+        random_checkpoint(tmp_path / "r.npz", "crowd_pedestrian", output_bias=[0, 1, 0, 0])
+        if policy == "random"
+        else hurrying_checkpoint(tmp_path / "h.npz")
+    )
     policy = policies.load_policy(path, "crowd_pedestrian")
     env = BatchedCrowdEnv(4, autoreset=None, learned="pedestrians", time_limit=20.0)
     observations, _ = env.reset(seed=3)
@@ -313,3 +329,73 @@ def test_a_crowd_condition_of_the_experiment_runs_the_pedestrian_layer(tmp_path)
         ("strolling", LayerSpec.of("pedestrian", spec).label),
         ("crowd", "social_force"),
     }
+
+
+class CountingPedestrians:
+    """A pedestrian plugin with a crowd form that keeps state: the steps since its reset."""
+
+    phase = 0
+
+    def __init__(self, params):
+        self.params = params
+
+    def reset(self, percept):
+        """One-on-one: unused."""
+
+    def force(self, percept):
+        raise NotImplementedError
+
+    def batched(self, num_envs):
+        return BatchedCountingPedestrians(num_envs)
+
+
+class BatchedCountingPedestrians:
+    def __init__(self, num_envs):
+        self.steps = np.zeros(num_envs)
+
+    def reset(self, rows):
+        self.steps[rows] = 0.0
+
+    def crowd_command(self, observations):
+        """Across at 0.1 m/s per step since the reset, up to 1.2 m/s."""
+        self.steps += 1.0
+        speed = np.minimum(0.1 * self.steps, 1.2)[:, None]
+        return np.stack(
+            (np.zeros(observations.shape[:2]), np.broadcast_to(speed, observations.shape[:2])), -1
+        )
+
+
+class RandomPedestrians(CountingPedestrians):
+    def reseed(self, rng):
+        self.rng = rng
+
+
+def test_a_pedestrian_layers_rows_are_reset_with_their_episodes():
+    sampler = CrowdCrossing(PARAMS, CrowdSettings())
+    with registered("counting-pedestrians", ("pedestrian", "counting", CountingPedestrians)):
+        sim = CrowdSimulation.of_scenario(PARAMS, sampler, 2, pedestrian="counting")
+        scenarios = [sampler.sample(np.random.default_rng(n), {}) for n in range(2)]
+        sim.reset(np.arange(2), scenarios)
+        for _ in range(5):
+            sim.step()
+        sim.reset([1], scenarios[1:])
+        sim.step()
+        np.testing.assert_array_equal(sim.pedestrian_layer.steps, [6.0, 1.0])
+        np.testing.assert_allclose(sim.ped_command[1, :, 1], 0.1)
+
+
+def test_a_pedestrian_layer_that_draws_random_numbers_is_refused():
+    sampler = CrowdCrossing(PARAMS, CrowdSettings())
+    with registered("random-pedestrians", ("pedestrian", "random", RandomPedestrians)):
+        with pytest.raises(ValueError, match=r"pedestrian = 'random' draws random numbers"):
+            CrowdSimulation.of_scenario(PARAMS, sampler, 1, pedestrian="random")
+
+
+def test_no_observation_is_taken_for_a_layer_that_walks_nobody(tmp_path, monkeypatch):
+    spec = pedestrian_spec(strolling_checkpoint(tmp_path / "p.npz"))
+    env = BatchedCrowdEnv(2, autoreset=None, learned="pedestrians", pedestrian=spec)
+    env.reset(seed=0)
+    called = []
+    monkeypatch.setattr(env.sim.pedestrian_layer, "crowd_command", called.append)
+    env.step({a: np.zeros((2, 2)) for a in env.possible_agents})
+    assert called == []

@@ -163,6 +163,7 @@ def test_the_built_in_crowds_are_vpi_marl_crowds(tmp_path, capsys):
         (["--imitate", "oac", "--learn", "pedestrians"], "--imitate clones a vehicle layer"),
         (["--imitate-rounds", "2"], "--imitate-rounds needs --imitate (the teacher)"),
         (["--imitate", "oac", "--imitate-decay", "0"], "--imitate-decay = 0.0: must be in (0, 1]"),
+        (["--critic-warmup", "2"], "--critic-warmup = 2 needs --imitate"),
     ],
 )
 def test_bad_flags_are_refused_naming_them(argv, message, capsys):
@@ -172,33 +173,65 @@ def test_bad_flags_are_refused_naming_them(argv, message, capsys):
 
 
 # -- behaviour cloning before PPO (--imitate) ----------------------------------------------
+def lockstep_demonstrations(args, steps, driver=None):
+    """What ``collect`` must give: the same crowds stepped here, each vehicle still in its
+    episode recorded with its observation before the step and its layers' command of it,
+    until a row's episode ends (``collect`` then restarts it): the steps taken, and those."""
+    sim = C.CrowdDemonstrations("oac", C.env_kwargs(args), args).crowd(driver is not None)
+    observations, labels = [], []
+    for _ in range(steps):
+        if not sim.running.all():
+            break
+        observed = C.vehicle_observations(sim)
+        live = sim.running[:, None] & ~sim.vehicle_done()
+        if driver is not None:
+            sim.set_actions(vehicles=driver(observed)[..., 0])
+        sim.step()
+        observations.append(observed[live])
+        labels.append(np.clip(sim.layer_command, sim.params.u_min, sim.params.u_max)[live][:, None])
+    return len(observations), np.concatenate(observations), np.concatenate(labels)
+
+
 def test_the_teachers_demonstrations_label_each_live_vehicle_with_its_command():
-    """In the teacher's own crowds each label is the command it drove with: replayed as
-    a learned vehicle's actions, the labels drive the same crowds, state for state."""
-    args = C.parse_args([*TINY, "--imitate", "oac", "--imitate-frames", "400"])
+    args = C.parse_args([*TINY, "--imitate", "oac", "--imitate-frames", "240"])  # 30 steps
+    observations, labels = C.CrowdDemonstrations("oac", C.env_kwargs(args), args).collect()
+    steps, *expected = lockstep_demonstrations(args, 30)
+    assert steps == 30
+    np.testing.assert_array_equal(observations.numpy(), expected[0].astype(np.float32))
+    np.testing.assert_array_equal(labels.numpy(), expected[1].astype(np.float32))
+    assert observations.shape[1:] == (39,) and len(observations) > 0
+    assert float(labels.min()) < -1.0  # OAC brakes for the crowd in some of them
+
+
+def test_the_teachers_command_is_what_it_drove_with():
+    """Replayed as a learned vehicle's actions, ``layer_command`` drives the same crowds."""
+    args = C.parse_args([*TINY, "--imitate", "oac"])
     source = C.CrowdDemonstrations("oac", C.env_kwargs(args), args)
-    teacher = source.crowds[False]
-    replay = C.CrowdDemonstrations("oac", C.env_kwargs(args), args).crowds[True]
+    teacher, replay = source.crowd(False), source.crowd(True)
     for _ in range(30):
-        observed = C.vehicle_observations(teacher)
-        np.testing.assert_array_equal(observed, C.vehicle_observations(replay))
+        np.testing.assert_array_equal(
+            C.vehicle_observations(teacher), C.vehicle_observations(replay)
+        )
         teacher.step()
         replay.set_actions(vehicles=teacher.layer_command)
         replay.step()
         np.testing.assert_array_equal(teacher.world.veh_v, replay.world.veh_v)
-    observations, labels = source.collect()
-    assert observations.shape[1:] == (39,) and labels.shape[1:] == (1,)
-    assert len(observations) == len(labels) > 0
-    assert float(labels.min()) < -1.0  # OAC brakes for the crowd in some of them
 
 
 def test_dagger_labels_the_states_the_actor_visits_with_the_teachers_commands():
-    args = C.parse_args([*TINY, "--imitate", "oac", "--imitate-frames", "200"])
-    source = C.CrowdDemonstrations("oac", C.env_kwargs(args), args)
-    observations, labels = source.collect(lambda obs: np.full((*obs.shape[:2], 1), 3.0))
-    assert len(observations) == len(labels) > 0
-    sim = source.crowds[True]
-    assert np.all(sim.world.veh_u[sim.running & ~sim.vehicle_done().any(axis=1)] > 0.0)
+    def accelerate(observed):
+        return np.full((*observed.shape[:2], 1), 3.0)
+
+    steps, *expected = lockstep_demonstrations(
+        C.parse_args([*TINY, "--imitate", "oac"]), 30, accelerate
+    )
+    assert steps >= 10  # until the first crowd ends
+    args = C.parse_args([*TINY, "--imitate", "oac", "--imitate-frames", str(8 * steps)])
+    observations, labels = C.CrowdDemonstrations("oac", C.env_kwargs(args), args).collect(
+        accelerate
+    )
+    np.testing.assert_array_equal(observations.numpy(), expected[0].astype(np.float32))
+    np.testing.assert_array_equal(labels.numpy(), expected[1].astype(np.float32))
     speeds = observations[:, 1].numpy()  # own speed: the accelerating actor's crowds
     assert speeds.max() > 8.0 and float(labels.min()) < 0.0  # where OAC would brake
 

@@ -57,10 +57,12 @@ def crowd_pedestrian_layer(spec: LayerSpec, params: Params, num_envs: int) -> An
     (:class:`~vpi_marl.crowd.pedestrians.CrowdSocialForce`). Another layer runs in
     crowds through its batched form's ``crowd_command(observations)``: every pedestrian's
     desired velocity in its own frame, ``(B, n_ped, 2)`` [m/s], from its
-    :mod:`vpi_marl.crowd_crossing_v0` observation (:mod:`vpi_marl.crowd.policy`).
+    :mod:`vpi_marl.crowd_crossing_v0` observation (:mod:`vpi_marl.crowd.policy`); its
+    ``reset(rows)``, if it has one, is called for the rows of new episodes.
 
     Raises:
-        ValueError: for a layer that takes RL actions or has no crowd form.
+        ValueError: for a layer that takes RL actions, draws random numbers (a crowd has
+            no generators for it) or has no crowd form.
     """
     layer = spec.build(params)
     if type(layer) is SocialForcePedestrian:
@@ -69,6 +71,11 @@ def crowd_pedestrian_layer(spec: LayerSpec, params: Params, num_envs: int) -> An
         raise ValueError(
             f"pedestrian = {spec.label!r} takes RL actions: a crowd's learned pedestrians "
             "are chosen by agent (crowd_crossing_v0's learned=...), the others need a model"
+        )
+    if implements(layer, Stochastic):
+        raise ValueError(
+            f"pedestrian = {spec.label!r} draws random numbers (it has reseed): a crowd's "
+            "pedestrian layer gets no generators; give it a deterministic crowd form"
         )
     make = getattr(layer, "batched", None)
     batched = make(num_envs) if callable(make) else None
@@ -284,6 +291,8 @@ class CrowdSimulation:
         #: the pedestrians who follow a command: the learned ones' actions, or the
         #: pedestrian layer's when it is not the social force model
         self.commanded_pedestrian = self.learned_pedestrian | (self.pedestrian_layer is not None)
+        #: whether the pedestrian layer walks anyone (not all of them are learned)
+        self._layer_walks = self.pedestrian_layer is not None and not self.learned_pedestrian.all()
         self.learned_vehicle = np.zeros(self.n_veh, dtype=bool)
         self.learned_vehicle[list(learned_vehicles)] = True
         self.ped_command = np.zeros((num_envs, n_ped, 2))  # own-frame desired velocity
@@ -477,6 +486,8 @@ class CrowdSimulation:
         self.watcher.forget(rows)
         self.ped_command[rows] = 0.0
         self.veh_command[rows] = 0.0
+        if hasattr(self.pedestrian_layer, "reset"):
+            self.pedestrian_layer.reset(rows)
         vehicle_rows = (rows[:, None] * self.n_veh + np.arange(self.n_veh)).reshape(-1)
         if self._stochastic:
             assert rngs is not None  # checked above
@@ -619,10 +630,11 @@ class CrowdSimulation:
             present,
             traffic,
         )
-        if ped_observed is not None:
+        if ped_observed is not None:  # within the action space, as a learned one's
             by_layer = ~self.learned_pedestrian
-            command = self.pedestrian_layer.crowd_command(ped_observed)
-            self.ped_command[:, by_layer] = command[:, by_layer]
+            command = self.pedestrian_layer.crowd_command(ped_observed)[:, by_layer]
+            limit = p.ped_max_speed
+            self.ped_command[:, by_layer] = np.clip(command, -limit, limit)
         if self.commanded_pedestrian.any():
             fx, fy = self._commanded_force(fx, fy)
         u = self._commands(observed)
@@ -682,12 +694,12 @@ class CrowdSimulation:
 
     def _observations_for_layers(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The pedestrians' and the vehicles' crowd observations (None: no layer reads them)."""
-        if self.pedestrian_layer is None and not self._reads_observations:
+        if not (self._layer_walks or self._reads_observations):
             return None, None
         from vpi_marl.crowd.observations import pedestrian_observations, vehicle_observations
 
         return (
-            None if self.pedestrian_layer is None else pedestrian_observations(self),
+            pedestrian_observations(self) if self._layer_walks else None,
             vehicle_observations(self) if self._reads_observations else None,
         )
 
