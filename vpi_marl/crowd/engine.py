@@ -677,19 +677,19 @@ class CrowdSimulation:
         """
         w, k_des = self.world, self.params.k_des
         side = np.where(self.from_far_side, -1.0, 1.0)
-        learned = self.commanded_pedestrian[None, :] & self.present
+        commanded = self.commanded_pedestrian[None, :] & self.present
         phase = self.pedestrians.phase
         finished = phase == FINISH
         cmd_x = np.where(finished, 0.0, side * self.ped_command[..., 0])
         cmd_y = side * np.where(finished, w.ped_desired_speed, self.ped_command[..., 1])
-        fx = np.where(learned, k_des * (cmd_x - w.ped_vx), fx)
-        fy = np.where(learned, k_des * (cmd_y - w.ped_vy), fy)
+        fx = np.where(commanded, k_des * (cmd_x - w.ped_vx), fx)
+        fy = np.where(commanded, k_des * (cmd_y - w.ped_vy), fy)
         q = progress(w.ped_y, self.from_far_side, self.road.width)
         on_road = np.where(q < self.road.width + self.params.ped_radius, CROSS, FINISH)
         by_position = np.where(finished, FINISH, np.where(q < 0.0, APPROACH, on_road))
-        self.pedestrians.phase = np.where(learned, by_position, phase).astype(np.int8)
+        self.pedestrians.phase = np.where(commanded, by_position, phase).astype(np.int8)
         lanes = np.clip(np.floor(q / self.road.lane_width), 0, self.road.lanes - 1)
-        self.pedestrians.lane = np.where(learned, lanes.astype(np.int64), self.pedestrians.lane)
+        self.pedestrians.lane = np.where(commanded, lanes.astype(np.int64), self.pedestrians.lane)
         return fx, fy
 
     def _observations_for_layers(self) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -95,12 +95,11 @@ class CrowdPolicyPedestrian:
 
     #: Read by the one-on-one engines, which refuse the layer.
     crowd_only = PEDESTRIAN_CROWD_ONLY
+    #: The one-on-one phase, never advanced: the one-on-one engines refuse the layer.
+    phase = Phase.APPROACH
 
     def __init__(self, params: Params, settings: PolicySettings) -> None:
         self.policy = load_policy(settings.checkpoint, PEDESTRIAN_ROLE)
-
-    #: The one-on-one phase, never advanced: the one-on-one engines refuse the layer.
-    phase = Phase.APPROACH
 
     def reset(self, percept: PedestrianPercept) -> None:
         """Nothing to reset: the policy is memoryless."""
