@@ -51,6 +51,7 @@ BUILTIN_LAYERS: dict[tuple[str, str], str] = {
     ("vehicle", "learned"): "vpi_marl.layers.learned",
     ("vehicle", "policy"): "vpi_marl.policies",
     ("vehicle", "ppo"): "vpi_marl.policies",
+    ("pedestrian", "crowd_policy"): "vpi_marl.crowd.policy",
     ("vehicle", "crowd_policy"): "vpi_marl.crowd.policy",
     ("pedestrian_dynamics", "point_mass"): "vpi_marl.layers.pedestrian_motion",
     ("vehicle_dynamics", "longitudinal"): "vpi_marl.layers.vehicle_motion",

@@ -47,7 +47,8 @@ def test_every_kind_has_its_check() -> None:
 
 def test_every_built_in_layer_is_checked_but_the_trained_policy() -> None:
     # The trained policies need a checkpoint (a required setting): they are left out
-    # (crowd_policy, which drives crowds only, is checked in tests/test_crowd_policy.py).
+    # (crowd_policy of either role, which drives crowds only, is checked in
+    # tests/test_crowd_policy.py).
     left_out = [
         (kind, name)
         for kind in KIND_NAMES
@@ -55,6 +56,7 @@ def test_every_built_in_layer_is_checked_but_the_trained_policy() -> None:
         if name not in built_ins(kind)
     ]
     assert left_out == [
+        ("pedestrian", "crowd_policy"),
         ("pedestrian", "policy"),
         ("vehicle", "crowd_policy"),
         ("vehicle", "policy"),
