@@ -291,36 +291,34 @@ class Watcher:
         # the nearest ahead by x (1e6 + x), unless the obstruction test finds a target
         score = np.full(x.shape, np.inf)
         np.add(x, 1e6, out=score, where=ahead)
-        candidates = np.flatnonzero(ahead)
-        if candidates.size:
-            # the obstruction test on those whose prediction reaches the lane
-            cy, cvx, cvy = (values.reshape(-1)[candidates] for values in (y, vx, vy))
+        # the obstruction test on those ahead whose prediction reaches the lane
+        if filters is None:
+            reach = self.obstruction.within_reach(y, vx, vy, self.times)
+        else:
+            mean = filters.mean
+            reach = self.obstruction.within_reach(
+                mean[..., 1], mean[..., 2], mean[..., 3], self.times, now=(y, vx)
+            )
+        tested = np.flatnonzero(ahead & reach)
+        if tested.size:
+            tx, ty, tvx, tvy = (values.reshape(-1)[tested] for values in (x, y, vx, vy))
             if filters is None:
-                reach = self.obstruction.within_reach(cy, cvx, cvy, self.times)
+                hit, _, first = self.obstruction.first_ahead(tx, ty, tvx, tvy, self.times)
             else:
-                mean = filters.mean.reshape(-1, 4)[candidates]
-                reach = self.obstruction.within_reach(
-                    mean[:, 1], mean[:, 2], mean[:, 3], self.times, now=(cy, cvx)
-                )
-            tested = candidates[reach]
-            if tested.size:
-                tx, ty, tvx, tvy = (values.reshape(-1)[tested] for values in (x, y, vx, vy))
-                if filters is None:
-                    hit, _, first = self.obstruction.first_ahead(tx, ty, tvx, tvy, self.times)
-                else:
-                    current = np.stack((tx, ty, tvx, tvy), axis=-1)
-                    predicted = extrapolate(mean[reach], self.steps)
-                    hit, _, first = self.obstruction.first_in(current, predicted)
-                flat = score.reshape(-1)
-                flat[tested] = np.where(hit & np.isfinite(first), first, flat[tested])
-        index = score.argmin(axis=-1)[..., None]
+                current = np.stack((tx, ty, tvx, tvy), axis=-1)
+                predicted = extrapolate(mean.reshape(-1, 4)[tested], self.steps)
+                hit, _, first = self.obstruction.first_in(current, predicted)
+            flat = score.reshape(-1)
+            flat[tested] = np.where(hit & np.isfinite(first), first, flat[tested])
+        # the flat index of each vehicle row's watched pair
+        index = np.arange(0, x.size, x.shape[-1]) + score.argmin(axis=-1).reshape(-1)
         watching = ahead.any(axis=-1).reshape(-1)
         view = self.view
         for name, values in (("x", x), ("y", y), ("vx", vx), ("vy", vy)):
-            chosen = np.take_along_axis(values, index, -1).reshape(-1, 1)
+            chosen = values.reshape(-1)[index].reshape(-1, 1)
             setattr(view, name, np.where(watching[:, None], chosen, np.nan))
         if filters is not None:
-            estimate = np.take_along_axis(filters.mean, index[..., None], -2).reshape(-1, 1, 4)
+            estimate = filters.mean.reshape(-1, 4)[index].reshape(-1, 1, 4)
             view.estimate = np.where(watching[:, None, None], estimate, np.nan)
         view.waiting = ~watching
         view.all_seen = bool(watching.all())
