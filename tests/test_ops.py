@@ -55,3 +55,12 @@ def test_any_true_on_bools_numpy_bools_and_arrays():
     assert ops.any_true(np.bool_(True)) is True and ops.any_true(np.float64(1.0) > 2.0) is False
     assert ops.any_true(np.array([[False], [True]])) is True
     assert ops.any_true(np.zeros((3, 1), dtype=bool)) is False
+
+
+def test_take_rows_is_take_along_axis_on_a_matrix():
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(5, 3))
+    for shape in [(5,), (5, 4), (5, 2, 3)]:
+        index = rng.integers(0, 3, shape)
+        expected = np.take_along_axis(values, index.reshape(5, -1), 1).reshape(shape)
+        assert np.array_equal(ops.take_rows(values, index), expected)

@@ -38,7 +38,7 @@ from vpi_marl.layers.social_force import (
     vehicle_repulsion,
 )
 from vpi_marl.layers.time_gap import time_gap
-from vpi_marl.ops import argmin_last, fold_last
+from vpi_marl.ops import argmin_last, fold_last, take_rows
 from vpi_marl.params import Params
 from vpi_marl.phases import Phase
 from vpi_marl.settings import Settings, setting
@@ -282,11 +282,11 @@ class CrowdSocialForce:
         room = traffic.x - p.ped_radius - traffic.front
         approaching = in_lane & (room > 0.0)
         if crossing.any() and approaching.any():
-            nearest = argmin_last(np.where(approaching, room, np.inf))[..., None]
+            nearest = argmin_last(np.where(approaching, room, np.inf))
             has = fold_last(np.logical_or, approaching, False)
-            front = np.where(has, np.take_along_axis(traffic.front, nearest, -1)[..., 0], -np.inf)
-            vehicle_speed = np.take_along_axis(traffic.speed, nearest, -1)[..., 0]
-            ped_x = np.take_along_axis(traffic.x, nearest, -1)[..., 0]
+            front = np.where(has, take_rows(traffic.front[:, 0], nearest), -np.inf)
+            vehicle_speed = take_rows(traffic.speed[:, 0], nearest)
+            ped_x = np.take_along_axis(traffic.x, nearest[..., None], -1)[..., 0]
             hurried = crossing_desired_speed(
                 ped_x, q - lane * width, desired_speed, front, vehicle_speed, width, p.ped_radius
             )

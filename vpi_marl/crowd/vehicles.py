@@ -43,7 +43,7 @@ from vpi_marl.layers.constant_velocity import (
     times_ahead,
 )
 from vpi_marl.obstruction import ObstructionTest
-from vpi_marl.ops import argmin_last, fold_last
+from vpi_marl.ops import argmin_last, fold_last, take_rows
 from vpi_marl.params import Params
 from vpi_marl.protocols import ActionDriven, implements
 from vpi_marl.specs import LayerSpec
@@ -100,8 +100,8 @@ class LaneFrames:
         if distance.shape[-1]:
             nearest = argmin_last(distance)
             box = (
-                np.take_along_axis(x_min, nearest, 1),
-                np.take_along_axis(x_max, nearest, 1),
+                take_rows(x_min, nearest),
+                take_rows(x_max, nearest),
                 y_min[0][nearest],
                 y_max[0][nearest],
             )
@@ -127,14 +127,11 @@ class LaneFrames:
         same_lane = self.lane[:, None] == self.lane[None, :]
         ahead = same_lane[None] & (s[:, None, :] > s[:, :, None])  # (B, follower, leader)
         leader_s = np.where(ahead, s[:, None, :], np.inf)
-        nearest = argmin_last(leader_s)[..., None]
+        nearest = argmin_last(leader_s)
         has = fold_last(np.logical_or, ahead, False)
-        gap = (
-            np.take_along_axis(leader_s, nearest, -1)[..., 0]
-            - p.rear_overhang
-            - (s + p.front_overhang)
-        )
-        speed = np.take_along_axis(v[:, None, :].repeat(len(self.lane), 1), nearest, -1)[..., 0]
+        leader = take_rows(leader_s.reshape(-1, s.shape[-1]), nearest.reshape(-1))
+        gap = leader.reshape(s.shape) - p.rear_overhang - (s + p.front_overhang)
+        speed = take_rows(v, nearest)
         return np.where(has, gap, np.inf), np.where(has, speed, 0.0)
 
 
