@@ -585,8 +585,7 @@ class CrowdSimulation:
 
         Infinite for the absent.
         """
-        distance = self.distance.copy(order="K")
-        distance[~self.present] = np.inf
+        distance: np.ndarray = np.where(self.present[..., None], self.distance, np.inf)
         return distance
 
     # -- actions -------------------------------------------------------------------------
@@ -825,7 +824,7 @@ class CrowdSimulation:
         x = frames.direction[:, None] * w.ped_x[:, None, :]
         s = w.veh_s[..., None]
         veh_in = live & (x > s - p.rear_overhang - r) & (x < s + p.front_overhang + r)
-        now = np.broadcast_to(t[:, None, None], ped_in.shape)
+        now = t[:, None, None]
         times = {name: values.transpose(0, 2, 1) for name, values in self.conflict_times.items()}
         for who, inside in (("ped", ped_in), ("veh", veh_in)):
             entry, exit_ = times[f"{who}_entry"], times[f"{who}_exit"]
