@@ -59,6 +59,7 @@ from train_torchrl import (
     policy_entry,
     ppo_update,
     save_training_state,
+    teacher_spec,
     with_counters,
 )
 
@@ -109,7 +110,8 @@ class CrowdDemonstrations:
     """The vehicles' crowd observations with a teacher's commands (``--imitate``).
 
     The teacher (a vehicle layer spec, such as ``oac``) is the ``vehicle=`` layer of
-    ``--envs`` crowds of the training's scenario (seeded from ``--seed``); each step
+    ``--envs`` crowds of the training's scenario (seeded from ``--seed``; their pedestrians
+    the social force crowd's, whatever ``--learn``); each step
     labels every vehicle's observation (:func:`vehicle_observations`, the env's) with
     the teacher's command for it, capped behind a leader as the crowd caps it
     (``CrowdSimulation.layer_command``). Who drives is :meth:`collect`'s choice: the
@@ -178,11 +180,7 @@ class CrowdDemonstrations:
 
 def check_teacher(teacher: str, params: Any) -> None:
     """ValueError unless ``teacher`` is a vehicle layer a crowd's vehicles can run."""
-    try:
-        spec = LayerSpec.of("vehicle", parse_spec_text("vehicle", teacher))
-    except ValueError as error:
-        raise ValueError(f"--imitate = {teacher!r}: {error}") from None
-    batched_vehicle_layer(spec, params, 1, "--imitate")  # names it in its errors
+    batched_vehicle_layer(teacher_spec(teacher), params, 1, "--imitate")  # names the flag
 
 
 def learned_crowds(

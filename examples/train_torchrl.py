@@ -406,6 +406,14 @@ def policy_entry(models: RoleModels, action_space: Any) -> dict[str, Any]:
 
 
 # -- imitation -----------------------------------------------------------------------------
+def teacher_spec(teacher: str) -> LayerSpec:
+    """``--imitate``'s vehicle layer spec; ValueError naming the flag for a bad one."""
+    try:
+        return LayerSpec.of("vehicle", parse_spec_text("vehicle", teacher))
+    except ValueError as error:
+        raise ValueError(f"--imitate = {teacher!r}: {error}") from None
+
+
 def teacher_layer(teacher: str, params: Any) -> Any:
     """The vehicle layer of ``--imitate``'s spec, built with ``params``.
 
@@ -413,11 +421,7 @@ def teacher_layer(teacher: str, params: Any) -> Any:
         ValueError: for a bad spec, or a layer that takes RL actions, has no batched
             form or draws random numbers (its batched form would not be seeded here).
     """
-    try:
-        spec = LayerSpec.of("vehicle", parse_spec_text("vehicle", teacher))
-    except ValueError as error:
-        raise ValueError(f"--imitate = {teacher!r}: {error}") from None
-    layer = build_layers(params, vehicle=spec).built["vehicle"]
+    layer = build_layers(params, vehicle=teacher_spec(teacher)).built["vehicle"]
     if implements(layer, ActionDriven):  # the built layer: a spec may need its settings
         raise ValueError(f"--imitate = {teacher!r}: takes RL actions; expected a controller")
     if not hasattr(layer, "batched") or implements(layer, Stochastic):
@@ -775,9 +779,7 @@ def add_ppo_flags(
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads")
 
 
-def add_imitation_flags(
-    parser: argparse.ArgumentParser, teacher_help: str, frames: int = 131_072
-) -> None:
+def add_imitation_flags(parser: argparse.ArgumentParser, teacher_help: str) -> None:
     """Behaviour cloning's flags and ``--critic-warmup`` (:func:`check_imitation_flags`)."""
     parser.add_argument(
         "--imitate",
@@ -788,7 +790,7 @@ def add_imitation_flags(
     parser.add_argument(
         "--imitate-frames",
         type=int,
-        default=frames,
+        default=131_072,
         help="env steps of the teacher's demonstrations",
     )
     parser.add_argument(

@@ -64,3 +64,10 @@ def test_take_rows_is_take_along_axis_on_a_matrix():
         index = rng.integers(0, 3, shape)
         expected = np.take_along_axis(values, index.reshape(5, -1), 1).reshape(shape)
         assert np.array_equal(ops.take_rows(values, index), expected)
+
+
+def test_take_rows_keeps_the_trailing_axes_of_each_entry():
+    rng = np.random.default_rng(1)
+    states = rng.normal(size=(6, 4, 3))  # 6 rows of 4 entries, 3 values each
+    index = rng.integers(0, 4, 6)
+    assert np.array_equal(ops.take_rows(states, index), states[np.arange(6), index])

@@ -105,10 +105,11 @@ def argmin_last(values: np.ndarray) -> np.ndarray:
 def take_rows(values: np.ndarray, index: np.ndarray) -> np.ndarray:
     """``values[r, index[r, ...]]``: the entries ``index`` picks in each row r of ``values``.
 
-    ``np.take_along_axis(values, index, 1)`` for a 2-D ``values``, by one flat index
-    (take_along_axis builds an index array per axis on every call).
+    ``values`` is ``(rows, n, ...)``, ``index`` ``(rows, ...)``; for a 2-D ``values`` this
+    is ``np.take_along_axis(values, index, 1)``, by one flat index (take_along_axis builds
+    an index array per axis on every call).
     """
-    rows, n = values.shape
+    rows, n = values.shape[:2]
     offsets = np.arange(0, rows * n, n).reshape(rows, *([1] * (index.ndim - 1)))
-    picked: np.ndarray = values.reshape(-1)[offsets + index]
+    picked: np.ndarray = values.reshape(rows * n, *values.shape[2:])[offsets + index]
     return picked

@@ -307,15 +307,15 @@ class Watcher:
                 hit, _, first = self.obstruction.first_in(current, predicted)
             flat = score.reshape(-1)
             flat[tested] = np.where(hit & np.isfinite(first), first, flat[tested])
-        # the flat index of each vehicle row's watched pair
-        index = np.arange(0, x.size, x.shape[-1]) + score.argmin(axis=-1).reshape(-1)
+        n_ped = x.shape[-1]
+        watched = score.argmin(axis=-1).reshape(-1)  # in each vehicle row
         watching = ahead.any(axis=-1).reshape(-1)
         view = self.view
         for name, values in (("x", x), ("y", y), ("vx", vx), ("vy", vy)):
-            chosen = values.reshape(-1)[index].reshape(-1, 1)
+            chosen = take_rows(values.reshape(-1, n_ped), watched)[:, None]
             setattr(view, name, np.where(watching[:, None], chosen, np.nan))
         if filters is not None:
-            estimate = filters.mean.reshape(-1, 4)[index].reshape(-1, 1, 4)
+            estimate = take_rows(filters.mean.reshape(-1, n_ped, 4), watched)[:, None]
             view.estimate = np.where(watching[:, None, None], estimate, np.nan)
         view.waiting = ~watching
         view.all_seen = bool(watching.all())
