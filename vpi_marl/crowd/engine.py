@@ -397,6 +397,9 @@ class CrowdSimulation:
             name: np.full((b, k, n), np.nan).transpose(0, 2, 1)
             for name in ("ped_entry", "ped_exit", "veh_entry", "veh_exit")
         }
+        #: per road user (``"ped"``, ``"veh"``), ``(n_veh, n_ped, B)``: whether each pair's
+        #: pedestrian or vehicle was in their conflict area at its last live step
+        self._in_conflict_area = {who: np.zeros((k, n, b), dtype=bool) for who in ("ped", "veh")}
 
     def _zero_stats(self, rows: np.ndarray) -> None:
         """The per-agent statistics of new episodes in ``rows``."""
@@ -404,6 +407,8 @@ class CrowdSimulation:
             getattr(self, name)[rows] = initial
         for times in self.conflict_times.values():
             times[rows] = np.nan
+        for inside in self._in_conflict_area.values():
+            inside[:, :, rows] = False
 
     # -- reset ---------------------------------------------------------------------------
     def reset(
@@ -809,29 +814,31 @@ class CrowdSimulation:
         (``y`` within the lane widened by R_p), the vehicle while its body covers that x
         widened by R_p (the one-on-one engine's conflict area, with the crossing line
         at the pedestrian's x). An entry is the first step inside, an exit the first step
-        outside after the last inside. Worked out as ``(B, n_veh, n_ped)``, the layout of
-        the times (see :meth:`_allocate_stats`).
+        outside after the last inside. Worked out as ``(n_veh, n_ped, B)`` (long runs over
+        the episodes); only the pairs that enter or leave their area now are written.
         """
         if not self.n_veh:
             return
         w, p, frames = self.world, self.params, self.frames
         r = p.ped_radius
-        lane_low = (frames.lane * self.road.lane_width - r)[None, :, None]
+        live = np.ascontiguousarray((moving[:, None] & self.present).T)
+        lane_low = (frames.lane * self.road.lane_width - r)[:, None, None]
         lane_high = lane_low + self.road.lane_width + 2.0 * r
-        y = w.ped_y[:, None, :]
-        live = (moving[:, None] & self.present)[:, None, :]
+        y = np.ascontiguousarray(w.ped_y.T)
         ped_in = live & (y > lane_low) & (y < lane_high)
-        x = frames.direction[:, None] * w.ped_x[:, None, :]
-        s = w.veh_s[..., None]
+        x = frames.direction[:, None, None] * np.ascontiguousarray(w.ped_x.T)
+        s = w.veh_s.T[:, None, :]
         veh_in = live & (x > s - p.rear_overhang - r) & (x < s + p.front_overhang + r)
-        now = t[:, None, None]
-        times = {name: values.transpose(0, 2, 1) for name, values in self.conflict_times.items()}
         for who, inside in (("ped", ped_in), ("veh", veh_in)):
-            entry, exit_ = times[f"{who}_entry"], times[f"{who}_exit"]
-            outside = live & ~inside
-            np.copyto(exit_, now, where=outside & ~np.isnan(entry) & np.isnan(exit_))
-            np.copyto(exit_, np.nan, where=inside)  # back in: it has not left (yet)
-            np.copyto(entry, now, where=inside & np.isnan(entry))
+            was_inside = self._in_conflict_area[who]
+            entry, exit_ = self.conflict_times[f"{who}_entry"], self.conflict_times[f"{who}_exit"]
+            j, i, b = np.unravel_index(np.flatnonzero(was_inside & live & ~inside), inside.shape)
+            exit_[b, i, j] = t[b]
+            j, i, b = np.unravel_index(np.flatnonzero(inside & ~was_inside), inside.shape)
+            exit_[b, i, j] = np.nan  # back in: it has not left (yet)
+            entry[b, i, j] = np.where(np.isnan(entry[b, i, j]), t[b], entry[b, i, j])
+            was_inside &= ~live
+            was_inside |= inside
 
     def post_encroachment_times(self, row: int) -> np.ndarray:
         """``(n_ped, n_veh)`` PET [s] of each pedestrian and vehicle in episode ``row``.
