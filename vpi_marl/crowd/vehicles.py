@@ -49,15 +49,27 @@ from vpi_marl.protocols import ActionDriven, implements
 from vpi_marl.specs import LayerSpec
 
 
+def lane_frame(
+    direction: np.ndarray, edge: np.ndarray, x: Any, y: Any, vx: Any, vy: Any
+) -> tuple[Any, Any, Any, Any]:
+    """World states ``(x, y, vx, vy)`` in the frame of a lane (``direction``, ``edge``)."""
+    return direction * x, direction * (y - edge), direction * vx, direction * vy
+
+
 class LaneFrames:
-    """The lane frame of each vehicle slot, ``(n_veh,)`` arrays."""
+    """The lane frame of each vehicle slot, ``(n_veh,)`` arrays.
+
+    ``lanes`` are the distinct lanes the vehicles drive in, ``slot`` (``(n_veh,)``) each
+    vehicle's index among them.
+    """
 
     def __init__(self, params: Params, road: Road, veh_lane: np.ndarray) -> None:
         self.params, self.road = params, road
         self.lane = veh_lane
-        self.direction = np.asarray(road.directions, dtype=float)[veh_lane]
+        self.direction, self.edge = self._orientation(veh_lane)
+        self.lanes, self.slot = np.unique(veh_lane, return_inverse=True)
+        self._lane_direction, self._lane_edge = self._orientation(self.lanes)
         width = road.lane_width
-        self.edge = np.where(self.direction > 0.0, veh_lane * width, (veh_lane + 1) * width)
         self.centre_y = (veh_lane + 0.5) * width
         half = 0.5 * params.vehicle_width
         self.y_min, self.y_max = self.centre_y - half, self.centre_y + half
@@ -78,14 +90,24 @@ class LaneFrames:
 
         The identity on the near lane of a one-way road (+x, edge at y = 0), to the bit.
         """
-        d = self.direction[:, None]
-        edge = self.edge[:, None]
-        return (
-            d * x[:, None, :],
-            d * (y[:, None, :] - edge),
-            d * vx[:, None, :],
-            d * vy[:, None, :],
-        )
+        ped = (values[:, None, :] for values in (x, y, vx, vy))
+        return lane_frame(self.direction[:, None], self.edge[:, None], *ped)
+
+    def in_lanes(
+        self, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Pedestrian states ``(n_ped, B)`` in each of :attr:`lanes`, ``(lanes, n_ped, B)``.
+
+        :meth:`to_lane` once per lane, with the episodes on the last axis.
+        """
+        lane_axes = (slice(None), None, None)
+        return lane_frame(self._lane_direction[lane_axes], self._lane_edge[lane_axes], x, y, vx, vy)
+
+    def _orientation(self, lane: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The direction of travel of lanes ``lane`` and their right-hand edges' y [m]."""
+        direction = np.asarray(self.road.directions, dtype=float)[lane]
+        width = self.road.lane_width
+        return direction, np.where(direction > 0.0, lane * width, (lane + 1) * width)
 
     def traffic(
         self, x: np.ndarray, s: np.ndarray, v: np.ndarray, distance: np.ndarray
@@ -277,46 +299,73 @@ class Watcher:
 
         ``ped`` are the pedestrians' ``(B, n_ped)`` world states, ``perceived`` which of
         them each vehicle perceives (``(B, n_veh, n_ped)``), ``s`` is ``(B, n_veh)``.
-        With filters only the pairs with an estimate count as perceived.
+        With filters only the pairs with an estimate count as perceived. Worked out as
+        ``(n_veh, n_ped, B)`` (long runs over the episodes), the lane-frame states once
+        per lane (:meth:`LaneFrames.in_lanes`).
         """
-        x, y, vx, vy = self.frames.to_lane(*ped)
-        front = (s + self.front_overhang)[..., None]
-        filters = self.filters
+        frames, filters = self.frames, self.filters
+        lanes = frames.in_lanes(*(np.ascontiguousarray(values.T) for values in ped))
+        x = lanes[0][frames.slot]
+        front = (s + self.front_overhang).T[:, None, :]
         if self.tracked is not None:
             perceived = perceived & self.tracked
-        ahead = perceived & (front < x)
+        ahead = perceived.transpose(1, 2, 0) & (front < x)
         # the nearest ahead by x (1e6 + x), unless the obstruction test finds a target
-        score = np.full(x.shape, np.inf)
-        np.add(x, 1e6, out=score, where=ahead)
-        # the obstruction test on those ahead whose prediction reaches the lane
         if filters is None:
-            reach = self.obstruction.within_reach(y, vx, vy, self.times)
+            score = np.where(ahead, self._scores_in_lanes(lanes)[frames.slot], np.inf)
         else:
-            mean = filters.mean
-            reach = self.obstruction.within_reach(
-                mean[..., 1], mean[..., 2], mean[..., 3], self.times, now=(y, vx)
-            )
-        tested = np.flatnonzero(ahead & reach)
-        if tested.size:
-            tx, ty, tvx, tvy = (values.reshape(-1)[tested] for values in (x, y, vx, vy))
-            if filters is None:
-                hit, _, first = self.obstruction.first_ahead(tx, ty, tvx, tvy, self.times)
-            else:
-                current = np.stack((tx, ty, tvx, tvy), axis=-1)
-                predicted = extrapolate(mean.reshape(-1, 4)[tested], self.steps)
-                hit, _, first = self.obstruction.first_in(current, predicted)
-            flat = score.reshape(-1)
-            flat[tested] = np.where(hit & np.isfinite(first), first, flat[tested])
-        n_ped = x.shape[-1]
-        watched = score.argmin(axis=-1).reshape(-1)  # in each vehicle row
-        watching = ahead.any(axis=-1).reshape(-1)
+            score = np.where(ahead, self._filtered_scores(lanes, ahead, filters.mean), np.inf)
+        watched = score.argmin(axis=1).T  # (B, n_veh)
+        watching = ahead.any(axis=1).T.reshape(-1)
+        n_ped, num_envs = x.shape[1:]
+        episode = np.arange(num_envs)[:, None]
+        watched_index = ((frames.slot * n_ped + watched) * num_envs + episode).reshape(-1)
         view = self.view
-        for name, values in (("x", x), ("y", y), ("vx", vx), ("vy", vy)):
-            chosen = take_rows(values.reshape(-1, n_ped), watched)[:, None]
+        for name, values in zip(("x", "y", "vx", "vy"), lanes, strict=True):
+            chosen = values.reshape(-1)[watched_index][:, None]
             setattr(view, name, np.where(watching[:, None], chosen, np.nan))
         if filters is not None:
-            estimate = take_rows(filters.mean.reshape(-1, n_ped, 4), watched)[:, None]
+            estimate = take_rows(filters.mean.reshape(-1, n_ped, 4), watched.reshape(-1))[:, None]
             view.estimate = np.where(watching[:, None, None], estimate, np.nan)
         view.waiting = ~watching
         view.all_seen = bool(watching.all())
         return view
+
+    def _scores_in_lanes(self, lanes: tuple[np.ndarray, ...]) -> np.ndarray:
+        """Each pedestrian's score in each lane, ``(lanes, n_ped, B)``, constant velocity.
+
+        The target of the obstruction test where the prediction obstructs the lane (on
+        those whose prediction reaches it), else 1e6 + x.
+        """
+        x, y, vx, vy = lanes
+        score: np.ndarray = x + 1e6
+        tested = np.flatnonzero(self.obstruction.within_reach(y, vx, vy, self.times))
+        if tested.size:
+            tx, ty, tvx, tvy = (values.reshape(-1)[tested] for values in lanes)
+            hit, _, first = self.obstruction.first_ahead(tx, ty, tvx, tvy, self.times)
+            flat = score.reshape(-1)
+            flat[tested] = np.where(hit & np.isfinite(first), first, flat[tested])
+        return score
+
+    def _filtered_scores(
+        self, lanes: tuple[np.ndarray, ...], ahead: np.ndarray, mean: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`_scores_in_lanes` of each vehicle's filters, ``(n_veh, n_ped, B)``.
+
+        On those ahead (``ahead``) whose prediction, from the filter's ``mean``
+        (``(B, n_veh, n_ped, 4)``), reaches the lane.
+        """
+        slot = self.frames.slot
+        x, y, vx = (values[slot] for values in lanes[:3])
+        estimate = mean.transpose(1, 2, 0, 3)
+        reach = self.obstruction.within_reach(
+            estimate[..., 1], estimate[..., 2], estimate[..., 3], self.times, now=(y, vx)
+        )
+        score: np.ndarray = x + 1e6
+        j, i, b = np.unravel_index(np.flatnonzero(ahead & reach), ahead.shape)
+        if b.size:
+            current = np.stack([values[slot[j], i, b] for values in lanes], axis=-1)
+            predicted = extrapolate(mean[b, j, i], self.steps)
+            hit, _, first = self.obstruction.first_in(current, predicted)
+            score[j, i, b] = np.where(hit & np.isfinite(first), first, score[j, i, b])
+        return score
