@@ -740,10 +740,14 @@ class CrowdSimulation:
         return u
 
     def _advance(self, fx: np.ndarray, fy: np.ndarray, u: np.ndarray, moving: np.ndarray) -> None:
-        """Both motion layers; absent pedestrians and rows that must not move kept."""
+        """Both motion layers; absent pedestrians and rows that must not move kept.
+
+        The layers set new arrays in the world (they write none in place), so the old
+        ones are the states before.
+        """
         w = self.world
         names = ("ped_x", "ped_y", "ped_vx", "ped_vy", "veh_s", "veh_v", "veh_u")
-        before = {name: getattr(w, name).copy() for name in names}
+        before = {name: getattr(w, name) for name in names}
         self.pedestrian_motion.advance(w, fx, fy)
         self.vehicle_motion.advance(w, u)
         ped_moves = moving[:, None] & self.present
