@@ -18,7 +18,7 @@ from vpi_marl.layers.constant_velocity import (
     ahead,
     times_ahead,
 )
-from vpi_marl.ops import maximum, minimum, select
+from vpi_marl.ops import clip, maximum, minimum, select
 from vpi_marl.params import Params
 from vpi_marl.protocols import PredictionFeed
 
@@ -139,10 +139,10 @@ class ObstructionTest:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             guess = np.floor((entry - y) / step) + 1.0
         guess = np.where(np.isfinite(guess), guess, 1.0)
-        guess = np.clip(guess, 1.0, float(horizon)).astype(np.int64)
+        guess = clip(guess, 1.0, float(horizon)).astype(np.int64)
         first = np.zeros(np.shape(guess), dtype=np.int64)
         for offset in (-1, 0, 1):
-            n = np.clip(guess + offset, 1, horizon)
+            n = clip(guess + offset, 1, horizon)
             found = (first == 0) & self.obstructs(ahead(y, vy, times[n - 1]), r)
             first = np.where(found, n, first)
         scale = np.maximum(np.abs(y), np.abs(entry))
