@@ -38,7 +38,7 @@ from vpi_marl.layers.social_force import (
     vehicle_repulsion,
 )
 from vpi_marl.layers.time_gap import time_gap
-from vpi_marl.ops import argmin_last, fold_last, take_rows
+from vpi_marl.ops import argmin_last
 from vpi_marl.params import Params
 from vpi_marl.phases import Phase
 from vpi_marl.settings import Settings, setting
@@ -155,12 +155,14 @@ def progress(y: np.ndarray, from_far_side: np.ndarray, road_width: float) -> np.
 
 
 class LaneTraffic(NamedTuple):
-    """The vehicles as each pedestrian sees them, ``(B, n_ped, n_veh)`` (lane frames)."""
+    """The vehicles as each pedestrian sees them (lane frames), episodes on the last axis.
 
-    #: the pedestrian's x in each vehicle's lane frame [m], laid out ``(B, n_veh, n_ped)``
-    #: (numpy broadcasts in longer runs there than over the vehicles' axis)
-    x: np.ndarray
-    front: np.ndarray  #: each vehicle's front bumper, lane frame [m]
+    Pair values are ``(n_veh, n_ped, B)``, each vehicle's own ``(n_veh, 1, B)``: numpy
+    broadcasts them in runs over the episodes.
+    """
+
+    x: np.ndarray  #: the pedestrian's x in each vehicle's lane frame [m], ``(n_veh, n_ped, B)``
+    front: np.ndarray  #: each vehicle's front bumper, lane frame [m], ``(n_veh, 1, B)``
     rear: np.ndarray  #: its rear bumper [m]
     speed: np.ndarray  #: its speed [m/s]
     #: the world rectangle of each pedestrian's nearest vehicle, ``(B, n_ped)`` each
@@ -225,12 +227,13 @@ class CrowdSocialForce:
         return world
 
     def in_lane(self, lane: np.ndarray, from_far_side: np.ndarray) -> np.ndarray:
-        """``(B, n_ped, n_veh)``: which vehicles drive in each pedestrian's ``lane``.
+        """``(n_veh, n_ped, B)``: which vehicles drive in each pedestrian's ``lane``.
 
-        Laid out ``(B, n_veh, n_ped)``, as the traffic's x (:class:`LaneTraffic`).
+        ``lane`` and ``from_far_side`` are ``(B, n_ped)``; the result is laid out as the
+        traffic's x (:class:`LaneTraffic`).
         """
-        world = self.world_lane(lane, from_far_side)
-        in_lane: np.ndarray = (self.veh_lane[:, None] == world[:, None, :]).transpose(0, 2, 1)
+        world = np.ascontiguousarray(self.world_lane(lane, from_far_side).T)
+        in_lane: np.ndarray = self.veh_lane[:, None, None] == world
         return in_lane
 
     def accepts(
@@ -240,12 +243,15 @@ class CrowdSocialForce:
         traffic: LaneTraffic,
         gaps: np.ndarray,
     ) -> np.ndarray:
-        """Whether each pedestrian accepts the gap of its lane (``in_lane``; see the module)."""
+        """Whether each pedestrian accepts the gap of its lane (``in_lane``; see the module).
+
+        ``(n_ped, B)``, from ``(n_veh, n_ped, B)`` pairs and ``(B, n_ped)`` thresholds.
+        """
         margin = self.settings.body_clearance
         passed = traffic.rear - margin > traffic.x
         clear = (traffic.rear - margin >= traffic.x) | (traffic.x >= traffic.front + margin)
-        fine = ((gaps > gap_threshold[..., None]) | passed) & clear
-        accepted: np.ndarray = fold_last(np.logical_and, fine | ~in_lane, True)
+        fine = ((gaps > np.ascontiguousarray(gap_threshold.T)) | passed) & clear
+        accepted: np.ndarray = (fine | ~in_lane).all(axis=0)
         return accepted
 
     def force(
@@ -282,11 +288,12 @@ class CrowdSocialForce:
         room = traffic.x - p.ped_radius - traffic.front
         approaching = in_lane & (room > 0.0)
         if crossing.any() and approaching.any():
-            nearest = argmin_last(np.where(approaching, room, np.inf))
-            has = fold_last(np.logical_or, approaching, False)
-            front = np.where(has, take_rows(traffic.front[:, 0], nearest), -np.inf)
-            vehicle_speed = take_rows(traffic.speed[:, 0], nearest)
-            ped_x = np.take_along_axis(traffic.x, nearest[..., None], -1)[..., 0]
+            nearest = argmin_last(np.moveaxis(np.where(approaching, room, np.inf), 0, -1))[None]
+            front, vehicle_speed, ped_x = (
+                np.take_along_axis(values, nearest, 0)[0].T
+                for values in (traffic.front, traffic.speed, traffic.x)
+            )
+            front = np.where(approaching.any(axis=0).T, front, -np.inf)
             hurried = crossing_desired_speed(
                 ped_x, q - lane * width, desired_speed, front, vehicle_speed, width, p.ped_radius
             )
@@ -295,13 +302,13 @@ class CrowdSocialForce:
             x, q, vx, vq, self.dest_x, self.dest_q, speed, self.softening, p.k_des
         )
         fy = side * fq
-        if on_road.any() and traffic.x.shape[-1]:
+        if on_road.any() and traffic.x.shape[0]:
             rx, ry = vehicle_repulsion(
                 x, y, traffic.nearest_box, p.repulsion_strength, p.repulsion_decay, self.buffer
             )
             fx = fx + np.where(on_road, rx, 0.0)
             fy = fy + np.where(on_road, ry, 0.0)
-        if s.vehicle_contact_strength > 0.0 and traffic.x.shape[-1]:
+        if s.vehicle_contact_strength > 0.0 and traffic.x.shape[0]:
             cx, cy = vehicle_repulsion(
                 x,
                 y,
@@ -321,7 +328,7 @@ class CrowdSocialForce:
         deciding = crossing & (lane < last) & (q > (lane + 1) * width - s.lane_decision_distance)
         judged = np.where(deciding, lane + 1, lane)
         judged_lane = self.in_lane(judged, from_far_side)
-        accepts = self.accepts(judged_lane, gap_threshold, traffic, gaps)
+        accepts = self.accepts(judged_lane, gap_threshold, traffic, gaps).T
         to_wait = (phase == APPROACH) & inside_wait(q, p)
         to_cross = (phase == WAIT) & accepts
         onward = deciding & accepts
@@ -330,7 +337,7 @@ class CrowdSocialForce:
         live = present
         accepted = np.where(live & (to_cross | onward), judged, -1)
         approaching_judged = judged_lane & (traffic.front < traffic.x)
-        offered = fold_last(np.minimum, np.where(approaching_judged, gaps, np.inf), np.inf)
+        offered = np.minimum.reduce(np.where(approaching_judged, gaps, np.inf), 0, initial=np.inf).T
         new_phase = np.where(to_wait, WAIT, phase)
         new_phase = np.where(to_cross, CROSS, new_phase)
         new_phase = np.where(halt, WAIT, new_phase)

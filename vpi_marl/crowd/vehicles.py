@@ -130,11 +130,12 @@ class LaneFrames:
         else:  # no vehicle: a box no one is near
             far, zero = np.full(x.shape, np.inf), np.zeros(x.shape)
             box = (far, far, zero, zero)
+        s_by_vehicle = np.ascontiguousarray(s.T)[:, None, :]
         return LaneTraffic(
-            (self.direction[:, None] * x[:, None, :]).transpose(0, 2, 1),
-            (s + p.front_overhang)[:, None, :],
-            (s - p.rear_overhang)[:, None, :],
-            v[:, None, :],
+            self.direction[:, None, None] * np.ascontiguousarray(x.T),
+            s_by_vehicle + p.front_overhang,
+            s_by_vehicle - p.rear_overhang,
+            np.ascontiguousarray(v.T)[:, None, :],
             box,
         )
 
