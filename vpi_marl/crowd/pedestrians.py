@@ -169,6 +169,18 @@ class LaneTraffic(NamedTuple):
     nearest_box: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
+def take_vehicle(values: np.ndarray, vehicle: np.ndarray) -> np.ndarray:
+    """``values[vehicle[i, b], i, b]``: each pedestrian's pick of :class:`LaneTraffic` values.
+
+    ``values`` is ``(n_veh, n_ped, B)`` or ``(n_veh, 1, B)``, ``vehicle`` ``(n_ped, B)``;
+    by one flat index.
+    """
+    size = values[0].size
+    entry = np.arange(size).reshape(values.shape[1:])
+    picked: np.ndarray = values.reshape(-1)[vehicle * size + entry]
+    return picked
+
+
 def lane_gaps(traffic: LaneTraffic) -> np.ndarray:
     """t_gap of each vehicle at each pedestrian's x (eq. 1 with the crossing at x_p) [s]."""
     gaps: np.ndarray = time_gap(traffic.front - traffic.x, traffic.speed)
@@ -288,9 +300,9 @@ class CrowdSocialForce:
         room = traffic.x - p.ped_radius - traffic.front
         approaching = in_lane & (room > 0.0)
         if crossing.any() and approaching.any():
-            nearest = argmin_last(np.moveaxis(np.where(approaching, room, np.inf), 0, -1))[None]
+            nearest = argmin_last(np.moveaxis(np.where(approaching, room, np.inf), 0, -1))
             front, vehicle_speed, ped_x = (
-                np.take_along_axis(values, nearest, 0)[0].T
+                take_vehicle(values, nearest).T
                 for values in (traffic.front, traffic.speed, traffic.x)
             )
             front = np.where(approaching.any(axis=0).T, front, -np.inf)
