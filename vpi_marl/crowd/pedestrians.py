@@ -32,10 +32,11 @@ import numpy as np
 
 from vpi_marl.crowd.scenario import Road
 from vpi_marl.layers.social_force import (
+    contour_offset,
     crossing_desired_speed,
     destination_force,
     inside_wait,
-    vehicle_repulsion,
+    repulsion_from_contour,
 )
 from vpi_marl.layers.time_gap import time_gap
 from vpi_marl.ops import argmin_last
@@ -314,22 +315,19 @@ class CrowdSocialForce:
             x, q, vx, vq, self.dest_x, self.dest_q, speed, self.softening, p.k_des
         )
         fy = side * fq
-        if on_road.any() and traffic.x.shape[0]:
-            rx, ry = vehicle_repulsion(
-                x, y, traffic.nearest_box, p.repulsion_strength, p.repulsion_decay, self.buffer
-            )
-            fx = fx + np.where(on_road, rx, 0.0)
-            fy = fy + np.where(on_road, ry, 0.0)
-        if s.vehicle_contact_strength > 0.0 and traffic.x.shape[0]:
-            cx, cy = vehicle_repulsion(
-                x,
-                y,
-                traffic.nearest_box,
-                s.vehicle_contact_strength,
-                1.0 / s.repulsion_range,
-                p.ped_radius,
-            )
-            fx, fy = fx + cx, fy + cy
+        if traffic.x.shape[0]:  # the nearest vehicle's eq. 5 on the road, its contact term
+            offset = contour_offset(x, y, traffic.nearest_box)
+            if on_road.any():
+                rx, ry = repulsion_from_contour(
+                    offset, p.repulsion_strength, p.repulsion_decay, self.buffer
+                )
+                fx = fx + np.where(on_road, rx, 0.0)
+                fy = fy + np.where(on_road, ry, 0.0)
+            if s.vehicle_contact_strength > 0.0:
+                cx, cy = repulsion_from_contour(
+                    offset, s.vehicle_contact_strength, 1.0 / s.repulsion_range, p.ped_radius
+                )
+                fx, fy = fx + cx, fy + cy
         if s.repulsion_strength > 0.0 and x.shape[-1] > 1:
             px_, py_ = pedestrian_repulsion(
                 x, y, present, 2.0 * p.ped_radius, s.repulsion_strength, s.repulsion_range

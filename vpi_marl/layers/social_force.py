@@ -65,9 +65,21 @@ def vehicle_repulsion(
     pedestrian. ``buffer`` is R_p + l_e. Zero when the centre is on or inside the contour
     (the direction is undefined there; that is a collision anyway).
     """
+    return repulsion_from_contour(contour_offset(px, py, box), strength, decay, buffer)
+
+
+def contour_offset(px: Any, py: Any, box: tuple[Any, Any, Any, Any]) -> tuple[Any, Any, Any]:
+    """``(ex, ey, |e|)``: e = s_p - s_inf, from the closest point of ``box`` to the centre."""
     cx, cy = closest_point(px, py, *box)
     ex, ey = px - cx, py - cy
-    dist = norm(ex, ey)
+    return ex, ey, norm(ex, ey)
+
+
+def repulsion_from_contour(
+    offset: tuple[Any, Any, Any], strength: float, decay: float, buffer: float
+) -> tuple[Any, Any]:
+    """:func:`vehicle_repulsion` from the pedestrian's :func:`contour_offset`."""
+    ex, ey, dist = offset
     inside = dist == 0.0
     magnitude = select(
         inside, 0.0, strength * exp(-decay * (dist - buffer)) / select(inside, 1.0, dist)
