@@ -43,7 +43,7 @@ from vpi_marl.layers.constant_velocity import (
     times_ahead,
 )
 from vpi_marl.obstruction import ObstructionTest
-from vpi_marl.ops import argmin_last, fold_last, take_rows
+from vpi_marl.ops import argmin_last, take_rows
 from vpi_marl.params import Params
 from vpi_marl.protocols import ActionDriven, implements
 from vpi_marl.specs import LayerSpec
@@ -143,19 +143,21 @@ class LaneFrames:
         """``(gap, speed)`` of the vehicle ahead of each in its lane (inf, 0: none).
 
         The gap is bumper to bumper [m]: the leader's rear less the follower's front.
+        Worked out as ``(n_veh, B)``, each vehicle in turn the candidate leader of all
+        (the first of equally near ones leads).
         """
         p = self.params
-        if not s.shape[-1]:
-            return np.full(s.shape, np.inf), np.zeros(s.shape)
-        same_lane = self.lane[:, None] == self.lane[None, :]
-        ahead = same_lane[None] & (s[:, None, :] > s[:, :, None])  # (B, follower, leader)
-        leader_s = np.where(ahead, s[:, None, :], np.inf)
-        nearest = argmin_last(leader_s)
-        has = fold_last(np.logical_or, ahead, False)
-        leader = take_rows(leader_s.reshape(-1, s.shape[-1]), nearest.reshape(-1))
-        gap = leader.reshape(s.shape) - p.rear_overhang - (s + p.front_overhang)
-        speed = take_rows(v, nearest)
-        return np.where(has, gap, np.inf), np.where(has, speed, 0.0)
+        same_lane = (self.lane[:, None] == self.lane[None, :])[:, :, None]
+        follower_s = np.ascontiguousarray(s.T)
+        speeds = np.ascontiguousarray(v.T)
+        leader = np.full(follower_s.shape, np.inf)
+        speed = np.zeros(follower_s.shape)
+        for j, (leader_s, leader_v) in enumerate(zip(follower_s, speeds, strict=True)):
+            nearer = same_lane[:, j] & (leader_s > follower_s) & (leader_s < leader)
+            np.copyto(leader, leader_s, where=nearer)
+            np.copyto(speed, leader_v, where=nearer)
+        gap = leader.T - p.rear_overhang - (s + p.front_overhang)
+        return gap, speed.T
 
 
 def crowd_filters(spec: LayerSpec, params: Params, shape: tuple[int, ...]) -> Any:
