@@ -44,7 +44,6 @@ from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
 from vpi_marl.layers.social_force import SocialForcePedestrian
 from vpi_marl.layers.vehicle_motion import LongitudinalVehicle
 from vpi_marl.metrics import capped_speed, efficiency, over_speed
-from vpi_marl.ops import fold_last
 from vpi_marl.params import Params
 from vpi_marl.protocols import ActionDriven, CrowdScenarioSampler, Stochastic, implements
 from vpi_marl.specs import LayerSpec, SpecLike
@@ -507,9 +506,9 @@ class CrowdSimulation:
         self.collided[rows] = False
         self._zero_stats(rows)
         self.distance[rows] = self._distance_now(rows)
-        distance = self.distances()
-        self.ped_min_distance[rows] = fold_last(np.minimum, distance, np.inf)[rows]
-        self.veh_min_distance[rows] = fold_last(np.minimum, distance.swapaxes(1, 2), np.inf)[rows]
+        ped_nearest, veh_nearest = self._nearest_distances()
+        self.ped_min_distance[rows] = ped_nearest[rows]
+        self.veh_min_distance[rows] = veh_nearest[rows]
         self.veh_min_speed[rows] = w.veh_v[rows]
 
     def _reseed(self, vehicle_rows: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
@@ -592,6 +591,19 @@ class CrowdSimulation:
         """
         distance: np.ndarray = np.where(self.present[..., None], self.distance, np.inf)
         return distance
+
+    def _nearest_distances(self) -> tuple[np.ndarray, np.ndarray]:
+        """The minima of :meth:`distances` per pedestrian and per vehicle [m].
+
+        Each pedestrian's distance to the nearest vehicle, ``(B, n_ped)``, and each
+        vehicle's to the nearest present pedestrian, ``(B, n_veh)``. Worked out as
+        ``(n_veh, n_ped, B)``, where both reductions run over the episodes' axis.
+        """
+        distance = self.distance.transpose(2, 1, 0).copy()
+        np.copyto(distance, np.inf, where=~self.present.T)
+        ped_nearest = np.minimum.reduce(distance, axis=0, initial=np.inf)
+        veh_nearest = np.minimum.reduce(distance, axis=1, initial=np.inf)
+        return ped_nearest.T, veh_nearest.T
 
     # -- actions -------------------------------------------------------------------------
     def set_actions(
@@ -793,18 +805,12 @@ class CrowdSimulation:
             live, np.maximum(self.veh_max_abs_accel, np.abs(u)), self.veh_max_abs_accel
         )
         self.distance = self._distance_now()
-        distance = self.distances()
+        ped_nearest, veh_nearest = self._nearest_distances()
         self.ped_min_distance = np.where(
-            live,
-            np.minimum(self.ped_min_distance, fold_last(np.minimum, distance, np.inf)),
-            self.ped_min_distance,
+            live, np.minimum(self.ped_min_distance, ped_nearest), self.ped_min_distance
         )
         self.veh_min_distance = np.where(
-            live,
-            np.minimum(
-                self.veh_min_distance, fold_last(np.minimum, distance.swapaxes(1, 2), np.inf)
-            ),
-            self.veh_min_distance,
+            live, np.minimum(self.veh_min_distance, veh_nearest), self.veh_min_distance
         )
         cleared = live & self.vehicle_done() & np.isnan(self.veh_clear_time)
         self.veh_clear_time = np.where(cleared, t_next[:, None], self.veh_clear_time)
