@@ -657,16 +657,18 @@ class CrowdSimulation:
         u = self.vehicle_motion.limit(w, u)
         # collisions, before anything moves
         collided = (self.distance <= self._reach) & running[:, None, None]
+        collided_rows = np.zeros(self.num_envs, dtype=bool)
         if collided.any():  # of present pedestrians, inside the inflated rectangle
-            collided &= present[..., None]
+            b, i, j = np.nonzero(collided)  # the few pairs near enough
+            hit = present[b, i]
             if p.collision_only_while_crossing:  # the preset's rule: on the road, the crowd's
-                on_road = (phase_before == CROSS) | ((phase_before == WAIT) & (lane_before > 0))
-                collided &= on_road[..., None]
-            x_min, x_max, y_min, y_max = (side[:, None, :] for side in self.frames.boxes(w.veh_s))
-            collided &= inside_inflated(
-                w.ped_x[..., None], w.ped_y[..., None], x_min, x_max, y_min, y_max, p.ped_radius
-            )
-        collided_rows = np.asarray(collided.any(axis=(1, 2)))
+                phase, lane = phase_before[b, i], lane_before[b, i]
+                hit &= (phase == CROSS) | ((phase == WAIT) & (lane > 0))
+            x_min, x_max, y_min, y_max = (side[b, j] for side in self.frames.boxes(w.veh_s))
+            px, py = w.ped_x[b, i], w.ped_y[b, i]
+            hit &= inside_inflated(px, py, x_min, x_max, y_min, y_max, p.ped_radius)
+            collided[b, i, j] = hit
+            collided_rows[b[hit]] = True
         moving = running & ~collided_rows
         t_next = (w.k + 1) * p.dt
         live = moving[:, None] & present
