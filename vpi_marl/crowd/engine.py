@@ -599,8 +599,8 @@ class CrowdSimulation:
         vehicle's to the nearest present pedestrian, ``(B, n_veh)``. Worked out as
         ``(n_veh, n_ped, B)``, where both reductions run over the episodes' axis.
         """
-        distance = self.distance.transpose(2, 1, 0).copy()
-        np.copyto(distance, np.inf, where=~self.present.T)
+        pairs = self.distance.transpose(2, 1, 0).copy()  # in that order: np.where keeps it
+        distance = np.where(self.present.T, pairs, np.inf)
         ped_nearest = np.minimum.reduce(distance, axis=0, initial=np.inf)
         veh_nearest = np.minimum.reduce(distance, axis=1, initial=np.inf)
         return ped_nearest.T, veh_nearest.T
