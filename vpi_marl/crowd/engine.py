@@ -597,7 +597,7 @@ class CrowdSimulation:
 
         Each pedestrian's distance to the nearest vehicle, ``(B, n_ped)``, and each
         vehicle's to the nearest present pedestrian, ``(B, n_veh)``. Worked out as
-        ``(n_veh, n_ped, B)``, where both reductions run over the episodes' axis.
+        ``(n_veh, n_ped, B)``: both reductions then run over whole rows of episodes.
         """
         pairs = self.distance.transpose(2, 1, 0).copy()  # in that order: np.where keeps it
         distance = np.where(self.present.T, pairs, np.inf)
