@@ -78,21 +78,12 @@ def exp(x: Any) -> Any:
     return np.exp(x)
 
 
-def fold_last(ufunc: np.ufunc, values: np.ndarray, initial: Any) -> np.ndarray:
-    """``ufunc.reduce(values, axis=-1, initial=initial)``, one slice of the last axis at a time.
-
-    numpy reduces a short last axis (a crowd's few vehicles) one output at a time, 7-15
-    times slower than a few whole-array passes, one per slice (docs/performance.md); the
-    result is the same (``minimum``, ``maximum``, ``logical_and``, ``logical_or``: exact).
-    """
-    out = np.full(values.shape[:-1], initial, dtype=values.dtype)
-    for j in range(values.shape[-1]):
-        ufunc(out, values[..., j], out=out)
-    return out
-
-
 def argmin_last(values: np.ndarray) -> np.ndarray:
-    """``values.argmin(axis=-1)`` one slice at a time (see :func:`fold_last`); no NaN."""
+    """``values.argmin(axis=-1)`` one slice at a time; no NaN.
+
+    numpy reduces a short last axis (a crowd's few vehicles) one output at a time, several
+    times slower than a few whole-array passes, one per slice (docs/performance.md).
+    """
     best = values[..., 0].copy()
     index = np.zeros(best.shape, dtype=np.int64)
     for j in range(1, values.shape[-1]):

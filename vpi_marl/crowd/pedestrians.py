@@ -156,10 +156,11 @@ def progress(y: np.ndarray, from_far_side: np.ndarray, road_width: float) -> np.
 
 
 class LaneTraffic(NamedTuple):
-    """The vehicles as each pedestrian sees them (lane frames), episodes on the last axis.
+    """The vehicles as each pedestrian sees them (lane frames).
 
-    Pair values are ``(n_veh, n_ped, B)``, each vehicle's own ``(n_veh, 1, B)``: numpy
-    broadcasts them in runs over the episodes.
+    Pair values are ``(n_veh, n_ped, B)``, each vehicle's own ``(n_veh, 1, B)`` (the
+    episodes on the last axis: numpy broadcasts them in runs over the episodes); the
+    nearest vehicle's box is ``(B, n_ped)``.
     """
 
     x: np.ndarray  #: the pedestrian's x in each vehicle's lane frame [m], ``(n_veh, n_ped, B)``
@@ -173,8 +174,8 @@ class LaneTraffic(NamedTuple):
 def take_vehicle(values: np.ndarray, vehicle: np.ndarray) -> np.ndarray:
     """``values[vehicle[i, b], i, b]``: each pedestrian's pick of :class:`LaneTraffic` values.
 
-    ``values`` is ``(n_veh, n_ped, B)`` or ``(n_veh, 1, B)``, ``vehicle`` ``(n_ped, B)``;
-    by one flat index.
+    ``values`` is ``(n_veh, n_ped, B)``, or ``(n_veh, 1, B)`` (then
+    ``values[vehicle[i, b], 0, b]``); ``vehicle`` is ``(n_ped, B)``; by one flat index.
     """
     size = values[0].size
     entry = np.arange(size).reshape(values.shape[1:])

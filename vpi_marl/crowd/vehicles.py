@@ -59,16 +59,16 @@ def lane_frame(
 class LaneFrames:
     """The lane frame of each vehicle slot, ``(n_veh,)`` arrays.
 
-    ``lanes`` are the distinct lanes the vehicles drive in, ``slot`` (``(n_veh,)``) each
-    vehicle's index among them.
+    ``occupied_lanes`` are the distinct lanes the vehicles drive in, ``lane_index``
+    (``(n_veh,)``) each vehicle's index among them.
     """
 
     def __init__(self, params: Params, road: Road, veh_lane: np.ndarray) -> None:
         self.params, self.road = params, road
         self.lane = veh_lane
         self.direction, self.edge = self._orientation(veh_lane)
-        self.lanes, self.slot = np.unique(veh_lane, return_inverse=True)
-        self._lane_direction, self._lane_edge = self._orientation(self.lanes)
+        self.occupied_lanes, self.lane_index = np.unique(veh_lane, return_inverse=True)
+        self._lane_direction, self._lane_edge = self._orientation(self.occupied_lanes)
         width = road.lane_width
         self.centre_y = (veh_lane + 0.5) * width
         half = 0.5 * params.vehicle_width
@@ -96,7 +96,7 @@ class LaneFrames:
     def in_lanes(
         self, x: np.ndarray, y: np.ndarray, vx: np.ndarray, vy: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Pedestrian states ``(n_ped, B)`` in each of :attr:`lanes`, ``(lanes, n_ped, B)``.
+        """States ``(n_ped, B)`` in each of the ``occupied_lanes``, ``(lanes, n_ped, B)``.
 
         :meth:`to_lane` once per lane, with the episodes on the last axis.
         """
@@ -148,12 +148,12 @@ class LaneFrames:
         """
         p = self.params
         same_lane = (self.lane[:, None] == self.lane[None, :])[:, :, None]
-        follower_s = np.ascontiguousarray(s.T)
-        speeds = np.ascontiguousarray(v.T)
-        leader = np.full(follower_s.shape, np.inf)
-        speed = np.zeros(follower_s.shape)
-        for j, (leader_s, leader_v) in enumerate(zip(follower_s, speeds, strict=True)):
-            nearer = same_lane[:, j] & (leader_s > follower_s) & (leader_s < leader)
+        s_by_vehicle = np.ascontiguousarray(s.T)
+        v_by_vehicle = np.ascontiguousarray(v.T)
+        leader = np.full(s_by_vehicle.shape, np.inf)
+        speed = np.zeros(s_by_vehicle.shape)
+        for j, (leader_s, leader_v) in enumerate(zip(s_by_vehicle, v_by_vehicle, strict=True)):
+            nearer = same_lane[:, j] & (leader_s > s_by_vehicle) & (leader_s < leader)
             np.copyto(leader, leader_s, where=nearer)
             np.copyto(speed, leader_v, where=nearer)
         gap = leader.T - p.rear_overhang - (s + p.front_overhang)
@@ -307,24 +307,24 @@ class Watcher:
         per lane (:meth:`LaneFrames.in_lanes`).
         """
         frames, filters = self.frames, self.filters
-        lanes = frames.in_lanes(*(np.ascontiguousarray(values.T) for values in ped))
-        x = lanes[0][frames.slot]
+        lane_states = frames.in_lanes(*(np.ascontiguousarray(values.T) for values in ped))
+        x = lane_states[0][frames.lane_index]
         front = (s + self.front_overhang).T[:, None, :]
         if self.tracked is not None:
             perceived = perceived & self.tracked
         ahead = perceived.transpose(1, 2, 0) & (front < x)
         # the nearest ahead by x (1e6 + x), unless the obstruction test finds a target
         if filters is None:
-            score = np.where(ahead, self._scores_in_lanes(lanes)[frames.slot], np.inf)
+            score = np.where(ahead, self._scores_in_lanes(lane_states)[frames.lane_index], np.inf)
         else:
-            score = np.where(ahead, self._filtered_scores(lanes, ahead, filters.mean), np.inf)
+            score = np.where(ahead, self._filtered_scores(lane_states, ahead, filters.mean), np.inf)
         watched = score.argmin(axis=1).T  # (B, n_veh)
         watching = ahead.any(axis=1).T.reshape(-1)
         n_ped, num_envs = x.shape[1:]
         episode = np.arange(num_envs)[:, None]
-        watched_index = ((frames.slot * n_ped + watched) * num_envs + episode).reshape(-1)
+        watched_index = ((frames.lane_index * n_ped + watched) * num_envs + episode).reshape(-1)
         view = self.view
-        for name, values in zip(("x", "y", "vx", "vy"), lanes, strict=True):
+        for name, values in zip(("x", "y", "vx", "vy"), lane_states, strict=True):
             chosen = values.reshape(-1)[watched_index][:, None]
             setattr(view, name, np.where(watching[:, None], chosen, np.nan))
         if filters is not None:
@@ -334,32 +334,32 @@ class Watcher:
         view.all_seen = bool(watching.all())
         return view
 
-    def _scores_in_lanes(self, lanes: tuple[np.ndarray, ...]) -> np.ndarray:
+    def _scores_in_lanes(self, lane_states: tuple[np.ndarray, ...]) -> np.ndarray:
         """Each pedestrian's score in each lane, ``(lanes, n_ped, B)``, constant velocity.
 
         The target of the obstruction test where the prediction obstructs the lane (on
         those whose prediction reaches it), else 1e6 + x.
         """
-        x, y, vx, vy = lanes
+        x, y, vx, vy = lane_states
         score: np.ndarray = x + 1e6
         tested = np.flatnonzero(self.obstruction.within_reach(y, vx, vy, self.times))
         if tested.size:
-            tx, ty, tvx, tvy = (values.reshape(-1)[tested] for values in lanes)
+            tx, ty, tvx, tvy = (values.reshape(-1)[tested] for values in lane_states)
             hit, _, first = self.obstruction.first_ahead(tx, ty, tvx, tvy, self.times)
             flat = score.reshape(-1)
             flat[tested] = np.where(hit & np.isfinite(first), first, flat[tested])
         return score
 
     def _filtered_scores(
-        self, lanes: tuple[np.ndarray, ...], ahead: np.ndarray, mean: np.ndarray
+        self, lane_states: tuple[np.ndarray, ...], ahead: np.ndarray, mean: np.ndarray
     ) -> np.ndarray:
         """:meth:`_scores_in_lanes` of each vehicle's filters, ``(n_veh, n_ped, B)``.
 
         On those ahead (``ahead``) whose prediction, from the filter's ``mean``
         (``(B, n_veh, n_ped, 4)``), reaches the lane.
         """
-        slot = self.frames.slot
-        x, y, vx = (values[slot] for values in lanes[:3])
+        lane_index = self.frames.lane_index
+        x, y, vx = (values[lane_index] for values in lane_states[:3])
         estimate = mean.transpose(1, 2, 0, 3)
         reach = self.obstruction.within_reach(
             estimate[..., 1], estimate[..., 2], estimate[..., 3], self.times, now=(y, vx)
@@ -367,7 +367,7 @@ class Watcher:
         score: np.ndarray = x + 1e6
         j, i, b = np.unravel_index(np.flatnonzero(ahead & reach), ahead.shape)
         if b.size:
-            current = np.stack([values[slot[j], i, b] for values in lanes], axis=-1)
+            current = np.stack([values[lane_index[j], i, b] for values in lane_states], axis=-1)
             predicted = extrapolate(mean[b, j, i], self.steps)
             hit, _, first = self.obstruction.first_in(current, predicted)
             score[j, i, b] = np.where(hit & np.isfinite(first), first, score[j, i, b])
