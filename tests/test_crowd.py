@@ -713,3 +713,15 @@ def test_the_env_takes_one_vehicle_layer_per_vehicle():
         _, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
     episode = infos["pedestrian_0"]["episode"]
     assert [v["layer"] for v in episode["vehicles"]] == ["mpc", "idm"]
+
+
+def test_take_vehicle_picks_each_pedestrians_vehicle():
+    from vpi_marl.crowd.pedestrians import take_vehicle
+
+    rng = np.random.default_rng(3)
+    pairs = rng.normal(size=(4, 5, 6))  # (n_veh, n_ped, B)
+    own = rng.normal(size=(4, 1, 6))  # each vehicle's value
+    vehicle = rng.integers(0, 4, (5, 6))
+    i, b = np.indices(vehicle.shape)
+    assert np.array_equal(take_vehicle(pairs, vehicle), pairs[vehicle, i, b])
+    assert np.array_equal(take_vehicle(own, vehicle), own[vehicle, 0, b])

@@ -71,3 +71,10 @@ def test_take_rows_keeps_the_trailing_axes_of_each_entry():
     states = rng.normal(size=(6, 4, 3))  # 6 rows of 4 entries, 3 values each
     index = rng.integers(0, 4, 6)
     assert np.array_equal(ops.take_rows(states, index), states[np.arange(6), index])
+
+
+def test_argmin_last_is_argmin_with_ties_to_the_first():
+    rng = np.random.default_rng(2)
+    values = rng.integers(0, 3, (7, 5, 4)).astype(float)  # many ties
+    values[0, 0] = np.inf  # all infinite: the first
+    assert np.array_equal(ops.argmin_last(values), values.argmin(axis=-1))

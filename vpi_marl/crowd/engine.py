@@ -506,9 +506,7 @@ class CrowdSimulation:
         self.collided[rows] = False
         self._zero_stats(rows)
         self.distance[rows] = self._distance_now(rows)
-        ped_nearest, veh_nearest = self._nearest_distances()
-        self.ped_min_distance[rows] = ped_nearest[rows]
-        self.veh_min_distance[rows] = veh_nearest[rows]
+        self.ped_min_distance[rows], self.veh_min_distance[rows] = self._nearest_distances(rows)
         self.veh_min_speed[rows] = w.veh_v[rows]
 
     def _reseed(self, vehicle_rows: np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
@@ -592,15 +590,19 @@ class CrowdSimulation:
         distance: np.ndarray = np.where(self.present[..., None], self.distance, np.inf)
         return distance
 
-    def _nearest_distances(self) -> tuple[np.ndarray, np.ndarray]:
+    def _nearest_distances(self, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The minima of :meth:`distances` per pedestrian and per vehicle [m].
 
         Each pedestrian's distance to the nearest vehicle, ``(B, n_ped)``, and each
-        vehicle's to the nearest present pedestrian, ``(B, n_veh)``. Worked out as
-        ``(n_veh, n_ped, B)``: both reductions then run over whole rows of episodes.
+        vehicle's to the nearest present pedestrian, ``(B, n_veh)``; of the episodes
+        ``rows`` only if given. Worked out as ``(n_veh, n_ped, B)``: both reductions then
+        run over whole rows of episodes.
         """
-        pairs = self.distance.transpose(2, 1, 0).copy()  # in that order: np.where keeps it
-        distance = np.where(self.present.T, pairs, np.inf)
+        pairs, present = self.distance, self.present
+        if rows is not None:
+            pairs, present = pairs[rows], present[rows]
+        pairs = pairs.transpose(2, 1, 0).copy()  # in that order: np.where keeps it
+        distance = np.where(present.T, pairs, np.inf)
         ped_nearest = np.minimum.reduce(distance, axis=0, initial=np.inf)
         veh_nearest = np.minimum.reduce(distance, axis=1, initial=np.inf)
         return ped_nearest.T, veh_nearest.T
