@@ -98,7 +98,7 @@ class ObstructionTest:
         of the state, ``times`` (``n dt``, n = 1..horizon) along a new leading axis, and
         the radius is the state's (the prediction keeps v_x); the target's ``x`` is
         computed at the first obstructing step only. Floats (one episode: the steps in
-        turn) or ``(...)`` arrays (all steps at once).
+        turn) or ``(...)`` arrays (:meth:`_first_steps`; ``steps_ahead`` 0 where none).
         """
         r = vx if self.use_velocity_x else self.radius
         if type(y) is float:  # one episode: the points in turn, up to the first
@@ -108,11 +108,9 @@ class ObstructionTest:
                 if self.obstructs(ahead(y, vy, t), r):
                     return True, n, ahead(x, vx, t) - r
             return False, 0, 0.0
-        horizon = len(times)
-        first = self._first_steps(y, vy, r, times)
-        hit = first > 0
-        steps = np.where(hit, first, horizon + 1)
-        target = ahead(x, vx, np.take(times, steps - 1, mode="clip")) - r
+        steps = self._first_steps(y, vy, r, times)
+        hit = steps > 0
+        target = ahead(x, vx, times[steps - 1]) - r  # where none: of the last step
         if not self.includes_current:
             return hit, steps, target
         now = self.obstructs(y, r)
@@ -122,14 +120,35 @@ class ObstructionTest:
         """The first step n (1..horizon) whose predicted point obstructs; 0 where none does.
 
         The predicted y, ``ahead(y, vy, n dt)``, runs monotonically along the horizon (as
-        rounding is monotonic), so the obstructing steps are one run of consecutive n and
-        the first is where y crosses into ``(-r, W + r)``: the solution of the linear
-        equation, rounded up, give or take one step of rounding. The three steps around
-        it are tested exactly as the per-episode loop tests each step, so the answer is
-        that loop's to the bit, without moving every state along the whole horizon. The
-        states whose step ``vy dt`` is within a few ulps of their distance to the edge
-        (rounding could move the crossing by more than a step), and a small batch (up to
-        :data:`WHOLE_HORIZON_POINTS` points), are tested on every step instead.
+        rounding is monotonic), so the obstructing steps are one run of consecutive n:
+        the first step's point and the last one's tell where it is 1 and where it is 0
+        (the run would lie between them), and only the states whose run starts later
+        are searched (:meth:`_first_steps_later`).
+        """
+        first_y, last_y = ahead(y, vy, times[0]), ahead(y, vy, times[-1])
+        now = self.obstructs(first_y, r)
+        first: np.ndarray = now.astype(np.int64)
+        between = self.overlaps(minimum(first_y, last_y), maximum(first_y, last_y), r)
+        later = np.flatnonzero(between & ~now)
+        if later.size:
+            r_later = r.reshape(-1)[later] if isinstance(r, np.ndarray) else r
+            first.reshape(-1)[later] = self._first_steps_later(
+                y.reshape(-1)[later], vy.reshape(-1)[later], r_later, times
+            )
+        return first
+
+    def _first_steps_later(
+        self, y: np.ndarray, vy: np.ndarray, r: Any, times: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`_first_steps` of ``(states,)`` arrays, each tested on every step when few.
+
+        Of many (over :data:`WHOLE_HORIZON_POINTS` points), the first step is where y
+        crosses into ``(-r, W + r)``: the solution of the linear equation, rounded up,
+        give or take one step of rounding. The three steps around it are tested exactly
+        as the per-episode loop tests each step, so the answer is that loop's to the bit,
+        without moving every state along the whole horizon. The states whose step
+        ``vy dt`` is within a few ulps of their distance to the edge (rounding could move
+        the crossing by more than a step) are tested on every step instead.
         """
         horizon = len(times)
         if np.size(y) * horizon <= WHOLE_HORIZON_POINTS:
