@@ -30,10 +30,14 @@ class BatchedTrack:
         self.horizon = params.prediction_steps
         self.dt = params.dt
         self.history = np.zeros((num_envs, params.n_steps + 1, n_ped, 4)).transpose(0, 2, 1, 3)
-        self._steps = params.n_steps + 1
-        self._flat = self.history.transpose(0, 2, 1, 3).reshape(-1, n_ped, 4)
+        flat = self.history.transpose(0, 2, 1, 3).reshape(-1, n_ped, 4)
+        #: One 1-D view of ``history`` per pedestrian and column, indexed by episode and
+        #: step (``(B * (n_steps + 1),)``): a scatter into it is twice as fast as into the
+        #: 3-D array.
+        self._columns = [[flat[:, i, column] for i in range(n_ped)] for column in range(4)]
         self.length = np.zeros(num_envs, dtype=np.int64)
-        self._rows = np.arange(num_envs)
+        #: The slot of each episode's first step in those views.
+        self._starts = np.arange(num_envs) * (params.n_steps + 1)
         self.x = self.y = self.vx = self.vy = np.full((num_envs, n_ped), np.nan)
         self._prediction: np.ndarray | None = None
         self._shape = (num_envs, n_ped, self.horizon, 4)
@@ -102,15 +106,15 @@ class BatchedTrack:
             self.x, self.y, self.vx, self.vy = (
                 np.where(hidden, np.nan, value) for value in (self.x, self.y, self.vx, self.vy)
             )
+        slots = self._starts + self.length
         if rows is None:
-            slots = self._rows * self._steps + self.length
             self.length += 1
         else:
-            slots = rows * self._steps + self.length[rows]
+            slots = slots[rows]
             self.length[rows] += 1
-        flat = self._flat  # (B * (n_steps + 1), n_ped, 4): one row per episode and step
-        for column, values in enumerate((self.x, self.y, self.vx, self.vy)):
-            flat[slots, :, column] = values if rows is None else values[rows]
+        for columns, values in zip(self._columns, (self.x, self.y, self.vx, self.vy), strict=True):
+            for i, column in enumerate(columns):
+                column[slots] = values[:, i] if rows is None else values[:, i][rows]
         self._prediction = None
 
     def refresh(self) -> None:
