@@ -165,3 +165,44 @@ def test_an_ended_episode_stays_as_it_ended_while_the_others_run(preset):
     assert [value[0] for value in sim.status()] == ended[1]
     assert sim.pedestrian.phase[0, 0] == ended[2]
     assert sim.metrics(0) == single_episode(params, {"vehicle": "oac"}, [17, 0])[1]
+
+
+class InPlaceMotion:
+    """A built-in motion layer's batched form, writing into the world's arrays instead."""
+
+    def __init__(self, layer, fields):
+        self.layer, self.fields = layer, fields
+        self.reset = layer.reset
+        self.limit = getattr(layer, "limit", None)
+
+    def advance(self, world, *inputs):
+        arrays = [getattr(world, name) for name in self.fields]
+        self.layer.advance(world, *inputs)
+        for name, array in zip(self.fields, arrays, strict=True):
+            array[...] = getattr(world, name)
+            setattr(world, name, array)
+
+
+def test_ended_episodes_stay_as_they_ended_under_a_motion_layer_that_writes_in_place():
+    # a plugin's motion layer may change the world's arrays in place rather than assign
+    # new ones (the built-ins): the same episodes, ended rows untouched
+    params = make_params("paper")
+    sims = [BatchedSimulation(params, build_layers(params, vehicle="oac"), 3) for _ in range(2)]
+    batched = sims[1].batched
+    batched["pedestrian_dynamics"] = InPlaceMotion(batched["pedestrian_dynamics"], STATE[:4])
+    batched["vehicle_dynamics"] = InPlaceMotion(batched["vehicle_dynamics"], STATE[4:])
+    for sim in sims:
+        rngs = [np.random.default_rng([23, n]) for n in range(3)]
+        sim.reset(range(3), [sample_scenario(params, rng) for rng in rngs], rngs)
+        sim.running[1] = False  # ended before it moves
+    while sims[0].running.any():
+        for sim in sims:
+            sim.step()
+        states = [np.hstack([getattr(sim.world, name) for name in STATE]) for sim in sims]
+        np.testing.assert_array_equal(states[0], states[1])
+        assert (sims[0].running == sims[1].running).all()
+    rng = np.random.default_rng([23, 1])
+    start = BatchedSimulation(params, build_layers(params, vehicle="oac"), 1)
+    start.reset([0], [sample_scenario(params, rng)], [rng])
+    for name in STATE:
+        assert getattr(sims[1].world, name)[1, 0] == getattr(start.world, name)[0, 0]

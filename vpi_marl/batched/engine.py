@@ -46,6 +46,8 @@ from vpi_marl.simulation import Layers
 from vpi_marl.world import CROSSING_X
 
 CROSS, WAIT, FINISH = int(Phase.CROSS), int(Phase.WAIT), int(Phase.FINISH)
+#: The world's fields the motion layers change.
+MOVED_FIELDS = PEDESTRIAN_FIELDS[:4] + VEHICLE_FIELDS[:3]
 
 #: Episode statistics held as counts (int arrays) and running values (float arrays);
 #: event times are NaN until they happen (None in :class:`EpisodeStats`).
@@ -380,11 +382,12 @@ class BatchedSimulation:
         finishes = live & (phase == FINISH) & pending["finish_time"]
         np.copyto(events["finish_time"], t_row, where=finishes)
         moving = live & ~collided if collided_any else live
-        self._advance(fx, fy, u, moving)
         moved = moving[:, 0]
+        frozen = np.flatnonzero(~moved)
+        moved_rows = np.flatnonzero(moved) if frozen.size else None
+        self._advance(fx, fy, u, moved_rows, frozen)
         w.k += moved
         np.copyto(w.t, t_row[:, 0], where=moved)
-        moved_rows = None if moved.all() else np.flatnonzero(moved)
         self._set_turns(moved_rows)
         self._perceive(moved_rows)
         counts["moves"] += moving
@@ -409,23 +412,28 @@ class BatchedSimulation:
         ended: np.ndarray = collided_rows
         return ended
 
-    def _advance(self, fx: np.ndarray, fy: np.ndarray, u: np.ndarray, moving: np.ndarray) -> None:
-        """Both motion layers, then every row that must not move put back as it was."""
+    def _advance(
+        self,
+        fx: np.ndarray,
+        fy: np.ndarray,
+        u: np.ndarray,
+        rows: np.ndarray | None,
+        frozen: np.ndarray,
+    ) -> None:
+        """Both motion layers in ``rows`` (all if None), then the ``frozen`` rows put back.
+
+        A layer may assign new arrays to the world or change its arrays in place: the
+        frozen rows are written back into whichever arrays the world then holds (as a
+        reset writes its rows).
+        """
         w = self.world
         b = self.batched
-        if moving.all():
-            self._set_turns(None)
-            b["pedestrian_dynamics"].advance(w, fx, fy)
-            b["vehicle_dynamics"].advance(w, u)
-            return
-        before = {
-            name: getattr(w, name).copy() for name in PEDESTRIAN_FIELDS[:4] + VEHICLE_FIELDS[:3]
-        }
-        self._set_turns(np.flatnonzero(moving[:, 0]))
+        before = [(name, getattr(w, name)[frozen]) for name in MOVED_FIELDS] if frozen.size else []
+        self._set_turns(rows)
         b["pedestrian_dynamics"].advance(w, fx, fy)
         b["vehicle_dynamics"].advance(w, u)
-        for name, old in before.items():
-            setattr(w, name, np.where(moving, getattr(w, name), old))
+        for name, values in before:
+            getattr(w, name)[frozen] = values
 
     def _conflict_events(
         self, moving: np.ndarray, t_row: np.ndarray, pending: dict[str, np.ndarray]
