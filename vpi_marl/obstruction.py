@@ -140,7 +140,9 @@ class ObstructionTest:
     def _first_steps_later(
         self, y: np.ndarray, vy: np.ndarray, r: Any, times: np.ndarray
     ) -> np.ndarray:
-        """:meth:`_first_steps` of ``(states,)`` arrays, each tested on every step when few.
+        """:meth:`_first_steps` of ``(states,)`` arrays whose first step does not obstruct.
+
+        Few (up to :data:`WHOLE_HORIZON_POINTS` points) are tested on every step.
 
         Of many (over :data:`WHOLE_HORIZON_POINTS` points), the first step is where y
         crosses into ``(-r, W + r)``: the solution of the linear equation, rounded up,
@@ -176,9 +178,9 @@ class ObstructionTest:
     def _first_steps_on_every_step(
         self, y: np.ndarray, vy: np.ndarray, r: Any, times: np.ndarray
     ) -> np.ndarray:
-        """:meth:`_first_steps` by testing every step of the horizon at once."""
-        inside = self.obstructs(ahead(y, vy, times.reshape(-1, *([1] * np.ndim(y)))), r)
-        first: np.ndarray = np.where(inside.any(axis=0), inside.argmax(axis=0) + 1, 0)
+        """:meth:`_first_steps_later` by testing every step of the horizon at once."""
+        index = self.obstructs(ahead(y, vy, times[:, None]), r).argmax(axis=0)
+        first: np.ndarray = index + (index > 0)  # 0: none (the first step does not obstruct)
         return first
 
     def within_reach(
