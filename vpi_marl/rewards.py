@@ -110,7 +110,10 @@ class CrossingRewards:
     def step(
         self, world: Any, params: Params, distance: Any, collided: Any, memory: dict[str, Any]
     ) -> tuple[Any, Any, dict[str, Any]]:
-        """``(pedestrian, vehicle, memory)``: the rewards, and ``memory`` updated in place."""
+        """``(pedestrian, vehicle, memory)``: the rewards, and ``memory`` updated in place.
+
+        A vehicle term whose weight is 0 is left out: it would subtract 0.0 exactly.
+        """
         p = params
         dv_scale = 1.0 / (p.ped_max_accel * p.dt)  # largest speed change in one step
         u_scale = 1.0 / max(p.u_max, -p.u_min)  # largest command
@@ -132,17 +135,15 @@ class CrossingRewards:
             - self.ped_accel * (dvx * dvx + dvy * dvy) * dv_scale * dv_scale
         )
         speed_error = memory["speed_offset"] - world.veh_v / memory["speed_scale"]
-        over = maximum(0.0, -speed_error)
         u = veh_u * u_scale
         du = (veh_u - memory["u"]) * du_scale
         peak_u = maximum(memory["peak_u"], abs(veh_u))
-        r_veh = (
-            shared
-            - self.speed * speed_error * speed_error
-            - self.overspeed * over * over
-            - self.accel * u * u
-            - self.jerk * du * du
-            - self.peak_accel * (peak_u - memory["peak_u"]) * u_scale
-        )
+        r_veh = shared - self.speed * speed_error * speed_error
+        if self.overspeed:
+            over = maximum(0.0, -speed_error)
+            r_veh = r_veh - self.overspeed * over * over
+        r_veh = r_veh - self.accel * u * u - self.jerk * du * du
+        if self.peak_accel:
+            r_veh = r_veh - self.peak_accel * (peak_u - memory["peak_u"]) * u_scale
         memory.update(to_go=to_go, ped_vx=vx, ped_vy=vy, u=veh_u, peak_u=peak_u)
         return r_ped, r_veh, memory
