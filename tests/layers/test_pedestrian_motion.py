@@ -34,7 +34,7 @@ def test_pedestrian_force_clipped_to_m_amax():
     assert (world.ped_x, world.ped_y) == close(
         (1.0 + 240.0 * 0.01 / 160.0, -2.0 + 320.0 * 0.01 / 160.0)
     )
-    assert limit_force(3000.0, 4000.0, 0.0, 0.0, M_P, 5.0, 2.5, DT) == close((240.0, 320.0))
+    assert limit_force(3000.0, 4000.0, 0.0, 0.0, M_P, 5.0, 2.5, DT)[:2] == close((240.0, 320.0))
 
 
 def test_pedestrian_speed_limit_1d():

@@ -28,8 +28,11 @@ def limit_force(
     max_accel: float,
     max_speed: float,
     dt: float,
-) -> tuple[Any, Any]:
-    """The force actually applied: within ``mass * max_accel`` and the speed limit."""
+) -> tuple[Any, Any, Any, Any]:
+    """The force actually applied, within ``mass * max_accel`` and the speed limit.
+
+    Returns ``(fx, fy, vx, vy)``: that force and the velocity after the step under it.
+    """
     max_force = mass * max_accel
     if max_force < math.inf:  # a ratio exactly 1 within the limit
         scale = max_force / maximum(norm(fx, fy), max_force)
@@ -40,24 +43,19 @@ def limit_force(
     speed = norm(nvx, nvy)
     fast = speed > max_speed
     if not any_true(fast):  # the force as it is everywhere
-        return fx, fy
+        return fx, fy, nvx, nvy
     slow_down = max_speed / maximum(speed, max_speed)
     fx = select(fast, (nvx * slow_down - vx) * mass / dt, fx)
     fy = select(fast, (nvy * slow_down - vy) * mass / dt, fy)
-    return fx, fy
+    return fx, fy, vx + fx * dt / mass, vy + fy * dt / mass
 
 
 def point_mass_step(
     x: Any, y: Any, vx: Any, vy: Any, fx: Any, fy: Any, mass: float, dt: float
-) -> tuple[Any, Any, Any, Any]:
-    """``(x, y, vx, vy)`` after one step under the applied force (eq. 2)."""
+) -> tuple[Any, Any]:
+    """``(x, y)`` after one step from velocity ``(vx, vy)`` under the applied force (eq. 2)."""
     half = dt * dt / (2.0 * mass)
-    return (
-        x + vx * dt + fx * half,
-        y + vy * dt + fy * half,
-        vx + fx * dt / mass,
-        vy + fy * dt / mass,
-    )
+    return x + vx * dt + fx * half, y + vy * dt + fy * half
 
 
 class PointMassPedestrian:
@@ -76,8 +74,10 @@ class PointMassPedestrian:
         """Advance the pedestrian(s) by one step under the limited force."""
         dt, mass = self.dt, self.mass
         vx, vy = world.ped_vx, world.ped_vy
-        fx, fy = limit_force(fx, fy, vx, vy, mass, self.max_accel, self.max_speed, dt)
-        world.ped_x, world.ped_y, world.ped_vx, world.ped_vy = point_mass_step(
+        fx, fy, world.ped_vx, world.ped_vy = limit_force(
+            fx, fy, vx, vy, mass, self.max_accel, self.max_speed, dt
+        )
+        world.ped_x, world.ped_y = point_mass_step(
             world.ped_x, world.ped_y, vx, vy, fx, fy, mass, dt
         )
 
