@@ -385,10 +385,10 @@ class BatchedSimulation:
         moved = moving[:, 0]
         frozen = np.flatnonzero(~moved)
         moved_rows = np.flatnonzero(moved) if frozen.size else None
-        self._advance(fx, fy, u, moved_rows, frozen)
+        self._set_turns(moved_rows)  # for the motion layers and the perception
+        self._advance(fx, fy, u, frozen)
         w.k += moved
         np.copyto(w.t, t_row[:, 0], where=moved)
-        self._set_turns(moved_rows)
         self._perceive(moved_rows)
         counts["moves"] += moving
         counts["wait_steps"] += moving & (phase_before == WAIT)
@@ -412,15 +412,8 @@ class BatchedSimulation:
         ended: np.ndarray = collided_rows
         return ended
 
-    def _advance(
-        self,
-        fx: np.ndarray,
-        fy: np.ndarray,
-        u: np.ndarray,
-        rows: np.ndarray | None,
-        frozen: np.ndarray,
-    ) -> None:
-        """Both motion layers in ``rows`` (all if None), then the ``frozen`` rows put back.
+    def _advance(self, fx: np.ndarray, fy: np.ndarray, u: np.ndarray, frozen: np.ndarray) -> None:
+        """Both motion layers, then the ``frozen`` rows put back as they were.
 
         A layer may assign new arrays to the world or change its arrays in place: the
         frozen rows are written back into whichever arrays the world then holds (as a
@@ -429,7 +422,6 @@ class BatchedSimulation:
         w = self.world
         b = self.batched
         before = [(name, getattr(w, name)[frozen]) for name in MOVED_FIELDS] if frozen.size else []
-        self._set_turns(rows)
         b["pedestrian_dynamics"].advance(w, fx, fy)
         b["vehicle_dynamics"].advance(w, u)
         for name, values in before:
