@@ -125,10 +125,11 @@ class BatchedCrossingEnv:
             }
             for role, kinds in learned.items()
         }
-        # The bounds as float64: clipping float64 actions to float32 bounds casts them
-        # every step, three times the cost of the clip.
+        # The bounds as float64 arrays of the actions' shape: clipping float64 actions to
+        # float32 bounds casts them every step (three times the cost of the clip), and to
+        # bounds repeated along the rows runs a loop of a few values per row (seven times).
         self._bounds = {
-            (role, kind): (box.low.astype(np.float64), box.high.astype(np.float64))
+            (role, kind): (_per_row(box.low, self.num_envs), _per_row(box.high, self.num_envs))
             for role, boxes in self._boxes.items()
             for kind, box in boxes.items()
         }
@@ -381,6 +382,12 @@ class BatchedCrossingEnv:
     def metrics(self, row: int) -> dict[str, Any]:
         """The metrics of the episode in ``row`` (so far, or as it ended)."""
         return self.sim.metrics(row)
+
+
+def _per_row(bound: np.ndarray, num_envs: int) -> np.ndarray:
+    """``bound`` as float64, repeated in each of ``num_envs`` rows."""
+    rows: np.ndarray = np.broadcast_to(bound.astype(np.float64), (num_envs, *bound.shape)).copy()
+    return rows
 
 
 def checked_mix(
