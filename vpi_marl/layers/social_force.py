@@ -24,8 +24,11 @@ from vpi_marl.phases import Phase
 from vpi_marl.world import CROSSING_X
 
 APPROACH, WAIT, CROSS, FINISH = Phase.APPROACH, Phase.WAIT, Phase.CROSS, Phase.FINISH
-# The codes as plain ints, to compare with: an array compares with an enum member slowly.
-_APPROACH, _WAIT, _CROSS = int(APPROACH), int(WAIT), int(CROSS)
+# The codes as plain ints, to compare and select with: an array compares with an enum
+# member slowly, and selects it more slowly still, as an int64.
+_APPROACH, _WAIT, _CROSS, _FINISH = int(APPROACH), int(WAIT), int(CROSS), int(FINISH)
+#: The phases a transition leads to, as the members one episode holds.
+NEXT_PHASES = (WAIT, CROSS, FINISH)
 
 
 def destination_force(
@@ -159,13 +162,18 @@ class SocialForcePedestrian:
         return fx, fy
 
     def step(
-        self, phase: Any, dest_y: Any, percept: PedestrianPercept | PedestrianPercepts
+        self,
+        phase: Any,
+        dest_y: Any,
+        percept: PedestrianPercept | PedestrianPercepts,
+        next_phases: tuple[Any, Any, Any] = NEXT_PHASES,
     ) -> tuple[Any, Any, Any, Any]:
         """``(fx, fy, next phase, next destination y)`` for phases and percepts.
 
         Floats for one episode, arrays for many: the force of the current phase (eq. 3,
         with eq. 5's repulsion while crossing), then at most one transition, judged on
-        the same percept.
+        the same percept, to one of ``next_phases`` (wait, cross, finish: the members, or
+        the codes for arrays of codes).
         """
         p = self.params
         px, py = percept.x, percept.y
@@ -191,7 +199,8 @@ class SocialForcePedestrian:
         to_wait = (phase == _APPROACH) & inside_wait(py, p)
         to_cross = (phase == _WAIT) & accepts_gap(percept)
         to_finish = crossing & leaves_lane(py, p)
-        phase = select(to_wait, WAIT, select(to_cross, CROSS, select(to_finish, FINISH, phase)))
+        wait, cross, finish = next_phases
+        phase = select(to_wait, wait, select(to_cross, cross, select(to_finish, finish, phase)))
         return fx, fy, phase, select(to_cross, p.destination_y, dest_y)
 
     def batched(self, num_envs: int, n_ped: int = 1) -> BatchedSocialForcePedestrian:
@@ -217,9 +226,11 @@ class BatchedSocialForcePedestrian:
 
     def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:
         """Every episode's force, then its transition (:meth:`SocialForcePedestrian.step`)."""
-        fx, fy, phase, dest_y = self.layer.step(self.phase, self.dest_y, percept)
+        fx, fy, phase, dest_y = self.layer.step(
+            self.phase, self.dest_y, percept, (_WAIT, _CROSS, _FINISH)
+        )
         running = self.active[:, None]
-        self.phase = np.where(running, phase, self.phase).astype(np.int8, copy=False)
+        self.phase = np.where(running, phase, self.phase)
         self.dest_y = np.where(running, dest_y, self.dest_y)
         return fx, fy
 
