@@ -129,7 +129,7 @@ class ObstructionTest:
         now = self.obstructs(first_y, r)
         first: np.ndarray = now.astype(np.int64)
         between = self.overlaps(minimum(first_y, last_y), maximum(first_y, last_y), r)
-        later = np.flatnonzero(between & ~now)
+        later = (between & ~now).reshape(-1).nonzero()[0]
         if later.size:
             r_later = r.reshape(-1)[later] if isinstance(r, np.ndarray) else r
             first.reshape(-1)[later] = self._first_steps_later(

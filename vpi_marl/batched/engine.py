@@ -38,6 +38,7 @@ from vpi_marl.metrics import (
     metrics_of,
     over_speed,
 )
+from vpi_marl.ops import any_true
 from vpi_marl.params import Params
 from vpi_marl.phases import Phase
 from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements
@@ -364,12 +365,12 @@ class BatchedSimulation:
         counts, values, events = self.counts, self.values, self.events
         counts["steps"] += live
         collided = live & (self.distance <= self._collision_reach)
-        collided_any = bool(collided.any())  # none within reach: no contour test
+        collided_any = any_true(collided)  # none within reach: no contour test
         if collided_any:
             collided &= inside_inflated(w.ped_x, w.ped_y, *w.vehicle_box(), p.ped_radius)
             if p.collision_only_while_crossing:
                 collided &= phase_before == CROSS
-            collided_any = bool(collided.any())
+            collided_any = any_true(collided)
         t_row = (w.k + 1) * p.dt
         if collided_any:
             t_row = np.where(collided[:, 0], w.t, t_row)
@@ -383,8 +384,8 @@ class BatchedSimulation:
         np.copyto(events["finish_time"], t_row, where=finishes)
         moving = live & ~collided if collided_any else live
         moved = moving[:, 0]
-        frozen = np.flatnonzero(~moved)
-        moved_rows = np.flatnonzero(moved) if frozen.size else None
+        frozen = (~moved).nonzero()[0]  # nonzero: np.flatnonzero costs twice as much
+        moved_rows = moved.nonzero()[0] if frozen.size else None
         self._set_turns(moved_rows)  # for the motion layers and the perception
         self._advance(fx, fy, u, frozen)
         w.k += moved

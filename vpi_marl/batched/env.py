@@ -46,6 +46,7 @@ from vpi_marl.observations import (
     observation_space,
     state_space,
 )
+from vpi_marl.ops import any_true
 from vpi_marl.params import make_params
 from vpi_marl.rewards import CrossingRewards
 from vpi_marl.scenario import check_option_keys
@@ -254,9 +255,9 @@ class BatchedCrossingEnv:
         r_ped, r_veh, self._memory = self.rewards.step(
             sim.world, self.params, sim.distance, collided[:, None], self._memory
         )
-        if restart is not None and restart.any():
+        if restart is not None and any_true(restart):
             # rows that were not running: their end below is False whatever their status
-            self.reset_rows(np.flatnonzero(restart))
+            self.reset_rows(restart.nonzero()[0])
         status = sim.status()
         _, ped_done, vehicle_done = status
         terminated = was_running & (collided | (ped_done & vehicle_done))
