@@ -159,9 +159,13 @@ class Observer:
 
 def as_rows(values: tuple[Any, ...], num_envs: int) -> np.ndarray:
     """``(B, len(values))`` float32 observations from ``(B, 1)`` or ``(B,)`` arrays and floats."""
-    shape = (num_envs, 1)
-    if all(type(value) is np.ndarray and value.shape == shape for value in values):
-        return np.concatenate(values, axis=1, dtype=np.float32)
+    try:  # the usual case, every value (B, 1), without testing each first (a sixth more)
+        rows = np.concatenate(values, axis=1, dtype=np.float32)
+    except ValueError:  # floats or (B,) arrays among them
+        pass
+    else:
+        if rows.shape == (num_envs, len(values)):
+            return rows
     out = np.empty((num_envs, len(values)), dtype=np.float32)
     for column, value in enumerate(values):
         out[:, column] = value[:, 0] if np.ndim(value) == 2 else value
