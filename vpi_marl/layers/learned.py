@@ -116,21 +116,21 @@ class BatchedVelocityFollowing:
         self.vx_cmd = np.zeros((num_envs, 1))
         self.vy_cmd = np.zeros((num_envs, 1))
         self.percept: PedestrianPercepts | None = None
-        # Asked for several times a step: worked out once per set of positions.
-        self._phase_at: tuple[np.ndarray, np.ndarray] | None = None
+        # Asked for several times a step: worked out once per set of positions, known by
+        # their shape and bytes (comparing bytes costs a quarter of comparing the values).
+        self._phase_at: tuple[tuple[tuple[int, ...], bytes], np.ndarray] | None = None
 
     @property
     def phase(self) -> np.ndarray:
         """The phase of each position (:class:`PhaseOfPosition`), ``(B, 1)`` int8, read-only."""
         assert self.percept is not None, "reset first"
         y = self.percept.y
-        if self._phase_at is not None:
-            seen, phase = self._phase_at
-            if seen.shape == y.shape and (seen == y).all():
-                return phase
+        positions = (y.shape, y.tobytes())
+        if self._phase_at is not None and self._phase_at[0] == positions:
+            return self._phase_at[1]
         phase = np.asarray(self.layer.phase_of(y), dtype=np.int8)
         phase.setflags(write=False)
-        self._phase_at = (y.copy(), phase)
+        self._phase_at = (positions, phase)
         return phase
 
     def reset(self, rows: np.ndarray, percept: PedestrianPercepts) -> None:
