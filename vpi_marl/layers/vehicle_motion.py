@@ -48,14 +48,13 @@ class LongitudinalVehicle:
         )
         free = self.decay * world.veh_v
         v_next = free + self.dt * u
-        above, below = v_next > self.v_max, v_next < self.v_min
-        if not (any_true(above) or any_true(below)):  # within the bounds everywhere
-            return u
-        return select(
-            above,
-            (self.v_max - free) / self.dt,
-            select(below, (self.v_min - free) / self.dt, u),
-        )
+        below = v_next < self.v_min
+        if any_true(below):  # each bound worked out only where some speed crosses it
+            u = select(below, (self.v_min - free) / self.dt, u)
+        above = v_next > self.v_max
+        if any_true(above):
+            u = select(above, (self.v_max - free) / self.dt, u)
+        return u
 
     def advance(self, world: World | BatchedWorld, u: Any) -> None:
         """One step of eq. 9 under the applied command ``u``.
