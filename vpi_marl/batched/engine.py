@@ -301,10 +301,11 @@ class BatchedSimulation:
         if given.size and given.dtype.kind not in "iu":
             raise ValueError(f"rows = {given.tolist()!r:.60}: expected row numbers (integers)")
         checked = given.astype(np.int64)
-        if checked.size and (checked.min() < 0 or checked.max() >= self.num_envs):
-            raise ValueError(f"reset: rows {checked.tolist()} outside 0..{self.num_envs - 1}")
-        if len(set(checked.tolist())) != len(checked):
-            raise ValueError(f"reset: rows {checked.tolist()} repeat a row")
+        listed = checked.tolist()  # a few rows: Python's min and max cost less than numpy's
+        if listed and (min(listed) < 0 or max(listed) >= self.num_envs):
+            raise ValueError(f"reset: rows {listed} outside 0..{self.num_envs - 1}")
+        if len(set(listed)) != len(listed):
+            raise ValueError(f"reset: rows {listed} repeat a row")
         return checked
 
     def _set_turns(self, rows: np.ndarray | None) -> None:
