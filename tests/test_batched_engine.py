@@ -9,6 +9,7 @@ import pytest
 
 from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
 from vpi_marl.batched.engine import BatchedSimulation
+from vpi_marl.batched.state import PEDESTRIAN_FIELDS, VEHICLE_FIELDS, BatchedWorld, set_rows
 from vpi_marl.params import make_params
 from vpi_marl.scenario import sample_scenario
 from vpi_marl.simulation import Simulation, build_layers
@@ -145,6 +146,32 @@ def test_reset_refuses_rows_out_of_range_and_mismatched_lists():
         sim.reset([0, 1], [scenario], [rng])
     with pytest.raises(ValueError, match="repeat"):
         sim.reset([1, 1], [scenario, scenario], [rng, rng])
+
+
+def test_a_world_of_rows_is_a_copy_of_those_rows():
+    world = BatchedWorld.zeros(make_params("paper"), 4)
+    rng = np.random.default_rng(0)
+    fields = ("t", "k", *PEDESTRIAN_FIELDS, *VEHICLE_FIELDS)
+    for name in fields:
+        setattr(world, name, rng.normal(size=getattr(world, name).shape))
+    rows = np.array([3, 0])
+    taken = world.take(rows)
+    for name in fields:
+        np.testing.assert_array_equal(getattr(taken, name), getattr(world, name)[rows])
+    taken.ped_x[:] = 7.0
+    assert (world.ped_x != 7.0).all()
+
+
+def test_set_rows_writes_the_rows_of_a_column():
+    table = np.zeros((4, 3))
+    expected = table.copy()
+    rows = np.array([2, 0])
+    set_rows(table[:, 1:2], rows, np.array([[5.0], [6.0]]))  # a view that is not contiguous
+    expected[rows, 1:2] = [[5.0], [6.0]]
+    np.testing.assert_array_equal(table, expected)
+    set_rows(table[:, 2:], rows, 1.5)
+    expected[rows, 2:] = 1.5
+    np.testing.assert_array_equal(table, expected)
 
 
 @pytest.mark.parametrize("preset", ["paper", "reference"])

@@ -27,6 +27,7 @@ from vpi_marl.batched.state import (
     BatchedWorld,
     PedestrianPercepts,
     VehiclePercepts,
+    set_rows,
 )
 from vpi_marl.batched.track import BatchedTrack
 from vpi_marl.geometry import across_lane, distance_to_rectangle, inside_inflated
@@ -68,6 +69,16 @@ EVENTS = (
     "ped_exit_time",
     "vehicle_entry_time",
     "vehicle_exit_time",
+)
+
+# The (n, 1) columns of a start's rows of the tables set apart from the rest.
+_MIN_DISTANCE, _MIN_VEHICLE_SPEED = (
+    slice(VALUES.index(name), VALUES.index(name) + 1)
+    for name in ("min_distance", "min_vehicle_speed")
+)
+_PED_ENTRY, _VEHICLE_ENTRY, _VEHICLE_EXIT = (
+    slice(EVENTS.index(name), EVENTS.index(name) + 1)
+    for name in ("ped_entry_time", "vehicle_entry_time", "vehicle_exit_time")
 )
 
 
@@ -205,8 +216,11 @@ class BatchedSimulation:
         rows: np.ndarray,
         scenarios: Sequence[Scenario],
         rngs: Sequence[np.random.Generator | None],
-    ) -> None:
-        """:meth:`reset` of ``rows`` already checked (:meth:`checked_rows`)."""
+    ) -> BatchedWorld:
+        """:meth:`reset` of ``rows`` already checked (:meth:`checked_rows`).
+
+        Returns the new episodes as a world of their own (:meth:`BatchedWorld.take`).
+        """
         if len(scenarios) != len(rows) or len(rngs) != len(rows):
             raise ValueError(
                 f"reset: {len(rows)} rows, {len(scenarios)} scenarios and {len(rngs)} "
@@ -236,14 +250,18 @@ class BatchedSimulation:
         w = self.world
         w.t[rows] = 0.0
         w.k[rows] = 0
-        drawn = np.array(
-            [(s.ped_desired_speed, s.gap_threshold, s.d_front, s.vehicle_speed) for s in scenarios]
+        speeds, gap_thresholds, fronts, vehicle_speeds = np.array(
+            [
+                [s.ped_desired_speed for s in scenarios],
+                [s.gap_threshold for s in scenarios],
+                [s.d_front for s in scenarios],
+                [s.vehicle_speed for s in scenarios],
+            ]
         )
-        speeds = drawn[:, :1]
-        w.ped_x[rows] = CROSSING_X  # the paper's start, then the scenarios' own (rare)
-        w.ped_y[rows] = p.ped_start_y
-        w.ped_vx[rows] = 0.0
-        w.ped_vy[rows] = speeds
+        set_rows(w.ped_x, rows, CROSSING_X)  # the paper's start, then the scenarios' own (rare)
+        set_rows(w.ped_y, rows, p.ped_start_y)
+        set_rows(w.ped_vx, rows, 0.0)
+        set_rows(w.ped_vy, rows, speeds)
         elsewhere = [
             n
             for n, s in enumerate(scenarios)
@@ -252,15 +270,14 @@ class BatchedSimulation:
         if elsewhere:
             starts = np.array([scenarios[n].pedestrian_start(p) for n in elsewhere])
             chosen = rows[elsewhere]
-            w.ped_x[chosen], w.ped_y[chosen] = starts[:, :1], starts[:, 1:2]
-            w.ped_vx[chosen], w.ped_vy[chosen] = starts[:, 2:3], starts[:, 3:]
-        w.ped_desired_speed[rows] = speeds
-        w.gap_threshold[rows] = drawn[:, 1:2]
-        w.veh_s[rows] = CROSSING_X - drawn[:, 2:3] - p.front_overhang
-        vehicle_speeds = drawn[:, 3:4]
-        w.veh_v[rows] = vehicle_speeds
-        w.veh_desired_speed[rows] = vehicle_speeds
-        w.veh_u[rows] = 0.0
+            for name, values in zip(PEDESTRIAN_FIELDS[:4], starts.T, strict=True):
+                set_rows(getattr(w, name), chosen, values)
+        set_rows(w.ped_desired_speed, rows, speeds)
+        set_rows(w.gap_threshold, rows, gap_thresholds)
+        set_rows(w.veh_s, rows, CROSSING_X - fronts - p.front_overhang)
+        set_rows(w.veh_v, rows, vehicle_speeds)
+        set_rows(w.veh_desired_speed, rows, vehicle_speeds)
+        set_rows(w.veh_u, rows, 0.0)
         b = self.batched
         b["gap_estimator"].reset(rows)
         b["pedestrian_dynamics"].reset(rows)
@@ -270,30 +287,32 @@ class BatchedSimulation:
         self._perceive(rows)
         self.pedestrian.reset(rows, self.pedestrian_percept)
         self.vehicle.reset(rows, self.vehicle_percept)
-        for n, i in enumerate(rows.tolist()):
-            self.scenarios[i] = scenarios[n]
+        for i, scenario in zip(rows.tolist(), scenarios, strict=True):
+            self.scenarios[i] = scenario
         self.running[rows] = True
         self.collided[rows] = False
-        distance = self._distance(rows)
-        self.distance[rows] = distance
-        self.initial_s[rows] = w.veh_s[rows]
+        fresh = w.take(rows)
+        distance = self._distance(fresh)
+        set_rows(self.distance, rows, distance)
+        set_rows(self.initial_s, rows, fresh.veh_s)
         self._counts[rows] = 0
-        self._values[rows] = self._initial_values
-        values = self.values
-        values["min_distance"][rows] = distance
-        values["min_vehicle_speed"][rows] = w.veh_v[rows]
-        self._events[rows] = np.nan
-        events = self.events
+        values = self._initial_values.repeat(len(rows), axis=0)
+        values[:, _MIN_DISTANCE] = distance
+        values[:, _MIN_VEHICLE_SPEED] = fresh.veh_v
+        self._values[rows] = values
         # A road user that starts inside (or past) the conflict area entered it at t = 0.
-        ped_y, veh_s = w.ped_y[rows], w.veh_s[rows]
+        ped_y, veh_s = fresh.ped_y, fresh.veh_s
         far = ped_y > self._ped_exit_y
-        self._from_far_side[rows] = far
+        set_rows(self._from_far_side, rows, far)
         if self._any_from_far_side or far.any():  # else it stays False without a pass
             self._any_from_far_side = bool(self._from_far_side.any())
-        crossed = across_lane(ped_y, far, self.params.lane_width)
-        events["ped_entry_time"][rows] = np.where(crossed > self._ped_entry_y, 0.0, np.nan)
-        events["vehicle_entry_time"][rows] = np.where(veh_s >= self._vehicle_entry_s, 0.0, np.nan)
-        events["vehicle_exit_time"][rows] = np.where(veh_s > self._vehicle_exit_s, 0.0, np.nan)
+        crossed = across_lane(ped_y, far, p.lane_width) if self._any_from_far_side else ped_y
+        events = np.full((len(rows), len(EVENTS)), np.nan)
+        events[:, _PED_ENTRY][crossed > self._ped_entry_y] = 0.0
+        events[:, _VEHICLE_ENTRY][veh_s >= self._vehicle_entry_s] = 0.0
+        events[:, _VEHICLE_EXIT][veh_s > self._vehicle_exit_s] = 0.0
+        self._events[rows] = events
+        return fresh
 
     def checked_rows(self, rows: Sequence[int] | np.ndarray) -> np.ndarray:
         """``rows`` as an int array, or ValueError unless distinct integers in ``0..B-1``."""
@@ -333,12 +352,10 @@ class BatchedSimulation:
         self.track.observe(w, rows)
         ped.vehicle = self._estimate(w)
 
-    def _distance(self, rows: np.ndarray | None = None) -> np.ndarray:
-        """Each pedestrian's distance to the vehicle contour now (of ``rows`` if given)."""
-        w = self.world
-        x_min, x_max, y_min, y_max = w.vehicle_box(rows)
-        px, py = (w.ped_x, w.ped_y) if rows is None else (w.ped_x[rows], w.ped_y[rows])
-        distance: np.ndarray = distance_to_rectangle(px, py, x_min, x_max, y_min, y_max)
+    def _distance(self, world: BatchedWorld | None = None) -> np.ndarray:
+        """Each pedestrian's distance to the vehicle contour in ``world`` (the engine's)."""
+        w = self.world if world is None else world
+        distance: np.ndarray = distance_to_rectangle(w.ped_x, w.ped_y, *w.vehicle_box())
         return distance
 
     # -- step ----------------------------------------------------------------------------

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -20,6 +20,16 @@ from vpi_marl.world import World
 
 if TYPE_CHECKING:
     from vpi_marl.batched.track import BatchedTrack
+
+
+def set_rows(array: np.ndarray, rows: np.ndarray, values: Any) -> None:
+    """``array[rows] = values`` for a ``(B, 1)`` array: its row numbers are its flat indices.
+
+    ``values`` is a number or one per row; ``put`` costs a few times less than ``[rows] =``
+    for a few rows.
+    """
+    array.put(rows, values)
+
 
 #: The fields of :class:`BatchedWorld` per pedestrian and per vehicle.
 PEDESTRIAN_FIELDS = ("ped_x", "ped_y", "ped_vx", "ped_vy", "ped_desired_speed", "gap_threshold")
@@ -56,22 +66,22 @@ class BatchedWorld:
         """B, the number of episodes."""
         return len(self.t)
 
-    def vehicle_box(
-        self, rows: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """The vehicle rectangles ``(x_min, x_max, y_min, y_max)`` [m]; x ``(B, n_veh)``.
-
-        Of the episodes ``rows`` only (x ``(len(rows), n_veh)``) if given.
-        """
+    def vehicle_box(self) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """The vehicle rectangles ``(x_min, x_max, y_min, y_max)`` [m]; x ``(B, n_veh)``."""
         p = self.params
         half = 0.5 * p.vehicle_width
-        s = self.veh_s if rows is None else self.veh_s[rows]
+        s = self.veh_s
         return (
             s - p.rear_overhang,
             s + p.front_overhang,
             p.lane_centre_y - half,
             p.lane_centre_y + half,
         )
+
+    def take(self, rows: np.ndarray) -> BatchedWorld:
+        """The episodes ``rows`` as a world of their own (copies; episode n is ``rows[n]``)."""
+        fields = ("t", "k", *PEDESTRIAN_FIELDS, *VEHICLE_FIELDS)
+        return BatchedWorld(self.params, *(getattr(self, name).take(rows, 0) for name in fields))
 
     def row(self, i: int, world: World) -> World:
         """Write episode ``i`` (agent 0 of each role) into the per-episode ``world``."""
