@@ -38,6 +38,7 @@ import numpy as np
 
 from vpi_marl.actions import checked_space, describe_space
 from vpi_marl.batched.engine import BatchedSimulation, check_num_envs
+from vpi_marl.batched.state import set_rows
 from vpi_marl.kinds import ROLES
 from vpi_marl.observations import (
     Observer,
@@ -200,19 +201,15 @@ class BatchedCrossingEnv:
         rngs = [self._rngs[i] for i in rows.tolist()]
         sample = self._sample
         scenarios = [sample(rng, self._row_options(rng)) for rng in rngs]
-        sim = self.sim
-        sim.start(rows, scenarios, rngs)
-        initial = self.rewards.initial(sim.world, self.params)
-        shape = (self.num_envs, 1)
+        initial = self.rewards.initial(self.sim.start(rows, scenarios, rngs), self.params)
+        shape = (len(rows), 1)
         for name, value in initial.items():
             memory = self._memory.get(name)
-            if memory is not None and type(value) is np.ndarray and value.shape == shape:
-                memory[rows] = value[rows]  # the usual case: a (B, 1) array of floats
-                continue
-            values = np.broadcast_to(np.asarray(value, dtype=float), shape)
             if memory is None:
-                memory = self._memory[name] = values.copy()
-            memory[rows] = values[rows]
+                memory = self._memory[name] = np.zeros((self.num_envs, 1))
+            if not (type(value) is np.ndarray and value.shape == shape):
+                value = np.broadcast_to(np.asarray(value, dtype=float), shape)
+            set_rows(memory, rows, value)
         self._ended[rows] = False
 
     def _row_options(self, rng: np.random.Generator) -> dict[str, Any]:
