@@ -172,6 +172,9 @@ def test_set_rows_writes_the_rows_of_a_column():
     set_rows(table[:, 2:], rows, 1.5)
     expected[rows, 2:] = 1.5
     np.testing.assert_array_equal(table, expected)
+    set_rows(table[:, :2], rows, np.array([[1.0, 2.0], [3.0, 4.0]]))  # not (B, 1)
+    expected[rows, :2] = [[1.0, 2.0], [3.0, 4.0]]
+    np.testing.assert_array_equal(table, expected)
 
 
 @pytest.mark.parametrize("preset", ["paper", "reference"])

@@ -23,12 +23,15 @@ if TYPE_CHECKING:
 
 
 def set_rows(array: np.ndarray, rows: np.ndarray, values: Any) -> None:
-    """``array[rows] = values`` for a ``(B, 1)`` array: its row numbers are its flat indices.
+    """``array[rows] = values``, by ``put`` for a ``(B, 1)`` array (a few times cheaper).
 
-    ``values`` is a number or one per row; ``put`` costs a few times less than ``[rows] =``
-    for a few rows.
+    A ``(B, 1)`` array's row numbers are its flat indices; ``values`` is then a number or
+    one per row.
     """
-    array.put(rows, values)
+    if array.shape[1:] == (1,):
+        array.put(rows, values)
+    else:
+        array[rows] = values
 
 
 #: The fields of :class:`BatchedWorld` per pedestrian and per vehicle.

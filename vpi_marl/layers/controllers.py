@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from vpi_marl.batched.state import VehiclePercepts
+from vpi_marl.batched.state import VehiclePercepts, set_rows
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.layers.vehicle_motion import clamp_command
 from vpi_marl.obstruction import ObstructionTest
@@ -144,7 +144,7 @@ class BatchedVelocityKeeping:
 
     def reset(self, rows: np.ndarray, percept: VehiclePercepts) -> None:
         """Clear the integrals of ``rows``."""
-        self.pi.integral[rows] = 0.0
+        set_rows(self.pi.integral, rows, 0.0)
 
     def command(self, percept: VehiclePercepts) -> np.ndarray:
         """The PI commands."""

@@ -34,7 +34,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from vpi_marl.batched.state import BatchedWorld, PedestrianPercepts, VehicleEstimates
+from vpi_marl.batched.state import BatchedWorld, PedestrianPercepts, VehicleEstimates, set_rows
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.layers.pedestrian_motion import PointMassPedestrian
 from vpi_marl.layers.time_gap import BatchedTimeGapEstimator, TimeGapEstimator
@@ -136,8 +136,8 @@ class BatchedVelocityFollowing:
     def reset(self, rows: np.ndarray, percept: PedestrianPercepts) -> None:
         """Keep the initial velocities of ``rows``."""
         self.percept = percept
-        self.vx_cmd[rows] = percept.vx[rows]
-        self.vy_cmd[rows] = percept.vy[rows]
+        set_rows(self.vx_cmd, rows, percept.vx.take(rows, 0))
+        set_rows(self.vy_cmd, rows, percept.vy.take(rows, 0))
 
     def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:
         """k_des (v_cmd - v_p) per episode."""
@@ -195,7 +195,7 @@ class BatchedCommand:
 
     def reset(self, rows: np.ndarray, percept: Any = None) -> None:
         """No command in ``rows`` until their first action."""
-        self.u_cmd[rows] = 0.0
+        set_rows(self.u_cmd, rows, 0.0)
 
     def command(self, percept: Any) -> np.ndarray:
         """The stored commands."""
@@ -242,7 +242,7 @@ class BatchedLearnedGapEstimator(BatchedTimeGapEstimator):
 
     def reset(self, rows: np.ndarray) -> None:
         """Eq. 1's gap in ``rows`` until their first action."""
-        self.gap[rows] = np.nan
+        set_rows(self.gap, rows, np.nan)
 
     def estimate(self, world: BatchedWorld) -> VehicleEstimates:
         """``time_gap``'s estimates with the actions' gaps."""
@@ -358,8 +358,8 @@ class BatchedLearnedPedestrianMotion:
 
     def reset(self, rows: np.ndarray) -> None:
         """No acceleration in ``rows`` until their first action."""
-        self.ax[rows] = 0.0
-        self.ay[rows] = 0.0
+        set_rows(self.ax, rows, 0.0)
+        set_rows(self.ay, rows, 0.0)
 
     def advance(self, world: BatchedWorld, fx: np.ndarray, fy: np.ndarray) -> None:
         """Advance under the actions' forces m_p a, as ``point_mass`` integrates."""
@@ -401,7 +401,7 @@ class BatchedLearnedVehicleMotion(BatchedCommand):
 
     def reset(self, rows: np.ndarray, percept: Any = None) -> None:
         """No command in ``rows`` until their first action."""
-        self.u_cmd[rows] = 0.0
+        set_rows(self.u_cmd, rows, 0.0)
 
     def limit(self, world: BatchedWorld, u: np.ndarray) -> np.ndarray:
         """The actions (not the controller's ``u``) through ``longitudinal``'s limits."""

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from vpi_marl.batched.state import PedestrianPercepts
+from vpi_marl.batched.state import PedestrianPercepts, set_rows
 from vpi_marl.geometry import closest_point
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.ops import any_true, exp, norm, select, sqrt
@@ -221,8 +221,8 @@ class BatchedSocialForcePedestrian:
 
     def reset(self, rows: np.ndarray, percept: PedestrianPercepts) -> None:
         """Initializing, in ``rows``."""
-        self.phase[rows] = APPROACH
-        self.dest_y[rows] = self.layer.params.wait_y
+        set_rows(self.phase, rows, APPROACH)
+        set_rows(self.dest_y, rows, self.layer.params.wait_y)
 
     def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:
         """Every episode's force, then its transition (:meth:`SocialForcePedestrian.step`)."""
