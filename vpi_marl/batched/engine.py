@@ -160,8 +160,10 @@ class BatchedSimulation:
         self.counts = _columns(self._counts, COUNTS)
         self.values = _columns(self._values, VALUES)
         self.events = _columns(self._events, EVENTS)
-        #: A new episode's running values (min_distance and min_vehicle_speed set apart).
+        #: A new episode's running values and event times (min_distance, min_vehicle_speed
+        #: and the events at t = 0 set apart).
         self._initial_values = np.array([[0.0, 0.0, 0.0, math.inf, 0.0]])
+        self._initial_events = np.full((1, len(EVENTS)), np.nan)
         self._stochastic = [
             (kind, layer) for kind, layer in b.items() if implements(layers.built[kind], Stochastic)
         ]
@@ -256,7 +258,8 @@ class BatchedSimulation:
                 [s.gap_threshold for s in scenarios],
                 [s.d_front for s in scenarios],
                 [s.vehicle_speed for s in scenarios],
-            ]
+            ],
+            dtype=float,
         )
         set_rows(w.ped_x, rows, CROSSING_X)  # the paper's start, then the scenarios' own (rare)
         set_rows(w.ped_y, rows, p.ped_start_y)
@@ -304,10 +307,10 @@ class BatchedSimulation:
         ped_y, veh_s = fresh.ped_y, fresh.veh_s
         far = ped_y > self._ped_exit_y
         set_rows(self._from_far_side, rows, far)
-        if self._any_from_far_side or far.any():  # else it stays False without a pass
+        if self._any_from_far_side or np.count_nonzero(far):  # else it stays False, no pass
             self._any_from_far_side = bool(self._from_far_side.any())
         crossed = across_lane(ped_y, far, p.lane_width) if self._any_from_far_side else ped_y
-        events = np.full((len(rows), len(EVENTS)), np.nan)
+        events = self._initial_events.repeat(len(rows), axis=0)
         events[:, _PED_ENTRY][crossed > self._ped_entry_y] = 0.0
         events[:, _VEHICLE_ENTRY][veh_s >= self._vehicle_entry_s] = 0.0
         events[:, _VEHICLE_EXIT][veh_s > self._vehicle_exit_s] = 0.0
