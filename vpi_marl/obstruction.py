@@ -8,6 +8,7 @@ the point's v_x (``"velocity_x"``: the code reads column 2 of the prediction arr
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -131,10 +132,7 @@ class ObstructionTest:
         between = self.overlaps(minimum(first_y, last_y), maximum(first_y, last_y), r)
         later = (between & ~now).reshape(-1).nonzero()[0]
         if later.size:
-            r_later = r.reshape(-1)[later] if isinstance(r, np.ndarray) else r
-            first.reshape(-1)[later] = self._first_steps_later(
-                y.reshape(-1)[later], vy.reshape(-1)[later], r_later, times
-            )
+            _search_states(self._first_steps_later, first, later, y, vy, r, times)
         return first
 
     def _first_steps_later(
@@ -169,10 +167,7 @@ class ObstructionTest:
         scale = np.maximum(np.abs(y), np.abs(entry))
         delicate = np.flatnonzero((np.abs(step) < ROUNDING_ULPS * EPSILON * scale) & (step != 0))
         if delicate.size:
-            r_delicate = r.reshape(-1)[delicate] if isinstance(r, np.ndarray) else r
-            first.reshape(-1)[delicate] = self._first_steps_on_every_step(
-                y.reshape(-1)[delicate], vy.reshape(-1)[delicate], r_delicate, times
-            )
+            _search_states(self._first_steps_on_every_step, first, delicate, y, vy, r, times)
         return first
 
     def _first_steps_on_every_step(
@@ -236,3 +231,19 @@ class ObstructionTest:
         if not track.all_seen:  # no obstruction where the pedestrian is not perceived yet
             hit = np.asarray(hit) & ~track.waiting[:, None]
         return np.asarray(hit), np.asarray(steps), np.asarray(target)
+
+
+def _search_states(
+    search: Callable[[np.ndarray, np.ndarray, Any, np.ndarray], np.ndarray],
+    first: np.ndarray,
+    states: np.ndarray,
+    y: np.ndarray,
+    vy: np.ndarray,
+    r: Any,
+    times: np.ndarray,
+) -> None:
+    """Write ``search``'s first steps of the ``states`` (flat indices) into ``first``."""
+    r_states = r.reshape(-1)[states] if isinstance(r, np.ndarray) else r
+    first.reshape(-1)[states] = search(
+        y.reshape(-1)[states], vy.reshape(-1)[states], r_states, times
+    )

@@ -84,7 +84,9 @@ class BatchedWorld:
     def take(self, rows: np.ndarray) -> BatchedWorld:
         """The episodes ``rows`` as a world of their own (copies; episode n is ``rows[n]``)."""
         fields = ("t", "k", *PEDESTRIAN_FIELDS, *VEHICLE_FIELDS)
-        return BatchedWorld(self.params, *(getattr(self, name).take(rows, 0) for name in fields))
+        return BatchedWorld(
+            self.params, **{name: getattr(self, name).take(rows, 0) for name in fields}
+        )
 
     def row(self, i: int, world: World) -> World:
         """Write episode ``i`` (agent 0 of each role) into the per-episode ``world``."""
