@@ -84,6 +84,34 @@ def test_row_i_does_not_depend_on_the_batch_size():
         np.testing.assert_array_equal(a["vehicle"], b["vehicle"][:2])
 
 
+@pytest.mark.parametrize(
+    "layers",
+    [
+        {"gap_estimator": "learned", "vehicle": "oac"},
+        {"predictor": "learned", "pedestrian": "social_force"},
+    ],
+)
+def test_an_ended_row_stays_as_it_ended_under_action_driven_perception(layers):
+    # A learned gap or prediction is this step's action: the rows that have ended keep
+    # the observation and infos they ended with, whatever actions follow.
+    env = crossing_v0.batched_env(3, autoreset=None, **layers)
+    env.reset(seed=2)
+    ended_row = final = None
+    for step in random_actions(env, 200, 0):
+        observations, _, terminated, truncated, infos = env.step(step)
+        if final is not None:
+            for agent, obs in final[0].items():
+                np.testing.assert_array_equal(observations[agent][ended_row], obs)
+            np.testing.assert_array_equal(infos["gap"][ended_row], final[1])
+        elif (terminated | truncated).any():
+            ended_row = int(np.flatnonzero(terminated | truncated)[0])
+            final = (
+                {a: o[ended_row].copy() for a, o in observations.items()},
+                infos["gap"][ended_row],
+            )
+    assert final is not None
+
+
 def test_next_step_autoreset_starts_the_next_episode_after_the_end():
     env = crossing_v0.batched_env(3, vehicle="learned", pedestrian="social_force")
     env.reset(seed=1)

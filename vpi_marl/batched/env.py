@@ -152,6 +152,8 @@ class BatchedCrossingEnv:
         self._options: dict[str, Any] = {}
         self._memory: dict[str, np.ndarray] = {}
         self._ended = np.zeros(self.num_envs, dtype=bool)
+        #: The actions last applied (``autoreset=None``: held in the rows that have ended).
+        self._applied: list[np.ndarray] = []
         self._started = False
 
     # -- spaces ---------------------------------------------------------------------------
@@ -243,6 +245,8 @@ class BatchedCrossingEnv:
         if not self._started:
             raise RuntimeError("step() called before reset(): call reset() first")
         pending = self._checked_actions(actions)
+        if self.autoreset is None:
+            self._hold_ended_rows(pending)
         restart = self._ended.copy() if self.autoreset == "next_step" else None
         for set_action, values in pending:
             set_action(values)
@@ -275,6 +279,18 @@ class BatchedCrossingEnv:
         else:
             self._ended |= ended
         return observations, rewards, terminated, truncated, infos
+
+    def _hold_ended_rows(self, pending: list[tuple[Any, np.ndarray]]) -> None:
+        """Give the rows that have ended the actions they ended with (``autoreset=None``).
+
+        Their actions are ignored: an action-driven perception layer (a learned gap or
+        prediction) would otherwise change what an ended row observes.
+        """
+        ended = (~self.sim.running).nonzero()[0]
+        if ended.size and len(self._applied) == len(pending):
+            for (_, values), applied in zip(pending, self._applied, strict=True):
+                values[ended] = applied[ended]
+        self._applied = [values for _, values in pending]
 
     def _checked_actions(self, actions: Mapping[str, Any]) -> list[tuple[Any, np.ndarray]]:
         """Every agent's action checked (and clipped) before any is applied."""
