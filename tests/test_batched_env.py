@@ -7,7 +7,7 @@ import types
 import numpy as np
 import pytest
 
-from vpi_marl import crossing_v0, plugins
+from vpi_marl import crossing_v0, crowd_crossing_v0, plugins
 from vpi_marl.batched.adapter import PerEpisodeAdapterWarning
 from vpi_marl.hookspecs import hookimpl
 from vpi_marl.layers.constant_velocity import ConstantVelocityPredictor
@@ -150,7 +150,11 @@ def test_same_step_autoreset_reports_the_final_observation():
         (np.zeros((4, 2)), r"shape \(4, 2\); expected \(4, 1\)"),
         (np.zeros(3), r"shape \(3,\)"),
         (np.array([0.0, np.nan, 0.0, np.inf]), "not finite in row 1"),
-        ("fast", "not numeric"),
+        ("fast", r"dtype <U4; expected real numbers"),
+        (np.zeros(4, dtype=complex), r"dtype complex128; expected real numbers"),
+        (np.zeros(4, dtype=bool), r"dtype bool; expected real numbers"),
+        ([0.0, None, 0.0, 0.0], r"dtype object; expected real numbers"),
+        ([[0.0], [0.0, 1.0], [0.0], [0.0]], "not numeric"),
     ],
 )
 def test_bad_actions_are_refused_naming_the_row_and_nothing_moves(action, match):
@@ -174,6 +178,32 @@ def test_missing_agents_and_bad_arguments_are_refused():
         crossing_v0.batched_env(2, autoreset="always")
     with pytest.raises(ValueError, match="no layer takes actions"):
         crossing_v0.batched_env(2, pedestrian="social_force", vehicle="oac")
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: crossing_v0.parallel_env(),
+        lambda: crossing_v0.batched_env(2),
+        lambda: crowd_crossing_v0.parallel_env(),
+        lambda: crowd_crossing_v0.batched_env(2),
+    ],
+    ids=["crossing", "crossing-batched", "crowd", "crowd-batched"],
+)
+@pytest.mark.parametrize(
+    ("arguments", "match"),
+    [
+        ({"seed": -1}, r"seed = -1: expected None or a non-negative int"),
+        ({"seed": 1.5}, r"seed = 1.5: expected None or a non-negative int"),
+        ({"seed": True}, r"seed = True: expected None or a non-negative int"),
+        ({"options": "d_front"}, r"options = 'd_front': expected a dict"),
+    ],
+)
+def test_bad_seeds_and_options_are_refused_naming_them(make, arguments, match):
+    env = make()
+    with pytest.raises(ValueError, match=match):
+        env.reset(**arguments)
+    env.reset(seed=np.int64(3))  # numpy's integers are ints
 
 
 def test_the_global_state_matches_the_single_env():
@@ -230,15 +260,60 @@ def test_a_bad_reset_changes_nothing():
     env.reset(seed=5)
     with pytest.raises(ValueError, match="d_front"):
         env.reset(seed=6, options={"d_front": "far"})
-    for rows, match in (([-1], "outside 0..1"), ([0, 0], "repeat"), ([True, False], "integers")):
+    for rows, match in (
+        ([-1], r"rows \[-1\]: outside 0..1"),
+        ([0, 0], "repeat a row"),
+        ([True], r"a boolean mask of shape \(1,\); expected \(2,\)"),
+        ([0.5], r"rows = \[0.5\]: expected row numbers \(integers in 0..1\) or a \(2,\)"),
+        (None, "rows = None: expected row numbers"),
+        ([[0], [1]], "expected row numbers"),
+    ):
         with pytest.raises(ValueError, match=match):
             env.reset_rows(rows)
+    for row in (2, -1, True, 0.0):
+        with pytest.raises(ValueError, match=f"row = {row!r}: expected an integer in 0..1"):
+            env.metrics(row)
     again = crossing_v0.batched_env(2, pedestrian="social_force", vehicle="learned")
     again.reset(seed=5)
     for _ in range(2 * env.params.n_steps):  # the same episodes, through automatic resets
         a, *_ = env.step({"vehicle": np.zeros(2)})
         b, *_ = again.step({"vehicle": np.zeros(2)})
         np.testing.assert_array_equal(a["vehicle"], b["vehicle"])
+
+
+def test_reset_rows_takes_a_boolean_mask():
+    env = crossing_v0.batched_env(3, pedestrian="social_force", vehicle="learned")
+    env.reset(seed=5)
+    for _ in range(4):
+        env.step({"vehicle": np.zeros(3)})
+    env.reset_rows(np.array([True, False, True]))
+    np.testing.assert_array_equal(env.sim.world.k, [0, 4, 0])
+
+
+def test_the_crowd_envs_reset_rows_checks_its_rows_before_anything_changes():
+    env = crowd_crossing_v0.batched_env(2)
+    env.reset(seed=1)
+    before = env.state().copy()
+    for rows in ([-1], [2], [0, 0]):
+        with pytest.raises(ValueError, match="rows"):
+            env.reset_rows(rows, options={"bogus": 1} if rows == [2] else None)
+    np.testing.assert_array_equal(env.state(), before)
+
+
+@pytest.mark.parametrize(
+    ("make", "name"),
+    [
+        (lambda: crossing_v0.batched_env(2), "crossing_v0_batched"),
+        (lambda: crowd_crossing_v0.batched_env(2), "crowd_crossing_v0_batched"),
+    ],
+)
+def test_the_batched_envs_have_pettingzoos_attributes(make, name):
+    env = make()
+    assert env.metadata["name"] == name
+    assert env.num_agents == env.max_num_agents == len(env.possible_agents)
+    assert env.unwrapped is env
+    env.reset(seed=0)
+    env.close()
 
 
 def test_a_rewards_subclass_that_the_batched_env_would_not_call_is_refused():

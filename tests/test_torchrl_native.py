@@ -15,7 +15,7 @@ from torchrl.collectors import Collector
 from torchrl.envs.utils import RandomPolicy, check_env_specs
 
 from vpi_marl import crossing_v0
-from vpi_marl.torchrl import CrossingEnv
+from vpi_marl.torchrl import CrossingEnv, CrowdCrossingEnv
 
 LAYERS = {
     "both learned": {},
@@ -179,6 +179,36 @@ def test_bad_arguments_are_refused():
         CrossingEnv(0)
     with pytest.raises(ValueError, match="no layer takes actions"):
         CrossingEnv(2, pedestrian="social_force", vehicle="oac")
+    with pytest.raises(ValueError, match="autoreset = 'next_step': the TorchRL env resets"):
+        CrossingEnv(2, autoreset="next_step")
+    with pytest.raises(ValueError, match="autoreset = None: the TorchRL env resets"):
+        CrowdCrossingEnv(2, autoreset=None)
+    # the message lists the TorchRL env's own arguments, not the batched env's autoreset
+    with pytest.raises(
+        ValueError,
+        match=r"\['bogus'\].*num_envs, preset, device, infos, rewards, "
+        r"scenario_mix, the layer kinds",
+    ) as error:
+        CrossingEnv(2, bogus=1)
+    assert "autoreset" not in str(error.value)
+
+
+def test_reset_takes_a_seed_and_options_for_every_row():
+    env = CrossingEnv(3, pedestrian="social_force")
+    first = env.reset(seed=3)["state"]
+    torch.testing.assert_close(env.reset(seed=3)["state"], first, rtol=0, atol=0)
+    assert not torch.equal(env.reset(seed=4)["state"], first)
+    env.set_seed(3)
+    torch.testing.assert_close(env.reset()["state"], first, rtol=0, atol=0)
+    fixed = env.reset(options={"d_front": 21.5})
+    assert (fixed["vehicle", "observation"][:, 0, 0] == 21.5).all()
+    with pytest.raises(ValueError, match=r"reset\(\) got \['bogus'\]"):
+        env.reset(bogus=1)
+    partial = TensorDict({"_reset": torch.tensor([[True], [False], [False]])}, batch_size=[3])
+    with pytest.raises(
+        ValueError, match=r"restarts every row, but the \"_reset\" mask asks for rows \[0\]"
+    ):
+        env.reset(partial, seed=1)
 
 
 def test_without_the_rl_extra_the_import_names_it(monkeypatch):
@@ -241,8 +271,6 @@ def test_a_bad_scenario_mix_is_refused_naming_the_entry(mix, message):
 
 # -- crowds --------------------------------------------------------------------------------
 def test_the_crowd_env_passes_torchrl_checks_and_resets_rows_on_its_own():
-    from vpi_marl.torchrl import CrowdCrossingEnv
-
     env = CrowdCrossingEnv(4)
     check_env_specs(env)
     assert env.observation_spec["pedestrian", "observation"].shape == (4, 6, 48)
@@ -262,7 +290,6 @@ def test_the_crowd_env_passes_torchrl_checks_and_resets_rows_on_its_own():
 
 def test_the_crowd_env_rows_are_the_batched_envs_rows():
     from vpi_marl import crowd_crossing_v0
-    from vpi_marl.torchrl import CrowdCrossingEnv
 
     env = CrowdCrossingEnv(2, learned="vehicles")
     env.set_seed(5)
@@ -275,8 +302,6 @@ def test_the_crowd_env_rows_are_the_batched_envs_rows():
 
 
 def test_a_crowd_whose_road_users_are_all_done_is_terminated_not_truncated():
-    from vpi_marl.torchrl import CrowdCrossingEnv
-
     env = CrowdCrossingEnv(2, learned="pedestrians")
     env.set_seed(0)
     td = env.reset()

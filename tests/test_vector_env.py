@@ -187,8 +187,10 @@ def test_seeding_row_i_whatever_the_batch_size():
     np.testing.assert_array_equal(first, large.reset(seed=4)[0][:2])
     np.testing.assert_array_equal(first, small.reset(seed=4)[0])
     assert not np.array_equal(first, small.reset(seed=5)[0])
-    with pytest.raises(ValueError, match=r"seed = \[1, 2\]: expected an int or None"):
+    with pytest.raises(ValueError, match=r"seed = \[1, 2\]: expected None or a non-negative int"):
         small.reset(seed=[1, 2])
+    with pytest.raises(ValueError, match=r"seed = -1: expected None or a non-negative int"):
+        small.reset(seed=-1)
 
 
 def test_options_fix_the_draws_of_every_row():
@@ -198,6 +200,28 @@ def test_options_fix_the_draws_of_every_row():
     assert (infos["gap_threshold"] == 4.0).all()
     with pytest.raises(ValueError, match=r"unknown option\(s\) \['d_fornt'\]"):
         envs.reset(options={"d_fornt": 21.5})
+
+
+def test_options_fix_the_episodes_of_that_reset_only():
+    # As SyncVectorEnv's: the automatic resets after it draw freely (the same draws as
+    # after a reset without options, since every draw is made and then fixed).
+    def later_thresholds(options):
+        envs = VehicleVectorEnv(3)
+        _, infos = envs.reset(seed=0, options=options)
+        first = infos["gap_threshold"].copy()
+        starts = [[] for _ in range(3)]
+        for _ in range(250):
+            *_, infos = envs.step(np.full((3, 1), -1.0))
+            for row in np.flatnonzero(infos["t"] == 0.0):
+                starts[row].append(infos["gap_threshold"][row])
+        return first, starts
+
+    fixed_first, fixed_later = later_thresholds({"gap_threshold": 4.0})
+    free_first, free_later = later_thresholds(None)
+    assert (fixed_first == 4.0).all() and not (free_first == 4.0).any()
+    assert all(len(row) >= 2 for row in fixed_later)
+    for fixed, free in zip(fixed_later, free_later, strict=True):
+        assert fixed == free[: len(fixed)] and 4.0 not in fixed
 
 
 def test_record_episode_statistics_reads_the_autoreset_mode():
@@ -217,7 +241,7 @@ def test_record_episode_statistics_reads_the_autoreset_mode():
         (np.zeros((3, 2)), r"shape \(3, 2\); expected \(3, 1\)"),
         (np.zeros((2, 1)), r"shape \(2, 1\)"),
         (np.array([[0.0], [0.0], [np.nan]]), "'vehicle' is not finite in row 2"),
-        ("brake", "not numeric"),
+        ("brake", "dtype <U5; expected real numbers"),
     ],
 )
 def test_bad_actions_are_refused_naming_the_row(action, match):
@@ -251,6 +275,13 @@ def test_bad_actions_are_refused_naming_the_row(action, match):
         (lambda: VehicleVectorEnv(2, render_mode="rgb_array"), "render_mode = 'rgb_array'"),
         (lambda: VehicleVectorEnv(2, autoreset_mode="Disabled"), "autoreset_mode = 'Disabled'"),
         (lambda: VehicleVectorEnv(2, autoreset="same_step"), "takes autoreset_mode"),
+        (
+            lambda: VehicleVectorEnv(2, bogus=1),
+            r"valid keyword arguments: num_envs, render_mode, preset, autoreset_mode, rewards, "
+            r"scenario_mix, the layer kinds",
+        ),
+        (lambda: VehicleVectorEnv(2, strict_options=True), "always refuses an unknown reset"),
+        (lambda: VehicleVectorEnv(2, infos="episode"), "infos = 'episode': the vector env's"),
     ],
 )
 def test_bad_arguments_raise_the_single_role_envs_errors(make, message):

@@ -185,6 +185,7 @@ from vpi_marl.params import PRESETS, make_params
 from vpi_marl.phases import Phase
 from vpi_marl.rendering import Renderer
 from vpi_marl.rewards import CrossingRewards, RewardFunction
+from vpi_marl.scenario import checked_options, checked_seed
 from vpi_marl.simulation import Simulation, build_layers
 from vpi_marl.specs import own_arguments, split_layer_kwargs
 
@@ -423,7 +424,12 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         The keys are d_front, vehicle_speed, gap_threshold and ped_desired_speed (see the
         module docstring). An unknown key is ignored with a warning naming it and the
         valid keys, or raises ``ValueError`` with ``strict_options=True``.
+
+        Raises:
+            ValueError: for a seed that is not None or a non-negative int, or options
+                that are not a dict.
         """
+        seed, options = checked_seed(seed), checked_options(options)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         sampler = self.layers.scenario

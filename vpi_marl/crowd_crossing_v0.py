@@ -77,6 +77,7 @@ from vpi_marl.crowd.observations import PEDESTRIAN_OBS, VEHICLE_OBS
 from vpi_marl.crowd.pedestrians import CrowdPedestrianSettings
 from vpi_marl.crowd.scenario import SLOT_ROWS, SLOT_SPACING
 from vpi_marl.rendering import Renderer
+from vpi_marl.scenario import checked_options, checked_seed
 from vpi_marl.specs import SpecLike
 
 #: The x range [m] of a crowd's frames: both directions' approaches.
@@ -167,8 +168,9 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         An unknown option key is ignored with a warning naming it and the valid keys, or
         raises ``ValueError`` with ``strict_options=True``.
         """
+        seed, options = checked_seed(seed), checked_options(options)
         keys = self.base.sampler.option_keys
-        unknown = sorted(set(options or {}) - set(keys), key=str)
+        unknown = sorted(set(options) - set(keys), key=str)
         if unknown and not self.strict_options:
             warnings.warn(
                 f"reset(options=...): ignoring unknown option(s) {unknown}; valid options: "
@@ -176,7 +178,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
                 UserWarning,
                 stacklevel=2,
             )
-            options = {k: v for k, v in (options or {}).items() if k in keys}
+            options = {k: v for k, v in options.items() if k in keys}
         observations = self.base.next_episodes(seed, options)
         self.agents = list(self.possible_agents)
         self._started = True

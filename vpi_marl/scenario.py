@@ -112,6 +112,29 @@ def check_option_keys(options: Mapping[str, Any], keys: tuple[str, ...]) -> None
         raise ValueError(f"unknown option(s) {unknown}; valid options: {list(keys)}")
 
 
+def checked_seed(seed: Any) -> int | None:
+    """``reset``'s ``seed``: None or a non-negative int, else ValueError naming it."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(
+            f"seed = {seed!r:.60}: expected None or a non-negative int (the entropy of "
+            "numpy.random.SeedSequence)"
+        )
+    return int(seed)
+
+
+def checked_options(options: Any) -> dict[str, Any]:
+    """``reset``'s ``options`` as a new dict (None: none), else ValueError naming it."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(
+            f"options = {options!r:.60}: expected a dict of the scenario's draws, or None"
+        )
+    return dict(options)
+
+
 def finite_option(name: str, value: Any) -> float:
     """``options[name]`` as a float, or ValueError unless it is a finite number."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):

@@ -40,9 +40,10 @@ except ImportError as error:  # without the rl extra (tests/test_torchrl_native.
         "pip install 'vpi-marl[rl]'"
     ) from error
 
-from vpi_marl.batched.env import BatchedCrossingEnv
+from vpi_marl.batched.env import BatchedCrossingEnv, check_keywords
 from vpi_marl.crossing_v0 import EPISODE_INFO_KEYS, STEP_INFO_KEYS, episode_info
 from vpi_marl.rewards import CrossingRewards
+from vpi_marl.specs import own_arguments
 
 #: The values of ``infos`` and their keys: the step infos (crossing_v0's ``infos="step"``
 #: without the layers' own metrics), the episode's metrics so far (its ``"episode"``), none.
@@ -150,6 +151,38 @@ def episode_infos(env: BatchedCrossingEnv) -> dict[str, np.ndarray]:
     return info
 
 
+def refuse_autoreset(kwargs: Mapping[str, Any]) -> None:
+    """Refuse ``autoreset``: the TorchRL envs reset ended rows through ``"_reset"``."""
+    if "autoreset" in kwargs:
+        raise ValueError(
+            f"autoreset = {kwargs['autoreset']!r:.60}: the TorchRL env resets ended rows "
+            'itself, those of the "_reset" mask that reset() is given (a collector\'s '
+            "partial resets); leave it out"
+        )
+
+
+def restarts_every_row(kwargs: Mapping[str, Any], rows: np.ndarray | None, num_envs: int) -> bool:
+    """Whether ``reset(seed=..., options=...)`` asks for every row's next episode so.
+
+    Raises:
+        ValueError: for another keyword, or a seed or options with a partial
+            ``"_reset"`` mask (they apply to every row).
+    """
+    unknown = sorted(set(kwargs) - {"seed", "options"})
+    if unknown:
+        raise ValueError(
+            f"reset() got {unknown}: its keyword arguments are seed (every row reseeded, "
+            "as set_seed does) and options (the scenario's draws, in every row)"
+        )
+    given = {key: value for key, value in kwargs.items() if value is not None}
+    if given and rows is not None and len(rows) < num_envs:
+        raise ValueError(
+            f"reset({', '.join(f'{k}=...' for k in given)}) restarts every row, but the "
+            f'"_reset" mask asks for rows {rows.tolist()!r:.60} only'
+        )
+    return bool(given)
+
+
 class CrossingEnv(EnvBase):  # type: ignore[misc]
     """crossing_v0 for ``num_envs`` episodes as a TorchRL env (see the module).
 
@@ -178,6 +211,8 @@ class CrossingEnv(EnvBase):  # type: ignore[misc]
     ) -> None:
         if infos not in INFO_LEVELS:
             raise ValueError(f"infos = {infos!r}: expected one of {list(INFO_LEVELS)}")
+        refuse_autoreset(kwargs)
+        check_keywords(kwargs, own_arguments(CrossingEnv.__init__))
         base = BatchedCrossingEnv(num_envs, preset, autoreset=None, rewards=rewards, **kwargs)
         super().__init__(device=device, batch_size=torch.Size([base.num_envs]))
         self.base = base
@@ -238,7 +273,10 @@ class CrossingEnv(EnvBase):  # type: ignore[misc]
         """Start new episodes in the rows of ``"_reset"`` (every row without it)."""
         rows = self._rows_to_reset(tensordict)
         base = self.base
-        if self._seeded:  # set_seed started every row's first episode of the new seed
+        if restarts_every_row(kwargs, rows, self.num_envs):
+            base.reset(**kwargs)
+            self._started, self._seeded, rows = True, False, None
+        elif self._seeded:  # set_seed started every row's first episode of the new seed
             self._seeded = False
         elif not self._started:
             base.reset()
@@ -371,6 +409,7 @@ class CrowdCrossingEnv(EnvBase):  # type: ignore[misc]
     ) -> None:
         from vpi_marl.crowd.env import BatchedCrowdEnv
 
+        refuse_autoreset(kwargs)
         base = BatchedCrowdEnv(num_envs, autoreset=None, **kwargs)
         super().__init__(device=device, batch_size=torch.Size([base.num_envs]))
         self.base = base
@@ -431,7 +470,10 @@ class CrowdCrossingEnv(EnvBase):  # type: ignore[misc]
             mask = tensordict.get("_reset").reshape(self.num_envs, -1).any(-1)
             rows = np.flatnonzero(mask.cpu().numpy())
         base = self.base
-        if self._seeded:
+        if restarts_every_row(kwargs, rows, self.num_envs):
+            base.reset(**kwargs)
+            self._started, self._seeded, rows = True, False, None
+        elif self._seeded:
             self._seeded = False
         elif not self._started:
             base.reset()

@@ -39,10 +39,12 @@ import gymnasium
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
-from vpi_marl.batched.env import BatchedCrossingEnv
+from vpi_marl.batched.env import BatchedCrossingEnv, check_keywords
 from vpi_marl.crossing_v0 import PEDESTRIAN, VEHICLE
 from vpi_marl.kinds import DEFAULT_LAYERS
+from vpi_marl.scenario import checked_seed
 from vpi_marl.single_role import learning_only
+from vpi_marl.specs import own_arguments
 
 #: ``gymnasium.vector.AutoresetMode`` (Gymnasium >= 1.1), or None (Gymnasium 1.0).
 AutoresetMode: Any = getattr(gymnasium.vector, "AutoresetMode", None)
@@ -112,11 +114,17 @@ class SingleRoleVectorEnv(gymnasium.vector.VectorEnv[np.ndarray, Any, np.ndarray
                 "None); render an episode with gymnasium.make's single-role env"
             )
         declared = autoreset_mode_of(autoreset_mode)
-        if "autoreset" in kwargs:
-            raise ValueError(
-                f"autoreset = {kwargs['autoreset']!r}: the vector env takes autoreset_mode "
-                "(AutoresetMode.NEXT_STEP or SAME_STEP)"
-            )
+        refused = {
+            "autoreset": "the vector env takes autoreset_mode (AutoresetMode.NEXT_STEP or "
+            "SAME_STEP)",
+            "strict_options": "the vector env always refuses an unknown reset option",
+            "infos": "the vector env's infos are the single env's default numbers",
+        }
+        for name, reason in refused.items():
+            if name in kwargs:
+                raise ValueError(f"{name} = {kwargs[name]!r:.60}: {reason}")
+        arguments = [a for a in own_arguments(SingleRoleVectorEnv.__init__) if a != "role"]
+        check_keywords(kwargs, arguments)
         mode = AUTORESET_MODES[getattr(declared, "value", declared)]
         #: The batched crossing_v0 env stepped (its ``sim``, ``params`` and ``layers``).
         self.batched = learning_only(
@@ -138,18 +146,16 @@ class SingleRoleVectorEnv(gymnasium.vector.VectorEnv[np.ndarray, Any, np.ndarray
         """Start an episode in every row (seeding: see the module).
 
         ``seed`` gives row i ``SeedSequence(seed, spawn_key=(i,))``; ``options`` fixes
-        any of the scenario's draws (the card's) in every row.
+        any of the scenario's draws (the card's) in the episodes this reset starts (the
+        automatic resets after them draw freely, as ``SyncVectorEnv``'s do).
 
         Raises:
-            ValueError: for a seed that is not an int or None, or an unknown option.
+            ValueError: for a seed that is not None or a non-negative int, or an unknown
+                option.
         """
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-            raise ValueError(
-                f"seed = {seed!r:.60}: expected an int or None (row i draws from "
-                "numpy.random.SeedSequence(seed, spawn_key=(i,)))"
-            )
+        seed = checked_seed(seed)
         super().reset(seed=seed)
-        observations, infos = self.batched.reset(seed=seed, options=options)
+        observations, infos = self.batched.reset(seed=seed, options=options, keep_options=False)
         return observations[self.role], _masked(infos, self._all)
 
     def step(

@@ -89,6 +89,34 @@ def check_num_envs(num_envs: Any) -> int:
     return int(num_envs)
 
 
+def checked_rows(rows: Any, num_envs: int) -> np.ndarray:
+    """``rows`` as an int array of row numbers, or ValueError naming them.
+
+    ``rows``: distinct integers in ``0..num_envs-1``, or a ``(num_envs,)`` boolean mask.
+    """
+    given = np.asarray(rows)
+    if given.dtype == bool:
+        if given.shape != (num_envs,):
+            raise ValueError(
+                f"rows: a boolean mask of shape {given.shape}; expected ({num_envs},), one "
+                "entry per row"
+            )
+        chosen: np.ndarray = given.nonzero()[0]
+        return chosen
+    if given.ndim > 1 or (given.size and given.dtype.kind not in "iu"):
+        raise ValueError(
+            f"rows = {rows!r:.60}: expected row numbers (integers in 0..{num_envs - 1}) or a "
+            f"({num_envs},) boolean mask"
+        )
+    checked = given.reshape(-1).astype(np.int64)
+    listed = checked.tolist()  # a few rows: Python's min and max cost less than numpy's
+    if listed and (min(listed) < 0 or max(listed) >= num_envs):
+        raise ValueError(f"rows {listed!r:.60}: outside 0..{num_envs - 1}")
+    if len(set(listed)) != len(listed):
+        raise ValueError(f"rows {listed!r:.60}: repeat a row; each row starts one episode")
+    return checked
+
+
 class BatchedSimulation:
     """B crossing episodes in lockstep: the batched world, layers, percepts and stats."""
 
@@ -211,7 +239,7 @@ class BatchedSimulation:
                 whose pedestrian starts inside the vehicle or an occluder (nothing is
                 reset then).
         """
-        self.start(self.checked_rows(rows), scenarios, rngs)
+        self.start(checked_rows(rows, self.num_envs), scenarios, rngs)
 
     def start(
         self,
@@ -219,7 +247,7 @@ class BatchedSimulation:
         scenarios: Sequence[Scenario],
         rngs: Sequence[np.random.Generator | None],
     ) -> BatchedWorld:
-        """:meth:`reset` of ``rows`` already checked (:meth:`checked_rows`).
+        """:meth:`reset` of ``rows`` already checked (:func:`checked_rows`).
 
         Returns the new episodes as a world of their own (:meth:`BatchedWorld.take`).
         """
@@ -316,19 +344,6 @@ class BatchedSimulation:
         events[:, _VEHICLE_EXIT][veh_s > self._vehicle_exit_s] = 0.0
         self._events[rows] = events
         return fresh
-
-    def checked_rows(self, rows: Sequence[int] | np.ndarray) -> np.ndarray:
-        """``rows`` as an int array, or ValueError unless distinct integers in ``0..B-1``."""
-        given = np.asarray(rows).reshape(-1)
-        if given.size and given.dtype.kind not in "iu":
-            raise ValueError(f"rows = {given.tolist()!r:.60}: expected row numbers (integers)")
-        checked = given.astype(np.int64)
-        listed = checked.tolist()  # a few rows: Python's min and max cost less than numpy's
-        if listed and (min(listed) < 0 or max(listed) >= self.num_envs):
-            raise ValueError(f"reset: rows {listed} outside 0..{self.num_envs - 1}")
-        if len(set(listed)) != len(listed):
-            raise ValueError(f"reset: rows {listed} repeat a row")
-        return checked
 
     def _set_turns(self, rows: np.ndarray | None) -> None:
         """Tell the per-episode adapters (and the MPC) which rows to compute."""

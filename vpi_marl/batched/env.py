@@ -37,7 +37,7 @@ import gymnasium
 import numpy as np
 
 from vpi_marl.actions import checked_space, describe_space
-from vpi_marl.batched.engine import BatchedSimulation, check_num_envs
+from vpi_marl.batched.engine import BatchedSimulation, check_num_envs, checked_rows
 from vpi_marl.batched.state import set_rows
 from vpi_marl.kinds import ROLES
 from vpi_marl.observations import (
@@ -50,7 +50,7 @@ from vpi_marl.observations import (
 from vpi_marl.ops import any_true
 from vpi_marl.params import make_params
 from vpi_marl.rewards import CrossingRewards
-from vpi_marl.scenario import check_option_keys
+from vpi_marl.scenario import check_option_keys, checked_options, checked_seed
 from vpi_marl.simulation import build_layers
 from vpi_marl.specs import own_arguments, split_layer_kwargs
 
@@ -58,6 +58,23 @@ PEDESTRIAN, VEHICLE = ROLES
 
 #: Allowed values of ``autoreset``.
 AUTORESET_MODES = ("next_step", "same_step", None)
+
+
+#: The batched env's keyword arguments that the envs built on it pass on as they are.
+PASSED_ON = ("rewards", "scenario_mix")
+
+
+def check_keywords(kwargs: Mapping[str, Any], arguments: Sequence[str]) -> None:
+    """Refuse a key that is no argument of an env built on this one.
+
+    The valid keys: the env's own ``arguments``, :data:`PASSED_ON`, the layer kinds and
+    the parameters.
+
+    Raises:
+        ValueError: naming the key, a close match and every valid key.
+    """
+    rest = {key: value for key, value in kwargs.items() if key not in PASSED_ON}
+    split_layer_kwargs(rest, (*arguments, *(a for a in PASSED_ON if a not in arguments)))
 
 
 class BatchedCrossingEnv:
@@ -76,6 +93,9 @@ class BatchedCrossingEnv:
     Raises:
         ValueError: for a bad argument, naming it and what is allowed.
     """
+
+    #: PettingZoo's: the env's name; it renders nothing (render an episode of the single env).
+    metadata: dict[str, Any] = {"name": "crossing_v0_batched", "render_modes": []}  # noqa: RUF012
 
     def __init__(
         self,
@@ -156,6 +176,24 @@ class BatchedCrossingEnv:
         self._applied: list[np.ndarray] = []
         self._started = False
 
+    @property
+    def num_agents(self) -> int:
+        """The number of agents (the same in every row)."""
+        return len(self.agents)
+
+    @property
+    def max_num_agents(self) -> int:
+        """The number of possible agents."""
+        return len(self.possible_agents)
+
+    @property
+    def unwrapped(self) -> Any:
+        """The env itself (no wrappers)."""
+        return self
+
+    def close(self) -> None:
+        """Release nothing: the env holds numpy arrays only (PettingZoo's API)."""
+
     # -- spaces ---------------------------------------------------------------------------
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         """One episode's observation space of ``agent`` (crossing_v0's)."""
@@ -167,14 +205,23 @@ class BatchedCrossingEnv:
 
     # -- episodes -------------------------------------------------------------------------
     def reset(
-        self, seed: int | None = None, options: Mapping[str, Any] | None = None
+        self,
+        seed: int | None = None,
+        options: Mapping[str, Any] | None = None,
+        *,
+        keep_options: bool = True,
     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Start an episode in every row; ``options`` fixes draws in all of them.
 
+        The options hold for every later episode until the next reset, or, with
+        ``keep_options=False``, for the episodes this reset starts only (as Gymnasium's
+        vector envs take them).
+
         Raises:
-            ValueError: for an unknown option or a bad value (the scenario layer's).
+            ValueError: for a seed that is not None or a non-negative int, options that
+                are not a dict, an unknown option or a bad value (the scenario layer's).
         """
-        options = dict(options or {})
+        seed, options = checked_seed(seed), checked_options(options)
         check_option_keys(options, self.layers.scenario.option_keys)
         self._sample(np.random.default_rng(0), options)  # bad values raise
         if seed is not None or not self._started:
@@ -186,18 +233,20 @@ class BatchedCrossingEnv:
         self._options = options
         self._started = True
         self.reset_rows(np.arange(self.num_envs))
+        if not keep_options:
+            self._options = {}
         return self.observations(), self.infos()
 
     def reset_rows(self, rows: Sequence[int] | np.ndarray) -> None:
         """Start the next episode of each row in ``rows`` (from its own generator).
 
         Raises:
-            ValueError: for rows that are not distinct integers in ``0..B-1`` (nothing
-                is drawn then).
+            ValueError: for rows that are not distinct integers in ``0..B-1`` or a
+                ``(B,)`` boolean mask (nothing is drawn then).
         """
         if not self._started:
             raise RuntimeError("reset_rows() before reset(): call reset() first")
-        rows = self.sim.checked_rows(rows)
+        rows = checked_rows(rows, self.num_envs)
         if rows.size == 0:
             return
         rngs = [self._rngs[i] for i in rows.tolist()]
@@ -327,12 +376,18 @@ class BatchedCrossingEnv:
     ) -> np.ndarray:
         shape = (self.num_envs, *box.shape)
         try:
-            array = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as error:
+            given = np.asarray(action)
+        except (TypeError, ValueError, RuntimeError) as error:  # ragged; a tensor with grad
             raise ValueError(
                 f"action for {name!r} is not numeric; expected shape {shape} within "
                 f"{describe_space(box)}"
             ) from error
+        if given.dtype.kind not in "iuf":
+            raise ValueError(
+                f"action for {name!r} has dtype {given.dtype}; expected real numbers, shape "
+                f"{shape} within {describe_space(box)}"
+            )
+        array = given.astype(np.float64, copy=False)
         if array.shape == (self.num_envs,) and box.shape == (1,):
             array = array[:, None]
         if array.shape != shape:
@@ -394,8 +449,18 @@ class BatchedCrossingEnv:
         }
 
     def metrics(self, row: int) -> dict[str, Any]:
-        """The metrics of the episode in ``row`` (so far, or as it ended)."""
-        return self.sim.metrics(row)
+        """The metrics of the episode in ``row`` (so far, or as it ended).
+
+        Raises:
+            ValueError: for a row that is not an integer in ``0..B-1``.
+        """
+        if (
+            isinstance(row, bool)
+            or not isinstance(row, int | np.integer)
+            or not 0 <= row < self.num_envs
+        ):
+            raise ValueError(f"row = {row!r:.60}: expected an integer in 0..{self.num_envs - 1}")
+        return self.sim.metrics(int(row))
 
 
 def _per_row(bound: np.ndarray, num_envs: int) -> np.ndarray:

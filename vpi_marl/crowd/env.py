@@ -28,7 +28,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from vpi_marl.batched.engine import check_num_envs
+from vpi_marl.batched.engine import check_num_envs, checked_rows
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.observations import (
     PEDESTRIAN_OBS,
@@ -40,7 +40,7 @@ from vpi_marl.crowd.observations import (
 from vpi_marl.crowd.pedestrians import CrowdPedestrianSettings, progress
 from vpi_marl.crowd.scenario import is_crowd
 from vpi_marl.params import make_params
-from vpi_marl.scenario import check_option_keys
+from vpi_marl.scenario import check_option_keys, checked_options, checked_seed
 from vpi_marl.specs import LayerSpec, SpecLike
 
 #: The reward of a road user in a collision.
@@ -118,6 +118,9 @@ class BatchedCrowdEnv:
     Raises:
         ValueError: for a bad argument, naming it and what is allowed.
     """
+
+    #: PettingZoo's: the env's name; it renders nothing (render an episode of the single env).
+    metadata: dict[str, Any] = {"name": "crowd_crossing_v0_batched", "render_modes": []}  # noqa: RUF012
 
     def __init__(
         self,
@@ -203,6 +206,27 @@ class BatchedCrowdEnv:
         """Whether :meth:`reset` has been called (the rows have generators)."""
         return self._started
 
+    @property
+    def num_agents(self) -> int:
+        """How many agents each step takes actions for: every possible one.
+
+        An agent that has ended in a row is ignored in that row.
+        """
+        return len(self.possible_agents)
+
+    @property
+    def max_num_agents(self) -> int:
+        """The number of possible agents."""
+        return len(self.possible_agents)
+
+    @property
+    def unwrapped(self) -> Any:
+        """The env itself (no wrappers)."""
+        return self
+
+    def close(self) -> None:
+        """Release nothing: the env holds numpy arrays only (PettingZoo's API)."""
+
     # -- spaces ---------------------------------------------------------------------------
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         """One episode's observation space of ``agent``."""
@@ -219,9 +243,10 @@ class BatchedCrowdEnv:
         """Start an episode in every row (``options`` as the scenario's ``option_keys``).
 
         Raises:
-            ValueError: for an unknown option (the scenario's).
+            ValueError: for a seed that is not None or a non-negative int, options that
+                are not a dict, or an unknown option (the scenario's).
         """
-        options = dict(options or {})
+        seed, options = checked_seed(seed), checked_options(options)
         check_option_keys(options, self.sampler.option_keys)
         if seed is not None or not self._started:
             self._rngs = row_generators(seed, self.num_envs)
@@ -238,9 +263,10 @@ class BatchedCrowdEnv:
         :meth:`reset` with a seed (or the first time), else each row's next draw from
         its generator.
         """
+        seed, options = checked_seed(seed), checked_options(options)
         if seed is not None or not self._started:
             return self.reset(seed=seed, options=options)[0]
-        self.reset_rows(np.arange(self.num_envs), options or {})
+        self.reset_rows(np.arange(self.num_envs), options)
         return self.observations()
 
     def reset_rows(
@@ -249,13 +275,17 @@ class BatchedCrowdEnv:
         """Start the next episode of each row in ``rows`` (from its own generator).
 
         ``options`` replaces those of :meth:`reset` from these episodes on.
+
+        Raises:
+            ValueError: for rows that are not distinct integers in ``0..B-1`` or a
+                ``(B,)`` boolean mask, or an unknown option (nothing changes then).
         """
         if not self._started:
             raise RuntimeError("reset_rows() before reset(): call reset() first")
+        rows = checked_rows(rows, self.num_envs)
         if options is not None:
             check_option_keys(options, self.sampler.option_keys)
             self._options = dict(options)
-        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         if rows.size == 0:
             return
         rngs = [self._rngs[i] for i in rows.tolist()]
