@@ -77,7 +77,35 @@ def check_keywords(kwargs: Mapping[str, Any], arguments: Sequence[str]) -> None:
     split_layer_kwargs(rest, (*arguments, *(a for a in PASSED_ON if a not in arguments)))
 
 
-class BatchedCrossingEnv:
+class PettingZooAttributes:
+    """PettingZoo's attributes of an env of B episodes.
+
+    Each step takes every agent's actions (an agent that has ended in a row is ignored
+    in that row).
+    """
+
+    possible_agents: list[str]
+
+    @property
+    def num_agents(self) -> int:
+        """How many agents each step takes actions for: every possible one."""
+        return len(self.possible_agents)
+
+    @property
+    def max_num_agents(self) -> int:
+        """The number of possible agents."""
+        return len(self.possible_agents)
+
+    @property
+    def unwrapped(self) -> Any:
+        """The env itself (no wrappers)."""
+        return self
+
+    def close(self) -> None:
+        """Release nothing: the env holds numpy arrays only."""
+
+
+class BatchedCrossingEnv(PettingZooAttributes):
     """crossing_v0 for ``num_envs`` episodes in lockstep (see the module).
 
     Args:
@@ -175,24 +203,6 @@ class BatchedCrossingEnv:
         #: The actions last applied (``autoreset=None``: held in the rows that have ended).
         self._applied: list[np.ndarray] = []
         self._started = False
-
-    @property
-    def num_agents(self) -> int:
-        """The number of agents (the same in every row)."""
-        return len(self.agents)
-
-    @property
-    def max_num_agents(self) -> int:
-        """The number of possible agents."""
-        return len(self.possible_agents)
-
-    @property
-    def unwrapped(self) -> Any:
-        """The env itself (no wrappers)."""
-        return self
-
-    def close(self) -> None:
-        """Release nothing: the env holds numpy arrays only (PettingZoo's API)."""
 
     # -- spaces ---------------------------------------------------------------------------
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:

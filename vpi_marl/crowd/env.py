@@ -29,6 +29,7 @@ import gymnasium
 import numpy as np
 
 from vpi_marl.batched.engine import check_num_envs, checked_rows
+from vpi_marl.batched.env import PettingZooAttributes
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.observations import (
     PEDESTRIAN_OBS,
@@ -94,7 +95,7 @@ def learned_agents(learned: Any, pedestrians: list[str], vehicles: list[str]) ->
     return chosen
 
 
-class BatchedCrowdEnv:
+class BatchedCrowdEnv(PettingZooAttributes):
     """crowd_crossing_v0 for ``num_envs`` crowds in lockstep (see the module).
 
     Args:
@@ -205,27 +206,6 @@ class BatchedCrowdEnv:
     def started(self) -> bool:
         """Whether :meth:`reset` has been called (the rows have generators)."""
         return self._started
-
-    @property
-    def num_agents(self) -> int:
-        """How many agents each step takes actions for: every possible one.
-
-        An agent that has ended in a row is ignored in that row.
-        """
-        return len(self.possible_agents)
-
-    @property
-    def max_num_agents(self) -> int:
-        """The number of possible agents."""
-        return len(self.possible_agents)
-
-    @property
-    def unwrapped(self) -> Any:
-        """The env itself (no wrappers)."""
-        return self
-
-    def close(self) -> None:
-        """Release nothing: the env holds numpy arrays only (PettingZoo's API)."""
 
     # -- spaces ---------------------------------------------------------------------------
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
