@@ -356,6 +356,31 @@ def test_crowd_settings_refuse_bad_values(settings, message):
         CrowdSettings(**settings)
 
 
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"desired_speeds": (5.0, 0.0)}, "desired_speeds = [5.0, 0.0]: the mean 5.0 must lie in"),
+        ({"desired_speeds": (0.0, 0.0)}, "the mean 0.0 must lie in (0, ped_max_speed] = (0, 2.5]"),
+        ({"desired_speeds": (1.4, 0.2, 3.0, 0.05)}, "the mean 3.0 must lie in (0, ped_max_speed]"),
+        ({"desired_speeds": (1.4, 500.0)}, "the std 500.0 is too wide"),
+        ({"speed_min": 40.0, "speed_max": 50.0}, "speed_min = 40.0, speed_max = 50.0: vehicle"),
+        ({"speed_max": 22.6}, "must lie in the preset's [v_min, v_max] = [0.0, 22.5] m/s"),
+    ],
+)
+def test_crowd_crossing_refuses_settings_the_preset_cannot_draw_or_drive(settings, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        crowd_crossing_v0.parallel_env(scenario={"type": "crowd_crossing", **settings})
+
+
+def test_a_preset_desired_speed_spread_too_wide_to_draw_is_refused():
+    wide = make_params("paper", ped_speed_std=500.0)
+    with pytest.raises(ValueError, match=r"ped_speed_mean, ped_speed_std = \[1\.4, 500\.0\]"):
+        CrowdCrossing(wide)
+    kept = CrowdCrossing(PAPER, CrowdSettings(desired_speeds=(2.5, 0.0, 0.3, 0.3)))
+    v0 = kept.sample(np.random.default_rng(0), {}).ped_desired_speed
+    assert (v0[:3] == 2.5).all() and (v0 > 0.0).all() and (v0 <= 2.5).all()
+
+
 def test_overlapping_spawns_and_spawns_inside_vehicles_are_refused():
     road = Road(3.2, (1, -1))
     sim = CrowdSimulation(PAPER, road, np.array([0]), 2, 1)

@@ -38,6 +38,9 @@ SLOT_ROWS = 3
 #: Gap [m] between parked cars, and their length and width [m] (a small car).
 PARKED_GAP = 1.0
 PARKED_LENGTH, PARKED_WIDTH = 4.0, 1.8
+#: The least chance a desired speed drawn from N(mean, std) lies in (0, ped_max_speed]
+#: (at most 100 draws per pedestrian on average); a wider distribution is refused.
+MIN_SPEED_CHANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -273,14 +276,19 @@ class CrowdCrossing:
     """``crowd_crossing``: pedestrians from both kerbs, traffic in every lane.
 
     Each episode draws, from its generator and in this order: the pedestrians' slots
-    (a permutation per kerb), spawn times, tau_gap and v0 (the preset's normal
-    distributions, v0 redrawn into ``(0, ped_max_speed]``), then each lane's first
+    (a permutation per kerb), spawn times, tau_gap and v0 (normal distributions, v0
+    redrawn into ``(0, ped_max_speed]``), then each lane's first
     distance and each vehicle's speed and (behind the first) headway. ``options`` may
     fix the paper's grid variables (:data:`CROWD_OPTION_KEYS`): ``d_front``, the first
     vehicle of every lane's front bumper to the crossing line [m], and
     ``vehicle_speed``, every vehicle's initial and desired speed [m/s] (the followers
     keep their headways at it); everything is drawn all the same, so fixing one leaves
     the other draws as they were.
+
+    Raises:
+        ValueError: for vehicle speeds outside the preset's ``[v_min, v_max]``, or a
+            desired-speed distribution (:func:`check_desired_speeds`) that cannot be
+            drawn into ``(0, ped_max_speed]``.
     """
 
     option_keys: tuple[str, ...] = CROWD_OPTION_KEYS
@@ -290,6 +298,12 @@ class CrowdCrossing:
         self.settings = settings or CrowdSettings()
         self.road = self.settings.road
         s = self.settings
+        if s.speed_min < params.v_min or s.speed_max > params.v_max:
+            raise ValueError(
+                f"speed_min = {s.speed_min!r}, speed_max = {s.speed_max!r}: vehicle speeds "
+                f"must lie in the preset's [v_min, v_max] = [{params.v_min}, {params.v_max}] m/s"
+            )
+        check_desired_speeds(s.desired_speeds, params)
         self.n_ped = s.pedestrians_near + s.pedestrians_far
         self.n_veh = s.lanes * s.vehicles_per_lane
         self.occluders = parked_cars(s, self.params)
@@ -364,6 +378,38 @@ class CrowdCrossing:
             np.array(speeds, dtype=float),
             self.occluders,
         )
+
+
+def speed_chance(mean: float, std: float, high: float) -> float:
+    """The probability that a draw of N(mean, std) lies in ``(0, high]``."""
+    if std == 0.0:
+        return float(0.0 < mean <= high)
+    cdf = [0.5 * math.erfc((mean - bound) / (std * math.sqrt(2.0))) for bound in (0.0, high)]
+    return cdf[1] - cdf[0]
+
+
+def check_desired_speeds(given: tuple[float, ...] | None, params: Params) -> None:
+    """Raise ValueError unless each kerb's v0 ~ N(mean, std) can be drawn as sampled.
+
+    Each mean must lie in ``(0, ped_max_speed]`` (as the preset's ``ped_speed_mean``), and
+    a draw must land there with a chance of at least :data:`MIN_SPEED_CHANCE`; ``given``
+    None checks the preset's ``ped_speed_mean`` and ``ped_speed_std``.
+    """
+    name = "desired_speeds" if given is not None else "ped_speed_mean, ped_speed_std"
+    values = given if given is not None else (params.ped_speed_mean, params.ped_speed_std)
+    high = params.ped_max_speed
+    for mean, std in zip(values[::2], values[1::2], strict=True):
+        if not 0.0 < mean <= high:
+            raise ValueError(
+                f"{name} = {list(values)!r}: the mean {mean!r} must lie in (0, ped_max_speed] "
+                f"= (0, {high}] m/s"
+            )
+        if speed_chance(mean, std, high) < MIN_SPEED_CHANCE:
+            raise ValueError(
+                f"{name} = {list(values)!r}: the std {std!r} is too wide; a draw of "
+                f"N({mean!r}, {std!r}) must lie in (0, ped_max_speed] = (0, {high}] m/s with "
+                f"a chance of at least {MIN_SPEED_CHANCE:g}"
+            )
 
 
 def per_kerb(
