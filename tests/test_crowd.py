@@ -372,6 +372,16 @@ def test_crowd_crossing_refuses_settings_the_preset_cannot_draw_or_drive(setting
         crowd_crossing_v0.parallel_env(scenario={"type": "crowd_crossing", **settings})
 
 
+@pytest.mark.parametrize("name", ["lane_width", "num_lanes"])
+def test_the_crowd_envs_refuse_the_road_parameters_their_scenario_sets(name):
+    value = {"lane_width": 4.0, "num_lanes": 3}[name]
+    message = f"{name} = {value}: a crowd's road is its scenario's"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        crowd_crossing_v0.parallel_env(**{name: value})
+    with pytest.raises(ValueError, match="set the scenario's lanes and lane_width"):
+        crowd_crossing_v0.batched_env(2, **{name: value})
+
+
 def test_a_preset_desired_speed_spread_too_wide_to_draw_is_refused():
     wide = make_params("paper", ped_speed_std=500.0)
     with pytest.raises(ValueError, match=r"ped_speed_mean, ped_speed_std = \[1\.4, 500\.0\]"):

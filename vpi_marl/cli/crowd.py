@@ -20,7 +20,7 @@ import numpy as np
 from vpi_marl.cli.common import add_preset_flag, add_set_flag, format_value, table
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.env import row_generators
-from vpi_marl.crowd.scenario import is_crowd
+from vpi_marl.crowd.scenario import is_crowd, refuse_road_params
 from vpi_marl.crowd.summary import summarise
 from vpi_marl.params import make_params
 from vpi_marl.specs import LayerSpec, parse_spec_text
@@ -142,6 +142,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--episodes {args.episodes}: expected an integer >= 1")
     if args.fps is not None and args.video is None:
         raise ValueError(f"--fps {args.fps:g} without --video: the frame rate is the video's")
+    try:
+        refuse_road_params(dict(args.set))
+    except ValueError as error:
+        raise ValueError(f"--set {error}") from None
     params = make_params(args.preset, time_limit=args.time_limit, **dict(args.set))
     scenario = LayerSpec.of("scenario", parse_spec_text("scenario", args.scenario))
     sampler = scenario.build(params)

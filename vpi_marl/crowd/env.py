@@ -39,7 +39,7 @@ from vpi_marl.crowd.observations import (
     vehicle_observations,
 )
 from vpi_marl.crowd.pedestrians import CrowdPedestrianSettings, progress
-from vpi_marl.crowd.scenario import is_crowd
+from vpi_marl.crowd.scenario import is_crowd, refuse_road_params
 from vpi_marl.params import make_params
 from vpi_marl.scenario import check_option_keys, checked_options, checked_seed
 from vpi_marl.specs import LayerSpec, SpecLike
@@ -114,7 +114,8 @@ class BatchedCrowdEnv(PettingZooAttributes):
         learned: "all", "pedestrians", "vehicles" or a list of agent names.
         pedestrian_settings: the crowd pedestrian's settings, or a mapping of them.
         time_limit: the episode length [s].
-        **params: parameter overrides of the preset.
+        **params: parameter overrides of the preset, but the road's (``num_lanes``,
+            ``lane_width``: the scenario's settings).
 
     Raises:
         ValueError: for a bad argument, naming it and what is allowed.
@@ -147,6 +148,7 @@ class BatchedCrowdEnv(PettingZooAttributes):
             pedestrian_settings = CrowdPedestrianSettings.from_mapping(
                 dict(pedestrian_settings), "pedestrian_settings"
             )
+        refuse_road_params(params)
         base = make_params(preset, time_limit=time_limit, **params)
         self.scenario_spec = LayerSpec.of("scenario", scenario)
         self.sampler = self.scenario_spec.build(base)

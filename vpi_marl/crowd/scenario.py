@@ -41,6 +41,8 @@ PARKED_LENGTH, PARKED_WIDTH = 4.0, 1.8
 #: The least chance a desired speed drawn from N(mean, std) lies in (0, ped_max_speed]
 #: (at most 100 draws per pedestrian on average); a wider distribution is refused.
 MIN_SPEED_CHANCE = 0.01
+#: The :class:`~vpi_marl.params.Params` fields a crowd's road sets (:meth:`Road.params`).
+ROAD_PARAMS = ("num_lanes", "lane_width")
 
 
 @dataclass(frozen=True)
@@ -437,6 +439,20 @@ def parked_cars(
         out.append((x_max - PARKED_LENGTH, x_max, -0.2 - PARKED_WIDTH, -0.2))
         x_max -= PARKED_LENGTH + PARKED_GAP
     return tuple(out)
+
+
+def refuse_road_params(overrides: Mapping[str, Any]) -> None:
+    """Raise ValueError if ``overrides`` (parameters by name) set a :data:`ROAD_PARAMS` field.
+
+    A crowd's road is its scenario's, so such an override would be ignored.
+    """
+    given = [name for name in ROAD_PARAMS if name in overrides]
+    if given:
+        raise ValueError(
+            f"{given[0]} = {overrides[given[0]]!r}: a crowd's road is its scenario's, so "
+            f"{' and '.join(ROAD_PARAMS)} cannot be set as parameters; set the scenario's "
+            "lanes and lane_width (e.g. crowd_crossing:lanes=3,lane_width=4.0)"
+        )
 
 
 def is_crowd(sampler: Any) -> bool:
