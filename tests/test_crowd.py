@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import warnings
@@ -14,7 +15,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, ren
 import vpi_marl
 from tests.broken_plugins import registered
 from tests.helpers import HIDDEN_PEDESTRIAN, NoisyVelocityKeeping
-from vpi_marl import crowd_crossing_v0, registry
+from vpi_marl import crowd_crossing_v0, registry, testing
 from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.pedestrians import (
     WAIT,
@@ -413,6 +414,64 @@ def test_overlapping_spawns_and_spawns_inside_vehicles_are_refused():
         sim.reset([0], [two_pedestrians_at([0.0, 0.3], [-2.0, -2.0])])
     with pytest.raises(ValueError, match=r"pedestrian_0 starts at .* inside vehicle_0"):
         sim.reset([0], [two_pedestrians_at([-20.0, 5.0], [1.6, -2.0])])
+
+
+class MalformedCrowd(CrowdCrossing):
+    """A plugin's crowd scenario whose draws have one field of one road user changed."""
+
+    def __init__(self, params, field, index, value):
+        super().__init__(params)
+        self.field, self.index, self.value = field, index, value
+
+    def sample(self, rng, options):
+        drawn = super().sample(rng, options)
+        if self.field == "occluders":
+            return dataclasses.replace(drawn, occluders=(self.value,))
+        values = getattr(drawn, self.field).copy()
+        values[self.index] = self.value
+        return dataclasses.replace(drawn, **{self.field: values})
+
+
+@pytest.mark.parametrize(
+    ("field", "index", "value", "message"),
+    [
+        ("ped_x", 1, math.nan, "ped_x[1] = nan (pedestrian_1): must be finite [m]"),
+        ("ped_y", 0, math.inf, "ped_y[0] = inf (pedestrian_0): must be finite [m]"),
+        ("spawn_time", 2, -1.0, "spawn_time[2] = -1.0 (pedestrian_2): must be >= 0 [s]"),
+        (
+            "ped_desired_speed",
+            2,
+            3.0,
+            "ped_desired_speed[2] = 3.0 (pedestrian_2): must be in (0, ped_max_speed] = "
+            "(0, 2.5] m/s",
+        ),
+        ("gap_threshold", 5, math.nan, "gap_threshold[5] = nan (pedestrian_5): must be finite"),
+        ("veh_s", 0, math.nan, "veh_s[0] = nan (vehicle_0): must be finite [m]"),
+        (
+            "vehicle_speed",
+            1,
+            -3.0,
+            "vehicle_speed[1] = -3.0 (vehicle_1): must be in [v_min, v_max] = [0.0, 22.5] m/s",
+        ),
+        ("occluders", 0, (-9.0, math.nan, -2.0, -0.2), "occluders[0] = (-9.0, nan, -2.0, -0.2)"),
+        (
+            "occluders",
+            0,
+            (-5.0, -9.0, -2.0, -0.2),
+            "occluders[0] = (-5.0, -9.0, -2.0, -0.2): expected",
+        ),
+    ],
+)
+def test_a_plugins_malformed_crowd_draw_is_refused_at_reset(field, index, value, message):
+    def build(params):
+        return MalformedCrowd(params, field, index, value)
+
+    with registered("malformed-crowd", ("scenario", "malformed_crowd", build)):
+        env = crowd_crossing_v0.parallel_env(scenario="malformed_crowd")
+        with pytest.raises(ValueError, match="reset of row 0: " + re.escape(message)):
+            env.reset(seed=0)
+        with pytest.raises(AssertionError, match=re.escape(message)):
+            testing.check_scenario("malformed_crowd")
 
 
 def test_the_one_on_one_engines_and_the_crowd_env_refuse_each_others_scenarios():

@@ -81,28 +81,40 @@ class Scenario:
         centre = params.lane_centre_y
         vehicle = (front - params.vehicle_length, front, centre - half, centre + half)
         boxes = [("the vehicle", vehicle)]
-        for n, box in enumerate(self.occluders):
-            try:
-                bounds = tuple(float(v) for v in box)
-            except (TypeError, ValueError):
-                bounds = ()
-            if not (
-                len(bounds) == 4
-                and all(math.isfinite(v) for v in bounds)
-                and bounds[0] < bounds[1]
-                and bounds[2] < bounds[3]
-            ):
-                raise ValueError(
-                    f"occluders[{n}] = {box!r}: expected finite (x_min, x_max, y_min, y_max) "
-                    "with x_min < x_max and y_min < y_max [m]"
-                )
-            boxes.append((f"occluders[{n}]", bounds))
+        boxes += [
+            (f"occluders[{n}]", occluder_bounds(n, box)) for n, box in enumerate(self.occluders)
+        ]
         for name, (x_min, x_max, y_min, y_max) in boxes:
             if x_min - r < x < x_max + r and y_min - r < y < y_max + r:
                 raise ValueError(
                     f"ped_start = {(x, y)!r}: the pedestrian (radius {r} m) starts inside "
                     f"{name} {(x_min, x_max, y_min, y_max)!r}; it must start clear of it"
                 )
+
+
+def occluder_bounds(n: int, box: Any) -> tuple[float, float, float, float]:
+    """Occluder ``n``'s ``(x_min, x_max, y_min, y_max)`` as floats [m], checked.
+
+    Raises:
+        ValueError: naming ``occluders[n]`` unless they are four finite numbers with
+            ``x_min < x_max`` and ``y_min < y_max``.
+    """
+    try:
+        bounds = tuple(float(v) for v in box)
+    except (TypeError, ValueError):
+        bounds = ()
+    if not (
+        len(bounds) == 4
+        and all(math.isfinite(v) for v in bounds)
+        and bounds[0] < bounds[1]
+        and bounds[2] < bounds[3]
+    ):
+        raise ValueError(
+            f"occluders[{n}] = {box!r}: expected finite (x_min, x_max, y_min, y_max) "
+            "with x_min < x_max and y_min < y_max [m]"
+        )
+    x_min, x_max, y_min, y_max = bounds
+    return x_min, x_max, y_min, y_max
 
 
 def check_option_keys(options: Mapping[str, Any], keys: tuple[str, ...]) -> None:

@@ -25,7 +25,7 @@ import numpy as np
 
 from vpi_marl.hookspecs import Register, hookimpl
 from vpi_marl.params import Params
-from vpi_marl.scenario import check_option_keys, finite_option
+from vpi_marl.scenario import check_option_keys, finite_option, occluder_bounds
 from vpi_marl.settings import Settings, setting
 
 #: The most pedestrians and vehicles a crowd scenario may place.
@@ -212,19 +212,25 @@ class CrowdScenario:
         return len(self.veh_s)
 
     def check_layout(self, params: Params, road: Road) -> None:
-        """Raise ValueError unless every road user starts clear of every other and the cars.
+        """Raise ValueError unless every value is valid and every road user starts clear.
 
-        Pedestrians' discs (radius R_p) must not overlap each other, a vehicle or an
-        occluder; vehicles must be in a lane of ``road`` and not overlap in it. The
-        message names the road users.
+        Positions, spawn times and gap thresholds must be finite (spawn times >= 0),
+        desired speeds in ``(0, ped_max_speed]``, vehicle speeds in ``[v_min, v_max]``,
+        occluders finite boxes with ``x_min < x_max`` and ``y_min < y_max``; pedestrians'
+        discs (radius R_p) must not overlap each other, a vehicle or an occluder;
+        vehicles must be in a lane of ``road`` and not overlap in it. The message names
+        the field or the road users.
         """
         r = params.ped_radius
         if self.veh_lane.size and not (
             (self.veh_lane >= 0).all() and (self.veh_lane < road.lanes).all()
         ):
             raise ValueError(f"veh_lane = {self.veh_lane.tolist()}: lanes are 0..{road.lanes - 1}")
+        self._check_values(params)
         boxes = [(f"vehicle_{j}", box) for j, box in enumerate(self.vehicle_boxes(params, road))]
-        boxes += [(f"occluders[{n}]", box) for n, box in enumerate(self.occluders)]
+        boxes += [
+            (f"occluders[{n}]", occluder_bounds(n, box)) for n, box in enumerate(self.occluders)
+        ]
         for i in range(self.n_ped):
             x, y = float(self.ped_x[i]), float(self.ped_y[i])
             for name, (x_min, x_max, y_min, y_max) in boxes:
@@ -255,6 +261,45 @@ class CrowdScenario:
                         f"vehicle_{behind} starts {gap:.3f} m behind vehicle_{ahead} in lane "
                         f"{lane}: vehicles of a lane must start with a gap > 0"
                     )
+
+    def _check_values(self, params: Params) -> None:
+        """Raise ValueError naming the first field, agent and value out of its range."""
+        v0, v = np.asarray(self.ped_desired_speed, float), np.asarray(self.vehicle_speed, float)
+        spawn = np.asarray(self.spawn_time, float)
+        fields = (
+            ("ped_x", "pedestrian", self.ped_x, np.isfinite(self.ped_x), "finite [m]"),
+            ("ped_y", "pedestrian", self.ped_y, np.isfinite(self.ped_y), "finite [m]"),
+            ("spawn_time", "pedestrian", spawn, np.isfinite(spawn) & (spawn >= 0.0), ">= 0 [s]"),
+            (
+                "ped_desired_speed",
+                "pedestrian",
+                v0,
+                (v0 > 0.0) & (v0 <= params.ped_max_speed),
+                f"in (0, ped_max_speed] = (0, {params.ped_max_speed}] m/s",
+            ),
+            (
+                "gap_threshold",
+                "pedestrian",
+                self.gap_threshold,
+                np.isfinite(self.gap_threshold),
+                "finite [s]",
+            ),
+            ("veh_s", "vehicle", self.veh_s, np.isfinite(self.veh_s), "finite [m]"),
+            (
+                "vehicle_speed",
+                "vehicle",
+                v,
+                (v >= params.v_min) & (v <= params.v_max),
+                f"in [v_min, v_max] = [{params.v_min}, {params.v_max}] m/s",
+            ),
+        )
+        for name, role, values, valid, allowed in fields:
+            bad = np.flatnonzero(~np.asarray(valid))
+            if bad.size:
+                i = int(bad[0])
+                raise ValueError(
+                    f"{name}[{i}] = {float(values[i])!r} ({role}_{i}): must be {allowed}"
+                )
 
     def vehicle_boxes(self, params: Params, road: Road) -> list[tuple[float, float, float, float]]:
         """Each vehicle's rectangle ``(x_min, x_max, y_min, y_max)`` at t = 0 [m]."""

@@ -15,7 +15,8 @@ the single engine and the batched engine, which must agree on every episode's me
 
 A crowd scenario (one with a road, :func:`vpi_marl.crowd.scenario.is_crowd`) must
 return a :class:`~vpi_marl.crowd.scenario.CrowdScenario` of its ``n_ped`` pedestrians
-and ``n_veh`` vehicles whose road users start clear of each other and of the occluders,
+and ``n_veh`` vehicles whose values are valid and whose road users start clear of each
+other and of the occluders (:meth:`~vpi_marl.crowd.scenario.CrowdScenario.check_layout`),
 drawn from ``rng`` alone, refusing unknown option keys; its draws run to their end on
 the crowd engine must end alike in one batch and one by one.
 """
