@@ -61,6 +61,7 @@ def test_the_grids_of_both_protocols():
     [
         ("v4.5.1", "CPNA-50", "'CPNA-50' is not a test of protocol v4.5.1"),
         ("v4.5.1", "CPNA-25,CPLA-25", "'CPLA-25' is not a test of protocol v4.5.1"),
+        ("v4.5.1", "CPNA-25,cpna-25", "tests = 'CPNA-25,cpna-25': 'CPNA-25' is named twice"),
         ("v4.5.1", " , ", "expected test names"),
         ("2025", None, "protocol = '2025': expected one of ['v4.5.1', '2026']"),
     ],

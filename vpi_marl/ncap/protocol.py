@@ -130,7 +130,8 @@ def tests_of(protocol: str, names: str | None = None) -> list[NcapTest]:
     """The tests of ``protocol``; ``names`` (comma-separated) picks some, in its order.
 
     Raises:
-        ValueError: for an unknown protocol or test, or a test not in the protocol.
+        ValueError: for an unknown protocol or test, a test not in the protocol, or a
+            test named twice.
     """
     protocol = checked_protocol(protocol)
     available = [test for test in TESTS.values() if test.speeds(protocol)]
@@ -144,6 +145,8 @@ def tests_of(protocol: str, names: str | None = None) -> list[NcapTest]:
                 f"tests: {name!r} is not a test of protocol {protocol}; expected some of "
                 f"{[t.name for t in available]}"
             )
+        if test in chosen:
+            raise ValueError(f"tests = {names!r}: {name!r} is named twice; name each test once")
         chosen.append(test)
     if not chosen:
         raise ValueError(f"tests = {names!r}: expected test names, e.g. CPNA-25,CPFA-50")
