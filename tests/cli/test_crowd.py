@@ -102,7 +102,12 @@ def test_crowd_pedestrian_flag_chooses_every_pedestrians_model(capsys, tmp_path)
     ("argv", "message"),
     [
         (["--episodes", "0"], "--episodes 0: expected an integer >= 1"),
-        (["--scenario", "paper_crossing"], "one-on-one scenario"),
+        (["--scenario", "paper_crossing"], "run it with vpi-marl episode or vpi-marl baseline"),
+        (
+            ["--scenario", "ncap_cpnco_50"],
+            "run it with vpi-marl episode (vpi-marl baseline needs a scenario taking the "
+            "options ['d_front', 'vehicle_speed']; the Euro NCAP tests run with vpi-marl ncap)",
+        ),
         (["--fps", "5"], "--fps 5 without --video"),
         (["--set", "lane_width=4.0"], "--set lane_width = 4.0: a crowd's road is its scenario's"),
         (["--set", "num_lanes=3"], "set the scenario's lanes and lane_width"),

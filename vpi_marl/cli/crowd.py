@@ -22,6 +22,7 @@ from vpi_marl.crowd.engine import CrowdSimulation
 from vpi_marl.crowd.env import row_generators
 from vpi_marl.crowd.scenario import is_crowd, refuse_road_params
 from vpi_marl.crowd.summary import summarise
+from vpi_marl.experiments.config import GRID_OPTIONS
 from vpi_marl.params import make_params
 from vpi_marl.specs import LayerSpec, parse_spec_text
 from vpi_marl.video import VideoWriter
@@ -150,9 +151,15 @@ def run(args: argparse.Namespace) -> int:
     scenario = LayerSpec.of("scenario", parse_spec_text("scenario", args.scenario))
     sampler = scenario.build(params)
     if not is_crowd(sampler):
+        takes_grid = all(key in sampler.option_keys for key in GRID_OPTIONS)
         raise ValueError(
-            f"--scenario {args.scenario!r} is a one-on-one scenario: run it with "
-            "vpi-marl episode or vpi-marl baseline"
+            f"--scenario {args.scenario!r} is a one-on-one scenario: run it with vpi-marl "
+            + (
+                "episode or vpi-marl baseline"
+                if takes_grid
+                else "episode (vpi-marl baseline needs a scenario taking the options "
+                f"{list(GRID_OPTIONS)}; the Euro NCAP tests run with vpi-marl ncap)"
+            )
         )
     cells = grid_cells(params, sampler) if args.grid else [{}]
     count = len(cells) * args.episodes
