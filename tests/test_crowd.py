@@ -550,6 +550,23 @@ def test_crowd_env_refuses_bad_actions_and_agent_lists():
         crowd_crossing_v0.parallel_env(learned=[])
 
 
+def test_an_action_for_an_agent_not_learned_is_refused_naming_the_learned_ones():
+    message = (
+        "actions for agent(s) ['vehicle_0'], which are not learned (their layers drive "
+        "them); the learned agents: ['pedestrian_0']"
+    )
+    env = crowd_crossing_v0.parallel_env(learned=["pedestrian_0"])
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        env.step({"pedestrian_0": np.zeros(2), "vehicle_0": np.zeros(1)})
+    batched = crowd_crossing_v0.batched_env(2, learned=["pedestrian_0"])
+    batched.reset(seed=0)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        batched.step({"pedestrian_0": np.zeros((2, 2)), "vehicle_0": np.zeros(2)})
+    with pytest.raises(ValueError, match=r"unknown agent\(s\) \['vehicle_9'\]"):
+        env.step({"pedestrian_0": np.zeros(2), "vehicle_9": np.zeros(1)})
+
+
 # -- the batched env ----------------------------------------------------------------------
 def test_the_batched_env_rows_are_the_parallel_envs_episodes_whatever_b():
     learned = ["vehicle_0", "pedestrian_2"]

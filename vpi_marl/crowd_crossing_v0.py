@@ -20,7 +20,8 @@ Environment card
   [m/s] in its own frame (along the road, across it away from its kerb), followed with
   the relaxation k_des (v_cmd - v); a vehicle's ``Box(u_min, u_max, (1,))``: its
   command u [m/s^2], under the actuator limits. Finite values outside are clipped; NaN,
-  a wrong shape, a missing or an unknown agent raise ``ValueError`` naming the agent.
+  a wrong shape, a missing, unknown or not learned agent raise ``ValueError`` naming
+  the agent.
   A pedestrian's action before it appears is ignored.
 * **Observations** (float32, fixed size, masked entries zero):
 
@@ -72,7 +73,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from vpi_marl.actions import Limits, checked, refuse_agents
 from vpi_marl.crossing_v0 import check_render_mode, metadata
-from vpi_marl.crowd.env import BatchedCrowdEnv
+from vpi_marl.crowd.env import BatchedCrowdEnv, refuse_not_learned
 from vpi_marl.crowd.observations import PEDESTRIAN_OBS, VEHICLE_OBS
 from vpi_marl.crowd.pedestrians import CrowdPedestrianSettings
 from vpi_marl.crowd.scenario import SLOT_ROWS, SLOT_SPACING
@@ -201,6 +202,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         if not self.agents:
             raise RuntimeError("step() called after the episode ended: call reset() first")
         if set(actions) != set(self.agents):
+            refuse_not_learned(actions, list(self.base.index), self.possible_agents)
             refuse_agents(self.agents, actions)
         rows = {}
         for agent in self.possible_agents:

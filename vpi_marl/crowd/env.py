@@ -95,6 +95,18 @@ def learned_agents(learned: Any, pedestrians: list[str], vehicles: list[str]) ->
     return chosen
 
 
+def refuse_not_learned(
+    actions: Mapping[str, Any], agents: Sequence[str], learned: list[str]
+) -> None:
+    """Raise ValueError if ``actions`` name one of ``agents`` that is not ``learned``."""
+    driven = [a for a in agents if a in actions and a not in learned]
+    if driven:
+        raise ValueError(
+            f"actions for agent(s) {driven}, which are not learned (their layers drive "
+            f"them); the learned agents: {learned}"
+        )
+
+
 class BatchedCrowdEnv(PettingZooAttributes):
     """crowd_crossing_v0 for ``num_envs`` crowds in lockstep (see the module).
 
@@ -300,9 +312,9 @@ class BatchedCrowdEnv(PettingZooAttributes):
         in this step (a collision or everyone done / the time limit).
 
         Raises:
-            ValueError: for a missing or unknown agent, an action of the wrong shape,
-                non-numeric or not finite, naming the agent and the first bad row;
-                nothing is stepped.
+            ValueError: for a missing, unknown or not learned agent, an action of the
+                wrong shape, non-numeric or not finite, naming the agent and the first
+                bad row; nothing is stepped.
         """
         if not self._started:
             raise RuntimeError("step() called before reset(): call reset() first")
@@ -363,6 +375,8 @@ class BatchedCrowdEnv(PettingZooAttributes):
 
     def _checked_actions(self, actions: Mapping[str, Any]) -> dict[str, np.ndarray]:
         """Every agent's ``(B, *shape)`` action, checked and clipped, before any is used."""
+        if isinstance(actions, Mapping):
+            refuse_not_learned(actions, list(self.index), self.possible_agents)
         if not isinstance(actions, Mapping) or set(actions) != set(self.possible_agents):
             given = sorted(actions) if isinstance(actions, Mapping) else actions
             raise ValueError(
