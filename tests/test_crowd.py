@@ -474,6 +474,26 @@ def test_a_plugins_malformed_crowd_draw_is_refused_at_reset(field, index, value,
             testing.check_scenario("malformed_crowd")
 
 
+def test_vehicles_overlapping_in_a_lane_are_refused_naming_how_far_apart_they_start():
+    road = Road(3.2, (1, -1))
+    sim = CrowdSimulation(PAPER, road, np.array([0, 0]), 1, 1)
+    good = one_on_one(20.0, 5.0, 4.0, 1.4, PAPER)
+    s = float(good.veh_s[0])
+    length = PAPER.front_overhang + PAPER.rear_overhang
+    scenario = dataclasses.replace(
+        good,
+        veh_lane=np.array([0, 0]),
+        veh_s=np.array([s - 1.0, s]),
+        vehicle_speed=np.array([5.0, 5.0]),
+    )
+    message = (
+        f"vehicle_1 starts 1.000 m ahead of vehicle_0 in lane 0, so they overlap by "
+        f"{length - 1.0:.3f} m: vehicles of a lane must start with a gap > 0 between bumpers"
+    )
+    with pytest.raises(ValueError, match=re.escape(message)):
+        sim.reset([0], [scenario])
+
+
 def test_the_one_on_one_engines_and_the_crowd_env_refuse_each_others_scenarios():
     with pytest.raises(
         ValueError,

@@ -257,9 +257,11 @@ class CrowdScenario:
                     self.veh_s[behind] + params.front_overhang
                 )
                 if gap <= 0.0:
+                    ds = self.veh_s[ahead] - self.veh_s[behind]
                     raise ValueError(
-                        f"vehicle_{behind} starts {gap:.3f} m behind vehicle_{ahead} in lane "
-                        f"{lane}: vehicles of a lane must start with a gap > 0"
+                        f"vehicle_{ahead} starts {ds:.3f} m ahead of vehicle_{behind} in lane "
+                        f"{lane}, so they overlap by {abs(gap):.3f} m: vehicles of a lane must "
+                        "start with a gap > 0 between bumpers"
                     )
 
     def _check_values(self, params: Params) -> None:
