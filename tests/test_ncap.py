@@ -82,7 +82,7 @@ def _constant_speed_run(name, kmh):
     return env
 
 
-@pytest.mark.parametrize("kmh", [10, 35, 60])
+@pytest.mark.parametrize("kmh", [10, 35, 42, 60])  # 42: off the grid, allowed (docs/ncap.md)
 @pytest.mark.parametrize("name", CROSSING)
 def test_a_crossing_target_meets_a_steady_vehicle_at_the_impact_location(name, kmh):
     env = _constant_speed_run(name, kmh)

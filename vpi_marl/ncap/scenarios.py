@@ -1,14 +1,14 @@
 """The Euro NCAP pedestrian tests as scenario layers: ``ncap_cpna_25`` and the others.
 
 Each draws its test's run (:func:`vpi_marl.ncap.protocol.scenario_of`) at the vehicle
-speed fixed by ``options={"vehicle_speed": v}`` [m/s], or else at one of its protocol's
-test speeds drawn uniformly. Settings: ``impact`` (the impact location [% of the
-vehicle width], default the test's) and ``protocol`` (whose speeds are drawn; by
-default the first protocol with the test). The
-target itself is the pedestrian layer ``ncap_target``, with the test's path and
-acceleration distance: the scenario's timing assumes them, and
-:func:`vpi_marl.ncap.env_kwargs` gives a test's scenario, target and time limit
-together.
+speed fixed by ``options={"vehicle_speed": v}`` [m/s], any in ``(0, v_max]``, on the
+protocol's grid or off it (to train or study a vehicle between the test speeds), or
+else at one of its protocol's test speeds drawn uniformly. Settings: ``impact`` (the
+impact location [% of the vehicle width], default the test's) and ``protocol`` (whose
+speeds are drawn; by default the first protocol with the test). The target itself is
+the pedestrian layer ``ncap_target``, with the test's path and acceleration distance:
+the scenario's timing assumes them, and :func:`vpi_marl.ncap.env_kwargs` gives a
+test's scenario, target and time limit together.
 """
 
 from __future__ import annotations
