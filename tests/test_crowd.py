@@ -384,9 +384,12 @@ def test_the_crowd_envs_refuse_the_road_parameters_their_scenario_sets(name):
 
 
 def test_a_preset_desired_speed_spread_too_wide_to_draw_is_refused():
-    wide = make_params("paper", ped_speed_std=500.0)
-    with pytest.raises(ValueError, match=r"ped_speed_mean, ped_speed_std = \[1\.4, 500\.0\]"):
-        CrowdCrossing(wide)
+    # by Params, for the one-on-one crossing's redraw too
+    with pytest.raises(
+        ValueError, match=r"ped_speed_std = 500\.0 is too wide: .* chance of 0\.002"
+    ):
+        make_params("paper", ped_speed_std=500.0)
+    make_params("paper", ped_speed_std=99.0)  # a chance of 0.0101
     kept = CrowdCrossing(PAPER, CrowdSettings(desired_speeds=(2.5, 0.0, 0.3, 0.3)))
     v0 = kept.sample(np.random.default_rng(0), {}).ped_desired_speed
     assert (v0[:3] == 2.5).all() and (v0 > 0.0).all() and (v0 <= 2.5).all()

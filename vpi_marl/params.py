@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import sys
 import tempfile
@@ -162,6 +163,14 @@ class Params(Settings):
                 f"ped_speed_mean = {self.ped_speed_mean!r} exceeds ped_max_speed = "
                 f"{self.ped_max_speed!r}: the desired walking speed must be reachable"
             )
+        chance = speed_chance(self.ped_speed_mean, self.ped_speed_std, self.ped_max_speed)
+        if chance < MIN_SPEED_CHANCE:
+            raise ValueError(
+                f"ped_speed_std = {self.ped_speed_std!r} is too wide: a draw of N(ped_speed_mean "
+                f"= {self.ped_speed_mean!r}, ped_speed_std) lies in (0, ped_max_speed] = (0, "
+                f"{self.ped_max_speed!r}] m/s, where v0 is redrawn until it does, with a chance "
+                f"of {chance:.2g}; at least {MIN_SPEED_CHANCE:g} is needed"
+            )
         check_mpc_weights(self.w_v, self.w_u)
         if self.vehicle_width > self.lane_width:
             raise ValueError(
@@ -189,6 +198,19 @@ class Params(Settings):
     def n_steps(self) -> int:
         """Number of steps in an episode: ``round(time_limit / dt)``."""
         return max(1, round(self.time_limit / self.dt))
+
+
+#: The least chance a desired speed drawn from N(mean, std) lies in (0, ped_max_speed],
+#: where it is redrawn until it does (at most 100 draws on average); a wider one is refused.
+MIN_SPEED_CHANCE = 0.01
+
+
+def speed_chance(mean: float, std: float, high: float) -> float:
+    """The probability that a draw of N(mean, std) lies in ``(0, high]``."""
+    if std == 0.0:
+        return float(0.0 < mean <= high)
+    cdf = [0.5 * math.erfc((mean - bound) / (std * math.sqrt(2.0))) for bound in (0.0, high)]
+    return cdf[1] - cdf[0]
 
 
 def check_mpc_weights(w_v: float | None, w_u: float | None) -> None:

@@ -317,6 +317,15 @@ def test_a_crowd_condition_the_crowd_engine_cannot_run_is_refused(tmp_path, laye
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("name", ["lane_width", "num_lanes"])
+def test_a_road_parameter_is_refused_with_a_crowd_condition(tmp_path, name):
+    # the crowd's road is its scenario's: the override would be ignored
+    config = dataclasses.replace(crowd_config(), overrides={"time_limit": 20.0, name: 2})
+    with pytest.raises(ValueError, match=rf"condition 'vkc': {name} = 2: a crowd's road is its"):
+        run_experiment(config, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_report_aggregates_the_road_users_and_skips_the_one_on_one_example(crowd_run):
     out, _ = crowd_run
     outputs = build_outputs(out)

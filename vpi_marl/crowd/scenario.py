@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.hookspecs import Register, hookimpl
-from vpi_marl.params import Params
+from vpi_marl.params import MIN_SPEED_CHANCE, Params, speed_chance
 from vpi_marl.scenario import check_option_keys, finite_option, occluder_bounds
 from vpi_marl.settings import Settings, setting
 
@@ -38,9 +38,6 @@ SLOT_ROWS = 3
 #: Gap [m] between parked cars, and their length and width [m] (a small car).
 PARKED_GAP = 1.0
 PARKED_LENGTH, PARKED_WIDTH = 4.0, 1.8
-#: The least chance a desired speed drawn from N(mean, std) lies in (0, ped_max_speed]
-#: (at most 100 draws per pedestrian on average); a wider distribution is refused.
-MIN_SPEED_CHANCE = 0.01
 #: The :class:`~vpi_marl.params.Params` fields a crowd's road sets (:meth:`Road.params`).
 ROAD_PARAMS = ("num_lanes", "lane_width")
 
@@ -429,24 +426,17 @@ class CrowdCrossing:
         )
 
 
-def speed_chance(mean: float, std: float, high: float) -> float:
-    """The probability that a draw of N(mean, std) lies in ``(0, high]``."""
-    if std == 0.0:
-        return float(0.0 < mean <= high)
-    cdf = [0.5 * math.erfc((mean - bound) / (std * math.sqrt(2.0))) for bound in (0.0, high)]
-    return cdf[1] - cdf[0]
-
-
 def check_desired_speeds(given: tuple[float, ...] | None, params: Params) -> None:
     """Raise ValueError unless each kerb's v0 ~ N(mean, std) can be drawn as sampled.
 
     Each mean must lie in ``(0, ped_max_speed]`` (as the preset's ``ped_speed_mean``), and
-    a draw must land there with a chance of at least :data:`MIN_SPEED_CHANCE`; ``given``
-    None checks the preset's ``ped_speed_mean`` and ``ped_speed_std``.
+    a draw must land there with a chance of at least
+    :data:`~vpi_marl.params.MIN_SPEED_CHANCE`; ``given`` None: the preset's, which
+    :class:`~vpi_marl.params.Params` checks.
     """
-    name = "desired_speeds" if given is not None else "ped_speed_mean, ped_speed_std"
-    values = given if given is not None else (params.ped_speed_mean, params.ped_speed_std)
-    high = params.ped_max_speed
+    if given is None:
+        return
+    name, values, high = "desired_speeds", given, params.ped_max_speed
     for mean, std in zip(values[::2], values[1::2], strict=True):
         if not 0.0 < mean <= high:
             raise ValueError(

@@ -28,7 +28,7 @@ from typing import Any
 
 from vpi_marl import __version__
 from vpi_marl.crowd.engine import car_following_spec, vehicle_specs
-from vpi_marl.crowd.scenario import is_crowd
+from vpi_marl.crowd.scenario import is_crowd, refuse_road_params
 from vpi_marl.experiments.crowds import CAR_FOLLOWING, DEFAULT_CAR_FOLLOWING, check_crowd_condition
 from vpi_marl.failures import describe_layer
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
@@ -295,6 +295,12 @@ class ExperimentConfig:
             for condition in self.conditions
         )
         # every crowd condition has a car-following entry now, the others none
+        crowds = [c.name for c in conditions if CAR_FOLLOWING in c.layers]
+        if crowds:
+            try:
+                refuse_road_params(self.overrides)
+            except ValueError as error:
+                raise ValueError(f"condition {crowds[0]!r}: {error}") from None
         if CAR_FOLLOWING in base and not any(CAR_FOLLOWING in c.layers for c in conditions):
             raise ValueError(
                 f"base layers: {CAR_FOLLOWING} = {entry_label(base[CAR_FOLLOWING])}: no "
