@@ -497,6 +497,56 @@ def test_vehicles_overlapping_in_a_lane_are_refused_naming_how_far_apart_they_st
         sim.reset([0], [scenario])
 
 
+def one_behind_the_other(second_spawn):
+    """Two pedestrians at x = 0: one in the last spawn row at t = 0, one in the first later."""
+    return CrowdScenario(
+        np.zeros(2),
+        np.array([PAPER.ped_start_y - 1.4, PAPER.ped_start_y]),
+        np.zeros(2, bool),
+        np.array([0.0, second_spawn]),
+        np.full(2, 1.4),
+        np.full(2, -1.0),  # accepts any gap: walks straight through the first row's slot
+        np.zeros(0, np.int64),
+        np.zeros(0),
+        np.zeros(0),
+    )
+
+
+def test_a_pedestrian_appears_only_once_its_slot_is_clear():
+    r = PAPER.ped_radius
+    scenarios = [one_behind_the_other(0.8), one_behind_the_other(0.3)]  # blocked, clear
+    road = Road(3.2, (1,))
+    batch = CrowdSimulation(PAPER, road, np.zeros(0, np.int64), 2, 2)
+    batch.reset([0, 1], scenarios)
+    at_appearance = [None, None]
+    while batch.running.any():
+        w, before = batch.world, batch.present.copy()
+        apart = np.hypot(w.ped_x[:, 0] - w.ped_x[:, 1], w.ped_y[:, 0] - w.ped_y[:, 1])
+        batch.step()
+        for row in np.flatnonzero(batch.present[:, 1] & ~before[:, 1]):
+            at_appearance[row] = float(apart[row])
+    blocked, clear = (batch.metrics(row)["pedestrians"][1] for row in (0, 1))
+    assert blocked["spawn_time"] == 0.8 and blocked["appearance_time"] > 1.0
+    assert clear["appearance_time"] == pytest.approx(0.3)  # the first step from its time
+    assert min(at_appearance) >= 2 * r  # without the wait: 0.3 m in row 0
+    for row, scenario in enumerate(scenarios):  # each row is its episode alone
+        alone = CrowdSimulation(PAPER, road, np.zeros(0, np.int64), 2, 1)
+        alone.reset([0], [scenario])
+        run_to_end(alone)
+        assert alone.metrics(0) == batch.metrics(row)
+
+
+def test_a_pedestrian_still_waiting_for_its_slot_at_the_end_never_appears():
+    params = make_params("paper", time_limit=1.0)
+    sim = CrowdSimulation(params, Road(3.2, (1,)), np.zeros(0, np.int64), 2, 1)
+    sim.reset([0], [one_behind_the_other(0.8)])
+    run_to_end(sim)
+    assert not sim.present[0, 1]
+    waiting = sim.metrics(0)["pedestrians"][1]
+    assert waiting["appearance_time"] is None and waiting["waiting_time"] == 0.0
+    assert waiting["min_distance"] is None and waiting["finish_time"] is None
+
+
 def test_the_one_on_one_engines_and_the_crowd_env_refuse_each_others_scenarios():
     with pytest.raises(
         ValueError,

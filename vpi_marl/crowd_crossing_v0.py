@@ -21,8 +21,9 @@ Environment card
   the relaxation k_des (v_cmd - v); a vehicle's ``Box(u_min, u_max, (1,))``: its
   command u [m/s^2], under the actuator limits. Finite values outside are clipped; NaN,
   a wrong shape, a missing, unknown or not learned agent raise ``ValueError`` naming
-  the agent.
-  A pedestrian's action before it appears is ignored.
+  the agent. A pedestrian's action before it appears is ignored (it appears at its spawn
+  time once its disc is clear of every present pedestrian's, and never if it is still
+  waiting for its slot when the episode ends: its ``present`` stays 0, its reward 0).
 * **Observations** (float32, fixed size, masked entries zero):
 
   - pedestrian (48): own ``[x, q, vx, vq, v0, present, lane / lanes, road width]`` in its

@@ -37,6 +37,7 @@ def test_crowd_runs_the_episodes_and_writes_every_agents_row(capsys, tmp_path):
     assert len(episodes) == 4 and len(pedestrians) == 12 and len(vehicles) == 8
     assert {row["agent"] for row in pedestrians} == {f"pedestrian_{i}" for i in range(3)}
     assert len(json.loads(pedestrians[0]["post_encroachment_times"])) == 2
+    assert all(float(row["appearance_time"]) >= float(row["spawn_time"]) for row in pedestrians)
 
 
 def test_crowd_runs_one_controller_per_vehicle(capsys, tmp_path):

@@ -32,6 +32,7 @@ PEDESTRIAN_COLUMNS = (
     "layer",
     "from_far_side",
     "spawn_time",
+    "appearance_time",
     "desired_speed",
     "gap_threshold",
     "waiting_time",

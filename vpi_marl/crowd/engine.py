@@ -7,13 +7,14 @@ vehicles ``(B, n_veh)``, the vehicle states in their lanes' frames,
 (:mod:`vpi_marl.crowd.pedestrians`), every vehicle's command and its actuator limits
 (:mod:`vpi_marl.crowd.vehicles`), the collision test before anything moves, both motion
 layers (the presets' point mass and longitudinal dynamics), then perception. A
-pedestrian appears at its spawn time (until then it is absent: it exerts no force,
-cannot be hit and is not perceived). A collision of any pedestrian with any vehicle
-ends its episode, as does the time limit, or every pedestrian finished and every
-vehicle clear of the crosswalk. Learned agents take their commands from
-:meth:`CrowdSimulation.set_actions`; the other pedestrians are the crowd's social force
-model, or all follow the commands of a pedestrian layer with a crowd form
-(:func:`crowd_pedestrian_layer`).
+pedestrian appears at its spawn time once its disc is clear of every present
+pedestrian's (until then it is absent: it exerts no force, cannot be hit and is not
+perceived; one still waiting for its slot when its episode ends never appears). A
+collision of any pedestrian with any vehicle ends its episode, as does the time limit,
+or every pedestrian finished and every vehicle clear of the crosswalk. Learned agents
+take their commands from :meth:`CrowdSimulation.set_actions`; the other pedestrians
+are the crowd's social force model, or all follow the commands of a pedestrian layer
+with a crowd form (:func:`crowd_pedestrian_layer`).
 """
 
 from __future__ import annotations
@@ -187,6 +188,7 @@ class VehicleGroup:
 #: The per-agent statistics, reset to their allocated values with each new episode.
 STATISTICS = (
     "steps",
+    "appearance_time",
     "wait_steps",
     "line_wait_steps",
     "crossing_start_time",
@@ -372,6 +374,7 @@ class CrowdSimulation:
         """The per-agent statistics, each allocated at its value for a new episode."""
         b, n, k, lanes = self.num_envs, self.n_ped, self.n_veh, self.road.lanes
         self.steps = np.zeros(b, dtype=np.int64)
+        self.appearance_time = np.full((b, n), np.nan)  # [s]; NaN until it appears
         self.wait_steps = np.zeros((b, n), dtype=np.int64)
         self.line_wait_steps = np.zeros((b, n), dtype=np.int64)
         self.crossing_start_time = np.full((b, n), np.nan)
@@ -505,6 +508,7 @@ class CrowdSimulation:
         self.running[rows] = True
         self.collided[rows] = False
         self._zero_stats(rows)
+        self.appearance_time[rows] = np.where(self.present[rows], 0.0, np.nan)
         self.distance[rows] = self._distance_now(rows)
         self.ped_min_distance[rows], self.veh_min_distance[rows] = self._nearest_distances(rows)
         self.veh_min_speed[rows] = w.veh_v[rows]
@@ -630,7 +634,7 @@ class CrowdSimulation:
         # what a layer that reads the crowd's observations sees: the env's, before this
         # step's spawns and perception (a learned agent acts on the same)
         ped_observed, observed = self._observations_for_layers()
-        self.present |= self.spawn_time <= w.t[:, None] + 1e-9
+        self._appear(running)
         self._perceive()
         self.watcher.observe((w.ped_x, w.ped_y, w.ped_vx, w.ped_vy), self.perceived, running)
         present = self.present
@@ -687,6 +691,27 @@ class CrowdSimulation:
         done = self.pedestrian_done().all(axis=1) & self.vehicle_done().all(axis=1)
         self.running = moving & (w.k < p.n_steps) & ~done
         return collided_rows
+
+    def _appear(self, running: np.ndarray) -> None:
+        """The pedestrians whose spawn time has come appear where their disc is clear.
+
+        Clear: at least 2 R_p from every present pedestrian's centre; one that is not
+        waits, absent, on its slot until it is (its ``appearance_time`` is when it
+        appears). Only the pedestrians due are compared, each with its row's others.
+        """
+        w = self.world
+        due = ~self.present & (self.spawn_time <= w.t[:, None] + 1e-9) & running[:, None]
+        if not due.any():
+            return
+        flat = np.flatnonzero(due)  # row-major: row flat // n_ped, pedestrian flat % n_ped
+        b = flat // self.n_ped
+        dx = w.ped_x.take(b, axis=0) - w.ped_x.ravel()[flat, None]
+        dy = w.ped_y.take(b, axis=0) - w.ped_y.ravel()[flat, None]
+        close = dx * dx + dy * dy < (2.0 * self.params.ped_radius) ** 2
+        close &= self.present.take(b, axis=0)
+        appears = flat[~close.any(axis=1)]
+        np.put(self.present, appears, True)
+        np.put(self.appearance_time, appears, w.t[appears // self.n_ped])
 
     def _commanded_force(self, fx: np.ndarray, fy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The commanded pedestrians' k_des (v_cmd - v), their command in their own frame.
@@ -911,6 +936,7 @@ class CrowdSimulation:
                 "from_far_side": bool(self.from_far_side[row, i]),
                 "layer": "learned" if self.learned_pedestrian[i] else self.pedestrian_spec.label,
                 "spawn_time": float(self.spawn_time[row, i]),
+                "appearance_time": number(self.appearance_time[row, i]),
                 "desired_speed": float(w.ped_desired_speed[row, i]),
                 "gap_threshold": float(w.gap_threshold[row, i]),
             }

@@ -74,11 +74,13 @@ class CrowdSettings(Settings):
 
     Pedestrians start on spawn slots on their kerb within the crosswalk (``x`` within
     ``crosswalk_width / 2`` of the crossing line, up to three rows behind the paper's
-    start line), walking toward the road at their desired speed, each at its own time
-    drawn uniformly from ``[0, spawn_window]``. Vehicles drive in every lane, the first
-    of each with its front bumper ``first_distance`` from the crossing line, the others
-    behind it at front-to-front time headways drawn from ``[headway_min, headway_max]``
-    at their own speeds (drawn from ``[speed_min, speed_max]``, also their desired speed).
+    start line), walking toward the road at their desired speed, each from its own spawn
+    time drawn uniformly from ``[0, spawn_window]`` (the engine lets it appear then, or
+    once its slot is clear of the pedestrians walking through it). Vehicles drive in
+    every lane, the first of each with its front bumper ``first_distance`` from the
+    crossing line, the others behind it at front-to-front time headways drawn from
+    ``[headway_min, headway_max]`` at their own speeds (drawn from ``[speed_min,
+    speed_max]``, also their desired speed).
     """
 
     lanes: int = setting(2, "-", "number of lanes", ge=1, le=4)
@@ -94,7 +96,7 @@ class CrowdSettings(Settings):
     pedestrians_far: int = setting(3, "-", "pedestrians starting at the far kerb", ge=0)
     vehicles_per_lane: int = setting(1, "-", "vehicles in each lane", ge=0)
     crosswalk_width: float = setting(4.0, "m", "width of the crosswalk the spawns fill", ge=0.7)
-    spawn_window: float = setting(3.0, "s", "pedestrians appear within [0, this]", ge=0.0)
+    spawn_window: float = setting(3.0, "s", "spawn times are drawn from [0, this]", ge=0.0)
     first_distance_min: float = setting(
         15.0, "m", "first vehicle of a lane: front bumper to the crossing, at least", ge=0.0
     )
@@ -190,7 +192,7 @@ class CrowdScenario:
     ped_x: np.ndarray  #: start x [m]
     ped_y: np.ndarray  #: start y [m]
     from_far_side: np.ndarray  #: bool: starts at the far kerb (crosses toward -y)
-    spawn_time: np.ndarray  #: when it appears [s]
+    spawn_time: np.ndarray  #: when it appears, once its disc is clear of the others' [s]
     ped_desired_speed: np.ndarray  #: v0 [m/s]
     gap_threshold: np.ndarray  #: tau_gap [s]
     veh_lane: np.ndarray  #: int: its lane
