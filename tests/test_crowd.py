@@ -26,6 +26,7 @@ from vpi_marl.crowd.pedestrians import (
 from vpi_marl.crowd.scenario import CrowdCrossing, CrowdScenario, CrowdSettings, Road, is_crowd
 from vpi_marl.layers.idm import IdmSettings, idm_acceleration
 from vpi_marl.params import make_params
+from vpi_marl.rendering import OCCLUDER, VEHICLE
 from vpi_marl.runner import run_episode
 
 PAPER = make_params("paper")
@@ -570,6 +571,26 @@ def test_crowd_env_passes_the_pettingzoo_tests(name, real_time_off):
         api_test(crowd_crossing_v0.env(scenario=name), num_cycles=100)
     pytest.importorskip("pygame", reason="render_test tries render_mode='human'")
     render_test(lambda render_mode: crowd_crossing_v0.env(scenario=name, render_mode=render_mode))
+
+
+def test_the_view_holds_every_vehicle_and_parked_car_of_the_episode():
+    spec = {"type": "crowd_crossing", "lanes": 3, "parked_cars": 2, "vehicles_per_lane": 3}
+    env = crowd_crossing_v0.parallel_env(scenario=spec, render_mode="rgb_array")
+    widths = set()
+    for seed in (0, 1):  # vehicles out to 70 m and to 92 m
+        env.reset(seed=seed)
+        frame, renderer, sim = env.render(), env._renderer, env.sim
+        x_min, x_max, y_min, y_max = (side[0] for side in sim.frames.boxes(sim.world.veh_s))
+        boxes = [*zip(x_min, x_max, y_min, y_max, strict=True), *sim.scenarios[0].occluders]
+        for x_low, x_high, y_low, y_high in boxes:  # inside the view, and drawn
+            assert renderer.view_x[0] < x_low and x_high < renderer.view_x[1]
+            row, column = renderer.pixel(0.5 * (x_low + x_high), 0.5 * (y_low + y_high))
+            assert tuple(frame[row, column]) in (VEHICLE, OCCLUDER)
+        for _ in range(5):  # the view is the episode's
+            env.step({a: env.action_space(a).sample() * 0 for a in env.agents})
+            assert env.render().shape == frame.shape
+        widths.add(frame.shape[1])
+    assert len(widths) == 2
 
 
 def test_crowd_env_with_several_lanes_parked_cars_and_a_subset_learned():

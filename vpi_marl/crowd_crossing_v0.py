@@ -58,11 +58,16 @@ Environment card
   ``(B, ...)`` arrays with automatic reset (:mod:`vpi_marl.crowd.env`);
   ``vpi_marl.torchrl.CrowdCrossingEnv`` is the same as a native TorchRL env.
 * **Rendering**: ``rgb_array`` (and ``human`` with pygame): every vehicle, present
-  pedestrian and parked car, top-down.
+  pedestrian and parked car, top-down. The view is fixed for an episode and holds
+  every road user where it starts (60 m of road or more, symmetric about the
+  crossing: the frames of episodes with vehicles far out are wider), so a vehicle
+  stays in view until it has driven as far past the crossing, long after its episode
+  ended.
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -82,8 +87,13 @@ from vpi_marl.rendering import Renderer
 from vpi_marl.scenario import checked_options, checked_seed
 from vpi_marl.specs import SpecLike
 
-#: The x range [m] of a crowd's frames: both directions' approaches.
+#: The least x range [m] of a crowd's frames: both directions' approaches.
 CROWD_VIEW_X = (-30.0, 30.0)
+#: The view's half-width grows in steps of this [m] (frame widths of 240 px, a multiple
+#: of the video codecs' 16) to hold every road user of an episode's start with
+#: VIEW_MARGIN [m] to spare.
+VIEW_STEP = 10.0
+VIEW_MARGIN = 2.0
 
 __all__ = ["PEDESTRIAN_OBS", "VEHICLE_OBS", "batched_env", "env", "parallel_env", "raw_env"]
 
@@ -254,8 +264,7 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; nothing to render")
             return None
-        if self._renderer is None:
-            self._renderer = crowd_renderer(self.sim.params, self.sim.road.width)
+        self._renderer = crowd_renderer(self.sim, 0, self._renderer)
         frame = crowd_frame(self._renderer, self.sim, 0)
         if self.render_mode == "rgb_array":
             return frame
@@ -269,10 +278,35 @@ class raw_env(ParallelEnv[str, np.ndarray, Any]):
             self._renderer.close()
 
 
-def crowd_renderer(params: Any, road_width: float) -> Renderer:
-    """A renderer whose view holds both kerbs' spawn slots (no paper marks)."""
-    depth = SLOT_ROWS * SLOT_SPACING - params.ped_start_y + 0.5
-    return Renderer(params, view_y=(-depth, road_width + depth), marks=False, view_x=CROWD_VIEW_X)
+def crowd_view_x(sim: Any, row: int) -> tuple[float, float]:
+    """The x range [m] of the frames of crowd ``row``'s episode (a CrowdSimulation's).
+
+    Symmetric about the crossing, :data:`CROWD_VIEW_X` or wider, by :data:`VIEW_STEP`, so
+    as to hold every vehicle, parked car and pedestrian where the episode starts. No
+    vehicle is ever farther upstream than at the start, so each stays in view until it
+    has driven as far past the crossing (its episode ended when it cleared the
+    crosswalk).
+    """
+    scenario = sim.scenarios[row]
+    boxes = [*scenario.vehicle_boxes(sim.params, sim.road), *scenario.occluders]
+    reach = max([abs(x) for box in boxes for x in box[:2]] + np.abs(scenario.ped_x).tolist())
+    half = max(CROWD_VIEW_X[1], VIEW_STEP * math.ceil((reach + VIEW_MARGIN) / VIEW_STEP))
+    return (-half, half)
+
+
+def crowd_renderer(sim: Any, row: int, current: Renderer | None = None) -> Renderer:
+    """A renderer for crowd ``row``'s episode: both kerbs' spawn slots, :func:`crowd_view_x`.
+
+    ``current`` if it has that view already (else it is closed); no paper marks.
+    """
+    view_x = crowd_view_x(sim, row)
+    if current is not None and current.view_x == view_x:
+        return current
+    if current is not None:
+        current.close()
+    p = sim.params
+    depth = SLOT_ROWS * SLOT_SPACING - p.ped_start_y + 0.5
+    return Renderer(p, view_y=(-depth, sim.road.width + depth), marks=False, view_x=view_x)
 
 
 def crowd_frame(renderer: Renderer, sim: Any, row: int) -> np.ndarray:

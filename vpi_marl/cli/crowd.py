@@ -183,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         from vpi_marl.crowd_crossing_v0 import crowd_frame, crowd_renderer
 
-        renderer = crowd_renderer(sim.params, sim.road.width)
+        renderer = crowd_renderer(sim, 0)
         fps = 1.0 / params.dt if args.fps is None else args.fps
         with VideoWriter(args.video, fps) as writer:
             writer.append(crowd_frame(renderer, sim, 0))

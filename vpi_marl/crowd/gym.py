@@ -78,8 +78,7 @@ class CrowdAgentEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             return None
         from vpi_marl.crowd_crossing_v0 import crowd_frame, crowd_renderer
 
-        if self._renderer is None:
-            self._renderer = crowd_renderer(self.base.params, self.base.sim.road.width)
+        self._renderer = crowd_renderer(self.base.sim, 0, self._renderer)
         frame: np.ndarray = crowd_frame(self._renderer, self.base.sim, 0)
         return frame
 
