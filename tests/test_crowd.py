@@ -698,6 +698,23 @@ def test_a_vehicles_reward_charges_its_lost_speed_and_its_command():
     assert (rewards["vehicle_0"][1] < rewards["vehicle_0"][0] <= 0.0).all()  # braking costs
 
 
+def test_a_straight_crossing_earns_a_pedestrian_1_whatever_its_spawn_row():
+    spec = {"type": "crowd_crossing", "vehicles_per_lane": 0, "spawn_window": 0.0}
+    env = crowd_crossing_v0.parallel_env(scenario=spec, learned="pedestrians")
+    env.reset(seed=0)
+    starts = env.sim.scenarios[0].ped_y
+    assert len(set(starts[:3].tolist())) > 1 and len(set(starts[3:].tolist())) > 1  # rows
+    straight = {a: np.array([0.0, 1.4]) for a in env.agents}
+    _, rewards, _, _, _ = env.step(straight)
+    assert set(rewards.values()) == {0.0}  # on the pavement
+    totals = dict(rewards)
+    while env.agents:
+        _, rewards, _, _, _ = env.step({a: straight[a] for a in env.agents})
+        for agent, reward in rewards.items():
+            totals[agent] += reward
+    assert totals == pytest.approx(dict.fromkeys(totals, 1.0), abs=1e-12)
+
+
 def test_the_batched_env_ends_agents_and_resets_rows():
     env = crowd_crossing_v0.batched_env(4, learned="pedestrians")
     env.reset(seed=0)

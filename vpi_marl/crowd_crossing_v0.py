@@ -39,10 +39,12 @@ Environment card
     pedestrians, each ``[x - front, y, vx, vy, mask]`` in its lane's frame
     (:mod:`vpi_marl.crowd.vehicles`).
 * **Rewards**: a pedestrian gets its progress across the road per step over the road
-  width (1 for a whole crossing); a vehicle ``-0.1 ((v_0 - v) / max(v_0, 1 m/s))^2``
-  per step (its speed's distance from the desired one, below or above, as
-  crossing_v0's speed term; a vehicle that waits pays for every step until its episode
-  ends) minus ``0.01 u^2``; a road user in a collision gets -100.
+  width, counted from kerb to far kerb only (q clipped to ``[0, road width]``): 1 for a
+  whole crossing whatever its spawn row, nothing for walking on the pavement; a
+  vehicle ``-0.1 ((v_0 - v) / max(v_0, 1 m/s))^2`` per step (its speed's distance
+  from the desired one, below or above, as crossing_v0's speed term; a vehicle that
+  waits pays for every step until its episode ends) minus ``0.01 u^2``; a road user in
+  a collision gets -100.
 * **Episode end**: a collision terminates every agent; a pedestrian is terminated once
   it has crossed (phase finish), a vehicle once its rear bumper has cleared the
   crosswalk; the time limit (``time_limit``, default 20 s here) truncates the rest.

@@ -291,8 +291,11 @@ class BatchedCrowdEnv(PettingZooAttributes):
         self._ended[rows] = False
 
     def _progress_now(self) -> np.ndarray:
+        """Each pedestrian's progress across the road [m]: q clipped to [0, road width]."""
         w, sim = self.sim.world, self.sim
-        return progress(w.ped_y, sim.from_far_side, sim.road.width)
+        width = sim.road.width
+        across: np.ndarray = np.clip(progress(w.ped_y, sim.from_far_side, width), 0.0, width)
+        return across
 
     def step(
         self, actions: Mapping[str, Any]
