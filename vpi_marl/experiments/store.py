@@ -67,7 +67,8 @@ AGENT_COLUMNS: tuple[tuple[str, str], ...] = (
     ("lane", "INTEGER"),  # a vehicle's lane, 0 at the near kerb
     ("layer", "TEXT"),  # the road user's interaction layer ('learned': its actions)
     ("from_far_side", "INTEGER"),  # 0/1: a pedestrian from the far kerb
-    ("spawn_time", "REAL"),  # a pedestrian's drawn spawn time [s] (it may appear later)
+    ("spawn_time", "REAL"),  # a pedestrian's drawn spawn time [s]
+    ("appearance_time", "REAL"),  # when it appeared (later if its slot was taken) [s]
     ("desired_speed", "REAL"),  # v0 of a pedestrian, v_0,veh of a vehicle [m/s]
     ("gap_threshold", "REAL"),  # a pedestrian's tau_gap [s]
     ("waiting_time", "REAL"),  # in phase wait, at the kerb or on a lane line [s]
