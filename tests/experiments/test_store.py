@@ -173,3 +173,15 @@ def test_an_agents_table_without_the_newer_columns_is_read_but_not_added_to(tmp_
     assert (agent["lane"], agent["layer"]) == (1, None)
     with pytest.raises(ValueError, match=r"written before the column\(s\) \['agents.layer'\]"):
         store.connect(tmp_path)
+
+
+def test_an_empty_agents_table_without_the_newer_columns_is_made_anew(tmp_path):
+    # a one-on-one run's store: resuming it needs no crowd column
+    connection = store.connect(tmp_path)
+    with connection:
+        connection.execute("ALTER TABLE agents DROP COLUMN appearance_time")
+    connection.close()
+    connection = store.connect(tmp_path)
+    columns = [row[1] for row in connection.execute("PRAGMA table_info(agents)")]
+    connection.close()
+    assert columns == list(store.AGENT_COLUMN_NAMES)

@@ -139,23 +139,32 @@ _TABLES = "SELECT name FROM sqlite_master WHERE type = 'table'"
 def connect(directory: str | Path) -> sqlite3.Connection:
     """Open (creating if needed) the store of a run directory, to add episodes.
 
+    An empty ``agents`` table (a one-on-one run's) written before one of its columns
+    was added is made anew with every column.
+
     Raises:
         ValueError: for a store written by vpi_marl 0.1.0, or by an earlier build without
-            every column; either is left as it is.
+            every column (an ``agents`` column only if it holds crowds); either is left as
+            it is.
     """
     path = Path(directory)
+    outdated_agents = False  # an empty agents table without every column: made anew
     if (path / DATABASE).is_file():
         check = open_readonly(path)
         try:
             legacy = is_legacy(check)
             present = _columns(check)
             agents = [row[1] for row in check.execute("PRAGMA table_info(agents)")]
+            crowds = bool(agents) and check.execute("SELECT 1 FROM agents LIMIT 1").fetchone()
         finally:
             check.close()
         if legacy:
             raise ValueError(legacy_message(path))
         absent = [name for name in COLUMN_NAMES if name not in present]
-        absent += [f"agents.{name}" for name in AGENT_COLUMN_NAMES if agents and name not in agents]
+        missing_agents = [name for name in AGENT_COLUMN_NAMES if agents and name not in agents]
+        outdated_agents = bool(missing_agents) and not crowds
+        if crowds:
+            absent += [f"agents.{name}" for name in missing_agents]
         if present and absent:
             raise ValueError(
                 f"{directory} holds results written before the column(s) {absent} were "
@@ -173,6 +182,8 @@ def connect(directory: str | Path) -> sqlite3.Connection:
         connection.execute(f"CREATE TABLE IF NOT EXISTS episodes ({columns}, PRIMARY KEY ({key}))")
         connection.execute("CREATE TABLE IF NOT EXISTS config (key TEXT PRIMARY KEY, value TEXT)")
         agent_columns = ", ".join(f"{name} {kind}" for name, kind in AGENT_COLUMNS)
+        if outdated_agents:  # a one-on-one run's: no rows to lose
+            connection.execute("DROP TABLE agents")
         connection.execute(
             f"CREATE TABLE IF NOT EXISTS agents ({agent_columns}, PRIMARY KEY ({key}, agent))"
         )
