@@ -337,6 +337,130 @@ def test_duplicate_of_a_builtin_name_keeps_the_builtin(
     assert vpi_marl.run_episode(seed=0).metrics["predictor_layer"] == "constant_velocity"
 
 
+def test_two_hookimpls_of_one_hook_in_one_plugin_both_register(
+    add_plugin: Callable[[str, object], str],
+) -> None:
+    @hookimpl(specname="register_predictors")
+    def first(register: Callable[..., None]) -> None:
+        register("first_of_two", StandingStillPredictor)
+
+    @hookimpl(specname="register_predictors")
+    def second(register: Callable[..., None]) -> None:
+        register("second_of_two", StandingStillPredictor)
+
+    add_plugin("two_impls_plugin", types.SimpleNamespace(first=first, second=second))
+    assert {"first_of_two", "second_of_two"} <= set(registry.names("predictor"))
+    assert registry.failed_plugins() == []
+
+
+def test_a_raising_second_hookimpl_drops_the_plugins_layers_of_that_kind(
+    add_plugin: Callable[[str, object], str],
+) -> None:
+    @hookimpl(specname="register_predictors")
+    def first(register: Callable[..., None]) -> None:
+        register("kept_of_two", StandingStillPredictor)
+
+    @hookimpl(specname="register_predictors")
+    def second(register: Callable[..., None]) -> None:
+        raise RuntimeError("second")
+
+    add_plugin("raising_second_plugin", types.SimpleNamespace(first=first, second=second))
+    with pytest.warns(RuntimeWarning, match="'raising_second_plugin'"):
+        assert registry.names("predictor") == _builtin_names("predictor")
+    (failure,) = registry.failed_plugins()
+    assert (failure.kind, failure.error) == (
+        "predictor",
+        "register_predictors: RuntimeError: second",
+    )
+
+
+def test_an_unknown_hook_is_reported_with_a_close_match(
+    add_plugin: Callable[[str, object], str],
+) -> None:
+    @hookimpl
+    def register_vehicle_controller(register: Callable[..., None]) -> None:  # misspelt
+        register("misspelt_vehicle", StandingStillPredictor)
+
+    plugin = types.SimpleNamespace(
+        register_vehicle_controller=register_vehicle_controller,
+        register_predictors=_hook(("beside_misspelt", StandingStillPredictor)),
+    )
+    add_plugin("misspelt_plugin", plugin)
+    with pytest.warns(RuntimeWarning) as record:
+        registry.layers()
+    assert [str(w.message) for w in record] == [
+        "vpi_marl plugin 'misspelt_plugin' from distribution '<runtime>' failed (unknown "
+        "hook(s) ['register_vehicle_controller'] ('register_vehicle_controller': did you "
+        "mean 'register_vehicle_controllers'?); valid hooks: "
+        + ", ".join(HOOK_OF_KIND.values())
+        + "); that hook is never called"
+    ]
+    (failure,) = registry.failed_plugins()
+    assert (failure.plugin, failure.kind) == ("misspelt_plugin", None)
+    assert failure.consequence == "that hook is never called"
+    # Its other hooks are called.
+    assert registry.resolve("predictor", "beside_misspelt").plugin == "misspelt_plugin"
+    assert "misspelt_vehicle" not in registry.names("vehicle")
+
+
+def test_an_optional_unknown_hook_is_not_a_failure(
+    add_plugin: Callable[[str, object], str],
+) -> None:
+    @hookimpl(optionalhook=True)
+    def register_future_layers(register: Callable[..., None]) -> None:
+        pass
+
+    plugin = types.SimpleNamespace(
+        register_future_layers=register_future_layers,
+        register_predictors=_hook(("beside_optional", StandingStillPredictor)),
+    )
+    add_plugin("optional_hook_plugin", plugin)
+    assert "beside_optional" in registry.names("predictor")
+    assert registry.failed_plugins() == []
+
+
+def test_a_hook_without_hookimpl_is_reported(add_plugin: Callable[[str, object], str]) -> None:
+    def register_vehicle_controllers(register: Callable[..., None]) -> None:
+        register("unmarked_vehicle", StandingStillPredictor)
+
+    plugin = types.SimpleNamespace(
+        register_vehicle_controllers=register_vehicle_controllers,
+        register_predictors=_hook(("beside_unmarked", StandingStillPredictor)),
+    )
+    add_plugin("unmarked_plugin", plugin)
+    with pytest.warns(RuntimeWarning, match="'unmarked_plugin'.*not marked @hookimpl"):
+        assert "unmarked_vehicle" not in registry.names("vehicle")
+    assert registry.failed_plugins() == [
+        plugins.PluginFailure(
+            "unmarked_plugin",
+            "<runtime>",
+            "register_vehicle_controllers is not marked @hookimpl (from vpi_marl import hookimpl)",
+            consequence="that function is never called",
+        )
+    ]
+    assert "beside_unmarked" in registry.names("predictor")
+
+
+def test_a_plugin_that_implements_no_hook_is_reported(
+    add_plugin: Callable[[str, object], str],
+) -> None:
+    def register_vehicle_controller(register: Callable[..., None]) -> None:  # neither
+        register("lost_vehicle", StandingStillPredictor)
+
+    add_plugin(
+        "hookless_plugin",
+        types.SimpleNamespace(register_vehicle_controller=register_vehicle_controller),
+    )
+    with pytest.warns(RuntimeWarning, match="'hookless_plugin'.*it registers no layers"):
+        registry.layers()
+    (failure,) = registry.failed_plugins()
+    assert failure.plugin == "hookless_plugin"
+    assert failure.consequence == "it registers no layers"
+    assert "it implements none of the hooks register_gap_estimators, " in failure.error
+    assert "without @hookimpl" in failure.error
+    _assert_builtins_intact()
+
+
 @pytest.mark.parametrize("flag", ["trylast", "tryfirst"])
 def test_an_ordering_flag_does_not_let_a_plugin_take_a_builtin_name(
     add_plugin: Callable[[str, object], str], flag: str

@@ -49,16 +49,18 @@ RUNTIME_DISTRIBUTION = "<runtime>"
 
 @dataclass(frozen=True)
 class PluginFailure:
-    """A plugin that could not be loaded, or one of whose registrations failed.
+    """A plugin that did not load, one of whose registrations failed, or an uncalled hook.
 
     ``kind`` is the layer kind whose registration failed (its layers of that kind were
-    dropped), None for a plugin that did not load at all.
+    dropped); None for the others. ``consequence`` says what a failure without a kind
+    cost, None for a plugin that did not load at all.
     """
 
     plugin: str
     distribution: str
     error: str
     kind: str | None = None
+    consequence: str | None = None
 
 
 @dataclass

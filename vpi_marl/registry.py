@@ -5,12 +5,15 @@ changes, in registration order (built-ins first, whatever a hookimpl's ordering 
 say). Unknown names fail with the list of registered names of that kind. A hook that
 raises, or a name registered a second time, is a failure of the plugin responsible: it
 is warned about once per plugin manager, listed by :func:`failed_plugins`, and that
-plugin's layers of that kind are dropped while every other plugin's stay.
+plugin's layers of that kind are dropped while every other plugin's stay. So is a hook
+the host never calls: a hook implementation of no hook (a misspelt name), a function
+named after a hook but not marked ``@hookimpl``, and a plugin that implements no hook.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,10 +21,11 @@ from typing import Any
 import pluggy
 
 from vpi_marl import plugins
+from vpi_marl.hookspecs import HOOK_OF_KIND
 from vpi_marl.kinds import KIND_NAMES, KINDS
 from vpi_marl.params import Params, make_params
 from vpi_marl.protocols import ActionDriven, implements
-from vpi_marl.settings import Settings
+from vpi_marl.settings import Settings, unknown_names
 
 #: Every layer kind (:data:`vpi_marl.kinds.KINDS`), in the table's order.
 LAYER_KINDS: tuple[str, ...] = KIND_NAMES
@@ -75,7 +79,9 @@ def _collect_if_changed() -> _Collection:
     if _collection is None or _collection.key != key:
         layers, failures = _collect(manager)
         for failure in failures:
-            plugins.warn_failure(failure, "its layers of that kind were dropped")
+            plugins.warn_failure(
+                failure, failure.consequence or "its layers of that kind were dropped"
+            )
         _collection = _Collection(key, layers, failures)
     return _collection
 
@@ -88,9 +94,9 @@ def _collect(
     order = [name for name, _ in manager.list_name_plugin()]
     for layer_kind in KINDS:
         kind, hook_name = layer_kind.name, layer_kind.hook
-        impls = {
-            impl.plugin_name: impl for impl in getattr(manager.hook, hook_name).get_hookimpls()
-        }
+        impls: dict[str, list[pluggy.HookImpl]] = {}
+        for impl in getattr(manager.hook, hook_name).get_hookimpls():
+            impls.setdefault(impl.plugin_name, []).append(impl)
         for plugin_name in order:
             if plugin_name not in impls:
                 continue
@@ -121,13 +127,67 @@ def _collect(
                 _mine[name] = LayerEntry(_kind, name, factory, _plugin, _dist, settings)
 
             try:
-                impls[plugin_name].function(register=register)
+                for impl in impls[plugin_name]:
+                    impl.function(register=register)
             except Exception as error:  # one broken plugin must not hide the others
                 message = f"{hook_name}: {type(error).__name__}: {error}"
                 failures.append(plugins.PluginFailure(plugin_name, dist, message, kind))
                 continue
             collected[kind].update(mine)
+    for plugin_name, plugin in manager.list_name_plugin():
+        failures.extend(_uncalled_hooks(manager, plugin_name, plugin))
     return collected, failures
+
+
+def _uncalled_hooks(
+    manager: pluggy.PluginManager, plugin_name: str, plugin: object
+) -> list[plugins.PluginFailure]:
+    """A plugin's hooks the host never calls: unknown hooks, unmarked ones, or none at all.
+
+    The per-plugin form of :meth:`pluggy.PluginManager.check_pending` (which stops at
+    the first unknown hook of any plugin), with the functions named after a hook but
+    not marked ``@hookimpl``.
+    """
+    dist = plugins.distribution_of(plugin_name)
+    hooks = list(HOOK_OF_KIND.values())
+    callers = manager.get_hookcallers(plugin) or []
+    failures = [
+        plugins.PluginFailure(
+            plugin_name,
+            dist,
+            unknown_names("hook", [caller.name], hooks),
+            consequence="that hook is never called",
+        )
+        for caller in callers
+        if not caller.has_spec()
+        and any(impl.plugin is plugin and not impl.optionalhook for impl in caller.get_hookimpls())
+    ]
+    unmarked = [
+        name
+        for name in hooks
+        if callable(inspect.getattr_static(plugin, name, None))
+        and manager.parse_hookimpl_opts(plugin, name) is None
+    ]
+    failures += [
+        plugins.PluginFailure(
+            plugin_name,
+            dist,
+            f"{name} is not marked @hookimpl (from vpi_marl import hookimpl)",
+            consequence="that function is never called",
+        )
+        for name in unmarked
+    ]
+    if not callers and not unmarked:
+        failures.append(
+            plugins.PluginFailure(
+                plugin_name,
+                dist,
+                f"it implements none of the hooks {', '.join(hooks)} "
+                "(a hook function without @hookimpl?)",
+                consequence="it registers no layers",
+            )
+        )
+    return failures
 
 
 def _check_settings_class(owner: str, settings: Any) -> None:

@@ -175,6 +175,23 @@ def test_failed_plugins_are_listed_with_distribution_consequence_and_error(capsy
     assert ("predictor", "constant_velocity", "cli_shadowing_plugin", "<runtime>") not in rows
 
 
+def test_a_hook_that_is_never_called_is_listed_with_what_it_costs(capsys):
+    def register_vehicle_controllers(register):  # no @hookimpl
+        register("cli_unmarked", ConstantVelocityPredictor)
+
+    plugin = types.SimpleNamespace(register_vehicle_controllers=register_vehicle_controllers)
+    plugins.register_plugin(plugin, name="cli_unmarked_plugin")
+    try:
+        assert main(["plugins"]) == 0
+    finally:
+        plugins.unregister_plugin("cli_unmarked_plugin")
+    failed = capsys.readouterr().out.split("\n\nplugins that failed:\n")[1]
+    assert failed.splitlines() == [
+        "  cli_unmarked_plugin (<runtime>): that function is never called: "
+        "register_vehicle_controllers is not marked @hookimpl (from vpi_marl import hookimpl)"
+    ]
+
+
 def test_the_listing_beside_broken_plugin_distributions_exits_0(run_cli):
     out = run_cli("plugins")
     assert out.returncode == 0, out.stderr

@@ -55,7 +55,9 @@ def example(entry: LayerEntry, settings: type[Settings]) -> str:
 
 
 def consequence(failure: plugins.PluginFailure) -> str:
-    """What a failure cost: the whole plugin, or its layers of the failing kind."""
+    """What a failure cost: the whole plugin, its layers of the failing kind, or a hook."""
+    if failure.consequence is not None:
+        return failure.consequence
     if failure.kind is None:
         return "not loaded"
     return f"its {failure.kind} layers are not registered"
