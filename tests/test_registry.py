@@ -9,7 +9,7 @@ import pytest
 
 from vpi_marl import hookimpl, plugins, registry, run_episode
 from vpi_marl.params import Params, make_params
-from vpi_marl.settings import REQUIRED, Settings, setting
+from vpi_marl.settings import REQUIRED, Settings, check_declaration, setting
 from vpi_marl.specs import LayerSpec
 
 
@@ -144,3 +144,87 @@ def test_a_settings_field_without_a_unit_and_a_doc_is_the_plugins_failure():
     finally:
         plugins.unregister_plugin(name)
         plugins.reset_plugins()
+
+
+@dataclass(frozen=True)
+class ListSetting(Settings):
+    gains: list[float] = setting((1.0,), "-", "gains")  # noqa: RUF009 (the unsupported type)
+
+
+@dataclass(frozen=True)
+class DictSetting(Settings):
+    table: dict = setting(None, "-", "a table")  # noqa: RUF009 (the unsupported type)
+
+
+@dataclass(frozen=True)
+class TextTuple(Settings):
+    modes: tuple[str, ...] = setting(("a",), "-", "modes")
+
+
+@dataclass(frozen=True)
+class TextOrInt(Settings):
+    mode: str | int = setting("a", "-", "a mode")
+
+
+@dataclass(frozen=True)
+class DefaultOutOfRange(Settings):
+    max_accel: float = setting(-1.0, "m/s^2", "the bound", ge=0.0)
+
+
+@dataclass(frozen=True)
+class DefaultOfTheWrongType(Settings):
+    max_accel: float = setting("fast", "m/s^2", "the bound")
+
+
+@dataclass(frozen=True)
+class DefaultNotAChoice(Settings):
+    order: int = setting(3, "-", "the order", choices=(1, 2))
+
+
+@pytest.mark.parametrize(
+    ("settings", "reported"),
+    [
+        (ListSetting, "field 'gains': type list[float] is not supported; supported: bool, int"),
+        (DictSetting, "field 'table': type dict is not supported"),
+        (TextTuple, "field 'modes': type tuple[str, ...] is not supported"),
+        (TextOrInt, "field 'mode': type str | int is not supported"),
+        (
+            DefaultOutOfRange,
+            "field 'max_accel': the default -1.0 is not allowed by the field (max_accel = "
+            "-1.0: must be >= 0 [m/s^2]); allowed: a finite number, >= 0",
+        ),
+        (
+            DefaultOfTheWrongType,
+            "field 'max_accel': the default 'fast' is not allowed by the field (max_accel = "
+            "'fast': expected a finite number [m/s^2]); allowed: a finite number",
+        ),
+        (DefaultNotAChoice, "field 'order': the default 3 is not allowed"),
+    ],
+    ids=lambda value: value.__name__ if isinstance(value, type) else "",
+)
+def test_a_bad_settings_declaration_is_the_plugins_failure_at_registration(settings, reported):
+    @hookimpl
+    def register_declared(register):
+        register("test_badly_declared", DriftingPredictor, settings=settings)
+
+    plugins.reset_plugins()
+    name = plugins.register_plugin(
+        types.SimpleNamespace(register_predictors=register_declared), name="badly_declared"
+    )
+    try:
+        with pytest.warns(RuntimeWarning, match="'badly_declared'"):
+            assert "test_badly_declared" not in registry.names("predictor")
+        (failure,) = registry.failed_plugins()
+        assert (failure.plugin, failure.kind) == ("badly_declared", "predictor")
+        prefix = "register_predictors: TypeError: predictor 'test_badly_declared': settings "
+        assert failure.error.startswith(prefix + f"{settings.__name__} {reported}")
+    finally:
+        plugins.unregister_plugin(name)
+        plugins.reset_plugins()
+
+
+def test_every_built_in_settings_declaration_is_allowed():
+    check_declaration(Params)
+    declared = [e.settings for es in registry.layers().values() for e in es.values()]
+    for settings in filter(None, declared):
+        check_declaration(settings)

@@ -25,7 +25,7 @@ from vpi_marl.hookspecs import HOOK_OF_KIND
 from vpi_marl.kinds import KIND_NAMES, KINDS
 from vpi_marl.params import Params, make_params
 from vpi_marl.protocols import ActionDriven, implements
-from vpi_marl.settings import Settings, unknown_names
+from vpi_marl.settings import Settings, check_declaration, unknown_names
 
 #: Every layer kind (:data:`vpi_marl.kinds.KINDS`), in the table's order.
 LAYER_KINDS: tuple[str, ...] = KIND_NAMES
@@ -191,7 +191,11 @@ def _uncalled_hooks(
 
 
 def _check_settings_class(owner: str, settings: Any) -> None:
-    """Raise TypeError unless ``settings`` is a Settings dataclass declared with setting()."""
+    """Raise TypeError unless ``settings`` is a Settings dataclass of setting() fields.
+
+    Each field of a supported type (:data:`vpi_marl.settings.SUPPORTED_TYPES`), with a
+    default its own declaration allows.
+    """
     if not (isinstance(settings, type) and issubclass(settings, Settings)):
         raise TypeError(
             f"{owner}: settings must be a vpi_marl.settings.Settings dataclass, got {settings!r}"
@@ -204,6 +208,10 @@ def _check_settings_class(owner: str, settings: Any) -> None:
             f"{owner}: settings {settings.__name__} field(s) {bare} must be declared with "
             "vpi_marl.settings.setting(default, unit, doc, ...)"
         )
+    try:
+        check_declaration(settings)
+    except TypeError as error:
+        raise TypeError(f"{owner}: settings {settings.__name__} {error}") from None
 
 
 def layers() -> dict[str, dict[str, LayerEntry]]:

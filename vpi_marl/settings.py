@@ -12,8 +12,10 @@ and registers it with the factory (``register(name, factory, settings=MySettings
 
 Supported field types: ``bool``, ``int``, ``float``, ``str`` (with ``choices`` for an
 enumeration), ``tuple[float, ...]`` and any of them ``| None``. An ``int`` given for a
-``float`` field is stored as a float. A setting declared with :data:`REQUIRED` as its
-default has no default: it must be given (a trained policy's checkpoint, say).
+``float`` field is stored as a float. :func:`check_declaration` refuses a class with
+another field type or a default its own field refuses. A setting declared with
+:data:`REQUIRED` as its default has no default: it must be given (a trained policy's
+checkpoint, say).
 """
 
 from __future__ import annotations
@@ -114,6 +116,34 @@ def _field_types(cls: type) -> dict[str, tuple[Any, bool]]:
             hint = args[0] if len(args) == 1 else hint
         out[name] = (hint, optional)
     return out
+
+
+#: The field types a settings class may declare, each also ``| None``.
+SUPPORTED_TYPES: tuple[Any, ...] = (bool, int, float, str, tuple[float, ...])
+
+
+def check_declaration(cls: type) -> None:
+    """Raise TypeError for a field of an unsupported type, or a default its field refuses.
+
+    For the host to refuse a plugin's settings class when it is registered.
+    """
+    for f in dataclasses.fields(cls):
+        kind, _ = _field_types(cls)[f.name]
+        if kind not in SUPPORTED_TYPES:
+            shown = kind.__name__ if isinstance(kind, type) else str(kind)
+            raise TypeError(
+                f"field {f.name!r}: type {shown} is not supported; supported: bool, int, "
+                "float, str, tuple[float, ...], each also | None"
+            )
+        if f.default is REQUIRED:
+            continue
+        try:
+            _check(cls, f, f.default)
+        except ValueError as error:
+            raise TypeError(
+                f"field {f.name!r}: the default {f.default!r} is not allowed by the field "
+                f"({error}); allowed: {allowed(cls, f)}"
+            ) from None
 
 
 def allowed(cls: type, f: dataclasses.Field[Any]) -> str:
