@@ -155,3 +155,18 @@ def test_parse_value_reads_command_line_text_by_the_field_type():
     assert Example.parse_value("path", "null") is None  # None where None is allowed
     assert WithRequired.parse_value("checkpoint", "null") == "null"  # not here
     assert Example.parse_value("gain", "fast") == "fast"  # left for the range check
+
+
+@dataclass(frozen=True)
+class IntChoices(Settings):
+    """An enumeration of integers."""
+
+    order: int = setting(1, "-", "the order", choices=(1, 2))
+
+
+def test_an_int_choice_is_stored_as_the_choice():
+    stored = IntChoices(order=2.0).order
+    assert (stored, type(stored)) == (2, int)
+    assert type(IntChoices(order=np.int64(2)).order) is int
+    with pytest.raises(ValueError, match=r"order = True: expected one of \[1, 2\]"):
+        IntChoices(order=True)

@@ -1,7 +1,9 @@
 """Layer specs: a registered name or {"type": name, **settings}, checked when made."""
 
+import json
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
 from tests.broken_plugins import registered
@@ -214,3 +216,32 @@ def test_a_double_quoted_value_must_be_one_json_string():
         parse_spec_text("vehicle", 'policy:checkpoint="C:\\d\\x"')
     with pytest.raises(ValueError, match="a double-quoted value must be one JSON string"):
         parse_spec_text("vehicle", 'policy:checkpoint="a" "b"')
+
+
+@pytest.mark.parametrize(
+    ("value", "label"),
+    [
+        (np.float32(0.5), "kalman(sigma_a=0.5)"),
+        (np.float64(0.25), "kalman(sigma_a=0.25)"),
+        (np.int64(2), "kalman(sigma_a=2)"),
+        (0.5, "kalman(sigma_a=0.5)"),
+        (1, "kalman(sigma_a=1)"),  # as given: a stored label of an int stays
+    ],
+)
+def test_numpy_settings_are_plain_in_the_label_and_the_config(value, label):
+    spec = LayerSpec.of("predictor", {"type": "kalman", "sigma_a": value})
+    assert spec.label == label
+    assert json.loads(json.dumps(spec.as_config())) == spec.as_config()
+    assert type(dict(spec.given)["sigma_a"]) in (int, float)
+
+
+def test_a_numpy_array_setting_is_a_plain_list_in_the_label():
+    speeds = np.array([1.0, 1.5])
+    spec = LayerSpec.of("scenario", {"type": "crowd_crossing", "desired_speeds": speeds})
+    assert spec.label == "crowd_crossing(desired_speeds=[1.0, 1.5])"
+    assert spec.as_config() == {"type": "crowd_crossing", "desired_speeds": [1.0, 1.5]}
+    listed = LayerSpec.of(
+        "scenario", {"type": "crowd_crossing", "desired_speeds": [np.float64(1.0), 1.5]}
+    )
+    assert listed.label == spec.label
+    assert spec.settings() == listed.settings()

@@ -179,10 +179,11 @@ def _check(cls: type, f: dataclasses.Field[Any], value: Any) -> Any:
         raise ValueError(f"{name} is required: {meta['doc']} ({allowed(cls, f)})")
     if value is None and optional:
         return None
-    if meta.get("choices") is not None:
-        if value not in meta["choices"]:
-            raise ValueError(f"{name} = {value!r}: expected one of {list(meta['choices'])}")
-        return value
+    choices = meta.get("choices")
+    if choices is not None:
+        if value not in choices or isinstance(value, bool) is not (kind is bool):
+            raise ValueError(f"{name} = {value!r}: expected one of {list(choices)}")
+        return choices[choices.index(value)]  # the choice itself: 2 for 2.0
     if kind is bool:
         if not isinstance(value, bool):
             raise ValueError(f"{name} = {value!r}: expected True or False")

@@ -18,6 +18,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from vpi_marl import registry
 from vpi_marl.kinds import KIND, KIND_NAMES
 from vpi_marl.params import PARAM_NAMES, Params
@@ -29,7 +31,10 @@ SpecLike = Any
 
 @dataclass(frozen=True)
 class LayerSpec:
-    """A checked spec: the layer's kind, registered name and settings as given."""
+    """A checked spec: the layer's kind, registered name and settings as given.
+
+    numpy scalars and arrays given are kept as Python numbers and lists.
+    """
 
     kind: str
     type: str
@@ -65,7 +70,7 @@ class LayerSpec:
             raise ValueError(
                 f"{kind} = {spec!r}: expected a registered name or {{'type': name, **settings}}"
             )
-        out = cls(kind, name, tuple(sorted(given.items())))
+        out = cls(kind, name, tuple(sorted((k, _plain(v)) for k, v in given.items())))
         out.settings()  # checks the name and the settings now
         return out
 
@@ -106,6 +111,17 @@ class LayerSpec:
         if not self.given:
             return self.type
         return {"type": self.type, **dict(self.given)}
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays as Python numbers and lists (labels, JSON)."""
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    if isinstance(value, list):
+        return [_plain(element) for element in value]
+    if isinstance(value, tuple):
+        return tuple(_plain(element) for element in value)
+    return value
 
 
 def spec_label(spec: str | Mapping[str, Any] | Sequence[Any]) -> str:
