@@ -121,6 +121,45 @@ def test_readme_plugin_example_registers_a_working_predictor() -> None:
     assert "last_velocity" not in registry.names("predictor")
 
 
+def test_the_guides_accelerate_predicts_as_the_example_plugin(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # docs/plugins.md section 14's shared equation, against the example's predict.
+    guide = (ROOT / "docs" / "plugins.md").read_text()
+    (code,) = re.findall(
+        r"^```py\n(import numpy as np\n\n\ndef accelerate.*?)^```$", guide, re.S | re.M
+    )
+    namespace: dict[str, object] = {}
+    exec(code, namespace)
+    path = ROOT / "plugins" / "vpi-marl-example-predictor" / "vpi_marl_example_predictor.py"
+    spec = importlib.util.spec_from_file_location("guide_example_predictor", path)
+    assert spec is not None and spec.loader is not None
+    example = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, example)  # for its dataclass
+    spec.loader.exec_module(example)
+    settings = example.ConstantAccelerationSettings(max_accel=0.5)
+    predictor = example.ConstantAccelerationPredictor(vpi_marl.make_params("paper"), settings)
+    # A diagonal acceleration of 2 m/s^2 per component: clipped by its magnitude.
+    history = np.array([[0.0, 0.0, 1.0, 1.0], [0.1, 0.1, 1.2, 1.2]])
+    times = np.arange(1, 16) * 0.1
+    accelerate = namespace["accelerate"]
+    assert callable(accelerate)
+    expected = predictor.predict(history, 15, 0.1)
+    np.testing.assert_allclose(accelerate(history[-1], history[-2], times, 0.1, 0.5), expected)
+
+
+def test_the_hook_lists_name_every_hook() -> None:
+    from vpi_marl import hookspecs
+    from vpi_marl.hookspecs import HOOK_OF_KIND
+
+    readme = (ROOT / "plugins" / "vpi-marl-example-predictor" / "README.md").read_text()
+    listed = readme.split("The other layer kinds work the same way")[1].split(".protocols")[0]
+    others = [hook for hook in HOOK_OF_KIND.values() if hook != "register_predictors"]
+    assert [hook for hook in others if f"`{hook}`" not in listed] == []
+    assert hookspecs.__doc__ is not None
+    assert [hook for hook in HOOK_OF_KIND.values() if hook not in hookspecs.__doc__] == []
+
+
 # -- generated pages ---------------------------------------------------------------------------
 def _hooks() -> types.ModuleType:
     spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "hooks.py")

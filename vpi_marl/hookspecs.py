@@ -16,7 +16,7 @@ step. A plugin module implements any subset::
 The hooks, one per kind (the table's ``hook`` column): ``register_gap_estimators``,
 ``register_pedestrian_models``, ``register_pedestrian_dynamics``,
 ``register_predictors``, ``register_vehicle_controllers``,
-``register_vehicle_dynamics``.
+``register_vehicle_dynamics``, ``register_scenarios``.
 """
 
 from __future__ import annotations

@@ -3,14 +3,14 @@
 Besides the closed loop (:mod:`vpi_marl.testing.harness`), :func:`check_predictor` calls
 ``predict`` directly, as the host does, on observed tracks (histories of 1..n rows,
 views into one buffer) with the configured horizon and a horizon of 1: the output must
-be a new finite float array of shape ``(horizon, 4)``, the history must be left
-untouched, and the same history must give the same prediction (the same call twice in a
-row, except for a layer that draws random numbers; the same track after a restart; a
-freshly built predictor). A history containing NaN must be rejected (``ValueError``, or
-a non-finite output, which the host's :func:`~vpi_marl.track.check_prediction` turns
-into a ``ValueError`` naming the predictor) or handled (a finite prediction); any other
-exception fails, and so does a predictor that, after ``reset()``, still predicts
-differently on a clean track.
+be a finite float array of shape ``(horizon, 4)`` sharing no memory with the history,
+the history must be left untouched, and the same history must give the same prediction
+(the same call twice in a row, except for a layer that draws random numbers; the same
+track after a restart; a freshly built predictor). A history containing NaN must be
+rejected (``ValueError``, or a non-finite output, which the host's
+:func:`~vpi_marl.track.check_prediction` turns into a ``ValueError`` naming the
+predictor) or handled (a finite prediction); any other exception fails, and so does a
+predictor that, after ``reset()``, still predicts differently on a clean track.
 """
 
 from __future__ import annotations
