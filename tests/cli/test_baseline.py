@@ -168,6 +168,9 @@ def vkc_store(tmp_path_factory):
         ([*VKC, "--episodes", "3"], "different configuration (episodes: stored 1, requested 3)"),
         ([*VKC, "--set", "d_safe=2.5"], "holds a different configuration (overrides:"),
         (["--condition", "vkc=vehicle=vkc;predictor=kalman"], "condition 'vkc': stored"),
+        ([*VKC, "--seed", str(2**63)], f"seed = {2**63}: expected an integer in [0, 2**63 - 1]"),
+        ([*VKC, "--speeds", "0"], "speeds = (0.0,): must lie in [v_min, v_max]"),
+        ([*VKC, "--workers", "0"], "workers = 0: expected an integer >= 1"),
     ],
 )
 def test_bad_input_exits_2_and_leaves_the_store_untouched(
@@ -260,3 +263,14 @@ def test_a_bad_car_following_flag_says_why(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "base layers: car_following = 'idm': no condition runs a crowd scenario" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_ctrl_c_ends_the_run_with_a_message_and_exit_code_130(tmp_path, monkeypatch, capsys):
+    import vpi_marl.experiments.baseline as baseline
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(baseline, "run_experiment", interrupted)
+    assert main(["baseline", *ONE_CELL, *VKC, "--out", str(tmp_path / "run")]) == 130
+    assert "interrupted: the episodes stored in" in capsys.readouterr().err

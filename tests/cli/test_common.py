@@ -61,7 +61,11 @@ def test_a_table_without_rows_is_its_header():
 def test_floats_arg_reads_numbers_separated_by_commas():
     assert floats_arg("11.5,21.5") == (11.5, 21.5)
     assert floats_arg(" 2 , 1e1, ") == (2.0, 10.0)  # spaces and a trailing comma
-    assert floats_arg("") == ()
+    for text in ("", " ", ","):  # not the preset's grid: no number at all
+        with pytest.raises(argparse.ArgumentTypeError, match="expected at least one number"):
+            floats_arg(text)
+    with pytest.raises(argparse.ArgumentTypeError, match=r"'2,,10': .* \(an entry is empty\)"):
+        floats_arg("2,,10")
     parser = argparse.ArgumentParser(prog="vpi-marl")
     parser.add_argument("--speeds", type=floats_arg)
     assert parser.parse_args(["--speeds", "2,10"]).speeds == (2.0, 10.0)

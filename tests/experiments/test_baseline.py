@@ -25,6 +25,7 @@ from vpi_marl.experiments.config import (
     ExperimentConfig,
     controller_conditions,
     parameters_record,
+    read_experiment_file,
 )
 from vpi_marl.params import make_params
 
@@ -235,6 +236,35 @@ def test_rerunning_needs_resume_and_the_same_configuration(tmp_path):
         run_experiment(fewer, tmp_path, resume=True)
 
 
+def test_an_empty_store_takes_another_configuration_and_the_workers_are_recorded(tmp_path):
+    # a run that stored nothing (it failed to start) does not hold its directory
+    connection = store.connect(tmp_path)
+    store.save_config(connection, ExperimentConfig(episodes=5).resolved().as_dict())
+    connection.close()
+    run_experiment(SMALL, tmp_path, workers=2)
+    connection = store.open_readonly(tmp_path)
+    assert store.load_config(connection)["workers"] == 2
+    connection.close()
+    run_experiment(SMALL, tmp_path, workers=1, resume=True)  # any number goes on with it
+    connection = store.open_readonly(tmp_path)
+    assert store.load_config(connection)["workers"] == 1
+    connection.close()
+
+
+def test_a_file_where_the_run_directory_goes_is_refused(tmp_path):
+    (tmp_path / "f").write_text("")
+    for out in (tmp_path / "f", tmp_path / "f" / "run"):
+        with pytest.raises(ValueError, match=r"is a file; the run directory must be a directory"):
+            run_experiment(SMALL, out)
+
+
+def test_an_empty_grid_in_an_experiment_file_is_refused(tmp_path):
+    path = tmp_path / "e.toml"
+    path.write_text("d_fronts = []\n")
+    with pytest.raises(ValueError, match=r"d_fronts.*expected at least one number"):
+        read_experiment_file(path)
+
+
 def _edit_stored_config(directory, **values):
     connection = store.connect(directory)
     try:
@@ -261,6 +291,7 @@ def test_a_store_whose_preset_meant_other_parameters_is_not_resumed(tmp_path):
     assert "integral_includes_dt: stored False, requested True" in str(error.value)
     recorded = store.load_config(store.open_readonly(tmp_path))
     recorded.pop("wall_time_s")
+    recorded.pop("workers")  # the run's, not the experiment's
     with pytest.raises(ValueError, match="integral_includes_dt: stored False, requested True"):
         ExperimentConfig.from_dict(recorded)  # as a worker reads it
     _edit_stored_config(tmp_path, parameters=None)  # a store written before they were

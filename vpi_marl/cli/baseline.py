@@ -9,6 +9,7 @@ the ``--set`` parameters kind by kind and name by name; ``--controllers`` and
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import TYPE_CHECKING, Any
 
 from vpi_marl.cli.common import (
@@ -195,6 +196,13 @@ def run_and_report(config: ExperimentConfig, out: str, args: argparse.Namespace)
             progress=progress,
             engine=args.engine,
         )
+    except KeyboardInterrupt:
+        print(
+            f"interrupted: the episodes stored in {out} are kept; run the same command with "
+            "--resume to go on",
+            file=sys.stderr,
+        )
+        return 130
     finally:
         if bar is not None:
             bar.close()
@@ -205,6 +213,6 @@ def run_and_report(config: ExperimentConfig, out: str, args: argparse.Namespace)
         f"{summary.failed} failed now, {summary.failed_in_store} failed in the store"
         + (" (rerun them with --retry-failed)" if summary.failed_in_store else "")
     )
-    outputs = build_outputs(out, {"workers": args.workers})
+    outputs = build_outputs(out)
     print(f"results: {outputs['csv']}; report: {outputs['report']}; figures: {out}/figures/")
     return 0 if summary.failed_in_store == 0 else 1

@@ -50,10 +50,20 @@ def floats_arg(text: str) -> tuple[float, ...]:
     """An argparse ``type``: numbers separated by commas (``--d-front 11.5,21.5``).
 
     Raises:
-        argparse.ArgumentTypeError: for text that is not numbers and commas.
+        argparse.ArgumentTypeError: for text that is not numbers and commas, holds no
+            number, or has an empty entry (a trailing comma is allowed).
     """
+    parts = [part.strip() for part in text.split(",")]
+    if parts and not parts[-1]:
+        parts.pop()  # a trailing comma
+    if not any(parts):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected at least one number")
+    if not all(parts):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected numbers separated by commas (an entry is empty)"
+        )
     try:
-        return tuple(float(part) for part in text.split(",") if part.strip())
+        return tuple(float(part) for part in parts)
     except ValueError as error:
         raise argparse.ArgumentTypeError(
             f"{text!r}: expected numbers separated by commas"

@@ -418,8 +418,9 @@ def run_experiment(
         raise ValueError("backend = 'ray' needs Ray: pip install 'vpi-marl[ray]'")
     if engine not in ENGINES:
         raise ValueError(f"engine = {engine!r}: expected one of {list(ENGINES)}")
-    if workers < 1:
-        raise ValueError(f"workers = {workers!r}: must be >= 1")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers = {workers!r}: expected an integer >= 1")
+    check_run_directory(out)
     requested = config.as_dict()
     stored_wall = _check_store(out, requested, resume)  # read-only: nothing written yet
     connection = store.connect(out)
@@ -441,19 +442,36 @@ def run_experiment(
             if progress is not None:
                 progress(ran, remaining)
         wall = time.perf_counter() - start
-        store.save_config(connection, {"wall_time_s": stored_wall + wall})
+        store.save_config(connection, {"wall_time_s": stored_wall + wall, "workers": workers})
         failed_in_store = store.count_failed(connection)
     finally:
         connection.close()
     return RunSummary(Path(out), total, total - remaining, ran, failed, wall, failed_in_store)
 
 
+def check_run_directory(out: str | Path) -> None:
+    """Raise ValueError unless ``out`` is a directory, or can be made one.
+
+    Raises:
+        ValueError: for a file at ``out`` or at one of its parents, naming it.
+    """
+    path = Path(out)
+    for where in (path, *path.parents):
+        if where.exists():
+            if not where.is_dir():
+                raise ValueError(
+                    f"out = {str(out)!r}: {str(where)!r} is a file; the run directory must "
+                    "be a directory, or a path where one can be made"
+                )
+            return
+
+
 def _check_store(out: str | Path, requested: dict[str, Any], resume: bool) -> float:
     """Check that the run may go into ``out``; the wall time [s] stored there so far.
 
     Raises:
-        ValueError: for a 0.1.0 store, a store with episodes without ``resume``, or one
-            of a different configuration.
+        ValueError: for a 0.1.0 store, a store with episodes without ``resume``, or with
+            episodes of a different configuration.
     """
     if not (Path(out) / store.DATABASE).is_file():
         return 0.0
@@ -466,12 +484,13 @@ def _check_store(out: str | Path, requested: dict[str, Any], resume: bool) -> fl
     finally:
         connection.close()
     stored_wall = float(stored.pop("wall_time_s", 0.0))
+    stored.pop("workers", None)  # of the last run: any number may go on with it
     if count and not resume:
         raise ValueError(
             f"{out} already holds {count} episodes: pass resume=True (--resume) to "
             "continue that run, or choose another output directory"
         )
-    if stored and stored != requested:
+    if count and stored != requested:  # an empty store (a run that failed to start) is free
         raise ValueError(
             f"{out} holds a different configuration ({'; '.join(_differences(stored, requested))}"
             "): choose another output directory"

@@ -71,6 +71,8 @@ FILE_KEYS: tuple[str, ...] = (
     "layers",
     "conditions",
 )
+#: The largest seed: the store keeps it as a SQLite INTEGER (64-bit, signed).
+MAX_SEED = 2**63 - 1
 #: The scenario options the experiment fixes in every grid cell.
 GRID_OPTIONS = ("d_front", "vehicle_speed")
 #: The layers of a 0.1.0 store's conditions that its configuration does not name: that
@@ -286,8 +288,12 @@ class ExperimentConfig:
             raise ValueError(f"episodes = {self.episodes!r}: expected an integer >= 1")
         if self.episodes < 1:
             raise ValueError(f"episodes = {self.episodes!r}: must be >= 1")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed = {self.seed!r}: expected an integer >= 0")
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, int)
+            or not 0 <= self.seed <= MAX_SEED
+        ):
+            raise ValueError(f"seed = {self.seed!r}: expected an integer in [0, 2**63 - 1]")
         self._check_names()
         base = self._checked_base()
         conditions = tuple(
@@ -313,10 +319,11 @@ class ExperimentConfig:
                 raise ValueError(f"{name} = {values!r}: expected finite numbers >= 0")
             if len({round(v * 1000) for v in values}) != len(values):
                 raise ValueError(f"{name} = {values!r}: values must differ by >= 1e-3")
-        if not all(params.v_min <= s <= params.v_max for s in speeds):
+        if not all(params.v_min <= s <= params.v_max and s > 0.0 for s in speeds):
             raise ValueError(
                 f"speeds = {speeds!r}: must lie in [v_min, v_max] = "
-                f"[{params.v_min:g}, {params.v_max:g}] m/s"
+                f"[{params.v_min:g}, {params.v_max:g}] m/s and be > 0 (a vehicle's "
+                "efficiency is its mean speed over this desired speed)"
             )
         return dataclasses.replace(
             self, d_fronts=d_fronts, speeds=speeds, conditions=conditions, layers={}
@@ -518,6 +525,10 @@ def config_fields(data: Mapping[str, Any], source: str) -> dict[str, Any]:
                 raise ValueError(f"{where}: expected a list of numbers")
             if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
                 raise ValueError(f"{where}: expected a list of numbers")
+            if not value:
+                raise ValueError(
+                    f"{where}: expected at least one number (leave it out for the preset's grid)"
+                )
             fields[key] = tuple(float(v) for v in value)
         elif key in ("overrides", "layers"):
             if not isinstance(value, Mapping):
