@@ -109,7 +109,7 @@ def test_a_prediction_the_track_refuses_is_blamed_on_the_predictor_not_the_contr
         "predictor 'malformed' (distribution '<runtime>') raised ValueError: predictor "
         "'malformed' returned a float64 array of shape (15, 2)"
     )
-    assert "in check_prediction)" in failure
+    assert "in check_array)" in failure
 
 
 def test_a_layer_that_cannot_be_built_is_named_with_where_it_failed(failing_layers):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import traceback
 
 from vpi_marl import registry
+from vpi_marl.outputs import Checked
 from vpi_marl.simulation import Simulation
 from vpi_marl.specs import LayerSpec
 from vpi_marl.track import ObservedTrack
@@ -32,11 +33,11 @@ def layer_failure(error: BaseException) -> str | None:
     Read from its traceback: raised while a layer was built (:meth:`LayerSpec.build`),
     or in a method of a layer a :class:`~vpi_marl.simulation.Simulation` was running
     (the innermost one: a predictor asked by the controller is the one that raised, and
-    so is a predictor whose output the track refuses). The text names the layer's kind,
-    label and distribution, the error, and where it was raised: ``"vehicle 'x'
-    (distribution 'x-dist') raised RuntimeError: boom (at x.py:12, in command)"``; a
-    ValueError while a layer is built (its settings refused) without the place. None
-    when no layer is in the traceback (the core raised).
+    so is a layer whose output the core refuses, :mod:`vpi_marl.outputs`). The text
+    names the layer's kind, label and distribution, the error, and where it was raised:
+    ``"vehicle 'x' (distribution 'x-dist') raised RuntimeError: boom (at x.py:12, in
+    command)"``; a ValueError while a layer is built (its settings refused) without the
+    place. None when no layer is in the traceback (the core raised).
     """
     layers = None
     found = None
@@ -45,6 +46,8 @@ def layer_failure(error: BaseException) -> str | None:
         owner = frame.f_locals.get("self")
         if isinstance(owner, ObservedTrack) and frame.f_code is ObservedTrack.predicted.__code__:
             owner = owner.predictor
+        elif isinstance(owner, Checked):  # the output refused is the layer's
+            owner = owner.layer
         if isinstance(owner, LayerSpec) and frame.f_code is LayerSpec.build.__code__:
             found = f"{describe_layer(owner.kind, owner.label, owner.type)} could not be built:"
             located = not isinstance(error, ValueError)

@@ -30,9 +30,11 @@ from vpi_marl.metrics import (
     layer_metrics,
     over_speed,
 )
+from vpi_marl.outputs import Checked, checked_command, checked_force
 from vpi_marl.params import Params
 from vpi_marl.percepts import PedestrianPercept, VehicleEstimate, VehiclePercept
 from vpi_marl.phases import Phase
+from vpi_marl.plugins import BUILTIN_DISTRIBUTION
 from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements
 from vpi_marl.scenario import Scenario
 from vpi_marl.specs import LayerSpec, SpecLike, layer_specs
@@ -73,6 +75,25 @@ class Layers:
     def replaced(self, names: Mapping[str, str], **layers: Any) -> Layers:
         """A copy with some layers replaced by built objects, called ``names[kind]``."""
         return Layers(dict(self.specs), {**self.built, **layers}, {**self.names, **names})
+
+    def built_in(self, kind: str) -> bool:
+        """Whether ``kind``'s layer is a built-in one: vpi-marl's, built from its spec.
+
+        A layer registered by any other distribution (a plugin, or code at run time), or
+        put in by other means (:meth:`replaced`), is not: the engines check what it
+        returns each step (:mod:`vpi_marl.outputs`).
+        """
+        spec = self.specs[kind]
+        return self.names[kind] == spec.label and spec.entry.distribution == BUILTIN_DISTRIBUTION
+
+    def checked(self, kind: str, layer: Any, method: str, check: Callable[[str, Any], Any]) -> Any:
+        """``layer.method``, its output checked by ``check(label, output)`` unless built in.
+
+        ``layer``: this kind's layer or its batched form (:meth:`built_in`).
+        """
+        if self.built_in(kind):
+            return getattr(layer, method)
+        return Checked(layer, method, check, f"{kind} {self.names[kind]!r}")
 
     def learned(self) -> dict[str, dict[str, ActionDriven]]:
         """The layers that take RL actions: role -> {kind: layer}, roles and kinds in order."""
@@ -176,8 +197,8 @@ class Simulation:
         self._refresh = self._refresh_estimate or self._refresh_prediction
         # Bound once: the layers never change for a simulation.
         self._pedestrian = layers.pedestrian
-        self._force = layers.pedestrian.force
-        self._command = layers.vehicle.command
+        self._force = layers.checked("pedestrian", layers.pedestrian, "force", checked_force)
+        self._command = layers.checked("vehicle", layers.vehicle, "command", checked_command)
         self._limit = layers.vehicle_dynamics.limit
         self._advance_pedestrian = layers.pedestrian_dynamics.advance
         self._advance_vehicle = layers.vehicle_dynamics.advance

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.geometry import sight_blocked
+from vpi_marl.outputs import check_array
 from vpi_marl.params import Params
 from vpi_marl.protocols import Predictor
 from vpi_marl.world import World
@@ -106,30 +107,5 @@ class ObservedTrack:
 
 
 def check_prediction(name: str, out: Any, shape: tuple[int, int]) -> None:
-    """Raise ValueError unless ``out`` is a float array of ``shape`` with a finite sum.
-
-    One reduction instead of ``isfinite().all()``: the sum is finite unless a value is
-    NaN or infinite, or the values are absurdly large (> 1e300 m), as wrong here.
-    """
-    if (
-        type(out) is not np.ndarray
-        or out.shape != shape
-        or out.dtype.kind != "f"
-        or not math.isfinite(np.add.reduce(out, None))
-    ):
-        raise ValueError(
-            f"predictor {name!r} returned {_describe(out)}; expected a finite float array "
-            f"of shape {shape}"
-        )
-
-
-def _describe(value: Any) -> str:
-    if isinstance(value, np.ndarray):
-        if not np.isfinite(value).all():
-            values = "non-finite values"
-        elif value.dtype.kind == "f" and value.size and np.abs(value).max() > 1e300:
-            values = "values beyond 1e300"
-        else:
-            values = "finite values"
-        return f"a {value.dtype} array of shape {value.shape} with {values}"
-    return f"{type(value).__name__} {value!r}"
+    """Raise ValueError unless ``out`` is a finite float array of ``shape`` (check_array)."""
+    check_array(f"predictor {name!r}", out, shape)

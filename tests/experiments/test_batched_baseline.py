@@ -127,6 +127,17 @@ class FailingAtSpeed(VelocityKeepingControl):
         return super().command(percept)
 
 
+class NanAtSpeed(VelocityKeepingControl):
+    """VKC whose command is NaN half a second into every episode over 5 m/s."""
+
+    batched = None
+
+    def command(self, percept):
+        if percept.t > 0.5 and percept.desired_speed > 5.0:
+            return float("nan")
+        return super().command(percept)
+
+
 class ReportingBadly(VelocityKeepingControl):
     """VKC whose episode report raises for the episodes of a desired speed over 5 m/s."""
 
@@ -147,6 +158,7 @@ class ReportingBadly(VelocityKeepingControl):
     [
         (FailingAtSpeed, "raised RuntimeError: lost its map at speed (at "),
         (ReportingBadly, "raised KeyError: 'no report at speed' (at "),
+        (NanAtSpeed, "raised ValueError: vehicle 'bad' returned float nan; expected a finite "),
     ],
 )
 def test_a_failing_layers_episodes_are_stored_as_failed_and_the_others_run(

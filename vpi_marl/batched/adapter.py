@@ -25,10 +25,10 @@ from vpi_marl.batched.state import (
 )
 from vpi_marl.batched.track import BatchedTrack
 from vpi_marl.kinds import KIND
+from vpi_marl.outputs import check_array, checked_command, checked_force
 from vpi_marl.percepts import PedestrianPercept, VehiclePercept
 from vpi_marl.phases import Phase
 from vpi_marl.protocols import ActionDriven, implements, members
-from vpi_marl.track import check_prediction
 from vpi_marl.world import World
 
 
@@ -77,7 +77,7 @@ def adapt(
             PerEpisodeAdapterWarning,
             stacklevel=3,
         )
-    return ADAPTERS[kind](copies)
+    return ADAPTERS[kind](copies, f"{kind} {name!r}")
 
 
 def overridden_since(kind: str, layer: Any, form: str = "batched") -> list[str]:
@@ -98,10 +98,14 @@ def overridden_since(kind: str, layer: Any, form: str = "batched") -> list[str]:
 
 
 class PerEpisodeAdapter:
-    """B copies of a per-episode layer; ``active`` (set by the engine) says whose turn it is."""
+    """B copies of a per-episode layer; ``active`` (set by the engine) says whose turn it is.
 
-    def __init__(self, copies: list[Any]) -> None:
+    ``label`` names the layer in messages (``"vehicle 'bad'"``, its registered name).
+    """
+
+    def __init__(self, copies: list[Any], label: str) -> None:
         self.copies = copies
+        self.label = label
         self.active = np.ones(len(copies), dtype=bool)
         first = copies[0]
         if implements(first, ActionDriven):
@@ -110,6 +114,10 @@ class PerEpisodeAdapter:
     def turns(self) -> list[int]:
         """The rows to step now."""
         return np.flatnonzero(self.active).tolist()
+
+    def row_label(self, i: int) -> str:
+        """The layer of row ``i``, for messages: ``"vehicle 'bad' in row 2"``."""
+        return f"{self.label} in row {i}"
 
     def set_action(self, actions: np.ndarray) -> None:
         """Each copy's action, from ``(B, n, *shape)``."""
@@ -140,8 +148,8 @@ class PredictorAdapter(PerEpisodeAdapter):
     prediction (every time for a predictor driven by actions); the others keep theirs.
     """
 
-    def __init__(self, copies: list[Any]) -> None:
-        super().__init__(copies)
+    def __init__(self, copies: list[Any], label: str) -> None:
+        super().__init__(copies, label)
         self._out: np.ndarray | None = None
         self._seen = np.full(len(copies), -1)
         self._acting = hasattr(self, "action_space")
@@ -163,8 +171,7 @@ class PredictorAdapter(PerEpisodeAdapter):
         stale = (length > 0) & ((length != self._seen) | self._acting)
         for i in np.flatnonzero(stale).tolist():
             prediction = self.copies[i].predict(history[i, 0, : length[i]], horizon, dt)
-            label = f"{type(self.copies[i]).__name__} (episode {i})"
-            check_prediction(label, prediction, (horizon, 4))
+            check_array(self.row_label(i), prediction, (horizon, 4))
             out[i, 0] = prediction
         self._seen[:] = length
         return out.copy()
@@ -173,8 +180,8 @@ class PredictorAdapter(PerEpisodeAdapter):
 class GapEstimatorAdapter(PerEpisodeAdapter):
     """A per-episode gap estimator per episode, on its episode's world."""
 
-    def __init__(self, copies: list[Any]) -> None:
-        super().__init__(copies)
+    def __init__(self, copies: list[Any], label: str) -> None:
+        super().__init__(copies, label)
         self._scratch: list[World] = []
         self._estimates: list[Any] = [None] * len(copies)
 
@@ -193,8 +200,8 @@ class GapEstimatorAdapter(PerEpisodeAdapter):
 class PedestrianAdapter(PerEpisodeAdapter):
     """A per-episode pedestrian model per episode, with a percept of its own."""
 
-    def __init__(self, copies: list[Any]) -> None:
-        super().__init__(copies)
+    def __init__(self, copies: list[Any], label: str) -> None:
+        super().__init__(copies, label)
         self.percepts = [PedestrianPercept() for _ in copies]
         self._forces = np.zeros((len(copies), 1, 2))
         self._percept: PedestrianPercepts | None = None
@@ -229,15 +236,16 @@ class PedestrianAdapter(PerEpisodeAdapter):
             phase = self.copies[i].phase
             if not isinstance(phase, Phase):
                 raise TypeError(
-                    f"pedestrian {type(self.copies[i]).__name__} reports the "
-                    f"phase {phase!r}; expected a vpi_marl.phases.Phase"
+                    f"{self.row_label(i)} reports the phase {phase!r}; expected a "
+                    "vpi_marl.phases.Phase"
                 )
 
     def force(self, percept: PedestrianPercepts) -> tuple[np.ndarray, np.ndarray]:
         """Each active episode's force ``(fx, fy)``."""
         forces = self._forces
         for i in self.turns():
-            forces[i, 0] = self.copies[i].force(self._sync(i, percept))
+            force = self.copies[i].force(self._sync(i, percept))
+            forces[i, 0] = checked_force(self.row_label(i), force)
         return forces[:, :, 0].copy(), forces[:, :, 1].copy()
 
 
@@ -293,8 +301,8 @@ class RowFeed:
 class VehicleAdapter(PerEpisodeAdapter):
     """A per-episode vehicle controller per episode, with a percept of its own."""
 
-    def __init__(self, copies: list[Any]) -> None:
-        super().__init__(copies)
+    def __init__(self, copies: list[Any], label: str) -> None:
+        super().__init__(copies, label)
         self.percepts: list[VehiclePercept] | None = None
         self._commands = np.zeros((len(copies), 1))
 
@@ -320,15 +328,16 @@ class VehicleAdapter(PerEpisodeAdapter):
         """Each active episode's command."""
         commands = self._commands
         for i in self.turns():
-            commands[i, 0] = self.copies[i].command(self._sync(i, percept))
+            u = self.copies[i].command(self._sync(i, percept))
+            commands[i, 0] = checked_command(self.row_label(i), u)
         return commands.copy()
 
 
 class PedestrianDynamicsAdapter(PerEpisodeAdapter):
     """A per-episode pedestrian motion layer per episode, on its episode's world."""
 
-    def __init__(self, copies: list[Any]) -> None:
-        super().__init__(copies)
+    def __init__(self, copies: list[Any], label: str) -> None:
+        super().__init__(copies, label)
         self._scratch: list[World] = []
 
     def reset(self, rows: np.ndarray) -> None:

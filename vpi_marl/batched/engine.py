@@ -14,6 +14,7 @@ scenario and generator, to the last bit for the built-in layers
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -40,6 +41,7 @@ from vpi_marl.metrics import (
     over_speed,
 )
 from vpi_marl.ops import any_true
+from vpi_marl.outputs import checked_commands, checked_forces
 from vpi_marl.params import Params
 from vpi_marl.phases import Phase
 from vpi_marl.protocols import ActionDriven, EpisodeReporter, Stochastic, implements
@@ -155,9 +157,21 @@ class BatchedSimulation:
         }
         self.world = BatchedWorld.zeros(params, num_envs)
         b = self.batched
-        self.track = BatchedTrack(b["predictor"], layers.names["predictor"], params, num_envs)
+        self.track = BatchedTrack(
+            b["predictor"],
+            layers.names["predictor"],
+            params,
+            num_envs,
+            check=not layers.built_in("predictor"),
+        )
         self.pedestrian = b["pedestrian"]
         self.vehicle = b["vehicle"]
+        # What a plugin's interaction layers return is checked (vpi_marl.outputs).
+        shape = (num_envs, 1)
+        forces = functools.partial(checked_forces, shape=shape)
+        self._force = layers.checked("pedestrian", self.pedestrian, "force", forces)
+        commands = functools.partial(checked_commands, shape=shape)
+        self._command = layers.checked("vehicle", self.vehicle, "command", commands)
         self._estimate = b["gap_estimator"].estimate
         zeros = np.zeros((num_envs, 1))
         self.pedestrian_percept = PedestrianPercepts(
@@ -394,8 +408,8 @@ class BatchedSimulation:
             self.track.refresh()
         gap = ped.vehicle.gap
         phase_before = self.pedestrian.phase.copy()
-        fx, fy = self.pedestrian.force(ped)
-        u = self.batched["vehicle_dynamics"].limit(w, self.vehicle.command(self.vehicle_percept))
+        fx, fy = self._force(ped)
+        u = self.batched["vehicle_dynamics"].limit(w, self._command(self.vehicle_percept))
         phase = self.pedestrian.phase
         live = running[:, None]
         counts, values, events = self.counts, self.values, self.events

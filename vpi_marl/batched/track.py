@@ -18,15 +18,26 @@ import numpy as np
 
 from vpi_marl.batched.state import BatchedWorld
 from vpi_marl.geometry import sight_blocked
+from vpi_marl.outputs import check_array
 from vpi_marl.params import Params
 
 
 class BatchedTrack:
     """The observed pedestrian tracks of B episodes and their predictor's output."""
 
-    def __init__(self, predictor: Any, name: str, params: Params, num_envs: int, n_ped: int = 1):
+    def __init__(
+        self,
+        predictor: Any,
+        name: str,
+        params: Params,
+        num_envs: int,
+        n_ped: int = 1,
+        check: bool = True,
+    ):
+        """``check``: check the predictor's output (all but a built-in predictor's)."""
         self.predictor = predictor
         self.name = name
+        self.check = check
         self.horizon = params.prediction_steps
         self.dt = params.dt
         self.history = np.zeros((num_envs, params.n_steps + 1, n_ped, 4)).transpose(0, 2, 1, 3)
@@ -131,14 +142,14 @@ class BatchedTrack:
         return observed
 
     def predicted(self) -> np.ndarray:
-        """The predictor's ``(B, n_ped, prediction_steps, 4)`` output for this step."""
+        """The predictor's ``(B, n_ped, prediction_steps, 4)`` output for this step.
+
+        Checked as the single engine's (:func:`vpi_marl.outputs.check_array`), unless
+        the predictor is a built-in one.
+        """
         if self._prediction is None:
             out = self.predictor.predict(self.history, self.length, self.horizon, self.dt)
-            if not (isinstance(out, np.ndarray) and out.shape == self._shape):
-                raise ValueError(
-                    f"predictor {self.name!r} (batched) returned "
-                    f"{getattr(out, 'shape', type(out).__name__)}; expected an array of "
-                    f"shape {self._shape}"
-                )
+            if self.check:
+                check_array(f"predictor {self.name!r}", out, self._shape, rows=True)
             self._prediction = out
         return self._prediction
