@@ -36,6 +36,7 @@ def small(preset):
 def stored(directory):
     config = config_of(directory)
     config.pop("wall_time_s")
+    config.pop("workers")  # the run's, not the experiment's
     return config, rows_of(directory)
 
 
