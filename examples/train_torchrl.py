@@ -981,8 +981,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error(f"--init = {args.init}: no such file (a run's training_state.pt)")
     if not 0.0 <= args.oversample < 1.0:
         parser.error(f"--oversample = {args.oversample}: must be in [0, 1)")
-    if args.oversample and not (args.oversample_d_front and args.oversample_speeds):
-        parser.error("--oversample needs at least one --oversample-d-front and -speeds value")
     if args.features and args.roles == "pedestrian":
         parser.error(
             "--features: derived inputs of the vehicle's observation; --roles "

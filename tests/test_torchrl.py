@@ -375,7 +375,7 @@ def test_a_scheduled_weight_reaches_the_training_env(tmp_path, monkeypatch, caps
         (["--reward-from", "peak_accel=-1@5"], "must be finite and >= 0"),
         (["--reward-from", "peak_accel=1@x"], "FRAMES must be an integer"),
         (["--oversample", "1"], "--oversample = 1.0: must be in"),
-        (["--oversample", "0.5", "--oversample-speeds", ""], "needs at least one"),
+        (["--oversample", "0.5", "--oversample-speeds", ""], "expected at least one number"),
         (["--reward", "colision=3"], "NAME one of"),
         (["--reward", "speed=fast"], "not a number"),
     ],
