@@ -126,8 +126,8 @@ Infos (``infos=``), the same dict for every agent:
 Arguments: ``preset`` ("paper", "reference" or a preset file), ``render_mode`` (None,
 "rgb_array", or "human" with the ``human`` extra), ``infos`` (above), ``rewards``,
 ``strict_options``, a layer spec for any kind (:data:`vpi_marl.kinds.KINDS`):
-``pedestrian`` ("learned", "social_force", "policy"), ``vehicle`` ("learned", "vkc",
-"oac", "mpc", "policy"), ``gap_estimator`` ("time_gap", "learned"), ``predictor``
+``pedestrian`` ("learned", "social_force", "ppo", "policy", "ncap_target"), ``vehicle``
+("learned", "vkc", "oac", "mpc", "idm", "ppo", "policy"), ``gap_estimator`` ("time_gap", "learned"), ``predictor``
 ("constant_velocity", "kalman", "learned"), ``pedestrian_dynamics`` ("point_mass",
 "learned"), ``vehicle_dynamics`` ("longitudinal", "learned"), ``scenario`` (the
 episodes' initial conditions: "paper_crossing", the default, or a Euro NCAP test such as

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from vpi_marl.params import Params, make_params
+from vpi_marl.scenario import checked_seed
 from vpi_marl.simulation import Simulation, build_layers
 from vpi_marl.specs import own_arguments, split_layer_kwargs
 
@@ -90,7 +91,7 @@ def run_episode(
         "learned layers)",
     )
     sim = Simulation(resolved, layers, record=record)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(checked_seed(seed))
     sim.reset(layers.scenario.sample(rng, options or {}), rng)
     if on_step is not None:
         on_step(sim)

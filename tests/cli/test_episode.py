@@ -55,7 +55,6 @@ def test_every_kind_is_chosen_by_its_flag(capsys):
     [
         (["episode", "--vehicle", "mpcx"], "vehicle = 'mpcx' is not registered"),
         (["episode", "--speed", "99"], "vehicle_speed"),
-        (["episode", "--trajectory", "/nonexistent/dir/out.json"], "No such file"),
         (["episode", "--fps", "10"], "--fps 10 without --video"),
         (["episode", "--plot", "out.pdf"], "expected a .png file"),
         (["episode", "--vehicle", "learned"], "takes RL actions"),
@@ -64,6 +63,31 @@ def test_every_kind_is_chosen_by_its_flag(capsys):
 def test_bad_input_exits_2_with_a_clear_message(argv, message, capsys):
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_bad_output_path_is_refused_before_anything_is_written(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    (tmp_path / "dir.png").mkdir()
+    for flag, path, message in (
+        ("--trajectory", tmp_path / "file" / "t.json", "is a file, not a directory"),
+        ("--plot", tmp_path / "dir.png", "is a directory; expected a file to write"),
+    ):
+        video = tmp_path / "v.gif"
+        assert main(["episode", "--video", str(video), flag, str(path)]) == 2
+        err = capsys.readouterr().err
+        assert f"{flag} '{path}'" in err and message in err
+        assert not video.exists()
+
+
+def test_the_outputs_directories_are_made(tmp_path):
+    path = tmp_path / "new" / "dir" / "t.json"
+    assert main(["episode", "--trajectory", str(path)]) == 0
+    assert path.is_file()
+
+
+def test_a_negative_seed_is_refused_naming_it(capsys):
+    assert main(["episode", "--seed", "-1"]) == 2
+    assert "seed = -1: expected None or a non-negative int" in capsys.readouterr().err
 
 
 def test_a_bad_set_value_is_an_argument_error_naming_the_flag(capsys):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Collection, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from vpi_marl.kinds import KIND_NAMES, KINDS
@@ -68,6 +69,23 @@ def floats_arg(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(
             f"{text!r}: expected numbers separated by commas"
         ) from error
+
+
+def check_output_file(flag: str, path: str) -> Path:
+    """``path``, an output file of ``flag`` to be written: not a directory, nor under a file.
+
+    Raises:
+        ValueError: naming the flag and the path.
+    """
+    target = Path(path)
+    if target.is_dir():
+        raise ValueError(f"{flag} {path!r}: is a directory; expected a file to write")
+    for parent in target.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{flag} {path!r}: {str(parent)!r} is a file, not a directory")
+            break
+    return target
 
 
 def override_arg(text: str) -> tuple[str, Any]:

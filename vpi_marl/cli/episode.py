@@ -12,6 +12,7 @@ from vpi_marl.cli.common import (
     add_layer_flags,
     add_preset_flag,
     add_set_flag,
+    check_output_file,
     format_value,
     layer_specs,
 )
@@ -61,6 +62,17 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--fps {args.fps:g} without --video: the frame rate is the video's")
     if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
         raise ValueError(f"--plot {args.plot!r}: expected a .png file")
+    outputs = [
+        check_output_file(flag, path)
+        for flag, path in (
+            ("--video", args.video),
+            ("--trajectory", args.trajectory),
+            ("--plot", args.plot),
+        )
+        if path is not None
+    ]
+    for output in outputs:  # every path checked first: nothing is written for a bad one
+        output.parent.mkdir(parents=True, exist_ok=True)
     record = args.trajectory is not None or args.plot is not None
 
     def episode(on_step: Callable[[Simulation], None] | None) -> EpisodeResult:
