@@ -127,9 +127,10 @@ Arguments: ``preset`` ("paper", "reference" or a preset file), ``render_mode`` (
 "rgb_array", or "human" with the ``human`` extra), ``infos`` (above), ``rewards``,
 ``strict_options``, a layer spec for any kind (:data:`vpi_marl.kinds.KINDS`):
 ``pedestrian`` ("learned", "social_force", "ppo", "policy", "ncap_target"), ``vehicle``
-("learned", "vkc", "oac", "mpc", "idm", "ppo", "policy"), ``gap_estimator`` ("time_gap", "learned"), ``predictor``
-("constant_velocity", "kalman", "learned"), ``pedestrian_dynamics`` ("point_mass",
-"learned"), ``vehicle_dynamics`` ("longitudinal", "learned"), ``scenario`` (the
+("learned", "vkc", "oac", "mpc", "idm", "ppo", "policy"), ``gap_estimator`` ("time_gap",
+"learned"), ``predictor`` ("constant_velocity", "kalman", "learned"),
+``pedestrian_dynamics`` ("point_mass", "learned"), ``vehicle_dynamics`` ("longitudinal",
+"learned"), ``scenario`` (the
 episodes' initial conditions: "paper_crossing", the default, or a Euro NCAP test such as
 "ncap_cpna_25"), or any registered third-party name, each also as ``{"type": name,
 **settings}`` (``predictor={"type": "kalman", "sigma_a": 0.5}``); and any parameter of
