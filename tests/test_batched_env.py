@@ -193,9 +193,9 @@ def test_missing_agents_and_bad_arguments_are_refused():
 @pytest.mark.parametrize(
     ("arguments", "match"),
     [
-        ({"seed": -1}, r"seed = -1: expected None or a non-negative int"),
-        ({"seed": 1.5}, r"seed = 1.5: expected None or a non-negative int"),
-        ({"seed": True}, r"seed = True: expected None or a non-negative int"),
+        ({"seed": -1}, r"seed = -1: expected None or an integer >= 0"),
+        ({"seed": 1.5}, r"seed = 1.5: expected None or an integer >= 0"),
+        ({"seed": True}, r"seed = True: expected None or an integer >= 0"),
         ({"options": "d_front"}, r"options = 'd_front': expected a dict"),
     ],
 )

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from tests.broken_plugins import registered
 from vpi_marl import hookimpl, plugins, registry, run_episode
 from vpi_marl.params import Params, make_params
 from vpi_marl.settings import REQUIRED, Settings, check_declaration, setting
@@ -203,24 +204,14 @@ class DefaultNotAChoice(Settings):
     ids=lambda value: value.__name__ if isinstance(value, type) else "",
 )
 def test_a_bad_settings_declaration_is_the_plugins_failure_at_registration(settings, reported):
-    @hookimpl
-    def register_declared(register):
-        register("test_badly_declared", DriftingPredictor, settings=settings)
-
-    plugins.reset_plugins()
-    name = plugins.register_plugin(
-        types.SimpleNamespace(register_predictors=register_declared), name="badly_declared"
-    )
-    try:
+    layer = ("predictor", "test_badly_declared", DriftingPredictor, settings)
+    with registered("badly_declared", layer):
         with pytest.warns(RuntimeWarning, match="'badly_declared'"):
             assert "test_badly_declared" not in registry.names("predictor")
         (failure,) = registry.failed_plugins()
-        assert (failure.plugin, failure.kind) == ("badly_declared", "predictor")
-        prefix = "register_predictors: TypeError: predictor 'test_badly_declared': settings "
-        assert failure.error.startswith(prefix + f"{settings.__name__} {reported}")
-    finally:
-        plugins.unregister_plugin(name)
-        plugins.reset_plugins()
+    assert (failure.plugin, failure.kind) == ("badly_declared", "predictor")
+    prefix = "register_predictors: TypeError: predictor 'test_badly_declared': settings "
+    assert failure.error.startswith(prefix + f"{settings.__name__} {reported}")
 
 
 def test_every_built_in_settings_declaration_is_allowed():

@@ -187,9 +187,9 @@ def test_seeding_row_i_whatever_the_batch_size():
     np.testing.assert_array_equal(first, large.reset(seed=4)[0][:2])
     np.testing.assert_array_equal(first, small.reset(seed=4)[0])
     assert not np.array_equal(first, small.reset(seed=5)[0])
-    with pytest.raises(ValueError, match=r"seed = \[1, 2\]: expected None or a non-negative int"):
+    with pytest.raises(ValueError, match=r"seed = \[1, 2\]: expected None or an integer >= 0"):
         small.reset(seed=[1, 2])
-    with pytest.raises(ValueError, match=r"seed = -1: expected None or a non-negative int"):
+    with pytest.raises(ValueError, match=r"seed = -1: expected None or an integer >= 0"):
         small.reset(seed=-1)
 
 

@@ -47,8 +47,8 @@ from vpi_marl.params import (
     read_preset_file,
     write_preset_file,
 )
+from vpi_marl.scenario import checked_seed
 from vpi_marl.settings import unknown_names
-from vpi_marl.simulated_tracks import check_seed
 from vpi_marl.validation import measure, simulate_crossings
 from vpi_marl.vci import MIN_TRACK_DURATION, Clip, Dataset, Track, walking_speeds
 from vpi_marl.world import World
@@ -804,7 +804,7 @@ def calibrate(
             f"resamples = {resamples!r}: expected 0 (no standard errors for the repulsion) "
             "or an integer >= 2"
         )
-    check_seed(seed)
+    checked_seed(seed, optional=False)
     name, overrides = base if isinstance(base, tuple) else resolve_base(base)
     params = make_params(name, **overrides)
     chosen = list(FITS) if fits is None else [fit for fit in FITS if fit in fits]

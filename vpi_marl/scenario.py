@@ -124,15 +124,17 @@ def check_option_keys(options: Mapping[str, Any], keys: tuple[str, ...]) -> None
         raise ValueError(f"unknown option(s) {unknown}; valid options: {list(keys)}")
 
 
-def checked_seed(seed: Any) -> int | None:
-    """``reset``'s ``seed``: None or a non-negative int, else ValueError naming it."""
-    if seed is None:
+def checked_seed(seed: Any, *, optional: bool = True) -> int | None:
+    """``seed`` as an int >= 0, or None if ``optional``; else ValueError naming it.
+
+    A generator's seed (the entropy of ``numpy.random.SeedSequence``): ``reset``'s is
+    optional, a reproduced result's (a calibration, a validation) is not.
+    """
+    if seed is None and optional:
         return None
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(
-            f"seed = {seed!r:.60}: expected None or a non-negative int (the entropy of "
-            "numpy.random.SeedSequence)"
-        )
+        allowed = "None or an integer >= 0" if optional else "an integer >= 0"
+        raise ValueError(f"seed = {seed!r:.60}: expected {allowed}")
     return int(seed)
 
 

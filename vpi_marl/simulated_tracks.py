@@ -25,6 +25,7 @@ import numpy as np
 from vpi_marl.crossings import Road
 from vpi_marl.params import Params, make_params
 from vpi_marl.runner import run_episode
+from vpi_marl.scenario import checked_seed
 from vpi_marl.settings import check_episodes
 from vpi_marl.simulation import Simulation
 from vpi_marl.specs import SpecLike
@@ -86,7 +87,7 @@ def simulate(
             overrides or layers get wrong.
     """
     check_episodes(episodes)
-    check_seed(seed)
+    checked_seed(seed, optional=False)
     check_fps(fps)
     params = make_params(preset, **overrides)
     speeds = np.array(params.speed_grid if vehicle_speeds is None else vehicle_speeds, float)
@@ -116,12 +117,6 @@ def simulate(
         metrics.append({"seed": episode_seed, **result.metrics})
     dataset = Dataset("dut", float(fps), tuple(clips))
     return SimulatedTracks(dataset, simulated_road(params), tuple(metrics))
-
-
-def check_seed(seed: int) -> None:
-    """Raise ValueError, naming ``seed``, unless it is an integer >= 0 (a generator's seed)."""
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed = {seed!r}: expected an integer >= 0")
 
 
 def _append_state(rows: list[list[float]], sim: Simulation) -> None:

@@ -23,8 +23,9 @@ from matplotlib.figure import Figure
 from vpi_marl import crossings
 from vpi_marl.crossings import Road
 from vpi_marl.params import PRESETS, Params, make_params
+from vpi_marl.scenario import checked_seed
 from vpi_marl.settings import check_episodes
-from vpi_marl.simulated_tracks import SimulatedTracks, check_seed, simulate
+from vpi_marl.simulated_tracks import SimulatedTracks, simulate
 from vpi_marl.vci import Dataset, read_dataset, walking_speeds
 
 #: The scenes of each dataset where pedestrians cross a vehicle's path: DUT's crosswalk,
@@ -187,7 +188,7 @@ def validate(
     if dataset not in CROSSING_SCENES:
         raise ValueError(f"dataset = {dataset!r}: expected one of {sorted(CROSSING_SCENES)}")
     check_episodes(episodes)
-    check_seed(seed)
+    checked_seed(seed, optional=False)
     params = make_params(preset)
     data = read_dataset(dataset, path, fps=fps)
     scenes = CROSSING_SCENES[dataset]

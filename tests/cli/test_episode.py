@@ -87,7 +87,7 @@ def test_the_outputs_directories_are_made(tmp_path):
 
 def test_a_negative_seed_is_refused_naming_it(capsys):
     assert main(["episode", "--seed", "-1"]) == 2
-    assert "seed = -1: expected None or a non-negative int" in capsys.readouterr().err
+    assert "seed = -1: expected None or an integer >= 0" in capsys.readouterr().err
 
 
 def test_a_bad_set_value_is_an_argument_error_naming_the_flag(capsys):

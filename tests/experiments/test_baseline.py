@@ -290,8 +290,8 @@ def test_a_store_whose_preset_meant_other_parameters_is_not_resumed(tmp_path):
     assert str(error.value).count("stored") == 1  # only the parameter that differs
     assert "integral_includes_dt: stored False, requested True" in str(error.value)
     recorded = store.load_config(store.open_readonly(tmp_path))
-    recorded.pop("wall_time_s")
-    recorded.pop("workers")  # the run's, not the experiment's
+    for key in store.RUN_KEYS:  # the runs', not the experiment's
+        recorded.pop(key)
     with pytest.raises(ValueError, match="integral_includes_dt: stored False, requested True"):
         ExperimentConfig.from_dict(recorded)  # as a worker reads it
     _edit_stored_config(tmp_path, parameters=None)  # a store written before they were

@@ -35,8 +35,8 @@ def small(preset):
 
 def stored(directory):
     config = config_of(directory)
-    config.pop("wall_time_s")
-    config.pop("workers")  # the run's, not the experiment's
+    for key in store.RUN_KEYS:  # the runs', not the experiment's
+        config.pop(key)
     return config, rows_of(directory)
 
 

@@ -483,8 +483,9 @@ def _check_store(out: str | Path, requested: dict[str, Any], resume: bool) -> fl
         count = len(store.done_keys(connection))
     finally:
         connection.close()
-    stored_wall = float(stored.pop("wall_time_s", 0.0))
-    stored.pop("workers", None)  # of the last run: any number may go on with it
+    stored_wall = float(stored.get("wall_time_s", 0.0))
+    for key in store.RUN_KEYS:  # any number of workers may go on with a run
+        stored.pop(key, None)
     if count and not resume:
         raise ValueError(
             f"{out} already holds {count} episodes: pass resume=True (--resume) to "

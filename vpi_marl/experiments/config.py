@@ -33,6 +33,7 @@ from vpi_marl.experiments.crowds import CAR_FOLLOWING, DEFAULT_CAR_FOLLOWING, ch
 from vpi_marl.failures import describe_layer
 from vpi_marl.kinds import DEFAULT_LAYERS, KIND_NAMES
 from vpi_marl.params import PARAM_NAMES, Params, is_preset_file, make_params, read_preset_file
+from vpi_marl.scenario import checked_seed
 from vpi_marl.settings import unknown_names
 from vpi_marl.simulation import Layers
 from vpi_marl.specs import (
@@ -288,11 +289,8 @@ class ExperimentConfig:
             raise ValueError(f"episodes = {self.episodes!r}: expected an integer >= 1")
         if self.episodes < 1:
             raise ValueError(f"episodes = {self.episodes!r}: must be >= 1")
-        if (
-            isinstance(self.seed, bool)
-            or not isinstance(self.seed, int)
-            or not 0 <= self.seed <= MAX_SEED
-        ):
+        checked_seed(self.seed, optional=False)
+        if self.seed > MAX_SEED:
             raise ValueError(f"seed = {self.seed!r}: expected an integer in [0, 2**63 - 1]")
         self._check_names()
         base = self._checked_base()

@@ -95,6 +95,9 @@ METRIC_COLUMNS: tuple[str, ...] = COLUMN_NAMES[COLUMN_NAMES.index("collided") : 
 LEGACY_KEY = "controller"
 
 DATABASE = "results.sqlite"
+#: The stored configuration's keys that record the runs into a store, not the experiment:
+#: the wall time of them all [s] and the last one's workers.
+RUN_KEYS = ("wall_time_s", "workers")
 
 
 def _columns(connection: sqlite3.Connection) -> list[str]:
